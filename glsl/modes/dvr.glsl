@@ -1,0 +1,50 @@
+// Mode dvr: emission-absorption, front to back.  Twin: reference.py (dvr_step).
+// The table's alpha is already corrected for a full step dt; a partial piece
+// of length dti gets 1 - (1 - alpha)^(dti/dt), the same correction.
+
+struct ModeState {
+    vec3 color;           // premultiplied
+    float transmittance;  // T = 1 - A
+    float depth;          // t where A first reaches 0.5
+    bool has_depth;
+};
+
+void mode_begin(out ModeState state) {
+    state.color = vec3(0.0);
+    state.transmittance = 1.0;
+    state.depth = 0.0;
+    state.has_depth = false;
+}
+
+bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
+    vec4 c = tf_lookup(value);
+    float alpha = c.a;
+#if OPACITY_CORRECTION
+    if (partial && alpha < 1.0) {
+        alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
+    }
+#endif
+    float w = state.transmittance * alpha;
+    state.color += w * c.rgb;
+    float next = state.transmittance - w;
+#if DEPTH_OUTPUT
+    if (!state.has_depth && next <= 0.5) {
+        // Within the piece T falls as (1 - alpha)^(x/dt): solve T(x) = 0.5.
+        float x = alpha >= 1.0 ? 0.0 : dt * log(0.5 / state.transmittance) / log(1.0 - alpha);
+        state.depth = ray.t_offset + sa + x;
+        state.has_depth = true;
+    }
+#endif
+    state.transmittance = next;
+#if TERMINATION
+    return next <= u_min_transmittance;
+#else
+    return false;
+#endif
+}
+
+vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
+    depth = state.depth;
+    has_depth = state.has_depth;
+    return vec4(state.color, 1.0 - state.transmittance);
+}

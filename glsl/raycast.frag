@@ -1,0 +1,107 @@
+#version 450 core
+// The single-pass ray caster: one fragment per covered pixel; the ray is cut
+// into pieces of a global grid (grid + n * step) that count for their true
+// length, each piece is sampled at its midpoint and handed to the mode's
+// hooks mode_begin / mode_step / mode_end.  Twin: glvol/reference.py.
+
+#include "lib/common.glsl"
+#include "lib/camera.glsl"
+#include "lib/volume.glsl"
+#include "lib/transfer.glsl"
+#if JITTER
+#include "lib/hash.glsl"
+#endif
+
+uniform float u_step;        // dt, world units
+uniform float u_inv_step;
+#if TERMINATION
+uniform float u_min_transmittance;  // 1 - termination
+#endif
+#if BACKGROUND
+uniform vec3 u_background;   // linear RGB, composited last
+#endif
+
+#if MODE == MODE_DVR
+#include "modes/dvr.glsl"
+#elif MODE == MODE_MIP || MODE == MODE_MINIP
+#include "modes/mip.glsl"
+#elif MODE == MODE_AVERAGE
+#include "modes/average.glsl"
+#elif MODE == MODE_ISO
+#include "modes/iso.glsl"
+#elif MODE == MODE_CEILING
+#include "modes/ceiling.glsl"
+#else
+#error "unknown MODE"
+#endif
+
+layout(location = 0) out vec4 out_color;
+#if DEPTH_OUTPUT
+layout(location = LOC_DEPTH) out float out_depth;
+#endif
+#if AOV_STEPS
+layout(location = LOC_STEPS) out float out_steps;
+#endif
+
+// March the grid pieces that overlap [s_begin, s_end]; true if the mode
+// asked to stop (early termination, opaque hit).  The loop count follows
+// from the interval length and the step: there is no fixed cap.
+bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    int n_first = int(floor((s_begin - grid) * u_inv_step));
+    int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+    for (int n = n_first; n <= n_last; ++n) {
+        float sa = grid + float(n) * u_step;
+        float sb = sa + u_step;
+        float dt = u_step;
+        bool partial = n == n_first || n == n_last;
+        if (partial) {
+            sa = max(sa, s_begin);
+            sb = min(sb, s_end);
+            dt = sb - sa;
+            if (dt <= PIECE_EPSILON * u_step) {
+                continue;
+            }
+        }
+        vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
+        float value = sample_volume(tc);
+        steps += 1;
+        if (mode_step(state, value, tc, ray, sa, dt, partial)) {
+            return true;
+        }
+    }
+    return false;
+}
+
+void main() {
+    Ray ray = camera_ray(gl_FragCoord.xy);
+    ModeState state;
+    mode_begin(state);
+    int steps = 0;
+    float s_near;
+    float s_far;
+    if (intersect_box(ray, s_near, s_far)) {
+#if JITTER
+        float jitter = pixel_jitter(gl_FragCoord.xy, u_viewport);
+#else
+        const float jitter = 1.0;
+#endif
+        // The grid is anchored at the ray's entry; jitter shifts it back by
+        // a fraction of a step, so the first piece is partial.
+        float grid = s_near - (1.0 - jitter) * u_step;
+        march(ray, s_near, s_far, grid, state, steps);
+    }
+    float depth = 0.0;
+    bool has_depth = false;
+    vec4 color = mode_end(state, ray, depth, has_depth);
+#if BACKGROUND
+    color.rgb += (1.0 - color.a) * u_background;
+    color.a = 1.0;
+#endif
+    out_color = color;
+#if DEPTH_OUTPUT
+    out_depth = has_depth ? depth : uintBitsToFloat(0x7F800000u);
+#endif
+#if AOV_STEPS
+    out_steps = float(steps);
+#endif
+}

@@ -1,0 +1,23 @@
+"""Benchmarks: each suite prints a table and writes ``OUT/<suite>.csv``.
+
+``glvol bench SUITE --out DIR``.  Compare ratios measured in one run, not
+absolute times across runs (this is a shared machine).
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from ..errors import GlvolError
+
+SUITES = ("render",)
+
+
+def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:
+    if suite not in SUITES:
+        raise GlvolError(f"glvol bench: unknown suite {suite!r}; expected one of {', '.join(SUITES)}")
+    module = importlib.import_module(f".{suite}", __name__)
+    out.mkdir(parents=True, exist_ok=True)
+    module.run(out=out, backend=backend, quick=quick)
+    return 0

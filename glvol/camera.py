@@ -1,0 +1,178 @@
+"""Pinhole and orthographic cameras, and the rays they shoot (pure numpy).
+
+SPEC conventions: ``f = normalize(target - eye)``, ``r = normalize(f x up)``,
+``t = r x f``.  Pixel ``(px, py)`` (row 0 at the top) is sampled through its
+centre: ``u = (2*(px+0.5)/W - 1) * aspect``, ``v = 1 - 2*(py+0.5)/H``.
+
+Rays are expressed the way ``glsl/lib/camera.glsl`` expresses them, so that
+a camera 10^4 box sizes away keeps float32 precision at the box: each ray is
+``p(s) = origin + s * dir`` with ``origin`` the point where the ray crosses
+the plane through the box centre perpendicular to ``f``, and ``t = t_offset
++ s`` the distance from the ray's true start (eye, or orthographic image
+plane), which is at ``s = -t_offset``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SceneError
+
+PROJECTIONS = ("perspective", "orthographic")
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A camera in world units.
+
+    Parameters
+    ----------
+    eye, target, up : 3-tuples
+        World positions / direction.  ``eye != target``; ``up`` not parallel
+        to the view direction.
+    projection : {"perspective", "orthographic"}
+    fov : float
+        Vertical field of view in degrees, 0 < fov < 180 (perspective).
+    ortho_height : float
+        Full image height in world units (orthographic).
+    """
+
+    eye: tuple[float, float, float] = (0.0, 0.0, 200.0)
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    projection: str = "perspective"
+    fov: float = 30.0
+    ortho_height: float = 100.0
+
+    def __post_init__(self) -> None:
+        for name in ("eye", "target", "up"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 3 or not all(np.isfinite(v)):
+                raise SceneError(f"[camera] {name}: expected 3 finite numbers, got {v}")
+            object.__setattr__(self, name, v)
+        if self.projection not in PROJECTIONS:
+            raise SceneError(
+                f"[camera] projection: expected one of {PROJECTIONS}, got {self.projection!r}"
+            )
+        if not (0.0 < self.fov < 180.0):
+            raise SceneError(f"[camera] fov: expected 0 < fov < 180 degrees, got {self.fov}")
+        if not (np.isfinite(self.ortho_height) and self.ortho_height > 0):
+            raise SceneError(f"[camera] ortho_height: expected > 0, got {self.ortho_height}")
+        d = np.subtract(self.target, self.eye)
+        if not np.any(d):
+            raise SceneError("[camera] eye and target are the same point")
+        f = _normalize(d)
+        up = np.asarray(self.up)
+        if not np.any(up):
+            raise SceneError("[camera] up is the zero vector")
+        cross = np.cross(f, _normalize(up))
+        if np.linalg.norm(cross) < 1e-6:
+            raise SceneError("[camera] up is parallel to the view direction (target - eye)")
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f, r, t): forward, right and true-up unit vectors (float64)."""
+        f = _normalize(np.subtract(self.target, self.eye).astype(np.float64))
+        r = _normalize(np.cross(f, np.asarray(self.up, dtype=np.float64)))
+        t = np.cross(r, f)
+        return f, r, t
+
+    def centre_plane(self) -> tuple[np.ndarray, float]:
+        """(q, z0): ``z0 = dot(-eye, f)`` is the world origin's depth along ``f``;
+        ``q = eye + z0 * f`` is where the view axis crosses the plane through
+        the origin perpendicular to ``f``."""
+        f, _, _ = self.basis()
+        eye = np.asarray(self.eye, dtype=np.float64)
+        z0 = float(-eye @ f)
+        return eye + z0 * f, z0
+
+    def screen_coords(self, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+        """(u, v) of every pixel centre, each shape (H, W), row 0 at the top."""
+        aspect = width / height
+        px = np.arange(width, dtype=np.float64)
+        py = np.arange(height, dtype=np.float64)
+        u = (2.0 * (px + 0.5) / width - 1.0) * aspect
+        v = 1.0 - 2.0 * (py + 0.5) / height
+        return np.broadcast_to(u[None, :], (height, width)), np.broadcast_to(
+            v[:, None], (height, width)
+        )
+
+    def rays(self, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rays of every pixel, mirroring ``camera_ray`` in ``glsl/lib/camera.glsl``.
+
+        Returns
+        -------
+        origin : (H, W, 3)  point of the ray on the centre plane (world units)
+        direction : (H, W, 3)  unit direction
+        t_offset : (H, W)  distance from the ray's start to ``origin``
+        """
+        f, r, t = self.basis()
+        q, z0 = self.centre_plane()
+        u, v = self.screen_coords(width, height)
+        if self.projection == "orthographic":
+            half = 0.5 * self.ortho_height
+            ox, oy = u * half, v * half
+            direction = np.broadcast_to(f, u.shape + (3,)).copy()
+            t_offset = np.full(u.shape, z0)
+        else:
+            tan_half = np.tan(np.radians(self.fov) / 2.0)
+            a, b = u * tan_half, v * tan_half
+            w = f + a[..., None] * r + b[..., None] * t
+            length = np.linalg.norm(w, axis=-1)
+            direction = w / length[..., None]
+            ox, oy = z0 * a, z0 * b
+            t_offset = z0 * length
+        origin = q + ox[..., None] * r + oy[..., None] * t
+        return origin, direction, t_offset
+
+    def view_projection(self, aspect: float, near: float, far: float) -> np.ndarray:
+        """4x4 matrix (float64, row-major) for rasterizing world geometry with this camera."""
+        f, r, t = self.basis()
+        eye = np.asarray(self.eye, dtype=np.float64)
+        view = np.eye(4)
+        view[0, :3], view[1, :3], view[2, :3] = r, t, -f
+        view[:3, 3] = -view[:3, :3] @ eye
+        proj = np.zeros((4, 4))
+        if self.projection == "orthographic":
+            half = 0.5 * self.ortho_height
+            proj[0, 0] = 1.0 / (half * aspect)
+            proj[1, 1] = 1.0 / half
+            proj[2, 2] = -2.0 / (far - near)
+            proj[2, 3] = -(far + near) / (far - near)
+            proj[3, 3] = 1.0
+        else:
+            tan_half = np.tan(np.radians(self.fov) / 2.0)
+            proj[0, 0] = 1.0 / (tan_half * aspect)
+            proj[1, 1] = 1.0 / tan_half
+            proj[2, 2] = -(far + near) / (far - near)
+            proj[2, 3] = -2.0 * far * near / (far - near)
+            proj[3, 2] = -1.0
+        return proj @ view
+
+
+def intersect_box(
+    origin: np.ndarray, direction: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Slab test by sign of each direction component (twin of ``intersect_box`` in GLSL).
+
+    Returns ``(hit, s_near, s_far)`` over the leading axes; a zero direction
+    component hits only if the origin lies within that slab (closed box).
+    """
+    s0 = np.full(origin.shape[:-1], -np.inf)
+    s1 = np.full(origin.shape[:-1], np.inf)
+    hit = np.ones(origin.shape[:-1], dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for axis in range(3):
+            o, d, h = origin[..., axis], direction[..., axis], half[axis]
+            pos, neg, zero = d > 0, d < 0, d == 0
+            lo = np.where(pos, (-h - o) / d, np.where(neg, (h - o) / d, -np.inf))
+            hi = np.where(pos, (h - o) / d, np.where(neg, (-h - o) / d, np.inf))
+            s0 = np.maximum(s0, lo)
+            s1 = np.minimum(s1, hi)
+            hit &= ~(zero & (np.abs(o) > h))
+    return hit, s0, s1

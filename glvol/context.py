@@ -1,0 +1,177 @@
+"""Headless OpenGL 4.5 core contexts: EGL (default) and OSMesa.
+
+``create_context(backend)`` is the one factory.  The caller owns the
+returned :class:`HeadlessContext` and releases it (``release()`` is safe to
+call twice, and it is a context manager).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+from dataclasses import dataclass, field
+
+import moderngl
+
+from .errors import ContextError
+
+GL_VERSION_REQUIRED = 450
+BACKENDS = ("egl", "osmesa", "auto")
+
+# Debian packages that provide each backend's system library.
+_PACKAGE_HINT = {
+    "egl": "libegl-mesa0 and libgl1-mesa-dri (apt-get install libegl-mesa0 libgl1-mesa-dri)",
+    "osmesa": "libosmesa6 (apt-get install libosmesa6)",
+}
+
+# OSMesa constants (GL/osmesa.h)
+_OSMESA_FORMAT = 0x22
+_OSMESA_RGBA = 0x1908
+_OSMESA_DEPTH_BITS = 0x30
+_OSMESA_STENCIL_BITS = 0x31
+_OSMESA_ACCUM_BITS = 0x32
+_OSMESA_PROFILE = 0x33
+_OSMESA_CORE_PROFILE = 0x34
+_OSMESA_CONTEXT_MAJOR_VERSION = 0x36
+_OSMESA_CONTEXT_MINOR_VERSION = 0x37
+_GL_UNSIGNED_BYTE = 0x1401
+
+
+class _OSMesaLoader:
+    """Creates a core 4.5 OSMesa context and resolves GL entry points for moderngl."""
+
+    def __init__(self) -> None:
+        path = ctypes.util.find_library("OSMesa")
+        candidates = [p for p in (path, "libOSMesa.so.8", "libOSMesa.so.6") if p]
+        self._lib = None
+        for name in candidates:
+            try:
+                self._lib = ctypes.CDLL(name)
+                break
+            except OSError:
+                continue
+        if self._lib is None:
+            raise ContextError(f"osmesa: libOSMesa not found; install {_PACKAGE_HINT['osmesa']}")
+        lib = self._lib
+        lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
+        lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
+        lib.OSMesaMakeCurrent.restype = ctypes.c_int
+        lib.OSMesaMakeCurrent.argtypes = [
+            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_int
+        ]
+        lib.OSMesaGetProcAddress.restype = ctypes.c_void_p
+        lib.OSMesaGetProcAddress.argtypes = [ctypes.c_char_p]
+        lib.OSMesaDestroyContext.restype = None
+        lib.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
+        attribs = [
+            _OSMESA_FORMAT, _OSMESA_RGBA,
+            _OSMESA_DEPTH_BITS, 24,
+            _OSMESA_STENCIL_BITS, 0,
+            _OSMESA_ACCUM_BITS, 0,
+            _OSMESA_PROFILE, _OSMESA_CORE_PROFILE,
+            _OSMESA_CONTEXT_MAJOR_VERSION, 4,
+            _OSMESA_CONTEXT_MINOR_VERSION, 5,
+            0,
+        ]
+        arr = (ctypes.c_int * len(attribs))(*attribs)
+        self._ctx = lib.OSMesaCreateContextAttribs(arr, None)
+        if not self._ctx:
+            raise ContextError("osmesa: OSMesaCreateContextAttribs failed for a 4.5 core context")
+        # OSMesa needs a bound colour buffer; glvol renders into its own FBOs.
+        self._buffer = (ctypes.c_ubyte * (4 * 4 * 4))()
+        if not lib.OSMesaMakeCurrent(self._ctx, self._buffer, _GL_UNSIGNED_BYTE, 4, 4):
+            lib.OSMesaDestroyContext(self._ctx)
+            self._ctx = None
+            raise ContextError("osmesa: OSMesaMakeCurrent failed")
+
+    def load_opengl_function(self, name: str) -> int:
+        return self._lib.OSMesaGetProcAddress(name.encode()) or 0
+
+    def release(self) -> None:
+        """Destroy the OSMesa context; moderngl calls this from ``Context.release``."""
+        if self._ctx:
+            self._lib.OSMesaDestroyContext(self._ctx)
+            self._ctx = None
+
+
+@dataclass
+class HeadlessContext:
+    """A moderngl context plus what is needed to tear it down.
+
+    Attributes
+    ----------
+    ctx : moderngl.Context
+        The GL context; valid until :meth:`release`.
+    backend : str
+        ``"egl"`` or ``"osmesa"``, the backend that made it.
+    """
+
+    ctx: moderngl.Context
+    backend: str
+    _osmesa: _OSMesaLoader | None = field(default=None, repr=False)
+    _released: bool = field(default=False, repr=False)
+
+    def release(self) -> None:
+        """Release the GL context (idempotent)."""
+        if self._released:
+            return
+        self._released = True
+        self.ctx.release()
+        if self._osmesa is not None:
+            self._osmesa.release()
+
+    def __enter__(self) -> HeadlessContext:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _create_egl() -> HeadlessContext:
+    try:
+        ctx = moderngl.create_context(standalone=True, backend="egl", require=GL_VERSION_REQUIRED)
+    except Exception as exc:  # moderngl raises plain Exception subclasses
+        raise ContextError(
+            f"egl: no OpenGL {GL_VERSION_REQUIRED // 100}.{GL_VERSION_REQUIRED // 10 % 10} core "
+            f"context ({exc}); install {_PACKAGE_HINT['egl']}"
+        ) from None
+    return HeadlessContext(ctx=ctx, backend="egl")
+
+
+def _create_osmesa() -> HeadlessContext:
+    loader = _OSMesaLoader()
+    try:
+        moderngl.init_context(loader)
+        ctx = moderngl.get_context()
+    except Exception as exc:
+        loader.release()
+        raise ContextError(f"osmesa: moderngl could not load GL ({exc})") from None
+    if ctx.version_code < GL_VERSION_REQUIRED:
+        version = ctx.version_code
+        ctx.release()
+        loader.release()
+        raise ContextError(f"osmesa: got OpenGL {version}, need {GL_VERSION_REQUIRED}")
+    return HeadlessContext(ctx=ctx, backend="osmesa", _osmesa=loader)
+
+
+def create_context(backend: str = "egl") -> HeadlessContext:
+    """Create a headless OpenGL 4.5 core context.
+
+    Parameters
+    ----------
+    backend : {"egl", "osmesa", "auto"}
+        ``"auto"`` tries EGL, then OSMesa, and reports every failure.
+    """
+    if backend == "egl":
+        return _create_egl()
+    if backend == "osmesa":
+        return _create_osmesa()
+    if backend == "auto":
+        failures = []
+        for make in (_create_egl, _create_osmesa):
+            try:
+                return make()
+            except ContextError as exc:
+                failures.append(str(exc))
+        raise ContextError("no headless OpenGL context: tried " + "; ".join(failures))
+    raise ContextError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")

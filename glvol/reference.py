@@ -1,0 +1,266 @@
+"""The numpy reference integrator: the readable twin of ``glsl/raycast.frag``.
+
+Same contract, same names, same order of operations as the GLSL, in
+float64 and vectorized over rays (and over chunks of steps along them).
+What differs on purpose: the transfer function is evaluated exactly (no
+table), and reconstruction is exact trilinear at the cell centres with
+clamp-to-edge (no reduced-precision hardware weights).  ``step`` may be set
+finer than the scene's to approach the continuous integral of the SPEC.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .camera import intersect_box
+from .errors import UnsupportedError
+from .scene import Scene
+from .transfer import corrected_alpha
+
+PIECE_EPSILON = 1.0e-5  # glsl/lib/common.glsl
+DEFAULT_CHUNK = 64
+
+
+@dataclass
+class ReferenceOutput:
+    """Mirror of :class:`glvol.renderer.RenderOutput`."""
+
+    color: np.ndarray
+    depth: np.ndarray
+    steps: np.ndarray
+
+
+# ---------------------------------------------------------------- lib/hash.glsl
+
+
+def pcg_hash(v: np.ndarray) -> np.ndarray:
+    """Twin of ``pcg_hash`` (uint32 arithmetic with wrap-around)."""
+    mask = np.uint64(0xFFFFFFFF)
+    v = np.asarray(v, dtype=np.uint64) & mask
+    state = (v * np.uint64(747796405) + np.uint64(2891336453)) & mask
+    shift = (state >> np.uint64(28)) + np.uint64(4)
+    word = (((state >> shift) ^ state) * np.uint64(277803737)) & mask
+    return ((word >> np.uint64(22)) ^ word) & mask
+
+
+def pixel_jitter(width: int, height: int) -> np.ndarray:
+    """Twin of ``pixel_jitter``: a fraction in (0, 1] per pixel, shape (H, W), row 0 on top."""
+    py, px = np.meshgrid(np.arange(height), np.arange(width), indexing="ij")
+    h = pcg_hash(py.astype(np.uint64) * np.uint64(width) + px.astype(np.uint64))
+    return ((h >> np.uint64(8)).astype(np.float64) + 1.0) / 16777216.0
+
+
+# -------------------------------------------------------------- lib/volume.glsl
+
+
+def sample_volume(data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: str) -> np.ndarray:
+    """Twin of ``sample_volume``: the field at world points ``p`` (..., 3), data units.
+
+    Voxel centres sit at integer index coordinates; beyond them the edge
+    value repeats (clamp-to-edge).
+    """
+    nz, ny, nx = data.shape
+    size = np.array([nx, ny, nz], dtype=np.float64)
+    extent = size * spacing
+    x = (p + 0.5 * extent) / spacing - 0.5  # index coordinates (x, y, z)
+    x = np.clip(x, 0.0, size - 1.0)
+    if filter == "nearest":
+        # GL nearest: texel floor(tc * n) = floor(x + 0.5), clamped
+        i = np.minimum(np.floor(x + 0.5), size - 1).astype(np.int64)
+        return data[i[..., 2], i[..., 1], i[..., 0]].astype(np.float64)
+    if filter not in ("linear", "linear-exact"):
+        raise UnsupportedError(f"reference: filter {filter!r} is not implemented")
+    i0 = np.clip(np.floor(x), 0, np.maximum(size - 2, 0)).astype(np.int64)
+    i1 = np.minimum(i0 + 1, (size - 1).astype(np.int64))
+    f = x - i0
+    fx, fy, fz = f[..., 0], f[..., 1], f[..., 2]
+    x0, y0, z0 = i0[..., 0], i0[..., 1], i0[..., 2]
+    x1, y1, z1 = i1[..., 0], i1[..., 1], i1[..., 2]
+    d = data
+
+    def lerp(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+        return a + (b - a) * w
+
+    c00 = lerp(d[z0, y0, x0].astype(np.float64), d[z0, y0, x1], fx)
+    c10 = lerp(d[z0, y1, x0].astype(np.float64), d[z0, y1, x1], fx)
+    c01 = lerp(d[z1, y0, x0].astype(np.float64), d[z1, y0, x1], fx)
+    c11 = lerp(d[z1, y1, x0].astype(np.float64), d[z1, y1, x1], fx)
+    return lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz)
+
+
+# ------------------------------------------------------------- raycast.frag
+
+
+def render(scene: Scene, *, step: float | None = None, depth: bool = False, chunk: int = DEFAULT_CHUNK):
+    """Reference image of ``scene`` (same output as :meth:`glvol.Renderer.render`).
+
+    Parameters
+    ----------
+    step : float, optional
+        Step in voxels of the smallest spacing; default the scene's.
+    depth : bool
+        Also return the depth image.
+    """
+    out = render_outputs(scene, step=step, chunk=chunk)
+    return (out.color, out.depth) if depth else out.color
+
+
+def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFAULT_CHUNK) -> ReferenceOutput:
+    """Reference colour, depth and per-pixel sample counts."""
+    settings = scene.render
+    mode = settings.mode
+    if mode not in ("dvr", "mip", "minip", "average"):
+        raise UnsupportedError(f"reference: mode {mode!r} is not implemented")
+    if scene.clips or scene.meshes or settings.shading or settings.shadows or settings.preintegrated:
+        raise UnsupportedError("reference: clip planes, meshes, shading, shadows and pre-integration are not implemented")
+    width, height = settings.width, settings.height
+    volume = scene.volume
+    spacing = np.asarray(volume.spacing, dtype=np.float64)
+    half = 0.5 * volume.extent
+    data = volume.data
+    dt = (settings.step if step is None else step) * float(spacing.min())
+    d_ref = scene.reference_length
+    tf = scene.transfer
+
+    origin, direction, t_offset = scene.camera.rays(width, height)
+    origin = origin.reshape(-1, 3)
+    direction = direction.reshape(-1, 3)
+    t_offset = t_offset.reshape(-1)
+    n_rays = origin.shape[0]
+
+    # camera.glsl: intersect_box, cut to start at the ray's start
+    hit, s_near, s_far = intersect_box(origin, direction, half)
+    s_near = np.maximum(s_near, -t_offset)
+    hit &= s_far > s_near
+    jitter = pixel_jitter(width, height).reshape(-1) if settings.jitter else np.ones(n_rays)
+    grid = s_near - (1.0 - jitter) * dt
+
+    # march(): the pieces n_first..n_last of the grid overlapping [s_near, s_far]
+    with np.errstate(invalid="ignore"):
+        n_first = np.where(hit, np.floor((s_near - grid) / dt), 0).astype(np.int64)
+        n_last = np.where(hit, np.ceil((s_far - grid) / dt) - 1, -1).astype(np.int64)
+
+    color = np.zeros((n_rays, 3))
+    transmittance = np.ones(n_rays)
+    extreme = np.full(n_rays, -np.inf if mode == "mip" else np.inf)
+    weighted_sum = np.zeros(n_rays)
+    length = np.zeros(n_rays)
+    samples = np.zeros(n_rays, dtype=np.int64)
+    depth = np.full(n_rays, np.inf)
+    active = hit & (n_last >= n_first)
+    termination = mode == "dvr" and settings.termination < 1.0
+    min_transmittance = 1.0 - settings.termination
+    opacity_correction = settings.opacity_correction
+
+    offset = 0
+    while np.any(active):
+        rays = np.nonzero(active)[0]
+        k = n_first[rays, None] + offset + np.arange(chunk)[None, :]  # piece indices
+        in_range = k <= n_last[rays, None]
+        sa = grid[rays, None] + k * dt
+        sb = sa + dt
+        sa = np.maximum(sa, s_near[rays, None])
+        sb = np.minimum(sb, s_far[rays, None])
+        piece = np.where(in_range, sb - sa, 0.0)
+        valid = in_range & (piece > PIECE_EPSILON * dt)
+        mid = 0.5 * (sa + sb)
+        p = origin[rays, None, :] + mid[..., None] * direction[rays, None, :]
+        values = sample_volume(data, spacing, p, settings.filter)
+
+        if mode == "dvr":
+            rgba = tf.evaluate(values)
+            a = rgba[..., 3]
+            alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
+            alpha = np.where(valid, alpha, 0.0)
+            t_before = transmittance[rays, None] * np.cumprod(
+                np.concatenate([np.ones((len(rays), 1)), 1.0 - alpha[:, :-1]], axis=1), axis=1
+            )
+            if termination:
+                processed = valid & (t_before > min_transmittance)
+            else:
+                processed = valid
+            w = np.where(processed, t_before * alpha, 0.0)
+            color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
+            t_after = t_before - t_before * alpha
+            # depth: first processed piece where T falls to 0.5
+            crossing = processed & (t_before > 0.5) & (t_after <= 0.5)
+            first = np.argmax(crossing, axis=1)
+            has = crossing[np.arange(len(rays)), first] & ~np.isfinite(depth[rays])
+            if np.any(has):
+                idx = np.arange(len(rays))[has]
+                j = first[has]
+                tb, al, dti = t_before[idx, j], alpha[idx, j], piece[idx, j]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    x = np.where(al >= 1.0, 0.0, dti * np.log(0.5 / tb) / np.log1p(-al))
+                depth[rays[idx]] = t_offset[rays[idx]] + sa[idx, j] + x
+            last_processed = np.where(processed, t_after, np.inf).min(axis=1)
+            transmittance[rays] = np.minimum(transmittance[rays], last_processed)
+            samples[rays] += processed.sum(axis=1)
+            done = ~in_range[:, -1]
+            if termination:
+                done |= transmittance[rays] <= min_transmittance
+        elif mode in ("mip", "minip"):
+            sign = 1.0 if mode == "mip" else -1.0
+            masked = np.where(valid, sign * values, -np.inf)
+            running = np.maximum.accumulate(
+                np.concatenate([sign * extreme[rays, None], masked], axis=1), axis=1
+            )
+            better = valid & (masked > running[:, :-1])
+            new_extreme = sign * running[:, -1]
+            a = tf.evaluate(values)[..., 3]
+            crossing = better & (a >= 0.5)
+            first = np.argmax(crossing, axis=1)
+            has = crossing[np.arange(len(rays)), first] & ~np.isfinite(depth[rays])
+            if np.any(has):
+                idx = np.arange(len(rays))[has]
+                j = first[has]
+                depth[rays[idx]] = t_offset[rays[idx]] + sa[idx, j] + 0.5 * piece[idx, j]
+            extreme[rays] = new_extreme
+            samples[rays] += valid.sum(axis=1)
+            done = ~in_range[:, -1]
+        else:  # average
+            contribution = np.where(valid, values * piece, 0.0)
+            lengths = np.where(valid, piece, 0.0)
+            running_sum = weighted_sum[rays, None] + np.cumsum(contribution, axis=1)
+            running_len = length[rays, None] + np.cumsum(lengths, axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.where(running_len > 0, running_sum / running_len, 0.0)
+            a = tf.evaluate(mean)[..., 3]
+            crossing = valid & (a >= 0.5)
+            first = np.argmax(crossing, axis=1)
+            has = crossing[np.arange(len(rays)), first] & ~np.isfinite(depth[rays])
+            if np.any(has):
+                idx = np.arange(len(rays))[has]
+                j = first[has]
+                depth[rays[idx]] = t_offset[rays[idx]] + sa[idx, j] + 0.5 * piece[idx, j]
+            weighted_sum[rays] = running_sum[:, -1]
+            length[rays] = running_len[:, -1]
+            samples[rays] += valid.sum(axis=1)
+            done = ~in_range[:, -1]
+        active[rays[done]] = False
+        offset += chunk
+
+    # mode_end()
+    if mode == "dvr":
+        rgba = np.concatenate([color, (1.0 - transmittance)[:, None]], axis=1)
+    else:
+        if mode == "average":
+            with np.errstate(invalid="ignore", divide="ignore"):
+                value = np.where(length > 0, weighted_sum / np.where(length > 0, length, 1), 0.0)
+            empty = length <= 0
+        else:
+            value = np.where(np.isfinite(extreme), extreme, 0.0)
+            empty = samples == 0
+        c = tf.evaluate(value)
+        rgba = np.concatenate([c[:, :3] * c[:, 3:4], c[:, 3:4]], axis=1)
+        rgba[empty] = 0.0
+    if settings.background is not None:
+        rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
+        rgba[:, 3] = 1.0
+    return ReferenceOutput(
+        color=rgba.reshape(height, width, 4).astype(np.float32),
+        depth=depth.reshape(height, width).astype(np.float32),
+        steps=samples.reshape(height, width).astype(np.float32),
+    )

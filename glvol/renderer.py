@@ -1,0 +1,404 @@
+"""The GPU renderer: owns the GL programs, textures and framebuffers of one context.
+
+``Renderer`` creates (and then owns) a headless context unless it is handed
+one, in which case it never releases it.  Uploads are cached: the volume by
+identity (volumes are read-only), the TF table by its content; a program per
+:class:`~glvol.features.Features`.  ``release()`` frees everything it
+created and is safe to call twice.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from .context import HeadlessContext, create_context
+from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
+from .features import Features, features_for
+from .scene import Scene
+from .shaders import Source, assemble, describe_compile_error
+from .volume import Volume
+
+# Which features this build implements; anything else is a clear error.
+_UNSUPPORTED_MODES = ("iso",)
+_UNSUPPORTED_FILTERS = ("cubic",)
+
+
+@dataclass
+class RenderOutput:
+    """Everything one render produced, as numpy arrays with row 0 at the top.
+
+    color : (H, W, 4) float32 premultiplied linear RGBA
+    depth : (H, W) float32 world distance from the ray origin, +inf = none
+    steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
+    """
+
+    color: np.ndarray
+    depth: np.ndarray | None = None
+    steps: np.ndarray | None = None
+
+
+def _box_geometry() -> tuple[np.ndarray, np.ndarray]:
+    """Corners of [-1, 1]^3 and 12 triangles wound counter-clockwise seen from outside."""
+    corners = np.array(
+        [[(i & 1) * 2 - 1, (i >> 1 & 1) * 2 - 1, (i >> 2 & 1) * 2 - 1] for i in range(8)],
+        dtype=np.float32,
+    )
+    triangles = []
+    for axis in range(3):
+        for side in (-1, 1):
+            quad = [i for i in range(8) if corners[i, axis] == side]
+            a, b, c, d = quad  # two in-plane bits vary: a,b,d,c go round the face
+            for tri in ((a, b, d), (a, d, c)):
+                p0, p1, p2 = corners[list(tri)]
+                normal = np.cross(p1 - p0, p2 - p0)
+                if normal[axis] * side < 0:
+                    tri = (tri[0], tri[2], tri[1])
+                triangles.append(tri)
+    return corners, np.array(triangles, dtype=np.int32)
+
+
+class Renderer:
+    """Renders :class:`~glvol.scene.Scene` objects on the GPU.
+
+    Parameters
+    ----------
+    backend : {"egl", "osmesa", "auto"}
+        Headless backend for the context this renderer creates and owns.
+    ctx : moderngl.Context, optional
+        Render into an existing context instead (e.g. the viewer's window);
+        the renderer then never releases it.
+    """
+
+    def __init__(self, backend: str = "egl", *, ctx: moderngl.Context | None = None) -> None:
+        self._owned: HeadlessContext | None = None
+        if ctx is None:
+            self._owned = create_context(backend)
+            ctx = self._owned.ctx
+        self.ctx: moderngl.Context = ctx
+        self.backend = self._owned.backend if self._owned else "external"
+        self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
+        self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
+        corners, triangles = _box_geometry()
+        self._box_vbo = ctx.buffer(corners.tobytes())
+        self._box_ibo = ctx.buffer(triangles.tobytes())
+        self._programs: dict[Features, tuple[moderngl.Program, moderngl.VertexArray]] = {}
+        self._sources: dict[Features, dict[str, Source]] = {}
+        self._volume: Volume | None = None
+        self._volume_texture: moderngl.Texture3D | None = None
+        self._tf_key: tuple | None = None
+        self._tf_texture: moderngl.Texture | None = None
+        self._target_key: tuple | None = None
+        self._target: dict[str, Any] = {}
+        self._released = False
+        self.last_features: Features | None = None
+
+    # ------------------------------------------------------------------ lifetime
+
+    def release(self) -> None:
+        """Release every GL object this renderer made, and its context if it owns it."""
+        if self._released:
+            return
+        self._released = True
+        for program, vao in self._programs.values():
+            vao.release()
+            program.release()
+        self._programs.clear()
+        self._release_target()
+        for obj in (self._volume_texture, self._tf_texture, self._box_vbo, self._box_ibo):
+            if obj is not None:
+                obj.release()
+        self._volume_texture = self._tf_texture = None
+        self._volume = None
+        if self._owned is not None:
+            self._owned.release()
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    # ------------------------------------------------------------------ programs
+
+    def source(self, features: Features) -> dict[str, Source]:
+        """The assembled vertex and fragment sources for ``features``."""
+        if features not in self._sources:
+            self._sources[features] = {
+                "vertex": assemble("raycast.vert", features),
+                "fragment": assemble("raycast.frag", features),
+            }
+        return self._sources[features]
+
+    def program(self, features: Features) -> tuple[moderngl.Program, moderngl.VertexArray]:
+        """The compiled program for ``features`` (cached per renderer/context)."""
+        if features not in self._programs:
+            sources = self.source(features)
+            try:
+                program = self.ctx.program(
+                    vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
+                )
+            except moderngl.Error as exc:
+                raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
+            vao = self.ctx.vertex_array(
+                program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
+            )
+            self._programs[features] = (program, vao)
+        return self._programs[features]
+
+    @property
+    def program_count(self) -> int:
+        return len(self._programs)
+
+    # ------------------------------------------------------------------ uploads
+
+    def _upload_volume(self, volume: Volume) -> moderngl.Texture3D:
+        if volume is self._volume and self._volume_texture is not None:
+            return self._volume_texture
+        nx, ny, nz = volume.size_xyz
+        for axis, n in zip("xyz", (nx, ny, nz), strict=True):
+            if n > self.max_3d_texture_size:
+                raise VolumeError(
+                    f"{volume.name}: {n} voxels along {axis} exceed GL_MAX_3D_TEXTURE_SIZE "
+                    f"= {self.max_3d_texture_size} of this GL implementation"
+                )
+        storage = volume.storage
+        data = volume.texture_data()
+        tex = self._volume_texture
+        if tex is not None and tex.size == (nx, ny, nz) and tex.dtype == storage.moderngl_dtype:
+            tex.write(data.tobytes(), alignment=1)
+        else:
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture3d(
+                (nx, ny, nz), 1, data.tobytes(), alignment=1, dtype=storage.moderngl_dtype
+            )
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False  # clamp to edge
+            self._volume_texture = tex
+        self._volume = volume
+        return tex
+
+    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
+        tf = scene.transfer
+        resolution = scene.render.tf_resolution
+        if resolution > self.max_2d_texture_size:
+            raise GlvolError(
+                f"[render] tf_resolution: {resolution} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
+            )
+        ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
+        key = (tf.points, tf.reference_step, resolution, ratio)
+        if key != self._tf_key or self._tf_texture is None:
+            table = tf.table(resolution, step_ratio=ratio)
+            tex = self._tf_texture
+            if tex is not None and tex.width == resolution:
+                tex.write(table.tobytes())
+            else:
+                if tex is not None:
+                    tex.release()
+                tex = self.ctx.texture((resolution, 1), 4, table.tobytes(), dtype="f4")
+                tex.repeat_x = tex.repeat_y = False
+                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+                self._tf_texture = tex
+            self._tf_key = key
+        # texel value -> data units -> table coordinate, as one multiply-add
+        storage = scene.volume.storage
+        v0, v1 = tf.value_range
+        scale = (resolution - 1) / (v1 - v0) / resolution
+        a = storage.scale * scale
+        b = (storage.offset - v0) * scale + 0.5 / resolution
+        return self._tf_texture, a, b
+
+    def _release_target(self) -> None:
+        for obj in self._target.values():
+            if obj is not None and hasattr(obj, "release"):
+                obj.release()
+        self._target = {}
+        self._target_key = None
+
+    def _render_target(self, width: int, height: int, features: Features) -> dict[str, Any]:
+        key = (width, height, features.depth_output, features.aov_steps)
+        if key == self._target_key:
+            return self._target
+        ctx = self.ctx
+        target: dict[str, Any] = {"color": ctx.texture((width, height), 4, dtype="f4")}
+        attachments = [target["color"]]
+        if features.depth_output:
+            target["depth"] = ctx.texture((width, height), 1, dtype="f4")
+            target["depth_clear"] = ctx.buffer(np.full(width * height, np.inf, np.float32).tobytes())
+            attachments.append(target["depth"])
+        if features.aov_steps:
+            target["steps"] = ctx.texture((width, height), 1, dtype="f4")
+            target["steps_clear"] = ctx.buffer(np.zeros(width * height, np.float32).tobytes())
+            attachments.append(target["steps"])
+        target["fbo"] = ctx.framebuffer(color_attachments=attachments)
+        # Release the old target only now: moderngl re-binds the previously
+        # bound framebuffer after creating one, and that must still exist.
+        self._release_target()
+        self._target, self._target_key = target, key
+        return target
+
+    # ------------------------------------------------------------------ rendering
+
+    def check_supported(self, scene: Scene, features: Features) -> None:
+        """Raise :class:`UnsupportedError` for what this build cannot render yet."""
+        if features.mode in _UNSUPPORTED_MODES:
+            raise UnsupportedError(f"[render] mode = {features.mode!r} is not implemented yet")
+        if features.filter in _UNSUPPORTED_FILTERS:
+            raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
+        settings = scene.render
+        for flag in ("preintegrated", "shading", "shadows"):
+            if getattr(settings, flag):
+                raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
+        if settings.skipping not in ("none", "auto"):
+            raise UnsupportedError(f"[render] skipping = {settings.skipping!r} is not implemented yet")
+        for table, entries in (("clip", scene.clips), ("mesh", scene.meshes)):
+            if entries:
+                raise UnsupportedError(f"[[{table}]] entries are not implemented yet")
+
+    def render(self, scene: Scene, depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Render ``scene``.
+
+        Returns the (H, W, 4) float32 premultiplied linear RGBA image, row 0
+        at the top; with ``depth=True`` also the (H, W) depth image.
+        """
+        out = self.render_outputs(scene, depth=depth)
+        return (out.color, out.depth) if depth else out.color  # type: ignore[return-value]
+
+    def render_outputs(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> RenderOutput:
+        """Render ``scene`` and return every requested output (see :class:`RenderOutput`)."""
+        return self.render_features(scene, features_for(scene, depth=depth, aov=aov))
+
+    def render_features(self, scene: Scene, features: Features) -> RenderOutput:
+        """Render with an explicit feature set (benchmarks use this for variants)."""
+        if self._released:
+            raise GlvolError("renderer: used after release()")
+        if features.mode != "ceiling":
+            self.check_supported(scene, features)
+        settings = scene.render
+        width, height = settings.width, settings.height
+        if max(width, height) > self.max_2d_texture_size:
+            raise GlvolError(
+                f"[render] width/height: {width}x{height} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
+            )
+        program, vao = self.program(features)
+        self.last_features = features
+        volume_tex = self._upload_volume(scene.volume)
+        volume_tex.filter = (
+            (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else (moderngl.NEAREST, moderngl.NEAREST)
+        )
+        tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        target = self._render_target(width, height, features)
+        fbo = target["fbo"]
+
+        uniforms, back_faces = camera_uniforms(scene)
+        uniforms.update(
+            u_volume_size=scene.volume.size_xyz,
+            u_inv_extent=tuple(1.0 / scene.volume.extent),
+            u_tf_map=(tf_a, tf_b),
+            u_step=scene.world_step,
+            u_inv_step=1.0 / scene.world_step,
+            u_min_transmittance=1.0 - settings.termination,
+            u_background=settings.background or (0.0, 0.0, 0.0),
+            u_volume=0,
+            u_tf=1,
+        )
+        for name, value in uniforms.items():
+            if name in program:
+                program[name].value = value
+        volume_tex.use(0)
+        tf_tex.use(1)
+
+        fbo.use()
+        fbo.viewport = (0, 0, width, height)
+        # Pixels the box does not cover keep the clear value: the background
+        # (alpha 1) if the scene has one.  The clear reaches every attachment,
+        # so the auxiliary outputs are then reset from their own buffers.
+        if settings.background is not None:
+            fbo.clear(*settings.background, 1.0)
+        else:
+            fbo.clear(0.0, 0.0, 0.0, 0.0)
+        if features.depth_output:
+            target["depth"].write(target["depth_clear"])
+        if features.aov_steps:
+            target["steps"].write(target["steps_clear"])
+        ctx = self.ctx
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        ctx.enable(moderngl.CULL_FACE)
+        ctx.front_face = "ccw"
+        ctx.cull_face = "front" if back_faces else "back"
+        vao.render(moderngl.TRIANGLES)
+        out = RenderOutput(color=_read(target["color"], 4))
+        if features.depth_output:
+            out.depth = _read(target["depth"], 1)[..., 0]
+        if features.aov_steps:
+            out.steps = _read(target["steps"], 1)[..., 0]
+        error = ctx.error
+        if error != "GL_NO_ERROR":
+            raise GlvolError(f"OpenGL error after rendering: {error}")
+        return out
+
+
+def _read(texture: moderngl.Texture, components: int) -> np.ndarray:
+    """Read a float texture; the one place where GL's bottom-up rows are flipped."""
+    width, height = texture.size
+    pixels = np.frombuffer(texture.read(), dtype=np.float32).reshape(height, width, components)
+    return np.ascontiguousarray(pixels[::-1])
+
+
+def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
+    """Camera, box and rasterization uniforms (float64 maths, float32 upload).
+
+    Also decides which box faces to rasterize: front faces when every ray
+    starts outside the box, else back faces (camera inside or on the box,
+    orthographic image plane cutting it); returns ``(uniforms, back_faces)``.
+    """
+    cam = scene.camera
+    width, height = scene.render.width, scene.render.height
+    aspect = width / height
+    f, r, t = cam.basis()
+    q, z0 = cam.centre_plane()
+    half = 0.5 * scene.volume.extent
+    diag = float(np.linalg.norm(2 * half))
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    eye = np.asarray(cam.eye)
+    depths = (corners - eye) @ f
+    far = float(depths.max()) + diag
+    if cam.projection == "orthographic":
+        nearest = float(depths.min())
+        back_faces = nearest <= 1e-6 * diag
+        near = 0.5 * nearest if not back_faces else 0.0
+        near = min(near, far * 0.5)
+    else:
+        distance = float(np.linalg.norm(np.maximum(np.abs(eye) - half, 0.0)))
+        back_faces = distance <= 1e-6 * diag
+        tan_half = math.tan(math.radians(cam.fov) / 2)
+        cos_corner = 1.0 / math.sqrt(1.0 + tan_half**2 * (1.0 + aspect**2))
+        near = 1e-6 * diag if back_faces else 0.5 * distance * cos_corner
+        far = max(far, near * 4.0)
+    view_projection = cam.view_projection(aspect, near, far)
+    return {
+        "u_view_projection": tuple(view_projection.T.astype(np.float32).ravel()),
+        "u_box_half": tuple(half),
+        "u_cam_q": tuple(q),
+        "u_cam_f": tuple(f),
+        "u_cam_r": tuple(r),
+        "u_cam_t": tuple(t),
+        "u_cam_z0": z0,
+        "u_tan_half_fov": math.tan(math.radians(cam.fov) / 2),
+        "u_ortho_half_height": 0.5 * cam.ortho_height,
+        "u_orthographic": int(cam.projection == "orthographic"),
+        "u_aspect": aspect,
+        "u_viewport": (float(width), float(height)),
+    }, back_faces
+
+
+def render(scene: Scene, depth: bool = False, backend: str = "egl") -> Any:
+    """One-shot convenience: make a renderer, render, release."""
+    with Renderer(backend) as renderer:
+        return renderer.render(scene, depth=depth)
+
+

@@ -1,0 +1,497 @@
+"""Scenes: one TOML file (or one object built in code) fully describes a render.
+
+The schema is the SPEC's (``../shared/SPEC.md``).  Unknown keys, wrong types
+and out-of-range values raise :class:`~glvol.errors.SceneError` naming the
+file and the key; nothing is silently defaulted or clamped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import synthetic
+from .camera import PROJECTIONS, Camera
+from .errors import GlvolError, SceneError
+from .transfer import TransferFunction, validate_points
+from .volume import NONFINITE_POLICIES, Volume
+
+MODES = ("dvr", "mip", "minip", "average", "iso")
+FILTERS = ("nearest", "linear", "linear-exact", "cubic")
+SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
+AOVS = ("steps",)
+MAX_IMAGE_SIDE = 16384
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How to render: mode, image size and quality knobs (SPEC ``[render]``).
+
+    ``step`` and ``reference_step`` are in voxels of the smallest spacing.
+    ``termination`` stops a ray once accumulated opacity reaches it (1.0
+    disables early termination).  ``background`` is linear RGB or None.
+    """
+
+    mode: str = "dvr"
+    width: int = 512
+    height: int = 512
+    step: float = 0.5
+    termination: float = 0.99
+    background: tuple[float, float, float] | None = None
+    refine: int = 4
+    filter: str = "linear"
+    tf_resolution: int = 4096
+    opacity_correction: bool = True
+    preintegrated: bool = False
+    jitter: bool = False
+    skipping: str = "auto"
+    shading: bool = False
+    shadows: bool = False
+    aov: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        _choice("[render] mode", self.mode, MODES)
+        _choice("[render] filter", self.filter, FILTERS)
+        _choice("[render] skipping", self.skipping, SKIPPING)
+        for key in ("width", "height"):
+            v = getattr(self, key)
+            if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
+                raise SceneError(f"[render] {key}: expected an integer in 1..{MAX_IMAGE_SIDE}, got {v!r}")
+        if not (_is_num(self.step) and self.step > 0):
+            raise SceneError(f"[render] step: expected a number > 0 (voxels), got {self.step!r}")
+        if not (_is_num(self.termination) and 0 < self.termination <= 1):
+            raise SceneError(f"[render] termination: expected 0 < termination <= 1, got {self.termination!r}")
+        if not (_is_int(self.refine) and 0 <= self.refine <= 32):
+            raise SceneError(f"[render] refine: expected an integer in 0..32, got {self.refine!r}")
+        if not (_is_int(self.tf_resolution) and 2 <= self.tf_resolution <= 16384):
+            raise SceneError(f"[render] tf_resolution: expected an integer in 2..16384, got {self.tf_resolution!r}")
+        if self.background is not None:
+            bg = _color("[render] background", self.background)
+            object.__setattr__(self, "background", bg)
+        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows"):
+            if not isinstance(getattr(self, key), bool):
+                raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
+        aov = tuple(self.aov)
+        for index, name in enumerate(aov):
+            _choice(f"[render] aov[{index}]", name, AOVS)
+        object.__setattr__(self, "aov", aov)
+
+
+@dataclass(frozen=True)
+class IsoSurface:
+    """One iso value (data units) with its linear colour and opacity in [0, 1]."""
+
+    value: float
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    opacity: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (_is_num(self.value) and math.isfinite(self.value)):
+            raise SceneError(f"[[iso]] value: expected a finite number, got {self.value!r}")
+        object.__setattr__(self, "color", _color("[[iso]] color", self.color))
+        if not (_is_num(self.opacity) and 0 <= self.opacity <= 1):
+            raise SceneError(f"[[iso]] opacity: expected a number in [0, 1], got {self.opacity!r}")
+
+
+@dataclass(frozen=True)
+class Light:
+    """A directional light: ``direction`` is the way the light travels (world)."""
+
+    direction: tuple[float, float, float] = (0.0, 0.0, -1.0)
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "direction", _direction("[[light]] direction", self.direction))
+        object.__setattr__(self, "color", _color("[[light]] color", self.color))
+        if not (_is_num(self.intensity) and 0 <= self.intensity and math.isfinite(self.intensity)):
+            raise SceneError(f"[[light]] intensity: expected a finite number >= 0, got {self.intensity!r}")
+
+
+@dataclass(frozen=True)
+class ClipPlane:
+    """Keeps the half-space ``dot(p, normal) <= offset`` (world units)."""
+
+    normal: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "normal", _direction("[[clip]] normal", self.normal))
+        if not (_is_num(self.offset) and math.isfinite(self.offset)):
+            raise SceneError(f"[[clip]] offset: expected a finite number, got {self.offset!r}")
+
+
+@dataclass(frozen=True)
+class MeshSpec:
+    """An opaque triangle mesh file (PLY/OBJ) in world units."""
+
+    path: Path
+    color: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    shading: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "color", _color("[[mesh]] color", self.color))
+        if not isinstance(self.shading, bool):
+            raise SceneError(f"[[mesh]] shading: expected true or false, got {self.shading!r}")
+
+
+@dataclass(frozen=True)
+class VolumeSource:
+    """Where a scene's volume came from (kept so a scene can be saved again)."""
+
+    path: Path | None = None
+    synthetic: str | None = None
+    size: int | None = None
+    options: tuple[tuple[str, Any], ...] = ()
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything one render needs.
+
+    Parameters
+    ----------
+    volume : Volume
+        The scalar field and its spacing.
+    transfer : TransferFunction or None
+        Required for every mode except ``iso``.
+    render : RenderSettings
+    camera : Camera
+    isos, lights, clips, meshes : tuples
+        ``[[iso]]``, ``[[light]]``, ``[[clip]]``, ``[[mesh]]`` entries.
+    """
+
+    volume: Volume
+    transfer: TransferFunction | None = None
+    render: RenderSettings = field(default_factory=RenderSettings)
+    camera: Camera = field(default_factory=Camera)
+    isos: tuple[IsoSurface, ...] = ()
+    lights: tuple[Light, ...] = ()
+    clips: tuple[ClipPlane, ...] = ()
+    meshes: tuple[MeshSpec, ...] = ()
+    source: VolumeSource | None = None
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.volume, Volume):
+            object.__setattr__(self, "volume", Volume(self.volume))
+        for name in ("isos", "lights", "clips", "meshes"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if self.render.mode == "iso":
+            if not self.isos:
+                raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
+        elif self.transfer is None:
+            raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+
+    @property
+    def world_step(self) -> float:
+        """Step length in world units: ``step * min(spacing)``."""
+        return self.render.step * min(self.volume.spacing)
+
+    @property
+    def reference_length(self) -> float:
+        """``d_ref = reference_step * min(spacing)`` in world units."""
+        ref = self.transfer.reference_step if self.transfer is not None else 1.0
+        return ref * min(self.volume.spacing)
+
+    def replace(self, **changes: Any) -> Scene:
+        """A copy with top-level fields replaced (``render=``, ``camera=``, ...)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_render(self, **changes: Any) -> Scene:
+        """A copy with ``[render]`` settings replaced, e.g. ``scene.with_render(step=0.25)``."""
+        return dataclasses.replace(self, render=dataclasses.replace(self.render, **changes))
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scene:
+        """Read and validate a TOML scene file; errors name the file and the key."""
+        return load_scene(path)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _choice(where: str, value: Any, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise SceneError(f"{where}: expected one of {', '.join(map(repr, choices))}, got {value!r}")
+
+
+def _vec3(where: str, value: Any) -> tuple[float, float, float]:
+    try:
+        v = tuple(value)
+    except TypeError:
+        raise SceneError(f"{where}: expected 3 numbers, got {value!r}") from None
+    if len(v) != 3 or not all(_is_num(x) and math.isfinite(x) for x in v):
+        raise SceneError(f"{where}: expected 3 finite numbers, got {value!r}")
+    return tuple(float(x) for x in v)  # type: ignore[return-value]
+
+
+def _color(where: str, value: Any) -> tuple[float, float, float]:
+    v = _vec3(where, value)
+    if not all(0.0 <= x <= 1.0 for x in v):
+        raise SceneError(f"{where}: colour components must be in [0, 1], got {list(v)}")
+    return v
+
+
+def _direction(where: str, value: Any) -> tuple[float, float, float]:
+    v = _vec3(where, value)
+    if not any(v):
+        raise SceneError(f"{where}: must not be the zero vector")
+    return v
+
+
+class _Table:
+    """Typed, strict access to one TOML table; :meth:`done` rejects unknown keys."""
+
+    def __init__(self, data: Any, where: str) -> None:
+        if not isinstance(data, dict):
+            raise SceneError(f"{where}: expected a table, got {type(data).__name__}")
+        self.data = data
+        self.where = where
+        self.used: set[str] = set()
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def _get(self, key: str, default: Any) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise SceneError(f"{self.where} {key}: required key is missing")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = None) -> Any:
+        v = self._get(key, default)
+        if v is not default and not (_is_num(v) and math.isfinite(v)):
+            raise SceneError(f"{self.where} {key}: expected a finite number, got {v!r}")
+        return float(v) if v is not None and v is not _REQUIRED else v
+
+    def integer(self, key: str, default: Any = None) -> Any:
+        v = self._get(key, default)
+        if v is not default and not _is_int(v):
+            raise SceneError(f"{self.where} {key}: expected an integer, got {v!r}")
+        return v
+
+    def boolean(self, key: str, default: Any = None) -> Any:
+        v = self._get(key, default)
+        if v is not default and not isinstance(v, bool):
+            raise SceneError(f"{self.where} {key}: expected true or false, got {v!r}")
+        return v
+
+    def string(self, key: str, default: Any = None) -> Any:
+        v = self._get(key, default)
+        if v is not default and not isinstance(v, str):
+            raise SceneError(f"{self.where} {key}: expected a string, got {v!r}")
+        return v
+
+    def array(self, key: str, default: Any = None) -> Any:
+        v = self._get(key, default)
+        if v is not default and not isinstance(v, list):
+            raise SceneError(f"{self.where} {key}: expected an array, got {v!r}")
+        return v
+
+    def done(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise SceneError(f"{self.where}: unknown key {unknown[0]!r}")
+
+
+_REQUIRED = object()
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh")
+
+
+def _kwargs(**values: Any) -> dict[str, Any]:
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Load a scene file.  See :class:`Scene`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"{path}: scene file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"{path}: cannot read scene file ({exc})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: invalid TOML ({exc})") from None
+    try:
+        return scene_from_dict(doc, base_dir=path.parent, path=path)
+    except GlvolError as exc:
+        message = str(exc)
+        if not message.startswith(str(path)):
+            message = f"{path}: {message}"
+        raise type(exc)(message) from None
+
+
+def _entries(doc: dict, key: str) -> list[_Table]:
+    value = doc.get(key, [])
+    if isinstance(value, dict):
+        raise SceneError(f"[[{key}]]: expected an array of tables ([[{key}]]), got a single [{key}] table")
+    if not isinstance(value, list):
+        raise SceneError(f"[[{key}]]: expected an array of tables, got {value!r}")
+    return [_Table(item, f"[[{key}]][{i}]") for i, item in enumerate(value)]
+
+
+def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = None) -> Scene:
+    """Build a :class:`Scene` from a parsed TOML document; relative paths resolve
+    against ``base_dir``."""
+    unknown = sorted(set(doc) - set(_TOP_LEVEL))
+    if unknown:
+        raise SceneError(f"unknown table [{unknown[0]}]")
+    if "volume" not in doc:
+        raise SceneError("[volume]: required table is missing")
+    volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir)
+
+    transfer = None
+    if "transfer" in doc:
+        t = _Table(doc["transfer"], "[transfer]")
+        points = t.array("points", _REQUIRED)
+        for index, p in enumerate(points):
+            if not isinstance(p, list) or not all(_is_num(x) for x in p):
+                raise SceneError(f"[transfer] points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
+        points = tuple(tuple(float(x) for x in p) for p in points)
+        validate_points(points, "[transfer] points")
+        ref = t.number("reference_step", 1.0)
+        if ref <= 0:
+            raise SceneError(f"[transfer] reference_step: expected a number > 0 (voxels), got {ref}")
+        t.done()
+        transfer = TransferFunction(points, reference_step=ref)
+
+    r = _Table(doc.get("render", {}), "[render]")
+    background = r.array("background")
+    aov = r.array("aov")
+    render = RenderSettings(
+        **_kwargs(
+            mode=r.string("mode"),
+            width=r.integer("width"),
+            height=r.integer("height"),
+            step=r.number("step"),
+            termination=r.number("termination"),
+            background=tuple(background) if background is not None else None,
+            refine=r.integer("refine"),
+            filter=r.string("filter"),
+            tf_resolution=r.integer("tf_resolution"),
+            opacity_correction=r.boolean("opacity_correction"),
+            preintegrated=r.boolean("preintegrated"),
+            jitter=r.boolean("jitter"),
+            skipping=r.string("skipping"),
+            shading=r.boolean("shading"),
+            shadows=r.boolean("shadows"),
+            aov=tuple(aov) if aov is not None else None,
+        )
+    )
+    r.done()
+
+    c = _Table(doc.get("camera", {}), "[camera]")
+    projection = c.string("projection", "perspective")
+    _choice("[camera] projection", projection, PROJECTIONS)
+    if projection == "perspective" and c.has("ortho_height"):
+        raise SceneError("[camera] ortho_height: only for projection = \"orthographic\"")
+    if projection == "orthographic" and c.has("fov"):
+        raise SceneError("[camera] fov: only for projection = \"perspective\"")
+    cam_kwargs = _kwargs(
+        eye=_vec3("[camera] eye", c.array("eye")) if c.has("eye") else None,
+        target=_vec3("[camera] target", c.array("target")) if c.has("target") else None,
+        up=_vec3("[camera] up", c.array("up")) if c.has("up") else None,
+        fov=c.number("fov"),
+        ortho_height=c.number("ortho_height"),
+    )
+    if projection == "orthographic" and "ortho_height" not in cam_kwargs:
+        raise SceneError("[camera] ortho_height: required for projection = \"orthographic\"")
+    c.done()
+    camera = Camera(projection=projection, **cam_kwargs)
+
+    isos = []
+    for t in _entries(doc, "iso"):
+        color = t.array("color")
+        isos.append(IsoSurface(**_kwargs(
+            value=t.number("value", _REQUIRED),
+            color=tuple(color) if color is not None else None,
+            opacity=t.number("opacity"),
+        )))
+        t.done()
+    lights = []
+    for t in _entries(doc, "light"):
+        d, col = t.array("direction"), t.array("color")
+        lights.append(Light(**_kwargs(
+            direction=tuple(d) if d is not None else None,
+            color=tuple(col) if col is not None else None,
+            intensity=t.number("intensity"),
+        )))
+        t.done()
+    clips = []
+    for t in _entries(doc, "clip"):
+        n = t.array("normal")
+        clips.append(ClipPlane(**_kwargs(normal=tuple(n) if n is not None else None, offset=t.number("offset"))))
+        t.done()
+    meshes = []
+    for t in _entries(doc, "mesh"):
+        col = t.array("color")
+        mesh_path = _resolve(base_dir, t.string("path", _REQUIRED))
+        if not mesh_path.is_file():
+            raise SceneError(f"[[mesh]] path: file not found: {mesh_path}")
+        meshes.append(MeshSpec(**_kwargs(
+            path=mesh_path, color=tuple(col) if col is not None else None, shading=t.boolean("shading"),
+        )))
+        t.done()
+    return Scene(
+        volume=volume, transfer=transfer, render=render, camera=camera,
+        isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
+        source=source, path=path,
+    )
+
+
+def _resolve(base_dir: Path, value: str) -> Path:
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else (base_dir / p)
+
+
+def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
+    from . import io  # io imports scene-free helpers only; import here to keep modules light
+
+    spacing = v.array("spacing")
+    spacing_t = _vec3("[volume] spacing", spacing) if spacing is not None else None
+    if spacing_t is not None and not all(s > 0 for s in spacing_t):
+        raise SceneError(f"[volume] spacing: expected 3 numbers > 0, got {list(spacing_t)}")
+    nonfinite = v.string("nonfinite", "error")
+    _choice("[volume] nonfinite", nonfinite, NONFINITE_POLICIES)
+    has_path, has_synth = v.has("path"), v.has("synthetic")
+    if has_path == has_synth:
+        raise SceneError("[volume]: give exactly one of path or synthetic")
+    if has_synth:
+        name = v.string("synthetic")
+        _choice("[volume] synthetic", name, synthetic.NAMES)
+        size = v.integer("size", synthetic.DEFAULT_SIZE[name])
+        if not 1 <= size <= 1024:
+            raise SceneError(f"[volume] size: expected an integer in 1..1024, got {size}")
+        v.done()
+        data = synthetic.make(name, size)
+        vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}")
+        return vol, VolumeSource(synthetic=name, size=size)
+    file_path = _resolve(base_dir, v.string("path"))
+    options = io.read_options_from_table(v)
+    v.done()
+    data, file_spacing = io.read_volume(file_path, **options)
+    vol = Volume(
+        data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
+    )
+    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())))
+

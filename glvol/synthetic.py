@@ -1,0 +1,83 @@
+"""Synthetic volumes with known analytic fields (for tests, demos, benchmarks).
+
+All are sampled at the SPEC's cell centres of an ``n^3`` grid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+NAMES = ("sphere", "marschner_lobb", "blobs")
+DEFAULT_SIZE = {"sphere": 64, "marschner_lobb": 41, "blobs": 64}
+
+ML_FM = 6.0
+ML_ALPHA = 0.25
+
+
+def cell_centres(n: int) -> np.ndarray:
+    """Voxel-centre coordinates ``-n/2 + i + 0.5`` (spacing 1) along one axis."""
+    return np.arange(n, dtype=np.float64) - n / 2.0 + 0.5
+
+
+def sphere_radius(n: int) -> float:
+    """Radius, in voxels, of the ``sphere`` volume of size ``n``."""
+    return 0.375 * n
+
+
+def sphere(n: int = 64) -> np.ndarray:
+    """Signed distance to a sphere of radius ``0.375 n`` voxels, positive inside (float32)."""
+    c = cell_centres(n)
+    z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    return (sphere_radius(n) - np.sqrt(x * x + y * y + z * z)).astype(np.float32)
+
+
+def marschner_lobb_function(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Marschner & Lobb (1994) test signal on [-1, 1]^3 (f_M = 6, alpha = 0.25); range [0, 1]."""
+    rho = np.cos(2.0 * np.pi * ML_FM * np.cos(np.pi * np.sqrt(x * x + y * y) / 2.0))
+    return (1.0 - np.sin(np.pi * z / 2.0) + ML_ALPHA * (1.0 + rho)) / (2.0 * (1.0 + ML_ALPHA))
+
+
+def marschner_lobb_gradient(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Analytic gradient of :func:`marschner_lobb_function` w.r.t. (x, y, z), shape (..., 3)."""
+    r = np.sqrt(x * x + y * y)
+    inner = np.cos(np.pi * r / 2.0)
+    # d rho/dr = -sin(2 pi fM cos(pi r/2)) * 2 pi fM * (-(pi/2) sin(pi r/2))
+    drho_dr = np.sin(2 * np.pi * ML_FM * inner) * 2 * np.pi * ML_FM * (np.pi / 2) * np.sin(np.pi * r / 2)
+    k = ML_ALPHA / (2.0 * (1.0 + ML_ALPHA))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gx = np.where(r > 0, k * drho_dr * x / r, 0.0)
+        gy = np.where(r > 0, k * drho_dr * y / r, 0.0)
+    gz = -np.cos(np.pi * z / 2.0) * (np.pi / 2.0) / (2.0 * (1.0 + ML_ALPHA))
+    return np.stack([gx, gy, gz], axis=-1)
+
+
+def marschner_lobb(n: int = 41) -> np.ndarray:
+    """The ML signal at the cell centres of [-1, 1]^3 cut into ``n^3`` cells (float32).
+
+    With spacing 1 the world point ``p`` corresponds to ``p / (n / 2)`` in
+    the signal's [-1, 1]^3 domain.
+    """
+    c = cell_centres(n) / (n / 2.0)
+    z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    return marschner_lobb_function(x, y, z).astype(np.float32)
+
+
+def blobs(n: int = 64, count: int = 12, seed: int = 7) -> np.ndarray:
+    """A sum of ``count`` Gaussian blobs at fixed pseudo-random places, range about [0, 1]."""
+    rng = np.random.default_rng(seed)
+    c = cell_centres(n) / (n / 2.0)
+    z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    out = np.zeros_like(x)
+    for _ in range(count):
+        centre = rng.uniform(-0.6, 0.6, size=3)
+        width = rng.uniform(0.08, 0.25)
+        weight = rng.uniform(0.4, 1.0)
+        d2 = (x - centre[0]) ** 2 + (y - centre[1]) ** 2 + (z - centre[2]) ** 2
+        out += weight * np.exp(-d2 / (2 * width * width))
+    return (out / out.max()).astype(np.float32)
+
+
+def make(name: str, size: int | None = None) -> np.ndarray:
+    """Build the synthetic volume ``name`` at ``size^3`` (default per volume)."""
+    n = DEFAULT_SIZE[name] if size is None else size
+    return {"sphere": sphere, "marschner_lobb": marschner_lobb, "blobs": blobs}[name](n)

@@ -1,0 +1,145 @@
+"""Transfer functions: piecewise-linear (value, r, g, b, a) control points.
+
+Values are in data units; ``r, g, b`` are linear and not premultiplied;
+``a`` is the opacity of a slab of thickness ``reference_step`` (in voxels of
+the smallest spacing).  Beyond the first and last point the TF is constant.
+Coincident points make a step: at the jump value the later point wins
+(the TF is right-continuous).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SceneError
+
+DEFAULT_RESOLUTION = 4096
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    """Control points ``(value, r, g, b, a)`` sorted by value.
+
+    Parameters
+    ----------
+    points : sequence of 5-tuples
+        At least one point; values non-decreasing and finite; colours and
+        opacity in [0, 1].
+    reference_step : float
+        Thickness, in voxels of the smallest spacing, of the slab whose
+        opacity ``a`` is.  Default 1.0.
+    """
+
+    points: tuple[tuple[float, float, float, float, float], ...]
+    reference_step: float = 1.0
+
+    def __post_init__(self) -> None:
+        pts = tuple(tuple(float(x) for x in p) for p in self.points)
+        object.__setattr__(self, "points", pts)
+        validate_points(pts, where="transfer function")
+        if not (np.isfinite(self.reference_step) and self.reference_step > 0):
+            raise SceneError(
+                f"transfer function: reference_step must be > 0, got {self.reference_step}"
+            )
+
+    @property
+    def array(self) -> np.ndarray:
+        """(n, 5) float64 array of the control points."""
+        return np.array(self.points, dtype=np.float64)
+
+    @property
+    def value_range(self) -> tuple[float, float]:
+        """Values of the first and last control points (the table's domain)."""
+        v0, v1 = self.points[0][0], self.points[-1][0]
+        if v1 <= v0:  # one point, or all coincident: a step at v0
+            v1 = v0 + max(abs(v0), 1.0) * 1e-6
+        return v0, v1
+
+    def evaluate(self, values: np.ndarray) -> np.ndarray:
+        """Exact TF at ``values`` (data units): array (..., 4) of r, g, b, a (float64)."""
+        pts = self.array
+        v = np.asarray(values, dtype=np.float64)
+        xp = pts[:, 0]
+        k = np.searchsorted(xp, v, side="right") - 1  # segment [xp[k], xp[k+1])
+        below = k < 0
+        above = k >= len(xp) - 1
+        k = np.clip(k, 0, max(len(xp) - 2, 0))
+        if len(xp) == 1:
+            return np.broadcast_to(pts[0, 1:], v.shape + (4,)).copy()
+        x0, x1 = xp[k], xp[k + 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = np.where(x1 > x0, (v - x0) / (x1 - x0), 0.0)
+        w = np.clip(w, 0.0, 1.0)
+        out = pts[k, 1:] * (1 - w)[..., None] + pts[k + 1, 1:] * w[..., None]
+        out[below] = pts[0, 1:]
+        out[above] = pts[-1, 1:]
+        return out
+
+    def table(
+        self,
+        resolution: int = DEFAULT_RESOLUTION,
+        *,
+        step_ratio: float | None = None,
+    ) -> np.ndarray:
+        """The TF sampled at ``resolution`` evenly spaced values over ``value_range``.
+
+        Parameters
+        ----------
+        resolution : int
+            Number of entries (>= 2); entry ``m`` holds the TF at
+            ``v0 + m * (v1 - v0) / (resolution - 1)``.
+        step_ratio : float or None
+            ``dt / d_ref``.  If given, the alpha channel is opacity-corrected
+            for a full step, ``1 - (1 - a)**step_ratio`` (computed in float64);
+            if None it is the raw opacity ``a``.
+
+        Returns
+        -------
+        (resolution, 4) float32 array of linear r, g, b and alpha.
+        """
+        if resolution < 2:
+            raise SceneError(f"transfer function: tf_resolution must be >= 2, got {resolution}")
+        v0, v1 = self.value_range
+        values = v0 + (v1 - v0) * np.arange(resolution, dtype=np.float64) / (resolution - 1)
+        rgba = self.evaluate(values)
+        if step_ratio is not None:
+            rgba[:, 3] = corrected_alpha(rgba[:, 3], step_ratio)
+        return rgba.astype(np.float32)
+
+
+def corrected_alpha(a: np.ndarray, ratio: np.ndarray | float) -> np.ndarray:
+    """Opacity correction ``1 - (1 - a)**ratio`` (SPEC), exact for ``a = 1``.
+
+    ``ratio`` is the piece length over ``d_ref``.  Uses ``expm1/log1p`` so
+    that small opacities and tiny steps keep their relative precision.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    ratio = np.asarray(ratio, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = -np.expm1(ratio * np.log1p(-a))
+    return np.where(a >= 1.0, np.where(ratio > 0, 1.0, 0.0), out)
+
+
+def validate_points(points: tuple, where: str) -> None:
+    """Check control points; raise :class:`SceneError` naming ``where`` and the index."""
+    if len(points) == 0:
+        raise SceneError(f"{where}: points must hold at least one control point")
+    previous = -np.inf
+    for index, p in enumerate(points):
+        if len(p) != 5:
+            raise SceneError(
+                f"{where}: points[{index}] must be [value, r, g, b, a], got {len(p)} numbers"
+            )
+        value, *rgba = p
+        if not np.isfinite(value):
+            raise SceneError(f"{where}: points[{index}] value must be finite, got {value}")
+        if value < previous:
+            raise SceneError(
+                f"{where}: points must be sorted by value; points[{index}] = {value} < {previous}"
+            )
+        previous = value
+        for name, c in zip("rgba", rgba, strict=True):
+            if not (0.0 <= c <= 1.0):
+                raise SceneError(f"{where}: points[{index}] {name} must be in [0, 1], got {c}")

@@ -1,0 +1,152 @@
+"""Volumes: a scalar field ``data[k, j, i]`` on a cell-centred grid.
+
+World conventions (SPEC): index ``i`` runs along x, ``j`` along y, ``k``
+along z; ``spacing = (sx, sy, sz)`` in world units per voxel; the box is
+``[-E/2, +E/2]`` with ``E = (nx*sx, ny*sy, nz*sz)``; voxel ``(i, j, k)``
+sits at ``-E/2 + ((i+0.5)*sx, (j+0.5)*sy, (k+0.5)*sz)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import VolumeError
+
+SUPPORTED_DTYPES = (np.uint8, np.uint16, np.int16, np.float32)
+NONFINITE_POLICIES = ("error", "zero", "min", "max")
+
+
+@dataclass(frozen=True)
+class Storage:
+    """How a dtype is stored in a GL texture and mapped back to data units.
+
+    ``data = texel * scale + offset``, where ``texel`` is what the shader
+    reads (normalised to [0, 1] for integer storage).
+    """
+
+    moderngl_dtype: str
+    scale: float
+    offset: float
+
+
+_STORAGE = {
+    np.dtype(np.uint8): Storage("f1", 255.0, 0.0),
+    np.dtype(np.uint16): Storage("nu2", 65535.0, 0.0),
+    # int16 is shifted into uint16 so that -32768 maps exactly (SNORM cannot).
+    np.dtype(np.int16): Storage("nu2", 65535.0, -32768.0),
+    np.dtype(np.float32): Storage("f4", 1.0, 0.0),
+}
+
+
+class Volume:
+    """A read-only scalar volume with its voxel spacing.
+
+    Parameters
+    ----------
+    data : array_like, shape (nz, ny, nx)
+        uint8, uint16, int16 or float32 (float64 is converted to float32).
+    spacing : (sx, sy, sz)
+        World units per voxel along x, y, z; each > 0 and finite.
+    nonfinite : {"error", "zero", "min", "max"}
+        What to do with NaN/inf voxels: an error (default) or a replacement
+        by 0 or by the finite minimum / maximum.
+    name : str
+        Where the data came from, for error messages.
+    """
+
+    def __init__(
+        self,
+        data: np.ndarray,
+        spacing: tuple[float, float, float] = (1.0, 1.0, 1.0),
+        *,
+        nonfinite: str = "error",
+        name: str = "volume",
+    ) -> None:
+        arr = np.asarray(data)
+        if arr.dtype == np.float64:
+            with np.errstate(over="ignore"):
+                converted = arr.astype(np.float32)
+            if np.any(np.isfinite(arr) & ~np.isfinite(converted)):
+                raise VolumeError(f"{name}: float64 values exceed the float32 range")
+            arr = converted
+        if arr.dtype not in _STORAGE:
+            raise VolumeError(
+                f"{name}: dtype {arr.dtype} is not supported; expected uint8, uint16, int16, "
+                "float32 or float64"
+            )
+        if arr.ndim != 3:
+            raise VolumeError(f"{name}: expected a 3-D array (nz, ny, nx), got shape {arr.shape}")
+        if arr.size == 0:
+            raise VolumeError(f"{name}: the array is empty (shape {arr.shape})")
+        spacing_t = tuple(float(s) for s in spacing)
+        if len(spacing_t) != 3 or not all(np.isfinite(s) and s > 0 for s in spacing_t):
+            raise VolumeError(f"{name}: spacing must be three finite numbers > 0, got {spacing}")
+        if nonfinite not in NONFINITE_POLICIES:
+            raise VolumeError(
+                f"{name}: nonfinite policy must be one of {NONFINITE_POLICIES}, got {nonfinite!r}"
+            )
+        if arr.dtype == np.float32:
+            bad = ~np.isfinite(arr)
+            count = int(bad.sum())
+            if count:
+                if nonfinite == "error":
+                    first = tuple(int(x) for x in np.argwhere(bad)[0])
+                    raise VolumeError(
+                        f"{name}: {count} non-finite voxel(s) (NaN or inf), first at index "
+                        f"[k, j, i] = {list(first)}; set [volume] nonfinite to replace them"
+                    )
+                finite = arr[~bad]
+                if finite.size == 0:
+                    raise VolumeError(f"{name}: every voxel is non-finite")
+                fill = {"zero": 0.0, "min": finite.min(), "max": finite.max()}[nonfinite]
+                arr = np.where(bad, np.float32(fill), arr)
+        # Own a private read-only copy: the renderer caches uploads by identity.
+        arr = np.array(arr, order="C", copy=True)
+        arr.setflags(write=False)
+        self._data = arr
+        self.spacing: tuple[float, float, float] = spacing_t  # type: ignore[assignment]
+        self.name = name
+        self._range: tuple[float, float] | None = None
+
+    @property
+    def data(self) -> np.ndarray:
+        """The voxels, shape (nz, ny, nx), read-only."""
+        return self._data
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(nz, ny, nx)."""
+        return self._data.shape  # type: ignore[return-value]
+
+    @property
+    def size_xyz(self) -> tuple[int, int, int]:
+        """(nx, ny, nz): voxel counts in world-axis order."""
+        nz, ny, nx = self._data.shape
+        return nx, ny, nz
+
+    @property
+    def extent(self) -> np.ndarray:
+        """E = (nx*sx, ny*sy, nz*sz), world units; the box is [-E/2, E/2]."""
+        return np.array(self.size_xyz, dtype=np.float64) * np.array(self.spacing)
+
+    @property
+    def storage(self) -> Storage:
+        return _STORAGE[self._data.dtype]
+
+    @property
+    def value_range(self) -> tuple[float, float]:
+        """(min, max) of the data in data units."""
+        if self._range is None:
+            self._range = (float(self._data.min()), float(self._data.max()))
+        return self._range
+
+    def texture_data(self) -> np.ndarray:
+        """The array as uploaded to GL (int16 shifted into uint16)."""
+        if self._data.dtype == np.int16:
+            return (self._data.astype(np.int32) + 32768).astype(np.uint16)
+        return self._data
+
+    def __repr__(self) -> str:
+        return f"Volume({self.name!r}, shape={self.shape}, dtype={self._data.dtype}, spacing={self.spacing})"

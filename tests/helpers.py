@@ -1,0 +1,65 @@
+"""Scene builders and image comparison used across the tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import glvol
+from glvol import io
+from glvol.camera import Camera
+from glvol.scene import RenderSettings, Scene
+from glvol.transfer import TransferFunction
+
+# Tolerances, each with the reason it has that size.  Max abs error on
+# premultiplied RGBA in [0, 1] unless stated.
+TOLERANCE = {
+    # GPU vs reference at the same step, float data, hardware trilinear:
+    # float32 accumulation (~1e-6), the 4096-entry TF table (lerp of the
+    # corrected alpha between entries, ~1e-5 on smooth TFs) and llvmpipe's
+    # float filtering.  Measured max ~2e-5; 1e-4 leaves margin.
+    "same_step": 1e-4,
+    # Same, but storage uint8/uint16: hardware filtering of normalised
+    # textures on llvmpipe runs with 8-bit fractional weights (1/256 of a
+    # texel difference); on smooth fields that moves values by ~1e-3 of the
+    # data range and the image by a few 1e-3.
+    "same_step_unorm": 1e-2,
+    # Closed forms evaluated in float32 on the GPU, axis-aligned rays.
+    "closed_form": 2e-6,
+    # Closed forms with oblique rays: at grazing pixels the slab distances
+    # (h - o) / d carry float32 error ~ulp(E) / |d_i|; measured 1.1e-5.
+    "closed_form_oblique": 3e-5,
+    # Depth (world units) at the same step: float32 positions near the box.
+    "depth": 1e-3,
+}
+
+
+def smooth_tf(opacity: float = 0.3) -> TransferFunction:
+    return TransferFunction(
+        ((0.0, 0.0, 0.0, 0.0, 0.0), (0.3, 0.2, 0.4, 1.0, 0.05 * opacity / 0.3),
+         (0.7, 1.0, 0.6, 0.2, opacity), (1.0, 1.0, 1.0, 1.0, min(1.0, 2 * opacity)))
+    )
+
+
+def blob_scene(size: int = 32, image: int = 48, **render: object) -> Scene:
+    volume = glvol.Volume(glvol.synthetic.blobs(size), name="blobs")
+    extent = size
+    camera = Camera(eye=(0.8 * extent, 0.6 * extent, 2.0 * extent), target=(0, 0, 0), fov=35.0)
+    settings = RenderSettings(width=image, height=image, **render)  # type: ignore[arg-type]
+    return Scene(volume=volume, transfer=smooth_tf(), render=settings, camera=camera)
+
+
+def compare_images(actual: np.ndarray, expected: np.ndarray, tolerance: float, output_dir: Path | None = None) -> float:
+    """Max abs difference; on failure write actual/expected/diff to ``output_dir``."""
+    assert actual.shape == expected.shape, (actual.shape, expected.shape)
+    assert np.all(np.isfinite(actual)), "non-finite values in the image"
+    error = float(np.max(np.abs(actual.astype(np.float64) - expected)))
+    if error > tolerance and output_dir is not None:
+        io.write_image(output_dir / "actual.png", actual)
+        io.write_image(output_dir / "expected.png", expected)
+        diff = np.abs(actual - expected)
+        diff = np.concatenate([diff[..., :3] / max(error, 1e-12), np.ones_like(diff[..., :1])], axis=-1)
+        io.write_image(output_dir / "diff.png", diff.astype(np.float32))
+    assert error <= tolerance, f"max abs error {error:.3g} > tolerance {tolerance:.3g}"
+    return error
