@@ -6,8 +6,12 @@
 layout(location = 0) in vec3 in_corner;  // corner of the unit box [-1, 1]^3
 
 uniform mat4 u_view_projection;
-uniform vec3 u_box_half;                 // E/2, world units
+uniform vec3 u_proxy_half;               // E/2 grown by about a pixel, world units
 
+// The proxy is a little larger than the box: a pixel whose centre ray runs
+// exactly along a face or edge (which the closed box contains) must still get
+// a fragment, and the rasterizer's tie rule drops pixel centres that lie
+// exactly on a right or top edge.  Extra fragments find no box and stay empty.
 void main() {
-    gl_Position = u_view_projection * vec4(in_corner * u_box_half, 1.0);
+    gl_Position = u_view_projection * vec4(in_corner * u_proxy_half, 1.0);
 }

@@ -352,9 +352,10 @@ def _read(texture: moderngl.Texture, components: int) -> np.ndarray:
 def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
     """Camera, box and rasterization uniforms (float64 maths, float32 upload).
 
-    Also decides which box faces to rasterize: front faces when every ray
-    starts outside the box, else back faces (camera inside or on the box,
-    orthographic image plane cutting it); returns ``(uniforms, back_faces)``.
+    Also decides which faces of the rasterized proxy (the box grown by about
+    a pixel) to draw: front faces when every ray starts outside the proxy,
+    else back faces (camera inside or on it, orthographic image plane cutting
+    it); returns ``(uniforms, back_faces)``.
     """
     cam = scene.camera
     width, height = scene.render.width, scene.render.height
@@ -363,8 +364,20 @@ def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
     q, z0 = cam.centre_plane()
     half = 0.5 * scene.volume.extent
     diag = float(np.linalg.norm(2 * half))
-    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
     eye = np.asarray(cam.eye)
+    # The rasterized proxy is the box grown by one pixel's footprint at the
+    # box's far side (plus a relative margin), so that rays along faces and
+    # edges get a fragment whatever the rasterizer's tie rule; every decision
+    # below (which faces, near plane) is about that proxy.
+    far_depth = max(float(((signs * half - eye) @ f).max()), 0.0)
+    if cam.projection == "orthographic":
+        footprint = cam.ortho_height / height
+    else:
+        footprint = 2.0 * math.tan(math.radians(cam.fov) / 2) * far_depth / height
+    half_proxy = half + (footprint + 1e-4 * float(half.max()))
+    corners = signs * half_proxy
+    half = half_proxy
     depths = (corners - eye) @ f
     far = float(depths.max()) + diag
     if cam.projection == "orthographic":
@@ -382,7 +395,8 @@ def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
     view_projection = cam.view_projection(aspect, near, far)
     return {
         "u_view_projection": tuple(view_projection.T.astype(np.float32).ravel()),
-        "u_box_half": tuple(half),
+        "u_box_half": tuple(0.5 * scene.volume.extent),
+        "u_proxy_half": tuple(half_proxy),
         "u_cam_q": tuple(q),
         "u_cam_f": tuple(f),
         "u_cam_r": tuple(r),
