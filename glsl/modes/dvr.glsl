@@ -5,6 +5,8 @@
 struct ModeState {
     vec3 color;           // premultiplied
     float transmittance;  // T = 1 - A
+    vec3 color_carry;     // Kahan compensation of the two running sums: a
+    float transmittance_carry;  // float32 sum of 10^4 tiny pieces drifts
     float depth;          // t where A first reaches 0.5
     bool has_depth;
 };
@@ -12,6 +14,8 @@ struct ModeState {
 void mode_begin(out ModeState state) {
     state.color = vec3(0.0);
     state.transmittance = 1.0;
+    state.color_carry = vec3(0.0);
+    state.transmittance_carry = 0.0;
     state.depth = 0.0;
     state.has_depth = false;
 }
@@ -25,8 +29,20 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     }
 #endif
     float w = state.transmittance * alpha;
-    state.color += w * c.rgb;
-    float next = state.transmittance - w;
+    // Compensated (Kahan) sums: with tiny steps every addend is a few ulps of
+    // the sum and round-to-nearest errs the same way each step, so plain
+    // float32 sums drift by ~n * ulp (1e-4 at 4e4 steps).  `precise` keeps
+    // the compiler from folding the compensation away.
+    precise vec3 add = w * c.rgb - state.color_carry;
+    precise vec3 sum = state.color + add;
+    precise vec3 color_carry = (sum - state.color) - add;
+    state.color = sum;
+    state.color_carry = color_carry;
+    precise float minus = -w - state.transmittance_carry;
+    precise float next = state.transmittance + minus;
+    precise float transmittance_carry = (next - state.transmittance) - minus;
+    state.transmittance_carry = transmittance_carry;
+    next = max(next, 0.0);  // the carry may push an opaque piece's T to -1 ulp
 #if DEPTH_OUTPUT
     if (!state.has_depth && next <= 0.5) {
         // Within the piece T falls as (1 - alpha)^(x/dt): solve T(x) = 0.5.
