@@ -21,6 +21,7 @@ from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
 from .scene import Scene
 from .shaders import Source, assemble, describe_compile_error
+from .transfer import step_optical_depth_row
 from .volume import Volume
 
 # Which features this build implements; anything else is a clear error.
@@ -192,14 +193,18 @@ class Renderer:
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
         key = (tf.points, tf.reference_step, resolution, ratio)
         if key != self._tf_key or self._tf_texture is None:
-            table = tf.table(resolution, step_ratio=ratio)
+            # Row 0: r, g, b, alpha; row 1: the step's optical depth in .r
+            # (lib/transfer.glsl, tf_step_optical_depth).
+            table = np.zeros((2, resolution, 4), np.float32)
+            table[0] = tf.table(resolution, step_ratio=ratio)
+            table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
             tex = self._tf_texture
             if tex is not None and tex.width == resolution:
                 tex.write(table.tobytes())
             else:
                 if tex is not None:
                     tex.release()
-                tex = self.ctx.texture((resolution, 1), 4, table.tobytes(), dtype="f4")
+                tex = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
                 tex.repeat_x = tex.repeat_y = False
                 tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
                 self._tf_texture = tex

@@ -109,6 +109,30 @@ class TransferFunction:
         return rgba.astype(np.float32)
 
 
+OPTICAL_DEPTH_CAP = 1.0e30  # stands for +inf (a = 1) in the table: exp(-cap * f) = 0
+
+
+def step_optical_depth_row(tf: TransferFunction, resolution: int, step_ratio: float | None) -> np.ndarray:
+    """Optical depth of a full step, ``-step_ratio * ln(1 - a)``, at the entries of :meth:`TransferFunction.table`.
+
+    The second row of the GPU's TF texture.  The first row's corrected alpha
+    ``1 - (1 - a)**ratio`` rounds to 1.0 in float32 once it exceeds
+    ``1 - 6e-8`` (``a = 1 - 1e-7`` at a step of 2 reference steps), and the
+    transmittance itself underflows (``1e-51`` at 7.3); the optical depth
+    keeps full precision, so partial pieces get ``1 - exp(-tau * dt_i/dt)``.
+    ``a = 1`` is stored as :data:`OPTICAL_DEPTH_CAP` (texture filtering of
+    ``inf`` would give NaN).  Without opacity correction (``step_ratio``
+    None) it is ``-ln(1 - a)``.
+    """
+    v0, v1 = tf.value_range
+    values = v0 + (v1 - v0) * np.arange(resolution, dtype=np.float64) / (resolution - 1)
+    a = tf.evaluate(values)[:, 3]  # float64: a = 1 - 1e-7 is 1 - 1.19e-7 in float32
+    ratio = 1.0 if step_ratio is None else step_ratio
+    with np.errstate(divide="ignore"):
+        tau = -ratio * np.log1p(-np.minimum(a, 1.0))
+    return np.minimum(tau, OPTICAL_DEPTH_CAP).astype(np.float32)
+
+
 def corrected_alpha(a: np.ndarray, ratio: np.ndarray | float) -> np.ndarray:
     """Opacity correction ``1 - (1 - a)**ratio`` (SPEC), exact for ``a = 1``.
 

@@ -24,8 +24,10 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     vec4 c = tf_lookup(value);
     float alpha = c.a;
 #if OPACITY_CORRECTION
-    if (partial && alpha < 1.0) {
-        alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
+    if (partial) {
+        // From the optical-depth row: 1 - alpha is 0 in float32 once the
+        // full step's alpha exceeds 1 - 6e-8 (e.g. a = 1 - 1e-7, step 2).
+        alpha = 1.0 - exp(-tf_step_optical_depth(value) * (dt * u_inv_step));
     }
 #endif
     float w = state.transmittance * alpha;
@@ -45,8 +47,13 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     next = max(next, 0.0);  // the carry may push an opaque piece's T to -1 ulp
 #if DEPTH_OUTPUT
     if (!state.has_depth && next <= 0.5) {
-        // Within the piece T falls as (1 - alpha)^(x/dt): solve T(x) = 0.5.
-        float x = alpha >= 1.0 ? 0.0 : dt * log(0.5 / state.transmittance) / log(1.0 - alpha);
+        // Within the piece T falls as exp(-tau * x/dt): solve T(x) = 0.5.
+#if OPACITY_CORRECTION
+        float tau = tf_step_optical_depth(value) * (dt * u_inv_step);
+#else
+        float tau = -log(1.0 - alpha);
+#endif
+        float x = tau > 0.0 ? dt * log(state.transmittance / 0.5) / tau : 0.0;
         state.depth = ray.t_offset + sa + x;
         state.has_depth = true;
     }
