@@ -191,9 +191,12 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
             if np.any(has):
                 idx = np.arange(len(rays))[has]
                 j = first[has]
-                tb, al, dti = t_before[idx, j], alpha[idx, j], piece[idx, j]
+                tb, aj, dti = t_before[idx, j], a[idx, j], piece[idx, j]
+                # T falls as exp(-tau x / dt_i) in the piece; tau from a, not from
+                # alpha, which rounds to 1.0 even in float64 for a ~ 1 (dvr.glsl).
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    x = np.where(al >= 1.0, 0.0, dti * np.log(0.5 / tb) / np.log1p(-al))
+                    tau = -np.log1p(-aj) * (dti / d_ref if opacity_correction else 1.0)
+                    x = np.where(tau > 0, dti * np.log(tb / 0.5) / tau, 0.0)
                 depth[rays[idx]] = t_offset[rays[idx]] + sa[idx, j] + x
             last_processed = np.where(processed, t_after, np.inf).min(axis=1)
             transmittance[rays] = np.minimum(transmittance[rays], last_processed)
