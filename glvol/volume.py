@@ -65,6 +65,8 @@ class Volume:
         name: str = "volume",
     ) -> None:
         arr = np.asarray(data)
+        if not arr.dtype.isnative:  # big-endian .npy / .raw: same numbers, native order
+            arr = arr.astype(arr.dtype.newbyteorder("="))
         if arr.dtype == np.float64:
             with np.errstate(over="ignore"):
                 converted = arr.astype(np.float32)
