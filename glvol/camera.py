@@ -166,7 +166,7 @@ def intersect_box(
     s0 = np.full(origin.shape[:-1], -np.inf)
     s1 = np.full(origin.shape[:-1], np.inf)
     hit = np.ones(origin.shape[:-1], dtype=bool)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for axis in range(3):
             o, d, h = origin[..., axis], direction[..., axis], half[axis]
             pos, neg, zero = d > 0, d < 0, d == 0
