@@ -1,0 +1,133 @@
+#!/usr/bin/env python3
+"""Soak test: many renders in one process with changing volumes, TFs, modes,
+image sizes and outputs; reports RSS and live GL objects at the start
+(after a warm-up that fills the program cache) and at the end.
+
+    .venv/bin/python scripts/soak.py                 # 1000 renders
+    .venv/bin/python scripts/soak.py --renders 100 --json
+
+Live GL objects are counted two ways: what the Renderer holds (programs,
+textures, framebuffers, buffers), and by asking the driver (glIsTexture,
+glIsBuffer, glIsFramebuffer, glIsProgram, glIsVertexArray over the first
+names; EGL only) — a leak shows as a count that grows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import glvol  # noqa: E402
+from glvol.camera import Camera  # noqa: E402
+from glvol.scene import RenderSettings, Scene  # noqa: E402
+from glvol.transfer import TransferFunction  # noqa: E402
+
+PROBE_NAMES = 2048
+KINDS = ("Texture", "Buffer", "Framebuffer", "Program", "VertexArray")
+
+
+def rss_bytes() -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+def driver_counts(backend: str) -> dict[str, int] | None:
+    """Live GL names per kind among 1..PROBE_NAMES, from the driver itself."""
+    if backend != "egl":
+        return None
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return None
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    counts = {}
+    for kind in KINDS:
+        address = egl.eglGetProcAddress(f"glIs{kind}".encode())
+        if not address:
+            return None
+        is_kind = ctypes.CFUNCTYPE(ctypes.c_ubyte, ctypes.c_uint)(address)
+        counts[kind] = sum(1 for name in range(1, PROBE_NAMES + 1) if is_kind(name))
+    return counts
+
+
+def held_counts(renderer: glvol.Renderer) -> dict[str, int]:
+    """GL objects the renderer holds (its own bookkeeping)."""
+    target = [v for v in renderer._target.values() if hasattr(v, "release")]
+    textures = sum(t is not None for t in (renderer._volume_texture, renderer._tf_texture))
+    return {"programs": renderer.program_count, "volume+tf textures": textures, "render target objects": len(target)}
+
+
+def make_scene(i: int, rng: np.random.Generator) -> tuple[Scene, bool]:
+    """Scene number i: a fresh Volume every time (re-upload), 3 shapes (the
+    texture is rewritten in place or re-created), a new TF, 4 modes, 3 image
+    sizes, 3 dtypes, depth on every other render."""
+    shape = [(16, 16, 16), (12, 20, 8), (24, 8, 16)][i % 3]
+    dtype = [np.float32, np.uint8, np.int16][(i // 3) % 3]
+    field = rng.random(shape)
+    data = (field * (200 if dtype != np.float32 else 1)).astype(dtype)
+    high = float(data.max()) if data.max() > 0 else 1.0
+    a = float(rng.uniform(0.05, 0.9))
+    tf = TransferFunction(((0.0, 0, 0, 0, 0), (0.5 * high, *rng.random(3), a), (high, 1, 1, 1, min(1.0, 2 * a))))
+    size = [(16, 16), (24, 12), (9, 31)][(i // 9) % 3]
+    mode = ["dvr", "mip", "minip", "average"][i % 4]
+    camera = Camera(eye=tuple(rng.uniform(-40, 40, 3) + (0, 0, 60)), fov=40.0)
+    render = RenderSettings(mode=mode, width=size[0], height=size[1], step=float(rng.uniform(0.3, 1.5)),
+                            jitter=bool(i % 5 == 0))
+    return Scene(volume=glvol.Volume(data), transfer=tf, camera=camera, render=render), i % 2 == 0
+
+
+def soak(renders: int = 1000, warmup: int = 60, backend: str = "egl", seed: int = 1) -> dict:
+    rng = np.random.default_rng(seed)
+    with glvol.Renderer(backend) as renderer:
+        start = None
+        t0 = time.perf_counter()
+        for i in range(renders):
+            scene, depth = make_scene(i, rng)
+            out = renderer.render(scene, depth=depth)
+            image = out[0] if depth else out
+            if not np.all(np.isfinite(image)):
+                raise AssertionError(f"render {i}: non-finite pixels")
+            if i + 1 == warmup:
+                start = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend)}
+        end = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend)}
+        error = renderer.ctx.error
+        seconds = time.perf_counter() - t0
+    return {"renders": renders, "warmup": warmup, "backend": backend, "seconds": round(seconds, 2),
+            "start": start, "end": end, "rss_growth_bytes": end["rss"] - start["rss"], "gl_error": error}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--renders", type=int, default=1000)
+    parser.add_argument("--warmup", type=int, default=60)
+    parser.add_argument("--backend", default="egl", choices=("egl", "osmesa"))
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    if args.warmup >= args.renders:
+        parser.error("--warmup must be smaller than --renders")
+    result = soak(args.renders, args.warmup, args.backend)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    mib = 1 / 2**20
+    print(f"{result['renders']} renders on {result['backend']} in {result['seconds']} s (warm-up {result['warmup']})")
+    for when in ("start", "end"):
+        r = result[when]
+        print(f"  {when:5s}  RSS {r['rss'] * mib:8.1f} MiB   held {r['held']}   driver {r['driver']}")
+    print(f"  RSS growth {result['rss_growth_bytes'] * mib:+.1f} MiB, GL error {result['gl_error']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
