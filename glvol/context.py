@@ -84,6 +84,14 @@ class _OSMesaLoader:
             self._ctx = None
             raise ContextError("osmesa: OSMesaMakeCurrent failed")
 
+    def __enter__(self) -> None:
+        """Make this context current again (moderngl's ``Context.__enter__`` calls it)."""
+        if self._ctx:
+            self._lib.OSMesaMakeCurrent(self._ctx, self._buffer, _GL_UNSIGNED_BYTE, 4, 4)
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
     def load_opengl_function(self, name: str) -> int:
         return self._lib.OSMesaGetProcAddress(name.encode()) or 0
 

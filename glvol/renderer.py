@@ -105,6 +105,7 @@ class Renderer:
         if self._released:
             return
         self._released = True
+        self._make_current()  # delete our objects, not same-named ones of another context
         for program, vao in self._programs.values():
             vao.release()
             program.release()
@@ -277,10 +278,17 @@ class Renderer:
         """Render ``scene`` and return every requested output (see :class:`RenderOutput`)."""
         return self.render_features(scene, features_for(scene, depth=depth, aov=aov))
 
+    def _make_current(self) -> None:
+        """Make the owned context current: another Renderer in this process may
+        have made its own current since (or released it, leaving none)."""
+        if self._owned is not None:
+            self.ctx.__enter__()
+
     def render_features(self, scene: Scene, features: Features) -> RenderOutput:
         """Render with an explicit feature set (benchmarks use this for variants)."""
         if self._released:
             raise GlvolError("renderer: used after release()")
+        self._make_current()
         if features.mode != "ceiling":
             self.check_supported(scene, features)
         settings = scene.render
