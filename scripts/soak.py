@@ -8,8 +8,8 @@ image sizes and outputs; reports RSS and live GL objects at the start
 
 Live GL objects are counted two ways: what the Renderer holds (programs,
 textures, framebuffers, buffers), and by asking the driver (glIsTexture,
-glIsBuffer, glIsFramebuffer, glIsProgram, glIsVertexArray over the first
-names; EGL only) — a leak shows as a count that grows.
+glIsBuffer, glIsFramebuffer, glIsProgram, glIsVertexArray up to past the
+highest name in use; EGL only) — a leak shows as a count that grows.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from glvol.camera import Camera  # noqa: E402
 from glvol.scene import RenderSettings, Scene  # noqa: E402
 from glvol.transfer import TransferFunction  # noqa: E402
 
-PROBE_NAMES = 2048
+PROBE_MARGIN = 4096  # names above the highest one the renderer holds
 KINDS = ("Texture", "Buffer", "Framebuffer", "Program", "VertexArray")
 
 
@@ -41,8 +41,18 @@ def rss_bytes() -> int:
     return 0
 
 
-def driver_counts(backend: str) -> dict[str, int] | None:
-    """Live GL names per kind among 1..PROBE_NAMES, from the driver itself."""
+def highest_name(renderer: glvol.Renderer) -> int:
+    """The largest GL object name the renderer holds (Mesa does not reuse
+    deleted names at once, so names climb; the probe must reach past them)."""
+    objects = [renderer._volume_texture, renderer._tf_texture, renderer._box_vbo, renderer._box_ibo]
+    objects += [v for v in renderer._target.values() if hasattr(v, "glo")]
+    for program, vao in renderer._programs.values():
+        objects += [program, vao]
+    return max(int(o.glo) for o in objects if o is not None and hasattr(o, "glo"))
+
+
+def driver_counts(backend: str, renderer: glvol.Renderer) -> dict[str, int] | None:
+    """Live GL names per kind among 1..highest + PROBE_MARGIN, from the driver itself."""
     if backend != "egl":
         return None
     try:
@@ -52,12 +62,13 @@ def driver_counts(backend: str) -> dict[str, int] | None:
     egl.eglGetProcAddress.restype = ctypes.c_void_p
     egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
     counts = {}
+    top = highest_name(renderer) + PROBE_MARGIN
     for kind in KINDS:
         address = egl.eglGetProcAddress(f"glIs{kind}".encode())
         if not address:
             return None
         is_kind = ctypes.CFUNCTYPE(ctypes.c_ubyte, ctypes.c_uint)(address)
-        counts[kind] = sum(1 for name in range(1, PROBE_NAMES + 1) if is_kind(name))
+        counts[kind] = sum(1 for name in range(1, top + 1) if is_kind(name))
     return counts
 
 
@@ -99,8 +110,8 @@ def soak(renders: int = 1000, warmup: int = 60, backend: str = "egl", seed: int 
             if not np.all(np.isfinite(image)):
                 raise AssertionError(f"render {i}: non-finite pixels")
             if i + 1 == warmup:
-                start = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend)}
-        end = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend)}
+                start = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend, renderer)}
+        end = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend, renderer)}
         error = renderer.ctx.error
         seconds = time.perf_counter() - t0
     return {"renders": renders, "warmup": warmup, "backend": backend, "seconds": round(seconds, 2),

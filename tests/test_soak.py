@@ -39,3 +39,31 @@ def test_short_soak_does_not_leak(renderer):
         # the end render has the same outputs (depth or not) as the warm-up's last
         assert start["driver"] == end["driver"], result
         assert end["driver"]["Texture"] <= 5 and end["driver"]["Framebuffer"] == 1
+
+
+def test_two_renderers_in_one_process(renderer):
+    """A second Renderer (e.g. the CLI's, called from a test or a notebook)
+    makes its own context current, and releasing it leaves none current.
+    The first must still render the same image and delete only its own
+    objects.  (Before the fix the first renderer's next call hit a released
+    context: GL_INVALID_OPERATION, or a segfault in the test suite.)"""
+    import numpy as np
+
+    import glvol
+    from glvol.camera import Camera
+
+    from .hard_cases import homogeneous
+
+    scene = homogeneous(0.3, Camera(eye=(10.0, 8.0, 40.0)))
+    before = renderer.render(scene)
+    other = glvol.Renderer(renderer.backend)
+    try:
+        np.testing.assert_array_equal(other.render(scene), before)
+        np.testing.assert_array_equal(renderer.render(scene), before)  # first, while the other is current
+        third = glvol.Renderer(renderer.backend)
+        third.release()  # releases while `other` was current: must not delete other's textures
+        np.testing.assert_array_equal(other.render(scene), before)
+    finally:
+        other.release()
+    np.testing.assert_array_equal(renderer.render(scene), before)
+    assert renderer.ctx.error == "GL_NO_ERROR"
