@@ -76,7 +76,11 @@ def held_counts(renderer: glvol.Renderer) -> dict[str, int]:
     """GL objects the renderer holds (its own bookkeeping)."""
     target = [v for v in renderer._target.values() if hasattr(v, "release")]
     textures = sum(t is not None for t in (renderer._volume_texture, renderer._tf_texture))
-    return {"programs": renderer.program_count, "volume+tf textures": textures, "render target objects": len(target)}
+    return {
+        "programs": renderer.program_count,
+        "volume+tf textures": textures,
+        "render target objects": len(target),
+    }
 
 
 def make_scene(i: int, rng: np.random.Generator) -> tuple[Scene, bool]:
@@ -89,12 +93,19 @@ def make_scene(i: int, rng: np.random.Generator) -> tuple[Scene, bool]:
     data = (field * (200 if dtype != np.float32 else 1)).astype(dtype)
     high = float(data.max()) if data.max() > 0 else 1.0
     a = float(rng.uniform(0.05, 0.9))
-    tf = TransferFunction(((0.0, 0, 0, 0, 0), (0.5 * high, *rng.random(3), a), (high, 1, 1, 1, min(1.0, 2 * a))))
+    tf = TransferFunction(
+        ((0.0, 0, 0, 0, 0), (0.5 * high, *rng.random(3), a), (high, 1, 1, 1, min(1.0, 2 * a)))
+    )
     size = [(16, 16), (24, 12), (9, 31)][(i // 9) % 3]
     mode = ["dvr", "mip", "minip", "average"][i % 4]
     camera = Camera(eye=tuple(rng.uniform(-40, 40, 3) + (0, 0, 60)), fov=40.0)
-    render = RenderSettings(mode=mode, width=size[0], height=size[1], step=float(rng.uniform(0.3, 1.5)),
-                            jitter=bool(i % 5 == 0))
+    render = RenderSettings(
+        mode=mode,
+        width=size[0],
+        height=size[1],
+        step=float(rng.uniform(0.3, 1.5)),
+        jitter=bool(i % 5 == 0),
+    )
     return Scene(volume=glvol.Volume(data), transfer=tf, camera=camera, render=render), i % 2 == 0
 
 
@@ -110,12 +121,28 @@ def soak(renders: int = 1000, warmup: int = 60, backend: str = "egl", seed: int 
             if not np.all(np.isfinite(image)):
                 raise AssertionError(f"render {i}: non-finite pixels")
             if i + 1 == warmup:
-                start = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend, renderer)}
-        end = {"rss": rss_bytes(), "held": held_counts(renderer), "driver": driver_counts(backend, renderer)}
+                start = {
+                    "rss": rss_bytes(),
+                    "held": held_counts(renderer),
+                    "driver": driver_counts(backend, renderer),
+                }
+        end = {
+            "rss": rss_bytes(),
+            "held": held_counts(renderer),
+            "driver": driver_counts(backend, renderer),
+        }
         error = renderer.ctx.error
         seconds = time.perf_counter() - t0
-    return {"renders": renders, "warmup": warmup, "backend": backend, "seconds": round(seconds, 2),
-            "start": start, "end": end, "rss_growth_bytes": end["rss"] - start["rss"], "gl_error": error}
+    return {
+        "renders": renders,
+        "warmup": warmup,
+        "backend": backend,
+        "seconds": round(seconds, 2),
+        "start": start,
+        "end": end,
+        "rss_growth_bytes": end["rss"] - start["rss"],
+        "gl_error": error,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -132,11 +159,17 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result))
         return 0
     mib = 1 / 2**20
-    print(f"{result['renders']} renders on {result['backend']} in {result['seconds']} s (warm-up {result['warmup']})")
+    print(
+        f"{result['renders']} renders on {result['backend']} in {result['seconds']} s (warm-up {result['warmup']})"
+    )
     for when in ("start", "end"):
         r = result[when]
-        print(f"  {when:5s}  RSS {r['rss'] * mib:8.1f} MiB   held {r['held']}   driver {r['driver']}")
-    print(f"  RSS growth {result['rss_growth_bytes'] * mib:+.1f} MiB, GL error {result['gl_error']}")
+        print(
+            f"  {when:5s}  RSS {r['rss'] * mib:8.1f} MiB   held {r['held']}   driver {r['driver']}"
+        )
+    print(
+        f"  RSS growth {result['rss_growth_bytes'] * mib:+.1f} MiB, GL error {result['gl_error']}"
+    )
     return 0
 
 

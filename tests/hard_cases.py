@@ -52,7 +52,11 @@ def homogeneous_closed_form(scene: Scene, length: np.ndarray | None = None) -> n
         length = ray_lengths(scene)
     _, r, g, b, a = scene.transfer.points[0]
     with np.errstate(divide="ignore"):
-        alpha = -np.expm1(length / scene.reference_length * np.log1p(-a)) if a < 1 else (length > 0) * 1.0
+        alpha = (
+            -np.expm1(length / scene.reference_length * np.log1p(-a))
+            if a < 1
+            else (length > 0) * 1.0
+        )
     rgba = np.concatenate([alpha[..., None] * (r, g, b), alpha[..., None]], axis=-1)
     background = scene.render.background
     if background is not None:
@@ -63,8 +67,12 @@ def homogeneous_closed_form(scene: Scene, length: np.ndarray | None = None) -> n
 
 def blob_tf(opacity: float = 0.3) -> TransferFunction:
     return TransferFunction(
-        ((0.0, 0.0, 0.0, 0.0, 0.0), (0.3, 0.2, 0.4, 1.0, 0.05 * opacity / 0.3),
-         (0.7, 1.0, 0.6, 0.2, opacity), (1.0, 1.0, 1.0, 1.0, min(1.0, 2 * opacity)))
+        (
+            (0.0, 0.0, 0.0, 0.0, 0.0),
+            (0.3, 0.2, 0.4, 1.0, 0.05 * opacity / 0.3),
+            (0.7, 1.0, 0.6, 0.2, opacity),
+            (1.0, 1.0, 1.0, 1.0, min(1.0, 2 * opacity)),
+        )
     )
 
 
@@ -72,10 +80,20 @@ def blob_volume(size: int = 16, spacing=(1.0, 1.0, 1.0)) -> glvol.Volume:
     return glvol.Volume(glvol.synthetic.blobs(size), spacing=spacing, name=f"blobs {size}")
 
 
-def scene_of(volume: glvol.Volume, camera: Camera, tf: TransferFunction | None = None,
-             width: int = 24, height: int = 24, **render: object) -> Scene:
+def scene_of(
+    volume: glvol.Volume,
+    camera: Camera,
+    tf: TransferFunction | None = None,
+    width: int = 24,
+    height: int = 24,
+    **render: object,
+) -> Scene:
     """A scene with the exact shader-side trilinear filter and no early termination by default."""
     render.setdefault("termination", 1.0)
     render.setdefault("filter", "linear-exact")
-    return Scene(volume=volume, transfer=tf or blob_tf(), camera=camera,
-                 render=RenderSettings(width=width, height=height, **render))  # type: ignore[arg-type]
+    return Scene(
+        volume=volume,
+        transfer=tf or blob_tf(),
+        camera=camera,
+        render=RenderSettings(width=width, height=height, **render),
+    )  # type: ignore[arg-type]

@@ -128,7 +128,9 @@ FIELD_CASES = [
 ]
 
 
-@pytest.mark.parametrize("table, line, needle", FIELD_CASES, ids=[f"{t}:{x}" for t, x, _ in FIELD_CASES])
+@pytest.mark.parametrize(
+    "table, line, needle", FIELD_CASES, ids=[f"{t}:{x}" for t, x, _ in FIELD_CASES]
+)
 def test_bad_scene_field(tmp_path, capsys, table, line, needle):
     key = line.split(" =")[0]
     text = scene_text(with_key(table, line, drop=(key,)))
@@ -136,18 +138,29 @@ def test_bad_scene_field(tmp_path, capsys, table, line, needle):
 
 
 def test_eye_key_errors_are_named(tmp_path, capsys):
-    for line, needle in (("eye = [0, 0]", "[camera] eye"), ('eye = "here"', "[camera] eye"),
-                         ("eye = [0, 0, inf]", "[camera] eye")):
+    for line, needle in (
+        ("eye = [0, 0]", "[camera] eye"),
+        ('eye = "here"', "[camera] eye"),
+        ("eye = [0, 0, inf]", "[camera] eye"),
+    ):
         expect_error(tmp_path, capsys, scene_text(with_key("camera", line, drop=("eye",))), needle)
 
 
 def test_orthographic_needs_ortho_height_and_rejects_fov(tmp_path, capsys):
     ortho = with_key("camera", 'projection = "orthographic"')
     expect_error(tmp_path, capsys, scene_text(ortho), "[camera] ortho_height")
-    expect_error(tmp_path, capsys, scene_text(with_key("camera", 'projection = "orthographic"\northo_height = 0')),
-                 "[camera] ortho_height")
-    expect_error(tmp_path, capsys, scene_text(with_key("camera", 'projection = "orthographic"\northo_height = 5\nfov = 30')),
-                 "[camera] fov")
+    expect_error(
+        tmp_path,
+        capsys,
+        scene_text(with_key("camera", 'projection = "orthographic"\northo_height = 0')),
+        "[camera] ortho_height",
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        scene_text(with_key("camera", 'projection = "orthographic"\northo_height = 5\nfov = 30')),
+        "[camera] fov",
+    )
 
 
 TF_CASES = [
@@ -170,7 +183,13 @@ TF_CASES = [
 
 @pytest.mark.parametrize("line, needle", TF_CASES, ids=[c[0] for c in TF_CASES])
 def test_bad_transfer_points(tmp_path, capsys, line, needle):
-    expect_error(tmp_path, capsys, scene_text(with_key("transfer", line, drop=("points",))), "[transfer]", needle)
+    expect_error(
+        tmp_path,
+        capsys,
+        scene_text(with_key("transfer", line, drop=("points",))),
+        "[transfer]",
+        needle,
+    )
 
 
 TABLE_CASES = [
@@ -183,9 +202,9 @@ TABLE_CASES = [
     ("[light]\ndirection = [0, 0, 1]\n", "[[light]]"),
     ("[[clip]]\nnormal = [0, 0, 0]\n", "[[clip]] normal"),
     ("[[clip]]\noffset = nan\n", ("[[clip]]", "offset")),
-    ("[[clip]]\noffset = \"x\"\n", ("[[clip]]", "offset")),
+    ('[[clip]]\noffset = "x"\n', ("[[clip]]", "offset")),
     ("[[mesh]]\ncolor = [1, 1, 1]\n", "[[mesh]][0] path"),
-    ("[[mesh]]\npath = \"missing.ply\"\n", "missing.ply"),
+    ('[[mesh]]\npath = "missing.ply"\n', "missing.ply"),
     ("[[iso]]\nvalue = nan\n", "[[iso]]"),
     ("[[iso]]\nvalue = 0.5\nopacity = 2\n", "[[iso]] opacity"),
     ("[[iso]]\nvalue = 0.5\ncolor = [0, 0, 5]\n", "[[iso]] color"),
@@ -194,29 +213,59 @@ TABLE_CASES = [
 ]
 
 
-@pytest.mark.parametrize("extra, needle", TABLE_CASES, ids=[c[0].split("\n")[0] + c[0].split("\n")[1] for c in TABLE_CASES])
+@pytest.mark.parametrize(
+    "extra, needle",
+    TABLE_CASES,
+    ids=[c[0].split("\n")[0] + c[0].split("\n")[1] for c in TABLE_CASES],
+)
 def test_bad_array_tables(tmp_path, capsys, extra, needle):
     needles = needle if isinstance(needle, tuple) else (needle,)
     expect_error(tmp_path, capsys, scene_text(BASE, extra), *needles)
 
 
 def test_structural_errors(tmp_path, capsys):
-    expect_error(tmp_path, capsys, scene_text({k: v for k, v in BASE.items() if k != "volume"}), "[volume]")
-    expect_error(tmp_path, capsys, scene_text({k: v for k, v in BASE.items() if k != "transfer"}), "[transfer]")
+    expect_error(
+        tmp_path, capsys, scene_text({k: v for k, v in BASE.items() if k != "volume"}), "[volume]"
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        scene_text({k: v for k, v in BASE.items() if k != "transfer"}),
+        "[transfer]",
+    )
     expect_error(tmp_path, capsys, scene_text(with_key("render", 'mode = "iso"')), "[[iso]]")
-    expect_error(tmp_path, capsys, scene_text(with_key("volume", 'path = "v.npy"')), "exactly one of path or synthetic")
+    expect_error(
+        tmp_path,
+        capsys,
+        scene_text(with_key("volume", 'path = "v.npy"')),
+        "exactly one of path or synthetic",
+    )
     expect_error(tmp_path, capsys, "volume = 5\n", "[volume]")
     expect_error(tmp_path, capsys, scene_text(BASE) + "[render\n", "invalid TOML")
 
 
 # ------------------------------------------------------------------ files
 
+
 def npy_scene(tmp_path: Path, name: str = "v.npy", extra: str = "") -> str:
-    return scene_text(with_key("volume", f'path = "{name}"' + (f"\n{extra}" if extra else ""), drop=("synthetic", "size")))
+    return scene_text(
+        with_key(
+            "volume",
+            f'path = "{name}"' + (f"\n{extra}" if extra else ""),
+            drop=("synthetic", "size"),
+        )
+    )
 
 
 def test_missing_volume_file(tmp_path, capsys):
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "nothing.npy"), "nothing.npy", "not found", error=VolumeError)
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "nothing.npy"),
+        "nothing.npy",
+        "not found",
+        error=VolumeError,
+    )
 
 
 def test_truncated_npy(tmp_path, capsys):
@@ -227,7 +276,9 @@ def test_truncated_npy(tmp_path, capsys):
     (tmp_path / "v.npy").write_bytes(data[:40])  # cut inside the header
     expect_error(tmp_path, capsys, npy_scene(tmp_path), "v.npy", error=VolumeError)
     (tmp_path / "v.npy").write_bytes(b"not an npy file at all")
-    expect_error(tmp_path, capsys, npy_scene(tmp_path), "v.npy", "not a valid .npy", error=VolumeError)
+    expect_error(
+        tmp_path, capsys, npy_scene(tmp_path), "v.npy", "not a valid .npy", error=VolumeError
+    )
 
 
 def test_pickled_npy_is_refused_without_unpickling(tmp_path, capsys):
@@ -270,32 +321,83 @@ def test_raw_size_must_match_shape_times_dtype(tmp_path, capsys):
     np.zeros((4, 5, 6), np.uint16).tofile(tmp_path / "v.raw")
     ok = npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]\ndtype = "uint16"')
     assert Scene.load(_write(tmp_path, ok)).volume.shape == (4, 5, 6)
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 7]\ndtype = "uint16"'),
-                 "v.raw", "240 bytes", error=VolumeError)
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]\ndtype = "float32"'),
-                 "v.raw", error=VolumeError)
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]'), "v.raw", "dtype")
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [4, 5]\ndtype = "uint16"'), "[volume] shape")
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [4, 0, 6]\ndtype = "uint16"'), "[volume] shape")
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]\ndtype = "int64"'), "[volume] dtype")
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]\ndtype = "uint16"\nbyte_order = "middle"'),
-                 "[volume] byte_order")
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.raw", 'shape = [100000, 100000, 100000]\ndtype = "uint16"'),
-                 "v.raw", "header claims", error=VolumeError)
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 7]\ndtype = "uint16"'),
+        "v.raw",
+        "240 bytes",
+        error=VolumeError,
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]\ndtype = "float32"'),
+        "v.raw",
+        error=VolumeError,
+    )
+    expect_error(
+        tmp_path, capsys, npy_scene(tmp_path, "v.raw", "shape = [4, 5, 6]"), "v.raw", "dtype"
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "v.raw", 'shape = [4, 5]\ndtype = "uint16"'),
+        "[volume] shape",
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "v.raw", 'shape = [4, 0, 6]\ndtype = "uint16"'),
+        "[volume] shape",
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]\ndtype = "int64"'),
+        "[volume] dtype",
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "v.raw", 'shape = [4, 5, 6]\ndtype = "uint16"\nbyte_order = "middle"'),
+        "[volume] byte_order",
+    )
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, "v.raw", 'shape = [100000, 100000, 100000]\ndtype = "uint16"'),
+        "v.raw",
+        "header claims",
+        error=VolumeError,
+    )
     np.save(tmp_path / "v.npy", np.zeros((2, 2, 2), np.float32))
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, "v.npy", 'shape = [2, 2, 2]'), "only for .raw")
+    expect_error(
+        tmp_path, capsys, npy_scene(tmp_path, "v.npy", "shape = [2, 2, 2]"), "only for .raw"
+    )
 
 
 def test_big_endian_raw_and_npy_read_as_the_same_numbers(tmp_path):
     data = (np.arange(60, dtype=np.float32) - 30.5).reshape(3, 4, 5)
     data.astype(">f4").tofile(tmp_path / "v.raw")
-    scene = Scene.load(_write(tmp_path, npy_scene(tmp_path, "v.raw", 'shape = [3, 4, 5]\ndtype = "float32"\nbyte_order = "big"')))
+    scene = Scene.load(
+        _write(
+            tmp_path,
+            npy_scene(
+                tmp_path, "v.raw", 'shape = [3, 4, 5]\ndtype = "float32"\nbyte_order = "big"'
+            ),
+        )
+    )
     np.testing.assert_array_equal(scene.volume.data, data)
     np.save(tmp_path / "b.npy", data.astype(">f4"))
-    np.testing.assert_array_equal(Scene.load(_write(tmp_path, npy_scene(tmp_path, "b.npy"))).volume.data, data)
+    np.testing.assert_array_equal(
+        Scene.load(_write(tmp_path, npy_scene(tmp_path, "b.npy"))).volume.data, data
+    )
     np.save(tmp_path / "i.npy", data.astype(">i2"))
-    np.testing.assert_array_equal(Scene.load(_write(tmp_path, npy_scene(tmp_path, "i.npy"))).volume.data,
-                                  data.astype(np.int16))
+    np.testing.assert_array_equal(
+        Scene.load(_write(tmp_path, npy_scene(tmp_path, "i.npy"))).volume.data,
+        data.astype(np.int16),
+    )
 
 
 @pytest.mark.parametrize(
@@ -313,7 +415,19 @@ def test_big_endian_raw_and_npy_read_as_the_same_numbers(tmp_path):
         (np.float32(3.0), "3-D"),
         (np.full((2, 2, 2), 1e300), "float32 range"),
     ],
-    ids=["4-D", "2-D", "0-size", "0-size-2", "complex", "bool", "int64", "float16", "structured", "0-d", "f64-overflow"],
+    ids=[
+        "4-D",
+        "2-D",
+        "0-size",
+        "0-size-2",
+        "complex",
+        "bool",
+        "int64",
+        "float16",
+        "structured",
+        "0-d",
+        "f64-overflow",
+    ],
 )
 def test_unusable_arrays_in_npy_files(tmp_path, capsys, array, needle):
     np.save(tmp_path / "v.npy", array)
@@ -326,16 +440,32 @@ def test_nonfinite_voxels_are_an_error_unless_a_policy_is_set(tmp_path, capsys, 
     data[2, 1, 0] = bad
     data[2, 2, 2] = np.nan
     np.save(tmp_path / "v.npy", data)
-    expect_error(tmp_path, capsys, npy_scene(tmp_path), "v.npy", "2 non-finite", "[2, 1, 0]", "nonfinite",
-                 error=VolumeError)
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path),
+        "v.npy",
+        "2 non-finite",
+        "[2, 1, 0]",
+        "nonfinite",
+        error=VolumeError,
+    )
     finite = data[np.isfinite(data)]
     for policy, fill in (("zero", 0.0), ("min", finite.min()), ("max", finite.max())):
-        volume = Scene.load(_write(tmp_path, npy_scene(tmp_path, extra=f'nonfinite = "{policy}"'))).volume
+        volume = Scene.load(
+            _write(tmp_path, npy_scene(tmp_path, extra=f'nonfinite = "{policy}"'))
+        ).volume
         assert volume.data[2, 1, 0] == fill and volume.data[2, 2, 2] == fill
         assert np.all(np.isfinite(volume.data))
     data[...] = np.nan
     np.save(tmp_path / "v.npy", data)
-    expect_error(tmp_path, capsys, npy_scene(tmp_path, extra='nonfinite = "zero"'), "every voxel", error=VolumeError)
+    expect_error(
+        tmp_path,
+        capsys,
+        npy_scene(tmp_path, extra='nonfinite = "zero"'),
+        "every voxel",
+        error=VolumeError,
+    )
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -396,7 +526,9 @@ def test_failed_render_writes_no_output(tmp_path, capsys):
     path = tmp_path / "scene.toml"
     np.save(tmp_path / "v.npy", np.zeros((1, 1, 20000), np.uint8))
     path.write_text(npy_scene(tmp_path))
-    code = cli.main(["render", str(path), "-o", str(tmp_path / "o.exr"), "--depth", str(tmp_path / "d.exr")])
+    code = cli.main(
+        ["render", str(path), "-o", str(tmp_path / "o.exr"), "--depth", str(tmp_path / "d.exr")]
+    )
     err = capsys.readouterr().err
     if "no OpenGL" in err or "EGL" in err and "context" in err:
         pytest.skip(err)
@@ -414,13 +546,16 @@ def test_output_folder_missing_and_unwritable(tmp_path, capsys, monkeypatch):
     locked.chmod(0o500)
     try:
         if os.access(locked, os.W_OK):  # root writes anywhere: make the OS say no
+
             def refuse(*args, dir=None, **kwargs):
                 raise PermissionError(13, "Permission denied", str(dir))
 
             monkeypatch.setattr(io.tempfile, "mkstemp", refuse)
         code = cli.main(["render", str(path), "-o", str(locked / "o.png"), "--reference"])
         err = capsys.readouterr().err
-        assert code == 2 and err.count("\n") == 1 and "Traceback" not in err and "locked" in err, err
+        assert code == 2 and err.count("\n") == 1 and "Traceback" not in err and "locked" in err, (
+            err
+        )
         assert list(locked.iterdir()) == []
     finally:
         locked.chmod(0o700)
@@ -432,7 +567,17 @@ def test_cli_flags(tmp_path, capsys):
         (["render"], "scene"),
         (["render", str(path)], "-o/--output"),
         (["render", str(path), "-o", str(tmp_path / "o.jpg")], ".png or .exr"),
-        (["render", str(path), "-o", str(tmp_path / "o.png"), "--depth", str(tmp_path / "d.png")], "depth"),
+        (
+            [
+                "render",
+                str(path),
+                "-o",
+                str(tmp_path / "o.png"),
+                "--depth",
+                str(tmp_path / "d.png"),
+            ],
+            "depth",
+        ),
         (["render", str(path), "-o", str(tmp_path / "o.png"), "--aov", "normals=n.exr"], "--aov"),
         (["render", str(path), "-o", str(tmp_path / "o.png"), "--aov", "steps"], "--aov"),
         (["render", str(path), "-o", str(tmp_path / "o.png"), "--backend", "vulkan"], "backend"),
@@ -440,7 +585,10 @@ def test_cli_flags(tmp_path, capsys):
     ):
         code = cli.main(argv)
         err = capsys.readouterr().err
-        assert code == 2 and err.count("\n") == 1 and needle in err and "Traceback" not in err, (argv, err)
+        assert code == 2 and err.count("\n") == 1 and needle in err and "Traceback" not in err, (
+            argv,
+            err,
+        )
     assert not any(p.suffix in (".png", ".jpg", ".exr") for p in tmp_path.iterdir())
 
 

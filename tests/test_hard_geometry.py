@@ -41,8 +41,12 @@ def test_rays_exactly_along_faces_edges_and_through_corners(renderer):
 def test_rays_that_just_miss_the_box(renderer):
     """Same grid, box shrunk by 1e-6 of its size: the outer rays miss by
     7.5e-6 world units (15 float32 ulps) and must be exactly empty."""
-    scene = homogeneous(0.1, Camera(**ORTHO_Z, ortho_height=16.0), shape=(15, 15, 15),
-                        spacing=(1 - 1e-6, 1 - 1e-6, 1.0))
+    scene = homogeneous(
+        0.1,
+        Camera(**ORTHO_Z, ortho_height=16.0),
+        shape=(15, 15, 15),
+        spacing=(1 - 1e-6, 1 - 1e-6, 1.0),
+    )
     image = renderer.render(scene)
     border = np.zeros((16, 16), bool)
     border[[0, -1], :] = border[:, [0, -1]] = True
@@ -53,10 +57,14 @@ def test_rays_that_just_miss_the_box(renderer):
 def test_axis_parallel_ray_through_the_centre(renderer):
     """Odd image, eye on the z axis: the centre pixel's direction is exactly
     (0, 0, -1), two zero components in the slab test; length = nz = 12."""
-    scene = homogeneous(0.2, Camera(eye=(0, 0, 40), fov=40.0), shape=(12, 10, 8), width=17, height=17)
+    scene = homogeneous(
+        0.2, Camera(eye=(0, 0, 40), fov=40.0), shape=(12, 10, 8), width=17, height=17
+    )
     image = renderer.render(scene)
     assert image[8, 8, 3] == pytest.approx(1 - 0.8**12, abs=TOLERANCE["closed_form"])
-    np.testing.assert_allclose(image, homogeneous_closed_form(scene), atol=TOLERANCE["closed_form_oblique"])
+    np.testing.assert_allclose(
+        image, homogeneous_closed_form(scene), atol=TOLERANCE["closed_form_oblique"]
+    )
 
 
 @pytest.mark.parametrize("axis", [0, 1, 2])
@@ -69,8 +77,11 @@ def test_rays_along_every_face_orientation_in_perspective(renderer, axis):
     up = np.zeros(3)
     up[(axis + 2) % 3] = 1.0
     scene = homogeneous(0.2, Camera(eye=tuple(eye), target=(0, 0, 0), up=tuple(up), fov=50.0))
-    np.testing.assert_allclose(renderer.render(scene), homogeneous_closed_form(scene),
-                               atol=TOLERANCE["closed_form_oblique"])
+    np.testing.assert_allclose(
+        renderer.render(scene),
+        homogeneous_closed_form(scene),
+        atol=TOLERANCE["closed_form_oblique"],
+    )
 
 
 # ------------------------------------------------------------------ eye placement
@@ -88,9 +99,15 @@ EYES = {
     "1e-5 outside a face": dict(eye=(0, 0, H + 1e-5), target=(0, 0, 0), fov=60.0),
     "1e-3 outside, wide": dict(eye=(1, 1, H + 1e-3), target=(0, 0, 0), fov=120.0),
     "1e4 box sizes away": dict(eye=(1e5, 6e4, 1.6e5), target=(0, 0, 0), fov=0.006),
-    "ortho plane inside": dict(eye=(1, 0, 0), target=(-1, -0.3, -0.2), projection="orthographic", ortho_height=20.0),
-    "ortho plane on a face": dict(eye=(0, 0, H), target=(0, 0, 0), projection="orthographic", ortho_height=20.0),
-    "ortho plane beyond the box": dict(eye=(0, 0, -20), target=(0, 0, -40), projection="orthographic", ortho_height=20.0),
+    "ortho plane inside": dict(
+        eye=(1, 0, 0), target=(-1, -0.3, -0.2), projection="orthographic", ortho_height=20.0
+    ),
+    "ortho plane on a face": dict(
+        eye=(0, 0, H), target=(0, 0, 0), projection="orthographic", ortho_height=20.0
+    ),
+    "ortho plane beyond the box": dict(
+        eye=(0, 0, -20), target=(0, 0, -40), projection="orthographic", ortho_height=20.0
+    ),
 }
 
 
@@ -125,7 +142,9 @@ def test_eye_placement_matches_reference(renderer, name):
     np.testing.assert_array_equal(np.isfinite(depth), finite)
     if finite.any():
         err = np.abs(depth[finite] - ref_depth[finite])
-        assert np.all(err <= TOLERANCE["depth"] * np.maximum(1.0, 2e-2 * ref_depth[finite])), err.max()
+        assert np.all(err <= TOLERANCE["depth"] * np.maximum(1.0, 2e-2 * ref_depth[finite])), (
+            err.max()
+        )
 
 
 # ------------------------------------------------------------------ tiny and extreme volumes
@@ -152,7 +171,9 @@ def test_tiny_volumes_and_extreme_spacing(renderer, shape, spacing, eye):
     compare_images(renderer.render(scene), expected, TOLERANCE["closed_form_oblique"])
     data = glvol.synthetic.blobs(16)[: shape[0], : shape[1], : shape[2]]
     structured = scene_of(glvol.Volume(data, spacing=spacing), camera, width=20, height=20)
-    compare_images(renderer.render(structured), glvol.reference.render(structured), TOLERANCE["same_step"])
+    compare_images(
+        renderer.render(structured), glvol.reference.render(structured), TOLERANCE["same_step"]
+    )
 
 
 # ------------------------------------------------------------------ image shapes
@@ -170,7 +191,9 @@ def test_small_and_non_square_images(renderer, width, height):
 @pytest.mark.parametrize("width, height", [(1, 4096), (4096, 1)])
 def test_one_by_4096_images(renderer, width, height):
     """Every pixel vs the closed form of a homogeneous 2x2x2 box (ortho)."""
-    camera = Camera(eye=(0.3, 0.2, 50), projection="orthographic", ortho_height=3.0 if height > 1 else 0.01)
+    camera = Camera(
+        eye=(0.3, 0.2, 50), projection="orthographic", ortho_height=3.0 if height > 1 else 0.01
+    )
     scene = homogeneous(0.4, camera, shape=(2, 2, 2), width=width, height=height)
     expected = homogeneous_closed_form(scene)
     assert 0 < np.mean(expected[..., 3] > 0) < 1
@@ -199,7 +222,9 @@ def test_4096_by_4096_image(renderer):
     alpha = image[..., 3]
     np.testing.assert_array_equal(alpha > 0, inside[:, None] & inside[None, :])
     covered = image[alpha > 0]
-    np.testing.assert_allclose(covered, np.broadcast_to([0.64, 0.32, 0.16, 0.8], covered.shape), atol=1e-6)
+    np.testing.assert_allclose(
+        covered, np.broadcast_to([0.64, 0.32, 0.16, 0.8], covered.shape), atol=1e-6
+    )
 
 
 # ------------------------------------------------------------------ symmetry
@@ -221,7 +246,9 @@ def test_mirrored_camera_gives_the_mirrored_image(renderer, mode, projection):
     tf = TransferFunction(((0.0, 0, 0, 0, 0), (2.0, 0.3, 0.6, 1.0, 0.1), (6.0, 1.0, 0.8, 0.3, 0.5)))
     extra = dict(fov=40.0) if projection == "perspective" else dict(ortho_height=22.0)
     base = Camera(eye=(9.0, 5.0, 25.0), target=(1.0, -0.5, 0.0), projection=projection, **extra)
-    mirror_x = Camera(eye=(-9.0, 5.0, 25.0), target=(-1.0, -0.5, 0.0), projection=projection, **extra)
+    mirror_x = Camera(
+        eye=(-9.0, 5.0, 25.0), target=(-1.0, -0.5, 0.0), projection=projection, **extra
+    )
     mirror_y = Camera(eye=(9.0, -5.0, 25.0), target=(1.0, 0.5, 0.0), projection=projection, **extra)
     a = renderer.render(_sphere_scene(base, mode=mode).replace(transfer=tf))
     b = renderer.render(_sphere_scene(mirror_x, mode=mode).replace(transfer=tf))
@@ -238,7 +265,9 @@ def test_face_aligned_image_is_symmetric(renderer):
     from glvol.transfer import TransferFunction
 
     volume = glvol.Volume(glvol.synthetic.sphere(15))
-    tf = TransferFunction(((-3.0, 0.5, 0.5, 0.5, 0.2), (0.0, 0.5, 0.5, 0.5, 0.2), (6.0, 1, 1, 1, 0.6)))
+    tf = TransferFunction(
+        ((-3.0, 0.5, 0.5, 0.5, 0.2), (0.0, 0.5, 0.5, 0.5, 0.2), (6.0, 1, 1, 1, 0.6))
+    )
     scene = scene_of(volume, Camera(**ORTHO_Z, ortho_height=16.0), tf, width=16, height=16)
     image = renderer.render(scene)
     for flipped in (image[::-1], image[:, ::-1], image.transpose(1, 0, 2)):

@@ -12,7 +12,15 @@ from glvol.camera import Camera
 from glvol.scene import RenderSettings, Scene
 from glvol.transfer import TransferFunction
 
-from .hard_cases import COLOR, blob_tf, blob_volume, homogeneous, homogeneous_closed_form, ray_lengths, scene_of
+from .hard_cases import (
+    COLOR,
+    blob_tf,
+    blob_volume,
+    homogeneous,
+    homogeneous_closed_form,
+    ray_lengths,
+    scene_of,
+)
 from .helpers import TOLERANCE, compare_images
 
 pytestmark = pytest.mark.gl
@@ -29,14 +37,18 @@ ORTHO_Z = Camera(eye=(0.0, 0.0, 100.0), projection="orthographic", ortho_height=
 def test_opacity_exactly_one_is_opaque_on_contact(renderer, step, jitter):
     """a = 1: sigma = inf, so every ray that meets the box shows c with
     alpha 1, and depth is the entry distance (no log(0) NaN anywhere)."""
-    scene = homogeneous(1.0, OBLIQUE, width=24, height=20, step=step, jitter=jitter, termination=0.99)
+    scene = homogeneous(
+        1.0, OBLIQUE, width=24, height=20, step=step, jitter=jitter, termination=0.99
+    )
     image, depth = renderer.render(scene, depth=True)
     lengths = ray_lengths(scene)
     hit = lengths > 0
     assert hit.any() and (~hit).any()
     # A ray may graze the box over a length below the dropped-piece epsilon
     # (1e-5 step): only those may be empty; measured none in this view.
-    np.testing.assert_array_equal(image[hit], np.broadcast_to([*np.float32(COLOR), 1.0], image[hit].shape))
+    np.testing.assert_array_equal(
+        image[hit], np.broadcast_to([*np.float32(COLOR), 1.0], image[hit].shape)
+    )
     assert np.all(image[~hit] == 0)
     ref_depth = glvol.reference.render(scene, depth=True)[1]
     np.testing.assert_array_equal(np.isfinite(depth), hit)
@@ -72,9 +84,12 @@ def test_one_partial_piece_through_a_thin_slab(renderer, a, step):
     less at every step (a itself was rounded to float32 before the log)."""
     L = 0.05
     tf = TransferFunction(((0.0, *COLOR, a), (1.0, *COLOR, a)), reference_step=1.0 / L)
-    scene = Scene(volume=glvol.Volume(np.full((1, 4, 4), 0.5, np.float32), spacing=(1.0, 1.0, L)), transfer=tf,
-                  camera=Camera(eye=(0, 0, 10), projection="orthographic", ortho_height=2.0),
-                  render=RenderSettings(width=2, height=2, step=step / L, termination=1.0))
+    scene = Scene(
+        volume=glvol.Volume(np.full((1, 4, 4), 0.5, np.float32), spacing=(1.0, 1.0, L)),
+        transfer=tf,
+        camera=Camera(eye=(0, 0, 10), projection="orthographic", ortho_height=2.0),
+        render=RenderSettings(width=2, height=2, step=step / L, termination=1.0),
+    )
     assert scene.reference_length == pytest.approx(1.0)
     alpha = 1.0 if a == 1.0 else 1 - (1 - a) ** L
     expected = np.broadcast_to([*(np.array(COLOR) * alpha), alpha], (2, 2, 4))
@@ -89,13 +104,20 @@ def test_zero_opacity_everywhere_is_exactly_empty(renderer):
         image, depth = renderer.render(scene, depth=True)
         assert np.all(image == 0.0) and np.all(np.isposinf(depth)), mode
         image = renderer.render(scene.with_render(background=(0.25, 0.5, 1.0)))
-        assert np.array_equal(image, np.broadcast_to(np.float32([0.25, 0.5, 1.0, 1.0]), image.shape)), mode
+        assert np.array_equal(
+            image, np.broadcast_to(np.float32([0.25, 0.5, 1.0, 1.0]), image.shape)
+        ), mode
 
 
 # ------------------------------------------------------------------ step transfer functions
 
 STEP_TF = TransferFunction(
-    ((0.0, 1.0, 0.0, 0.0, 0.1), (0.5, 1.0, 0.0, 0.0, 0.1), (0.5, 0.0, 0.0, 1.0, 0.6), (1.0, 0.0, 0.0, 1.0, 0.6))
+    (
+        (0.0, 1.0, 0.0, 0.0, 0.1),
+        (0.5, 1.0, 0.0, 0.0, 0.1),
+        (0.5, 0.0, 0.0, 1.0, 0.6),
+        (1.0, 0.0, 0.0, 1.0, 0.6),
+    )
 )
 
 
@@ -109,9 +131,12 @@ def test_step_tf_with_coincident_points(renderer, mode):
     are blended by the table's linear filter: none here.)"""
     data = np.full((16, 16, 16), 0.25, np.float32)
     data[:, :, 8:] = 0.75
-    scene = Scene(volume=glvol.Volume(data), transfer=STEP_TF, camera=ORTHO_Z.__class__(
-        eye=(0, 0, 100), projection="orthographic", ortho_height=16.0),
-        render=RenderSettings(width=16, height=16, mode=mode, filter="nearest", termination=1.0))
+    scene = Scene(
+        volume=glvol.Volume(data),
+        transfer=STEP_TF,
+        camera=ORTHO_Z.__class__(eye=(0, 0, 100), projection="orthographic", ortho_height=16.0),
+        render=RenderSettings(width=16, height=16, mode=mode, filter="nearest", termination=1.0),
+    )
     image = renderer.render(scene)
     for columns, (r, g, b, a) in ((slice(0, 8), (1, 0, 0, 0.1)), (slice(8, 16), (0, 0, 1, 0.6))):
         alpha = 1 - (1 - a) ** 16 if mode == "dvr" else a
@@ -138,7 +163,9 @@ def test_forty_thousand_samples_do_not_drift(renderer):
     camera = Camera(eye=(0, 0, 1000), projection="orthographic", ortho_height=2.0)
     errors = {}
     for step in (0.1, 0.01):
-        scene = homogeneous(1e-4, camera, shape=(4, 4, 4), spacing=(1, 1, 100), width=4, height=4, step=step)
+        scene = homogeneous(
+            1e-4, camera, shape=(4, 4, 4), spacing=(1, 1, 100), width=4, height=4, step=step
+        )
         out = renderer.render_outputs(scene, aov=("steps",))
         expected = homogeneous_closed_form(scene)
         assert expected[0, 0, 3] == pytest.approx(1 - (1 - 1e-4) ** 400, rel=1e-12)
@@ -198,7 +225,10 @@ def test_negative_float_and_int16_data(renderer, mode):
     (-1000 .. 1000 stored shifted in uint16) with nearest (exact texels)."""
     field = glvol.synthetic.blobs(16) * 2000.0 - 1000.0
     tf = TransferFunction(((-1000.0, 0, 0, 1, 0.3), (-200.0, 0, 1, 0, 0.0), (1000.0, 1, 1, 0, 0.5)))
-    for data, flt in ((field.astype(np.float32), "linear-exact"), (field.astype(np.int16), "nearest")):
+    for data, flt in (
+        (field.astype(np.float32), "linear-exact"),
+        (field.astype(np.int16), "nearest"),
+    ):
         scene = _range_scene(data, tf, mode=mode, filter=flt)
         gpu, ref = renderer.render(scene), glvol.reference.render(scene)
         compare_images(gpu, ref, TOLERANCE["same_step"])
@@ -214,8 +244,12 @@ def test_int16_extremes_map_exactly(renderer):
     camera = Camera(eye=(0, 0, 100), projection="orthographic", ortho_height=2.0)
     for value, alpha in ((32767, 1.0), (-32768, 0.0), (0, 32768 / 65535)):
         data = np.full((2, 2, 2), value, np.int16)
-        scene = Scene(volume=glvol.Volume(data), transfer=tf, camera=camera,
-                      render=RenderSettings(width=4, height=4, mode="mip", filter="nearest"))
+        scene = Scene(
+            volume=glvol.Volume(data),
+            transfer=tf,
+            camera=camera,
+            render=RenderSettings(width=4, height=4, mode="mip", filter="nearest"),
+        )
         image = renderer.render(scene)
         np.testing.assert_allclose(image[..., 3], alpha, atol=2e-6)
 
@@ -224,7 +258,9 @@ def test_constant_volumes_every_mode(renderer):
     """A constant volume is a homogeneous medium (dvr closed form) and has
     max = min = mean = the constant (mip/minip/average: TF(v) on every hit)."""
     scene = homogeneous(0.3, OBLIQUE, shape=(5, 6, 7), width=24, height=20)
-    compare_images(renderer.render(scene), homogeneous_closed_form(scene), TOLERANCE["closed_form_oblique"])
+    compare_images(
+        renderer.render(scene), homogeneous_closed_form(scene), TOLERANCE["closed_form_oblique"]
+    )
     hit = ray_lengths(scene) > 0
     for mode in ("mip", "minip", "average"):
         image = renderer.render(scene.with_render(mode=mode))
@@ -243,17 +279,24 @@ def test_first_and_last_partial_pieces_count_their_true_length(renderer, step, j
     do not divide the ray lengths, jitter shifting the entry piece: the
     result is the closed form for every pixel.  A last piece counted as a
     full step would add up to (1 - A) * 0.05 * (1 - f) — a colour fringe."""
-    camera = OBLIQUE if projection == "perspective" else Camera(
-        eye=(14.0, 10.0, 30.0), projection="orthographic", ortho_height=30.0)
+    camera = (
+        OBLIQUE
+        if projection == "perspective"
+        else Camera(eye=(14.0, 10.0, 30.0), projection="orthographic", ortho_height=30.0)
+    )
     scene = homogeneous(0.05, camera, width=24, height=20, step=step, jitter=jitter)
-    compare_images(renderer.render(scene), homogeneous_closed_form(scene), TOLERANCE["closed_form_oblique"])
+    compare_images(
+        renderer.render(scene), homogeneous_closed_form(scene), TOLERANCE["closed_form_oblique"]
+    )
 
 
 @pytest.mark.parametrize("mode", ["dvr", "mip", "minip", "average"])
 def test_jittered_partial_pieces_match_the_reference(renderer, mode):
     scene = scene_of(blob_volume(16), OBLIQUE, step=1.7, jitter=True, mode=mode)
     if mode == "minip":
-        scene = scene.replace(transfer=TransferFunction(((0.0, 1, 0.5, 0, 0.9), (0.2, 0, 0, 1, 0.1))))
+        scene = scene.replace(
+            transfer=TransferFunction(((0.0, 1, 0.5, 0, 0.9), (0.2, 0, 0, 1, 0.1)))
+        )
     compare_images(renderer.render(scene), glvol.reference.render(scene), TOLERANCE["same_step"])
 
 
@@ -271,10 +314,18 @@ def _physical_field(n: int, spacing: float) -> np.ndarray:
 
 def _physical_scene(n: int, reference_step: float, step: float) -> Scene:
     spacing = 128.0 / n
-    tf = TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1, 0.02), (0.8, 1, 0.6, 0.2, 0.1), (1.2, 1, 1, 1, 0.2)),
-                          reference_step=reference_step)
-    return scene_of(glvol.Volume(_physical_field(n, spacing), spacing=(spacing,) * 3),
-                    Camera(eye=(60, 40, 260), fov=40.0), tf, width=32, height=32, step=step)
+    tf = TransferFunction(
+        ((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1, 0.02), (0.8, 1, 0.6, 0.2, 0.1), (1.2, 1, 1, 1, 0.2)),
+        reference_step=reference_step,
+    )
+    return scene_of(
+        glvol.Volume(_physical_field(n, spacing), spacing=(spacing,) * 3),
+        Camera(eye=(60, 40, 260), fov=40.0),
+        tf,
+        width=32,
+        height=32,
+        step=step,
+    )
 
 
 def test_spacing_independence(renderer):
@@ -304,9 +355,12 @@ def test_spacing_independence_is_exact_for_a_homogeneous_medium(renderer):
     for n, ref_step, step in ((8, 1.0, 0.3), (32, 4.0, 1.7)):
         spacing = 32.0 / n
         tf = TransferFunction(((0.0, *COLOR, 0.2), (1.0, *COLOR, 0.2)), reference_step=ref_step)
-        scene = Scene(volume=glvol.Volume(np.full((n, n, n), 0.5, np.float32), spacing=(spacing,) * 3),
-                      transfer=tf, camera=Camera(eye=(28, 20, 60), fov=45.0),
-                      render=RenderSettings(width=24, height=20, step=step, termination=1.0))
+        scene = Scene(
+            volume=glvol.Volume(np.full((n, n, n), 0.5, np.float32), spacing=(spacing,) * 3),
+            transfer=tf,
+            camera=Camera(eye=(28, 20, 60), fov=45.0),
+            render=RenderSettings(width=24, height=20, step=step, termination=1.0),
+        )
         assert scene.reference_length == 4.0
         images.append(renderer.render(scene))
         compare_images(images[-1], homogeneous_closed_form(scene), TOLERANCE["closed_form_oblique"])
@@ -320,15 +374,20 @@ def test_spacing_independence_is_exact_for_a_homogeneous_medium(renderer):
 def test_early_termination_changes_no_pixel_by_more_than_its_bound(renderer, termination):
     """Stopping at A >= 1 - eps leaves out at most the rest, (1 - A) * c <=
     eps per channel (colours <= 1, remaining opacity <= 1 - A)."""
-    scene = scene_of(blob_volume(16), OBLIQUE, tf=TransferFunction(
-        ((0.0, 0, 0, 0, 0), (0.4, 1, 0.5, 0.2, 0.5), (1.0, 1, 1, 1, 1.0))))
+    scene = scene_of(
+        blob_volume(16),
+        OBLIQUE,
+        tf=TransferFunction(((0.0, 0, 0, 0, 0), (0.4, 1, 0.5, 0.2, 0.5), (1.0, 1, 1, 1, 1.0))),
+    )
     full = renderer.render(scene)
     early = renderer.render(scene.with_render(termination=termination))
     eps = 1 - termination
     difference = np.abs(early.astype(np.float64) - full)
     assert difference.max() <= eps + 1e-6, difference.max()
     assert full[..., 3].max() > termination, "some rays must terminate"
-    stopped = renderer.render_outputs(scene.with_render(termination=termination), aov=("steps",)).steps
+    stopped = renderer.render_outputs(
+        scene.with_render(termination=termination), aov=("steps",)
+    ).steps
     assert stopped.sum() < renderer.render_outputs(scene, aov=("steps",)).steps.sum()
 
 
@@ -349,14 +408,23 @@ def test_outputs_are_finite_and_premultiplied(renderer, tf_name, mode):
     colours in [0, 1]) up to 1 ulp of 1 (6e-8: the compensated sums of rgb and
     of T are rounded separately); with a background alpha = 1 and rgb <= 1."""
     for step, jitter in ((0.5, False), (2.3, True)):
-        scene = scene_of(blob_volume(16), OBLIQUE, INVARIANT_TFS[tf_name], mode=mode, step=step, jitter=jitter,
-                         termination=0.99)
+        scene = scene_of(
+            blob_volume(16),
+            OBLIQUE,
+            INVARIANT_TFS[tf_name],
+            mode=mode,
+            step=step,
+            jitter=jitter,
+            termination=0.99,
+        )
         image, depth = renderer.render(scene, depth=True)
         assert np.all(np.isfinite(image))
         assert not np.any(np.isnan(depth)) and np.all(depth > 0)
         alpha = image[..., 3]
         assert alpha.min() >= 0.0 and alpha.max() <= 1.0
         assert np.all(image[..., :3] >= 0.0)
-        assert np.all(image[..., :3] <= alpha[..., None] + 6e-8), (image[..., :3] - alpha[..., None]).max()
+        assert np.all(image[..., :3] <= alpha[..., None] + 6e-8), (
+            image[..., :3] - alpha[..., None]
+        ).max()
         with_bg = renderer.render(scene.with_render(background=(1.0, 1.0, 1.0)))
         assert np.all(with_bg[..., 3] == 1.0) and np.all(with_bg[..., :3] <= 1.0 + 6e-8)

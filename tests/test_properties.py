@@ -24,7 +24,10 @@ pytestmark = pytest.mark.gl
 
 EXAMPLES = int(os.environ.get("GLVOL_PROPERTY_EXAMPLES", "30"))
 CI_SETTINGS = settings(
-    derandomize=True, max_examples=EXAMPLES, deadline=None, database=None,
+    derandomize=True,
+    max_examples=EXAMPLES,
+    deadline=None,
+    database=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 
@@ -66,17 +69,31 @@ def scenes(draw) -> Scene:
     target = np.array(draw(st.tuples(*[st.floats(-0.3, 0.3)] * 3))) * volume.extent
     eye = target + distance * direction
     up = np.array(draw(st.tuples(*[st.floats(-1.0, 1.0)] * 3)))
-    assume(np.linalg.norm(up) > 0.1 and np.linalg.norm(np.cross(up / np.linalg.norm(up), direction)) > 0.05)
+    assume(
+        np.linalg.norm(up) > 0.1
+        and np.linalg.norm(np.cross(up / np.linalg.norm(up), direction)) > 0.05
+    )
     if draw(st.booleans()):
-        camera = Camera(eye=tuple(eye), target=tuple(target), up=tuple(up), fov=draw(st.floats(10.0, 120.0)))
+        camera = Camera(
+            eye=tuple(eye), target=tuple(target), up=tuple(up), fov=draw(st.floats(10.0, 120.0))
+        )
     else:
-        camera = Camera(eye=tuple(eye), target=tuple(target), up=tuple(up), projection="orthographic",
-                        ortho_height=draw(st.floats(0.3, 1.5)) * diag)
+        camera = Camera(
+            eye=tuple(eye),
+            target=tuple(target),
+            up=tuple(up),
+            projection="orthographic",
+            ortho_height=draw(st.floats(0.3, 1.5)) * diag,
+        )
     render = RenderSettings(
         mode=draw(st.sampled_from(["dvr", "mip", "minip", "average"])),
-        width=draw(st.integers(1, 9)), height=draw(st.integers(1, 9)),
-        step=draw(st.floats(0.2, 2.0)), jitter=draw(st.booleans()),
-        filter="linear-exact", tf_resolution=16384, termination=1.0,
+        width=draw(st.integers(1, 9)),
+        height=draw(st.integers(1, 9)),
+        step=draw(st.floats(0.2, 2.0)),
+        jitter=draw(st.booleans()),
+        filter="linear-exact",
+        tf_resolution=16384,
+        termination=1.0,
         background=draw(st.sampled_from([None, (0.2, 0.4, 0.6)])),
     )
     return Scene(volume=volume, transfer=draw(transfer_functions()), render=render, camera=camera)

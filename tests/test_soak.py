@@ -24,9 +24,21 @@ RSS_GROWTH_BOUND = 8 * 2**20
 def test_short_soak_does_not_leak(renderer):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "soak.py"), "--renders", "100", "--warmup", "40", "--json",
-         "--backend", renderer.backend if renderer.backend in ("egl", "osmesa") else "egl"],
-        capture_output=True, text=True, timeout=300, env=env,
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "soak.py"),
+            "--renders",
+            "100",
+            "--warmup",
+            "40",
+            "--json",
+            "--backend",
+            renderer.backend if renderer.backend in ("egl", "osmesa") else "egl",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
     )
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
@@ -59,7 +71,9 @@ def test_two_renderers_in_one_process(renderer):
     other = glvol.Renderer(renderer.backend)
     try:
         np.testing.assert_array_equal(other.render(scene), before)
-        np.testing.assert_array_equal(renderer.render(scene), before)  # first, while the other is current
+        np.testing.assert_array_equal(
+            renderer.render(scene), before
+        )  # first, while the other is current
         third = glvol.Renderer(renderer.backend)
         third.release()  # releases while `other` was current: must not delete other's textures
         np.testing.assert_array_equal(other.render(scene), before)
