@@ -84,6 +84,14 @@ class _OSMesaLoader:
             self._ctx = None
             raise ContextError("osmesa: OSMesaMakeCurrent failed")
 
+    def __enter__(self) -> None:
+        """Make this context current (moderngl calls this from ``with ctx:``)."""
+        if self._ctx and not self._lib.OSMesaMakeCurrent(self._ctx, self._buffer, _GL_UNSIGNED_BYTE, 4, 4):
+            raise ContextError("osmesa: OSMesaMakeCurrent failed")
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
     def load_opengl_function(self, name: str) -> int:
         return self._lib.OSMesaGetProcAddress(name.encode()) or 0
 
@@ -154,6 +162,24 @@ def _create_osmesa() -> HeadlessContext:
     return HeadlessContext(ctx=ctx, backend="osmesa", _osmesa=loader)
 
 
+# EGL (libEGL_mesa) and OSMesa (libOSMesa) are two builds of Mesa sharing
+# one GL dispatch table (libglapi): switching the current context between
+# them corrupts driver state (seen here as GL errors, then a segfault).  A
+# process therefore uses one of the two; the first context made decides.
+_process_family: str | None = None
+
+
+def _claim(backend: str) -> None:
+    global _process_family
+    if _process_family is None:
+        _process_family = backend
+    elif _process_family != backend:
+        raise ContextError(
+            f"{backend}: this process already uses {_process_family} contexts; EGL and OSMesa "
+            "share Mesa's dispatch table and cannot be mixed in one process (use a subprocess)"
+        )
+
+
 def create_context(backend: str = "egl") -> HeadlessContext:
     """Create a headless OpenGL 4.5 core context.
 
@@ -162,16 +188,21 @@ def create_context(backend: str = "egl") -> HeadlessContext:
     backend : {"egl", "osmesa", "auto"}
         ``"auto"`` tries EGL, then OSMesa, and reports every failure.
     """
-    if backend == "egl":
-        return _create_egl()
-    if backend == "osmesa":
-        return _create_osmesa()
+    if backend in ("egl", "osmesa"):
+        _claim(backend)
+        return _create_egl() if backend == "egl" else _create_osmesa()
     if backend == "auto":
         failures = []
-        for make in (_create_egl, _create_osmesa):
+        for name, make in (("egl", _create_egl), ("osmesa", _create_osmesa)):
+            if _process_family not in (None, name):
+                failures.append(f"{name}: skipped, this process uses {_process_family}")
+                continue
             try:
-                return make()
+                context = make()
             except ContextError as exc:
                 failures.append(str(exc))
+                continue
+            _claim(name)
+            return context
         raise ContextError("no headless OpenGL context: tried " + "; ".join(failures))
     raise ContextError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")

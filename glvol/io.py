@@ -205,14 +205,17 @@ def _atomic_write(path: Path, pixels: np.ndarray, channel_names: list[str] | Non
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=directory)
     os.close(fd)
     try:
-        height, width = pixels.shape[:2]
-        channels = 1 if pixels.ndim == 2 else pixels.shape[2]
+        if pixels.ndim == 2:
+            pixels = pixels[..., None]
+        height, width, channels = pixels.shape
         fmt = oiio.UINT8 if pixels.dtype == np.uint8 else oiio.FLOAT
         spec = oiio.ImageSpec(width, height, channels, fmt)
         if channel_names:
             spec.channelnames = tuple(channel_names)
         if channels == 4:
             spec.alpha_channel = 3
+            if fmt == oiio.UINT8:  # we hand PNG straight alpha; OIIO must not divide again
+                spec.attribute("oiio:UnassociatedAlpha", 1)
         out = oiio.ImageOutput.create(tmp)
         if out is None or not out.open(tmp, spec):
             raise GlvolError(f"{path}: cannot write image ({oiio.geterror()})")
@@ -253,10 +256,13 @@ def write_depth(path: str | Path, depth: np.ndarray) -> None:
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """Read an image back as float32 (H, W, C) (used by tests and tools)."""
+    """Read an image back as float32 (H, W, C), channel values as stored
+    (PNG alpha stays straight, not premultiplied on read)."""
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(str(path))
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(str(path), config)
     if inp is None:
         raise GlvolError(f"{path}: cannot read image ({oiio.geterror()})")
     try:

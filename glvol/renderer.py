@@ -84,6 +84,7 @@ class Renderer:
         self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
         self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
         corners, triangles = _box_geometry()
+        self._make_current()
         self._box_vbo = ctx.buffer(corners.tobytes())
         self._box_ibo = ctx.buffer(triangles.tobytes())
         self._programs: dict[Features, tuple[moderngl.Program, moderngl.VertexArray]] = {}
@@ -99,11 +100,27 @@ class Renderer:
 
     # ------------------------------------------------------------------ lifetime
 
+    def _make_current(self) -> None:
+        """Make this renderer's context current and leave it so.
+
+        Several contexts (EGL, OSMesa, a window) may live in one process.
+        moderngl's ``with ctx:`` restores the previous context on exit and
+        does not nest, so glvol makes its context current at each entry point
+        instead of scoping it.
+        """
+        self.ctx.__enter__()
+
     def release(self) -> None:
         """Release every GL object this renderer made, and its context if it owns it."""
         if self._released:
             return
         self._released = True
+        self._make_current()
+        self._release_objects()
+        if self._owned is not None:
+            self._owned.release()
+
+    def _release_objects(self) -> None:
         for program, vao in self._programs.values():
             vao.release()
             program.release()
@@ -114,8 +131,6 @@ class Renderer:
                 obj.release()
         self._volume_texture = self._tf_texture = None
         self._volume = None
-        if self._owned is not None:
-            self._owned.release()
 
     def __enter__(self) -> Renderer:
         return self
@@ -138,15 +153,16 @@ class Renderer:
         """The compiled program for ``features`` (cached per renderer/context)."""
         if features not in self._programs:
             sources = self.source(features)
+            self._make_current()
             try:
                 program = self.ctx.program(
                     vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
                 )
+                vao = self.ctx.vertex_array(
+                    program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
+                )
             except moderngl.Error as exc:
                 raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
-            vao = self.ctx.vertex_array(
-                program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
-            )
             self._programs[features] = (program, vao)
         return self._programs[features]
 
@@ -276,6 +292,10 @@ class Renderer:
         """Render with an explicit feature set (benchmarks use this for variants)."""
         if self._released:
             raise GlvolError("renderer: used after release()")
+        self._make_current()
+        return self._render(scene, features)
+
+    def _render(self, scene: Scene, features: Features) -> RenderOutput:
         if features.mode != "ceiling":
             self.check_supported(scene, features)
         settings = scene.render

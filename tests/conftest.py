@@ -47,15 +47,6 @@ def renderer() -> glvol.Renderer:
     assert r.ctx.error == "GL_NO_ERROR"
 
 
-@pytest.fixture(params=["egl", "osmesa"])
-def any_renderer(request: pytest.FixtureRequest) -> glvol.Renderer:
-    """Each headless backend in turn."""
-    r = get_renderer(request.param)
-    assert r.ctx.error == "GL_NO_ERROR"
-    yield r
-    assert r.ctx.error == "GL_NO_ERROR"
-
-
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     for r in _renderers.values():
         r.release()
