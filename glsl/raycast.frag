@@ -49,7 +49,8 @@ layout(location = LOC_STEPS) out float out_steps;
 bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
     int n_first = int(floor((s_begin - grid) * u_inv_step));
     int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
-    for (int n = n_first; n <= n_last; ++n) {
+    bool stop = false;
+    for (int n = n_first; n <= n_last && !stop; ++n) {
         float sa = grid + float(n) * u_step;
         float sb = sa + u_step;
         float dt = u_step;
@@ -65,11 +66,9 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
         vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
         float value = sample_volume(tc);
         steps += 1;
-        if (mode_step(state, value, tc, ray, sa, dt, partial)) {
-            return true;
-        }
+        stop = mode_step(state, value, tc, ray, sa, dt, partial);
     }
-    return false;
+    return stop;
 }
 
 void main() {

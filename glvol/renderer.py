@@ -92,7 +92,7 @@ class Renderer:
         self._volume: Volume | None = None
         self._volume_texture: moderngl.Texture3D | None = None
         self._tf_key: tuple | None = None
-        self._tf_texture: moderngl.Texture | None = None
+        self._tf_buffer: moderngl.Buffer | None = None
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
         self._released = False
@@ -126,10 +126,10 @@ class Renderer:
             program.release()
         self._programs.clear()
         self._release_target()
-        for obj in (self._volume_texture, self._tf_texture, self._box_vbo, self._box_ibo):
+        for obj in (self._volume_texture, self._tf_buffer, self._box_vbo, self._box_ibo):
             if obj is not None:
                 obj.release()
-        self._volume_texture = self._tf_texture = None
+        self._volume_texture = self._tf_buffer = None
         self._volume = None
 
     def __enter__(self) -> Renderer:
@@ -198,35 +198,27 @@ class Renderer:
         self._volume = volume
         return tex
 
-    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
+    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Buffer, float, float]:
         tf = scene.transfer
         resolution = scene.render.tf_resolution
-        if resolution > self.max_2d_texture_size:
-            raise GlvolError(
-                f"[render] tf_resolution: {resolution} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
-            )
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
         key = (tf.points, tf.reference_step, resolution, ratio)
-        if key != self._tf_key or self._tf_texture is None:
+        if key != self._tf_key or self._tf_buffer is None:
             table = tf.table(resolution, step_ratio=ratio)
-            tex = self._tf_texture
-            if tex is not None and tex.width == resolution:
-                tex.write(table.tobytes())
+            buffer = self._tf_buffer
+            if buffer is not None and buffer.width == resolution:
+                buffer.write(table.tobytes())
             else:
-                if tex is not None:
-                    tex.release()
-                tex = self.ctx.texture((resolution, 1), 4, table.tobytes(), dtype="f4")
-                tex.repeat_x = tex.repeat_y = False
-                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-                self._tf_texture = tex
+                if buffer is not None:
+                    buffer.release()
+                self._tf_buffer = self.ctx.texture((resolution, 1), 4, table.tobytes(), dtype="f4")
+                self._tf_buffer.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._tf_key = key
-        # texel value -> data units -> table coordinate, as one multiply-add
+        # texel value -> data units -> table index, as one multiply-add
         storage = scene.volume.storage
         v0, v1 = tf.value_range
-        scale = (resolution - 1) / (v1 - v0) / resolution
-        a = storage.scale * scale
-        b = (storage.offset - v0) * scale + 0.5 / resolution
-        return self._tf_texture, a, b
+        scale = (resolution - 1) / (v1 - v0)
+        return self._tf_buffer, storage.scale * scale, (storage.offset - v0) * scale
 
     def _release_target(self) -> None:
         for obj in self._target.values():
@@ -310,7 +302,7 @@ class Renderer:
         volume_tex.filter = (
             (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else (moderngl.NEAREST, moderngl.NEAREST)
         )
-        tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        tf_buffer, tf_a, tf_b = self._upload_tf(scene, features)
         target = self._render_target(width, height, features)
         fbo = target["fbo"]
 
@@ -319,6 +311,7 @@ class Renderer:
             u_volume_size=scene.volume.size_xyz,
             u_inv_extent=tuple(1.0 / scene.volume.extent),
             u_tf_map=(tf_a, tf_b),
+            u_tf_last=settings.tf_resolution - 1,
             u_step=scene.world_step,
             u_inv_step=1.0 / scene.world_step,
             u_min_transmittance=1.0 - settings.termination,
@@ -330,7 +323,7 @@ class Renderer:
             if name in program:
                 program[name].value = value
         volume_tex.use(0)
-        tf_tex.use(1)
+        tf_buffer.use(1)
 
         fbo.use()
         fbo.viewport = (0, 0, width, height)

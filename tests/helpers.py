@@ -16,9 +16,9 @@ from glvol.transfer import TransferFunction
 # premultiplied RGBA in [0, 1] unless stated.
 TOLERANCE = {
     # GPU vs reference at the same step, float data, hardware trilinear:
-    # float32 accumulation (~1e-6), the 4096-entry TF table (lerp of the
-    # corrected alpha between entries, ~1e-5 on smooth TFs) and llvmpipe's
-    # float filtering.  Measured max ~2e-5; 1e-4 leaves margin.
+    # float32 accumulation (~1e-6) and the 4096-entry TF table (the shader
+    # lerps the step-corrected alpha between entries, the reference corrects
+    # the exact a: ~1e-5 on smooth TFs).  Measured max ~2e-5; 1e-4 leaves margin.
     "same_step": 1e-4,
     # Same, but storage uint8/uint16: hardware filtering of normalised
     # textures on llvmpipe runs with 8-bit fractional weights (1/256 of a
