@@ -24,6 +24,29 @@ def time_frames(render: Callable[[], Any], ctx: Any, *, warmup: int = 1, repeats
     return statistics.median(times)
 
 
+def time_interleaved(
+    renders: dict[str, Callable[[], Any]], ctx: Any, *, warmup: int = 1, repeats: int = 5
+) -> dict[str, float]:
+    """Best wall time (ms) of each render, measured in interleaved rounds.
+
+    On a shared machine the load changes from second to second; timing the
+    variants in alternation and keeping each one's minimum compares them
+    under the same conditions (the minimum is what the machine can do).
+    """
+    for _ in range(warmup):
+        for render in renders.values():
+            render()
+        ctx.finish()
+    best = {name: float("inf") for name in renders}
+    for _ in range(repeats):
+        for name, render in renders.items():
+            start = time.perf_counter()
+            render()
+            ctx.finish()
+            best[name] = min(best[name], (time.perf_counter() - start) * 1e3)
+    return best
+
+
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
     if not rows:
         return

@@ -17,7 +17,7 @@ from ..renderer import Renderer
 from ..scene import Camera, RenderSettings, Scene
 from ..transfer import TransferFunction
 from ..volume import Volume
-from .common import format_table, time_frames, write_csv
+from .common import format_table, time_interleaved, write_csv
 
 BENCH_TF = TransferFunction(
     ((0.0, 0, 0, 0, 0), (0.2, 0.1, 0.2, 0.8, 0.0), (0.5, 0.2, 0.6, 1.0, 0.02),
@@ -53,8 +53,11 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                         scene, dataclasses.replace(features, aov_steps=True)).steps.sum())
                     ceiling_samples = float(renderer.render_features(
                         scene, dataclasses.replace(ceiling, aov_steps=True)).steps.sum())
-                    ms = time_frames(lambda s=scene, f=features: renderer.render_features(s, f), renderer.ctx)
-                    ms_ceiling = time_frames(lambda s=scene, f=ceiling: renderer.render_features(s, f), renderer.ctx)
+                    times = time_interleaved({
+                        "mode": lambda s=scene, f=features: renderer.render_features(s, f),
+                        "ceiling": lambda s=scene, f=ceiling: renderer.render_features(s, f),
+                    }, renderer.ctx, repeats=3 if quick else 5)
+                    ms, ms_ceiling = times["mode"], times["ceiling"]
                     rate = samples / (ms * 1e-3)
                     rate_ceiling = ceiling_samples / (ms_ceiling * 1e-3)
                     rows.append({
