@@ -114,7 +114,9 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     if mode not in ("dvr", "mip", "minip", "average"):
         raise UnsupportedError(f"reference: mode {mode!r} is not implemented")
     if scene.clips or scene.meshes or settings.shading or settings.shadows or settings.preintegrated:
-        raise UnsupportedError("reference: clip planes, meshes, shading, shadows and pre-integration are not implemented")
+        raise UnsupportedError(
+            "reference: clip planes, meshes, shading, shadows and pre-integration are not implemented"
+        )
     width, height = settings.width, settings.height
     volume = scene.volume
     spacing = np.asarray(volume.spacing, dtype=np.float64)

@@ -11,9 +11,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from dataclasses import dataclass
-import importlib.util
 from pathlib import Path
 
 from .errors import ShaderError

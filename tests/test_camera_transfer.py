@@ -17,7 +17,8 @@ def test_pixel_centres_and_row_zero_at_top():
     expected = np.array([-1.5, 0.5, -1.0]) / np.linalg.norm([-1.5, 0.5, -1.0])
     np.testing.assert_allclose(direction[0, 0], expected, atol=1e-12)
     # the ray passes through the eye: origin - t_offset * dir == eye
-    np.testing.assert_allclose(origin - t_offset[..., None] * direction, np.broadcast_to((0, 0, 10), origin.shape), atol=1e-12)
+    start = origin - t_offset[..., None] * direction
+    np.testing.assert_allclose(start, np.broadcast_to((0, 0, 10), origin.shape), atol=1e-12)
 
 
 def test_orthographic_rays_are_parallel_and_start_on_the_image_plane():

@@ -17,7 +17,8 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_wheel_contains_shaders_and_installed_copy_finds_them(tmp_path):
     wheel_dir = tmp_path / "wheel"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheel_dir), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+         "-w", str(wheel_dir), str(ROOT)],
         check=True, capture_output=True,
     )
     (wheel,) = wheel_dir.glob("glvol-*.whl")
