@@ -115,3 +115,11 @@ def test_background_is_composited_last(renderer):
     over = renderer.render(scene)
     np.testing.assert_allclose(over[..., :3], plain[..., :3] + (1 - plain[..., 3:]) * [0.2, 0.4, 0.6], atol=1e-6)
     assert np.all(over[..., 3] == 1.0)
+
+
+def test_volume_larger_than_the_3d_texture_limit_is_a_clear_error(renderer):
+    limit = renderer.max_3d_texture_size
+    volume = glvol.Volume(np.zeros((1, 1, limit + 1), np.uint8), name="wide")
+    scene = blob_scene(image=4).replace(volume=volume)
+    with pytest.raises(glvol.VolumeError, match=f"{limit + 1} voxels along x exceed GL_MAX_3D_TEXTURE_SIZE"):
+        renderer.render(scene)

@@ -131,3 +131,9 @@ def test_volume_is_a_private_read_only_copy():
     assert volume.data[0, 0, 0] == 0.0
     with pytest.raises(ValueError):
         volume.data[0, 0, 0] = 1.0
+
+
+def test_zero_size_image_is_an_error(tmp_path, capsys):
+    path = write(tmp_path, BASE.replace("width = 8", "width = 0"))
+    code, err = run_cli(capsys, "render", str(path), "-o", str(tmp_path / "o.png"))
+    assert code == 2 and "[render] width" in err and str(path) in err
