@@ -84,7 +84,7 @@ class Renderer:
         self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
         self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
         corners, triangles = _box_geometry()
-        self._make_current()
+        self.make_current()
         self._box_vbo = ctx.buffer(corners.tobytes())
         self._box_ibo = ctx.buffer(triangles.tobytes())
         self._programs: dict[Features, tuple[moderngl.Program, moderngl.VertexArray]] = {}
@@ -100,7 +100,7 @@ class Renderer:
 
     # ------------------------------------------------------------------ lifetime
 
-    def _make_current(self) -> None:
+    def make_current(self) -> None:
         """Make this renderer's context current and leave it so.
 
         Several contexts (EGL, OSMesa, a window) may live in one process.
@@ -115,7 +115,7 @@ class Renderer:
         if self._released:
             return
         self._released = True
-        self._make_current()
+        self.make_current()
         self._release_objects()
         if self._owned is not None:
             self._owned.release()
@@ -153,7 +153,7 @@ class Renderer:
         """The compiled program for ``features`` (cached per renderer/context)."""
         if features not in self._programs:
             sources = self.source(features)
-            self._make_current()
+            self.make_current()
             try:
                 program = self.ctx.program(
                     vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
@@ -284,7 +284,7 @@ class Renderer:
         """Render with an explicit feature set (benchmarks use this for variants)."""
         if self._released:
             raise GlvolError("renderer: used after release()")
-        self._make_current()
+        self.make_current()
         return self._render(scene, features)
 
     def _render(self, scene: Scene, features: Features) -> RenderOutput:
