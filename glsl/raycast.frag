@@ -42,6 +42,9 @@ layout(location = LOC_DEPTH) out float out_depth;
 #if AOV_STEPS
 layout(location = LOC_STEPS) out float out_steps;
 #endif
+#if AOV_NORMAL
+layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.glsl
+#endif
 
 // March the grid pieces that overlap [s_begin, s_end]; true if the mode
 // asked to stop (early termination, opaque hit).  The loop count follows
@@ -103,5 +106,8 @@ void main() {
 #endif
 #if AOV_STEPS
     out_steps = float(steps);
+#endif
+#if AOV_NORMAL
+    out_normal = vec4(mode_normal(state), 0.0);
 #endif
 }

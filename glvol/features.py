@@ -19,6 +19,8 @@ if TYPE_CHECKING:
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
     "FILTER": ("nearest", "linear", "linear-exact", "cubic"),
+    # iso: how a bracketed crossing is refined (docs/iso.md)
+    "REFINE_METHOD": ("bisection", "secant"),
 }
 
 # Boolean features (0/1 in GLSL).
@@ -29,10 +31,18 @@ FLAGS: tuple[str, ...] = (
     "BACKGROUND",
     "DEPTH_OUTPUT",
     "AOV_STEPS",
+    "AOV_NORMAL",
+    "ADAPTIVE",
+    "SHADING",
 )
 
+# Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
+# [[light]] entries (0 with shading = the head light).
+COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS")
+MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8}
+
 # Integers derived from the flags (output locations).
-DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS")
+DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL")
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -52,12 +62,24 @@ class Features:
     background: bool = False
     depth_output: bool = False
     aov_steps: bool = False
+    aov_normal: bool = False
+    adaptive: bool = False
+    shading: bool = False
+    refine_method: str = "bisection"
+    iso_count: int = 0
+    num_lights: int = 0
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
             value = getattr(self, name.lower())
             if value not in allowed:
                 raise ValueError(f"feature {name.lower()}: expected one of {allowed}, got {value!r}")
+        for name in COUNTS:
+            value = getattr(self, name.lower())
+            if not (isinstance(value, int) and 0 <= value <= MAX_COUNTS[name]):
+                raise ValueError(f"feature {name.lower()}: expected an integer in 0..{MAX_COUNTS[name]}, got {value!r}")
+        if self.mode == "iso" and self.iso_count < 1:
+            raise ValueError("feature iso_count: mode iso needs at least one iso value")
 
     def defines(self) -> list[tuple[str, int]]:
         """All ``#define NAME VALUE`` pairs, enum constants first, in a fixed order."""
@@ -69,12 +91,17 @@ class Features:
             out.append((name, allowed.index(getattr(self, name.lower()))))
         for name in FLAGS:
             out.append((name, int(getattr(self, name.lower()))))
+        for name in COUNTS:
+            out.append((name, int(getattr(self, name.lower()))))
         location = 1
         loc_depth = location if self.depth_output else -1
         location += int(self.depth_output)
         loc_steps = location if self.aov_steps else -1
+        location += int(self.aov_steps)
+        loc_normal = location if self.aov_normal else -1
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
+        out.append(("LOC_NORMAL", loc_normal))
         return out
 
     def summary(self) -> str:
@@ -85,6 +112,9 @@ class Features:
             if isinstance(value, bool):
                 if value:
                     parts.append(f.name)
+            elif isinstance(value, int):
+                if value:
+                    parts.append(f"{f.name}={value}")
             else:
                 parts.append(f"{f.name}={value}")
         return " ".join(parts)
@@ -92,7 +122,7 @@ class Features:
 
 def all_identifiers() -> set[str]:
     """Every identifier the Python side defines for GLSL."""
-    names = set(ENUMS) | set(FLAGS) | set(DERIVED)
+    names = set(ENUMS) | set(FLAGS) | set(COUNTS) | set(DERIVED)
     for name, allowed in ENUMS.items():
         names |= {enum_constant(name, v) for v in allowed}
     return names
@@ -103,6 +133,8 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     settings = scene.render
     mode = settings.mode
     dvr = mode == "dvr"
+    iso = mode == "iso"
+    shading = dvr and settings.shading
     return Features(
         mode=mode,
         filter=settings.filter,
@@ -112,4 +144,10 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         background=settings.background is not None,
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
+        aov_normal="normal" in aov or "normal" in settings.aov,
+        adaptive=iso and settings.adaptive,
+        shading=shading,
+        refine_method=settings.refine_method if iso else "bisection",
+        iso_count=len(scene.isos) if iso else 0,
+        num_lights=len(scene.lights) if (iso or shading) else 0,
     )

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import reference_iso
 from .camera import intersect_box
 from .errors import UnsupportedError
 from .scene import Scene
@@ -30,6 +31,7 @@ class ReferenceOutput:
     color: np.ndarray
     depth: np.ndarray
     steps: np.ndarray
+    normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
 
 
 # ---------------------------------------------------------------- lib/hash.glsl
@@ -93,7 +95,8 @@ def sample_volume(data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: 
 # ------------------------------------------------------------- raycast.frag
 
 
-def render(scene: Scene, *, step: float | None = None, depth: bool = False, chunk: int = DEFAULT_CHUNK):
+def render(scene: Scene, *, step: float | None = None, depth: bool = False, chunk: int = DEFAULT_CHUNK,
+           refine: int | None = None):
     """Reference image of ``scene`` (same output as :meth:`glvol.Renderer.render`).
 
     Parameters
@@ -102,19 +105,26 @@ def render(scene: Scene, *, step: float | None = None, depth: bool = False, chun
         Step in voxels of the smallest spacing; default the scene's.
     depth : bool
         Also return the depth image.
+    refine : int, optional
+        Mode iso: None (default) refines every crossing to 1e-6 voxel by
+        bisection; an integer applies the scene's ``refine_method`` for that
+        many steps, exactly as the shader does.
     """
-    out = render_outputs(scene, step=step, chunk=chunk)
+    out = render_outputs(scene, step=step, chunk=chunk, refine=refine)
     return (out.color, out.depth) if depth else out.color
 
 
-def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFAULT_CHUNK) -> ReferenceOutput:
-    """Reference colour, depth and per-pixel sample counts."""
+def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFAULT_CHUNK,
+                   refine: int | None = None) -> ReferenceOutput:
+    """Reference colour, depth, per-pixel sample counts (and iso normals)."""
     settings = scene.render
     mode = settings.mode
-    if mode not in ("dvr", "mip", "minip", "average"):
+    if mode not in ("dvr", "mip", "minip", "average", "iso"):
         raise UnsupportedError(f"reference: mode {mode!r} is not implemented")
-    if scene.clips or scene.meshes or settings.shading or settings.shadows or settings.preintegrated:
-        raise UnsupportedError("reference: clip planes, meshes, shading, shadows and pre-integration are not implemented")
+    if scene.clips or scene.meshes or settings.shadows or settings.preintegrated:
+        raise UnsupportedError("reference: clip planes, meshes, shadows and pre-integration are not implemented")
+    if settings.shading and mode not in ("dvr", "iso"):
+        raise UnsupportedError(f"reference: shading applies to mode dvr (iso is always shaded), not {mode!r}")
     width, height = settings.width, settings.height
     volume = scene.volume
     spacing = np.asarray(volume.spacing, dtype=np.float64)
@@ -141,6 +151,17 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     with np.errstate(invalid="ignore"):
         n_first = np.where(hit, np.floor((s_near - grid) / dt), 0).astype(np.int64)
         n_last = np.where(hit, np.ceil((s_far - grid) / dt) - 1, -1).astype(np.int64)
+
+    def sample(points: np.ndarray) -> np.ndarray:
+        return sample_volume(data, spacing, points, settings.filter)
+
+    if mode == "iso":
+        active = hit & (n_last >= n_first)
+        rgba, depth, normal, samples = reference_iso.render_iso(
+            scene, sample, origin, direction, t_offset, grid, n_first, n_last, s_near, s_far,
+            active, dt, chunk, refine,
+        )
+        return _finish(scene, rgba, depth, samples, normal)
 
     color = np.zeros((n_rays, 3))
     transmittance = np.ones(n_rays)
@@ -171,6 +192,11 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
 
         if mode == "dvr":
             rgba = tf.evaluate(values)
+            if settings.shading:
+                view = np.broadcast_to(-direction[rays, None, :], p.shape)
+                g = reference_iso.volume_gradient(sample, data, spacing, p)
+                rgba = np.concatenate(
+                    [reference_iso.shade_dvr(rgba[..., :3], g, view, scene), rgba[..., 3:]], axis=-1)
             a = rgba[..., 3]
             alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
             alpha = np.where(valid, alpha, 0.0)
@@ -256,6 +282,14 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
         c = tf.evaluate(value)
         rgba = np.concatenate([c[:, :3] * c[:, 3:4], c[:, 3:4]], axis=1)
         rgba[empty] = 0.0
+    return _finish(scene, rgba, depth, samples)
+
+
+def _finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,
+            normal: np.ndarray | None = None) -> ReferenceOutput:
+    """Background (composited last) and the (H, W) shapes of ``main()``'s outputs."""
+    settings = scene.render
+    width, height = settings.width, settings.height
     if settings.background is not None:
         rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
         rgba[:, 3] = 1.0
@@ -263,4 +297,5 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
         color=rgba.reshape(height, width, 4).astype(np.float32),
         depth=depth.reshape(height, width).astype(np.float32),
         steps=samples.reshape(height, width).astype(np.float32),
+        normal=None if normal is None else normal.reshape(height, width, 3).astype(np.float32),
     )

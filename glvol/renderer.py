@@ -16,6 +16,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
@@ -24,7 +25,7 @@ from .shaders import Source, assemble, describe_compile_error
 from .volume import Volume
 
 # Which features this build implements; anything else is a clear error.
-_UNSUPPORTED_MODES = ("iso",)
+_UNSUPPORTED_MODES: tuple[str, ...] = ()
 _UNSUPPORTED_FILTERS = ("cubic",)
 
 
@@ -35,11 +36,13 @@ class RenderOutput:
     color : (H, W, 4) float32 premultiplied linear RGBA
     depth : (H, W) float32 world distance from the ray origin, +inf = none
     steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
+    normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
     """
 
     color: np.ndarray
     depth: np.ndarray | None = None
     steps: np.ndarray | None = None
+    normal: np.ndarray | None = None
 
 
 def _box_geometry() -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +97,7 @@ class Renderer:
         self._tf_texture: moderngl.Texture | None = None
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
+        self._lipschitz: tuple[Volume, np.ndarray] | None = None
         self._released = False
         self.last_features: Features | None = None
 
@@ -114,6 +118,7 @@ class Renderer:
                 obj.release()
         self._volume_texture = self._tf_texture = None
         self._volume = None
+        self._lipschitz = None
         if self._owned is not None:
             self._owned.release()
 
@@ -220,7 +225,7 @@ class Renderer:
         self._target_key = None
 
     def _render_target(self, width: int, height: int, features: Features) -> dict[str, Any]:
-        key = (width, height, features.depth_output, features.aov_steps)
+        key = (width, height, features.depth_output, features.aov_steps, features.aov_normal)
         if key == self._target_key:
             return self._target
         ctx = self.ctx
@@ -234,6 +239,10 @@ class Renderer:
             target["steps"] = ctx.texture((width, height), 1, dtype="f4")
             target["steps_clear"] = ctx.buffer(np.zeros(width * height, np.float32).tobytes())
             attachments.append(target["steps"])
+        if features.aov_normal:
+            target["normal"] = ctx.texture((width, height), 4, dtype="f4")
+            target["normal_clear"] = ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
+            attachments.append(target["normal"])
         target["fbo"] = ctx.framebuffer(color_attachments=attachments)
         # Release the old target only now: moderngl re-binds the previously
         # bound framebuffer after creating one, and that must still exist.
@@ -250,9 +259,15 @@ class Renderer:
         if features.filter in _UNSUPPORTED_FILTERS:
             raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
         settings = scene.render
-        for flag in ("preintegrated", "shading", "shadows"):
+        for flag in ("preintegrated", "shadows"):
             if getattr(settings, flag):
                 raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
+        if settings.shading and features.mode not in ("dvr", "iso"):
+            raise UnsupportedError(
+                f"[render] shading = true: applies to mode dvr (iso is always shaded), not {features.mode!r}"
+            )
+        if features.aov_normal and features.mode != "iso":
+            raise UnsupportedError(f"[render] aov \"normal\": only mode iso has normals, not {features.mode!r}")
         if settings.skipping not in ("none", "auto"):
             raise UnsupportedError(f"[render] skipping = {settings.skipping!r} is not implemented yet")
         for table, entries in (("clip", scene.clips), ("mesh", scene.meshes)):
@@ -290,7 +305,10 @@ class Renderer:
         volume_tex.filter = (
             (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else (moderngl.NEAREST, moderngl.NEAREST)
         )
-        tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        if scene.transfer is not None:
+            tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        else:  # mode iso without [transfer]: the shader never looks the TF up
+            tf_tex, tf_a, tf_b = None, 0.0, 0.0
         target = self._render_target(width, height, features)
         fbo = target["fbo"]
 
@@ -306,11 +324,17 @@ class Renderer:
             u_volume=0,
             u_tf=1,
         )
+        uniforms.update(self._shading_uniforms(scene, features))
         for name, value in uniforms.items():
             if name in program:
-                program[name].value = value
+                member = program[name]
+                if isinstance(value, np.ndarray):
+                    member.write(value.astype(np.float32).tobytes())
+                else:
+                    member.value = value
         volume_tex.use(0)
-        tf_tex.use(1)
+        if tf_tex is not None:
+            tf_tex.use(1)
 
         fbo.use()
         fbo.viewport = (0, 0, width, height)
@@ -325,6 +349,8 @@ class Renderer:
             target["depth"].write(target["depth_clear"])
         if features.aov_steps:
             target["steps"].write(target["steps_clear"])
+        if features.aov_normal:
+            target["normal"].write(target["normal_clear"])
         ctx = self.ctx
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
         ctx.enable(moderngl.CULL_FACE)
@@ -336,9 +362,36 @@ class Renderer:
             out.depth = _read(target["depth"], 1)[..., 0]
         if features.aov_steps:
             out.steps = _read(target["steps"], 1)[..., 0]
+        if features.aov_normal:
+            out.normal = _read(target["normal"], 4)[..., :3]
         error = ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"OpenGL error after rendering: {error}")
+        return out
+
+
+    def _shading_uniforms(self, scene: Scene, features: Features) -> dict[str, Any]:
+        """Iso values, lights, gradient and adaptive-sampling uniforms (see glvol.iso)."""
+        volume = scene.volume
+        out: dict[str, Any] = {
+            "u_spacing": tuple(volume.spacing),
+            "u_gradient_epsilon": iso_params.gradient_epsilon(volume),
+            "u_shading_gradient": iso_params.shading_gradient(volume),
+        }
+        if features.num_lights:
+            lights = iso_params.scene_lights(scene)
+            out["u_light_dir"] = lights.direction
+            out["u_light_color"] = lights.color
+        if features.mode == "iso":
+            out["u_iso_value"] = iso_params.iso_texel_values(scene)
+            out["u_iso_color"] = np.array([iso.color for iso in scene.isos])
+            out["u_iso_opacity"] = np.array([iso.opacity for iso in scene.isos])
+            out["u_refine"] = scene.render.refine
+        if features.adaptive:
+            if self._lipschitz is None or self._lipschitz[0] is not volume:
+                self._lipschitz = (volume, iso_params.lipschitz_bounds(volume))
+            out["u_lipschitz"] = tuple(self._lipschitz[1])
+            out["u_adaptive_min_step"] = min(iso_params.ADAPTIVE_MIN_STEP * min(volume.spacing), scene.world_step)
         return out
 
 

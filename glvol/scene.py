@@ -25,8 +25,11 @@ from .volume import NONFINITE_POLICIES, Volume
 MODES = ("dvr", "mip", "minip", "average", "iso")
 FILTERS = ("nearest", "linear", "linear-exact", "cubic")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
-AOVS = ("steps",)
+AOVS = ("steps", "normal")
+REFINE_METHODS = ("bisection", "secant")
 MAX_IMAGE_SIDE = 16384
+MAX_ISOS = 16    # [[iso]] entries (glvol.features.MAX_COUNTS)
+MAX_LIGHTS = 8   # [[light]] entries
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,8 @@ class RenderSettings:
     termination: float = 0.99
     background: tuple[float, float, float] | None = None
     refine: int = 4
+    refine_method: str = "bisection"
+    adaptive: bool = False
     filter: str = "linear"
     tf_resolution: int = 4096
     opacity_correction: bool = True
@@ -59,6 +64,7 @@ class RenderSettings:
         _choice("[render] mode", self.mode, MODES)
         _choice("[render] filter", self.filter, FILTERS)
         _choice("[render] skipping", self.skipping, SKIPPING)
+        _choice("[render] refine_method", self.refine_method, REFINE_METHODS)
         for key in ("width", "height"):
             v = getattr(self, key)
             if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
@@ -74,7 +80,7 @@ class RenderSettings:
         if self.background is not None:
             bg = _color("[render] background", self.background)
             object.__setattr__(self, "background", bg)
-        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows"):
+        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "adaptive"):
             if not isinstance(getattr(self, key), bool):
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
         aov = tuple(self.aov)
@@ -186,8 +192,12 @@ class Scene:
         if self.render.mode == "iso":
             if not self.isos:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
+            if len(self.isos) > MAX_ISOS:
+                raise SceneError(f"[[iso]]: at most {MAX_ISOS} entries, got {len(self.isos)}")
         elif self.transfer is None:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+        if len(self.lights) > MAX_LIGHTS:
+            raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
 
     @property
     def world_step(self) -> float:
@@ -387,6 +397,8 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             termination=r.number("termination"),
             background=tuple(background) if background is not None else None,
             refine=r.integer("refine"),
+            refine_method=r.string("refine_method"),
+            adaptive=r.boolean("adaptive"),
             filter=r.string("filter"),
             tf_resolution=r.integer("tf_resolution"),
             opacity_correction=r.boolean("opacity_correction"),

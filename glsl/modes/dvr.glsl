@@ -1,6 +1,15 @@
 // Mode dvr: emission-absorption, front to back.  Twin: reference.py (dvr_step).
 // The table's alpha is already corrected for a full step dt; a partial piece
 // of length dti gets 1 - (1 - alpha)^(dti/dt), the same correction.
+// SHADING: the TF colour is Blinn-Phong shaded (lib/shading.glsl) with the
+// normal -normalize(grad v), blended in by w = min(1, |grad v| / u_shading_gradient)
+// so that homogeneous regions (noise-dominated gradients) keep their TF colour.
+
+#if SHADING
+#include "lib/gradient.glsl"
+#include "lib/shading.glsl"
+uniform float u_shading_gradient;   // |grad v| (texel units per world unit) of full shading
+#endif
 
 struct ModeState {
     vec3 color;           // premultiplied
@@ -19,6 +28,15 @@ void mode_begin(out ModeState state) {
 bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
     vec4 c = tf_lookup(value);
     float alpha = c.a;
+#if SHADING
+    if (alpha > 0.0) {
+        vec3 view = -ray.dir;
+        vec3 g = volume_gradient(tc);
+        float weight = min(1.0, length(g) / u_shading_gradient);
+        vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
+        c.rgb = mix(c.rgb, shade(c.rgb, p, surface_normal(g, view), view), weight);
+    }
+#endif
 #if OPACITY_CORRECTION
     if (partial && alpha < 1.0) {
         alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
