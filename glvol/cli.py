@@ -30,7 +30,8 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("-o", "--output", type=Path, help="output image: .png (8-bit sRGB) or .exr (linear float)")
     render.add_argument("--depth", type=Path, help="also write the depth image (.exr, one channel Z)")
     render.add_argument("--aov", action="append", default=[], metavar="NAME=FILE.exr",
-                        help="extra output, e.g. steps=steps.exr (samples per pixel)")
+                        help="extra output, e.g. steps=steps.exr (samples per pixel), "
+                             "normal=n.exr (iso normal at the first hit)")
     render.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     render.add_argument("--print-shader", action="store_true",
                         help="print the assembled fragment shader for this scene and exit")
@@ -63,8 +64,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         name, sep, file = item.partition("=")
         if not sep or not file:
             raise GlvolError(f"--aov: expected NAME=FILE.exr, got {item!r}")
-        if name != "steps":
-            raise GlvolError(f"--aov: unknown output {name!r} (expected steps)")
+        if name not in ("steps", "normal"):
+            raise GlvolError(f"--aov: unknown output {name!r} (expected steps or normal)")
         if Path(file).suffix.lower() != ".exr":
             raise GlvolError(f"--aov {name}: output must be an .exr file, got {file}")
         aovs[name] = Path(file)
@@ -85,16 +86,20 @@ def _cmd_render(args: argparse.Namespace) -> int:
         from . import reference
 
         ref = reference.render_outputs(scene)
-        color, depth, steps = ref.color, ref.depth, ref.steps
+        color, depth, steps, normal = ref.color, ref.depth, ref.steps, ref.normal
     else:
         with Renderer(args.backend) as renderer:
             out = renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
-        color, depth, steps = out.color, out.depth, out.steps
+        color, depth, steps, normal = out.color, out.depth, out.steps, out.normal
     io.write_image(args.output, color)
     if args.depth is not None:
         io.write_depth(args.depth, depth)
     if "steps" in aovs:
         io.write_depth(aovs["steps"], steps)
+    if "normal" in aovs:
+        if normal is None:
+            raise GlvolError(f"--aov normal: only mode iso has normals, not {scene.render.mode!r}")
+        io.write_normals(aovs["normal"], normal)
     return 0
 
 

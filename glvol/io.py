@@ -252,6 +252,14 @@ def write_depth(path: str | Path, depth: np.ndarray) -> None:
     _atomic_write(path, depth.astype(np.float32), ["Z"])
 
 
+def write_normals(path: str | Path, normal: np.ndarray) -> None:
+    """Write an (H, W, 3) normal image as a float EXR (channels X, Y, Z; 0 where no hit)."""
+    path = Path(path)
+    if path.suffix.lower() != ".exr":
+        raise GlvolError(f"{path}: normal output must be an .exr file")
+    _atomic_write(path, normal.astype(np.float32), ["X", "Y", "Z"])
+
+
 def read_image(path: str | Path) -> np.ndarray:
     """Read an image back as float32 (H, W, C) (used by tests and tools)."""
     import OpenImageIO as oiio

@@ -164,13 +164,24 @@ def render_iso(scene: Scene, sample, origin, direction, t_offset, grid, n_first,
         piece = np.where(in_range, sb - sa, 0.0)
         valid = in_range & (piece > piece_epsilon * dt)
         mid = 0.5 * (sa + sb)
-        values = sample(origin[rays, None, :] + mid[..., None] * direction[rays, None, :])
         samples[rays] += valid.sum(axis=1)
+        # mode_step: the midpoint, and on partial pieces also the cut ends (the
+        # entry only while there is no previous sample)
+        partial = valid & ((k == n_first[rays, None]) | (k == n_last[rays, None]))
+        no_prev_yet = ~has_prev[rays, None] & (np.cumsum(valid, axis=1) == 1)
+        s3 = np.stack([sa, mid, sb], axis=2).reshape(len(rays), -1)
+        ok3 = np.stack([partial & no_prev_yet, valid, partial], axis=2).reshape(len(rays), -1)
+        # keep the samples that exist, in order (stable sort of ~ok)
+        order = np.argsort(~ok3, axis=1, kind="stable")
+        s3 = np.take_along_axis(s3, order, axis=1)
+        ok3 = np.take_along_axis(ok3, order, axis=1)
+        points = origin[rays, None, :] + s3[..., None] * direction[rays, None, :]
+        v3 = np.where(ok3, sample(points), 0.0)
 
         # pairs of consecutive samples: (previous, first), (first, second), ...
-        seq_s = np.concatenate([s_prev[rays, None], mid], axis=1)
-        seq_v = np.concatenate([v_prev[rays, None], values], axis=1)
-        seq_ok = np.concatenate([has_prev[rays, None], valid], axis=1)
+        seq_s = np.concatenate([s_prev[rays, None], s3], axis=1)
+        seq_v = np.concatenate([v_prev[rays, None], v3], axis=1)
+        seq_ok = np.concatenate([has_prev[rays, None], ok3], axis=1)
         pair_ok = seq_ok[:, :-1] & seq_ok[:, 1:]
         above = seq_v[..., None] >= iso_values  # (rays, chunk + 1, isos)
         crossing = pair_ok[..., None] & (above[:, :-1] != above[:, 1:])
@@ -210,12 +221,11 @@ def render_iso(scene: Scene, sample, origin, direction, t_offset, grid, n_first,
                     stop |= transmittance[ids] <= min_transmittance
                 active[ids[stop]] = False
 
-        # the last valid sample of the chunk becomes the previous one
-        any_valid = valid.any(axis=1)
-        last = valid.shape[1] - 1 - np.argmax(valid[:, ::-1], axis=1)
-        idx = np.nonzero(any_valid)[0]
-        s_prev[rays[idx]] = mid[idx, last[idx]]
-        v_prev[rays[idx]] = values[idx, last[idx]]
+        # the last sample of the chunk becomes the previous one
+        count = ok3.sum(axis=1)
+        idx = np.nonzero(count)[0]
+        s_prev[rays[idx]] = s3[idx, count[idx] - 1]
+        v_prev[rays[idx]] = v3[idx, count[idx] - 1]
         has_prev[rays[idx]] = True
         active[rays[~in_range[:, -1]]] = False
         offset += chunk

@@ -195,8 +195,8 @@ bool iso_adaptive(inout ModeState state, Ray ray, float s0, float v0, float s1, 
 }
 #endif
 
-bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
-    float s = sa + 0.5 * dt;
+// Hand one sample to the bracket test against the previous one.
+bool iso_next(inout ModeState state, Ray ray, float s, float value) {
     bool stop = false;
     if (state.has_prev) {
 #if ADAPTIVE
@@ -209,6 +209,20 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     state.v_prev = value;
     state.has_prev = true;
     return stop;
+}
+
+// Samples: every piece's midpoint, and on a partial piece (the first and
+// the last of an interval) also its cut ends -- the entry before the first
+// midpoint, the end after the midpoint -- so that the whole interval
+// [s_begin, s_end] lies between samples.
+bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
+    if (partial && !state.has_prev && iso_next(state, ray, sa, iso_sample(ray, sa))) {
+        return true;
+    }
+    if (iso_next(state, ray, sa + 0.5 * dt, value)) {
+        return true;
+    }
+    return partial && iso_next(state, ray, sa + dt, iso_sample(ray, sa + dt));
 }
 
 vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
