@@ -400,3 +400,19 @@ def test_cli_writes_colour_depth_and_normals(renderer, tmp_path):
     centre = normal[8, 8]
     assert centre[2] > 0.95  # the sphere's front faces the camera at +z
     assert 53.0 < depth[8, 8] < 55.0  # 60 - R (R = 6 voxels)
+
+
+def test_crossings_within_one_bracket_composite_nearest_first(renderer, output_dir):
+    """Three translucent shells 1 voxel apart, base step 4: most brackets hold
+    several crossings.  The image matches the twin, and does not depend on
+    the order of the [[iso]] entries (they are sorted by depth per bracket)."""
+    shells = (IsoSurface(1.0, (1.0, 0.2, 0.2), 0.5), IsoSurface(2.0, (0.2, 1.0, 0.2), 0.5),
+              IsoSurface(3.0, (0.2, 0.2, 1.0), 0.5))
+    scene = sphere_scene(4.0, 8, filter="linear-exact", termination=1.0).replace(isos=shells)
+    gpu = renderer.render(scene)
+    compare_images(gpu, glvol.reference.render(scene, refine=8), TOLERANCE["same_step"], output_dir)
+    reordered = renderer.render(scene.replace(isos=shells[::-1]))
+    compare_images(reordered, gpu, 1e-6, output_dir)
+    # front to back: the outer (red) shell dominates the centre pixel
+    centre = gpu[24, 24]
+    assert centre[0] > centre[1] > centre[2], centre
