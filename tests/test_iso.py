@@ -383,7 +383,9 @@ def test_shading_is_compiled_in_only_when_asked(renderer):
         renderer.render(blob_scene(mode="mip", shading=True))
 
 
-def test_cli_writes_colour_depth_and_normals(renderer, tmp_path):
+def test_cli_writes_colour_depth_and_normals(tmp_path):
+    """Through the numpy reference (--reference): a second GL context in this
+    process would leave the session renderer's context not current."""
     from glvol import cli, io
 
     path = tmp_path / "iso.toml"
@@ -392,7 +394,7 @@ def test_cli_writes_colour_depth_and_normals(renderer, tmp_path):
         'step = 1.0\n[camera]\neye = [0, 0, 60]\n[[iso]]\nvalue = 0.0\n'
     )
     code = cli.main(["render", str(path), "-o", str(tmp_path / "c.exr"), "--depth", str(tmp_path / "d.exr"),
-                     "--aov", f"normal={tmp_path / 'n.exr'}"])
+                     "--aov", f"normal={tmp_path / 'n.exr'}", "--reference"])
     assert code == 0
     normal = io.read_image(tmp_path / "n.exr")
     depth = io.read_image(tmp_path / "d.exr")[..., 0]
