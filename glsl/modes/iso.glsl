@@ -177,16 +177,25 @@ float iso_distance(float v) {
 // step can still be missed.
 bool iso_adaptive(inout ModeState state, Ray ray, float s0, float v0, float s1, float v1) {
     float lipschitz = dot(abs(ray.dir), u_lipschitz);
-    if (!(lipschitz > 0.0) || iso_distance(v0) + iso_distance(v1) > lipschitz * (s1 - s0)) {
-        return iso_segment(state, ray, s0, v0, s1, v1);
-    }
+    bool sub = lipschitz > 0.0 && iso_distance(v0) + iso_distance(v1) <= lipschitz * (s1 - s0);
     float a = s0;
     float va = v0;
-    while (a < s1) {
-        float b = min(a + max(iso_distance(va) / lipschitz, u_adaptive_min_step), s1);
-        float vb = b < s1 ? iso_sample(ray, b) : v1;
+    // One call site of iso_segment (it is inlined): without sub-sampling the
+    // loop runs once over [s0, s1].
+    while (true) {
+        float b = s1;
+        float vb = v1;
+        if (sub) {
+            b = min(a + max(iso_distance(va) / lipschitz, u_adaptive_min_step), s1);
+            if (b < s1) {
+                vb = iso_sample(ray, b);
+            }
+        }
         if (iso_segment(state, ray, a, va, b, vb)) {
             return true;
+        }
+        if (!(b < s1)) {
+            return false;
         }
         a = b;
         va = vb;
