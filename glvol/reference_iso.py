@@ -171,10 +171,12 @@ def render_iso(scene: Scene, sample, origin, direction, t_offset, grid, n_first,
         no_prev_yet = ~has_prev[rays, None] & (np.cumsum(valid, axis=1) == 1)
         s3 = np.stack([sa, mid, sb], axis=2).reshape(len(rays), -1)
         ok3 = np.stack([partial & no_prev_yet, valid, partial], axis=2).reshape(len(rays), -1)
+        k3 = np.repeat(k, 3, axis=1)
         # keep the samples that exist, in order (stable sort of ~ok)
         order = np.argsort(~ok3, axis=1, kind="stable")
         s3 = np.take_along_axis(s3, order, axis=1)
         ok3 = np.take_along_axis(ok3, order, axis=1)
+        k3 = np.take_along_axis(k3, order, axis=1)
         points = origin[rays, None, :] + s3[..., None] * direction[rays, None, :]
         v3 = np.where(ok3, sample(points), 0.0)
 
@@ -220,6 +222,10 @@ def render_iso(scene: Scene, sample, origin, direction, t_offset, grid, n_first,
                 if termination:
                     stop |= transmittance[ids] <= min_transmittance
                 active[ids[stop]] = False
+                # the shader stops after this piece: uncount the later ones
+                rows, stop_piece = ri[e[stop]], k3[ri[e[stop]], j[e[stop]]]
+                later = valid[rows] & (k[rows] > stop_piece[:, None])
+                samples[rays[rows]] -= later.sum(axis=1)
 
         # the last sample of the chunk becomes the previous one
         count = ok3.sum(axis=1)

@@ -337,12 +337,14 @@ def test_hardware_filter_and_uint8_storage_match_the_reference(renderer, output_
 
 
 def test_termination_ends_translucent_rays(renderer, output_dir):
-    scene = translucent_scene(filter="linear-exact", termination=0.5)
-    gpu = renderer.render(scene)
-    twin = glvol.reference.render(scene, refine=8)
-    compare_images(gpu, twin, TOLERANCE["same_step"], output_dir)
-    full = renderer.render(scene.with_render(termination=1.0))
-    assert np.abs(gpu - full).max() > 0.01
+    scene = translucent_scene(filter="linear-exact", termination=0.5, aov=("steps",))
+    gpu = renderer.render_outputs(scene)
+    twin = glvol.reference.render_outputs(scene, refine=8)
+    compare_images(gpu.color, twin.color, TOLERANCE["same_step"], output_dir)
+    np.testing.assert_array_equal(gpu.steps, twin.steps)  # both stop after the same piece
+    full = renderer.render_outputs(scene.with_render(termination=1.0))
+    assert np.abs(gpu.color - full.color).max() > 0.01
+    assert gpu.steps.sum() < full.steps.sum()
 
 
 def test_jitter_and_background_with_iso(renderer, output_dir):
