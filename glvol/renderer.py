@@ -16,6 +16,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
@@ -25,7 +26,7 @@ from .transfer import step_optical_depth_row
 from .volume import Volume
 
 # Which features this build implements; anything else is a clear error.
-_UNSUPPORTED_MODES = ("iso",)
+_UNSUPPORTED_MODES: tuple[str, ...] = ()
 _UNSUPPORTED_FILTERS = ("cubic",)
 
 
@@ -36,11 +37,13 @@ class RenderOutput:
     color : (H, W, 4) float32 premultiplied linear RGBA
     depth : (H, W) float32 world distance from the ray origin, +inf = none
     steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
+    normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
     """
 
     color: np.ndarray
     depth: np.ndarray | None = None
     steps: np.ndarray | None = None
+    normal: np.ndarray | None = None
 
 
 def _box_geometry() -> tuple[np.ndarray, np.ndarray]:
@@ -85,6 +88,7 @@ class Renderer:
         self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
         self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
         corners, triangles = _box_geometry()
+        self.make_current()
         self._box_vbo = ctx.buffer(corners.tobytes())
         self._box_ibo = ctx.buffer(triangles.tobytes())
         self._programs: dict[Features, tuple[moderngl.Program, moderngl.VertexArray]] = {}
@@ -92,32 +96,47 @@ class Renderer:
         self._volume: Volume | None = None
         self._volume_texture: moderngl.Texture3D | None = None
         self._tf_key: tuple | None = None
-        self._tf_texture: moderngl.Texture | None = None
+        self._tf_buffer: moderngl.Buffer | None = None
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
+        self._lipschitz: tuple[Volume, np.ndarray] | None = None
         self._released = False
         self.last_features: Features | None = None
 
     # ------------------------------------------------------------------ lifetime
+
+    def make_current(self) -> None:
+        """Make this renderer's context current and leave it so.
+
+        Several contexts (EGL, OSMesa, a window) may live in one process.
+        moderngl's ``with ctx:`` restores the previous context on exit and
+        does not nest, so glvol makes its context current at each entry point
+        instead of scoping it.
+        """
+        self.ctx.__enter__()
 
     def release(self) -> None:
         """Release every GL object this renderer made, and its context if it owns it."""
         if self._released:
             return
         self._released = True
-        self._make_current()  # delete our objects, not same-named ones of another context
+        self.make_current()
+        self._release_objects()
+        if self._owned is not None:
+            self._owned.release()
+
+    def _release_objects(self) -> None:
         for program, vao in self._programs.values():
             vao.release()
             program.release()
         self._programs.clear()
         self._release_target()
-        for obj in (self._volume_texture, self._tf_texture, self._box_vbo, self._box_ibo):
+        for obj in (self._volume_texture, self._tf_buffer, self._box_vbo, self._box_ibo):
             if obj is not None:
                 obj.release()
-        self._volume_texture = self._tf_texture = None
+        self._volume_texture = self._tf_buffer = None
         self._volume = None
-        if self._owned is not None:
-            self._owned.release()
+        self._lipschitz = None
 
     def __enter__(self) -> Renderer:
         return self
@@ -140,15 +159,16 @@ class Renderer:
         """The compiled program for ``features`` (cached per renderer/context)."""
         if features not in self._programs:
             sources = self.source(features)
+            self.make_current()
             try:
                 program = self.ctx.program(
                     vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
                 )
+                vao = self.ctx.vertex_array(
+                    program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
+                )
             except moderngl.Error as exc:
                 raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
-            vao = self.ctx.vertex_array(
-                program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
-            )
             self._programs[features] = (program, vao)
         return self._programs[features]
 
@@ -184,39 +204,31 @@ class Renderer:
         self._volume = volume
         return tex
 
-    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
+    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Buffer, float, float]:
         tf = scene.transfer
         resolution = scene.render.tf_resolution
-        if resolution > self.max_2d_texture_size:
-            raise GlvolError(
-                f"[render] tf_resolution: {resolution} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
-            )
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
         key = (tf.points, tf.reference_step, resolution, ratio)
-        if key != self._tf_key or self._tf_texture is None:
+        if key != self._tf_key or self._tf_buffer is None:
             # Row 0: r, g, b, alpha; row 1: the step's optical depth in .r
             # (lib/transfer.glsl, tf_step_optical_depth).
             table = np.zeros((2, resolution, 4), np.float32)
             table[0] = tf.table(resolution, step_ratio=ratio)
             table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
-            tex = self._tf_texture
-            if tex is not None and tex.width == resolution:
-                tex.write(table.tobytes())
+            buffer = self._tf_buffer
+            if buffer is not None and buffer.width == resolution:
+                buffer.write(table.tobytes())
             else:
-                if tex is not None:
-                    tex.release()
-                tex = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
-                tex.repeat_x = tex.repeat_y = False
-                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-                self._tf_texture = tex
+                if buffer is not None:
+                    buffer.release()
+                self._tf_buffer = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
+                self._tf_buffer.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._tf_key = key
-        # texel value -> data units -> table coordinate, as one multiply-add
+        # texel value -> data units -> table index, as one multiply-add
         storage = scene.volume.storage
         v0, v1 = tf.value_range
-        scale = (resolution - 1) / (v1 - v0) / resolution
-        a = storage.scale * scale
-        b = (storage.offset - v0) * scale + 0.5 / resolution
-        return self._tf_texture, a, b
+        scale = (resolution - 1) / (v1 - v0)
+        return self._tf_buffer, storage.scale * scale, (storage.offset - v0) * scale
 
     def _release_target(self) -> None:
         for obj in self._target.values():
@@ -226,7 +238,7 @@ class Renderer:
         self._target_key = None
 
     def _render_target(self, width: int, height: int, features: Features) -> dict[str, Any]:
-        key = (width, height, features.depth_output, features.aov_steps)
+        key = (width, height, features.depth_output, features.aov_steps, features.aov_normal)
         if key == self._target_key:
             return self._target
         ctx = self.ctx
@@ -240,6 +252,10 @@ class Renderer:
             target["steps"] = ctx.texture((width, height), 1, dtype="f4")
             target["steps_clear"] = ctx.buffer(np.zeros(width * height, np.float32).tobytes())
             attachments.append(target["steps"])
+        if features.aov_normal:
+            target["normal"] = ctx.texture((width, height), 4, dtype="f4")
+            target["normal_clear"] = ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
+            attachments.append(target["normal"])
         target["fbo"] = ctx.framebuffer(color_attachments=attachments)
         # Release the old target only now: moderngl re-binds the previously
         # bound framebuffer after creating one, and that must still exist.
@@ -256,9 +272,15 @@ class Renderer:
         if features.filter in _UNSUPPORTED_FILTERS:
             raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
         settings = scene.render
-        for flag in ("preintegrated", "shading", "shadows"):
+        for flag in ("preintegrated", "shadows"):
             if getattr(settings, flag):
                 raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
+        if settings.shading and features.mode not in ("dvr", "iso"):
+            raise UnsupportedError(
+                f"[render] shading = true: applies to mode dvr (iso is always shaded), not {features.mode!r}"
+            )
+        if features.aov_normal and features.mode != "iso":
+            raise UnsupportedError(f"[render] aov \"normal\": only mode iso has normals, not {features.mode!r}")
         if settings.skipping not in ("none", "auto"):
             raise UnsupportedError(f"[render] skipping = {settings.skipping!r} is not implemented yet")
         for table, entries in (("clip", scene.clips), ("mesh", scene.meshes)):
@@ -278,17 +300,14 @@ class Renderer:
         """Render ``scene`` and return every requested output (see :class:`RenderOutput`)."""
         return self.render_features(scene, features_for(scene, depth=depth, aov=aov))
 
-    def _make_current(self) -> None:
-        """Make the owned context current: another Renderer in this process may
-        have made its own current since (or released it, leaving none)."""
-        if self._owned is not None:
-            self.ctx.__enter__()
-
     def render_features(self, scene: Scene, features: Features) -> RenderOutput:
         """Render with an explicit feature set (benchmarks use this for variants)."""
         if self._released:
             raise GlvolError("renderer: used after release()")
-        self._make_current()
+        self.make_current()
+        return self._render(scene, features)
+
+    def _render(self, scene: Scene, features: Features) -> RenderOutput:
         if features.mode != "ceiling":
             self.check_supported(scene, features)
         settings = scene.render
@@ -303,7 +322,10 @@ class Renderer:
         volume_tex.filter = (
             (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else (moderngl.NEAREST, moderngl.NEAREST)
         )
-        tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        if scene.transfer is not None:
+            tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        else:  # mode iso without [transfer]: the shader never looks the TF up
+            tf_tex, tf_a, tf_b = None, 0.0, 0.0
         target = self._render_target(width, height, features)
         fbo = target["fbo"]
 
@@ -312,6 +334,7 @@ class Renderer:
             u_volume_size=scene.volume.size_xyz,
             u_inv_extent=tuple(1.0 / scene.volume.extent),
             u_tf_map=(tf_a, tf_b),
+            u_tf_last=settings.tf_resolution - 1,
             u_step=scene.world_step,
             u_inv_step=1.0 / scene.world_step,
             u_min_transmittance=1.0 - settings.termination,
@@ -319,11 +342,17 @@ class Renderer:
             u_volume=0,
             u_tf=1,
         )
+        uniforms.update(self._shading_uniforms(scene, features))
         for name, value in uniforms.items():
             if name in program:
-                program[name].value = value
+                member = program[name]
+                if isinstance(value, np.ndarray):
+                    member.write(value.astype(np.float32).tobytes())
+                else:
+                    member.value = value
         volume_tex.use(0)
-        tf_tex.use(1)
+        if tf_tex is not None:
+            tf_tex.use(1)
 
         fbo.use()
         fbo.viewport = (0, 0, width, height)
@@ -338,6 +367,8 @@ class Renderer:
             target["depth"].write(target["depth_clear"])
         if features.aov_steps:
             target["steps"].write(target["steps_clear"])
+        if features.aov_normal:
+            target["normal"].write(target["normal_clear"])
         ctx = self.ctx
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
         ctx.enable(moderngl.CULL_FACE)
@@ -349,9 +380,36 @@ class Renderer:
             out.depth = _read(target["depth"], 1)[..., 0]
         if features.aov_steps:
             out.steps = _read(target["steps"], 1)[..., 0]
+        if features.aov_normal:
+            out.normal = _read(target["normal"], 4)[..., :3]
         error = ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"OpenGL error after rendering: {error}")
+        return out
+
+
+    def _shading_uniforms(self, scene: Scene, features: Features) -> dict[str, Any]:
+        """Iso values, lights, gradient and adaptive-sampling uniforms (see glvol.iso)."""
+        volume = scene.volume
+        out: dict[str, Any] = {
+            "u_spacing": tuple(volume.spacing),
+            "u_gradient_epsilon": iso_params.gradient_epsilon(volume),
+            "u_shading_gradient": iso_params.shading_gradient(volume),
+        }
+        if features.num_lights:
+            lights = iso_params.scene_lights(scene)
+            out["u_light_dir"] = lights.direction
+            out["u_light_color"] = lights.color
+        if features.mode == "iso":
+            out["u_iso_value"] = iso_params.iso_texel_values(scene)
+            out["u_iso_color"] = np.array([iso.color for iso in scene.isos])
+            out["u_iso_opacity"] = np.array([iso.opacity for iso in scene.isos])
+            out["u_refine"] = scene.render.refine
+        if features.adaptive:
+            if self._lipschitz is None or self._lipschitz[0] is not volume:
+                self._lipschitz = (volume, iso_params.lipschitz_bounds(volume))
+            out["u_lipschitz"] = tuple(self._lipschitz[1])
+            out["u_adaptive_min_step"] = min(iso_params.ADAPTIVE_MIN_STEP * min(volume.spacing), scene.world_step)
         return out
 
 

@@ -44,7 +44,7 @@ def rss_bytes() -> int:
 def highest_name(renderer: glvol.Renderer) -> int:
     """The largest GL object name the renderer holds (Mesa does not reuse
     deleted names at once, so names climb; the probe must reach past them)."""
-    objects = [renderer._volume_texture, renderer._tf_texture, renderer._box_vbo, renderer._box_ibo]
+    objects = [renderer._volume_texture, renderer._tf_buffer, renderer._box_vbo, renderer._box_ibo]
     objects += [v for v in renderer._target.values() if hasattr(v, "glo")]
     for program, vao in renderer._programs.values():
         objects += [program, vao]
@@ -75,7 +75,7 @@ def driver_counts(backend: str, renderer: glvol.Renderer) -> dict[str, int] | No
 def held_counts(renderer: glvol.Renderer) -> dict[str, int]:
     """GL objects the renderer holds (its own bookkeeping)."""
     target = [v for v in renderer._target.values() if hasattr(v, "release")]
-    textures = sum(t is not None for t in (renderer._volume_texture, renderer._tf_texture))
+    textures = sum(t is not None for t in (renderer._volume_texture, renderer._tf_buffer))
     return {
         "programs": renderer.program_count,
         "volume+tf textures": textures,
