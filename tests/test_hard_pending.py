@@ -82,3 +82,43 @@ def test_clipped_lengths_helper():
     slanted = scene.replace(clips=(ClipPlane(normal=(1.0, 0.0, 1.0), offset=0.0),))  # keep z <= -x
     x = (2 * (np.arange(16) + 0.5) / 16 - 1) * 8.0
     assert np.allclose(clipped_lengths(slanted), np.clip(8.0 - x, 0, 16)[None, :])
+
+
+# ------------------------------------------------------------------ empty-space skipping
+
+SKIPPING_CAMERAS = {
+    "face-aligned ortho": dict(eye=(0.0, 0.0, 100.0), projection="orthographic", ortho_height=16.0),
+    "eye inside": dict(eye=(1.0, 2.0, 3.0), target=(-3.0, 0.0, -5.0), fov=70.0),
+    "eye on a corner": dict(eye=(8.0, 8.0, 8.0), target=(0.0, 0.0, 0.0), fov=60.0),
+    "1e4 box sizes away": dict(eye=(1e5, 6e4, 1.6e5), target=(0.0, 0.0, 0.0), fov=0.006),
+}
+
+
+@pytest.mark.parametrize("skipping", ["proxy", "hierarchy", "segments"])
+@pytest.mark.parametrize("camera", list(SKIPPING_CAMERAS))
+def test_skipping_changes_no_pixel_in_hard_views(renderer, skipping, camera):
+    """Skipping empty space must not change the image: blobs (mostly empty
+    under this TF) in the hard views of test_hard_geometry, with jitter and
+    a step that does not divide the box, vs the reference (which does not
+    skip).  The TF is exactly 0 below 0.3, so skipped space is truly empty."""
+    import glvol
+    from glvol.transfer import TransferFunction
+
+    from .hard_cases import blob_volume, scene_of
+    from .helpers import compare_images
+
+    tf = TransferFunction(
+        ((0.0, 0, 0, 0, 0), (0.3, 0, 0, 0, 0), (0.7, 1.0, 0.6, 0.2, 0.4), (1.0, 1, 1, 1, 0.8))
+    )
+    scene = scene_of(
+        blob_volume(16),
+        Camera(**SKIPPING_CAMERAS[camera]),
+        tf,
+        width=16,
+        height=16,
+        step=0.7,
+        jitter=True,
+        skipping=skipping,
+    )
+    image = render_or_skip(renderer, scene)
+    compare_images(image, glvol.reference.render(scene), TOLERANCE["same_step"])
