@@ -8,6 +8,7 @@ checks that the identifiers used there are exactly these.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
@@ -31,6 +32,7 @@ FLAGS: tuple[str, ...] = (
     "BACKGROUND",
     "DEPTH_OUTPUT",
     "AOV_STEPS",
+    "COMPENSATION",
     "AOV_NORMAL",
     "ADAPTIVE",
     "SHADING",
@@ -62,6 +64,7 @@ class Features:
     background: bool = False
     depth_output: bool = False
     aov_steps: bool = False
+    compensation: bool = False
     aov_normal: bool = False
     adaptive: bool = False
     shading: bool = False
@@ -128,6 +131,17 @@ def all_identifiers() -> set[str]:
     return names
 
 
+# Plain float32 sums of n pieces err by up to about n * 2^-25 (3e-5 at 1024
+# pieces, below the GPU-vs-reference tolerance): dvr compiles compensated
+# (Kahan) sums in only when a ray can have more pieces than this.
+COMPENSATION_PIECES = 1024
+
+
+def max_pieces(scene: Scene) -> float:
+    """Upper bound on the pieces of one ray: the box diagonal over the step."""
+    return math.hypot(*scene.volume.extent) / scene.world_step
+
+
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
     """The features a scene uses: only what it calls for is compiled in."""
     settings = scene.render
@@ -144,6 +158,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         background=settings.background is not None,
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
+        compensation=dvr and max_pieces(scene) > COMPENSATION_PIECES,
         aov_normal="normal" in aov or "normal" in settings.aov,
         adaptive=iso and settings.adaptive,
         shading=shading,

@@ -97,3 +97,14 @@ def scene_of(
         camera=camera,
         render=RenderSettings(width=width, height=height, **render),
     )  # type: ignore[arg-type]
+
+
+def premultiplied_slack(scene: Scene) -> float:
+    """How far rgb may exceed alpha by float32 rounding: rgb and T = 1 - alpha
+    are separate float32 sums.  With compensated (Kahan) sums that is 1 ulp
+    of 1 (2^-24); with plain sums of n pieces, n ulps."""
+    from glvol.features import features_for, max_pieces
+
+    if features_for(scene).compensation:
+        return 2.0**-24
+    return (max_pieces(scene) + 2) * 2.0**-24

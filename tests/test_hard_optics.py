@@ -13,6 +13,7 @@ from glvol.scene import RenderSettings, Scene
 from glvol.transfer import TransferFunction
 
 from .hard_cases import (
+    premultiplied_slack,
     COLOR,
     blob_tf,
     blob_volume,
@@ -172,6 +173,27 @@ def test_forty_thousand_samples_do_not_drift(renderer):
         errors[step] = float(np.abs(out.color - expected).max())
         assert np.all(np.abs(out.steps - 400 / step) <= 1), (step, out.steps.min(), out.steps.max())
     assert errors[0.01] <= 1e-6, errors
+
+
+def test_compensated_sums_are_compiled_in_only_for_long_rays(renderer):
+    """features.py: Kahan sums when a ray can have > 1024 pieces (box
+    diagonal / step).  Below that, plain float32 sums err by at most about
+    n * 2^-25: a 400-long ray at step 0.4 (1000 pieces, plain sums) is within
+    3e-5 of the closed form."""
+    from glvol.features import features_for
+
+    camera = Camera(eye=(0, 0, 1000), projection="orthographic", ortho_height=2.0)
+    long_ray = homogeneous(
+        1e-3, camera, shape=(4, 4, 4), spacing=(1, 1, 100), width=4, height=4, step=0.4
+    )
+    assert not features_for(long_ray).compensation
+    assert features_for(long_ray.with_render(step=0.01)).compensation
+    assert not features_for(long_ray.with_render(mode="mip", step=0.01)).compensation
+    image = renderer.render(long_ray)
+    expected = homogeneous_closed_form(long_ray)
+    assert float(np.abs(image - expected).max()) <= 3e-5
+    compensated = renderer.render(long_ray.with_render(step=0.01))
+    assert float(np.abs(compensated - expected).max()) <= 1e-6
 
 
 def test_very_small_steps_converge_to_the_reference(renderer):
@@ -405,8 +427,9 @@ INVARIANT_TFS = {
 @pytest.mark.parametrize("mode", ["dvr", "mip", "minip", "average"])
 def test_outputs_are_finite_and_premultiplied(renderer, tf_name, mode):
     """Every value finite; alpha in [0, 1]; rgb <= alpha (premultiplied,
-    colours in [0, 1]) up to 1 ulp of 1 (6e-8: the compensated sums of rgb and
-    of T are rounded separately); with a background alpha = 1 and rgb <= 1."""
+    colours in [0, 1]) up to the rounding of the two float32 sums (rgb and T,
+    hard_cases.premultiplied_slack: 1 ulp of 1 with compensated sums, n ulps
+    with plain sums of n pieces); with a background alpha = 1 and rgb <= 1."""
     for step, jitter in ((0.5, False), (2.3, True)):
         scene = scene_of(
             blob_volume(16),
@@ -423,8 +446,9 @@ def test_outputs_are_finite_and_premultiplied(renderer, tf_name, mode):
         alpha = image[..., 3]
         assert alpha.min() >= 0.0 and alpha.max() <= 1.0
         assert np.all(image[..., :3] >= 0.0)
-        assert np.all(image[..., :3] <= alpha[..., None] + 6e-8), (
+        slack = premultiplied_slack(scene)
+        assert np.all(image[..., :3] <= alpha[..., None] + slack), (
             image[..., :3] - alpha[..., None]
         ).max()
         with_bg = renderer.render(scene.with_render(background=(1.0, 1.0, 1.0)))
-        assert np.all(with_bg[..., 3] == 1.0) and np.all(with_bg[..., :3] <= 1.0 + 6e-8)
+        assert np.all(with_bg[..., 3] == 1.0) and np.all(with_bg[..., :3] <= 1.0 + slack)

@@ -20,6 +20,8 @@ from glvol.camera import Camera
 from glvol.scene import RenderSettings, Scene
 from glvol.transfer import TransferFunction
 
+from .hard_cases import premultiplied_slack
+
 pytestmark = pytest.mark.gl
 
 EXAMPLES = int(os.environ.get("GLVOL_PROPERTY_EXAMPLES", "30"))
@@ -99,15 +101,15 @@ def scenes(draw) -> Scene:
     return Scene(volume=volume, transfer=draw(transfer_functions()), render=render, camera=camera)
 
 
-def check_invariants(image: np.ndarray, background: bool) -> None:
+def check_invariants(image: np.ndarray, background: bool, slack: float) -> None:
     assert np.all(np.isfinite(image))
     alpha = image[..., 3]
     assert alpha.min() >= 0.0 and alpha.max() <= 1.0
     assert image[..., :3].min() >= 0.0
     if background:
-        assert np.all(alpha == 1.0) and image[..., :3].max() <= 1.0 + 6e-8
+        assert np.all(alpha == 1.0) and image[..., :3].max() <= 1.0 + slack
     else:
-        assert np.all(image[..., :3] <= alpha[..., None] + 6e-8)
+        assert np.all(image[..., :3] <= alpha[..., None] + slack)
 
 
 @CI_SETTINGS
@@ -115,8 +117,8 @@ def check_invariants(image: np.ndarray, background: bool) -> None:
 def test_random_scenes_match_the_reference(renderer, scene):
     gpu = renderer.render(scene)
     ref = glvol.reference.render(scene)
-    check_invariants(gpu, scene.render.background is not None)
-    check_invariants(ref, scene.render.background is not None)
+    check_invariants(gpu, scene.render.background is not None, premultiplied_slack(scene))
+    check_invariants(ref, scene.render.background is not None, 1e-12)
     error = float(np.abs(gpu.astype(np.float64) - ref).max())
     assert error <= TOLERANCE, error
 
@@ -128,5 +130,5 @@ def test_random_scenes_early_termination_bound(renderer, scene, termination):
     scene = scene.with_render(mode="dvr")
     full = renderer.render(scene)
     early = renderer.render(scene.with_render(termination=termination))
-    check_invariants(early, scene.render.background is not None)
+    check_invariants(early, scene.render.background is not None, premultiplied_slack(scene))
     assert float(np.abs(early.astype(np.float64) - full).max()) <= (1 - termination) + 1e-6

@@ -14,8 +14,8 @@ uniform float u_shading_gradient;   // |grad v| (texel units per world unit) of 
 struct ModeState {
     vec3 color;           // premultiplied
     float transmittance;  // T = 1 - A
-    vec3 color_carry;     // Kahan compensation of the two running sums: a
-    float transmittance_carry;  // float32 sum of 10^4 tiny pieces drifts
+    vec3 color_carry;     // Kahan compensation of the two running sums
+    float transmittance_carry;  // (COMPENSATION only)
     float depth;          // t where A first reaches 0.5
     bool has_depth;
 };
@@ -49,10 +49,12 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     }
 #endif
     float w = state.transmittance * alpha;
-    // Compensated (Kahan) sums: with tiny steps every addend is a few ulps of
-    // the sum and round-to-nearest errs the same way each step, so plain
-    // float32 sums drift by ~n * ulp (1e-4 at 4e4 steps).  `precise` keeps
-    // the compiler from folding the compensation away.
+#if COMPENSATION
+    // Compensated (Kahan) sums, compiled in when a ray can have > 1024 pieces
+    // (features.py): with tiny steps every addend is a few ulps of the sum
+    // and round-to-nearest errs the same way each step, so plain float32
+    // sums drift by ~n * 2^-25 (1e-4 at 4e4 steps).  `precise` keeps the
+    // compiler from folding the compensation away.
     precise vec3 add = w * c.rgb - state.color_carry;
     precise vec3 sum = state.color + add;
     precise vec3 color_carry = (sum - state.color) - add;
@@ -63,6 +65,10 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     precise float transmittance_carry = (next - state.transmittance) - minus;
     state.transmittance_carry = transmittance_carry;
     next = max(next, 0.0);  // the carry may push an opaque piece's T to -1 ulp
+#else
+    state.color += w * c.rgb;
+    float next = state.transmittance - w;
+#endif
 #if DEPTH_OUTPUT
     if (!state.has_depth && next <= 0.5) {
         // Within the piece T falls as exp(-tau * x/dt): solve T(x) = 0.5.
