@@ -33,6 +33,7 @@ FLAGS: tuple[str, ...] = (
     "DEPTH_OUTPUT",
     "AOV_STEPS",
     "COMPENSATION",
+    "NEAR_OPAQUE",
     "AOV_NORMAL",
     "ADAPTIVE",
     "SHADING",
@@ -65,6 +66,7 @@ class Features:
     depth_output: bool = False
     aov_steps: bool = False
     compensation: bool = False
+    near_opaque: bool = False
     aov_normal: bool = False
     adaptive: bool = False
     shading: bool = False
@@ -142,6 +144,25 @@ def max_pieces(scene: Scene) -> float:
     return math.hypot(*scene.volume.extent) / scene.world_step
 
 
+# Above this full-step opacity, 1 - alpha keeps < 6 bits in float32: dvr's
+# partial pieces and depth then read the optical depth from the TF table's
+# float64 row.  A compile-time switch: the fetch costs ~25 % on llvmpipe even
+# in a branch no pixel takes.
+NEAR_OPAQUE_ALPHA = 0.984375
+
+
+def near_opaque(scene: Scene) -> bool:
+    """Whether the TF's largest opacity, corrected for a full step, exceeds NEAR_OPAQUE_ALPHA."""
+    tf = scene.transfer
+    if tf is None:
+        return False
+    a = max(p[4] for p in tf.points)
+    if a >= 1.0:
+        return True
+    ratio = scene.world_step / scene.reference_length
+    return -math.expm1(ratio * math.log1p(-a)) > NEAR_OPAQUE_ALPHA
+
+
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
     """The features a scene uses: only what it calls for is compiled in."""
     settings = scene.render
@@ -159,6 +180,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
         compensation=dvr and max_pieces(scene) > COMPENSATION_PIECES,
+        near_opaque=dvr and settings.opacity_correction and near_opaque(scene),
         aov_normal="normal" in aov or "normal" in settings.aov,
         adaptive=iso and settings.adaptive,
         shading=shading,

@@ -6,7 +6,9 @@ image sizes and outputs; reports RSS and live GL objects at the start
     .venv/bin/python scripts/soak.py                 # 1000 renders
     .venv/bin/python scripts/soak.py --renders 100 --json
 
-Live GL objects are counted two ways: what the Renderer holds (programs,
+Programs are one per feature variant used (``variants``), so they may grow
+after the warm-up when a new variant first appears; everything else must
+not.  Live GL objects are counted two ways: what the Renderer holds (programs,
 textures, framebuffers, buffers), and by asking the driver (glIsTexture,
 glIsBuffer, glIsFramebuffer, glIsProgram, glIsVertexArray up to past the
 highest name in use; EGL only) — a leak shows as a count that grows.
@@ -93,9 +95,7 @@ def make_scene(i: int, rng: np.random.Generator) -> tuple[Scene, bool]:
     data = (field * (200 if dtype != np.float32 else 1)).astype(dtype)
     high = float(data.max()) if data.max() > 0 else 1.0
     a = float(rng.uniform(0.05, 0.9))
-    tf = TransferFunction(
-        ((0.0, 0, 0, 0, 0), (0.5 * high, *rng.random(3), a), (high, 1, 1, 1, min(1.0, 2 * a)))
-    )
+    tf = TransferFunction(((0.0, 0, 0, 0, 0), (0.5 * high, *rng.random(3), a), (high, 1, 1, 1, min(1.0, 2 * a))))
     size = [(16, 16), (24, 12), (9, 31)][(i // 9) % 3]
     mode = ["dvr", "mip", "minip", "average"][i % 4]
     camera = Camera(eye=tuple(rng.uniform(-40, 40, 3) + (0, 0, 60)), fov=40.0)
@@ -113,20 +113,24 @@ def soak(renders: int = 1000, warmup: int = 60, backend: str = "egl", seed: int 
     rng = np.random.default_rng(seed)
     with glvol.Renderer(backend) as renderer:
         start = None
+        variants: set = set()
         t0 = time.perf_counter()
         for i in range(renders):
             scene, depth = make_scene(i, rng)
             out = renderer.render(scene, depth=depth)
+            variants.add(renderer.last_features)
             image = out[0] if depth else out
             if not np.all(np.isfinite(image)):
                 raise AssertionError(f"render {i}: non-finite pixels")
             if i + 1 == warmup:
                 start = {
+                    "variants": len(variants),
                     "rss": rss_bytes(),
                     "held": held_counts(renderer),
                     "driver": driver_counts(backend, renderer),
                 }
         end = {
+            "variants": len(variants),
             "rss": rss_bytes(),
             "held": held_counts(renderer),
             "driver": driver_counts(backend, renderer),
@@ -159,17 +163,11 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result))
         return 0
     mib = 1 / 2**20
-    print(
-        f"{result['renders']} renders on {result['backend']} in {result['seconds']} s (warm-up {result['warmup']})"
-    )
+    print(f"{result['renders']} renders on {result['backend']} in {result['seconds']} s (warm-up {result['warmup']})")
     for when in ("start", "end"):
         r = result[when]
-        print(
-            f"  {when:5s}  RSS {r['rss'] * mib:8.1f} MiB   held {r['held']}   driver {r['driver']}"
-        )
-    print(
-        f"  RSS growth {result['rss_growth_bytes'] * mib:+.1f} MiB, GL error {result['gl_error']}"
-    )
+        print(f"  {when:5s}  RSS {r['rss'] * mib:8.1f} MiB   held {r['held']}   driver {r['driver']}")
+    print(f"  RSS growth {result['rss_growth_bytes'] * mib:+.1f} MiB, GL error {result['gl_error']}")
     return 0
 
 

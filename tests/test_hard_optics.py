@@ -97,6 +97,26 @@ def test_one_partial_piece_through_a_thin_slab(renderer, a, step):
     np.testing.assert_allclose(renderer.render(scene), expected, atol=TOLERANCE["closed_form"])
 
 
+def test_near_opaque_path_is_compiled_in_only_when_needed():
+    """features.py: the optical-depth fetch (NEAR_OPAQUE) only when the TF's
+    full-step opacity can exceed 1 - 1/64; elsewhere -log(1 - alpha) is exact
+    enough (4e-6) and the fetch would cost ~25 % on llvmpipe."""
+    from glvol.features import features_for
+
+    camera = Camera(eye=(0, 0, 10), projection="orthographic", ortho_height=2.0)
+    for a, step, expected in (
+        (0.5, 0.5, False),
+        (0.99, 0.5, False),
+        (0.99, 1.0, True),
+        (1 - 1e-7, 0.5, True),
+        (1.0, 0.01, True),
+        (0.2, 7.3, False),
+    ):
+        scene = homogeneous(a, camera, step=step)
+        assert features_for(scene).near_opaque is expected, (a, step)
+        assert not features_for(scene.with_render(mode="mip")).near_opaque
+
+
 def test_zero_opacity_everywhere_is_exactly_empty(renderer):
     """a = 0 in every mode: the image is exactly 0 (or the background),
     depth +inf everywhere."""

@@ -45,11 +45,16 @@ def test_short_soak_does_not_leak(renderer):
     assert result["gl_error"] == "GL_NO_ERROR"
     assert result["rss_growth_bytes"] < RSS_GROWTH_BOUND, result
     start, end = result["start"], result["end"]
-    assert start["held"]["programs"] == end["held"]["programs"] <= 16
+    # one program (and VAO) per feature variant used so far, nothing more
+    for r in (start, end):
+        assert r["held"]["programs"] == r["variants"]
     assert end["held"]["volume+tf textures"] == 2
     if start["driver"] is not None:
+        for r in (start, end):
+            assert r["driver"]["Program"] == r["driver"]["VertexArray"] == r["variants"], result
         # the end render has the same outputs (depth or not) as the warm-up's last
-        assert start["driver"] == end["driver"], result
+        for kind in ("Texture", "Buffer", "Framebuffer"):
+            assert start["driver"][kind] == end["driver"][kind], result
         assert end["driver"]["Texture"] <= 5 and end["driver"]["Framebuffer"] == 1
 
 
@@ -71,9 +76,7 @@ def test_two_renderers_in_one_process(renderer):
     other = glvol.Renderer(renderer.backend)
     try:
         np.testing.assert_array_equal(other.render(scene), before)
-        np.testing.assert_array_equal(
-            renderer.render(scene), before
-        )  # first, while the other is current
+        np.testing.assert_array_equal(renderer.render(scene), before)  # first, while the other is current
         third = glvol.Renderer(renderer.backend)
         third.release()  # releases while `other` was current: must not delete other's textures
         np.testing.assert_array_equal(other.render(scene), before)

@@ -43,9 +43,18 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #endif
 #if OPACITY_CORRECTION
     if (partial) {
-        // From the optical-depth row: 1 - alpha is 0 in float32 once the
-        // full step's alpha exceeds 1 - 6e-8 (e.g. a = 1 - 1e-7, step 2).
-        alpha = 1.0 - exp(-tf_step_optical_depth(value) * (dt * u_inv_step));
+        // 1 - (1 - alpha)^(dt_i/dt).  Near alpha = 1, 1 - alpha has lost its
+        // precision in float32 (it is 0 once alpha > 1 - 6e-8, e.g. a = 1 - 1e-7
+        // at step 2): there (NEAR_OPAQUE TFs, features.py) the optical depth
+        // comes from the table's float64 row; elsewhere -log(1 - alpha) is good
+        // to 4e-6.
+        float tau = -log(1.0 - alpha);
+#if NEAR_OPAQUE
+        if (alpha > 0.984375) {
+            tau = tf_step_optical_depth(value);
+        }
+#endif
+        alpha = 1.0 - exp(-tau * (dt * u_inv_step));
     }
 #endif
     float w = state.transmittance * alpha;
@@ -72,10 +81,11 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #if DEPTH_OUTPUT
     if (!state.has_depth && next <= 0.5) {
         // Within the piece T falls as exp(-tau * x/dt): solve T(x) = 0.5.
-#if OPACITY_CORRECTION
-        float tau = tf_step_optical_depth(value) * (dt * u_inv_step);
-#else
-        float tau = -log(1.0 - alpha);
+        float tau = -log(1.0 - alpha);  // of this piece
+#if NEAR_OPAQUE
+        if (alpha > 0.984375) {
+            tau = tf_step_optical_depth(value) * (dt * u_inv_step);
+        }
 #endif
         float x = tau > 0.0 ? dt * log(state.transmittance / 0.5) / tau : 0.0;
         state.depth = ray.t_offset + sa + x;
