@@ -17,7 +17,8 @@ pytestmark = [pytest.mark.gl, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parent.parent
 # Each render allocates and frees images of a few kB and a volume of <= 32 kB;
 # a leak of one volume texture or framebuffer per render would add >= 2 MiB
-# over 60 renders.  Measured growth: 0.8 MiB over 140 renders (malloc arenas).
+# over 60 renders.  Measured: +2.1 MiB after 300, 1000 and 4000 renders alike
+# (allocator arenas: a plateau, not a leak).
 RSS_GROWTH_BOUND = 8 * 2**20
 
 
