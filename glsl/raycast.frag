@@ -62,7 +62,11 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
                 continue;
             }
         }
+#if PREINTEGRATED
+        vec3 tc = to_texcoord(ray.origin + sb * ray.dir);  // back end; dvr keeps the front
+#else
         vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
+#endif
         float value = sample_volume(tc);
         steps += 1;
         if (mode_step(state, value, tc, ray, sa, dt, partial)) {

@@ -19,11 +19,15 @@ if TYPE_CHECKING:
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
     "FILTER": ("nearest", "linear", "linear-exact", "cubic"),
+    # dvr compositing: plain float32 front to back (SPEC), or optical depth
+    # and colour summed with Kahan compensation (for very small steps).
+    "ACCUMULATION": ("plain", "log"),
 }
 
 # Boolean features (0/1 in GLSL).
 FLAGS: tuple[str, ...] = (
     "OPACITY_CORRECTION",
+    "PREINTEGRATED",
     "TERMINATION",
     "JITTER",
     "BACKGROUND",
@@ -46,7 +50,9 @@ class Features:
 
     mode: str = "dvr"
     filter: str = "linear"
+    accumulation: str = "plain"
     opacity_correction: bool = True
+    preintegrated: bool = False
     termination: bool = True
     jitter: bool = False
     background: bool = False
@@ -106,7 +112,9 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     return Features(
         mode=mode,
         filter=settings.filter,
+        accumulation=settings.accumulation if dvr else "plain",
         opacity_correction=dvr and settings.opacity_correction,
+        preintegrated=dvr and settings.preintegrated,
         termination=mode in ("dvr", "iso") and settings.termination < 1.0,
         jitter=settings.jitter,
         background=settings.background is not None,

@@ -4,16 +4,28 @@ Same contract, same names, same order of operations as the GLSL, in
 float64 and vectorized over rays (and over chunks of steps along them).
 What differs on purpose: the transfer function is evaluated exactly (no
 table), and reconstruction is exact trilinear at the cell centres with
-clamp-to-edge (no reduced-precision hardware weights).  ``step`` may be set
-finer than the scene's to approach the continuous integral of the SPEC.
+clamp-to-edge (no reduced-precision hardware weights), or the exact 64-tap
+prefiltered B-spline for filter ``cubic`` (:mod:`glvol.cubic`).  ``step`` may
+be set finer than the scene's to approach the continuous integral of the
+SPEC; ``field`` replaces the sampled volume by an analytic function (ground
+truth for reconstruction studies).
+
+Pre-integration uses the same model as the GPU: the float64 table of
+:mod:`glvol.preintegration` at the same resolution, looked up bilinearly in
+float64 (with accumulation ``log`` the table holds optical depth, and the
+lookup interpolates that, as on the GPU).  Otherwise ``[render]
+accumulation`` changes nothing here: in float64 the plain and the
+log-transmittance sums agree to ~1e-15.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import cubic, preintegration
 from .camera import intersect_box
 from .errors import UnsupportedError
 from .scene import Scene
@@ -55,16 +67,24 @@ def pixel_jitter(width: int, height: int) -> np.ndarray:
 # -------------------------------------------------------------- lib/volume.glsl
 
 
-def sample_volume(data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: str) -> np.ndarray:
+def sample_volume(
+    data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: str, coefficients: np.ndarray | None = None
+) -> np.ndarray:
     """Twin of ``sample_volume``: the field at world points ``p`` (..., 3), data units.
 
     Voxel centres sit at integer index coordinates; beyond them the edge
-    value repeats (clamp-to-edge).
+    value repeats (clamp-to-edge).  Filter ``cubic`` evaluates the B-spline
+    with ``coefficients`` (default: :func:`glvol.cubic.bspline_coefficients`
+    of ``data``).
     """
     nz, ny, nx = data.shape
     size = np.array([nx, ny, nz], dtype=np.float64)
     extent = size * spacing
     x = (p + 0.5 * extent) / spacing - 0.5  # index coordinates (x, y, z)
+    if filter == "cubic":
+        if coefficients is None:
+            coefficients = cubic.bspline_coefficients(data)
+        return cubic.sample_bspline(coefficients, x)
     x = np.clip(x, 0.0, size - 1.0)
     if filter == "nearest":
         # GL nearest: texel floor(tc * n) = floor(x + 0.5), clamped
@@ -93,7 +113,17 @@ def sample_volume(data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: 
 # ------------------------------------------------------------- raycast.frag
 
 
-def render(scene: Scene, *, step: float | None = None, depth: bool = False, chunk: int = DEFAULT_CHUNK):
+Field = Callable[[np.ndarray], np.ndarray]
+
+
+def render(
+    scene: Scene,
+    *,
+    step: float | None = None,
+    depth: bool = False,
+    chunk: int = DEFAULT_CHUNK,
+    field: Field | None = None,
+):
     """Reference image of ``scene`` (same output as :meth:`glvol.Renderer.render`).
 
     Parameters
@@ -102,19 +132,24 @@ def render(scene: Scene, *, step: float | None = None, depth: bool = False, chun
         Step in voxels of the smallest spacing; default the scene's.
     depth : bool
         Also return the depth image.
+    field : callable, optional
+        ``field(p)`` gives data values at world points ``p`` (..., 3); it
+        replaces the volume's reconstruction (the box is still the volume's).
     """
-    out = render_outputs(scene, step=step, chunk=chunk)
+    out = render_outputs(scene, step=step, chunk=chunk, field=field)
     return (out.color, out.depth) if depth else out.color
 
 
-def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFAULT_CHUNK) -> ReferenceOutput:
-    """Reference colour, depth and per-pixel sample counts."""
+def render_outputs(
+    scene: Scene, *, step: float | None = None, chunk: int = DEFAULT_CHUNK, field: Field | None = None
+) -> ReferenceOutput:
+    """Reference colour, depth and per-pixel sample counts (see :func:`render`)."""
     settings = scene.render
     mode = settings.mode
     if mode not in ("dvr", "mip", "minip", "average"):
         raise UnsupportedError(f"reference: mode {mode!r} is not implemented")
-    if scene.clips or scene.meshes or settings.shading or settings.shadows or settings.preintegrated:
-        raise UnsupportedError("reference: clip planes, meshes, shading, shadows and pre-integration are not implemented")
+    if scene.clips or scene.meshes or settings.shading or settings.shadows:
+        raise UnsupportedError("reference: clip planes, meshes, shading and shadows are not implemented")
     width, height = settings.width, settings.height
     volume = scene.volume
     spacing = np.asarray(volume.spacing, dtype=np.float64)
@@ -153,6 +188,21 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     termination = mode == "dvr" and settings.termination < 1.0
     min_transmittance = 1.0 - settings.termination
     opacity_correction = settings.opacity_correction
+    coefficients = cubic.bspline_coefficients(data) if settings.filter == "cubic" and field is None else None
+
+    def sample(points: np.ndarray) -> np.ndarray:
+        if field is not None:
+            return np.asarray(field(points), dtype=np.float64)
+        return sample_volume(data, spacing, points, settings.filter, coefficients)
+
+    preintegrated = mode == "dvr" and settings.preintegrated
+    if preintegrated:
+        # dvr.glsl: the 2D table for a full step (d_ref if opacity correction is off)
+        ratio = dt / d_ref if opacity_correction else 1.0
+        log_table = settings.accumulation == "log"  # the table holds optical depth: lerp tau
+        preint_table = preintegration.cached_table(
+            tf, preintegration.resolution_for(settings.tf_resolution), ratio, optical_depth=log_table
+        )
 
     offset = 0
     while np.any(active):
@@ -165,14 +215,28 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
         sb = np.minimum(sb, s_far[rays, None])
         piece = np.where(in_range, sb - sa, 0.0)
         valid = in_range & (piece > PIECE_EPSILON * dt)
-        mid = 0.5 * (sa + sb)
-        p = origin[rays, None, :] + mid[..., None] * direction[rays, None, :]
-        values = sample_volume(data, spacing, p, settings.filter)
+        if preintegrated:
+            # raycast.frag samples the back end; dvr.glsl's front is the value at sa
+            at = sb
+        else:
+            at = 0.5 * (sa + sb)
+        p = origin[rays, None, :] + at[..., None] * direction[rays, None, :]
+        values = sample(p)
 
         if mode == "dvr":
-            rgba = tf.evaluate(values)
-            a = rgba[..., 3]
-            alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
+            if preintegrated:
+                front = sample(origin[rays, None, :] + sa[..., None] * direction[rays, None, :])
+                segment = preintegration.lookup(preint_table, tf, front, values)
+                if log_table:
+                    segment[..., 3] = -np.expm1(-segment[..., 3])
+                if opacity_correction:
+                    segment = preintegration.partial_piece(segment, piece / dt)
+                alpha = segment[..., 3]
+                emitted = segment[..., :3]  # premultiplied: weight T only
+            else:
+                rgba = tf.evaluate(values)
+                a = rgba[..., 3]
+                alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
             alpha = np.where(valid, alpha, 0.0)
             t_before = transmittance[rays, None] * np.cumprod(
                 np.concatenate([np.ones((len(rays), 1)), 1.0 - alpha[:, :-1]], axis=1), axis=1
@@ -181,8 +245,12 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
                 processed = valid & (t_before > min_transmittance)
             else:
                 processed = valid
-            w = np.where(processed, t_before * alpha, 0.0)
-            color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
+            if preintegrated:
+                w = np.where(processed, t_before, 0.0)
+                color[rays] += np.sum(w[..., None] * emitted, axis=1)
+            else:
+                w = np.where(processed, t_before * alpha, 0.0)
+                color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
             t_after = t_before - t_before * alpha
             # depth: first processed piece where T falls to 0.5
             crossing = processed & (t_before > 0.5) & (t_after <= 0.5)

@@ -10,12 +10,14 @@ created and is safe to call twice.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
 import moderngl
 import numpy as np
 
+from . import cubic, preintegration
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
@@ -25,7 +27,7 @@ from .volume import Volume
 
 # Which features this build implements; anything else is a clear error.
 _UNSUPPORTED_MODES = ("iso",)
-_UNSUPPORTED_FILTERS = ("cubic",)
+_UNSUPPORTED_FILTERS: tuple[str, ...] = ()
 
 
 @dataclass
@@ -92,6 +94,13 @@ class Renderer:
         self._volume_texture: moderngl.Texture3D | None = None
         self._tf_key: tuple | None = None
         self._tf_texture: moderngl.Texture | None = None
+        # filter "cubic": the B-spline coefficients of one volume (float32)
+        self._coeff_volume: Volume | None = None
+        self._coeff_texture: moderngl.Texture3D | None = None
+        # [render] preintegrated: the 2D table for the current TF and step
+        self._preint_key: tuple | None = None
+        self._preint_texture: moderngl.Texture | None = None
+        self.last_preintegration_ms: float | None = None  # time of the last table rebuild
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
         self._released = False
@@ -109,11 +118,12 @@ class Renderer:
             program.release()
         self._programs.clear()
         self._release_target()
-        for obj in (self._volume_texture, self._tf_texture, self._box_vbo, self._box_ibo):
+        for obj in (self._volume_texture, self._tf_texture, self._coeff_texture, self._preint_texture,
+                    self._box_vbo, self._box_ibo):
             if obj is not None:
                 obj.release()
-        self._volume_texture = self._tf_texture = None
-        self._volume = None
+        self._volume_texture = self._tf_texture = self._coeff_texture = self._preint_texture = None
+        self._volume = self._coeff_volume = None
         if self._owned is not None:
             self._owned.release()
 
@@ -156,16 +166,19 @@ class Renderer:
 
     # ------------------------------------------------------------------ uploads
 
-    def _upload_volume(self, volume: Volume) -> moderngl.Texture3D:
-        if volume is self._volume and self._volume_texture is not None:
-            return self._volume_texture
-        nx, ny, nz = volume.size_xyz
-        for axis, n in zip("xyz", (nx, ny, nz), strict=True):
+    def _check_size(self, volume: Volume) -> None:
+        for axis, n in zip("xyz", volume.size_xyz, strict=True):
             if n > self.max_3d_texture_size:
                 raise VolumeError(
                     f"{volume.name}: {n} voxels along {axis} exceed GL_MAX_3D_TEXTURE_SIZE "
                     f"= {self.max_3d_texture_size} of this GL implementation"
                 )
+
+    def _upload_volume(self, volume: Volume) -> moderngl.Texture3D:
+        if volume is self._volume and self._volume_texture is not None:
+            return self._volume_texture
+        self._check_size(volume)
+        nx, ny, nz = volume.size_xyz
         storage = volume.storage
         data = volume.texture_data()
         tex = self._volume_texture
@@ -182,6 +195,53 @@ class Renderer:
         self._volume = volume
         return tex
 
+    def _upload_coefficients(self, volume: Volume) -> moderngl.Texture3D:
+        """The float32 B-spline coefficient texture of ``volume`` (filter ``cubic``)."""
+        if volume is self._coeff_volume and self._coeff_texture is not None:
+            return self._coeff_texture
+        self._check_size(volume)
+        data = cubic.texture_coefficients(volume)
+        nx, ny, nz = volume.size_xyz
+        tex = self._coeff_texture
+        if tex is not None and tex.size == (nx, ny, nz):
+            tex.write(data.tobytes(), alignment=1)
+        else:
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture3d((nx, ny, nz), 1, data.tobytes(), alignment=1, dtype="f4")
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False  # clamp to edge: the prefilter's convention
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self._coeff_texture = tex
+        self._coeff_volume = volume
+        return tex
+
+    def _upload_preintegration(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
+        """The pre-integrated table for the scene's TF and step, rebuilt when either changes."""
+        tf = scene.transfer
+        n = preintegration.resolution_for(scene.render.tf_resolution)
+        ratio = scene.world_step / scene.reference_length if features.opacity_correction else 1.0
+        log = features.accumulation == "log"
+        key = (tf.points, tf.reference_step, n, ratio, log)
+        if key != self._preint_key or self._preint_texture is None:
+            start = time.perf_counter()
+            table = preintegration.gpu_table(tf, n, ratio, optical_depth=log)
+            self.last_preintegration_ms = (time.perf_counter() - start) * 1e3
+            tex = self._preint_texture
+            if tex is not None and tex.size == (n, n):
+                tex.write(table.tobytes())
+            else:
+                if tex is not None:
+                    tex.release()
+                tex = self.ctx.texture((n, n), 4, table.tobytes(), dtype="f4")
+                tex.repeat_x = tex.repeat_y = False
+                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+                self._preint_texture = tex
+            self._preint_key = key
+        storage = scene.volume.storage
+        v0, v1 = tf.value_range
+        scale = (n - 1) / (v1 - v0) / n
+        return self._preint_texture, storage.scale * scale, (storage.offset - v0) * scale + 0.5 / n
+
     def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
         tf = scene.transfer
         resolution = scene.render.tf_resolution
@@ -190,9 +250,10 @@ class Renderer:
                 f"[render] tf_resolution: {resolution} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
             )
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
-        key = (tf.points, tf.reference_step, resolution, ratio)
+        log = features.accumulation == "log"
+        key = (tf.points, tf.reference_step, resolution, ratio, log)
         if key != self._tf_key or self._tf_texture is None:
-            table = tf.table(resolution, step_ratio=ratio)
+            table = tf.table(resolution, step_ratio=ratio, optical_depth=log)
             tex = self._tf_texture
             if tex is not None and tex.width == resolution:
                 tex.write(table.tobytes())
@@ -250,7 +311,7 @@ class Renderer:
         if features.filter in _UNSUPPORTED_FILTERS:
             raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
         settings = scene.render
-        for flag in ("preintegrated", "shading", "shadows"):
+        for flag in ("shading", "shadows"):
             if getattr(settings, flag):
                 raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
         if settings.skipping not in ("none", "auto"):
@@ -286,10 +347,14 @@ class Renderer:
             )
         program, vao = self.program(features)
         self.last_features = features
-        volume_tex = self._upload_volume(scene.volume)
-        volume_tex.filter = (
-            (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else (moderngl.NEAREST, moderngl.NEAREST)
-        )
+        if features.filter == "cubic":
+            volume_tex = self._upload_coefficients(scene.volume)
+        else:
+            volume_tex = self._upload_volume(scene.volume)
+            volume_tex.filter = (
+                (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear"
+                else (moderngl.NEAREST, moderngl.NEAREST)
+            )
         tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
         target = self._render_target(width, height, features)
         fbo = target["fbo"]
@@ -305,7 +370,12 @@ class Renderer:
             u_background=settings.background or (0.0, 0.0, 0.0),
             u_volume=0,
             u_tf=1,
+            u_preint=2,
         )
+        if features.preintegrated:
+            preint_tex, pa, pb = self._upload_preintegration(scene, features)
+            uniforms["u_preint_map"] = (pa, pb)
+            preint_tex.use(2)
         for name, value in uniforms.items():
             if name in program:
                 program[name].value = value

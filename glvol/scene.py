@@ -24,6 +24,7 @@ from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
 FILTERS = ("nearest", "linear", "linear-exact", "cubic")
+ACCUMULATIONS = ("plain", "log")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
 AOVS = ("steps",)
 MAX_IMAGE_SIDE = 16384
@@ -49,6 +50,7 @@ class RenderSettings:
     tf_resolution: int = 4096
     opacity_correction: bool = True
     preintegrated: bool = False
+    accumulation: str = "plain"
     jitter: bool = False
     skipping: str = "auto"
     shading: bool = False
@@ -59,6 +61,7 @@ class RenderSettings:
         _choice("[render] mode", self.mode, MODES)
         _choice("[render] filter", self.filter, FILTERS)
         _choice("[render] skipping", self.skipping, SKIPPING)
+        _choice("[render] accumulation", self.accumulation, ACCUMULATIONS)
         for key in ("width", "height"):
             v = getattr(self, key)
             if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
@@ -77,6 +80,12 @@ class RenderSettings:
         for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows"):
             if not isinstance(getattr(self, key), bool):
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
+        if self.preintegrated is True and self.mode != "dvr":
+            raise SceneError(f"[render] preintegrated: only mode \"dvr\" uses it, got mode {self.mode!r}")
+        if self.accumulation != "plain" and self.mode != "dvr":
+            raise SceneError(
+                f"[render] accumulation: only mode \"dvr\" composites, got mode {self.mode!r}"
+            )
         aov = tuple(self.aov)
         for index, name in enumerate(aov):
             _choice(f"[render] aov[{index}]", name, AOVS)
@@ -391,6 +400,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             tf_resolution=r.integer("tf_resolution"),
             opacity_correction=r.boolean("opacity_correction"),
             preintegrated=r.boolean("preintegrated"),
+            accumulation=r.string("accumulation"),
             jitter=r.boolean("jitter"),
             skipping=r.string("skipping"),
             shading=r.boolean("shading"),

@@ -16,6 +16,8 @@ import numpy as np
 from .errors import SceneError
 
 DEFAULT_RESOLUTION = 4096
+# Optical depth stored for opaque entries (log accumulation): exp(-64) is 0 in float32.
+TAU_MAX = 64.0
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,7 @@ class TransferFunction:
         resolution: int = DEFAULT_RESOLUTION,
         *,
         step_ratio: float | None = None,
+        optical_depth: bool = False,
     ) -> np.ndarray:
         """The TF sampled at ``resolution`` evenly spaced values over ``value_range``.
 
@@ -94,6 +97,10 @@ class TransferFunction:
             ``dt / d_ref``.  If given, the alpha channel is opacity-corrected
             for a full step, ``1 - (1 - a)**step_ratio`` (computed in float64);
             if None it is the raw opacity ``a``.
+        optical_depth : bool
+            Store the optical depth ``-ln(1 - alpha)`` of that piece instead
+            of its opacity (``[render] accumulation = "log"``); opaque
+            entries hold ``TAU_MAX``.
 
         Returns
         -------
@@ -106,6 +113,10 @@ class TransferFunction:
         rgba = self.evaluate(values)
         if step_ratio is not None:
             rgba[:, 3] = corrected_alpha(rgba[:, 3], step_ratio)
+        if optical_depth:
+            ratio = 1.0 if step_ratio is None else step_ratio
+            with np.errstate(divide="ignore"):
+                rgba[:, 3] = np.minimum(-ratio * np.log1p(-self.evaluate(values)[:, 3]), TAU_MAX)
         return rgba.astype(np.float32)
 
 

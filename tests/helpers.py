@@ -32,6 +32,13 @@ TOLERANCE = {
     "closed_form_oblique": 3e-5,
     # Depth (world units) at the same step: float32 positions near the box.
     "depth": 1e-3,
+    # Filter cubic vs the exact float64 B-spline: 8 hardware-filtered fetches
+    # of a float32 coefficient texture (llvmpipe filters float32 at full
+    # precision) plus the same_step terms.  Measured 8.6e-6.
+    "cubic": 1e-4,
+    # Pre-integrated GPU vs reference, same float64-built table: float32
+    # storage and bilinear filtering of the 2D table.  Measured 1.2e-5.
+    "preintegrated": 1e-4,
 }
 
 

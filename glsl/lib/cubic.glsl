@@ -1,5 +1,41 @@
 #ifndef GLVOL_LIB_CUBIC
 #define GLVOL_LIB_CUBIC
-// Tricubic reconstruction: not implemented yet.
-#error "filter cubic is not implemented in this build"
+// Tricubic B-spline from 8 trilinear fetches (Sigg & Hadwiger, GPU Gems 2,
+// ch. 20).  u_volume holds B-spline *coefficients* (float32, prefiltered at
+// upload by glvol/cubic.py) so the spline interpolates the voxels.  Along
+// each axis the 4 weights w0..w3 of coefficients i-1..i+2 become two linear
+// fetches: g0 = w0 + w1 at i - 1 + w1/g0, g1 = w2 + w3 at i + 1 + w3/g1.
+// CLAMP_TO_EDGE repeats the edge coefficient, the convention of the
+// prefilter.  Twin: glvol/cubic.py (sample_bspline).  Included by
+// lib/volume.glsl with u_volume, u_volume_size in scope.
+
+float sample_volume(vec3 tc) {
+    vec3 size = vec3(u_volume_size);
+    vec3 x = clamp(tc * size - 0.5, vec3(0.0), size - 1.0);  // index coordinates
+    vec3 i = floor(x);
+    vec3 f = x - i;
+    vec3 g = 1.0 - f;
+    vec3 w0 = g * g * g * (1.0 / 6.0);
+    vec3 w1 = (4.0 - 6.0 * f * f + 3.0 * f * f * f) * (1.0 / 6.0);
+    vec3 w2 = (1.0 + 3.0 * f + 3.0 * f * f - 3.0 * f * f * f) * (1.0 / 6.0);
+    vec3 w3 = f * f * f * (1.0 / 6.0);
+    vec3 g0 = w0 + w1;
+    vec3 g1 = w2 + w3;
+    // texture coordinates of the two fetches per axis (texel centres at k + 0.5)
+    vec3 inv = 1.0 / size;
+    vec3 t0 = (i - 0.5 + w1 / g0) * inv;
+    vec3 t1 = (i + 1.5 + w3 / g1) * inv;
+    float c000 = texture(u_volume, vec3(t0.x, t0.y, t0.z)).r;
+    float c100 = texture(u_volume, vec3(t1.x, t0.y, t0.z)).r;
+    float c010 = texture(u_volume, vec3(t0.x, t1.y, t0.z)).r;
+    float c110 = texture(u_volume, vec3(t1.x, t1.y, t0.z)).r;
+    float c001 = texture(u_volume, vec3(t0.x, t0.y, t1.z)).r;
+    float c101 = texture(u_volume, vec3(t1.x, t0.y, t1.z)).r;
+    float c011 = texture(u_volume, vec3(t0.x, t1.y, t1.z)).r;
+    float c111 = texture(u_volume, vec3(t1.x, t1.y, t1.z)).r;
+    float z0 = g0.y * (g0.x * c000 + g1.x * c100) + g1.y * (g0.x * c010 + g1.x * c110);
+    float z1 = g0.y * (g0.x * c001 + g1.x * c101) + g1.y * (g0.x * c011 + g1.x * c111);
+    return g0.z * z0 + g1.z * z1;
+}
+
 #endif

@@ -1,12 +1,36 @@
 // Mode dvr: emission-absorption, front to back.  Twin: reference.py (dvr_step).
 // The table's alpha is already corrected for a full step dt; a partial piece
 // of length dti gets 1 - (1 - alpha)^(dti/dt), the same correction.
+//
+// PREINTEGRATED: `value` is sampled at the piece's back end (march); the
+// front value is the previous piece's back, or is sampled at sa when the
+// pieces are not contiguous (first piece, or a skipped/clipped gap).  The
+// 2D table gives the piece's premultiplied colour and its opacity.
+//
+// ACCUMULATION_LOG: the tables hold optical depth tau instead of opacity;
+// the ray sums tau and colour with Kahan compensation and derives
+// T = exp(-tau), so steps whose opacity is below float32's resolution of
+// T (~6e-8) still count.  Plain (the SPEC's form) is T -= T * alpha.
+
+#if PREINTEGRATED
+#include "lib/preintegration.glsl"
+#endif
 
 struct ModeState {
     vec3 color;           // premultiplied
     float transmittance;  // T = 1 - A
     float depth;          // t where A first reaches 0.5
     bool has_depth;
+#if ACCUMULATION == ACCUMULATION_LOG
+    float tau;            // optical depth so far
+    float tau_carry;      // Kahan compensation of tau
+    vec3 color_carry;     // Kahan compensation of color
+#endif
+#if PREINTEGRATED
+    float front;          // value at s_front
+    float s_front;
+    bool has_front;
+#endif
 };
 
 void mode_begin(out ModeState state) {
@@ -14,23 +38,103 @@ void mode_begin(out ModeState state) {
     state.transmittance = 1.0;
     state.depth = 0.0;
     state.has_depth = false;
+#if ACCUMULATION == ACCUMULATION_LOG
+    state.tau = 0.0;
+    state.tau_carry = 0.0;
+    state.color_carry = vec3(0.0);
+#endif
+#if PREINTEGRATED
+    state.front = 0.0;
+    state.s_front = 0.0;
+    state.has_front = false;
+#endif
 }
 
+#if ACCUMULATION == ACCUMULATION_LOG
+const float TAU_OPAQUE = 64.0;  // transfer.TAU_MAX: what the tables hold for a = 1
+
+// 1 - exp(-tau) without cancellation for small tau (relative error < 1e-7).
+float opacity_of(float tau) {
+    return tau < 1.0e-2 ? tau * (1.0 - 0.5 * tau * (1.0 - tau * (1.0 / 3.0))) : 1.0 - exp(-tau);
+}
+#endif
+
 bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
-    vec4 c = tf_lookup(value);
+#if PREINTEGRATED
+    if (!state.has_front || abs(sa - state.s_front) > 1.0e-3 * dt) {
+        state.front = sample_volume(to_texcoord(ray.origin + sa * ray.dir));
+    }
+    vec4 c = preint_lookup(state.front, value);  // rgb premultiplied
+    state.front = value;
+    state.s_front = sa + dt;
+    state.has_front = true;
+#else
+    vec4 c = tf_lookup(value);                   // rgb not premultiplied
+#endif
+    float r = dt * u_inv_step;                   // 1 for a full piece
+#if ACCUMULATION == ACCUMULATION_LOG
+    float tau = c.a;
+#if OPACITY_CORRECTION
+    if (partial) {
+        tau *= r;
+    }
+#endif
+    float alpha = opacity_of(tau);
+#else
     float alpha = c.a;
 #if OPACITY_CORRECTION
     if (partial && alpha < 1.0) {
-        alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
+        alpha = 1.0 - pow(1.0 - alpha, r);
     }
 #endif
-    float w = state.transmittance * alpha;
+#endif
+#if PREINTEGRATED
+    vec3 rgb = c.rgb;
+#if OPACITY_CORRECTION
+    if (partial) {
+        // the table's colour is for a full step: scale with the opacity
+#if ACCUMULATION == ACCUMULATION_LOG
+        float full = opacity_of(c.a);
+#else
+        float full = c.a;
+#endif
+        rgb *= full > 0.0 ? alpha / full : r;
+    }
+#endif
+#endif
+    float t_before = state.transmittance;
+#if ACCUMULATION == ACCUMULATION_LOG
+    float tau_before = state.tau;
+#if PREINTEGRATED
+    precise vec3 y = t_before * rgb - state.color_carry;
+#else
+    precise vec3 y = (t_before * alpha) * c.rgb - state.color_carry;
+#endif
+    precise vec3 sum = state.color + y;
+    state.color_carry = (sum - state.color) - y;
+    state.color = sum;
+    precise float yt = tau - state.tau_carry;
+    precise float tsum = state.tau + yt;
+    state.tau_carry = (tsum - state.tau) - yt;
+    state.tau = tsum;
+    float next = exp(-state.tau);
+#else
+    float w = t_before * alpha;
+#if PREINTEGRATED
+    state.color += t_before * rgb;
+#else
     state.color += w * c.rgb;
-    float next = state.transmittance - w;
+#endif
+    float next = t_before - w;
+#endif
 #if DEPTH_OUTPUT
     if (!state.has_depth && next <= 0.5) {
         // Within the piece T falls as (1 - alpha)^(x/dt): solve T(x) = 0.5.
-        float x = alpha >= 1.0 ? 0.0 : dt * log(0.5 / state.transmittance) / log(1.0 - alpha);
+#if ACCUMULATION == ACCUMULATION_LOG
+        float x = tau >= TAU_OPAQUE ? 0.0 : dt * (0.69314718 - tau_before) / tau;
+#else
+        float x = alpha >= 1.0 ? 0.0 : dt * log(0.5 / t_before) / log(1.0 - alpha);
+#endif
         state.depth = ray.t_offset + sa + x;
         state.has_depth = true;
     }
