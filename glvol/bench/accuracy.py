@@ -263,10 +263,15 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     return rows
 
 
+def _short(setting: str) -> str:
+    return setting.replace("reference ", "").replace("step ", "").replace(" entries", "")
+
+
 def plot(rows: list[dict], path: Path) -> None:
     """Log-log Pareto plot: RMSE vs ms/frame, one panel per scene, one curve per knob."""
     try:
         import matplotlib
+        import matplotlib.ticker
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -286,11 +291,16 @@ def plot(rows: list[dict], path: Path) -> None:
             pts = [r for r in rows if r["scene"] == scene and r["knob"] == knob and r["rmse"] > 0]
             if not pts:
                 continue
-            pts.sort(key=lambda r: r["ms_per_frame"])
             ax.plot([r["ms_per_frame"] for r in pts], [r["rmse"] for r in pts], marker="o", ms=4,
-                    color=colours[knob], label=knob, linestyle="--" if knob == "reference" else "-")
+                    color=colours[knob], label="reference (numpy, CPU)" if knob == "reference" else knob,
+                    linestyle="--" if knob == "reference" else "-")
+            for r in pts:  # settings in their own order; label each point
+                ax.annotate(_short(r["setting"]), (r["ms_per_frame"], r["rmse"]), fontsize=5.5,
+                            color=colours[knob], xytext=(2, 2), textcoords="offset points")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_title(scene)
         ax.set_xlabel("ms / frame")
         ax.set_ylabel("RMSE (premultiplied RGBA)")
