@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import csv
+import subprocess
+import sys
 
 import pytest
-
-from glvol import cli
 
 pytestmark = pytest.mark.gl
 
 
 def test_quick_accuracy_bench_writes_csv_and_plot(tmp_path, renderer):
+    """In a subprocess: a second Renderer in this process would take the
+    current EGL context away from the session renderer when it is released."""
     pytest.importorskip("matplotlib")
-    assert cli.main(["bench", "accuracy", "--quick", "--out", str(tmp_path)]) == 0
+    run = subprocess.run([sys.executable, "-m", "glvol.cli", "bench", "accuracy", "--quick", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
     rows = list(csv.DictReader(open(tmp_path / "accuracy.csv")))
     assert (tmp_path / "accuracy.png").stat().st_size > 10000
     get = {(r["scene"], r["knob"], r["setting"]): r for r in rows}
