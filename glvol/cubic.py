@@ -86,19 +86,33 @@ def bspline_weights(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     return w0, w1, w2, w3
 
 
+def catmull_rom_weights(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Catmull-Rom weights of the samples at offsets -1, 0, 1, 2 (interpolating, no prefilter)."""
+    w0 = f * (-0.5 + f * (1.0 - 0.5 * f))
+    w1 = 1.0 + f * f * (-2.5 + 1.5 * f)
+    w2 = f * (0.5 + f * (2.0 - 1.5 * f))
+    w3 = f * f * (-0.5 + 0.5 * f)
+    return w0, w1, w2, w3
+
+
 def sample_bspline(coeffs: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Exact (float64, 64-tap) B-spline at index coordinates ``x`` (..., 3) = (x, y, z).
 
     Twin of ``sample_volume`` in ``glsl/lib/cubic.glsl``.  ``x`` is clamped to
     the voxel centres; coefficient indices are clamped to the array.
     """
+    return sample_cubic(coeffs, x, bspline_weights)
+
+
+def sample_cubic(coeffs: np.ndarray, x: np.ndarray, weight_function=bspline_weights) -> np.ndarray:
+    """Separable cubic (64 taps, float64) with the given weights; see :func:`sample_bspline`."""
     nz, ny, nx = coeffs.shape
     size = np.array([nx, ny, nz], dtype=np.float64)
     x = np.clip(x, 0.0, size - 1.0)
     i = np.floor(x)
     f = x - i
     i = i.astype(np.int64)
-    weights = [bspline_weights(f[..., a]) for a in range(3)]
+    weights = [weight_function(f[..., a]) for a in range(3)]
     index = [[np.clip(i[..., a] + o, 0, int(size[a]) - 1) for o in (-1, 0, 1, 2)] for a in range(3)]
     out = np.zeros(x.shape[:-1])
     for c in range(4):

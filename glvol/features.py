@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 # spelled NAME_VALUE there, e.g. MODE_DVR).
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
-    "FILTER": ("nearest", "linear", "linear-exact", "cubic"),
+    "FILTER": ("nearest", "linear", "linear-exact", "cubic", "catmull-rom"),
     # dvr compositing: plain float32 front to back (SPEC), or optical depth
     # and colour summed with Kahan compensation (for very small steps).
     "ACCUMULATION": ("plain", "log"),

@@ -85,6 +85,8 @@ def sample_volume(
         if coefficients is None:
             coefficients = cubic.bspline_coefficients(data)
         return cubic.sample_bspline(coefficients, x)
+    if filter == "catmull-rom":
+        return cubic.sample_cubic(data.astype(np.float64), x, cubic.catmull_rom_weights)
     x = np.clip(x, 0.0, size - 1.0)
     if filter == "nearest":
         # GL nearest: texel floor(tc * n) = floor(x + 0.5), clamped

@@ -233,14 +233,14 @@ class Renderer:
                 if tex is not None:
                     tex.release()
                 tex = self.ctx.texture((n, n), 4, table.tobytes(), dtype="f4")
-                tex.repeat_x = tex.repeat_y = False
-                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)  # interpolated in the shader
                 self._preint_texture = tex
             self._preint_key = key
+        # texel value -> data units -> table index, as one multiply-add
         storage = scene.volume.storage
         v0, v1 = tf.value_range
-        scale = (n - 1) / (v1 - v0) / n
-        return self._preint_texture, storage.scale * scale, (storage.offset - v0) * scale + 0.5 / n
+        scale = (n - 1) / (v1 - v0)
+        return self._preint_texture, storage.scale * scale, (storage.offset - v0) * scale
 
     def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
         tf = scene.transfer
@@ -352,7 +352,7 @@ class Renderer:
         else:
             volume_tex = self._upload_volume(scene.volume)
             volume_tex.filter = (
-                (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear"
+                (moderngl.LINEAR, moderngl.LINEAR) if features.filter in ("linear", "catmull-rom")
                 else (moderngl.NEAREST, moderngl.NEAREST)
             )
         tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
@@ -375,6 +375,7 @@ class Renderer:
         if features.preintegrated:
             preint_tex, pa, pb = self._upload_preintegration(scene, features)
             uniforms["u_preint_map"] = (pa, pb)
+            uniforms["u_preint_last"] = preint_tex.width - 1
             preint_tex.use(2)
         for name, value in uniforms.items():
             if name in program:

@@ -23,7 +23,7 @@ from .transfer import TransferFunction, validate_points
 from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
-FILTERS = ("nearest", "linear", "linear-exact", "cubic")
+FILTERS = ("nearest", "linear", "linear-exact", "cubic", "catmull-rom")
 ACCUMULATIONS = ("plain", "log")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
 AOVS = ("steps",)

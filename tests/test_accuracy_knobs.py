@@ -60,11 +60,20 @@ def test_marschner_lobb_reconstruction_error_by_filter():
         "linear": rmse(reference.sample_volume(ml, np.ones(3), world, "linear"), truth),
         "unfiltered": rmse(cubic.sample_bspline(ml.astype(np.float64), x), truth),
         "cubic": rmse(reference.sample_volume(ml, np.ones(3), world, "cubic"), truth),
+        "catmull-rom": rmse(reference.sample_volume(ml, np.ones(3), world, "catmull-rom"), truth),
     }
-    # measured: linear 0.033, unfiltered B-spline 0.046, prefiltered cubic 0.016
+    # measured: linear 0.033, unfiltered B-spline 0.046, prefiltered cubic 0.016, Catmull-Rom 0.024
     assert 0.030 < errors["linear"] < 0.037, errors
     assert 0.042 < errors["unfiltered"] < 0.050, errors
     assert errors["cubic"] < 0.55 * errors["linear"], errors
+    assert errors["cubic"] < errors["catmull-rom"] < 0.8 * errors["linear"], errors
+
+
+def test_catmull_rom_interpolates_the_voxels():
+    data = np.random.default_rng(4).uniform(-1, 1, size=(4, 5, 6))
+    k, j, i = np.meshgrid(np.arange(4), np.arange(5), np.arange(6), indexing="ij")
+    x = np.stack([i, j, k], axis=-1).astype(np.float64)
+    np.testing.assert_allclose(cubic.sample_cubic(data, x, cubic.catmull_rom_weights), data, atol=1e-12)
 
 
 # ------------------------------------------------------- GPU-free: pre-integration
@@ -132,9 +141,9 @@ gl = pytest.mark.gl
 
 
 @gl
-@pytest.mark.parametrize("mode", ["dvr", "mip"])
-def test_cubic_matches_the_exact_bspline(renderer, mode, output_dir):
-    scene = blob_scene(size=24, image=40, termination=1.0, filter="cubic", mode=mode)
+@pytest.mark.parametrize("mode, filter", [("dvr", "cubic"), ("mip", "cubic"), ("dvr", "catmull-rom")])
+def test_cubic_filters_match_their_exact_twins(renderer, mode, filter, output_dir):
+    scene = blob_scene(size=24, image=40, termination=1.0, filter=filter, mode=mode)
     compare_images(renderer.render(scene), reference.render(scene), TOLERANCE["cubic"], output_dir)
 
 
@@ -149,8 +158,9 @@ def test_cubic_reduces_the_marschner_lobb_image_error(renderer):
     scene = Scene(volume=volume, transfer=tf, camera=camera,
                   render=RenderSettings(width=32, height=32, step=1.0, termination=1.0))
     truth = reference.render(scene, field=lambda p: synthetic.marschner_lobb_function(*np.moveaxis(p / (n / 2), -1, 0)))
-    errors = {f: rmse(renderer.render(scene.with_render(filter=f)), truth) for f in ("linear", "cubic")}
+    errors = {f: rmse(renderer.render(scene.with_render(filter=f)), truth) for f in ("linear", "cubic", "catmull-rom")}
     assert errors["cubic"] < 0.7 * errors["linear"], errors
+    assert errors["catmull-rom"] < 0.9 * errors["linear"], errors  # measured 0.051 vs 0.062
 
 
 @gl
@@ -182,6 +192,21 @@ def test_preintegrated_matches_reference_and_rebuilds_on_step_change(renderer, o
         s = scene.with_render(preintegrated=True, step=step, accumulation=accumulation)
         compare_images(renderer.render(s), reference.render(s), TOLERANCE["preintegrated"], output_dir)
     assert renderer.last_preintegration_ms is not None
+
+
+@gl
+@pytest.mark.parametrize("changes", [{"preintegrated": True}, {"accumulation": "log"},
+                                     {"preintegrated": True, "accumulation": "log", "jitter": True}])
+def test_depth_with_preintegration_and_log_accumulation(renderer, changes):
+    # a 64-entry table keeps the 2D table cheap; the reference shares it, not the 1D table
+    resolution = 64 if changes.get("preintegrated") else 4096
+    scene = blob_scene(size=24, image=32, termination=1.0, tf_resolution=resolution, **changes)
+    _, depth = renderer.render(scene, depth=True)
+    _, expected = reference.render(scene, depth=True)
+    assert np.array_equal(np.isfinite(depth), np.isfinite(expected))
+    assert np.isfinite(depth).sum() > 50
+    hit = np.isfinite(depth)
+    np.testing.assert_allclose(depth[hit], expected[hit], atol=TOLERANCE["depth"])
 
 
 @gl

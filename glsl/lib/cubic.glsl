@@ -1,5 +1,6 @@
 #ifndef GLVOL_LIB_CUBIC
 #define GLVOL_LIB_CUBIC
+#if FILTER == FILTER_CUBIC
 // Tricubic B-spline from 8 trilinear fetches (Sigg & Hadwiger, GPU Gems 2,
 // ch. 20).  u_volume holds B-spline *coefficients* (float32, prefiltered at
 // upload by glvol/cubic.py) so the spline interpolates the voxels.  Along
@@ -37,5 +38,42 @@ float sample_volume(vec3 tc) {
     float z1 = g0.y * (g0.x * c001 + g1.x * c101) + g1.y * (g0.x * c011 + g1.x * c111);
     return g0.z * z0 + g1.z * z1;
 }
+
+#elif FILTER == FILTER_CATMULL_ROM
+// Tricubic Catmull-Rom on the raw voxels (it interpolates without a
+// prefilter; its outer weights are negative, so it can overshoot).  Per axis
+// the weights of i-1 and i+2 are negative and fetched at texel centres; the
+// two middle ones (both >= 0) share one linear fetch at i + w2/(w1+w2):
+// 3 fetches per axis, 27 in all.  CLAMP_TO_EDGE repeats the edge voxel.
+// Twin: glvol/cubic.py (sample_cubic with catmull_rom_weights).
+
+float sample_volume(vec3 tc) {
+    vec3 size = vec3(u_volume_size);
+    vec3 x = clamp(tc * size - 0.5, vec3(0.0), size - 1.0);
+    vec3 i = floor(x);
+    vec3 f = x - i;
+    vec3 w0 = f * (-0.5 + f * (1.0 - 0.5 * f));
+    vec3 w1 = 1.0 + f * f * (-2.5 + 1.5 * f);
+    vec3 w2 = f * (0.5 + f * (2.0 - 1.5 * f));
+    vec3 w3 = f * f * (-0.5 + 0.5 * f);
+    vec3 w12 = w1 + w2;
+    vec3 inv = 1.0 / size;
+    vec3 t[3] = vec3[3]((i - 0.5) * inv, (i + 0.5 + w2 / w12) * inv, (i + 2.5) * inv);
+    vec3 w[3] = vec3[3](w0, w12, w3);
+    float sum = 0.0;
+    for (int c = 0; c < 3; ++c) {
+        float zsum = 0.0;
+        for (int b = 0; b < 3; ++b) {
+            float ysum = 0.0;
+            for (int a = 0; a < 3; ++a) {
+                ysum += w[a].x * texture(u_volume, vec3(t[a].x, t[b].y, t[c].z)).r;
+            }
+            zsum += w[b].y * ysum;
+        }
+        sum += w[c].z * zsum;
+    }
+    return sum;
+}
+#endif
 
 #endif

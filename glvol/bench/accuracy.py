@@ -175,7 +175,7 @@ def knob_settings(knob: str, study: Study, quick: bool) -> list[tuple[str, dict]
     if knob == "jitter":
         return [(f"step {s:g}", {"step": s, "jitter": True}) for s in coarse]
     if knob == "filter":
-        filters = ("linear", "cubic") if quick else ("nearest", "linear", "linear-exact", "cubic")
+        filters = ("linear", "cubic") if quick else ("nearest", "linear", "linear-exact", "cubic", "catmull-rom")
         return [(f, {"filter": f}) for f in filters]
     if knob == "tf_resolution":
         res = (64, 4096) if quick else (16, 64, 256, 1024, 4096)
