@@ -72,8 +72,30 @@ def table(
         """The TF at the midpoints of the kd sub-cells of every cell, and ln(1 - a)."""
         if kd not in grids:
             fine = tf.evaluate(v0 + cell * (np.arange(kd * (n - 1), dtype=np.float64) + 0.5) / kd)
-            grids[kd] = fine, np.log1p(-np.minimum(fine[:, 3], 1.0))  # -inf if opaque
+            with np.errstate(divide="ignore"):
+                grids[kd] = fine, np.log1p(-np.minimum(fine[:, 3], 1.0))  # per d_ref, -inf if opaque
         return grids[kd]
+
+    def windows(fine: np.ndarray, log_t: np.ndarray, kd: int, m: int, r: float) -> tuple[np.ndarray, np.ndarray]:
+        """Composite, front to back, the windows of m sub-cells starting every kd sub-cells.
+
+        T before sub-cell q of the window starting at p is exp(P[q] - P[p])
+        with P the running sum of ln(1 - a_sub); the windows are strided
+        views, so nothing is gathered.
+        """
+        # opaque sub-pieces: ln T = -800 (exp is 0 in float64) keeps the running sum finite
+        log_sub = np.maximum(r * log_t, -800.0)
+        a_sub = -np.expm1(log_sub)
+        prefix = np.concatenate([[0.0], np.cumsum(log_sub)])
+        rows = (len(log_t) - m) // kd + 1
+        starts = prefix[: rows * kd : kd]
+        view_p = np.lib.stride_tricks.sliding_window_view(prefix[:-1], m)[::kd][:rows]
+        emit = a_sub[:, None] * fine[:, :3]
+        view_e = np.lib.stride_tricks.sliding_window_view(emit, m, axis=0)[::kd][:rows]  # (rows, 3, m)
+        t_before = np.exp(view_p - starts[:, None])
+        rgb = np.einsum("rm,rcm->rc", t_before, view_e)
+        alpha = -np.expm1(prefix[m : m + rows * kd : kd] - starts)
+        return rgb, alpha
 
     out = np.empty((n, n, 4))
     # diagonal: homogeneous pieces, closed form
@@ -84,26 +106,17 @@ def table(
     out[idx, idx, 3] = alpha
     for d in range(1, n):
         kd = max(k, -(-MIN_SUBSTEPS // d))
-        fine, log_t_fine = grid(kd)
+        fine, log_t = grid(kd)
         m = kd * d
         r = ratio / m                      # sub-piece length / d_ref
-        start = np.arange(n - d) * kd      # first sub-cell of front i (ascending)
-        q = start[:, None] + np.arange(m)[None, :]
-        for ascending in (True, False):
-            qq = q if ascending else q[:, ::-1]
-            with np.errstate(invalid="ignore"):
-                a_sub = -np.expm1(r * log_t_fine[qq])
-            a_sub = np.where(np.isnan(a_sub), 1.0, a_sub)
-            t_before = np.cumprod(np.concatenate([np.ones((n - d, 1)), 1.0 - a_sub[:, :-1]], axis=1), axis=1)
-            w = t_before * a_sub
-            rgb = np.einsum("rm,rmc->rc", w, fine[qq, :3])
-            a_seg = 1.0 - t_before[:, -1] * (1.0 - a_sub[:, -1])
-            if ascending:  # front i, back i + d
-                out[idx[d:], idx[:-d], :3] = rgb
-                out[idx[d:], idx[:-d], 3] = a_seg
-            else:          # front i + d, back i
-                out[idx[:-d], idx[d:], :3] = rgb
-                out[idx[:-d], idx[d:], 3] = a_seg
+        # ascending: front i, back i + d
+        rgb, a_seg = windows(fine, log_t, kd, m, r)
+        out[idx[d:], idx[:-d], :3] = rgb
+        out[idx[d:], idx[:-d], 3] = a_seg
+        # descending: front i + d, back i -- the same on the reversed sub-cells
+        rgb, a_seg = windows(fine[::-1], log_t[::-1], kd, m, r)
+        out[idx[:-d], idx[d:], :3] = rgb[::-1]
+        out[idx[:-d], idx[d:], 3] = a_seg[::-1]
     return out
 
 

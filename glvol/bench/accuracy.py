@@ -228,9 +228,30 @@ def studies(quick: bool) -> list[Study]:
     ]
 
 
+def _time_variants(renderer: Renderer, variants: list, repeats: int) -> list[float]:
+    """Best ms/frame of each variant.  On a shared machine the load drifts, so
+    the variants are timed in interleaved rounds, keeping each one's minimum
+    (like ``time_interleaved`` on main); pre-integrated ones are timed in a
+    block each, since alternating steps would rebuild their table every frame.
+    """
+    best = [math.inf] * len(variants)
+    plain = [k for k, v in enumerate(variants) if not v[3].preintegrated]
+    for _ in range(repeats):
+        for k in plain:
+            best[k] = min(best[k], time_frames(lambda v=variants[k]: renderer.render_features(v[2], v[3]),
+                                               renderer.ctx, warmup=0, repeats=1))
+    for k, v in enumerate(variants):
+        if v[3].preintegrated:
+            renderer.render_features(v[2], v[3])  # rebuild its table, untimed
+            for _ in range(repeats):
+                best[k] = min(best[k], time_frames(lambda v=v: renderer.render_features(v[2], v[3]),
+                                                   renderer.ctx, warmup=0, repeats=1))
+    return best
+
+
 def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     rows: list[dict] = []
-    repeats = 2 if quick else 3
+    repeats = 2 if quick else 5
     with Renderer(backend) as renderer:
         device = renderer.ctx.info["GL_RENDERER"]
         for study in studies(quick):
@@ -241,14 +262,15 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                              "device": "numpy reference (CPU)"})
             settings = [(k, label, ch) for k in study.knobs for label, ch in knob_settings(k, study, quick)]
             settings += [("iso", label, ch) for label, ch in iso_settings(study, quick)]
+            variants = []
             for knob, label, changes in settings:
                 scene = study.scene.with_render(**changes)
                 features = features_for(scene)
                 renderer.last_preintegration_ms = None
                 image = renderer.render_features(scene, features).color  # also builds the tables
-                rebuild = renderer.last_preintegration_ms
-                ms = time_frames(lambda s=scene, f=features: renderer.render_features(s, f), renderer.ctx,
-                                 warmup=0, repeats=repeats)
+                variants.append((knob, label, scene, features, image, renderer.last_preintegration_ms))
+            times = _time_variants(renderer, variants, repeats)
+            for (knob, label, _, _, image, rebuild), ms in zip(variants, times, strict=True):
                 rows.append({"scene": study.name, "knob": curve_name(knob, label), "setting": label,
                              "ms_per_frame": ms, **metrics(image, study.truth),
                              "rebuild_ms": rebuild if rebuild is not None else "",
