@@ -322,7 +322,6 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_title(scene)
         ax.set_xlabel("ms / frame")
         ax.set_ylabel("RMSE (premultiplied RGBA)")
