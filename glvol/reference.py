@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import cubic, preintegration
+from . import cubic, preintegration, reference_iso
 from .camera import intersect_box
 from .errors import UnsupportedError
 from .scene import Scene
@@ -42,6 +42,7 @@ class ReferenceOutput:
     color: np.ndarray
     depth: np.ndarray
     steps: np.ndarray
+    normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
 
 
 # ---------------------------------------------------------------- lib/hash.glsl
@@ -124,6 +125,7 @@ def render(
     step: float | None = None,
     depth: bool = False,
     chunk: int = DEFAULT_CHUNK,
+    refine: int | None = None,
     field: Field | None = None,
 ):
     """Reference image of ``scene`` (same output as :meth:`glvol.Renderer.render`).
@@ -134,24 +136,37 @@ def render(
         Step in voxels of the smallest spacing; default the scene's.
     depth : bool
         Also return the depth image.
+    refine : int, optional
+        Mode iso: None (default) refines every crossing to 1e-6 voxel by
+        bisection; an integer applies the scene's ``refine_method`` for that
+        many steps, exactly as the shader does.
     field : callable, optional
         ``field(p)`` gives data values at world points ``p`` (..., 3); it
         replaces the volume's reconstruction (the box is still the volume's).
     """
-    out = render_outputs(scene, step=step, chunk=chunk, field=field)
+    out = render_outputs(scene, step=step, chunk=chunk, refine=refine, field=field)
     return (out.color, out.depth) if depth else out.color
 
 
 def render_outputs(
-    scene: Scene, *, step: float | None = None, chunk: int = DEFAULT_CHUNK, field: Field | None = None
+    scene: Scene,
+    *,
+    step: float | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    refine: int | None = None,
+    field: Field | None = None,
 ) -> ReferenceOutput:
-    """Reference colour, depth and per-pixel sample counts (see :func:`render`)."""
+    """Reference colour, depth, per-pixel sample counts (and iso normals); see :func:`render`."""
     settings = scene.render
     mode = settings.mode
-    if mode not in ("dvr", "mip", "minip", "average"):
+    if mode not in ("dvr", "mip", "minip", "average", "iso"):
         raise UnsupportedError(f"reference: mode {mode!r} is not implemented")
-    if scene.clips or scene.meshes or settings.shading or settings.shadows:
-        raise UnsupportedError("reference: clip planes, meshes, shading and shadows are not implemented")
+    if scene.clips or scene.meshes or settings.shadows:
+        raise UnsupportedError("reference: clip planes, meshes and shadows are not implemented")
+    if settings.shading and mode not in ("dvr", "iso"):
+        raise UnsupportedError(f"reference: shading applies to mode dvr (iso is always shaded), not {mode!r}")
+    if settings.shading and settings.preintegrated:
+        raise UnsupportedError("reference: shading with pre-integration is not implemented")
     width, height = settings.width, settings.height
     volume = scene.volume
     spacing = np.asarray(volume.spacing, dtype=np.float64)
@@ -179,6 +194,21 @@ def render_outputs(
         n_first = np.where(hit, np.floor((s_near - grid) / dt), 0).astype(np.int64)
         n_last = np.where(hit, np.ceil((s_far - grid) / dt) - 1, -1).astype(np.int64)
 
+    coefficients = cubic.bspline_coefficients(data) if settings.filter == "cubic" and field is None else None
+
+    def sample(points: np.ndarray) -> np.ndarray:
+        if field is not None:
+            return np.asarray(field(points), dtype=np.float64)
+        return sample_volume(data, spacing, points, settings.filter, coefficients)
+
+    if mode == "iso":
+        active = hit & (n_last >= n_first)
+        rgba, depth, normal, samples = reference_iso.render_iso(
+            scene, sample, origin, direction, t_offset, grid, n_first, n_last, s_near, s_far,
+            active, dt, chunk, refine,
+        )
+        return _finish(scene, rgba, depth, samples, normal)
+
     color = np.zeros((n_rays, 3))
     transmittance = np.ones(n_rays)
     extreme = np.full(n_rays, -np.inf if mode == "mip" else np.inf)
@@ -190,13 +220,6 @@ def render_outputs(
     termination = mode == "dvr" and settings.termination < 1.0
     min_transmittance = 1.0 - settings.termination
     opacity_correction = settings.opacity_correction
-    coefficients = cubic.bspline_coefficients(data) if settings.filter == "cubic" and field is None else None
-
-    def sample(points: np.ndarray) -> np.ndarray:
-        if field is not None:
-            return np.asarray(field(points), dtype=np.float64)
-        return sample_volume(data, spacing, points, settings.filter, coefficients)
-
     preintegrated = mode == "dvr" and settings.preintegrated
     if preintegrated:
         # dvr.glsl: the 2D table for a full step (d_ref if opacity correction is off)
@@ -237,6 +260,11 @@ def render_outputs(
                 emitted = segment[..., :3]  # premultiplied: weight T only
             else:
                 rgba = tf.evaluate(values)
+                if settings.shading:
+                    view = np.broadcast_to(-direction[rays, None, :], p.shape)
+                    g = reference_iso.volume_gradient(sample, data, spacing, p)
+                    rgba = np.concatenate(
+                        [reference_iso.shade_dvr(rgba[..., :3], g, view, scene), rgba[..., 3:]], axis=-1)
                 a = rgba[..., 3]
                 alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
             alpha = np.where(valid, alpha, 0.0)
@@ -326,6 +354,14 @@ def render_outputs(
         c = tf.evaluate(value)
         rgba = np.concatenate([c[:, :3] * c[:, 3:4], c[:, 3:4]], axis=1)
         rgba[empty] = 0.0
+    return _finish(scene, rgba, depth, samples)
+
+
+def _finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,
+            normal: np.ndarray | None = None) -> ReferenceOutput:
+    """Background (composited last) and the (H, W) shapes of ``main()``'s outputs."""
+    settings = scene.render
+    width, height = settings.width, settings.height
     if settings.background is not None:
         rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
         rgba[:, 3] = 1.0
@@ -333,4 +369,5 @@ def render_outputs(
         color=rgba.reshape(height, width, 4).astype(np.float32),
         depth=depth.reshape(height, width).astype(np.float32),
         steps=samples.reshape(height, width).astype(np.float32),
+        normal=None if normal is None else normal.reshape(height, width, 3).astype(np.float32),
     )

@@ -29,3 +29,8 @@ def test_quick_accuracy_bench_writes_csv_and_plot(tmp_path, renderer):
     assert ref[0] > ref[1] > ref[2], ref
     assert all(float(r["ms_per_frame"]) > 0 for r in rows)
     assert float(get[("sphere", "preintegrated", "step 2")]["rebuild_ms"]) > 0
+    # iso: refinement shrinks the hit-depth error (voxels)
+    assert get[("iso-sphere", "refine bisection", "refine 0")]["metric"] == "depth (voxels)"
+    coarse = float(get[("iso-sphere", "refine bisection", "refine 0")]["rmse"])
+    refined = float(get[("iso-sphere", "refine bisection", "refine 4")]["rmse"])
+    assert refined < coarse / 4, (coarse, refined)

@@ -11,9 +11,19 @@
 // the ray sums tau and colour with Kahan compensation and derives
 // T = exp(-tau), so steps whose opacity is below float32's resolution of
 // T (~6e-8) still count.  Plain (the SPEC's form) is T -= T * alpha.
+//
+// SHADING: the TF colour is Blinn-Phong shaded (lib/shading.glsl) with the
+// normal -normalize(grad v), blended in by w = min(1, |grad v| / u_shading_gradient)
+// so that homogeneous regions (noise-dominated gradients) keep their TF colour.
+// (Not with PREINTEGRATED: the renderer refuses the combination.)
 
 #if PREINTEGRATED
 #include "lib/preintegration.glsl"
+#endif
+#if SHADING
+#include "lib/gradient.glsl"
+#include "lib/shading.glsl"
+uniform float u_shading_gradient;   // |grad v| (texel units per world unit) of full shading
 #endif
 
 struct ModeState {
@@ -70,6 +80,15 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     state.has_front = true;
 #else
     vec4 c = tf_lookup(value);                   // rgb not premultiplied
+#if SHADING
+    if (c.a > 0.0) {
+        vec3 view = -ray.dir;
+        vec3 g = volume_gradient(tc);
+        float weight = min(1.0, length(g) / u_shading_gradient);
+        vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
+        c.rgb = mix(c.rgb, shade(c.rgb, p, surface_normal(g, view), view), weight);
+    }
+#endif
 #endif
     float r = dt * u_inv_step;                   // 1 for a full piece
 #if ACCUMULATION == ACCUMULATION_LOG

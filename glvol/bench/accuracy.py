@@ -12,9 +12,13 @@ and compares the image with an exact answer:
 - the analytic Marschner-Lobb signal (``ml`` dvr, ``ml-mip``), integrated by
   the reference on the function itself at a fine step;
 - the reference integrator at a very fine step (``blobs-peak``: blobs with a
-  narrow-peak TF), whose own convergence appears as the ``reference`` rows.
+  narrow-peak TF), whose own convergence appears as the ``reference`` rows;
+- mode iso (``iso-sphere``, the ``sphere`` distance field at value 0): the
+  analytic ray-sphere hit (``glvol.bench.iso.depth_error``).
 
-Metrics on premultiplied RGBA: RMSE, max abs error, PSNR (peak 1).
+Metrics on premultiplied RGBA: RMSE, max abs error, PSNR (peak 1); for iso
+the hit-depth error in voxels (mean in the ``rmse`` column, max in
+``max_abs``; the ``metric`` column says which).
 Writes ``OUT/accuracy.csv`` and the log-log Pareto plot ``OUT/accuracy.png``
 (needs matplotlib, the ``plot`` extra).
 """
@@ -56,6 +60,7 @@ class Study:
     truth_kind: str
     knobs: tuple[str, ...]
     convergence: list[dict] | None = None
+    depth_error: Callable[[Scene, np.ndarray], tuple[float, float]] | None = None  # iso: (max, mean)
 
 
 # ------------------------------------------------------------------ scenes
@@ -180,6 +185,14 @@ def knob_settings(knob: str, study: Study, quick: bool) -> list[tuple[str, dict]
     if knob == "tf_resolution":
         res = (64, 4096) if quick else (16, 64, 256, 1024, 4096)
         return [(f"{r} entries", {"tf_resolution": r}) for r in res]
+    if knob in ("refine bisection", "refine secant"):
+        refines = (0, 4) if quick else (0, 1, 2, 4, 8)
+        method = knob.split()[1]
+        return [(f"refine {r}", {"refine": r, "refine_method": method}) for r in refines]
+    if knob == "iso step":  # refine 4, bisection
+        return [(f"step {s:g}", {"step": s}) for s in ((1.0, 4.0) if quick else (0.5, 1.0, 2.0, 4.0))]
+    if knob == "adaptive":  # refine 4, bisection
+        return [(f"step {s:g}", {"step": s, "adaptive": True}) for s in ((4.0,) if quick else (1.0, 2.0, 4.0))]
     if knob == "accumulation":
         tiny = (1 / 64,) if quick else (1 / 16, 1 / 64, 1 / 256)
         return [(f"{acc} step 1/{round(1 / s)}", {"step": s, "accumulation": acc})
@@ -194,15 +207,13 @@ def curve_name(knob: str, label: str) -> str:
     return knob
 
 
-def iso_settings(study: Study, quick: bool) -> list[tuple[str, dict]]:
-    """TODO(iso): rows for ``refine`` (0, 1, 2, 4, 8) and adaptive sampling once mode iso lands.
+def iso_study(n: int, image: int) -> Study:
+    """Iso sphere (distance field, value 0) against the analytic hit depth (``glvol bench iso``)."""
+    from . import iso as iso_bench
 
-    Plan: an iso sphere scene (SDF, value 0) whose exact depth is the
-    analytic ray-sphere hit; metric the depth error in voxels (add a
-    ``depth_err_vox`` column); knobs ``refine`` and ``adaptive`` as extra
-    curves through :func:`knob_settings`.  Returns no rows until then.
-    """
-    return []
+    scene = iso_bench.bench_scene(n, image, step=1.0, refine=4, method="bisection", adaptive=False)
+    return Study("iso-sphere", scene, np.zeros((image, image, 4)), "analytic sphere hit",
+                 ("refine bisection", "refine secant", "iso step", "adaptive"), depth_error=iso_bench.depth_error)
 
 
 def metrics(image: np.ndarray, truth: np.ndarray) -> dict[str, float]:
@@ -221,10 +232,12 @@ def metrics(image: np.ndarray, truth: np.ndarray) -> dict[str, float]:
 
 def studies(quick: bool) -> list[Study]:
     if quick:
-        return [slab_study(8), sphere_study(24, 24), ml_study(24, 0.25, "dvr"), blobs_study(24, 24, 0.125)]
+        return [slab_study(8), sphere_study(24, 24), ml_study(24, 0.25, "dvr"), blobs_study(24, 24, 0.125),
+                iso_study(24, 24)]
     return [
         slab_study(16), sphere_study(64, 96), gaussian_study(64, 96),
         ml_study(96, 0.125, "dvr"), ml_study(96, 0.125, "mip"), blobs_study(64, 96, 1 / 16),
+        iso_study(64, 96),
     ]
 
 
@@ -258,23 +271,27 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
             for row in study.convergence or []:
                 rows.append({"scene": study.name, "knob": "reference", "setting": row["setting"],
                              "ms_per_frame": row["ms"], "rmse": row["rmse"], "max_abs": row["max_abs"],
-                             "psnr_db": row["psnr_db"], "rebuild_ms": "", "truth": study.truth_kind,
+                             "psnr_db": row["psnr_db"], "rebuild_ms": "", "metric": "RGBA", "truth": study.truth_kind,
                              "device": "numpy reference (CPU)"})
             settings = [(k, label, ch) for k in study.knobs for label, ch in knob_settings(k, study, quick)]
-            settings += [("iso", label, ch) for label, ch in iso_settings(study, quick)]
             variants = []
             for knob, label, changes in settings:
                 scene = study.scene.with_render(**changes)
-                features = features_for(scene)
+                features = features_for(scene, depth=study.depth_error is not None)
                 renderer.last_preintegration_ms = None
-                image = renderer.render_features(scene, features).color  # also builds the tables
-                variants.append((knob, label, scene, features, image, renderer.last_preintegration_ms))
+                output = renderer.render_features(scene, features)  # also builds the tables
+                if study.depth_error is not None:
+                    worst, mean = study.depth_error(scene, output.depth)
+                    measured = {"rmse": mean, "max_abs": worst, "psnr_db": "", "metric": "depth (voxels)"}
+                else:
+                    measured = {**metrics(output.color, study.truth), "metric": "RGBA"}
+                variants.append((knob, label, scene, features, measured, renderer.last_preintegration_ms))
             times = _time_variants(renderer, variants, repeats)
-            for (knob, label, _, _, image, rebuild), ms in zip(variants, times, strict=True):
+            for (knob, label, _, _, measured, rebuild), ms in zip(variants, times, strict=True):
                 rows.append({"scene": study.name, "knob": curve_name(knob, label), "setting": label,
-                             "ms_per_frame": ms, **metrics(image, study.truth),
-                             "rebuild_ms": rebuild if rebuild is not None else "",
-                             "truth": study.truth_kind, "device": device})
+                             "ms_per_frame": ms, "rmse": measured["rmse"], "max_abs": measured["max_abs"],
+                             "psnr_db": measured["psnr_db"], "rebuild_ms": rebuild if rebuild is not None else "",
+                             "metric": measured["metric"], "truth": study.truth_kind, "device": device})
                 r = rows[-1]
                 print(f"  {study.name:10s} {r['knob']:22s} {label:18s} {ms:8.2f} ms  rmse {r['rmse']:.3g}", flush=True)
     write_csv(out / "accuracy.csv", rows)
@@ -324,7 +341,8 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_title(scene)
         ax.set_xlabel("ms / frame")
-        ax.set_ylabel("RMSE (premultiplied RGBA)")
+        depth_panel = any(r["scene"] == scene and r.get("metric") == "depth (voxels)" for r in rows)
+        ax.set_ylabel("mean hit-depth error (voxels)" if depth_panel else "RMSE (premultiplied RGBA)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
     for ax in axes.ravel()[len(scenes):]:
