@@ -8,6 +8,7 @@
 #include "lib/camera.glsl"
 #include "lib/volume.glsl"
 #include "lib/transfer.glsl"
+#include "lib/clipping.glsl"
 #if JITTER
 #include "lib/hash.glsl"
 #endif
@@ -88,11 +89,17 @@ void main() {
         // The grid is anchored at the ray's entry; jitter shifts it back by
         // a fraction of a step, so the first piece is partial.
         float grid = s_near - (1.0 - jitter) * u_step;
-        march(ray, s_near, s_far, grid, state, steps);
+        // Clip planes, crop box and mesh depth cut the interval, not the grid.
+        if (clip_ray(ray, s_near, s_far)) {
+            march(ray, s_near, s_far, grid, state, steps);
+        }
     }
     float depth = 0.0;
     bool has_depth = false;
     vec4 color = mode_end(state, ray, depth, has_depth);
+#if MESH
+    mesh_composite(ray, color, depth, has_depth);
+#endif
 #if BACKGROUND
     color.rgb += (1.0 - color.a) * u_background;
     color.a = 1.0;

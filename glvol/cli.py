@@ -32,8 +32,10 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--aov", action="append", default=[], metavar="NAME=FILE.exr",
                         help="extra output, e.g. steps=steps.exr (samples per pixel)")
     render.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
-    render.add_argument("--print-shader", action="store_true",
-                        help="print the assembled fragment shader for this scene and exit")
+    render.add_argument("--print-shader", nargs="?", const="active", choices=("active", "full"),
+                        help="print this scene's fragment shader and exit: only the code the "
+                             "scene's features keep (active, the default) or the full assembled "
+                             "source with its defines (full)")
     render.add_argument("--reference", action="store_true",
                         help="render with the numpy reference integrator instead of the GPU")
 
@@ -69,11 +71,12 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise GlvolError(f"--aov {name}: output must be an .exr file, got {file}")
         aovs[name] = Path(file)
     if args.print_shader:
-        from .shaders import assemble
+        from .shaders import active_source, assemble
 
         features = features_for(scene, depth=args.depth is not None, aov=tuple(aovs))
+        source = assemble("raycast.frag", features)
         print(f"// features: {features.summary()}")
-        print(assemble("raycast.frag", features).text, end="")
+        print(active_source(source) if args.print_shader == "active" else source.text, end="")
         return 0
     if args.output is None:
         raise GlvolError("glvol render: -o/--output is required")

@@ -29,7 +29,17 @@ FLAGS: tuple[str, ...] = (
     "BACKGROUND",
     "DEPTH_OUTPUT",
     "AOV_STEPS",
+    "MESH",
+    "SHADOWS",
+    "OCCLUSION",
+    "UBER",
 )
+
+# Integer-valued features (a count, defined as that integer in GLSL).
+COUNTS: dict[str, int] = {
+    "CLIP_PLANES": 14,  # [[clip]] entries + 6 planes of a [crop] box; the maximum
+}
+MAX_CLIP_PLANES = COUNTS["CLIP_PLANES"]
 
 # Integers derived from the flags (output locations).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS")
@@ -52,12 +62,21 @@ class Features:
     background: bool = False
     depth_output: bool = False
     aov_steps: bool = False
+    clip_planes: int = 0
+    mesh: bool = False
+    shadows: bool = False
+    occlusion: bool = False
+    uber: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
             value = getattr(self, name.lower())
             if value not in allowed:
                 raise ValueError(f"feature {name.lower()}: expected one of {allowed}, got {value!r}")
+        for name, maximum in COUNTS.items():
+            value = getattr(self, name.lower())
+            if not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= maximum):
+                raise ValueError(f"feature {name.lower()}: expected an integer in 0..{maximum}, got {value!r}")
 
     def defines(self) -> list[tuple[str, int]]:
         """All ``#define NAME VALUE`` pairs, enum constants first, in a fixed order."""
@@ -68,6 +87,8 @@ class Features:
         for name, allowed in ENUMS.items():
             out.append((name, allowed.index(getattr(self, name.lower()))))
         for name in FLAGS:
+            out.append((name, int(getattr(self, name.lower()))))
+        for name in COUNTS:
             out.append((name, int(getattr(self, name.lower()))))
         location = 1
         loc_depth = location if self.depth_output else -1
@@ -85,6 +106,9 @@ class Features:
             if isinstance(value, bool):
                 if value:
                     parts.append(f.name)
+            elif isinstance(value, int):
+                if value:
+                    parts.append(f"{f.name}={value}")
             else:
                 parts.append(f"{f.name}={value}")
         return " ".join(parts)
@@ -92,7 +116,7 @@ class Features:
 
 def all_identifiers() -> set[str]:
     """Every identifier the Python side defines for GLSL."""
-    names = set(ENUMS) | set(FLAGS) | set(DERIVED)
+    names = set(ENUMS) | set(FLAGS) | set(COUNTS) | set(DERIVED)
     for name, allowed in ENUMS.items():
         names |= {enum_constant(name, v) for v in allowed}
     return names
@@ -112,4 +136,25 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         background=settings.background is not None,
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
+        clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
+        mesh=bool(scene.meshes),
+        shadows=dvr and settings.shadows,
+        occlusion=dvr and settings.occlusion,
+    )
+
+
+def uber_features(features: Features) -> Features:
+    """The one-program-for-everything variant of ``features`` (benchmarks).
+
+    Every effect that can be switched at run time is compiled in (the most
+    clip planes, shadows, occlusion) and ``UBER`` makes each one test a
+    uniform (``u_effects``, ``u_clip_count``) instead: the cost of runtime
+    branches, against the specialized program ``features`` itself.  Meshes
+    stay as they are (they need a separate raster pass either way).
+    """
+    import dataclasses
+
+    return dataclasses.replace(
+        features, clip_planes=MAX_CLIP_PLANES, shadows=features.mode == "dvr",
+        occlusion=features.mode == "dvr", uber=True,
     )

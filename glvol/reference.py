@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import effects
 from .camera import intersect_box
 from .errors import UnsupportedError
 from .scene import Scene
@@ -113,8 +114,10 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     mode = settings.mode
     if mode not in ("dvr", "mip", "minip", "average"):
         raise UnsupportedError(f"reference: mode {mode!r} is not implemented")
-    if scene.clips or scene.meshes or settings.shading or settings.shadows or settings.preintegrated:
-        raise UnsupportedError("reference: clip planes, meshes, shading, shadows and pre-integration are not implemented")
+    if scene.meshes or settings.shading or settings.preintegrated:
+        raise UnsupportedError("reference: meshes, shading and pre-integration are not implemented")
+    if (settings.shadows or settings.occlusion) and mode != "dvr":
+        raise UnsupportedError("reference: shadows and occlusion exist in mode dvr only")
     width, height = settings.width, settings.height
     volume = scene.volume
     spacing = np.asarray(volume.spacing, dtype=np.float64)
@@ -136,6 +139,13 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     hit &= s_far > s_near
     jitter = pixel_jitter(width, height).reshape(-1) if settings.jitter else np.ones(n_rays)
     grid = s_near - (1.0 - jitter) * dt
+    # clipping.glsl: clip_ray cuts the interval (planes, crop box), not the grid
+    medium = effects.Medium.of(scene, dt)
+    clipped, s_near, s_far = effects.clip_segment(origin, direction, s_near, s_far, medium.planes)
+    hit &= clipped
+    shadows, occlusion = settings.shadows, settings.occlusion
+    light = effects.light_direction(scene)
+    occlusion_radius = settings.occlusion_radius * float(spacing.min())
 
     # march(): the pieces n_first..n_last of the grid overlapping [s_near, s_far]
     with np.errstate(invalid="ignore"):
@@ -174,6 +184,15 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
             a = rgba[..., 3]
             alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
             alpha = np.where(valid, alpha, 0.0)
+            if shadows or occlusion:  # dvr.glsl: only samples with alpha > 0
+                lit = alpha > 0.0
+                points = origin[rays, None, :] + (sa + 0.5 * piece)[..., None] * direction[rays, None, :]
+                factor = np.ones(alpha.shape)
+                if shadows:
+                    factor[lit] *= effects.shadow_transmittance(medium, points[lit], light)
+                if occlusion:
+                    factor[lit] *= effects.ambient_occlusion(medium, points[lit], occlusion_radius)
+                rgba[..., :3] *= factor[..., None]
             t_before = transmittance[rays, None] * np.cumprod(
                 np.concatenate([np.ones((len(rays), 1)), 1.0 - alpha[:, :-1]], axis=1), axis=1
             )

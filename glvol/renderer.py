@@ -16,10 +16,11 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from . import effects
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
-from .scene import Scene
+from .scene import MeshSpec, Scene
 from .shaders import Source, assemble, describe_compile_error
 from .volume import Volume
 
@@ -94,6 +95,10 @@ class Renderer:
         self._tf_texture: moderngl.Texture | None = None
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
+        self._mesh_program: moderngl.Program | None = None
+        self._meshes: dict[tuple, tuple[moderngl.Buffer, moderngl.Buffer, moderngl.VertexArray, np.ndarray]] = {}
+        self._mesh_target_key: tuple | None = None
+        self._mesh_target: dict[str, Any] = {}
         self._released = False
         self.last_features: Features | None = None
 
@@ -108,6 +113,15 @@ class Renderer:
             vao.release()
             program.release()
         self._programs.clear()
+        for vbo, ibo, vao, _ in self._meshes.values():
+            vao.release()
+            vbo.release()
+            ibo.release()
+        self._meshes.clear()
+        if self._mesh_program is not None:
+            self._mesh_program.release()
+            self._mesh_program = None
+        self._release_mesh_target()
         self._release_target()
         for obj in (self._volume_texture, self._tf_texture, self._box_vbo, self._box_ibo):
             if obj is not None:
@@ -144,9 +158,12 @@ class Renderer:
                 )
             except moderngl.Error as exc:
                 raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
-            vao = self.ctx.vertex_array(
-                program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
-            )
+            if features.mesh:  # a screen-filling triangle from vertex ids alone
+                vao = self.ctx.vertex_array(program, [])
+            else:
+                vao = self.ctx.vertex_array(
+                    program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
+                )
             self._programs[features] = (program, vao)
         return self._programs[features]
 
@@ -241,6 +258,103 @@ class Renderer:
         self._target, self._target_key = target, key
         return target
 
+    # ------------------------------------------------------------------ meshes
+
+    def _mesh_vao(self, spec: MeshSpec) -> tuple[moderngl.VertexArray, np.ndarray]:
+        """GL buffers of one mesh, cached by file (and its mtime) and transform."""
+        from .mesh import load_mesh
+
+        key = (str(spec.path), spec.path.stat().st_mtime_ns, spec.transform)
+        if key not in self._meshes:
+            vertices, faces = load_mesh(spec)
+            if self._mesh_program is None:
+                from .features import Features
+
+                vert, frag = assemble("mesh.vert", Features()), assemble("mesh.frag", Features())
+                try:
+                    self._mesh_program = self.ctx.program(vertex_shader=vert.text, fragment_shader=frag.text)
+                except moderngl.Error as exc:
+                    raise ShaderError(
+                        describe_compile_error(str(exc), {"vertex": vert, "fragment": frag}, Features())
+                    ) from None
+            vbo = self.ctx.buffer(vertices.astype(np.float32).tobytes())
+            ibo = self.ctx.buffer(faces.astype(np.int32).tobytes())
+            vao = self.ctx.vertex_array(self._mesh_program, [(vbo, "3f", "in_position")], index_buffer=ibo)
+            self._meshes[key] = (vbo, ibo, vao, vertices)
+        _, _, vao, vertices = self._meshes[key]
+        return vao, vertices
+
+    def _release_mesh_target(self) -> None:
+        for obj in self._mesh_target.values():
+            if obj is not None and hasattr(obj, "release"):
+                obj.release()
+        self._mesh_target = {}
+        self._mesh_target_key = None
+
+    def _mesh_pass(self, scene: Scene) -> tuple[moderngl.Texture, moderngl.Texture]:
+        """Rasterize every mesh with the scene's camera: (colour, s) textures.
+
+        ``s`` is the ray parameter of the nearest hit (``t = t_offset + s``,
+        ``lib/camera.glsl``), ``BIG`` where no mesh covers the pixel; the
+        colour is premultiplied with alpha 1 on a mesh, 0 elsewhere.
+        """
+        width, height = scene.render.width, scene.render.height
+        ctx = self.ctx
+        meshes = [(spec, *self._mesh_vao(spec)) for spec in scene.meshes]
+        key = (width, height)
+        if key != self._mesh_target_key:
+            target: dict[str, Any] = {
+                "color": ctx.texture((width, height), 4, dtype="f4"),
+                "s": ctx.texture((width, height), 1, dtype="f4"),
+                "depth": ctx.depth_renderbuffer((width, height)),
+                "s_clear": ctx.buffer(np.full(width * height, 3.0e38, np.float32).tobytes()),
+            }
+            for name in ("color", "s"):
+                target[name].filter = (moderngl.NEAREST, moderngl.NEAREST)
+            target["fbo"] = ctx.framebuffer(
+                color_attachments=[target["color"], target["s"]], depth_attachment=target["depth"]
+            )
+            self._release_mesh_target()
+            self._mesh_target, self._mesh_target_key = target, key
+        target = self._mesh_target
+        cam = scene.camera
+        f, _, _ = cam.basis()
+        eye = np.asarray(cam.eye)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        points = np.concatenate([corners * 0.5 * scene.volume.extent] + [v for _, _, v in meshes])
+        depths = (points - eye) @ f
+        far = max(float(depths.max()) * 1.01, 1e-6) + 1e-3 * float(np.ptp(depths) + 1.0)
+        if cam.projection == "orthographic":
+            near = 0.0
+        else:
+            ahead = depths[depths > 0]
+            near = max(0.5 * float(ahead.min()) if ahead.size else 1e-3, far * 1e-6)
+        view_projection = cam.view_projection(width / height, near, far)
+        uniforms, _ = camera_uniforms(scene)
+        uniforms["u_view_projection"] = tuple(view_projection.T.astype(np.float32).ravel())
+        uniforms["u_light_travel"] = tuple(effects.light_direction(scene))
+        program = self._mesh_program
+        assert program is not None
+        for name, value in uniforms.items():
+            if name in program:
+                program[name].value = value
+        fbo = target["fbo"]
+        fbo.use()
+        fbo.viewport = (0, 0, width, height)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        target["s"].write(target["s_clear"])
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        for spec, vao, _ in meshes:
+            if "u_mesh_rgb" in program:
+                program["u_mesh_rgb"].value = spec.color
+            if "u_mesh_shading" in program:
+                program["u_mesh_shading"].value = int(spec.shading)
+            vao.render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.DEPTH_TEST)
+        return target["color"], target["s"]
+
     # ------------------------------------------------------------------ rendering
 
     def check_supported(self, scene: Scene, features: Features) -> None:
@@ -250,14 +364,20 @@ class Renderer:
         if features.filter in _UNSUPPORTED_FILTERS:
             raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
         settings = scene.render
-        for flag in ("preintegrated", "shading", "shadows"):
+        for flag in ("preintegrated", "shading"):
             if getattr(settings, flag):
                 raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
+        for flag in ("shadows", "occlusion"):
+            if getattr(settings, flag) and features.mode != "dvr":
+                raise UnsupportedError(f"[render] {flag} = true: implemented for mode \"dvr\" only")
         if settings.skipping not in ("none", "auto"):
             raise UnsupportedError(f"[render] skipping = {settings.skipping!r} is not implemented yet")
-        for table, entries in (("clip", scene.clips), ("mesh", scene.meshes)):
-            if entries:
-                raise UnsupportedError(f"[[{table}]] entries are not implemented yet")
+        if len(scene.all_clip_planes) > features.clip_planes:
+            raise GlvolError(
+                f"features: clip_planes = {features.clip_planes} but the scene has {len(scene.all_clip_planes)}"
+            )
+        if bool(scene.meshes) != features.mesh:
+            raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
 
     def render(self, scene: Scene, depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Render ``scene``.
@@ -305,12 +425,26 @@ class Renderer:
             u_background=settings.background or (0.0, 0.0, 0.0),
             u_volume=0,
             u_tf=1,
+            u_shadow_light=tuple(effects.light_direction(scene)),
+            u_occlusion_radius=settings.occlusion_radius * min(scene.volume.spacing),
+            u_effects=(int(settings.shadows) * 1) | (int(settings.occlusion) * 2),  # EFFECT_* bits
+            u_clip_count=len(scene.all_clip_planes),
+            u_mesh_color=2,
+            u_mesh_s=3,
         )
         for name, value in uniforms.items():
             if name in program:
                 program[name].value = value
+        if features.clip_planes > 0 and "u_clip_planes" in program:
+            planes = effects.clip_plane_array(scene, features.clip_planes).astype(np.float32)
+            member = program["u_clip_planes"]
+            member.write(planes[: max(member.array_length, 1)].tobytes())
         volume_tex.use(0)
         tf_tex.use(1)
+        if features.mesh:
+            mesh_color, mesh_s = self._mesh_pass(scene)
+            mesh_color.use(2)
+            mesh_s.use(3)
 
         fbo.use()
         fbo.viewport = (0, 0, width, height)
@@ -330,7 +464,11 @@ class Renderer:
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
         ctx.cull_face = "front" if back_faces else "back"
-        vao.render(moderngl.TRIANGLES)
+        if features.mesh:
+            ctx.disable(moderngl.CULL_FACE)
+            vao.render(moderngl.TRIANGLES, vertices=3)
+        else:
+            vao.render(moderngl.TRIANGLES)
         out = RenderOutput(color=_read(target["color"], 4))
         if features.depth_output:
             out.depth = _read(target["depth"], 1)[..., 0]

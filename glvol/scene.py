@@ -53,6 +53,8 @@ class RenderSettings:
     skipping: str = "auto"
     shading: bool = False
     shadows: bool = False
+    occlusion: bool = False
+    occlusion_radius: float = 4.0
     aov: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -74,7 +76,11 @@ class RenderSettings:
         if self.background is not None:
             bg = _color("[render] background", self.background)
             object.__setattr__(self, "background", bg)
-        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows"):
+        if not (_is_num(self.occlusion_radius) and 0 < self.occlusion_radius <= 1e6):
+            raise SceneError(
+                f"[render] occlusion_radius: expected a number > 0 (voxels), got {self.occlusion_radius!r}"
+            )
+        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion"):
             if not isinstance(getattr(self, key), bool):
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
         aov = tuple(self.aov)
@@ -128,17 +134,68 @@ class ClipPlane:
 
 
 @dataclass(frozen=True)
+class CropBox:
+    """Keeps the world-space box ``min <= p <= max`` (SPEC extension ``[crop]``)."""
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        lo, hi = _vec3("[crop] min", self.min), _vec3("[crop] max", self.max)
+        for axis, a, b in zip("xyz", lo, hi, strict=True):
+            if not a < b:
+                raise SceneError(f"[crop] min/max: expected min < max along {axis}, got {a} and {b}")
+        object.__setattr__(self, "min", lo)
+        object.__setattr__(self, "max", hi)
+
+    def planes(self) -> tuple[ClipPlane, ...]:
+        """The six clip planes whose kept half-spaces intersect to this box."""
+        out = []
+        for axis in range(3):
+            n = [0.0, 0.0, 0.0]
+            n[axis] = 1.0
+            out.append(ClipPlane(tuple(n), self.max[axis]))  # x <= max
+            n = [0.0, 0.0, 0.0]
+            n[axis] = -1.0
+            out.append(ClipPlane(tuple(n), -self.min[axis]))  # -x <= -min
+        return tuple(out)
+
+
+IDENTITY = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
 class MeshSpec:
-    """An opaque triangle mesh file (PLY/OBJ) in world units."""
+    """An opaque triangle mesh file (PLY/OBJ) in world units.
+
+    ``transform`` is a row-major 4x4 affine matrix applied to the file's
+    vertices (``p_world = M @ [p, 1]``); its last row must be ``0 0 0 1``.
+    """
 
     path: Path
     color: tuple[float, float, float] = (1.0, 1.0, 1.0)
     shading: bool = True
+    transform: tuple[tuple[float, float, float, float], ...] = IDENTITY
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "color", _color("[[mesh]] color", self.color))
         if not isinstance(self.shading, bool):
             raise SceneError(f"[[mesh]] shading: expected true or false, got {self.shading!r}")
+        m = self.transform
+        try:
+            rows = tuple(tuple(row) for row in m)
+        except TypeError:
+            rows = ()
+        if len(rows) != 4 or not all(
+            len(row) == 4 and all(_is_num(x) and math.isfinite(x) for x in row) for row in rows
+        ):
+            raise SceneError(f"[[mesh]] transform: expected 4 rows of 4 finite numbers, got {m!r}")
+        rows = tuple(tuple(float(x) for x in row) for row in rows)
+        if rows[3] != (0.0, 0.0, 0.0, 1.0):
+            raise SceneError(f"[[mesh]] transform: the last row must be [0, 0, 0, 1], got {list(rows[3])}")
+        if abs(float(np.linalg.det(np.array(rows)[:3, :3]))) < 1e-12:
+            raise SceneError("[[mesh]] transform: the 3x3 part is singular")
+        object.__setattr__(self, "transform", rows)
 
 
 @dataclass(frozen=True)
@@ -165,6 +222,8 @@ class Scene:
     camera : Camera
     isos, lights, clips, meshes : tuples
         ``[[iso]]``, ``[[light]]``, ``[[clip]]``, ``[[mesh]]`` entries.
+    crop : CropBox or None
+        ``[crop]``: keep only the part of the volume inside this world box.
     """
 
     volume: Volume
@@ -175,6 +234,7 @@ class Scene:
     lights: tuple[Light, ...] = ()
     clips: tuple[ClipPlane, ...] = ()
     meshes: tuple[MeshSpec, ...] = ()
+    crop: CropBox | None = None
     source: VolumeSource | None = None
     path: Path | None = None
 
@@ -188,6 +248,17 @@ class Scene:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
         elif self.transfer is None:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+        from .features import MAX_CLIP_PLANES
+
+        if len(self.all_clip_planes) > MAX_CLIP_PLANES:
+            raise SceneError(
+                f"[[clip]]: at most {MAX_CLIP_PLANES} planes ([crop] counts 6), got {len(self.all_clip_planes)}"
+            )
+
+    @property
+    def all_clip_planes(self) -> tuple[ClipPlane, ...]:
+        """``[[clip]]`` planes followed by the six planes of ``[crop]``, if any."""
+        return self.clips + (self.crop.planes() if self.crop is not None else ())
 
     @property
     def world_step(self) -> float:
@@ -312,7 +383,7 @@ class _Table:
 
 
 _REQUIRED = object()
-_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh")
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop")
 
 
 def _kwargs(**values: Any) -> dict[str, Any]:
@@ -395,6 +466,8 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             skipping=r.string("skipping"),
             shading=r.boolean("shading"),
             shadows=r.boolean("shadows"),
+            occlusion=r.boolean("occlusion"),
+            occlusion_radius=r.number("occlusion_radius"),
             aov=tuple(aov) if aov is not None else None,
         )
     )
@@ -448,14 +521,22 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         mesh_path = _resolve(base_dir, t.string("path", _REQUIRED))
         if not mesh_path.is_file():
             raise SceneError(f"[[mesh]] path: file not found: {mesh_path}")
+        transform = t.array("transform")
         meshes.append(MeshSpec(**_kwargs(
             path=mesh_path, color=tuple(col) if col is not None else None, shading=t.boolean("shading"),
+            transform=transform,
         )))
         t.done()
+    crop = None
+    if "crop" in doc:
+        t = _Table(doc["crop"], "[crop]")
+        lo, hi = t.array("min", _REQUIRED), t.array("max", _REQUIRED)
+        t.done()
+        crop = CropBox(_vec3("[crop] min", lo), _vec3("[crop] max", hi))
     return Scene(
         volume=volume, transfer=transfer, render=render, camera=camera,
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
-        source=source, path=path,
+        crop=crop, source=source, path=path,
     )
 
 

@@ -129,3 +129,169 @@ def _excerpt(filename: str | None, lineno: int, radius: int = 2) -> list[str]:
         return []
     lo, hi = max(1, lineno - radius), min(len(text), lineno + radius)
     return [f"  {'>' if n == lineno else ' '}{n:5d} | {text[n - 1]}" for n in range(lo, hi + 1)]
+
+
+# ---------------------------------------------------------------- active code only
+#
+# ``glvol render --print-shader`` shows the program a scene runs: the
+# assembled source with every inactive #if branch removed, evaluated here
+# from the feature defines (the driver is not asked).  A small, strict
+# evaluator of the preprocessor conditions this project uses: integers,
+# macro names, defined(NAME), ! ~ * / % + - < > <= >= == != && || and
+# parentheses.  An undefined name in a condition is an error, as in GLSL.
+
+_TOKEN = re.compile(r"\s*(?:(\d+)|([A-Za-z_]\w*)|(&&|\|\||==|!=|<=|>=|[-+*/%<>!~()]))")
+_BINARY = (
+    ("||",), ("&&",), ("==", "!="), ("<", ">", "<=", ">="), ("+", "-"), ("*", "/", "%"),
+)
+
+
+def _tokens(expr: str) -> list[str]:
+    out: list[str] = []
+    pos = 0
+    text = expr.split("//")[0].rstrip()
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if not m or m.end() == pos:
+            if text[pos:].strip() == "":
+                break
+            raise ShaderError(f"glsl: cannot evaluate #if {expr.strip()!r} (at {text[pos:].strip()!r})")
+        out.append(next(g for g in m.groups() if g is not None))
+        pos = m.end()
+    return out
+
+
+def evaluate_condition(expr: str, defines: dict[str, int | None]) -> int:
+    """Value of a preprocessor condition; ``defines`` maps names to integers
+    (``None``: defined without an integer value)."""
+    tokens = _tokens(expr)
+    pos = 0
+
+    def peek() -> str | None:
+        return tokens[pos] if pos < len(tokens) else None
+
+    def take() -> str:
+        nonlocal pos
+        if pos >= len(tokens):
+            raise ShaderError(f"glsl: #if {expr.strip()!r}: unexpected end")
+        pos += 1
+        return tokens[pos - 1]
+
+    def primary() -> int:
+        token = take()
+        if token == "(":
+            value = binary(0)
+            if take() != ")":
+                raise ShaderError(f"glsl: #if {expr.strip()!r}: expected ')'")
+            return value
+        if token in ("!", "-", "+", "~"):
+            value = primary()
+            return {"!": int(not value), "-": -value, "+": value, "~": ~value}[token]
+        if token == "defined":
+            paren = peek() == "("
+            if paren:
+                take()
+            name = take()
+            if paren and take() != ")":
+                raise ShaderError(f"glsl: #if {expr.strip()!r}: expected ')'")
+            return int(name in defines)
+        if token.isdigit():
+            return int(token)
+        if token in defines:
+            value = defines[token]
+            if value is None:
+                raise ShaderError(f"glsl: #if {expr.strip()!r}: {token} has no integer value")
+            return value
+        raise ShaderError(f"glsl: #if {expr.strip()!r}: undefined name {token}")
+
+    def binary(level: int) -> int:
+        if level == len(_BINARY):
+            return primary()
+        value = binary(level + 1)
+        while peek() in _BINARY[level]:
+            op = take()
+            rhs = binary(level + 1)
+            value = {
+                "||": lambda a, b: int(bool(a) or bool(b)), "&&": lambda a, b: int(bool(a) and bool(b)),
+                "==": lambda a, b: int(a == b), "!=": lambda a, b: int(a != b),
+                "<": lambda a, b: int(a < b), ">": lambda a, b: int(a > b),
+                "<=": lambda a, b: int(a <= b), ">=": lambda a, b: int(a >= b),
+                "+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b,
+                "/": lambda a, b: int(a / b), "%": lambda a, b: a % b,
+            }[op](value, rhs)
+        return value
+
+    value = binary(0)
+    if pos != len(tokens):
+        raise ShaderError(f"glsl: #if {expr.strip()!r}: unexpected {tokens[pos]!r}")
+    return value
+
+
+_DIRECTIVE = re.compile(r"^\s*#\s*(\w+)\s*(.*)$")
+
+
+def active_source(source: Source) -> str:
+    """``source`` with only the code the preprocessor keeps.
+
+    Inactive ``#if`` branches, conditionals, include guards and ``#line``
+    markers are removed; an included file's code starts with a
+    ``// ---- file`` comment; runs of blank lines collapse to one.  The
+    result compiles to the same program.
+    """
+    defines: dict[str, int | None] = {}
+    # each frame: (enclosing active, this branch active, a branch was taken)
+    stack: list[tuple[bool, bool, bool]] = []
+    active = True
+    out: list[str] = []
+    for line in source.text.splitlines():
+        m = _DIRECTIVE.match(line)
+        directive, rest = (m.group(1), m.group(2)) if m else (None, "")
+        if directive in ("if", "ifdef", "ifndef"):
+            if not active:
+                cond = False
+            elif directive == "if":
+                cond = bool(evaluate_condition(rest, defines))
+            else:
+                name = rest.split()[0]
+                cond = (name in defines) == (directive == "ifdef")
+            stack.append((active, cond, cond))
+            active = active and cond
+            continue
+        if directive in ("elif", "else", "endif"):
+            if not stack:
+                raise ShaderError(f"glsl: #{directive} without #if")
+            outer, _, taken = stack.pop()
+            if directive == "endif":
+                active = outer
+                continue
+            if directive == "elif":
+                cond = outer and not taken and bool(evaluate_condition(rest, defines))
+            else:
+                cond = outer and not taken
+            stack.append((outer, cond, taken or cond))
+            active = cond
+            continue
+        if not active:
+            continue
+        if directive == "line":
+            parts = rest.split()
+            if len(parts) == 2 and parts[0] == "1" and int(parts[1]) < len(source.files):
+                out.append(f"// ---- {source.files[int(parts[1])]}")
+            continue
+        if directive == "define":
+            parts = rest.split(None, 1)
+            name = parts[0]
+            value = parts[1].strip() if len(parts) > 1 else ""
+            defines[name] = int(value) if re.fullmatch(r"-?\d+", value) else None
+            if name.startswith("GLVOL_LIB_") and not value:
+                continue  # an include guard: meaningless once resolved
+        elif directive == "undef":
+            defines.pop(rest.split()[0], None)
+        elif directive == "error":
+            raise ShaderError(f"glsl: #error {rest}")
+        if line.strip() == "" and out and out[-1].strip() == "":
+            continue
+        out.append(line)
+    if stack:
+        raise ShaderError("glsl: unterminated #if")
+    return "\n".join(out) + "\n"

@@ -1,6 +1,15 @@
 // Mode dvr: emission-absorption, front to back.  Twin: reference.py (dvr_step).
 // The table's alpha is already corrected for a full step dt; a partial piece
 // of length dti gets 1 - (1 - alpha)^(dti/dt), the same correction.
+// Shadows and ambient occlusion scale a sample's colour (lib/shadows.glsl,
+// lib/occlusion.glsl); they exist only in programs of scenes that ask.
+
+#if SHADOWS
+#include "lib/shadows.glsl"
+#endif
+#if OCCLUSION
+#include "lib/occlusion.glsl"
+#endif
 
 struct ModeState {
     vec3 color;           // premultiplied
@@ -22,6 +31,21 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #if OPACITY_CORRECTION
     if (partial && alpha < 1.0) {
         alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
+    }
+#endif
+#if SHADOWS || OCCLUSION
+    if (alpha > 0.0) {
+        vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
+#if SHADOWS
+        if (EFFECT_ON(EFFECT_SHADOWS)) {
+            c.rgb *= shadow_transmittance(p);
+        }
+#endif
+#if OCCLUSION
+        if (EFFECT_ON(EFFECT_OCCLUSION)) {
+            c.rgb *= ambient_occlusion(p);
+        }
+#endif
     }
 #endif
     float w = state.transmittance * alpha;

@@ -1,0 +1,55 @@
+#ifndef GLVOL_LIB_OCCLUSION
+#define GLVOL_LIB_OCCLUSION
+// Local ambient occlusion: the mean transmittance over OCCLUSION_RAYS fixed
+// directions (the six axes) within u_occlusion_radius of the sample, each
+// cut into OCCLUSION_PIECES pieces (and at the box or a clip plane), scales
+// the sample's colour.  Short range and few directions: it darkens creases
+// and the inside of dense matter, not a global illumination.
+// Twin: glvol/effects.py (ambient_occlusion).
+
+#include "lib/effects.glsl"
+#include "lib/clipping.glsl"
+
+uniform float u_occlusion_radius;  // world units
+
+const int OCCLUSION_RAYS = 6;
+const int OCCLUSION_PIECES = 4;
+const vec3 OCCLUSION_DIRS[OCCLUSION_RAYS] = vec3[](
+    vec3(1.0, 0.0, 0.0), vec3(-1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0),
+    vec3(0.0, -1.0, 0.0), vec3(0.0, 0.0, 1.0), vec3(0.0, 0.0, -1.0));
+
+float ambient_occlusion(vec3 p) {
+    float piece = u_occlusion_radius / float(OCCLUSION_PIECES);
+    float sum = 0.0;
+    for (int d = 0; d < OCCLUSION_RAYS; ++d) {
+        Ray probe;
+        probe.origin = p;
+        probe.dir = OCCLUSION_DIRS[d];
+        probe.t_offset = 0.0;
+        float s0;
+        float s1;
+        float transmittance = 1.0;
+        if (intersect_box(probe, s0, s1) && clip_segment(p, probe.dir, s0, s1)) {
+            s1 = min(s1, u_occlusion_radius);
+            for (int k = 0; k < OCCLUSION_PIECES; ++k) {
+                float sa = max(float(k) * piece, s0);
+                float sb = min(float(k + 1) * piece, s1);
+                float dt = sb - sa;
+                if (dt <= PIECE_EPSILON * piece) {
+                    continue;
+                }
+                float alpha = tf_lookup(sample_volume(to_texcoord(p + (0.5 * (sa + sb)) * probe.dir))).a;
+#if OPACITY_CORRECTION
+                if (alpha < 1.0) {
+                    alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
+                }
+#endif
+                transmittance *= 1.0 - alpha;
+            }
+        }
+        sum += transmittance;
+    }
+    return sum / float(OCCLUSION_RAYS);
+}
+
+#endif
