@@ -255,6 +255,7 @@ class Renderer:
         # Release the old target only now: moderngl re-binds the previously
         # bound framebuffer after creating one, and that must still exist.
         self._release_target()
+        target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
         self._target, self._target_key = target, key
         return target
 
@@ -315,6 +316,7 @@ class Renderer:
                 color_attachments=[target["color"], target["s"]], depth_attachment=target["depth"]
             )
             self._release_mesh_target()
+            target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
             self._mesh_target, self._mesh_target_key = target, key
         target = self._mesh_target
         cam = scene.camera

@@ -32,6 +32,15 @@ TOLERANCE = {
     "closed_form_oblique": 3e-5,
     # Depth (world units) at the same step: float32 positions near the box.
     "depth": 1e-3,
+    # Shadowed homogeneous box vs the continuous integral: each piece's
+    # emission is weighted by the light transmittance at its midpoint, a
+    # midpoint rule with relative error ~ (2 sigma dt)^2 / 24; sigma = 0.105,
+    # dt = 0.25 bounds it by ~1e-4; measured 3.8e-5.
+    "shadow_midpoint": 2e-4,
+    # Mesh pixels vs a float64 ray-triangle test: the ray ends at the
+    # rasterizer's float32 interpolated surface point (s within ~1e-5 world
+    # units), and ends a homogeneous path exactly otherwise.  Measured 1.4e-6.
+    "mesh": 3e-5,
 }
 
 

@@ -1,6 +1,6 @@
 #ifndef GLVOL_LIB_EFFECTS
 #define GLVOL_LIB_EFFECTS
-// Effects exist in a program only when the scene calls for them (#if on the
+// Effects exist in a program only when the scene calls for them (conditions on the
 // feature flags).  The benchmark's uber-shader (UBER = 1) compiles every
 // effect in and switches each one with a uniform instead, to measure what
 // runtime branches cost; a specialized program never reads these uniforms.
