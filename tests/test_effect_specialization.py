@@ -223,3 +223,25 @@ def test_a_bad_mesh_file_is_an_error_naming_it(tmp_path):
     (tmp_path / "empty.obj").write_text("# nothing\n")
     with pytest.raises(SceneError, match="empty.obj"):
         load_mesh(MeshSpec(tmp_path / "empty.obj"))
+
+
+@pytest.mark.gl
+def test_bench_effects_quick_smoke(tmp_path):
+    """The suite runs end to end and writes one row per effect (timings are not checked)."""
+    import csv
+
+    from tests.conftest import get_renderer
+
+    get_renderer("egl")  # skip (or fail in CI) like every GL test when there is no context
+    assert cli.main(["bench", "effects", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "effects.csv")))
+    effects_measured = {row["effect"] for row in rows}
+    assert {"clip plane", "crop box", "shadows", "occlusion"} <= effects_measured
+    for row in rows:
+        assert float(row["specialized_on_ms"]) > 0 and float(row["uber_on_ms"]) > 0
+
+
+def test_the_effects_example_scene_loads_with_every_effect():
+    scene = Scene.load(Path(__file__).resolve().parent.parent / "examples" / "effects.toml")
+    features = features_for(scene)
+    assert features.clip_planes == 7 and features.mesh and features.shadows and features.occlusion

@@ -1,0 +1,116 @@
+"""``glvol bench effects``: what each effect costs, and what specialization saves.
+
+For each effect (clip plane, crop box, opaque mesh, shadows, ambient
+occlusion) on the same volume and camera, in one run on one context:
+
+- ``specialized_off_ms`` / ``specialized_on_ms``: the program compiled for
+  the scene without / with the effect (``features_for``); ``on_over_off`` is
+  the effect's cost.
+- ``uber_off_ms`` / ``uber_on_ms``: one uber-shader (``uber_features``: every
+  switchable effect compiled in, ``UBER`` tests a uniform per effect) with
+  the effect switched off / on by uniforms; ``uber_over_specialized`` =
+  ``uber_on_ms / specialized_on_ms`` (and the same for off) is the price of
+  runtime branches.
+
+Each uber image equals the specialized one (``tests/test_effects_gpu.py``),
+so the comparison is between two ways of computing the same picture.
+Shadows are shadow rays (one per sample with alpha > 0, to the box or a
+clip plane); a light-attenuation volume is not implemented.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import synthetic
+from ..features import features_for, uber_features
+from ..renderer import Renderer
+from ..scene import Camera, ClipPlane, CropBox, Light, MeshSpec, RenderSettings, Scene
+from ..volume import Volume
+from .common import format_table, time_frames, write_csv
+from .render import BENCH_TF
+
+
+def _sphere_mesh(out: Path, radius: float) -> Path | None:
+    try:
+        import trimesh
+    except ImportError:
+        print("  (mesh row skipped: the 'mesh' extra, trimesh, is not installed)")
+        return None
+    path = out / "effects-sphere.ply"
+    trimesh.creation.icosphere(subdivisions=3, radius=radius).export(path)
+    return path
+
+
+def effect_scenes(n: int, image: int, out: Path) -> tuple[Scene, dict[str, Scene]]:
+    """The baseline scene and, per effect, the same scene with that effect on."""
+    volume = Volume(synthetic.blobs(n), name=f"blobs {n}^3")
+    extent = float(max(volume.extent))
+    camera = Camera(eye=(0.9 * extent, 0.7 * extent, 1.6 * extent), target=(0, 0, 0), fov=30.0)
+    base = Scene(
+        volume=volume, transfer=BENCH_TF, camera=camera,
+        render=RenderSettings(width=image, height=image, step=0.5),
+        lights=(Light((-0.5, -1.0, -0.3)),),
+    )
+    half = 0.5 * extent
+    cases = {
+        "clip plane": base.replace(clips=(ClipPlane((1.0, 0.2, 0.0), 0.1 * extent),)),
+        "crop box": base.replace(crop=CropBox((-0.3 * half, -half, -half), (half, 0.6 * half, half))),
+        "shadows": base.with_render(shadows=True),
+        "occlusion": base.with_render(occlusion=True),
+        "shadows+occlusion+clip": base.with_render(shadows=True, occlusion=True).replace(
+            clips=(ClipPlane((1.0, 0.2, 0.0), 0.1 * extent),)),
+    }
+    mesh = _sphere_mesh(out, 0.25 * extent)
+    if mesh is not None:
+        cases["mesh"] = base.replace(meshes=(MeshSpec(mesh, color=(0.8, 0.8, 0.8), shading=True),))
+    return base, cases
+
+
+def _round_robin(renderer: Renderer, variants: dict[str, tuple[Scene, object]], repeats: int) -> dict[str, float]:
+    """Median ms/frame of each variant, timed in turns (one frame each per round) so
+    that load changes on a shared machine hit every variant alike."""
+    import statistics
+
+    times: dict[str, list[float]] = {key: [] for key in variants}
+    for key, (scene, features) in variants.items():  # compile, upload, warm caches
+        time_frames(lambda s=scene, f=features: renderer.render_features(s, f), renderer.ctx, warmup=1, repeats=1)
+    for _ in range(repeats):
+        for key, (scene, features) in variants.items():
+            times[key].append(time_frames(
+                lambda s=scene, f=features: renderer.render_features(s, f), renderer.ctx, warmup=0, repeats=1))
+    return {key: statistics.median(values) for key, values in times.items()}
+
+
+def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
+    n, image = (24, 48) if quick else (64, 192)
+    repeats = 2 if quick else 7
+    base, cases = effect_scenes(n, image, out)
+    rows = []
+    with Renderer(backend) as renderer:
+        off = features_for(base)
+        variants: dict[str, tuple[Scene, object]] = {
+            "specialized off": (base, off), "uber off": (base, uber_features(off)),
+        }
+        for name, scene in cases.items():
+            on = features_for(scene)
+            variants[f"{name} specialized"] = (scene, on)
+            variants[f"{name} uber"] = (scene, uber_features(on))
+        ms = _round_robin(renderer, variants, repeats)
+        for name in cases:
+            specialized_on, uber_on = ms[f"{name} specialized"], ms[f"{name} uber"]
+            rows.append({
+                "effect": name, "volume": f"{n}^3", "image": f"{image}^2",
+                "specialized_off_ms": ms["specialized off"], "specialized_on_ms": specialized_on,
+                "on_over_off": specialized_on / ms["specialized off"],
+                "uber_off_ms": ms["uber off"], "uber_on_ms": uber_on,
+                "uber_over_specialized_off": ms["uber off"] / ms["specialized off"],
+                "uber_over_specialized_on": uber_on / specialized_on,
+                "device": renderer.ctx.info["GL_RENDERER"],
+            })
+            print(f"  {name}: off {ms['specialized off']:.1f} ms, on {specialized_on:.1f} ms, "
+                  f"uber off {ms['uber off']:.1f} ms, uber on {uber_on:.1f} ms", flush=True)
+    write_csv(out / "effects.csv", rows)
+    print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
+    print(f"device: {rows[0]['device'] if rows else '?'}; wrote {out / 'effects.csv'}")
+    return rows
