@@ -227,13 +227,22 @@ def test_a_bad_mesh_file_is_an_error_naming_it(tmp_path):
 
 @pytest.mark.gl
 def test_bench_effects_quick_smoke(tmp_path):
-    """The suite runs end to end and writes one row per effect (timings are not checked)."""
+    """The suite runs end to end and writes one row per effect (timings are not checked).
+
+    In a subprocess: the suite makes and releases its own context, which
+    must not disturb the session's renderer.
+    """
     import csv
+    import subprocess
 
     from tests.conftest import get_renderer
 
     get_renderer("egl")  # skip (or fail in CI) like every GL test when there is no context
-    assert cli.main(["bench", "effects", "--quick", "--out", str(tmp_path)]) == 0
+    done = subprocess.run(
+        [sys.executable, "-m", "glvol.cli", "bench", "effects", "--quick", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader(open(tmp_path / "effects.csv")))
     effects_measured = {row["effect"] for row in rows}
     assert {"clip plane", "crop box", "shadows", "occlusion"} <= effects_measured
