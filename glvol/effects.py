@@ -9,6 +9,9 @@ operations, float64, vectorized over points or rays) and is called by
 - ``shadow_transmittance``: ``glsl/lib/shadows.glsl``; the transmittance
   from a point toward the first light, by a shadow ray marched with the
   camera ray's step on a grid anchored at the point.
+- ``shadow_volume`` / ``light_transmittance``: ``glsl/shadow_volume.comp``,
+  the light-attenuation volume (shadow rays from voxel centres, read back
+  by trilinear interpolation) used with ``shadow_method = "volume"``.
 - ``ambient_occlusion``: ``glsl/lib/occlusion.glsl``; the mean
   transmittance over the six axis directions within a short radius.
 
@@ -169,6 +172,26 @@ def shadow_transmittance(medium: Medium, points: np.ndarray, light: np.ndarray) 
             transmittance[use] *= 1.0 - alpha
         out[start:start + SHADOW_POINT_CHUNK] = transmittance
     return out
+
+
+def shadow_volume(medium: Medium, light: np.ndarray) -> np.ndarray:
+    """Twin of ``shadow_volume.comp``: ``shadow_transmittance`` at every voxel centre, (nz, ny, nx)."""
+    nz, ny, nx = medium.data.shape
+    k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    index = np.stack([i, j, k], axis=-1).reshape(-1, 3).astype(np.float64)
+    centres = -medium.half + (index + 0.5) * medium.spacing
+    return shadow_transmittance(medium, centres, light).reshape(nz, ny, nx)
+
+
+def light_transmittance(medium: Medium, points: np.ndarray, light: np.ndarray,
+                        volume: np.ndarray | None) -> np.ndarray:
+    """Twin of ``light_transmittance``: the shadow ray, or the light volume interpolated
+    trilinearly between voxel centres (clamp to edge) when ``volume`` is given."""
+    if volume is None:
+        return shadow_transmittance(medium, points, light)
+    from .reference import sample_volume
+
+    return sample_volume(volume, medium.spacing, points, "linear")
 
 
 def ambient_occlusion(medium: Medium, points: np.ndarray, radius: float) -> np.ndarray:

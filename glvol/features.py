@@ -8,6 +8,7 @@ checks that the identifiers used there are exactly these.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
@@ -31,6 +32,7 @@ FLAGS: tuple[str, ...] = (
     "AOV_STEPS",
     "MESH",
     "SHADOWS",
+    "SHADOW_VOLUME",
     "OCCLUSION",
     "UBER",
 )
@@ -65,6 +67,7 @@ class Features:
     clip_planes: int = 0
     mesh: bool = False
     shadows: bool = False
+    shadow_volume: bool = False
     occlusion: bool = False
     uber: bool = False
 
@@ -73,6 +76,8 @@ class Features:
             value = getattr(self, name.lower())
             if value not in allowed:
                 raise ValueError(f"feature {name.lower()}: expected one of {allowed}, got {value!r}")
+        if self.shadow_volume and not self.shadows:
+            raise ValueError("feature shadow_volume: needs shadows")
         for name, maximum in COUNTS.items():
             value = getattr(self, name.lower())
             if not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= maximum):
@@ -139,6 +144,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
         mesh=bool(scene.meshes),
         shadows=dvr and settings.shadows,
+        shadow_volume=dvr and settings.shadows and settings.shadow_method == "volume",
         occlusion=dvr and settings.occlusion,
     )
 
@@ -152,8 +158,6 @@ def uber_features(features: Features) -> Features:
     branches, against the specialized program ``features`` itself.  Meshes
     stay as they are (they need a separate raster pass either way).
     """
-    import dataclasses
-
     return dataclasses.replace(
         features, clip_planes=MAX_CLIP_PLANES, shadows=features.mode == "dvr",
         occlusion=features.mode == "dvr", uber=True,

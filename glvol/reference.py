@@ -146,6 +146,9 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     shadows, occlusion = settings.shadows, settings.occlusion
     light = effects.light_direction(scene)
     occlusion_radius = settings.occlusion_radius * float(spacing.min())
+    light_volume = (
+        effects.shadow_volume(medium, light) if shadows and settings.shadow_method == "volume" else None
+    )
 
     # march(): the pieces n_first..n_last of the grid overlapping [s_near, s_far]
     with np.errstate(invalid="ignore"):
@@ -189,7 +192,7 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
                 points = origin[rays, None, :] + (sa + 0.5 * piece)[..., None] * direction[rays, None, :]
                 factor = np.ones(alpha.shape)
                 if shadows:
-                    factor[lit] *= effects.shadow_transmittance(medium, points[lit], light)
+                    factor[lit] *= effects.light_transmittance(medium, points[lit], light, light_volume)
                 if occlusion:
                     factor[lit] *= effects.ambient_occlusion(medium, points[lit], occlusion_radius)
                 rgba[..., :3] *= factor[..., None]

@@ -95,6 +95,9 @@ class Renderer:
         self._tf_texture: moderngl.Texture | None = None
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
+        self._shadow_programs: dict[Features, moderngl.ComputeShader] = {}
+        self._shadow_key: tuple | None = None
+        self._shadow_texture: moderngl.Texture3D | None = None
         self._mesh_program: moderngl.Program | None = None
         self._meshes: dict[tuple, tuple[moderngl.Buffer, moderngl.Buffer, moderngl.VertexArray, np.ndarray]] = {}
         self._mesh_target_key: tuple | None = None
@@ -118,6 +121,12 @@ class Renderer:
             vbo.release()
             ibo.release()
         self._meshes.clear()
+        for compute in self._shadow_programs.values():
+            compute.release()
+        self._shadow_programs.clear()
+        if self._shadow_texture is not None:
+            self._shadow_texture.release()
+            self._shadow_texture = None
         if self._mesh_program is not None:
             self._mesh_program.release()
             self._mesh_program = None
@@ -258,6 +267,53 @@ class Renderer:
         target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
         self._target, self._target_key = target, key
         return target
+
+    # ------------------------------------------------------------------ light volume
+
+    def forget_light_volume(self) -> None:
+        """Make the next shadow-volume render recompute it (benchmarks time the pass)."""
+        self._shadow_key = None
+
+    def _light_volume(self, scene: Scene, features: Features, volume_tex: moderngl.Texture3D,
+                      tf_tex: moderngl.Texture, uniforms: dict[str, Any]) -> moderngl.Texture3D:
+        """T_light at every voxel centre (``shadow_volume.comp``), recomputed only when
+        the volume, TF, light, step, filter or clip planes change."""
+        planes = effects.clip_plane_array(scene)
+        key = (id(scene.volume), self._tf_key, uniforms["u_shadow_light"], scene.world_step,
+               features.filter, features.opacity_correction, planes.tobytes())
+        size = scene.volume.size_xyz
+        tex = self._shadow_texture
+        if key == self._shadow_key and tex is not None and scene.volume is self._volume:
+            return tex
+        compute_features = Features(filter=features.filter, opacity_correction=features.opacity_correction,
+                                    clip_planes=len(planes), shadows=True)
+        compute = self._shadow_programs.get(compute_features)
+        if compute is None:
+            source = assemble("shadow_volume.comp", compute_features)
+            try:
+                compute = self.ctx.compute_shader(source.text)
+            except moderngl.Error as exc:
+                raise ShaderError(describe_compile_error(str(exc), {"compute": source}, compute_features)) from None
+            self._shadow_programs[compute_features] = compute
+        if tex is None or tex.size != tuple(size):
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture3d(tuple(size), 1, dtype="f4")
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self._shadow_texture = tex
+        for name, value in uniforms.items():
+            if name in compute:
+                compute[name].value = value
+        _write_clip_planes(compute, scene, len(planes))
+        volume_tex.use(0)
+        tf_tex.use(1)
+        tex.bind_to_image(0, read=False, write=True)
+        nx, ny, nz = size
+        compute.run(-(-nx // 4), -(-ny // 4), -(-nz // 4))
+        self.ctx.memory_barrier()
+        self._shadow_key = key
+        return tex
 
     # ------------------------------------------------------------------ meshes
 
@@ -437,10 +493,10 @@ class Renderer:
         for name, value in uniforms.items():
             if name in program:
                 program[name].value = value
-        if features.clip_planes > 0 and "u_clip_planes" in program:
-            planes = effects.clip_plane_array(scene, features.clip_planes).astype(np.float32)
-            member = program["u_clip_planes"]
-            member.write(planes[: max(member.array_length, 1)].tobytes())
+        _write_clip_planes(program, scene, features.clip_planes)
+        if features.shadow_volume:
+            self._light_volume(scene, features, volume_tex, tf_tex, uniforms).use(4)
+            program["u_shadow_volume"].value = 4
         volume_tex.use(0)
         tf_tex.use(1)
         if features.mesh:
@@ -480,6 +536,14 @@ class Renderer:
         if error != "GL_NO_ERROR":
             raise GlvolError(f"OpenGL error after rendering: {error}")
         return out
+
+
+def _write_clip_planes(program: Any, scene: Scene, count: int) -> None:
+    """Upload ``u_clip_planes`` (``count`` rows, the scene's planes then padding)."""
+    if count > 0 and "u_clip_planes" in program:
+        planes = effects.clip_plane_array(scene, count).astype(np.float32)
+        member = program["u_clip_planes"]
+        member.write(planes[: max(member.array_length, 1)].tobytes())
 
 
 def _read(texture: moderngl.Texture, components: int) -> np.ndarray:

@@ -26,6 +26,7 @@ MODES = ("dvr", "mip", "minip", "average", "iso")
 FILTERS = ("nearest", "linear", "linear-exact", "cubic")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
 AOVS = ("steps",)
+SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
 
 
@@ -53,6 +54,7 @@ class RenderSettings:
     skipping: str = "auto"
     shading: bool = False
     shadows: bool = False
+    shadow_method: str = "rays"
     occlusion: bool = False
     occlusion_radius: float = 4.0
     aov: tuple[str, ...] = ()
@@ -61,6 +63,7 @@ class RenderSettings:
         _choice("[render] mode", self.mode, MODES)
         _choice("[render] filter", self.filter, FILTERS)
         _choice("[render] skipping", self.skipping, SKIPPING)
+        _choice("[render] shadow_method", self.shadow_method, SHADOW_METHODS)
         for key in ("width", "height"):
             v = getattr(self, key)
             if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
@@ -466,6 +469,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             skipping=r.string("skipping"),
             shading=r.boolean("shading"),
             shadows=r.boolean("shadows"),
+            shadow_method=r.string("shadow_method"),
             occlusion=r.boolean("occlusion"),
             occlusion_radius=r.number("occlusion_radius"),
             aov=tuple(aov) if aov is not None else None,

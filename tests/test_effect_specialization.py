@@ -77,11 +77,15 @@ def test_active_source_keeps_exactly_the_taken_branches(tmp_path: Path):
 TRACES = {
     "clip_planes": ("u_clip_planes",),
     "shadows": ("shadow_transmittance", "u_shadow_light"),
+    "shadow_volume": ("u_shadow_volume",),
     "occlusion": ("ambient_occlusion", "u_occlusion_radius"),
     "mesh": ("u_mesh_color", "u_mesh_s", "mesh_composite"),
     "uber": ("u_effects", "u_clip_count"),
 }
-ON = {"clip_planes": 3, "shadows": True, "occlusion": True, "mesh": True, "uber": True}
+ON = {
+    "clip_planes": {"clip_planes": 3}, "shadows": {"shadows": True}, "occlusion": {"occlusion": True},
+    "mesh": {"mesh": True}, "uber": {"uber": True}, "shadow_volume": {"shadows": True, "shadow_volume": True},
+}
 
 
 def _active(features: Features) -> str:
@@ -93,7 +97,7 @@ def _active(features: Features) -> str:
 @pytest.mark.parametrize("effect", sorted(TRACES))
 def test_an_effect_exists_in_the_program_only_when_on(effect):
     off = _active(Features())
-    on = _active(dataclasses.replace(Features(), **{effect: ON[effect]}))
+    on = _active(dataclasses.replace(Features(), **ON[effect]))
     for name in TRACES[effect]:
         assert not re.search(rf"\b{name}\b", off), f"{name} in a program without {effect}"
         assert re.search(rf"\b{name}\b", on), f"{name} missing with {effect} on"
@@ -121,6 +125,9 @@ def test_features_derived_from_a_scene():
     clipped = scene.replace(clips=(ClipPlane((1, 0, 0), 0.0),), crop=CropBox((-1, -1, -1), (1, 1, 1)))
     assert features_for(clipped).clip_planes == 7
     assert features_for(scene.with_render(shadows=True)).shadows
+    assert not features_for(scene.with_render(shadows=True)).shadow_volume
+    assert features_for(scene.with_render(shadows=True, shadow_method="volume")).shadow_volume
+    assert not features_for(scene.with_render(shadow_method="volume")).shadow_volume
     assert features_for(scene.with_render(occlusion=True)).occlusion
     # shadows and occlusion are dvr effects: mip compiles neither
     mip = features_for(scene.with_render(mode="mip", shadows=True, occlusion=True))
@@ -134,6 +141,8 @@ def test_feature_counts_are_checked():
         Features(clip_planes=MAX_CLIP_PLANES + 1)
     with pytest.raises(ValueError, match="clip_planes"):
         Features(clip_planes=True)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="shadow_volume: needs shadows"):
+        Features(shadow_volume=True)
 
 
 def test_cli_print_shader_shows_active_or_full_source(tmp_path, capsys):
@@ -188,6 +197,7 @@ def test_effect_keys_parse(tmp_path):
     [
         ("[render]\nocclusion = 1\n", "[render] occlusion: expected true or false"),
         ("[render]\nocclusion_radius = 0\n", "[render] occlusion_radius"),
+        ('[render]\nshadow_method = "map"\n', "[render] shadow_method: expected one of 'rays', 'volume'"),
         ("[crop]\nmin = [0, 0, 0]\nmax = [1, 0, 1]\n", "min < max along y"),
         ("[crop]\nmin = [0, 0, 0]\n", "[crop] max: required"),
         ("[crop]\nmin = [0, 0, 0]\nmax = [1, 1, 1]\nmaxx = 1\n", "[crop]: unknown key 'maxx'"),

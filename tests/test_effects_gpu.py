@@ -129,11 +129,12 @@ def test_shadows_of_a_homogeneous_box_toward_the_head_light(renderer):
                                atol=TOLERANCE["shadow_midpoint"])
 
 
-@pytest.mark.parametrize("effect", ["shadows", "occlusion"])
+@pytest.mark.parametrize("effect", [{"shadows": True}, {"shadows": True, "shadow_method": "volume"},
+                                    {"occlusion": True}], ids=["shadows", "shadow-volume", "occlusion"])
 def test_an_effect_only_darkens(renderer, effect):
     base = blob_scene(size=24, image=32, jitter=True).replace(lights=LIGHT)
     a = renderer.render(base)
-    b = renderer.render(base.with_render(**{effect: True}))
+    b = renderer.render(base.with_render(**effect))
     assert np.array_equal(a[..., 3], b[..., 3]), "opacity must not change"
     assert np.all(b[..., :3] <= a[..., :3] + 1e-7)
     assert np.max(a[..., :3] - b[..., :3]) > 0.05, f"{effect} had no visible effect"
@@ -146,13 +147,24 @@ def test_an_effect_only_darkens(renderer, effect):
         ({"shadows": True}, ()),  # default head light
         ({"occlusion": True, "occlusion_radius": 3.0}, ()),
         ({"shadows": True, "occlusion": True, "opacity_correction": False}, LIGHT),
+        ({"shadows": True, "shadow_method": "volume"}, LIGHT),
     ],
-    ids=["shadows", "shadows-headlight", "occlusion", "both-uncorrected"],
+    ids=["shadows", "shadows-headlight", "occlusion", "both-uncorrected", "light-volume"],
 )
 def test_shadows_and_occlusion_match_the_reference(renderer, output_dir, render, lights):
     scene = blob_scene(size=20, image=28, jitter=True, **render).replace(
         lights=lights, clips=(ClipPlane((0.2, 1.0, 0.0), 4.0),))
     compare_images(renderer.render(scene), reference.render(scene), TOLERANCE["same_step"], output_dir)
+
+
+def test_the_light_volume_follows_the_light_and_the_transfer_function(renderer, output_dir):
+    """The light-attenuation volume is cached; a new light or TF recomputes it."""
+    scene = blob_scene(size=16, image=24, shadows=True, shadow_method="volume").replace(lights=LIGHT)
+    renderer.render(scene)
+    moved = scene.replace(lights=(Light((0.7, -0.2, -0.6)),))
+    compare_images(renderer.render(moved), reference.render(moved), TOLERANCE["same_step"], output_dir)
+    denser = moved.replace(transfer=TransferFunction(((0.0, 0.5, 0.5, 0.5, 0.0), (1.0, 1.0, 0.8, 0.6, 0.9))))
+    compare_images(renderer.render(denser), reference.render(denser), TOLERANCE["same_step"], output_dir)
 
 
 def test_the_uber_shader_renders_what_the_specialized_program_renders(renderer):

@@ -6,11 +6,16 @@
 // grid anchored at p, and multiply the transmittance of each piece (the
 // same opacity correction as dvr).  The sample's colour is scaled by it:
 // rgb = integral of T_light(p(s)) c sigma T ds.  Meshes cast no shadows.
-// Twin: glvol/effects.py (shadow_transmittance).
+// With SHADOW_VOLUME the same rays run once per voxel centre in a compute
+// pass (shadow_volume.comp) and samples interpolate the result.
+// Twin: glvol/effects.py (shadow_transmittance, shadow_volume).
 
 #include "lib/effects.glsl"
 #include "lib/clipping.glsl"
 
+#if SHADOW_VOLUME
+uniform sampler3D u_shadow_volume;  // T_light at voxel centres (shadow_volume.comp)
+#else
 uniform vec3 u_shadow_light;  // unit direction the first light travels (world)
 
 float shadow_transmittance(vec3 p) {
@@ -42,6 +47,17 @@ float shadow_transmittance(vec3 p) {
         transmittance *= 1.0 - alpha;
     }
     return transmittance;
+}
+#endif
+
+// T_light at a sample: the shadow ray itself, or the light-attenuation
+// volume's trilinear value there (SHADOW_VOLUME).
+float light_transmittance(vec3 p, vec3 tc) {
+#if SHADOW_VOLUME
+    return texture(u_shadow_volume, tc).r;
+#else
+    return shadow_transmittance(p);
+#endif
 }
 
 #endif

@@ -38,7 +38,7 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
         vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
 #if SHADOWS
         if (EFFECT_ON(EFFECT_SHADOWS)) {
-            c.rgb *= shadow_transmittance(p);
+            c.rgb *= light_transmittance(p, tc);
         }
 #endif
 #if OCCLUSION

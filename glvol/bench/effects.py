@@ -14,16 +14,22 @@ occlusion) on the same volume and camera, in one run on one context:
 
 Each uber image equals the specialized one (``tests/test_effects_gpu.py``),
 so the comparison is between two ways of computing the same picture.
-Shadows are shadow rays (one per sample with alpha > 0, to the box or a
-clip plane); a light-attenuation volume is not implemented.
+Shadows are measured both ways: shadow rays (one per sample with alpha > 0)
+and the light-attenuation volume (one compute pass when light or TF
+change, then one fetch per sample): once with the volume cached, as in an
+interactive session, and once recomputed every frame.  The uber column of
+the light-volume rows is the uber-shader's shadow rays.
 """
 
 from __future__ import annotations
 
+import statistics
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from .. import synthetic
-from ..features import features_for, uber_features
+from ..features import Features, features_for, uber_features
 from ..renderer import Renderer
 from ..scene import Camera, ClipPlane, CropBox, Light, MeshSpec, RenderSettings, Scene
 from ..volume import Volume
@@ -57,6 +63,7 @@ def effect_scenes(n: int, image: int, out: Path) -> tuple[Scene, dict[str, Scene
         "clip plane": base.replace(clips=(ClipPlane((1.0, 0.2, 0.0), 0.1 * extent),)),
         "crop box": base.replace(crop=CropBox((-0.3 * half, -half, -half), (half, 0.6 * half, half))),
         "shadows": base.with_render(shadows=True),
+        "shadows (light volume)": base.with_render(shadows=True, shadow_method="volume"),
         "occlusion": base.with_render(occlusion=True),
         "shadows+occlusion+clip": base.with_render(shadows=True, occlusion=True).replace(
             clips=(ClipPlane((1.0, 0.2, 0.0), 0.1 * extent),)),
@@ -67,18 +74,15 @@ def effect_scenes(n: int, image: int, out: Path) -> tuple[Scene, dict[str, Scene
     return base, cases
 
 
-def _round_robin(renderer: Renderer, variants: dict[str, tuple[Scene, object]], repeats: int) -> dict[str, float]:
+def _round_robin(renderer: Renderer, variants: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
     """Median ms/frame of each variant, timed in turns (one frame each per round) so
     that load changes on a shared machine hit every variant alike."""
-    import statistics
-
     times: dict[str, list[float]] = {key: [] for key in variants}
-    for key, (scene, features) in variants.items():  # compile, upload, warm caches
-        time_frames(lambda s=scene, f=features: renderer.render_features(s, f), renderer.ctx, warmup=1, repeats=1)
+    for frame in variants.values():  # compile, upload, warm caches
+        time_frames(frame, renderer.ctx, warmup=1, repeats=1)
     for _ in range(repeats):
-        for key, (scene, features) in variants.items():
-            times[key].append(time_frames(
-                lambda s=scene, f=features: renderer.render_features(s, f), renderer.ctx, warmup=0, repeats=1))
+        for key, frame in variants.items():
+            times[key].append(time_frames(frame, renderer.ctx, warmup=0, repeats=1))
     return {key: statistics.median(values) for key, values in times.items()}
 
 
@@ -88,28 +92,43 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     base, cases = effect_scenes(n, image, out)
     rows = []
     with Renderer(backend) as renderer:
+        def frame(scene: Scene, features: Features, recompute_light_volume: bool = False) -> Callable[[], object]:
+            def render() -> object:
+                if recompute_light_volume:
+                    renderer.forget_light_volume()
+                return renderer.render_features(scene, features)
+            return render
+
         off = features_for(base)
-        variants: dict[str, tuple[Scene, object]] = {
-            "specialized off": (base, off), "uber off": (base, uber_features(off)),
-        }
+        variants = {"specialized off": frame(base, off), "uber off": frame(base, uber_features(off))}
         for name, scene in cases.items():
             on = features_for(scene)
-            variants[f"{name} specialized"] = (scene, on)
-            variants[f"{name} uber"] = (scene, uber_features(on))
+            variants[f"{name} specialized"] = frame(scene, on)
+            # the uber-shader switches shadow rays, not the light volume: compare to rays
+            variants[f"{name} uber"] = frame(scene, uber_features(replace(on, shadow_volume=False)))
+        volume_scene = cases["shadows (light volume)"]
+        variants["light volume recomputed"] = frame(volume_scene, features_for(volume_scene), True)
         ms = _round_robin(renderer, variants, repeats)
-        for name in cases:
-            specialized_on, uber_on = ms[f"{name} specialized"], ms[f"{name} uber"]
-            rows.append({
+        device = renderer.ctx.info["GL_RENDERER"]
+
+        def row(name: str, on_ms: float, uber_on: float) -> dict:
+            return {
                 "effect": name, "volume": f"{n}^3", "image": f"{image}^2",
-                "specialized_off_ms": ms["specialized off"], "specialized_on_ms": specialized_on,
-                "on_over_off": specialized_on / ms["specialized off"],
+                "specialized_off_ms": ms["specialized off"], "specialized_on_ms": on_ms,
+                "on_over_off": on_ms / ms["specialized off"],
                 "uber_off_ms": ms["uber off"], "uber_on_ms": uber_on,
                 "uber_over_specialized_off": ms["uber off"] / ms["specialized off"],
-                "uber_over_specialized_on": uber_on / specialized_on,
-                "device": renderer.ctx.info["GL_RENDERER"],
-            })
-            print(f"  {name}: off {ms['specialized off']:.1f} ms, on {specialized_on:.1f} ms, "
-                  f"uber off {ms['uber off']:.1f} ms, uber on {uber_on:.1f} ms", flush=True)
+                "uber_over_specialized_on": uber_on / on_ms,
+                "device": device,
+            }
+
+        for name in cases:
+            rows.append(row(name, ms[f"{name} specialized"], ms[f"{name} uber"]))
+        rows.append(row("shadows (light volume, recomputed every frame)", ms["light volume recomputed"],
+                        ms["shadows (light volume) uber"]))
+    for r in rows:
+        print(f"  {r['effect']}: off {r['specialized_off_ms']:.1f} ms, on {r['specialized_on_ms']:.1f} ms, "
+              f"uber off {r['uber_off_ms']:.1f} ms, uber on {r['uber_on_ms']:.1f} ms")
     write_csv(out / "effects.csv", rows)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
     print(f"device: {rows[0]['device'] if rows else '?'}; wrote {out / 'effects.csv'}")

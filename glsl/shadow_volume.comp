@@ -1,0 +1,29 @@
+#version 450 core
+// The light-attenuation volume: T_light at every voxel centre, by the same
+// shadow ray as lib/shadows.glsl, into an r32f 3D image.  Run when the
+// light, the TF, the step or the clip planes change; each dvr sample then
+// reads T_light with one trilinear fetch instead of marching a ray.
+// Twin: glvol/effects.py (shadow_volume).
+
+layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
+
+#include "lib/common.glsl"
+#include "lib/camera.glsl"
+#include "lib/volume.glsl"
+#include "lib/transfer.glsl"
+
+uniform float u_step;
+uniform float u_inv_step;
+
+#include "lib/shadows.glsl"
+
+layout(r32f, binding = 0) uniform writeonly image3D u_shadow_out;
+
+void main() {
+    ivec3 voxel = ivec3(gl_GlobalInvocationID);
+    if (any(greaterThanEqual(voxel, u_volume_size))) {
+        return;
+    }
+    vec3 centre = ((vec3(voxel) + 0.5) / vec3(u_volume_size) - 0.5) / u_inv_extent;
+    imageStore(u_shadow_out, voxel, vec4(shadow_transmittance(centre), 0.0, 0.0, 0.0));
+}
