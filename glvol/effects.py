@@ -57,7 +57,9 @@ def clip_plane_array(scene: Scene, count: int | None = None) -> np.ndarray:
     planes = scene.all_clip_planes
     count = len(planes) if count is None else count
     if count > MAX_CLIP_PLANES or len(planes) > count:
-        raise ValueError(f"clip planes: {len(planes)} do not fit in {count} (max {MAX_CLIP_PLANES})")
+        raise ValueError(
+            f"clip planes: {len(planes)} do not fit in {count} (max {MAX_CLIP_PLANES})"
+        )
     out = np.zeros((count, 4), dtype=np.float64)
     for i, plane in enumerate(planes):
         out[i, :3] = plane.normal
@@ -122,7 +124,9 @@ class Medium:
         """Raw TF opacity ``a(v(p))`` at world points (exact TF, as the reference does)."""
         from .reference import sample_volume
 
-        return self.transfer.evaluate(sample_volume(self.data, self.spacing, points, self.filter))[..., 3]
+        return self.transfer.evaluate(sample_volume(self.data, self.spacing, points, self.filter))[
+            ..., 3
+        ]
 
     def piece_alpha(self, a: np.ndarray, piece: np.ndarray, corrected: np.ndarray) -> np.ndarray:
         """Opacity of a piece: corrected to its length where the GLSL corrects it.
@@ -134,7 +138,9 @@ class Medium:
             return a
         return corrected_alpha(a, np.where(corrected, piece, self.dt) / self.d_ref)
 
-    def interval(self, points: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def interval(
+        self, points: np.ndarray, direction: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``intersect_box`` with ``t_offset = 0`` then ``clip_segment``, from each point."""
         d = np.broadcast_to(direction, points.shape)
         hit, s0, s1 = intersect_box(points, d, self.half)
@@ -150,7 +156,7 @@ def shadow_transmittance(medium: Medium, points: np.ndarray, light: np.ndarray) 
     toward = -np.asarray(light, dtype=np.float64)
     dt = medium.dt
     for start in range(0, points.shape[0], SHADOW_POINT_CHUNK):
-        p = points[start:start + SHADOW_POINT_CHUNK]
+        p = points[start : start + SHADOW_POINT_CHUNK]
         ok, s0, s1 = medium.interval(p, toward)
         with np.errstate(invalid="ignore"):
             n_first = np.where(ok, np.floor(s0 / dt), 0).astype(np.int64)
@@ -170,7 +176,7 @@ def shadow_transmittance(medium: Medium, points: np.ndarray, light: np.ndarray) 
             partial = ((n == n_first) | (n == n_last))[use]
             alpha = medium.piece_alpha(a, piece[use], partial & (a < 1.0))
             transmittance[use] *= 1.0 - alpha
-        out[start:start + SHADOW_POINT_CHUNK] = transmittance
+        out[start : start + SHADOW_POINT_CHUNK] = transmittance
     return out
 
 
@@ -183,8 +189,9 @@ def shadow_volume(medium: Medium, light: np.ndarray) -> np.ndarray:
     return shadow_transmittance(medium, centres, light).reshape(nz, ny, nx)
 
 
-def light_transmittance(medium: Medium, points: np.ndarray, light: np.ndarray,
-                        volume: np.ndarray | None) -> np.ndarray:
+def light_transmittance(
+    medium: Medium, points: np.ndarray, light: np.ndarray, volume: np.ndarray | None
+) -> np.ndarray:
     """Twin of ``light_transmittance``: the shadow ray, or the light volume interpolated
     trilinearly between voxel centres (clamp to edge) when ``volume`` is given."""
     if volume is None:

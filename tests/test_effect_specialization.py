@@ -40,8 +40,17 @@ from .helpers import blob_scene
     ],
 )
 def test_condition_evaluator(expr, value):
-    defines = {"MODE": 0, "MODE_DVR": 0, "MODE_MIP": 1, "MODE_MINIP": 2, "CLIP_PLANES": 2,
-               "UBER": 0, "SHADOWS": 0, "OCCLUSION": 0, "A": 3}
+    defines = {
+        "MODE": 0,
+        "MODE_DVR": 0,
+        "MODE_MIP": 1,
+        "MODE_MINIP": 2,
+        "CLIP_PLANES": 2,
+        "UBER": 0,
+        "SHADOWS": 0,
+        "OCCLUSION": 0,
+        "A": 3,
+    }
     assert evaluate_condition(expr, defines) == value
 
 
@@ -57,16 +66,27 @@ def test_active_source_keeps_exactly_the_taken_branches(tmp_path: Path):
         '#include "lib/x.glsl"\n'
         "#if MODE == MODE_MIP\nmip();\n#elif MODE == MODE_DVR\ndvr();\n"
         "#if JITTER\njitter();\n#else\nno_jitter();\n#endif\n"
-        "#else\n#error \"unknown MODE\"\n#endif\n"
+        '#else\n#error "unknown MODE"\n#endif\n'
         "#if SHADOWS\nshadows();\n#endif\nend();\n"
     )
     (tmp_path / "lib").mkdir()
-    (tmp_path / "lib" / "x.glsl").write_text("#ifndef GLVOL_LIB_X\n#define GLVOL_LIB_X\nx();\n#endif\n")
+    (tmp_path / "lib" / "x.glsl").write_text(
+        "#ifndef GLVOL_LIB_X\n#define GLVOL_LIB_X\nx();\n#endif\n"
+    )
     text = active_source(assemble("root.frag", Features(mode="dvr"), root=tmp_path))
     body = [line for line in text.splitlines() if not line.startswith("#define")]
-    assert body == ["#version 450 core", "// ---- lib/x.glsl", "x();", "dvr();", "no_jitter();", "end();"]
+    assert body == [
+        "#version 450 core",
+        "// ---- lib/x.glsl",
+        "x();",
+        "dvr();",
+        "no_jitter();",
+        "end();",
+    ]
     # an active #error is an error; an inactive one was skipped above
-    (tmp_path / "root.frag").write_text("#version 450 core\n#if MODE == MODE_ISO\nok();\n#else\n#error no\n#endif\n")
+    (tmp_path / "root.frag").write_text(
+        "#version 450 core\n#if MODE == MODE_ISO\nok();\n#else\n#error no\n#endif\n"
+    )
     with pytest.raises(ShaderError, match="#error"):
         active_source(assemble("root.frag", Features(mode="dvr"), root=tmp_path))
 
@@ -83,14 +103,20 @@ TRACES = {
     "uber": ("u_effects", "u_clip_count"),
 }
 ON = {
-    "clip_planes": {"clip_planes": 3}, "shadows": {"shadows": True}, "occlusion": {"occlusion": True},
-    "mesh": {"mesh": True}, "uber": {"uber": True}, "shadow_volume": {"shadows": True, "shadow_volume": True},
+    "clip_planes": {"clip_planes": 3},
+    "shadows": {"shadows": True},
+    "occlusion": {"occlusion": True},
+    "mesh": {"mesh": True},
+    "uber": {"uber": True},
+    "shadow_volume": {"shadows": True, "shadow_volume": True},
 }
 
 
 def _active(features: Features) -> str:
     """The program's code without comments (fragment and vertex stage)."""
-    text = active_source(assemble("raycast.frag", features)) + active_source(assemble("raycast.vert", features))
+    text = active_source(assemble("raycast.frag", features)) + active_source(
+        assemble("raycast.vert", features)
+    )
     return re.sub(r"//[^\n]*", "", text)
 
 
@@ -122,7 +148,9 @@ def test_a_scene_without_lighting_has_no_gradient_fetches():
 def test_features_derived_from_a_scene():
     scene = blob_scene()
     assert features_for(scene) == Features(mode="dvr")
-    clipped = scene.replace(clips=(ClipPlane((1, 0, 0), 0.0),), crop=CropBox((-1, -1, -1), (1, 1, 1)))
+    clipped = scene.replace(
+        clips=(ClipPlane((1, 0, 0), 0.0),), crop=CropBox((-1, -1, -1), (1, 1, 1))
+    )
     assert features_for(clipped).clip_planes == 7
     assert features_for(scene.with_render(shadows=True)).shadows
     assert not features_for(scene.with_render(shadows=True)).shadow_volume
@@ -153,8 +181,16 @@ def test_cli_print_shader_shows_active_or_full_source(tmp_path, capsys):
     )
     assert cli.main(["render", str(scene), "--print-shader"]) == 0
     active = capsys.readouterr().out
-    assert active.startswith("// features: mode=dvr") and "clip_planes=1" in active and "shadows" in active
-    assert "#if" not in active and "shadow_transmittance" in active and "ambient_occlusion" not in active
+    assert (
+        active.startswith("// features: mode=dvr")
+        and "clip_planes=1" in active
+        and "shadows" in active
+    )
+    assert (
+        "#if" not in active
+        and "shadow_transmittance" in active
+        and "ambient_occlusion" not in active
+    )
     assert cli.main(["render", str(scene), "--print-shader", "full"]) == 0
     full = capsys.readouterr().out
     assert "#if OCCLUSION" in full and "ambient_occlusion" in full
@@ -179,13 +215,16 @@ def _load(tmp_path: Path, extra: str) -> Scene:
 
 def test_effect_keys_parse(tmp_path):
     (tmp_path / "m.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    scene = _load(tmp_path, (
-        "[render]\nshadows = true\nocclusion = true\nocclusion_radius = 2.5\n"
-        "[crop]\nmin = [-1, -2, -3]\nmax = [1, 2, 3]\n"
-        "[[clip]]\nnormal = [0, 0, 2]\noffset = 1.0\n"
-        '[[mesh]]\npath = "m.obj"\ncolor = [1, 0, 0]\nshading = false\n'
-        "transform = [[2, 0, 0, 1], [0, 2, 0, 0], [0, 0, 2, 0], [0, 0, 0, 1]]\n"
-    ))
+    scene = _load(
+        tmp_path,
+        (
+            "[render]\nshadows = true\nocclusion = true\nocclusion_radius = 2.5\n"
+            "[crop]\nmin = [-1, -2, -3]\nmax = [1, 2, 3]\n"
+            "[[clip]]\nnormal = [0, 0, 2]\noffset = 1.0\n"
+            '[[mesh]]\npath = "m.obj"\ncolor = [1, 0, 0]\nshading = false\n'
+            "transform = [[2, 0, 0, 1], [0, 2, 0, 0], [0, 0, 2, 0], [0, 0, 0, 1]]\n"
+        ),
+    )
     assert scene.render.occlusion and scene.render.occlusion_radius == 2.5
     assert scene.crop == CropBox((-1.0, -2.0, -3.0), (1.0, 2.0, 3.0))
     assert len(scene.all_clip_planes) == 7 and scene.all_clip_planes[0].normal == (0.0, 0.0, 2.0)
@@ -197,14 +236,26 @@ def test_effect_keys_parse(tmp_path):
     [
         ("[render]\nocclusion = 1\n", "[render] occlusion: expected true or false"),
         ("[render]\nocclusion_radius = 0\n", "[render] occlusion_radius"),
-        ('[render]\nshadow_method = "map"\n', "[render] shadow_method: expected one of 'rays', 'volume'"),
+        (
+            '[render]\nshadow_method = "map"\n',
+            "[render] shadow_method: expected one of 'rays', 'volume'",
+        ),
         ("[crop]\nmin = [0, 0, 0]\nmax = [1, 0, 1]\n", "min < max along y"),
         ("[crop]\nmin = [0, 0, 0]\n", "[crop] max: required"),
         ("[crop]\nmin = [0, 0, 0]\nmax = [1, 1, 1]\nmaxx = 1\n", "[crop]: unknown key 'maxx'"),
         ("[crop]\nmin = [0, 0]\nmax = [1, 1, 1]\n", "[crop] min: expected 3"),
-        ('[[mesh]]\npath = "m.obj"\ntransform = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n', "[[mesh]] transform"),
-        ('[[mesh]]\npath = "m.obj"\ntransform = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[1,0,0,1]]\n', "last row"),
-        ('[[mesh]]\npath = "m.obj"\ntransform = [[0,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\n', "singular"),
+        (
+            '[[mesh]]\npath = "m.obj"\ntransform = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n',
+            "[[mesh]] transform",
+        ),
+        (
+            '[[mesh]]\npath = "m.obj"\ntransform = [[1,0,0,0],[0,1,0,0],[0,0,1,0],[1,0,0,1]]\n',
+            "last row",
+        ),
+        (
+            '[[mesh]]\npath = "m.obj"\ntransform = [[0,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\n',
+            "singular",
+        ),
         ("[[clip]]\nnormal = [0, 0, 0]\n", "[[clip]] normal: must not be the zero vector"),
         ("[crop]\nmin = [0, 0, 0]\nmax = [1, 1, 1]\n" + "[[clip]]\n" * 9, "at most 14 planes"),
     ],
@@ -250,7 +301,9 @@ def test_bench_effects_quick_smoke(tmp_path):
     get_renderer("egl")  # skip (or fail in CI) like every GL test when there is no context
     done = subprocess.run(
         [sys.executable, "-m", "glvol.cli", "bench", "effects", "--quick", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader(open(tmp_path / "effects.csv")))

@@ -54,19 +54,24 @@ def effect_scenes(n: int, image: int, out: Path) -> tuple[Scene, dict[str, Scene
     extent = float(max(volume.extent))
     camera = Camera(eye=(0.9 * extent, 0.7 * extent, 1.6 * extent), target=(0, 0, 0), fov=30.0)
     base = Scene(
-        volume=volume, transfer=BENCH_TF, camera=camera,
+        volume=volume,
+        transfer=BENCH_TF,
+        camera=camera,
         render=RenderSettings(width=image, height=image, step=0.5),
         lights=(Light((-0.5, -1.0, -0.3)),),
     )
     half = 0.5 * extent
     cases = {
         "clip plane": base.replace(clips=(ClipPlane((1.0, 0.2, 0.0), 0.1 * extent),)),
-        "crop box": base.replace(crop=CropBox((-0.3 * half, -half, -half), (half, 0.6 * half, half))),
+        "crop box": base.replace(
+            crop=CropBox((-0.3 * half, -half, -half), (half, 0.6 * half, half))
+        ),
         "shadows": base.with_render(shadows=True),
         "shadows (light volume)": base.with_render(shadows=True, shadow_method="volume"),
         "occlusion": base.with_render(occlusion=True),
         "shadows+occlusion+clip": base.with_render(shadows=True, occlusion=True).replace(
-            clips=(ClipPlane((1.0, 0.2, 0.0), 0.1 * extent),)),
+            clips=(ClipPlane((1.0, 0.2, 0.0), 0.1 * extent),)
+        ),
     }
     mesh = _sphere_mesh(out, 0.25 * extent)
     if mesh is not None:
@@ -74,7 +79,9 @@ def effect_scenes(n: int, image: int, out: Path) -> tuple[Scene, dict[str, Scene
     return base, cases
 
 
-def _round_robin(renderer: Renderer, variants: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+def _round_robin(
+    renderer: Renderer, variants: dict[str, Callable[[], object]], repeats: int
+) -> dict[str, float]:
     """Median ms/frame of each variant, timed in turns (one frame each per round) so
     that load changes on a shared machine hit every variant alike."""
     times: dict[str, list[float]] = {key: [] for key in variants}
@@ -92,15 +99,22 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     base, cases = effect_scenes(n, image, out)
     rows = []
     with Renderer(backend) as renderer:
-        def frame(scene: Scene, features: Features, recompute_light_volume: bool = False) -> Callable[[], object]:
+
+        def frame(
+            scene: Scene, features: Features, recompute_light_volume: bool = False
+        ) -> Callable[[], object]:
             def render() -> object:
                 if recompute_light_volume:
                     renderer.forget_light_volume()
                 return renderer.render_features(scene, features)
+
             return render
 
         off = features_for(base)
-        variants = {"specialized off": frame(base, off), "uber off": frame(base, uber_features(off))}
+        variants = {
+            "specialized off": frame(base, off),
+            "uber off": frame(base, uber_features(off)),
+        }
         for name, scene in cases.items():
             on = features_for(scene)
             variants[f"{name} specialized"] = frame(scene, on)
@@ -113,10 +127,14 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
 
         def row(name: str, on_ms: float, uber_on: float) -> dict:
             return {
-                "effect": name, "volume": f"{n}^3", "image": f"{image}^2",
-                "specialized_off_ms": ms["specialized off"], "specialized_on_ms": on_ms,
+                "effect": name,
+                "volume": f"{n}^3",
+                "image": f"{image}^2",
+                "specialized_off_ms": ms["specialized off"],
+                "specialized_on_ms": on_ms,
                 "on_over_off": on_ms / ms["specialized off"],
-                "uber_off_ms": ms["uber off"], "uber_on_ms": uber_on,
+                "uber_off_ms": ms["uber off"],
+                "uber_on_ms": uber_on,
                 "uber_over_specialized_off": ms["uber off"] / ms["specialized off"],
                 "uber_over_specialized_on": uber_on / on_ms,
                 "device": device,
@@ -124,11 +142,18 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
 
         for name in cases:
             rows.append(row(name, ms[f"{name} specialized"], ms[f"{name} uber"]))
-        rows.append(row("shadows (light volume, recomputed every frame)", ms["light volume recomputed"],
-                        ms["shadows (light volume) uber"]))
+        rows.append(
+            row(
+                "shadows (light volume, recomputed every frame)",
+                ms["light volume recomputed"],
+                ms["shadows (light volume) uber"],
+            )
+        )
     for r in rows:
-        print(f"  {r['effect']}: off {r['specialized_off_ms']:.1f} ms, on {r['specialized_on_ms']:.1f} ms, "
-              f"uber off {r['uber_off_ms']:.1f} ms, uber on {r['uber_on_ms']:.1f} ms")
+        print(
+            f"  {r['effect']}: off {r['specialized_off_ms']:.1f} ms, on {r['specialized_on_ms']:.1f} ms, "
+            f"uber off {r['uber_off_ms']:.1f} ms, uber on {r['uber_on_ms']:.1f} ms"
+        )
     write_csv(out / "effects.csv", rows)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
     print(f"device: {rows[0]['device'] if rows else '?'}; wrote {out / 'effects.csv'}")
