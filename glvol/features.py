@@ -20,6 +20,8 @@ if TYPE_CHECKING:
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
     "FILTER": ("nearest", "linear", "linear-exact", "cubic"),
+    # iso: how a bracketed crossing is refined (docs/iso.md)
+    "REFINE_METHOD": ("bisection", "secant"),
 }
 
 # Boolean features (0/1 in GLSL).
@@ -30,6 +32,9 @@ FLAGS: tuple[str, ...] = (
     "BACKGROUND",
     "DEPTH_OUTPUT",
     "AOV_STEPS",
+    "AOV_NORMAL",
+    "ADAPTIVE",
+    "SHADING",
     "MESH",
     "SHADOWS",
     "SHADOW_VOLUME",
@@ -37,14 +42,15 @@ FLAGS: tuple[str, ...] = (
     "UBER",
 )
 
-# Integer-valued features (a count, defined as that integer in GLSL).
-COUNTS: dict[str, int] = {
-    "CLIP_PLANES": 14,  # [[clip]] entries + 6 planes of a [crop] box; the maximum
-}
-MAX_CLIP_PLANES = COUNTS["CLIP_PLANES"]
+# Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
+# [[light]] entries (0 with shading = the head light), CLIP_PLANES [[clip]]
+# entries + 6 planes of a [crop] box.
+COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
+MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8, "CLIP_PLANES": 14}
+MAX_CLIP_PLANES = MAX_COUNTS["CLIP_PLANES"]
 
 # Integers derived from the flags (output locations).
-DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS")
+DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL")
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -64,6 +70,12 @@ class Features:
     background: bool = False
     depth_output: bool = False
     aov_steps: bool = False
+    aov_normal: bool = False
+    adaptive: bool = False
+    shading: bool = False
+    refine_method: str = "bisection"
+    iso_count: int = 0
+    num_lights: int = 0
     clip_planes: int = 0
     mesh: bool = False
     shadows: bool = False
@@ -76,12 +88,14 @@ class Features:
             value = getattr(self, name.lower())
             if value not in allowed:
                 raise ValueError(f"feature {name.lower()}: expected one of {allowed}, got {value!r}")
+        for name in COUNTS:
+            value = getattr(self, name.lower())
+            if not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= MAX_COUNTS[name]):
+                raise ValueError(f"feature {name.lower()}: expected an integer in 0..{MAX_COUNTS[name]}, got {value!r}")
+        if self.mode == "iso" and self.iso_count < 1:
+            raise ValueError("feature iso_count: mode iso needs at least one iso value")
         if self.shadow_volume and not self.shadows:
             raise ValueError("feature shadow_volume: needs shadows")
-        for name, maximum in COUNTS.items():
-            value = getattr(self, name.lower())
-            if not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= maximum):
-                raise ValueError(f"feature {name.lower()}: expected an integer in 0..{maximum}, got {value!r}")
 
     def defines(self) -> list[tuple[str, int]]:
         """All ``#define NAME VALUE`` pairs, enum constants first, in a fixed order."""
@@ -99,8 +113,11 @@ class Features:
         loc_depth = location if self.depth_output else -1
         location += int(self.depth_output)
         loc_steps = location if self.aov_steps else -1
+        location += int(self.aov_steps)
+        loc_normal = location if self.aov_normal else -1
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
+        out.append(("LOC_NORMAL", loc_normal))
         return out
 
     def summary(self) -> str:
@@ -132,6 +149,8 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     settings = scene.render
     mode = settings.mode
     dvr = mode == "dvr"
+    iso = mode == "iso"
+    shading = dvr and settings.shading
     return Features(
         mode=mode,
         filter=settings.filter,
@@ -141,6 +160,12 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         background=settings.background is not None,
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
+        aov_normal="normal" in aov or "normal" in settings.aov,
+        adaptive=iso and settings.adaptive,
+        shading=shading,
+        refine_method=settings.refine_method if iso else "bisection",
+        iso_count=len(scene.isos) if iso else 0,
+        num_lights=len(scene.lights) if (iso or shading) else 0,
         clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
         mesh=bool(scene.meshes),
         shadows=dvr and settings.shadows,

@@ -25,9 +25,12 @@ from .volume import NONFINITE_POLICIES, Volume
 MODES = ("dvr", "mip", "minip", "average", "iso")
 FILTERS = ("nearest", "linear", "linear-exact", "cubic")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
-AOVS = ("steps",)
+AOVS = ("steps", "normal")
+REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
+MAX_ISOS = 16    # [[iso]] entries (glvol.features.MAX_COUNTS)
+MAX_LIGHTS = 8   # [[light]] entries
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,8 @@ class RenderSettings:
     termination: float = 0.99
     background: tuple[float, float, float] | None = None
     refine: int = 4
+    refine_method: str = "bisection"
+    adaptive: bool = False
     filter: str = "linear"
     tf_resolution: int = 4096
     opacity_correction: bool = True
@@ -63,6 +68,7 @@ class RenderSettings:
         _choice("[render] mode", self.mode, MODES)
         _choice("[render] filter", self.filter, FILTERS)
         _choice("[render] skipping", self.skipping, SKIPPING)
+        _choice("[render] refine_method", self.refine_method, REFINE_METHODS)
         _choice("[render] shadow_method", self.shadow_method, SHADOW_METHODS)
         for key in ("width", "height"):
             v = getattr(self, key)
@@ -83,7 +89,7 @@ class RenderSettings:
             raise SceneError(
                 f"[render] occlusion_radius: expected a number > 0 (voxels), got {self.occlusion_radius!r}"
             )
-        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion"):
+        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion", "adaptive"):
             if not isinstance(getattr(self, key), bool):
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
         aov = tuple(self.aov)
@@ -249,8 +255,12 @@ class Scene:
         if self.render.mode == "iso":
             if not self.isos:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
+            if len(self.isos) > MAX_ISOS:
+                raise SceneError(f"[[iso]]: at most {MAX_ISOS} entries, got {len(self.isos)}")
         elif self.transfer is None:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+        if len(self.lights) > MAX_LIGHTS:
+            raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
         from .features import MAX_CLIP_PLANES
 
         if len(self.all_clip_planes) > MAX_CLIP_PLANES:
@@ -461,6 +471,8 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             termination=r.number("termination"),
             background=tuple(background) if background is not None else None,
             refine=r.integer("refine"),
+            refine_method=r.string("refine_method"),
+            adaptive=r.boolean("adaptive"),
             filter=r.string("filter"),
             tf_resolution=r.integer("tf_resolution"),
             opacity_correction=r.boolean("opacity_correction"),
