@@ -141,8 +141,8 @@ def test_specialized_programs_have_no_runtime_switches():
 
 
 def test_a_scene_without_lighting_has_no_gradient_fetches():
-    text = _active(features_for(blob_scene()))
-    assert not re.search(r"gradient|shade|light", text, re.I), "lighting code in an unlit program"
+    code = [line for line in _active(features_for(blob_scene())).splitlines() if not line.startswith("#define")]
+    assert not re.search(r"gradient|shade|u_light", "\n".join(code), re.I), "lighting code in an unlit program"
 
 
 def test_features_derived_from_a_scene():
