@@ -8,6 +8,7 @@ checks that the identifiers used there are exactly these.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
@@ -34,12 +35,19 @@ FLAGS: tuple[str, ...] = (
     "AOV_NORMAL",
     "ADAPTIVE",
     "SHADING",
+    "MESH",
+    "SHADOWS",
+    "SHADOW_VOLUME",
+    "OCCLUSION",
+    "UBER",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
-# [[light]] entries (0 with shading = the head light).
-COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS")
-MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8}
+# [[light]] entries (0 with shading = the head light), CLIP_PLANES [[clip]]
+# entries + 6 planes of a [crop] box.
+COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
+MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8, "CLIP_PLANES": 14}
+MAX_CLIP_PLANES = MAX_COUNTS["CLIP_PLANES"]
 
 # Integers derived from the flags (output locations).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL")
@@ -68,6 +76,12 @@ class Features:
     refine_method: str = "bisection"
     iso_count: int = 0
     num_lights: int = 0
+    clip_planes: int = 0
+    mesh: bool = False
+    shadows: bool = False
+    shadow_volume: bool = False
+    occlusion: bool = False
+    uber: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -76,10 +90,12 @@ class Features:
                 raise ValueError(f"feature {name.lower()}: expected one of {allowed}, got {value!r}")
         for name in COUNTS:
             value = getattr(self, name.lower())
-            if not (isinstance(value, int) and 0 <= value <= MAX_COUNTS[name]):
+            if not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= MAX_COUNTS[name]):
                 raise ValueError(f"feature {name.lower()}: expected an integer in 0..{MAX_COUNTS[name]}, got {value!r}")
         if self.mode == "iso" and self.iso_count < 1:
             raise ValueError("feature iso_count: mode iso needs at least one iso value")
+        if self.shadow_volume and not self.shadows:
+            raise ValueError("feature shadow_volume: needs shadows")
 
     def defines(self) -> list[tuple[str, int]]:
         """All ``#define NAME VALUE`` pairs, enum constants first, in a fixed order."""
@@ -150,4 +166,24 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         refine_method=settings.refine_method if iso else "bisection",
         iso_count=len(scene.isos) if iso else 0,
         num_lights=len(scene.lights) if (iso or shading) else 0,
+        clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
+        mesh=bool(scene.meshes),
+        shadows=dvr and settings.shadows,
+        shadow_volume=dvr and settings.shadows and settings.shadow_method == "volume",
+        occlusion=dvr and settings.occlusion,
+    )
+
+
+def uber_features(features: Features) -> Features:
+    """The one-program-for-everything variant of ``features`` (benchmarks).
+
+    Every effect that can be switched at run time is compiled in (the most
+    clip planes, shadows, occlusion) and ``UBER`` makes each one test a
+    uniform (``u_effects``, ``u_clip_count``) instead: the cost of runtime
+    branches, against the specialized program ``features`` itself.  Meshes
+    stay as they are (they need a separate raster pass either way).
+    """
+    return dataclasses.replace(
+        features, clip_planes=MAX_CLIP_PLANES, shadows=features.mode == "dvr",
+        occlusion=features.mode == "dvr", uber=True,
     )

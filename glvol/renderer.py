@@ -16,11 +16,12 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from . import effects
 from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
-from .scene import Scene
+from .scene import MeshSpec, Scene
 from .shaders import Source, assemble, describe_compile_error
 from .volume import Volume
 
@@ -99,6 +100,13 @@ class Renderer:
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
         self._lipschitz: tuple[Volume, np.ndarray] | None = None
+        self._shadow_programs: dict[Features, moderngl.ComputeShader] = {}
+        self._shadow_key: tuple | None = None
+        self._shadow_texture: moderngl.Texture3D | None = None
+        self._mesh_program: moderngl.Program | None = None
+        self._meshes: dict[tuple, tuple[moderngl.Buffer, moderngl.Buffer, moderngl.VertexArray, np.ndarray]] = {}
+        self._mesh_target_key: tuple | None = None
+        self._mesh_target: dict[str, Any] = {}
         self._released = False
         self.last_features: Features | None = None
 
@@ -129,6 +137,21 @@ class Renderer:
             vao.release()
             program.release()
         self._programs.clear()
+        for vbo, ibo, vao, _ in self._meshes.values():
+            vao.release()
+            vbo.release()
+            ibo.release()
+        self._meshes.clear()
+        for compute in self._shadow_programs.values():
+            compute.release()
+        self._shadow_programs.clear()
+        if self._shadow_texture is not None:
+            self._shadow_texture.release()
+            self._shadow_texture = None
+        if self._mesh_program is not None:
+            self._mesh_program.release()
+            self._mesh_program = None
+        self._release_mesh_target()
         self._release_target()
         for obj in (self._volume_texture, self._tf_buffer, self._box_vbo, self._box_ibo):
             if obj is not None:
@@ -163,11 +186,14 @@ class Renderer:
                 program = self.ctx.program(
                     vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
                 )
+            except moderngl.Error as exc:
+                raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
+            if features.mesh:  # a screen-filling triangle from vertex ids alone
+                vao = self.ctx.vertex_array(program, [])
+            else:
                 vao = self.ctx.vertex_array(
                     program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
                 )
-            except moderngl.Error as exc:
-                raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
             self._programs[features] = (program, vao)
         return self._programs[features]
 
@@ -255,8 +281,154 @@ class Renderer:
         # Release the old target only now: moderngl re-binds the previously
         # bound framebuffer after creating one, and that must still exist.
         self._release_target()
+        target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
         self._target, self._target_key = target, key
         return target
+
+    # ------------------------------------------------------------------ light volume
+
+    def forget_light_volume(self) -> None:
+        """Make the next shadow-volume render recompute it (benchmarks time the pass)."""
+        self._shadow_key = None
+
+    def _light_volume(self, scene: Scene, features: Features, volume_tex: moderngl.Texture3D,
+                      tf_tex: moderngl.Texture, uniforms: dict[str, Any]) -> moderngl.Texture3D:
+        """T_light at every voxel centre (``shadow_volume.comp``), recomputed only when
+        the volume, TF, light, step, filter or clip planes change."""
+        planes = effects.clip_plane_array(scene)
+        key = (id(scene.volume), self._tf_key, uniforms["u_shadow_light"], scene.world_step,
+               features.filter, features.opacity_correction, planes.tobytes())
+        size = scene.volume.size_xyz
+        tex = self._shadow_texture
+        if key == self._shadow_key and tex is not None and scene.volume is self._volume:
+            return tex
+        compute_features = Features(filter=features.filter, opacity_correction=features.opacity_correction,
+                                    clip_planes=len(planes), shadows=True)
+        compute = self._shadow_programs.get(compute_features)
+        if compute is None:
+            source = assemble("shadow_volume.comp", compute_features)
+            try:
+                compute = self.ctx.compute_shader(source.text)
+            except moderngl.Error as exc:
+                raise ShaderError(describe_compile_error(str(exc), {"compute": source}, compute_features)) from None
+            self._shadow_programs[compute_features] = compute
+        if tex is None or tex.size != tuple(size):
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture3d(tuple(size), 1, dtype="f4")
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self._shadow_texture = tex
+        for name, value in uniforms.items():
+            if name in compute:
+                _set_uniform(compute[name], value)
+        _write_clip_planes(compute, scene, len(planes))
+        volume_tex.use(0)
+        tf_tex.use(1)
+        tex.bind_to_image(0, read=False, write=True)
+        nx, ny, nz = size
+        compute.run(-(-nx // 4), -(-ny // 4), -(-nz // 4))
+        self.ctx.memory_barrier()
+        self._shadow_key = key
+        return tex
+
+    # ------------------------------------------------------------------ meshes
+
+    def _mesh_vao(self, spec: MeshSpec) -> tuple[moderngl.VertexArray, np.ndarray]:
+        """GL buffers of one mesh, cached by file (and its mtime) and transform."""
+        from .mesh import load_mesh
+
+        key = (str(spec.path), spec.path.stat().st_mtime_ns, spec.transform)
+        if key not in self._meshes:
+            vertices, faces = load_mesh(spec)
+            if self._mesh_program is None:
+                from .features import Features
+
+                vert, frag = assemble("mesh.vert", Features()), assemble("mesh.frag", Features())
+                try:
+                    self._mesh_program = self.ctx.program(vertex_shader=vert.text, fragment_shader=frag.text)
+                except moderngl.Error as exc:
+                    raise ShaderError(
+                        describe_compile_error(str(exc), {"vertex": vert, "fragment": frag}, Features())
+                    ) from None
+            vbo = self.ctx.buffer(vertices.astype(np.float32).tobytes())
+            ibo = self.ctx.buffer(faces.astype(np.int32).tobytes())
+            vao = self.ctx.vertex_array(self._mesh_program, [(vbo, "3f", "in_position")], index_buffer=ibo)
+            self._meshes[key] = (vbo, ibo, vao, vertices)
+        _, _, vao, vertices = self._meshes[key]
+        return vao, vertices
+
+    def _release_mesh_target(self) -> None:
+        for obj in self._mesh_target.values():
+            if obj is not None and hasattr(obj, "release"):
+                obj.release()
+        self._mesh_target = {}
+        self._mesh_target_key = None
+
+    def _mesh_pass(self, scene: Scene) -> tuple[moderngl.Texture, moderngl.Texture]:
+        """Rasterize every mesh with the scene's camera: (colour, s) textures.
+
+        ``s`` is the ray parameter of the nearest hit (``t = t_offset + s``,
+        ``lib/camera.glsl``), ``BIG`` where no mesh covers the pixel; the
+        colour is premultiplied with alpha 1 on a mesh, 0 elsewhere.
+        """
+        width, height = scene.render.width, scene.render.height
+        ctx = self.ctx
+        meshes = [(spec, *self._mesh_vao(spec)) for spec in scene.meshes]
+        key = (width, height)
+        if key != self._mesh_target_key:
+            target: dict[str, Any] = {
+                "color": ctx.texture((width, height), 4, dtype="f4"),
+                "s": ctx.texture((width, height), 1, dtype="f4"),
+                "depth": ctx.depth_renderbuffer((width, height)),
+                "s_clear": ctx.buffer(np.full(width * height, 3.0e38, np.float32).tobytes()),
+            }
+            for name in ("color", "s"):
+                target[name].filter = (moderngl.NEAREST, moderngl.NEAREST)
+            target["fbo"] = ctx.framebuffer(
+                color_attachments=[target["color"], target["s"]], depth_attachment=target["depth"]
+            )
+            self._release_mesh_target()
+            target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
+            self._mesh_target, self._mesh_target_key = target, key
+        target = self._mesh_target
+        cam = scene.camera
+        f, _, _ = cam.basis()
+        eye = np.asarray(cam.eye)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        points = np.concatenate([corners * 0.5 * scene.volume.extent] + [v for _, _, v in meshes])
+        depths = (points - eye) @ f
+        far = max(float(depths.max()) * 1.01, 1e-6) + 1e-3 * float(np.ptp(depths) + 1.0)
+        if cam.projection == "orthographic":
+            near = 0.0
+        else:
+            ahead = depths[depths > 0]
+            near = max(0.5 * float(ahead.min()) if ahead.size else 1e-3, far * 1e-6)
+        view_projection = cam.view_projection(width / height, near, far)
+        uniforms, _ = camera_uniforms(scene)
+        uniforms["u_view_projection"] = tuple(view_projection.T.astype(np.float32).ravel())
+        uniforms["u_light_travel"] = tuple(effects.light_direction(scene))
+        program = self._mesh_program
+        assert program is not None
+        for name, value in uniforms.items():
+            if name in program:
+                _set_uniform(program[name], value)
+        fbo = target["fbo"]
+        fbo.use()
+        fbo.viewport = (0, 0, width, height)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        target["s"].write(target["s_clear"])
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        for spec, vao, _ in meshes:
+            if "u_mesh_rgb" in program:
+                program["u_mesh_rgb"].value = spec.color
+            if "u_mesh_shading" in program:
+                program["u_mesh_shading"].value = int(spec.shading)
+            vao.render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.DEPTH_TEST)
+        return target["color"], target["s"]
 
     # ------------------------------------------------------------------ rendering
 
@@ -267,20 +439,25 @@ class Renderer:
         if features.filter in _UNSUPPORTED_FILTERS:
             raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
         settings = scene.render
-        for flag in ("preintegrated", "shadows"):
-            if getattr(settings, flag):
-                raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
+        if settings.preintegrated:
+            raise UnsupportedError("[render] preintegrated = true is not implemented yet")
         if settings.shading and features.mode not in ("dvr", "iso"):
             raise UnsupportedError(
                 f"[render] shading = true: applies to mode dvr (iso is always shaded), not {features.mode!r}"
             )
         if features.aov_normal and features.mode != "iso":
             raise UnsupportedError(f"[render] aov \"normal\": only mode iso has normals, not {features.mode!r}")
+        for flag in ("shadows", "occlusion"):
+            if getattr(settings, flag) and features.mode != "dvr":
+                raise UnsupportedError(f"[render] {flag} = true: implemented for mode \"dvr\" only")
         if settings.skipping not in ("none", "auto"):
             raise UnsupportedError(f"[render] skipping = {settings.skipping!r} is not implemented yet")
-        for table, entries in (("clip", scene.clips), ("mesh", scene.meshes)):
-            if entries:
-                raise UnsupportedError(f"[[{table}]] entries are not implemented yet")
+        if len(scene.all_clip_planes) > features.clip_planes:
+            raise GlvolError(
+                f"features: clip_planes = {features.clip_planes} but the scene has {len(scene.all_clip_planes)}"
+            )
+        if bool(scene.meshes) != features.mesh:
+            raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
 
     def render(self, scene: Scene, depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Render ``scene``.
@@ -336,18 +513,28 @@ class Renderer:
             u_background=settings.background or (0.0, 0.0, 0.0),
             u_volume=0,
             u_tf=1,
+            u_shadow_light=tuple(effects.light_direction(scene)),
+            u_occlusion_radius=settings.occlusion_radius * min(scene.volume.spacing),
+            u_effects=(int(settings.shadows) * 1) | (int(settings.occlusion) * 2),  # EFFECT_* bits
+            u_clip_count=len(scene.all_clip_planes),
+            u_mesh_color=2,
+            u_mesh_s=3,
         )
         uniforms.update(self._shading_uniforms(scene, features))
         for name, value in uniforms.items():
             if name in program:
-                member = program[name]
-                if isinstance(value, np.ndarray):
-                    member.write(value.astype(np.float32).tobytes())
-                else:
-                    member.value = value
+                _set_uniform(program[name], value)
+        _write_clip_planes(program, scene, features.clip_planes)
+        if features.shadow_volume:
+            self._light_volume(scene, features, volume_tex, tf_tex, uniforms).use(4)
+            program["u_shadow_volume"].value = 4
         volume_tex.use(0)
         if tf_tex is not None:
             tf_tex.use(1)
+        if features.mesh:
+            mesh_color, mesh_s = self._mesh_pass(scene)
+            mesh_color.use(2)
+            mesh_s.use(3)
 
         fbo.use()
         fbo.viewport = (0, 0, width, height)
@@ -369,7 +556,11 @@ class Renderer:
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
         ctx.cull_face = "front" if back_faces else "back"
-        vao.render(moderngl.TRIANGLES)
+        if features.mesh:
+            ctx.disable(moderngl.CULL_FACE)
+            vao.render(moderngl.TRIANGLES, vertices=3)
+        else:
+            vao.render(moderngl.TRIANGLES)
         out = RenderOutput(color=_read(target["color"], 4))
         if features.depth_output:
             out.depth = _read(target["depth"], 1)[..., 0]
@@ -406,6 +597,22 @@ class Renderer:
             out["u_lipschitz"] = tuple(self._lipschitz[1])
             out["u_adaptive_min_step"] = min(iso_params.ADAPTIVE_MIN_STEP * min(volume.spacing), scene.world_step)
         return out
+
+
+def _set_uniform(member: Any, value: Any) -> None:
+    """Set one uniform; numpy arrays (uniform arrays) are written as float32 bytes."""
+    if isinstance(value, np.ndarray):
+        member.write(value.astype(np.float32).tobytes())
+    else:
+        member.value = value
+
+
+def _write_clip_planes(program: Any, scene: Scene, count: int) -> None:
+    """Upload ``u_clip_planes`` (``count`` rows, the scene's planes then padding)."""
+    if count > 0 and "u_clip_planes" in program:
+        planes = effects.clip_plane_array(scene, count).astype(np.float32)
+        member = program["u_clip_planes"]
+        member.write(planes[: max(member.array_length, 1)].tobytes())
 
 
 def _read(texture: moderngl.Texture, components: int) -> np.ndarray:

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import synthetic
 from .camera import PROJECTIONS, Camera
 from .errors import GlvolError, SceneError
@@ -25,6 +27,7 @@ FILTERS = ("nearest", "linear", "linear-exact", "cubic")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
 AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
+SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
 MAX_ISOS = 16    # [[iso]] entries (glvol.features.MAX_COUNTS)
 MAX_LIGHTS = 8   # [[light]] entries
@@ -56,6 +59,9 @@ class RenderSettings:
     skipping: str = "auto"
     shading: bool = False
     shadows: bool = False
+    shadow_method: str = "rays"
+    occlusion: bool = False
+    occlusion_radius: float = 4.0
     aov: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -63,6 +69,7 @@ class RenderSettings:
         _choice("[render] filter", self.filter, FILTERS)
         _choice("[render] skipping", self.skipping, SKIPPING)
         _choice("[render] refine_method", self.refine_method, REFINE_METHODS)
+        _choice("[render] shadow_method", self.shadow_method, SHADOW_METHODS)
         for key in ("width", "height"):
             v = getattr(self, key)
             if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
@@ -78,7 +85,11 @@ class RenderSettings:
         if self.background is not None:
             bg = _color("[render] background", self.background)
             object.__setattr__(self, "background", bg)
-        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "adaptive"):
+        if not (_is_num(self.occlusion_radius) and 0 < self.occlusion_radius <= 1e6):
+            raise SceneError(
+                f"[render] occlusion_radius: expected a number > 0 (voxels), got {self.occlusion_radius!r}"
+            )
+        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion", "adaptive"):
             if not isinstance(getattr(self, key), bool):
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
         aov = tuple(self.aov)
@@ -132,17 +143,68 @@ class ClipPlane:
 
 
 @dataclass(frozen=True)
+class CropBox:
+    """Keeps the world-space box ``min <= p <= max`` (SPEC extension ``[crop]``)."""
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        lo, hi = _vec3("[crop] min", self.min), _vec3("[crop] max", self.max)
+        for axis, a, b in zip("xyz", lo, hi, strict=True):
+            if not a < b:
+                raise SceneError(f"[crop] min/max: expected min < max along {axis}, got {a} and {b}")
+        object.__setattr__(self, "min", lo)
+        object.__setattr__(self, "max", hi)
+
+    def planes(self) -> tuple[ClipPlane, ...]:
+        """The six clip planes whose kept half-spaces intersect to this box."""
+        out = []
+        for axis in range(3):
+            n = [0.0, 0.0, 0.0]
+            n[axis] = 1.0
+            out.append(ClipPlane(tuple(n), self.max[axis]))  # x <= max
+            n = [0.0, 0.0, 0.0]
+            n[axis] = -1.0
+            out.append(ClipPlane(tuple(n), -self.min[axis]))  # -x <= -min
+        return tuple(out)
+
+
+IDENTITY = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
 class MeshSpec:
-    """An opaque triangle mesh file (PLY/OBJ) in world units."""
+    """An opaque triangle mesh file (PLY/OBJ) in world units.
+
+    ``transform`` is a row-major 4x4 affine matrix applied to the file's
+    vertices (``p_world = M @ [p, 1]``); its last row must be ``0 0 0 1``.
+    """
 
     path: Path
     color: tuple[float, float, float] = (1.0, 1.0, 1.0)
     shading: bool = True
+    transform: tuple[tuple[float, float, float, float], ...] = IDENTITY
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "color", _color("[[mesh]] color", self.color))
         if not isinstance(self.shading, bool):
             raise SceneError(f"[[mesh]] shading: expected true or false, got {self.shading!r}")
+        m = self.transform
+        try:
+            rows = tuple(tuple(row) for row in m)
+        except TypeError:
+            rows = ()
+        if len(rows) != 4 or not all(
+            len(row) == 4 and all(_is_num(x) and math.isfinite(x) for x in row) for row in rows
+        ):
+            raise SceneError(f"[[mesh]] transform: expected 4 rows of 4 finite numbers, got {m!r}")
+        rows = tuple(tuple(float(x) for x in row) for row in rows)
+        if rows[3] != (0.0, 0.0, 0.0, 1.0):
+            raise SceneError(f"[[mesh]] transform: the last row must be [0, 0, 0, 1], got {list(rows[3])}")
+        if abs(float(np.linalg.det(np.array(rows)[:3, :3]))) < 1e-12:
+            raise SceneError("[[mesh]] transform: the 3x3 part is singular")
+        object.__setattr__(self, "transform", rows)
 
 
 @dataclass(frozen=True)
@@ -169,6 +231,8 @@ class Scene:
     camera : Camera
     isos, lights, clips, meshes : tuples
         ``[[iso]]``, ``[[light]]``, ``[[clip]]``, ``[[mesh]]`` entries.
+    crop : CropBox or None
+        ``[crop]``: keep only the part of the volume inside this world box.
     """
 
     volume: Volume
@@ -179,6 +243,7 @@ class Scene:
     lights: tuple[Light, ...] = ()
     clips: tuple[ClipPlane, ...] = ()
     meshes: tuple[MeshSpec, ...] = ()
+    crop: CropBox | None = None
     source: VolumeSource | None = None
     path: Path | None = None
 
@@ -196,6 +261,17 @@ class Scene:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
         if len(self.lights) > MAX_LIGHTS:
             raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
+        from .features import MAX_CLIP_PLANES
+
+        if len(self.all_clip_planes) > MAX_CLIP_PLANES:
+            raise SceneError(
+                f"[[clip]]: at most {MAX_CLIP_PLANES} planes ([crop] counts 6), got {len(self.all_clip_planes)}"
+            )
+
+    @property
+    def all_clip_planes(self) -> tuple[ClipPlane, ...]:
+        """``[[clip]]`` planes followed by the six planes of ``[crop]``, if any."""
+        return self.clips + (self.crop.planes() if self.crop is not None else ())
 
     @property
     def world_step(self) -> float:
@@ -320,7 +396,7 @@ class _Table:
 
 
 _REQUIRED = object()
-_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh")
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop")
 
 
 def _kwargs(**values: Any) -> dict[str, Any]:
@@ -405,6 +481,9 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             skipping=r.string("skipping"),
             shading=r.boolean("shading"),
             shadows=r.boolean("shadows"),
+            shadow_method=r.string("shadow_method"),
+            occlusion=r.boolean("occlusion"),
+            occlusion_radius=r.number("occlusion_radius"),
             aov=tuple(aov) if aov is not None else None,
         )
     )
@@ -458,14 +537,22 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         mesh_path = _resolve(base_dir, t.string("path", _REQUIRED))
         if not mesh_path.is_file():
             raise SceneError(f"[[mesh]] path: file not found: {mesh_path}")
+        transform = t.array("transform")
         meshes.append(MeshSpec(**_kwargs(
             path=mesh_path, color=tuple(col) if col is not None else None, shading=t.boolean("shading"),
+            transform=transform,
         )))
         t.done()
+    crop = None
+    if "crop" in doc:
+        t = _Table(doc["crop"], "[crop]")
+        lo, hi = t.array("min", _REQUIRED), t.array("max", _REQUIRED)
+        t.done()
+        crop = CropBox(_vec3("[crop] min", lo), _vec3("[crop] max", hi))
     return Scene(
         volume=volume, transfer=transfer, render=render, camera=camera,
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
-        source=source, path=path,
+        crop=crop, source=source, path=path,
     )
 
 
