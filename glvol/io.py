@@ -244,6 +244,16 @@ def write_image(path: str | Path, rgba: np.ndarray) -> None:
         raise GlvolError(f"{path}: output must end in .png or .exr")
 
 
+def write_png8(path: str | Path, pixels: np.ndarray) -> None:
+    """Write (H, W, 3 or 4) uint8 pixels, row 0 at the top, as a PNG (e.g. a window's pixels)."""
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise GlvolError(f"{path}: expected a .png file name")
+    if pixels.dtype != np.uint8 or pixels.ndim != 3 or pixels.shape[2] not in (3, 4):
+        raise GlvolError(f"{path}: expected (H, W, 3|4) uint8 pixels, got {pixels.dtype} {pixels.shape}")
+    _atomic_write(path, pixels)
+
+
 def write_depth(path: str | Path, depth: np.ndarray) -> None:
     """Write a depth image as a one-channel float EXR (channel ``Z``; +inf where no hit)."""
     path = Path(path)

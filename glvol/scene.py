@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,6 +151,7 @@ class VolumeSource:
     synthetic: str | None = None
     size: int | None = None
     options: tuple[tuple[str, Any], ...] = ()
+    nonfinite: str = "error"
 
 
 @dataclass(frozen=True)
@@ -212,6 +215,16 @@ class Scene:
     def load(cls, path: str | Path) -> Scene:
         """Read and validate a TOML scene file; errors name the file and the key."""
         return load_scene(path)
+
+    def save(self, path: str | Path) -> Path:
+        """Write this scene as a TOML file that :meth:`load` reads back to the same render.
+
+        The volume is referenced by its source (file path, relative to the
+        new file's folder where possible, or synthetic name); a scene built
+        in code from an array gets the array written beside it as
+        ``<stem>.volume.npy``.  Returns the path written.
+        """
+        return save_scene(self, path)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -485,7 +498,7 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         v.done()
         data = synthetic.make(name, size)
         vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}")
-        return vol, VolumeSource(synthetic=name, size=size)
+        return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
     file_path = _resolve(base_dir, v.string("path"))
     options = io.read_options_from_table(v)
     v.done()
@@ -493,5 +506,119 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
     vol = Volume(
         data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
     )
-    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())))
+    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite)
 
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _toml_value(value: Any) -> str:
+    """One TOML value: bool, int, float (repr, so it reads back bit-exact), str, array."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if not math.isfinite(v):
+            raise SceneError(f"scene writer: cannot write the non-finite number {v}")
+        text = repr(v)
+        return text if any(c in text for c in ".en") else text + ".0"
+    if isinstance(value, (str, Path)):
+        text = str(value)
+        escaped = "".join(
+            {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r"}.get(c, c)
+            if c in '\\"\n\t\r' or ord(c) >= 0x20 and ord(c) != 0x7F
+            else f"\\u{ord(c):04x}"
+            for c in text
+        )
+        return f'"{escaped}"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise SceneError(f"scene writer: cannot write a value of type {type(value).__name__}")
+
+
+def _toml_table(header: str, items: list[tuple[str, Any]]) -> str:
+    lines = [header]
+    lines += [f"{key} = {_toml_value(value)}" for key, value in items if value is not None]
+    return "\n".join(lines) + "\n"
+
+
+def scene_to_toml(scene: Scene, path: str | Path) -> str:
+    """The TOML text of ``scene`` as it would be saved to ``path`` (see :meth:`Scene.save`).
+
+    Every ``[render]`` field is written, so the file does not depend on
+    defaults; a volume without a source raises :class:`SceneError`.
+    """
+    path = Path(path)
+    source = scene.source
+    if source is None:
+        raise SceneError(f"{path}: the scene's volume has no source file (built in code); use Scene.save")
+    volume: list[tuple[str, Any]] = []
+    if source.synthetic is not None:
+        volume += [("synthetic", source.synthetic), ("size", source.size)]
+    else:
+        assert source.path is not None
+        volume_path = Path(source.path).resolve()
+        folder = path.resolve().parent
+        try:
+            written: Any = Path(os.path.relpath(volume_path, folder)).as_posix()
+        except ValueError:  # another drive (Windows)
+            written = str(volume_path)
+        volume.append(("path", written))
+        volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
+    volume.append(("spacing", list(scene.volume.spacing)))
+    if source.nonfinite != "error":
+        volume.append(("nonfinite", source.nonfinite))
+    parts = [_toml_table("[volume]", volume)]
+    if scene.transfer is not None:
+        tf = scene.transfer
+        points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
+        parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
+    r = scene.render
+    parts.append(_toml_table("[render]", [
+        (f.name, list(getattr(r, f.name)) if isinstance(getattr(r, f.name), tuple) else getattr(r, f.name))
+        for f in dataclasses.fields(r)
+    ]))
+    cam = scene.camera
+    camera = [("eye", list(cam.eye)), ("target", list(cam.target)), ("up", list(cam.up)),
+              ("projection", cam.projection)]
+    camera.append(("fov", cam.fov) if cam.projection == "perspective" else ("ortho_height", cam.ortho_height))
+    parts.append(_toml_table("[camera]", camera))
+    for iso in scene.isos:
+        parts.append(_toml_table("[[iso]]", [("value", iso.value), ("color", list(iso.color)),
+                                             ("opacity", iso.opacity)]))
+    for light in scene.lights:
+        parts.append(_toml_table("[[light]]", [("direction", list(light.direction)),
+                                               ("color", list(light.color)), ("intensity", light.intensity)]))
+    for clip in scene.clips:
+        parts.append(_toml_table("[[clip]]", [("normal", list(clip.normal)), ("offset", clip.offset)]))
+    for mesh in scene.meshes:
+        parts.append(_toml_table("[[mesh]]", [("path", str(Path(mesh.path).resolve())),
+                                              ("color", list(mesh.color)), ("shading", mesh.shading)]))
+    return "# glvol scene\n" + "\n".join(parts)
+
+
+def save_scene(scene: Scene, path: str | Path) -> Path:
+    """Write ``scene`` to ``path`` (TOML, written to a temporary name and renamed)."""
+
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise SceneError(f"{path}: output folder {folder} does not exist")
+    if scene.source is None:
+        array_path = path.with_name(path.stem + ".volume.npy")
+        np.save(array_path, scene.volume.data, allow_pickle=False)
+        scene = scene.replace(source=VolumeSource(path=array_path))
+    text = scene_to_toml(scene, path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".toml", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -1,0 +1,692 @@
+"""The interactive viewer: ``glvol view SCENE.toml``.
+
+A GLFW window (OpenGL 4.5 core) whose moderngl context is handed to a
+:class:`~glvol.renderer.Renderer`; the renderer draws the scene into its own
+float framebuffer exactly as ``glvol render`` does, and a small display
+pass (``glsl/display.vert`` / ``display.frag``) shows that image in the
+window, composited over black and sRGB-encoded like the PNG writer.
+
+Camera: a **turntable** around the target: horizontal drags turn about the
+scene's ``up`` vector, vertical drags change the elevation (stopping 1
+degree short of the poles, so ``up`` stays valid).  Left drag orbits,
+right drag (or shift + left) pans in the image plane, the wheel (or middle
+drag) zooms: the distance to the target (perspective) or the ortho height
+scales by 0.9 per wheel notch.  Progressive quality: while the camera moves
+(and for 0.2 s after) frames use twice the step and half the resolution.
+
+Keys (also printed by ``H``)::
+
+    1..5 / M   mode dvr, mip, minip, average, iso / cycle modes
+    + / -      step size x 1/1.25 / x 1.25 (smaller step = finer)
+    [ / ]      iso value down / up by 2 % of the data range
+    T          next transfer-function preset (scene TF first)
+    K          next empty-space-skipping setting
+    L          toggle gradient shading (dvr)
+    R          reset the camera
+    P          screenshot: glvol-shot-NNN.png in the working folder
+    S          save the view as a scene: glvol-view-NNN.toml
+    H          print this help;  Q / Esc  close
+
+A setting this build cannot render (``UnsupportedError``) is undone and
+its message shown in the title.
+
+Scripted runs (tests, demos): ``run(scene, frames=N, screenshot=PNG,
+events=JSON)`` opens a real window, renders N frames, saves the window's
+pixels of the last one and exits.  The events file is a JSON list of
+objects applied before the frame they name, through the same handlers the
+GLFW callbacks call::
+
+    {"frame": 2, "type": "key", "key": "M"}               # key name as in GLFW (KEY_M)
+    {"frame": 3, "type": "drag", "from": [10, 10], "to": [50, 10],
+     "button": "left", "mods": ["shift"]}                 # press, move, release
+    {"frame": 4, "type": "scroll", "dy": 1.0}
+    {"frame": 5, "type": "resize", "size": [80, 60]}      # window size, screen coords
+    {"frame": 6, "type": "close"}
+
+In scripted runs the clock is virtual (frame / 30 s), so the progressive
+quality switches at the same frame every time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from . import io, presets
+from .camera import Camera
+from .errors import GlvolError
+from .renderer import Renderer
+from .scene import MODES, SKIPPING, IsoSurface, Scene
+from .shaders import glsl_dir
+
+DEGREES_PER_PIXEL = 0.5     # turntable speed (window coordinates)
+ZOOM_PER_NOTCH = 0.9        # distance factor per wheel notch (towards the target)
+ZOOM_PER_PIXEL = 0.01       # middle drag: notches per pixel (down = closer)
+STEP_FACTOR = 1.25
+ISO_FRACTION = 0.02
+SETTLE_SECONDS = 0.2        # full quality once the camera rests this long
+COARSE_STEP = 2.0           # while moving: step x 2 ...
+COARSE_SCALE = 0.5          # ... and resolution x 1/2
+SCRIPT_FPS = 30.0
+POLE_MARGIN_DEG = 1.0
+
+HELP = __doc__.split("Keys (also printed by ``H``)::")[1].split("A setting this")[0]
+
+
+def rotate(v: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
+    """Rodrigues rotation of ``v`` about the unit ``axis`` (right-handed)."""
+    a = math.radians(degrees)
+    k = axis / np.linalg.norm(axis)
+    return v * math.cos(a) + np.cross(k, v) * math.sin(a) + k * np.dot(k, v) * (1 - math.cos(a))
+
+
+def orbit(camera: Camera, dx: float, dy: float, up: np.ndarray) -> Camera:
+    """Turntable: ``dx`` pixels turn about ``up``, ``dy`` pixels change the elevation.
+
+    Dragging right turns the camera to the left around the target (the
+    object appears to turn right); dragging down raises the eye.
+    """
+    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    target = np.asarray(camera.target)
+    offset = np.asarray(camera.eye) - target
+    offset = rotate(offset, up, -dx * DEGREES_PER_PIXEL)
+    # elevation: angle between offset and up, kept inside (margin, 180 - margin)
+    distance = np.linalg.norm(offset)
+    polar = math.degrees(math.acos(np.clip(np.dot(offset, up) / distance, -1.0, 1.0)))
+    new_polar = np.clip(polar - dy * DEGREES_PER_PIXEL, POLE_MARGIN_DEG, 180.0 - POLE_MARGIN_DEG)
+    right = np.cross(offset, up)
+    if np.linalg.norm(right) > 1e-12 * distance:
+        offset = rotate(offset, right, polar - new_polar)
+    return replace(camera, eye=tuple(target + offset), up=tuple(up))
+
+
+def pan(camera: Camera, dx: float, dy: float, window_height: float) -> Camera:
+    """Move eye and target in the image plane so the scene follows the cursor."""
+    f, r, t = camera.basis()
+    if camera.projection == "orthographic":
+        per_pixel = camera.ortho_height / window_height
+    else:
+        distance = np.linalg.norm(np.subtract(camera.target, camera.eye))
+        per_pixel = 2.0 * distance * math.tan(math.radians(camera.fov) / 2) / window_height
+    shift = (-dx * r + dy * t) * per_pixel
+    return replace(camera, eye=tuple(np.add(camera.eye, shift)), target=tuple(np.add(camera.target, shift)))
+
+
+def zoom(camera: Camera, notches: float) -> Camera:
+    """``notches > 0`` moves closer: distance (or ortho height) x ``0.9 ** notches``."""
+    factor = ZOOM_PER_NOTCH**notches
+    if camera.projection == "orthographic":
+        return replace(camera, ortho_height=camera.ortho_height * factor)
+    target = np.asarray(camera.target)
+    return replace(camera, eye=tuple(target + (np.asarray(camera.eye) - target) * factor))
+
+
+@dataclass
+class _Event:
+    frame: int
+    kind: str
+    data: dict[str, Any]
+
+
+_EVENT_KEYS = {
+    "key": {"key", "mods"},
+    "drag": {"from", "to", "button", "mods", "steps"},
+    "scroll": {"dy", "dx"},
+    "resize": {"size"},
+    "close": set(),
+}
+
+
+def load_events(path: str | Path) -> list[_Event]:
+    """Read and validate a scripted event list (see the module docstring)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise GlvolError(f"{path}: events file not found") from None
+    except (OSError, ValueError) as exc:
+        raise GlvolError(f"{path}: invalid events JSON ({exc})") from None
+    if not isinstance(doc, list):
+        raise GlvolError(f"{path}: expected a JSON list of events, got {type(doc).__name__}")
+    events = []
+    for index, item in enumerate(doc):
+        where = f"{path}: event [{index}]"
+        if not isinstance(item, dict):
+            raise GlvolError(f"{where}: expected an object, got {item!r}")
+        kind = item.get("type")
+        if kind not in _EVENT_KEYS:
+            raise GlvolError(f"{where} type: expected one of {', '.join(_EVENT_KEYS)}, got {kind!r}")
+        frame = item.get("frame")
+        if not (isinstance(frame, int) and not isinstance(frame, bool) and frame >= 0):
+            raise GlvolError(f"{where} frame: expected an integer >= 0, got {frame!r}")
+        unknown = set(item) - _EVENT_KEYS[kind] - {"type", "frame"}
+        if unknown:
+            raise GlvolError(f"{where}: unknown key {sorted(unknown)[0]!r} for type {kind!r}")
+        data = {k: v for k, v in item.items() if k not in ("type", "frame")}
+        _check_event(where, kind, data)
+        events.append(_Event(frame, kind, data))
+    return sorted(events, key=lambda e: e.frame)
+
+
+def _check_event(where: str, kind: str, data: dict[str, Any]) -> None:
+    import glfw
+
+    def pair(key: str, positive: bool = False) -> None:
+        v = data.get(key)
+        ok = isinstance(v, list) and len(v) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v
+        )
+        if not ok or (positive and not all(x >= 1 for x in v)):
+            raise GlvolError(f"{where} {key}: expected [x, y] numbers{' >= 1' if positive else ''}, got {v!r}")
+
+    for mod in data.get("mods", []):
+        if mod not in _MODS:
+            raise GlvolError(f"{where} mods: expected names from {', '.join(_MODS)}, got {mod!r}")
+    if kind == "key":
+        name = data.get("key")
+        if not isinstance(name, str) or not hasattr(glfw, "KEY_" + name.upper()):
+            raise GlvolError(f"{where} key: expected a GLFW key name (e.g. \"M\", \"EQUAL\"), got {name!r}")
+    elif kind == "drag":
+        pair("from")
+        pair("to")
+        if data.get("button", "left") not in _BUTTONS:
+            raise GlvolError(f"{where} button: expected left, right or middle, got {data.get('button')!r}")
+        steps = data.get("steps", 4)
+        if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
+            raise GlvolError(f"{where} steps: expected an integer >= 1, got {steps!r}")
+    elif kind == "scroll":
+        for key in ("dx", "dy"):
+            v = data.get(key, 0.0)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+                raise GlvolError(f"{where} {key}: expected a number, got {v!r}")
+    elif kind == "resize":
+        pair("size", positive=True)
+
+
+_BUTTONS = {"left": 0, "right": 1, "middle": 2}  # GLFW_MOUSE_BUTTON_1..3
+_MODS = {"shift": 0x1, "control": 0x2, "alt": 0x4}  # GLFW_MOD_*
+
+
+class Viewer:
+    """One window, its GL context, a :class:`Renderer` on it and the display pass.
+
+    ``release()`` frees every GL object (display program, vertex array,
+    texture, the renderer's objects), then the context and the window; it is
+    safe to call twice.
+    """
+
+    def __init__(self, scene: Scene, *, title: str = "glvol", scripted: bool = False) -> None:
+        import glfw
+
+        self._glfw = glfw
+        self._window = None
+        self._released = False
+        self._objects: list[Any] = []
+        if not glfw.init():
+            description = glfw.get_error()[1] if hasattr(glfw, "get_error") else None
+            raise GlvolError(
+                "viewer: cannot initialise GLFW (no display? set DISPLAY or run under xvfb-run)"
+                + (f": {description.decode() if isinstance(description, bytes) else description}" if description else "")
+            )
+        try:
+            glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 4)
+            glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 5)
+            glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+            glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+            glfw.window_hint(glfw.DOUBLEBUFFER, True)
+            window = glfw.create_window(scene.render.width, scene.render.height, title, None, None)
+            if not window:
+                raise GlvolError("viewer: cannot create a window with an OpenGL 4.5 core context")
+            self._window = window
+            glfw.make_context_current(window)
+            glfw.swap_interval(0 if scripted else 1)
+            self.ctx = moderngl.create_context(require=450)
+            # Objects dropped without release() are collected here, so
+            # release() can prove that nothing was leaked.
+            self.ctx.gc_mode = "context_gc"
+            self.renderer = Renderer(ctx=self.ctx)
+            root = glsl_dir()
+            self._program = self.ctx.program(
+                vertex_shader=(root / "display.vert").read_text(encoding="utf-8"),
+                fragment_shader=(root / "display.frag").read_text(encoding="utf-8"),
+            )
+            self._vao = self.ctx.vertex_array(self._program, [])
+            self._texture: moderngl.Texture | None = None
+        except BaseException:
+            self.release()
+            raise
+
+        self.scripted = scripted
+        self.initial = scene
+        self.scene = scene            # what the user asked for
+        self.good = scene             # the last scene that rendered
+        self.up = np.asarray(scene.camera.up, dtype=np.float64)
+        self.message = ""             # the last note or refusal (UnsupportedError)
+        self.status = ""              # the last file written
+        self.frame_index = 0
+        self.frame_ms = 0.0
+        self.full_quality = False     # did the last render use the full settings?
+        self.last_motion = -math.inf
+        self.dirty = True
+        self.closing = False
+        self.screenshot_requests: list[Path] = []
+        self.saved: list[Path] = []
+        self._buttons: set[int] = set()
+        self._mods = 0
+        self._cursor: tuple[float, float] | None = None
+        self._tf_names = (("scene",) if scene.transfer is not None else ()) + presets.NAMES
+        self._tf_index = 0
+        self._skip_index = SKIPPING.index(scene.render.skipping)
+        self._counters = {"shot": 0, "view": 0}
+
+        glfw.set_key_callback(window, self.on_key)
+        glfw.set_mouse_button_callback(window, self.on_mouse_button)
+        glfw.set_cursor_pos_callback(window, self.on_cursor_pos)
+        glfw.set_scroll_callback(window, self.on_scroll)
+        glfw.set_framebuffer_size_callback(window, self.on_framebuffer_size)
+        glfw.set_window_refresh_callback(window, lambda w: self._mark_dirty())
+        width, height = glfw.get_framebuffer_size(window)
+        self.on_framebuffer_size(window, width, height)
+
+    # ------------------------------------------------------------------ lifetime
+
+    def release(self) -> int:
+        """Release every GL object, the context and the window.
+
+        Returns the number of GL objects that were found unreleased (and
+        released now): 0 unless there is a bug.
+        """
+        if self._released:
+            return 0
+        self._released = True
+        leaked = 0
+        if hasattr(self, "ctx"):
+            for name in ("_texture", "_vao", "_program"):
+                obj = getattr(self, name, None)
+                if obj is not None:
+                    obj.release()
+                    setattr(self, name, None)
+            if hasattr(self, "renderer"):
+                self.renderer.release()  # never releases the context it was handed
+            import gc
+
+            gc.collect()
+            for mglo in list(self.ctx.objects):
+                if type(mglo).__name__ != "InvalidObject":
+                    leaked += 1
+                    mglo.release()
+            self.ctx.objects.clear()
+            self.ctx.release()
+        if self._window is not None:
+            self._glfw.destroy_window(self._window)
+            self._window = None
+        self._glfw.terminate()
+        return leaked
+
+    def __enter__(self) -> Viewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+    # ------------------------------------------------------------------ state
+
+    def now(self) -> float:
+        """Seconds: virtual (frame / 30) in scripted runs, wall clock otherwise."""
+        return self.frame_index / SCRIPT_FPS if self.scripted else time.monotonic()
+
+    def _mark_dirty(self) -> None:
+        self.dirty = True
+
+    def _moved(self) -> None:
+        self.last_motion = self.now()
+        self.dirty = True
+
+    def set_scene(self, scene: Scene, note: str = "") -> None:
+        self.scene = scene
+        self.message = note
+        self.dirty = True
+
+    @property
+    def window_size(self) -> tuple[int, int]:
+        return self._glfw.get_window_size(self._window)
+
+    @property
+    def moving(self) -> bool:
+        return bool(self._buttons) or self.now() - self.last_motion < SETTLE_SECONDS
+
+    # ------------------------------------------------------------------ input
+
+    def on_key(self, window: Any, key: int, scancode: int, action: int, mods: int) -> None:
+        glfw = self._glfw
+        if action not in (glfw.PRESS, glfw.REPEAT):
+            return
+        s = self.scene
+        r = s.render
+        if key in (glfw.KEY_ESCAPE, glfw.KEY_Q):
+            self.closing = True
+        elif glfw.KEY_1 <= key <= glfw.KEY_5:
+            self.set_mode(MODES[key - glfw.KEY_1])
+        elif key == glfw.KEY_M:
+            self.set_mode(MODES[(MODES.index(r.mode) + 1) % len(MODES)])
+        elif key in (glfw.KEY_EQUAL, glfw.KEY_KP_ADD):
+            self.set_scene(s.with_render(step=r.step / STEP_FACTOR))
+        elif key in (glfw.KEY_MINUS, glfw.KEY_KP_SUBTRACT):
+            self.set_scene(s.with_render(step=r.step * STEP_FACTOR))
+        elif key in (glfw.KEY_LEFT_BRACKET, glfw.KEY_RIGHT_BRACKET):
+            self.move_iso(-1 if key == glfw.KEY_LEFT_BRACKET else 1)
+        elif key == glfw.KEY_T:
+            self.next_preset()
+        elif key == glfw.KEY_K:
+            self._skip_index = (self._skip_index + 1) % len(SKIPPING)
+            self.set_scene(s.with_render(skipping=SKIPPING[self._skip_index]))
+        elif key == glfw.KEY_L:
+            self.set_scene(s.with_render(shading=not r.shading))
+        elif key == glfw.KEY_R:
+            self.set_scene(s.replace(camera=self.initial.camera), "camera reset")
+            self._moved()
+        elif key == glfw.KEY_P:
+            self._counters["shot"] += 1
+            self.screenshot_requests.append(Path(f"glvol-shot-{self._counters['shot']:03d}.png"))
+            self.dirty = True
+        elif key == glfw.KEY_S:
+            self._counters["view"] += 1
+            path = Path(f"glvol-view-{self._counters['view']:03d}.toml")
+            self.save_view(path)
+        elif key == glfw.KEY_H:
+            print(HELP, file=sys.stderr)
+
+    def on_mouse_button(self, window: Any, button: int, action: int, mods: int) -> None:
+        if action == self._glfw.PRESS:
+            self._buttons.add(button)
+            self._mods = mods
+            self._cursor = self._glfw.get_cursor_pos(window) if not self.scripted else self._cursor
+        else:
+            self._buttons.discard(button)
+        self._moved()
+
+    def on_cursor_pos(self, window: Any, x: float, y: float) -> None:
+        previous, self._cursor = self._cursor, (x, y)
+        if previous is None or not self._buttons:
+            return
+        dx, dy = x - previous[0], y - previous[1]
+        camera = self.scene.camera
+        shift = bool(self._mods & _MODS["shift"])
+        if 1 in self._buttons or (0 in self._buttons and shift):
+            camera = pan(camera, dx, dy, self.window_size[1])
+        elif 0 in self._buttons:
+            camera = orbit(camera, dx, dy, self.up)
+        elif 2 in self._buttons:
+            camera = zoom(camera, dy * ZOOM_PER_PIXEL)
+        self.scene = self.scene.replace(camera=camera)
+        self._moved()
+
+    def on_scroll(self, window: Any, dx: float, dy: float) -> None:
+        self.scene = self.scene.replace(camera=zoom(self.scene.camera, dy))
+        self._moved()
+
+    def on_framebuffer_size(self, window: Any, width: int, height: int) -> None:
+        if width > 0 and height > 0:  # 0 x 0 while minimised
+            self.scene = self.scene.with_render(width=width, height=height)
+            self.good = self.good.with_render(width=width, height=height)
+            self.dirty = True
+
+    # ------------------------------------------------------------------ actions
+
+    def set_mode(self, mode: str) -> None:
+        s = self.scene
+        if mode == "iso" and not s.isos:
+            lo, hi = s.volume.value_range
+            s = s.replace(isos=(IsoSurface(value=0.5 * (lo + hi)),))
+        if mode != "iso" and s.transfer is None:
+            s = s.replace(transfer=presets.preset("ramp", s.volume))
+        self.set_scene(s.with_render(mode=mode))
+
+    def move_iso(self, direction: int) -> None:
+        s = self.scene
+        lo, hi = s.volume.value_range
+        delta = direction * ISO_FRACTION * (hi - lo if hi > lo else 1.0)
+        if s.isos:
+            first = replace(s.isos[0], value=s.isos[0].value + delta)
+            isos = (first, *s.isos[1:])
+        else:
+            isos = (IsoSurface(value=0.5 * (lo + hi) + delta),)
+        self.set_scene(s.replace(isos=isos))
+
+    def next_preset(self) -> None:
+        self._tf_index = (self._tf_index + 1) % len(self._tf_names)
+        name = self._tf_names[self._tf_index]
+        tf = self.initial.transfer if name == "scene" else presets.preset(name, self.scene.volume)
+        self.set_scene(self.scene.replace(transfer=tf), f"tf {name}")
+
+    def save_view(self, path: Path) -> Path:
+        """Save the current view (camera and settings, full quality) as a scene file."""
+        size = self.scene.render
+        scene = self.good.replace(camera=self.scene.camera).with_render(width=size.width, height=size.height)
+        scene.save(path)
+        self.saved.append(path)
+        self.status = f"saved {path}"
+        self.dirty = True
+        return path
+
+    # ------------------------------------------------------------------ drawing
+
+    def _render_scene(self, scene: Scene) -> np.ndarray:
+        return self.renderer.render(scene)  # type: ignore[return-value]
+
+    def render_frame(self) -> None:
+        """Render (if anything changed) and display one frame; swap buffers."""
+        glfw = self._glfw
+        start = time.perf_counter()
+        coarse = self.moving
+        need = self.dirty or (not coarse and not self.full_quality) or self.scripted
+        if need:
+            scene = self.scene
+            if coarse:
+                r = scene.render
+                scene = scene.with_render(
+                    step=r.step * COARSE_STEP,
+                    width=max(1, round(r.width * COARSE_SCALE)),
+                    height=max(1, round(r.height * COARSE_SCALE)),
+                )
+            try:
+                image = self._render_scene(scene)
+                self.good = self.scene
+            except GlvolError as exc:  # UnsupportedError among others: undo the change
+                if self.scene is self.good:
+                    raise
+                self.message = " ".join(str(exc).split())
+                self.scene = self.good = self.good.replace(camera=self.scene.camera)
+                self.dirty = True
+                return self.render_frame()
+            self._upload(image)
+            self.full_quality = not coarse
+            self.dirty = False
+        width, height = glfw.get_framebuffer_size(self._window)
+        screen = self.ctx.screen
+        screen.use()
+        screen.viewport = (0, 0, width, height)
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND | moderngl.CULL_FACE)
+        screen.clear(0.0, 0.0, 0.0, 1.0)
+        if self._texture is not None:
+            self._texture.use(0)
+            self._program["u_image"].value = 0
+            self._vao.render(moderngl.TRIANGLES, vertices=3)
+        for path in self.screenshot_requests:
+            self.write_screenshot(path)
+        self.screenshot_requests.clear()
+        self.ctx.finish()
+        if need:
+            self.frame_ms = 1000.0 * (time.perf_counter() - start)
+        glfw.swap_buffers(self._window)
+        self._update_title(coarse)
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise GlvolError(f"viewer: OpenGL error after a frame: {error}")
+
+    def _upload(self, image: np.ndarray) -> None:
+        height, width = image.shape[:2]
+        tex = self._texture
+        if tex is None or tex.size != (width, height):
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture((width, height), 4, dtype="f4")
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            tex.repeat_x = tex.repeat_y = False
+            self._texture = tex
+        tex.write(np.ascontiguousarray(image, dtype=np.float32).tobytes())
+
+    def window_pixels(self) -> np.ndarray:
+        """The window's back buffer as (H, W, 3) uint8 sRGB, row 0 at the top.
+
+        Read with plain ``glReadPixels`` from framebuffer 0 / ``GL_BACK``:
+        moderngl's ``screen.read`` selects a colour attachment as read
+        buffer, which the default framebuffer rejects (GL_INVALID_OPERATION).
+        """
+        width, height = self._glfw.get_framebuffer_size(self._window)
+        gl = self._gl_functions()
+        pixels = np.zeros((height, width, 3), dtype=np.uint8)
+        gl["glBindFramebuffer"](0x8CA8, 0)  # GL_READ_FRAMEBUFFER
+        gl["glReadBuffer"](0x0405)  # GL_BACK
+        gl["glPixelStorei"](0x0D05, 1)  # GL_PACK_ALIGNMENT
+        gl["glReadPixels"](0, 0, width, height, 0x1907, 0x1401, pixels.ctypes.data)  # GL_RGB, UNSIGNED_BYTE
+        return np.ascontiguousarray(pixels[::-1])  # GL rows run bottom-up
+
+    def _gl_functions(self) -> dict[str, Any]:
+        import ctypes
+
+        if not hasattr(self, "_gl"):
+            u, i, p = ctypes.c_uint, ctypes.c_int, ctypes.c_void_p
+            signatures = {
+                "glBindFramebuffer": (u, u),
+                "glReadBuffer": (u,),
+                "glPixelStorei": (u, i),
+                "glReadPixels": (i, i, i, i, u, u, p),
+            }
+            self._gl = {}
+            for name, args in signatures.items():
+                address = self._glfw.get_proc_address(name)
+                if not address:
+                    raise GlvolError(f"viewer: the GL context has no {name}")
+                self._gl[name] = ctypes.CFUNCTYPE(None, *args)(address)
+        return self._gl
+
+    def write_screenshot(self, path: Path) -> None:
+        io.write_png8(path, self.window_pixels())
+        self.status = f"wrote {path}"
+
+    def _update_title(self, coarse: bool) -> None:
+        r = self.scene.render
+        parts = [f"glvol {r.mode}", f"{r.width}x{r.height}", f"step {r.step:.3g}"]
+        if r.mode == "iso" and self.scene.isos:
+            parts.append(f"iso {self.scene.isos[0].value:.4g}")
+        else:
+            parts.append(f"tf {self._tf_names[self._tf_index]}")
+        parts += [f"skip {r.skipping}", f"shading {'on' if r.shading else 'off'}",
+                  f"{self.frame_ms:.1f} ms" + (" (coarse)" if coarse else "")]
+        title = " | ".join(parts + [m for m in (self.message, self.status) if m])
+        self.title = title
+        self._glfw.set_window_title(self._window, title)
+
+    # ------------------------------------------------------------------ scripted input
+
+    def apply(self, event: _Event) -> None:
+        """Feed one scripted event through the GLFW callback handlers."""
+        glfw, w, d = self._glfw, self._window, event.data
+        mods = sum(_MODS[m] for m in d.get("mods", []))
+        if event.kind == "key":
+            key = getattr(glfw, "KEY_" + d["key"].upper())
+            self.on_key(w, key, 0, glfw.PRESS, mods)
+            self.on_key(w, key, 0, glfw.RELEASE, mods)
+        elif event.kind == "drag":
+            button = _BUTTONS[d.get("button", "left")]
+            (x0, y0), (x1, y1) = d["from"], d["to"]
+            steps = d.get("steps", 4)
+            self._cursor = (float(x0), float(y0))
+            self.on_mouse_button(w, button, glfw.PRESS, mods)
+            for n in range(1, steps + 1):
+                self.on_cursor_pos(w, x0 + (x1 - x0) * n / steps, y0 + (y1 - y0) * n / steps)
+            self.on_mouse_button(w, button, glfw.RELEASE, mods)
+        elif event.kind == "scroll":
+            self.on_scroll(w, float(d.get("dx", 0.0)), float(d.get("dy", 0.0)))
+        elif event.kind == "resize":
+            width, height = (int(v) for v in d["size"])
+            glfw.set_window_size(w, width, height)
+            deadline = time.monotonic() + 2.0
+            while tuple(glfw.get_window_size(w)) != (width, height) and time.monotonic() < deadline:
+                glfw.wait_events_timeout(0.01)
+            glfw.poll_events()
+            fb = glfw.get_framebuffer_size(w)
+            self.on_framebuffer_size(w, *fb)  # the callback may come later than the poll
+        elif event.kind == "close":
+            self.closing = True
+
+    def loop(
+        self, frames: int | None = None, events: list[_Event] | None = None, screenshot: Path | None = None
+    ) -> int:
+        """Run until closed, or for ``frames`` frames; returns the frames shown.
+
+        ``screenshot``: save the window's pixels of the last frame there.
+        """
+        glfw = self._glfw
+        pending = list(events or [])
+        while not self.closing and not glfw.window_should_close(self._window):
+            if frames is not None and self.frame_index >= frames:
+                break
+            if frames is None and not self.dirty and not self.moving and self.full_quality:
+                glfw.wait_events_timeout(0.1)
+            else:
+                glfw.poll_events()
+            while pending and pending[0].frame <= self.frame_index:
+                self.apply(pending.pop(0))
+            last = self.closing or (frames is not None and self.frame_index == frames - 1)
+            if last and screenshot is not None:
+                self.screenshot_requests.append(screenshot)
+            if self.closing and screenshot is None:
+                break
+            self.render_frame()
+            if self.closing:
+                self.frame_index += 1
+                break
+            self.frame_index += 1
+        return self.frame_index
+
+
+def run(
+    scene_path: str | Path,
+    frames: int | None = None,
+    screenshot: str | Path | None = None,
+    events: str | Path | None = None,
+) -> int:
+    """``glvol view``: open the viewer on a scene file; returns the exit code.
+
+    With ``frames`` it renders that many frames and exits; ``screenshot``
+    saves the window's pixels of the last frame as a PNG; ``events`` is a
+    scripted event list (JSON).  Prints one summary line when scripted.
+    """
+    if frames is not None and frames < 1:
+        raise GlvolError(f"--frames: expected an integer >= 1, got {frames}")
+    if screenshot is not None and Path(screenshot).suffix.lower() != ".png":
+        raise GlvolError(f"{screenshot}: --screenshot must be a .png file")
+    script = load_events(events) if events is not None else []
+    scene = Scene.load(scene_path)
+    scripted = frames is not None
+    viewer = Viewer(scene, title=f"glvol {Path(scene_path).name}", scripted=scripted)
+    try:
+        shown = viewer.loop(frames, script, Path(screenshot) if screenshot is not None else None)
+        title = viewer.title if hasattr(viewer, "title") else ""
+    finally:
+        leaked = viewer.release()
+    if scripted:
+        print(f"viewer: {shown} frames, title: {title}, leaked GL objects: {leaked}")
+    if leaked:
+        raise GlvolError(f"viewer: {leaked} GL object(s) were not released")
+    return 0

@@ -1,0 +1,250 @@
+"""The GLFW viewer: camera maths (no GPU), then real windows under Xvfb.
+
+The Xvfb tests run ``glvol view SCENE --frames N --screenshot out.png
+--events events.json`` in a subprocess and compare the window's pixels with
+the offscreen EGL render of the view the events should have produced,
+computed here independently of the viewer (turntable rotation by the
+documented 0.5 degree per pixel, zoom 0.9 per notch, step / 1.25 per "+").
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import select
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from glvol import io, viewer
+from glvol.camera import Camera
+from glvol.errors import GlvolError
+from glvol.scene import Scene
+
+from .conftest import CI
+
+SCENE = """\
+[volume]
+synthetic = "blobs"
+size = 24
+
+[transfer]
+points = [[0.0, 0, 0, 0, 0], [0.3, 0.2, 0.4, 1.0, 0.05], [0.7, 1.0, 0.6, 0.2, 0.3], [1.0, 1, 1, 1, 0.6]]
+
+[render]
+width = 48
+height = 40
+step = 0.5
+
+[camera]
+eye = [0.0, 12.0, 60.0]
+target = [0.0, 0.0, 0.0]
+up = [0.0, 1.0, 0.0]
+fov = 35.0
+"""
+
+# The window is 8-bit sRGB, the expected image is float: rounding (0.5/255)
+# plus GL's float -> unorm conversion and the GPU pow() in the sRGB curve
+# (a few ulp, which can cross a rounding boundary): 2 levels of 255.
+WINDOW_TOLERANCE = 2
+
+
+# --------------------------------------------------------------------------- no GPU
+
+
+def _rotate_y(v: np.ndarray, degrees: float) -> np.ndarray:
+    a = math.radians(degrees)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([c * v[0] + s * v[2], v[1], -s * v[0] + c * v[2]])
+
+
+def test_turntable_quarter_turn_about_up():
+    """180 px to the right at 0.5 deg/px: the eye turns -90 deg about +y, (0,0,d) -> (-d,0,0)."""
+    cam = Camera(eye=(0.0, 0.0, 50.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
+    out = viewer.orbit(cam, 180.0, 0.0, np.array([0.0, 1.0, 0.0]))
+    np.testing.assert_allclose(out.eye, (-50.0, 0.0, 0.0), atol=1e-12)
+    assert out.up == (0.0, 1.0, 0.0) and out.target == cam.target
+
+
+def test_turntable_elevation_stops_short_of_the_pole():
+    cam = Camera(eye=(0.0, 0.0, 50.0))
+    up = np.array([0.0, 1.0, 0.0])
+    out = viewer.orbit(cam, 0.0, 60.0, up)  # drag down 60 px: raise the eye by 30 deg
+    np.testing.assert_allclose(out.eye, (0.0, 25.0, 50.0 * math.cos(math.radians(30))), atol=1e-9)
+    top = viewer.orbit(cam, 0.0, 10_000.0, up)
+    polar = math.degrees(math.acos(top.eye[1] / np.linalg.norm(top.eye)))
+    assert polar == pytest.approx(viewer.POLE_MARGIN_DEG, abs=1e-9)
+    assert np.linalg.norm(top.eye) == pytest.approx(50.0)
+
+
+def test_pan_moves_eye_and_target_by_the_image_plane_distance():
+    cam = Camera(eye=(0.0, 0.0, 50.0), fov=90.0)
+    # window 100 px high spans 2 * 50 * tan(45 deg) = 100 world units: 1 unit / px
+    out = viewer.pan(cam, 10.0, -5.0, 100)
+    np.testing.assert_allclose(out.eye, (-10.0, -5.0, 50.0), atol=1e-9)
+    np.testing.assert_allclose(out.target, (-10.0, -5.0, 0.0), atol=1e-9)
+
+
+def test_zoom_scales_distance_or_ortho_height():
+    cam = Camera(eye=(0.0, 0.0, 50.0), target=(0.0, 0.0, 10.0))
+    np.testing.assert_allclose(viewer.zoom(cam, 2).eye, (0.0, 0.0, 10.0 + 40.0 * 0.81))
+    ortho = Camera(projection="orthographic", ortho_height=20.0)
+    assert viewer.zoom(ortho, -1).ortho_height == pytest.approx(20.0 / 0.9)
+
+
+@pytest.mark.parametrize(
+    "events, message",
+    [
+        ({"frame": 0}, "list"),
+        ([{"frame": 0, "type": "teleport"}], "type"),
+        ([{"frame": -1, "type": "key", "key": "M"}], "frame"),
+        ([{"frame": 0, "type": "key", "key": "NOT_A_KEY"}], "key"),
+        ([{"frame": 0, "type": "drag", "from": [0, 0]}], "to"),
+        ([{"frame": 0, "type": "scroll", "dy": 1, "speed": 2}], "speed"),
+        ([{"frame": 0, "type": "resize", "size": [0, 10]}], "size"),
+    ],
+)
+def test_bad_event_files_name_the_event_and_key(tmp_path, events, message):
+    path = tmp_path / "events.json"
+    path.write_text(json.dumps(events))
+    with pytest.raises(GlvolError, match=message):
+        viewer.load_events(path)
+
+
+# --------------------------------------------------------------------------- Xvfb
+
+
+@pytest.fixture(scope="module")
+def display():
+    """A private Xvfb server (display number chosen by Xvfb itself via -displayfd)."""
+    exe = shutil.which("Xvfb")
+    if exe is None:
+        if CI:
+            pytest.fail("CI=true and Xvfb is not installed (apt-get install xvfb)")
+        pytest.skip("Xvfb not installed")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(
+        [exe, "-displayfd", str(write_fd), "-screen", "0", "320x240x24", "-nolisten", "tcp"],
+        pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    os.close(write_fd)
+    number = b""
+    try:
+        while not number.endswith(b"\n"):
+            ready, _, _ = select.select([read_fd], [], [], 10.0)
+            if not ready:
+                pytest.fail("Xvfb did not report a display number within 10 s")
+            chunk = os.read(read_fd, 16)
+            if not chunk:
+                pytest.fail(f"Xvfb exited (code {proc.poll()}) before reporting a display")
+            number += chunk
+        yield f":{number.decode().strip()}"
+    finally:
+        os.close(read_fd)
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def _view(display: str, folder: Path, events: list[dict], frames: int) -> tuple[np.ndarray, str]:
+    scene_path = folder / "scene.toml"
+    scene_path.write_text(SCENE)
+    (folder / "events.json").write_text(json.dumps(events))
+    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
+    env["DISPLAY"] = display
+    result = subprocess.run(
+        [sys.executable, "-m", "glvol.cli", "view", "scene.toml", "--frames", str(frames),
+         "--screenshot", "out.png", "--events", "events.json"],
+        cwd=folder, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "leaked GL objects: 0" in result.stdout, result.stdout
+    shot = io.read_image(folder / "out.png")
+    return np.round(shot[..., :3] * 255.0).astype(np.int32), result.stdout
+
+
+def _expected_pixels(renderer, scene: Scene) -> np.ndarray:
+    rgb = renderer.render(scene)[..., :3]  # premultiplied: over black is rgb itself
+    return np.round(io.linear_to_srgb(rgb) * 255.0).astype(np.int32)
+
+
+def _compare(actual: np.ndarray, expected: np.ndarray, output_dir: Path) -> int:
+    assert actual.shape == expected.shape, (actual.shape, expected.shape)
+    error = int(np.abs(actual - expected).max())
+    if error > WINDOW_TOLERANCE:
+        io.write_png8(output_dir / "window.png", actual.astype(np.uint8))
+        io.write_png8(output_dir / "offscreen.png", expected.astype(np.uint8))
+    assert error <= WINDOW_TOLERANCE, f"window vs offscreen: max {error} levels of 255"
+    return error
+
+
+@pytest.mark.gl
+def test_scripted_orbit_zoom_and_step_match_the_offscreen_render(display, tmp_path, renderer, output_dir):
+    events = [
+        {"frame": 1, "type": "drag", "from": [10, 20], "to": [50, 20]},   # 40 px right
+        {"frame": 2, "type": "scroll", "dy": 2},                          # 2 notches closer
+        {"frame": 3, "type": "key", "key": "EQUAL"},                      # step / 1.25
+        {"frame": 4, "type": "key", "key": "S"},                          # save the view
+    ]
+    shot, stdout = _view(display, tmp_path, events, frames=12)
+    assert "(coarse)" not in stdout  # the last frame is at rest: full quality
+
+    eye = _rotate_y(np.array([0.0, 12.0, 60.0]), -40 * 0.5) * 0.9**2
+    base = Scene.load(tmp_path / "scene.toml")
+    expected_scene = base.replace(camera=Camera(eye=tuple(eye), fov=35.0)).with_render(step=0.5 / 1.25)
+    _compare(shot, _expected_pixels(renderer, expected_scene), output_dir)
+
+    saved = Scene.load(tmp_path / "glvol-view-001.toml")
+    np.testing.assert_allclose(saved.camera.eye, eye, rtol=1e-12)
+    assert saved.render == expected_scene.render
+    np.testing.assert_array_equal(renderer.render(saved), renderer.render(expected_scene))
+
+
+@pytest.mark.gl
+def test_resize_pan_and_reset(display, tmp_path, renderer, output_dir):
+    events = [
+        {"frame": 1, "type": "drag", "from": [5, 5], "to": [30, 30], "button": "right"},
+        {"frame": 2, "type": "resize", "size": [64, 36]},
+        {"frame": 3, "type": "key", "key": "R"},   # reset undoes the pan, keeps the new size
+        {"frame": 4, "type": "drag", "from": [5, 5], "to": [15, 5], "mods": ["shift"]},  # pan 10 px
+    ]
+    shot, _ = _view(display, tmp_path, events, frames=12)
+    assert shot.shape == (36, 64, 3)
+    base = Scene.load(tmp_path / "scene.toml").with_render(width=64, height=36)
+    distance = math.hypot(12.0, 60.0)
+    per_pixel = 2 * distance * math.tan(math.radians(35.0 / 2)) / 36
+    f, r, t = base.camera.basis()
+    shift = -10 * per_pixel * r
+    camera = Camera(eye=tuple(np.add(base.camera.eye, shift)), target=tuple(shift), fov=35.0)
+    _compare(shot, _expected_pixels(renderer, base.replace(camera=camera)), output_dir)
+
+
+@pytest.mark.gl
+def test_modes_presets_and_unsupported_settings_keep_running(display, tmp_path, renderer, output_dir):
+    events = [
+        {"frame": 1, "type": "key", "key": "L"},   # shading: rendered, or undone with a message
+        {"frame": 2, "type": "key", "key": "T"},   # next TF preset (ramp over the data range)
+        {"frame": 3, "type": "key", "key": "T"},   # mri-head
+        {"frame": 4, "type": "key", "key": "T"},   # ct-bone
+        {"frame": 5, "type": "key", "key": "T"},   # ct-soft-tissue
+        {"frame": 6, "type": "key", "key": "T"},   # ct-skin
+        {"frame": 7, "type": "key", "key": "T"},   # back to the scene's own TF
+        {"frame": 8, "type": "key", "key": "K"},   # skipping auto -> none
+        {"frame": 9, "type": "key", "key": "2"},   # mip
+        {"frame": 10, "type": "key", "key": "M"},  # minip -> average with the next M
+        {"frame": 11, "type": "key", "key": "M"},
+        {"frame": 12, "type": "key", "key": "5"},  # iso: rendered, or undone with a message
+    ]
+    shot, stdout = _view(display, tmp_path, events, frames=16)
+    title = stdout.split("title: ", 1)[1]
+    assert "skip none" in title
+    assert "tf scene" in title
+    assert title.startswith("glvol iso") or ("glvol average" in title and "not implemented" in title), title
+    if title.startswith("glvol average"):
+        base = Scene.load(tmp_path / "scene.toml")
+        expected = base.with_render(mode="average", skipping="none", shading="shading on" in title)
+        _compare(shot, _expected_pixels(renderer, expected), output_dir)
