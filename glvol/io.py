@@ -1,7 +1,9 @@
 """Reading volumes and writing images.
 
 Volumes: ``.npy`` (pickling disabled), ``.raw`` (+ shape, dtype, byte order
-from the scene), NRRD (pynrrd) and NIfTI (nibabel) as the ``formats`` extra.
+from the scene), and with the ``formats`` extra NRRD (pynrrd), NIfTI
+(nibabel), TIFF stacks (tifffile) and DICOM series (pydicom); orientation
+handling is described at :func:`orient`.
 Images: PNG (8-bit sRGB, straight alpha) and EXR (linear float,
 premultiplied) through OpenImageIO, written to a temporary name and renamed,
 so a failed write leaves no partial file.
@@ -59,6 +61,11 @@ def read_options_from_table(table: Any) -> dict[str, Any]:
         if order not in BYTE_ORDERS:
             raise SceneError(f"[volume] byte_order: expected 'little' or 'big', got {order!r}")
         options["byte_order"] = order
+    if table.has("oblique"):
+        policy = table.string("oblique")
+        if policy not in OBLIQUE_POLICIES:
+            raise SceneError(f"[volume] oblique: expected 'error' or 'nearest', got {policy!r}")
+        options["oblique"] = policy
     return options
 
 
@@ -68,8 +75,15 @@ def read_volume(
     shape: tuple[int, int, int] | None = None,
     dtype: str | None = None,
     byte_order: str = "little",
+    oblique: str = "error",
 ) -> tuple[np.ndarray, tuple[float, float, float] | None]:
-    """Read a volume file.
+    """Read a volume file (or a DICOM series folder).
+
+    Formats by name: ``.npy``, ``.raw`` (+ ``shape``, ``dtype``,
+    ``byte_order``), ``.nrrd``/``.nhdr``, ``.nii``/``.nii.gz``,
+    ``.tif``/``.tiff`` (a page stack), ``.dcm`` or a folder (a DICOM series).
+    ``oblique`` ("error" or "nearest") is for formats with an orientation
+    (NRRD, NIfTI, DICOM; see :func:`orient`).
 
     Returns
     -------
@@ -77,21 +91,35 @@ def read_volume(
     spacing : (sx, sy, sz) from the file's header, or None if the format has none.
     """
     path = Path(path)
+    if path.is_dir():
+        return _read_dicom(path, oblique)
     if not path.is_file():
         raise VolumeError(f"{path}: volume file not found")
     name = path.name.lower()
     is_raw = name.endswith(".raw")
     if (shape is not None or dtype is not None) and not is_raw:
         raise SceneError(f"{path}: shape/dtype are only for .raw files")
+    oriented = name.endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".dcm"))
+    if oblique not in OBLIQUE_POLICIES:
+        raise SceneError(f"{path}: oblique: expected 'error' or 'nearest', got {oblique!r}")
+    if oblique != "error" and not oriented:
+        raise SceneError(f"{path}: [volume] oblique is only for NRRD, NIfTI and DICOM files")
     if name.endswith(".npy"):
         return _read_npy(path), None
     if is_raw:
         return _read_raw(path, shape, dtype, byte_order), None
-    if name.endswith(".nrrd") or name.endswith(".nhdr"):
-        return _read_nrrd(path)
-    if name.endswith(".nii") or name.endswith(".nii.gz"):
-        return _read_nifti(path)
-    raise VolumeError(f"{path}: unknown volume format (expected .npy, .raw, .nrrd, .nii or .nii.gz)")
+    if name.endswith((".nrrd", ".nhdr")):
+        return _read_nrrd(path, oblique)
+    if name.endswith((".nii", ".nii.gz")):
+        return _read_nifti(path, oblique)
+    if name.endswith((".tif", ".tiff")):
+        return _read_tiff(path)
+    if name.endswith(".dcm"):
+        return _read_dicom(path, oblique)
+    raise VolumeError(
+        f"{path}: unknown volume format (expected .npy, .raw, .nrrd, .nhdr, .nii, .nii.gz, .tif, .tiff, "
+        ".dcm or a DICOM folder)"
+    )
 
 
 def _read_npy(path: Path) -> np.ndarray:
@@ -137,44 +165,369 @@ def _read_raw(path: Path, shape: tuple[int, int, int] | None, dtype: str | None,
     return data.astype(dt.newbyteorder("="))
 
 
-def _missing_extra(path: Path, module: str) -> GlvolError:
-    return VolumeError(f"{path}: reading this format needs {module}; pip install 'glvol[formats]'")
+def _missing_extra(path: Path, fmt: str, module: str) -> GlvolError:
+    return VolumeError(
+        f"{path}: reading {fmt} needs the Python package {module}, part of the 'formats' extra: "
+        f"pip install 'glvol[formats]'"
+    )
 
 
-def _read_nrrd(path: Path) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+# --------------------------------------------------------------------------- orientation
+#
+# World axes for medical formats are RAS+ (x to the patient's right... more
+# precisely x increases towards Right, y towards Anterior, z towards
+# Superior), the NIfTI convention; NRRD files in an LPS/LAS space and DICOM
+# (always LPS) are converted.  The volume box is axis-aligned and centred
+# (SPEC), so a file's orientation is applied by flipping and transposing
+# the voxel array until index i runs along +x, j along +y and k along +z;
+# the file's origin is dropped.  An *oblique* orientation (an index axis
+# more than OBLIQUE_DEGREES from every world axis) cannot be represented
+# that way: it is an error unless the scene says ``[volume] oblique =
+# "nearest"``, which renders it in the nearest axis-aligned orientation
+# (the rotation is dropped, the voxel sizes kept).
+
+OBLIQUE_DEGREES = 0.01
+OBLIQUE_POLICIES = ("error", "nearest")
+_LPS_TO_RAS = np.diag([-1.0, -1.0, 1.0])
+_SPACES = {  # NRRD space -> matrix taking its coordinates to RAS
+    "right-anterior-superior": np.eye(3), "ras": np.eye(3),
+    "left-anterior-superior": np.diag([-1.0, 1.0, 1.0]), "las": np.diag([-1.0, 1.0, 1.0]),
+    "left-posterior-superior": _LPS_TO_RAS, "lps": _LPS_TO_RAS,
+    "scanner-xyz": np.eye(3), "3d-right-handed": np.eye(3),
+}
+
+
+def orient(
+    data_ijk: np.ndarray, axes: np.ndarray, where: str, oblique: str = "error"
+) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """Bring a volume indexed ``[i, j, k]`` to glvol's ``data[z, y, x]``.
+
+    Parameters
+    ----------
+    data_ijk : (ni, nj, nk) array
+        Voxels in the file's index order.
+    axes : (3, 3) array
+        Column ``n`` is the world (RAS) vector of one step along index ``n``
+        (the affine's 3x3 part); its length is the voxel size.
+    oblique : {"error", "nearest"}
+        What to do when an axis is more than :data:`OBLIQUE_DEGREES` off
+        the nearest world axis.
+
+    Returns ``(data[z, y, x], (sx, sy, sz))``.
+    """
+    axes = np.asarray(axes, dtype=np.float64)
+    if axes.shape != (3, 3) or not np.all(np.isfinite(axes)):
+        raise VolumeError(f"{where}: orientation must be a finite 3x3 matrix, got {axes.tolist()}")
+    sizes = np.linalg.norm(axes, axis=0)
+    if not np.all(sizes > 0):
+        raise VolumeError(f"{where}: voxel size 0 along index axis {int(np.argmin(sizes))} (axes {axes.tolist()})")
+    unit = axes / sizes
+    # Nearest world axis of each index axis: largest |component| first.
+    world_of = [-1, -1, -1]
+    free_w, free_n = [0, 1, 2], [0, 1, 2]
+    for _ in range(3):
+        w, n = max(((w, n) for w in free_w for n in free_n), key=lambda wn: abs(unit[wn[0], wn[1]]))
+        world_of[n] = w
+        free_w.remove(w)
+        free_n.remove(n)
+    cosines = np.array([abs(unit[world_of[n], n]) for n in range(3)])
+    degrees = float(np.degrees(np.arccos(np.clip(cosines.min(), -1.0, 1.0))))
+    if degrees > OBLIQUE_DEGREES and oblique != "nearest":
+        n = int(np.argmin(cosines))
+        raise VolumeError(
+            f"{where}: oblique orientation: index axis {n} is {degrees:.3g} degrees from the nearest "
+            "world axis; set [volume] oblique = \"nearest\" to render it axis-aligned (rotation dropped)"
+        )
+    data = data_ijk
+    for n in range(3):
+        if unit[world_of[n], n] < 0:
+            data = np.flip(data, axis=n)
+    index_of = [world_of.index(w) for w in range(3)]  # index axis along world x, y, z
+    data = np.transpose(data, (index_of[2], index_of[1], index_of[0]))  # -> [z, y, x]
+    spacing = tuple(float(sizes[index_of[w]]) for w in range(3))
+    return np.ascontiguousarray(data), spacing  # type: ignore[return-value]
+
+
+def _native(data: np.ndarray, where: str) -> np.ndarray:
+    """Native byte order, and integer types glvol cannot store mapped without loss."""
+    data = np.asarray(data)
+    if data.dtype.byteorder not in ("=", "|"):
+        data = data.astype(data.dtype.newbyteorder("="))
+    kind, dt = data.dtype.kind, data.dtype
+    if dt in (np.uint8, np.uint16, np.int16, np.float32, np.float64):
+        return data
+    if kind == "b":
+        return data.astype(np.uint8)
+    if kind in "iu":
+        lo, hi = (int(data.min()), int(data.max())) if data.size else (0, 0)
+        for target in (np.uint8, np.int16, np.uint16):
+            info = np.iinfo(target)
+            if info.min <= lo and hi <= info.max:
+                return data.astype(target)
+        if max(abs(lo), abs(hi)) <= 2**24:
+            return data.astype(np.float32)
+        raise VolumeError(f"{where}: {dt} values in [{lo}, {hi}] do not fit uint16/int16 or float32 exactly")
+    if kind == "f":
+        return data.astype(np.float32)
+    raise VolumeError(f"{where}: voxel type {dt} is not supported (expected integers or floats)")
+
+
+def _spatial(data: np.ndarray, where: str) -> np.ndarray:
+    """Drop trailing axes of length 1; anything but 3-D is an error."""
+    while data.ndim > 3 and data.shape[-1] == 1:
+        data = data[..., 0]
+    if data.ndim != 3:
+        raise VolumeError(f"{where}: expected a 3-D volume, got shape {list(data.shape)}")
+    if 0 in data.shape:
+        raise VolumeError(f"{where}: the volume is empty (shape {list(data.shape)})")
+    return data
+
+
+# --------------------------------------------------------------------------- NRRD
+
+
+def _read_nrrd(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+    """NRRD via pynrrd: ``space directions`` (or ``spacings``) and ``space``.
+
+    Without ``space directions`` the axes are taken as x, y, z with the
+    ``spacings`` (or 1); with them, a named anatomical ``space`` (RAS, LAS,
+    LPS) is converted to RAS and the directions are applied by
+    :func:`orient`.
+    """
     try:
         import nrrd
     except ImportError:
-        raise _missing_extra(path, "pynrrd") from None
+        raise _missing_extra(path, "NRRD", "pynrrd") from None
     try:
-        data, header = nrrd.read(str(path), index_order="C")
+        data, header = nrrd.read(str(path), index_order="F")  # data[i, j, k], i fastest
     except Exception as exc:
-        raise VolumeError(f"{path}: malformed NRRD ({exc})") from None
-    spacing = None
-    if "space directions" in header and header["space directions"] is not None:
-        dirs = np.asarray(header["space directions"], dtype=np.float64)
-        if dirs.ndim == 2 and dirs.shape[0] == 3 and np.all(np.isfinite(dirs)):
-            spacing = tuple(float(x) for x in np.linalg.norm(dirs, axis=1))
-    elif "spacings" in header:
-        spacing = tuple(float(x) for x in header["spacings"])
-    return np.asarray(data), spacing  # type: ignore[return-value]
+        raise VolumeError(f"{path}: malformed NRRD ({' '.join(str(exc).split())})") from None
+    if data.ndim != 3:
+        raise VolumeError(
+            f"{path}: expected a 3-D scalar NRRD, got dimension {data.ndim} (shape {list(data.shape)})"
+        )
+    data = _native(data, str(path))
+    directions = header.get("space directions")
+    if directions is not None:
+        if oblique not in OBLIQUE_POLICIES:
+            raise SceneError(f"{path}: oblique: expected 'error' or 'nearest', got {oblique!r}")
+        dirs = np.asarray(directions, dtype=np.float64)
+        if dirs.shape != (3, 3) or not np.all(np.isfinite(dirs)):
+            raise VolumeError(f"{path}: space directions: expected 3 vectors of 3 numbers, got {dirs.tolist()}")
+        space = str(header.get("space", "")).lower()
+        to_ras = _SPACES.get(space, np.eye(3))
+        if header.get("space dimension", 3) != 3:
+            raise VolumeError(f"{path}: space dimension {header.get('space dimension')}: expected 3")
+        return orient(data, to_ras @ dirs.T, str(path), oblique)
+    if oblique != "error":
+        raise SceneError(f"{path}: [volume] oblique applies only to files with an orientation")
+    spacing = (1.0, 1.0, 1.0)
+    if "spacings" in header:
+        spacings = np.asarray(header["spacings"], dtype=np.float64)
+        if spacings.shape != (3,) or not np.all(np.isfinite(spacings) & (spacings > 0)):
+            raise VolumeError(f"{path}: spacings: expected 3 numbers > 0, got {spacings.tolist()}")
+        spacing = tuple(float(s) for s in spacings)
+    return np.ascontiguousarray(data.transpose(2, 1, 0)), spacing  # type: ignore[return-value]
 
 
-def _read_nifti(path: Path) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+# --------------------------------------------------------------------------- NIfTI
+
+
+def _read_nifti(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+    """NIfTI-1/2 via nibabel: the sform (else qform) affine, scl_slope/inter applied.
+
+    With neither sform nor qform set (both codes 0, "method 1" of the
+    standard) the axes are x, y, z scaled by pixdim, without the x flip
+    nibabel's Analyze-style fallback affine would add.
+    """
     try:
         import nibabel
     except ImportError:
-        raise _missing_extra(path, "nibabel") from None
+        raise _missing_extra(path, "NIfTI", "nibabel") from None
     try:
         image = nibabel.load(str(path))
-        data = np.asanyarray(image.dataobj)
-        zooms = image.header.get_zooms()[:3]
+        header = image.header
+        if not hasattr(header, "get_sform"):
+            raise ValueError(f"not a NIfTI image ({type(image).__name__})")
+        raw = np.asanyarray(image.dataobj)
+        sform_code, qform_code = int(header["sform_code"]), int(header["qform_code"])
+        if sform_code > 0:
+            affine = header.get_sform()
+        elif qform_code > 0:
+            affine = header.get_qform()
+        else:
+            affine = np.diag(list(header.get_zooms()[:3]) + [1.0])
+    except VolumeError:
+        raise
     except Exception as exc:
-        raise VolumeError(f"{path}: malformed NIfTI ({exc})") from None
-    if data.ndim != 3:
-        raise VolumeError(f"{path}: expected a 3-D image, got shape {data.shape}")
-    # NIfTI stores data[i, j, k] (x fastest in memory): transpose to [k, j, i].
-    return np.ascontiguousarray(data.transpose(2, 1, 0)), tuple(float(z) for z in zooms)  # type: ignore[return-value]
+        raise VolumeError(f"{path}: malformed NIfTI ({' '.join(str(exc).split())})") from None
+    raw = _spatial(raw, str(path))
+    return orient(_native(raw, str(path)), np.asarray(affine)[:3, :3], str(path), oblique)
+
+
+# --------------------------------------------------------------------------- TIFF
+
+
+def _read_tiff(path: Path) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+    """A multi-page greyscale TIFF stack via tifffile: page = z slice.
+
+    Page row 0 is the top of the image, so rows are flipped to make ``j``
+    run upwards (+y): seen from +z with +y up, each page looks as it does
+    in an image viewer.  Spacing: x/y from the resolution tags (their
+    inverse), z from ImageJ's ``spacing``; 1 where missing.
+    """
+    try:
+        import tifffile
+    except ImportError:
+        raise _missing_extra(path, "TIFF", "tifffile") from None
+    try:
+        with tifffile.TiffFile(str(path)) as tif:
+            series = tif.series[0]
+            data = series.asarray()
+            axes = series.axes
+            page = tif.pages[0]
+            sx = sy = 1.0
+            for tag_name, store in (("XResolution", "x"), ("YResolution", "y")):
+                tag = page.tags.get(tag_name)
+                if tag is not None:
+                    num, den = tag.value
+                    if num > 0 and den > 0 and (num, den) != (1, 1):
+                        if store == "x":
+                            sx = den / num
+                        else:
+                            sy = den / num
+            sz = 1.0
+            meta = tif.imagej_metadata or {}
+            if "spacing" in meta:
+                sz = float(meta["spacing"])
+    except VolumeError:
+        raise
+    except Exception as exc:
+        raise VolumeError(f"{path}: malformed TIFF ({' '.join(str(exc).split())})") from None
+    keep = [i for i, a in enumerate(axes) if data.shape[i] != 1 or a in "YX"]
+    data = data.reshape([data.shape[i] for i in keep])
+    axes = "".join(axes[i] for i in keep)
+    if data.ndim != 3 or axes[-2:] != "YX" or "S" in axes:
+        raise VolumeError(
+            f"{path}: expected a stack of greyscale pages (axes ZYX), got axes {axes} shape {list(data.shape)}"
+        )
+    if not (np.isfinite(sz) and sz > 0):
+        raise VolumeError(f"{path}: ImageJ spacing must be a number > 0, got {sz}")
+    data = _native(data, str(path))[:, ::-1, :]
+    return np.ascontiguousarray(data), (float(sx), float(sy), float(sz))
+
+
+# --------------------------------------------------------------------------- DICOM
+
+
+def _read_dicom(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+    """A DICOM series (a folder of single-frame files, or one multi-frame file) via pydicom.
+
+    Slices are ordered by ImagePositionPatient projected on the slice
+    normal (row x column direction of ImageOrientationPatient), not by file
+    name or InstanceNumber; the slice spacing is the distance between
+    neighbouring positions (an error if it varies by more than 1 %).
+    Voxels are rescaled to data units (``RescaleSlope * stored +
+    RescaleIntercept``, or ``DoseGridScaling`` for RT dose): int16 when
+    every slope is 1 and the intercepts are integers that keep the values
+    in range, else float32.  Patient coordinates (LPS) become RAS.
+    A folder must hold exactly one series; files that are not DICOM are
+    an error naming the file.
+    """
+    try:
+        import pydicom
+    except ImportError:
+        raise _missing_extra(path, "DICOM", "pydicom") from None
+    files = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith(".")) if path.is_dir() else [path]
+    if not files:
+        raise VolumeError(f"{path}: empty folder, expected a DICOM series")
+    datasets = []
+    for file in files:
+        try:
+            ds = pydicom.dcmread(str(file))
+        except Exception as exc:
+            raise VolumeError(f"{file}: not a readable DICOM file ({' '.join(str(exc).split())})") from None
+        datasets.append((file, ds))
+    series = {str(ds.get("SeriesInstanceUID", "")) for _, ds in datasets}
+    if len(series) > 1:
+        raise VolumeError(f"{path}: {len(series)} DICOM series in one folder ({', '.join(sorted(series))}); expected one")
+
+    def need(file: Path, ds: Any, key: str) -> Any:
+        value = ds.get(key)
+        if value is None:
+            raise VolumeError(f"{file}: DICOM attribute {key} is missing")
+        return value
+
+    slices = []  # (position along normal, pixels[j, i] in data units as float64, file)
+    first_file, first = datasets[0]
+    try:
+        orientation = np.array([float(x) for x in need(first_file, first, "ImageOrientationPatient")])
+        row_dir, col_dir = orientation[:3], orientation[3:]
+        pixel_spacing = [float(x) for x in need(first_file, first, "PixelSpacing")]
+    except VolumeError:
+        raise
+    except Exception as exc:
+        raise VolumeError(f"{first_file}: bad ImageOrientationPatient/PixelSpacing ({exc})") from None
+    if orientation.shape != (6,) or len(pixel_spacing) != 2:
+        raise VolumeError(f"{first_file}: ImageOrientationPatient needs 6 numbers and PixelSpacing 2")
+    normal = np.cross(row_dir, col_dir)
+    if not np.isclose(np.linalg.norm(normal), 1.0, atol=1e-3):
+        raise VolumeError(f"{first_file}: ImageOrientationPatient rows/columns are not orthonormal")
+    integer_rescale = True
+    for file, ds in datasets:
+        try:
+            iop = np.array([float(x) for x in need(file, ds, "ImageOrientationPatient")])
+            if not np.allclose(iop, orientation, atol=1e-4):
+                raise VolumeError(f"{file}: ImageOrientationPatient differs from {first_file.name}")
+            position = np.array([float(x) for x in need(file, ds, "ImagePositionPatient")])
+            pixels = ds.pixel_array
+            slope = float(ds.get("RescaleSlope", 1.0))
+            intercept = float(ds.get("RescaleIntercept", 0.0))
+            if "DoseGridScaling" in ds:
+                slope *= float(ds.DoseGridScaling)
+            frames = int(ds.get("NumberOfFrames", 1))
+        except VolumeError:
+            raise
+        except Exception as exc:
+            raise VolumeError(f"{file}: cannot read the DICOM image ({' '.join(str(exc).split())})") from None
+        if pixels.ndim != (3 if frames > 1 else 2):
+            raise VolumeError(f"{file}: expected greyscale frames, got pixel data of shape {list(pixels.shape)}")
+        integer_rescale &= slope == 1.0 and intercept == round(intercept) and pixels.dtype.kind in "iu"
+        if frames > 1:
+            offsets = ds.get("GridFrameOffsetVector")
+            if offsets is None or len(offsets) != frames:
+                raise VolumeError(f"{file}: a multi-frame volume needs GridFrameOffsetVector with {frames} entries")
+            base = float(position @ normal)
+            for offset, frame in zip(offsets, pixels, strict=True):
+                slices.append((base + float(offset), frame * slope + intercept, file))
+        else:
+            slices.append((float(position @ normal), pixels * slope + intercept, file))
+    slices.sort(key=lambda s: s[0])
+    shapes = {s[1].shape for s in slices}
+    if len(shapes) > 1:
+        raise VolumeError(f"{path}: slices have different sizes {sorted(shapes)}")
+    positions = np.array([s[0] for s in slices])
+    if len(slices) > 1:
+        gaps = np.diff(positions)
+        if np.any(gaps <= 1e-6):
+            k = int(np.argmin(gaps))
+            raise VolumeError(f"{slices[k][2]} and {slices[k + 1][2]}: two slices at the same position")
+        dz = float(np.median(gaps))
+        if np.max(np.abs(gaps - dz)) > 0.01 * dz:
+            raise VolumeError(
+                f"{path}: slice spacing varies from {gaps.min():.4g} to {gaps.max():.4g} mm; expected uniform"
+            )
+    else:
+        dz = float(first.get("SpacingBetweenSlices", first.get("SliceThickness", 1.0)) or 1.0)
+    values = np.stack([s[1] for s in slices])  # [k, j, i]
+    if integer_rescale and values.min() >= -32768 and values.max() <= 32767:
+        values = values.astype(np.int16)
+    else:
+        values = values.astype(np.float32)
+    # PixelSpacing = (between rows, between columns): i steps along row_dir
+    # by the column spacing, j along col_dir by the row spacing.
+    axes = np.column_stack([row_dir * pixel_spacing[1], col_dir * pixel_spacing[0], normal * dz])
+    return orient(values.transpose(2, 1, 0), _LPS_TO_RAS @ axes, str(path), oblique)
 
 
 # --------------------------------------------------------------------------- images
