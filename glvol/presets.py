@@ -70,10 +70,10 @@ def _on_range(fractions: Points, lo: float, hi: float) -> Points:
 # Fractions of the intensity range (0 = lower percentile, 1 = upper).
 MRI_HEAD: Points = (
     (0.0, 0.0, 0.0, 0.0, 0.0),
-    (0.15, 0.0, 0.0, 0.0, 0.0),        # background noise
-    (0.30, 0.85, 0.55, 0.45, 0.03),    # skin, CSF boundary
-    (0.55, 0.75, 0.75, 0.85, 0.08),    # grey matter
-    (0.80, 1.0, 0.95, 0.85, 0.25),     # white matter, fat
+    (0.12, 0.0, 0.0, 0.0, 0.0),        # background noise
+    (0.25, 0.85, 0.55, 0.42, 0.20),    # skin: the first tissue a ray meets
+    (0.50, 0.90, 0.70, 0.60, 0.25),    # grey matter, muscle
+    (0.80, 1.0, 0.90, 0.80, 0.40),     # white matter, fat
     (1.0, 1.0, 1.0, 1.0, 0.5),
 )
 RAMP: Points = ((0.0, 0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0, 0.5))

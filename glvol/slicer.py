@@ -18,7 +18,6 @@ shows the difference.
 
 from __future__ import annotations
 
-
 import moderngl
 import numpy as np
 

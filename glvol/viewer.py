@@ -215,6 +215,38 @@ _BUTTONS = {"left": 0, "right": 1, "middle": 2}  # GLFW_MOUSE_BUTTON_1..3
 _MODS = {"shift": 0x1, "control": 0x2, "alt": 0x4}  # GLFW_MOD_*
 
 
+_GL_TYPES = tuple(
+    getattr(moderngl, name)
+    for name in ("Buffer", "Texture", "Texture3D", "TextureArray", "TextureCube", "Framebuffer",
+                 "Renderbuffer", "Program", "VertexArray", "Sampler", "Query", "ComputeShader", "Scope")
+    if hasattr(moderngl, name)
+)
+
+
+def _release_leftovers(ctx: moderngl.Context) -> int:
+    """Release and count GL objects of ``ctx`` that are still alive (a leak).
+
+    Looks at every live moderngl object of this context, plus those
+    dropped without ``release()`` (``gc_mode = "context_gc"`` collects
+    them in ``ctx.objects``); framebuffer 0 (the window) is not an object.
+    """
+    import gc
+
+    gc.collect()
+    leaked = 0
+    for obj in gc.get_objects():
+        if isinstance(obj, _GL_TYPES) and getattr(obj, "ctx", None) is ctx:
+            if type(obj.mglo).__name__ != "InvalidObject" and getattr(obj, "glo", 1) != 0:
+                leaked += 1
+                obj.release()
+    for mglo in list(ctx.objects):
+        if type(mglo).__name__ != "InvalidObject":
+            leaked += 1
+            mglo.release()
+    ctx.objects.clear()
+    return leaked
+
+
 class Viewer:
     """One window, its GL context, a :class:`Renderer` on it and the display pass.
 
@@ -316,14 +348,7 @@ class Viewer:
                     setattr(self, name, None)
             if hasattr(self, "renderer"):
                 self.renderer.release()  # never releases the context it was handed
-            import gc
-
-            gc.collect()
-            for mglo in list(self.ctx.objects):
-                if type(mglo).__name__ != "InvalidObject":
-                    leaked += 1
-                    mglo.release()
-            self.ctx.objects.clear()
+            leaked = _release_leftovers(self.ctx)
             self.ctx.release()
         if self._window is not None:
             self._glfw.destroy_window(self._window)

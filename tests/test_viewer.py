@@ -248,3 +248,27 @@ def test_modes_presets_and_unsupported_settings_keep_running(display, tmp_path, 
         base = Scene.load(tmp_path / "scene.toml")
         expected = base.with_render(mode="average", skipping="none", shading="shading on" in title)
         _compare(shot, _expected_pixels(renderer, expected), output_dir)
+
+
+@pytest.mark.gl
+def test_progressive_quality_while_moving(display, tmp_path, renderer, output_dir):
+    """A click two frames before the end (2/30 s < 0.2 s settle): the last frame is
+    coarse, i.e. half the resolution and twice the step, stretched by the display pass."""
+    events = [{"frame": 10, "type": "drag", "from": [10, 10], "to": [10, 10]}]  # a click, no motion
+    shot, stdout = _view(display, tmp_path, events, frames=12)
+    assert "(coarse)" in stdout.split("title: ", 1)[1]
+    base = Scene.load(tmp_path / "scene.toml")
+    coarse = renderer.render(base.with_render(width=24, height=20, step=1.0))[..., :3]
+    # GL bilinear magnification x2 (clamp to edge): window pixel x samples
+    # texel coordinate (x + 0.5) / 2 - 0.5, i.e. weights 3/4, 1/4 (exact).
+    def stretch(image: np.ndarray, axis: int) -> np.ndarray:
+        n = image.shape[axis]
+        pos = (np.arange(2 * n) + 0.5) / 2 - 0.5
+        i0 = np.clip(np.floor(pos).astype(int), 0, n - 1)
+        i1 = np.clip(i0 + 1, 0, n - 1)
+        w = (pos - np.floor(pos)).reshape([-1 if a == axis else 1 for a in range(image.ndim)])
+        return np.take(image, i0, axis) * (1 - w) + np.take(image, i1, axis) * w
+
+    stretched = stretch(stretch(coarse, 0), 1)
+    expected = np.round(io.linear_to_srgb(stretched) * 255.0).astype(np.int32)
+    _compare(shot, expected, output_dir)
