@@ -261,7 +261,9 @@ class Viewer:
         self._glfw = glfw
         self._window = None
         self._released = False
-        self._objects: list[Any] = []
+        # Errors are read with glfw.get_error() and reported as GlvolError,
+        # not printed as Python warnings.
+        glfw.ERROR_REPORTING = "ignore"
         if not glfw.init():
             description = glfw.get_error()[1] if hasattr(glfw, "get_error") else None
             raise GlvolError(

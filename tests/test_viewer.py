@@ -116,6 +116,15 @@ def test_bad_event_files_name_the_event_and_key(tmp_path, events, message):
         viewer.load_events(path)
 
 
+def test_no_display_is_one_line_and_exit_code_2(tmp_path):
+    (tmp_path / "scene.toml").write_text(SCENE)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    result = subprocess.run([sys.executable, "-m", "glvol.cli", "view", "scene.toml", "--frames", "1"],
+                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "cannot initialise GLFW" in result.stderr, result.stderr
+
+
 # --------------------------------------------------------------------------- Xvfb
 
 
@@ -211,9 +220,12 @@ def test_resize_pan_and_reset(display, tmp_path, renderer, output_dir):
         {"frame": 2, "type": "resize", "size": [64, 36]},
         {"frame": 3, "type": "key", "key": "R"},   # reset undoes the pan, keeps the new size
         {"frame": 4, "type": "drag", "from": [5, 5], "to": [15, 5], "mods": ["shift"]},  # pan 10 px
+        {"frame": 11, "type": "key", "key": "P"},  # screenshot key, in the last frame
     ]
     shot, _ = _view(display, tmp_path, events, frames=12)
     assert shot.shape == (36, 64, 3)
+    key_shot = io.read_image(tmp_path / "glvol-shot-001.png")
+    np.testing.assert_array_equal(np.round(key_shot[..., :3] * 255).astype(np.int32), shot)
     base = Scene.load(tmp_path / "scene.toml").with_render(width=64, height=36)
     distance = math.hypot(12.0, 60.0)
     per_pixel = 2 * distance * math.tan(math.radians(35.0 / 2)) / 36
