@@ -12,8 +12,8 @@ You should see:
 - two nearly identical pictures (ray caster left, slices right) and a
   difference image (scaled so its maximum is white), brightest on
   silhouettes and thin features, where the sample positions matter most;
-- a line with the max / mean difference and the slice count, e.g.
-  ``max |diff| 0.0098  mean 8e-05  slices 315``.
+- a line with the max / mean difference and the slice count; for the
+  MRI head at 256 px: ``max |diff| 0.062  mean 0.0015  slices 647``.
 """
 
 from __future__ import annotations

@@ -13,8 +13,9 @@ You should see:
 - front-to-back and back-to-front pictures that are identical (max
   difference ~1e-15, float64 rounding), and a heatmap of the samples that
   early termination saved, bright where the volume is opaque early;
-- a line such as ``samples 9.1e+06 -> 3.8e+06 with termination 0.99
-  (58 % saved), image change 0.0099 <= 0.01``.
+- a line with both sample totals; for the MRI head at 128 px:
+  ``samples 8.23e+05 -> 3.52e+05 with termination 0.99 (57 % saved),
+  image change 0.01 <= 0.01``.
 """
 
 from __future__ import annotations

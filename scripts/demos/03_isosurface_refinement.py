@@ -11,8 +11,8 @@ the true depth of every pixel is a ray-sphere intersection.
 You should see:
 - the sphere with terraces (refine = 0) beside a smooth one (refine = 4),
   and their depth-error heatmaps (white = 2.5 voxels or more);
-- a line such as ``depth error (voxels) refine 0: mean 1.2 max 5.0;
-  refine 4: mean 0.08 max 0.3``.
+- a line with the mean and max depth error in voxels for refine 0 and 4,
+  the second about 2^4 times smaller (needs mode iso).
 """
 
 from __future__ import annotations

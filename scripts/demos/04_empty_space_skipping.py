@@ -11,8 +11,9 @@ You should see:
 - one image (skipping changes nothing visible) and a samples-per-pixel
   heatmap for ``skipping = "none"`` and for each other method this build
   implements (methods it does not yet implement are listed as such);
-- a line such as ``samples/pixel: none 240.3, hierarchy 61.2 (3.9x fewer,
-  image max diff 0)``.
+- a line with the mean samples per pixel of each method, the ratio to
+  ``none`` and the image difference (which must be ~0); for the MRI head
+  ``none 42.8`` at 128 px, step 0.5.
 """
 
 from __future__ import annotations

@@ -10,7 +10,8 @@ MP4; the progress bar needs ``tqdm`` (the ``progress`` extra).
 You should see:
 - ``frames/frame_000.png`` ... one per step of 360/N degrees, and
   ``05_turntable.mp4`` when imageio-ffmpeg is available;
-- a line such as ``36 frames 256x256, 41.2 ms per frame (mean), mp4 yes``.
+- a line with the frame count and the mean time per frame, e.g.
+  ``24 frames 160x160, 70.3 ms per frame`` on llvmpipe.
 """
 
 from __future__ import annotations
