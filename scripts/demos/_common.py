@@ -104,14 +104,19 @@ def heatmap(values: np.ndarray, vmax: float) -> np.ndarray:
 
 
 def view(scene: glvol.Scene, args: argparse.Namespace) -> None:
-    """Open the viewer on ``scene`` (saved beside the outputs so the viewer loads it)."""
+    """Open the viewer on ``scene`` (saved beside the outputs) and exit with its code.
+
+    The viewer runs as a separate process: under Mesa, a process that has
+    made an EGL context cannot then make a GLX (window) context current
+    (X error BadAccess in glXMakeCurrent).
+    """
     if not args.view:
         return
-    from glvol import viewer
+    import subprocess
 
     path = output(args, "view-scene.toml")
     scene.save(path)
-    sys.exit(viewer.run(path))
+    sys.exit(subprocess.call([sys.executable, "-m", "glvol.cli", "view", str(path)]))
 
 
 def run(main) -> int:  # type: ignore[no-untyped-def]
