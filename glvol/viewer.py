@@ -1,6 +1,8 @@
 """The interactive viewer: ``glvol view SCENE.toml``.
 
-A GLFW window (OpenGL 4.5 core) whose moderngl context is handed to a
+A GLFW window (OpenGL 4.5 core, made with EGL where possible so that it
+can share a process with headless EGL renderers; GLX otherwise) whose
+moderngl context is handed to a
 :class:`~glvol.renderer.Renderer`; the renderer draws the scene into its own
 float framebuffer exactly as ``glvol render`` does, and a small display
 pass (``glsl/display.vert`` / ``display.frag``) shows that image in the
@@ -247,6 +249,19 @@ def _release_leftovers(ctx: moderngl.Context) -> int:
     return leaked
 
 
+class _GlfwLoader:
+    """GL entry points for moderngl from GLFW (eglGetProcAddress for an EGL window context)."""
+
+    def __init__(self, glfw: Any) -> None:
+        self._glfw = glfw
+
+    def load_opengl_function(self, name: str) -> int:
+        return self._glfw.get_proc_address(name) or 0
+
+    def release(self) -> None:
+        """The window owns the context; GLFW destroys it with the window."""
+
+
 class Viewer:
     """One window, its GL context, a :class:`Renderer` on it and the display pass.
 
@@ -276,13 +291,24 @@ class Viewer:
             glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
             glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
             glfw.window_hint(glfw.DOUBLEBUFFER, True)
-            window = glfw.create_window(scene.render.width, scene.render.height, title, None, None)
+            # EGL first: a process may also hold headless EGL renderers, and
+            # under Mesa a GLX context cannot be made current after EGL was
+            # used (X error BadAccess).  Native (GLX) if EGL gives no window.
+            window = None
+            for api in (glfw.EGL_CONTEXT_API, glfw.NATIVE_CONTEXT_API):
+                glfw.window_hint(glfw.CONTEXT_CREATION_API, api)
+                window = glfw.create_window(scene.render.width, scene.render.height, title, None, None)
+                if window:
+                    break
             if not window:
                 raise GlvolError("viewer: cannot create a window with an OpenGL 4.5 core context")
             self._window = window
             glfw.make_context_current(window)
             glfw.swap_interval(0 if scripted else 1)
-            self.ctx = moderngl.create_context(require=450)
+            moderngl.init_context(_GlfwLoader(glfw))
+            self.ctx = moderngl.get_context()
+            if self.ctx.version_code < 450:
+                raise GlvolError(f"viewer: got OpenGL {self.ctx.version_code}, need 450 (4.5 core)")
             # Objects dropped without release() are collected here, so
             # release() can prove that nothing was leaked.
             self.ctx.gc_mode = "context_gc"
@@ -342,6 +368,8 @@ class Viewer:
             return 0
         self._released = True
         leaked = 0
+        if self._window is not None:
+            self._glfw.make_context_current(self._window)  # release in our own context
         if hasattr(self, "ctx"):
             for name in ("_texture", "_vao", "_program"):
                 obj = getattr(self, name, None)
@@ -512,6 +540,7 @@ class Viewer:
     def render_frame(self) -> None:
         """Render (if anything changed) and display one frame; swap buffers."""
         glfw = self._glfw
+        glfw.make_context_current(self._window)  # another context may have been used meanwhile
         start = time.perf_counter()
         coarse = self.moving
         need = self.dirty or (not coarse and not self.full_quality) or self.scripted

@@ -284,3 +284,32 @@ def test_progressive_quality_while_moving(display, tmp_path, renderer, output_di
     stretched = stretch(stretch(coarse, 0), 1)
     expected = np.round(io.linear_to_srgb(stretched) * 255.0).astype(np.int32)
     _compare(shot, expected, output_dir)
+
+
+@pytest.mark.gl
+def test_viewer_and_headless_renderer_share_a_process(display, tmp_path):
+    """A window after (and beside) a headless EGL renderer, in one process.
+
+    With a GLX window context this aborts the process under Mesa (X error
+    BadAccess in glXMakeCurrent), so it runs in a subprocess: the viewer
+    makes its window context with EGL.  The headless renderer must still
+    render the same image afterwards, once its context is current again
+    (``with r.ctx:`` — the window's context was current meanwhile).
+    """
+    (tmp_path / "scene.toml").write_text(SCENE)
+    script = (
+        "import numpy as np, glvol\n"
+        "from glvol.viewer import Viewer\n"
+        "scene = glvol.Scene.load('scene.toml')\n"
+        "r = glvol.Renderer(); before = r.render(scene)\n"
+        "v = Viewer(scene, scripted=True); v.loop(3); leaked = v.release()\n"
+        "with r.ctx:\n    after = r.render(scene)\n"
+        "r.release()\n"
+        "print('leaked', leaked, 'same', bool(np.array_equal(before, after)))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
+    env["DISPLAY"] = display
+    result = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "leaked 0 same True" in result.stdout, result.stdout

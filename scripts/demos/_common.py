@@ -106,9 +106,8 @@ def heatmap(values: np.ndarray, vmax: float) -> np.ndarray:
 def view(scene: glvol.Scene, args: argparse.Namespace) -> None:
     """Open the viewer on ``scene`` (saved beside the outputs) and exit with its code.
 
-    The viewer runs as a separate process: under Mesa, a process that has
-    made an EGL context cannot then make a GLX (window) context current
-    (X error BadAccess in glXMakeCurrent).
+    The viewer runs as a separate process, so the demo's headless context
+    and the window never meet (see docs/viewer.md, "Window context").
     """
     if not args.view:
         return
