@@ -438,7 +438,11 @@ def _read_dicom(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, floa
         import pydicom
     except ImportError:
         raise _missing_extra(path, "DICOM", "pydicom") from None
-    files = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith(".")) if path.is_dir() else [path]
+    if path.is_dir():  # every file but hidden ones and a DICOMDIR index
+        files = sorted(p for p in path.iterdir()
+                       if p.is_file() and not p.name.startswith(".") and p.name.upper() != "DICOMDIR")
+    else:
+        files = [path]
     if not files:
         raise VolumeError(f"{path}: empty folder, expected a DICOM series")
     datasets = []

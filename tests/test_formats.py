@@ -403,3 +403,32 @@ def test_pydicom_multiframe_dose_volume():
     expected = ds.pixel_array * float(ds.DoseGridScaling)  # offsets increase: frame order kept
     np.testing.assert_allclose(data, expected[:, ::-1, ::-1], rtol=1e-6)
     assert spacing == pytest.approx((10.0, 10.0, 5.0))
+
+
+@pytest.mark.parametrize("values, dtype", [
+    ((0, 200), np.uint8), ((-5, 1000), np.int16), ((0, 60000), np.uint16), ((-1, 100000), np.float32),
+])
+def test_wide_integer_types_map_to_storable_ones_without_loss(tmp_path, values, dtype):
+    data = np.zeros((3, 4, 5), np.int32)
+    data[0, 0, 0], data[-1, -1, -1] = values
+    nibabel.save(nibabel.Nifti1Image(data, np.eye(4)), tmp_path / "v.nii")
+    out, _ = io.read_volume(tmp_path / "v.nii")
+    assert out.dtype == dtype
+    np.testing.assert_array_equal(out, data.transpose(2, 1, 0))
+
+
+def test_integers_beyond_float32_precision_are_refused(tmp_path):
+    data = np.zeros((3, 4, 5), np.int32)
+    data[0, 0, 0] = 2**25 + 1
+    nibabel.save(nibabel.Nifti1Image(data, np.eye(4)), tmp_path / "v.nii")
+    with pytest.raises(VolumeError, match="do not fit uint16/int16 or float32 exactly"):
+        io.read_volume(tmp_path / "v.nii")
+
+
+def test_dicomdir_index_is_ignored(tmp_path, world):
+    stored = world[:, ::-1, ::-1]
+    for k in range(NZ):
+        _dicom_slice(tmp_path / f"{k}.dcm", stored[k], (0.0, 0.0, k * 2.0))
+    (tmp_path / "DICOMDIR").write_bytes(b"index")
+    out, _ = io.read_volume(tmp_path)
+    np.testing.assert_array_equal(out, world.astype(np.int16) - 1024)
