@@ -250,16 +250,28 @@ def _release_leftovers(ctx: moderngl.Context) -> int:
 
 
 class _GlfwLoader:
-    """GL entry points for moderngl from GLFW (eglGetProcAddress for an EGL window context)."""
+    """moderngl's loader for the window context: GL entry points from GLFW
+    (eglGetProcAddress for an EGL window context), and ``with ctx:`` /
+    ``ctx.__enter__()`` (what Renderer.make_current calls) makes the window's
+    context current."""
 
-    def __init__(self, glfw: Any) -> None:
+    def __init__(self, glfw: Any, window: Any) -> None:
         self._glfw = glfw
+        self._window = window
 
     def load_opengl_function(self, name: str) -> int:
         return self._glfw.get_proc_address(name) or 0
 
+    def __enter__(self) -> None:
+        if self._window is not None:
+            self._glfw.make_context_current(self._window)
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
     def release(self) -> None:
         """The window owns the context; GLFW destroys it with the window."""
+        self._window = None
 
 
 class Viewer:
@@ -305,7 +317,7 @@ class Viewer:
             self._window = window
             glfw.make_context_current(window)
             glfw.swap_interval(0 if scripted else 1)
-            moderngl.init_context(_GlfwLoader(glfw))
+            moderngl.init_context(_GlfwLoader(glfw, window))
             self.ctx = moderngl.get_context()
             if self.ctx.version_code < 450:
                 raise GlvolError(f"viewer: got OpenGL {self.ctx.version_code}, need 450 (4.5 core)")
