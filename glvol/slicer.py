@@ -21,11 +21,11 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from .errors import GlvolError, UnsupportedError
-from .features import features_for
+from .errors import GlvolError, ShaderError, UnsupportedError
+from .features import Features, features_for
 from .renderer import Renderer, camera_uniforms
 from .scene import Scene
-from .shaders import glsl_dir
+from .shaders import assemble, describe_compile_error, glsl_dir
 
 _EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
@@ -77,12 +77,7 @@ class SliceRenderer:
 
     def __init__(self, renderer: Renderer) -> None:
         self.renderer = renderer
-        ctx = renderer.ctx
-        root = glsl_dir()
-        self._program = ctx.program(
-            vertex_shader=(root / "slices.vert").read_text(encoding="utf-8"),
-            fragment_shader=(root / "slices.frag").read_text(encoding="utf-8"),
-        )
+        self._programs: dict[Features, moderngl.Program] = {}
         self._vbo: moderngl.Buffer | None = None
         self._vao: moderngl.VertexArray | None = None
         self._fbo: moderngl.Framebuffer | None = None
@@ -98,15 +93,28 @@ class SliceRenderer:
             # moderngl re-binds "the bound framebuffer" whenever it creates
             # one; that must not be our deleted one, so bind framebuffer 0.
             self.renderer.ctx.detect_framebuffer(0).use()
-        for obj in (self._vao, self._vbo, self._fbo, self._color, self._program):
+        for obj in (self._vao, self._vbo, self._fbo, self._color, *self._programs.values()):
             if obj is not None:
                 obj.release()
+        self._programs.clear()
 
     def __enter__(self) -> SliceRenderer:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+    def program(self, features: Features) -> moderngl.Program:
+        """The slice program for ``features`` (filter, mode dvr), cached."""
+        if features not in self._programs:
+            vertex = (glsl_dir() / "slices.vert").read_text(encoding="utf-8")
+            fragment = assemble("slices.frag", features)
+            try:
+                self._programs[features] = self.renderer.ctx.program(vertex_shader=vertex, fragment_shader=fragment.text)
+            except moderngl.Error as exc:
+                sources = {"fragment": fragment}
+                raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
+        return self._programs[features]
 
     def render(self, scene: Scene) -> np.ndarray:
         """(H, W, 4) float32 premultiplied linear RGBA, row 0 at the top."""
@@ -115,9 +123,13 @@ class SliceRenderer:
         if scene.render.mode != "dvr":
             raise UnsupportedError(f"slice renderer: only mode 'dvr', got {scene.render.mode!r}")
         ctx = self.renderer.ctx
+        if hasattr(self.renderer, "make_current"):
+            self.renderer.make_current()
         features = features_for(scene)
+        program = self.program(features)
         volume_tex = self.renderer._upload_volume(scene.volume)
-        volume_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        linear = features.filter == "linear"
+        volume_tex.filter = (moderngl.LINEAR, moderngl.LINEAR) if linear else (moderngl.NEAREST, moderngl.NEAREST)
         tf_tex, tf_a, tf_b = self.renderer._upload_tf(scene, features)
         vertices, self.slice_count = slice_polygons(scene)
         if self._vao is not None:
@@ -137,7 +149,9 @@ class SliceRenderer:
         values = {
             "u_view_projection": uniforms["u_view_projection"],
             "u_inv_extent": tuple(1.0 / scene.volume.extent),
+            "u_volume_size": scene.volume.size_xyz,
             "u_tf_map": (tf_a, tf_b),
+            "u_tf_last": scene.render.tf_resolution - 1,
             "u_eye": scene.camera.eye,
             "u_forward": tuple(f),
             "u_orthographic": int(scene.camera.projection == "orthographic"),
@@ -145,8 +159,8 @@ class SliceRenderer:
             "u_tf": 1,
         }
         for name, value in values.items():
-            if name in self._program:
-                self._program[name].value = value
+            if name in program:
+                program[name].value = value
         fbo = self._fbo
         assert fbo is not None
         fbo.use()
@@ -154,7 +168,7 @@ class SliceRenderer:
         fbo.clear(0.0, 0.0, 0.0, 0.0)
         if len(vertices):
             self._vbo = ctx.buffer(vertices.tobytes())
-            self._vao = ctx.vertex_array(self._program, [(self._vbo, "3f", "in_position")])
+            self._vao = ctx.vertex_array(program, [(self._vbo, "3f", "in_position")])
             volume_tex.use(0)
             tf_tex.use(1)
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
