@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import os
 import tempfile
 import tomllib
@@ -517,9 +518,9 @@ def _toml_value(value: Any) -> str:
     """One TOML value: bool, int, float (repr, so it reads back bit-exact), str, array."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
+    if isinstance(value, numbers.Integral):
         return str(int(value))
-    if isinstance(value, (float, np.floating)):
+    if isinstance(value, numbers.Real):
         v = float(value)
         if not math.isfinite(v):
             raise SceneError(f"scene writer: cannot write the non-finite number {v}")
@@ -608,6 +609,8 @@ def save_scene(scene: Scene, path: str | Path) -> Path:
     if not folder.is_dir():
         raise SceneError(f"{path}: output folder {folder} does not exist")
     if scene.source is None:
+        import numpy as np
+
         array_path = path.with_name(path.stem + ".volume.npy")
         np.save(array_path, scene.volume.data, allow_pickle=False)
         scene = scene.replace(source=VolumeSource(path=array_path))
