@@ -654,10 +654,9 @@ class Viewer:
     def _update_title(self, coarse: bool) -> None:
         r = self.scene.render
         parts = [f"glvol {r.mode}", f"{r.width}x{r.height}", f"step {r.step:.3g}"]
+        parts.append(f"tf {self._tf_names[self._tf_index]}")
         if r.mode == "iso" and self.scene.isos:
             parts.append(f"iso {self.scene.isos[0].value:.4g}")
-        else:
-            parts.append(f"tf {self._tf_names[self._tf_index]}")
         parts += [f"skip {r.skipping}", f"shading {'on' if r.shading else 'off'}",
                   f"{self.frame_ms:.1f} ms" + (" (coarse)" if coarse else "")]
         title = " | ".join(parts + [m for m in (self.message, self.status) if m])

@@ -24,7 +24,7 @@ import pytest
 from glvol import io, viewer
 from glvol.camera import Camera
 from glvol.errors import GlvolError
-from glvol.scene import Scene
+from glvol.scene import IsoSurface, Scene
 
 from .conftest import CI
 
@@ -256,10 +256,14 @@ def test_modes_presets_and_unsupported_settings_keep_running(display, tmp_path, 
     assert "skip none" in title
     assert "tf scene" in title
     assert title.startswith("glvol iso") or ("glvol average" in title and "not implemented" in title), title
+    base = Scene.load(tmp_path / "scene.toml").with_render(skipping="none", shading="shading on" in title)
     if title.startswith("glvol average"):
-        base = Scene.load(tmp_path / "scene.toml")
-        expected = base.with_render(mode="average", skipping="none", shading="shading on" in title)
-        _compare(shot, _expected_pixels(renderer, expected), output_dir)
+        expected = base.with_render(mode="average")
+    else:  # iso at mid-range, the viewer's default surface
+        lo, hi = base.volume.value_range
+        expected = base.replace(isos=(IsoSurface(0.5 * (lo + hi)),)).with_render(mode="iso")
+        assert f"iso {0.5 * (lo + hi):.4g}" in title
+    _compare(shot, _expected_pixels(renderer, expected), output_dir)
 
 
 @pytest.mark.gl
