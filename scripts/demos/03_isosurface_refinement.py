@@ -12,7 +12,8 @@ You should see:
 - the sphere with terraces (refine = 0) beside a smooth one (refine = 4),
   and their depth-error heatmaps (white = 2.5 voxels or more);
 - a line with the mean and max depth error in voxels for refine 0 and 4,
-  the second about 2^4 times smaller (needs mode iso).
+  e.g. ``refine 0: mean 1.19 max 2.54; refine 4: mean 0.0792 max 0.249``
+  (about 2^4 times smaller; needs mode iso).
 """
 
 from __future__ import annotations
@@ -54,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         for refine in (0, 4):
             colour, depth = renderer.render(base.with_render(refine=refine), depth=True)
             both = np.isfinite(truth) & np.isfinite(depth)
-            error = np.where(both, np.abs(depth - truth), 0.0)
+            with np.errstate(invalid="ignore"):  # inf - inf where both miss
+                error = np.where(both, np.abs(depth - truth), 0.0)
             images.append(colour)
             errors.append(error)
             line.append(f"refine {refine}: mean {error[both].mean():.3g} max {error[both].max():.3g}")
