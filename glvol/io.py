@@ -454,7 +454,8 @@ def _read_dicom(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, floa
         datasets.append((file, ds))
     series = {str(ds.get("SeriesInstanceUID", "")) for _, ds in datasets}
     if len(series) > 1:
-        raise VolumeError(f"{path}: {len(series)} DICOM series in one folder ({', '.join(sorted(series))}); expected one")
+        names = ", ".join(sorted(series))
+        raise VolumeError(f"{path}: {len(series)} DICOM series in one folder ({names}); expected one")
 
     def need(file: Path, ds: Any, key: str) -> Any:
         value = ds.get(key)

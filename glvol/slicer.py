@@ -110,10 +110,11 @@ class SliceRenderer:
             vertex = (glsl_dir() / "slices.vert").read_text(encoding="utf-8")
             fragment = assemble("slices.frag", features)
             try:
-                self._programs[features] = self.renderer.ctx.program(vertex_shader=vertex, fragment_shader=fragment.text)
+                program = self.renderer.ctx.program(vertex_shader=vertex, fragment_shader=fragment.text)
             except moderngl.Error as exc:
                 sources = {"fragment": fragment}
                 raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
+            self._programs[features] = program
         return self._programs[features]
 
     def render(self, scene: Scene) -> np.ndarray:

@@ -293,9 +293,11 @@ class Viewer:
         glfw.ERROR_REPORTING = "ignore"
         if not glfw.init():
             description = glfw.get_error()[1] if hasattr(glfw, "get_error") else None
+            if isinstance(description, bytes):
+                description = description.decode(errors="replace")
             raise GlvolError(
                 "viewer: cannot initialise GLFW (no display? set DISPLAY or run under xvfb-run)"
-                + (f": {description.decode() if isinstance(description, bytes) else description}" if description else "")
+                + (f": {description}" if description else "")
             )
         try:
             glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 4)

@@ -107,7 +107,8 @@ def test_nrrd_detached_header_big_endian_int16(tmp_path, world):
 
 
 def test_nrrd_malformed(tmp_path):
-    (tmp_path / "bad.nrrd").write_bytes(b"NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\nencoding: raw\n\n" + b"\0" * 10)
+    header = b"NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\nencoding: raw\n\n"
+    (tmp_path / "bad.nrrd").write_bytes(header + b"\0" * 10)
     with pytest.raises(VolumeError, match=r"bad\.nrrd: malformed NRRD"):
         io.read_volume(tmp_path / "bad.nrrd")
     (tmp_path / "junk.nrrd").write_bytes(b"this is not a nrrd file")

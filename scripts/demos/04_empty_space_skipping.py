@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         summary.append(f"{method} {out.steps.mean():.1f} ({ratio:.2g}x fewer, image max diff {diff:.2g})")
     io.write_image(output(args, "04_image.png"), none.color)
     io.write_image(output(args, "04_empty_space_skipping.png"), side_by_side(*pictures))
-    print(f"04 {name}: samples/pixel: " + ", ".join(summary) + (f"; not in this build: {', '.join(notes)}" if notes else ""))
+    missing = f"; not in this build: {', '.join(notes)}" if notes else ""
+    print(f"04 {name}: samples/pixel: " + ", ".join(summary) + missing)
     view(scene, args)
     return 0
 
