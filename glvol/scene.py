@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import synthetic
 from .camera import PROJECTIONS, Camera
 from .errors import GlvolError, SceneError
