@@ -9,10 +9,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+import os
+import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from . import synthetic
 from .camera import PROJECTIONS, Camera
@@ -26,6 +31,7 @@ ACCUMULATIONS = ("plain", "log")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
 AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
+SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
 MAX_ISOS = 16    # [[iso]] entries (glvol.features.MAX_COUNTS)
 MAX_LIGHTS = 8   # [[light]] entries
@@ -58,6 +64,9 @@ class RenderSettings:
     skipping: str = "auto"
     shading: bool = False
     shadows: bool = False
+    shadow_method: str = "rays"
+    occlusion: bool = False
+    occlusion_radius: float = 4.0
     aov: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -66,6 +75,7 @@ class RenderSettings:
         _choice("[render] skipping", self.skipping, SKIPPING)
         _choice("[render] accumulation", self.accumulation, ACCUMULATIONS)
         _choice("[render] refine_method", self.refine_method, REFINE_METHODS)
+        _choice("[render] shadow_method", self.shadow_method, SHADOW_METHODS)
         for key in ("width", "height"):
             v = getattr(self, key)
             if not (_is_int(v) and 1 <= v <= MAX_IMAGE_SIDE):
@@ -81,7 +91,11 @@ class RenderSettings:
         if self.background is not None:
             bg = _color("[render] background", self.background)
             object.__setattr__(self, "background", bg)
-        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "adaptive"):
+        if not (_is_num(self.occlusion_radius) and 0 < self.occlusion_radius <= 1e6):
+            raise SceneError(
+                f"[render] occlusion_radius: expected a number > 0 (voxels), got {self.occlusion_radius!r}"
+            )
+        for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion", "adaptive"):
             if not isinstance(getattr(self, key), bool):
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
         if self.preintegrated is True and self.mode != "dvr":
@@ -141,17 +155,68 @@ class ClipPlane:
 
 
 @dataclass(frozen=True)
+class CropBox:
+    """Keeps the world-space box ``min <= p <= max`` (SPEC extension ``[crop]``)."""
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        lo, hi = _vec3("[crop] min", self.min), _vec3("[crop] max", self.max)
+        for axis, a, b in zip("xyz", lo, hi, strict=True):
+            if not a < b:
+                raise SceneError(f"[crop] min/max: expected min < max along {axis}, got {a} and {b}")
+        object.__setattr__(self, "min", lo)
+        object.__setattr__(self, "max", hi)
+
+    def planes(self) -> tuple[ClipPlane, ...]:
+        """The six clip planes whose kept half-spaces intersect to this box."""
+        out = []
+        for axis in range(3):
+            n = [0.0, 0.0, 0.0]
+            n[axis] = 1.0
+            out.append(ClipPlane(tuple(n), self.max[axis]))  # x <= max
+            n = [0.0, 0.0, 0.0]
+            n[axis] = -1.0
+            out.append(ClipPlane(tuple(n), -self.min[axis]))  # -x <= -min
+        return tuple(out)
+
+
+IDENTITY = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
 class MeshSpec:
-    """An opaque triangle mesh file (PLY/OBJ) in world units."""
+    """An opaque triangle mesh file (PLY/OBJ) in world units.
+
+    ``transform`` is a row-major 4x4 affine matrix applied to the file's
+    vertices (``p_world = M @ [p, 1]``); its last row must be ``0 0 0 1``.
+    """
 
     path: Path
     color: tuple[float, float, float] = (1.0, 1.0, 1.0)
     shading: bool = True
+    transform: tuple[tuple[float, float, float, float], ...] = IDENTITY
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "color", _color("[[mesh]] color", self.color))
         if not isinstance(self.shading, bool):
             raise SceneError(f"[[mesh]] shading: expected true or false, got {self.shading!r}")
+        m = self.transform
+        try:
+            rows = tuple(tuple(row) for row in m)
+        except TypeError:
+            rows = ()
+        if len(rows) != 4 or not all(
+            len(row) == 4 and all(_is_num(x) and math.isfinite(x) for x in row) for row in rows
+        ):
+            raise SceneError(f"[[mesh]] transform: expected 4 rows of 4 finite numbers, got {m!r}")
+        rows = tuple(tuple(float(x) for x in row) for row in rows)
+        if rows[3] != (0.0, 0.0, 0.0, 1.0):
+            raise SceneError(f"[[mesh]] transform: the last row must be [0, 0, 0, 1], got {list(rows[3])}")
+        if abs(float(np.linalg.det(np.array(rows)[:3, :3]))) < 1e-12:
+            raise SceneError("[[mesh]] transform: the 3x3 part is singular")
+        object.__setattr__(self, "transform", rows)
 
 
 @dataclass(frozen=True)
@@ -162,6 +227,7 @@ class VolumeSource:
     synthetic: str | None = None
     size: int | None = None
     options: tuple[tuple[str, Any], ...] = ()
+    nonfinite: str = "error"
 
 
 @dataclass(frozen=True)
@@ -178,6 +244,8 @@ class Scene:
     camera : Camera
     isos, lights, clips, meshes : tuples
         ``[[iso]]``, ``[[light]]``, ``[[clip]]``, ``[[mesh]]`` entries.
+    crop : CropBox or None
+        ``[crop]``: keep only the part of the volume inside this world box.
     """
 
     volume: Volume
@@ -188,6 +256,7 @@ class Scene:
     lights: tuple[Light, ...] = ()
     clips: tuple[ClipPlane, ...] = ()
     meshes: tuple[MeshSpec, ...] = ()
+    crop: CropBox | None = None
     source: VolumeSource | None = None
     path: Path | None = None
 
@@ -205,6 +274,17 @@ class Scene:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
         if len(self.lights) > MAX_LIGHTS:
             raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
+        from .features import MAX_CLIP_PLANES
+
+        if len(self.all_clip_planes) > MAX_CLIP_PLANES:
+            raise SceneError(
+                f"[[clip]]: at most {MAX_CLIP_PLANES} planes ([crop] counts 6), got {len(self.all_clip_planes)}"
+            )
+
+    @property
+    def all_clip_planes(self) -> tuple[ClipPlane, ...]:
+        """``[[clip]]`` planes followed by the six planes of ``[crop]``, if any."""
+        return self.clips + (self.crop.planes() if self.crop is not None else ())
 
     @property
     def world_step(self) -> float:
@@ -229,6 +309,16 @@ class Scene:
     def load(cls, path: str | Path) -> Scene:
         """Read and validate a TOML scene file; errors name the file and the key."""
         return load_scene(path)
+
+    def save(self, path: str | Path) -> Path:
+        """Write this scene as a TOML file that :meth:`load` reads back to the same render.
+
+        The volume is referenced by its source (file path, relative to the
+        new file's folder where possible, or synthetic name); a scene built
+        in code from an array gets the array written beside it as
+        ``<stem>.volume.npy``.  Returns the path written.
+        """
+        return save_scene(self, path)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -329,7 +419,7 @@ class _Table:
 
 
 _REQUIRED = object()
-_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh")
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop")
 
 
 def _kwargs(**values: Any) -> dict[str, Any]:
@@ -415,6 +505,9 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             skipping=r.string("skipping"),
             shading=r.boolean("shading"),
             shadows=r.boolean("shadows"),
+            shadow_method=r.string("shadow_method"),
+            occlusion=r.boolean("occlusion"),
+            occlusion_radius=r.number("occlusion_radius"),
             aov=tuple(aov) if aov is not None else None,
         )
     )
@@ -468,14 +561,22 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         mesh_path = _resolve(base_dir, t.string("path", _REQUIRED))
         if not mesh_path.is_file():
             raise SceneError(f"[[mesh]] path: file not found: {mesh_path}")
+        transform = t.array("transform")
         meshes.append(MeshSpec(**_kwargs(
             path=mesh_path, color=tuple(col) if col is not None else None, shading=t.boolean("shading"),
+            transform=transform,
         )))
         t.done()
+    crop = None
+    if "crop" in doc:
+        t = _Table(doc["crop"], "[crop]")
+        lo, hi = t.array("min", _REQUIRED), t.array("max", _REQUIRED)
+        t.done()
+        crop = CropBox(_vec3("[crop] min", lo), _vec3("[crop] max", hi))
     return Scene(
         volume=volume, transfer=transfer, render=render, camera=camera,
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
-        source=source, path=path,
+        crop=crop, source=source, path=path,
     )
 
 
@@ -505,7 +606,7 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         v.done()
         data = synthetic.make(name, size)
         vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}")
-        return vol, VolumeSource(synthetic=name, size=size)
+        return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
     file_path = _resolve(base_dir, v.string("path"))
     options = io.read_options_from_table(v)
     v.done()
@@ -513,5 +614,121 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
     vol = Volume(
         data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
     )
-    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())))
+    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite)
 
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _toml_value(value: Any) -> str:
+    """One TOML value: bool, int, float (repr, so it reads back bit-exact), str, array."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        v = float(value)
+        if not math.isfinite(v):
+            raise SceneError(f"scene writer: cannot write the non-finite number {v}")
+        text = repr(v)
+        return text if any(c in text for c in ".en") else text + ".0"
+    if isinstance(value, (str, Path)):
+        text = str(value)
+        escaped = "".join(
+            {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r"}.get(c, c)
+            if c in '\\"\n\t\r' or ord(c) >= 0x20 and ord(c) != 0x7F
+            else f"\\u{ord(c):04x}"
+            for c in text
+        )
+        return f'"{escaped}"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise SceneError(f"scene writer: cannot write a value of type {type(value).__name__}")
+
+
+def _toml_table(header: str, items: list[tuple[str, Any]]) -> str:
+    lines = [header]
+    lines += [f"{key} = {_toml_value(value)}" for key, value in items if value is not None]
+    return "\n".join(lines) + "\n"
+
+
+def scene_to_toml(scene: Scene, path: str | Path) -> str:
+    """The TOML text of ``scene`` as it would be saved to ``path`` (see :meth:`Scene.save`).
+
+    Every ``[render]`` field is written, so the file does not depend on
+    defaults; a volume without a source raises :class:`SceneError`.
+    """
+    path = Path(path)
+    source = scene.source
+    if source is None:
+        raise SceneError(f"{path}: the scene's volume has no source file (built in code); use Scene.save")
+    volume: list[tuple[str, Any]] = []
+    if source.synthetic is not None:
+        volume += [("synthetic", source.synthetic), ("size", source.size)]
+    else:
+        assert source.path is not None
+        volume_path = Path(source.path).resolve()
+        folder = path.resolve().parent
+        try:
+            written: Any = Path(os.path.relpath(volume_path, folder)).as_posix()
+        except ValueError:  # another drive (Windows)
+            written = str(volume_path)
+        volume.append(("path", written))
+        volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
+    volume.append(("spacing", list(scene.volume.spacing)))
+    if source.nonfinite != "error":
+        volume.append(("nonfinite", source.nonfinite))
+    parts = [_toml_table("[volume]", volume)]
+    if scene.transfer is not None:
+        tf = scene.transfer
+        points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
+        parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
+    r = scene.render
+    parts.append(_toml_table("[render]", [
+        (f.name, list(getattr(r, f.name)) if isinstance(getattr(r, f.name), tuple) else getattr(r, f.name))
+        for f in dataclasses.fields(r)
+    ]))
+    cam = scene.camera
+    camera = [("eye", list(cam.eye)), ("target", list(cam.target)), ("up", list(cam.up)),
+              ("projection", cam.projection)]
+    camera.append(("fov", cam.fov) if cam.projection == "perspective" else ("ortho_height", cam.ortho_height))
+    parts.append(_toml_table("[camera]", camera))
+    for iso in scene.isos:
+        parts.append(_toml_table("[[iso]]", [("value", iso.value), ("color", list(iso.color)),
+                                             ("opacity", iso.opacity)]))
+    for light in scene.lights:
+        parts.append(_toml_table("[[light]]", [("direction", list(light.direction)),
+                                               ("color", list(light.color)), ("intensity", light.intensity)]))
+    for clip in scene.clips:
+        parts.append(_toml_table("[[clip]]", [("normal", list(clip.normal)), ("offset", clip.offset)]))
+    for mesh in scene.meshes:
+        parts.append(_toml_table("[[mesh]]", [("path", str(Path(mesh.path).resolve())),
+                                              ("color", list(mesh.color)), ("shading", mesh.shading)]))
+    return "# glvol scene\n" + "\n".join(parts)
+
+
+def save_scene(scene: Scene, path: str | Path) -> Path:
+    """Write ``scene`` to ``path`` (TOML, written to a temporary name and renamed)."""
+
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise SceneError(f"{path}: output folder {folder} does not exist")
+    if scene.source is None:
+        import numpy as np
+
+        array_path = path.with_name(path.stem + ".volume.npy")
+        np.save(array_path, scene.volume.data, allow_pickle=False)
+        scene = scene.replace(source=VolumeSource(path=array_path))
+    text = scene_to_toml(scene, path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".toml", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -15,7 +15,9 @@
 // SHADING: the TF colour is Blinn-Phong shaded (lib/shading.glsl) with the
 // normal -normalize(grad v), blended in by w = min(1, |grad v| / u_shading_gradient)
 // so that homogeneous regions (noise-dominated gradients) keep their TF colour.
-// (Not with PREINTEGRATED: the renderer refuses the combination.)
+// Shadows and ambient occlusion scale a sample's colour (lib/shadows.glsl,
+// lib/occlusion.glsl); they exist only in programs of scenes that ask.
+// (SHADING, SHADOWS, OCCLUSION: not with PREINTEGRATED; the renderer refuses.)
 
 #if PREINTEGRATED
 #include "lib/preintegration.glsl"
@@ -24,6 +26,12 @@
 #include "lib/gradient.glsl"
 #include "lib/shading.glsl"
 uniform float u_shading_gradient;   // |grad v| (texel units per world unit) of full shading
+#endif
+#if SHADOWS
+#include "lib/shadows.glsl"
+#endif
+#if OCCLUSION
+#include "lib/occlusion.glsl"
 #endif
 
 struct ModeState {
@@ -87,6 +95,21 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
         float weight = min(1.0, length(g) / u_shading_gradient);
         vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
         c.rgb = mix(c.rgb, shade(c.rgb, p, surface_normal(g, view), view), weight);
+    }
+#endif
+#if SHADOWS || OCCLUSION
+    if (c.a > 0.0) {
+        vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
+#if SHADOWS
+        if (EFFECT_ON(EFFECT_SHADOWS)) {
+            c.rgb *= light_transmittance(p, tc);
+        }
+#endif
+#if OCCLUSION
+        if (EFFECT_ON(EFFECT_OCCLUSION)) {
+            c.rgb *= ambient_occlusion(p);
+        }
+#endif
     }
 #endif
 #endif
