@@ -26,7 +26,8 @@ from .transfer import TransferFunction, validate_points
 from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
-FILTERS = ("nearest", "linear", "linear-exact", "cubic")
+FILTERS = ("nearest", "linear", "linear-exact", "cubic", "catmull-rom")
+ACCUMULATIONS = ("plain", "log")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
 AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
@@ -58,6 +59,7 @@ class RenderSettings:
     tf_resolution: int = 4096
     opacity_correction: bool = True
     preintegrated: bool = False
+    accumulation: str = "plain"
     jitter: bool = False
     skipping: str = "auto"
     shading: bool = False
@@ -71,6 +73,7 @@ class RenderSettings:
         _choice("[render] mode", self.mode, MODES)
         _choice("[render] filter", self.filter, FILTERS)
         _choice("[render] skipping", self.skipping, SKIPPING)
+        _choice("[render] accumulation", self.accumulation, ACCUMULATIONS)
         _choice("[render] refine_method", self.refine_method, REFINE_METHODS)
         _choice("[render] shadow_method", self.shadow_method, SHADOW_METHODS)
         for key in ("width", "height"):
@@ -95,6 +98,12 @@ class RenderSettings:
         for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion", "adaptive"):
             if not isinstance(getattr(self, key), bool):
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
+        if self.preintegrated is True and self.mode != "dvr":
+            raise SceneError(f"[render] preintegrated: only mode \"dvr\" uses it, got mode {self.mode!r}")
+        if self.accumulation != "plain" and self.mode != "dvr":
+            raise SceneError(
+                f"[render] accumulation: only mode \"dvr\" composites, got mode {self.mode!r}"
+            )
         aov = tuple(self.aov)
         for index, name in enumerate(aov):
             _choice(f"[render] aov[{index}]", name, AOVS)
@@ -491,6 +500,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             tf_resolution=r.integer("tf_resolution"),
             opacity_correction=r.boolean("opacity_correction"),
             preintegrated=r.boolean("preintegrated"),
+            accumulation=r.string("accumulation"),
             jitter=r.boolean("jitter"),
             skipping=r.string("skipping"),
             shading=r.boolean("shading"),
