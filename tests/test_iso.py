@@ -265,10 +265,14 @@ def test_degenerate_gradient_gives_a_defined_colour(renderer):
     assert np.all(ref.normal == 0.0)
 
 
-def test_silhouettes_have_no_nan_and_no_speckles(renderer):
+@pytest.mark.parametrize(("step", "method", "adaptive"), [
+    (1.0, "bisection", False), (3.0, "secant", False), (3.0, "bisection", True),
+])
+def test_silhouettes_have_no_nan_and_no_speckles(renderer, step, method, adaptive):
     """Grazing rays at the sphere's rim: finite everywhere, and no pixel differs
     from all eight neighbours by more than 0.25 (a lone black/white speckle)."""
-    scene = sphere_scene(1.0, 4, image=64).replace(camera=Camera(eye=(30, 20, 45), fov=40.0))
+    scene = sphere_scene(step, 4, image=64, refine_method=method, adaptive=adaptive)
+    scene = scene.replace(camera=Camera(eye=(30, 20, 45), fov=40.0))
     scene = scene.with_render(background=(0.0, 0.0, 0.0))
     image = renderer.render(scene)
     assert np.all(np.isfinite(image))

@@ -22,9 +22,12 @@ from ..scene import IsoSurface, RenderSettings, Scene
 from ..volume import Volume
 from .common import format_table, time_frames, write_csv
 
+PASSES = 2
 
-def bench_scene(n: int, image: int, step: float, refine: int, method: str, adaptive: bool) -> Scene:
-    volume = Volume(synthetic.sphere(n), name=f"sphere {n}^3")
+
+def bench_scene(volume: Volume, image: int, step: float, refine: int, method: str, adaptive: bool) -> Scene:
+    """The sphere seen obliquely, orthographic, filling most of the image."""
+    n = volume.shape[0]
     camera = Camera(eye=(1.5 * n, 1.1 * n, 2.2 * n), projection="orthographic", ortho_height=0.95 * n)
     settings = RenderSettings(mode="iso", width=image, height=image, step=step, refine=refine,
                               refine_method=method, adaptive=adaptive)
@@ -52,14 +55,21 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     rows = []
     with Renderer(backend) as renderer:
         device = renderer.ctx.info["GL_RENDERER"]
+        volume = Volume(synthetic.sphere(n), name=f"sphere {n}^3")
         for step in steps:
             configs = [(r, m, False) for m in ("bisection", "secant") for r in refines]
             configs += [(4, "bisection", True), (4, "secant", True)]
-            for refine, method, adaptive in configs:
-                scene = bench_scene(n, image, step, refine, method, adaptive)
+            scenes = [bench_scene(volume, image, step, *c) for c in configs]
+            # two interleaved passes, best median kept: a shared machine's load
+            # drifts, and interleaving spreads it over all configurations
+            ms_best = [float("inf")] * len(scenes)
+            for _ in range(PASSES):
+                for index, scene in enumerate(scenes):
+                    ms = time_frames(lambda s=scene: renderer.render(s), renderer.ctx, repeats=3)
+                    ms_best[index] = min(ms_best[index], ms)
+            for (refine, method, adaptive), scene, ms in zip(configs, scenes, ms_best, strict=True):
                 _, depth = renderer.render(scene, depth=True)
                 err_max, err_mean = depth_error(scene, depth)
-                ms = time_frames(lambda s=scene: renderer.render(s), renderer.ctx)
                 rows.append({
                     "volume": f"{n}^3", "image": f"{image}^2", "step": step, "method": method,
                     "refine": refine, "adaptive": adaptive, "ms_per_frame": ms,
@@ -68,7 +78,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 print(f"  step {step} {method} refine {refine} adaptive {adaptive}: {ms:.1f} ms, "
                       f"error max {err_max:.4f} mean {err_mean:.4f} voxel", flush=True)
             # the reconstruction limit at this step (reference, small image: it is numpy)
-            small = bench_scene(n, 64, step, 0, "bisection", False)
+            small = bench_scene(volume, 64, step, 0, "bisection", False)
             _, ref_depth = reference.render(small, depth=True)
             err_max, err_mean = depth_error(small, ref_depth)
             rows.append({
