@@ -32,3 +32,13 @@ def test_bench_render_quick_writes_csv(tmp_path, renderer):
 def test_unknown_bench_suite_is_a_one_line_error(capsys, tmp_path):
     assert cli.main(["bench", "nonsense", "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_bench_iso_quick_writes_csv(tmp_path, renderer):
+    assert cli.main(["bench", "iso", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "iso.csv")))
+    timed = [r for r in rows if not r["method"].startswith("limit")]  # the reference row has no time
+    assert timed and all(float(r["ms_per_frame"]) > 0 for r in timed)
+    # refinement buys accuracy at the same base step
+    err = {(r["step"], r["method"], r["refine"], r["adaptive"]): float(r["depth_err_max_vox"]) for r in timed}
+    assert err[("4.0", "bisection", "8", "False")] < 0.1 * err[("4.0", "bisection", "0", "False")]
