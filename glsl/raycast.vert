@@ -13,5 +13,11 @@ uniform vec3 u_proxy_half;               // E/2 grown by about a pixel, world un
 // a fragment, and the rasterizer's tie rule drops pixel centres that lie
 // exactly on a right or top edge.  Extra fragments find no box and stay empty.
 void main() {
+#if MESH
+    // A mesh may cover pixels outside the box: every pixel runs, through one
+    // screen-filling triangle (vertex ids 0, 1, 2; no attributes).
+    gl_Position = vec4(gl_VertexID == 1 ? 3.0 : -1.0, gl_VertexID == 2 ? 3.0 : -1.0, 0.0, 1.0);
+#else
     gl_Position = u_view_projection * vec4(in_corner * u_proxy_half, 1.0);
+#endif
 }

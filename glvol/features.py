@@ -8,6 +8,7 @@ checks that the identifiers used there are exactly these.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
@@ -19,14 +20,18 @@ if TYPE_CHECKING:
 # spelled NAME_VALUE there, e.g. MODE_DVR).
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
-    "FILTER": ("nearest", "linear", "linear-exact", "cubic"),
+    "FILTER": ("nearest", "linear", "linear-exact", "cubic", "catmull-rom"),
     # iso: how a bracketed crossing is refined (docs/iso.md)
     "REFINE_METHOD": ("bisection", "secant"),
+    # dvr compositing: plain float32 front to back (SPEC), or optical depth
+    # and colour summed with Kahan compensation (for very small steps).
+    "ACCUMULATION": ("plain", "log"),
 }
 
 # Boolean features (0/1 in GLSL).
 FLAGS: tuple[str, ...] = (
     "OPACITY_CORRECTION",
+    "PREINTEGRATED",
     "TERMINATION",
     "JITTER",
     "BACKGROUND",
@@ -37,12 +42,19 @@ FLAGS: tuple[str, ...] = (
     "AOV_NORMAL",
     "ADAPTIVE",
     "SHADING",
+    "MESH",
+    "SHADOWS",
+    "SHADOW_VOLUME",
+    "OCCLUSION",
+    "UBER",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
-# [[light]] entries (0 with shading = the head light).
-COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS")
-MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8}
+# [[light]] entries (0 with shading = the head light), CLIP_PLANES [[clip]]
+# entries + 6 planes of a [crop] box.
+COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
+MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8, "CLIP_PLANES": 14}
+MAX_CLIP_PLANES = MAX_COUNTS["CLIP_PLANES"]
 
 # Integers derived from the flags (output locations).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL")
@@ -59,7 +71,9 @@ class Features:
 
     mode: str = "dvr"
     filter: str = "linear"
+    accumulation: str = "plain"
     opacity_correction: bool = True
+    preintegrated: bool = False
     termination: bool = True
     jitter: bool = False
     background: bool = False
@@ -73,6 +87,12 @@ class Features:
     refine_method: str = "bisection"
     iso_count: int = 0
     num_lights: int = 0
+    clip_planes: int = 0
+    mesh: bool = False
+    shadows: bool = False
+    shadow_volume: bool = False
+    occlusion: bool = False
+    uber: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -81,10 +101,12 @@ class Features:
                 raise ValueError(f"feature {name.lower()}: expected one of {allowed}, got {value!r}")
         for name in COUNTS:
             value = getattr(self, name.lower())
-            if not (isinstance(value, int) and 0 <= value <= MAX_COUNTS[name]):
+            if not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= MAX_COUNTS[name]):
                 raise ValueError(f"feature {name.lower()}: expected an integer in 0..{MAX_COUNTS[name]}, got {value!r}")
         if self.mode == "iso" and self.iso_count < 1:
             raise ValueError("feature iso_count: mode iso needs at least one iso value")
+        if self.shadow_volume and not self.shadows:
+            raise ValueError("feature shadow_volume: needs shadows")
 
     def defines(self) -> list[tuple[str, int]]:
         """All ``#define NAME VALUE`` pairs, enum constants first, in a fixed order."""
@@ -170,21 +192,45 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     dvr = mode == "dvr"
     iso = mode == "iso"
     shading = dvr and settings.shading
+    plain = dvr and settings.accumulation == "plain"  # log accumulation has its own Kahan sums
     return Features(
         mode=mode,
         filter=settings.filter,
+        accumulation=settings.accumulation if dvr else "plain",
         opacity_correction=dvr and settings.opacity_correction,
+        preintegrated=dvr and settings.preintegrated,
         termination=mode in ("dvr", "iso") and settings.termination < 1.0,
         jitter=settings.jitter,
         background=settings.background is not None,
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
-        compensation=dvr and max_pieces(scene) > COMPENSATION_PIECES,
-        near_opaque=dvr and settings.opacity_correction and near_opaque(scene),
+        compensation=plain and max_pieces(scene) > COMPENSATION_PIECES,
+        near_opaque=plain and settings.opacity_correction and not settings.preintegrated
+        and near_opaque(scene),
         aov_normal="normal" in aov or "normal" in settings.aov,
         adaptive=iso and settings.adaptive,
         shading=shading,
         refine_method=settings.refine_method if iso else "bisection",
         iso_count=len(scene.isos) if iso else 0,
         num_lights=len(scene.lights) if (iso or shading) else 0,
+        clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
+        mesh=bool(scene.meshes),
+        shadows=dvr and settings.shadows,
+        shadow_volume=dvr and settings.shadows and settings.shadow_method == "volume",
+        occlusion=dvr and settings.occlusion,
+    )
+
+
+def uber_features(features: Features) -> Features:
+    """The one-program-for-everything variant of ``features`` (benchmarks).
+
+    Every effect that can be switched at run time is compiled in (the most
+    clip planes, shadows, occlusion) and ``UBER`` makes each one test a
+    uniform (``u_effects``, ``u_clip_count``) instead: the cost of runtime
+    branches, against the specialized program ``features`` itself.  Meshes
+    stay as they are (they need a separate raster pass either way).
+    """
+    return dataclasses.replace(
+        features, clip_planes=MAX_CLIP_PLANES, shadows=features.mode == "dvr",
+        occlusion=features.mode == "dvr", uber=True,
     )

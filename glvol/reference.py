@@ -4,17 +4,28 @@ Same contract, same names, same order of operations as the GLSL, in
 float64 and vectorized over rays (and over chunks of steps along them).
 What differs on purpose: the transfer function is evaluated exactly (no
 table), and reconstruction is exact trilinear at the cell centres with
-clamp-to-edge (no reduced-precision hardware weights).  ``step`` may be set
-finer than the scene's to approach the continuous integral of the SPEC.
+clamp-to-edge (no reduced-precision hardware weights), or the exact 64-tap
+prefiltered B-spline for filter ``cubic`` (:mod:`glvol.cubic`).  ``step`` may
+be set finer than the scene's to approach the continuous integral of the
+SPEC; ``field`` replaces the sampled volume by an analytic function (ground
+truth for reconstruction studies).
+
+Pre-integration uses the same model as the GPU: the float64 table of
+:mod:`glvol.preintegration` at the same resolution, looked up bilinearly in
+float64 (with accumulation ``log`` the table holds optical depth, and the
+lookup interpolates that, as on the GPU).  Otherwise ``[render]
+accumulation`` changes nothing here: in float64 the plain and the
+log-transmittance sums agree to ~1e-15.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import reference_iso
+from . import cubic, effects, preintegration, reference_iso
 from .camera import intersect_box
 from .errors import UnsupportedError
 from .scene import Scene
@@ -57,16 +68,26 @@ def pixel_jitter(width: int, height: int) -> np.ndarray:
 # -------------------------------------------------------------- lib/volume.glsl
 
 
-def sample_volume(data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: str) -> np.ndarray:
+def sample_volume(
+    data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: str, coefficients: np.ndarray | None = None
+) -> np.ndarray:
     """Twin of ``sample_volume``: the field at world points ``p`` (..., 3), data units.
 
     Voxel centres sit at integer index coordinates; beyond them the edge
-    value repeats (clamp-to-edge).
+    value repeats (clamp-to-edge).  Filter ``cubic`` evaluates the B-spline
+    with ``coefficients`` (default: :func:`glvol.cubic.bspline_coefficients`
+    of ``data``).
     """
     nz, ny, nx = data.shape
     size = np.array([nx, ny, nz], dtype=np.float64)
     extent = size * spacing
     x = (p + 0.5 * extent) / spacing - 0.5  # index coordinates (x, y, z)
+    if filter == "cubic":
+        if coefficients is None:
+            coefficients = cubic.bspline_coefficients(data)
+        return cubic.sample_bspline(coefficients, x)
+    if filter == "catmull-rom":
+        return cubic.sample_cubic(data.astype(np.float64), x, cubic.catmull_rom_weights)
     x = np.clip(x, 0.0, size - 1.0)
     if filter == "nearest":
         # GL nearest: texel floor(tc * n) = floor(x + 0.5), clamped
@@ -95,8 +116,18 @@ def sample_volume(data: np.ndarray, spacing: np.ndarray, p: np.ndarray, filter: 
 # ------------------------------------------------------------- raycast.frag
 
 
-def render(scene: Scene, *, step: float | None = None, depth: bool = False, chunk: int = DEFAULT_CHUNK,
-           refine: int | None = None):
+Field = Callable[[np.ndarray], np.ndarray]
+
+
+def render(
+    scene: Scene,
+    *,
+    step: float | None = None,
+    depth: bool = False,
+    chunk: int = DEFAULT_CHUNK,
+    refine: int | None = None,
+    field: Field | None = None,
+):
     """Reference image of ``scene`` (same output as :meth:`glvol.Renderer.render`).
 
     Parameters
@@ -109,22 +140,37 @@ def render(scene: Scene, *, step: float | None = None, depth: bool = False, chun
         Mode iso: None (default) refines every crossing to 1e-6 voxel by
         bisection; an integer applies the scene's ``refine_method`` for that
         many steps, exactly as the shader does.
+    field : callable, optional
+        ``field(p)`` gives data values at world points ``p`` (..., 3); it
+        replaces the volume's reconstruction (the box is still the volume's).
     """
-    out = render_outputs(scene, step=step, chunk=chunk, refine=refine)
+    out = render_outputs(scene, step=step, chunk=chunk, refine=refine, field=field)
     return (out.color, out.depth) if depth else out.color
 
 
-def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFAULT_CHUNK,
-                   refine: int | None = None) -> ReferenceOutput:
-    """Reference colour, depth, per-pixel sample counts (and iso normals)."""
+def render_outputs(
+    scene: Scene,
+    *,
+    step: float | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    refine: int | None = None,
+    field: Field | None = None,
+) -> ReferenceOutput:
+    """Reference colour, depth, per-pixel sample counts (and iso normals); see :func:`render`."""
     settings = scene.render
     mode = settings.mode
     if mode not in ("dvr", "mip", "minip", "average", "iso"):
         raise UnsupportedError(f"reference: mode {mode!r} is not implemented")
-    if scene.clips or scene.meshes or settings.shadows or settings.preintegrated:
-        raise UnsupportedError("reference: clip planes, meshes, shadows and pre-integration are not implemented")
+    if scene.meshes:
+        raise UnsupportedError("reference: meshes are not implemented")
     if settings.shading and mode not in ("dvr", "iso"):
         raise UnsupportedError(f"reference: shading applies to mode dvr (iso is always shaded), not {mode!r}")
+    if (settings.shadows or settings.occlusion) and mode != "dvr":
+        raise UnsupportedError("reference: shadows and occlusion exist in mode dvr only")
+    if settings.preintegrated and (settings.shading or settings.shadows or settings.occlusion):
+        raise UnsupportedError("reference: shading, shadows and occlusion with pre-integration are not implemented")
+    if settings.accumulation == "log" and (settings.shadows or settings.occlusion):
+        raise UnsupportedError("reference: log accumulation with shadows or occlusion is not implemented")
     width, height = settings.width, settings.height
     volume = scene.volume
     spacing = np.asarray(volume.spacing, dtype=np.float64)
@@ -146,14 +192,28 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     hit &= s_far > s_near
     jitter = pixel_jitter(width, height).reshape(-1) if settings.jitter else np.ones(n_rays)
     grid = s_near - (1.0 - jitter) * dt
+    # clipping.glsl: clip_ray cuts the interval (planes, crop box), not the grid
+    medium = effects.Medium.of(scene, dt)
+    clipped, s_near, s_far = effects.clip_segment(origin, direction, s_near, s_far, medium.planes)
+    hit &= clipped
+    shadows, occlusion = settings.shadows, settings.occlusion
+    light = effects.light_direction(scene)
+    occlusion_radius = settings.occlusion_radius * float(spacing.min())
+    light_volume = (
+        effects.shadow_volume(medium, light) if shadows and settings.shadow_method == "volume" else None
+    )
 
     # march(): the pieces n_first..n_last of the grid overlapping [s_near, s_far]
     with np.errstate(invalid="ignore"):
         n_first = np.where(hit, np.floor((s_near - grid) / dt), 0).astype(np.int64)
         n_last = np.where(hit, np.ceil((s_far - grid) / dt) - 1, -1).astype(np.int64)
 
+    coefficients = cubic.bspline_coefficients(data) if settings.filter == "cubic" and field is None else None
+
     def sample(points: np.ndarray) -> np.ndarray:
-        return sample_volume(data, spacing, points, settings.filter)
+        if field is not None:
+            return np.asarray(field(points), dtype=np.float64)
+        return sample_volume(data, spacing, points, settings.filter, coefficients)
 
     if mode == "iso":
         active = hit & (n_last >= n_first)
@@ -174,6 +234,14 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
     termination = mode == "dvr" and settings.termination < 1.0
     min_transmittance = 1.0 - settings.termination
     opacity_correction = settings.opacity_correction
+    preintegrated = mode == "dvr" and settings.preintegrated
+    if preintegrated:
+        # dvr.glsl: the 2D table for a full step (d_ref if opacity correction is off)
+        ratio = dt / d_ref if opacity_correction else 1.0
+        log_table = settings.accumulation == "log"  # the table holds optical depth: lerp tau
+        preint_table = preintegration.cached_table(
+            tf, preintegration.resolution_for(settings.tf_resolution), ratio, optical_depth=log_table
+        )
 
     offset = 0
     while np.any(active):
@@ -186,20 +254,43 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
         sb = np.minimum(sb, s_far[rays, None])
         piece = np.where(in_range, sb - sa, 0.0)
         valid = in_range & (piece > PIECE_EPSILON * dt)
-        mid = 0.5 * (sa + sb)
-        p = origin[rays, None, :] + mid[..., None] * direction[rays, None, :]
-        values = sample_volume(data, spacing, p, settings.filter)
+        if preintegrated:
+            # raycast.frag samples the back end; dvr.glsl's front is the value at sa
+            at = sb
+        else:
+            at = 0.5 * (sa + sb)
+        p = origin[rays, None, :] + at[..., None] * direction[rays, None, :]
+        values = sample(p)
 
         if mode == "dvr":
-            rgba = tf.evaluate(values)
-            if settings.shading:
-                view = np.broadcast_to(-direction[rays, None, :], p.shape)
-                g = reference_iso.volume_gradient(sample, data, spacing, p)
-                rgba = np.concatenate(
-                    [reference_iso.shade_dvr(rgba[..., :3], g, view, scene), rgba[..., 3:]], axis=-1)
-            a = rgba[..., 3]
-            alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
+            if preintegrated:
+                front = sample(origin[rays, None, :] + sa[..., None] * direction[rays, None, :])
+                segment = preintegration.lookup(preint_table, tf, front, values)
+                if log_table:
+                    segment[..., 3] = -np.expm1(-segment[..., 3])
+                if opacity_correction:
+                    segment = preintegration.partial_piece(segment, piece / dt)
+                alpha = segment[..., 3]
+                emitted = segment[..., :3]  # premultiplied: weight T only
+            else:
+                rgba = tf.evaluate(values)
+                if settings.shading:
+                    view = np.broadcast_to(-direction[rays, None, :], p.shape)
+                    g = reference_iso.volume_gradient(sample, data, spacing, p)
+                    rgba = np.concatenate(
+                        [reference_iso.shade_dvr(rgba[..., :3], g, view, scene), rgba[..., 3:]], axis=-1)
+                a = rgba[..., 3]
+                alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
             alpha = np.where(valid, alpha, 0.0)
+            if shadows or occlusion:  # dvr.glsl: only samples with alpha > 0
+                lit = alpha > 0.0
+                points = origin[rays, None, :] + (sa + 0.5 * piece)[..., None] * direction[rays, None, :]
+                factor = np.ones(alpha.shape)
+                if shadows:
+                    factor[lit] *= effects.light_transmittance(medium, points[lit], light, light_volume)
+                if occlusion:
+                    factor[lit] *= effects.ambient_occlusion(medium, points[lit], occlusion_radius)
+                rgba[..., :3] *= factor[..., None]
             t_before = transmittance[rays, None] * np.cumprod(
                 np.concatenate([np.ones((len(rays), 1)), 1.0 - alpha[:, :-1]], axis=1), axis=1
             )
@@ -207,8 +298,12 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
                 processed = valid & (t_before > min_transmittance)
             else:
                 processed = valid
-            w = np.where(processed, t_before * alpha, 0.0)
-            color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
+            if preintegrated:
+                w = np.where(processed, t_before, 0.0)
+                color[rays] += np.sum(w[..., None] * emitted, axis=1)
+            else:
+                w = np.where(processed, t_before * alpha, 0.0)
+                color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
             t_after = t_before - t_before * alpha
             # depth: first processed piece where T falls to 0.5
             crossing = processed & (t_before > 0.5) & (t_after <= 0.5)
@@ -217,11 +312,15 @@ def render_outputs(scene: Scene, *, step: float | None = None, chunk: int = DEFA
             if np.any(has):
                 idx = np.arange(len(rays))[has]
                 j = first[has]
-                tb, aj, dti = t_before[idx, j], a[idx, j], piece[idx, j]
+                tb, dti = t_before[idx, j], piece[idx, j]
                 # T falls as exp(-tau x / dt_i) in the piece; tau from a, not from
-                # alpha, which rounds to 1.0 even in float64 for a ~ 1 (dvr.glsl).
+                # alpha, which rounds to 1.0 even in float64 for a ~ 1 (dvr.glsl);
+                # pre-integrated tables give the piece's opacity only.
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    tau = -np.log1p(-aj) * (dti / d_ref if opacity_correction else 1.0)
+                    if preintegrated:
+                        tau = -np.log1p(-alpha[idx, j])
+                    else:
+                        tau = -np.log1p(-a[idx, j]) * (dti / d_ref if opacity_correction else 1.0)
                     x = np.where(tau > 0, dti * np.log(tb / 0.5) / tau, 0.0)
                 depth[rays[idx]] = t_offset[rays[idx]] + sa[idx, j] + x
             last_processed = np.where(processed, t_after, np.inf).min(axis=1)

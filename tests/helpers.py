@@ -32,6 +32,22 @@ TOLERANCE = {
     "closed_form_oblique": 3e-5,
     # Depth (world units) at the same step: float32 positions near the box.
     "depth": 1e-3,
+    # Filter cubic vs the exact float64 B-spline: 8 hardware-filtered fetches
+    # of a float32 coefficient texture (llvmpipe filters float32 at full
+    # precision) plus the same_step terms.  Measured 8.6e-6.
+    "cubic": 1e-4,
+    # Pre-integrated GPU vs reference, same float64-built table: float32
+    # storage and bilinear filtering of the 2D table.  Measured 1.2e-5.
+    "preintegrated": 1e-4,
+    # Shadowed homogeneous box vs the continuous integral: each piece's
+    # emission is weighted by the light transmittance at its midpoint, a
+    # midpoint rule with relative error ~ (2 sigma dt)^2 / 24; sigma = 0.105,
+    # dt = 0.25 bounds it by ~1e-4; measured 3.8e-5.
+    "shadow_midpoint": 2e-4,
+    # Mesh pixels vs a float64 ray-triangle test: the ray ends at the
+    # rasterizer's float32 interpolated surface point (s within ~1e-5 world
+    # units), and ends a homogeneous path exactly otherwise.  Measured 1.4e-6.
+    "mesh": 3e-5,
 }
 
 

@@ -1,23 +1,55 @@
 // Mode dvr: emission-absorption, front to back.  Twin: reference.py (dvr_step).
 // The table's alpha is already corrected for a full step dt; a partial piece
 // of length dti gets 1 - (1 - alpha)^(dti/dt), the same correction.
+//
+// PREINTEGRATED: `value` is sampled at the piece's back end (march); the
+// front value is the previous piece's back, or is sampled at sa when the
+// pieces are not contiguous (first piece, or a skipped/clipped gap).  The
+// 2D table gives the piece's premultiplied colour and its opacity.
+//
+// ACCUMULATION_LOG: the tables hold optical depth tau instead of opacity;
+// the ray sums tau and colour with Kahan compensation and derives
+// T = exp(-tau), so steps whose opacity is below float32's resolution of
+// T (~6e-8) still count.  Plain (the SPEC's form) is T -= T * alpha.
+//
 // SHADING: the TF colour is Blinn-Phong shaded (lib/shading.glsl) with the
 // normal -normalize(grad v), blended in by w = min(1, |grad v| / u_shading_gradient)
 // so that homogeneous regions (noise-dominated gradients) keep their TF colour.
+// Shadows and ambient occlusion scale a sample's colour (lib/shadows.glsl,
+// lib/occlusion.glsl); they exist only in programs of scenes that ask.
+// (SHADING, SHADOWS, OCCLUSION: not with PREINTEGRATED; the renderer refuses.)
 
+#if PREINTEGRATED
+#include "lib/preintegration.glsl"
+#endif
 #if SHADING
 #include "lib/gradient.glsl"
 #include "lib/shading.glsl"
 uniform float u_shading_gradient;   // |grad v| (texel units per world unit) of full shading
 #endif
+#if SHADOWS
+#include "lib/shadows.glsl"
+#endif
+#if OCCLUSION
+#include "lib/occlusion.glsl"
+#endif
 
 struct ModeState {
     vec3 color;           // premultiplied
     float transmittance;  // T = 1 - A
-    vec3 color_carry;     // Kahan compensation of the two running sums
-    float transmittance_carry;  // (COMPENSATION only)
+    vec3 color_carry;     // Kahan compensation of color (COMPENSATION or log)
+    float transmittance_carry;  // Kahan compensation of T (COMPENSATION)
     float depth;          // t where A first reaches 0.5
     bool has_depth;
+#if ACCUMULATION == ACCUMULATION_LOG
+    float tau;            // optical depth so far
+    float tau_carry;      // Kahan compensation of tau
+#endif
+#if PREINTEGRATED
+    float front;          // value at s_front
+    float s_front;
+    bool has_front;
+#endif
 };
 
 void mode_begin(out ModeState state) {
@@ -27,13 +59,39 @@ void mode_begin(out ModeState state) {
     state.transmittance_carry = 0.0;
     state.depth = 0.0;
     state.has_depth = false;
+#if ACCUMULATION == ACCUMULATION_LOG
+    state.tau = 0.0;
+    state.tau_carry = 0.0;
+#endif
+#if PREINTEGRATED
+    state.front = 0.0;
+    state.s_front = 0.0;
+    state.has_front = false;
+#endif
 }
 
+#if ACCUMULATION == ACCUMULATION_LOG
+const float TAU_OPAQUE = 64.0;  // transfer.TAU_MAX: what the tables hold for a = 1
+
+// 1 - exp(-tau) without cancellation for small tau (relative error < 1e-7).
+float opacity_of(float tau) {
+    return tau < 1.0e-2 ? tau * (1.0 - 0.5 * tau * (1.0 - tau * (1.0 / 3.0))) : 1.0 - exp(-tau);
+}
+#endif
+
 bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
-    vec4 c = tf_lookup(value);
-    float alpha = c.a;
+#if PREINTEGRATED
+    if (!state.has_front || abs(sa - state.s_front) > 1.0e-3 * dt) {
+        state.front = sample_volume(to_texcoord(ray.origin + sa * ray.dir));
+    }
+    vec4 c = preint_lookup(state.front, value);  // rgb premultiplied
+    state.front = value;
+    state.s_front = sa + dt;
+    state.has_front = true;
+#else
+    vec4 c = tf_lookup(value);                   // rgb not premultiplied
 #if SHADING
-    if (alpha > 0.0) {
+    if (c.a > 0.0) {
         vec3 view = -ray.dir;
         vec3 g = volume_gradient(tc);
         float weight = min(1.0, length(g) / u_shading_gradient);
@@ -41,53 +99,123 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
         c.rgb = mix(c.rgb, shade(c.rgb, p, surface_normal(g, view), view), weight);
     }
 #endif
-#if OPACITY_CORRECTION
-    if (partial) {
-        // 1 - (1 - alpha)^(dt_i/dt).  Near alpha = 1, 1 - alpha has lost its
-        // precision in float32 (it is 0 once alpha > 1 - 6e-8, e.g. a = 1 - 1e-7
-        // at step 2): there (NEAR_OPAQUE TFs, features.py) the optical depth
-        // comes from the table's float64 row; elsewhere -log(1 - alpha) is good
-        // to 4e-6.
-        float tau = -log(1.0 - alpha);
-#if NEAR_OPAQUE
-        if (alpha > 0.984375) {
-            tau = tf_step_optical_depth(value);
+#if SHADOWS || OCCLUSION
+    if (c.a > 0.0) {
+        vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
+#if SHADOWS
+        if (EFFECT_ON(EFFECT_SHADOWS)) {
+            c.rgb *= light_transmittance(p, tc);
         }
 #endif
-        alpha = 1.0 - exp(-tau * (dt * u_inv_step));
+#if OCCLUSION
+        if (EFFECT_ON(EFFECT_OCCLUSION)) {
+            c.rgb *= ambient_occlusion(p);
+        }
+#endif
     }
 #endif
-    float w = state.transmittance * alpha;
+#endif
+    float r = dt * u_inv_step;                   // 1 for a full piece
+#if ACCUMULATION == ACCUMULATION_LOG
+    float tau = c.a;
+#if OPACITY_CORRECTION
+    if (partial) {
+        tau *= r;
+    }
+#endif
+    float alpha = opacity_of(tau);
+#else
+    float alpha = c.a;
+#if OPACITY_CORRECTION
+    if (partial) {
+        // 1 - (1 - alpha)^r.  Near alpha = 1, 1 - alpha has lost its precision
+        // in float32 (it is 0 once alpha > 1 - 6e-8, e.g. a = 1 - 1e-7 at step
+        // 2): there (NEAR_OPAQUE TFs, features.py) the optical depth comes
+        // from the table's float64 row; elsewhere -log(1 - alpha) is good to
+        // 4e-6.  (Pre-integrated tables: NEAR_OPAQUE is off.)
+        float tau_piece = -log(1.0 - alpha);
+#if NEAR_OPAQUE
+        if (alpha > 0.984375) {
+            tau_piece = tf_step_optical_depth(value);
+        }
+#endif
+        alpha = 1.0 - exp(-tau_piece * r);
+    }
+#endif
+#endif
+#if PREINTEGRATED
+    vec3 rgb = c.rgb;
+#if OPACITY_CORRECTION
+    if (partial) {
+        // the table's colour is for a full step: scale with the opacity
+#if ACCUMULATION == ACCUMULATION_LOG
+        float full = opacity_of(c.a);
+#else
+        float full = c.a;
+#endif
+        rgb *= full > 0.0 ? alpha / full : r;
+    }
+#endif
+#endif
+    float t_before = state.transmittance;
+#if ACCUMULATION == ACCUMULATION_LOG
+    float tau_before = state.tau;
+#if PREINTEGRATED
+    precise vec3 y = t_before * rgb - state.color_carry;
+#else
+    precise vec3 y = (t_before * alpha) * c.rgb - state.color_carry;
+#endif
+    precise vec3 sum = state.color + y;
+    state.color_carry = (sum - state.color) - y;
+    state.color = sum;
+    precise float yt = tau - state.tau_carry;
+    precise float tsum = state.tau + yt;
+    state.tau_carry = (tsum - state.tau) - yt;
+    state.tau = tsum;
+    float next = exp(-state.tau);
+#else
+    float w = t_before * alpha;
+#if PREINTEGRATED
+    vec3 addend = t_before * rgb;
+#else
+    vec3 addend = w * c.rgb;
+#endif
 #if COMPENSATION
     // Compensated (Kahan) sums, compiled in when a ray can have > 1024 pieces
     // (features.py): with tiny steps every addend is a few ulps of the sum
     // and round-to-nearest errs the same way each step, so plain float32
     // sums drift by ~n * 2^-25 (1e-4 at 4e4 steps).  `precise` keeps the
     // compiler from folding the compensation away.
-    precise vec3 add = w * c.rgb - state.color_carry;
+    precise vec3 add = addend - state.color_carry;
     precise vec3 sum = state.color + add;
     precise vec3 color_carry = (sum - state.color) - add;
     state.color = sum;
     state.color_carry = color_carry;
     precise float minus = -w - state.transmittance_carry;
-    precise float next = state.transmittance + minus;
-    precise float transmittance_carry = (next - state.transmittance) - minus;
+    precise float next = t_before + minus;
+    precise float transmittance_carry = (next - t_before) - minus;
     state.transmittance_carry = transmittance_carry;
     next = max(next, 0.0);  // the carry may push an opaque piece's T to -1 ulp
 #else
-    state.color += w * c.rgb;
-    float next = state.transmittance - w;
+    state.color += addend;
+    float next = t_before - w;
+#endif
 #endif
 #if DEPTH_OUTPUT
     if (!state.has_depth && next <= 0.5) {
-        // Within the piece T falls as exp(-tau * x/dt): solve T(x) = 0.5.
-        float tau = -log(1.0 - alpha);  // of this piece
+        // Within the piece T falls as (1 - alpha)^(x/dt): solve T(x) = 0.5.
+#if ACCUMULATION == ACCUMULATION_LOG
+        float x = tau >= TAU_OPAQUE ? 0.0 : dt * (0.69314718 - tau_before) / tau;
+#else
+        // T falls as exp(-tau x / dt) in the piece; tau of this piece.
+        float tau_piece = -log(1.0 - alpha);
 #if NEAR_OPAQUE
         if (alpha > 0.984375) {
-            tau = tf_step_optical_depth(value) * (dt * u_inv_step);
+            tau_piece = tf_step_optical_depth(value) * r;
         }
 #endif
-        float x = tau > 0.0 ? dt * log(state.transmittance / 0.5) / tau : 0.0;
+        float x = tau_piece > 0.0 ? dt * log(t_before / 0.5) / tau_piece : 0.0;
+#endif
         state.depth = ray.t_offset + sa + x;
         state.has_depth = true;
     }
