@@ -9,6 +9,7 @@ checks that the identifiers used there are exactly these.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
@@ -36,6 +37,8 @@ FLAGS: tuple[str, ...] = (
     "BACKGROUND",
     "DEPTH_OUTPUT",
     "AOV_STEPS",
+    "COMPENSATION",
+    "NEAR_OPAQUE",
     "AOV_NORMAL",
     "ADAPTIVE",
     "SHADING",
@@ -76,6 +79,8 @@ class Features:
     background: bool = False
     depth_output: bool = False
     aov_steps: bool = False
+    compensation: bool = False
+    near_opaque: bool = False
     aov_normal: bool = False
     adaptive: bool = False
     shading: bool = False
@@ -150,6 +155,36 @@ def all_identifiers() -> set[str]:
     return names
 
 
+# Plain float32 sums of n pieces err by up to about n * 2^-25 (3e-5 at 1024
+# pieces, below the GPU-vs-reference tolerance): dvr compiles compensated
+# (Kahan) sums in only when a ray can have more pieces than this.
+COMPENSATION_PIECES = 1024
+
+
+def max_pieces(scene: Scene) -> float:
+    """Upper bound on the pieces of one ray: the box diagonal over the step."""
+    return math.hypot(*scene.volume.extent) / scene.world_step
+
+
+# Above this full-step opacity, 1 - alpha keeps < 6 bits in float32: dvr's
+# partial pieces and depth then read the optical depth from the TF table's
+# float64 row.  A compile-time switch: the fetch costs ~25 % on llvmpipe even
+# in a branch no pixel takes.
+NEAR_OPAQUE_ALPHA = 0.984375
+
+
+def near_opaque(scene: Scene) -> bool:
+    """Whether the TF's largest opacity, corrected for a full step, exceeds NEAR_OPAQUE_ALPHA."""
+    tf = scene.transfer
+    if tf is None:
+        return False
+    a = max(p[4] for p in tf.points)
+    if a >= 1.0:
+        return True
+    ratio = scene.world_step / scene.reference_length
+    return -math.expm1(ratio * math.log1p(-a)) > NEAR_OPAQUE_ALPHA
+
+
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
     """The features a scene uses: only what it calls for is compiled in."""
     settings = scene.render
@@ -157,6 +192,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     dvr = mode == "dvr"
     iso = mode == "iso"
     shading = dvr and settings.shading
+    plain = dvr and settings.accumulation == "plain"  # log accumulation has its own Kahan sums
     return Features(
         mode=mode,
         filter=settings.filter,
@@ -168,6 +204,9 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         background=settings.background is not None,
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
+        compensation=plain and max_pieces(scene) > COMPENSATION_PIECES,
+        near_opaque=plain and settings.opacity_correction and not settings.preintegrated
+        and near_opaque(scene),
         aov_normal="normal" in aov or "normal" in settings.aov,
         adaptive=iso and settings.adaptive,
         shading=shading,

@@ -259,10 +259,20 @@ def test_log_accumulation_keeps_tiny_steps_exact(renderer):
     scene = Scene(volume=glvol.Volume(np.full((64, 4, 4), 0.5, np.float32)), transfer=tf,
                   camera=Camera(eye=(0, 0, 100), projection="orthographic", ortho_height=3.0),
                   render=RenderSettings(width=4, height=4, step=1 / 256, termination=1.0))
+    import dataclasses
+
+    from glvol.features import features_for
+
     exact = 1.0 - (1.0 - 0.001) ** 64
     errors = {}
-    for accumulation in ("plain", "log"):
-        image = renderer.render(scene.with_render(accumulation=accumulation)).astype(np.float64)
+    for accumulation in ("plain", "log", "plain, compensated"):
+        variant = scene.with_render(accumulation=accumulation.split(",")[0])
+        # (merge with hard) plain sums get Kahan compensation by themselves
+        # on rays of > 1024 pieces; "plain" here is the uncompensated form
+        features = dataclasses.replace(features_for(variant), compensation=accumulation != "plain"
+                                       and features_for(variant).compensation)
+        image = renderer.render_features(variant, features).color.astype(np.float64)
         errors[accumulation] = max(np.abs(image[..., 3] - exact).max(), np.abs(image[..., 0] - 0.9 * exact).max())
     assert errors["log"] < 3e-7, errors
     assert errors["log"] < errors["plain"] / 10, errors
+    assert errors["plain, compensated"] < 3e-7, errors

@@ -6,6 +6,10 @@
 // a storage buffer and is interpolated here with float32 weights: cheaper
 // than a filtered texture fetch, and without reduced-precision weights.
 // In dvr the alpha channel is already opacity-corrected for a full step.
+// The table has two rows: row 0 is r, g, b, alpha; row 1 holds in .r the
+// full step's optical depth tau = -ln(1 - alpha), computed in float64,
+// which keeps its precision where alpha rounds to 1.0 and 1 - alpha
+// underflows (partial pieces and depth need it; a = 1 is stored as 1e30).
 
 uniform sampler2D u_tf;
 uniform vec2 u_tf_map;     // index = texel * u_tf_map.x + u_tf_map.y
@@ -15,6 +19,12 @@ vec4 tf_lookup(float texel_value) {
     float x = clamp(texel_value * u_tf_map.x + u_tf_map.y, 0.0, float(u_tf_last));
     int i = min(int(x), u_tf_last - 1);
     return mix(texelFetch(u_tf, ivec2(i, 0), 0), texelFetch(u_tf, ivec2(i + 1, 0), 0), x - float(i));
+}
+
+float tf_step_optical_depth(float texel_value) {
+    float x = clamp(texel_value * u_tf_map.x + u_tf_map.y, 0.0, float(u_tf_last));
+    int i = min(int(x), u_tf_last - 1);
+    return mix(texelFetch(u_tf, ivec2(i, 1), 0).r, texelFetch(u_tf, ivec2(i + 1, 1), 0).r, x - float(i));
 }
 
 #endif

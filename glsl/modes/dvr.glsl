@@ -37,12 +37,13 @@ uniform float u_shading_gradient;   // |grad v| (texel units per world unit) of 
 struct ModeState {
     vec3 color;           // premultiplied
     float transmittance;  // T = 1 - A
+    vec3 color_carry;     // Kahan compensation of color (COMPENSATION or log)
+    float transmittance_carry;  // Kahan compensation of T (COMPENSATION)
     float depth;          // t where A first reaches 0.5
     bool has_depth;
 #if ACCUMULATION == ACCUMULATION_LOG
     float tau;            // optical depth so far
     float tau_carry;      // Kahan compensation of tau
-    vec3 color_carry;     // Kahan compensation of color
 #endif
 #if PREINTEGRATED
     float front;          // value at s_front
@@ -54,12 +55,13 @@ struct ModeState {
 void mode_begin(out ModeState state) {
     state.color = vec3(0.0);
     state.transmittance = 1.0;
+    state.color_carry = vec3(0.0);
+    state.transmittance_carry = 0.0;
     state.depth = 0.0;
     state.has_depth = false;
 #if ACCUMULATION == ACCUMULATION_LOG
     state.tau = 0.0;
     state.tau_carry = 0.0;
-    state.color_carry = vec3(0.0);
 #endif
 #if PREINTEGRATED
     state.front = 0.0;
@@ -125,8 +127,19 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #else
     float alpha = c.a;
 #if OPACITY_CORRECTION
-    if (partial && alpha < 1.0) {
-        alpha = 1.0 - pow(1.0 - alpha, r);
+    if (partial) {
+        // 1 - (1 - alpha)^r.  Near alpha = 1, 1 - alpha has lost its precision
+        // in float32 (it is 0 once alpha > 1 - 6e-8, e.g. a = 1 - 1e-7 at step
+        // 2): there (NEAR_OPAQUE TFs, features.py) the optical depth comes
+        // from the table's float64 row; elsewhere -log(1 - alpha) is good to
+        // 4e-6.  (Pre-integrated tables: NEAR_OPAQUE is off.)
+        float tau_piece = -log(1.0 - alpha);
+#if NEAR_OPAQUE
+        if (alpha > 0.984375) {
+            tau_piece = tf_step_optical_depth(value);
+        }
+#endif
+        alpha = 1.0 - exp(-tau_piece * r);
     }
 #endif
 #endif
@@ -163,11 +176,30 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #else
     float w = t_before * alpha;
 #if PREINTEGRATED
-    state.color += t_before * rgb;
+    vec3 addend = t_before * rgb;
 #else
-    state.color += w * c.rgb;
+    vec3 addend = w * c.rgb;
 #endif
+#if COMPENSATION
+    // Compensated (Kahan) sums, compiled in when a ray can have > 1024 pieces
+    // (features.py): with tiny steps every addend is a few ulps of the sum
+    // and round-to-nearest errs the same way each step, so plain float32
+    // sums drift by ~n * 2^-25 (1e-4 at 4e4 steps).  `precise` keeps the
+    // compiler from folding the compensation away.
+    precise vec3 add = addend - state.color_carry;
+    precise vec3 sum = state.color + add;
+    precise vec3 color_carry = (sum - state.color) - add;
+    state.color = sum;
+    state.color_carry = color_carry;
+    precise float minus = -w - state.transmittance_carry;
+    precise float next = t_before + minus;
+    precise float transmittance_carry = (next - t_before) - minus;
+    state.transmittance_carry = transmittance_carry;
+    next = max(next, 0.0);  // the carry may push an opaque piece's T to -1 ulp
+#else
+    state.color += addend;
     float next = t_before - w;
+#endif
 #endif
 #if DEPTH_OUTPUT
     if (!state.has_depth && next <= 0.5) {
@@ -175,7 +207,14 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #if ACCUMULATION == ACCUMULATION_LOG
         float x = tau >= TAU_OPAQUE ? 0.0 : dt * (0.69314718 - tau_before) / tau;
 #else
-        float x = alpha >= 1.0 ? 0.0 : dt * log(0.5 / t_before) / log(1.0 - alpha);
+        // T falls as exp(-tau x / dt) in the piece; tau of this piece.
+        float tau_piece = -log(1.0 - alpha);
+#if NEAR_OPAQUE
+        if (alpha > 0.984375) {
+            tau_piece = tf_step_optical_depth(value) * r;
+        }
+#endif
+        float x = tau_piece > 0.0 ? dt * log(t_before / 0.5) / tau_piece : 0.0;
 #endif
         state.depth = ray.t_offset + sa + x;
         state.has_depth = true;

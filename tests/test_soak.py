@@ -1,0 +1,87 @@
+"""Short soak: ~100 renders with changing volumes, TFs, modes, sizes and
+outputs in a fresh process (scripts/soak.py); RSS may not grow by more than
+a bound and the live GL objects after warm-up must stay the same."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.gl, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parent.parent
+# Each render allocates and frees images of a few kB and a volume of <= 32 kB;
+# a leak of one volume texture or framebuffer per render would add >= 2 MiB
+# over 60 renders.  Measured: +2.1 MiB after 300, 1000 and 4000 renders alike
+# (allocator arenas: a plateau, not a leak).
+RSS_GROWTH_BOUND = 8 * 2**20
+
+
+def test_short_soak_does_not_leak(renderer):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "soak.py"),
+            "--renders",
+            "100",
+            "--warmup",
+            "40",
+            "--json",
+            "--backend",
+            renderer.backend if renderer.backend in ("egl", "osmesa") else "egl",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["gl_error"] == "GL_NO_ERROR"
+    assert result["rss_growth_bytes"] < RSS_GROWTH_BOUND, result
+    start, end = result["start"], result["end"]
+    # one program (and VAO) per feature variant used so far, nothing more
+    for r in (start, end):
+        assert r["held"]["programs"] == r["variants"]
+    assert end["held"]["volume+tf textures"] == 2
+    if start["driver"] is not None:
+        for r in (start, end):
+            assert r["driver"]["Program"] == r["driver"]["VertexArray"] == r["variants"], result
+        # the end render has the same outputs (depth or not) as the warm-up's last
+        for kind in ("Texture", "Buffer", "Framebuffer"):
+            assert start["driver"][kind] == end["driver"][kind], result
+        assert end["driver"]["Texture"] <= 5 and end["driver"]["Framebuffer"] == 1
+
+
+def test_two_renderers_in_one_process(renderer):
+    """A second Renderer (e.g. the CLI's, called from a test or a notebook)
+    makes its own context current, and releasing it leaves none current.
+    The first must still render the same image and delete only its own
+    objects.  (Before the fix the first renderer's next call hit a released
+    context: GL_INVALID_OPERATION, or a segfault in the test suite.)"""
+    import numpy as np
+
+    import glvol
+    from glvol.camera import Camera
+
+    from .hard_cases import homogeneous
+
+    scene = homogeneous(0.3, Camera(eye=(10.0, 8.0, 40.0)))
+    before = renderer.render(scene)
+    other = glvol.Renderer(renderer.backend)
+    try:
+        np.testing.assert_array_equal(other.render(scene), before)
+        np.testing.assert_array_equal(renderer.render(scene), before)  # first, while the other is current
+        third = glvol.Renderer(renderer.backend)
+        third.release()  # releases while `other` was current: must not delete other's textures
+        np.testing.assert_array_equal(other.render(scene), before)
+    finally:
+        other.release()
+    np.testing.assert_array_equal(renderer.render(scene), before)
+    assert renderer.ctx.error == "GL_NO_ERROR"
