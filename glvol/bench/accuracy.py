@@ -209,9 +209,11 @@ def curve_name(knob: str, label: str) -> str:
 
 def iso_study(n: int, image: int) -> Study:
     """Iso sphere (distance field, value 0) against the analytic hit depth (``glvol bench iso``)."""
+    from ..volume import Volume
     from . import iso as iso_bench
 
-    scene = iso_bench.bench_scene(n, image, step=1.0, refine=4, method="bisection", adaptive=False)
+    volume = Volume(synthetic.sphere(n), name=f"sphere {n}^3")
+    scene = iso_bench.bench_scene(volume, image, step=1.0, refine=4, method="bisection", adaptive=False)
     return Study("iso-sphere", scene, np.zeros((image, image, 4)), "analytic sphere hit",
                  ("refine bisection", "refine secant", "iso step", "adaptive"), depth_error=iso_bench.depth_error)
 
