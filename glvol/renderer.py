@@ -98,7 +98,7 @@ class Renderer:
         self._volume: Volume | None = None
         self._volume_texture: moderngl.Texture3D | None = None
         self._tf_key: tuple | None = None
-        self._tf_buffer: moderngl.Buffer | None = None
+        self._tf_texture: moderngl.Texture | None = None
         # filter "cubic": the B-spline coefficients of one volume (float32)
         self._coeff_volume: Volume | None = None
         self._coeff_texture: moderngl.Texture3D | None = None
@@ -162,11 +162,11 @@ class Renderer:
             self._mesh_program = None
         self._release_mesh_target()
         self._release_target()
-        for obj in (self._volume_texture, self._tf_buffer, self._coeff_texture, self._preint_texture,
+        for obj in (self._volume_texture, self._tf_texture, self._coeff_texture, self._preint_texture,
                     self._box_vbo, self._box_ibo):
             if obj is not None:
                 obj.release()
-        self._volume_texture = self._tf_buffer = self._coeff_texture = self._preint_texture = None
+        self._volume_texture = self._tf_texture = self._coeff_texture = self._preint_texture = None
         self._volume = self._coeff_volume = None
         self._lipschitz = None
 
@@ -289,32 +289,32 @@ class Renderer:
         scale = (n - 1) / (v1 - v0)
         return self._preint_texture, storage.scale * scale, (storage.offset - v0) * scale
 
-    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Buffer, float, float]:
+    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
         tf = scene.transfer
         resolution = scene.render.tf_resolution
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
         log = features.accumulation == "log"
         key = (tf.points, tf.reference_step, resolution, ratio, log)
-        if key != self._tf_key or self._tf_buffer is None:
+        if key != self._tf_key or self._tf_texture is None:
             # Row 0: r, g, b, alpha (or tau with log accumulation); row 1: the
             # step's optical depth in .r (lib/transfer.glsl, tf_step_optical_depth).
             table = np.zeros((2, resolution, 4), np.float32)
             table[0] = tf.table(resolution, step_ratio=ratio, optical_depth=log)
             table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
-            buffer = self._tf_buffer
-            if buffer is not None and buffer.width == resolution:
-                buffer.write(table.tobytes())
+            texture = self._tf_texture
+            if texture is not None and texture.width == resolution:
+                texture.write(table.tobytes())
             else:
-                if buffer is not None:
-                    buffer.release()
-                self._tf_buffer = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
-                self._tf_buffer.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                if texture is not None:
+                    texture.release()
+                self._tf_texture = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
+                self._tf_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self._tf_key = key
         # texel value -> data units -> table index, as one multiply-add
         storage = scene.volume.storage
         v0, v1 = tf.value_range
         scale = (resolution - 1) / (v1 - v0)
-        return self._tf_buffer, storage.scale * scale, (storage.offset - v0) * scale
+        return self._tf_texture, storage.scale * scale, (storage.offset - v0) * scale
 
     def _release_target(self) -> None:
         for obj in self._target.values():

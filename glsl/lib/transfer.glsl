@@ -2,9 +2,9 @@
 #define GLVOL_LIB_TRANSFER
 // Transfer-function lookup.  The table holds the TF at N evenly spaced data
 // values; u_tf_map folds "texel -> data units -> table index" into one
-// multiply-add, so integer storage costs nothing extra.  The table lives in
-// a storage buffer and is interpolated here with float32 weights: cheaper
-// than a filtered texture fetch, and without reduced-precision weights.
+// multiply-add, so integer storage costs nothing extra.  Two texelFetch and
+// a float32 lerp: no reduced-precision filter weights (GPUs filter with
+// 8-bit fractions), and on llvmpipe no slower than one filtered fetch.
 // In dvr the alpha channel is already opacity-corrected for a full step.
 // The table has two rows: row 0 is r, g, b, alpha; row 1 holds in .r the
 // full step's optical depth tau = -ln(1 - alpha), computed in float64,
