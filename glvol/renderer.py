@@ -207,6 +207,39 @@ class Renderer:
             self._programs[features] = (program, vao)
         return self._programs[features]
 
+    def gl_objects(self) -> list[Any]:
+        """Every GL object this renderer holds right now (for leak checks).
+
+        Found by walking the renderer's attributes (and the glvol helper
+        objects, dicts and tuples they hold), so new caches cannot be missed.
+        """
+        kinds = tuple(getattr(moderngl, name) for name in (
+            "Buffer", "Texture", "Texture3D", "TextureArray", "TextureCube", "Program", "VertexArray",
+            "Framebuffer", "Renderbuffer", "ComputeShader", "Sampler", "Query") if hasattr(moderngl, name))
+        found: list[Any] = []
+        seen: set[int] = set()
+
+        def visit(value: Any) -> None:
+            if id(value) in seen:
+                return
+            seen.add(id(value))
+            if isinstance(value, kinds):
+                found.append(value)
+            elif isinstance(value, dict):
+                for item in value.values():
+                    visit(item)
+            elif isinstance(value, (list, tuple)):
+                for item in value:
+                    visit(item)
+            elif type(value).__module__.startswith("glvol") and hasattr(value, "__dict__"):
+                for item in vars(value).values():
+                    visit(item)
+
+        for name, value in vars(self).items():
+            if name not in ("ctx", "_owned"):
+                visit(value)
+        return found
+
     @property
     def program_count(self) -> int:
         return len(self._programs)

@@ -46,11 +46,8 @@ def rss_bytes() -> int:
 def highest_name(renderer: glvol.Renderer) -> int:
     """The largest GL object name the renderer holds (Mesa does not reuse
     deleted names at once, so names climb; the probe must reach past them)."""
-    objects = [renderer._volume_texture, renderer._tf_buffer, renderer._box_vbo, renderer._box_ibo]
-    objects += [v for v in renderer._target.values() if hasattr(v, "glo")]
-    for program, vao in renderer._programs.values():
-        objects += [program, vao]
-    return max(int(o.glo) for o in objects if o is not None and hasattr(o, "glo"))
+    objects = renderer.gl_objects()
+    return max(int(o.glo) for o in objects if hasattr(o, "glo"))
 
 
 def driver_counts(backend: str, renderer: glvol.Renderer) -> dict[str, int] | None:
@@ -76,13 +73,11 @@ def driver_counts(backend: str, renderer: glvol.Renderer) -> dict[str, int] | No
 
 def held_counts(renderer: glvol.Renderer) -> dict[str, int]:
     """GL objects the renderer holds (its own bookkeeping)."""
-    target = [v for v in renderer._target.values() if hasattr(v, "release")]
-    textures = sum(t is not None for t in (renderer._volume_texture, renderer._tf_buffer))
-    return {
-        "programs": renderer.program_count,
-        "volume+tf textures": textures,
-        "render target objects": len(target),
-    }
+    counts: dict[str, int] = {}
+    for obj in renderer.gl_objects():
+        kind = type(obj).__name__
+        counts[kind] = counts.get(kind, 0) + 1
+    return counts
 
 
 def make_scene(i: int, rng: np.random.Generator) -> tuple[Scene, bool]:

@@ -48,8 +48,12 @@ def test_short_soak_does_not_leak(renderer):
     start, end = result["start"], result["end"]
     # one program (and VAO) per feature variant used so far, nothing more
     for r in (start, end):
-        assert r["held"]["programs"] == r["variants"]
-    assert end["held"]["volume+tf textures"] == 2
+        assert r["held"]["Program"] == r["held"]["VertexArray"] == r["variants"]
+    # one volume texture, one TF table, one colour target (+ depth when asked)
+    assert end["held"]["Texture3D"] == 1 and end["held"]["Framebuffer"] == 1
+    others = ("Program", "VertexArray")  # one per feature variant, counted above
+    assert {k: v for k, v in start["held"].items() if k not in others} == {
+        k: v for k, v in end["held"].items() if k not in others}, result
     if start["driver"] is not None:
         for r in (start, end):
             assert r["driver"]["Program"] == r["driver"]["VertexArray"] == r["variants"], result
