@@ -43,13 +43,15 @@ layout(location = LOC_DEPTH) out float out_depth;
 layout(location = LOC_STEPS) out float out_steps;
 #endif
 
-// March the grid pieces that overlap [s_begin, s_end]; true if the mode
-// asked to stop (early termination, opaque hit).  The loop count follows
-// from the interval length and the step: there is no fixed cap.
-bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+// March the grid pieces that overlap [s_begin, s_end], only those numbered
+// n_lo..n_hi (empty-space skipping picks them); true if the mode asked to
+// stop (early termination, opaque hit).  The loop count follows from the
+// interval length and the step: there is no fixed cap.
+bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int n_hi,
+                  inout ModeState state, inout int steps) {
     int n_first = int(floor((s_begin - grid) * u_inv_step));
     int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
-    for (int n = n_first; n <= n_last; ++n) {
+    for (int n = max(n_first, n_lo); n <= min(n_last, n_hi); ++n) {
         float sa = grid + float(n) * u_step;
         float sb = sa + u_step;
         float dt = u_step;
@@ -72,6 +74,14 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
     return false;
 }
 
+bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    return march_pieces(ray, s_begin, s_end, grid, -ALL_PIECES, ALL_PIECES, state, steps);
+}
+
+#if SKIPPING != SKIPPING_NONE
+#include "lib/skipping.glsl"
+#endif
+
 void main() {
     Ray ray = camera_ray(gl_FragCoord.xy);
     ModeState state;
@@ -88,7 +98,11 @@ void main() {
         // The grid is anchored at the ray's entry; jitter shifts it back by
         // a fraction of a step, so the first piece is partial.
         float grid = s_near - (1.0 - jitter) * u_step;
+#if SKIPPING == SKIPPING_NONE
         march(ray, s_near, s_far, grid, state, steps);
+#else
+        march_skipping(ray, s_near, s_far, grid, state, steps);
+#endif
     }
     float depth = 0.0;
     bool has_depth = false;

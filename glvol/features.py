@@ -19,7 +19,15 @@ if TYPE_CHECKING:
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
     "FILTER": ("nearest", "linear", "linear-exact", "cubic"),
+    "SKIPPING": ("none", "proxy", "hierarchy", "segments"),
 }
+
+# Modes in which empty-space skipping is exact (glvol/skipping.py says why);
+# "auto" resolves to AUTO_SKIPPING there and to "none" elsewhere.  iso joins
+# once its GPU-vs-none equality test passes with skipping.
+SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip")
+# The fastest kind in `glvol bench ess` (docs/skipping.md).
+AUTO_SKIPPING = "segments"
 
 # Boolean features (0/1 in GLSL).
 FLAGS: tuple[str, ...] = (
@@ -46,6 +54,7 @@ class Features:
 
     mode: str = "dvr"
     filter: str = "linear"
+    skipping: str = "none"
     opacity_correction: bool = True
     termination: bool = True
     jitter: bool = False
@@ -98,6 +107,14 @@ def all_identifiers() -> set[str]:
     return names
 
 
+def resolve_skipping(scene: Scene) -> str:
+    """The skipping kind a scene asks for, with ``"auto"`` resolved (see SKIPPING_EXACT_MODES)."""
+    requested = scene.render.skipping
+    if requested != "auto":
+        return requested
+    return AUTO_SKIPPING if scene.render.mode in SKIPPING_EXACT_MODES else "none"
+
+
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
     """The features a scene uses: only what it calls for is compiled in."""
     settings = scene.render
@@ -106,6 +123,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     return Features(
         mode=mode,
         filter=settings.filter,
+        skipping=resolve_skipping(scene),
         opacity_correction=dvr and settings.opacity_correction,
         termination=mode in ("dvr", "iso") and settings.termination < 1.0,
         jitter=settings.jitter,

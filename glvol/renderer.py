@@ -16,6 +16,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from . import skipping
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
@@ -94,8 +95,23 @@ class Renderer:
         self._tf_texture: moderngl.Texture | None = None
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
+        self._tf_alpha: np.ndarray | None = None
+        # Empty-space skipping (glvol/skipping.py): brick ranges per volume,
+        # occupancy per classification, structures per kind and occupancy version.
+        self._ranges_volume: Volume | None = None
+        self._ranges: skipping.BrickRanges | None = None
+        self._occupancy_key: tuple | None = None
+        self._occupancy: np.ndarray | None = None
+        self._occupancy_version = 0
+        self._skip_built: dict[str, int] = {}
+        self._skip: dict[str, Any] = {}
+        self._skip_programs: dict[str, moderngl.Program] = {}
+        self._skip_target_key: tuple | None = None
+        self._skip_target: dict[str, Any] = {}
+        self._segment_capacity = 0
         self._released = False
         self.last_features: Features | None = None
+        self.last_skipping: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ lifetime
 
@@ -109,6 +125,7 @@ class Renderer:
             program.release()
         self._programs.clear()
         self._release_target()
+        self._release_skipping()
         for obj in (self._volume_texture, self._tf_texture, self._box_vbo, self._box_ibo):
             if obj is not None:
                 obj.release()
@@ -193,6 +210,7 @@ class Renderer:
         key = (tf.points, tf.reference_step, resolution, ratio)
         if key != self._tf_key or self._tf_texture is None:
             table = tf.table(resolution, step_ratio=ratio)
+            self._tf_alpha = table[:, 3].copy()
             tex = self._tf_texture
             if tex is not None and tex.width == resolution:
                 tex.write(table.tobytes())
@@ -253,8 +271,11 @@ class Renderer:
         for flag in ("preintegrated", "shading", "shadows"):
             if getattr(settings, flag):
                 raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
-        if settings.skipping not in ("none", "auto"):
-            raise UnsupportedError(f"[render] skipping = {settings.skipping!r} is not implemented yet")
+        if features.skipping != "none" and features.mode == "average":
+            raise UnsupportedError(
+                f"[render] skipping = {features.skipping!r} is not exact for mode 'average' "
+                "(every sample is part of the mean); use 'none' or 'auto'"
+            )
         for table, entries in (("clip", scene.clips), ("mesh", scene.meshes)):
             if entries:
                 raise UnsupportedError(f"[[{table}]] entries are not implemented yet")
@@ -295,6 +316,8 @@ class Renderer:
         fbo = target["fbo"]
 
         uniforms, back_faces = camera_uniforms(scene)
+        if features.skipping != "none":
+            uniforms.update(self._skipping_pass(scene, features, (tf_a, tf_b), uniforms))
         uniforms.update(
             u_volume_size=scene.volume.size_xyz,
             u_inv_extent=tuple(1.0 / scene.volume.extent),
@@ -311,6 +334,8 @@ class Renderer:
                 program[name].value = value
         volume_tex.use(0)
         tf_tex.use(1)
+        if features.skipping != "none":
+            self._bind_skipping(features)
 
         fbo.use()
         fbo.viewport = (0, 0, width, height)
@@ -340,6 +365,237 @@ class Renderer:
         if error != "GL_NO_ERROR":
             raise GlvolError(f"OpenGL error after rendering: {error}")
         return out
+
+
+    # ------------------------------------------------------------------ skipping
+
+    def prepare_skipping(self, scene: Scene, features: Features | None = None) -> dict[str, Any]:
+        """Bring occupancy and the structures of ``features.skipping`` up to date; return statistics.
+
+        Brick ranges are computed once per volume; occupancy and the
+        structures only when the classification (TF table, mode, iso values)
+        changes.  Benchmarks time this call after a TF edit.
+        """
+        features = features_for(scene) if features is None else features
+        if features.skipping == "none":
+            return {}
+        self._upload_volume(scene.volume)
+        _, tf_a, tf_b = self._upload_tf(scene, features) if scene.transfer is not None else (None, 0.0, 0.0)
+        return self._prepare_skipping(scene, features, (tf_a, tf_b))
+
+    def _prepare_skipping(self, scene: Scene, features: Features, tf_map: tuple[float, float]) -> dict[str, Any]:
+        volume = scene.volume
+        if volume is not self._ranges_volume or self._ranges is None:
+            self._ranges = skipping.brick_ranges(volume.texture_data(), skipping.BRICK, volume.storage.scale)
+            self._ranges_volume = volume
+            self._occupancy_key = None
+        ranges = self._ranges
+        if features.mode == "iso":
+            values = tuple(iso.value for iso in scene.isos)
+            key: tuple = ("iso", values, volume.storage)
+            if key != self._occupancy_key:
+                occupancy = skipping.iso_occupancy(ranges, values, volume.storage.scale, volume.storage.offset)
+        else:
+            rule = skipping.RULE_FOR_MODE.get(features.mode)
+            if rule is None:
+                raise UnsupportedError(f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}")
+            key = (rule, self._tf_key, tf_map)
+            if key != self._occupancy_key:
+                occupancy = skipping.tf_occupancy(ranges, self._tf_alpha, tf_map, rule)
+        if key != self._occupancy_key:
+            self._occupancy, self._occupancy_key = occupancy, key
+            self._occupancy_version += 1
+        kind = features.skipping
+        if self._skip_built.get(kind) != self._occupancy_version:
+            self._build_structure(kind, scene)
+            self._skip_built[kind] = self._occupancy_version
+        stats = {"bricks": int(self._occupancy.size), "occupied": int(self._occupancy.sum())}
+        stats.update(self._skip.get(kind + "_stats", {}))
+        self.last_skipping = stats
+        return stats
+
+    def _face_buffer(self, name: str, vertices: np.ndarray, program_name: str) -> None:
+        """(Re-)upload face vertices into buffer ``name`` and make its vertex array."""
+        old_vao = self._skip.pop(name + "_vao", None)
+        if old_vao is not None:
+            old_vao.release()
+        count = len(vertices)
+        self._skip[name + "_count"] = count
+        if count == 0:
+            return
+        data = vertices.astype(np.float32).tobytes()
+        vbo = self._skip.get(name + "_vbo")
+        if vbo is not None and vbo.size >= len(data):
+            vbo.write(data)
+        else:
+            if vbo is not None:
+                vbo.release()
+            vbo = self.ctx.buffer(data)
+            self._skip[name + "_vbo"] = vbo
+        program = self._skip_program(program_name)
+        self._skip[name + "_vao"] = self.ctx.vertex_array(
+            program, [(vbo, skipping.FACE_FORMAT, *skipping.FACE_ATTRIBUTES)]
+        )
+
+    def _build_structure(self, kind: str, scene: Scene) -> None:
+        ranges, occupancy = self._ranges, self._occupancy
+        spacing = scene.volume.spacing
+        if kind == "proxy":
+            faces = skipping.boundary_faces(occupancy, ranges, spacing)
+            self._face_buffer("proxy", faces, "proxy.frag")
+            self._skip["proxy_stats"] = {"faces": len(faces) // 6}
+        elif kind == "segments":
+            boxes = skipping.occupancy_boxes(skipping.pyramid(occupancy))
+            faces = skipping.box_faces(boxes, ranges, spacing)
+            self._face_buffer("segments", faces, "segments.frag")
+            self._skip["segments_stats"] = {"boxes": len(boxes)}
+        elif kind == "hierarchy":
+            pyr = skipping.pyramid(occupancy)
+            packed, offsets = pyr.packed()
+            if pyr.levels > 16:
+                raise GlvolError(f"skipping: {pyr.levels} pyramid levels exceed the shader's 16")
+            z, y, x = packed.shape[:3]
+            tex = self._skip.get("hierarchy_tex")
+            if tex is not None and tex.size == (x, y, z):
+                tex.write(packed.tobytes(), alignment=1)
+            else:
+                if tex is not None:
+                    tex.release()
+                tex = self.ctx.texture3d((x, y, z), 2, packed.tobytes(), alignment=1, dtype="f1")
+                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+                self._skip["hierarchy_tex"] = tex
+            grid = pyr.any[0].shape[::-1]
+            self._skip["hierarchy_uniforms"] = {
+                "u_levels": pyr.levels,
+                "u_level_offset": tuple(offsets) + (0,) * (16 - len(offsets)),
+                "u_grid_size": tuple(int(g) for g in grid),
+                "u_skip_budget": 4 * int(sum(grid)) + 4 * pyr.levels + 16,
+            }
+            self._skip["hierarchy_stats"] = {"levels": pyr.levels}
+        else:
+            raise GlvolError(f"skipping: unknown kind {kind!r}")
+
+    def _skip_program(self, fragment: str) -> moderngl.Program:
+        if fragment not in self._skip_programs:
+            sources = {"vertex": assemble("faces.vert", Features()), "fragment": assemble(fragment, Features())}
+            try:
+                self._skip_programs[fragment] = self.ctx.program(
+                    vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
+                )
+            except moderngl.Error as exc:
+                raise ShaderError(describe_compile_error(str(exc), sources, Features())) from None
+        return self._skip_programs[fragment]
+
+    def _skipping_target(self, width: int, height: int, kind: str) -> dict[str, Any]:
+        key = (width, height, kind)
+        if key == self._skip_target_key:
+            return self._skip_target
+        ctx = self.ctx
+        # moderngl re-binds the framebuffer bound before it makes a new one:
+        # bind the live render target so that no released one is re-bound.
+        self._target["fbo"].use()
+        if kind == "proxy":
+            tex = ctx.texture((width, height), 4, dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        else:
+            tex = ctx.texture((width, height), 1, dtype="f1")
+        target: dict[str, Any] = {"tex": tex, "fbo": ctx.framebuffer(color_attachments=[tex])}
+        if kind == "segments":
+            target["heads"] = ctx.buffer(reserve=4 * width * height)
+            target["heads_clear"] = np.full(width * height, 0xFFFFFFFF, np.uint32).tobytes()
+            target["counter"] = ctx.buffer(reserve=8)
+        for obj in self._skip_target.values():
+            if hasattr(obj, "release"):
+                obj.release()
+        self._skip_target, self._skip_target_key = target, key
+        return target
+
+    def _skipping_pass(
+        self, scene: Scene, features: Features, tf_map: tuple[float, float], camera: dict[str, Any]
+    ) -> dict[str, Any]:
+        """Per frame: occupancy up to date, then the proxy or segment-list pass; returns uniforms."""
+        self._prepare_skipping(scene, features, tf_map)
+        kind = features.skipping
+        volume = scene.volume
+        uniforms: dict[str, Any] = {}
+        if kind == "hierarchy":
+            uniforms.update(self._skip["hierarchy_uniforms"])
+            n = np.array(volume.size_xyz, dtype=np.float64)
+            uniforms["u_brick_scale"] = tuple(n / skipping.BRICK)
+            uniforms["u_skip_epsilon"] = 1e-3 * min(volume.spacing)
+            return uniforms
+        width, height = scene.render.width, scene.render.height
+        target = self._skipping_target(width, height, kind)
+        program = self._skip_program("proxy.frag" if kind == "proxy" else "segments.frag")
+        for name, value in camera.items():
+            if name in program:
+                program[name].value = value
+        ctx = self.ctx
+        fbo = target["fbo"]
+        fbo.use()
+        fbo.viewport = (0, 0, width, height)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        vao = self._skip.get(kind + "_vao")
+        if kind == "proxy":
+            big = 3.0e38
+            fbo.clear(big, big, big, big)
+            if vao is not None:
+                ctx.enable(moderngl.BLEND)
+                ctx.blend_func = moderngl.ONE, moderngl.ONE
+                ctx.blend_equation = moderngl.MIN
+                vao.render(moderngl.TRIANGLES)
+                ctx.blend_equation = moderngl.FUNC_ADD
+                ctx.disable(moderngl.BLEND)
+            return uniforms
+        # segments: per-pixel linked lists; grow the node buffer until it fits
+        ctx.disable(moderngl.BLEND)
+        if self._segment_capacity == 0:
+            self._segment_capacity = max(1024, 4 * width * height)
+        while True:
+            nodes = self._skip.get("segment_nodes")
+            if nodes is None or nodes.size < 16 * self._segment_capacity:
+                if nodes is not None:
+                    nodes.release()
+                nodes = ctx.buffer(reserve=16 * self._segment_capacity)
+                self._skip["segment_nodes"] = nodes
+            target["heads"].write(target["heads_clear"])
+            target["counter"].write(np.array([0, self._segment_capacity], np.uint32).tobytes())
+            if vao is None:
+                break
+            target["heads"].bind_to_storage_buffer(0)
+            nodes.bind_to_storage_buffer(1)
+            target["counter"].bind_to_storage_buffer(2)
+            vao.render(moderngl.TRIANGLES)
+            ctx.memory_barrier()
+            used = int(np.frombuffer(target["counter"].read(4), np.uint32)[0])
+            self.last_skipping["segment_nodes"] = used
+            if used <= self._segment_capacity:
+                break
+            self._segment_capacity = 1 << (used - 1).bit_length()
+        return uniforms
+
+    def _bind_skipping(self, features: Features) -> None:
+        kind = features.skipping
+        if kind == "proxy":
+            self._skip_target["tex"].use(2)
+            self._programs[features][0]["u_proxy"].value = 2
+        elif kind == "hierarchy":
+            self._skip["hierarchy_tex"].use(3)
+            self._programs[features][0]["u_occupancy"].value = 3
+        elif kind == "segments":
+            self._skip_target["heads"].bind_to_storage_buffer(0)
+            self._skip["segment_nodes"].bind_to_storage_buffer(1)
+
+    def _release_skipping(self) -> None:
+        for obj in list(self._skip.values()) + list(self._skip_target.values()) + list(self._skip_programs.values()):
+            if hasattr(obj, "release"):
+                obj.release()
+        self._skip.clear()
+        self._skip_target.clear()
+        self._skip_programs.clear()
+        self._skip_built.clear()
+        self._skip_target_key = None
 
 
 def _read(texture: moderngl.Texture, components: int) -> np.ndarray:

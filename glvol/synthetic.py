@@ -77,6 +77,31 @@ def blobs(n: int = 64, count: int = 12, seed: int = 7) -> np.ndarray:
     return (out / out.max()).astype(np.float32)
 
 
+def scattered(n: int = 64, count: int | None = None, radius: float = 2.5, seed: int = 11) -> np.ndarray:
+    """Many small Gaussian blobs scattered through the box, ~0 elsewhere (float32, range [0, 1]).
+
+    The fragmented sparse case of empty-space skipping: ``count`` (default
+    ``n^3 / 100000``, at least 8) blobs of standard deviation ``radius``
+    voxels, each written only in a window of +-4 sigma (the field is the max
+    of the blobs), so a 256^3 volume builds in well under a second.
+    """
+    rng = np.random.default_rng(seed)
+    count = max(8, n**3 // 100000) if count is None else count
+    out = np.zeros((n, n, n), dtype=np.float32)
+    reach = int(np.ceil(4 * radius))
+    offsets = np.arange(-reach, reach + 1)
+    for _ in range(count):
+        centre = rng.uniform(reach, n - 1 - reach, size=3)
+        base = np.floor(centre).astype(int)
+        k, j, i = (base[2] + offsets, base[1] + offsets, base[0] + offsets)
+        dz, dy, dx = (k - centre[2], j - centre[1], i - centre[0])
+        d2 = dz[:, None, None] ** 2 + dy[None, :, None] ** 2 + dx[None, None, :] ** 2
+        blob = (rng.uniform(0.6, 1.0) * np.exp(-d2 / (2 * radius * radius))).astype(np.float32)
+        window = out[k[0] : k[-1] + 1, j[0] : j[-1] + 1, i[0] : i[-1] + 1]
+        np.maximum(window, blob, out=window)
+    return out
+
+
 def make(name: str, size: int | None = None) -> np.ndarray:
     """Build the synthetic volume ``name`` at ``size^3`` (default per volume)."""
     n = DEFAULT_SIZE[name] if size is None else size

@@ -32,6 +32,10 @@ TOLERANCE = {
     "closed_form_oblique": 3e-5,
     # Depth (world units) at the same step: float32 positions near the box.
     "depth": 1e-3,
+    # Empty-space skipping vs none (issue 6): the same pieces, the same
+    # samples, the same order; only a different compiled program, whose
+    # float32 rounding may differ.  Measured 0 on llvmpipe.
+    "skipping": 1e-5,
 }
 
 

@@ -1,0 +1,65 @@
+#ifndef GLVOL_LIB_HIERARCHY
+#define GLVOL_LIB_HIERARCHY
+// Hierarchy traversal: the pyramid of bricks (glvol/skipping.py, pyramid)
+// walked along the ray.  At the current position, descend from the root to
+// the first node that is empty (leap to its exit), full (march to its exit)
+// or a mixed brick (cannot happen: a brick is empty or full).  Each step
+// crosses at least one node, so the loop ends; u_skip_budget only guards
+// against float trouble (it then marches the rest of the ray: still exact).
+
+uniform sampler3D u_occupancy;     // all levels side by side along x: r = any, g = all occupied
+uniform int u_levels;              // level 0 = bricks, u_levels-1 = root
+uniform int u_level_offset[16];    // x offset of each level in u_occupancy
+uniform ivec3 u_grid_size;         // level-0 size (a power of two per axis)
+uniform vec3 u_brick_scale;        // texture coordinate -> brick coordinate (n / B)
+uniform float u_skip_epsilon;      // world units: nudge into the next node
+uniform int u_skip_budget;
+
+bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;   // brick coordinates at s = 0
+    vec3 qd = ray.dir * u_inv_extent * u_brick_scale;    // per unit s
+    vec3 inv_qd = vec3(qd.x != 0.0 ? 1.0 / qd.x : BIG, qd.y != 0.0 ? 1.0 / qd.y : BIG,
+                       qd.z != 0.0 ? 1.0 / qd.z : BIG);
+    vec3 upper = step(0.0, qd);                          // which face of a node the ray leaves by
+    Run run;
+    run_begin(run);
+    float s = s_begin;
+    int budget = u_skip_budget;
+    while (s < s_end) {
+        if (--budget < 0) {
+            if (run_add(run, s, s_end, ray, s_begin, s_end, grid, state, steps)) {
+                return true;
+            }
+            break;
+        }
+        vec3 q = q0 + (s + u_skip_epsilon) * qd;
+        int level = u_levels - 1;
+        bool occupied;
+        ivec3 cell;
+        while (true) {
+            float w = exp2(float(level));
+            ivec3 dims = max(u_grid_size >> level, ivec3(1));
+            cell = clamp(ivec3(floor(q / w)), ivec3(0), dims - 1);
+            vec2 node = texelFetch(u_occupancy, cell + ivec3(u_level_offset[level], 0, 0), 0).rg;
+            if (node.r == 0.0) {
+                occupied = false;
+                break;
+            }
+            if (node.g > 0.0 || level == 0) {
+                occupied = true;
+                break;
+            }
+            --level;
+        }
+        float w = exp2(float(level));
+        vec3 t = ((vec3(cell) + upper) * w - q0) * inv_qd;
+        float s_exit = max(min(min(t.x, t.y), t.z), s + u_skip_epsilon);
+        if (occupied && run_add(run, s, s_exit, ray, s_begin, s_end, grid, state, steps)) {
+            return true;
+        }
+        s = s_exit;
+    }
+    return run_end(run, ray, s_begin, s_end, grid, state, steps);
+}
+
+#endif

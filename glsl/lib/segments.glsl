@@ -1,0 +1,69 @@
+#ifndef GLVOL_LIB_SEGMENTS
+#define GLVOL_LIB_SEGMENTS
+// SparseLeap-style ray segments: each pixel's linked list of box-face
+// crossings (segments.frag, this frame) is sorted by s and swept with a
+// depth counter; the ray marches only where it is inside some box.  No
+// hierarchy in the ray loop.  Boxes containing the ray's start show only
+// their exits (the entry is behind the start): the count starts at
+// exits - entries.  A list longer than SEGMENT_MAX marches the whole ray
+// (exact, only slower); an unmatched entry marches to the end.
+
+layout(std430, binding = 0) readonly buffer SegmentHeads { uint heads[]; };
+layout(std430, binding = 1) readonly buffer SegmentNodes { uvec4 nodes[]; };
+
+const uint SEGMENT_END = 0xFFFFFFFFu;
+const int SEGMENT_MAX = 64;
+
+bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    float keys[SEGMENT_MAX];
+    bool entry[SEGMENT_MAX];
+    int count = 0;
+    int inside = 0;
+    uint node = heads[uint(gl_FragCoord.y) * uint(u_viewport.x) + uint(gl_FragCoord.x)];
+    while (node != SEGMENT_END) {
+        if (count == SEGMENT_MAX) {
+            return march(ray, s_begin, s_end, grid, state, steps);
+        }
+        uvec4 e = nodes[node];
+        keys[count] = uintBitsToFloat(e.x);
+        entry[count] = e.y != 0u;
+        inside += e.y != 0u ? -1 : 1;
+        ++count;
+        node = e.z;
+    }
+    for (int i = 1; i < count; ++i) {   // insertion sort by s
+        float key = keys[i];
+        bool en = entry[i];
+        int j = i - 1;
+        while (j >= 0 && keys[j] > key) {
+            keys[j + 1] = keys[j];
+            entry[j + 1] = entry[j];
+            --j;
+        }
+        keys[j + 1] = key;
+        entry[j + 1] = en;
+    }
+    int depth = max(inside, 0);
+    float open_at = s_begin;
+    Run run;
+    run_begin(run);
+    for (int i = 0; i < count; ++i) {
+        if (entry[i]) {
+            if (depth == 0) {
+                open_at = keys[i];
+            }
+            ++depth;
+        } else if (depth > 0) {
+            --depth;
+            if (depth == 0 && run_add(run, open_at, keys[i], ray, s_begin, s_end, grid, state, steps)) {
+                return true;
+            }
+        }
+    }
+    if (depth > 0 && run_add(run, open_at, s_end, ray, s_begin, s_end, grid, state, steps)) {
+        return true;
+    }
+    return run_end(run, ray, s_begin, s_end, grid, state, steps);
+}
+
+#endif

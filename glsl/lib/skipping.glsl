@@ -1,0 +1,98 @@
+#ifndef GLVOL_LIB_SKIPPING
+#define GLVOL_LIB_SKIPPING
+// Empty-space skipping: march_skipping() marches only the grid pieces that
+// overlap occupied bricks.  Included by raycast.frag after march_pieces().
+// Twin: glvol/skipping.py (where the occupancy and its structures come from).
+//
+// The three kinds only differ in how they find the occupied intervals
+// [a, b] along the ray (in increasing order): proxy (one interval per pixel
+// from rasterized faces), hierarchy (a walk through the pyramid in the ray
+// loop), segments (per-pixel lists from rasterized boxes).  Each interval
+// becomes a range of *piece indices* of the ray's global grid; touching or
+// overlapping ranges merge, so no piece is marched twice and every marched
+// piece is exactly the piece "none" marches: same midpoint, same length,
+// same partial flag.  Skipping changes speed, never the image.
+//
+// A skipped piece lies wholly outside the occupied intervals, so its
+// midpoint lies in an empty brick (the bricks' one-voxel apron leaves half a
+// voxel of slack for float error), where the sample cannot change the
+// result (glvol/skipping.py explains why, per mode).
+
+#if MODE == MODE_ISO
+// Iso detects a crossing between consecutive samples: keep one more piece on
+// each side of an interval so the sample pair around every crossing is the
+// one "none" sees.
+const int SKIP_PAD = 1;
+#else
+const int SKIP_PAD = 0;
+#endif
+
+// A pending range of piece indices lo..hi, marched when a gap follows it.
+struct Run {
+    int lo;
+    int hi;
+    bool open;
+};
+
+void run_begin(out Run run) {
+    run.lo = 0;
+    run.hi = -1;
+    run.open = false;
+}
+
+// Add the occupied interval [a, b] (not before the previous one); true if
+// the mode asked to stop.  s_begin, s_end: the ray's whole interval.
+bool run_add(inout Run run, float a, float b, Ray ray, float s_begin, float s_end, float grid,
+             inout ModeState state, inout int steps) {
+    a = max(a, s_begin);
+    b = min(b, s_end);
+    if (b < a) {
+        return false;
+    }
+    int lo = int(floor((a - grid) * u_inv_step)) - SKIP_PAD;
+    int hi = max(int(ceil((b - grid) * u_inv_step)) - 1, lo + SKIP_PAD) + SKIP_PAD;
+    if (run.open && lo <= run.hi + 1) {
+        run.hi = max(run.hi, hi);
+        return false;
+    }
+    bool stop = run.open && march_pieces(ray, s_begin, s_end, grid, run.lo, run.hi, state, steps);
+    run.lo = lo;
+    run.hi = hi;
+    run.open = true;
+    return stop;
+}
+
+bool run_end(Run run, Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    return run.open && march_pieces(ray, s_begin, s_end, grid, run.lo, run.hi, state, steps);
+}
+
+#if SKIPPING == SKIPPING_PROXY
+// Per pixel (first entry, first exit, -last exit) of the occupied set's
+// boundary faces, BIG where none (proxy.frag).  An exit before any entry
+// means the ray starts inside the occupied set.
+uniform sampler2D u_proxy;
+
+bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    vec4 c = texelFetch(u_proxy, ivec2(gl_FragCoord.xy), 0);
+    const float NONE = 0.5 * BIG;
+    if (c.r >= NONE && c.g >= NONE) {
+        return false;
+    }
+    float a = c.g < c.r ? s_begin : c.r;
+    float b = c.b >= NONE ? s_end : -c.b;
+    Run run;
+    run_begin(run);
+    if (run_add(run, a, b, ray, s_begin, s_end, grid, state, steps)) {
+        return true;
+    }
+    return run_end(run, ray, s_begin, s_end, grid, state, steps);
+}
+#elif SKIPPING == SKIPPING_HIERARCHY
+#include "lib/hierarchy.glsl"
+#elif SKIPPING == SKIPPING_SEGMENTS
+#include "lib/segments.glsl"
+#else
+#error "unknown SKIPPING"
+#endif
+
+#endif

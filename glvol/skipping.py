@@ -1,0 +1,342 @@
+"""Empty-space skipping: min-max bricks, occupancy, and the structures built from it.
+
+Pure numpy (no GL); the renderer uploads what these functions return.
+Twins: ``glsl/lib/skipping.glsl``, ``lib/hierarchy.glsl``, ``lib/segments.glsl``.
+
+Bricks and their apron
+    The volume is cut into bricks of ``BRICK`` voxels per axis.  A brick's
+    region is the part of the box whose texture coordinate ``tc`` satisfies
+    ``b*B <= tc*n < (b+1)*B`` (voxel coordinate ``x = tc*n - 0.5`` in
+    ``[b*B - 0.5, (b+1)*B - 0.5)``).  Trilinear (and nearest) reconstruction
+    anywhere in that region reads voxels ``b*B - 1 .. (b+1)*B`` only: the
+    brick's own voxels plus a one-voxel apron, so the brick's
+    ``[min, max]`` over those voxels bounds every value sampled in it, also
+    half a voxel past its faces (room for float error in positions).
+
+Occupancy (which bricks can change the image)
+    The shader looks values up in the TF *table* with linear filtering; a
+    value touches two neighbouring entries.  A brick is empty when every
+    table entry its ``[min, max]`` range can touch (plus one entry of margin
+    on each side for float32 error) has alpha exactly 0; a prefix sum over
+    ``alpha > 0`` answers that for all bricks at once, so a TF edit costs
+    a few array operations, not a pass over the volume.
+
+    - ``dvr``: a sample with alpha 0 adds ``T*0*rgb = 0`` and leaves T alone:
+      exact for colour, depth and early termination.
+    - ``mip``: the output is ``tf(max)``.  A brick is skipped only if every
+      entry from the table's start up to its max has alpha 0 (a zero
+      *prefix*).  If the ray's max lay in a skipped brick, every sample is
+      in that zero prefix and the output is 0 with or without skipping;
+      otherwise the max is unchanged.  The depth rule (first new maximum
+      with alpha >= 0.5) sees the same samples: such values lie above every
+      skipped one.  ``minip`` is the mirror (zero *suffix*).
+    - ``average``: every sample is part of the mean: no skipping is exact.
+    - ``iso``: a brick is empty iff no iso value lies in its range
+      (:func:`iso_occupancy`); the field along a ray through empty bricks
+      stays on one side of every iso value.
+
+Structures
+    - proxy: the faces between occupied and empty bricks (and the box), for
+      per-pixel entry and exit depths (:func:`boundary_faces`).
+    - hierarchy: a min-max pyramid with three states per node, empty /
+      full / mixed (:func:`pyramid`), packed into one 3-D texture.
+    - segments: the maximal full nodes of that pyramid as boxes
+      (:func:`occupancy_boxes`), rasterized into per-pixel lists.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+BRICK = 8
+# Margin, in table entries, around the entries a value range can touch.
+TABLE_MARGIN = 1
+RULES = ("range", "prefix", "suffix")
+RULE_FOR_MODE = {"dvr": "range", "mip": "prefix", "minip": "suffix"}
+
+
+@dataclass(frozen=True)
+class BrickRanges:
+    """Per-brick ``[lo, hi]`` of the voxels a sample in the brick can read.
+
+    ``lo``, ``hi``: arrays of shape ``(nbz, nby, nbx)`` in *texel* units
+    (what the shader reads); ``brick``: voxels per brick along each axis;
+    ``size_xyz``: the volume's voxel counts.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    brick: int
+    size_xyz: tuple[int, int, int]
+
+    @property
+    def counts_xyz(self) -> tuple[int, int, int]:
+        nbz, nby, nbx = self.lo.shape
+        return nbx, nby, nbz
+
+
+def _reduce_axis(arr: np.ndarray, axis: int, brick: int, fn: np.ufunc) -> np.ndarray:
+    """``fn``-reduce ``arr`` along ``axis`` over each brick's voxels plus a one-voxel apron."""
+    n = arr.shape[axis]
+    nb = -(-n // brick)
+    pad = nb * brick - n
+    if pad:
+        widths = [(0, 0)] * arr.ndim
+        widths[axis] = (0, pad)
+        arr = np.pad(arr, widths, mode="edge")
+    shape = arr.shape[:axis] + (nb, brick) + arr.shape[axis + 1 :]
+    core = fn.reduce(arr.reshape(shape), axis=axis + 1)
+    starts = np.arange(nb) * brick
+    below = np.take(arr, np.maximum(starts - 1, 0), axis=axis)
+    above = np.take(arr, np.minimum(starts + brick, n - 1), axis=axis)
+    return fn(core, fn(below, above))
+
+
+def brick_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0) -> BrickRanges:
+    """Min and max of every brick with its one-voxel apron (vectorized, separable).
+
+    Parameters
+    ----------
+    texels : (nz, ny, nx) array
+        The data as uploaded (``Volume.texture_data()``).
+    scale : float
+        Texel normalisation: the shader reads ``texels / scale`` (255 for
+        uint8, 65535 for 16-bit storage, 1 for float32).
+    """
+    lo = texels
+    hi = texels
+    for axis in (2, 1, 0):  # x, y, z
+        lo = _reduce_axis(lo, axis, brick, np.minimum)
+        hi = _reduce_axis(hi, axis, brick, np.maximum)
+    nz, ny, nx = texels.shape
+    return BrickRanges(
+        lo=lo.astype(np.float64) / scale, hi=hi.astype(np.float64) / scale, brick=brick, size_xyz=(nx, ny, nz)
+    )
+
+
+def table_entries(values: np.ndarray, tf_map: tuple[float, float], resolution: int) -> np.ndarray:
+    """Index of the lower table entry a texel value's linear lookup reads (unclamped).
+
+    Twin of ``tf_lookup``: coordinate ``u = v*a + b``; the lookup blends
+    entries ``floor(u*N - 0.5)`` and the next one.
+    """
+    a, b = tf_map
+    return np.floor((np.asarray(values, dtype=np.float64) * a + b) * resolution - 0.5).astype(np.int64)
+
+
+def tf_occupancy(
+    ranges: BrickRanges, alpha: np.ndarray, tf_map: tuple[float, float], rule: str = "range"
+) -> np.ndarray:
+    """Bricks whose samples can have non-zero table alpha, as a bool array (nbz, nby, nbx).
+
+    ``alpha``: the alpha column of the TF table the shader uses; ``rule``:
+    ``"range"`` (dvr: entries the brick's range touches), ``"prefix"`` (mip:
+    every entry up to its max), ``"suffix"`` (minip: every entry from its min).
+    """
+    if rule not in RULES:
+        raise ValueError(f"tf_occupancy: rule must be one of {RULES}, got {rule!r}")
+    n = len(alpha)
+    counts = np.concatenate([[0], np.cumsum(np.asarray(alpha) > 0)])  # counts[m] = #nonzero in [0, m)
+    first = np.clip(table_entries(ranges.lo, tf_map, n) - TABLE_MARGIN, 0, n - 1)
+    last = np.clip(table_entries(ranges.hi, tf_map, n) + 1 + TABLE_MARGIN, 0, n - 1)
+    if rule == "prefix":
+        first = np.zeros_like(first)
+    elif rule == "suffix":
+        last = np.full_like(last, n - 1)
+    return counts[last + 1] - counts[first] > 0
+
+
+def iso_occupancy(ranges: BrickRanges, values: tuple[float, ...], scale: float, offset: float) -> np.ndarray:
+    """Bricks whose range (data units) holds at least one iso value (closed interval)."""
+    lo = ranges.lo * scale + offset
+    hi = ranges.hi * scale + offset
+    occupied = np.zeros(lo.shape, dtype=bool)
+    for v in values:
+        occupied |= (lo <= v) & (v <= hi)
+    return occupied
+
+
+# ----------------------------------------------------------------- hierarchy
+
+
+def _next_pow2(n: int) -> int:
+    return 1 << max(0, (int(n) - 1).bit_length())
+
+
+@dataclass(frozen=True)
+class Pyramid:
+    """Per level ``l`` (node = ``2^l`` bricks per axis), ``any`` and ``all`` occupied.
+
+    Level 0 is the brick grid padded with empty bricks to a power of two per
+    axis; a node is empty (``not any``), full (``all``) or mixed.  Padding
+    bricks count as full for ``all`` (they lie outside the box, where no ray
+    samples), so a full node is full wherever it meets the box.
+    """
+
+    any: tuple[np.ndarray, ...]
+    all: tuple[np.ndarray, ...]
+    counts_xyz: tuple[int, int, int]
+
+    @property
+    def levels(self) -> int:
+        return len(self.any)
+
+    def packed(self) -> tuple[np.ndarray, list[int]]:
+        """All levels side by side along x in one (Z, Y, X, 2) uint8 array, and each level's x offset.
+
+        Channel 0: 255 if any brick occupied; channel 1: 255 if all.
+        """
+        widths = [a.shape[2] for a in self.any]
+        offsets = list(np.concatenate([[0], np.cumsum(widths)[:-1]]).astype(int))
+        z, y = self.any[0].shape[:2]
+        out = np.zeros((z, y, sum(widths), 2), dtype=np.uint8)
+        for level, (a, f) in enumerate(zip(self.any, self.all, strict=True)):
+            lz, ly, lx = a.shape
+            x0 = offsets[level]
+            out[:lz, :ly, x0 : x0 + lx, 0] = a * 255
+            out[:lz, :ly, x0 : x0 + lx, 1] = f * 255
+        return out, offsets
+
+
+def _halve(arr: np.ndarray, fn: np.ufunc) -> np.ndarray:
+    """Combine 2x2x2 children (an axis already of size 1 stays 1)."""
+    for axis in range(3):
+        if arr.shape[axis] > 1:
+            shape = arr.shape[:axis] + (arr.shape[axis] // 2, 2) + arr.shape[axis + 1 :]
+            arr = fn.reduce(arr.reshape(shape), axis=axis + 1)
+    return arr
+
+
+def pyramid(occupied: np.ndarray) -> Pyramid:
+    """The empty / full / mixed pyramid of a brick occupancy array (nbz, nby, nbx)."""
+    nbz, nby, nbx = occupied.shape
+    shape = tuple(_next_pow2(n) for n in occupied.shape)
+    any0 = np.zeros(shape, dtype=bool)
+    all0 = np.ones(shape, dtype=bool)
+    any0[:nbz, :nby, :nbx] = occupied
+    all0[:nbz, :nby, :nbx] = occupied
+    anys, alls = [any0], [all0]
+    while max(anys[-1].shape) > 1:
+        anys.append(_halve(anys[-1], np.logical_or))
+        alls.append(_halve(alls[-1], np.logical_and))
+    return Pyramid(any=tuple(anys), all=tuple(alls), counts_xyz=(nbx, nby, nbz))
+
+
+def occupancy_boxes(pyr: Pyramid) -> np.ndarray:
+    """The maximal full nodes of the pyramid, as brick boxes ``(m, 6)``: ``x0 y0 z0 x1 y1 z1``.
+
+    Disjoint; their union is exactly the set of occupied bricks.  A full
+    node whose parent is full is dropped (the parent covers it); boxes are
+    cut to the real brick grid.
+    """
+    counts = np.array(pyr.counts_xyz)
+    out = []
+    for level in range(pyr.levels):
+        full = pyr.all[level] & pyr.any[level]
+        if level + 1 < pyr.levels:
+            parent = pyr.all[level + 1] & pyr.any[level + 1]
+            up = parent
+            for axis in range(3):
+                if full.shape[axis] != up.shape[axis]:
+                    up = np.repeat(up, 2, axis=axis)
+            full = full & ~up
+        k, j, i = np.nonzero(full)
+        if len(i) == 0:
+            continue
+        w = 1 << level
+        lo = np.stack([i, j, k], axis=1) * w
+        hi = np.minimum(lo + w, counts)
+        keep = np.all(hi > lo, axis=1)
+        out.append(np.concatenate([lo, hi], axis=1)[keep])
+    if not out:
+        return np.zeros((0, 6), dtype=np.int64)
+    return np.concatenate(out).astype(np.int64)
+
+
+# ---------------------------------------------------------------- geometry
+
+# A face vertex: world position (3 floats) and (axis, outward sign).
+FACE_FORMAT = "3f 2f"
+FACE_ATTRIBUTES = ("in_position", "in_face")
+
+
+def _brick_planes(size_xyz: tuple[int, int, int], brick: int, spacing: tuple[float, float, float]) -> list[np.ndarray]:
+    """World coordinate of every brick boundary along x, y, z (cut to the box)."""
+    planes = []
+    for n, s in zip(size_xyz, spacing, strict=True):
+        nb = -(-n // brick)
+        voxels = np.minimum(np.arange(nb + 1) * brick, n).astype(np.float64)
+        planes.append(-0.5 * n * s + voxels * s)
+    return planes
+
+
+def _quads(axis: int, sign: np.ndarray, c: np.ndarray, u0, u1, v0, v1) -> np.ndarray:
+    """Two triangles per axis-aligned quad: ``(m*6, 5)`` float32 face vertices."""
+    m = len(c)
+    ua, va = [(1, 2), (0, 2), (0, 1)][axis]
+    corners = [(u0, v0), (u1, v0), (u1, v1), (u0, v0), (u1, v1), (u0, v1)]
+    out = np.zeros((m, 6, 5), dtype=np.float64)
+    for n, (u, v) in enumerate(corners):
+        out[:, n, axis] = c
+        out[:, n, ua] = u
+        out[:, n, va] = v
+        out[:, n, 3] = axis
+        out[:, n, 4] = sign
+    return out.reshape(-1, 5).astype(np.float32)
+
+
+def boundary_faces(occupied: np.ndarray, ranges: BrickRanges, spacing: tuple[float, float, float]) -> np.ndarray:
+    """Faces between occupied and empty bricks (or the box outside), as face vertices.
+
+    Only the surface of the occupied set: a face shared by two occupied
+    bricks is not emitted.  Returns ``(faces*6, 5)`` float32.
+    """
+    planes = _brick_planes(ranges.size_xyz, ranges.brick, spacing)
+    occ = occupied.transpose(2, 1, 0)  # (x, y, z)
+    out = [np.zeros((0, 5), dtype=np.float32)]
+    for axis in range(3):
+        widths = [(0, 0)] * 3
+        widths[axis] = (1, 1)
+        padded = np.pad(occ, widths)
+        before = np.take(padded, np.arange(occ.shape[axis] + 1), axis=axis)
+        after = np.take(padded, np.arange(1, occ.shape[axis] + 2), axis=axis)
+        change = before != after  # face at boundary index b between brick b-1 and b
+        idx = np.nonzero(change)
+        sign = np.where(after[idx], -1.0, 1.0)  # occupied after: outward normal points to -axis
+        c = planes[axis][idx[axis]]
+        others = [a for a in range(3) if a != axis]
+        (ua, va) = others
+        u0 = planes[ua][idx[ua]]
+        u1 = planes[ua][idx[ua] + 1]
+        v0 = planes[va][idx[va]]
+        v1 = planes[va][idx[va] + 1]
+        out.append(_quads(axis, sign, c, u0, u1, v0, v1))
+    return np.concatenate(out)
+
+
+def box_faces(boxes: np.ndarray, ranges: BrickRanges, spacing: tuple[float, float, float]) -> np.ndarray:
+    """The six faces of every brick box, as face vertices ``(boxes*36, 5)`` float32."""
+    planes = _brick_planes(ranges.size_xyz, ranges.brick, spacing)
+    out = [np.zeros((0, 5), dtype=np.float32)]
+    if len(boxes) == 0:
+        return out[0]
+    lo = [planes[a][boxes[:, a]] for a in range(3)]
+    hi = [planes[a][boxes[:, 3 + a]] for a in range(3)]
+    for axis in range(3):
+        ua, va = [a for a in range(3) if a != axis]
+        for side, c in ((-1.0, lo[axis]), (1.0, hi[axis])):
+            sign = np.full(len(boxes), side)
+            out.append(_quads(axis, sign, c, lo[ua], hi[ua], lo[va], hi[va]))
+    return np.concatenate(out)
+
+
+def sample_values_bound_check(ranges: BrickRanges, values: np.ndarray, tc: np.ndarray) -> bool:
+    """True if every texel value sampled at texture coordinates ``tc`` lies in its brick's range (tests)."""
+    size = np.array(ranges.size_xyz, dtype=np.float64)
+    counts = np.array(ranges.counts_xyz)
+    b = np.clip(np.floor(tc * size / ranges.brick).astype(np.int64), 0, counts - 1)
+    lo = ranges.lo[b[..., 2], b[..., 1], b[..., 0]]
+    hi = ranges.hi[b[..., 2], b[..., 1], b[..., 0]]
+    return bool(np.all((values >= lo - 1e-12) & (values <= hi + 1e-12)))

@@ -1,0 +1,256 @@
+"""Empty-space skipping: bricks and occupancy against brute force (no GPU),
+then GPU images with every skipping kind against the same image without."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import skipping
+from glvol.camera import Camera
+from glvol.errors import UnsupportedError
+from glvol.features import features_for
+from glvol.reference import sample_volume
+from glvol.scene import RenderSettings, Scene
+from glvol.transfer import TransferFunction
+
+from .helpers import TOLERANCE, compare_images
+
+KINDS = ("proxy", "hierarchy", "segments")
+SPARSE_TF = TransferFunction(
+    ((0.0, 0, 0, 0, 0), (0.2, 0.2, 0.5, 1.0, 0.0), (0.45, 1.0, 0.6, 0.2, 0.4), (1.0, 1, 1, 1, 0.9))
+)
+
+
+# ------------------------------------------------------------ without a GPU
+
+
+def test_brick_ranges_cover_each_brick_and_its_apron():
+    rng = np.random.default_rng(3)
+    data = rng.random((13, 10, 17)).astype(np.float32)
+    ranges = skipping.brick_ranges(data, brick=4)
+    assert ranges.counts_xyz == (5, 3, 4)
+    for bk, bj, bi in itertools.product(range(4), range(3), range(5)):
+        window = data[max(4 * bk - 1, 0) : 4 * bk + 5, max(4 * bj - 1, 0) : 4 * bj + 5, max(4 * bi - 1, 0) : 4 * bi + 5]
+        assert ranges.lo[bk, bj, bi] == window.min()
+        assert ranges.hi[bk, bj, bi] == window.max()
+
+
+@pytest.mark.parametrize("filter", ["linear", "nearest"])
+def test_every_sample_lies_in_its_bricks_range(filter):
+    """The apron claim: reconstruction anywhere in a brick (and half a voxel past it) reads only its range."""
+    rng = np.random.default_rng(4)
+    data = rng.random((12, 9, 14)).astype(np.float32)
+    volume = glvol.Volume(data)
+    ranges = skipping.brick_ranges(data, brick=4)
+    size = np.array(volume.size_xyz, dtype=np.float64)
+    tc = rng.random((20000, 3))
+    # half the points sit within 0.49 voxel of a brick face, on either side
+    face = np.round(tc[:10000] * size / 4) * 4 / size
+    tc[:10000] = np.clip(face + rng.uniform(-0.49, 0.49, face.shape) / size, 0, 1)
+    values = sample_volume(data, np.ones(3), (tc - 0.5) * volume.extent, filter)
+    # the brick a point belongs to, shifted by up to half a voxel: every candidate must bound it
+    for shift in (-0.49, 0.0, 0.49):
+        shifted = np.clip(tc + shift / size, 0, 1 - 1e-12)
+        assert skipping.sample_values_bound_check(ranges, values, shifted)
+
+
+def _lookup_alpha(values: np.ndarray, alpha: np.ndarray, tf_map: tuple[float, float]) -> np.ndarray:
+    """Twin of tf_lookup with a linear, clamp-to-edge table: alpha at texel values."""
+    n = len(alpha)
+    x = np.clip((values * tf_map[0] + tf_map[1]) * n - 0.5, 0, n - 1)
+    i0 = np.floor(x).astype(int)
+    i1 = np.minimum(i0 + 1, n - 1)
+    f = x - i0
+    return alpha[i0] * (1 - f) + alpha[i1] * f
+
+
+@pytest.mark.parametrize("rule", skipping.RULES)
+def test_empty_bricks_have_zero_alpha_everywhere_in_their_range(rule):
+    data = glvol.synthetic.scattered(24, count=4, radius=1.5)
+    if rule == "suffix":
+        data = 1.0 - data
+    ranges = skipping.brick_ranges(data, brick=4)
+    resolution = 256
+    tf = SPARSE_TF if rule != "suffix" else TransferFunction(((0.0, 1, 0, 0, 0.8), (0.3, 0, 0, 1, 0.0)))
+    alpha = tf.table(resolution)[:, 3]
+    v0, v1 = tf.value_range
+    scale = (resolution - 1) / (v1 - v0) / resolution
+    tf_map = (scale, -v0 * scale + 0.5 / resolution)
+    occupied = skipping.tf_occupancy(ranges, alpha, tf_map, rule)
+    assert 0 < occupied.sum() < occupied.size, "the test needs both kinds of brick"
+    t = np.linspace(0, 1, 257)
+    for index in zip(*np.nonzero(~occupied), strict=True):
+        lo, hi = ranges.lo[index], ranges.hi[index]
+        if rule == "prefix":
+            lo = min(lo, 0.0)
+        if rule == "suffix":
+            hi = max(hi, 1.0)
+        values = lo + (hi - lo) * t
+        assert np.all(_lookup_alpha(values, alpha, tf_map) == 0.0), (rule, index)
+    # and an occupied brick does touch non-zero alpha somewhere in its range (or margin)
+    index = tuple(np.argwhere(occupied)[0])
+    lo, hi = ranges.lo[index], ranges.hi[index]
+    pad = 2.0 / resolution / tf_map[0]
+    lo, hi = (min(lo, 0.0) if rule == "prefix" else lo - pad), (max(hi, 1.0) if rule == "suffix" else hi + pad)
+    assert np.any(_lookup_alpha(lo + (hi - lo) * t, alpha, tf_map) > 0)
+
+
+def test_iso_occupancy_is_range_membership():
+    ranges = skipping.BrickRanges(
+        lo=np.array([[[0.0, 0.2, 0.6]]]), hi=np.array([[[0.1, 0.5, 0.9]]]), brick=8, size_xyz=(24, 8, 8)
+    )
+    occ = skipping.iso_occupancy(ranges, (0.5,), scale=1.0, offset=0.0)
+    np.testing.assert_array_equal(occ, [[[False, True, False]]])
+    occ = skipping.iso_occupancy(ranges, (0.05, 0.7), scale=1.0, offset=0.0)
+    np.testing.assert_array_equal(occ, [[[True, False, True]]])
+
+
+def _random_occupancy(shape, fraction, seed):
+    return np.random.default_rng(seed).random(shape) < fraction
+
+
+@pytest.mark.parametrize("shape", [(4, 4, 4), (5, 3, 7), (1, 6, 2)])
+def test_occupancy_boxes_tile_the_occupied_bricks_exactly(shape):
+    for fraction in (0.0, 0.3, 0.8, 1.0):
+        occ = _random_occupancy(shape, fraction, seed=hash((shape, fraction)) % 1000)
+        boxes = skipping.occupancy_boxes(skipping.pyramid(occ))
+        cover = np.zeros(shape, dtype=int)
+        for x0, y0, z0, x1, y1, z1 in boxes:
+            cover[z0:z1, y0:y1, x0:x1] += 1
+        np.testing.assert_array_equal(cover, occ.astype(int))
+    full = skipping.occupancy_boxes(skipping.pyramid(np.ones((4, 4, 4), bool)))
+    assert len(full) == 1  # one full root node
+
+
+def test_pyramid_levels_are_or_and_and_of_children():
+    occ = _random_occupancy((6, 5, 3), 0.4, seed=9)
+    pyr = skipping.pyramid(occ)
+    assert pyr.any[0].shape == (8, 8, 4)
+    assert pyr.any[-1].shape == (1, 1, 1)
+    assert pyr.any[-1][0, 0, 0] == occ.any()
+    assert pyr.all[-1][0, 0, 0] == occ.all()
+    np.testing.assert_array_equal(pyr.any[1][:, :, :], pyr.any[0].reshape(4, 2, 4, 2, 2, 2).any(axis=(1, 3, 5)))
+
+
+def test_boundary_faces_are_the_faces_between_occupied_and_empty():
+    occ = _random_occupancy((3, 4, 5), 0.5, seed=2)
+    ranges = skipping.BrickRanges(lo=np.zeros(occ.shape), hi=np.zeros(occ.shape), brick=4, size_xyz=(18, 16, 12))
+    faces = skipping.boundary_faces(occ, ranges, (1.0, 1.0, 1.0))
+    padded = np.pad(occ, 1)
+    expected = sum(int(np.sum(np.diff(padded.astype(int), axis=a) != 0)) for a in range(3))
+    assert len(faces) == 6 * expected
+    # every vertex lies on the box or on a brick plane, cut to the box
+    half = np.array([9.0, 8.0, 6.0])
+    assert np.all(np.abs(faces[:, :3]) <= half + 1e-6)
+
+
+# ------------------------------------------------------------------ on the GPU
+
+
+def sparse_scene(mode: str = "dvr", image: int = 40, **render: object) -> Scene:
+    volume = glvol.Volume(glvol.synthetic.scattered(40, count=10, radius=1.8), name="scattered")
+    tf = SPARSE_TF
+    if mode == "minip":  # dark structures in a bright medium, TF zero at the top
+        volume = glvol.Volume(1.0 - volume.data, name="scattered, inverted")
+        tf = TransferFunction(((0.0, 1, 0.6, 0.2, 0.9), (0.5, 0.3, 0.4, 1.0, 0.3), (0.8, 0, 0, 0, 0.0)))
+    settings = RenderSettings(mode=mode, width=image, height=image, **render)  # type: ignore[arg-type]
+    return Scene(volume=volume, transfer=tf, camera=Camera(eye=(35, 25, 70), fov=40.0), render=settings)
+
+
+def assert_same_image(renderer, scene: Scene, kind: str, output_dir: Path) -> tuple[float, float]:
+    """The image, depth and sample counts with ``kind`` against none; returns (samples none, samples kind)."""
+    expected = renderer.render_outputs(scene.with_render(skipping="none"), depth=True, aov=("steps",))
+    actual = renderer.render_outputs(scene.with_render(skipping=kind), depth=True, aov=("steps",))
+    assert renderer.last_features.skipping == kind
+    compare_images(actual.color, expected.color, TOLERANCE["skipping"], output_dir)
+    finite = np.isfinite(expected.depth)
+    np.testing.assert_array_equal(np.isfinite(actual.depth), finite)
+    if finite.any():
+        assert np.max(np.abs(actual.depth[finite] - expected.depth[finite])) <= TOLERANCE["skipping"] * 100
+    assert np.all(actual.steps <= expected.steps)
+    return float(expected.steps.sum()), float(actual.steps.sum())
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("mode", ["dvr", "mip", "minip"])
+def test_skipping_changes_speed_never_the_image(renderer, output_dir, mode, kind):
+    scene = sparse_scene(mode, jitter=True, termination=0.95)
+    none, skipped = assert_same_image(renderer, scene, kind, output_dir)
+    assert renderer.last_skipping["occupied"] < 0.5 * renderer.last_skipping["bricks"]
+    assert skipped < (0.8 if kind == "proxy" else 0.5) * none, (none, skipped)
+    assert renderer.render(scene)[..., 3].max() > 0.3, "the scene must show something"
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("kind", KINDS)
+def test_tf_edits_between_frames_update_the_occupancy(renderer, output_dir, kind):
+    scene = sparse_scene(jitter=True)
+    wide = TransferFunction(((0.0, 0, 0, 0, 0), (0.02, 0.2, 0.5, 1.0, 0.0), (0.3, 1.0, 0.6, 0.2, 0.2), (1.0, 1, 1, 1, 0.5)))
+    counts = []
+    for tf in (SPARSE_TF, wide, SPARSE_TF):
+        assert_same_image(renderer, scene.replace(transfer=tf), kind, output_dir)
+        counts.append(renderer.last_skipping["occupied"])
+    assert counts[1] > counts[0] == counts[2]
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("camera", [
+    Camera(eye=(2.0, 1.0, 3.0), target=(10, 5, -20), fov=70.0),           # inside the box
+    Camera(eye=(10, 8, 60), projection="orthographic", ortho_height=45.0),
+    Camera(eye=(0, 0, 80), fov=30.0),                                       # axis-aligned: rays along brick faces
+], ids=["inside", "orthographic", "axis"])
+def test_cameras_inside_and_orthographic(renderer, output_dir, kind, camera):
+    scene = sparse_scene(jitter=False).replace(camera=camera)
+    assert_same_image(renderer, scene, kind, output_dir)
+
+
+@pytest.mark.gl
+def test_camera_inside_an_occupied_brick(renderer, output_dir):
+    data = np.zeros((24, 24, 24), np.float32)
+    data[8:16, 8:16, 8:16] = 0.8  # one occupied brick around the centre, the eye in it
+    scene = Scene(volume=glvol.Volume(data), transfer=SPARSE_TF,
+                  camera=Camera(eye=(0.5, 0.3, 0.2), target=(3, 2, -10), fov=90.0),
+                  render=RenderSettings(width=32, height=32))
+    for kind in KINDS:
+        assert_same_image(renderer, scene, kind, output_dir)
+    assert renderer.render(scene)[..., 3].min() > 0.5
+
+
+@pytest.mark.gl
+def test_segment_buffer_grows_when_the_lists_do_not_fit(renderer, output_dir):
+    renderer._segment_capacity = 1024  # force the grow-and-redo path
+    scene = sparse_scene(image=48)
+    assert_same_image(renderer, scene, "segments", output_dir)
+    assert renderer.last_skipping["segment_nodes"] > 1024
+
+
+@pytest.mark.gl
+def test_nothing_occupied_renders_the_background(renderer):
+    scene = sparse_scene(background=(0.2, 0.3, 0.4)).replace(
+        transfer=TransferFunction(((0.0, 0, 0, 0, 0), (1.0, 1, 1, 1, 0.0))))
+    for kind in KINDS:
+        out = renderer.render_outputs(scene.with_render(skipping=kind), aov=("steps",))
+        assert renderer.last_skipping["occupied"] == 0
+        assert np.array_equal(out.color, np.broadcast_to(np.float32([0.2, 0.3, 0.4, 1.0]), out.color.shape))
+        assert out.steps.max() == 0
+
+
+def test_auto_picks_an_exact_kind_per_mode():
+    assert features_for(sparse_scene("dvr")).skipping != "none"
+    assert features_for(sparse_scene("mip")).skipping != "none"
+    assert features_for(sparse_scene("average")).skipping == "none"
+    assert features_for(sparse_scene("dvr", skipping="proxy")).skipping == "proxy"
+    assert features_for(sparse_scene("dvr", skipping="none")).skipping == "none"
+
+
+@pytest.mark.gl
+def test_explicit_skipping_in_average_is_an_error(renderer):
+    with pytest.raises(UnsupportedError, match="not exact for mode 'average'"):
+        renderer.render(sparse_scene("average", skipping="hierarchy"))
