@@ -24,6 +24,9 @@ from .scene import Scene
 from .shaders import Source, assemble, describe_compile_error
 from .volume import Volume
 
+# Nodes of the per-pixel segment lists per texture row (lib/segments.glsl).
+SEGMENT_ROW = 4096
+
 # Which features this build implements; anything else is a clear error.
 _UNSUPPORTED_MODES = ("iso",)
 _UNSUPPORTED_FILTERS = ("cubic",)
@@ -503,6 +506,8 @@ class Renderer:
         target: dict[str, Any] = {"tex": tex, "fbo": ctx.framebuffer(color_attachments=[tex])}
         if kind == "segments":
             target["heads"] = ctx.buffer(reserve=4 * width * height)
+            target["heads_tex"] = ctx.texture((width, height), 1, dtype="u4")
+            target["heads_tex"].filter = (moderngl.NEAREST, moderngl.NEAREST)
             target["heads_clear"] = np.full(width * height, 0xFFFFFFFF, np.uint32).tobytes()
             target["counter"] = ctx.buffer(reserve=8)
         for obj in self._skip_target.values():
@@ -550,17 +555,24 @@ class Renderer:
             return uniforms
         # segments: per-pixel linked lists; grow the node buffer until it fits
         ctx.disable(moderngl.BLEND)
+        row = SEGMENT_ROW
         if self._segment_capacity == 0:
-            self._segment_capacity = max(1024, 4 * width * height)
+            self._segment_capacity = max(row, 4 * width * height)
+        used = 0
         while True:
+            capacity = -(-self._segment_capacity // row) * row
             nodes = self._skip.get("segment_nodes")
-            if nodes is None or nodes.size < 16 * self._segment_capacity:
-                if nodes is not None:
-                    nodes.release()
-                nodes = ctx.buffer(reserve=16 * self._segment_capacity)
-                self._skip["segment_nodes"] = nodes
+            if nodes is None or nodes.size < 16 * capacity:
+                for name in ("segment_nodes", "segment_nodes_tex"):
+                    old = self._skip.pop(name, None)
+                    if old is not None:
+                        old.release()
+                nodes = ctx.buffer(reserve=16 * capacity)
+                nodes_tex = ctx.texture((row, capacity // row), 4, dtype="u4")
+                nodes_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                self._skip["segment_nodes"], self._skip["segment_nodes_tex"] = nodes, nodes_tex
             target["heads"].write(target["heads_clear"])
-            target["counter"].write(np.array([0, self._segment_capacity], np.uint32).tobytes())
+            target["counter"].write(np.array([0, capacity], np.uint32).tobytes())
             if vao is None:
                 break
             target["heads"].bind_to_storage_buffer(0)
@@ -569,10 +581,16 @@ class Renderer:
             vao.render(moderngl.TRIANGLES)
             ctx.memory_barrier()
             used = int(np.frombuffer(target["counter"].read(4), np.uint32)[0])
-            self.last_skipping["segment_nodes"] = used
-            if used <= self._segment_capacity:
+            if used <= capacity:
                 break
             self._segment_capacity = 1 << (used - 1).bit_length()
+        self.last_skipping["segment_nodes"] = used
+        # The ray caster reads the lists as textures (lib/segments.glsl says why).
+        target["heads_tex"].write(target["heads"])
+        if used:
+            self._skip["segment_nodes_tex"].write(
+                self._skip["segment_nodes"], viewport=(0, 0, row, -(-used // row))
+            )
         return uniforms
 
     def _bind_skipping(self, features: Features) -> None:
@@ -584,8 +602,11 @@ class Renderer:
             self._skip["hierarchy_tex"].use(3)
             self._programs[features][0]["u_occupancy"].value = 3
         elif kind == "segments":
-            self._skip_target["heads"].bind_to_storage_buffer(0)
-            self._skip["segment_nodes"].bind_to_storage_buffer(1)
+            program = self._programs[features][0]
+            self._skip_target["heads_tex"].use(4)
+            self._skip["segment_nodes_tex"].use(5)
+            program["u_segment_heads"].value = 4
+            program["u_segment_nodes"].value = 5
 
     def _release_skipping(self) -> None:
         for obj in list(self._skip.values()) + list(self._skip_target.values()) + list(self._skip_programs.values()):

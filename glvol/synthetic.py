@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-NAMES = ("sphere", "marschner_lobb", "blobs")
-DEFAULT_SIZE = {"sphere": 64, "marschner_lobb": 41, "blobs": 64}
+NAMES = ("sphere", "marschner_lobb", "blobs", "scattered")
+DEFAULT_SIZE = {"sphere": 64, "marschner_lobb": 41, "blobs": 64, "scattered": 128}
 
 ML_FM = 6.0
 ML_ALPHA = 0.25
@@ -77,16 +77,16 @@ def blobs(n: int = 64, count: int = 12, seed: int = 7) -> np.ndarray:
     return (out / out.max()).astype(np.float32)
 
 
-def scattered(n: int = 64, count: int | None = None, radius: float = 2.5, seed: int = 11) -> np.ndarray:
+def scattered(n: int = 64, count: int | None = None, radius: float = 1.0, seed: int = 11) -> np.ndarray:
     """Many small Gaussian blobs scattered through the box, ~0 elsewhere (float32, range [0, 1]).
 
     The fragmented sparse case of empty-space skipping: ``count`` (default
-    ``n^3 / 100000``, at least 8) blobs of standard deviation ``radius``
+    ``n^3 / 40000``, at least 8) blobs of standard deviation ``radius``
     voxels, each written only in a window of +-4 sigma (the field is the max
     of the blobs), so a 256^3 volume builds in well under a second.
     """
     rng = np.random.default_rng(seed)
-    count = max(8, n**3 // 100000) if count is None else count
+    count = max(8, n**3 // 40000) if count is None else count
     out = np.zeros((n, n, n), dtype=np.float32)
     reach = int(np.ceil(4 * radius))
     offsets = np.arange(-reach, reach + 1)
@@ -105,4 +105,5 @@ def scattered(n: int = 64, count: int | None = None, radius: float = 2.5, seed: 
 def make(name: str, size: int | None = None) -> np.ndarray:
     """Build the synthetic volume ``name`` at ``size^3`` (default per volume)."""
     n = DEFAULT_SIZE[name] if size is None else size
-    return {"sphere": sphere, "marschner_lobb": marschner_lobb, "blobs": blobs}[name](n)
+    makers = {"sphere": sphere, "marschner_lobb": marschner_lobb, "blobs": blobs, "scattered": scattered}
+    return makers[name](n)

@@ -254,3 +254,21 @@ def test_auto_picks_an_exact_kind_per_mode():
 def test_explicit_skipping_in_average_is_an_error(renderer):
     with pytest.raises(UnsupportedError, match="not exact for mode 'average'"):
         renderer.render(sparse_scene("average", skipping="hierarchy"))
+
+
+@pytest.mark.gl
+def test_bench_ess_quick_writes_the_csv(tmp_path):
+    from glvol import cli
+
+    assert cli.main(["bench", "ess", "--quick", "--out", str(tmp_path)]) == 0
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
+    assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
+    assert {r["scene"] for r in rows} == {"sparse", "dense"}
+    for r in rows:
+        assert float(r["max_diff"]) <= TOLERANCE["skipping"]
+        if r["scene"] == "sparse" and r["skipping"] in ("hierarchy", "segments"):
+            assert float(r["sample_reduction"]) > 3.0
+        if r["scene"] == "dense":
+            assert float(r["sample_reduction"]) == pytest.approx(1.0)

@@ -1,11 +1,13 @@
 #ifndef GLVOL_LIB_HIERARCHY
 #define GLVOL_LIB_HIERARCHY
 // Hierarchy traversal: the pyramid of bricks (glvol/skipping.py, pyramid)
-// walked along the ray.  At the current position, descend from the root to
-// the first node that is empty (leap to its exit), full (march to its exit)
-// or a mixed brick (cannot happen: a brick is empty or full).  Each step
-// crosses at least one node, so the loop ends; u_skip_budget only guards
-// against float trouble (it then marches the rest of the ray: still exact).
+// walked along the ray.  At the current position, descend to the first node
+// that is empty (leap to its exit) or full (march to its exit; a brick is
+// always empty or full).  The descent starts one level above the node just
+// left, not at the root: the walk climbs one level per step while it keeps
+// leaping and stays low next to occupied bricks.  Each step crosses at least
+// one node, so the loop ends; u_skip_budget only guards against float
+// trouble (it then marches the rest of the ray: still exact).
 
 uniform sampler3D u_occupancy;     // all levels side by side along x: r = any, g = all occupied
 uniform int u_levels;              // level 0 = bricks, u_levels-1 = root
@@ -25,6 +27,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     run_begin(run);
     float s = s_begin;
     int budget = u_skip_budget;
+    int start = u_levels - 1;
     while (s < s_end) {
         if (--budget < 0) {
             if (run_add(run, s, s_end, ray, s_begin, s_end, grid, state, steps)) {
@@ -33,7 +36,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
             break;
         }
         vec3 q = q0 + (s + u_skip_epsilon) * qd;
-        int level = u_levels - 1;
+        int level = start;
         bool occupied;
         ivec3 cell;
         while (true) {
@@ -51,6 +54,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
             }
             --level;
         }
+        start = min(level + 1, u_levels - 1);
         float w = exp2(float(level));
         vec3 t = ((vec3(cell) + upper) * w - q0) * inv_qd;
         float s_exit = max(min(min(t.x, t.y), t.z), s + u_skip_epsilon);

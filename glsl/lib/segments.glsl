@@ -8,10 +8,15 @@
 // exits - entries.  A list longer than SEGMENT_MAX marches the whole ray
 // (exact, only slower); an unmatched entry marches to the end.
 
-layout(std430, binding = 0) readonly buffer SegmentHeads { uint heads[]; };
-layout(std430, binding = 1) readonly buffer SegmentNodes { uvec4 nodes[]; };
+// The lists as integer textures (the renderer copies the storage buffers
+// segments.frag wrote: on llvmpipe a storage-buffer read in this shader costs
+// more than the whole march of a sparse scene).  Heads: one per pixel; nodes:
+// (float bits of s, entry, next, 0), SEGMENT_ROW per texture row.
+uniform usampler2D u_segment_heads;
+uniform usampler2D u_segment_nodes;
 
 const uint SEGMENT_END = 0xFFFFFFFFu;
+const uint SEGMENT_ROW = 4096u;
 const int SEGMENT_MAX = 64;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
@@ -19,12 +24,12 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     bool entry[SEGMENT_MAX];
     int count = 0;
     int inside = 0;
-    uint node = heads[uint(gl_FragCoord.y) * uint(u_viewport.x) + uint(gl_FragCoord.x)];
+    uint node = texelFetch(u_segment_heads, ivec2(gl_FragCoord.xy), 0).r;
     while (node != SEGMENT_END) {
         if (count == SEGMENT_MAX) {
             return march(ray, s_begin, s_end, grid, state, steps);
         }
-        uvec4 e = nodes[node];
+        uvec4 e = texelFetch(u_segment_nodes, ivec2(node % SEGMENT_ROW, node / SEGMENT_ROW), 0);
         keys[count] = uintBitsToFloat(e.x);
         entry[count] = e.y != 0u;
         inside += e.y != 0u ? -1 : 1;

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..errors import GlvolError
 
-SUITES = ("render",)
+SUITES = ("render", "ess")
 
 
 def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:

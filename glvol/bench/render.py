@@ -45,7 +45,8 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
             for mode in ("dvr", "mip"):
                 for step in (0.5, 1.0):
                     scene = bench_scene(volume, mode, step, image)
-                    features = features_for(scene)
+                    # The core loop without empty-space skipping (that is `glvol bench ess`).
+                    features = dataclasses.replace(features_for(scene), skipping="none")
                     ceiling = dataclasses.replace(
                         features, mode="ceiling", termination=False, opacity_correction=False
                     )
