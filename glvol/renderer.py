@@ -109,8 +109,7 @@ class Renderer:
         self._skip_built: dict[str, int] = {}
         self._skip: dict[str, Any] = {}
         self._skip_programs: dict[str, moderngl.Program] = {}
-        self._skip_target_key: tuple | None = None
-        self._skip_target: dict[str, Any] = {}
+        self._skip_targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
         self._segment_capacity = 0
         self._released = False
         self.last_features: Features | None = None
@@ -491,9 +490,11 @@ class Renderer:
         return self._skip_programs[fragment]
 
     def _skipping_target(self, width: int, height: int, kind: str) -> dict[str, Any]:
-        key = (width, height, kind)
-        if key == self._skip_target_key:
-            return self._skip_target
+        """The per-pixel target of the proxy or segment-list pass (one per kind, re-made on resize)."""
+        key = (width, height)
+        cached = self._skip_targets.get(kind)
+        if cached is not None and cached[0] == key:
+            return cached[1]
         ctx = self.ctx
         # moderngl re-binds the framebuffer bound before it makes a new one:
         # bind the live render target so that no released one is re-bound.
@@ -510,10 +511,11 @@ class Renderer:
             target["heads_tex"].filter = (moderngl.NEAREST, moderngl.NEAREST)
             target["heads_clear"] = np.full(width * height, 0xFFFFFFFF, np.uint32).tobytes()
             target["counter"] = ctx.buffer(reserve=8)
-        for obj in self._skip_target.values():
-            if hasattr(obj, "release"):
-                obj.release()
-        self._skip_target, self._skip_target_key = target, key
+        if cached is not None:
+            for obj in cached[1].values():
+                if hasattr(obj, "release"):
+                    obj.release()
+        self._skip_targets[kind] = (key, target)
         return target
 
     def _skipping_pass(
@@ -595,28 +597,29 @@ class Renderer:
 
     def _bind_skipping(self, features: Features) -> None:
         kind = features.skipping
+        target = self._skip_targets[kind][1] if kind in self._skip_targets else {}
         if kind == "proxy":
-            self._skip_target["tex"].use(2)
+            target["tex"].use(2)
             self._programs[features][0]["u_proxy"].value = 2
         elif kind == "hierarchy":
             self._skip["hierarchy_tex"].use(3)
             self._programs[features][0]["u_occupancy"].value = 3
         elif kind == "segments":
             program = self._programs[features][0]
-            self._skip_target["heads_tex"].use(4)
+            target["heads_tex"].use(4)
             self._skip["segment_nodes_tex"].use(5)
             program["u_segment_heads"].value = 4
             program["u_segment_nodes"].value = 5
 
     def _release_skipping(self) -> None:
-        for obj in list(self._skip.values()) + list(self._skip_target.values()) + list(self._skip_programs.values()):
+        targets = [obj for _, target in self._skip_targets.values() for obj in target.values()]
+        for obj in list(self._skip.values()) + targets + list(self._skip_programs.values()):
             if hasattr(obj, "release"):
                 obj.release()
         self._skip.clear()
-        self._skip_target.clear()
+        self._skip_targets.clear()
         self._skip_programs.clear()
         self._skip_built.clear()
-        self._skip_target_key = None
 
 
 def _read(texture: moderngl.Texture, components: int) -> np.ndarray:

@@ -213,14 +213,19 @@ def test_cameras_inside_and_orthographic(renderer, output_dir, kind, camera):
 
 @pytest.mark.gl
 def test_camera_inside_an_occupied_brick(renderer, output_dir):
-    data = np.zeros((24, 24, 24), np.float32)
-    data[8:16, 8:16, 8:16] = 0.8  # one occupied brick around the centre, the eye in it
+    """The eye in an occupied brick, more occupied bricks ahead across an empty gap."""
+    data = np.zeros((40, 40, 40), np.float32)
+    data[16:24, 16:24, 16:24] = 0.3  # brick (2, 2, 2) around the centre: the eye is in it
+    data[1:4, 12:28, 12:28] = 0.35   # bricks at k = 0, behind an empty layer k = 1 (8..15)
+    data[28:31, 14:26, 14:26] = 0.35  # and behind the eye, k = 3
     scene = Scene(volume=glvol.Volume(data), transfer=SPARSE_TF,
                   camera=Camera(eye=(0.5, 0.3, 0.2), target=(3, 2, -10), fov=90.0),
                   render=RenderSettings(width=32, height=32))
     for kind in KINDS:
-        assert_same_image(renderer, scene, kind, output_dir)
-    assert renderer.render(scene)[..., 3].min() > 0.5
+        none, skipped = assert_same_image(renderer, scene, kind, output_dir)
+        assert skipped < none
+    image = renderer.render(scene)
+    assert image[..., 3].min() > 0.3
 
 
 @pytest.mark.gl

@@ -48,10 +48,14 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
         keys[j + 1] = key;
         entry[j + 1] = en;
     }
+    // Sweep with a depth counter into intervals [a, b]; the march runs after,
+    // in a loop of its own.  At most count/2 + 1 intervals: each needs an
+    // entry and an exit, except one begun inside and one left open.
+    float seg_a[SEGMENT_MAX / 2 + 1];
+    float seg_b[SEGMENT_MAX / 2 + 1];
     int depth = max(inside, 0);
     float open_at = s_begin;
-    Run run;
-    run_begin(run);
+    int intervals = 0;
     for (int i = 0; i < count; ++i) {
         if (entry[i]) {
             if (depth == 0) {
@@ -60,13 +64,24 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
             ++depth;
         } else if (depth > 0) {
             --depth;
-            if (depth == 0 && run_add(run, open_at, keys[i], ray, s_begin, s_end, grid, state, steps)) {
-                return true;
+            if (depth == 0) {
+                seg_a[intervals] = open_at;
+                seg_b[intervals] = keys[i];
+                ++intervals;
             }
         }
     }
-    if (depth > 0 && run_add(run, open_at, s_end, ray, s_begin, s_end, grid, state, steps)) {
-        return true;
+    if (depth > 0) {  // an entry without its exit (a ray grazing an edge): march to the end
+        seg_a[intervals] = open_at;
+        seg_b[intervals] = s_end;
+        ++intervals;
+    }
+    Run run;
+    run_begin(run);
+    for (int k = 0; k < intervals; ++k) {
+        if (run_add(run, seg_a[k], seg_b[k], ray, s_begin, s_end, grid, state, steps)) {
+            return true;
+        }
     }
     return run_end(run, ray, s_begin, s_end, grid, state, steps);
 }
