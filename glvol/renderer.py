@@ -544,6 +544,8 @@ class Renderer:
         fbo.viewport = (0, 0, width, height)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         vao = self._skip.get(kind + "_vao")
+        # The buffer may be larger than this structure (re-used in place): draw only its faces.
+        count = self._skip.get(kind + "_count", 0)
         if kind == "proxy":
             big = 3.0e38
             fbo.clear(big, big, big, big)
@@ -551,7 +553,7 @@ class Renderer:
                 ctx.enable(moderngl.BLEND)
                 ctx.blend_func = moderngl.ONE, moderngl.ONE
                 ctx.blend_equation = moderngl.MIN
-                vao.render(moderngl.TRIANGLES)
+                vao.render(moderngl.TRIANGLES, vertices=count)
                 ctx.blend_equation = moderngl.FUNC_ADD
                 ctx.disable(moderngl.BLEND)
             return uniforms
@@ -580,7 +582,7 @@ class Renderer:
             target["heads"].bind_to_storage_buffer(0)
             nodes.bind_to_storage_buffer(1)
             target["counter"].bind_to_storage_buffer(2)
-            vao.render(moderngl.TRIANGLES)
+            vao.render(moderngl.TRIANGLES, vertices=count)
             ctx.memory_barrier()
             used = int(np.frombuffer(target["counter"].read(4), np.uint32)[0])
             if used <= capacity:

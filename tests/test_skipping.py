@@ -192,11 +192,13 @@ def test_skipping_changes_speed_never_the_image(renderer, output_dir, mode, kind
 def test_tf_edits_between_frames_update_the_occupancy(renderer, output_dir, kind):
     scene = sparse_scene(jitter=True)
     wide = TransferFunction(((0.0, 0, 0, 0, 0), (0.02, 0.2, 0.5, 1.0, 0.0), (0.3, 1.0, 0.6, 0.2, 0.2), (1.0, 1, 1, 1, 0.5)))
-    counts = []
+    counts, samples = [], []
     for tf in (SPARSE_TF, wide, SPARSE_TF):
-        assert_same_image(renderer, scene.replace(transfer=tf), kind, output_dir)
+        samples.append(assert_same_image(renderer, scene.replace(transfer=tf), kind, output_dir)[1])
         counts.append(renderer.last_skipping["occupied"])
     assert counts[1] > counts[0] == counts[2]
+    # back to the first TF: exactly the first frame's work (no stale structure from the second)
+    assert samples[1] > samples[0] == samples[2]
 
 
 @pytest.mark.gl
