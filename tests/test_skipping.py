@@ -265,11 +265,15 @@ def test_explicit_skipping_in_average_is_an_error(renderer):
 
 @pytest.mark.gl
 def test_bench_ess_quick_writes_the_csv(tmp_path):
-    from glvol import cli
-
-    assert cli.main(["bench", "ess", "--quick", "--out", str(tmp_path)]) == 0
+    # In a child process: the bench makes (and releases) its own EGL context,
+    # which would leave this process's session context no longer current.
     import csv
+    import subprocess
+    import sys
 
+    code = f"from glvol import cli; raise SystemExit(cli.main(['bench', 'ess', '--quick', '--out', {str(tmp_path)!r}]))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
     assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
     assert {r["scene"] for r in rows} == {"sparse", "dense"}
@@ -279,3 +283,10 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
             assert float(r["sample_reduction"]) > 3.0
         if r["scene"] == "dense":
             assert float(r["sample_reduction"]) == pytest.approx(1.0)
+
+
+@pytest.mark.gl
+def test_every_kind_on_every_backend(any_renderer, output_dir):
+    scene = sparse_scene(image=32, jitter=True)
+    for kind in KINDS:
+        assert_same_image(any_renderer, scene, kind, output_dir)
