@@ -318,6 +318,7 @@ class Renderer:
         fbo = target["fbo"]
 
         uniforms, back_faces = camera_uniforms(scene)
+        self.last_skipping = {}
         if features.skipping != "none":
             uniforms.update(self._skipping_pass(scene, features, (tf_a, tf_b), uniforms))
         uniforms.update(

@@ -286,7 +286,22 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
 
 
 @pytest.mark.gl
-def test_every_kind_on_every_backend(any_renderer, output_dir):
-    scene = sparse_scene(image=32, jitter=True)
+@pytest.mark.parametrize("variant", ["uint8", "anisotropic", "nearest", "linear-exact"])
+def test_storage_spacing_and_filters(renderer, output_dir, variant):
+    """Brick edges that are not multiples of 8, anisotropic spacing, integer storage, every filter."""
+    data = glvol.synthetic.scattered(40, count=12, radius=1.5)[:37, :29, :22]
+    spacing, render = (1.0, 1.0, 1.0), {}
+    if variant == "uint8":
+        data = np.round(data * 255).astype(np.uint8)
+        tf = TransferFunction(tuple((p[0] * 255, *p[1:]) for p in SPARSE_TF.points))
+    else:
+        tf = SPARSE_TF
+    if variant == "anisotropic":
+        spacing = (1.0, 0.5, 2.0)
+    if variant in ("nearest", "linear-exact"):
+        render["filter"] = variant
+    scene = sparse_scene(jitter=True, **render).replace(
+        volume=glvol.Volume(data, spacing=spacing), transfer=tf, camera=Camera(eye=(30, 25, 70), fov=40.0))
     for kind in KINDS:
-        assert_same_image(any_renderer, scene, kind, output_dir)
+        none, skipped = assert_same_image(renderer, scene, kind, output_dir)
+        assert skipped < 0.8 * none
