@@ -305,3 +305,18 @@ def test_storage_spacing_and_filters(renderer, output_dir, variant):
     for kind in KINDS:
         none, skipped = assert_same_image(renderer, scene, kind, output_dir)
         assert skipped < 0.8 * none
+
+
+@pytest.mark.gl
+def test_mip_skips_nothing_when_the_tf_is_transparent_only_in_the_middle(renderer, output_dir):
+    """The MIP rule needs a zero *prefix*: a brick whose values are all transparent can
+    still hold a ray's maximum over a visible background, so nothing may be skipped."""
+    valley = TransferFunction(((0.0, 0.2, 0.4, 1.0, 0.6), (0.1, 0, 0, 0, 0.0), (0.6, 0, 0, 0, 0.0), (1.0, 1, 1, 1, 1.0)))
+    scene = sparse_scene("mip").replace(transfer=valley)
+    # a transparent medium (0.3) with visible cavities (~0): the maximum of a ray
+    # through a cavity is the medium's, so the image is black, with or without skipping
+    scene = scene.replace(volume=glvol.Volume(0.3 * (1.0 - scene.volume.data)))
+    for kind in KINDS:
+        none, skipped = assert_same_image(renderer, scene, kind, output_dir)
+        assert renderer.last_skipping["occupied"] == renderer.last_skipping["bricks"]
+        assert skipped == none
