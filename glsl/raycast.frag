@@ -8,6 +8,7 @@
 #include "lib/camera.glsl"
 #include "lib/volume.glsl"
 #include "lib/transfer.glsl"
+#include "lib/clipping.glsl"
 #if JITTER
 #include "lib/hash.glsl"
 #endif
@@ -42,6 +43,9 @@ layout(location = LOC_DEPTH) out float out_depth;
 #if AOV_STEPS
 layout(location = LOC_STEPS) out float out_steps;
 #endif
+#if AOV_NORMAL
+layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.glsl
+#endif
 
 // March the grid pieces that overlap [s_begin, s_end], only those numbered
 // n_lo..n_hi (empty-space skipping picks them); true if the mode asked to
@@ -51,7 +55,8 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
                   inout ModeState state, inout int steps) {
     int n_first = int(floor((s_begin - grid) * u_inv_step));
     int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
-    for (int n = max(n_first, n_lo); n <= min(n_last, n_hi); ++n) {
+    bool stop = false;
+    for (int n = max(n_first, n_lo); n <= min(n_last, n_hi) && !stop; ++n) {
         float sa = grid + float(n) * u_step;
         float sb = sa + u_step;
         float dt = u_step;
@@ -64,14 +69,16 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
                 continue;
             }
         }
+#if PREINTEGRATED
+        vec3 tc = to_texcoord(ray.origin + sb * ray.dir);  // back end; dvr keeps the front
+#else
         vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
+#endif
         float value = sample_volume(tc);
         steps += 1;
-        if (mode_step(state, value, tc, ray, sa, dt, partial)) {
-            return true;
-        }
+        stop = mode_step(state, value, tc, ray, sa, dt, partial);
     }
-    return false;
+    return stop;
 }
 
 bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
@@ -98,15 +105,21 @@ void main() {
         // The grid is anchored at the ray's entry; jitter shifts it back by
         // a fraction of a step, so the first piece is partial.
         float grid = s_near - (1.0 - jitter) * u_step;
+        // Clip planes, crop box and mesh depth cut the interval, not the grid.
+        if (clip_ray(ray, s_near, s_far)) {
 #if SKIPPING == SKIPPING_NONE
-        march(ray, s_near, s_far, grid, state, steps);
+            march(ray, s_near, s_far, grid, state, steps);
 #else
-        march_skipping(ray, s_near, s_far, grid, state, steps);
+            march_skipping(ray, s_near, s_far, grid, state, steps);
 #endif
+        }
     }
     float depth = 0.0;
     bool has_depth = false;
     vec4 color = mode_end(state, ray, depth, has_depth);
+#if MESH
+    mesh_composite(ray, color, depth, has_depth);
+#endif
 #if BACKGROUND
     color.rgb += (1.0 - color.a) * u_background;
     color.a = 1.0;
@@ -117,5 +130,8 @@ void main() {
 #endif
 #if AOV_STEPS
     out_steps = float(steps);
+#endif
+#if AOV_NORMAL
+    out_normal = vec4(mode_normal(state), 0.0);
 #endif
 }

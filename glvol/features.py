@@ -8,6 +8,7 @@ checks that the identifiers used there are exactly these.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
@@ -18,29 +19,53 @@ if TYPE_CHECKING:
 # spelled NAME_VALUE there, e.g. MODE_DVR).
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
-    "FILTER": ("nearest", "linear", "linear-exact", "cubic"),
+    "FILTER": ("nearest", "linear", "linear-exact", "cubic", "catmull-rom"),
+    # iso: how a bracketed crossing is refined (docs/iso.md)
+    "REFINE_METHOD": ("bisection", "secant"),
+    # dvr compositing: plain float32 front to back (SPEC), or optical depth
+    # and colour summed with Kahan compensation (for very small steps).
+    "ACCUMULATION": ("plain", "log"),
     "SKIPPING": ("none", "proxy", "hierarchy", "segments"),
 }
 
 # Modes in which empty-space skipping is exact (glvol/skipping.py says why);
-# "auto" resolves to AUTO_SKIPPING there and to "none" elsewhere.  iso joins
-# once its GPU-vs-none equality test passes with skipping.
-SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip")
+# "auto" resolves to AUTO_SKIPPING there and to "none" elsewhere.
+SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip", "iso")
+# Filters whose values a brick's [min, max] over a one-voxel apron bounds
+# (convex weights on the voxels); cubic B-spline and Catmull-Rom read two
+# voxels beyond a brick and (Catmull-Rom) overshoot, so not yet.
+SKIPPING_FILTERS: tuple[str, ...] = ("nearest", "linear", "linear-exact")
 # The fastest kind in `glvol bench ess` (docs/skipping.md).
 AUTO_SKIPPING = "segments"
 
 # Boolean features (0/1 in GLSL).
 FLAGS: tuple[str, ...] = (
     "OPACITY_CORRECTION",
+    "PREINTEGRATED",
     "TERMINATION",
     "JITTER",
     "BACKGROUND",
     "DEPTH_OUTPUT",
     "AOV_STEPS",
+    "AOV_NORMAL",
+    "ADAPTIVE",
+    "SHADING",
+    "MESH",
+    "SHADOWS",
+    "SHADOW_VOLUME",
+    "OCCLUSION",
+    "UBER",
 )
 
+# Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
+# [[light]] entries (0 with shading = the head light), CLIP_PLANES [[clip]]
+# entries + 6 planes of a [crop] box.
+COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
+MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8, "CLIP_PLANES": 14}
+MAX_CLIP_PLANES = MAX_COUNTS["CLIP_PLANES"]
+
 # Integers derived from the flags (output locations).
-DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS")
+DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL")
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -54,19 +79,41 @@ class Features:
 
     mode: str = "dvr"
     filter: str = "linear"
+    accumulation: str = "plain"
     skipping: str = "none"
     opacity_correction: bool = True
+    preintegrated: bool = False
     termination: bool = True
     jitter: bool = False
     background: bool = False
     depth_output: bool = False
     aov_steps: bool = False
+    aov_normal: bool = False
+    adaptive: bool = False
+    shading: bool = False
+    refine_method: str = "bisection"
+    iso_count: int = 0
+    num_lights: int = 0
+    clip_planes: int = 0
+    mesh: bool = False
+    shadows: bool = False
+    shadow_volume: bool = False
+    occlusion: bool = False
+    uber: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
             value = getattr(self, name.lower())
             if value not in allowed:
                 raise ValueError(f"feature {name.lower()}: expected one of {allowed}, got {value!r}")
+        for name in COUNTS:
+            value = getattr(self, name.lower())
+            if not (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= MAX_COUNTS[name]):
+                raise ValueError(f"feature {name.lower()}: expected an integer in 0..{MAX_COUNTS[name]}, got {value!r}")
+        if self.mode == "iso" and self.iso_count < 1:
+            raise ValueError("feature iso_count: mode iso needs at least one iso value")
+        if self.shadow_volume and not self.shadows:
+            raise ValueError("feature shadow_volume: needs shadows")
 
     def defines(self) -> list[tuple[str, int]]:
         """All ``#define NAME VALUE`` pairs, enum constants first, in a fixed order."""
@@ -78,12 +125,17 @@ class Features:
             out.append((name, allowed.index(getattr(self, name.lower()))))
         for name in FLAGS:
             out.append((name, int(getattr(self, name.lower()))))
+        for name in COUNTS:
+            out.append((name, int(getattr(self, name.lower()))))
         location = 1
         loc_depth = location if self.depth_output else -1
         location += int(self.depth_output)
         loc_steps = location if self.aov_steps else -1
+        location += int(self.aov_steps)
+        loc_normal = location if self.aov_normal else -1
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
+        out.append(("LOC_NORMAL", loc_normal))
         return out
 
     def summary(self) -> str:
@@ -94,6 +146,9 @@ class Features:
             if isinstance(value, bool):
                 if value:
                     parts.append(f.name)
+            elif isinstance(value, int):
+                if value:
+                    parts.append(f"{f.name}={value}")
             else:
                 parts.append(f"{f.name}={value}")
         return " ".join(parts)
@@ -101,7 +156,7 @@ class Features:
 
 def all_identifiers() -> set[str]:
     """Every identifier the Python side defines for GLSL."""
-    names = set(ENUMS) | set(FLAGS) | set(DERIVED)
+    names = set(ENUMS) | set(FLAGS) | set(COUNTS) | set(DERIVED)
     for name, allowed in ENUMS.items():
         names |= {enum_constant(name, v) for v in allowed}
     return names
@@ -112,6 +167,10 @@ def resolve_skipping(scene: Scene) -> str:
     requested = scene.render.skipping
     if requested != "auto":
         return requested
+    if scene.render.preintegrated:  # pieces pair with the previous sample: not across a gap
+        return "none"
+    if scene.render.filter not in SKIPPING_FILTERS:  # wider, overshooting kernels: ranges not bounded yet
+        return "none"
     return AUTO_SKIPPING if scene.render.mode in SKIPPING_EXACT_MODES else "none"
 
 
@@ -120,14 +179,44 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     settings = scene.render
     mode = settings.mode
     dvr = mode == "dvr"
+    iso = mode == "iso"
+    shading = dvr and settings.shading
     return Features(
         mode=mode,
         filter=settings.filter,
+        accumulation=settings.accumulation if dvr else "plain",
         skipping=resolve_skipping(scene),
         opacity_correction=dvr and settings.opacity_correction,
+        preintegrated=dvr and settings.preintegrated,
         termination=mode in ("dvr", "iso") and settings.termination < 1.0,
         jitter=settings.jitter,
         background=settings.background is not None,
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
+        aov_normal="normal" in aov or "normal" in settings.aov,
+        adaptive=iso and settings.adaptive,
+        shading=shading,
+        refine_method=settings.refine_method if iso else "bisection",
+        iso_count=len(scene.isos) if iso else 0,
+        num_lights=len(scene.lights) if (iso or shading) else 0,
+        clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
+        mesh=bool(scene.meshes),
+        shadows=dvr and settings.shadows,
+        shadow_volume=dvr and settings.shadows and settings.shadow_method == "volume",
+        occlusion=dvr and settings.occlusion,
+    )
+
+
+def uber_features(features: Features) -> Features:
+    """The one-program-for-everything variant of ``features`` (benchmarks).
+
+    Every effect that can be switched at run time is compiled in (the most
+    clip planes, shadows, occlusion) and ``UBER`` makes each one test a
+    uniform (``u_effects``, ``u_clip_count``) instead: the cost of runtime
+    branches, against the specialized program ``features`` itself.  Meshes
+    stay as they are (they need a separate raster pass either way).
+    """
+    return dataclasses.replace(
+        features, clip_planes=MAX_CLIP_PLANES, shadows=features.mode == "dvr",
+        occlusion=features.mode == "dvr", uber=True,
     )

@@ -10,26 +10,31 @@ created and is safe to call twice.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
 import moderngl
 import numpy as np
 
-from . import skipping
+from . import cubic, effects, preintegration, skipping
+from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
-from .features import Features, features_for
-from .scene import Scene
+from .features import SKIPPING_FILTERS, Features, features_for
+from .scene import MeshSpec, Scene
 from .shaders import Source, assemble, describe_compile_error
 from .volume import Volume
 
 # Nodes of the per-pixel segment lists per texture row (lib/segments.glsl).
 SEGMENT_ROW = 4096
+# First texture unit of empty-space skipping (0-5 are the volume, TF, mesh,
+# light volume and pre-integration tables).
+SKIP_UNIT = 8
 
 # Which features this build implements; anything else is a clear error.
-_UNSUPPORTED_MODES = ("iso",)
-_UNSUPPORTED_FILTERS = ("cubic",)
+_UNSUPPORTED_MODES: tuple[str, ...] = ()
+_UNSUPPORTED_FILTERS: tuple[str, ...] = ()
 
 
 @dataclass
@@ -39,11 +44,13 @@ class RenderOutput:
     color : (H, W, 4) float32 premultiplied linear RGBA
     depth : (H, W) float32 world distance from the ray origin, +inf = none
     steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
+    normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
     """
 
     color: np.ndarray
     depth: np.ndarray | None = None
     steps: np.ndarray | None = None
+    normal: np.ndarray | None = None
 
 
 def _box_geometry() -> tuple[np.ndarray, np.ndarray]:
@@ -88,6 +95,7 @@ class Renderer:
         self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
         self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
         corners, triangles = _box_geometry()
+        self.make_current()
         self._box_vbo = ctx.buffer(corners.tobytes())
         self._box_ibo = ctx.buffer(triangles.tobytes())
         self._programs: dict[Features, tuple[moderngl.Program, moderngl.VertexArray]] = {}
@@ -95,9 +103,24 @@ class Renderer:
         self._volume: Volume | None = None
         self._volume_texture: moderngl.Texture3D | None = None
         self._tf_key: tuple | None = None
-        self._tf_texture: moderngl.Texture | None = None
+        self._tf_buffer: moderngl.Buffer | None = None
+        # filter "cubic": the B-spline coefficients of one volume (float32)
+        self._coeff_volume: Volume | None = None
+        self._coeff_texture: moderngl.Texture3D | None = None
+        # [render] preintegrated: the 2D table for the current TF and step
+        self._preint_key: tuple | None = None
+        self._preint_texture: moderngl.Texture | None = None
+        self.last_preintegration_ms: float | None = None  # time of the last table rebuild
         self._target_key: tuple | None = None
         self._target: dict[str, Any] = {}
+        self._lipschitz: tuple[Volume, np.ndarray] | None = None
+        self._shadow_programs: dict[Features, moderngl.ComputeShader] = {}
+        self._shadow_key: tuple | None = None
+        self._shadow_texture: moderngl.Texture3D | None = None
+        self._mesh_program: moderngl.Program | None = None
+        self._meshes: dict[tuple, tuple[moderngl.Buffer, moderngl.Buffer, moderngl.VertexArray, np.ndarray]] = {}
+        self._mesh_target_key: tuple | None = None
+        self._mesh_target: dict[str, Any] = {}
         self._tf_alpha: np.ndarray | None = None
         # Empty-space skipping (glvol/skipping.py): brick ranges per volume,
         # occupancy per classification, structures per kind and occupancy version.
@@ -117,24 +140,55 @@ class Renderer:
 
     # ------------------------------------------------------------------ lifetime
 
+    def make_current(self) -> None:
+        """Make this renderer's context current and leave it so.
+
+        Several contexts (EGL, OSMesa, a window) may live in one process.
+        moderngl's ``with ctx:`` restores the previous context on exit and
+        does not nest, so glvol makes its context current at each entry point
+        instead of scoping it.
+        """
+        self.ctx.__enter__()
+
     def release(self) -> None:
         """Release every GL object this renderer made, and its context if it owns it."""
         if self._released:
             return
         self._released = True
+        self.make_current()
+        self._release_objects()
+        if self._owned is not None:
+            self._owned.release()
+
+    def _release_objects(self) -> None:
         for program, vao in self._programs.values():
             vao.release()
             program.release()
         self._programs.clear()
+        for vbo, ibo, vao, _ in self._meshes.values():
+            vao.release()
+            vbo.release()
+            ibo.release()
+        self._meshes.clear()
+        for compute in self._shadow_programs.values():
+            compute.release()
+        self._shadow_programs.clear()
+        if self._shadow_texture is not None:
+            self._shadow_texture.release()
+            self._shadow_texture = None
+        if self._mesh_program is not None:
+            self._mesh_program.release()
+            self._mesh_program = None
+        self._release_mesh_target()
         self._release_target()
         self._release_skipping()
-        for obj in (self._volume_texture, self._tf_texture, self._box_vbo, self._box_ibo):
+        for obj in (self._volume_texture, self._tf_buffer, self._coeff_texture, self._preint_texture,
+                    self._box_vbo, self._box_ibo):
             if obj is not None:
                 obj.release()
-        self._volume_texture = self._tf_texture = None
-        self._volume = None
-        if self._owned is not None:
-            self._owned.release()
+        self._volume_texture = self._tf_buffer = self._coeff_texture = self._preint_texture = None
+        self._volume = self._coeff_volume = None
+        self._lipschitz = None
 
     def __enter__(self) -> Renderer:
         return self
@@ -157,15 +211,19 @@ class Renderer:
         """The compiled program for ``features`` (cached per renderer/context)."""
         if features not in self._programs:
             sources = self.source(features)
+            self.make_current()
             try:
                 program = self.ctx.program(
                     vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
                 )
             except moderngl.Error as exc:
                 raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
-            vao = self.ctx.vertex_array(
-                program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
-            )
+            if features.mesh:  # a screen-filling triangle from vertex ids alone
+                vao = self.ctx.vertex_array(program, [])
+            else:
+                vao = self.ctx.vertex_array(
+                    program, [(self._box_vbo, "3f", "in_corner")], index_buffer=self._box_ibo
+                )
             self._programs[features] = (program, vao)
         return self._programs[features]
 
@@ -175,16 +233,19 @@ class Renderer:
 
     # ------------------------------------------------------------------ uploads
 
-    def _upload_volume(self, volume: Volume) -> moderngl.Texture3D:
-        if volume is self._volume and self._volume_texture is not None:
-            return self._volume_texture
-        nx, ny, nz = volume.size_xyz
-        for axis, n in zip("xyz", (nx, ny, nz), strict=True):
+    def _check_size(self, volume: Volume) -> None:
+        for axis, n in zip("xyz", volume.size_xyz, strict=True):
             if n > self.max_3d_texture_size:
                 raise VolumeError(
                     f"{volume.name}: {n} voxels along {axis} exceed GL_MAX_3D_TEXTURE_SIZE "
                     f"= {self.max_3d_texture_size} of this GL implementation"
                 )
+
+    def _upload_volume(self, volume: Volume) -> moderngl.Texture3D:
+        if volume is self._volume and self._volume_texture is not None:
+            return self._volume_texture
+        self._check_size(volume)
+        nx, ny, nz = volume.size_xyz
         storage = volume.storage
         data = volume.texture_data()
         tex = self._volume_texture
@@ -201,36 +262,76 @@ class Renderer:
         self._volume = volume
         return tex
 
-    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
+    def _upload_coefficients(self, volume: Volume) -> moderngl.Texture3D:
+        """The float32 B-spline coefficient texture of ``volume`` (filter ``cubic``)."""
+        if volume is self._coeff_volume and self._coeff_texture is not None:
+            return self._coeff_texture
+        self._check_size(volume)
+        data = cubic.texture_coefficients(volume)
+        nx, ny, nz = volume.size_xyz
+        tex = self._coeff_texture
+        if tex is not None and tex.size == (nx, ny, nz):
+            tex.write(data.tobytes(), alignment=1)
+        else:
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture3d((nx, ny, nz), 1, data.tobytes(), alignment=1, dtype="f4")
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False  # clamp to edge: the prefilter's convention
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self._coeff_texture = tex
+        self._coeff_volume = volume
+        return tex
+
+    def _upload_preintegration(self, scene: Scene, features: Features) -> tuple[moderngl.Texture, float, float]:
+        """The pre-integrated table for the scene's TF and step, rebuilt when either changes."""
         tf = scene.transfer
-        resolution = scene.render.tf_resolution
-        if resolution > self.max_2d_texture_size:
-            raise GlvolError(
-                f"[render] tf_resolution: {resolution} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
-            )
-        ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
-        key = (tf.points, tf.reference_step, resolution, ratio)
-        if key != self._tf_key or self._tf_texture is None:
-            table = tf.table(resolution, step_ratio=ratio)
-            self._tf_alpha = table[:, 3].copy()
-            tex = self._tf_texture
-            if tex is not None and tex.width == resolution:
+        n = preintegration.resolution_for(scene.render.tf_resolution)
+        ratio = scene.world_step / scene.reference_length if features.opacity_correction else 1.0
+        log = features.accumulation == "log"
+        key = (tf.points, tf.reference_step, n, ratio, log)
+        if key != self._preint_key or self._preint_texture is None:
+            start = time.perf_counter()
+            table = preintegration.gpu_table(tf, n, ratio, optical_depth=log)
+            self.last_preintegration_ms = (time.perf_counter() - start) * 1e3
+            tex = self._preint_texture
+            if tex is not None and tex.size == (n, n):
                 tex.write(table.tobytes())
             else:
                 if tex is not None:
                     tex.release()
-                tex = self.ctx.texture((resolution, 1), 4, table.tobytes(), dtype="f4")
-                tex.repeat_x = tex.repeat_y = False
-                tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-                self._tf_texture = tex
-            self._tf_key = key
-        # texel value -> data units -> table coordinate, as one multiply-add
+                tex = self.ctx.texture((n, n), 4, table.tobytes(), dtype="f4")
+                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)  # interpolated in the shader
+                self._preint_texture = tex
+            self._preint_key = key
+        # texel value -> data units -> table index, as one multiply-add
         storage = scene.volume.storage
         v0, v1 = tf.value_range
-        scale = (resolution - 1) / (v1 - v0) / resolution
-        a = storage.scale * scale
-        b = (storage.offset - v0) * scale + 0.5 / resolution
-        return self._tf_texture, a, b
+        scale = (n - 1) / (v1 - v0)
+        return self._preint_texture, storage.scale * scale, (storage.offset - v0) * scale
+
+    def _upload_tf(self, scene: Scene, features: Features) -> tuple[moderngl.Buffer, float, float]:
+        tf = scene.transfer
+        resolution = scene.render.tf_resolution
+        ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
+        log = features.accumulation == "log"
+        key = (tf.points, tf.reference_step, resolution, ratio, log)
+        if key != self._tf_key or self._tf_buffer is None:
+            table = tf.table(resolution, step_ratio=ratio, optical_depth=log)
+            self._tf_alpha = table[:, 3].copy()
+            buffer = self._tf_buffer
+            if buffer is not None and buffer.width == resolution:
+                buffer.write(table.tobytes())
+            else:
+                if buffer is not None:
+                    buffer.release()
+                self._tf_buffer = self.ctx.texture((resolution, 1), 4, table.tobytes(), dtype="f4")
+                self._tf_buffer.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._tf_key = key
+        # texel value -> data units -> table index, as one multiply-add
+        storage = scene.volume.storage
+        v0, v1 = tf.value_range
+        scale = (resolution - 1) / (v1 - v0)
+        return self._tf_buffer, storage.scale * scale, (storage.offset - v0) * scale
 
     def _release_target(self) -> None:
         for obj in self._target.values():
@@ -240,7 +341,7 @@ class Renderer:
         self._target_key = None
 
     def _render_target(self, width: int, height: int, features: Features) -> dict[str, Any]:
-        key = (width, height, features.depth_output, features.aov_steps)
+        key = (width, height, features.depth_output, features.aov_steps, features.aov_normal)
         if key == self._target_key:
             return self._target
         ctx = self.ctx
@@ -254,12 +355,162 @@ class Renderer:
             target["steps"] = ctx.texture((width, height), 1, dtype="f4")
             target["steps_clear"] = ctx.buffer(np.zeros(width * height, np.float32).tobytes())
             attachments.append(target["steps"])
+        if features.aov_normal:
+            target["normal"] = ctx.texture((width, height), 4, dtype="f4")
+            target["normal_clear"] = ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
+            attachments.append(target["normal"])
         target["fbo"] = ctx.framebuffer(color_attachments=attachments)
         # Release the old target only now: moderngl re-binds the previously
         # bound framebuffer after creating one, and that must still exist.
         self._release_target()
+        target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
         self._target, self._target_key = target, key
         return target
+
+    # ------------------------------------------------------------------ light volume
+
+    def forget_light_volume(self) -> None:
+        """Make the next shadow-volume render recompute it (benchmarks time the pass)."""
+        self._shadow_key = None
+
+    def _light_volume(self, scene: Scene, features: Features, volume_tex: moderngl.Texture3D,
+                      tf_tex: moderngl.Texture, uniforms: dict[str, Any]) -> moderngl.Texture3D:
+        """T_light at every voxel centre (``shadow_volume.comp``), recomputed only when
+        the volume, TF, light, step, filter or clip planes change."""
+        planes = effects.clip_plane_array(scene)
+        key = (id(scene.volume), self._tf_key, uniforms["u_shadow_light"], scene.world_step,
+               features.filter, features.opacity_correction, planes.tobytes())
+        size = scene.volume.size_xyz
+        tex = self._shadow_texture
+        if key == self._shadow_key and tex is not None and scene.volume is self._volume:
+            return tex
+        compute_features = Features(filter=features.filter, opacity_correction=features.opacity_correction,
+                                    clip_planes=len(planes), shadows=True)
+        compute = self._shadow_programs.get(compute_features)
+        if compute is None:
+            source = assemble("shadow_volume.comp", compute_features)
+            try:
+                compute = self.ctx.compute_shader(source.text)
+            except moderngl.Error as exc:
+                raise ShaderError(describe_compile_error(str(exc), {"compute": source}, compute_features)) from None
+            self._shadow_programs[compute_features] = compute
+        if tex is None or tex.size != tuple(size):
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture3d(tuple(size), 1, dtype="f4")
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self._shadow_texture = tex
+        for name, value in uniforms.items():
+            if name in compute:
+                _set_uniform(compute[name], value)
+        _write_clip_planes(compute, scene, len(planes))
+        volume_tex.use(0)
+        tf_tex.use(1)
+        tex.bind_to_image(0, read=False, write=True)
+        nx, ny, nz = size
+        compute.run(-(-nx // 4), -(-ny // 4), -(-nz // 4))
+        self.ctx.memory_barrier()
+        self._shadow_key = key
+        return tex
+
+    # ------------------------------------------------------------------ meshes
+
+    def _mesh_vao(self, spec: MeshSpec) -> tuple[moderngl.VertexArray, np.ndarray]:
+        """GL buffers of one mesh, cached by file (and its mtime) and transform."""
+        from .mesh import load_mesh
+
+        key = (str(spec.path), spec.path.stat().st_mtime_ns, spec.transform)
+        if key not in self._meshes:
+            vertices, faces = load_mesh(spec)
+            if self._mesh_program is None:
+                from .features import Features
+
+                vert, frag = assemble("mesh.vert", Features()), assemble("mesh.frag", Features())
+                try:
+                    self._mesh_program = self.ctx.program(vertex_shader=vert.text, fragment_shader=frag.text)
+                except moderngl.Error as exc:
+                    raise ShaderError(
+                        describe_compile_error(str(exc), {"vertex": vert, "fragment": frag}, Features())
+                    ) from None
+            vbo = self.ctx.buffer(vertices.astype(np.float32).tobytes())
+            ibo = self.ctx.buffer(faces.astype(np.int32).tobytes())
+            vao = self.ctx.vertex_array(self._mesh_program, [(vbo, "3f", "in_position")], index_buffer=ibo)
+            self._meshes[key] = (vbo, ibo, vao, vertices)
+        _, _, vao, vertices = self._meshes[key]
+        return vao, vertices
+
+    def _release_mesh_target(self) -> None:
+        for obj in self._mesh_target.values():
+            if obj is not None and hasattr(obj, "release"):
+                obj.release()
+        self._mesh_target = {}
+        self._mesh_target_key = None
+
+    def _mesh_pass(self, scene: Scene) -> tuple[moderngl.Texture, moderngl.Texture]:
+        """Rasterize every mesh with the scene's camera: (colour, s) textures.
+
+        ``s`` is the ray parameter of the nearest hit (``t = t_offset + s``,
+        ``lib/camera.glsl``), ``BIG`` where no mesh covers the pixel; the
+        colour is premultiplied with alpha 1 on a mesh, 0 elsewhere.
+        """
+        width, height = scene.render.width, scene.render.height
+        ctx = self.ctx
+        meshes = [(spec, *self._mesh_vao(spec)) for spec in scene.meshes]
+        key = (width, height)
+        if key != self._mesh_target_key:
+            target: dict[str, Any] = {
+                "color": ctx.texture((width, height), 4, dtype="f4"),
+                "s": ctx.texture((width, height), 1, dtype="f4"),
+                "depth": ctx.depth_renderbuffer((width, height)),
+                "s_clear": ctx.buffer(np.full(width * height, 3.0e38, np.float32).tobytes()),
+            }
+            for name in ("color", "s"):
+                target[name].filter = (moderngl.NEAREST, moderngl.NEAREST)
+            target["fbo"] = ctx.framebuffer(
+                color_attachments=[target["color"], target["s"]], depth_attachment=target["depth"]
+            )
+            self._release_mesh_target()
+            target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
+            self._mesh_target, self._mesh_target_key = target, key
+        target = self._mesh_target
+        cam = scene.camera
+        f, _, _ = cam.basis()
+        eye = np.asarray(cam.eye)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        points = np.concatenate([corners * 0.5 * scene.volume.extent] + [v for _, _, v in meshes])
+        depths = (points - eye) @ f
+        far = max(float(depths.max()) * 1.01, 1e-6) + 1e-3 * float(np.ptp(depths) + 1.0)
+        if cam.projection == "orthographic":
+            near = 0.0
+        else:
+            ahead = depths[depths > 0]
+            near = max(0.5 * float(ahead.min()) if ahead.size else 1e-3, far * 1e-6)
+        view_projection = cam.view_projection(width / height, near, far)
+        uniforms, _ = camera_uniforms(scene)
+        uniforms["u_view_projection"] = tuple(view_projection.T.astype(np.float32).ravel())
+        uniforms["u_light_travel"] = tuple(effects.light_direction(scene))
+        program = self._mesh_program
+        assert program is not None
+        for name, value in uniforms.items():
+            if name in program:
+                _set_uniform(program[name], value)
+        fbo = target["fbo"]
+        fbo.use()
+        fbo.viewport = (0, 0, width, height)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        target["s"].write(target["s_clear"])
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
+        ctx.disable(moderngl.CULL_FACE | moderngl.BLEND)
+        for spec, vao, _ in meshes:
+            if "u_mesh_rgb" in program:
+                program["u_mesh_rgb"].value = spec.color
+            if "u_mesh_shading" in program:
+                program["u_mesh_shading"].value = int(spec.shading)
+            vao.render(moderngl.TRIANGLES)
+        ctx.disable(moderngl.DEPTH_TEST)
+        return target["color"], target["s"]
 
     # ------------------------------------------------------------------ rendering
 
@@ -270,17 +521,44 @@ class Renderer:
         if features.filter in _UNSUPPORTED_FILTERS:
             raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
         settings = scene.render
-        for flag in ("preintegrated", "shading", "shadows"):
-            if getattr(settings, flag):
-                raise UnsupportedError(f"[render] {flag} = true is not implemented yet")
+        if settings.preintegrated and (settings.shading or settings.shadows or settings.occlusion):
+            raise UnsupportedError(
+                "[render] preintegrated = true with shading, shadows or occlusion is not implemented yet"
+            )
+        if settings.accumulation == "log" and (settings.shadows or settings.occlusion):
+            raise UnsupportedError(
+                "[render] accumulation = \"log\" with shadows or occlusion is not implemented yet"
+            )
+        if settings.shading and features.mode not in ("dvr", "iso"):
+            raise UnsupportedError(
+                f"[render] shading = true: applies to mode dvr (iso is always shaded), not {features.mode!r}"
+            )
+        if features.aov_normal and features.mode != "iso":
+            raise UnsupportedError(f"[render] aov \"normal\": only mode iso has normals, not {features.mode!r}")
+        for flag in ("shadows", "occlusion"):
+            if getattr(settings, flag) and features.mode != "dvr":
+                raise UnsupportedError(f"[render] {flag} = true: implemented for mode \"dvr\" only")
         if features.skipping != "none" and features.mode == "average":
             raise UnsupportedError(
                 f"[render] skipping = {features.skipping!r} is not exact for mode 'average' "
                 "(every sample is part of the mean); use 'none' or 'auto'"
             )
-        for table, entries in (("clip", scene.clips), ("mesh", scene.meshes)):
-            if entries:
-                raise UnsupportedError(f"[[{table}]] entries are not implemented yet")
+        if features.skipping != "none" and features.filter not in SKIPPING_FILTERS:
+            raise UnsupportedError(
+                f"[render] skipping = {features.skipping!r} with filter = {features.filter!r} is not implemented "
+                "(the brick ranges bound trilinear and nearest reconstruction only); use 'none' or 'auto'"
+            )
+        if features.skipping != "none" and features.preintegrated:
+            raise UnsupportedError(
+                f"[render] skipping = {features.skipping!r} with preintegrated = true is not implemented "
+                "(a piece after a skipped gap would pair with the sample before the gap); use 'none' or 'auto'"
+            )
+        if len(scene.all_clip_planes) > features.clip_planes:
+            raise GlvolError(
+                f"features: clip_planes = {features.clip_planes} but the scene has {len(scene.all_clip_planes)}"
+            )
+        if bool(scene.meshes) != features.mesh:
+            raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
 
     def render(self, scene: Scene, depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Render ``scene``.
@@ -299,6 +577,10 @@ class Renderer:
         """Render with an explicit feature set (benchmarks use this for variants)."""
         if self._released:
             raise GlvolError("renderer: used after release()")
+        self.make_current()
+        return self._render(scene, features)
+
+    def _render(self, scene: Scene, features: Features) -> RenderOutput:
         if features.mode != "ceiling":
             self.check_supported(scene, features)
         settings = scene.render
@@ -309,11 +591,18 @@ class Renderer:
             )
         program, vao = self.program(features)
         self.last_features = features
-        volume_tex = self._upload_volume(scene.volume)
-        volume_tex.filter = (
-            (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else (moderngl.NEAREST, moderngl.NEAREST)
-        )
-        tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        if features.filter == "cubic":
+            volume_tex = self._upload_coefficients(scene.volume)
+        else:
+            volume_tex = self._upload_volume(scene.volume)
+            volume_tex.filter = (
+                (moderngl.LINEAR, moderngl.LINEAR) if features.filter in ("linear", "catmull-rom")
+                else (moderngl.NEAREST, moderngl.NEAREST)
+            )
+        if scene.transfer is not None:
+            tf_tex, tf_a, tf_b = self._upload_tf(scene, features)
+        else:  # mode iso without [transfer]: the shader never looks the TF up
+            tf_tex, tf_a, tf_b = None, 0.0, 0.0
         target = self._render_target(width, height, features)
         fbo = target["fbo"]
 
@@ -325,18 +614,41 @@ class Renderer:
             u_volume_size=scene.volume.size_xyz,
             u_inv_extent=tuple(1.0 / scene.volume.extent),
             u_tf_map=(tf_a, tf_b),
+            u_tf_last=settings.tf_resolution - 1,
             u_step=scene.world_step,
             u_inv_step=1.0 / scene.world_step,
             u_min_transmittance=1.0 - settings.termination,
             u_background=settings.background or (0.0, 0.0, 0.0),
             u_volume=0,
             u_tf=1,
+            u_preint=5,
+            u_shadow_light=tuple(effects.light_direction(scene)),
+            u_occlusion_radius=settings.occlusion_radius * min(scene.volume.spacing),
+            u_effects=(int(settings.shadows) * 1) | (int(settings.occlusion) * 2),  # EFFECT_* bits
+            u_clip_count=len(scene.all_clip_planes),
+            u_mesh_color=2,
+            u_mesh_s=3,
         )
+        if features.preintegrated:
+            preint_tex, pa, pb = self._upload_preintegration(scene, features)
+            uniforms["u_preint_map"] = (pa, pb)
+            uniforms["u_preint_last"] = preint_tex.width - 1
+            preint_tex.use(5)
+        uniforms.update(self._shading_uniforms(scene, features))
         for name, value in uniforms.items():
             if name in program:
-                program[name].value = value
+                _set_uniform(program[name], value)
+        _write_clip_planes(program, scene, features.clip_planes)
+        if features.shadow_volume:
+            self._light_volume(scene, features, volume_tex, tf_tex, uniforms).use(4)
+            program["u_shadow_volume"].value = 4
         volume_tex.use(0)
-        tf_tex.use(1)
+        if tf_tex is not None:
+            tf_tex.use(1)
+        if features.mesh:
+            mesh_color, mesh_s = self._mesh_pass(scene)
+            mesh_color.use(2)
+            mesh_s.use(3)
         if features.skipping != "none":
             self._bind_skipping(features)
 
@@ -353,17 +665,25 @@ class Renderer:
             target["depth"].write(target["depth_clear"])
         if features.aov_steps:
             target["steps"].write(target["steps_clear"])
+        if features.aov_normal:
+            target["normal"].write(target["normal_clear"])
         ctx = self.ctx
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
         ctx.cull_face = "front" if back_faces else "back"
-        vao.render(moderngl.TRIANGLES)
+        if features.mesh:
+            ctx.disable(moderngl.CULL_FACE)
+            vao.render(moderngl.TRIANGLES, vertices=3)
+        else:
+            vao.render(moderngl.TRIANGLES)
         out = RenderOutput(color=_read(target["color"], 4))
         if features.depth_output:
             out.depth = _read(target["depth"], 1)[..., 0]
         if features.aov_steps:
             out.steps = _read(target["steps"], 1)[..., 0]
+        if features.aov_normal:
+            out.normal = _read(target["normal"], 4)[..., :3]
         error = ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"OpenGL error after rendering: {error}")
@@ -401,7 +721,9 @@ class Renderer:
         else:
             rule = skipping.RULE_FOR_MODE.get(features.mode)
             if rule is None:
-                raise UnsupportedError(f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}")
+                raise UnsupportedError(
+                    f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}"
+                )
             key = (rule, self._tf_key, tf_map)
             if key != self._occupancy_key:
                 occupancy = skipping.tf_occupancy(ranges, self._tf_alpha, tf_map, rule)
@@ -602,17 +924,17 @@ class Renderer:
         kind = features.skipping
         target = self._skip_targets[kind][1] if kind in self._skip_targets else {}
         if kind == "proxy":
-            target["tex"].use(2)
-            self._programs[features][0]["u_proxy"].value = 2
+            target["tex"].use(SKIP_UNIT)
+            self._programs[features][0]["u_proxy"].value = SKIP_UNIT
         elif kind == "hierarchy":
-            self._skip["hierarchy_tex"].use(3)
-            self._programs[features][0]["u_occupancy"].value = 3
+            self._skip["hierarchy_tex"].use(SKIP_UNIT)
+            self._programs[features][0]["u_occupancy"].value = SKIP_UNIT
         elif kind == "segments":
             program = self._programs[features][0]
-            target["heads_tex"].use(4)
-            self._skip["segment_nodes_tex"].use(5)
-            program["u_segment_heads"].value = 4
-            program["u_segment_nodes"].value = 5
+            target["heads_tex"].use(SKIP_UNIT)
+            self._skip["segment_nodes_tex"].use(SKIP_UNIT + 1)
+            program["u_segment_heads"].value = SKIP_UNIT
+            program["u_segment_nodes"].value = SKIP_UNIT + 1
 
     def _release_skipping(self) -> None:
         targets = [obj for _, target in self._skip_targets.values() for obj in target.values()]
@@ -623,6 +945,46 @@ class Renderer:
         self._skip_targets.clear()
         self._skip_programs.clear()
         self._skip_built.clear()
+
+    def _shading_uniforms(self, scene: Scene, features: Features) -> dict[str, Any]:
+        """Iso values, lights, gradient and adaptive-sampling uniforms (see glvol.iso)."""
+        volume = scene.volume
+        out: dict[str, Any] = {
+            "u_spacing": tuple(volume.spacing),
+            "u_gradient_epsilon": iso_params.gradient_epsilon(volume),
+            "u_shading_gradient": iso_params.shading_gradient(volume),
+        }
+        if features.num_lights:
+            lights = iso_params.scene_lights(scene)
+            out["u_light_dir"] = lights.direction
+            out["u_light_color"] = lights.color
+        if features.mode == "iso":
+            out["u_iso_value"] = iso_params.iso_texel_values(scene)
+            out["u_iso_color"] = np.array([iso.color for iso in scene.isos])
+            out["u_iso_opacity"] = np.array([iso.opacity for iso in scene.isos])
+            out["u_refine"] = scene.render.refine
+        if features.adaptive:
+            if self._lipschitz is None or self._lipschitz[0] is not volume:
+                self._lipschitz = (volume, iso_params.lipschitz_bounds(volume))
+            out["u_lipschitz"] = tuple(self._lipschitz[1])
+            out["u_adaptive_min_step"] = min(iso_params.ADAPTIVE_MIN_STEP * min(volume.spacing), scene.world_step)
+        return out
+
+
+def _set_uniform(member: Any, value: Any) -> None:
+    """Set one uniform; numpy arrays (uniform arrays) are written as float32 bytes."""
+    if isinstance(value, np.ndarray):
+        member.write(value.astype(np.float32).tobytes())
+    else:
+        member.value = value
+
+
+def _write_clip_planes(program: Any, scene: Scene, count: int) -> None:
+    """Upload ``u_clip_planes`` (``count`` rows, the scene's planes then padding)."""
+    if count > 0 and "u_clip_planes" in program:
+        planes = effects.clip_plane_array(scene, count).astype(np.float32)
+        member = program["u_clip_planes"]
+        member.write(planes[: max(member.array_length, 1)].tobytes())
 
 
 def _read(texture: moderngl.Texture, components: int) -> np.ndarray:

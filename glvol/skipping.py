@@ -119,11 +119,11 @@ def brick_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0) -> 
 def table_entries(values: np.ndarray, tf_map: tuple[float, float], resolution: int) -> np.ndarray:
     """Index of the lower table entry a texel value's linear lookup reads (unclamped).
 
-    Twin of ``tf_lookup``: coordinate ``u = v*a + b``; the lookup blends
-    entries ``floor(u*N - 0.5)`` and the next one.
+    Twin of ``tf_lookup`` (lib/transfer.glsl): table index ``x = v*a + b``;
+    the lookup blends entries ``floor(x)`` and the next one.
     """
     a, b = tf_map
-    return np.floor((np.asarray(values, dtype=np.float64) * a + b) * resolution - 0.5).astype(np.int64)
+    return np.floor(np.asarray(values, dtype=np.float64) * a + b).astype(np.int64)
 
 
 def tf_occupancy(

@@ -16,9 +16,9 @@ from glvol.transfer import TransferFunction
 # premultiplied RGBA in [0, 1] unless stated.
 TOLERANCE = {
     # GPU vs reference at the same step, float data, hardware trilinear:
-    # float32 accumulation (~1e-6), the 4096-entry TF table (lerp of the
-    # corrected alpha between entries, ~1e-5 on smooth TFs) and llvmpipe's
-    # float filtering.  Measured max ~2e-5; 1e-4 leaves margin.
+    # float32 accumulation (~1e-6) and the 4096-entry TF table (the shader
+    # lerps the step-corrected alpha between entries, the reference corrects
+    # the exact a: ~1e-5 on smooth TFs).  Measured max ~2e-5; 1e-4 leaves margin.
     "same_step": 1e-4,
     # Same, but storage uint8/uint16: hardware filtering of normalised
     # textures on llvmpipe runs with 8-bit fractional weights (1/256 of a
@@ -32,6 +32,22 @@ TOLERANCE = {
     "closed_form_oblique": 3e-5,
     # Depth (world units) at the same step: float32 positions near the box.
     "depth": 1e-3,
+    # Filter cubic vs the exact float64 B-spline: 8 hardware-filtered fetches
+    # of a float32 coefficient texture (llvmpipe filters float32 at full
+    # precision) plus the same_step terms.  Measured 8.6e-6.
+    "cubic": 1e-4,
+    # Pre-integrated GPU vs reference, same float64-built table: float32
+    # storage and bilinear filtering of the 2D table.  Measured 1.2e-5.
+    "preintegrated": 1e-4,
+    # Shadowed homogeneous box vs the continuous integral: each piece's
+    # emission is weighted by the light transmittance at its midpoint, a
+    # midpoint rule with relative error ~ (2 sigma dt)^2 / 24; sigma = 0.105,
+    # dt = 0.25 bounds it by ~1e-4; measured 3.8e-5.
+    "shadow_midpoint": 2e-4,
+    # Mesh pixels vs a float64 ray-triangle test: the ray ends at the
+    # rasterizer's float32 interpolated surface point (s within ~1e-5 world
+    # units), and ends a homogeneous path exactly otherwise.  Measured 1.4e-6.
+    "mesh": 3e-5,
     # Empty-space skipping vs none (issue 6): the same pieces, the same
     # samples, the same order; only a different compiled program, whose
     # float32 rounding may differ.  Measured 0 on llvmpipe.

@@ -15,7 +15,7 @@ from glvol.camera import Camera
 from glvol.errors import UnsupportedError
 from glvol.features import features_for
 from glvol.reference import sample_volume
-from glvol.scene import RenderSettings, Scene
+from glvol.scene import IsoSurface, RenderSettings, Scene
 from glvol.transfer import TransferFunction
 
 from .helpers import TOLERANCE, compare_images
@@ -60,13 +60,12 @@ def test_every_sample_lies_in_its_bricks_range(filter):
 
 
 def _lookup_alpha(values: np.ndarray, alpha: np.ndarray, tf_map: tuple[float, float]) -> np.ndarray:
-    """Twin of tf_lookup with a linear, clamp-to-edge table: alpha at texel values."""
+    """Twin of tf_lookup (lib/transfer.glsl): alpha at texel values."""
     n = len(alpha)
-    x = np.clip((values * tf_map[0] + tf_map[1]) * n - 0.5, 0, n - 1)
-    i0 = np.floor(x).astype(int)
-    i1 = np.minimum(i0 + 1, n - 1)
+    x = np.clip(values * tf_map[0] + tf_map[1], 0, n - 1)
+    i0 = np.minimum(np.floor(x).astype(int), n - 2)
     f = x - i0
-    return alpha[i0] * (1 - f) + alpha[i1] * f
+    return alpha[i0] * (1 - f) + alpha[i0 + 1] * f
 
 
 @pytest.mark.parametrize("rule", skipping.RULES)
@@ -79,8 +78,8 @@ def test_empty_bricks_have_zero_alpha_everywhere_in_their_range(rule):
     tf = SPARSE_TF if rule != "suffix" else TransferFunction(((0.0, 1, 0, 0, 0.8), (0.3, 0, 0, 1, 0.0)))
     alpha = tf.table(resolution)[:, 3]
     v0, v1 = tf.value_range
-    scale = (resolution - 1) / (v1 - v0) / resolution
-    tf_map = (scale, -v0 * scale + 0.5 / resolution)
+    scale = (resolution - 1) / (v1 - v0)
+    tf_map = (scale, -v0 * scale)
     occupied = skipping.tf_occupancy(ranges, alpha, tf_map, rule)
     assert 0 < occupied.sum() < occupied.size, "the test needs both kinds of brick"
     t = np.linspace(0, 1, 257)
@@ -95,7 +94,7 @@ def test_empty_bricks_have_zero_alpha_everywhere_in_their_range(rule):
     # and an occupied brick does touch non-zero alpha somewhere in its range (or margin)
     index = tuple(np.argwhere(occupied)[0])
     lo, hi = ranges.lo[index], ranges.hi[index]
-    pad = 2.0 / resolution / tf_map[0]
+    pad = 2.0 / tf_map[0]
     lo, hi = (min(lo, 0.0) if rule == "prefix" else lo - pad), (max(hi, 1.0) if rule == "suffix" else hi + pad)
     assert np.any(_lookup_alpha(lo + (hi - lo) * t, alpha, tf_map) > 0)
 
@@ -159,7 +158,13 @@ def sparse_scene(mode: str = "dvr", image: int = 40, **render: object) -> Scene:
         volume = glvol.Volume(1.0 - volume.data, name="scattered, inverted")
         tf = TransferFunction(((0.0, 1, 0.6, 0.2, 0.9), (0.5, 0.3, 0.4, 1.0, 0.3), (0.8, 0, 0, 0, 0.0)))
     settings = RenderSettings(mode=mode, width=image, height=image, **render)  # type: ignore[arg-type]
-    return Scene(volume=volume, transfer=tf, camera=Camera(eye=(35, 25, 70), fov=40.0), render=settings)
+    isos = ISOS if mode == "iso" else ()
+    return Scene(volume=volume, transfer=tf, camera=Camera(eye=(35, 25, 70), fov=40.0), render=settings,
+                 isos=isos)
+
+
+ISOS = (IsoSurface(value=0.3, color=(1.0, 0.8, 0.5), opacity=0.4),
+        IsoSurface(value=0.6, color=(0.3, 0.5, 1.0), opacity=0.8))
 
 
 def assert_same_image(renderer, scene: Scene, kind: str, output_dir: Path) -> tuple[float, float]:
@@ -178,7 +183,7 @@ def assert_same_image(renderer, scene: Scene, kind: str, output_dir: Path) -> tu
 
 @pytest.mark.gl
 @pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("mode", ["dvr", "mip", "minip"])
+@pytest.mark.parametrize("mode", ["dvr", "mip", "minip", "iso"])
 def test_skipping_changes_speed_never_the_image(renderer, output_dir, mode, kind):
     scene = sparse_scene(mode, jitter=True, termination=0.95)
     none, skipped = assert_same_image(renderer, scene, kind, output_dir)
@@ -191,7 +196,9 @@ def test_skipping_changes_speed_never_the_image(renderer, output_dir, mode, kind
 @pytest.mark.parametrize("kind", KINDS)
 def test_tf_edits_between_frames_update_the_occupancy(renderer, output_dir, kind):
     scene = sparse_scene(jitter=True)
-    wide = TransferFunction(((0.0, 0, 0, 0, 0), (0.02, 0.2, 0.5, 1.0, 0.0), (0.3, 1.0, 0.6, 0.2, 0.2), (1.0, 1, 1, 1, 0.5)))
+    wide = TransferFunction(
+        ((0.0, 0, 0, 0, 0), (0.02, 0.2, 0.5, 1.0, 0.0), (0.3, 1.0, 0.6, 0.2, 0.2), (1.0, 1, 1, 1, 0.5))
+    )
     counts, samples = [], []
     for tf in (SPARSE_TF, wide, SPARSE_TF):
         samples.append(assert_same_image(renderer, scene.replace(transfer=tf), kind, output_dir)[1])
@@ -252,7 +259,10 @@ def test_nothing_occupied_renders_the_background(renderer):
 def test_auto_picks_an_exact_kind_per_mode():
     assert features_for(sparse_scene("dvr")).skipping != "none"
     assert features_for(sparse_scene("mip")).skipping != "none"
+    assert features_for(sparse_scene("iso")).skipping != "none"
     assert features_for(sparse_scene("average")).skipping == "none"
+    assert features_for(sparse_scene("dvr", preintegrated=True)).skipping == "none"
+    assert features_for(sparse_scene("dvr", filter="cubic")).skipping == "none"
     assert features_for(sparse_scene("dvr", skipping="proxy")).skipping == "proxy"
     assert features_for(sparse_scene("dvr", skipping="none")).skipping == "none"
 
@@ -261,6 +271,10 @@ def test_auto_picks_an_exact_kind_per_mode():
 def test_explicit_skipping_in_average_is_an_error(renderer):
     with pytest.raises(UnsupportedError, match="not exact for mode 'average'"):
         renderer.render(sparse_scene("average", skipping="hierarchy"))
+    with pytest.raises(UnsupportedError, match="preintegrated"):
+        renderer.render(sparse_scene("dvr", skipping="segments", preintegrated=True))
+    with pytest.raises(UnsupportedError, match="filter = 'cubic'"):
+        renderer.render(sparse_scene("dvr", skipping="proxy", filter="cubic"))
 
 
 @pytest.mark.gl
@@ -311,7 +325,9 @@ def test_storage_spacing_and_filters(renderer, output_dir, variant):
 def test_mip_skips_nothing_when_the_tf_is_transparent_only_in_the_middle(renderer, output_dir):
     """The MIP rule needs a zero *prefix*: a brick whose values are all transparent can
     still hold a ray's maximum over a visible background, so nothing may be skipped."""
-    valley = TransferFunction(((0.0, 0.2, 0.4, 1.0, 0.6), (0.1, 0, 0, 0, 0.0), (0.6, 0, 0, 0, 0.0), (1.0, 1, 1, 1, 1.0)))
+    valley = TransferFunction(
+        ((0.0, 0.2, 0.4, 1.0, 0.6), (0.1, 0, 0, 0, 0.0), (0.6, 0, 0, 0, 0.0), (1.0, 1, 1, 1, 1.0))
+    )
     scene = sparse_scene("mip").replace(transfer=valley)
     # a transparent medium (0.3) with visible cavities (~0): the maximum of a ray
     # through a cavity is the medium's, so the image is black, with or without skipping
@@ -320,3 +336,16 @@ def test_mip_skips_nothing_when_the_tf_is_transparent_only_in_the_middle(rendere
         none, skipped = assert_same_image(renderer, scene, kind, output_dir)
         assert renderer.last_skipping["occupied"] == renderer.last_skipping["bricks"]
         assert skipped == none
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("kind", KINDS)
+def test_iso_value_edits_and_adaptive_steps(renderer, output_dir, kind):
+    scene = sparse_scene("iso", jitter=True)
+    counts = []
+    for isos in (ISOS, (IsoSurface(value=0.15, color=(1, 1, 1), opacity=1.0),), ISOS):
+        edited = scene.replace(isos=isos)
+        assert_same_image(renderer, edited, kind, output_dir)
+        assert_same_image(renderer, edited.with_render(adaptive=True), kind, output_dir)
+        counts.append(renderer.last_skipping["occupied"])
+    assert counts[1] > counts[0] == counts[2]
