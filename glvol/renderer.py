@@ -401,7 +401,9 @@ class Renderer:
         else:
             rule = skipping.RULE_FOR_MODE.get(features.mode)
             if rule is None:
-                raise UnsupportedError(f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}")
+                raise UnsupportedError(
+                    f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}"
+                )
             key = (rule, self._tf_key, tf_map)
             if key != self._occupancy_key:
                 occupancy = skipping.tf_occupancy(ranges, self._tf_alpha, tf_map, rule)

@@ -191,7 +191,9 @@ def test_skipping_changes_speed_never_the_image(renderer, output_dir, mode, kind
 @pytest.mark.parametrize("kind", KINDS)
 def test_tf_edits_between_frames_update_the_occupancy(renderer, output_dir, kind):
     scene = sparse_scene(jitter=True)
-    wide = TransferFunction(((0.0, 0, 0, 0, 0), (0.02, 0.2, 0.5, 1.0, 0.0), (0.3, 1.0, 0.6, 0.2, 0.2), (1.0, 1, 1, 1, 0.5)))
+    wide = TransferFunction(
+        ((0.0, 0, 0, 0, 0), (0.02, 0.2, 0.5, 1.0, 0.0), (0.3, 1.0, 0.6, 0.2, 0.2), (1.0, 1, 1, 1, 0.5))
+    )
     counts, samples = [], []
     for tf in (SPARSE_TF, wide, SPARSE_TF):
         samples.append(assert_same_image(renderer, scene.replace(transfer=tf), kind, output_dir)[1])
@@ -311,7 +313,9 @@ def test_storage_spacing_and_filters(renderer, output_dir, variant):
 def test_mip_skips_nothing_when_the_tf_is_transparent_only_in_the_middle(renderer, output_dir):
     """The MIP rule needs a zero *prefix*: a brick whose values are all transparent can
     still hold a ray's maximum over a visible background, so nothing may be skipped."""
-    valley = TransferFunction(((0.0, 0.2, 0.4, 1.0, 0.6), (0.1, 0, 0, 0, 0.0), (0.6, 0, 0, 0, 0.0), (1.0, 1, 1, 1, 1.0)))
+    valley = TransferFunction(
+        ((0.0, 0.2, 0.4, 1.0, 0.6), (0.1, 0, 0, 0, 0.0), (0.6, 0, 0, 0, 0.0), (1.0, 1, 1, 1, 1.0))
+    )
     scene = sparse_scene("mip").replace(transfer=valley)
     # a transparent medium (0.3) with visible cavities (~0): the maximum of a ray
     # through a cavity is the medium's, so the image is black, with or without skipping
