@@ -47,14 +47,16 @@ layout(location = LOC_STEPS) out float out_steps;
 layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.glsl
 #endif
 
-// March the grid pieces that overlap [s_begin, s_end]; true if the mode
-// asked to stop (early termination, opaque hit).  The loop count follows
-// from the interval length and the step: there is no fixed cap.
-bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+// March the grid pieces that overlap [s_begin, s_end], only those numbered
+// n_lo..n_hi (empty-space skipping picks them); true if the mode asked to
+// stop (early termination, opaque hit).  The loop count follows from the
+// interval length and the step: there is no fixed cap.
+bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int n_hi,
+                  inout ModeState state, inout int steps) {
     int n_first = int(floor((s_begin - grid) * u_inv_step));
     int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
     bool stop = false;
-    for (int n = n_first; n <= n_last && !stop; ++n) {
+    for (int n = max(n_first, n_lo); n <= min(n_last, n_hi) && !stop; ++n) {
         float sa = grid + float(n) * u_step;
         float sb = sa + u_step;
         float dt = u_step;
@@ -79,6 +81,14 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
     return stop;
 }
 
+bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    return march_pieces(ray, s_begin, s_end, grid, -ALL_PIECES, ALL_PIECES, state, steps);
+}
+
+#if SKIPPING != SKIPPING_NONE
+#include "lib/skipping.glsl"
+#endif
+
 void main() {
     Ray ray = camera_ray(gl_FragCoord.xy);
     ModeState state;
@@ -97,7 +107,11 @@ void main() {
         float grid = s_near - (1.0 - jitter) * u_step;
         // Clip planes, crop box and mesh depth cut the interval, not the grid.
         if (clip_ray(ray, s_near, s_far)) {
+#if SKIPPING == SKIPPING_NONE
             march(ray, s_near, s_far, grid, state, steps);
+#else
+            march_skipping(ray, s_near, s_far, grid, state, steps);
+#endif
         }
     }
     float depth = 0.0;

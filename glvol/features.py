@@ -26,7 +26,18 @@ ENUMS: dict[str, tuple[str, ...]] = {
     # dvr compositing: plain float32 front to back (SPEC), or optical depth
     # and colour summed with Kahan compensation (for very small steps).
     "ACCUMULATION": ("plain", "log"),
+    "SKIPPING": ("none", "proxy", "hierarchy", "segments"),
 }
+
+# Modes in which empty-space skipping is exact (glvol/skipping.py says why);
+# "auto" resolves to AUTO_SKIPPING there and to "none" elsewhere.
+SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip", "iso")
+# Filters whose values a brick's [min, max] over a one-voxel apron bounds
+# (convex weights on the voxels); cubic B-spline and Catmull-Rom read two
+# voxels beyond a brick and (Catmull-Rom) overshoot, so not yet.
+SKIPPING_FILTERS: tuple[str, ...] = ("nearest", "linear", "linear-exact")
+# The fastest kind in `glvol bench ess` (docs/skipping.md).
+AUTO_SKIPPING = "segments"
 
 # Boolean features (0/1 in GLSL).
 FLAGS: tuple[str, ...] = (
@@ -72,6 +83,7 @@ class Features:
     mode: str = "dvr"
     filter: str = "linear"
     accumulation: str = "plain"
+    skipping: str = "none"
     opacity_correction: bool = True
     preintegrated: bool = False
     termination: bool = True
@@ -185,6 +197,18 @@ def near_opaque(scene: Scene) -> bool:
     return -math.expm1(ratio * math.log1p(-a)) > NEAR_OPAQUE_ALPHA
 
 
+def resolve_skipping(scene: Scene) -> str:
+    """The skipping kind a scene asks for, with ``"auto"`` resolved (see SKIPPING_EXACT_MODES)."""
+    requested = scene.render.skipping
+    if requested != "auto":
+        return requested
+    if scene.render.preintegrated:  # pieces pair with the previous sample: not across a gap
+        return "none"
+    if scene.render.filter not in SKIPPING_FILTERS:  # wider, overshooting kernels: ranges not bounded yet
+        return "none"
+    return AUTO_SKIPPING if scene.render.mode in SKIPPING_EXACT_MODES else "none"
+
+
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
     """The features a scene uses: only what it calls for is compiled in."""
     settings = scene.render
@@ -197,6 +221,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         mode=mode,
         filter=settings.filter,
         accumulation=settings.accumulation if dvr else "plain",
+        skipping=resolve_skipping(scene),
         opacity_correction=dvr and settings.opacity_correction,
         preintegrated=dvr and settings.preintegrated,
         termination=mode in ("dvr", "iso") and settings.termination < 1.0,

@@ -17,15 +17,21 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from . import cubic, effects, preintegration
+from . import cubic, effects, preintegration, skipping
 from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
-from .features import Features, features_for
+from .features import SKIPPING_FILTERS, Features, features_for
 from .scene import MeshSpec, Scene
 from .shaders import Source, assemble, describe_compile_error
 from .transfer import step_optical_depth_row
 from .volume import Volume
+
+# Nodes of the per-pixel segment lists per texture row (lib/segments.glsl).
+SEGMENT_ROW = 4096
+# First texture unit of empty-space skipping (0-5 are the volume, TF, mesh,
+# light volume and pre-integration tables).
+SKIP_UNIT = 8
 
 # Which features this build implements; anything else is a clear error.
 _UNSUPPORTED_MODES: tuple[str, ...] = ()
@@ -116,8 +122,22 @@ class Renderer:
         self._meshes: dict[tuple, tuple[moderngl.Buffer, moderngl.Buffer, moderngl.VertexArray, np.ndarray]] = {}
         self._mesh_target_key: tuple | None = None
         self._mesh_target: dict[str, Any] = {}
+        self._tf_alpha: np.ndarray | None = None
+        # Empty-space skipping (glvol/skipping.py): brick ranges per volume,
+        # occupancy per classification, structures per kind and occupancy version.
+        self._ranges_volume: Volume | None = None
+        self._ranges: skipping.BrickRanges | None = None
+        self._occupancy_key: tuple | None = None
+        self._occupancy: np.ndarray | None = None
+        self._occupancy_version = 0
+        self._skip_built: dict[str, int] = {}
+        self._skip: dict[str, Any] = {}
+        self._skip_programs: dict[str, moderngl.Program] = {}
+        self._skip_targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
+        self._segment_capacity = 0
         self._released = False
         self.last_features: Features | None = None
+        self.last_skipping: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ lifetime
 
@@ -162,6 +182,7 @@ class Renderer:
             self._mesh_program = None
         self._release_mesh_target()
         self._release_target()
+        self._release_skipping()
         for obj in (self._volume_texture, self._tf_texture, self._coeff_texture, self._preint_texture,
                     self._box_vbo, self._box_ibo):
             if obj is not None:
@@ -334,6 +355,7 @@ class Renderer:
             table = np.zeros((2, resolution, 4), np.float32)
             table[0] = tf.table(resolution, step_ratio=ratio, optical_depth=log)
             table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
+            self._tf_alpha = table[0, :, 3].copy()  # what skipping's occupancy is read from
             texture = self._tf_texture
             if texture is not None and texture.width == resolution:
                 texture.write(table.tobytes())
@@ -554,8 +576,21 @@ class Renderer:
         for flag in ("shadows", "occlusion"):
             if getattr(settings, flag) and features.mode != "dvr":
                 raise UnsupportedError(f"[render] {flag} = true: implemented for mode \"dvr\" only")
-        if settings.skipping not in ("none", "auto"):
-            raise UnsupportedError(f"[render] skipping = {settings.skipping!r} is not implemented yet")
+        if features.skipping != "none" and features.mode == "average":
+            raise UnsupportedError(
+                f"[render] skipping = {features.skipping!r} is not exact for mode 'average' "
+                "(every sample is part of the mean); use 'none' or 'auto'"
+            )
+        if features.skipping != "none" and features.filter not in SKIPPING_FILTERS:
+            raise UnsupportedError(
+                f"[render] skipping = {features.skipping!r} with filter = {features.filter!r} is not implemented "
+                "(the brick ranges bound trilinear and nearest reconstruction only); use 'none' or 'auto'"
+            )
+        if features.skipping != "none" and features.preintegrated:
+            raise UnsupportedError(
+                f"[render] skipping = {features.skipping!r} with preintegrated = true is not implemented "
+                "(a piece after a skipped gap would pair with the sample before the gap); use 'none' or 'auto'"
+            )
         if len(scene.all_clip_planes) > features.clip_planes:
             raise GlvolError(
                 f"features: clip_planes = {features.clip_planes} but the scene has {len(scene.all_clip_planes)}"
@@ -610,6 +645,9 @@ class Renderer:
         fbo = target["fbo"]
 
         uniforms, back_faces = camera_uniforms(scene)
+        self.last_skipping = {}
+        if features.skipping != "none":
+            uniforms.update(self._skipping_pass(scene, features, (tf_a, tf_b), uniforms))
         uniforms.update(
             u_volume_size=scene.volume.size_xyz,
             u_inv_extent=tuple(1.0 / scene.volume.extent),
@@ -649,6 +687,8 @@ class Renderer:
             mesh_color, mesh_s = self._mesh_pass(scene)
             mesh_color.use(2)
             mesh_s.use(3)
+        if features.skipping != "none":
+            self._bind_skipping(features)
 
         fbo.use()
         fbo.viewport = (0, 0, width, height)
@@ -687,6 +727,262 @@ class Renderer:
             raise GlvolError(f"OpenGL error after rendering: {error}")
         return out
 
+
+    # ------------------------------------------------------------------ skipping
+
+    def prepare_skipping(self, scene: Scene, features: Features | None = None) -> dict[str, Any]:
+        """Bring occupancy and the structures of ``features.skipping`` up to date; return statistics.
+
+        Brick ranges are computed once per volume; occupancy and the
+        structures only when the classification (TF table, mode, iso values)
+        changes.  Benchmarks time this call after a TF edit.
+        """
+        features = features_for(scene) if features is None else features
+        if features.skipping == "none":
+            return {}
+        self._upload_volume(scene.volume)
+        _, tf_a, tf_b = self._upload_tf(scene, features) if scene.transfer is not None else (None, 0.0, 0.0)
+        return self._prepare_skipping(scene, features, (tf_a, tf_b))
+
+    def _prepare_skipping(self, scene: Scene, features: Features, tf_map: tuple[float, float]) -> dict[str, Any]:
+        volume = scene.volume
+        if volume is not self._ranges_volume or self._ranges is None:
+            self._ranges = skipping.brick_ranges(volume.texture_data(), skipping.BRICK, volume.storage.scale)
+            self._ranges_volume = volume
+            self._occupancy_key = None
+        ranges = self._ranges
+        if features.mode == "iso":
+            values = tuple(iso.value for iso in scene.isos)
+            key: tuple = ("iso", values, volume.storage)
+            if key != self._occupancy_key:
+                occupancy = skipping.iso_occupancy(ranges, values, volume.storage.scale, volume.storage.offset)
+        else:
+            rule = skipping.RULE_FOR_MODE.get(features.mode)
+            if rule is None:
+                raise UnsupportedError(
+                    f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}"
+                )
+            key = (rule, self._tf_key, tf_map)
+            if key != self._occupancy_key:
+                occupancy = skipping.tf_occupancy(ranges, self._tf_alpha, tf_map, rule)
+        if key != self._occupancy_key:
+            self._occupancy, self._occupancy_key = occupancy, key
+            self._occupancy_version += 1
+        kind = features.skipping
+        if self._skip_built.get(kind) != self._occupancy_version:
+            self._build_structure(kind, scene)
+            self._skip_built[kind] = self._occupancy_version
+        stats = {"bricks": int(self._occupancy.size), "occupied": int(self._occupancy.sum())}
+        stats.update(self._skip.get(kind + "_stats", {}))
+        self.last_skipping = stats
+        return stats
+
+    def _face_buffer(self, name: str, vertices: np.ndarray, program_name: str) -> None:
+        """(Re-)upload face vertices into buffer ``name`` and make its vertex array."""
+        old_vao = self._skip.pop(name + "_vao", None)
+        if old_vao is not None:
+            old_vao.release()
+        count = len(vertices)
+        self._skip[name + "_count"] = count
+        if count == 0:
+            return
+        data = vertices.astype(np.float32).tobytes()
+        vbo = self._skip.get(name + "_vbo")
+        if vbo is not None and vbo.size >= len(data):
+            vbo.write(data)
+        else:
+            if vbo is not None:
+                vbo.release()
+            vbo = self.ctx.buffer(data)
+            self._skip[name + "_vbo"] = vbo
+        program = self._skip_program(program_name)
+        self._skip[name + "_vao"] = self.ctx.vertex_array(
+            program, [(vbo, skipping.FACE_FORMAT, *skipping.FACE_ATTRIBUTES)]
+        )
+
+    def _build_structure(self, kind: str, scene: Scene) -> None:
+        ranges, occupancy = self._ranges, self._occupancy
+        spacing = scene.volume.spacing
+        if kind == "proxy":
+            faces = skipping.boundary_faces(occupancy, ranges, spacing)
+            self._face_buffer("proxy", faces, "proxy.frag")
+            self._skip["proxy_stats"] = {"faces": len(faces) // 6}
+        elif kind == "segments":
+            boxes = skipping.occupancy_boxes(skipping.pyramid(occupancy))
+            faces = skipping.box_faces(boxes, ranges, spacing)
+            self._face_buffer("segments", faces, "segments.frag")
+            self._skip["segments_stats"] = {"boxes": len(boxes)}
+        elif kind == "hierarchy":
+            pyr = skipping.pyramid(occupancy)
+            packed, offsets = pyr.packed()
+            if pyr.levels > 16:
+                raise GlvolError(f"skipping: {pyr.levels} pyramid levels exceed the shader's 16")
+            z, y, x = packed.shape[:3]
+            tex = self._skip.get("hierarchy_tex")
+            if tex is not None and tex.size == (x, y, z):
+                tex.write(packed.tobytes(), alignment=1)
+            else:
+                if tex is not None:
+                    tex.release()
+                tex = self.ctx.texture3d((x, y, z), 2, packed.tobytes(), alignment=1, dtype="f1")
+                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+                self._skip["hierarchy_tex"] = tex
+            grid = pyr.any[0].shape[::-1]
+            self._skip["hierarchy_uniforms"] = {
+                "u_levels": pyr.levels,
+                "u_level_offset": tuple(offsets) + (0,) * (16 - len(offsets)),
+                "u_grid_size": tuple(int(g) for g in grid),
+                "u_skip_budget": 4 * int(sum(grid)) + 4 * pyr.levels + 16,
+            }
+            self._skip["hierarchy_stats"] = {"levels": pyr.levels}
+        else:
+            raise GlvolError(f"skipping: unknown kind {kind!r}")
+
+    def _skip_program(self, fragment: str) -> moderngl.Program:
+        if fragment not in self._skip_programs:
+            sources = {"vertex": assemble("faces.vert", Features()), "fragment": assemble(fragment, Features())}
+            try:
+                self._skip_programs[fragment] = self.ctx.program(
+                    vertex_shader=sources["vertex"].text, fragment_shader=sources["fragment"].text
+                )
+            except moderngl.Error as exc:
+                raise ShaderError(describe_compile_error(str(exc), sources, Features())) from None
+        return self._skip_programs[fragment]
+
+    def _skipping_target(self, width: int, height: int, kind: str) -> dict[str, Any]:
+        """The per-pixel target of the proxy or segment-list pass (one per kind, re-made on resize)."""
+        key = (width, height)
+        cached = self._skip_targets.get(kind)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        ctx = self.ctx
+        # moderngl re-binds the framebuffer bound before it makes a new one:
+        # bind the live render target so that no released one is re-bound.
+        self._target["fbo"].use()
+        if kind == "proxy":
+            tex = ctx.texture((width, height), 4, dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        else:
+            tex = ctx.texture((width, height), 1, dtype="f1")
+        target: dict[str, Any] = {"tex": tex, "fbo": ctx.framebuffer(color_attachments=[tex])}
+        if kind == "segments":
+            target["heads"] = ctx.buffer(reserve=4 * width * height)
+            target["heads_tex"] = ctx.texture((width, height), 1, dtype="u4")
+            target["heads_tex"].filter = (moderngl.NEAREST, moderngl.NEAREST)
+            target["heads_clear"] = np.full(width * height, 0xFFFFFFFF, np.uint32).tobytes()
+            target["counter"] = ctx.buffer(reserve=8)
+        if cached is not None:
+            for obj in cached[1].values():
+                if hasattr(obj, "release"):
+                    obj.release()
+        self._skip_targets[kind] = (key, target)
+        return target
+
+    def _skipping_pass(
+        self, scene: Scene, features: Features, tf_map: tuple[float, float], camera: dict[str, Any]
+    ) -> dict[str, Any]:
+        """Per frame: occupancy up to date, then the proxy or segment-list pass; returns uniforms."""
+        self._prepare_skipping(scene, features, tf_map)
+        kind = features.skipping
+        volume = scene.volume
+        uniforms: dict[str, Any] = {}
+        if kind == "hierarchy":
+            uniforms.update(self._skip["hierarchy_uniforms"])
+            n = np.array(volume.size_xyz, dtype=np.float64)
+            uniforms["u_brick_scale"] = tuple(n / skipping.BRICK)
+            uniforms["u_skip_epsilon"] = 1e-3 * min(volume.spacing)
+            return uniforms
+        width, height = scene.render.width, scene.render.height
+        target = self._skipping_target(width, height, kind)
+        program = self._skip_program("proxy.frag" if kind == "proxy" else "segments.frag")
+        for name, value in camera.items():
+            if name in program:
+                program[name].value = value
+        ctx = self.ctx
+        fbo = target["fbo"]
+        fbo.use()
+        fbo.viewport = (0, 0, width, height)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        vao = self._skip.get(kind + "_vao")
+        # The buffer may be larger than this structure (re-used in place): draw only its faces.
+        count = self._skip.get(kind + "_count", 0)
+        if kind == "proxy":
+            big = 3.0e38
+            fbo.clear(big, big, big, big)
+            if vao is not None:
+                ctx.enable(moderngl.BLEND)
+                ctx.blend_func = moderngl.ONE, moderngl.ONE
+                ctx.blend_equation = moderngl.MIN
+                vao.render(moderngl.TRIANGLES, vertices=count)
+                ctx.blend_equation = moderngl.FUNC_ADD
+                ctx.disable(moderngl.BLEND)
+            return uniforms
+        # segments: per-pixel linked lists; grow the node buffer until it fits
+        ctx.disable(moderngl.BLEND)
+        row = SEGMENT_ROW
+        if self._segment_capacity == 0:
+            self._segment_capacity = max(row, 4 * width * height)
+        used = 0
+        while True:
+            capacity = -(-self._segment_capacity // row) * row
+            nodes = self._skip.get("segment_nodes")
+            if nodes is None or nodes.size < 16 * capacity:
+                for name in ("segment_nodes", "segment_nodes_tex"):
+                    old = self._skip.pop(name, None)
+                    if old is not None:
+                        old.release()
+                nodes = ctx.buffer(reserve=16 * capacity)
+                nodes_tex = ctx.texture((row, capacity // row), 4, dtype="u4")
+                nodes_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                self._skip["segment_nodes"], self._skip["segment_nodes_tex"] = nodes, nodes_tex
+            target["heads"].write(target["heads_clear"])
+            target["counter"].write(np.array([0, capacity], np.uint32).tobytes())
+            if vao is None:
+                break
+            target["heads"].bind_to_storage_buffer(0)
+            nodes.bind_to_storage_buffer(1)
+            target["counter"].bind_to_storage_buffer(2)
+            vao.render(moderngl.TRIANGLES, vertices=count)
+            ctx.memory_barrier()
+            used = int(np.frombuffer(target["counter"].read(4), np.uint32)[0])
+            if used <= capacity:
+                break
+            self._segment_capacity = 1 << (used - 1).bit_length()
+        self.last_skipping["segment_nodes"] = used
+        # The ray caster reads the lists as textures (lib/segments.glsl says why).
+        target["heads_tex"].write(target["heads"])
+        if used:
+            self._skip["segment_nodes_tex"].write(
+                self._skip["segment_nodes"], viewport=(0, 0, row, -(-used // row))
+            )
+        return uniforms
+
+    def _bind_skipping(self, features: Features) -> None:
+        kind = features.skipping
+        target = self._skip_targets[kind][1] if kind in self._skip_targets else {}
+        if kind == "proxy":
+            target["tex"].use(SKIP_UNIT)
+            self._programs[features][0]["u_proxy"].value = SKIP_UNIT
+        elif kind == "hierarchy":
+            self._skip["hierarchy_tex"].use(SKIP_UNIT)
+            self._programs[features][0]["u_occupancy"].value = SKIP_UNIT
+        elif kind == "segments":
+            program = self._programs[features][0]
+            target["heads_tex"].use(SKIP_UNIT)
+            self._skip["segment_nodes_tex"].use(SKIP_UNIT + 1)
+            program["u_segment_heads"].value = SKIP_UNIT
+            program["u_segment_nodes"].value = SKIP_UNIT + 1
+
+    def _release_skipping(self) -> None:
+        targets = [obj for _, target in self._skip_targets.values() for obj in target.values()]
+        for obj in list(self._skip.values()) + targets + list(self._skip_programs.values()):
+            if hasattr(obj, "release"):
+                obj.release()
+        self._skip.clear()
+        self._skip_targets.clear()
+        self._skip_programs.clear()
+        self._skip_built.clear()
 
     def _shading_uniforms(self, scene: Scene, features: Features) -> dict[str, Any]:
         """Iso values, lights, gradient and adaptive-sampling uniforms (see glvol.iso)."""
@@ -762,7 +1058,8 @@ def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
         footprint = cam.ortho_height / height
     else:
         footprint = 2.0 * math.tan(math.radians(cam.fov) / 2) * far_depth / height
-    half_proxy = half + (footprint + 1e-4 * float(half.max()))
+    margin = footprint + 1e-4 * float(half.max())
+    half_proxy = half + margin
     corners = signs * half_proxy
     half = half_proxy
     depths = (corners - eye) @ f
@@ -784,6 +1081,7 @@ def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
         "u_view_projection": tuple(view_projection.T.astype(np.float32).ravel()),
         "u_box_half": tuple(0.5 * scene.volume.extent),
         "u_proxy_half": tuple(half_proxy),
+        "u_face_margin": margin,
         "u_cam_q": tuple(q),
         "u_cam_f": tuple(f),
         "u_cam_r": tuple(r),

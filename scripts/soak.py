@@ -73,7 +73,7 @@ def driver_counts(backend: str, renderer: glvol.Renderer) -> dict[str, int] | No
 
 def held_counts(renderer: glvol.Renderer) -> dict[str, int]:
     """GL objects the renderer holds (its own bookkeeping)."""
-    counts: dict[str, int] = {}
+    counts: dict[str, int] = {"raycast programs": renderer.program_count}
     for obj in renderer.gl_objects():
         kind = type(obj).__name__
         counts[kind] = counts.get(kind, 0) + 1

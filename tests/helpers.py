@@ -48,6 +48,10 @@ TOLERANCE = {
     # rasterizer's float32 interpolated surface point (s within ~1e-5 world
     # units), and ends a homogeneous path exactly otherwise.  Measured 1.4e-6.
     "mesh": 3e-5,
+    # Empty-space skipping vs none (issue 6): the same pieces, the same
+    # samples, the same order; only a different compiled program, whose
+    # float32 rounding may differ.  Measured 0 on llvmpipe.
+    "skipping": 1e-5,
 }
 
 

@@ -147,7 +147,7 @@ def test_a_scene_without_lighting_has_no_gradient_fetches():
 
 def test_features_derived_from_a_scene():
     scene = blob_scene()
-    assert features_for(scene) == Features(mode="dvr")
+    assert features_for(scene) == Features(mode="dvr", skipping="segments")  # skipping = "auto"
     clipped = scene.replace(
         clips=(ClipPlane((1, 0, 0), 0.0),), crop=CropBox((-1, -1, -1), (1, 1, 1))
     )

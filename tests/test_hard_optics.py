@@ -13,12 +13,12 @@ from glvol.scene import RenderSettings, Scene
 from glvol.transfer import TransferFunction
 
 from .hard_cases import (
-    premultiplied_slack,
     COLOR,
     blob_tf,
     blob_volume,
     homogeneous,
     homogeneous_closed_form,
+    premultiplied_slack,
     ray_lengths,
     scene_of,
 )

@@ -341,7 +341,8 @@ def test_hardware_filter_and_uint8_storage_match_the_reference(renderer, output_
 
 
 def test_termination_ends_translucent_rays(renderer, output_dir):
-    scene = translucent_scene(filter="linear-exact", termination=0.5, aov=("steps",))
+    # skipping = "none": the step counts are compared with the reference, which never skips
+    scene = translucent_scene(filter="linear-exact", termination=0.5, aov=("steps",), skipping="none")
     gpu = renderer.render_outputs(scene)
     twin = glvol.reference.render_outputs(scene, refine=8)
     compare_images(gpu.color, twin.color, TOLERANCE["same_step"], output_dir)

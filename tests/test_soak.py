@@ -47,20 +47,26 @@ def test_short_soak_does_not_leak(renderer):
     assert result["rss_growth_bytes"] < RSS_GROWTH_BOUND, result
     start, end = result["start"], result["end"]
     # one program (and VAO) per feature variant used so far, nothing more
+    # one ray-casting program per feature variant used so far; the other
+    # programs (skipping passes) are made once
     for r in (start, end):
-        assert r["held"]["Program"] == r["held"]["VertexArray"] == r["variants"]
-    # one volume texture, one TF table, one colour target (+ depth when asked)
-    assert end["held"]["Texture3D"] == 1 and end["held"]["Framebuffer"] == 1
-    others = ("Program", "VertexArray")  # one per feature variant, counted above
+        assert r["held"]["raycast programs"] == r["variants"]
+    assert (start["held"]["Program"] - start["variants"]) == (end["held"]["Program"] - end["variants"])
+    # one volume texture however many volumes went through; the rest is
+    # re-used in place: the same objects at the start and at the end
+    assert end["held"]["Texture3D"] == 1
+    others = ("Program", "VertexArray", "raycast programs")  # one per feature variant, counted above
     assert {k: v for k, v in start["held"].items() if k not in others} == {
         k: v for k, v in end["held"].items() if k not in others}, result
     if start["driver"] is not None:
         for r in (start, end):
-            assert r["driver"]["Program"] == r["driver"]["VertexArray"] == r["variants"], result
+            assert r["driver"]["Program"] == r["held"]["Program"], result
+            assert r["driver"]["VertexArray"] == r["held"]["VertexArray"], result
         # the end render has the same outputs (depth or not) as the warm-up's last
         for kind in ("Texture", "Buffer", "Framebuffer"):
             assert start["driver"][kind] == end["driver"][kind], result
-        assert end["driver"]["Texture"] <= 5 and end["driver"]["Framebuffer"] == 1
+        held_textures = sum(v for k, v in end["held"].items() if k.startswith("Texture"))
+        assert end["driver"]["Texture"] == held_textures, result
 
 
 def test_two_renderers_in_one_process(renderer):
