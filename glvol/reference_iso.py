@@ -79,7 +79,8 @@ def shade_dvr(rgb: np.ndarray, g: np.ndarray, view: np.ndarray, scene: Scene) ->
     """Twin of the SHADING block in ``modes/dvr.glsl`` (g in data units)."""
     scale = scene.volume.storage.scale
     epsilon = params.gradient_epsilon(scene.volume) * scale
-    weight = np.minimum(1.0, np.linalg.norm(g, axis=-1, keepdims=True) / (params.shading_gradient(scene.volume) * scale))
+    strength = np.linalg.norm(g, axis=-1, keepdims=True)
+    weight = np.minimum(1.0, strength / (params.shading_gradient(scene.volume) * scale))
     shaded = shade(rgb, surface_normal(g, view, epsilon), view, params.scene_lights(scene))
     return rgb + (shaded - rgb) * weight
 

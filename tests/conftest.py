@@ -6,14 +6,14 @@ a failure.  Every GL test checks ``ctx.error`` before and after.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
 import glvol
 
-CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+from .helpers import missing
+
 OUTPUT_DIR = Path(__file__).resolve().parent.parent / "test-output"
 
 _renderers: dict[str, glvol.Renderer] = {}
@@ -33,9 +33,7 @@ def get_renderer(backend: str) -> glvol.Renderer:
 
 
 def _no_context(backend: str, message: str) -> None:
-    if CI:
-        pytest.fail(f"CI=true and no {backend} GL context: {message}")
-    pytest.skip(f"no {backend} GL context: {message}")
+    missing(f"no {backend} GL context: {message}")
 
 
 @pytest.fixture

@@ -2,15 +2,39 @@
 
 from __future__ import annotations
 
+import importlib
+import os
 from pathlib import Path
+from types import ModuleType
+from typing import NoReturn
 
 import numpy as np
+import pytest
 
 import glvol
 from glvol import io
 from glvol.camera import Camera
 from glvol.scene import RenderSettings, Scene
 from glvol.transfer import TransferFunction
+
+CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def missing(reason: str) -> NoReturn:
+    """Something a test needs is not here: skip on a laptop, fail on CI
+    (where scripts/setup.sh installs everything, so nothing may be missing)."""
+    if CI:
+        pytest.fail(f"CI=true and {reason}")
+    pytest.skip(reason)
+
+
+def require_module(name: str) -> ModuleType:
+    """Import an optional dependency, or :func:`missing` it."""
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        missing(f"{name} is not installed (pip install -e '.[all]')")
+
 
 # Tolerances, each with the reason it has that size.  Max abs error on
 # premultiplied RGBA in [0, 1] unless stated.

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +12,7 @@ import pytest
 import glvol
 from glvol import cli, io
 
-from .helpers import TOLERANCE, blob_scene
+from .helpers import TOLERANCE, blob_scene, missing
 
 pytestmark = pytest.mark.gl
 
@@ -41,8 +40,8 @@ def _render_in_subprocess(backend: str, tmp_path: Path) -> np.ndarray:
     )
     if result.returncode != 0:
         message = result.stderr.strip().splitlines()[-1] if result.stderr.strip() else "no output"
-        if "ContextError" in result.stderr and not os.environ.get("CI"):
-            pytest.skip(f"no {backend} context: {message}")
+        if "ContextError" in result.stderr:
+            missing(f"no {backend} context: {message}")
         pytest.fail(f"{backend} render failed: {message}")
     assert result.stdout.strip().endswith("| GL_NO_ERROR"), result.stdout
     return np.load(out)

@@ -16,6 +16,8 @@ from glvol import cli, io
 from glvol.errors import GlvolError, SceneError, VolumeError
 from glvol.scene import Scene
 
+from .helpers import missing
+
 BASE = {
     "volume": 'synthetic = "sphere"\nsize = 8',
     "transfer": "points = [[0.0, 0, 0, 0, 0], [1.0, 1, 1, 1, 1]]",
@@ -531,7 +533,7 @@ def test_failed_render_writes_no_output(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     if "no OpenGL" in err or "EGL" in err and "context" in err:
-        pytest.skip(err)
+        missing(err)
     assert code == 2 and err.count("\n") == 1 and "GL_MAX_3D_TEXTURE_SIZE" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml", "v.npy"]
 

@@ -8,13 +8,15 @@ import sys
 
 import pytest
 
+from .helpers import require_module
+
 pytestmark = pytest.mark.gl
 
 
 def test_quick_accuracy_bench_writes_csv_and_plot(tmp_path, renderer):
     """In a subprocess: a second Renderer in this process would take the
     current EGL context away from the session renderer when it is released."""
-    pytest.importorskip("matplotlib")
+    require_module("matplotlib")
     run = subprocess.run([sys.executable, "-m", "glvol.cli", "bench", "accuracy", "--quick", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]

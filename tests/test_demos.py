@@ -10,11 +10,6 @@ from pathlib import Path
 
 import pytest
 
-import glvol
-from glvol.scene import IsoSurface
-
-from .helpers import blob_scene
-
 DEMOS = Path(__file__).resolve().parent.parent / "scripts" / "demos"
 SMALL = ["--data", "blobs", "--size", "16", "--image", "24"]
 
@@ -57,11 +52,6 @@ def test_02_compositing_orders_agree_and_termination_saves(tmp_path, renderer):
 
 
 def test_03_isosurface_refinement(tmp_path, renderer):
-    scene = blob_scene(size=8, image=8).replace(isos=(IsoSurface(0.5),)).with_render(mode="iso")
-    try:
-        renderer.render(scene)
-    except glvol.UnsupportedError:
-        pytest.skip("mode iso is not in this build (the iso branch enables this demo)")
     out = _run("03_isosurface_refinement.py", tmp_path, "--size", "24", "--image", "32")
     errors = [float(x) for x in re.findall(r"refine \d: mean (\S+)", out)]
     assert len(errors) == 2 and errors[1] < errors[0]

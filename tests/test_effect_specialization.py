@@ -20,7 +20,7 @@ from glvol.features import MAX_CLIP_PLANES, Features, features_for, uber_feature
 from glvol.scene import ClipPlane, CropBox, MeshSpec, Scene
 from glvol.shaders import active_source, assemble, evaluate_condition
 
-from .helpers import blob_scene
+from .helpers import blob_scene, require_module
 
 # ------------------------------------------------------------------ evaluator
 
@@ -278,7 +278,7 @@ def test_a_missing_mesh_extra_is_an_error_naming_it(tmp_path, monkeypatch):
 
 
 def test_a_bad_mesh_file_is_an_error_naming_it(tmp_path):
-    pytest.importorskip("trimesh")
+    require_module("trimesh")
     from glvol.mesh import load_mesh
 
     (tmp_path / "empty.obj").write_text("# nothing\n")

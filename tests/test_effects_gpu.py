@@ -22,7 +22,7 @@ from glvol.scene import ClipPlane, CropBox, Light, MeshSpec, RenderSettings, Sce
 from glvol.shaders import active_source
 from glvol.transfer import TransferFunction
 
-from .helpers import TOLERANCE, blob_scene, compare_images
+from .helpers import TOLERANCE, blob_scene, compare_images, require_module
 
 pytestmark = pytest.mark.gl
 
@@ -248,7 +248,7 @@ def _trimesh():
         import trimesh  # the 'all' extra installs it; never skip in CI
 
         return trimesh
-    return pytest.importorskip("trimesh")
+    return require_module("trimesh")
 
 
 def ray_mesh(

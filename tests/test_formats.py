@@ -20,12 +20,12 @@ from glvol import io
 from glvol.errors import GlvolError, SceneError, VolumeError
 from glvol.scene import Scene
 
-from .conftest import CI
+from .helpers import missing, require_module
 
-nrrd = pytest.importorskip("nrrd")
-nibabel = pytest.importorskip("nibabel")
-tifffile = pytest.importorskip("tifffile")
-pydicom = pytest.importorskip("pydicom")
+nrrd = require_module("nrrd")
+nibabel = require_module("nibabel")
+tifffile = require_module("tifffile")
+pydicom = require_module("pydicom")
 
 SPACING = (0.5, 0.75, 2.0)  # (sx, sy, sz)
 NZ, NY, NX = 4, 5, 6
@@ -360,9 +360,7 @@ def test_missing_extra_names_it(tmp_path, monkeypatch, module, suffix):
 def test_mricron_ch2_full_head():
     path = Path("/usr/share/mricron/templates/ch2.nii.gz")
     if not path.is_file():
-        if CI:
-            pytest.fail("CI=true and mricron-data is not installed (scripts/setup.sh installs it)")
-        pytest.skip("mricron-data not installed")
+        missing("mricron-data is not installed (scripts/setup.sh installs it)")
     data, spacing = io.read_volume(path)
     assert data.shape == (181, 217, 181) and data.dtype == np.uint8
     assert spacing == (1.0, 1.0, 1.0)

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from glvol.camera import Camera, intersect_box
-from glvol.errors import UnsupportedError
 from glvol.scene import ClipPlane
 
 from .hard_cases import homogeneous, homogeneous_closed_form
@@ -24,10 +23,7 @@ pytestmark = pytest.mark.gl
 
 
 def render_or_skip(renderer, scene):
-    try:
-        return renderer.render(scene)
-    except UnsupportedError as exc:
-        pytest.skip(f"not in this build yet: {exc}")
+    return renderer.render(scene)
 
 
 def clipped_lengths(scene) -> np.ndarray:

@@ -26,7 +26,7 @@ from glvol.camera import Camera
 from glvol.errors import GlvolError
 from glvol.scene import IsoSurface, Scene
 
-from .conftest import CI
+from .helpers import missing
 
 SCENE = """\
 [volume]
@@ -133,9 +133,7 @@ def display():
     """A private Xvfb server (display number chosen by Xvfb itself via -displayfd)."""
     exe = shutil.which("Xvfb")
     if exe is None:
-        if CI:
-            pytest.fail("CI=true and Xvfb is not installed (apt-get install xvfb)")
-        pytest.skip("Xvfb not installed")
+        missing("Xvfb is not installed (apt-get install xvfb)")
     read_fd, write_fd = os.pipe()
     proc = subprocess.Popen(
         [exe, "-displayfd", str(write_fd), "-screen", "0", "320x240x24", "-nolisten", "tcp"],
