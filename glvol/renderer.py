@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +37,9 @@ SKIP_UNIT = 8
 # Which features this build implements; anything else is a clear error.
 _UNSUPPORTED_MODES: tuple[str, ...] = ()
 _UNSUPPORTED_FILTERS: tuple[str, ...] = ()
+
+
+MAX_RENDER_TARGETS = 3
 
 
 @dataclass
@@ -112,7 +116,9 @@ class Renderer:
         self._preint_key: tuple | None = None
         self._preint_texture: moderngl.Texture | None = None
         self.last_preintegration_ms: float | None = None  # time of the last table rebuild
-        self._target_key: tuple | None = None
+        # Render targets by (size, outputs), most recent last; a few are kept
+        # so that alternating outputs (depth on/off) re-uses them.
+        self._targets: OrderedDict[tuple, dict[str, Any]] = OrderedDict()
         self._target: dict[str, Any] = {}
         self._lipschitz: tuple[Volume, np.ndarray] | None = None
         self._shadow_programs: dict[Features, moderngl.ComputeShader] = {}
@@ -372,15 +378,16 @@ class Renderer:
         return self._tf_texture, storage.scale * scale, (storage.offset - v0) * scale
 
     def _release_target(self) -> None:
-        for obj in self._target.values():
-            if obj is not None and hasattr(obj, "release"):
-                obj.release()
+        for target in self._targets.values():
+            _release_all(target)
+        self._targets.clear()
         self._target = {}
-        self._target_key = None
 
     def _render_target(self, width: int, height: int, features: Features) -> dict[str, Any]:
         key = (width, height, features.depth_output, features.aov_steps, features.aov_normal)
-        if key == self._target_key:
+        if key in self._targets:
+            self._targets.move_to_end(key)
+            self._target = self._targets[key]
             return self._target
         ctx = self.ctx
         target: dict[str, Any] = {"color": ctx.texture((width, height), 4, dtype="f4")}
@@ -398,11 +405,14 @@ class Renderer:
             target["normal_clear"] = ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
             attachments.append(target["normal"])
         target["fbo"] = ctx.framebuffer(color_attachments=attachments)
-        # Release the old target only now: moderngl re-binds the previously
-        # bound framebuffer after creating one, and that must still exist.
-        self._release_target()
-        target["fbo"].use()  # moderngl re-binds its last framebuffer: keep that one alive
-        self._target, self._target_key = target, key
+        # Evict old targets only now, with the new one bound: moderngl
+        # re-binds the previously bound framebuffer after creating one, and
+        # that must still exist.
+        target["fbo"].use()
+        self._targets[key] = target
+        while len(self._targets) > MAX_RENDER_TARGETS:
+            _release_all(self._targets.popitem(last=False)[1])
+        self._target = target
         return target
 
     # ------------------------------------------------------------------ light volume
@@ -1023,6 +1033,12 @@ def _write_clip_planes(program: Any, scene: Scene, count: int) -> None:
         planes = effects.clip_plane_array(scene, count).astype(np.float32)
         member = program["u_clip_planes"]
         member.write(planes[: max(member.array_length, 1)].tobytes())
+
+
+def _release_all(objects: dict[str, Any]) -> None:
+    for obj in objects.values():
+        if obj is not None and hasattr(obj, "release"):
+            obj.release()
 
 
 def _read(texture: moderngl.Texture, components: int) -> np.ndarray:

@@ -124,3 +124,15 @@ def test_console_script_runs_without_traceback(tmp_path):
     )
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+
+
+def test_alternating_outputs_reuse_their_render_targets(renderer):
+    """Depth on, off, on: the second round creates no GL object."""
+    scene = blob_scene(image=16)
+    renderer.render(scene)
+    renderer.render(scene, depth=True)
+    before = {id(o) for o in renderer.gl_objects()}
+    for _ in range(3):
+        renderer.render(scene)
+        renderer.render(scene, depth=True)
+    assert {id(o) for o in renderer.gl_objects()} == before
