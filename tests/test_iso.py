@@ -11,7 +11,6 @@ import pytest
 import glvol
 from glvol import iso as params
 from glvol.camera import Camera
-from glvol.renderer import _UNSUPPORTED_FILTERS
 from glvol.scene import IsoSurface, Light, RenderSettings, Scene
 
 from .helpers import TOLERANCE, compare_images
@@ -166,8 +165,8 @@ def ml_normal_errors(renderer, n: int, filter: str, image: int = 64) -> np.ndarr
     return np.degrees(np.arccos(cos))
 
 
-# Filters compared on ML; "cubic" joins automatically once the renderer supports it.
-NORMAL_FILTERS = [f for f in ("nearest", "linear", "linear-exact", "cubic") if f not in _UNSUPPORTED_FILTERS]
+# Filters compared on ML: trilinear against the best available (prefiltered cubic B-spline).
+NORMAL_FILTERS = ("nearest", "linear", "linear-exact", "cubic")
 
 
 def test_marschner_lobb_normals_against_the_analytic_gradient(renderer):
@@ -182,9 +181,9 @@ def test_marschner_lobb_normals_against_the_analytic_gradient(renderer):
     assert stats["linear"][0] < 40 and stats["linear"][1] < 85, stats
     assert stats["nearest"][0] > stats["linear"][0] + 5, stats
     assert abs(stats["linear"][0] - stats["linear-exact"][0]) < 1.0, stats
-    for best in ("cubic",):  # the hook: a better filter must beat trilinear
-        if best in stats:
-            assert stats[best][0] < stats["linear-exact"][0], stats
+    # the prefiltered cubic B-spline: measured 27.5 / 67.2 against 35.0 / 76.9
+    assert stats["cubic"][0] < stats["linear-exact"][0] - 3.0, stats
+    assert stats["cubic"][1] < stats["linear-exact"][1], stats
     fine = ml_normal_errors(renderer, 121, "linear-exact", image=40)
     assert fine.mean() < 4.0 and np.quantile(fine, 0.95) < 9.0, (fine.mean(), np.quantile(fine, 0.95))
 
