@@ -34,10 +34,6 @@ SEGMENT_ROW = 4096
 # light volume and pre-integration tables).
 SKIP_UNIT = 8
 
-# Which features this build implements; anything else is a clear error.
-_UNSUPPORTED_MODES: tuple[str, ...] = ()
-_UNSUPPORTED_FILTERS: tuple[str, ...] = ()
-
 
 MAX_RENDER_TARGETS = 3
 
@@ -563,11 +559,7 @@ class Renderer:
     # ------------------------------------------------------------------ rendering
 
     def check_supported(self, scene: Scene, features: Features) -> None:
-        """Raise :class:`UnsupportedError` for what this build cannot render yet."""
-        if features.mode in _UNSUPPORTED_MODES:
-            raise UnsupportedError(f"[render] mode = {features.mode!r} is not implemented yet")
-        if features.filter in _UNSUPPORTED_FILTERS:
-            raise UnsupportedError(f"[render] filter = {features.filter!r} is not implemented yet")
+        """Raise :class:`UnsupportedError` for combinations this build cannot render."""
         settings = scene.render
         if settings.preintegrated and (settings.shading or settings.shadows or settings.occlusion):
             raise UnsupportedError(
