@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +34,8 @@ SEGMENT_ROW = 4096
 SKIP_UNIT = 8
 
 
-MAX_RENDER_TARGETS = 3
+# Auxiliary outputs: components and the value a pixel without a sample keeps.
+_AUX_OUTPUTS = {"depth": (1, np.inf), "steps": (1, 0.0), "normal": (4, 0.0)}
 
 
 @dataclass
@@ -112,9 +112,10 @@ class Renderer:
         self._preint_key: tuple | None = None
         self._preint_texture: moderngl.Texture | None = None
         self.last_preintegration_ms: float | None = None  # time of the last table rebuild
-        # Render targets by (size, outputs), most recent last; a few are kept
-        # so that alternating outputs (depth on/off) re-uses them.
-        self._targets: OrderedDict[tuple, dict[str, Any]] = OrderedDict()
+        # Render target: textures of one image size, a framebuffer per output set.
+        self._target_size: tuple[int, int] | None = None
+        self._target_objects: dict[str, Any] = {}
+        self._target_fbos: dict[tuple[str, ...], moderngl.Framebuffer] = {}
         self._target: dict[str, Any] = {}
         self._lipschitz: tuple[Volume, np.ndarray] | None = None
         self._shadow_programs: dict[Features, moderngl.ComputeShader] = {}
@@ -374,42 +375,49 @@ class Renderer:
         return self._tf_texture, storage.scale * scale, (storage.offset - v0) * scale
 
     def _release_target(self) -> None:
-        for target in self._targets.values():
-            _release_all(target)
-        self._targets.clear()
+        _release_all(self._target_objects)
+        _release_all(self._target_fbos)
+        self._target_objects = {}
+        self._target_fbos = {}
+        self._target_size = None
         self._target = {}
 
     def _render_target(self, width: int, height: int, features: Features) -> dict[str, Any]:
-        key = (width, height, features.depth_output, features.aov_steps, features.aov_normal)
-        if key in self._targets:
-            self._targets.move_to_end(key)
-            self._target = self._targets[key]
-            return self._target
+        """The colour texture, the requested auxiliary outputs and a framebuffer for them.
+
+        Textures are kept per image size and shared by the framebuffers of
+        every output combination used at that size, so alternating outputs
+        (depth on/off) creates nothing; a new size replaces them all.
+        """
         ctx = self.ctx
-        target: dict[str, Any] = {"color": ctx.texture((width, height), 4, dtype="f4")}
-        attachments = [target["color"]]
-        if features.depth_output:
-            target["depth"] = ctx.texture((width, height), 1, dtype="f4")
-            target["depth_clear"] = ctx.buffer(np.full(width * height, np.inf, np.float32).tobytes())
-            attachments.append(target["depth"])
-        if features.aov_steps:
-            target["steps"] = ctx.texture((width, height), 1, dtype="f4")
-            target["steps_clear"] = ctx.buffer(np.zeros(width * height, np.float32).tobytes())
-            attachments.append(target["steps"])
-        if features.aov_normal:
-            target["normal"] = ctx.texture((width, height), 4, dtype="f4")
-            target["normal_clear"] = ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
-            attachments.append(target["normal"])
-        target["fbo"] = ctx.framebuffer(color_attachments=attachments)
-        # Evict old targets only now, with the new one bound: moderngl
-        # re-binds the previously bound framebuffer after creating one, and
-        # that must still exist.
-        target["fbo"].use()
-        self._targets[key] = target
-        while len(self._targets) > MAX_RENDER_TARGETS:
-            _release_all(self._targets.popitem(last=False)[1])
-        self._target = target
-        return target
+        size = (width, height)
+        wanted = tuple(name for name, on in (
+            ("depth", features.depth_output), ("steps", features.aov_steps), ("normal", features.aov_normal)) if on)
+        old: dict[str, Any] = {}
+        if size != self._target_size:
+            old = {**self._target_objects, **{f"fbo {k}": v for k, v in self._target_fbos.items()}}
+            self._target_objects = {"color": ctx.texture(size, 4, dtype="f4")}
+            self._target_fbos = {}
+            self._target_size = size
+        objects = self._target_objects
+        pixels = width * height
+        for name in wanted:
+            if name not in objects:
+                components, fill = _AUX_OUTPUTS[name]
+                objects[name] = ctx.texture(size, components, dtype="f4")
+                objects[name + "_clear"] = ctx.buffer(np.full(pixels * components, fill, np.float32).tobytes())
+        if wanted not in self._target_fbos:
+            self._target_fbos[wanted] = ctx.framebuffer(
+                color_attachments=[objects["color"], *(objects[name] for name in wanted)]
+            )
+        fbo = self._target_fbos[wanted]
+        # Release replaced objects only now, with the new framebuffer bound:
+        # moderngl re-binds the previously bound framebuffer after creating
+        # one, and that must still exist.
+        fbo.use()
+        _release_all(old)
+        self._target = {**{k: objects[k] for k in ("color", *wanted, *(n + "_clear" for n in wanted))}, "fbo": fbo}
+        return self._target
 
     # ------------------------------------------------------------------ light volume
 

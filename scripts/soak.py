@@ -104,7 +104,7 @@ def make_scene(i: int, rng: np.random.Generator) -> tuple[Scene, bool]:
     return Scene(volume=glvol.Volume(data), transfer=tf, camera=camera, render=render), i % 2 == 0
 
 
-def soak(renders: int = 1000, warmup: int = 60, backend: str = "egl", seed: int = 1) -> dict:
+def soak(renders: int = 1000, warmup: int = 64, backend: str = "egl", seed: int = 1) -> dict:
     rng = np.random.default_rng(seed)
     with glvol.Renderer(backend) as renderer:
         start = None
@@ -147,7 +147,11 @@ def soak(renders: int = 1000, warmup: int = 60, backend: str = "egl", seed: int 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--renders", type=int, default=1000)
-    parser.add_argument("--warmup", type=int, default=60)
+    # The image size changes every 9 renders and depth every other one; the
+    # renderer keeps the targets of the current size, so start and end are
+    # compared at the same phase: warm-up and total both 1 more than a
+    # multiple of 9 with the same parity (64 and 1000, 46 and 100).
+    parser.add_argument("--warmup", type=int, default=64)
     parser.add_argument("--backend", default="egl", choices=("egl", "osmesa"))
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)

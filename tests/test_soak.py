@@ -31,7 +31,7 @@ def test_short_soak_does_not_leak(renderer):
             "--renders",
             "100",
             "--warmup",
-            "40",
+            "46",  # same phase of the size/depth cycle as render 100 (scripts/soak.py)
             "--json",
             "--backend",
             renderer.backend if renderer.backend in ("egl", "osmesa") else "egl",
