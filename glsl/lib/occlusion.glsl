@@ -9,6 +9,7 @@
 
 #include "lib/effects.glsl"
 #include "lib/clipping.glsl"
+#include "lib/light_path.glsl"
 
 uniform float u_occlusion_radius;  // world units
 
@@ -30,22 +31,7 @@ float ambient_occlusion(vec3 p) {
         float s1;
         float transmittance = 1.0;
         if (intersect_box(probe, s0, s1) && clip_segment(p, probe.dir, s0, s1)) {
-            s1 = min(s1, u_occlusion_radius);
-            for (int k = 0; k < OCCLUSION_PIECES; ++k) {
-                float sa = max(float(k) * piece, s0);
-                float sb = min(float(k + 1) * piece, s1);
-                float dt = sb - sa;
-                if (dt <= PIECE_EPSILON * piece) {
-                    continue;
-                }
-                float alpha = tf_lookup(sample_volume(to_texcoord(p + (0.5 * (sa + sb)) * probe.dir))).a;
-#if OPACITY_CORRECTION
-                if (alpha < 1.0) {
-                    alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
-                }
-#endif
-                transmittance *= 1.0 - alpha;
-            }
+            transmittance = light_path_transmittance(p, probe.dir, s0, min(s1, u_occlusion_radius), piece);
         }
         sum += transmittance;
     }

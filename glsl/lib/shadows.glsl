@@ -12,6 +12,7 @@
 
 #include "lib/effects.glsl"
 #include "lib/clipping.glsl"
+#include "lib/light_path.glsl"
 
 #if SHADOW_VOLUME
 uniform sampler3D u_shadow_volume;  // T_light at voxel centres (shadow_volume.comp)
@@ -28,25 +29,7 @@ float shadow_transmittance(vec3 p) {
     if (!intersect_box(toward, s0, s1) || !clip_segment(p, toward.dir, s0, s1)) {
         return 1.0;
     }
-    float transmittance = 1.0;
-    int n_first = int(floor(s0 * u_inv_step));
-    int n_last = int(ceil(s1 * u_inv_step)) - 1;
-    for (int n = n_first; n <= n_last; ++n) {
-        float sa = max(float(n) * u_step, s0);
-        float sb = min(float(n + 1) * u_step, s1);
-        float dt = sb - sa;
-        if (dt <= PIECE_EPSILON * u_step) {
-            continue;
-        }
-        float alpha = tf_lookup(sample_volume(to_texcoord(p + (0.5 * (sa + sb)) * toward.dir))).a;
-#if OPACITY_CORRECTION
-        if ((n == n_first || n == n_last) && alpha < 1.0) {
-            alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
-        }
-#endif
-        transmittance *= 1.0 - alpha;
-    }
-    return transmittance;
+    return light_path_transmittance(p, toward.dir, s0, s1, u_step);
 }
 #endif
 
