@@ -32,10 +32,6 @@ ENUMS: dict[str, tuple[str, ...]] = {
 # Modes in which empty-space skipping is exact (glvol/skipping.py says why);
 # "auto" resolves to AUTO_SKIPPING there and to "none" elsewhere.
 SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip", "iso")
-# Filters whose values a brick's [min, max] over a one-voxel apron bounds
-# (convex weights on the voxels); cubic B-spline and Catmull-Rom read two
-# voxels beyond a brick and (Catmull-Rom) overshoot, so not yet.
-SKIPPING_FILTERS: tuple[str, ...] = ("nearest", "linear", "linear-exact")
 # The fastest kind in `glvol bench ess` (docs/skipping.md).
 AUTO_SKIPPING = "segments"
 
@@ -203,8 +199,6 @@ def resolve_skipping(scene: Scene) -> str:
     if requested != "auto":
         return requested
     if scene.render.preintegrated:  # pieces pair with the previous sample: not across a gap
-        return "none"
-    if scene.render.filter not in SKIPPING_FILTERS:  # wider, overshooting kernels: ranges not bounded yet
         return "none"
     return AUTO_SKIPPING if scene.render.mode in SKIPPING_EXACT_MODES else "none"
 

@@ -21,7 +21,7 @@ from . import cubic, effects, preintegration, skipping
 from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
-from .features import SKIPPING_FILTERS, Features, features_for
+from .features import Features, features_for
 from .scene import MeshSpec, Scene
 from .shaders import Source, assemble, describe_compile_error
 from .transfer import step_optical_depth_row
@@ -128,7 +128,7 @@ class Renderer:
         self._tf_alpha: np.ndarray | None = None
         # Empty-space skipping (glvol/skipping.py): brick ranges per volume,
         # occupancy per classification, structures per kind and occupancy version.
-        self._ranges_volume: Volume | None = None
+        self._ranges_key: tuple | None = None  # (volume, reconstruction kind) of _ranges
         self._ranges: skipping.BrickRanges | None = None
         self._occupancy_key: tuple | None = None
         self._occupancy: np.ndarray | None = None
@@ -591,11 +591,6 @@ class Renderer:
                 f"[render] skipping = {features.skipping!r} is not exact for mode 'average' "
                 "(every sample is part of the mean); use 'none' or 'auto'"
             )
-        if features.skipping != "none" and features.filter not in SKIPPING_FILTERS:
-            raise UnsupportedError(
-                f"[render] skipping = {features.skipping!r} with filter = {features.filter!r} is not implemented "
-                "(the brick ranges bound trilinear and nearest reconstruction only); use 'none' or 'auto'"
-            )
         if features.skipping != "none" and features.preintegrated:
             raise UnsupportedError(
                 f"[render] skipping = {features.skipping!r} with preintegrated = true is not implemented "
@@ -756,9 +751,10 @@ class Renderer:
 
     def _prepare_skipping(self, scene: Scene, features: Features, tf_map: tuple[float, float]) -> dict[str, Any]:
         volume = scene.volume
-        if volume is not self._ranges_volume or self._ranges is None:
-            self._ranges = skipping.brick_ranges(volume.texture_data(), skipping.BRICK, volume.storage.scale)
-            self._ranges_volume = volume
+        ranges_key = (volume, skipping.RANGE_KIND[features.filter])
+        if ranges_key != self._ranges_key or self._ranges is None:
+            self._ranges = skipping.reconstruction_ranges(volume, features.filter)
+            self._ranges_key = ranges_key
             self._occupancy_key = None
         ranges = self._ranges
         if features.mode == "iso":

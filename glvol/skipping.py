@@ -77,8 +77,8 @@ class BrickRanges:
         return nbx, nby, nbz
 
 
-def _reduce_axis(arr: np.ndarray, axis: int, brick: int, fn: np.ufunc) -> np.ndarray:
-    """``fn``-reduce ``arr`` along ``axis`` over each brick's voxels plus a one-voxel apron."""
+def _reduce_axis(arr: np.ndarray, axis: int, brick: int, fn: np.ufunc, apron: int = 1) -> np.ndarray:
+    """``fn``-reduce ``arr`` along ``axis`` over each brick's voxels plus an ``apron`` of voxels."""
     n = arr.shape[axis]
     nb = -(-n // brick)
     pad = nb * brick - n
@@ -89,13 +89,15 @@ def _reduce_axis(arr: np.ndarray, axis: int, brick: int, fn: np.ufunc) -> np.nda
     shape = arr.shape[:axis] + (nb, brick) + arr.shape[axis + 1 :]
     core = fn.reduce(arr.reshape(shape), axis=axis + 1)
     starts = np.arange(nb) * brick
-    below = np.take(arr, np.maximum(starts - 1, 0), axis=axis)
-    above = np.take(arr, np.minimum(starts + brick, n - 1), axis=axis)
-    return fn(core, fn(below, above))
+    for k in range(1, apron + 1):
+        below = np.take(arr, np.maximum(starts - k, 0), axis=axis)
+        above = np.take(arr, np.minimum(starts + brick - 1 + k, n - 1), axis=axis)
+        core = fn(core, fn(below, above))
+    return core
 
 
-def brick_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0) -> BrickRanges:
-    """Min and max of every brick with its one-voxel apron (vectorized, separable).
+def brick_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, apron: int = 1) -> BrickRanges:
+    """Min and max of every brick with its apron (vectorized, separable).
 
     Parameters
     ----------
@@ -104,16 +106,52 @@ def brick_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0) -> 
     scale : float
         Texel normalisation: the shader reads ``texels / scale`` (255 for
         uint8, 65535 for 16-bit storage, 1 for float32).
+    apron : int
+        Voxels beyond the brick that its reconstruction reads: 1 for
+        nearest and trilinear, 2 for the cubic kernels.
     """
     lo = texels
     hi = texels
     for axis in (2, 1, 0):  # x, y, z
-        lo = _reduce_axis(lo, axis, brick, np.minimum)
-        hi = _reduce_axis(hi, axis, brick, np.maximum)
+        lo = _reduce_axis(lo, axis, brick, np.minimum, apron)
+        hi = _reduce_axis(hi, axis, brick, np.maximum, apron)
     nz, ny, nx = texels.shape
     return BrickRanges(
         lo=lo.astype(np.float64) / scale, hi=hi.astype(np.float64) / scale, brick=brick, size_xyz=(nx, ny, nz)
     )
+
+
+# Filters with the same brick ranges share them (renderer caches by this).
+RANGE_KIND = {"nearest": "trilinear", "linear": "trilinear", "linear-exact": "trilinear",
+              "cubic": "cubic", "catmull-rom": "catmull-rom"}
+
+# Catmull-Rom weights sum to 1 but go negative: per axis sum |w| <= 1.25
+# (at t = 1/2), so in 3-D sum |w| <= 1.25**3, and a sample lies within
+# [lo - k (hi - lo), hi + k (hi - lo)] of its 4^3 voxels, k = (1.25**3 - 1) / 2.
+CATMULL_ROM_OVERSHOOT = (1.25**3 - 1.0) / 2.0
+
+
+def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRanges:
+    """Brick ranges that bound every value the shader's ``filter`` can return in a brick.
+
+    - nearest, linear, linear-exact: convex weights on the voxels within
+      one voxel of the brick (apron 1).
+    - cubic: the prefiltered B-spline's weights are convex too, but on the
+      *coefficients* (``cubic.texture_coefficients``, texel units) within two
+      voxels (apron 2).
+    - catmull-rom: the voxels within two voxels, widened by the kernel's
+      overshoot (``CATMULL_ROM_OVERSHOOT``).
+    """
+    storage = volume.storage
+    if filter == "cubic":
+        from . import cubic
+
+        return brick_ranges(cubic.texture_coefficients(volume), brick, 1.0, apron=2)
+    if filter == "catmull-rom":
+        ranges = brick_ranges(volume.texture_data(), brick, storage.scale, apron=2)
+        spread = CATMULL_ROM_OVERSHOOT * (ranges.hi - ranges.lo)
+        return BrickRanges(lo=ranges.lo - spread, hi=ranges.hi + spread, brick=brick, size_xyz=ranges.size_xyz)
+    return brick_ranges(volume.texture_data(), brick, storage.scale)
 
 
 def table_entries(values: np.ndarray, tf_map: tuple[float, float], resolution: int) -> np.ndarray:

@@ -193,6 +193,43 @@ def test_skipping_changes_speed_never_the_image(renderer, output_dir, mode, kind
 
 
 @pytest.mark.gl
+@pytest.mark.parametrize("filter", ["cubic", "catmull-rom"])
+@pytest.mark.parametrize("mode", ["dvr", "mip", "iso"])
+def test_skipping_is_exact_with_the_cubic_kernels(renderer, output_dir, mode, filter):
+    """The cubic kernels read two voxels beyond a brick, the B-spline on its
+    prefiltered coefficients, Catmull-Rom overshooting the voxel range:
+    the brick ranges widen to match (skipping.reconstruction_ranges)."""
+    scene = sparse_scene(mode, filter=filter, jitter=True)
+    none, skipped = assert_same_image(renderer, scene, "segments", output_dir)
+    # the wider aprons occupy more of this small (40^3, 8^3 bricks) volume:
+    # measured 0.61-0.62 of the samples, against < 0.5 with trilinear
+    assert skipped < 0.7 * none, (none, skipped)
+
+
+def test_cubic_brick_ranges_bound_the_reconstruction():
+    """Sampled densely, the reference's cubic kernels stay inside each brick's widened range."""
+    from glvol import cubic
+
+    rng = np.random.default_rng(3)
+    data = (rng.random((12, 10, 9)) ** 4).astype(np.float32)  # spiky: Catmull-Rom overshoots
+    volume = glvol.Volume(data)
+    points = rng.uniform(-0.5, np.array([9, 10, 12]) - 0.5, size=(4000, 3))  # index coords x, y, z
+    for filter, coeffs, weights in (
+        ("cubic", cubic.texture_coefficients(volume).astype(np.float64), cubic.bspline_weights),
+        ("catmull-rom", data.astype(np.float64), cubic.catmull_rom_weights),
+    ):
+        ranges = skipping.reconstruction_ranges(volume, filter, brick=4)
+        values = cubic.sample_cubic(coeffs, points, weight_function=weights)
+        b = np.floor((points + 0.5) / 4).astype(int)
+        lo = ranges.lo[b[:, 2], b[:, 1], b[:, 0]]
+        hi = ranges.hi[b[:, 2], b[:, 1], b[:, 0]]
+        assert np.all((values >= lo - 1e-9) & (values <= hi + 1e-9)), filter
+        if filter == "catmull-rom":
+            plain = skipping.brick_ranges(data, 4, apron=2)
+            assert np.any(values > plain.hi[b[:, 2], b[:, 1], b[:, 0]]), "the test must exercise the overshoot"
+
+
+@pytest.mark.gl
 @pytest.mark.parametrize("kind", KINDS)
 def test_tf_edits_between_frames_update_the_occupancy(renderer, output_dir, kind):
     scene = sparse_scene(jitter=True)
@@ -262,7 +299,7 @@ def test_auto_picks_an_exact_kind_per_mode():
     assert features_for(sparse_scene("iso")).skipping != "none"
     assert features_for(sparse_scene("average")).skipping == "none"
     assert features_for(sparse_scene("dvr", preintegrated=True)).skipping == "none"
-    assert features_for(sparse_scene("dvr", filter="cubic")).skipping == "none"
+    assert features_for(sparse_scene("dvr", filter="cubic")).skipping != "none"
     assert features_for(sparse_scene("dvr", skipping="proxy")).skipping == "proxy"
     assert features_for(sparse_scene("dvr", skipping="none")).skipping == "none"
 
@@ -273,8 +310,6 @@ def test_explicit_skipping_in_average_is_an_error(renderer):
         renderer.render(sparse_scene("average", skipping="hierarchy"))
     with pytest.raises(UnsupportedError, match="preintegrated"):
         renderer.render(sparse_scene("dvr", skipping="segments", preintegrated=True))
-    with pytest.raises(UnsupportedError, match="filter = 'cubic'"):
-        renderer.render(sparse_scene("dvr", skipping="proxy", filter="cubic"))
 
 
 @pytest.mark.gl
