@@ -41,7 +41,7 @@ from ..renderer import Renderer
 from ..scene import RenderSettings, Scene
 from ..transfer import TransferFunction
 from ..volume import Volume
-from .common import format_table, time_frames, write_csv
+from .common import format_table, time_interleaved, write_csv
 
 COLOR = (0.9, 0.55, 0.25)
 PEAK_TF = TransferFunction(
@@ -244,23 +244,21 @@ def studies(quick: bool) -> list[Study]:
 
 
 def _time_variants(renderer: Renderer, variants: list, repeats: int) -> list[float]:
-    """Best ms/frame of each variant.  On a shared machine the load drifts, so
-    the variants are timed in interleaved rounds, keeping each one's minimum
-    (like ``time_interleaved`` on main); pre-integrated ones are timed in a
-    block each, since alternating steps would rebuild their table every frame.
+    """Best ms/frame of each variant: the plain ones in interleaved rounds
+    (``time_interleaved``); pre-integrated ones each in a block of its own,
+    since alternating steps would rebuild their table every frame.
     """
+    def frame(v: tuple) -> Callable[[], object]:
+        return lambda: renderer.render_features(v[2], v[3])
+
     best = [math.inf] * len(variants)
-    plain = [k for k, v in enumerate(variants) if not v[3].preintegrated]
-    for _ in range(repeats):
-        for k in plain:
-            best[k] = min(best[k], time_frames(lambda v=variants[k]: renderer.render_features(v[2], v[3]),
-                                               renderer.ctx, warmup=0, repeats=1))
+    plain = {k: frame(v) for k, v in enumerate(variants) if not v[3].preintegrated}
+    for k, ms in time_interleaved(plain, renderer.ctx, warmup=0, repeats=repeats).items():
+        best[k] = ms
     for k, v in enumerate(variants):
         if v[3].preintegrated:
             renderer.render_features(v[2], v[3])  # rebuild its table, untimed
-            for _ in range(repeats):
-                best[k] = min(best[k], time_frames(lambda v=v: renderer.render_features(v[2], v[3]),
-                                                   renderer.ctx, warmup=0, repeats=1))
+            best[k] = time_interleaved({k: frame(v)}, renderer.ctx, warmup=0, repeats=repeats)[k]
     return best
 
 

@@ -25,8 +25,8 @@ def time_frames(render: Callable[[], Any], ctx: Any, *, warmup: int = 1, repeats
 
 
 def time_interleaved(
-    renders: dict[str, Callable[[], Any]], ctx: Any, *, warmup: int = 1, repeats: int = 5
-) -> dict[str, float]:
+    renders: dict[Any, Callable[[], Any]], ctx: Any, *, warmup: int = 1, repeats: int = 5
+) -> dict[Any, float]:
     """Best wall time (ms) of each render, measured in interleaved rounds.
 
     On a shared machine the load changes from second to second; timing the

@@ -20,9 +20,9 @@ from ..camera import Camera
 from ..renderer import Renderer
 from ..scene import IsoSurface, RenderSettings, Scene
 from ..volume import Volume
-from .common import format_table, time_frames, write_csv
+from .common import format_table, time_interleaved, write_csv
 
-PASSES = 2
+REPEATS = 5
 
 
 def bench_scene(volume: Volume, image: int, step: float, refine: int, method: str, adaptive: bool) -> Scene:
@@ -60,13 +60,10 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
             configs = [(r, m, False) for m in ("bisection", "secant") for r in refines]
             configs += [(4, "bisection", True), (4, "secant", True)]
             scenes = [bench_scene(volume, image, step, *c) for c in configs]
-            # two interleaved passes, best median kept: a shared machine's load
-            # drifts, and interleaving spreads it over all configurations
-            ms_best = [float("inf")] * len(scenes)
-            for _ in range(PASSES):
-                for index, scene in enumerate(scenes):
-                    ms = time_frames(lambda s=scene: renderer.render(s), renderer.ctx, repeats=3)
-                    ms_best[index] = min(ms_best[index], ms)
+            # interleaved rounds, best kept: a shared machine's load drifts
+            times = time_interleaved({k: (lambda s=scene: renderer.render(s)) for k, scene in enumerate(scenes)},
+                                     renderer.ctx, repeats=REPEATS)
+            ms_best = [times[k] for k in range(len(scenes))]
             for (refine, method, adaptive), scene, ms in zip(configs, scenes, ms_best, strict=True):
                 _, depth = renderer.render(scene, depth=True)
                 err_max, err_mean = depth_error(scene, depth)
