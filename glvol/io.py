@@ -553,6 +553,12 @@ def to_png_pixels(rgba: np.ndarray) -> np.ndarray:
     return np.round(out * 255.0).astype(np.uint8)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write(path: Path, pixels: np.ndarray, channel_names: list[str] | None = None) -> None:
     import OpenImageIO as oiio
 
@@ -581,6 +587,7 @@ def _atomic_write(path: Path, pixels: np.ndarray, channel_names: list[str] | Non
         out.close()
         if not ok:
             raise GlvolError(f"{path}: cannot write image ({out.geterror()})")
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; an output file gets the usual mode
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -136,3 +136,13 @@ def test_alternating_outputs_reuse_their_render_targets(renderer):
         renderer.render(scene)
         renderer.render(scene, depth=True)
     assert {id(o) for o in renderer.gl_objects()} == before
+
+
+def test_written_images_get_the_usual_file_mode(tmp_path):
+    """Outputs are written to a temporary file (mode 0600) and renamed; the result gets 0666 & ~umask."""
+    mask = os.umask(0o022)
+    try:
+        io.write_image(tmp_path / "x.png", np.zeros((2, 2, 4), np.float32))
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "x.png").stat().st_mode & 0o777 == 0o644
