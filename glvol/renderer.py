@@ -278,6 +278,21 @@ class Renderer:
                     f"= {self.max_3d_texture_size} of this GL implementation"
                 )
 
+    def _texture3d(self, current: moderngl.Texture3D | None, size: tuple[int, int, int], components: int,
+                   data: np.ndarray, dtype: str, filter: int) -> moderngl.Texture3D:
+        """``data`` in ``current`` if its size and format match (written in place), else in a
+        new clamp-to-edge texture that replaces it."""
+        if current is not None and current.size == size and current.components == components \
+                and current.dtype == dtype:
+            current.write(data.tobytes(), alignment=1)
+            return current
+        if current is not None:
+            current.release()
+        tex = self.ctx.texture3d(size, components, data.tobytes(), alignment=1, dtype=dtype)
+        tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+        tex.filter = (filter, filter)
+        return tex
+
     def _upload_volume(self, volume: Volume) -> moderngl.Texture3D:
         if volume is self._volume and self._volume_texture is not None:
             return self._volume_texture
@@ -285,17 +300,9 @@ class Renderer:
         nx, ny, nz = volume.size_xyz
         storage = volume.storage
         data = volume.texture_data()
-        tex = self._volume_texture
-        if tex is not None and tex.size == (nx, ny, nz) and tex.dtype == storage.moderngl_dtype:
-            tex.write(data.tobytes(), alignment=1)
-        else:
-            if tex is not None:
-                tex.release()
-            tex = self.ctx.texture3d(
-                (nx, ny, nz), 1, data.tobytes(), alignment=1, dtype=storage.moderngl_dtype
-            )
-            tex.repeat_x = tex.repeat_y = tex.repeat_z = False  # clamp to edge
-            self._volume_texture = tex
+        # the filter is set per frame from the features
+        tex = self._texture3d(self._volume_texture, (nx, ny, nz), 1, data, storage.moderngl_dtype, moderngl.LINEAR)
+        self._volume_texture = tex
         self._volume = volume
         return tex
 
@@ -306,16 +313,9 @@ class Renderer:
         self._check_size(volume)
         data = cubic.texture_coefficients(volume)
         nx, ny, nz = volume.size_xyz
-        tex = self._coeff_texture
-        if tex is not None and tex.size == (nx, ny, nz):
-            tex.write(data.tobytes(), alignment=1)
-        else:
-            if tex is not None:
-                tex.release()
-            tex = self.ctx.texture3d((nx, ny, nz), 1, data.tobytes(), alignment=1, dtype="f4")
-            tex.repeat_x = tex.repeat_y = tex.repeat_z = False  # clamp to edge: the prefilter's convention
-            tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
-            self._coeff_texture = tex
+        # clamp to edge is the prefilter's boundary convention too
+        tex = self._texture3d(self._coeff_texture, (nx, ny, nz), 1, data, "f4", moderngl.LINEAR)
+        self._coeff_texture = tex
         self._coeff_volume = volume
         return tex
 
@@ -824,16 +824,8 @@ class Renderer:
             if pyr.levels > 16:
                 raise GlvolError(f"skipping: {pyr.levels} pyramid levels exceed the shader's 16")
             z, y, x = packed.shape[:3]
-            tex = self._skip.get("hierarchy_tex")
-            if tex is not None and tex.size == (x, y, z):
-                tex.write(packed.tobytes(), alignment=1)
-            else:
-                if tex is not None:
-                    tex.release()
-                tex = self.ctx.texture3d((x, y, z), 2, packed.tobytes(), alignment=1, dtype="f1")
-                tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-                tex.repeat_x = tex.repeat_y = tex.repeat_z = False
-                self._skip["hierarchy_tex"] = tex
+            self._skip["hierarchy_tex"] = self._texture3d(
+                self._skip.get("hierarchy_tex"), (x, y, z), 2, packed, "f1", moderngl.NEAREST)
             grid = pyr.any[0].shape[::-1]
             self._skip["hierarchy_uniforms"] = {
                 "u_levels": pyr.levels,
