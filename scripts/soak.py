@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     # The image size changes every 9 renders and depth every other one; the
     # renderer keeps the targets of the current size, so start and end are
     # compared at the same phase: warm-up and total both 1 more than a
-    # multiple of 9 with the same parity (64 and 1000, 46 and 100).
+    # multiple of 9 with the same parity (64 and 1000; the test's 100 and 154).
     parser.add_argument("--warmup", type=int, default=64)
     parser.add_argument("--backend", default="egl", choices=("egl", "osmesa"))
     parser.add_argument("--json", action="store_true", help="print one JSON object")

@@ -29,9 +29,12 @@ def test_short_soak_does_not_leak(renderer):
             sys.executable,
             str(ROOT / "scripts" / "soak.py"),
             "--renders",
-            "100",
+            "154",
             "--warmup",
-            "46",  # same phase of the size/depth cycle as render 100 (scripts/soak.py)
+            # past the warm-up in which the feature variants are compiled (RSS
+            # grows ~11 MiB up to render 100, ~2 MiB from 100 to 154), at the
+            # same phase of the size/depth cycle as render 154 (scripts/soak.py)
+            "100",
             "--json",
             "--backend",
             renderer.backend if renderer.backend in ("egl", "osmesa") else "egl",
