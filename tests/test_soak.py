@@ -1,4 +1,4 @@
-"""Short soak: ~100 renders with changing volumes, TFs, modes, sizes and
+"""Short soak: 154 renders with changing volumes, TFs, modes, sizes and
 outputs in a fresh process (scripts/soak.py); RSS may not grow by more than
 a bound and the live GL objects after warm-up must stay the same."""
 
@@ -16,9 +16,10 @@ pytestmark = [pytest.mark.gl, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parent.parent
 # Each render allocates and frees images of a few kB and a volume of <= 32 kB;
-# a leak of one volume texture or framebuffer per render would add >= 2 MiB
-# over 60 renders.  Measured: +2.1 MiB after 300, 1000 and 4000 renders alike
-# (allocator arenas: a plateau, not a leak).
+# a leaked GL object shows in the object counts below, a leak of host memory
+# per render in RSS.  Measured after the 100-render warm-up: about +1 MiB
+# over the next 54 renders; the whole 1000-render soak plateaus at +16 MiB
+# (compiled variants, allocator arenas), so the bound is not near the noise.
 RSS_GROWTH_BOUND = 8 * 2**20
 
 
