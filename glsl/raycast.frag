@@ -47,37 +47,64 @@ layout(location = LOC_STEPS) out float out_steps;
 layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.glsl
 #endif
 
+// Grid piece n, cut to [s_begin, s_end] if it is partial: sample it at its
+// midpoint and hand it to the mode; true if the mode asked to stop (early
+// termination, opaque hit).
+bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool partial,
+                 inout ModeState state, inout int steps) {
+    float sa = grid + float(n) * u_step;
+    float sb = sa + u_step;
+    float dt = u_step;
+    if (partial) {
+        sa = max(sa, s_begin);
+        sb = min(sb, s_end);
+        dt = sb - sa;
+        if (dt <= PIECE_EPSILON * u_step) {
+            return false;
+        }
+    }
+#if PREINTEGRATED
+    vec3 tc = to_texcoord(ray.origin + sb * ray.dir);  // back end; dvr keeps the front
+#else
+    vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
+#endif
+    float value = sample_volume(tc);
+    steps += 1;
+    return mode_step(state, value, tc, ray, sa, dt, partial);
+}
+
 // March the grid pieces that overlap [s_begin, s_end], only those numbered
 // n_lo..n_hi (empty-space skipping picks them); true if the mode asked to
-// stop (early termination, opaque hit).  The loop count follows from the
-// interval length and the step: there is no fixed cap.
+// stop.  The loop count follows from the interval length and the step:
+// there is no fixed cap.
 bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int n_hi,
                   inout ModeState state, inout int steps) {
     int n_first = int(floor((s_begin - grid) * u_inv_step));
     int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+    int n = max(n_first, n_lo);
+    int n_end = min(n_last, n_hi);
     bool stop = false;
-    for (int n = max(n_first, n_lo); n <= min(n_last, n_hi) && !stop; ++n) {
-        float sa = grid + float(n) * u_step;
-        float sb = sa + u_step;
-        float dt = u_step;
-        bool partial = n == n_first || n == n_last;
-        if (partial) {
-            sa = max(sa, s_begin);
-            sb = min(sb, s_end);
-            dt = sb - sa;
-            if (dt <= PIECE_EPSILON * u_step) {
-                continue;
+#if SPLIT_PARTIAL_PIECES
+    // The mode does extra work on the two pieces the interval cuts (dvr:
+    // opacity correction).  They take the outer loop; whole pieces run in
+    // the inner loop, compiled with partial = false, so its body has none of
+    // that work (a CPU rasterizer runs both sides of a divergent branch).
+    while (n <= n_end && !stop) {
+        if (n == n_first || n == n_last) {
+            stop = march_piece(ray, n, s_begin, s_end, grid, true, state, steps);
+            ++n;
+        } else {
+            int n_whole_end = min(n_end, n_last - 1);
+            for (; n <= n_whole_end && !stop; ++n) {
+                stop = march_piece(ray, n, s_begin, s_end, grid, false, state, steps);
             }
         }
-#if PREINTEGRATED
-        vec3 tc = to_texcoord(ray.origin + sb * ray.dir);  // back end; dvr keeps the front
-#else
-        vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
-#endif
-        float value = sample_volume(tc);
-        steps += 1;
-        stop = mode_step(state, value, tc, ray, sa, dt, partial);
     }
+#else
+    for (; n <= n_end && !stop; ++n) {
+        stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps);
+    }
+#endif
     return stop;
 }
 

@@ -63,8 +63,12 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8, "CLIP_PLANES": 14}
 MAX_CLIP_PLANES = MAX_COUNTS["CLIP_PLANES"]
 
-# Integers derived from the flags (output locations).
-DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL")
+# Integers derived from the flags: output locations, and SPLIT_PARTIAL_PIECES
+# (raycast.frag marches the two pieces an interval cuts apart from the whole
+# ones, so that the hot loop has none of their extra work: dvr's opacity
+# correction; measured 10-12% on dvr.  Iso, whose partial pieces sample their
+# ends, gains 13% at step 1 but loses 10% at step 4, so it keeps one loop).
+DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -137,6 +141,7 @@ class Features:
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
         out.append(("LOC_NORMAL", loc_normal))
+        out.append(("SPLIT_PARTIAL_PIECES", int(self.mode == "dvr" and self.opacity_correction)))
         return out
 
     def summary(self) -> str:

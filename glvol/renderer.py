@@ -29,9 +29,12 @@ from .volume import Volume
 
 # Nodes of the per-pixel segment lists per texture row (lib/segments.glsl).
 SEGMENT_ROW = 4096
-# First texture unit of empty-space skipping (0-5 are the volume, TF, mesh,
+# First texture unit of empty-space skipping (0-5 are the volume, mesh,
 # light volume and pre-integration tables).
 SKIP_UNIT = 8
+# Image unit the TF table is read through (lib/transfer.glsl: imageLoad is
+# cheaper than texelFetch on llvmpipe); unit 0 is the light volume's output.
+TF_IMAGE_UNIT = 1
 
 
 # Auxiliary outputs: components and the value a pixel without a sample keeps.
@@ -458,7 +461,7 @@ class Renderer:
                 _set_uniform(compute[name], value)
         _write_clip_planes(compute, scene, len(planes))
         volume_tex.use(0)
-        tf_tex.use(1)
+        tf_tex.bind_to_image(TF_IMAGE_UNIT, read=True, write=False)
         tex.bind_to_image(0, read=False, write=True)
         nx, ny, nz = size
         compute.run(-(-nx // 4), -(-ny // 4), -(-nz // 4))
@@ -663,7 +666,7 @@ class Renderer:
             u_min_transmittance=1.0 - settings.termination,
             u_background=settings.background or (0.0, 0.0, 0.0),
             u_volume=0,
-            u_tf=1,
+            u_tf=TF_IMAGE_UNIT,
             u_preint=5,
             u_shadow_light=tuple(effects.light_direction(scene)),
             u_occlusion_radius=settings.occlusion_radius * min(scene.volume.spacing),
@@ -687,7 +690,7 @@ class Renderer:
             program["u_shadow_volume"].value = 4
         volume_tex.use(0)
         if tf_tex is not None:
-            tf_tex.use(1)
+            tf_tex.bind_to_image(TF_IMAGE_UNIT, read=True, write=False)
         if features.mesh:
             mesh_color, mesh_s = self._mesh_pass(scene)
             mesh_color.use(2)

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import GlvolError, ShaderError, UnsupportedError
 from .features import Features, features_for
-from .renderer import Renderer, camera_uniforms
+from .renderer import TF_IMAGE_UNIT, Renderer, camera_uniforms
 from .scene import Scene
 from .shaders import assemble, describe_compile_error, glsl_dir
 
@@ -157,7 +157,7 @@ class SliceRenderer:
             "u_forward": tuple(f),
             "u_orthographic": int(scene.camera.projection == "orthographic"),
             "u_volume": 0,
-            "u_tf": 1,
+            "u_tf": TF_IMAGE_UNIT,
         }
         for name, value in values.items():
             if name in program:
@@ -171,7 +171,7 @@ class SliceRenderer:
             self._vbo = ctx.buffer(vertices.tobytes())
             self._vao = ctx.vertex_array(program, [(self._vbo, "3f", "in_position")])
             volume_tex.use(0)
-            tf_tex.use(1)
+            tf_tex.bind_to_image(TF_IMAGE_UNIT, read=True, write=False)
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
