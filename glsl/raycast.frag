@@ -30,7 +30,7 @@ uniform vec3 u_background;   // linear RGB, composited last
 #include "modes/average.glsl"
 #elif MODE == MODE_ISO
 #include "modes/iso.glsl"
-#elif MODE == MODE_CEILING
+#elif MODE == MODE_CEILING || MODE == MODE_CEILING_TF
 #include "modes/ceiling.glsl"
 #else
 #error "unknown MODE"

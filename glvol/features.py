@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 # Enum-valued features: name -> allowed values (index = the integer in GLSL,
 # spelled NAME_VALUE there, e.g. MODE_DVR).
 ENUMS: dict[str, tuple[str, ...]] = {
-    "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling"),
+    "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling", "ceiling-tf"),
     "FILTER": ("nearest", "linear", "linear-exact", "cubic", "catmull-rom"),
     # iso: how a bracketed crossing is refined (docs/iso.md)
     "REFINE_METHOD": ("bisection", "secant"),

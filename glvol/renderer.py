@@ -627,7 +627,7 @@ class Renderer:
         return self._render(scene, features)
 
     def _render(self, scene: Scene, features: Features) -> RenderOutput:
-        if features.mode != "ceiling":
+        if not features.mode.startswith("ceiling"):
             self.check_supported(scene, features)
         settings = scene.render
         width, height = settings.width, settings.height

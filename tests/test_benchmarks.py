@@ -23,6 +23,8 @@ def test_bench_render_quick_writes_csv(tmp_path, renderer):
     }
     for r in rows:
         assert float(r["ms_per_frame"]) > 0 and float(r["ceiling_ms"]) > 0
+        # dvr rows also time the ceiling with the TF read; mip has none (nan)
+        assert (float(r["ceiling_tf_ms"]) > 0) == (r["mode"] == "dvr")
         # halving the step doubles the samples (up to the partial pieces at the ends)
     by_key = {(r["volume"], r["mode"], r["step"]): float(r["samples_per_frame"]) for r in rows}
     ratio = by_key[("64^3", "mip", "0.5")] / by_key[("64^3", "mip", "1.0")]
@@ -42,3 +44,26 @@ def test_bench_iso_quick_writes_csv(tmp_path, renderer):
     # refinement buys accuracy at the same base step
     err = {(r["step"], r["method"], r["refine"], r["adaptive"]): float(r["depth_err_max_vox"]) for r in timed}
     assert err[("4.0", "bisection", "8", "False")] < 0.1 * err[("4.0", "bisection", "0", "False")]
+
+
+def test_tf_read_cost_script_reads_the_same_table_every_way(tmp_path):
+    """scripts/tf_read_cost.py (README, "Core loop") times ways of reading the
+    TF table; they must compute the same thing for the timings to compare.
+    In a child process: the script makes its own EGL context."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "tf_read_cost.py"
+    done = subprocess.run([sys.executable, str(script), "--size", "24", "--image", "24", "--repeats", "2",
+                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    diff = {r["method"]: float(r["max_diff_vs_imageLoad"]) for r in csv.DictReader(open(tmp_path / "tf_read.csv"))}
+    # The same two float32 entries and the same float32 lerp: identical.
+    assert diff["texelFetch x2 + lerp"] == 0.0 and diff["storage buffer x2 + lerp"] == 0.0
+    # GL_LINEAR derives its weight from a normalised coordinate, which loses
+    # ~log2(4096) bits of the fraction: <= 2.4e-4 of a table step (random
+    # table: <= 1) per sample, x 0.01 per sample, over 24 samples <= 6e-5.
+    assert diff["texture() GL_LINEAR"] <= 1e-4
+    # Without the lerp (or without the table) the image is visibly different.
+    assert diff["imageLoad x1 (nearest)"] > 1e-3 and diff["none"] > 1e-3

@@ -4,6 +4,13 @@ For each volume size, mode and step it also times, on the same context, the
 ``ceiling`` program: the same march and the same texture fetches with no
 transfer function and no compositing.  ``achieved / ceiling`` is the share
 of the fetch-bound rate that the real mode reaches.
+
+For dvr, which reads the TF table at every sample, it also times
+``ceiling-tf``: the ceiling plus that table read, still without compositing.
+``tf_read_share`` = (ceiling-tf - ceiling) / ceiling is what classification
+alone costs on this device, and ``achieved / ceiling-tf`` what the
+compositing costs on top (on llvmpipe the table read is a gather on the CPU,
+as dear as the volume fetch itself; on a GPU it hits a small cached texture).
 """
 
 from __future__ import annotations
@@ -54,19 +61,28 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                         scene, dataclasses.replace(features, aov_steps=True)).steps.sum())
                     ceiling_samples = float(renderer.render_features(
                         scene, dataclasses.replace(ceiling, aov_steps=True)).steps.sum())
-                    times = time_interleaved({
+                    renders = {
                         "mode": lambda s=scene, f=features: renderer.render_features(s, f),
                         "ceiling": lambda s=scene, f=ceiling: renderer.render_features(s, f),
-                    }, renderer.ctx, repeats=3 if quick else 5)
+                    }
+                    if mode == "dvr":
+                        ceiling_tf = dataclasses.replace(ceiling, mode="ceiling-tf")
+                        renders["ceiling-tf"] = lambda s=scene, f=ceiling_tf: renderer.render_features(s, f)
+                    times = time_interleaved(renders, renderer.ctx, repeats=3 if quick else 5)
                     ms, ms_ceiling = times["mode"], times["ceiling"]
                     rate = samples / (ms * 1e-3)
                     rate_ceiling = ceiling_samples / (ms_ceiling * 1e-3)
+                    # ceiling-tf takes the ceiling's samples: same march, no termination
+                    ms_tf = times.get("ceiling-tf", float("nan"))
+                    rate_tf = ceiling_samples / (ms_tf * 1e-3)
                     rows.append({
                         "volume": f"{n}^3", "image": f"{image}^2", "mode": mode, "step": step,
                         "ms_per_frame": ms, "samples_per_frame": samples,
                         "msamples_per_s": rate / 1e6,
                         "ceiling_ms": ms_ceiling, "ceiling_msamples_per_s": rate_ceiling / 1e6,
                         "achieved_over_ceiling": rate / rate_ceiling,
+                        "ceiling_tf_ms": ms_tf, "tf_read_share": (ms_tf - ms_ceiling) / ms_ceiling,
+                        "achieved_over_ceiling_tf": rate / rate_tf,
                         "device": renderer.ctx.info["GL_RENDERER"],
                     })
                     print(f"  {n}^3 {mode} step {step}: {ms:.1f} ms, {rate / 1e6:.1f} Msamples/s, "
