@@ -29,12 +29,13 @@ from .volume import Volume
 
 # Nodes of the per-pixel segment lists per texture row (lib/segments.glsl).
 SEGMENT_ROW = 4096
-# First texture unit of empty-space skipping (0-5 are the volume, mesh,
-# light volume and pre-integration tables).
+# First texture unit of empty-space skipping (0-4 are the volume, mesh and
+# light volume).
 SKIP_UNIT = 8
 # Image unit the TF table is read through (lib/transfer.glsl: imageLoad is
 # cheaper than texelFetch on llvmpipe); unit 0 is the light volume's output.
 TF_IMAGE_UNIT = 1
+PREINT_IMAGE_UNIT = 2  # the pre-integration table, likewise
 
 
 # Auxiliary outputs: components and the value a pixel without a sample keeps.
@@ -667,7 +668,7 @@ class Renderer:
             u_background=settings.background or (0.0, 0.0, 0.0),
             u_volume=0,
             u_tf=TF_IMAGE_UNIT,
-            u_preint=5,
+            u_preint=PREINT_IMAGE_UNIT,
             u_shadow_light=tuple(effects.light_direction(scene)),
             u_occlusion_radius=settings.occlusion_radius * min(scene.volume.spacing),
             u_effects=(int(settings.shadows) * 1) | (int(settings.occlusion) * 2),  # EFFECT_* bits
@@ -679,7 +680,7 @@ class Renderer:
             preint_tex, pa, pb = self._upload_preintegration(scene, features)
             uniforms["u_preint_map"] = (pa, pb)
             uniforms["u_preint_last"] = preint_tex.width - 1
-            preint_tex.use(5)
+            preint_tex.bind_to_image(PREINT_IMAGE_UNIT, read=True, write=False)
         uniforms.update(self._shading_uniforms(scene, features))
         for name, value in uniforms.items():
             if name in program:
