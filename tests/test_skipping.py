@@ -3,6 +3,7 @@ then GPU images with every skipping kind against the same image without."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from pathlib import Path
 
@@ -272,6 +273,27 @@ def test_camera_inside_an_occupied_brick(renderer, output_dir):
         assert skipped < none
     image = renderer.render(scene)
     assert image[..., 3].min() > 0.3
+
+
+@pytest.mark.gl
+def test_segments_march_little_more_than_the_occupied_bricks(renderer):
+    """Segment lists come from rasterized brick boxes grown against tie
+    rules; hierarchy walks the bricks themselves.  The growth must stay a
+    small fraction of a voxel, so both take about the same samples: 10.3 vs
+    9.9 per ray here.  (Growing the boxes by a whole pixel, as the main box
+    proxy is, gave 18.1: 1.8x.)"""
+    from glvol.bench.ess import SPARSE_TF as BENCH_SPARSE_TF
+    from glvol.bench.ess import scene_for, sparse_volume
+
+    scene = scene_for(sparse_volume(128), BENCH_SPARSE_TF, "dvr", 128)
+    samples, hit = {}, None
+    for kind in ("none", "hierarchy", "segments"):
+        features = dataclasses.replace(features_for(scene), skipping=kind, aov_steps=True)
+        steps = renderer.render_features(scene, features).steps
+        if hit is None:
+            hit = steps > 0  # the pixels whose ray meets the volume
+        samples[kind] = float(steps[hit].mean())
+    assert samples["segments"] <= 1.15 * samples["hierarchy"] < 0.1 * samples["none"], samples
 
 
 @pytest.mark.gl
