@@ -32,8 +32,20 @@ ENUMS: dict[str, tuple[str, ...]] = {
 # Modes in which empty-space skipping is exact (glvol/skipping.py says why);
 # "auto" resolves to AUTO_SKIPPING there and to "none" elsewhere.
 SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip", "iso")
-# The fastest kind in `glvol bench ess` (docs/skipping.md).
+# What "auto" resolves to from the scene alone; the Renderer then looks at
+# the occupancy (auto_skipping_kind).
 AUTO_SKIPPING = "segments"
+# Segment lists pay per box a ray crosses: they win on sparse data (4 % of
+# the bricks occupied: 4.2x faster than none in dvr, proxy 2.9x) but lose
+# once many boxes line the rays (scattered blobs, 18 %: segments 1.12x
+# slower than none, proxy 1.01x; a spherical shell, 39 %: segments 1.8x
+# slower, proxy 1.9x faster).  Measured in docs/skipping.md.
+AUTO_SEGMENTS_MAX_OCCUPANCY = 0.10
+
+
+def auto_skipping_kind(occupied_fraction: float) -> str:
+    """The kind ``skipping = "auto"`` uses, given the fraction of occupied bricks."""
+    return "segments" if occupied_fraction <= AUTO_SEGMENTS_MAX_OCCUPANCY else "proxy"
 
 # Boolean features (0/1 in GLSL).
 FLAGS: tuple[str, ...] = (

@@ -9,6 +9,7 @@ created and is safe to call twice.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from . import cubic, effects, preintegration, skipping
 from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
-from .features import Features, features_for
+from .features import Features, auto_skipping_kind, features_for
 from .scene import MeshSpec, Scene
 from .shaders import Source, assemble, describe_compile_error
 from .transfer import step_optical_depth_row
@@ -618,7 +619,25 @@ class Renderer:
 
     def render_outputs(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> RenderOutput:
         """Render ``scene`` and return every requested output (see :class:`RenderOutput`)."""
-        return self.render_features(scene, features_for(scene, depth=depth, aov=aov))
+        if self._released:
+            raise GlvolError("renderer: used after release()")
+        self.make_current()
+        return self.render_features(scene, self.features_for(scene, depth=depth, aov=aov))
+
+    def features_for(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
+        """:func:`glvol.features.features_for`, with ``skipping = "auto"``
+        resolved on this volume's occupancy (:func:`features.auto_skipping_kind`)."""
+        features = features_for(scene, depth=depth, aov=aov)
+        if scene.render.skipping == "auto" and features.skipping != "none":
+            fraction = self.occupied_fraction(scene, features)
+            features = dataclasses.replace(features, skipping=auto_skipping_kind(fraction))
+        return features
+
+    def occupied_fraction(self, scene: Scene, features: Features) -> float:
+        """Fraction of the volume's bricks that ``features``' classification occupies."""
+        _, tf_a, tf_b = self._upload_tf(scene, features) if scene.transfer is not None else (None, 0.0, 0.0)
+        occupancy = self._update_occupancy(scene, features, (tf_a, tf_b))
+        return float(occupancy.mean())
 
     def render_features(self, scene: Scene, features: Features) -> RenderOutput:
         """Render with an explicit feature set (benchmarks use this for variants)."""
@@ -754,6 +773,18 @@ class Renderer:
         return self._prepare_skipping(scene, features, (tf_a, tf_b))
 
     def _prepare_skipping(self, scene: Scene, features: Features, tf_map: tuple[float, float]) -> dict[str, Any]:
+        self._update_occupancy(scene, features, tf_map)
+        kind = features.skipping
+        if self._skip_built.get(kind) != self._occupancy_version:
+            self._build_structure(kind, scene)
+            self._skip_built[kind] = self._occupancy_version
+        stats = {"bricks": int(self._occupancy.size), "occupied": int(self._occupancy.sum())}
+        stats.update(self._skip.get(kind + "_stats", {}))
+        self.last_skipping = stats
+        return stats
+
+    def _update_occupancy(self, scene: Scene, features: Features, tf_map: tuple[float, float]) -> np.ndarray:
+        """Brick ranges (once per volume and kernel) and occupancy (once per classification)."""
         volume = scene.volume
         ranges_key = (volume, skipping.RANGE_KIND[features.filter])
         if ranges_key != self._ranges_key or self._ranges is None:
@@ -778,14 +809,7 @@ class Renderer:
         if key != self._occupancy_key:
             self._occupancy, self._occupancy_key = occupancy, key
             self._occupancy_version += 1
-        kind = features.skipping
-        if self._skip_built.get(kind) != self._occupancy_version:
-            self._build_structure(kind, scene)
-            self._skip_built[kind] = self._occupancy_version
-        stats = {"bricks": int(self._occupancy.size), "occupied": int(self._occupancy.sum())}
-        stats.update(self._skip.get(kind + "_stats", {}))
-        self.last_skipping = stats
-        return stats
+        return self._occupancy
 
     def _face_buffer(self, name: str, vertices: np.ndarray, program_name: str) -> None:
         """(Re-)upload face vertices into buffer ``name`` and make its vertex array."""

@@ -32,6 +32,7 @@ from glvol.shaders import glsl_dir  # noqa: E402
 METHODS = {  # name -> TF_READ value in tf_read.frag
     "none": 0, "texelFetch x2 + lerp": 1, "imageLoad x2 + lerp": 2,
     "imageLoad x1 (nearest)": 3, "texture() GL_LINEAR": 4, "storage buffer x2 + lerp": 5,
+    "textureGather x2 + lerp": 6,
 }
 TABLE_ENTRIES = 4096
 VERTEX = "#version 450 core\nin vec2 in_xy;\nvoid main() { gl_Position = vec4(in_xy, 0.0, 1.0); }\n"
@@ -59,6 +60,9 @@ def main(argv: list[str] | None = None) -> int:
         table = np.random.default_rng(0).random((TABLE_ENTRIES, 4), dtype=np.float32)
         table_texture = ctx.texture((TABLE_ENTRIES, 1), 4, table.tobytes(), dtype="f4")
         table_buffer = ctx.buffer(table.tobytes())
+        rows = np.ascontiguousarray(table[:, [3, 0, 1, 2]].T)  # rows a, r, g, b
+        table_rows = ctx.texture((TABLE_ENTRIES, 4), 1, rows.tobytes(), dtype="f4")
+        table_rows.filter = (moderngl.NEAREST, moderngl.NEAREST)
         color = ctx.texture((args.image, args.image), 4, dtype="f4")
         fbo = ctx.framebuffer(color_attachments=[color])
         quad = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32).tobytes())
@@ -66,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, value in METHODS.items():
             text = source.replace("#version 450 core\n", f"#version 450 core\n#define TF_READ {value}\n", 1)
             program = ctx.program(vertex_shader=VERTEX, fragment_shader=text)
-            for uniform, v in (("u_volume", 0), ("u_tf", 1), ("u_steps", args.size),
+            for uniform, v in (("u_volume", 0), ("u_tf", 1), ("u_tf_rows", 2), ("u_steps", args.size),
                                ("u_viewport", (args.image, args.image)), ("u_tf_last", TABLE_ENTRIES - 1)):
                 if uniform in program:
                     program[uniform].value = v
@@ -78,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
             table_texture.filter = ((moderngl.LINEAR, moderngl.LINEAR) if METHODS[name] == 4
                                     else (moderngl.NEAREST, moderngl.NEAREST))
             table_texture.use(1)
+            table_rows.use(2)
             table_texture.bind_to_image(1, read=True, write=False)
             table_buffer.bind_to_storage_buffer(1)
             fbo.use()
@@ -93,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = [{"method": name, "ms": ms, "extra_over_volume_fetch": (ms - base) / base,
                  "max_diff_vs_imageLoad": float(np.abs(images[name] - images["imageLoad x2 + lerp"]).max()),
                  "device": ctx.info["GL_RENDERER"]} for name, ms in times.items()]
-        for obj in [*vaos.values(), *programs, quad, fbo, color, table_buffer, table_texture, volume]:
+        for obj in [*vaos.values(), *programs, quad, fbo, color, table_buffer, table_texture, table_rows, volume]:
             obj.release()
     print(f"{args.size}^3 float32 volume, {args.image}^2 image, {args.size} samples per pixel, "
           f"{TABLE_ENTRIES}-entry RGBA32F table; best of {args.repeats} interleaved rounds")

@@ -14,7 +14,8 @@ import glvol
 from glvol import skipping
 from glvol.camera import Camera
 from glvol.errors import UnsupportedError
-from glvol.features import features_for
+from glvol.features import AUTO_SEGMENTS_MAX_OCCUPANCY, features_for
+from glvol.features import auto_skipping_kind as skipping_kind_for
 from glvol.reference import sample_volume
 from glvol.scene import IsoSurface, RenderSettings, Scene
 from glvol.transfer import TransferFunction
@@ -324,6 +325,38 @@ def test_auto_picks_an_exact_kind_per_mode():
     assert features_for(sparse_scene("dvr", filter="cubic")).skipping != "none"
     assert features_for(sparse_scene("dvr", skipping="proxy")).skipping == "proxy"
     assert features_for(sparse_scene("dvr", skipping="none")).skipping == "none"
+
+
+def test_auto_takes_segment_lists_only_on_sparse_occupancy():
+    assert skipping_kind_for(0.04) == "segments"
+    assert skipping_kind_for(AUTO_SEGMENTS_MAX_OCCUPANCY) == "segments"
+    assert skipping_kind_for(0.18) == "proxy"
+    assert skipping_kind_for(1.0) == "proxy"
+
+
+@pytest.mark.gl
+def test_the_renderer_resolves_auto_on_the_occupancy(renderer, output_dir):
+    """Scattered blobs in 6 % of the bricks: segment lists.  A spherical
+    shell (a third of the bricks): the proxy, which there is 1.9x faster than
+    none where segments are 1.8x slower (docs/skipping.md).  Either way the
+    image is none's."""
+    from glvol.bench.ess import SPARSE_TF as BENCH_SPARSE_TF
+    from glvol.bench.ess import scene_for, sparse_volume
+
+    sparse = scene_for(sparse_volume(64), BENCH_SPARSE_TF, "dvr", 32)
+    assert renderer.occupied_fraction(sparse, features_for(sparse)) <= AUTO_SEGMENTS_MAX_OCCUPANCY
+    assert renderer.features_for(sparse).skipping == "segments"
+    distance = glvol.synthetic.sphere(48)
+    shell_tf = TransferFunction(((float(distance.min()), 0, 0, 0, 0), (-2.0, 0, 0, 0, 0), (0.0, 1.0, 0.7, 0.3, 0.5),
+                                 (2.0, 0, 0, 0, 0), (float(distance.max()), 0, 0, 0, 0)))
+    shell = Scene(volume=glvol.Volume(distance), transfer=shell_tf, camera=Camera(eye=(40, 30, 90), fov=40.0),
+                  render=RenderSettings(width=40, height=40))
+    assert renderer.occupied_fraction(shell, features_for(shell)) > AUTO_SEGMENTS_MAX_OCCUPANCY
+    assert renderer.features_for(shell).skipping == "proxy"
+    image = renderer.render(shell)
+    assert renderer.last_features.skipping == "proxy"
+    compare_images(image, renderer.render(shell.with_render(skipping="none")), TOLERANCE["skipping"], output_dir)
+    assert image[..., 3].max() > 0.3
 
 
 @pytest.mark.gl

@@ -11,6 +11,7 @@
 #define TF_READ_IMAGE_LOAD_NEAREST 3 // 1 imageLoad, no lerp
 #define TF_READ_FILTERED 4           // 1 texture() with GL_LINEAR
 #define TF_READ_STORAGE_BUFFER 5     // 2 reads of a std430 vec4 array + lerp
+#define TF_READ_GATHER 6             // 2 textureGather of a 4-row R32F table (rows a, r, g, b) + lerp
 
 uniform sampler3D u_volume;
 uniform int u_steps;
@@ -21,6 +22,8 @@ uniform int u_tf_last;               // table entries - 1
 uniform sampler2D u_tf;
 #elif TF_READ == TF_READ_IMAGE_LOAD || TF_READ == TF_READ_IMAGE_LOAD_NEAREST
 layout(rgba32f, binding = 1) readonly uniform image2D u_tf;
+#elif TF_READ == TF_READ_GATHER
+uniform sampler2D u_tf_rows;
 #elif TF_READ == TF_READ_STORAGE_BUFFER
 layout(std430, binding = 1) readonly buffer TransferTable {
     vec4 u_tf[];
@@ -45,6 +48,11 @@ vec4 tf_read(float value) {
     return texture(u_tf, vec2((x + 0.5) / float(u_tf_last + 1), 0.5));
 #elif TF_READ == TF_READ_STORAGE_BUFFER
     return mix(u_tf[i], u_tf[i + 1], f);
+#elif TF_READ == TF_READ_GATHER
+    float u = float(i + 1) / float(u_tf_last + 1);
+    vec4 ar = textureGather(u_tf_rows, vec2(u, 0.25));   // (i,r) (i+1,r) (i+1,a) (i,a)
+    vec4 gb = textureGather(u_tf_rows, vec2(u, 0.75));   // (i,b) (i+1,b) (i+1,g) (i,g)
+    return mix(vec4(ar.x, gb.w, gb.x, ar.w), vec4(ar.y, gb.z, gb.y, ar.z), f);
 #endif
 }
 
