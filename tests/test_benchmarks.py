@@ -61,6 +61,7 @@ def test_tf_read_cost_script_reads_the_same_table_every_way(tmp_path):
     diff = {r["method"]: float(r["max_diff_vs_imageLoad"]) for r in csv.DictReader(open(tmp_path / "tf_read.csv"))}
     # The same two float32 entries and the same float32 lerp: identical.
     assert diff["texelFetch x2 + lerp"] == 0.0 and diff["storage buffer x2 + lerp"] == 0.0
+    assert diff["textureGather x2 + lerp"] == 0.0
     # GL_LINEAR derives its weight from a normalised coordinate, which loses
     # ~log2(4096) bits of the fraction: <= 2.4e-4 of a table step (random
     # table: <= 1) per sample, x 0.01 per sample, over 24 samples <= 6e-5.
