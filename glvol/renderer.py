@@ -619,9 +619,6 @@ class Renderer:
 
     def render_outputs(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> RenderOutput:
         """Render ``scene`` and return every requested output (see :class:`RenderOutput`)."""
-        if self._released:
-            raise GlvolError("renderer: used after release()")
-        self.make_current()
         return self.render_features(scene, self.features_for(scene, depth=depth, aov=aov))
 
     def features_for(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
@@ -635,16 +632,21 @@ class Renderer:
 
     def occupied_fraction(self, scene: Scene, features: Features) -> float:
         """Fraction of the volume's bricks that ``features``' classification occupies."""
+        self._enter()
         _, tf_a, tf_b = self._upload_tf(scene, features) if scene.transfer is not None else (None, 0.0, 0.0)
         occupancy = self._update_occupancy(scene, features, (tf_a, tf_b))
         return float(occupancy.mean())
 
     def render_features(self, scene: Scene, features: Features) -> RenderOutput:
         """Render with an explicit feature set (benchmarks use this for variants)."""
+        self._enter()
+        return self._render(scene, features)
+
+    def _enter(self) -> None:
+        """Every public entry that touches GL: refuse after release(), make the context current."""
         if self._released:
             raise GlvolError("renderer: used after release()")
         self.make_current()
-        return self._render(scene, features)
 
     def _render(self, scene: Scene, features: Features) -> RenderOutput:
         if not features.mode.startswith("ceiling"):
@@ -768,6 +770,7 @@ class Renderer:
         features = features_for(scene) if features is None else features
         if features.skipping == "none":
             return {}
+        self._enter()
         self._upload_volume(scene.volume)
         _, tf_a, tf_b = self._upload_tf(scene, features) if scene.transfer is not None else (None, 0.0, 0.0)
         return self._prepare_skipping(scene, features, (tf_a, tf_b))

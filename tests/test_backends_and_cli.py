@@ -75,6 +75,8 @@ def test_renderer_release_is_idempotent_and_borrowed_contexts_survive():
         assert owned.ctx.error == "GL_NO_ERROR"  # the context is still alive
         with pytest.raises(glvol.GlvolError, match="after release"):
             r.render(blob_scene(image=8))
+        with pytest.raises(glvol.GlvolError, match="after release"):
+            r.prepare_skipping(blob_scene(image=8).with_render(skipping="segments"))
 
 
 def test_cli_writes_png_exr_and_depth(tmp_path):
