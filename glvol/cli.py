@@ -77,6 +77,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         features = features_for(scene, depth=args.depth is not None, aov=tuple(aovs))
         source = assemble("raycast.frag", features)
         print(f"// features: {features.summary()}")
+        if scene.render.skipping == "auto" and features.skipping != "none":
+            print("// skipping = \"auto\": the renderer takes segments or proxy from the occupancy "
+                  "(features.auto_skipping_kind); shown: segments")
         print(active_source(source) if args.print_shader == "active" else source.text, end="")
         return 0
     if args.output is None:

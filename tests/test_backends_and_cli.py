@@ -118,6 +118,7 @@ def test_print_shader_shows_the_features(capsys):
     assert cli.main(["render", str(ROOT / "examples" / "demo.toml"), "--print-shader"]) == 0
     out = capsys.readouterr().out
     assert "#define MODE 0" in out and "#version 450" in out
+    assert 'skipping = "auto": the renderer takes segments or proxy' in out  # decided at render time
 
 
 def test_console_script_runs_without_traceback(tmp_path):
