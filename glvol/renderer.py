@@ -37,6 +37,7 @@ SKIP_UNIT = 8
 # cheaper than texelFetch on llvmpipe); unit 0 is the light volume's output.
 TF_IMAGE_UNIT = 1
 PREINT_IMAGE_UNIT = 2  # the pre-integration table, likewise
+HIERARCHY_IMAGE_UNIT = 3  # the skipping pyramid (lib/hierarchy.glsl), read in the ray loop
 
 
 # Auxiliary outputs: components and the value a pixel without a sample keeps.
@@ -995,8 +996,8 @@ class Renderer:
             target["tex"].use(SKIP_UNIT)
             self._programs[features][0]["u_proxy"].value = SKIP_UNIT
         elif kind == "hierarchy":
-            self._skip["hierarchy_tex"].use(SKIP_UNIT)
-            self._programs[features][0]["u_occupancy"].value = SKIP_UNIT
+            self._skip["hierarchy_tex"].bind_to_image(HIERARCHY_IMAGE_UNIT, read=True, write=False)
+            self._programs[features][0]["u_occupancy"].value = HIERARCHY_IMAGE_UNIT
         elif kind == "segments":
             program = self._programs[features][0]
             target["heads_tex"].use(SKIP_UNIT)

@@ -9,7 +9,10 @@
 // one node, so the loop ends; u_skip_budget only guards against float
 // trouble (it then marches the rest of the ray: still exact).
 
-uniform sampler3D u_occupancy;     // all levels side by side along x: r = any, g = all occupied
+// All levels side by side along x: r = any, g = all occupied.  Read as an
+// image (HIERARCHY_IMAGE_UNIT in renderer.py): cheaper than texelFetch on
+// llvmpipe (lib/transfer.glsl), ~7 % on bench ess.
+layout(rg8, binding = 3) readonly uniform image3D u_occupancy;
 uniform int u_levels;              // level 0 = bricks, u_levels-1 = root
 uniform int u_level_offset[16];    // x offset of each level in u_occupancy
 uniform ivec3 u_grid_size;         // level-0 size (a power of two per axis)
@@ -43,7 +46,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
             float w = exp2(float(level));
             ivec3 dims = max(u_grid_size >> level, ivec3(1));
             cell = clamp(ivec3(floor(q / w)), ivec3(0), dims - 1);
-            vec2 node = texelFetch(u_occupancy, cell + ivec3(u_level_offset[level], 0, 0), 0).rg;
+            vec2 node = imageLoad(u_occupancy, cell + ivec3(u_level_offset[level], 0, 0)).rg;
             if (node.r == 0.0) {
                 occupied = false;
                 break;
