@@ -36,10 +36,10 @@ SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip", "iso")
 # the occupancy (auto_skipping_kind).
 AUTO_SKIPPING = "segments"
 # Segment lists pay per box a ray crosses: they win on sparse data (4 % of
-# the bricks occupied: 4.2x faster than none in dvr, proxy 2.9x) but lose
-# once many boxes line the rays (scattered blobs, 18 %: segments 1.12x
-# slower than none, proxy 1.01x; a spherical shell, 39 %: segments 1.8x
-# slower, proxy 1.9x faster).  Measured in docs/skipping.md.
+# the bricks occupied: 5.2x faster than none in dvr, proxy 2.7x) but lose
+# on compact structures (the iso sphere, 18 %: segments 3x slower than the
+# proxy; a spherical shell, 39 %: segments 1.3x slower than none, proxy
+# 1.8x faster).  Measured in docs/skipping.md.
 AUTO_SEGMENTS_MAX_OCCUPANCY = 0.10
 
 

@@ -846,7 +846,7 @@ class Renderer:
             self._face_buffer("proxy", faces, "proxy.frag")
             self._skip["proxy_stats"] = {"faces": len(faces) // 6}
         elif kind == "segments":
-            boxes = skipping.occupancy_boxes(skipping.pyramid(occupancy))
+            boxes = skipping.occupancy_boxes(occupancy)
             faces = skipping.box_faces(boxes, ranges, spacing)
             self._face_buffer("segments", faces, "segments.frag")
             self._skip["segments_stats"] = {"boxes": len(boxes)}

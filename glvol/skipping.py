@@ -40,7 +40,7 @@ Structures
       per-pixel entry and exit depths (:func:`boundary_faces`).
     - hierarchy: a min-max pyramid with three states per node, empty /
       full / mixed (:func:`pyramid`), packed into one 3-D texture.
-    - segments: the maximal full nodes of that pyramid as boxes
+    - segments: the occupied bricks merged into disjoint boxes
       (:func:`occupancy_boxes`), rasterized into per-pixel lists.
 """
 
@@ -262,35 +262,44 @@ def pyramid(occupied: np.ndarray) -> Pyramid:
     return Pyramid(any=tuple(anys), all=tuple(alls), counts_xyz=(nbx, nby, nbz))
 
 
-def occupancy_boxes(pyr: Pyramid) -> np.ndarray:
-    """The maximal full nodes of the pyramid, as brick boxes ``(m, 6)``: ``x0 y0 z0 x1 y1 z1``.
+def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """First row of each run of rows with equal ``keys`` and consecutive ``pos``
+    (rows sorted by keys, then pos)."""
+    same = np.all(keys[1:] == keys[:-1], axis=1) & (pos[1:] == pos[:-1] + 1)
+    return np.flatnonzero(np.concatenate([[True], ~same]))
 
-    Disjoint; their union is exactly the set of occupied bricks.  A full
-    node whose parent is full is dropped (the parent covers it); boxes are
-    cut to the real brick grid.
+
+def occupancy_boxes(occupancy: np.ndarray) -> np.ndarray:
+    """Disjoint brick boxes ``(m, 6)``, ``x0 y0 z0 x1 y1 z1``, whose union is
+    exactly the occupied bricks of ``occupancy`` (nz, ny, nx).
+
+    Runs of occupied bricks along x; runs with the same extent in
+    consecutive rows merge into rectangles, and rectangles with the same
+    extent in consecutive slices into boxes (vectorized).  Segment lists pay
+    per box a ray crosses, so fewer boxes is faster: against the maximal full
+    nodes of the pyramid (the earlier boxes) this gives 2.7x fewer boxes and
+    a 1.3x faster frame on `bench ess`'s sparse scene, 5.8x fewer on a
+    spherical shell.
     """
-    counts = np.array(pyr.counts_xyz)
-    out = []
-    for level in range(pyr.levels):
-        full = pyr.all[level] & pyr.any[level]
-        if level + 1 < pyr.levels:
-            parent = pyr.all[level + 1] & pyr.any[level + 1]
-            up = parent
-            for axis in range(3):
-                if full.shape[axis] != up.shape[axis]:
-                    up = np.repeat(up, 2, axis=axis)
-            full = full & ~up
-        k, j, i = np.nonzero(full)
-        if len(i) == 0:
-            continue
-        w = 1 << level
-        lo = np.stack([i, j, k], axis=1) * w
-        hi = np.minimum(lo + w, counts)
-        keep = np.all(hi > lo, axis=1)
-        out.append(np.concatenate([lo, hi], axis=1)[keep])
-    if not out:
+    occ = np.asarray(occupancy, dtype=bool)
+    nz, ny, nx = occ.shape
+    padded = np.zeros((nz, ny, nx + 2), dtype=np.int8)
+    padded[:, :, 1:-1] = occ
+    step = np.diff(padded, axis=2)
+    z, y, x0 = np.nonzero(step == 1)
+    x1 = np.nonzero(step == -1)[2]  # same row-major order: each run's end
+    if len(z) == 0:
         return np.zeros((0, 6), dtype=np.int64)
-    return np.concatenate(out).astype(np.int64)
+    runs = np.stack([z, y, x0, x1], axis=1)
+    runs = runs[np.lexsort((runs[:, 1], runs[:, 3], runs[:, 2], runs[:, 0]))]  # by z, x0, x1, y
+    first = _run_starts(runs[:, [0, 2, 3]], runs[:, 1])
+    last = np.concatenate([first[1:], [len(runs)]]) - 1
+    rects = np.stack([runs[first, 0], runs[first, 1], runs[last, 1] + 1, runs[first, 2], runs[first, 3]], axis=1)
+    rects = rects[np.lexsort((rects[:, 0], rects[:, 4], rects[:, 3], rects[:, 2], rects[:, 1]))]  # by y0, y1, x0, x1, z
+    first = _run_starts(rects[:, 1:], rects[:, 0])
+    last = np.concatenate([first[1:], [len(rects)]]) - 1
+    return np.stack([rects[first, 3], rects[first, 1], rects[first, 0],
+                     rects[first, 4], rects[first, 2], rects[last, 0] + 1], axis=1).astype(np.int64)
 
 
 # ---------------------------------------------------------------- geometry

@@ -119,13 +119,15 @@ def _random_occupancy(shape, fraction, seed):
 def test_occupancy_boxes_tile_the_occupied_bricks_exactly(shape):
     for fraction in (0.0, 0.3, 0.8, 1.0):
         occ = _random_occupancy(shape, fraction, seed=hash((shape, fraction)) % 1000)
-        boxes = skipping.occupancy_boxes(skipping.pyramid(occ))
+        boxes = skipping.occupancy_boxes(occ)
         cover = np.zeros(shape, dtype=int)
         for x0, y0, z0, x1, y1, z1 in boxes:
             cover[z0:z1, y0:y1, x0:x1] += 1
-        np.testing.assert_array_equal(cover, occ.astype(int))
-    full = skipping.occupancy_boxes(skipping.pyramid(np.ones((4, 4, 4), bool)))
-    assert len(full) == 1  # one full root node
+        np.testing.assert_array_equal(cover, occ.astype(int))  # disjoint, and exactly the occupied bricks
+    assert len(skipping.occupancy_boxes(np.ones((3, 4, 5), bool))) == 1  # a full grid is one box
+    slab = np.zeros((4, 6, 6), bool)
+    slab[1:3, 1:5, 2:4] = True
+    np.testing.assert_array_equal(skipping.occupancy_boxes(slab), [[2, 1, 1, 4, 5, 3]])
 
 
 def test_pyramid_levels_are_or_and_and_of_children():
@@ -337,8 +339,8 @@ def test_auto_takes_segment_lists_only_on_sparse_occupancy():
 @pytest.mark.gl
 def test_the_renderer_resolves_auto_on_the_occupancy(renderer, output_dir):
     """Scattered blobs in 6 % of the bricks: segment lists.  A spherical
-    shell (a third of the bricks): the proxy, which there is 1.9x faster than
-    none where segments are 1.8x slower (docs/skipping.md).  Either way the
+    shell (a third of the bricks): the proxy, which there is 1.8x faster than
+    none where segments are 1.3x slower (docs/skipping.md).  Either way the
     image is none's."""
     from glvol.bench.ess import SPARSE_TF as BENCH_SPARSE_TF
     from glvol.bench.ess import scene_for, sparse_volume
