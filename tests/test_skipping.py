@@ -383,6 +383,8 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
     assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
     assert {r["scene"] for r in rows} == {"sparse", "dense"}
+    for r in rows:  # auto: segment lists on the sparse scene, the proxy on the fully occupied one
+        assert r["auto_kind"] == ("segments" if float(r["occupied_fraction"]) <= 0.10 else "proxy"), r
     for r in rows:
         assert float(r["max_diff"]) <= TOLERANCE["skipping"]
         if r["scene"] == "sparse" and r["skipping"] in ("hierarchy", "segments"):

@@ -16,7 +16,8 @@ interleaved across the kinds; ``speedup`` (from CPU time, robust to a
 shared machine's load), ``wall_speedup`` and ``sample_reduction`` are
 against ``none`` of the same scene and mode; ``update_ms`` is the time to bring occupancy and the
 kind's structure up to date after a TF edit (median of alternating edits);
-``ranges_ms`` the one-off min-max brick pass over the volume.  Every
+``ranges_ms`` the one-off min-max brick pass over the volume;
+``auto_kind`` the kind ``skipping = "auto"`` takes for the scene.  Every
 skipped image is also checked against ``none`` (``max_diff``).
 """
 
@@ -123,6 +124,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 assert mode in SKIPPING_EXACT_MODES
                 scene = scene_for(volume, tf, mode, image)
                 timings = _round_robin(renderer, scene, repeats)
+                auto_kind = renderer.features_for(scene).skipping  # what skipping = "auto" renders with
                 base = None
                 for kind in KINDS:
                     features = dataclasses.replace(features_for(scene), skipping=kind)
@@ -146,6 +148,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                         "update_ms": _update_ms(renderer, scene, edit, kind, repeats) if kind != "none" else 0.0,
                         "ranges_ms": ranges_ms,
                         "max_diff": float(np.abs(outputs.color - base[1].color).max()),
+                        "auto_kind": auto_kind,
                         "device": device,
                     })
                     r = rows[-1]
