@@ -929,7 +929,6 @@ class Renderer:
         for name, value in camera.items():
             if name in program:
                 program[name].value = value
-        program["u_face_margin"].value = camera["u_brick_face_margin"]
         ctx = self.ctx
         fbo = target["fbo"]
         fbo.use()
@@ -1096,11 +1095,11 @@ def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
     else:
         footprint = 2.0 * math.tan(math.radians(cam.fov) / 2) * far_depth / height
     margin = footprint + 1e-4 * float(half.max())
-    # Brick faces (empty-space skipping) need the growth only against tie
-    # rules and float32 error (~1e-4 pixel): a sixteenth of a pixel.  A whole
-    # pixel there would march ~1.5 voxels of empty space on each side of
-    # every occupied brick (segments: 37 instead of 20 samples per ray on
-    # `glvol bench ess`).
+    # The brick faces of empty-space skipping (faces.vert) need the growth
+    # only against tie rules and float32 error (~1e-4 pixel): a sixteenth of
+    # a pixel.  A whole pixel there would march ~1.5 voxels of empty space on
+    # each side of every occupied brick (segments: 37 instead of 20 samples
+    # per ray on `glvol bench ess`).
     brick_margin = footprint / 16.0 + 1e-4 * float(half.max())
     half_proxy = half + margin
     corners = signs * half_proxy
@@ -1124,8 +1123,7 @@ def camera_uniforms(scene: Scene) -> tuple[dict[str, Any], bool]:
         "u_view_projection": tuple(view_projection.T.astype(np.float32).ravel()),
         "u_box_half": tuple(0.5 * scene.volume.extent),
         "u_proxy_half": tuple(half_proxy),
-        "u_face_margin": margin,
-        "u_brick_face_margin": brick_margin,
+        "u_face_margin": brick_margin,
         "u_cam_q": tuple(q),
         "u_cam_f": tuple(f),
         "u_cam_r": tuple(r),
