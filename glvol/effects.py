@@ -15,7 +15,7 @@ operations, float64, vectorized over points or rays) and is called by
 - ``ambient_occlusion``: ``glsl/lib/occlusion.glsl``; the mean
   transmittance over the six axis directions within a short radius.
 
-The light the shadows follow is :func:`light_direction`: the first
+The light the shadows follow is :meth:`Scene.light_direction`: the first
 ``[[light]]``'s direction of travel, or the SPEC's default head light (the
 camera's forward direction) when the scene has none.
 """
@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import intersect_box
-from .features import MAX_CLIP_PLANES
 from .scene import Scene
 from .transfer import TransferFunction, corrected_alpha
 
@@ -37,34 +36,6 @@ OCCLUSION_DIRS = np.array(
 )  # glsl/lib/occlusion.glsl
 OCCLUSION_PIECES = 4
 SHADOW_POINT_CHUNK = 16384  # points per vectorized shadow-ray batch (memory, not results)
-
-
-def light_direction(scene: Scene) -> np.ndarray:
-    """Unit world direction the first light travels; default head light = camera forward."""
-    if scene.lights:
-        d = np.asarray(scene.lights[0].direction, dtype=np.float64)
-    else:
-        d, _, _ = scene.camera.basis()
-    return d / np.linalg.norm(d)
-
-
-def clip_plane_array(scene: Scene, count: int | None = None) -> np.ndarray:
-    """``(count, 4)`` rows ``(normal, offset)``: ``[[clip]]`` then ``[crop]``, padded.
-
-    Padding rows keep everything (normal 0, offset 0: ``0 <= 0``); the uber
-    program skips them anyway by ``u_clip_count``.
-    """
-    planes = scene.all_clip_planes
-    count = len(planes) if count is None else count
-    if count > MAX_CLIP_PLANES or len(planes) > count:
-        raise ValueError(
-            f"clip planes: {len(planes)} do not fit in {count} (max {MAX_CLIP_PLANES})"
-        )
-    out = np.zeros((count, 4), dtype=np.float64)
-    for i, plane in enumerate(planes):
-        out[i, :3] = plane.normal
-        out[i, 3] = plane.offset
-    return out
 
 
 def clip_segment(
@@ -112,7 +83,7 @@ class Medium:
             d_ref=scene.reference_length,
             dt=dt,
             opacity_correction=scene.render.opacity_correction,
-            planes=clip_plane_array(scene),
+            planes=scene.clip_plane_array(),
         )
 
     @property

@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
+from .constants import MAX_CLIP_PLANES, MAX_COUNTS
+
 if TYPE_CHECKING:
     from .scene import Scene
 
@@ -72,8 +74,6 @@ FLAGS: tuple[str, ...] = (
 # [[light]] entries (0 with shading = the head light), CLIP_PLANES [[clip]]
 # entries + 6 planes of a [crop] box.
 COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
-MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8, "CLIP_PLANES": 14}
-MAX_CLIP_PLANES = MAX_COUNTS["CLIP_PLANES"]
 
 # Integers derived from the flags: output locations, and SPLIT_PARTIAL_PIECES
 # (raycast.frag marches the two pieces an interval cuts apart from the whole

@@ -197,7 +197,7 @@ def render_outputs(
     clipped, s_near, s_far = effects.clip_segment(origin, direction, s_near, s_far, medium.planes)
     hit &= clipped
     shadows, occlusion = settings.shadows, settings.occlusion
-    light = effects.light_direction(scene)
+    light = scene.light_direction()
     occlusion_radius = settings.occlusion_radius * float(spacing.min())
     light_volume = (
         effects.shadow_volume(medium, light) if shadows and settings.shadow_method == "volume" else None

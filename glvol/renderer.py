@@ -18,7 +18,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from . import cubic, effects, preintegration, skipping
+from . import cubic, preintegration, skipping
 from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
@@ -435,7 +435,7 @@ class Renderer:
                       tf_tex: moderngl.Texture, uniforms: dict[str, Any]) -> moderngl.Texture3D:
         """T_light at every voxel centre (``shadow_volume.comp``), recomputed only when
         the volume, TF, light, step, filter or clip planes change."""
-        planes = effects.clip_plane_array(scene)
+        planes = scene.clip_plane_array()
         key = (id(scene.volume), self._tf_key, uniforms["u_shadow_light"], scene.world_step,
                features.filter, features.opacity_correction, planes.tobytes())
         size = scene.volume.size_xyz
@@ -547,7 +547,7 @@ class Renderer:
         view_projection = cam.view_projection(width / height, near, far)
         uniforms, _ = camera_uniforms(scene)
         uniforms["u_view_projection"] = tuple(view_projection.T.astype(np.float32).ravel())
-        uniforms["u_light_travel"] = tuple(effects.light_direction(scene))
+        uniforms["u_light_travel"] = tuple(scene.light_direction())
         program = self._mesh_program
         assert program is not None
         for name, value in uniforms.items():
@@ -691,7 +691,7 @@ class Renderer:
             u_volume=0,
             u_tf=TF_IMAGE_UNIT,
             u_preint=PREINT_IMAGE_UNIT,
-            u_shadow_light=tuple(effects.light_direction(scene)),
+            u_shadow_light=tuple(scene.light_direction()),
             u_occlusion_radius=settings.occlusion_radius * min(scene.volume.spacing),
             u_effects=(int(settings.shadows) * 1) | (int(settings.occlusion) * 2),  # EFFECT_* bits
             u_clip_count=len(scene.all_clip_planes),
@@ -1050,7 +1050,7 @@ def _set_uniform(member: Any, value: Any) -> None:
 def _write_clip_planes(program: Any, scene: Scene, count: int) -> None:
     """Upload ``u_clip_planes`` (``count`` rows, the scene's planes then padding)."""
     if count > 0 and "u_clip_planes" in program:
-        planes = effects.clip_plane_array(scene, count).astype(np.float32)
+        planes = scene.clip_plane_array(count).astype(np.float32)
         member = program["u_clip_planes"]
         member.write(planes[: max(member.array_length, 1)].tobytes())
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import synthetic
 from .camera import PROJECTIONS, Camera
+from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS
 from .errors import GlvolError, SceneError
 from .transfer import TransferFunction, validate_points
 from .volume import NONFINITE_POLICIES, Volume
@@ -33,8 +34,6 @@ AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
-MAX_ISOS = 16    # [[iso]] entries (glvol.features.MAX_COUNTS)
-MAX_LIGHTS = 8   # [[light]] entries
 
 
 @dataclass(frozen=True)
@@ -274,8 +273,6 @@ class Scene:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
         if len(self.lights) > MAX_LIGHTS:
             raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
-        from .features import MAX_CLIP_PLANES
-
         if len(self.all_clip_planes) > MAX_CLIP_PLANES:
             raise SceneError(
                 f"[[clip]]: at most {MAX_CLIP_PLANES} planes ([crop] counts 6), got {len(self.all_clip_planes)}"
@@ -285,6 +282,30 @@ class Scene:
     def all_clip_planes(self) -> tuple[ClipPlane, ...]:
         """``[[clip]]`` planes followed by the six planes of ``[crop]``, if any."""
         return self.clips + (self.crop.planes() if self.crop is not None else ())
+
+    def light_direction(self) -> np.ndarray:
+        """Unit world direction the first light travels; default head light = camera forward."""
+        if self.lights:
+            d = np.asarray(self.lights[0].direction, dtype=np.float64)
+        else:
+            d, _, _ = self.camera.basis()
+        return d / np.linalg.norm(d)
+
+    def clip_plane_array(self, count: int | None = None) -> np.ndarray:
+        """``(count, 4)`` rows ``(normal, offset)``: ``[[clip]]`` then ``[crop]``, padded.
+
+        Padding rows keep everything (normal 0, offset 0: ``0 <= 0``); the uber
+        program skips them anyway by ``u_clip_count``.
+        """
+        planes = self.all_clip_planes
+        count = len(planes) if count is None else count
+        if count > MAX_CLIP_PLANES or len(planes) > count:
+            raise ValueError(f"clip planes: {len(planes)} do not fit in {count} (max {MAX_CLIP_PLANES})")
+        out = np.zeros((count, 4), dtype=np.float64)
+        for i, plane in enumerate(planes):
+            out[i, :3] = plane.normal
+            out[i, 3] = plane.offset
+        return out
 
     @property
     def world_step(self) -> float:
