@@ -25,6 +25,7 @@ from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, auto_skipping_kind, features_for
 from .scene import MeshSpec, Scene
 from .shaders import Source, assemble, describe_compile_error
+from .support import check_supported
 from .transfer import step_optical_depth_row
 from .volume import Volume
 
@@ -573,41 +574,8 @@ class Renderer:
     # ------------------------------------------------------------------ rendering
 
     def check_supported(self, scene: Scene, features: Features) -> None:
-        """Raise :class:`UnsupportedError` for combinations this build cannot render."""
-        settings = scene.render
-        if settings.preintegrated and (settings.shading or settings.shadows or settings.occlusion):
-            raise UnsupportedError(
-                "[render] preintegrated = true with shading, shadows or occlusion is not implemented yet"
-            )
-        if settings.accumulation == "log" and (settings.shadows or settings.occlusion):
-            raise UnsupportedError(
-                "[render] accumulation = \"log\" with shadows or occlusion is not implemented yet"
-            )
-        if settings.shading and features.mode not in ("dvr", "iso"):
-            raise UnsupportedError(
-                f"[render] shading = true: applies to mode dvr (iso is always shaded), not {features.mode!r}"
-            )
-        if features.aov_normal and features.mode != "iso":
-            raise UnsupportedError(f"[render] aov \"normal\": only mode iso has normals, not {features.mode!r}")
-        for flag in ("shadows", "occlusion"):
-            if getattr(settings, flag) and features.mode != "dvr":
-                raise UnsupportedError(f"[render] {flag} = true: implemented for mode \"dvr\" only")
-        if features.skipping != "none" and features.mode == "average":
-            raise UnsupportedError(
-                f"[render] skipping = {features.skipping!r} is not exact for mode 'average' "
-                "(every sample is part of the mean); use 'none' or 'auto'"
-            )
-        if features.skipping != "none" and features.preintegrated:
-            raise UnsupportedError(
-                f"[render] skipping = {features.skipping!r} with preintegrated = true is not implemented "
-                "(a piece after a skipped gap would pair with the sample before the gap); use 'none' or 'auto'"
-            )
-        if len(scene.all_clip_planes) > features.clip_planes:
-            raise GlvolError(
-                f"features: clip_planes = {features.clip_planes} but the scene has {len(scene.all_clip_planes)}"
-            )
-        if bool(scene.meshes) != features.mesh:
-            raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
+        """Raise :class:`UnsupportedError` for combinations not implemented (:func:`glvol.support.check_supported`)."""
+        check_supported(scene, features)
 
     def render(self, scene: Scene, depth: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Render ``scene``.

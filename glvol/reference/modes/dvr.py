@@ -1,0 +1,168 @@
+"""Twin of ``glsl/modes/dvr.glsl``: emission-absorption, front to back.
+
+A piece of length ``dti`` gets the opacity ``1 - (1 - a)^(dti / d_ref)``
+(with opacity correction; plain ``a`` without).  With pre-integration the
+piece's premultiplied colour and opacity come from the float64 table of
+:mod:`glvol.preintegration`, looked up bilinearly (with accumulation
+``log`` the table holds optical depth and the lookup interpolates that, as
+on the GPU).  Otherwise ``[render] accumulation`` changes nothing here: in
+float64 the plain and the log-transmittance sums agree to rounding.
+Shading, shadows and ambient occlusion scale a sample's colour
+(``lib/shading``, ``lib/shadows``, ``lib/occlusion``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ... import iso as params
+from ... import preintegration
+from ...scene import Scene
+from ...transfer import corrected_alpha
+from ..lib.gradient import volume_gradient
+from ..lib.light_path import Medium
+from ..lib.occlusion import ambient_occlusion
+from ..lib.shading import shade, surface_normal
+from ..lib.shadows import light_transmittance
+from ..march import Pieces, Rays, Sampler, record_first_crossing
+from ..shadow_volume import shadow_volume
+
+
+@dataclass
+class ModeState:
+    scene: Scene
+    sample: Sampler
+    color: np.ndarray          # (n, 3) premultiplied
+    transmittance: np.ndarray  # T = 1 - A
+    depth: np.ndarray          # t where A first reaches 0.5; inf where none
+    medium: Medium
+    light: np.ndarray
+    light_volume: np.ndarray | None
+    occlusion_radius: float    # world units
+    preint_table: np.ndarray | None
+
+
+def mode_begin(scene: Scene, rays: Rays, sample: Sampler) -> ModeState:
+    """Twin: glsl/modes/dvr.glsl:mode_begin (and the tables the renderer uploads)."""
+    settings = scene.render
+    spacing = np.asarray(scene.volume.spacing, dtype=np.float64)
+    medium = Medium.of(scene, rays.dt)
+    light = scene.light_direction()
+    light_volume = (
+        shadow_volume(medium, light) if settings.shadows and settings.shadow_method == "volume" else None
+    )
+    table = None
+    if settings.preintegrated:
+        # the 2D table for a full step (d_ref if opacity correction is off)
+        ratio = rays.dt / scene.reference_length if settings.opacity_correction else 1.0
+        table = preintegration.cached_table(
+            scene.transfer, preintegration.resolution_for(settings.tf_resolution), ratio,
+            optical_depth=settings.accumulation == "log",
+        )
+    n = rays.count
+    return ModeState(
+        scene=scene, sample=sample, color=np.zeros((n, 3)), transmittance=np.ones(n),
+        depth=np.full(n, np.inf), medium=medium, light=light, light_volume=light_volume,
+        occlusion_radius=settings.occlusion_radius * float(spacing.min()), preint_table=table,
+    )
+
+
+def sample_position(state: ModeState, pieces: Pieces) -> np.ndarray:
+    """The midpoint; with pre-integration the back end (the front is the value at sa)."""
+    return pieces.sb if state.preint_table is not None else pieces.midpoint
+
+
+def shade_sample(rgb: np.ndarray, g: np.ndarray, view: np.ndarray, scene: Scene) -> np.ndarray:
+    """The TF colour shaded, blended in by ``min(1, |g| / shading_gradient)`` (g in data units).
+
+    Twin: glsl/modes/dvr.glsl:mode_step (the SHADING block).
+    """
+    scale = scene.volume.storage.scale
+    epsilon = params.gradient_epsilon(scene.volume) * scale
+    strength = np.linalg.norm(g, axis=-1, keepdims=True)
+    weight = np.minimum(1.0, strength / (params.shading_gradient(scene.volume) * scale))
+    shaded = shade(rgb, surface_normal(g, view, epsilon), view, params.scene_lights(scene))
+    return rgb + (shaded - rgb) * weight
+
+
+def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Composite the pieces front to back; stop at the termination opacity.
+
+    Twin: glsl/modes/dvr.glsl:mode_step.
+    """
+    scene, sample = state.scene, state.sample
+    settings = scene.render
+    d_ref = scene.reference_length
+    tf = scene.transfer
+    rays, sa, piece, valid = pieces.rays, pieces.sa, pieces.piece, pieces.valid
+    dt = pieces.source.dt
+    origin, direction = pieces.source.origin, pieces.source.direction
+    opacity_correction = settings.opacity_correction
+    preintegrated = state.preint_table is not None
+    termination = settings.termination < 1.0
+    min_transmittance = 1.0 - settings.termination
+
+    if preintegrated:
+        front = sample(pieces.points(sa))
+        segment = preintegration.lookup(state.preint_table, tf, front, values)
+        if settings.accumulation == "log":
+            segment[..., 3] = -np.expm1(-segment[..., 3])
+        if opacity_correction:
+            segment = preintegration.partial_piece(segment, piece / dt)
+        alpha = segment[..., 3]
+        emitted = segment[..., :3]  # premultiplied: weight T only
+    else:
+        rgba = tf.evaluate(values)
+        if settings.shading:
+            p = pieces.points(pieces.midpoint)
+            view = np.broadcast_to(-direction[rays, None, :], p.shape)
+            g = volume_gradient(sample, scene.volume.data, state.medium.spacing, p)
+            rgba = np.concatenate([shade_sample(rgba[..., :3], g, view, scene), rgba[..., 3:]], axis=-1)
+        a = rgba[..., 3]
+        alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
+    alpha = np.where(valid, alpha, 0.0)
+    if settings.shadows or settings.occlusion:  # only samples with alpha > 0
+        lit = alpha > 0.0
+        points = origin[rays, None, :] + (sa + 0.5 * piece)[..., None] * direction[rays, None, :]
+        factor = np.ones(alpha.shape)
+        if settings.shadows:
+            factor[lit] *= light_transmittance(state.medium, points[lit], state.light, state.light_volume)
+        if settings.occlusion:
+            factor[lit] *= ambient_occlusion(state.medium, points[lit], state.occlusion_radius)
+        rgba[..., :3] *= factor[..., None]
+    t_before = state.transmittance[rays, None] * np.cumprod(
+        np.concatenate([np.ones((len(rays), 1)), 1.0 - alpha[:, :-1]], axis=1), axis=1
+    )
+    processed = valid & (t_before > min_transmittance) if termination else valid
+    if preintegrated:
+        w = np.where(processed, t_before, 0.0)
+        state.color[rays] += np.sum(w[..., None] * emitted, axis=1)
+    else:
+        w = np.where(processed, t_before * alpha, 0.0)
+        state.color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
+    t_after = t_before - t_before * alpha
+
+    def within(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        # T falls as exp(-tau x / dti) in the piece: solve T(x) = 0.5.  tau
+        # from a, not from alpha, which rounds to 1.0 even in float64 for
+        # a ~ 1; pre-integrated tables give the piece's opacity only.
+        tb, dti = t_before[i, j], piece[i, j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if preintegrated:
+                tau = -np.log1p(-alpha[i, j])
+            else:
+                tau = -np.log1p(-a[i, j]) * (dti / d_ref if opacity_correction else 1.0)
+            return np.where(tau > 0, dti * np.log(tb / 0.5) / tau, 0.0)
+
+    record_first_crossing(state.depth, pieces, processed & (t_before > 0.5) & (t_after <= 0.5), within)
+    last_processed = np.where(processed, t_after, np.inf).min(axis=1)
+    state.transmittance[rays] = np.minimum(state.transmittance[rays], last_processed)
+    done = state.transmittance[rays] <= min_transmittance if termination else np.zeros(len(rays), dtype=bool)
+    return done, processed
+
+
+def mode_end(state: ModeState) -> tuple[np.ndarray, np.ndarray]:
+    """Premultiplied colour and A = 1 - T.  Twin: glsl/modes/dvr.glsl:mode_end."""
+    return np.concatenate([state.color, (1.0 - state.transmittance)[:, None]], axis=1), state.depth

@@ -1,0 +1,151 @@
+"""Twin of ``glsl/raycast.frag``'s ``main()``: camera rays, their interval, the march, the outputs.
+
+Same contract, same names, same order of operations as the GLSL, in
+float64 and vectorized over rays (and over chunks of pieces along them).
+What differs on purpose: the transfer function is evaluated exactly (no
+table), and reconstruction is exact (:mod:`.lib.volume`).  ``step`` may be
+set finer than the scene's to approach the continuous integral; ``field``
+replaces the sampled volume by an analytic function (ground truth for
+reconstruction studies).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import cubic
+from ..camera import intersect_box
+from ..features import features_for
+from ..scene import Scene
+from ..support import check_reference_supported
+from .lib.clipping import clip_ray
+from .lib.hash import pixel_jitter
+from .lib.volume import sample_volume
+from .march import Rays, march
+from .modes import MODULES
+
+DEFAULT_CHUNK = 64
+
+Field = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class ReferenceOutput:
+    """Mirror of :class:`glvol.renderer.RenderOutput`."""
+
+    color: np.ndarray
+    depth: np.ndarray
+    steps: np.ndarray
+    normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
+
+
+def render(
+    scene: Scene,
+    *,
+    step: float | None = None,
+    depth: bool = False,
+    chunk: int = DEFAULT_CHUNK,
+    refine: int | None = None,
+    field: Field | None = None,
+):
+    """Reference image of ``scene`` (same output as :meth:`glvol.Renderer.render`).
+
+    Parameters
+    ----------
+    step : float, optional
+        Step in voxels of the smallest spacing; default the scene's.
+    depth : bool
+        Also return the depth image.
+    refine : int, optional
+        Mode iso: None (default) refines every crossing to 1e-6 voxel by
+        bisection; an integer applies the scene's ``refine_method`` for that
+        many steps, exactly as the shader does.
+    field : callable, optional
+        ``field(p)`` gives data values at world points ``p`` (..., 3); it
+        replaces the volume's reconstruction (the box is still the volume's).
+    """
+    out = render_outputs(scene, step=step, chunk=chunk, refine=refine, field=field)
+    return (out.color, out.depth) if depth else out.color
+
+
+def camera_rays(scene: Scene, dt: float) -> Rays:
+    """The rays of every pixel cut to the box and the clip planes, with their grid.
+
+    Twin: glsl/raycast.frag:main (camera_ray, intersect_box, the grid, clip_ray).
+    """
+    settings = scene.render
+    width, height = settings.width, settings.height
+    origin, direction, t_offset = scene.camera.rays(width, height)
+    origin = origin.reshape(-1, 3)
+    direction = direction.reshape(-1, 3)
+    t_offset = t_offset.reshape(-1)
+    # camera.glsl: intersect_box, cut to start at the ray's start
+    hit, s_near, s_far = intersect_box(origin, direction, 0.5 * scene.volume.extent)
+    s_near = np.maximum(s_near, -t_offset)
+    hit &= s_far > s_near
+    jitter = pixel_jitter(width, height).reshape(-1) if settings.jitter else np.ones(origin.shape[0])
+    # the grid is anchored at the entry; jitter shifts it back by a fraction of a step
+    grid = s_near - (1.0 - jitter) * dt
+    # clip planes and the crop box cut the interval, not the grid
+    clipped, s_near, s_far = clip_ray(origin, direction, s_near, s_far, scene.clip_plane_array())
+    hit &= clipped
+    # march_pieces: the pieces n_first..n_last of the grid overlapping [s_near, s_far]
+    with np.errstate(invalid="ignore"):
+        n_first = np.where(hit, np.floor((s_near - grid) / dt), 0).astype(np.int64)
+        n_last = np.where(hit, np.ceil((s_far - grid) / dt) - 1, -1).astype(np.int64)
+    return Rays(origin, direction, t_offset, hit, s_near, s_far, grid, n_first, n_last, dt)
+
+
+def render_outputs(
+    scene: Scene,
+    *,
+    step: float | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    refine: int | None = None,
+    field: Field | None = None,
+) -> ReferenceOutput:
+    """Reference colour, depth, per-pixel sample counts (and iso normals); see :func:`render`.
+
+    Twin: glsl/raycast.frag:main.
+    """
+    check_reference_supported(scene, features_for(scene))
+    settings = scene.render
+    mode = MODULES[settings.mode]
+    volume = scene.volume
+    spacing = np.asarray(volume.spacing, dtype=np.float64)
+    dt = (settings.step if step is None else step) * float(spacing.min())
+    rays = camera_rays(scene, dt)
+    coefficients = cubic.bspline_coefficients(volume.data) if settings.filter == "cubic" and field is None else None
+
+    def sample(points: np.ndarray) -> np.ndarray:
+        if field is not None:
+            return np.asarray(field(points), dtype=np.float64)
+        return sample_volume(volume.data, spacing, points, settings.filter, coefficients)
+
+    if settings.mode == "iso":
+        state = mode.mode_begin(scene, rays, sample, refine=refine)
+    else:
+        state = mode.mode_begin(scene, rays, sample)
+    samples = march(rays, mode, state, sample, chunk)
+    rgba, depth = mode.mode_end(state)
+    normal = mode.mode_normal(state) if hasattr(mode, "mode_normal") else None
+    return finish(scene, rgba, depth, samples, normal)
+
+
+def finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,
+           normal: np.ndarray | None = None) -> ReferenceOutput:
+    """The background (composited last) and the (H, W) shapes of ``main()``'s outputs."""
+    settings = scene.render
+    width, height = settings.width, settings.height
+    if settings.background is not None:
+        rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
+        rgba[:, 3] = 1.0
+    return ReferenceOutput(
+        color=rgba.reshape(height, width, 4).astype(np.float32),
+        depth=depth.reshape(height, width).astype(np.float32),
+        steps=samples.reshape(height, width).astype(np.float32),
+        normal=None if normal is None else normal.reshape(height, width, 3).astype(np.float32),
+    )
