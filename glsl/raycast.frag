@@ -2,7 +2,7 @@
 // The single-pass ray caster: one fragment per covered pixel; the ray is cut
 // into pieces of a global grid (grid + n * step) that count for their true
 // length, each piece is sampled at its midpoint and handed to the mode's
-// hooks mode_begin / mode_step / mode_end.  Twin: glvol/reference.py.
+// hooks mode_begin / mode_step / mode_end.  Twin: glvol/reference/march.py:march.
 
 #include "lib/common.glsl"
 #include "lib/camera.glsl"

@@ -3,7 +3,7 @@
 // shadow ray as lib/shadows.glsl, into an r32f 3D image.  Run when the
 // light, the TF, the step or the clip planes change; each dvr sample then
 // reads T_light with one trilinear fetch instead of marching a ray.
-// Twin: glvol/effects.py (shadow_volume).
+// Twin: glvol/reference/shadow_volume.py:shadow_volume.
 
 layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
 

@@ -98,8 +98,8 @@ def catmull_rom_weights(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def sample_bspline(coeffs: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Exact (float64, 64-tap) B-spline at index coordinates ``x`` (..., 3) = (x, y, z).
 
-    Twin of ``sample_volume`` in ``glsl/lib/cubic.glsl``.  ``x`` is clamped to
-    the voxel centres; coefficient indices are clamped to the array.
+    Twin: glsl/lib/cubic.glsl:sample_volume.  ``x`` is clamped to the voxel
+    centres; coefficient indices are clamped to the array.
     """
     return sample_cubic(coeffs, x, bspline_weights)
 

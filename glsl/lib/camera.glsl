@@ -1,7 +1,7 @@
 #ifndef GLVOL_LIB_CAMERA
 #define GLVOL_LIB_CAMERA
-// Camera rays and the ray-box interval.  Twin: glvol/camera.py (Camera.rays,
-// intersect_box).
+// Camera rays and the ray-box interval.
+// Twin: glvol/camera.py:Camera.rays, intersect_box.
 //
 // A ray is p(s) = origin + s * dir, where `origin` is the ray's point on the
 // plane through the box centre perpendicular to the view direction f, and

@@ -3,8 +3,8 @@
 // Clip planes, the crop box (six more planes) and opaque meshes cut a ray's
 // box interval [s_begin, s_end] to a sub-interval before it is marched.
 // The sample grid stays anchored at the box entry, so the first piece after
-// a clip plane counts for its true length (jitter too).  Twin:
-// glvol/effects.py (clip_segment) and glvol/reference.py.
+// a clip plane counts for its true length (jitter too).
+// Twin: glvol/reference/lib/clipping.py:clip_segment, clip_ray.
 //
 // Plane i keeps the half-space dot(p, n_i) <= d_i (SPEC [[clip]]); along
 // p(s) = o + s * dir that is s * dot(dir, n) <= d - dot(o, n).

@@ -7,7 +7,7 @@
 // each axis the 4 weights w0..w3 of coefficients i-1..i+2 become two linear
 // fetches: g0 = w0 + w1 at i - 1 + w1/g0, g1 = w2 + w3 at i + 1 + w3/g1.
 // CLAMP_TO_EDGE repeats the edge coefficient, the convention of the
-// prefilter.  Twin: glvol/cubic.py (sample_bspline).  Included by
+// prefilter.  Twin: glvol/cubic.py:sample_bspline.  Included by
 // lib/volume.glsl with u_volume, u_volume_size in scope.
 
 float sample_volume(vec3 tc) {
@@ -45,7 +45,7 @@ float sample_volume(vec3 tc) {
 // the weights of i-1 and i+2 are negative and fetched at texel centres; the
 // two middle ones (both >= 0) share one linear fetch at i + w2/(w1+w2):
 // 3 fetches per axis, 27 in all.  CLAMP_TO_EDGE repeats the edge voxel.
-// Twin: glvol/cubic.py (sample_cubic with catmull_rom_weights).
+// Twin: glvol/cubic.py:sample_cubic, catmull_rom_weights.
 
 float sample_volume(vec3 tc) {
     vec3 size = vec3(u_volume_size);

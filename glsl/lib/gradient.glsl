@@ -1,8 +1,8 @@
 #ifndef GLVOL_LIB_GRADIENT
 #define GLVOL_LIB_GRADIENT
 // Gradient of the reconstructed field by central differences one voxel
-// apart along each axis, in texel units per world unit.  Twin:
-// glvol/reference_iso.py (volume_gradient).
+// apart along each axis, in texel units per world unit.
+// Twin: glvol/reference/lib/gradient.py:volume_gradient.
 //
 // In index coordinates x (voxel centres at 0 .. n-1) the point is first
 // clamped to [0, n-1]; the two probes x - 1 and x + 1 are clamped to the

@@ -1,6 +1,6 @@
 #ifndef GLVOL_LIB_HASH
 #define GLVOL_LIB_HASH
-// Deterministic per-pixel jitter.  Twin: glvol/reference.py (pixel_jitter).
+// Deterministic per-pixel jitter.  Twin: glvol/reference/lib/hash.py:pcg_hash, pixel_jitter.
 
 uint pcg_hash(uint v) {
     uint state = v * 747796405u + 2891336453u;

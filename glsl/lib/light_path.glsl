@@ -4,7 +4,8 @@
 // (shadow rays, occlusion rays): the pieces of a grid s = n * piece anchored
 // at p, each sampled at its midpoint, their opacities multiplied.  The TF
 // table's alpha is for a full camera step; a piece of another length gets
-// the same opacity correction as dvr.  Twin: glvol/effects.py.
+// the same opacity correction as dvr.
+// Twin: glvol/reference/lib/light_path.py:light_path_transmittance.
 
 float light_path_transmittance(vec3 p, vec3 dir, float s0, float s1, float piece) {
     float transmittance = 1.0;

@@ -5,7 +5,7 @@
 // cut into OCCLUSION_PIECES pieces (and at the box or a clip plane), scales
 // the sample's colour.  Short range and few directions: it darkens creases
 // and the inside of dense matter, not a global illumination.
-// Twin: glvol/effects.py (ambient_occlusion).
+// Twin: glvol/reference/lib/occlusion.py:ambient_occlusion.
 
 #include "lib/effects.glsl"
 #include "lib/clipping.glsl"

@@ -8,7 +8,7 @@
 // with float32 weights (hardware bilinear weights can be 8-bit; imageLoad,
 // not texelFetch: see lib/transfer.glsl); u_preint_map maps texel values to
 // table indices.  Image unit 2 (PREINT_IMAGE_UNIT in renderer.py).
-// Twin: preintegration.lookup.
+// Twin: glvol/preintegration.py:lookup.
 
 layout(rgba32f, binding = 2) readonly uniform image2D u_preint;
 uniform vec2 u_preint_map;   // index = texel * u_preint_map.x + u_preint_map.y

@@ -1,7 +1,7 @@
 #ifndef GLVOL_LIB_SHADING
 #define GLVOL_LIB_SHADING
-// Blinn-Phong shading with directional lights, two-sided.  Twin:
-// glvol/reference_iso.py (shade, surface_normal); constants mirrored in
+// Blinn-Phong shading with directional lights, two-sided.
+// Twin: glvol/reference/lib/shading.py:shade, surface_normal; constants mirrored in
 // glvol/iso.py; model documented in docs/iso.md.
 //
 //   c = K_AMBIENT * base

@@ -8,7 +8,7 @@
 // rgb = integral of T_light(p(s)) c sigma T ds.  Meshes cast no shadows.
 // With SHADOW_VOLUME the same rays run once per voxel centre in a compute
 // pass (shadow_volume.comp) and samples interpolate the result.
-// Twin: glvol/effects.py (shadow_transmittance, shadow_volume).
+// Twin: glvol/reference/lib/shadows.py:shadow_transmittance, light_transmittance.
 
 #include "lib/effects.glsl"
 #include "lib/clipping.glsl"

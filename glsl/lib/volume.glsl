@@ -1,7 +1,7 @@
 #ifndef GLVOL_LIB_VOLUME
 #define GLVOL_LIB_VOLUME
-// Reconstruction of the scalar field at a texture coordinate.  Twin:
-// glvol/reference.py (sample_volume).  Values are texel units; the transfer
+// Reconstruction of the scalar field at a texture coordinate.
+// Twin: glvol/reference/lib/volume.py:sample_volume.  Values are texel units; the transfer
 // function lookup maps them to data units.
 
 uniform sampler3D u_volume;

@@ -1,6 +1,7 @@
 // Mode average: the length-weighted mean of the sampled values, mapped
 // through the TF as rgb = c * a, alpha = a.  Depth: where the running mean's
-// opacity first reaches 0.5.  Twin: reference.py (average_step).
+// opacity first reaches 0.5.
+// Twin: glvol/reference/modes/average.py:mode_begin, mode_step, mode_end.
 
 struct ModeState {
     float weighted_sum;

@@ -1,4 +1,5 @@
-// Mode dvr: emission-absorption, front to back.  Twin: reference.py (dvr_step).
+// Mode dvr: emission-absorption, front to back.
+// Twin: glvol/reference/modes/dvr.py:mode_begin, mode_step, mode_end.
 // The table's alpha is already corrected for a full step dt; a partial piece
 // of length dti gets 1 - (1 - alpha)^(dti/dt), the same correction.
 //

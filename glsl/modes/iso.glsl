@@ -1,5 +1,5 @@
 // Mode iso: surfaces where the field crosses one of the [[iso]] values.
-// Twin: glvol/reference_iso.py.  See docs/iso.md.
+// Twin: glvol/reference/modes/iso.py:mode_step, iso_refine, secant_point.  See docs/iso.md.
 //
 // Consecutive samples (piece midpoints of the global grid) bracket a
 // crossing of iso value k when (v >= iso_k) differs between them.  The

@@ -1,6 +1,6 @@
 // Modes mip / minip: the max / min of the sampled values, mapped through the
 // TF as rgb = c * a, alpha = a.  Depth: where the running extreme's opacity
-// first reaches 0.5.  Twin: reference.py (extreme_step).
+// first reaches 0.5.  Twin: glvol/reference/modes/mip.py:mode_begin, mode_step, mode_end.
 
 struct ModeState {
     float value;
