@@ -137,7 +137,10 @@ def render_outputs(
 
 def finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,
            normal: np.ndarray | None = None) -> ReferenceOutput:
-    """The background (composited last) and the (H, W) shapes of ``main()``'s outputs."""
+    """The background (composited last) and the (H, W) shapes of the outputs.
+
+    Twin: glsl/raycast.frag:main (after mode_end).
+    """
     settings = scene.render
     width, height = settings.width, settings.height
     if settings.background is not None:

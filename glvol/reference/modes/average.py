@@ -30,6 +30,7 @@ def mode_begin(scene: Scene, rays: Rays, sample: Sampler) -> ModeState:
 
 
 def sample_position(state: ModeState, pieces: Pieces) -> np.ndarray:
+    """Each piece's midpoint.  Twin: glsl/raycast.frag:march_piece."""
     return pieces.midpoint
 
 

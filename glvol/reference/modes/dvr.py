@@ -70,7 +70,10 @@ def mode_begin(scene: Scene, rays: Rays, sample: Sampler) -> ModeState:
 
 
 def sample_position(state: ModeState, pieces: Pieces) -> np.ndarray:
-    """The midpoint; with pre-integration the back end (the front is the value at sa)."""
+    """The midpoint; with pre-integration the back end (the front is the value at sa).
+
+    Twin: glsl/raycast.frag:march_piece.
+    """
     return pieces.sb if state.preint_table is not None else pieces.midpoint
 
 
