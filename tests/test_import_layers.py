@@ -168,3 +168,16 @@ def test_the_checker_finds_a_circle(monkeypatch):
     monkeypatch.setitem(GRAPH, "glvol.scene", GRAPH["glvol.scene"] | {"glvol.constants"})
     cycle = find_cycle()
     assert cycle is not None and cycle[0] == cycle[-1]
+
+
+@pytest.mark.parametrize("name", [n for n in MODULES if in_layer(n, ("glvol.reference.lib",))])
+def test_reference_lib_is_below_the_march_and_the_modes(name):
+    # glvol.reference.lib mirrors glsl/lib: it needs nothing of the march, the modes or raycast
+    above = sorted(m for m in reachable(name) if in_layer(m, ("glvol.reference",))
+                   and not in_layer(m, ("glvol.reference.lib",)))
+    assert not above, f"{name} reaches {above}"
+
+
+@pytest.mark.parametrize("name", [n for n in MODULES if in_layer(n, ("glvol.reference.modes",))])
+def test_reference_modes_do_not_reach_raycast(name):
+    assert "glvol.reference.raycast" not in reachable(name)
