@@ -46,6 +46,17 @@ def _build_parser() -> argparse.ArgumentParser:
     view.add_argument("--screenshot", type=Path, default=None, help="save the last frame (PNG)")
     view.add_argument("--events", type=Path, default=None, help="scripted input events (JSON)")
 
+    tune = sub.add_parser("tune", help="the fastest settings that render a scene within an error budget")
+    tune.add_argument("scene", type=Path, help="scene file (TOML)")
+    tune.add_argument("--max-error", type=float, required=True, help="error budget in the metric's units")
+    tune.add_argument("--metric", default="rmse", choices=("rmse", "max", "p99", "flip"))
+    tune.add_argument("-o", "--output", type=Path, required=True, help="the tuned scene file to write (.toml)")
+    tune.add_argument("--plot", type=Path, default=None, help="also plot the Pareto front (PNG, needs matplotlib)")
+    tune.add_argument("--csv", type=Path, default=None, help="also write every searched setting as CSV")
+    tune.add_argument("--preview", type=int, default=None, help="preview size: longest side in pixels (160)")
+    tune.add_argument("--quick", action="store_true", help="a small grid, for smoke tests")
+    tune.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
+
     bench = sub.add_parser("bench", help="benchmarks (print a table, write CSV)")
     bench.add_argument("suite", help="which benchmark: render, ...")
     bench.add_argument("--out", type=Path, default=Path("bench-out"), help="output folder")
@@ -115,6 +126,34 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return viewer.run(args.scene, frames=args.frames, screenshot=args.screenshot, events=args.events)
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from . import tune
+    from .bench.common import format_table, write_csv
+    from .renderer import Renderer
+    from .scene import Scene
+
+    if args.output.suffix.lower() != ".toml":
+        raise GlvolError(f"{args.output}: the tuned scene must be a .toml file")
+    scene = Scene.load(args.scene)
+    side = tune.PREVIEW_SIDE if args.preview is None else args.preview
+    if not 8 <= side <= 4096:
+        raise GlvolError(f"--preview: expected a side of 8..4096 pixels, got {side}")
+    with Renderer(args.backend) as renderer:
+        result = tune.tune(renderer, scene, max_error=args.max_error, metric=args.metric, quick=args.quick,
+                           preview_side=side)
+    print(format_table(result.table()))
+    for line in tune.describe(result):
+        print(line)
+    tune.tuned_scene(scene, result).save(args.output)
+    print(f"wrote {args.output}")
+    if args.csv is not None:
+        write_csv(args.csv, [{"setting": s.label, "preview_ms": s.ms, **dict(s.errors)} for s in result.settings])
+    if args.plot is not None:
+        tune.plot(result, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -125,7 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``glvol`` command; returns the exit code."""
     try:
         args = _build_parser().parse_args(argv)
-        command = {"render": _cmd_render, "view": _cmd_view, "bench": _cmd_bench}[args.command]
+        command = {"render": _cmd_render, "view": _cmd_view, "tune": _cmd_tune, "bench": _cmd_bench}[args.command]
         return command(args)
     except ShaderError as exc:  # a bug in glsl/, not user input: keep the numbered source
         print(f"glvol: error: {exc}", file=sys.stderr)

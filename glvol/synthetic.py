@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-NAMES = ("sphere", "marschner_lobb", "blobs", "scattered")
-DEFAULT_SIZE = {"sphere": 64, "marschner_lobb": 41, "blobs": 64, "scattered": 128}
+NAMES = ("sphere", "marschner_lobb", "blobs", "scattered", "ct_head")
+DEFAULT_SIZE = {"sphere": 64, "marschner_lobb": 41, "blobs": 64, "scattered": 128, "ct_head": 96}
 
 ML_FM = 6.0
 ML_ALPHA = 0.25
@@ -102,8 +102,49 @@ def scattered(n: int = 64, count: int | None = None, radius: float = 1.0, seed: 
     return out
 
 
+def _ellipsoid_depth(x: np.ndarray, y: np.ndarray, z: np.ndarray, radii: tuple[float, float, float]) -> np.ndarray:
+    """Approximate signed distance (voxels, positive inside) to an axis-aligned ellipsoid."""
+    rx, ry, rz = radii
+    q = np.sqrt((x / rx) ** 2 + (y / ry) ** 2 + (z / rz) ** 2)
+    return (1.0 - q) * min(radii)
+
+
+def ct_head(n: int = 96) -> np.ndarray:
+    """A CT-like head in Hounsfield units (int16): air, scalp, skull shell, brain, ventricles.
+
+    Air -1000 around an ellipsoidal head (radii 0.42 n, 0.46 n, 0.40 n along
+    x, y, z); 4 % of the radius of soft tissue (+40 HU) over a skull shell
+    (+1000 HU, 10 % of the radius thick), brain (+30 HU) inside it and two fluid-filled
+    ventricles (+5 HU).  Boundaries are blended over one voxel (a partial-volume
+    edge, as a scanner's point spread gives), so the field is band-limited
+    enough that trilinear sampling converges.
+    """
+    c = cell_centres(n)
+    z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    outer = (0.42 * n, 0.46 * n, 0.40 * n)
+    r = min(outer)
+
+    def inside(depth: np.ndarray) -> np.ndarray:
+        return np.clip(depth + 0.5, 0.0, 1.0)
+
+    head = inside(_ellipsoid_depth(x, y, z, outer))
+    skull_out = inside(_ellipsoid_depth(x, y, z, outer) - 0.04 * r)
+    skull_in = inside(_ellipsoid_depth(x, y, z, outer) - 0.14 * r)
+    ventricles = np.zeros_like(x)
+    for side in (-1.0, 1.0):
+        centre = (side * 0.09 * n, 0.02 * n, 0.05 * n)
+        ventricles = np.maximum(ventricles, inside(_ellipsoid_depth(
+            x - centre[0], y - centre[1], z - centre[2], (0.05 * n, 0.14 * n, 0.06 * n))))
+    hu = -1000.0 + head * 1040.0                 # air -> soft tissue (+40)
+    hu += skull_out * (1000.0 - 40.0)            # soft tissue -> bone (+1000)
+    hu += skull_in * (30.0 - 1000.0)             # bone -> brain (+30)
+    hu += ventricles * skull_in * (5.0 - 30.0)   # brain -> fluid (+5)
+    return np.round(hu).astype(np.int16)
+
+
 def make(name: str, size: int | None = None) -> np.ndarray:
     """Build the synthetic volume ``name`` at ``size^3`` (default per volume)."""
     n = DEFAULT_SIZE[name] if size is None else size
-    makers = {"sphere": sphere, "marschner_lobb": marschner_lobb, "blobs": blobs, "scattered": scattered}
+    makers = {"sphere": sphere, "marschner_lobb": marschner_lobb, "blobs": blobs, "scattered": scattered,
+              "ct_head": ct_head}
     return makers[name](n)
