@@ -298,7 +298,13 @@ def _fastest_skipping(renderer: Any, preview: Scene, chosen: Setting, repeats: i
     if preview.render.mode == "average":
         return chosen
     base = preview.with_render(**dict(chosen.changes))
-    kinds = {k: base.with_render(skipping=k) for k in ("auto", "none", "proxy", "hierarchy", "segments")}
+    kinds = {}
+    for kind in ("auto", "none", "proxy", "hierarchy", "segments"):
+        try:
+            renderer.render(base.with_render(skipping=kind))
+        except UnsupportedError:  # e.g. pre-integration pairs samples across a skipped gap
+            continue
+        kinds[kind] = base.with_render(skipping=kind)
     times = time_interleaved({k: (lambda s=s: renderer.render(s)) for k, s in kinds.items()}, renderer.ctx,
                              warmup=1, repeats=repeats)
     kind = min(times, key=times.get)
