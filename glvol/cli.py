@@ -51,7 +51,15 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=Path("bench-out"), help="output folder")
     bench.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for smoke tests")
+    sub.add_parser("presets", help="list the transfer-function presets and the data each suits")
     return parser
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    from . import presets
+
+    print(presets.describe())
+    return 0
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -125,7 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``glvol`` command; returns the exit code."""
     try:
         args = _build_parser().parse_args(argv)
-        command = {"render": _cmd_render, "view": _cmd_view, "bench": _cmd_bench}[args.command]
+        command = {"render": _cmd_render, "view": _cmd_view, "bench": _cmd_bench,
+                   "presets": _cmd_presets}[args.command]
         return command(args)
     except ShaderError as exc:  # a bug in glsl/, not user input: keep the numbered source
         print(f"glvol: error: {exc}", file=sys.stderr)

@@ -23,7 +23,7 @@ from . import synthetic
 from .camera import PROJECTIONS, Camera
 from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS
 from .errors import GlvolError, SceneError
-from .transfer import TransferFunction, validate_points
+from .transfer import TransferFunction, validate_points, window_points
 from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
@@ -488,22 +488,15 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         raise SceneError("[volume]: required table is missing")
     volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir)
 
-    transfer = None
+    render_doc = doc.get("render", {})
+    mode = render_doc.get("mode", "dvr") if isinstance(render_doc, dict) else "dvr"
+    transfer, hints = None, {}
     if "transfer" in doc:
-        t = _Table(doc["transfer"], "[transfer]")
-        points = t.array("points", _REQUIRED)
-        for index, p in enumerate(points):
-            if not isinstance(p, list) or not all(_is_num(x) for x in p):
-                raise SceneError(f"[transfer] points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
-        points = tuple(tuple(float(x) for x in p) for p in points)
-        validate_points(points, "[transfer] points")
-        ref = t.number("reference_step", 1.0)
-        if ref <= 0:
-            raise SceneError(f"[transfer] reference_step: expected a number > 0 (voxels), got {ref}")
-        t.done()
-        transfer = TransferFunction(points, reference_step=ref)
+        transfer, hints = _load_transfer(_Table(doc["transfer"], "[transfer]"), volume, mode)
 
-    r = _Table(doc.get("render", {}), "[render]")
+    r = _Table(render_doc, "[render]")
+    if mode == "dvr" and isinstance(render_doc, dict):  # a preset's render hints; explicit keys win
+        r = _Table({**{k: v for k, v in hints.items() if k not in render_doc}, **render_doc}, "[render]")
     background = r.array("background")
     aov = r.array("aov")
     render = RenderSettings(
@@ -599,6 +592,53 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
         crop=crop, source=source, path=path,
     )
+
+
+def _load_transfer(t: _Table, volume: Volume, mode: Any) -> tuple[TransferFunction, dict[str, Any]]:
+    """``[transfer]``: exactly one of ``points``, ``preset``, ``window``; returns the
+    TF and the preset's ``[render]`` hints (empty for points and window)."""
+    from . import presets
+
+    given = [k for k in ("points", "preset", "window") if t.has(k)]
+    if len(given) != 1:
+        raise SceneError(
+            "[transfer]: give exactly one of points, preset or window"
+            + (f", got {' and '.join(given)}" if given else "")
+        )
+    ref = t.number("reference_step", 1.0)
+    if ref <= 0:
+        raise SceneError(f"[transfer] reference_step: expected a number > 0 (voxels), got {ref}")
+    hints: dict[str, Any] = {}
+    if given[0] == "points":
+        points = t.array("points", _REQUIRED)
+        for index, p in enumerate(points):
+            if not isinstance(p, list) or not all(_is_num(x) for x in p):
+                raise SceneError(f"[transfer] points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
+        points = tuple(tuple(float(x) for x in p) for p in points)
+        validate_points(points, "[transfer] points")
+    elif given[0] == "preset":
+        name = t.string("preset")
+        _choice("[transfer] preset", name, presets.NAMES)
+        chosen = presets.get(name)
+        value_range = t.array("range")
+        if value_range is not None:
+            if not chosen.relative:
+                raise SceneError(f"[transfer] range: only for MRI / ramp presets; {name!r} is in HU")
+            if len(value_range) != 2 or not all(_is_num(x) and math.isfinite(x) for x in value_range) \
+                    or not value_range[0] < value_range[1]:
+                raise SceneError(f"[transfer] range: expected [lo, hi] numbers with lo < hi, got {value_range!r}")
+            value_range = (float(value_range[0]), float(value_range[1]))
+        points = chosen.transfer(volume, value_range).points
+        hints = dict(chosen.render)
+    else:
+        window = t.array("window")
+        if len(window) != 2 or not all(_is_num(x) and math.isfinite(x) for x in window) or not window[1] > 0:
+            raise SceneError(f"[transfer] window: expected [level, width] numbers with width > 0, got {window!r}")
+        points = window_points(float(window[0]), float(window[1]), "ramp" if mode == "dvr" else "opaque")
+    if given[0] != "preset" and t.has("range"):
+        raise SceneError("[transfer] range: only with preset")
+    t.done()
+    return TransferFunction(points, reference_step=ref), hints
 
 
 def _resolve(base_dir: Path, value: str) -> Path:

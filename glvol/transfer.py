@@ -178,3 +178,42 @@ def validate_points(points: tuple, where: str) -> None:
         for name, c in zip("rgba", rgba, strict=True):
             if not (0.0 <= c <= 1.0):
                 raise SceneError(f"{where}: points[{index}] {name} must be in [0, 1], got {c}")
+
+
+# --------------------------------------------------------------------------- window / level
+
+WINDOW_POINTS = 257  # control points of a window ramp: sRGB decode is smooth enough at 1/256 steps
+
+
+def srgb_to_linear(x: np.ndarray) -> np.ndarray:
+    """Inverse of the sRGB transfer curve (IEC 61966-2-1), for display values in [0, 1]."""
+    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4))
+
+
+def window_value(values: np.ndarray, level: float, width: float) -> np.ndarray:
+    """The radiology window: ``clamp((v - (level - width/2)) / width, 0, 1)`` (display value)."""
+    v = np.asarray(values, dtype=np.float64)
+    return np.clip((v - (level - 0.5 * width)) / width, 0.0, 1.0)
+
+
+def window_points(level: float, width: float, opacity: str = "opaque") -> tuple[tuple[float, ...], ...]:
+    """Control points of a grey window TF whose PNG grey is ``round(255 * window(v))``.
+
+    The PNG writer sRGB-encodes linear colour, so the TF's colour is the
+    sRGB *decoding* of the window value, sampled at :data:`WINDOW_POINTS`
+    values across ``[level - width/2, level + width/2]`` (the TF is constant
+    beyond).  ``opacity = "opaque"`` gives ``a = 1`` everywhere (mip, minip,
+    average: the pixel is the classified value itself); ``"ramp"`` gives
+    ``a = window(v)`` (dvr: below the window is transparent).
+    """
+    if not (np.isfinite(level) and np.isfinite(width) and width > 0):
+        raise SceneError(f"[transfer] window: expected [level, width] with width > 0, got [{level}, {width}]")
+    lo = level - 0.5 * width
+    fractions = np.linspace(0.0, 1.0, WINDOW_POINTS)
+    grey = srgb_to_linear(fractions)
+    alpha = np.ones_like(fractions) if opacity == "opaque" else fractions
+    return tuple(
+        (float(lo + f * width), float(g), float(g), float(g), float(a))
+        for f, g, a in zip(fractions, grey, alpha, strict=True)
+    )
