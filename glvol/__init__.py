@@ -7,7 +7,9 @@
 >>> ref = glvol.reference.render(scene)
 """
 
-from . import reference, synthetic
+import logging
+
+from . import io, reference, synthetic
 from .camera import Camera
 from .context import create_context
 from .errors import ContextError, GlvolError, SceneError, ShaderError, UnsupportedError, VolumeError
@@ -18,10 +20,11 @@ from .transfer import TransferFunction
 from .volume import Volume
 
 __version__ = "0.1.0"
+logging.getLogger("glvol").addHandler(logging.NullHandler())  # quiet unless the caller configures logging
 
 __all__ = [
     "Camera", "ClipPlane", "ContextError", "Features", "GlvolError", "IsoSurface", "Light",
     "MeshSpec", "RenderOutput", "RenderSettings", "Renderer", "Scene", "SceneError",
     "ShaderError", "TransferFunction", "UnsupportedError", "Volume", "VolumeError",
-    "create_context", "features_for", "reference", "synthetic",
+    "create_context", "features_for", "io", "reference", "synthetic",
 ]

@@ -7,6 +7,7 @@ stderr for bad input (scene, files, flags).
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -129,13 +130,35 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return bench.run(args.suite, out=args.out, backend=args.backend, quick=args.quick)
 
 
+class _Notes(logging.Handler):
+    """Collects the package's log warnings (what a reader assumed) during one command;
+    :meth:`flush_to_stderr` prints them as ``glvol: note: ...`` lines.  A failed
+    command drops them, so its error stays the only line."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append("glvol: note: " + " | ".join(record.getMessage().splitlines()))
+
+    def flush_to_stderr(self) -> None:
+        for line in self.lines:
+            print(line, file=sys.stderr)
+        self.lines.clear()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``glvol`` command; returns the exit code."""
+    notes = _Notes()
+    logging.getLogger("glvol").addHandler(notes)  # for this command only: the API stays quiet
     try:
         args = _build_parser().parse_args(argv)
         command = {"render": _cmd_render, "view": _cmd_view, "bench": _cmd_bench,
                    "presets": _cmd_presets}[args.command]
-        return command(args)
+        code = command(args)
+        notes.flush_to_stderr()
+        return code
     except ShaderError as exc:  # a bug in glsl/, not user input: keep the numbered source
         print(f"glvol: error: {exc}", file=sys.stderr)
         return 2
@@ -147,6 +170,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    finally:
+        logging.getLogger("glvol").removeHandler(notes)
 
 
 if __name__ == "__main__":

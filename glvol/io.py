@@ -96,9 +96,9 @@ def read_volume(
     if not path.is_file():
         raise VolumeError(f"{path}: volume file not found")
     name = path.name.lower()
-    is_raw = name.endswith(".raw")
+    is_raw = name.endswith(".raw") or (shape is not None and not name.endswith(KNOWN_EXTENSIONS))
     if (shape is not None or dtype is not None) and not is_raw:
-        raise SceneError(f"{path}: shape/dtype are only for .raw files")
+        raise SceneError(f"{path}: shape/dtype are only for .raw files (and files under an extension no format uses)")
     oriented = name.endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".dcm"))
     if oblique not in OBLIQUE_POLICIES:
         raise SceneError(f"{path}: oblique: expected 'error' or 'nearest', got {oblique!r}")
@@ -120,6 +120,14 @@ def read_volume(
         f"{path}: unknown volume format (expected .npy, .raw, .nrrd, .nhdr, .nii, .nii.gz, .tif, .tiff, "
         ".dcm or a DICOM folder)"
     )
+
+
+KNOWN_EXTENSIONS = (".npy", ".nrrd", ".nhdr", ".nii", ".nii.gz", ".tif", ".tiff", ".dcm")
+
+
+def carries_orientation(path: Path) -> bool:
+    """Whether the file (or folder: a DICOM series) has its own orientation."""
+    return Path(path).is_dir() or Path(path).name.lower().endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".dcm"))
 
 
 def _read_npy(path: Path) -> np.ndarray:

@@ -8,6 +8,7 @@ file and the key; nothing is silently defaulted or clamped.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import numbers
 import os
@@ -34,6 +35,7 @@ AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
+_log = logging.getLogger("glvol")  # the package adds a NullHandler; the CLI prints to stderr
 
 
 @dataclass(frozen=True)
@@ -227,6 +229,7 @@ class VolumeSource:
     size: int | None = None
     options: tuple[tuple[str, Any], ...] = ()
     nonfinite: str = "error"
+    orientation: str | None = None  # [volume] orientation of a bare array
 
 
 @dataclass(frozen=True)
@@ -670,12 +673,52 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
     file_path = _resolve(base_dir, v.string("path"))
     options = io.read_options_from_table(v)
+    orientation = v.string("orientation")
     v.done()
+    oriented = io.carries_orientation(file_path)
+    if orientation is not None:
+        if oriented:
+            raise SceneError(f"[volume] orientation: {file_path.name} carries its own orientation; "
+                             "the key is for .npy, raw and TIFF files")
+        axes = orientation_axes(orientation)
     data, file_spacing = io.read_volume(file_path, **options)
+    if orientation is not None:
+        data, _ = io.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
+    assumed = []
+    if not oriented and orientation is None:
+        assumed.append('orientation = "RAS" (index i -> +x right, j -> +y anterior, k -> +z superior)')
+    if spacing_t is None and file_spacing is None:
+        assumed.append("spacing = [1, 1, 1]")
     vol = Volume(
         data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
     )
-    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite)
+    if assumed:  # said once the volume is known good, so an error is the only line
+        _log.warning("%s: the file has no %s; assumed %s (set them in [volume])", file_path.name,
+                     " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed))
+    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite,
+                             orientation=orientation)
+
+
+_ORIENTATION_LETTERS = {"R": (0, 1.0), "L": (0, -1.0), "A": (1, 1.0), "P": (1, -1.0), "S": (2, 1.0), "I": (2, -1.0)}
+
+
+def orientation_axes(orientation: Any) -> np.ndarray:
+    """``[volume] orientation``: three letters, the (RAS world) direction index
+    axes i, j, k of ``data[k, j, i]`` point to, e.g. ``"LPS"`` (i -> left,
+    j -> posterior, k -> superior).  Returns the 3x3 matrix whose column n is
+    the unit world vector of index axis n."""
+    letters = orientation.upper() if isinstance(orientation, str) else None
+    if letters is None or len(letters) != 3 or any(c not in _ORIENTATION_LETTERS for c in letters) \
+            or len({_ORIENTATION_LETTERS[c][0] for c in letters}) != 3:
+        raise SceneError(
+            "[volume] orientation: expected three letters, one of R/L, one of A/P and one of S/I "
+            f"(the directions of index axes i, j, k), got {orientation!r}"
+        )
+    axes = np.zeros((3, 3))
+    for n, c in enumerate(letters):
+        world, sign = _ORIENTATION_LETTERS[c]
+        axes[world, n] = sign
+    return axes
 
 
 
@@ -737,6 +780,8 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
             written = str(volume_path)
         volume.append(("path", written))
         volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
+    if source.orientation is not None:
+        volume.append(("orientation", source.orientation))
     volume.append(("spacing", list(scene.volume.spacing)))
     if source.nonfinite != "error":
         volume.append(("nonfinite", source.nonfinite))

@@ -235,21 +235,20 @@ def test_resize_pan_and_reset(display, tmp_path, renderer, output_dir):
 
 @pytest.mark.gl
 def test_modes_presets_and_unsupported_settings_keep_running(display, tmp_path, renderer, output_dir):
-    events = [
-        {"frame": 1, "type": "key", "key": "L"},   # shading: rendered, or undone with a message
-        {"frame": 2, "type": "key", "key": "T"},   # next TF preset (ramp over the data range)
-        {"frame": 3, "type": "key", "key": "T"},   # mri-head
-        {"frame": 4, "type": "key", "key": "T"},   # ct-bone
-        {"frame": 5, "type": "key", "key": "T"},   # ct-soft-tissue
-        {"frame": 6, "type": "key", "key": "T"},   # ct-skin
-        {"frame": 7, "type": "key", "key": "T"},   # back to the scene's own TF
-        {"frame": 8, "type": "key", "key": "K"},   # skipping auto -> none
-        {"frame": 9, "type": "key", "key": "2"},   # mip
-        {"frame": 10, "type": "key", "key": "M"},  # minip -> average with the next M
-        {"frame": 11, "type": "key", "key": "M"},
-        {"frame": 12, "type": "key", "key": "5"},  # iso: rendered, or undone with a message
+    from glvol import presets
+
+    cycle = len(presets.NAMES) + 1  # every preset, then back to the scene's own TF
+    events = [{"frame": 1, "type": "key", "key": "L"}]  # shading: rendered, or undone with a message
+    events += [{"frame": 2 + n, "type": "key", "key": "T"} for n in range(cycle)]
+    f = 2 + cycle
+    events += [
+        {"frame": f, "type": "key", "key": "K"},       # skipping auto -> none
+        {"frame": f + 1, "type": "key", "key": "2"},   # mip
+        {"frame": f + 2, "type": "key", "key": "M"},   # minip -> average with the next M
+        {"frame": f + 3, "type": "key", "key": "M"},
+        {"frame": f + 4, "type": "key", "key": "5"},   # iso: rendered, or undone with a message
     ]
-    shot, stdout = _view(display, tmp_path, events, frames=16)
+    shot, stdout = _view(display, tmp_path, events, frames=f + 8)
     title = stdout.split("title: ", 1)[1]
     assert "skip none" in title
     assert "tf scene" in title
