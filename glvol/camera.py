@@ -176,3 +176,81 @@ def intersect_box(
             s1 = np.minimum(s1, hi)
             hit &= ~(zero & (np.abs(o) > h))
     return hit, s0, s1
+
+
+# --------------------------------------------------------------------------- named views, fit
+
+# view name -> (direction from the target to the eye, up), in RAS+ world axes
+# (x -> patient's right, y -> anterior, z -> superior).
+VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "anterior": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),    # facing the patient: their right on image left
+    "posterior": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+    "left": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),       # left lateral: the face on image left
+    "right": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "superior": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),    # from above, anterior at the top
+    "inferior": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),   # from the feet (radiological axial)
+}
+DEFAULT_VIEW = "anterior"
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
+    """Rodrigues rotation of ``v`` about unit ``axis`` (right-hand rule)."""
+    a = np.radians(degrees)
+    return v * np.cos(a) + np.cross(axis, v) * np.sin(a) + axis * (axis @ v) * (1 - np.cos(a))
+
+
+def fit_camera(
+    extent: tuple[float, float, float],
+    aspect: float = 1.0,
+    *,
+    view: str = DEFAULT_VIEW,
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    distance: float | None = None,
+    zoom: float = 1.0,
+    azimuth: float = 0.0,
+    elevation: float = 0.0,
+    projection: str = "perspective",
+    fov: float = 30.0,
+) -> Camera:
+    """A camera on a named RAS view that frames a box of ``extent`` (world units).
+
+    The eye looks at ``target`` from the view's direction, turned by
+    ``azimuth`` degrees about the view's up axis (right-hand rule: from
+    ``anterior``, +90 is ``left``) and raised by ``elevation`` degrees toward
+    up (|elevation| < 90).  ``distance`` defaults to the one at which the
+    sphere about ``target`` through the box's farthest corner (radius
+    ``|extent| / 2`` for the centre) just fits the narrower of the vertical
+    and horizontal field of view; orthographic cameras get ``ortho_height`` = the sphere's
+    diameter over ``min(1, aspect)`` instead.  ``zoom`` divides the distance
+    (perspective) or the ortho height (orthographic).
+    """
+    if view not in VIEWS:
+        raise SceneError(f"[camera] view: expected one of {', '.join(map(repr, VIEWS))}, got {view!r}")
+    for name, value in (("zoom", zoom), ("azimuth", azimuth), ("elevation", elevation)):
+        if not np.isfinite(value):
+            raise SceneError(f"[camera] {name}: expected a finite number, got {value!r}")
+    if not zoom > 0:
+        raise SceneError(f"[camera] zoom: expected a number > 0, got {zoom!r}")
+    if not -90.0 < elevation < 90.0:
+        raise SceneError(f"[camera] elevation: expected -90 < elevation < 90 degrees, got {elevation!r}")
+    if distance is not None and not (np.isfinite(distance) and distance > 0):
+        raise SceneError(f"[camera] distance: expected a number > 0 (world units), got {distance!r}")
+    if not (0.0 < fov < 180.0):
+        raise SceneError(f"[camera] fov: expected 0 < fov < 180 degrees, got {fov}")
+    back, up = (np.asarray(x, dtype=np.float64) for x in VIEWS[view])
+    back = _rotate(back, up, azimuth)
+    side = np.cross(back, up)  # rotating about it raises back toward up
+    back = _rotate(back, side / np.linalg.norm(side), elevation)
+    radius = float(np.linalg.norm(np.abs(np.asarray(target, dtype=np.float64)) + 0.5 * np.asarray(extent)))
+    half = np.radians(fov) / 2.0
+    fit_half = min(half, float(np.arctan(aspect * np.tan(half))))
+    if distance is None:
+        distance = radius / np.sin(fit_half)
+    ortho_height = 2.0 * radius / min(1.0, aspect) / zoom
+    if projection == "perspective":
+        distance = distance / zoom
+    eye = np.asarray(target, dtype=np.float64) + distance * back
+    if projection == "orthographic":
+        return Camera(eye=tuple(eye), target=tuple(target), up=tuple(up), projection=projection,
+                      ortho_height=ortho_height)
+    return Camera(eye=tuple(eye), target=tuple(target), up=tuple(up), projection=projection, fov=fov)

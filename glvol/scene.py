@@ -530,24 +530,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     )
     r.done()
 
-    c = _Table(doc.get("camera", {}), "[camera]")
-    projection = c.string("projection", "perspective")
-    _choice("[camera] projection", projection, PROJECTIONS)
-    if projection == "perspective" and c.has("ortho_height"):
-        raise SceneError("[camera] ortho_height: only for projection = \"orthographic\"")
-    if projection == "orthographic" and c.has("fov"):
-        raise SceneError("[camera] fov: only for projection = \"perspective\"")
-    cam_kwargs = _kwargs(
-        eye=_vec3("[camera] eye", c.array("eye")) if c.has("eye") else None,
-        target=_vec3("[camera] target", c.array("target")) if c.has("target") else None,
-        up=_vec3("[camera] up", c.array("up")) if c.has("up") else None,
-        fov=c.number("fov"),
-        ortho_height=c.number("ortho_height"),
-    )
-    if projection == "orthographic" and "ortho_height" not in cam_kwargs:
-        raise SceneError("[camera] ortho_height: required for projection = \"orthographic\"")
-    c.done()
-    camera = Camera(projection=projection, **cam_kwargs)
+    camera = _load_camera(_Table(doc.get("camera", {}), "[camera]"), volume, render)
 
     isos = []
     for t in _entries(doc, "iso"):
@@ -595,6 +578,53 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
         crop=crop, source=source, path=path,
     )
+
+
+_VIEW_KEYS = ("view", "distance", "zoom", "azimuth", "elevation")
+
+
+def _load_camera(c: _Table, volume: Volume, render: RenderSettings) -> Camera:
+    """``[camera]``: an explicit ``eye`` (with ``target``, ``up``), or without
+    ``eye`` a named RAS view fitted to the volume (:func:`~glvol.camera.fit_camera`)."""
+    from .camera import VIEWS, fit_camera
+
+    projection = c.string("projection", "perspective")
+    _choice("[camera] projection", projection, PROJECTIONS)
+    if projection == "perspective" and c.has("ortho_height"):
+        raise SceneError("[camera] ortho_height: only for projection = \"orthographic\"")
+    if projection == "orthographic" and c.has("fov"):
+        raise SceneError("[camera] fov: only for projection = \"perspective\"")
+    target = _vec3("[camera] target", c.array("target")) if c.has("target") else None
+    if not c.has("eye"):
+        if c.has("up"):
+            raise SceneError("[camera] up: only with eye (a view sets up)")
+        view = c.string("view", "anterior")
+        _choice("[camera] view", view, tuple(VIEWS))
+        fitted = fit_camera(
+            volume.extent, render.width / render.height, view=view,
+            target=target or (0.0, 0.0, 0.0), distance=c.number("distance"), zoom=c.number("zoom", 1.0),
+            azimuth=c.number("azimuth", 0.0), elevation=c.number("elevation", 0.0),
+            projection=projection, fov=c.number("fov", 30.0),
+        )
+        ortho_height = c.number("ortho_height")
+        c.done()
+        if ortho_height is not None:
+            fitted = dataclasses.replace(fitted, ortho_height=ortho_height / c.data.get("zoom", 1.0))
+        return fitted
+    given = [k for k in _VIEW_KEYS if c.has(k)]
+    if given:
+        raise SceneError(f"[camera] {given[0]}: only without eye (a named view places the eye)")
+    cam_kwargs = _kwargs(
+        eye=_vec3("[camera] eye", c.array("eye")),
+        target=target,
+        up=_vec3("[camera] up", c.array("up")) if c.has("up") else None,
+        fov=c.number("fov"),
+        ortho_height=c.number("ortho_height"),
+    )
+    if projection == "orthographic" and "ortho_height" not in cam_kwargs:
+        raise SceneError("[camera] ortho_height: required for projection = \"orthographic\" with an eye")
+    c.done()
+    return Camera(projection=projection, **cam_kwargs)
 
 
 def _load_transfer(t: _Table, volume: Volume, mode: Any) -> tuple[TransferFunction, dict[str, Any]]:

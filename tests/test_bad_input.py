@@ -126,7 +126,7 @@ FIELD_CASES = [
     ("camera", 'target = ["a", 0, 0]', "[camera] target"),
     ("camera", 'projection = "fisheye"', "[camera] projection"),
     ("camera", "ortho_height = 10", "[camera] ortho_height"),
-    ("camera", "zoom = 2", "unknown key 'zoom'"),
+    ("camera", "dolly = 2", "unknown key 'dolly'"),
 ]
 
 

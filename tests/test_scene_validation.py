@@ -41,7 +41,12 @@ def run_cli(capsys, *argv: str) -> tuple[int, str]:
 def test_minimal_scene_loads_with_spec_defaults(tmp_path):
     scene = Scene.load(write(tmp_path, BASE))
     assert scene.render.mode == "dvr" and scene.render.step == 0.5 and scene.render.termination == 0.99
-    assert scene.camera.eye == (0.0, 0.0, 200.0) and scene.camera.fov == 30.0
+    # No [camera]: the anterior view framing the volume (issue 14), not the SPEC's eye (0, 0, 200).
+    from glvol.camera import fit_camera
+
+    aspect = scene.render.width / scene.render.height
+    assert scene.camera == fit_camera(scene.volume.extent, aspect, view="anterior")
+    assert scene.camera.fov == 30.0 and scene.camera.up == (0.0, 0.0, 1.0)
     assert scene.volume.shape == (8, 8, 8)
 
 
@@ -57,7 +62,7 @@ def test_minimal_scene_loads_with_spec_defaults(tmp_path):
         ("[render]\nbackground = [2, 0, 0]\n", "[render] background"),
         ("[camera]\neye = [0, 0, 0]\ntarget = [0, 0, 0]\n", "same point"),
         ("[camera]\nfov = 180\n", "[camera] fov"),
-        ("[camera]\nup = [0, 0, 1]\n", "parallel"),
+        ("[camera]\neye = [0, 0, 200]\nup = [0, 0, 1]\n", "parallel"),
         ("[sky]\ncolor = 1\n", "unknown table [sky]"),
         ("[volume]\nspacing = [1, -1, 1]\n", "[volume] spacing"),
     ],
