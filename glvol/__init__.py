@@ -14,6 +14,7 @@ from .camera import Camera
 from .context import create_context
 from .errors import ContextError, GlvolError, SceneError, ShaderError, UnsupportedError, VolumeError
 from .features import Features, features_for
+from .image import Image, save_image, show
 from .renderer import Renderer, RenderOutput
 from .scene import ClipPlane, IsoSurface, Light, MeshSpec, RenderSettings, Scene
 from .transfer import TransferFunction
@@ -23,8 +24,8 @@ __version__ = "0.1.0"
 logging.getLogger("glvol").addHandler(logging.NullHandler())  # quiet unless the caller configures logging
 
 __all__ = [
-    "Camera", "ClipPlane", "ContextError", "Features", "GlvolError", "IsoSurface", "Light",
+    "Camera", "ClipPlane", "ContextError", "Features", "GlvolError", "Image", "IsoSurface", "Light",
     "MeshSpec", "RenderOutput", "RenderSettings", "Renderer", "Scene", "SceneError",
     "ShaderError", "TransferFunction", "UnsupportedError", "Volume", "VolumeError",
-    "create_context", "features_for", "io", "reference", "synthetic",
+    "create_context", "features_for", "io", "reference", "save_image", "show", "synthetic",
 ]
