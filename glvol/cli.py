@@ -53,7 +53,33 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for smoke tests")
     sub.add_parser("presets", help="list the transfer-function presets and the data each suits")
+
+    animate = sub.add_parser("animate", help="render a turntable or the scene's [[keyframe]]s to a video or frames")
+    animate.add_argument("scene", type=Path)
+    which = animate.add_mutually_exclusive_group(required=True)
+    which.add_argument("--turntable", type=int, metavar="N", help="N frames turning the camera once about its up axis")
+    which.add_argument("--frames", type=int, metavar="N", help="N frames evenly spaced over the [[keyframe]]s")
+    animate.add_argument("-o", "--output", type=Path, required=True,
+                         help="out.mp4 (video extra), out.gif, or numbered frames such as frames/%%04d.png")
+    animate.add_argument("--fps", type=float, default=24.0, help="frames per second (video; default 24)")
+    animate.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     return parser
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from . import animate
+    from .renderer import Renderer
+    from .scene import Scene
+
+    animate.check_output(args.output)
+    scene = Scene.load(args.scene)
+    count = args.turntable if args.turntable is not None else args.frames
+    if count < 1:
+        raise GlvolError(f"glvol animate: expected N >= 1 frames, got {count}")
+    scenes = animate.turntable(scene, count) if args.turntable is not None else animate.keyframe_scenes(scene, count)
+    with Renderer(args.backend) as renderer:
+        animate.write_frames(args.output, animate.render_animation(scenes, renderer), fps=args.fps)
+    return 0
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:
@@ -155,7 +181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         command = {"render": _cmd_render, "view": _cmd_view, "bench": _cmd_bench,
-                   "presets": _cmd_presets}[args.command]
+                   "presets": _cmd_presets, "animate": _cmd_animate}[args.command]
         code = command(args)
         notes.flush_to_stderr()
         return code

@@ -221,6 +221,46 @@ class MeshSpec:
 
 
 @dataclass(frozen=True)
+class Keyframe:
+    """One ``[[keyframe]]``: the state at ``time`` (seconds) of what it sets; an
+    animation interpolates each property linearly between the keyframes that
+    set it (constant before the first and after the last).
+
+    ``eye``/``target``/``up``: the camera; ``points``: TF control points (every
+    keyframe that sets them has the same count); ``iso``: the first
+    ``[[iso]]`` value; ``clip``: the first ``[[clip]]`` as ``[nx, ny, nz, offset]``.
+    """
+
+    time: float
+    eye: tuple[float, float, float] | None = None
+    target: tuple[float, float, float] | None = None
+    up: tuple[float, float, float] | None = None
+    points: tuple[tuple[float, float, float, float, float], ...] | None = None
+    iso: float | None = None
+    clip: tuple[float, float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not (_is_num(self.time) and math.isfinite(self.time) and self.time >= 0):
+            raise SceneError(f"[[keyframe]] time: expected a finite number >= 0 (seconds), got {self.time!r}")
+        for key in ("eye", "target", "up"):
+            if getattr(self, key) is not None:
+                object.__setattr__(self, key, _vec3(f"[[keyframe]] {key}", getattr(self, key)))
+        if self.up is not None and not any(self.up):
+            raise SceneError("[[keyframe]] up: must not be the zero vector")
+        if self.points is not None:
+            pts = tuple(tuple(float(x) for x in p) for p in self.points)
+            validate_points(pts, "[[keyframe]] points")
+            object.__setattr__(self, "points", pts)
+        if self.iso is not None and not (_is_num(self.iso) and math.isfinite(self.iso)):
+            raise SceneError(f"[[keyframe]] iso: expected a finite number, got {self.iso!r}")
+        if self.clip is not None:
+            c = tuple(self.clip)
+            if len(c) != 4 or not all(_is_num(x) and math.isfinite(x) for x in c) or not any(c[:3]):
+                raise SceneError(f"[[keyframe]] clip: expected [nx, ny, nz, offset] with a non-zero normal, got {c!r}")
+            object.__setattr__(self, "clip", tuple(float(x) for x in c))
+
+
+@dataclass(frozen=True)
 class VolumeSource:
     """Where a scene's volume came from (kept so a scene can be saved again)."""
 
@@ -261,6 +301,7 @@ class Scene:
     crop: CropBox | None = None
     source: VolumeSource | None = None
     path: Path | None = None
+    keyframes: tuple[Keyframe, ...] = ()  # [[keyframe]]: only animations (glvol animate) use them
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
@@ -274,6 +315,7 @@ class Scene:
                 raise SceneError(f"[[iso]]: at most {MAX_ISOS} entries, got {len(self.isos)}")
         elif self.transfer is None:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+        _check_keyframes(self)
         if len(self.lights) > MAX_LIGHTS:
             raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
         if len(self.all_clip_planes) > MAX_CLIP_PLANES:
@@ -443,7 +485,7 @@ class _Table:
 
 
 _REQUIRED = object()
-_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop")
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop", "keyframe")
 
 
 def _kwargs(**values: Any) -> dict[str, Any]:
@@ -576,7 +618,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     return Scene(
         volume=volume, transfer=transfer, render=render, camera=camera,
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
-        crop=crop, source=source, path=path,
+        crop=crop, source=source, path=path, keyframes=_load_keyframes(doc),
     )
 
 
@@ -625,6 +667,43 @@ def _load_camera(c: _Table, volume: Volume, render: RenderSettings) -> Camera:
         raise SceneError("[camera] ortho_height: required for projection = \"orthographic\" with an eye")
     c.done()
     return Camera(projection=projection, **cam_kwargs)
+
+
+_KEYFRAME_KEYS = ("time", "eye", "target", "up", "points", "iso", "clip")
+
+
+def _load_keyframes(doc: dict) -> tuple[Keyframe, ...]:
+    out = []
+    for t in _entries(doc, "keyframe"):
+        values = {k: t.array(k) if k in ("eye", "target", "up", "points", "clip") else t.number(k)
+                  for k in _KEYFRAME_KEYS if k != "time"}
+        points = values["points"]
+        if points is not None:
+            for index, p in enumerate(points):
+                if not isinstance(p, list) or not all(_is_num(x) for x in p):
+                    raise SceneError(f"{t.where} points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
+        out.append(Keyframe(time=t.number("time", _REQUIRED), **_kwargs(**values)))
+        t.done()
+    return tuple(out)
+
+
+def _check_keyframes(scene: Scene) -> None:
+    """Keyframes in increasing time, each setting something this scene has."""
+    frames = scene.keyframes
+    for index, (a, b) in enumerate(zip(frames, frames[1:])):
+        if not b.time > a.time:
+            raise SceneError(f"[[keyframe]][{index + 1}] time: expected times in increasing order, "
+                             f"got {b.time} after {a.time}")
+    counts = {len(k.points) for k in frames if k.points is not None}
+    if len(counts) > 1:
+        raise SceneError(f"[[keyframe]] points: every keyframe needs the same number of points, got {sorted(counts)}")
+    for index, k in enumerate(frames):
+        if k.points is not None and scene.transfer is None:
+            raise SceneError(f"[[keyframe]][{index}] points: the scene has no [transfer]")
+        if k.iso is not None and not scene.isos:
+            raise SceneError(f"[[keyframe]][{index}] iso: the scene has no [[iso]]")
+        if k.clip is not None and not scene.clips:
+            raise SceneError(f"[[keyframe]][{index}] clip: the scene has no [[clip]]")
 
 
 def _load_transfer(t: _Table, volume: Volume, mode: Any) -> tuple[TransferFunction, dict[str, Any]]:
@@ -841,6 +920,14 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     for mesh in scene.meshes:
         parts.append(_toml_table("[[mesh]]", [("path", str(Path(mesh.path).resolve())),
                                               ("color", list(mesh.color)), ("shading", mesh.shading)]))
+    for key in scene.keyframes:
+        items: list[tuple[str, Any]] = [("time", key.time)]
+        items += [(name, list(getattr(key, name))) for name in ("eye", "target", "up", "clip")
+                  if getattr(key, name) is not None]
+        items.append(("iso", key.iso))
+        if key.points is not None:
+            items.append(("points", [list(p) for p in key.points]))
+        parts.append(_toml_table("[[keyframe]]", items))
     return "# glvol scene\n" + "\n".join(parts)
 
 
