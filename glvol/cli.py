@@ -40,6 +40,8 @@ def _build_parser() -> argparse.ArgumentParser:
                              "source with its defines (full)")
     render.add_argument("--reference", action="store_true",
                         help="render with the numpy reference integrator instead of the GPU")
+    render.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
+                        help="draw a TF colour bar / a scale bar in world units onto the image (repeatable)")
 
     view = sub.add_parser("view", help="explore a scene in a GLFW window")
     view.add_argument("scene", type=Path)
@@ -63,6 +65,8 @@ def _build_parser() -> argparse.ArgumentParser:
                          help="out.mp4 (video extra), out.gif, or numbered frames such as frames/%%04d.png")
     animate.add_argument("--fps", type=float, default=24.0, help="frames per second (video; default 24)")
     animate.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
+    animate.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
+                         help="draw a TF colour bar / a scale bar onto every frame (repeatable)")
     return parser
 
 
@@ -78,7 +82,12 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         raise GlvolError(f"glvol animate: expected N >= 1 frames, got {count}")
     scenes = animate.turntable(scene, count) if args.turntable is not None else animate.keyframe_scenes(scene, count)
     with Renderer(args.backend) as renderer:
-        animate.write_frames(args.output, animate.render_animation(scenes, renderer), fps=args.fps)
+        frames = animate.render_animation(scenes, renderer)
+        if args.overlay:
+            from . import overlay
+
+            frames = (overlay.draw(f, s, args.overlay) for f, s in zip(frames, scenes))
+        animate.write_frames(args.output, frames, fps=args.fps)
     return 0
 
 
@@ -132,6 +141,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
         with Renderer(args.backend) as renderer:
             out = renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
         color, depth, steps, normal = out.color, out.depth, out.steps, out.normal
+    if args.overlay:
+        from . import overlay
+
+        color = overlay.draw(color, scene, args.overlay)
     io.write_image(args.output, color)
     if args.depth is not None:
         io.write_depth(args.depth, depth)
