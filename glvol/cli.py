@@ -86,7 +86,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
         if args.overlay:
             from . import overlay
 
-            frames = (overlay.draw(f, s, args.overlay) for f, s in zip(frames, scenes))
+            frames = (overlay.draw(f, s, args.overlay) for f, s in zip(frames, scenes, strict=True))
         animate.write_frames(args.output, frames, fps=args.fps)
     return 0
 

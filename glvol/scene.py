@@ -690,7 +690,7 @@ def _load_keyframes(doc: dict) -> tuple[Keyframe, ...]:
 def _check_keyframes(scene: Scene) -> None:
     """Keyframes in increasing time, each setting something this scene has."""
     frames = scene.keyframes
-    for index, (a, b) in enumerate(zip(frames, frames[1:])):
+    for index, (a, b) in enumerate(zip(frames, frames[1:], strict=False)):
         if not b.time > a.time:
             raise SceneError(f"[[keyframe]][{index + 1}] time: expected times in increasing order, "
                              f"got {b.time} after {a.time}")

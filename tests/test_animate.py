@@ -85,7 +85,8 @@ def test_keyframes_interpolate_linearly_and_round_trip(tmp_path):
 def test_keyframe_frames_equal_single_renders(tmp_path, renderer):
     _write(tmp_path, KEYFRAMES)
     (tmp_path / "f").mkdir()
-    assert cli.main(["animate", str(tmp_path / "a.toml"), "--frames", "3", "-o", str(tmp_path / "f" / "k%02d.png")]) == 0
+    out = str(tmp_path / "f" / "k%02d.png")
+    assert cli.main(["animate", str(tmp_path / "a.toml"), "--frames", "3", "-o", out]) == 0
     scenes = animate.keyframe_scenes(Scene.load(tmp_path / "a.toml"), 3)
     for n, s in enumerate(scenes):
         written = np.round(io.read_image(tmp_path / "f" / f"k{n:02d}.png") * 255).astype(np.uint8)
