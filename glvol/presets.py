@@ -84,11 +84,11 @@ RAMP: Points = ((0.0, 0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0, 0.5))
 CT_SKIN_BONE: Points = (
     (-1000.0, 0.0, 0.0, 0.0, 0.0),
     (-500.0, 0.0, 0.0, 0.0, 0.0),
-    (-350.0, 0.95, 0.72, 0.58, 0.12),  # skin: a translucent shell, bone shows through
-    (100.0, 0.95, 0.72, 0.58, 0.12),
-    (200.0, 0.95, 0.72, 0.58, 0.0),    # soft tissue inside stays clear
-    (300.0, 0.95, 0.90, 0.80, 0.0),
-    (600.0, 0.97, 0.93, 0.85, 0.80),   # bone, near opaque
+    (-400.0, 0.95, 0.72, 0.58, 0.30),  # skin: only the partial-volume air/skin boundary, a thin shell
+    (-250.0, 0.95, 0.72, 0.58, 0.30),
+    (-150.0, 0.95, 0.72, 0.58, 0.0),   # fat, soft tissue: clear, so the bone shows through
+    (250.0, 0.95, 0.90, 0.80, 0.0),
+    (450.0, 0.97, 0.93, 0.85, 0.70),   # bone, near opaque
     (3000.0, 1.0, 1.0, 1.0, 1.0),
 )
 # Fractions of the intensity range, for T1-weighted MRI (white matter brightest).

@@ -802,8 +802,9 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
     )
     if assumed:  # said once the volume is known good, so an error is the only line
-        _log.warning("%s: the file has no %s; assumed %s (set them in [volume])", file_path.name,
-                     " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed))
+        _log.warning("%s: the file has no %s; assumed %s (set %s in [volume])", file_path.name,
+                     " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed),
+                     "them" if len(assumed) > 1 else "it")
     return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite,
                              orientation=orientation)
 
