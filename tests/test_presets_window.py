@@ -77,12 +77,13 @@ def test_cli_lists_presets(capsys):
     assert "HU" in out
 
 
-def _window_scene(tmp_path, mode: str) -> tuple[Scene, np.ndarray]:
+def _window_scene(tmp_path, mode: str, dtype: str = "float32") -> tuple[Scene, np.ndarray]:
     """16 x 16 x 4 float field constant along z, seen orthographically down -z
     with one pixel per voxel column: pixel (px, py) shows f(i = px, j = 15 - py)."""
     n = 16
     f = np.random.default_rng(14).uniform(LEVEL - WIDTH, LEVEL + WIDTH, (n, n)).astype(np.float32)  # [j, i]
     f[0, :2] = LEVEL - WIDTH, LEVEL + WIDTH  # both clamps
+    f = np.round(f).astype(dtype) if dtype != "float32" else f  # int16: HU, as a CT stores them
     np.save(tmp_path / "w.npy", np.broadcast_to(f, (4, n, n)).copy())
     text = (
         '[volume]\npath = "w.npy"\nspacing = [1, 1, 1]\n'
@@ -94,9 +95,11 @@ def _window_scene(tmp_path, mode: str) -> tuple[Scene, np.ndarray]:
     return Scene.load(tmp_path / "w.toml"), f[::-1, :].astype(np.float64)  # [py, px]
 
 
+@pytest.mark.parametrize("dtype", ["float32", "int16"])
 @pytest.mark.parametrize("mode", ["mip", "minip", "average"])
-def test_window_png_grey_is_the_window_formula(tmp_path, renderer, mode):
-    scene, values = _window_scene(tmp_path, mode)
+def test_window_png_grey_is_the_window_formula(tmp_path, renderer, mode, dtype):
+    scene, values = _window_scene(tmp_path, mode, dtype)
+    assert scene.volume.data.dtype == np.dtype(dtype)
     expected = np.round(255.0 * window_value(values, LEVEL, WIDTH))
     io.write_image(tmp_path / "w.png", renderer.render(scene))
     png = np.round(io.read_image(tmp_path / "w.png") * 255.0)  # the bytes back
