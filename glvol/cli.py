@@ -7,6 +7,7 @@ stderr for bad input (scene, files, flags).
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -39,6 +40,8 @@ def _build_parser() -> argparse.ArgumentParser:
                              "source with its defines (full)")
     render.add_argument("--reference", action="store_true",
                         help="render with the numpy reference integrator instead of the GPU")
+    render.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
+                        help="draw a TF colour bar / a scale bar in world units onto the image (repeatable)")
 
     view = sub.add_parser("view", help="explore a scene in a GLFW window")
     view.add_argument("scene", type=Path)
@@ -62,7 +65,48 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=Path("bench-out"), help="output folder")
     bench.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for smoke tests")
+    sub.add_parser("presets", help="list the transfer-function presets and the data each suits")
+
+    animate = sub.add_parser("animate", help="render a turntable or the scene's [[keyframe]]s to a video or frames")
+    animate.add_argument("scene", type=Path)
+    which = animate.add_mutually_exclusive_group(required=True)
+    which.add_argument("--turntable", type=int, metavar="N", help="N frames turning the camera once about its up axis")
+    which.add_argument("--frames", type=int, metavar="N", help="N frames evenly spaced over the [[keyframe]]s")
+    animate.add_argument("-o", "--output", type=Path, required=True,
+                         help="out.mp4 (video extra), out.gif, or numbered frames such as frames/%%04d.png")
+    animate.add_argument("--fps", type=float, default=24.0, help="frames per second (video; default 24)")
+    animate.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
+    animate.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
+                         help="draw a TF colour bar / a scale bar onto every frame (repeatable)")
     return parser
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from . import animate
+    from .renderer import Renderer
+    from .scene import Scene
+
+    animate.check_output(args.output)
+    scene = Scene.load(args.scene)
+    count = args.turntable if args.turntable is not None else args.frames
+    if count < 1:
+        raise GlvolError(f"glvol animate: expected N >= 1 frames, got {count}")
+    scenes = animate.turntable(scene, count) if args.turntable is not None else animate.keyframe_scenes(scene, count)
+    with Renderer(args.backend) as renderer:
+        frames = animate.render_animation(scenes, renderer)
+        if args.overlay:
+            from . import overlay
+
+            frames = (overlay.draw(f, s, args.overlay) for f, s in zip(frames, scenes, strict=True))
+        animate.write_frames(args.output, frames, fps=args.fps)
+    return 0
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    from . import presets
+
+    print(presets.describe())
+    return 0
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -108,6 +152,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
         with Renderer(args.backend) as renderer:
             out = renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
         color, depth, steps, normal = out.color, out.depth, out.steps, out.normal
+    if args.overlay:
+        from . import overlay
+
+        color = overlay.draw(color, scene, args.overlay)
     io.write_image(args.output, color)
     if args.depth is not None:
         io.write_depth(args.depth, depth)
@@ -160,12 +208,35 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return bench.run(args.suite, out=args.out, backend=args.backend, quick=args.quick)
 
 
+class _Notes(logging.Handler):
+    """Collects the package's log warnings (what a reader assumed) during one command;
+    :meth:`flush_to_stderr` prints them as ``glvol: note: ...`` lines.  A failed
+    command drops them, so its error stays the only line."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append("glvol: note: " + " | ".join(record.getMessage().splitlines()))
+
+    def flush_to_stderr(self) -> None:
+        for line in self.lines:
+            print(line, file=sys.stderr)
+        self.lines.clear()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``glvol`` command; returns the exit code."""
+    notes = _Notes()
+    logging.getLogger("glvol").addHandler(notes)  # for this command only: the API stays quiet
     try:
         args = _build_parser().parse_args(argv)
-        command = {"render": _cmd_render, "view": _cmd_view, "tune": _cmd_tune, "bench": _cmd_bench}[args.command]
-        return command(args)
+        command = {"render": _cmd_render, "view": _cmd_view, "tune": _cmd_tune, "bench": _cmd_bench,
+                   "presets": _cmd_presets, "animate": _cmd_animate}[args.command]
+        code = command(args)
+        notes.flush_to_stderr()
+        return code
     except ShaderError as exc:  # a bug in glsl/, not user input: keep the numbered source
         print(f"glvol: error: {exc}", file=sys.stderr)
         return 2
@@ -177,6 +248,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    finally:
+        logging.getLogger("glvol").removeHandler(notes)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ file and the key; nothing is silently defaulted or clamped.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import numbers
 import os
@@ -23,7 +24,7 @@ from . import synthetic
 from .camera import PROJECTIONS, Camera
 from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS
 from .errors import GlvolError, SceneError
-from .transfer import TransferFunction, validate_points
+from .transfer import TransferFunction, validate_points, window_points
 from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
@@ -34,6 +35,7 @@ AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
+_log = logging.getLogger("glvol")  # the package adds a NullHandler; the CLI prints to stderr
 
 
 @dataclass(frozen=True)
@@ -219,6 +221,46 @@ class MeshSpec:
 
 
 @dataclass(frozen=True)
+class Keyframe:
+    """One ``[[keyframe]]``: the state at ``time`` (seconds) of what it sets; an
+    animation interpolates each property linearly between the keyframes that
+    set it (constant before the first and after the last).
+
+    ``eye``/``target``/``up``: the camera; ``points``: TF control points (every
+    keyframe that sets them has the same count); ``iso``: the first
+    ``[[iso]]`` value; ``clip``: the first ``[[clip]]`` as ``[nx, ny, nz, offset]``.
+    """
+
+    time: float
+    eye: tuple[float, float, float] | None = None
+    target: tuple[float, float, float] | None = None
+    up: tuple[float, float, float] | None = None
+    points: tuple[tuple[float, float, float, float, float], ...] | None = None
+    iso: float | None = None
+    clip: tuple[float, float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not (_is_num(self.time) and math.isfinite(self.time) and self.time >= 0):
+            raise SceneError(f"[[keyframe]] time: expected a finite number >= 0 (seconds), got {self.time!r}")
+        for key in ("eye", "target", "up"):
+            if getattr(self, key) is not None:
+                object.__setattr__(self, key, _vec3(f"[[keyframe]] {key}", getattr(self, key)))
+        if self.up is not None and not any(self.up):
+            raise SceneError("[[keyframe]] up: must not be the zero vector")
+        if self.points is not None:
+            pts = tuple(tuple(float(x) for x in p) for p in self.points)
+            validate_points(pts, "[[keyframe]] points")
+            object.__setattr__(self, "points", pts)
+        if self.iso is not None and not (_is_num(self.iso) and math.isfinite(self.iso)):
+            raise SceneError(f"[[keyframe]] iso: expected a finite number, got {self.iso!r}")
+        if self.clip is not None:
+            c = tuple(self.clip)
+            if len(c) != 4 or not all(_is_num(x) and math.isfinite(x) for x in c) or not any(c[:3]):
+                raise SceneError(f"[[keyframe]] clip: expected [nx, ny, nz, offset] with a non-zero normal, got {c!r}")
+            object.__setattr__(self, "clip", tuple(float(x) for x in c))
+
+
+@dataclass(frozen=True)
 class VolumeSource:
     """Where a scene's volume came from (kept so a scene can be saved again)."""
 
@@ -227,6 +269,7 @@ class VolumeSource:
     size: int | None = None
     options: tuple[tuple[str, Any], ...] = ()
     nonfinite: str = "error"
+    orientation: str | None = None  # [volume] orientation of a bare array
 
 
 @dataclass(frozen=True)
@@ -258,6 +301,7 @@ class Scene:
     crop: CropBox | None = None
     source: VolumeSource | None = None
     path: Path | None = None
+    keyframes: tuple[Keyframe, ...] = ()  # [[keyframe]]: only animations (glvol animate) use them
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
@@ -271,6 +315,7 @@ class Scene:
                 raise SceneError(f"[[iso]]: at most {MAX_ISOS} entries, got {len(self.isos)}")
         elif self.transfer is None:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+        _check_keyframes(self)
         if len(self.lights) > MAX_LIGHTS:
             raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
         if len(self.all_clip_planes) > MAX_CLIP_PLANES:
@@ -440,7 +485,7 @@ class _Table:
 
 
 _REQUIRED = object()
-_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop")
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop", "keyframe")
 
 
 def _kwargs(**values: Any) -> dict[str, Any]:
@@ -488,22 +533,17 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         raise SceneError("[volume]: required table is missing")
     volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir)
 
-    transfer = None
+    render_doc = doc.get("render", {})
+    mode = render_doc.get("mode", "dvr") if isinstance(render_doc, dict) else "dvr"
+    transfer, hints = None, {}
     if "transfer" in doc:
-        t = _Table(doc["transfer"], "[transfer]")
-        points = t.array("points", _REQUIRED)
-        for index, p in enumerate(points):
-            if not isinstance(p, list) or not all(_is_num(x) for x in p):
-                raise SceneError(f"[transfer] points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
-        points = tuple(tuple(float(x) for x in p) for p in points)
-        validate_points(points, "[transfer] points")
-        ref = t.number("reference_step", 1.0)
-        if ref <= 0:
-            raise SceneError(f"[transfer] reference_step: expected a number > 0 (voxels), got {ref}")
-        t.done()
-        transfer = TransferFunction(points, reference_step=ref)
+        transfer, hints = _load_transfer(_Table(doc["transfer"], "[transfer]"), volume, mode)
 
-    r = _Table(doc.get("render", {}), "[render]")
+    r = _Table(render_doc, "[render]")
+    if mode == "dvr" and isinstance(render_doc, dict):  # a preset's render hints; explicit keys win
+        if render_doc.get("preintegrated") is True:
+            hints.pop("shading", None)  # the renderer cannot combine them yet: not a hint's error to raise
+        r = _Table({**{k: v for k, v in hints.items() if k not in render_doc}, **render_doc}, "[render]")
     background = r.array("background")
     aov = r.array("aov")
     render = RenderSettings(
@@ -534,24 +574,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     )
     r.done()
 
-    c = _Table(doc.get("camera", {}), "[camera]")
-    projection = c.string("projection", "perspective")
-    _choice("[camera] projection", projection, PROJECTIONS)
-    if projection == "perspective" and c.has("ortho_height"):
-        raise SceneError("[camera] ortho_height: only for projection = \"orthographic\"")
-    if projection == "orthographic" and c.has("fov"):
-        raise SceneError("[camera] fov: only for projection = \"perspective\"")
-    cam_kwargs = _kwargs(
-        eye=_vec3("[camera] eye", c.array("eye")) if c.has("eye") else None,
-        target=_vec3("[camera] target", c.array("target")) if c.has("target") else None,
-        up=_vec3("[camera] up", c.array("up")) if c.has("up") else None,
-        fov=c.number("fov"),
-        ortho_height=c.number("ortho_height"),
-    )
-    if projection == "orthographic" and "ortho_height" not in cam_kwargs:
-        raise SceneError("[camera] ortho_height: required for projection = \"orthographic\"")
-    c.done()
-    camera = Camera(projection=projection, **cam_kwargs)
+    camera = _load_camera(_Table(doc.get("camera", {}), "[camera]"), volume, render)
 
     isos = []
     for t in _entries(doc, "iso"):
@@ -597,8 +620,139 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     return Scene(
         volume=volume, transfer=transfer, render=render, camera=camera,
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
-        crop=crop, source=source, path=path,
+        crop=crop, source=source, path=path, keyframes=_load_keyframes(doc),
     )
+
+
+_VIEW_KEYS = ("view", "distance", "zoom", "azimuth", "elevation")
+
+
+def _load_camera(c: _Table, volume: Volume, render: RenderSettings) -> Camera:
+    """``[camera]``: an explicit ``eye`` (with ``target``, ``up``), or without
+    ``eye`` a named RAS view fitted to the volume (:func:`~glvol.camera.fit_camera`)."""
+    from .camera import VIEWS, fit_camera
+
+    projection = c.string("projection", "perspective")
+    _choice("[camera] projection", projection, PROJECTIONS)
+    if projection == "perspective" and c.has("ortho_height"):
+        raise SceneError("[camera] ortho_height: only for projection = \"orthographic\"")
+    if projection == "orthographic" and c.has("fov"):
+        raise SceneError("[camera] fov: only for projection = \"perspective\"")
+    target = _vec3("[camera] target", c.array("target")) if c.has("target") else None
+    if not c.has("eye"):
+        if c.has("up"):
+            raise SceneError("[camera] up: only with eye (a view sets up)")
+        view = c.string("view", "anterior")
+        _choice("[camera] view", view, tuple(VIEWS))
+        fitted = fit_camera(
+            volume.extent, render.width / render.height, view=view,
+            target=target or (0.0, 0.0, 0.0), distance=c.number("distance"), zoom=c.number("zoom", 1.0),
+            azimuth=c.number("azimuth", 0.0), elevation=c.number("elevation", 0.0),
+            projection=projection, fov=c.number("fov", 30.0),
+        )
+        ortho_height = c.number("ortho_height")
+        c.done()
+        if ortho_height is not None:
+            fitted = dataclasses.replace(fitted, ortho_height=ortho_height / c.data.get("zoom", 1.0))
+        return fitted
+    given = [k for k in _VIEW_KEYS if c.has(k)]
+    if given:
+        raise SceneError(f"[camera] {given[0]}: only without eye (a named view places the eye)")
+    cam_kwargs = _kwargs(
+        eye=_vec3("[camera] eye", c.array("eye")),
+        target=target,
+        up=_vec3("[camera] up", c.array("up")) if c.has("up") else None,
+        fov=c.number("fov"),
+        ortho_height=c.number("ortho_height"),
+    )
+    if projection == "orthographic" and "ortho_height" not in cam_kwargs:
+        raise SceneError("[camera] ortho_height: required for projection = \"orthographic\" with an eye")
+    c.done()
+    return Camera(projection=projection, **cam_kwargs)
+
+
+_KEYFRAME_KEYS = ("time", "eye", "target", "up", "points", "iso", "clip")
+
+
+def _load_keyframes(doc: dict) -> tuple[Keyframe, ...]:
+    out = []
+    for t in _entries(doc, "keyframe"):
+        values = {k: t.array(k) if k in ("eye", "target", "up", "points", "clip") else t.number(k)
+                  for k in _KEYFRAME_KEYS if k != "time"}
+        points = values["points"]
+        if points is not None:
+            for index, p in enumerate(points):
+                if not isinstance(p, list) or not all(_is_num(x) for x in p):
+                    raise SceneError(f"{t.where} points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
+        out.append(Keyframe(time=t.number("time", _REQUIRED), **_kwargs(**values)))
+        t.done()
+    return tuple(out)
+
+
+def _check_keyframes(scene: Scene) -> None:
+    """Keyframes in increasing time, each setting something this scene has."""
+    frames = scene.keyframes
+    for index, (a, b) in enumerate(zip(frames, frames[1:], strict=False)):
+        if not b.time > a.time:
+            raise SceneError(f"[[keyframe]][{index + 1}] time: expected times in increasing order, "
+                             f"got {b.time} after {a.time}")
+    counts = {len(k.points) for k in frames if k.points is not None}
+    if len(counts) > 1:
+        raise SceneError(f"[[keyframe]] points: every keyframe needs the same number of points, got {sorted(counts)}")
+    for index, k in enumerate(frames):
+        if k.points is not None and scene.transfer is None:
+            raise SceneError(f"[[keyframe]][{index}] points: the scene has no [transfer]")
+        if k.iso is not None and not scene.isos:
+            raise SceneError(f"[[keyframe]][{index}] iso: the scene has no [[iso]]")
+        if k.clip is not None and not scene.clips:
+            raise SceneError(f"[[keyframe]][{index}] clip: the scene has no [[clip]]")
+
+
+def _load_transfer(t: _Table, volume: Volume, mode: Any) -> tuple[TransferFunction, dict[str, Any]]:
+    """``[transfer]``: exactly one of ``points``, ``preset``, ``window``; returns the
+    TF and the preset's ``[render]`` hints (empty for points and window)."""
+    from . import presets
+
+    given = [k for k in ("points", "preset", "window") if t.has(k)]
+    if len(given) != 1:
+        raise SceneError(
+            "[transfer]: give exactly one of points, preset or window"
+            + (f", got {' and '.join(given)}" if given else "")
+        )
+    ref = t.number("reference_step", 1.0)
+    if ref <= 0:
+        raise SceneError(f"[transfer] reference_step: expected a number > 0 (voxels), got {ref}")
+    hints: dict[str, Any] = {}
+    if given[0] == "points":
+        points = t.array("points", _REQUIRED)
+        for index, p in enumerate(points):
+            if not isinstance(p, list) or not all(_is_num(x) for x in p):
+                raise SceneError(f"[transfer] points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
+        points = tuple(tuple(float(x) for x in p) for p in points)
+        validate_points(points, "[transfer] points")
+    elif given[0] == "preset":
+        name = t.string("preset")
+        _choice("[transfer] preset", name, presets.NAMES)
+        chosen = presets.get(name)
+        value_range = t.array("range")
+        if value_range is not None:
+            if not chosen.relative:
+                raise SceneError(f"[transfer] range: only for MRI / ramp presets; {name!r} is in HU")
+            if len(value_range) != 2 or not all(_is_num(x) and math.isfinite(x) for x in value_range) \
+                    or not value_range[0] < value_range[1]:
+                raise SceneError(f"[transfer] range: expected [lo, hi] numbers with lo < hi, got {value_range!r}")
+            value_range = (float(value_range[0]), float(value_range[1]))
+        points = chosen.transfer(volume, value_range).points
+        hints = dict(chosen.render)
+    else:
+        window = t.array("window")
+        if len(window) != 2 or not all(_is_num(x) and math.isfinite(x) for x in window) or not window[1] > 0:
+            raise SceneError(f"[transfer] window: expected [level, width] numbers with width > 0, got {window!r}")
+        points = window_points(float(window[0]), float(window[1]), "ramp" if mode == "dvr" else "opaque")
+    if given[0] != "preset" and t.has("range"):
+        raise SceneError("[transfer] range: only with preset")
+    t.done()
+    return TransferFunction(points, reference_step=ref), hints
 
 
 def _resolve(base_dir: Path, value: str) -> Path:
@@ -630,12 +784,53 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
     file_path = _resolve(base_dir, v.string("path"))
     options = io.read_options_from_table(v)
+    orientation = v.string("orientation")
     v.done()
+    oriented = io.carries_orientation(file_path)
+    if orientation is not None:
+        if oriented:
+            raise SceneError(f"[volume] orientation: {file_path.name} carries its own orientation; "
+                             "the key is for .npy, raw and TIFF files")
+        axes = orientation_axes(orientation)
     data, file_spacing = io.read_volume(file_path, **options)
+    if orientation is not None:
+        data, _ = io.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
+    assumed = []
+    if not oriented and orientation is None:
+        assumed.append('orientation = "RAS" (index i -> +x right, j -> +y anterior, k -> +z superior)')
+    if spacing_t is None and file_spacing is None:
+        assumed.append("spacing = [1, 1, 1]")
     vol = Volume(
         data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
     )
-    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite)
+    if assumed:  # said once the volume is known good, so an error is the only line
+        _log.warning("%s: the file has no %s; assumed %s (set %s in [volume])", file_path.name,
+                     " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed),
+                     "them" if len(assumed) > 1 else "it")
+    return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite,
+                             orientation=orientation)
+
+
+_ORIENTATION_LETTERS = {"R": (0, 1.0), "L": (0, -1.0), "A": (1, 1.0), "P": (1, -1.0), "S": (2, 1.0), "I": (2, -1.0)}
+
+
+def orientation_axes(orientation: Any) -> np.ndarray:
+    """``[volume] orientation``: three letters, the (RAS world) direction index
+    axes i, j, k of ``data[k, j, i]`` point to, e.g. ``"LPS"`` (i -> left,
+    j -> posterior, k -> superior).  Returns the 3x3 matrix whose column n is
+    the unit world vector of index axis n."""
+    letters = orientation.upper() if isinstance(orientation, str) else None
+    if letters is None or len(letters) != 3 or any(c not in _ORIENTATION_LETTERS for c in letters) \
+            or len({_ORIENTATION_LETTERS[c][0] for c in letters}) != 3:
+        raise SceneError(
+            "[volume] orientation: expected three letters, one of R/L, one of A/P and one of S/I "
+            f"(the directions of index axes i, j, k), got {orientation!r}"
+        )
+    axes = np.zeros((3, 3))
+    for n, c in enumerate(letters):
+        world, sign = _ORIENTATION_LETTERS[c]
+        axes[world, n] = sign
+    return axes
 
 
 
@@ -697,6 +892,8 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
             written = str(volume_path)
         volume.append(("path", written))
         volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
+    if source.orientation is not None:
+        volume.append(("orientation", source.orientation))
     volume.append(("spacing", list(scene.volume.spacing)))
     if source.nonfinite != "error":
         volume.append(("nonfinite", source.nonfinite))
@@ -726,6 +923,14 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     for mesh in scene.meshes:
         parts.append(_toml_table("[[mesh]]", [("path", str(Path(mesh.path).resolve())),
                                               ("color", list(mesh.color)), ("shading", mesh.shading)]))
+    for key in scene.keyframes:
+        items: list[tuple[str, Any]] = [("time", key.time)]
+        items += [(name, list(getattr(key, name))) for name in ("eye", "target", "up", "clip")
+                  if getattr(key, name) is not None]
+        items.append(("iso", key.iso))
+        if key.points is not None:
+            items.append(("points", [list(p) for p in key.points]))
+        parts.append(_toml_table("[[keyframe]]", items))
     return "# glvol scene\n" + "\n".join(parts)
 
 
