@@ -7,9 +7,12 @@ stderr for bad input (scene, files, flags).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+
+import numpy as np
 
 from .errors import GlvolError, ShaderError
 
@@ -70,6 +73,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise GlvolError(f"--aov: unknown output {name!r} (expected steps or normal)")
         if Path(file).suffix.lower() != ".exr":
             raise GlvolError(f"--aov {name}: output must be an .exr file, got {file}")
+        if name in aovs:
+            raise GlvolError(f"--aov {name}: given twice ({aovs[name]} and {file})")
         aovs[name] = Path(file)
     if args.print_shader:
         from .shaders import active_source, assemble
@@ -88,6 +93,13 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise GlvolError(f"{args.output}: output must end in .png or .exr")
     if args.depth is not None and args.depth.suffix.lower() != ".exr":
         raise GlvolError(f"{args.depth}: depth output must be an .exr file")
+    if "normal" in aovs and scene.render.mode != "iso":
+        raise GlvolError(f"--aov normal: only mode iso has normals, not {scene.render.mode!r}")
+    outputs = [("-o", args.output)] + ([("--depth", args.depth)] if args.depth is not None else [])
+    outputs += [(f"--aov {name}", file) for name, file in aovs.items()]
+    io.check_distinct_outputs(outputs)
+    for _, file in outputs:
+        io.check_output_path(file)
     if args.reference:
         from . import reference
 
@@ -97,15 +109,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
         with Renderer(args.backend) as renderer:
             out = renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
         color, depth, steps, normal = out.color, out.depth, out.steps, out.normal
-    io.write_image(args.output, color)
-    if args.depth is not None:
-        io.write_depth(args.depth, depth)
-    if "steps" in aovs:
-        io.write_depth(aovs["steps"], steps)
-    if "normal" in aovs:
-        if normal is None:
-            raise GlvolError(f"--aov normal: only mode iso has normals, not {scene.render.mode!r}")
-        io.write_normals(aovs["normal"], normal)
+    # All or nothing: every output is encoded to a temporary first, and the
+    # temporaries are renamed only when all of them were written.
+    with io.StagedOutputs() as staged:
+        staged.add(args.output, *io.image_pixels(args.output, color))
+        if args.depth is not None:
+            staged.add(args.depth, depth.astype(np.float32), ["Z"])
+        if "steps" in aovs:
+            staged.add(aovs["steps"], steps.astype(np.float32), ["Z"])
+        if "normal" in aovs:
+            staged.add(aovs["normal"], normal.astype(np.float32), ["X", "Y", "Z"])
+        staged.commit()
     return 0
 
 
@@ -121,8 +135,34 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return bench.run(args.suite, out=args.out, backend=args.backend, quick=args.quick)
 
 
+class _Terminated(BaseException):
+    """SIGTERM, turned into an exception so that ``finally``/``with`` blocks
+    remove temporary outputs on the way out."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``glvol`` command; returns the exit code."""
+    """Entry point of the ``glvol`` command; returns the exit code.
+
+    SIGTERM and SIGINT end it with 143 and 130 after removing any temporary
+    output file (outputs are all-or-nothing, see :class:`glvol.io.StagedOutputs`).
+    """
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread: leave signals alone
+        pass
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         command = {"render": _cmd_render, "view": _cmd_view, "bench": _cmd_bench}[args.command]
@@ -138,6 +178,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except _Terminated:
+        print("glvol: error: terminated (SIGTERM); temporary outputs removed", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        from . import io
+
+        io.remove_temporaries()
 
 
 if __name__ == "__main__":
