@@ -11,8 +11,12 @@ so a failed write leaves no partial file.
 
 from __future__ import annotations
 
+import bz2
+import gzip
 import os
+import stat
 import tempfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +24,7 @@ import numpy as np
 
 from .errors import GlvolError, SceneError, VolumeError
 
+_KNOWN_SUFFIXES = (".npy", ".nrrd", ".nhdr", ".nii", ".nii.gz", ".tif", ".tiff", ".dcm")
 RAW_DTYPES = ("uint8", "uint16", "int16", "float32", "float64")
 BYTE_ORDERS = ("little", "big")
 IMAGE_EXTENSIONS = (".png", ".exr")
@@ -33,7 +38,8 @@ def _available_memory() -> int:
 
 
 def _check_allocation(path: Path, shape: tuple[int, ...], itemsize: int) -> int:
-    nbytes = int(np.prod(shape, dtype=np.float64)) * itemsize
+    """Bytes of a body of ``shape`` x ``itemsize``; refused above half this machine's memory."""
+    nbytes = int(np.prod([int(n) for n in shape], dtype=object)) * itemsize
     limit = _available_memory() // 2
     if nbytes > limit:
         raise VolumeError(
@@ -41,6 +47,40 @@ def _check_allocation(path: Path, shape: tuple[int, ...], itemsize: int) -> int:
             f"more than half the memory of this machine ({limit / 2**30:.1f} GiB)"
         )
     return nbytes
+
+
+# Deflate (gzip, zlib) expands at most 1032:1 (a 258-byte match per 2 bits
+# in the best case), so a gzip body of n bytes decodes to at most 1032 n.
+DEFLATE_MAX_RATIO = 1032
+
+
+def _check_compressed(path: Path, nbytes: int, compressed: int, what: str = "gzip data") -> None:
+    if nbytes > DEFLATE_MAX_RATIO * compressed:
+        raise VolumeError(
+            f"{path}: header declares {nbytes} bytes of voxels, but {compressed} bytes of {what} decode "
+            f"to at most {DEFLATE_MAX_RATIO * compressed} (deflate's 1032:1 limit): the file is truncated or forged"
+        )
+
+
+def _check_dims(path: Path, field: str, dims: Any) -> tuple[int, ...]:
+    return _check_dims_from(path, field, dims, 0)
+
+
+def _check_dims_from(path: Path, field: str, dims: Any, first_index: int) -> tuple[int, ...]:
+    """Every size a header declares must be an integer >= 1 (``field[i]`` numbered from ``first_index``)."""
+    values = [int(d) for d in np.asarray(dims).ravel()]
+    for index, d in enumerate(values):
+        if d < 1:
+            raise VolumeError(f"{path}: {field}[{index + first_index}] = {d}: expected a size >= 1")
+    return tuple(values)
+
+
+def _check_spacing(path: Path, field: str, values: Any, first_index: int = 0) -> None:
+    """Voxel sizes must be finite and > 0 (``field[i]`` numbered from ``first_index``)."""
+    arr = np.asarray(values, dtype=np.float64).ravel()
+    for index, s in enumerate(arr):
+        if not (np.isfinite(s) and s > 0):
+            raise VolumeError(f"{path}: {field}[{index + first_index}] = {s}: expected a finite number > 0")
 
 
 def read_options_from_table(table: Any) -> dict[str, Any]:
@@ -66,7 +106,25 @@ def read_options_from_table(table: Any) -> dict[str, Any]:
         if policy not in OBLIQUE_POLICIES:
             raise SceneError(f"[volume] oblique: expected 'error' or 'nearest', got {policy!r}")
         options["oblique"] = policy
+    if table.has("allow_outside_data"):
+        options["allow_outside_data"] = table.boolean("allow_outside_data")
     return options
+
+
+def file_kind(path: Path) -> str | None:
+    """What a non-regular ``path`` is ("a folder", "a character device", ...), or None for a regular file."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return "not found"
+    except OSError as exc:
+        return f"not readable ({exc.strerror or exc})"
+    for test, kind in ((stat.S_ISREG, None), (stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a named pipe"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return "not a regular file"
 
 
 def read_volume(
@@ -76,6 +134,7 @@ def read_volume(
     dtype: str | None = None,
     byte_order: str = "little",
     oblique: str = "error",
+    allow_outside_data: bool = False,
 ) -> tuple[np.ndarray, tuple[float, float, float] | None]:
     """Read a volume file (or a DICOM series folder).
 
@@ -83,7 +142,11 @@ def read_volume(
     ``byte_order``), ``.nrrd``/``.nhdr``, ``.nii``/``.nii.gz``,
     ``.tif``/``.tiff`` (a page stack), ``.dcm`` or a folder (a DICOM series).
     ``oblique`` ("error" or "nearest") is for formats with an orientation
-    (NRRD, NIfTI, DICOM; see :func:`orient`).
+    (NRRD, NIfTI, DICOM; see :func:`orient`).  A file of any other name
+    with ``shape`` and ``dtype`` is raw.  A detached NRRD header's data
+    file must lie in the header's folder unless ``allow_outside_data``.
+    Sizes a header declares are checked before its body is read
+    (:func:`_check_allocation`, :func:`_check_compressed`).
 
     Returns
     -------
@@ -91,25 +154,35 @@ def read_volume(
     spacing : (sx, sy, sz) from the file's header, or None if the format has none.
     """
     path = Path(path)
-    if path.is_dir():
+    if str(path) in ("", ".") or path.name == "":
+        raise SceneError(f"[volume] path: empty path {str(path)!r}; expected a volume file or a DICOM folder")
+    kind = file_kind(path)
+    if kind == "a folder":
+        if allow_outside_data:
+            raise SceneError(f"{path}: [volume] allow_outside_data is only for NRRD files")
         return _read_dicom(path, oblique)
-    if not path.is_file():
+    if kind == "not found":
         raise VolumeError(f"{path}: volume file not found")
+    if kind is not None:
+        raise VolumeError(f"{path}: {kind}, not a volume file")
     name = path.name.lower()
-    is_raw = name.endswith(".raw")
+    known = name.endswith(_KNOWN_SUFFIXES)
+    is_raw = name.endswith(".raw") or (not known and (shape is not None or dtype is not None))
     if (shape is not None or dtype is not None) and not is_raw:
-        raise SceneError(f"{path}: shape/dtype are only for .raw files")
+        raise SceneError(f"{path}: shape/dtype are only for raw files (any name but {', '.join(_KNOWN_SUFFIXES)})")
     oriented = name.endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".dcm"))
     if oblique not in OBLIQUE_POLICIES:
         raise SceneError(f"{path}: oblique: expected 'error' or 'nearest', got {oblique!r}")
     if oblique != "error" and not oriented:
         raise SceneError(f"{path}: [volume] oblique is only for NRRD, NIfTI and DICOM files")
+    if allow_outside_data and not name.endswith((".nrrd", ".nhdr")):
+        raise SceneError(f"{path}: [volume] allow_outside_data is only for NRRD files")
     if name.endswith(".npy"):
         return _read_npy(path), None
     if is_raw:
         return _read_raw(path, shape, dtype, byte_order), None
     if name.endswith((".nrrd", ".nhdr")):
-        return _read_nrrd(path, oblique)
+        return _read_nrrd(path, oblique, allow_outside_data)
     if name.endswith((".nii", ".nii.gz")):
         return _read_nifti(path, oblique)
     if name.endswith((".tif", ".tiff")):
@@ -286,26 +359,42 @@ def _spatial(data: np.ndarray, where: str) -> np.ndarray:
 # --------------------------------------------------------------------------- NRRD
 
 
-def _read_nrrd(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+def _read_nrrd(
+    path: Path, oblique: str, allow_outside_data: bool = False
+) -> tuple[np.ndarray, tuple[float, float, float] | None]:
     """NRRD via pynrrd: ``space directions`` (or ``spacings``) and ``space``.
 
     Without ``space directions`` the axes are taken as x, y, z with the
     ``spacings`` (or 1); with them, a named anatomical ``space`` (RAS, LAS,
     LPS) is converted to RAS and the directions are applied by
-    :func:`orient`.
+    :func:`orient`.  The header is read first: ``sizes`` x ``type`` is
+    checked against memory (and the file's size) before the body is read,
+    and a compressed body is decoded no further than that size.
     """
     try:
         import nrrd
+        from nrrd.reader import _determine_datatype
     except ImportError:
         raise _missing_extra(path, "NRRD", "pynrrd") from None
     try:
-        data, header = nrrd.read(str(path), index_order="F")  # data[i, j, k], i fastest
+        with open(path, "rb") as fh:
+            header = nrrd.read_header(fh)
+            if int(header.get("dimension", 0)) != 3:
+                raise VolumeError(
+                    f"{path}: expected a 3-D scalar NRRD, got dimension {header.get('dimension')} "
+                    f"(sizes {np.asarray(header.get('sizes', [])).tolist()})"
+                )
+            sizes = _check_dims(path, "sizes", header["sizes"])
+            if len(sizes) != 3:
+                raise VolumeError(f"{path}: sizes: expected 3 sizes for dimension 3, got {list(sizes)}")
+            dtype = _determine_datatype(header)
+            nbytes = _check_allocation(path, sizes, dtype.itemsize)
+            body = _nrrd_body(path, header, fh, nbytes, allow_outside_data)
+        data = np.frombuffer(body, dtype=dtype).reshape(sizes[::-1]).transpose(2, 1, 0)  # data[i, j, k]
+    except VolumeError:
+        raise
     except Exception as exc:
         raise VolumeError(f"{path}: malformed NRRD ({' '.join(str(exc).split())})") from None
-    if data.ndim != 3:
-        raise VolumeError(
-            f"{path}: expected a 3-D scalar NRRD, got dimension {data.ndim} (shape {list(data.shape)})"
-        )
     data = _native(data, str(path))
     directions = header.get("space directions")
     if directions is not None:
@@ -314,6 +403,9 @@ def _read_nrrd(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float
         dirs = np.asarray(directions, dtype=np.float64)
         if dirs.shape != (3, 3) or not np.all(np.isfinite(dirs)):
             raise VolumeError(f"{path}: space directions: expected 3 vectors of 3 numbers, got {dirs.tolist()}")
+        for index, vector in enumerate(dirs):
+            if not np.any(vector):
+                raise VolumeError(f"{path}: space directions[{index}] is the zero vector (voxel size 0)")
         space = str(header.get("space", "")).lower()
         to_ras = _SPACES.get(space, np.eye(3))
         if header.get("space dimension", 3) != 3:
@@ -324,13 +416,163 @@ def _read_nrrd(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float
     spacing = (1.0, 1.0, 1.0)
     if "spacings" in header:
         spacings = np.asarray(header["spacings"], dtype=np.float64)
-        if spacings.shape != (3,) or not np.all(np.isfinite(spacings) & (spacings > 0)):
+        if spacings.shape != (3,):
             raise VolumeError(f"{path}: spacings: expected 3 numbers > 0, got {spacings.tolist()}")
+        _check_spacing(path, "spacings", spacings)
         spacing = tuple(float(s) for s in spacings)
     return np.ascontiguousarray(data.transpose(2, 1, 0)), spacing  # type: ignore[return-value]
 
 
+_READ_CHUNK = 1 << 20
+
+
+def _nrrd_body(path: Path, header: dict, fh: Any, nbytes: int, allow_outside_data: bool) -> bytes:
+    """Exactly ``nbytes`` of a NRRD body (attached after the header, or a detached data file)."""
+    data_name = header.get("datafile", header.get("data file"))
+    data_fh = fh
+    if data_name is not None:
+        data_name = str(data_name)
+        if data_name.upper().startswith("LIST") or "%" in data_name:
+            raise VolumeError(f"{path}: data file {data_name!r}: lists and patterns of data files are not supported")
+        folder = os.path.realpath(path.parent)
+        data_path = Path(os.path.realpath(os.path.join(folder, data_name)))
+        if os.path.commonpath([folder, str(data_path)]) != folder and not allow_outside_data:
+            raise VolumeError(
+                f"{path}: data file {data_name!r} is outside the header's folder {folder}; "
+                "set [volume] allow_outside_data = true to read it"
+            )
+        kind = file_kind(data_path)
+        if kind is not None:
+            raise VolumeError(f"{path}: data file {data_name!r}: {data_path} is {kind}")
+        data_fh = open(data_path, "rb")
+    try:
+        return _nrrd_decode(path, header, data_fh, nbytes)
+    finally:
+        if data_fh is not fh:
+            data_fh.close()
+
+
+def _nrrd_decode(path: Path, header: dict, fh: Any, nbytes: int) -> bytes:
+    line_skip = int(header.get("lineskip", header.get("line skip", 0)))
+    byte_skip = int(header.get("byteskip", header.get("byte skip", 0)))
+    if line_skip < 0:
+        raise VolumeError(f"{path}: line skip = {line_skip}: expected >= 0")
+    if byte_skip < -1:
+        raise VolumeError(f"{path}: byte skip = {byte_skip}: expected >= -1")
+    for _ in range(line_skip):
+        fh.readline(1 << 16)
+    encoding = str(header.get("encoding", "")).lower()
+    size = os.fstat(fh.fileno()).st_size
+    if encoding == "raw":
+        start = size - nbytes if byte_skip == -1 else fh.tell() + byte_skip
+        if start < 0 or size - start != nbytes:
+            raise VolumeError(
+                f"{path}: {'truncated NRRD' if start < 0 or size - start < nbytes else 'NRRD with extra data'}: "
+                f"sizes x type declare {nbytes} bytes, the data file has {max(size - max(start, 0), 0)} "
+                "after the header"
+            )
+        fh.seek(start)
+        return fh.read(nbytes)
+    if encoding in ("gzip", "gz", "bzip2", "bz2"):
+        compressed = size - fh.tell()
+        skip = 0 if byte_skip == -1 else byte_skip
+        if encoding in ("gzip", "gz"):
+            _check_compressed(path, nbytes + skip, compressed)
+            decoder: Any = zlib.decompressobj(zlib.MAX_WBITS | 32)  # gzip or zlib header
+        else:
+            decoder = bz2.BZ2Decompressor()
+        want = nbytes + skip
+        out = bytearray()
+        pending = b""
+        while len(out) < want:
+            if not pending:
+                pending = fh.read(_READ_CHUNK)
+                if not pending:
+                    break
+            if encoding in ("gzip", "gz"):
+                out += decoder.decompress(pending, want - len(out))
+                pending = decoder.unconsumed_tail
+                if decoder.eof and not pending and decoder.unused_data:
+                    break
+            else:
+                out += decoder.decompress(pending, want - len(out))
+                pending = b""
+                if decoder.eof:
+                    break
+        if len(out) < want:
+            raise VolumeError(
+                f"{path}: truncated NRRD: sizes x type declare {nbytes} bytes, the {encoding} data decodes to "
+                f"{max(len(out) - skip, 0)}"
+            )
+        if not decoder.eof:  # one byte more than declared is enough to refuse (decoding stops here)
+            more = pending or fh.read(_READ_CHUNK)
+            if more and decoder.decompress(more, 1):
+                raise VolumeError(
+                    f"{path}: NRRD with extra data: the {encoding} data decodes to more than the {nbytes} bytes "
+                    "sizes x type declare"
+                )
+        return bytes(out[skip:want])
+    if encoding in ("ascii", "text", "txt"):
+        if size > 64 * nbytes + (1 << 20):  # a number is at most ~25 characters; refuse a text bomb
+            raise VolumeError(f"{path}: ascii data of {size} bytes for {nbytes} bytes of voxels")
+        from nrrd.reader import _determine_datatype
+
+        dtype = _determine_datatype(header)
+        values = np.array(fh.read().split(), dtype=np.float64)
+        if values.size != nbytes // dtype.itemsize:
+            raise VolumeError(
+                f"{path}: ascii data holds {values.size} numbers, sizes declare {nbytes // dtype.itemsize}"
+            )
+        return values.astype(dtype).tobytes()
+    raise VolumeError(f"{path}: encoding {encoding!r} is not supported (raw, gzip, bzip2, ascii)")
+
+
 # --------------------------------------------------------------------------- NIfTI
+
+
+def _check_nifti_header(path: Path) -> None:
+    """Check the header as stored (nibabel's loader silently "fixes" zero
+    pixdims and guesses byte order from ``dim[0]``) before anything is read:
+    ``dim``, ``pixdim`` where used, scaling, and the declared body size."""
+    from nibabel.nifti1 import Nifti1Header
+    from nibabel.nifti2 import Nifti2Header
+
+    compressed = path.name.lower().endswith(".gz")
+    opener: Any = gzip.open if compressed else open
+    with opener(path, "rb") as fh:
+        block = fh.read(540)
+    sizes = {"<": int.from_bytes(block[:4], "little"), ">": int.from_bytes(block[:4], "big")}
+    cls: Any = Nifti2Header if 540 in sizes.values() else Nifti1Header
+    endian = next((e for e, n in sizes.items() if n == cls.template_dtype.itemsize), None)
+    if endian is None or len(block) < cls.template_dtype.itemsize:
+        raise VolumeError(
+            f"{path}: malformed NIfTI (sizeof_hdr = {sizes['<']}, expected 348 or 540; file of {len(block)} bytes)"
+        )
+    header = cls(block[: cls.template_dtype.itemsize], endianness=endian, check=False)
+    dim = [int(d) for d in header["dim"]]
+    if not 1 <= dim[0] <= 7:
+        raise VolumeError(f"{path}: dim[0] = {dim[0]}: expected the number of dimensions, 1..7")
+    shape = _check_dims_from(path, "dim", dim[1: dim[0] + 1], first_index=1)
+    nbytes = _check_allocation(path, shape, header.get_data_dtype().itemsize)
+    size = path.stat().st_size
+    offset = int(header.get_data_offset())
+    if compressed:
+        _check_compressed(path, nbytes, size)
+    elif size < offset + nbytes:
+        raise VolumeError(
+            f"{path}: truncated NIfTI: dim x datatype declare {nbytes} bytes at offset {offset}, "
+            f"the file has {max(size - offset, 0)}"
+        )
+    if int(header["sform_code"]) <= 0:  # qform and "method 1" take the voxel sizes from pixdim
+        _check_spacing(path, "pixdim", np.asarray(header["pixdim"])[1:4], first_index=1)
+    else:
+        sform = np.array([header["srow_x"], header["srow_y"], header["srow_z"]], dtype=np.float64)
+        if not np.all(np.isfinite(sform)):
+            raise VolumeError(f"{path}: srow_x/y/z: expected finite numbers, got {sform.tolist()}")
+    for field in ("scl_slope", "scl_inter"):
+        value = float(header[field])
+        if np.isinf(value):
+            raise VolumeError(f"{path}: {field} = {value}: expected a finite number (or NaN/0 for none)")
 
 
 def _read_nifti(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float, float] | None]:
@@ -338,19 +580,22 @@ def _read_nifti(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, floa
 
     With neither sform nor qform set (both codes 0, "method 1" of the
     standard) the axes are x, y, z scaled by pixdim, without the x flip
-    nibabel's Analyze-style fallback affine would add.
+    nibabel's Analyze-style fallback affine would add.  The header's
+    ``dim`` x datatype is checked against memory, the file's size (or for
+    ``.gz`` what deflate can decode from it) before the body is read.
     """
     try:
         import nibabel
     except ImportError:
         raise _missing_extra(path, "NIfTI", "nibabel") from None
     try:
+        _check_nifti_header(path)
         image = nibabel.load(str(path))
         header = image.header
         if not hasattr(header, "get_sform"):
             raise ValueError(f"not a NIfTI image ({type(image).__name__})")
-        raw = np.asanyarray(image.dataobj)
         sform_code, qform_code = int(header["sform_code"]), int(header["qform_code"])
+        raw = np.asanyarray(image.dataobj)
         if sform_code > 0:
             affine = header.get_sform()
         elif qform_code > 0:
@@ -360,7 +605,7 @@ def _read_nifti(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, floa
     except VolumeError:
         raise
     except Exception as exc:
-        raise VolumeError(f"{path}: malformed NIfTI ({' '.join(str(exc).split())})") from None
+        raise VolumeError(f"{path}: malformed NIfTI ({' '.join(str(exc).split()) or type(exc).__name__})") from None
     raw = _spatial(raw, str(path))
     return orient(_native(raw, str(path)), np.asarray(affine)[:3, :3], str(path), oblique)
 
@@ -383,6 +628,7 @@ def _read_tiff(path: Path) -> tuple[np.ndarray, tuple[float, float, float] | Non
     try:
         with tifffile.TiffFile(str(path)) as tif:
             series = tif.series[0]
+            _check_allocation(path, tuple(series.shape), np.dtype(series.dtype).itemsize)
             data = series.asarray()
             axes = series.axes
             page = tif.pages[0]
@@ -391,7 +637,9 @@ def _read_tiff(path: Path) -> tuple[np.ndarray, tuple[float, float, float] | Non
                 tag = page.tags.get(tag_name)
                 if tag is not None:
                     num, den = tag.value
-                    if num > 0 and den > 0 and (num, den) != (1, 1):
+                    if not (num > 0 and den > 0):
+                        raise VolumeError(f"{path}: {tag_name} = {num}/{den}: expected a resolution > 0")
+                    if (num, den) != (1, 1):
                         if store == "x":
                             sx = den / num
                         else:
@@ -475,6 +723,9 @@ def _read_dicom(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, floa
         raise VolumeError(f"{first_file}: bad ImageOrientationPatient/PixelSpacing ({exc})") from None
     if orientation.shape != (6,) or len(pixel_spacing) != 2:
         raise VolumeError(f"{first_file}: ImageOrientationPatient needs 6 numbers and PixelSpacing 2")
+    _check_spacing(first_file, "PixelSpacing", pixel_spacing)
+    if not np.all(np.isfinite(orientation)):
+        raise VolumeError(f"{first_file}: ImageOrientationPatient: expected finite numbers, got {orientation.tolist()}")
     normal = np.cross(row_dir, col_dir)
     if not np.isclose(np.linalg.norm(normal), 1.0, atol=1e-3):
         raise VolumeError(f"{first_file}: ImageOrientationPatient rows/columns are not orthonormal")
@@ -523,7 +774,9 @@ def _read_dicom(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, floa
                 f"{path}: slice spacing varies from {gaps.min():.4g} to {gaps.max():.4g} mm; expected uniform"
             )
     else:
-        dz = float(first.get("SpacingBetweenSlices", first.get("SliceThickness", 1.0)) or 1.0)
+        key = "SpacingBetweenSlices" if "SpacingBetweenSlices" in first else "SliceThickness"
+        dz = float(first.get(key, 1.0))  # a single slice: its thickness (1 where the file has none)
+        _check_spacing(first_file, key, [dz])
     values = np.stack([s[1] for s in slices])  # [k, j, i]
     if integer_rescale and values.min() >= -32768 and values.max() <= 32767:
         values = values.astype(np.int16)

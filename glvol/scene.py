@@ -447,15 +447,31 @@ def _kwargs(**values: Any) -> dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None}
 
 
+MAX_SCENE_BYTES = 16 * 2**20  # a scene is a few kB of TOML; TF tables of 10^5 points still fit
+
+
 def load_scene(path: str | Path) -> Scene:
-    """Load a scene file.  See :class:`Scene`."""
+    """Load a scene file (a regular file of at most :data:`MAX_SCENE_BYTES`).  See :class:`Scene`."""
+    from .io import file_kind
+
     path = Path(path)
+    kind = file_kind(path)
+    if kind == "not found":
+        raise SceneError(f"{path}: scene file not found")
+    if kind is not None:
+        raise SceneError(f"{path}: {kind}, not a scene file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SceneError(f"{path}: scene file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"{path}: cannot read scene file ({exc})") from None
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_SCENE_BYTES + 1)
+        if len(data) > MAX_SCENE_BYTES:
+            raise SceneError(
+                f"{path}: scene file is larger than {MAX_SCENE_BYTES // 2**20} MiB (the limit for a scene)"
+            )
+        text = data.decode("utf-8")
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read scene file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: scene file is not UTF-8 text ({exc})") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -481,6 +497,7 @@ def _entries(doc: dict, key: str) -> list[_Table]:
 def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = None) -> Scene:
     """Build a :class:`Scene` from a parsed TOML document; relative paths resolve
     against ``base_dir``."""
+    from . import io
     unknown = sorted(set(doc) - set(_TOP_LEVEL))
     if unknown:
         raise SceneError(f"unknown table [{unknown[0]}]")
@@ -579,9 +596,12 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     meshes = []
     for t in _entries(doc, "mesh"):
         col = t.array("color")
-        mesh_path = _resolve(base_dir, t.string("path", _REQUIRED))
-        if not mesh_path.is_file():
-            raise SceneError(f"[[mesh]] path: file not found: {mesh_path}")
+        mesh_path = _resolve(base_dir, _nonempty_path(f"{t.where} path", t.string("path", _REQUIRED)))
+        kind = io.file_kind(mesh_path)
+        if kind == "not found":
+            raise SceneError(f"{t.where} path: file not found: {mesh_path}")
+        if kind is not None:
+            raise SceneError(f"{t.where} path: {mesh_path} is {kind}, not a mesh file")
         transform = t.array("transform")
         meshes.append(MeshSpec(**_kwargs(
             path=mesh_path, color=tuple(col) if col is not None else None, shading=t.boolean("shading"),
@@ -599,6 +619,12 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
         crop=crop, source=source, path=path,
     )
+
+
+def _nonempty_path(where: str, value: str) -> str:
+    if not value.strip():
+        raise SceneError(f"{where}: empty path {value!r}; expected a file name")
+    return value
 
 
 def _resolve(base_dir: Path, value: str) -> Path:
@@ -628,7 +654,7 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         data = synthetic.make(name, size)
         vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}")
         return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
-    file_path = _resolve(base_dir, v.string("path"))
+    file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
     options = io.read_options_from_table(v)
     v.done()
     data, file_spacing = io.read_volume(file_path, **options)

@@ -375,7 +375,7 @@ def test_raw_size_must_match_shape_times_dtype(tmp_path, capsys):
     )
     np.save(tmp_path / "v.npy", np.zeros((2, 2, 2), np.float32))
     expect_error(
-        tmp_path, capsys, npy_scene(tmp_path, "v.npy", "shape = [2, 2, 2]"), "only for .raw"
+        tmp_path, capsys, npy_scene(tmp_path, "v.npy", "shape = [2, 2, 2]"), "only for raw files"
     )
 
 

@@ -193,7 +193,7 @@ def test_nifti_malformed(tmp_path, world):
     good = tmp_path / "cut.nii"
     nibabel.save(nibabel.Nifti1Image(world.transpose(2, 1, 0), np.eye(4)), good)
     good.write_bytes(good.read_bytes()[:-50])
-    with pytest.raises(VolumeError, match=r"cut\.nii: malformed NIfTI"):
+    with pytest.raises(VolumeError, match=r"cut\.nii: truncated NIfTI: dim x datatype declare 240 bytes"):
         io.read_volume(good)
 
 
