@@ -14,3 +14,8 @@ MAX_COUNTS = {"ISO_COUNT": 16, "NUM_LIGHTS": 8, "CLIP_PLANES": 14}
 MAX_ISOS = MAX_COUNTS["ISO_COUNT"]
 MAX_LIGHTS = MAX_COUNTS["NUM_LIGHTS"]
 MAX_CLIP_PLANES = MAX_COUNTS["CLIP_PLANES"]
+
+# Largest |coordinate| of a world position or extent glvol renders
+# (camera eye/target, crop box, clip offsets, mesh vertices, volume extent):
+# float32 squares it in length() and dot(), and sqrt(FLT_MAX) = 1.8e19.
+WORLD_LIMIT = 1e18

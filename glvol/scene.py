@@ -181,6 +181,9 @@ class CropBox:
         return tuple(out)
 
 
+# A mesh transform whose smallest singular value is below this fraction of
+# its largest flattens the mesh below float32 resolution (2^-24 = 6e-8).
+MESH_MIN_CONDITION = 1e-6
 IDENTITY = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
 
@@ -213,8 +216,12 @@ class MeshSpec:
         rows = tuple(tuple(float(x) for x in row) for row in rows)
         if rows[3] != (0.0, 0.0, 0.0, 1.0):
             raise SceneError(f"[[mesh]] transform: the last row must be [0, 0, 0, 1], got {list(rows[3])}")
-        if abs(float(np.linalg.det(np.array(rows)[:3, :3]))) < 1e-12:
-            raise SceneError("[[mesh]] transform: the 3x3 part is singular")
+        singular = np.linalg.svd(np.array(rows)[:3, :3], compute_uv=False)
+        if not singular[-1] > MESH_MIN_CONDITION * singular[0]:
+            raise SceneError(
+                f"[[mesh]] transform: the 3x3 part is singular or nearly so (singular values "
+                f"{singular[0]:.3g} .. {singular[-1]:.3g}, ratio below {MESH_MIN_CONDITION:g}: flat in float32)"
+            )
         object.__setattr__(self, "transform", rows)
 
 
@@ -603,11 +610,15 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         if kind is not None:
             raise SceneError(f"{t.where} path: {mesh_path} is {kind}, not a mesh file")
         transform = t.array("transform")
-        meshes.append(MeshSpec(**_kwargs(
+        spec = MeshSpec(**_kwargs(
             path=mesh_path, color=tuple(col) if col is not None else None, shading=t.boolean("shading"),
             transform=transform,
-        )))
+        ))
         t.done()
+        from .mesh import load_mesh
+
+        load_mesh(spec)  # read once here, so a bad file is reported with the scene file before rendering
+        meshes.append(spec)
     crop = None
     if "crop" in doc:
         t = _Table(doc["crop"], "[crop]")

@@ -356,7 +356,7 @@ def test_tiff_zero_resolution_is_refused_not_defaulted(tmp_path):
 
 def test_tiff_declaring_more_than_memory_is_refused(tmp_path, monkeypatch):
     tifffile = require_module("tifffile")
-    tifffile.imwrite(tmp_path / "v.tif", np.zeros((4, 64, 64), np.uint16))
+    tifffile.imwrite(tmp_path / "v.tif", np.zeros((4, 64, 64), np.uint16), photometric="minisblack")
     monkeypatch.setattr(io, "_available_memory", lambda: 2 * 4 * 64 * 64 * 2 - 2)
     with pytest.raises(VolumeError, match=r"v\.tif: header claims .* more than half the memory"):
         io.read_volume(tmp_path / "v.tif")
