@@ -11,6 +11,7 @@ import dataclasses
 import math
 import numbers
 import os
+import re
 import tempfile
 import tomllib
 from dataclasses import dataclass, field
@@ -399,10 +400,20 @@ class _Table:
         self.where = where
         self.used: set[str] = set()
 
+    # When a set, every (table, key) the loader asks for is added to it: the
+    # loader's schema, which tests compare with what Scene.save writes.
+    schema_log: set[tuple[str, str]] | None = None
+
+    def _ask(self, key: str) -> None:
+        if _Table.schema_log is not None:
+            _Table.schema_log.add((re.sub(r"\[\d+\]$", "", self.where), key))
+
     def has(self, key: str) -> bool:
+        self._ask(key)
         return key in self.data
 
     def _get(self, key: str, default: Any) -> Any:
+        self._ask(key)
         self.used.add(key)
         if key not in self.data:
             if default is _REQUIRED:
@@ -762,7 +773,10 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
         parts.append(_toml_table("[[clip]]", [("normal", list(clip.normal)), ("offset", clip.offset)]))
     for mesh in scene.meshes:
         parts.append(_toml_table("[[mesh]]", [("path", str(Path(mesh.path).resolve())),
-                                              ("color", list(mesh.color)), ("shading", mesh.shading)]))
+                                              ("color", list(mesh.color)), ("shading", mesh.shading),
+                                              ("transform", [list(row) for row in mesh.transform])]))
+    if scene.crop is not None:
+        parts.append(_toml_table("[crop]", [("min", list(scene.crop.min)), ("max", list(scene.crop.max))]))
     return "# glvol scene\n" + "\n".join(parts)
 
 

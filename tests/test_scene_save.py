@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ import glvol
 from glvol.camera import Camera
 from glvol.scene import IsoSurface, Light, Scene, _toml_value
 
-from .helpers import blob_scene
+from .helpers import CI, blob_scene
 
 
 def _same(a: Scene, b: Scene) -> None:
@@ -76,3 +77,160 @@ def test_strings_are_escaped():
 def test_non_finite_numbers_are_refused():
     with pytest.raises(glvol.SceneError, match="non-finite"):
         _toml_value(float("nan"))
+
+
+# ------------------------------------------------------------------ every key the loader accepts
+#
+# The loader's schema is what it asks its tables for (scene._Table records
+# every key into ``schema_log``); a key added to the loader without save
+# support makes test_save_writes_every_key_the_loader_accepts fail.
+
+MESH_PLY = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+            "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+
+COMMON = """
+[transfer]
+points = [[0.0, 0, 0, 0, 0], [0.5, 0.2, 0.4, 0.6, 0.3], [1.0, 1, 0.5, 0.25, 0.9]]
+reference_step = 0.75
+
+[render]
+mode = "dvr"
+width = 11
+height = 7
+step = 0.37
+termination = 0.95
+background = [0.1, 0.2, 0.3]
+refine = 3
+refine_method = "secant"
+adaptive = true
+filter = "cubic"
+tf_resolution = 1000
+opacity_correction = false
+preintegrated = false
+accumulation = "log"
+jitter = true
+skipping = "segments"
+shading = true
+shadows = true
+shadow_method = "volume"
+occlusion = true
+occlusion_radius = 2.5
+aov = ["steps"]
+
+[camera]
+projection = "orthographic"
+eye = [3, 4, 50]
+target = [0.5, -0.25, 0.125]
+up = [0, 0.9, 0.1]
+ortho_height = 17.5
+
+[[iso]]
+value = 0.3
+color = [0.9, 0.5, 0.1]
+opacity = 0.6
+
+[[light]]
+direction = [1, -2, -3]
+color = [1, 0.9, 0.8]
+intensity = 1.5
+
+[[clip]]
+normal = [0, 1, 0.5]
+offset = 1.25
+
+[[mesh]]
+path = "m.ply"
+color = [0.2, 0.3, 0.4]
+shading = false
+transform = [[2, 0, 0, 1], [0, 0.5, 0, -2], [0, 0, 1.5, 3], [0, 0, 0, 1]]
+
+[crop]
+min = [-3, -2.5, -1]
+max = [2, 3.5, 4]
+"""
+
+
+def _scenes(tmp_path: Path) -> dict[str, Path]:
+    """Scenes that between them set every key the loader knows to a non-default value."""
+    nrrd = pytest.importorskip("nrrd") if not CI else __import__("nrrd")
+    (tmp_path / "m.ply").write_text(MESH_PLY)
+    (np.arange(3 * 4 * 5, dtype=">u2").reshape(3, 4, 5)).tofile(tmp_path / "v.dat")
+    (tmp_path / "hdr").mkdir()
+    (tmp_path / "data.raw").write_bytes(bytes(range(3 * 4 * 5)))
+    nrrd.write(str(tmp_path / "hdr" / "v.nhdr"), np.zeros((5, 4, 3), np.uint8),
+               {"space": "RAS", "space directions": np.diag([1.0, 2.0, 3.0]) @ _rotation(3.0), "encoding": "raw"},
+               detached_header=True)
+    text = (tmp_path / "hdr" / "v.nhdr").read_text()
+    (tmp_path / "hdr" / "v.nhdr").write_text(
+        "\n".join("data file: ../data.raw" if line.startswith("data file") else line for line in text.splitlines())
+        + "\n")
+    volumes = {
+        "synthetic": '[volume]\nsynthetic = "blobs"\nsize = 9\nspacing = [0.5, 0.75, 1.25]\nnonfinite = "max"\n',
+        "raw": '[volume]\npath = "v.dat"\nshape = [3, 4, 5]\ndtype = "uint16"\nbyte_order = "big"\n',
+        "nrrd": '[volume]\npath = "hdr/v.nhdr"\noblique = "nearest"\nallow_outside_data = true\n',
+    }
+    out = {}
+    for name, volume in volumes.items():
+        out[name] = tmp_path / f"{name}.toml"
+        common = COMMON
+        if name == "synthetic":  # the perspective camera's key
+            common = common.replace('projection = "orthographic"', 'projection = "perspective"')
+            common = common.replace("ortho_height = 17.5", "fov = 41.5")
+        out[name].write_text(volume + common)
+    return out
+
+
+def _rotation(degrees: float) -> np.ndarray:
+    a = np.radians(degrees)
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+def _loader_schema(paths) -> set[tuple[str, str]]:
+    from glvol.scene import _Table
+
+    _Table.schema_log = set()
+    try:
+        for path in paths:
+            Scene.load(path)
+        return set(_Table.schema_log)
+    finally:
+        _Table.schema_log = None
+
+
+def _keys_in(doc: dict) -> set[tuple[str, str]]:
+    keys = set()
+    for table, value in doc.items():
+        if isinstance(value, list):  # array of tables
+            keys |= {(f"[[{table}]]", k) for item in value for k in item}
+        else:
+            keys |= {(f"[{table}]", k) for k in value}
+    return keys
+
+
+def test_save_writes_every_key_the_loader_accepts(tmp_path):
+    scenes = _scenes(tmp_path)
+    schema = _loader_schema(scenes.values())
+    assert len(schema) > 50 and ("[crop]", "min") in schema and ("[[mesh]]", "transform") in schema
+    written = set()
+    (tmp_path / "saved").mkdir()
+    for name, path in scenes.items():
+        saved = Scene.load(path).save(tmp_path / "saved" / f"{name}.toml")
+        written |= _keys_in(tomllib.loads(saved.read_text()))
+    assert schema - written == set(), f"keys the loader accepts but Scene.save never writes: {schema - written}"
+    assert written - schema == set(), f"keys Scene.save writes that the loader does not know: {written - schema}"
+
+
+@pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd"])
+def test_every_key_round_trips(tmp_path, name):
+    path = _scenes(tmp_path)[name]
+    a = Scene.load(path)
+    (tmp_path / "saved").mkdir()
+    b = Scene.load(a.save(tmp_path / "saved" / "s.toml"))
+    for key in ("transfer", "render", "camera", "isos", "lights", "clips", "meshes", "crop"):
+        assert getattr(a, key) == getattr(b, key), key
+    assert a.crop is not None and a.meshes[0].transform[0] == (2.0, 0.0, 0.0, 1.0)
+    assert a.volume.spacing == b.volume.spacing
+    np.testing.assert_array_equal(a.volume.data, b.volume.data)
+    assert a.source.options == b.source.options and a.source.nonfinite == b.source.nonfinite
+    assert (a.source.synthetic, a.source.size) == (b.source.synthetic, b.source.size)
+    assert Path(a.source.path or ".").resolve() == Path(b.source.path or ".").resolve()
