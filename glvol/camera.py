@@ -14,17 +14,54 @@ plane), which is at ``s = -t_offset``.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from .constants import WORLD_LIMIT
 from .errors import SceneError
 
 PROJECTIONS = ("perspective", "orthographic")
 
 
-def _normalize(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
+# Ranges that render correctly (docs/hard-cases.md, "Ranges").  Measured on
+# llvmpipe: fov 179.9 renders the closed form, 179.99 an empty image (the
+# rasterized proxy's projection loses the box); the lower end is the
+# footprint rule of Scene (MIN_VIEW_FRACTION), fov here only has to keep
+# tan(fov/2) a normal float32.  ortho_height keeps pixel offsets within
+# float32's normal range and WORLD_LIMIT.
+FOV_RANGE = (1e-9, 179.9)
+ORTHO_HEIGHT_RANGE = (1e-18, 1e18)
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _vec3(where: str, value: Any) -> tuple[float, float, float]:
+    if isinstance(value, (str, bytes)):
+        raise SceneError(f"{where}: expected 3 finite numbers, got {value!r}")
+    try:
+        v = tuple(value)
+    except TypeError:
+        raise SceneError(f"{where}: expected 3 finite numbers, got {value!r}") from None
+    if len(v) != 3 or not all(_is_real(x) for x in v):
+        raise SceneError(f"{where}: expected 3 finite numbers, got {value!r}")
+    return tuple(float(x) for x in v)  # type: ignore[return-value]
+
+
+def unit_vector(v: Any) -> np.ndarray:
+    """Unit vector of any finite non-zero v (scaled first, so no square under- or overflows)."""
+    v = np.asarray(v, dtype=np.float64)
+    with np.errstate(over="ignore", under="ignore"):
+        length = np.linalg.norm(v)
+    if not 1e-150 < length < 1e150:
+        v = v / np.max(np.abs(v))
+        length = np.linalg.norm(v)
+    return v / length
 
 
 @dataclass(frozen=True)
@@ -52,33 +89,44 @@ class Camera:
 
     def __post_init__(self) -> None:
         for name in ("eye", "target", "up"):
-            v = tuple(float(x) for x in getattr(self, name))
-            if len(v) != 3 or not all(np.isfinite(v)):
-                raise SceneError(f"[camera] {name}: expected 3 finite numbers, got {v}")
+            v = _vec3(f"[camera] {name}", getattr(self, name))
+            if name != "up" and not max(abs(x) for x in v) <= WORLD_LIMIT:
+                raise SceneError(
+                    f"[camera] {name}: {list(v)} is beyond {WORLD_LIMIT:g} world units "
+                    "(float32 lengths of world vectors would overflow)"
+                )
             object.__setattr__(self, name, v)
         if self.projection not in PROJECTIONS:
             raise SceneError(
                 f"[camera] projection: expected one of {PROJECTIONS}, got {self.projection!r}"
             )
-        if not (0.0 < self.fov < 180.0):
-            raise SceneError(f"[camera] fov: expected 0 < fov < 180 degrees, got {self.fov}")
-        if not (np.isfinite(self.ortho_height) and self.ortho_height > 0):
-            raise SceneError(f"[camera] ortho_height: expected > 0, got {self.ortho_height}")
+        if not (_is_real(self.fov) and FOV_RANGE[0] <= self.fov <= FOV_RANGE[1]):
+            raise SceneError(
+                f"[camera] fov: expected {FOV_RANGE[0]:g} <= fov <= {FOV_RANGE[1]:g} degrees, "
+                f"got {self.fov!r}"
+            )
+        if not (_is_real(self.ortho_height) and ORTHO_HEIGHT_RANGE[0] <= self.ortho_height <= ORTHO_HEIGHT_RANGE[1]):
+            raise SceneError(
+                f"[camera] ortho_height: expected {ORTHO_HEIGHT_RANGE[0]:g} <= ortho_height <= "
+                f"{ORTHO_HEIGHT_RANGE[1]:g} world units, got {self.ortho_height!r}"
+            )
+        object.__setattr__(self, "fov", float(self.fov))
+        object.__setattr__(self, "ortho_height", float(self.ortho_height))
         d = np.subtract(self.target, self.eye)
         if not np.any(d):
             raise SceneError("[camera] eye and target are the same point")
-        f = _normalize(d)
+        f = unit_vector(d)
         up = np.asarray(self.up)
         if not np.any(up):
             raise SceneError("[camera] up is the zero vector")
-        cross = np.cross(f, _normalize(up))
+        cross = np.cross(f, unit_vector(up))
         if np.linalg.norm(cross) < 1e-6:
             raise SceneError("[camera] up is parallel to the view direction (target - eye)")
 
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(f, r, t): forward, right and true-up unit vectors (float64)."""
-        f = _normalize(np.subtract(self.target, self.eye).astype(np.float64))
-        r = _normalize(np.cross(f, np.asarray(self.up, dtype=np.float64)))
+        f = unit_vector(np.subtract(self.target, self.eye).astype(np.float64))
+        r = unit_vector(np.cross(f, np.asarray(self.up, dtype=np.float64)))
         t = np.cross(r, f)
         return f, r, t
 

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from . import synthetic
-from .camera import PROJECTIONS, Camera
-from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS
+from .camera import PROJECTIONS, Camera, unit_vector
+from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS, WORLD_LIMIT
 from .errors import GlvolError, SceneError
 from .transfer import TransferFunction, validate_points
 from .volume import NONFINITE_POLICIES, Volume
@@ -35,6 +35,18 @@ AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
+# An eye farther from the box centre than this many box diagonals puts more
+# float64 error into the centre-plane point q (|eye| * 2^-52) than float32
+# resolves at the box (diagonal * 2^-24): 2^28 = 2.7e8, rounded down.
+FAR_EYE_DIAGONALS = 1e8
+# The image must be at least this fraction of the box diagonal tall where it
+# meets the box's far side (ortho_height, or 2 d tan(fov/2) at distance d):
+# smaller views lose the box in the rasterized proxy's float32 projection
+# (measured on llvmpipe: 3.6e-8 renders, 3.6e-9 is empty; 1e-5 keeps a margin).
+MIN_VIEW_FRACTION = 1e-5
+# Light intensities up to this keep the shaded colour of MAX_LIGHTS lights finite in float32.
+MAX_LIGHT_INTENSITY = 1e30
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 @dataclass(frozen=True)
@@ -104,6 +116,8 @@ class RenderSettings:
             raise SceneError(
                 f"[render] accumulation: only mode \"dvr\" composites, got mode {self.mode!r}"
             )
+        if isinstance(self.aov, str) or not isinstance(self.aov, (tuple, list)):
+            raise SceneError(f"[render] aov: expected a list of names ({', '.join(AOVS)}), got {self.aov!r}")
         aov = tuple(self.aov)
         for index, name in enumerate(aov):
             _choice(f"[render] aov[{index}]", name, AOVS)
@@ -119,8 +133,11 @@ class IsoSurface:
     opacity: float = 1.0
 
     def __post_init__(self) -> None:
-        if not (_is_num(self.value) and math.isfinite(self.value)):
-            raise SceneError(f"[[iso]] value: expected a finite number, got {self.value!r}")
+        if not (_is_num(self.value) and abs(self.value) <= FLOAT32_MAX):
+            raise SceneError(
+                f"[[iso]] value: expected a number within float32's range (|value| <= {FLOAT32_MAX:.8g}), "
+                f"got {self.value!r}"
+            )
         object.__setattr__(self, "color", _color("[[iso]] color", self.color))
         if not (_is_num(self.opacity) and 0 <= self.opacity <= 1):
             raise SceneError(f"[[iso]] opacity: expected a number in [0, 1], got {self.opacity!r}")
@@ -137,8 +154,10 @@ class Light:
     def __post_init__(self) -> None:
         object.__setattr__(self, "direction", _direction("[[light]] direction", self.direction))
         object.__setattr__(self, "color", _color("[[light]] color", self.color))
-        if not (_is_num(self.intensity) and 0 <= self.intensity and math.isfinite(self.intensity)):
-            raise SceneError(f"[[light]] intensity: expected a finite number >= 0, got {self.intensity!r}")
+        if not (_is_num(self.intensity) and 0 <= self.intensity <= MAX_LIGHT_INTENSITY):
+            raise SceneError(
+                f"[[light]] intensity: expected a number in [0, {MAX_LIGHT_INTENSITY:g}], got {self.intensity!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -152,6 +171,16 @@ class ClipPlane:
         object.__setattr__(self, "normal", _direction("[[clip]] normal", self.normal))
         if not (_is_num(self.offset) and math.isfinite(self.offset)):
             raise SceneError(f"[[clip]] offset: expected a finite number, got {self.offset!r}")
+        distance = self.offset / _length(self.normal) if self.offset else 0.0
+        if not abs(distance) <= WORLD_LIMIT:
+            raise SceneError(
+                f"[[clip]] offset: the plane is {abs(distance):.3g} world units from the origin "
+                f"(offset / |normal|); the limit is {WORLD_LIMIT:g}"
+            )
+
+    def unit(self) -> tuple[np.ndarray, float]:
+        """``(n / |n|, offset / |n|)`` in float64: the same half-space with a unit normal."""
+        return unit_vector(self.normal), self.offset / _length(self.normal)
 
 
 @dataclass(frozen=True)
@@ -163,6 +192,9 @@ class CropBox:
 
     def __post_init__(self) -> None:
         lo, hi = _vec3("[crop] min", self.min), _vec3("[crop] max", self.max)
+        for key, v in (("min", lo), ("max", hi)):
+            if not max(abs(x) for x in v) <= WORLD_LIMIT:
+                raise SceneError(f"[crop] {key}: {list(v)} is beyond {WORLD_LIMIT:g} world units")
         for axis, a, b in zip("xyz", lo, hi, strict=True):
             if not a < b:
                 raise SceneError(f"[crop] min/max: expected min < max along {axis}, got {a} and {b}")
@@ -202,6 +234,9 @@ class MeshSpec:
     transform: tuple[tuple[float, float, float, float], ...] = IDENTITY
 
     def __post_init__(self) -> None:
+        if not isinstance(self.path, (str, os.PathLike)) or not str(self.path).strip():
+            raise SceneError(f"[[mesh]] path: expected a file path, got {self.path!r}")
+        object.__setattr__(self, "path", Path(self.path))
         object.__setattr__(self, "color", _color("[[mesh]] color", self.color))
         if not isinstance(self.shading, bool):
             raise SceneError(f"[[mesh]] shading: expected true or false, got {self.shading!r}")
@@ -269,9 +304,45 @@ class Scene:
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
+            if not isinstance(self.volume, np.ndarray):
+                raise SceneError(f"Scene volume: expected a glvol.Volume or a numpy array, got {_type(self.volume)}")
             object.__setattr__(self, "volume", Volume(self.volume))
-        for name in ("isos", "lights", "clips", "meshes"):
-            object.__setattr__(self, name, tuple(getattr(self, name)))
+        for name, cls in (("transfer", TransferFunction), ("crop", CropBox), ("source", VolumeSource)):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, cls):
+                raise SceneError(f"Scene {name}: expected a {cls.__name__} or None, got {_type(value)}")
+        for name, cls in (("render", RenderSettings), ("camera", Camera)):
+            if not isinstance(getattr(self, name), cls):
+                raise SceneError(f"Scene {name}: expected a {cls.__name__}, got {_type(getattr(self, name))}")
+        for name, cls in (("isos", IsoSurface), ("lights", Light), ("clips", ClipPlane), ("meshes", MeshSpec)):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list)):
+                raise SceneError(f"Scene {name}: expected a tuple of {cls.__name__}, got {_type(value)}")
+            for index, item in enumerate(value):
+                if not isinstance(item, cls):
+                    raise SceneError(f"Scene {name}[{index}]: expected a {cls.__name__}, got {_type(item)}")
+            object.__setattr__(self, name, tuple(value))
+        if self.path is not None and not isinstance(self.path, (str, os.PathLike)):
+            raise SceneError(f"Scene path: expected a file path or None, got {_type(self.path)}")
+        diagonal = float(np.linalg.norm(self.volume.extent))
+        eye = _length(self.camera.eye)
+        if eye > FAR_EYE_DIAGONALS * diagonal:
+            raise SceneError(
+                f"[camera] eye: {eye:.3g} world units from the volume's centre, more than {FAR_EYE_DIAGONALS:g} "
+                f"box diagonals ({diagonal:.3g}); farther, the float64 ray set-up errs by more than float32 "
+                "resolves at the box"
+            )
+        camera = self.camera
+        if camera.projection == "orthographic":
+            view, key = camera.ortho_height, "ortho_height"
+        else:
+            view, key = 2.0 * (eye + 0.5 * diagonal) * math.tan(math.radians(camera.fov) / 2.0), "fov"
+        if view < MIN_VIEW_FRACTION * diagonal:
+            raise SceneError(
+                f"[camera] {key}: the view is {view:.3g} world units tall at the volume, less than "
+                f"{MIN_VIEW_FRACTION:g} of its diagonal ({diagonal:.3g}); the GPU's float32 projection cannot "
+                "resolve so narrow a view"
+            )
         if self.render.mode == "iso":
             if not self.isos:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
@@ -297,7 +368,7 @@ class Scene:
             d = np.asarray(self.lights[0].direction, dtype=np.float64)
         else:
             d, _, _ = self.camera.basis()
-        return d / np.linalg.norm(d)
+        return unit_vector(d)
 
     def clip_plane_array(self, count: int | None = None) -> np.ndarray:
         """``(count, 4)`` rows ``(normal, offset)``: ``[[clip]]`` then ``[crop]``, padded.
@@ -310,9 +381,8 @@ class Scene:
         if count > MAX_CLIP_PLANES or len(planes) > count:
             raise ValueError(f"clip planes: {len(planes)} do not fit in {count} (max {MAX_CLIP_PLANES})")
         out = np.zeros((count, 4), dtype=np.float64)
-        for i, plane in enumerate(planes):
-            out[i, :3] = plane.normal
-            out[i, 3] = plane.offset
+        for i, plane in enumerate(planes):  # unit normals: float32 sees no tiny or huge products
+            out[i, :3], out[i, 3] = plane.unit()
         return out
 
     @property
@@ -351,6 +421,18 @@ class Scene:
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def _type(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
+
+
+def _length(v: Any) -> float:
+    """Euclidean length in float64 without overflow (scaled by the largest component)."""
+    a = np.asarray(v, dtype=np.float64)
+    m = float(np.max(np.abs(a)))
+    return 0.0 if m == 0 else m * float(np.linalg.norm(a / m))
 
 
 def _is_num(v: Any) -> bool:

@@ -8,12 +8,17 @@ sits at ``-E/2 + ((i+0.5)*sx, (j+0.5)*sy, (k+0.5)*sz)``.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
+from .constants import WORLD_LIMIT
 from .errors import VolumeError
 
+# Voxel sizes whose squares (float32 lengths, gradients per world unit)
+# stay within float32's normal range, 1.2e-38 .. 3.4e38.
+SPACING_RANGE = (1e-18, 1e18)
 SUPPORTED_DTYPES = (np.uint8, np.uint16, np.int16, np.float32)
 NONFINITE_POLICIES = ("error", "zero", "min", "max")
 
@@ -82,9 +87,24 @@ class Volume:
             raise VolumeError(f"{name}: expected a 3-D array (nz, ny, nx), got shape {arr.shape}")
         if arr.size == 0:
             raise VolumeError(f"{name}: the array is empty (shape {arr.shape})")
-        spacing_t = tuple(float(s) for s in spacing)
+        try:
+            if isinstance(spacing, (str, bytes)) or not all(
+                isinstance(s, numbers.Real) and not isinstance(s, bool) for s in spacing
+            ):
+                raise TypeError
+            spacing_t = tuple(float(s) for s in spacing)
+        except TypeError:
+            raise VolumeError(f"{name}: spacing must be three finite numbers > 0, got {spacing!r}") from None
         if len(spacing_t) != 3 or not all(np.isfinite(s) and s > 0 for s in spacing_t):
             raise VolumeError(f"{name}: spacing must be three finite numbers > 0, got {spacing}")
+        lo, hi = SPACING_RANGE
+        if not all(lo <= s <= hi for s in spacing_t):
+            raise VolumeError(f"{name}: spacing {list(spacing_t)}: each must be in [{lo:g}, {hi:g}] world units")
+        extent = max(n * s for n, s in zip(arr.shape[::-1], spacing_t, strict=True))
+        if extent > WORLD_LIMIT:
+            raise VolumeError(
+                f"{name}: the box is {extent:.3g} world units wide (shape x spacing), beyond {WORLD_LIMIT:g}"
+            )
         if nonfinite not in NONFINITE_POLICIES:
             raise VolumeError(
                 f"{name}: nonfinite policy must be one of {NONFINITE_POLICIES}, got {nonfinite!r}"
