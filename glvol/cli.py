@@ -135,6 +135,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return bench.run(args.suite, out=args.out, backend=args.backend, quick=args.quick)
 
 
+def _printable(message: str) -> str:
+    """One line without control characters (a file name may hold any byte but / and NUL)."""
+    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in message)
+
+
 class _Terminated(BaseException):
     """SIGTERM, turned into an exception so that ``finally``/``with`` blocks
     remove temporary outputs on the way out."""
@@ -171,10 +176,10 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"glvol: error: {exc}", file=sys.stderr)
         return 2
     except GlvolError as exc:
-        print("glvol: error: " + " | ".join(str(exc).splitlines()), file=sys.stderr)
+        print("glvol: error: " + " | ".join(_printable(line) for line in str(exc).split("\n")), file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"glvol: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        print(_printable(f"glvol: error: {exc.filename or ''}: {exc.strerror or exc}"), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

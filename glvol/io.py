@@ -113,6 +113,8 @@ def read_options_from_table(table: Any) -> dict[str, Any]:
 
 def file_kind(path: Path) -> str | None:
     """What a non-regular ``path`` is ("a folder", "a character device", ...), or None for a regular file."""
+    if "\0" in str(path):
+        return "not a file name (it contains a NUL character)"
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:

@@ -376,3 +376,28 @@ def test_dicom_bad_pixel_spacing_names_the_field(tmp_path, spacing, needle):
     with pytest.raises(VolumeError) as info:
         io.read_volume(tmp_path / "s")
     assert needle in str(info.value) and "expected a finite number > 0" in str(info.value)
+
+
+# ------------------------------------------------------------------ names
+
+
+def test_nul_in_a_volume_path_is_one_line(tmp_path, capsys):
+    scene = _scene(tmp_path, 'path = "a\\u0000b.npy"')
+    with pytest.raises(VolumeError, match="contains a NUL character"):
+        Scene.load(scene)
+    _cli_error(capsys, scene, tmp_path, "NUL character")
+
+
+def test_control_characters_in_names_are_escaped_in_the_message(tmp_path, capsys):
+    name = tmp_path / "a\x1b[31mred\rb\nc.toml"
+    code = cli.main(["render", str(name), "-o", str(tmp_path / "o.exr")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "\x1b" not in err and "\r" not in err, err
+    assert "a\\x1b[31mred\\rb | c.toml: scene file not found" in err
+
+
+def test_a_name_longer_than_the_file_system_allows_is_one_line(tmp_path, capsys):
+    name = tmp_path / ("s" * 300 + ".toml")
+    with pytest.raises(SceneError, match="File name too long"):
+        Scene.load(name)
+    _cli_error(capsys, name, tmp_path, "File name too long")
