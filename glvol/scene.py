@@ -47,6 +47,9 @@ MIN_VIEW_FRACTION = 1e-5
 # Light intensities up to this keep the shaded colour of MAX_LIGHTS lights finite in float32.
 MAX_LIGHT_INTENSITY = 1e30
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+# The TF's value span: (tf_resolution - 1) / span is a float32 uniform
+# (measured: 1e-30 matches the reference to 3e-7, 1e-34 errs by 6e-4, 1e-36 by 0.99).
+MIN_TF_SPAN = 1e-30
 
 
 @dataclass(frozen=True)
@@ -324,6 +327,14 @@ class Scene:
             object.__setattr__(self, name, tuple(value))
         if self.path is not None and not isinstance(self.path, (str, os.PathLike)):
             raise SceneError(f"Scene path: expected a file path or None, got {_type(self.path)}")
+        if self.transfer is not None:
+            values = [p[0] for p in self.transfer.points]
+            span = max(values) - min(values)
+            if 0 < span < MIN_TF_SPAN:
+                raise SceneError(
+                    f"[transfer] points: the values span {span:.3g} ({min(values):.6g} to {max(values):.6g}); "
+                    f"the GPU's table index (tf_resolution - 1) / span overflows float32 below {MIN_TF_SPAN:g}"
+                )
         diagonal = float(np.linalg.norm(self.volume.extent))
         eye = _length(self.camera.eye)
         if eye > FAR_EYE_DIAGONALS * diagonal:
@@ -576,6 +587,8 @@ def load_scene(path: str | Path) -> Scene:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: invalid TOML ({exc})") from None
+    except RecursionError:  # tomllib recurses once per nested array or inline table
+        raise SceneError(f"{path}: arrays or inline tables nested too deeply for the TOML reader") from None
     try:
         return scene_from_dict(doc, base_dir=path.parent, path=path)
     except GlvolError as exc:

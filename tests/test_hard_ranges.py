@@ -230,3 +230,28 @@ def test_wrong_types_in_the_python_api_are_scene_errors_at_construction(make, ne
 
 def test_api_mesh_path_becomes_a_path():
     assert MeshSpec(path="m.ply").path == Path("m.ply")
+
+
+# ------------------------------------------------------------------ transfer function span
+
+
+def _tiny_tf_scene(span: float) -> Scene:
+    data = (glvol.synthetic.blobs(16) * span).astype(np.float32)
+    tf = TransferFunction(((0.0, 0, 0, 0, 0), (span, 1, 0.5, 0.2, 0.8)))
+    return Scene(glvol.Volume(data), tf, RenderSettings(width=12, height=12), Camera(eye=(20.0, 15.0, 40.0)))
+
+
+@pytest.mark.gl
+def test_tf_span_at_the_limit_matches_the_reference(renderer):
+    """Data and TF within [0, 1e-30]: the reference (measured 2.7e-7).  At
+    1e-36 the GPU's index scale overflowed float32 and the image was wrong by 0.99."""
+    scene = _tiny_tf_scene(1e-30)
+    reference = glvol.reference.render(scene)
+    assert reference[..., 3].max() > 0.5
+    compare_images(renderer.render(scene), reference, TOLERANCE["same_step"])
+
+
+def test_tf_span_below_the_limit_is_refused():
+    with pytest.raises(SceneError) as info:
+        _tiny_tf_scene(1e-36)
+    assert _one_line(info).startswith("[transfer] points: the values span 1e-36 (0 to 1e-36)")

@@ -401,3 +401,12 @@ def test_a_name_longer_than_the_file_system_allows_is_one_line(tmp_path, capsys)
     with pytest.raises(SceneError, match="File name too long"):
         Scene.load(name)
     _cli_error(capsys, name, tmp_path, "File name too long")
+
+
+@pytest.mark.parametrize("value", ["[" * 200_000 + "]" * 200_000, "{a=" * 50_000 + "1" + "}" * 50_000])
+def test_deeply_nested_toml_is_one_line_not_a_recursion_error(tmp_path, capsys, value):
+    path = tmp_path / "deep.toml"
+    path.write_text(f"x = {value}\n")
+    with pytest.raises(SceneError, match="nested too deeply for the TOML reader"):
+        Scene.load(path)
+    _cli_error(capsys, path, tmp_path, "nested too deeply")
