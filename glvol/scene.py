@@ -46,6 +46,9 @@ FAR_EYE_DIAGONALS = 1e8
 MIN_VIEW_FRACTION = 1e-5
 # Light intensities up to this keep the shaded colour of MAX_LIGHTS lights finite in float32.
 MAX_LIGHT_INTENSITY = 1e30
+# Light directions are normalised in float64 by the shading code (iso.scene_lights):
+# their squared length must not under- or overflow.
+LIGHT_DIRECTION_LENGTH = (1e-150, 1e150)
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 # The TF's value span: (tf_resolution - 1) / span is a float32 uniform
 # (measured: 1e-30 matches the reference to 3e-7, 1e-34 errs by 6e-4, 1e-36 by 0.99).
@@ -156,6 +159,12 @@ class Light:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "direction", _direction("[[light]] direction", self.direction))
+        length = _length(self.direction)
+        if not LIGHT_DIRECTION_LENGTH[0] <= length <= LIGHT_DIRECTION_LENGTH[1]:
+            raise SceneError(
+                f"[[light]] direction: length {length:.3g}; expected {LIGHT_DIRECTION_LENGTH[0]:g} .. "
+                f"{LIGHT_DIRECTION_LENGTH[1]:g} (the shading code normalises it in float64)"
+            )
         object.__setattr__(self, "color", _color("[[light]] color", self.color))
         if not (_is_num(self.intensity) and 0 <= self.intensity <= MAX_LIGHT_INTENSITY):
             raise SceneError(

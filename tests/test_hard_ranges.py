@@ -180,12 +180,25 @@ def test_light_intensity_and_iso_value_ranges():
         IsoSurface(1e39)
 
 
-@pytest.mark.parametrize("direction", [(0.0, 0.0, -1e-300), (0.0, 0.0, -1e300), (1e-320, 0.0, -1e-310)])
-def test_light_direction_of_any_length_is_the_unit_direction(recwarn, direction):
-    scene = homogeneous(0.2, Camera()).replace(lights=(Light(direction),))
-    np.testing.assert_allclose(scene.light_direction(), np.asarray(direction) / np.max(np.abs(direction))
-                               / np.linalg.norm(np.asarray(direction) / np.max(np.abs(direction))))
-    assert np.all(np.isfinite(scene.light_direction())) and len(recwarn) == 0
+@pytest.mark.gl
+@pytest.mark.parametrize("scale", [1e-100, 1e100])
+def test_light_directions_of_any_representable_length_shade_like_the_unit_one(renderer, recwarn, scale):
+    from .hard_cases import blob_volume, scene_of
+
+    base = scene_of(blob_volume(16), Camera(eye=(20.0, 15.0, 40.0)), width=16, height=16).with_render(shading=True)
+    unit = renderer.render(base.replace(lights=(Light((0.6, 0.0, -0.8)),)))
+    scaled = base.replace(lights=(Light((0.6 * scale, 0.0, -0.8 * scale)),))
+    compare_images(renderer.render(scaled), unit, 1e-6)
+    compare_images(glvol.reference.render(scaled), unit, TOLERANCE["same_step"])
+    assert len(recwarn) == 0
+
+
+@pytest.mark.parametrize("direction", [(0.0, 0.0, -1e-300), (0.0, 0.0, -1e300)])
+def test_light_directions_whose_square_underflows_or_overflows_are_refused(direction):
+    """iso.scene_lights normalises in float64: 1e-300 gave NaN pixels and two RuntimeWarnings."""
+    with pytest.raises(SceneError) as info:
+        Light(direction)
+    assert _one_line(info).startswith("[[light]] direction: length 1e+300") or "length 1e-300" in str(info.value)
 
 
 # ------------------------------------------------------------------ Python API types
