@@ -35,6 +35,12 @@ AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
+# 1 - termination must be below 1 in float32 (the GPU's u_min_transmittance):
+# below 2^-24 the GPU stops after the first piece while the float64
+# reference (below 2^-53) takes none; measured 1e-20: 4.7e-3 apart.
+MIN_TERMINATION = 1e-7
+# A float32 uniform: 1e-300 voxels was 0 on the GPU (image wrong by 0.97); 1e-30 is exact.
+MIN_OCCLUSION_RADIUS = 1e-30
 # An eye farther from the box centre than this many box diagonals puts more
 # float64 error into the centre-plane point q (|eye| * 2^-52) than float32
 # resolves at the box (diagonal * 2^-24): 2^28 = 2.7e8, rounded down.
@@ -100,8 +106,10 @@ class RenderSettings:
                 raise SceneError(f"[render] {key}: expected an integer in 1..{MAX_IMAGE_SIDE}, got {v!r}")
         if not (_is_num(self.step) and self.step > 0):
             raise SceneError(f"[render] step: expected a number > 0 (voxels), got {self.step!r}")
-        if not (_is_num(self.termination) and 0 < self.termination <= 1):
-            raise SceneError(f"[render] termination: expected 0 < termination <= 1, got {self.termination!r}")
+        if not (_is_num(self.termination) and MIN_TERMINATION <= self.termination <= 1):
+            raise SceneError(
+                f"[render] termination: expected {MIN_TERMINATION:g} <= termination <= 1, got {self.termination!r}"
+            )
         if not (_is_int(self.refine) and 0 <= self.refine <= 32):
             raise SceneError(f"[render] refine: expected an integer in 0..32, got {self.refine!r}")
         if not (_is_int(self.tf_resolution) and 2 <= self.tf_resolution <= 16384):
@@ -109,9 +117,10 @@ class RenderSettings:
         if self.background is not None:
             bg = _color("[render] background", self.background)
             object.__setattr__(self, "background", bg)
-        if not (_is_num(self.occlusion_radius) and 0 < self.occlusion_radius <= 1e6):
+        if not (_is_num(self.occlusion_radius) and MIN_OCCLUSION_RADIUS <= self.occlusion_radius <= 1e6):
             raise SceneError(
-                f"[render] occlusion_radius: expected a number > 0 (voxels), got {self.occlusion_radius!r}"
+                f"[render] occlusion_radius: expected {MIN_OCCLUSION_RADIUS:g} .. 1e6 voxels, "
+                f"got {self.occlusion_radius!r}"
             )
         for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion", "adaptive"):
             if not isinstance(getattr(self, key), bool):

@@ -268,3 +268,26 @@ def test_tf_span_below_the_limit_is_refused():
     with pytest.raises(SceneError) as info:
         _tiny_tf_scene(1e-36)
     assert _one_line(info).startswith("[transfer] points: the values span 1e-36 (0 to 1e-36)")
+
+
+# ------------------------------------------------------------------ render settings
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("settings", [dict(termination=1e-7), dict(occlusion=True, occlusion_radius=1e-30),
+                                      dict(occlusion=True, occlusion_radius=1e6)])
+def test_render_settings_at_their_range_ends_match_the_reference(renderer, settings):
+    """Measured: termination 1e-7 agrees to 1.5e-7 (1e-20 was 4.7e-3 apart);
+    occlusion radius 1e-30 to 1.7e-6 (1e-300 was 0.97 apart)."""
+    from .hard_cases import blob_volume, scene_of
+
+    scene = scene_of(blob_volume(16), Camera(eye=(20.0, 15.0, 40.0)), width=16, height=16).with_render(**settings)
+    compare_images(renderer.render(scene), glvol.reference.render(scene), TOLERANCE["same_step"])
+
+
+@pytest.mark.parametrize("key, value", [("termination", 5e-8), ("termination", 1e-20),
+                                        ("occlusion_radius", 1e-31), ("occlusion_radius", 1e-300)])
+def test_render_settings_beyond_their_range_are_refused(key, value):
+    with pytest.raises(SceneError) as info:
+        RenderSettings(**{key: value})
+    assert _one_line(info).startswith(f"[render] {key}: expected")
