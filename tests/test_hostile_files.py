@@ -410,3 +410,19 @@ def test_deeply_nested_toml_is_one_line_not_a_recursion_error(tmp_path, capsys, 
     with pytest.raises(SceneError, match="nested too deeply for the TOML reader"):
         Scene.load(path)
     _cli_error(capsys, path, tmp_path, "nested too deeply")
+
+
+def test_dicom_single_slice_of_zero_thickness_is_refused_not_defaulted(tmp_path):
+    pydicom = require_module("pydicom")
+    from .test_formats import _dicom_slice
+
+    (tmp_path / "s").mkdir()
+    _dicom_slice(tmp_path / "s" / "0.dcm", np.zeros((3, 4)), (0, 0, 0))
+    ds = pydicom.dcmread(tmp_path / "s" / "0.dcm")
+    ds.SliceThickness = 2.5
+    ds.save_as(tmp_path / "s" / "0.dcm")
+    assert io.read_volume(tmp_path / "s")[1][2] == 2.5
+    ds.SliceThickness = 0
+    ds.save_as(tmp_path / "s" / "0.dcm")
+    with pytest.raises(VolumeError, match=r"0\.dcm: SliceThickness\[0\] = 0\.0: expected a finite number > 0"):
+        io.read_volume(tmp_path / "s")
