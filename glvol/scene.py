@@ -12,6 +12,7 @@ import logging
 import math
 import numbers
 import os
+import re
 import tempfile
 import tomllib
 from dataclasses import dataclass, field
@@ -21,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from . import synthetic
-from .camera import PROJECTIONS, Camera
-from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS
+from .camera import PROJECTIONS, Camera, unit_vector
+from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS, WORLD_LIMIT
 from .errors import GlvolError, SceneError
 from .transfer import TransferFunction, validate_points, window_points
 from .volume import NONFINITE_POLICIES, Volume
@@ -36,6 +37,30 @@ REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
 _log = logging.getLogger("glvol")  # the package adds a NullHandler; the CLI prints to stderr
+# 1 - termination must be below 1 in float32 (the GPU's u_min_transmittance):
+# below 2^-24 the GPU stops after the first piece while the float64
+# reference (below 2^-53) takes none; measured 1e-20: 4.7e-3 apart.
+MIN_TERMINATION = 1e-7
+# A float32 uniform: 1e-300 voxels was 0 on the GPU (image wrong by 0.97); 1e-30 is exact.
+MIN_OCCLUSION_RADIUS = 1e-30
+# An eye farther from the box centre than this many box diagonals puts more
+# float64 error into the centre-plane point q (|eye| * 2^-52) than float32
+# resolves at the box (diagonal * 2^-24): 2^28 = 2.7e8, rounded down.
+FAR_EYE_DIAGONALS = 1e8
+# The image must be at least this fraction of the box diagonal tall where it
+# meets the box's far side (ortho_height, or 2 d tan(fov/2) at distance d):
+# smaller views lose the box in the rasterized proxy's float32 projection
+# (measured on llvmpipe: 3.6e-8 renders, 3.6e-9 is empty; 1e-5 keeps a margin).
+MIN_VIEW_FRACTION = 1e-5
+# Light intensities up to this keep the shaded colour of MAX_LIGHTS lights finite in float32.
+MAX_LIGHT_INTENSITY = 1e30
+# Light directions are normalised in float64 by the shading code (iso.scene_lights):
+# their squared length must not under- or overflow.
+LIGHT_DIRECTION_LENGTH = (1e-150, 1e150)
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+# The TF's value span: (tf_resolution - 1) / span is a float32 uniform
+# (measured: 1e-30 matches the reference to 3e-7, 1e-34 errs by 6e-4, 1e-36 by 0.99).
+MIN_TF_SPAN = 1e-30
 
 
 @dataclass(frozen=True)
@@ -83,8 +108,10 @@ class RenderSettings:
                 raise SceneError(f"[render] {key}: expected an integer in 1..{MAX_IMAGE_SIDE}, got {v!r}")
         if not (_is_num(self.step) and self.step > 0):
             raise SceneError(f"[render] step: expected a number > 0 (voxels), got {self.step!r}")
-        if not (_is_num(self.termination) and 0 < self.termination <= 1):
-            raise SceneError(f"[render] termination: expected 0 < termination <= 1, got {self.termination!r}")
+        if not (_is_num(self.termination) and MIN_TERMINATION <= self.termination <= 1):
+            raise SceneError(
+                f"[render] termination: expected {MIN_TERMINATION:g} <= termination <= 1, got {self.termination!r}"
+            )
         if not (_is_int(self.refine) and 0 <= self.refine <= 32):
             raise SceneError(f"[render] refine: expected an integer in 0..32, got {self.refine!r}")
         if not (_is_int(self.tf_resolution) and 2 <= self.tf_resolution <= 16384):
@@ -92,9 +119,10 @@ class RenderSettings:
         if self.background is not None:
             bg = _color("[render] background", self.background)
             object.__setattr__(self, "background", bg)
-        if not (_is_num(self.occlusion_radius) and 0 < self.occlusion_radius <= 1e6):
+        if not (_is_num(self.occlusion_radius) and MIN_OCCLUSION_RADIUS <= self.occlusion_radius <= 1e6):
             raise SceneError(
-                f"[render] occlusion_radius: expected a number > 0 (voxels), got {self.occlusion_radius!r}"
+                f"[render] occlusion_radius: expected {MIN_OCCLUSION_RADIUS:g} .. 1e6 voxels, "
+                f"got {self.occlusion_radius!r}"
             )
         for key in ("opacity_correction", "preintegrated", "jitter", "shading", "shadows", "occlusion", "adaptive"):
             if not isinstance(getattr(self, key), bool):
@@ -105,6 +133,8 @@ class RenderSettings:
             raise SceneError(
                 f"[render] accumulation: only mode \"dvr\" composites, got mode {self.mode!r}"
             )
+        if isinstance(self.aov, str) or not isinstance(self.aov, (tuple, list)):
+            raise SceneError(f"[render] aov: expected a list of names ({', '.join(AOVS)}), got {self.aov!r}")
         aov = tuple(self.aov)
         for index, name in enumerate(aov):
             _choice(f"[render] aov[{index}]", name, AOVS)
@@ -120,8 +150,11 @@ class IsoSurface:
     opacity: float = 1.0
 
     def __post_init__(self) -> None:
-        if not (_is_num(self.value) and math.isfinite(self.value)):
-            raise SceneError(f"[[iso]] value: expected a finite number, got {self.value!r}")
+        if not (_is_num(self.value) and abs(self.value) <= FLOAT32_MAX):
+            raise SceneError(
+                f"[[iso]] value: expected a number within float32's range (|value| <= {FLOAT32_MAX:.8g}), "
+                f"got {self.value!r}"
+            )
         object.__setattr__(self, "color", _color("[[iso]] color", self.color))
         if not (_is_num(self.opacity) and 0 <= self.opacity <= 1):
             raise SceneError(f"[[iso]] opacity: expected a number in [0, 1], got {self.opacity!r}")
@@ -137,9 +170,17 @@ class Light:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "direction", _direction("[[light]] direction", self.direction))
+        length = _length(self.direction)
+        if not LIGHT_DIRECTION_LENGTH[0] <= length <= LIGHT_DIRECTION_LENGTH[1]:
+            raise SceneError(
+                f"[[light]] direction: length {length:.3g}; expected {LIGHT_DIRECTION_LENGTH[0]:g} .. "
+                f"{LIGHT_DIRECTION_LENGTH[1]:g} (the shading code normalises it in float64)"
+            )
         object.__setattr__(self, "color", _color("[[light]] color", self.color))
-        if not (_is_num(self.intensity) and 0 <= self.intensity and math.isfinite(self.intensity)):
-            raise SceneError(f"[[light]] intensity: expected a finite number >= 0, got {self.intensity!r}")
+        if not (_is_num(self.intensity) and 0 <= self.intensity <= MAX_LIGHT_INTENSITY):
+            raise SceneError(
+                f"[[light]] intensity: expected a number in [0, {MAX_LIGHT_INTENSITY:g}], got {self.intensity!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -153,6 +194,16 @@ class ClipPlane:
         object.__setattr__(self, "normal", _direction("[[clip]] normal", self.normal))
         if not (_is_num(self.offset) and math.isfinite(self.offset)):
             raise SceneError(f"[[clip]] offset: expected a finite number, got {self.offset!r}")
+        distance = self.offset / _length(self.normal) if self.offset else 0.0
+        if not abs(distance) <= WORLD_LIMIT:
+            raise SceneError(
+                f"[[clip]] offset: the plane is {abs(distance):.3g} world units from the origin "
+                f"(offset / |normal|); the limit is {WORLD_LIMIT:g}"
+            )
+
+    def unit(self) -> tuple[np.ndarray, float]:
+        """``(n / |n|, offset / |n|)`` in float64: the same half-space with a unit normal."""
+        return unit_vector(self.normal), self.offset / _length(self.normal)
 
 
 @dataclass(frozen=True)
@@ -164,6 +215,9 @@ class CropBox:
 
     def __post_init__(self) -> None:
         lo, hi = _vec3("[crop] min", self.min), _vec3("[crop] max", self.max)
+        for key, v in (("min", lo), ("max", hi)):
+            if not max(abs(x) for x in v) <= WORLD_LIMIT:
+                raise SceneError(f"[crop] {key}: {list(v)} is beyond {WORLD_LIMIT:g} world units")
         for axis, a, b in zip("xyz", lo, hi, strict=True):
             if not a < b:
                 raise SceneError(f"[crop] min/max: expected min < max along {axis}, got {a} and {b}")
@@ -183,6 +237,9 @@ class CropBox:
         return tuple(out)
 
 
+# A mesh transform whose smallest singular value is below this fraction of
+# its largest flattens the mesh below float32 resolution (2^-24 = 6e-8).
+MESH_MIN_CONDITION = 1e-6
 IDENTITY = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
 
@@ -200,6 +257,9 @@ class MeshSpec:
     transform: tuple[tuple[float, float, float, float], ...] = IDENTITY
 
     def __post_init__(self) -> None:
+        if not isinstance(self.path, (str, os.PathLike)) or not str(self.path).strip():
+            raise SceneError(f"[[mesh]] path: expected a file path, got {self.path!r}")
+        object.__setattr__(self, "path", Path(self.path))
         object.__setattr__(self, "color", _color("[[mesh]] color", self.color))
         if not isinstance(self.shading, bool):
             raise SceneError(f"[[mesh]] shading: expected true or false, got {self.shading!r}")
@@ -215,8 +275,12 @@ class MeshSpec:
         rows = tuple(tuple(float(x) for x in row) for row in rows)
         if rows[3] != (0.0, 0.0, 0.0, 1.0):
             raise SceneError(f"[[mesh]] transform: the last row must be [0, 0, 0, 1], got {list(rows[3])}")
-        if abs(float(np.linalg.det(np.array(rows)[:3, :3]))) < 1e-12:
-            raise SceneError("[[mesh]] transform: the 3x3 part is singular")
+        singular = np.linalg.svd(np.array(rows)[:3, :3], compute_uv=False)
+        if not singular[-1] > MESH_MIN_CONDITION * singular[0]:
+            raise SceneError(
+                f"[[mesh]] transform: the 3x3 part is singular or nearly so (singular values "
+                f"{singular[0]:.3g} .. {singular[-1]:.3g}, ratio below {MESH_MIN_CONDITION:g}: flat in float32)"
+            )
         object.__setattr__(self, "transform", rows)
 
 
@@ -305,9 +369,53 @@ class Scene:
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
+            if not isinstance(self.volume, np.ndarray):
+                raise SceneError(f"Scene volume: expected a glvol.Volume or a numpy array, got {_type(self.volume)}")
             object.__setattr__(self, "volume", Volume(self.volume))
-        for name in ("isos", "lights", "clips", "meshes"):
-            object.__setattr__(self, name, tuple(getattr(self, name)))
+        for name, cls in (("transfer", TransferFunction), ("crop", CropBox), ("source", VolumeSource)):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, cls):
+                raise SceneError(f"Scene {name}: expected a {cls.__name__} or None, got {_type(value)}")
+        for name, cls in (("render", RenderSettings), ("camera", Camera)):
+            if not isinstance(getattr(self, name), cls):
+                raise SceneError(f"Scene {name}: expected a {cls.__name__}, got {_type(getattr(self, name))}")
+        for name, cls in (("isos", IsoSurface), ("lights", Light), ("clips", ClipPlane), ("meshes", MeshSpec)):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not isinstance(value, (tuple, list)):
+                raise SceneError(f"Scene {name}: expected a tuple of {cls.__name__}, got {_type(value)}")
+            for index, item in enumerate(value):
+                if not isinstance(item, cls):
+                    raise SceneError(f"Scene {name}[{index}]: expected a {cls.__name__}, got {_type(item)}")
+            object.__setattr__(self, name, tuple(value))
+        if self.path is not None and not isinstance(self.path, (str, os.PathLike)):
+            raise SceneError(f"Scene path: expected a file path or None, got {_type(self.path)}")
+        if self.transfer is not None:
+            values = [p[0] for p in self.transfer.points]
+            span = max(values) - min(values)
+            if 0 < span < MIN_TF_SPAN:
+                raise SceneError(
+                    f"[transfer] points: the values span {span:.3g} ({min(values):.6g} to {max(values):.6g}); "
+                    f"the GPU's table index (tf_resolution - 1) / span overflows float32 below {MIN_TF_SPAN:g}"
+                )
+        diagonal = float(np.linalg.norm(self.volume.extent))
+        eye = _length(self.camera.eye)
+        if eye > FAR_EYE_DIAGONALS * diagonal:
+            raise SceneError(
+                f"[camera] eye: {eye:.3g} world units from the volume's centre, more than {FAR_EYE_DIAGONALS:g} "
+                f"box diagonals ({diagonal:.3g}); farther, the float64 ray set-up errs by more than float32 "
+                "resolves at the box"
+            )
+        camera = self.camera
+        if camera.projection == "orthographic":
+            view, key = camera.ortho_height, "ortho_height"
+        else:
+            view, key = 2.0 * (eye + 0.5 * diagonal) * math.tan(math.radians(camera.fov) / 2.0), "fov"
+        if view < MIN_VIEW_FRACTION * diagonal:
+            raise SceneError(
+                f"[camera] {key}: the view is {view:.3g} world units tall at the volume, less than "
+                f"{MIN_VIEW_FRACTION:g} of its diagonal ({diagonal:.3g}); the GPU's float32 projection cannot "
+                "resolve so narrow a view"
+            )
         if self.render.mode == "iso":
             if not self.isos:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
@@ -334,7 +442,7 @@ class Scene:
             d = np.asarray(self.lights[0].direction, dtype=np.float64)
         else:
             d, _, _ = self.camera.basis()
-        return d / np.linalg.norm(d)
+        return unit_vector(d)
 
     def clip_plane_array(self, count: int | None = None) -> np.ndarray:
         """``(count, 4)`` rows ``(normal, offset)``: ``[[clip]]`` then ``[crop]``, padded.
@@ -347,9 +455,8 @@ class Scene:
         if count > MAX_CLIP_PLANES or len(planes) > count:
             raise ValueError(f"clip planes: {len(planes)} do not fit in {count} (max {MAX_CLIP_PLANES})")
         out = np.zeros((count, 4), dtype=np.float64)
-        for i, plane in enumerate(planes):
-            out[i, :3] = plane.normal
-            out[i, 3] = plane.offset
+        for i, plane in enumerate(planes):  # unit normals: float32 sees no tiny or huge products
+            out[i, :3], out[i, 3] = plane.unit()
         return out
 
     @property
@@ -388,6 +495,18 @@ class Scene:
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def _type(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
+
+
+def _length(v: Any) -> float:
+    """Euclidean length in float64 without overflow (scaled by the largest component)."""
+    a = np.asarray(v, dtype=np.float64)
+    m = float(np.max(np.abs(a)))
+    return 0.0 if m == 0 else m * float(np.linalg.norm(a / m))
 
 
 def _is_num(v: Any) -> bool:
@@ -437,10 +556,20 @@ class _Table:
         self.where = where
         self.used: set[str] = set()
 
+    # When a set, every (table, key) the loader asks for is added to it: the
+    # loader's schema, which tests compare with what Scene.save writes.
+    schema_log: set[tuple[str, str]] | None = None
+
+    def _ask(self, key: str) -> None:
+        if _Table.schema_log is not None:
+            _Table.schema_log.add((re.sub(r"\[\d+\]$", "", self.where), key))
+
     def has(self, key: str) -> bool:
+        self._ask(key)
         return key in self.data
 
     def _get(self, key: str, default: Any) -> Any:
+        self._ask(key)
         self.used.add(key)
         if key not in self.data:
             if default is _REQUIRED:
@@ -492,19 +621,37 @@ def _kwargs(**values: Any) -> dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None}
 
 
+MAX_SCENE_BYTES = 16 * 2**20  # a scene is a few kB of TOML; TF tables of 10^5 points still fit
+
+
 def load_scene(path: str | Path) -> Scene:
-    """Load a scene file.  See :class:`Scene`."""
+    """Load a scene file (a regular file of at most :data:`MAX_SCENE_BYTES`).  See :class:`Scene`."""
+    from .io import file_kind
+
     path = Path(path)
+    kind = file_kind(path)
+    if kind == "not found":
+        raise SceneError(f"{path}: scene file not found")
+    if kind is not None:
+        raise SceneError(f"{path}: {kind}, not a scene file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SceneError(f"{path}: scene file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"{path}: cannot read scene file ({exc})") from None
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_SCENE_BYTES + 1)
+        if len(data) > MAX_SCENE_BYTES:
+            raise SceneError(
+                f"{path}: scene file is larger than {MAX_SCENE_BYTES // 2**20} MiB (the limit for a scene)"
+            )
+        text = data.decode("utf-8")
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read scene file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: scene file is not UTF-8 text ({exc})") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: invalid TOML ({exc})") from None
+    except RecursionError:  # tomllib recurses once per nested array or inline table
+        raise SceneError(f"{path}: arrays or inline tables nested too deeply for the TOML reader") from None
     try:
         return scene_from_dict(doc, base_dir=path.parent, path=path)
     except GlvolError as exc:
@@ -526,6 +673,7 @@ def _entries(doc: dict, key: str) -> list[_Table]:
 def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = None) -> Scene:
     """Build a :class:`Scene` from a parsed TOML document; relative paths resolve
     against ``base_dir``."""
+    from . import io
     unknown = sorted(set(doc) - set(_TOP_LEVEL))
     if unknown:
         raise SceneError(f"unknown table [{unknown[0]}]")
@@ -602,15 +750,22 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     meshes = []
     for t in _entries(doc, "mesh"):
         col = t.array("color")
-        mesh_path = _resolve(base_dir, t.string("path", _REQUIRED))
-        if not mesh_path.is_file():
-            raise SceneError(f"[[mesh]] path: file not found: {mesh_path}")
+        mesh_path = _resolve(base_dir, _nonempty_path(f"{t.where} path", t.string("path", _REQUIRED)))
+        kind = io.file_kind(mesh_path)
+        if kind == "not found":
+            raise SceneError(f"{t.where} path: file not found: {mesh_path}")
+        if kind is not None:
+            raise SceneError(f"{t.where} path: {mesh_path} is {kind}, not a mesh file")
         transform = t.array("transform")
-        meshes.append(MeshSpec(**_kwargs(
+        spec = MeshSpec(**_kwargs(
             path=mesh_path, color=tuple(col) if col is not None else None, shading=t.boolean("shading"),
             transform=transform,
-        )))
+        ))
         t.done()
+        from .mesh import load_mesh
+
+        load_mesh(spec)  # read once here, so a bad file is reported with the scene file before rendering
+        meshes.append(spec)
     crop = None
     if "crop" in doc:
         t = _Table(doc["crop"], "[crop]")
@@ -755,6 +910,12 @@ def _load_transfer(t: _Table, volume: Volume, mode: Any) -> tuple[TransferFuncti
     return TransferFunction(points, reference_step=ref), hints
 
 
+def _nonempty_path(where: str, value: str) -> str:
+    if not value.strip():
+        raise SceneError(f"{where}: empty path {value!r}; expected a file name")
+    return value
+
+
 def _resolve(base_dir: Path, value: str) -> Path:
     p = Path(value).expanduser()
     return p if p.is_absolute() else (base_dir / p)
@@ -782,7 +943,7 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         data = synthetic.make(name, size)
         vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}")
         return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
-    file_path = _resolve(base_dir, v.string("path"))
+    file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
     options = io.read_options_from_table(v)
     orientation = v.string("orientation")
     v.done()
@@ -922,7 +1083,10 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
         parts.append(_toml_table("[[clip]]", [("normal", list(clip.normal)), ("offset", clip.offset)]))
     for mesh in scene.meshes:
         parts.append(_toml_table("[[mesh]]", [("path", str(Path(mesh.path).resolve())),
-                                              ("color", list(mesh.color)), ("shading", mesh.shading)]))
+                                              ("color", list(mesh.color)), ("shading", mesh.shading),
+                                              ("transform", [list(row) for row in mesh.transform])]))
+    if scene.crop is not None:
+        parts.append(_toml_table("[crop]", [("min", list(scene.crop.min)), ("max", list(scene.crop.max))]))
     for key in scene.keyframes:
         items: list[tuple[str, Any]] = [("time", key.time)]
         items += [(name, list(getattr(key, name))) for name in ("eye", "target", "up", "clip")
