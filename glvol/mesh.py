@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .constants import WORLD_LIMIT
 from .errors import GlvolError, SceneError
-from .scene import MeshSpec
+
+if TYPE_CHECKING:  # the scene validates meshes by loading them: no runtime import back up
+    from .scene import MeshSpec
 
 _PLY_SIZES = {
     "char": 1, "int8": 1, "uchar": 1, "uint8": 1, "short": 2, "int16": 2, "ushort": 2, "uint16": 2,

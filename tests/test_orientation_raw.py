@@ -101,7 +101,7 @@ def test_raw_under_any_extension(tmp_path, name):
 
 def test_shape_still_refused_for_known_formats(tmp_path):
     np.save(tmp_path / "v.npy", _array())
-    with pytest.raises(glvol.SceneError, match="only for .raw files"):
+    with pytest.raises(glvol.SceneError, match="only for raw files"):
         _load(tmp_path, 'path = "v.npy"\nshape = [3, 4, 5]\ndtype = "float32"')
 
 
