@@ -8,9 +8,9 @@
 #include "lib/camera.glsl"
 #include "lib/faces.glsl"
 
-layout(std430, binding = 0) buffer SegmentHeads { uint heads[]; };
-layout(std430, binding = 1) buffer SegmentNodes { uvec4 nodes[]; };   // (float bits of s, entry, next, 0)
-layout(std430, binding = 2) buffer SegmentCounter { uint node_count; uint node_capacity; };
+layout(std430, binding = SEGMENT_HEADS_BUFFER) buffer SegmentHeads { uint heads[]; };
+layout(std430, binding = SEGMENT_NODES_BUFFER) buffer SegmentNodes { uvec4 nodes[]; };   // (float bits of s, entry, next, 0)
+layout(std430, binding = SEGMENT_COUNTER_BUFFER) buffer SegmentCounter { uint node_count; uint node_capacity; };
 
 void main() {
     Ray ray = camera_ray(gl_FragCoord.xy);

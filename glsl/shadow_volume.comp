@@ -5,7 +5,7 @@
 // reads T_light with one trilinear fetch instead of marching a ray.
 // Twin: glvol/effects.py (shadow_volume).
 
-layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
+layout(local_size_x = LIGHT_VOLUME_GROUP, local_size_y = LIGHT_VOLUME_GROUP, local_size_z = LIGHT_VOLUME_GROUP) in;
 
 #include "lib/common.glsl"
 #include "lib/camera.glsl"
@@ -17,7 +17,7 @@ uniform float u_inv_step;
 
 #include "lib/shadows.glsl"
 
-layout(r32f, binding = 0) uniform writeonly image3D u_shadow_out;
+layout(r32f, binding = LIGHT_OUT_IMAGE_UNIT) uniform writeonly image3D u_shadow_out;
 
 void main() {
     ivec3 voxel = ivec3(gl_GlobalInvocationID);

@@ -74,12 +74,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.print_shader:
         from .shaders import active_source, assemble
 
+        # the features render() uses (skipping = "auto" resolved on the occupancy, in numpy)
         features = features_for(scene, depth=args.depth is not None, aov=tuple(aovs))
         source = assemble("raycast.frag", features)
         print(f"// features: {features.summary()}")
-        if scene.render.skipping == "auto" and features.skipping != "none":
-            print("// skipping = \"auto\": the renderer takes segments or proxy from the occupancy "
-                  "(features.auto_skipping_kind); shown: segments")
         print(active_source(source) if args.print_shader == "active" else source.text, end="")
         return 0
     if args.output is None:

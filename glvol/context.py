@@ -3,12 +3,19 @@
 ``create_context(backend)`` is the one factory.  The caller owns the
 returned :class:`HeadlessContext` and releases it (``release()`` is safe to
 call twice, and it is a context manager).
+
+A headless context may be used from any thread, one thread at a time:
+:meth:`HeadlessContext.make_current` binds it to the calling thread and
+checks that the driver did (EGL refuses a context current in another
+thread), :meth:`HeadlessContext.release_current` unbinds it again so that
+another thread can take it.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import threading
 from dataclasses import dataclass, field
 
 import moderngl
@@ -89,6 +96,14 @@ class _OSMesaLoader:
         if self._ctx and not self._lib.OSMesaMakeCurrent(self._ctx, self._buffer, _GL_UNSIGNED_BYTE, 4, 4):
             raise ContextError("osmesa: OSMesaMakeCurrent failed")
 
+    def is_current(self) -> bool:
+        self._lib.OSMesaGetCurrentContext.restype = ctypes.c_void_p
+        return bool(self._ctx) and self._lib.OSMesaGetCurrentContext() == self._ctx
+
+    def release_current(self) -> None:
+        """Unbind whatever OSMesa context is current in this thread."""
+        self._lib.OSMesaMakeCurrent(None, None, 0, 0, 0)
+
     def __exit__(self, *exc: object) -> None:
         pass
 
@@ -117,13 +132,47 @@ class HeadlessContext:
     ctx: moderngl.Context
     backend: str
     _osmesa: _OSMesaLoader | None = field(default=None, repr=False)
+    _egl_handle: int | None = field(default=None, repr=False)
     _released: bool = field(default=False, repr=False)
 
+    def make_current(self) -> None:
+        """Make the context current in the calling thread.
+
+        Raises :class:`ContextError` naming the thread if the driver did not
+        (the context is current in another thread that has not released it).
+        """
+        self.ctx.__enter__()
+        if self._osmesa is not None:
+            ok = self._osmesa.is_current()
+        elif self._egl_handle is not None:
+            ok = _egl().eglGetCurrentContext() == self._egl_handle
+        else:
+            ok = True
+        if not ok:
+            raise ContextError(
+                f"{self.backend}: cannot make the context current in thread "
+                f"{threading.current_thread().name!r}: it is current in another thread"
+            )
+
+    def release_current(self) -> None:
+        """Unbind the context from the calling thread (if it is current there)."""
+        if self._osmesa is not None:
+            if self._osmesa.is_current():
+                self._osmesa.release_current()
+        elif self._egl_handle is not None:
+            egl = _egl()
+            if egl.eglGetCurrentContext() == self._egl_handle:
+                egl.eglMakeCurrent(egl.eglGetCurrentDisplay(), None, None, None)
+
     def release(self) -> None:
-        """Release the GL context (idempotent)."""
+        """Release the GL context (idempotent; made current in the calling thread first)."""
         if self._released:
             return
         self._released = True
+        try:
+            self.make_current()
+        except ContextError:
+            pass  # current in another thread: let the driver free it when that thread lets go
         self.ctx.release()
         if self._osmesa is not None:
             self._osmesa.release()
@@ -135,6 +184,22 @@ class HeadlessContext:
         self.release()
 
 
+_EGL: ctypes.CDLL | None = None
+
+
+def _egl() -> ctypes.CDLL:
+    """libEGL (the one moderngl's EGL backend loaded), for the current-context calls."""
+    global _EGL
+    if _EGL is None:
+        lib = ctypes.CDLL("libEGL.so.1")
+        lib.eglGetCurrentContext.restype = ctypes.c_void_p
+        lib.eglGetCurrentDisplay.restype = ctypes.c_void_p
+        lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+        lib.eglMakeCurrent.restype = ctypes.c_uint
+        _EGL = lib
+    return _EGL
+
+
 def _create_egl() -> HeadlessContext:
     try:
         ctx = moderngl.create_context(standalone=True, backend="egl", require=GL_VERSION_REQUIRED)
@@ -143,7 +208,12 @@ def _create_egl() -> HeadlessContext:
             f"egl: no OpenGL {GL_VERSION_REQUIRED // 100}.{GL_VERSION_REQUIRED // 10 % 10} core "
             f"context ({exc}); install {_PACKAGE_HINT['egl']}"
         ) from None
-    return HeadlessContext(ctx=ctx, backend="egl")
+    ctx.__enter__()
+    try:
+        handle = _egl().eglGetCurrentContext() or None
+    except OSError:
+        handle = None
+    return HeadlessContext(ctx=ctx, backend="egl", _egl_handle=handle)
 
 
 def _create_osmesa() -> HeadlessContext:

@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
-from .constants import MAX_CLIP_PLANES, MAX_COUNTS
+import numpy as np
+
+from . import skipping as skipping_structures
+from .constants import MAX_CLIP_PLANES, MAX_COUNTS, NEAR_OPAQUE_ALPHA
+from .errors import UnsupportedError
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -34,8 +39,8 @@ ENUMS: dict[str, tuple[str, ...]] = {
 # Modes in which empty-space skipping is exact (glvol/skipping.py says why);
 # "auto" resolves to AUTO_SKIPPING there and to "none" elsewhere.
 SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip", "iso")
-# What "auto" resolves to from the scene alone; the Renderer then looks at
-# the occupancy (auto_skipping_kind).
+# What "auto" resolves to from the scene alone, before features_for looks
+# at the occupancy (auto_skipping_kind).
 AUTO_SKIPPING = "segments"
 # Segment lists pay per box a ray crosses: they win on sparse data (4 % of
 # the bricks occupied: 5.2x faster than none in dvr, proxy 2.7x) but lose
@@ -191,11 +196,8 @@ def max_pieces(scene: Scene) -> float:
     return math.hypot(*scene.volume.extent) / scene.world_step
 
 
-# Above this full-step opacity, 1 - alpha keeps < 6 bits in float32: dvr's
-# partial pieces and depth then read the optical depth from the TF table's
-# float64 row.  A compile-time switch: the fetch costs ~25 % on llvmpipe even
-# in a branch no pixel takes.
-NEAR_OPAQUE_ALPHA = 0.984375
+# NEAR_OPAQUE_ALPHA (glvol.constants) is a compile-time switch: the float64
+# row's fetch costs ~25 % on llvmpipe even in a branch no pixel takes.
 
 
 def near_opaque(scene: Scene) -> bool:
@@ -220,8 +222,65 @@ def resolve_skipping(scene: Scene) -> str:
     return AUTO_SKIPPING if scene.render.mode in SKIPPING_EXACT_MODES else "none"
 
 
-def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
-    """The features a scene uses: only what it calls for is compiled in."""
+OccupiedFraction = Callable[["Scene", "Features"], float]
+
+
+def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
+                 occupied_fraction: OccupiedFraction | None = None) -> Features:
+    """The features ``render()`` uses for ``scene``: only what it calls for is compiled in.
+
+    The one place that decides them (the renderer, ``--print-shader`` and
+    the benchmarks all call it).  ``skipping = "auto"`` is resolved here on
+    the volume's occupancy (:func:`auto_skipping_kind`); ``occupied_fraction``
+    computes it (the renderer passes its cached one; default: computed in
+    numpy, the same arithmetic, :func:`brick_occupied_fraction`).
+    """
+    features = _scene_features(scene, depth, aov)
+    if scene.render.skipping == "auto" and features.skipping != "none":
+        fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
+        features = dataclasses.replace(features, skipping=auto_skipping_kind(fraction))
+    return features
+
+
+def tf_index_map(scene: Scene, entries: int) -> tuple[float, float]:
+    """``u_tf_map``: texel value -> data units -> index into a table of ``entries``, as one multiply-add."""
+    storage = scene.volume.storage
+    v0, v1 = scene.transfer.value_range
+    scale = (entries - 1) / (v1 - v0)
+    return storage.scale * scale, (storage.offset - v0) * scale
+
+
+def tf_table_rgba(scene: Scene, features: Features) -> np.ndarray:
+    """Row 0 of the GPU's TF table (float32): what is sampled, and what skipping classifies."""
+    ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
+    table = scene.transfer.table(scene.render.tf_resolution, step_ratio=ratio,
+                                 optical_depth=features.accumulation == "log")
+    return np.asarray(table, dtype=np.float32)
+
+
+def brick_occupancy(scene: Scene, features: Features, ranges: skipping_structures.BrickRanges,
+                    tf_alpha: np.ndarray | None) -> np.ndarray:
+    """Which bricks ``features``' classification occupies (glvol.skipping), from brick ranges."""
+    volume = scene.volume
+    if features.mode == "iso":
+        values = tuple(iso.value for iso in scene.isos)
+        return skipping_structures.iso_occupancy(ranges, values, volume.storage.scale, volume.storage.offset)
+    rule = skipping_structures.RULE_FOR_MODE.get(features.mode)
+    if rule is None:
+        raise UnsupportedError(
+            f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}"
+        )
+    return skipping_structures.tf_occupancy(ranges, tf_alpha, tf_index_map(scene, scene.render.tf_resolution), rule)
+
+
+def brick_occupied_fraction(scene: Scene, features: Features) -> float:
+    """Fraction of the volume's bricks ``features``' classification occupies (numpy, uncached)."""
+    ranges = skipping_structures.reconstruction_ranges(scene.volume, features.filter)
+    alpha = tf_table_rgba(scene, features)[:, 3].copy() if features.mode != "iso" else None
+    return float(brick_occupancy(scene, features, ranges, alpha).mean())
+
+
+def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features:
     settings = scene.render
     mode = settings.mode
     dvr = mode == "dvr"

@@ -30,7 +30,8 @@ import functools
 
 import numpy as np
 
-from .transfer import TAU_MAX, TransferFunction, corrected_alpha
+from .constants import TAU_OPAQUE
+from .transfer import TransferFunction, corrected_alpha
 
 DEFAULT_RESOLUTION = 256   # table side; the renderer uses min(tf_resolution, this)
 SUBSTEPS = 8               # sub-pieces per table cell crossed
@@ -126,7 +127,7 @@ def cached_table(tf: TransferFunction, resolution: int, ratio: float, *, optical
     out = table(tf, resolution, ratio)
     if optical_depth:
         with np.errstate(divide="ignore"):
-            out[..., 3] = np.minimum(-np.log1p(-out[..., 3]), TAU_MAX)
+            out[..., 3] = np.minimum(-np.log1p(-out[..., 3]), TAU_OPAQUE)
     out.setflags(write=False)
     return out
 

@@ -4,7 +4,9 @@
   preprocessor then decides which branches exist), with a depth limit, cycle
   detection and ``#line`` markers so driver errors point at real files and
   lines.  ``lib/`` files carry C-style include guards.
-- Feature defines are inserted right after ``#version``.
+- Feature defines, then the shared constants and binding points of
+  :data:`glvol.constants.GLSL_CONSTANTS`, are inserted right after
+  ``#version``.
 - Compile errors raise :class:`~glvol.errors.ShaderError` with the feature
   set and the numbered source around the failing line.
 """
@@ -16,6 +18,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from .constants import GLSL_CONSTANTS, glsl_literal
 from .errors import ShaderError
 from .features import Features
 
@@ -85,6 +88,8 @@ def assemble(stage_file: str, features: Features, root: Path | None = None) -> S
             if _VERSION.match(line) and number == 0:
                 for key, value in features.defines():
                     out.append(f"#define {key} {value}")
+                for key, constant in GLSL_CONSTANTS.items():
+                    out.append(f"#define {key} {glsl_literal(constant)}")
                 out.append(f"#line {lineno + 1} 0")
 
     expand(stage_file, 0, ())
@@ -295,3 +300,21 @@ def active_source(source: Source) -> str:
     if stack:
         raise ShaderError("glsl: unterminated #if")
     return "\n".join(out) + "\n"
+
+
+_UNIFORM = re.compile(
+    r"^\s*(?:layout\s*\([^)]*\)\s*)?(?:(?:readonly|writeonly|coherent|restrict|volatile|highp|mediump|lowp)\s+)*"
+    r"uniform\s+(?:(?:readonly|writeonly|coherent|restrict|volatile|highp|mediump|lowp)\s+)*\w+\s+(\w+)\s*(?:\[[^\]]*\])?\s*;"
+)
+
+
+def declared_uniforms(source: Source, *, active: bool = True) -> frozenset[str]:
+    """Names of the uniforms ``source`` declares.
+
+    ``active=True``: in the code the feature defines keep (what a pass must
+    set); ``active=False``: anywhere in the assembled files, whatever the
+    ``#if`` (what a pass may set for some feature set).  See
+    :func:`glvol.gpu.base.set_uniforms`.
+    """
+    text = active_source(source) if active else source.text
+    return frozenset(m.group(1) for line in text.splitlines() if (m := _UNIFORM.match(line)))

@@ -9,7 +9,9 @@ and fixed-function blending composites them back to front::
     C = c_i * alpha_i + (1 - alpha_i) * C        (GL_ONE, GL_ONE_MINUS_SRC_ALPHA)
 
 Same volume, TF table and camera matrix as the :class:`~glvol.Renderer` it
-is built on (it shares that renderer's context and uploads); only ``dvr``.
+is built on (it shares that renderer's context and uploads, through the
+renderer's public seam: ``current()`` and ``bind_volume_and_transfer``);
+only ``dvr``.
 Where it differs from the ray caster: samples lie on planes, not at the
 midpoints of each ray's pieces, and the last partial piece at the box exit
 is not shortened — the demo ``scripts/demos/01_image_vs_object_order.py``
@@ -21,11 +23,15 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from .errors import GlvolError, ShaderError, UnsupportedError
-from .features import Features, features_for
-from .renderer import TF_IMAGE_UNIT, Renderer, camera_uniforms
+from .constants import TF_IMAGE_UNIT, VOLUME_UNIT
+from .errors import GlvolError, UnsupportedError
+from .features import Features
+from .gpu.base import CompiledProgram, compile_program, gl_pass, set_uniforms
+from .gpu.targets import read_texture
+from .gpu.uniforms import camera_uniforms
+from .renderer import Renderer
 from .scene import Scene
-from .shaders import assemble, describe_compile_error, glsl_dir
+from .shaders import assemble
 
 _EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
@@ -77,7 +83,7 @@ class SliceRenderer:
 
     def __init__(self, renderer: Renderer) -> None:
         self.renderer = renderer
-        self._programs: dict[Features, moderngl.Program] = {}
+        self._programs: dict[Features, CompiledProgram] = {}
         self._vbo: moderngl.Buffer | None = None
         self._vao: moderngl.VertexArray | None = None
         self._fbo: moderngl.Framebuffer | None = None
@@ -89,13 +95,14 @@ class SliceRenderer:
         if self._released:
             return
         self._released = True
-        if self._fbo is not None:
-            # moderngl re-binds "the bound framebuffer" whenever it creates
-            # one; that must not be our deleted one, so bind framebuffer 0.
-            self.renderer.ctx.detect_framebuffer(0).use()
-        for obj in (self._vao, self._vbo, self._fbo, self._color, *self._programs.values()):
-            if obj is not None:
-                obj.release()
+        with self.renderer.current() as ctx:
+            if self._fbo is not None:
+                # moderngl re-binds "the bound framebuffer" whenever it creates
+                # one; that must not be our deleted one, so bind framebuffer 0.
+                ctx.detect_framebuffer(0).use()
+            for obj in (self._vao, self._vbo, self._fbo, self._color, *self._programs.values()):
+                if obj is not None:
+                    obj.release()
         self._programs.clear()
 
     def __enter__(self) -> SliceRenderer:
@@ -104,17 +111,11 @@ class SliceRenderer:
     def __exit__(self, *exc: object) -> None:
         self.release()
 
-    def program(self, features: Features) -> moderngl.Program:
+    def program(self, features: Features) -> CompiledProgram:
         """The slice program for ``features`` (filter, mode dvr), cached."""
         if features not in self._programs:
-            vertex = (glsl_dir() / "slices.vert").read_text(encoding="utf-8")
-            fragment = assemble("slices.frag", features)
-            try:
-                program = self.renderer.ctx.program(vertex_shader=vertex, fragment_shader=fragment.text)
-            except moderngl.Error as exc:
-                sources = {"fragment": fragment}
-                raise ShaderError(describe_compile_error(str(exc), sources, features)) from None
-            self._programs[features] = program
+            sources = {"vertex": assemble("slices.vert", features), "fragment": assemble("slices.frag", features)}
+            self._programs[features] = compile_program(self.renderer.ctx, sources, features, "slices.vert + slices.frag")
         return self._programs[features]
 
     def render(self, scene: Scene) -> np.ndarray:
@@ -123,15 +124,14 @@ class SliceRenderer:
             raise GlvolError("slice renderer: used after release()")
         if scene.render.mode != "dvr":
             raise UnsupportedError(f"slice renderer: only mode 'dvr', got {scene.render.mode!r}")
+        with self.renderer.current(), gl_pass("slice pass"):
+            return self._render(scene)
+
+    def _render(self, scene: Scene) -> np.ndarray:
         ctx = self.renderer.ctx
-        if hasattr(self.renderer, "make_current"):
-            self.renderer.make_current()
-        features = features_for(scene)
-        program = self.program(features)
-        volume_tex = self.renderer._upload_volume(scene.volume)
-        linear = features.filter == "linear"
-        volume_tex.filter = (moderngl.LINEAR, moderngl.LINEAR) if linear else (moderngl.NEAREST, moderngl.NEAREST)
-        tf_tex, tf_a, tf_b = self.renderer._upload_tf(scene, features)
+        features = self.renderer.features_for(scene)
+        compiled = self.program(features)
+        tf_map = self.renderer.bind_volume_and_transfer(scene, features)
         vertices, self.slice_count = slice_polygons(scene)
         if self._vao is not None:
             self._vao.release()
@@ -145,23 +145,19 @@ class SliceRenderer:
                 if obj is not None:
                     obj.release()
             self._color, self._fbo = color, fbo
-        uniforms, _ = camera_uniforms(scene)
         f, _, _ = scene.camera.basis()
-        values = {
-            "u_view_projection": uniforms["u_view_projection"],
+        set_uniforms(compiled, {
+            "u_view_projection": camera_uniforms(scene).view_projection,
             "u_inv_extent": tuple(1.0 / scene.volume.extent),
             "u_volume_size": scene.volume.size_xyz,
-            "u_tf_map": (tf_a, tf_b),
+            "u_tf_map": tf_map,
             "u_tf_last": scene.render.tf_resolution - 1,
             "u_eye": scene.camera.eye,
             "u_forward": tuple(f),
             "u_orthographic": int(scene.camera.projection == "orthographic"),
-            "u_volume": 0,
+            "u_volume": VOLUME_UNIT,
             "u_tf": TF_IMAGE_UNIT,
-        }
-        for name, value in values.items():
-            if name in program:
-                program[name].value = value
+        })
         fbo = self._fbo
         assert fbo is not None
         fbo.use()
@@ -169,16 +165,13 @@ class SliceRenderer:
         fbo.clear(0.0, 0.0, 0.0, 0.0)
         if len(vertices):
             self._vbo = ctx.buffer(vertices.tobytes())
-            self._vao = ctx.vertex_array(program, [(self._vbo, "3f", "in_position")])
-            volume_tex.use(0)
-            tf_tex.bind_to_image(TF_IMAGE_UNIT, read=True, write=False)
+            self._vao = ctx.vertex_array(compiled.program, [(self._vbo, "3f", "in_position")])
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             ctx.enable(moderngl.BLEND)
             ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
             self._vao.render(moderngl.TRIANGLES)
             ctx.disable(moderngl.BLEND)
-        pixels = np.frombuffer(self._color.read(), dtype=np.float32).reshape(height, width, 4)  # type: ignore[union-attr]
-        image = np.ascontiguousarray(pixels[::-1])  # GL rows run bottom-up
+        image = read_texture(self._color, 4)  # type: ignore[arg-type]
         background = scene.render.background
         if background is not None:
             image[..., :3] += (1.0 - image[..., 3:4]) * np.asarray(background, dtype=np.float32)

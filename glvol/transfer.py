@@ -13,11 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .constants import TAU_OPAQUE
 from .errors import SceneError
 
 DEFAULT_RESOLUTION = 4096
-# Optical depth stored for opaque entries (log accumulation): exp(-64) is 0 in float32.
-TAU_MAX = 64.0
 
 
 @dataclass(frozen=True)
@@ -100,7 +99,7 @@ class TransferFunction:
         optical_depth : bool
             Store the optical depth ``-ln(1 - alpha)`` of that piece instead
             of its opacity (``[render] accumulation = "log"``); opaque
-            entries hold ``TAU_MAX``.
+            entries hold ``TAU_OPAQUE`` (glvol.constants).
 
         Returns
         -------
@@ -116,7 +115,7 @@ class TransferFunction:
         if optical_depth:
             ratio = 1.0 if step_ratio is None else step_ratio
             with np.errstate(divide="ignore"):
-                rgba[:, 3] = np.minimum(-ratio * np.log1p(-self.evaluate(values)[:, 3]), TAU_MAX)
+                rgba[:, 3] = np.minimum(-ratio * np.log1p(-self.evaluate(values)[:, 3]), TAU_OPAQUE)
         return rgba.astype(np.float32)
 
 

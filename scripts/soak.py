@@ -62,12 +62,13 @@ def driver_counts(backend: str, renderer: glvol.Renderer) -> dict[str, int] | No
     egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
     counts = {}
     top = highest_name(renderer) + PROBE_MARGIN
-    for kind in KINDS:
-        address = egl.eglGetProcAddress(f"glIs{kind}".encode())
-        if not address:
-            return None
-        is_kind = ctypes.CFUNCTYPE(ctypes.c_ubyte, ctypes.c_uint)(address)
-        counts[kind] = sum(1 for name in range(1, top + 1) if is_kind(name))
+    with renderer.current():  # an owned context is current only inside the renderer's calls
+        for kind in KINDS:
+            address = egl.eglGetProcAddress(f"glIs{kind}".encode())
+            if not address:
+                return None
+            is_kind = ctypes.CFUNCTYPE(ctypes.c_ubyte, ctypes.c_uint)(address)
+            counts[kind] = sum(1 for name in range(1, top + 1) if is_kind(name))
     return counts
 
 
@@ -130,7 +131,7 @@ def soak(renders: int = 1000, warmup: int = 64, backend: str = "egl", seed: int 
             "held": held_counts(renderer),
             "driver": driver_counts(backend, renderer),
         }
-        error = renderer.ctx.error
+        error = renderer.gl_error()
         seconds = time.perf_counter() - t0
     return {
         "renders": renders,

@@ -40,11 +40,9 @@ def _no_context(backend: str, message: str) -> None:
 def renderer() -> glvol.Renderer:
     """The session's EGL renderer; asserts no GL error before and after the test."""
     r = get_renderer("egl")
-    r.make_current()  # another context made or released since may have un-currented ours
-    assert r.ctx.error == "GL_NO_ERROR"
+    assert r.gl_error() == "GL_NO_ERROR"
     yield r
-    r.make_current()
-    assert r.ctx.error == "GL_NO_ERROR"
+    assert r.gl_error() == "GL_NO_ERROR"
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:

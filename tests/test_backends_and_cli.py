@@ -27,7 +27,7 @@ scene = blob_scene(termination=1.0)
 with glvol.Renderer(sys.argv[1]) as r:
     image = r.render(scene)
     renderer = r.ctx.info["GL_RENDERER"]
-    error = r.ctx.error
+    error = r.gl_error()
 np.save(sys.argv[2], image)
 print(renderer, "|", error)
 """

@@ -9,6 +9,7 @@ uber-shader renders what the specialized program renders.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -19,7 +20,8 @@ from glvol import reference
 from glvol.camera import Camera, intersect_box
 from glvol.features import features_for, uber_features
 from glvol.scene import ClipPlane, CropBox, Light, MeshSpec, RenderSettings, Scene
-from glvol.shaders import active_source
+from glvol.gpu.base import compile_program
+from glvol.shaders import Source, active_source
 from glvol.transfer import TransferFunction
 
 from .helpers import TOLERANCE, blob_scene, compare_images, require_module
@@ -222,21 +224,21 @@ def test_the_active_source_compiles_to_the_same_image(renderer):
     features = features_for(scene)
     expected = renderer.render_features(scene, features).color
     sources = renderer.source(features)
-    program = renderer.ctx.program(
-        vertex_shader=active_source(sources["vertex"]),
-        fragment_shader=active_source(sources["fragment"]),
-    )
-    vao = renderer.ctx.vertex_array(
-        program, [(renderer._box_vbo, "3f", "in_corner")], index_buffer=renderer._box_ibo
-    )
-    original = renderer._programs[features]
-    renderer._programs[features] = (program, vao)
+    active = {stage: Source(active_source(src), src.files) for stage, src in sources.items()}
+    files = ("raycast.vert", "raycast.frag")
+    with renderer.current() as ctx:
+        original = renderer.programs.get(files, features)
+        # the active text declares only this variant's uniforms: allow what the full files do
+        compiled = dataclasses.replace(compile_program(ctx, active, features, "active source"),
+                                       allowed=original.allowed)
+        renderer.programs.replace(files, features, compiled)
     try:
         actual = renderer.render_features(scene, features).color
     finally:
-        renderer._programs[features] = original
-        vao.release()
-        program.release()
+        with renderer.current():
+            renderer.raycast.forget(compiled)
+            renderer.programs.replace(files, features, original)
+            compiled.release()
     assert np.array_equal(actual, expected)
 
 

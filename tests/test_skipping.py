@@ -301,7 +301,7 @@ def test_segments_march_little_more_than_the_occupied_bricks(renderer):
 
 @pytest.mark.gl
 def test_segment_buffer_grows_when_the_lists_do_not_fit(renderer, output_dir):
-    renderer._segment_capacity = 1024  # force the grow-and-redo path
+    renderer.skipping.segment_capacity = 1024  # force the grow-and-redo path
     scene = sparse_scene(image=48)
     assert_same_image(renderer, scene, "segments", output_dir)
     assert renderer.last_skipping["segment_nodes"] > 1024

@@ -98,4 +98,4 @@ def test_two_renderers_in_one_process(renderer):
     finally:
         other.release()
     np.testing.assert_array_equal(renderer.render(scene), before)
-    assert renderer.ctx.error == "GL_NO_ERROR"
+    assert renderer.gl_error() == "GL_NO_ERROR"

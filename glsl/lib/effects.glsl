@@ -5,9 +5,6 @@
 // effect in and switches each one with a uniform instead, to measure what
 // runtime branches cost; a specialized program never reads these uniforms.
 
-const int EFFECT_SHADOWS = 1;
-const int EFFECT_OCCLUSION = 2;
-
 #if UBER
 uniform int u_effects;      // bit mask of the EFFECT_* that run
 uniform int u_clip_count;   // clip planes in use, <= CLIP_PLANES

@@ -10,11 +10,11 @@
 // trouble (it then marches the rest of the ray: still exact).
 
 // All levels side by side along x: r = any, g = all occupied.  Read as an
-// image (HIERARCHY_IMAGE_UNIT in renderer.py): cheaper than texelFetch on
+// image (HIERARCHY_IMAGE_UNIT): cheaper than texelFetch on
 // llvmpipe (lib/transfer.glsl), ~7 % on bench ess.
-layout(rg8, binding = 3) readonly uniform image3D u_occupancy;
+layout(rg8, binding = HIERARCHY_IMAGE_UNIT) readonly uniform image3D u_occupancy;
 uniform int u_levels;              // level 0 = bricks, u_levels-1 = root
-uniform int u_level_offset[16];    // x offset of each level in u_occupancy
+uniform int u_level_offset[MAX_PYRAMID_LEVELS];    // x offset of each level in u_occupancy
 uniform ivec3 u_grid_size;         // level-0 size (a power of two per axis)
 uniform vec3 u_brick_scale;        // texture coordinate -> brick coordinate (n / B)
 uniform float u_skip_epsilon;      // world units: nudge into the next node

@@ -5,8 +5,8 @@
 // (t = t_offset + s, as in lib/camera.glsl); BIG where no mesh covers the
 // pixel.  The ray ends there and the mesh is composited behind the volume.
 
-uniform sampler2D u_mesh_color;  // premultiplied RGBA, alpha 1 on a mesh
-uniform sampler2D u_mesh_s;      // ray parameter s of the nearest mesh hit
+layout(binding = MESH_COLOR_UNIT) uniform sampler2D u_mesh_color;  // premultiplied RGBA, alpha 1 on a mesh
+layout(binding = MESH_S_UNIT) uniform sampler2D u_mesh_s;      // ray parameter s of the nearest mesh hit
 
 float mesh_distance() {
     return texelFetch(u_mesh_s, ivec2(gl_FragCoord.xy), 0).r;

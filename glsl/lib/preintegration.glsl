@@ -10,7 +10,7 @@
 // table indices.  Image unit 2 (PREINT_IMAGE_UNIT in renderer.py).
 // Twin: preintegration.lookup.
 
-layout(rgba32f, binding = 2) readonly uniform image2D u_preint;
+layout(rgba32f, binding = PREINT_IMAGE_UNIT) readonly uniform image2D u_preint;
 uniform vec2 u_preint_map;   // index = texel * u_preint_map.x + u_preint_map.y
 uniform int u_preint_last;   // N - 1
 

@@ -12,11 +12,9 @@
 // segments.frag wrote: on llvmpipe a storage-buffer read in this shader costs
 // more than the whole march of a sparse scene).  Heads: one per pixel; nodes:
 // (float bits of s, entry, next, 0), SEGMENT_ROW per texture row.
-uniform usampler2D u_segment_heads;
-uniform usampler2D u_segment_nodes;
+layout(binding = SEGMENT_HEADS_UNIT) uniform usampler2D u_segment_heads;
+layout(binding = SEGMENT_NODES_UNIT) uniform usampler2D u_segment_nodes;
 
-const uint SEGMENT_END = 0xFFFFFFFFu;
-const uint SEGMENT_ROW = 4096u;
 const int SEGMENT_MAX = 64;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {

@@ -15,7 +15,7 @@
 #include "lib/light_path.glsl"
 
 #if SHADOW_VOLUME
-uniform sampler3D u_shadow_volume;  // T_light at voxel centres (shadow_volume.comp)
+layout(binding = LIGHT_VOLUME_UNIT) uniform sampler3D u_shadow_volume;  // T_light at voxel centres (shadow_volume.comp)
 #else
 uniform vec3 u_shadow_light;  // unit direction the first light travels (world)
 

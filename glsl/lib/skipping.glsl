@@ -70,7 +70,7 @@ bool run_end(Run run, Ray ray, float s_begin, float s_end, float grid, inout Mod
 // Per pixel (first entry, first exit, -last exit) of the occupied set's
 // boundary faces, BIG where none (proxy.frag).  An exit before any entry
 // means the ray starts inside the occupied set.
-uniform sampler2D u_proxy;
+layout(binding = PROXY_UNIT) uniform sampler2D u_proxy;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
     vec4 c = texelFetch(u_proxy, ivec2(gl_FragCoord.xy), 0);

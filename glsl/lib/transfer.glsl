@@ -12,9 +12,8 @@
 // full step's optical depth tau = -ln(1 - alpha), computed in float64,
 // which keeps its precision where alpha rounds to 1.0 and 1 - alpha
 // underflows (partial pieces and depth need it; a = 1 is stored as 1e30).
-// Image unit 1 (TF_IMAGE_UNIT in renderer.py).
 
-layout(rgba32f, binding = 1) readonly uniform image2D u_tf;
+layout(rgba32f, binding = TF_IMAGE_UNIT) readonly uniform image2D u_tf;
 uniform vec2 u_tf_map;     // index = texel * u_tf_map.x + u_tf_map.y
 uniform int u_tf_last;     // N - 1
 

@@ -4,7 +4,7 @@
 // glvol/reference.py (sample_volume).  Values are texel units; the transfer
 // function lookup maps them to data units.
 
-uniform sampler3D u_volume;
+layout(binding = VOLUME_UNIT) uniform sampler3D u_volume;
 uniform ivec3 u_volume_size;     // (nx, ny, nz)
 uniform vec3 u_inv_extent;       // 1 / E
 

@@ -71,7 +71,6 @@ void mode_begin(out ModeState state) {
 }
 
 #if ACCUMULATION == ACCUMULATION_LOG
-const float TAU_OPAQUE = 64.0;  // transfer.TAU_MAX: what the tables hold for a = 1
 
 // 1 - exp(-tau) without cancellation for small tau (relative error < 1e-7).
 float opacity_of(float tau) {
@@ -135,7 +134,7 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
         // 4e-6.  (Pre-integrated tables: NEAR_OPAQUE is off.)
         float tau_piece = -log(1.0 - alpha);
 #if NEAR_OPAQUE
-        if (alpha > 0.984375) {
+        if (alpha > NEAR_OPAQUE_ALPHA) {
             tau_piece = tf_step_optical_depth(value);
         }
 #endif
@@ -210,7 +209,7 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
         // T falls as exp(-tau x / dt) in the piece; tau of this piece.
         float tau_piece = -log(1.0 - alpha);
 #if NEAR_OPAQUE
-        if (alpha > 0.984375) {
+        if (alpha > NEAR_OPAQUE_ALPHA) {
             tau_piece = tf_step_optical_depth(value) * r;
         }
 #endif

@@ -1,0 +1,273 @@
+"""Empty-space skipping on the GPU: occupancy, its structures and their per-frame passes.
+
+The CPU builders live in :mod:`glvol.skipping` (pure numpy); this resource
+caches what they return and uploads it:
+
+- brick ranges once per volume and reconstruction kernel, occupancy once per
+  classification (TF table, mode, iso values);
+- ``proxy``: the boundary faces of the occupied bricks, rasterized per frame
+  into per-pixel crossings (``proxy.frag``, MIN blending);
+- ``segments``: box faces rasterized into per-pixel linked lists
+  (``segments.frag``), copied into integer textures for the ray caster;
+- ``hierarchy``: the occupancy pyramid as a 3D image read in the ray loop.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from .. import skipping
+from ..constants import (
+    BIG,
+    HIERARCHY_IMAGE_UNIT,
+    MAX_PYRAMID_LEVELS,
+    PROXY_UNIT,
+    SEGMENT_COUNTER_BUFFER,
+    SEGMENT_END,
+    SEGMENT_HEADS_BUFFER,
+    SEGMENT_HEADS_UNIT,
+    SEGMENT_NODES_BUFFER,
+    SEGMENT_NODES_UNIT,
+    SEGMENT_ROW,
+)
+from ..errors import GlvolError
+from ..features import Features, brick_occupancy
+from ..scene import Scene
+from .base import Resource, collect_gl_objects, gl_pass, release_objects, set_uniforms, texture3d
+from .programs import Programs
+from .tables import TransferTable
+from .uniforms import CameraUniforms
+
+FACE_FILES = {"proxy": ("faces.vert", "proxy.frag"), "segments": ("faces.vert", "segments.frag")}
+
+
+class SkippingStructures(Resource):
+    """Occupancy and the structures of every kind built so far (one set per renderer)."""
+
+    def __init__(self, ctx: moderngl.Context, programs: Programs) -> None:
+        super().__init__(ctx)
+        self._programs = programs  # shared, not owned
+        self.segment_capacity = 0  # list nodes the buffer holds (grows to fit; tests force it small)
+        self.clear()
+
+    def clear(self) -> None:
+        self.ranges_key: tuple | None = None
+        self.ranges: skipping.BrickRanges | None = None
+        self.occupancy_key: tuple | None = None
+        self.occupancy: np.ndarray | None = None
+        self.occupancy_version = 0
+        self.built: dict[str, int] = {}
+        self.faces: dict[str, dict[str, Any]] = {}  # kind -> vbo, vao, count
+        self.stats: dict[str, dict[str, Any]] = {}
+        self.hierarchy_texture: moderngl.Texture3D | None = None
+        self.hierarchy_uniforms: dict[str, Any] = {}
+        self.targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
+        self.segment_nodes: moderngl.Buffer | None = None
+        self.segment_nodes_texture: moderngl.Texture | None = None
+        self.last: dict[str, Any] = {}
+
+    def gl_objects(self) -> list[Any]:
+        return collect_gl_objects([self.faces, self.hierarchy_texture, [t for _, t in self.targets.values()],
+                                   self.segment_nodes, self.segment_nodes_texture])
+
+    def release(self) -> None:
+        release_objects(self.gl_objects())
+        self.clear()
+
+    # ------------------------------------------------------------ occupancy and structures
+
+    def update_occupancy(self, scene: Scene, features: Features, tf: TransferTable) -> np.ndarray:
+        """Brick ranges (once per volume and kernel) and occupancy (once per classification)."""
+        volume = scene.volume
+        ranges_key = (volume, skipping.RANGE_KIND[features.filter])
+        if ranges_key != self.ranges_key or self.ranges is None:
+            self.ranges = skipping.reconstruction_ranges(volume, features.filter)
+            self.ranges_key = ranges_key
+            self.occupancy_key = None
+        if features.mode == "iso":
+            key: tuple = ("iso", tuple(iso.value for iso in scene.isos), volume.storage)
+        else:
+            key = (skipping.RULE_FOR_MODE.get(features.mode), tf.key, tf.tf_map)
+        if key != self.occupancy_key:
+            self.occupancy = brick_occupancy(scene, features, self.ranges, tf.alpha)
+            self.occupancy_key = key
+            self.occupancy_version += 1
+        assert self.occupancy is not None
+        return self.occupancy
+
+    def update(self, scene: Scene, features: Features, tf: TransferTable) -> dict[str, Any]:
+        """Occupancy and the structure of ``features.skipping`` up to date; returns statistics."""
+        occupancy = self.update_occupancy(scene, features, tf)
+        kind = features.skipping
+        if self.built.get(kind) != self.occupancy_version:
+            with gl_pass(f"skipping {kind}: upload"):
+                self._build(kind, scene)
+            self.built[kind] = self.occupancy_version
+        self.last = {"bricks": int(occupancy.size), "occupied": int(occupancy.sum()), **self.stats.get(kind, {})}
+        return self.last
+
+    def _face_buffer(self, kind: str, vertices: np.ndarray) -> None:
+        """(Re-)upload the face vertices of ``kind`` and make its vertex array."""
+        entry = self.faces.setdefault(kind, {})
+        old_vao = entry.pop("vao", None)
+        if old_vao is not None:
+            old_vao.release()
+        entry["count"] = len(vertices)
+        if len(vertices) == 0:
+            return
+        data = vertices.astype(np.float32).tobytes()
+        vbo = entry.get("vbo")
+        if vbo is not None and vbo.size >= len(data):
+            vbo.write(data)
+        else:
+            if vbo is not None:
+                vbo.release()
+            vbo = entry["vbo"] = self.ctx.buffer(data)
+        program = self._programs.graphics(*FACE_FILES[kind], Features()).program
+        entry["vao"] = self.ctx.vertex_array(program, [(vbo, skipping.FACE_FORMAT, *skipping.FACE_ATTRIBUTES)])
+
+    def _build(self, kind: str, scene: Scene) -> None:
+        ranges, occupancy = self.ranges, self.occupancy
+        spacing = scene.volume.spacing
+        if kind == "proxy":
+            faces = skipping.boundary_faces(occupancy, ranges, spacing)
+            self._face_buffer("proxy", faces)
+            self.stats["proxy"] = {"faces": len(faces) // 6}
+        elif kind == "segments":
+            boxes = skipping.occupancy_boxes(occupancy)
+            self._face_buffer("segments", skipping.box_faces(boxes, ranges, spacing))
+            self.stats["segments"] = {"boxes": len(boxes)}
+        elif kind == "hierarchy":
+            pyr = skipping.pyramid(occupancy)
+            packed, offsets = pyr.packed()
+            if pyr.levels > MAX_PYRAMID_LEVELS:
+                raise GlvolError(f"skipping: {pyr.levels} pyramid levels exceed the shader's {MAX_PYRAMID_LEVELS}")
+            z, y, x = packed.shape[:3]
+            self.hierarchy_texture = texture3d(self.ctx, self.hierarchy_texture, (x, y, z), 2, packed, "f1",
+                                               moderngl.NEAREST)
+            grid = pyr.any[0].shape[::-1]
+            self.hierarchy_uniforms = {
+                "u_levels": pyr.levels,
+                "u_level_offset": tuple(offsets) + (0,) * (MAX_PYRAMID_LEVELS - len(offsets)),
+                "u_grid_size": tuple(int(g) for g in grid),
+                "u_skip_budget": 4 * int(sum(grid)) + 4 * pyr.levels + 16,
+            }
+            self.stats["hierarchy"] = {"levels": pyr.levels}
+        else:
+            raise GlvolError(f"skipping: unknown kind {kind!r}")
+
+    # ------------------------------------------------------------ per frame
+
+    def _target(self, width: int, height: int, kind: str, live_fbo: moderngl.Framebuffer) -> dict[str, Any]:
+        """The per-pixel target of the proxy or segment-list pass (one per kind, re-made on resize)."""
+        cached = self.targets.get(kind)
+        if cached is not None and cached[0] == (width, height):
+            return cached[1]
+        ctx = self.ctx
+        # moderngl re-binds the framebuffer bound before it makes a new one:
+        # bind the live render target so that no released one is re-bound.
+        live_fbo.use()
+        if kind == "proxy":
+            tex = ctx.texture((width, height), 4, dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        else:
+            tex = ctx.texture((width, height), 1, dtype="f1")
+        target: dict[str, Any] = {"tex": tex, "fbo": ctx.framebuffer(color_attachments=[tex])}
+        if kind == "segments":
+            target["heads"] = ctx.buffer(reserve=4 * width * height)
+            target["heads_tex"] = ctx.texture((width, height), 1, dtype="u4")
+            target["heads_tex"].filter = (moderngl.NEAREST, moderngl.NEAREST)
+            target["heads_clear"] = np.full(width * height, SEGMENT_END, np.uint32).tobytes()
+            target["counter"] = ctx.buffer(reserve=8)
+        if cached is not None:
+            release_objects(cached[1])
+        self.targets[kind] = ((width, height), target)
+        return target
+
+    def frame(self, scene: Scene, features: Features, tf: TransferTable, camera: CameraUniforms,
+              live_fbo: moderngl.Framebuffer) -> dict[str, Any]:
+        """Per frame: structures up to date, then the proxy or segment-list pass; returns the
+        ray caster's skipping uniforms."""
+        self.update(scene, features, tf)
+        kind = features.skipping
+        volume = scene.volume
+        if kind == "hierarchy":
+            n = np.array(volume.size_xyz, dtype=np.float64)
+            return {**self.hierarchy_uniforms, "u_brick_scale": tuple(n / skipping.BRICK),
+                    "u_skip_epsilon": 1e-3 * min(volume.spacing), "u_occupancy": HIERARCHY_IMAGE_UNIT}
+        with gl_pass(f"skipping {kind} pass"):
+            self._pass(scene, kind, camera, live_fbo)
+        if kind == "proxy":
+            return {"u_proxy": PROXY_UNIT}
+        return {"u_segment_heads": SEGMENT_HEADS_UNIT, "u_segment_nodes": SEGMENT_NODES_UNIT}
+
+    def _pass(self, scene: Scene, kind: str, camera: CameraUniforms, live_fbo: moderngl.Framebuffer) -> None:
+        width, height = scene.render.width, scene.render.height
+        target = self._target(width, height, kind, live_fbo)
+        compiled = self._programs.graphics(*FACE_FILES[kind], Features())
+        set_uniforms(compiled, {**camera.ray, "u_view_projection": camera.view_projection,
+                                "u_face_margin": camera.face_margin})
+        ctx = self.ctx
+        fbo = target["fbo"]
+        fbo.use()
+        fbo.viewport = (0, 0, width, height)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        entry = self.faces.get(kind, {})
+        vao = entry.get("vao")
+        # The buffer may be larger than this structure (re-used in place): draw only its faces.
+        count = entry.get("count", 0)
+        if kind == "proxy":
+            fbo.clear(BIG, BIG, BIG, BIG)
+            if vao is not None:
+                ctx.enable(moderngl.BLEND)
+                ctx.blend_func = moderngl.ONE, moderngl.ONE
+                ctx.blend_equation = moderngl.MIN
+                vao.render(moderngl.TRIANGLES, vertices=count)
+                ctx.blend_equation = moderngl.FUNC_ADD
+                ctx.disable(moderngl.BLEND)
+            return
+        # segments: per-pixel linked lists; grow the node buffer until it fits
+        ctx.disable(moderngl.BLEND)
+        row = int(SEGMENT_ROW)
+        if self.segment_capacity == 0:
+            self.segment_capacity = max(row, 4 * width * height)
+        used = 0
+        while True:
+            capacity = -(-self.segment_capacity // row) * row
+            if self.segment_nodes is None or self.segment_nodes.size < 16 * capacity:
+                release_objects([self.segment_nodes, self.segment_nodes_texture])
+                self.segment_nodes = ctx.buffer(reserve=16 * capacity)
+                self.segment_nodes_texture = ctx.texture((row, capacity // row), 4, dtype="u4")
+                self.segment_nodes_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            target["heads"].write(target["heads_clear"])
+            target["counter"].write(np.array([0, capacity], np.uint32).tobytes())
+            if vao is None:
+                break
+            target["heads"].bind_to_storage_buffer(SEGMENT_HEADS_BUFFER)
+            self.segment_nodes.bind_to_storage_buffer(SEGMENT_NODES_BUFFER)
+            target["counter"].bind_to_storage_buffer(SEGMENT_COUNTER_BUFFER)
+            vao.render(moderngl.TRIANGLES, vertices=count)
+            ctx.memory_barrier()
+            used = int(np.frombuffer(target["counter"].read(4), np.uint32)[0])
+            if used <= capacity:
+                break
+            self.segment_capacity = 1 << (used - 1).bit_length()
+        self.last["segment_nodes"] = used
+        # The ray caster reads the lists as textures (lib/segments.glsl says why).
+        target["heads_tex"].write(target["heads"])
+        if used:
+            self.segment_nodes_texture.write(self.segment_nodes, viewport=(0, 0, row, -(-used // row)))
+
+    def bind(self, features: Features) -> None:
+        kind = features.skipping
+        target = self.targets[kind][1] if kind in self.targets else {}
+        if kind == "proxy":
+            target["tex"].use(PROXY_UNIT)
+        elif kind == "hierarchy":
+            self.hierarchy_texture.bind_to_image(HIERARCHY_IMAGE_UNIT, read=True, write=False)
+        elif kind == "segments":
+            target["heads_tex"].use(SEGMENT_HEADS_UNIT)
+            self.segment_nodes_texture.use(SEGMENT_NODES_UNIT)

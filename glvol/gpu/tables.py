@@ -1,0 +1,102 @@
+"""Lookup tables on the GPU: the transfer function and the pre-integration table.
+
+Both are read through image units (``imageLoad``, cheaper than a sampler on
+llvmpipe; lib/transfer.glsl) and rebuilt only when their key changes.
+"""
+
+from __future__ import annotations
+
+import time
+
+import moderngl
+import numpy as np
+
+from .. import preintegration
+from ..constants import PREINT_IMAGE_UNIT, TF_IMAGE_UNIT
+from ..features import Features, tf_index_map, tf_table_rgba
+from ..scene import Scene
+from ..transfer import step_optical_depth_row
+from .base import Resource
+
+
+class TransferTable(Resource):
+    """The TF table: row 0 r, g, b, alpha (or tau with log accumulation); row 1 the
+    full step's optical depth in ``.r`` (lib/transfer.glsl, tf_step_optical_depth)."""
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        super().__init__(ctx)
+        self.clear()
+
+    def clear(self) -> None:
+        self.key: tuple | None = None
+        self.texture: moderngl.Texture | None = None
+        self.alpha: np.ndarray | None = None  # row 0's alpha: what skipping's occupancy reads
+        self.tf_map: tuple[float, float] = (0.0, 0.0)
+
+    def update(self, scene: Scene, features: Features) -> tuple[float, float]:
+        """Rebuild if the TF, resolution, step ratio or accumulation changed; returns ``u_tf_map``."""
+        if scene.transfer is None:  # mode iso without [transfer]: the shader never looks the TF up
+            self.tf_map = (0.0, 0.0)
+            return self.tf_map
+        tf = scene.transfer
+        resolution = scene.render.tf_resolution
+        ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
+        log = features.accumulation == "log"
+        key = (tf.points, tf.reference_step, resolution, ratio, log)
+        if key != self.key or self.texture is None:
+            table = np.zeros((2, resolution, 4), np.float32)
+            table[0] = tf_table_rgba(scene, features)
+            table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
+            self.alpha = table[0, :, 3].copy()
+            if self.texture is not None and self.texture.width == resolution:
+                self.texture.write(table.tobytes())
+            else:
+                if self.texture is not None:
+                    self.texture.release()
+                self.texture = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
+                self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.key = key
+        self.tf_map = tf_index_map(scene, resolution)
+        return self.tf_map
+
+    def bind(self) -> None:
+        if self.texture is not None:
+            self.texture.bind_to_image(TF_IMAGE_UNIT, read=True, write=False)
+
+
+class PreintegrationTable(Resource):
+    """The 2D pre-integrated table for the scene's TF and step (``[render] preintegrated``)."""
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        super().__init__(ctx)
+        self.last_build_ms: float | None = None  # time of the last rebuild
+        self.clear()
+
+    def clear(self) -> None:
+        self.key: tuple | None = None
+        self.texture: moderngl.Texture | None = None
+
+    def update(self, scene: Scene, features: Features) -> dict[str, object]:
+        """Rebuild if the TF or step changed; returns the table's uniforms."""
+        tf = scene.transfer
+        n = preintegration.resolution_for(scene.render.tf_resolution)
+        ratio = scene.world_step / scene.reference_length if features.opacity_correction else 1.0
+        log = features.accumulation == "log"
+        key = (tf.points, tf.reference_step, n, ratio, log)
+        if key != self.key or self.texture is None:
+            start = time.perf_counter()
+            table = preintegration.gpu_table(tf, n, ratio, optical_depth=log)
+            self.last_build_ms = (time.perf_counter() - start) * 1e3
+            if self.texture is not None and self.texture.size == (n, n):
+                self.texture.write(table.tobytes())
+            else:
+                if self.texture is not None:
+                    self.texture.release()
+                self.texture = self.ctx.texture((n, n), 4, table.tobytes(), dtype="f4")
+                self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)  # interpolated in the shader
+            self.key = key
+        return {"u_preint_map": tf_index_map(scene, n), "u_preint_last": n - 1, "u_preint": PREINT_IMAGE_UNIT}
+
+    def bind(self) -> None:
+        assert self.texture is not None
+        self.texture.bind_to_image(PREINT_IMAGE_UNIT, read=True, write=False)
