@@ -352,13 +352,14 @@ class Renderer:
         if features.skipping != "none":
             uniforms.update(self.skipping.frame(scene, features, self.transfer, camera, fbo))
             self.last_skipping = self.skipping.last
-        if features.preintegrated:
+        if features.preintegrated and features.mode == "dvr":  # lib/preintegration.glsl is dvr's
             with gl_pass("pre-integration table"):
                 uniforms.update(self.preintegration.update(scene, features))
                 self.preintegration.bind()
-        if features.shadow_volume:
+        if features.shadow_volume and features.mode == "dvr":
             self.transfer.bind()
-            self.light_volume.update(scene, features, volume_texture, self.transfer.key, uniforms)
+            self.light_volume.update(scene, features, volume_texture, self.transfer.key,
+                                     {**uniforms, "u_shadow_light": tuple(scene.light_direction())})
             self.light_volume.bind()
             uniforms["u_shadow_volume"] = LIGHT_VOLUME_UNIT
         if features.mesh:
@@ -394,7 +395,8 @@ class Renderer:
 
     def _uniforms(self, scene: Scene, features: Features, camera: CameraUniforms,
                   tf_map: tuple[float, float]) -> dict[str, Any]:
-        """The ray caster's uniforms that do not come from a pass (see :func:`glvol.gpu.base.set_uniforms`)."""
+        """The ray caster's uniforms that do not come from a pass: exactly those its
+        active code declares for ``features`` (:func:`glvol.gpu.base.set_uniforms` checks)."""
         settings = scene.render
         uniforms = dict(camera.ray)
         uniforms.update(
@@ -406,17 +408,24 @@ class Renderer:
             u_tf_last=settings.tf_resolution - 1,
             u_step=scene.world_step,
             u_inv_step=1.0 / scene.world_step,
-            u_min_transmittance=1.0 - settings.termination,
-            u_background=settings.background or (0.0, 0.0, 0.0),
             u_volume=VOLUME_UNIT,
             u_tf=TF_IMAGE_UNIT,
-            u_shadow_light=tuple(scene.light_direction()),
-            u_occlusion_radius=settings.occlusion_radius * min(scene.volume.spacing),
-            u_effects=(EFFECT_SHADOWS if settings.shadows else 0) | (EFFECT_OCCLUSION if settings.occlusion else 0),
-            u_clip_count=len(scene.all_clip_planes),
-            u_mesh_color=MESH_COLOR_UNIT,
-            u_mesh_s=MESH_S_UNIT,
         )
+        if features.termination:
+            uniforms["u_min_transmittance"] = 1.0 - settings.termination
+        if features.background:
+            uniforms["u_background"] = settings.background
+        dvr = features.mode == "dvr"  # effects live in modes/dvr.glsl
+        if dvr and features.shadows and not features.shadow_volume:  # else the light volume pass reads it
+            uniforms["u_shadow_light"] = tuple(scene.light_direction())
+        if dvr and features.occlusion:
+            uniforms["u_occlusion_radius"] = settings.occlusion_radius * min(scene.volume.spacing)
+        if features.uber:
+            uniforms["u_effects"] = (EFFECT_SHADOWS if settings.shadows else 0) | (
+                EFFECT_OCCLUSION if settings.occlusion else 0)
+            uniforms["u_clip_count"] = len(scene.all_clip_planes)
+        if features.mesh:
+            uniforms.update(u_mesh_color=MESH_COLOR_UNIT, u_mesh_s=MESH_S_UNIT)
         if features.clip_planes > 0:
             uniforms["u_clip_planes"] = scene.clip_plane_array(features.clip_planes)
         uniforms.update(shading_uniforms(scene, features, self._lipschitz))

@@ -114,11 +114,17 @@ def test_png_encoding_is_srgb_with_straight_alpha():
     assert pixels[0, 1].tolist() == [0, 0, 0, 0]
 
 
-def test_print_shader_shows_the_features(capsys):
-    assert cli.main(["render", str(ROOT / "examples" / "demo.toml"), "--print-shader"]) == 0
+def test_print_shader_shows_the_features_render_uses(capsys, renderer):
+    """--print-shader and render() take their features from one function: the
+    skipping kind "auto" resolves to is the one shown (issue 13)."""
+    scene_file = ROOT / "examples" / "demo.toml"
+    assert cli.main(["render", str(scene_file), "--print-shader"]) == 0
     out = capsys.readouterr().out
     assert "#define MODE 0" in out and "#version 450" in out
-    assert 'skipping = "auto": the renderer takes segments or proxy' in out  # decided at render time
+    scene = glvol.Scene.load(scene_file).with_render(width=16, height=16)
+    renderer.render(scene)
+    assert scene.render.skipping == "auto" and renderer.last_features.skipping != "none"
+    assert out.splitlines()[0] == f"// features: {renderer.last_features.summary()}"
 
 
 def test_console_script_runs_without_traceback(tmp_path):

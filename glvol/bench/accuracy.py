@@ -36,7 +36,6 @@ import numpy as np
 from .. import reference, synthetic
 from ..camera import Camera
 from ..errors import GlvolError
-from ..features import features_for
 from ..renderer import Renderer
 from ..scene import RenderSettings, Scene
 from ..transfer import TransferFunction
@@ -253,12 +252,12 @@ def _time_variants(renderer: Renderer, variants: list, repeats: int) -> list[flo
 
     best = [math.inf] * len(variants)
     plain = {k: frame(v) for k, v in enumerate(variants) if not v[3].preintegrated}
-    for k, ms in time_interleaved(plain, renderer.ctx, warmup=0, repeats=repeats).items():
+    for k, ms in time_interleaved(plain, renderer, warmup=0, repeats=repeats).items():
         best[k] = ms
     for k, v in enumerate(variants):
         if v[3].preintegrated:
             renderer.render_features(v[2], v[3])  # rebuild its table, untimed
-            best[k] = time_interleaved({k: frame(v)}, renderer.ctx, warmup=0, repeats=repeats)[k]
+            best[k] = time_interleaved({k: frame(v)}, renderer, warmup=0, repeats=repeats)[k]
     return best
 
 
@@ -277,7 +276,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
             variants = []
             for knob, label, changes in settings:
                 scene = study.scene.with_render(**changes)
-                features = features_for(scene, depth=study.depth_error is not None)
+                features = renderer.features_for(scene, depth=study.depth_error is not None)
                 renderer.last_preintegration_ms = None
                 output = renderer.render_features(scene, features)  # also builds the tables
                 if study.depth_error is not None:

@@ -29,7 +29,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .. import synthetic
-from ..features import Features, features_for, uber_features
+from ..features import Features, uber_features
 from ..renderer import Renderer
 from ..scene import Camera, ClipPlane, CropBox, Light, MeshSpec, RenderSettings, Scene
 from ..volume import Volume
@@ -86,10 +86,10 @@ def _round_robin(
     that load changes on a shared machine hit every variant alike."""
     times: dict[str, list[float]] = {key: [] for key in variants}
     for frame in variants.values():  # compile, upload, warm caches
-        time_frames(frame, renderer.ctx, warmup=1, repeats=1)
+        time_frames(frame, renderer, warmup=1, repeats=1)
     for _ in range(repeats):
         for key, frame in variants.items():
-            times[key].append(time_frames(frame, renderer.ctx, warmup=0, repeats=1))
+            times[key].append(time_frames(frame, renderer, warmup=0, repeats=1))
     return {key: statistics.median(values) for key, values in times.items()}
 
 
@@ -110,18 +110,18 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
 
             return render
 
-        off = features_for(base)
+        off = renderer.features_for(base)
         variants = {
             "specialized off": frame(base, off),
             "uber off": frame(base, uber_features(off)),
         }
         for name, scene in cases.items():
-            on = features_for(scene)
+            on = renderer.features_for(scene)
             variants[f"{name} specialized"] = frame(scene, on)
             # the uber-shader switches shadow rays, not the light volume: compare to rays
             variants[f"{name} uber"] = frame(scene, uber_features(replace(on, shadow_volume=False)))
         volume_scene = cases["shadows (light volume)"]
-        variants["light volume recomputed"] = frame(volume_scene, features_for(volume_scene), True)
+        variants["light volume recomputed"] = frame(volume_scene, renderer.features_for(volume_scene), True)
         ms = _round_robin(renderer, variants, repeats)
         device = renderer.ctx.info["GL_RENDERER"]
 

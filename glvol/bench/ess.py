@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import skipping, synthetic
-from ..features import SKIPPING_EXACT_MODES, features_for
+from ..features import SKIPPING_EXACT_MODES
 from ..renderer import Renderer
 from ..scene import Camera, RenderSettings, Scene
 from ..transfer import TransferFunction
@@ -68,14 +68,14 @@ def scene_for(volume: Volume, tf: TransferFunction, mode: str, image: int) -> Sc
 
 
 def _update_ms(renderer: Renderer, scene: Scene, edit: TransferFunction, kind: str, repeats: int) -> float:
-    features = dataclasses.replace(features_for(scene), skipping=kind)
+    features = dataclasses.replace(renderer.features_for(scene), skipping=kind)
     edited = scene.replace(transfer=edit)
     times = []
     for i in range(2 * repeats):
         target = edited if i % 2 == 0 else scene
         start = time.perf_counter()
         renderer.prepare_skipping(target, features)
-        renderer.ctx.finish()
+        renderer.finish()
         times.append((time.perf_counter() - start) * 1e3)
     return statistics.median(times)
 
@@ -84,7 +84,7 @@ def _frame(renderer: Renderer, scene: Scene, features) -> tuple[float, float]:
     """(wall ms, process CPU ms) of one frame, finished on the GPU."""
     wall, cpu = time.perf_counter(), time.process_time()
     renderer.render_features(scene, features)
-    renderer.ctx.finish()
+    renderer.finish()
     return (time.perf_counter() - wall) * 1e3, (time.process_time() - cpu) * 1e3
 
 
@@ -94,7 +94,7 @@ def _round_robin(renderer: Renderer, scene: Scene, repeats: int) -> dict[str, tu
     llvmpipe renders on this process's threads, so process CPU time counts
     the work itself; wall time also counts the neighbours on a shared machine.
     """
-    variants = {kind: dataclasses.replace(features_for(scene), skipping=kind) for kind in KINDS}
+    variants = {kind: dataclasses.replace(renderer.features_for(scene), skipping=kind) for kind in KINDS}
     for features in variants.values():
         _frame(renderer, scene, features)  # warm-up: compile, upload, build
     times: dict[str, list[tuple[float, float]]] = {kind: [] for kind in KINDS}
@@ -127,7 +127,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 auto_kind = renderer.features_for(scene).skipping  # what skipping = "auto" renders with
                 base = None
                 for kind in KINDS:
-                    features = dataclasses.replace(features_for(scene), skipping=kind)
+                    features = dataclasses.replace(renderer.features_for(scene), skipping=kind)
                     with_steps = dataclasses.replace(features, aov_steps=True)
                     outputs = renderer.render_features(scene, with_steps)
                     stats = dict(renderer.last_skipping) if kind != "none" else {}

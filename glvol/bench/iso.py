@@ -62,7 +62,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
             scenes = [bench_scene(volume, image, step, *c) for c in configs]
             # interleaved rounds, best kept: a shared machine's load drifts
             times = time_interleaved({k: (lambda s=scene: renderer.render(s)) for k, scene in enumerate(scenes)},
-                                     renderer.ctx, repeats=REPEATS)
+                                     renderer, repeats=REPEATS)
             ms_best = [times[k] for k in range(len(scenes))]
             for (refine, method, adaptive), scene, ms in zip(configs, scenes, ms_best, strict=True):
                 _, depth = renderer.render(scene, depth=True)

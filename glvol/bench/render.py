@@ -19,7 +19,6 @@ import dataclasses
 from pathlib import Path
 
 from .. import synthetic
-from ..features import features_for
 from ..renderer import Renderer
 from ..scene import Camera, RenderSettings, Scene
 from ..transfer import TransferFunction
@@ -53,7 +52,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 for step in (0.5, 1.0):
                     scene = bench_scene(volume, mode, step, image)
                     # The core loop without empty-space skipping (that is `glvol bench ess`).
-                    features = dataclasses.replace(features_for(scene), skipping="none")
+                    features = dataclasses.replace(renderer.features_for(scene), skipping="none")
                     ceiling = dataclasses.replace(
                         features, mode="ceiling", termination=False, opacity_correction=False
                     )
@@ -68,7 +67,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                     if mode == "dvr":
                         ceiling_tf = dataclasses.replace(ceiling, mode="ceiling-tf")
                         renders["ceiling-tf"] = lambda s=scene, f=ceiling_tf: renderer.render_features(s, f)
-                    times = time_interleaved(renders, renderer.ctx, repeats=3 if quick else 5)
+                    times = time_interleaved(renders, renderer, repeats=3 if quick else 5)
                     ms, ms_ceiling = times["mode"], times["ceiling"]
                     rate = samples / (ms * 1e-3)
                     rate_ceiling = ceiling_samples / (ms_ceiling * 1e-3)

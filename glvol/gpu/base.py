@@ -102,9 +102,9 @@ def gl_pass(name: str) -> Iterator[None]:
 class CompiledProgram:
     """A linked program with what its sources declare.
 
-    ``required``: uniforms its active code declares (every one the driver
-    keeps must be set); ``allowed``: uniforms its files declare under any
-    feature set (setting any other name is a misspelling).
+    ``required``: uniforms its active code declares (what a pass sets, no
+    more, no less); ``allowed``: uniforms its files declare under any
+    feature set (only for the error message).
     """
 
     program: Any  # moderngl.Program or moderngl.ComputeShader
@@ -140,26 +140,27 @@ def compile_program(ctx: moderngl.Context, sources: dict[str, Source], features:
 
 
 def set_uniforms(compiled: CompiledProgram, values: dict[str, Any]) -> None:
-    """Set ``values`` on ``compiled``; a name its files never declare, or a
-    declared uniform left unset, is a :class:`GlvolError`.
+    """Set exactly the uniforms ``compiled``'s active code declares; anything else is an error.
 
-    A name declared only under other features (not in this program's active
-    code), or one the driver dropped as unused, is skipped: that is the
-    compiler's legitimate choice, not a misspelling.  Numpy arrays are
+    A name the active code does not declare (a misspelling, or a value set
+    for the wrong feature set) or a declared uniform left unset raises
+    :class:`GlvolError`.  A declared uniform the driver dropped as unused is
+    skipped: that is the compiler's legitimate choice.  Numpy arrays are
     uniform arrays, written as float32 bytes (trimmed to the length the
     driver kept).
     """
-    unknown = sorted(set(values) - compiled.allowed)
+    unknown = sorted(set(values) - compiled.required)
     if unknown:
-        raise GlvolError(f"{compiled.name}: sets uniform {', '.join(unknown)} that no shader file of the "
-                         "program declares")
+        where = "under other features" if set(unknown) <= compiled.allowed else "in no shader file of it"
+        raise GlvolError(f"{compiled.name}: sets uniform {', '.join(unknown)} that the program for features "
+                         f"[{compiled.features.summary()}] does not declare (declared {where})")
     unset = sorted(compiled.required - set(values))
     if unset:
         raise GlvolError(f"{compiled.name}: uniform {', '.join(unset)} declared for features "
                          f"[{compiled.features.summary()}] but not set")
     program = compiled.program
     for name, value in values.items():
-        if name not in compiled.required or name not in program:
+        if name not in program:
             continue
         member = program[name]
         if isinstance(value, np.ndarray):

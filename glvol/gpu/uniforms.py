@@ -111,12 +111,15 @@ class LipschitzCache:
 def shading_uniforms(scene: Scene, features: Features, lipschitz: LipschitzCache) -> dict[str, Any]:
     """Iso values, lights, gradient and adaptive-sampling uniforms (see glvol.iso)."""
     volume = scene.volume
-    out: dict[str, Any] = {
-        "u_spacing": tuple(volume.spacing),
-        "u_gradient_epsilon": iso_params.gradient_epsilon(volume),
-        "u_shading_gradient": iso_params.shading_gradient(volume),
-    }
-    if features.num_lights:
+    out: dict[str, Any] = {}
+    dvr_shading = features.mode == "dvr" and features.shading
+    shaded = dvr_shading or features.mode == "iso"  # lib/gradient.glsl and lib/shading.glsl
+    if shaded:
+        out["u_spacing"] = tuple(volume.spacing)
+        out["u_gradient_epsilon"] = iso_params.gradient_epsilon(volume)
+    if dvr_shading:  # dvr's shading blend
+        out["u_shading_gradient"] = iso_params.shading_gradient(volume)
+    if shaded and features.num_lights:
         lights = iso_params.scene_lights(scene)
         out["u_light_dir"] = lights.direction
         out["u_light_color"] = lights.color
