@@ -99,3 +99,65 @@ def test_two_renderers_in_one_process(renderer):
         other.release()
     np.testing.assert_array_equal(renderer.render(scene), before)
     assert renderer.gl_error() == "GL_NO_ERROR"
+
+
+def _rss() -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+# 1000 renders of 8x8..14x14 images of an 8^3 volume: each allocates a few kB;
+# a per-render leak of one such image would add > 1 MB.  Measured growth
+# after the 200-render warm-up: see the assertion message (a few 100 kB of
+# allocator noise).
+SOAK_RENDERS = 1000
+SOAK_WARMUP = 200
+SOAK_RSS_BOUND = 4 * 2**20
+
+
+def test_1000_renders_changing_camera_tf_mesh_transform_and_size_keep_memory_flat(renderer, tmp_path):
+    """RSS and the GL objects the renderer holds stay flat (issue 12)."""
+    import dataclasses
+
+    import numpy as np
+
+    import glvol
+    from glvol.camera import Camera
+    from glvol.scene import MeshSpec, RenderSettings, Scene
+    from glvol.transfer import TransferFunction
+
+    from .test_effects_gpu import _trimesh
+
+    sphere = _trimesh().creation.icosphere(subdivisions=1, radius=1.5)
+    sphere.export(tmp_path / "sphere.ply")
+    mesh = MeshSpec(tmp_path / "sphere.ply", color=(0.2, 0.8, 0.4))
+    volume = glvol.Volume(glvol.synthetic.blobs(8))
+    sizes = [(8, 8), (10, 12), (14, 9), (12, 14)]  # a new size (new targets) every render
+
+    def scene(k: int) -> Scene:
+        angle = 0.05 * k
+        tf = TransferFunction(((0.0, 0, 0, 0, 0), (0.4 + 0.2 * (k % 7) / 7, 1, 0.6, 0.2, 0.3), (1.0, 1, 1, 1, 0.8)))
+        t = ((1, 0, 0, np.sin(angle)), (0, 1, 0, 0), (0, 0, 1, np.cos(angle)), (0, 0, 0, 1))
+        w, h = sizes[k % len(sizes)]
+        return Scene(volume=volume, transfer=tf, camera=Camera(eye=(20 * np.sin(angle), 5, 20 * np.cos(angle))),
+                     meshes=(dataclasses.replace(mesh, transform=t),),
+                     render=RenderSettings(width=w, height=h, step=1.0, skipping="none"))
+
+    def held() -> dict[str, int]:
+        counts: dict[str, int] = {}
+        for obj in renderer.gl_objects():
+            counts[type(obj).__name__] = counts.get(type(obj).__name__, 0) + 1
+        return counts
+
+    for k in range(SOAK_WARMUP):
+        renderer.render(scene(k))
+    rss, objects = _rss(), held()
+    for k in range(SOAK_WARMUP, SOAK_RENDERS):
+        assert np.isfinite(renderer.render(scene(k))).all()
+    growth = _rss() - rss
+    assert held() == objects
+    print(f"soak: RSS grew {growth} bytes over {SOAK_RENDERS - SOAK_WARMUP} renders")
+    assert growth < SOAK_RSS_BOUND, f"RSS grew {growth} bytes over {SOAK_RENDERS - SOAK_WARMUP} renders"
+    assert renderer.gl_error() == "GL_NO_ERROR"

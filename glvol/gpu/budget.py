@@ -1,6 +1,6 @@
 """What a render will allocate, checked before anything is allocated.
 
-The budget (documented in README, "What glvol refuses"):
+The budget:
 
 - host memory: every render reads its outputs back into numpy arrays and
   builds its tables on the host; on a software rasterizer (llvmpipe,
