@@ -338,7 +338,7 @@ class Renderer:
                 f"[render] width/height: {width}x{height} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
             )
         self.volume.check_size(scene.volume)
-        check_budget(self.ctx, scene, features, resident_gpu=self._resident_bytes(scene, features))
+        need = check_budget(self.ctx, scene, features, resident_gpu=self._resident_bytes(scene, features))
         with gl_pass("ray-casting program"):
             self.raycast.program(features)
         self.last_features = features
@@ -346,6 +346,14 @@ class Renderer:
             volume_texture = self.volume.for_features(scene.volume, features)
             tf_map = self.transfer.update(scene, features)
             fbo = self.target.update(width, height, features)
+        error = self.ctx.error  # the driver may fail an allocation without raising
+        if error != "GL_NO_ERROR":
+            # keep nothing half-made (framebuffer 0 bound first: moderngl re-binds the
+            # bound framebuffer when it makes one, and ours are released here)
+            self.ctx.detect_framebuffer(0).use()
+            for resource in (self.volume, self.transfer, self.target):
+                resource.release()
+            raise GlvolError(f"upload: OpenGL error {error} allocating about {need.gpu:,} bytes of textures")
         camera = camera_uniforms(scene)
         uniforms = self._uniforms(scene, features, camera, tf_map)
         self.last_skipping = {}

@@ -16,7 +16,14 @@ import pytest
 
 from glvol import cli
 from glvol.errors import GlvolError, SceneError, ShaderError
-from glvol.features import MAX_CLIP_PLANES, Features, features_for, uber_features
+from glvol.features import (
+    AUTO_SEGMENTS_MAX_OCCUPANCY,
+    MAX_CLIP_PLANES,
+    Features,
+    brick_occupied_fraction,
+    features_for,
+    uber_features,
+)
 from glvol.scene import ClipPlane, CropBox, MeshSpec, Scene
 from glvol.shaders import active_source, assemble, evaluate_condition
 
@@ -147,7 +154,9 @@ def test_a_scene_without_lighting_has_no_gradient_fetches():
 
 def test_features_derived_from_a_scene():
     scene = blob_scene()
-    assert features_for(scene) == Features(mode="dvr", skipping="segments")  # skipping = "auto"
+    # skipping = "auto" resolves on the occupancy: the blobs fill most bricks, so the proxy
+    assert brick_occupied_fraction(scene, Features(skipping="segments")) > AUTO_SEGMENTS_MAX_OCCUPANCY
+    assert features_for(scene) == Features(mode="dvr", skipping="proxy")
     clipped = scene.replace(
         clips=(ClipPlane((1, 0, 0), 0.0),), crop=CropBox((-1, -1, -1), (1, 1, 1))
     )
