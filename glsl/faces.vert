@@ -10,7 +10,7 @@ layout(location = 1) in vec2 in_face;     // (axis 0/1/2, outward sign -1/+1)
 layout(location = 2) in vec2 in_corner_side;  // corner side (-1/+1) along the in-plane axes
 
 uniform mat4 u_view_projection;
-uniform float u_face_margin;              // world units (renderer.camera_uniforms: a 16th of a pixel's footprint)
+uniform float u_face_margin;              // world units (glvol.gpu.uniforms.camera_uniforms: a 16th of a pixel's footprint)
 
 flat out vec3 v_face;                     // (axis, outward sign, plane coordinate)
 

@@ -7,7 +7,7 @@
 // Built by glvol/preintegration.py.  Interpolated here from 4 imageLoad
 // with float32 weights (hardware bilinear weights can be 8-bit; imageLoad,
 // not texelFetch: see lib/transfer.glsl); u_preint_map maps texel values to
-// table indices.  Image unit 2 (PREINT_IMAGE_UNIT in renderer.py).
+// table indices.
 // Twin: preintegration.lookup.
 
 layout(rgba32f, binding = PREINT_IMAGE_UNIT) readonly uniform image2D u_preint;
