@@ -7,10 +7,10 @@
 // Built by glvol/preintegration.py.  Interpolated here from 4 imageLoad
 // with float32 weights (hardware bilinear weights can be 8-bit; imageLoad,
 // not texelFetch: see lib/transfer.glsl); u_preint_map maps texel values to
-// table indices.  Image unit 2 (PREINT_IMAGE_UNIT in renderer.py).
+// table indices (image unit PREINT_IMAGE_UNIT).
 // Twin: glvol/preintegration.py:lookup.
 
-layout(rgba32f, binding = 2) readonly uniform image2D u_preint;
+layout(rgba32f, binding = PREINT_IMAGE_UNIT) readonly uniform image2D u_preint;
 uniform vec2 u_preint_map;   // index = texel * u_preint_map.x + u_preint_map.y
 uniform int u_preint_last;   // N - 1
 
