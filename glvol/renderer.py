@@ -24,6 +24,7 @@ import threading
 import weakref
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import moderngl
@@ -71,6 +72,18 @@ class RenderOutput:
     depth: np.ndarray | None = None
     steps: np.ndarray | None = None
     normal: np.ndarray | None = None
+
+    def save(self, path: str | Path) -> Path:
+        """Write the colour image (PNG 8-bit sRGB or EXR linear float, by extension); see :func:`glvol.save_image`."""
+        from .image import save_image
+
+        return save_image(path, self)
+
+    def _repr_png_(self) -> bytes:
+        """Jupyter shows a render as the PNG the CLI would write."""
+        from .image import png_bytes
+
+        return png_bytes(self.color)
 
 
 def _release_owned(owned: HeadlessContext) -> None:

@@ -336,6 +336,35 @@ class VolumeSource:
     orientation: str | None = None  # [volume] orientation of a bare array
 
 
+def _frozen(value: Any) -> Any:
+    return tuple(_frozen(v) for v in value) if isinstance(value, list) else value
+
+
+def _thawed(value: Any) -> Any:
+    return [_thawed(v) for v in value] if isinstance(value, tuple) else value
+
+
+@dataclass(frozen=True)
+class TableKeys:
+    """The keys a ``[transfer]`` or ``[camera]`` table was written with.
+
+    A preset, a window or a named view is resolved on load (to points, or to
+    an eye); :meth:`Scene.save` writes these keys back instead of the
+    resolved values whenever resolving them again for the scene being saved
+    gives exactly its transfer function or camera, so the file keeps the
+    user's intent and still renders the same.
+    """
+
+    items: tuple[tuple[str, Any], ...]
+
+    @classmethod
+    def of(cls, table: Any) -> TableKeys | None:
+        return cls(tuple((k, _frozen(v)) for k, v in table.items())) if isinstance(table, dict) else None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: _thawed(v) for k, v in self.items}
+
+
 @dataclass(frozen=True)
 class Scene:
     """Everything one render needs.
@@ -366,6 +395,8 @@ class Scene:
     source: VolumeSource | None = None
     path: Path | None = None
     keyframes: tuple[Keyframe, ...] = ()  # [[keyframe]]: only animations (glvol animate) use them
+    transfer_keys: TableKeys | None = None  # [transfer] as written (presets, windows): see TableKeys
+    camera_keys: TableKeys | None = None    # [camera] as written (named views): see TableKeys
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
@@ -776,6 +807,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         volume=volume, transfer=transfer, render=render, camera=camera,
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
         crop=crop, source=source, path=path, keyframes=_load_keyframes(doc),
+        transfer_keys=TableKeys.of(doc.get("transfer")), camera_keys=TableKeys.of(doc.get("camera")),
     )
 
 
@@ -1030,6 +1062,30 @@ def _toml_table(header: str, items: list[tuple[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _intent_keys(scene: Scene, table: str) -> dict[str, Any] | None:
+    """The ``[transfer]``/``[camera]`` keys as written, if they still resolve to exactly
+    the scene's transfer function / camera (else None: write the resolved values)."""
+    written = scene.transfer_keys if table == "transfer" else scene.camera_keys
+    if written is None:
+        return None
+    keys = written.as_dict()
+    if table == "transfer":
+        if "points" in keys:
+            return None  # plain points: written from the TF itself
+        try:
+            resolved, _ = _load_transfer(_Table(keys, "[transfer]"), scene.volume, scene.render.mode)
+        except SceneError:
+            return None
+        return keys if resolved == scene.transfer else None
+    if "eye" in keys:
+        return None
+    try:
+        resolved = _load_camera(_Table(keys, "[camera]"), scene.volume, scene.render)
+    except SceneError:
+        return None
+    return keys if resolved == scene.camera else None
+
+
 def scene_to_toml(scene: Scene, path: str | Path) -> str:
     """The TOML text of ``scene`` as it would be saved to ``path`` (see :meth:`Scene.save`).
 
@@ -1061,18 +1117,26 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     parts = [_toml_table("[volume]", volume)]
     if scene.transfer is not None:
         tf = scene.transfer
-        points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
-        parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
+        keys = _intent_keys(scene, "transfer")
+        if keys is not None:
+            parts.append(_toml_table("[transfer]", list(keys.items())))
+        else:
+            points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
+            parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
     r = scene.render
     parts.append(_toml_table("[render]", [
         (f.name, list(getattr(r, f.name)) if isinstance(getattr(r, f.name), tuple) else getattr(r, f.name))
         for f in dataclasses.fields(r)
     ]))
     cam = scene.camera
-    camera = [("eye", list(cam.eye)), ("target", list(cam.target)), ("up", list(cam.up)),
-              ("projection", cam.projection)]
-    camera.append(("fov", cam.fov) if cam.projection == "perspective" else ("ortho_height", cam.ortho_height))
-    parts.append(_toml_table("[camera]", camera))
+    keys = _intent_keys(scene, "camera")
+    if keys is not None:
+        parts.append(_toml_table("[camera]", list(keys.items())))
+    else:
+        camera = [("eye", list(cam.eye)), ("target", list(cam.target)), ("up", list(cam.up)),
+                  ("projection", cam.projection)]
+        camera.append(("fov", cam.fov) if cam.projection == "perspective" else ("ortho_height", cam.ortho_height))
+        parts.append(_toml_table("[camera]", camera))
     for iso in scene.isos:
         parts.append(_toml_table("[[iso]]", [("value", iso.value), ("color", list(iso.color)),
                                              ("opacity", iso.opacity)]))

@@ -24,6 +24,10 @@ def test_repr_png_is_a_valid_png_of_the_render(tmp_path, renderer):
     np.testing.assert_array_equal(_decode(tmp_path, data), io.to_png_pixels(rgba))
     out = renderer.render_outputs(blob_scene(16, 20))
     np.testing.assert_array_equal(_decode(tmp_path, glvol.show(out)._repr_png_()), io.to_png_pixels(out.color))
+    # a RenderOutput displays and saves itself
+    np.testing.assert_array_equal(_decode(tmp_path, out._repr_png_()), io.to_png_pixels(out.color))
+    written = out.save(tmp_path / "out.png")
+    np.testing.assert_array_equal(np.round(io.read_image(written) * 255).astype(np.uint8), io.to_png_pixels(out.color))
 
 
 def test_save_image_writes_what_the_cli_writes(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import tomllib
 from pathlib import Path
 
@@ -169,13 +171,25 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
         "raw": '[volume]\npath = "v.dat"\nshape = [3, 4, 5]\ndtype = "uint16"\nbyte_order = "big"\n',
         "nrrd": '[volume]\npath = "hdr/v.nhdr"\noblique = "nearest"\nallow_outside_data = true\n',
     }
+    volumes["oriented"] = volumes["raw"] + 'orientation = "LPI"\n'
+    volumes["preset-view"] = volumes["synthetic"]
+    volumes["window"] = volumes["synthetic"]
     out = {}
     for name, volume in volumes.items():
         out[name] = tmp_path / f"{name}.toml"
         common = COMMON
-        if name == "synthetic":  # the perspective camera's key
+        if name in ("synthetic", "preset-view", "window"):  # the perspective camera's key
             common = common.replace('projection = "orthographic"', 'projection = "perspective"')
             common = common.replace("ortho_height = 17.5", "fov = 41.5")
+        transfer = common[common.index("[transfer]"):common.index("[render]")]
+        camera = common[common.index("[camera]"):common.index("[[iso]]")]
+        if name == "preset-view":  # a range-relative preset and a named view with every modifier
+            common = common.replace(transfer, '[transfer]\npreset = "mri-head"\nrange = [0.1, 0.9]\n'
+                                    'reference_step = 0.75\n\n')
+            common = common.replace(camera, '[camera]\nview = "left"\ndistance = 40.0\nzoom = 1.5\n'
+                                    'azimuth = 20.0\nelevation = -10.0\ntarget = [0.5, 0, 0]\nfov = 41.5\n\n')
+        if name == "window":
+            common = common.replace(transfer, "[transfer]\nwindow = [0.4, 0.5]\n\n")
         out[name].write_text(volume + common)
     return out
 
@@ -220,7 +234,7 @@ def test_save_writes_every_key_the_loader_accepts(tmp_path):
     assert written - schema == set(), f"keys Scene.save writes that the loader does not know: {written - schema}"
 
 
-@pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd"])
+@pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd", "oriented", "preset-view", "window"])
 def test_every_key_round_trips(tmp_path, name):
     path = _scenes(tmp_path)[name]
     a = Scene.load(path)
@@ -234,3 +248,19 @@ def test_every_key_round_trips(tmp_path, name):
     assert a.source.options == b.source.options and a.source.nonfinite == b.source.nonfinite
     assert (a.source.synthetic, a.source.size) == (b.source.synthetic, b.source.size)
     assert Path(a.source.path or ".").resolve() == Path(b.source.path or ".").resolve()
+
+
+def test_presets_windows_and_views_are_saved_as_written_while_they_still_resolve_the_same(tmp_path):
+    """The file keeps the user's intent; once the TF or camera is changed in code, the values are written."""
+    scenes = _scenes(tmp_path)
+    (tmp_path / "saved").mkdir()
+    a = Scene.load(scenes["preset-view"])
+    text = a.save(tmp_path / "saved" / "a.toml").read_text()
+    assert 'preset = "mri-head"' in text and 'view = "left"' in text and "eye" not in text
+    moved = a.replace(camera=dataclasses.replace(a.camera, eye=(1.0, 2.0, 30.0)))
+    text = moved.save(tmp_path / "saved" / "b.toml").read_text()
+    assert "view = " not in text and "eye = [1.0, 2.0, 30.0]" in text
+    assert Scene.load(tmp_path / "saved" / "b.toml").camera == moved.camera
+    wider = a.with_render(width=23)  # a named view is fitted to the aspect: it would move, so the eye is written
+    saved = Scene.load(wider.save(tmp_path / "saved" / "c.toml"))
+    assert saved.camera == wider.camera
