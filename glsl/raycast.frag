@@ -75,8 +75,8 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 
 // March the grid pieces that overlap [s_begin, s_end], only those numbered
 // n_lo..n_hi (empty-space skipping picks them); true if the mode asked to
-// stop.  The loop count follows from the interval length and the step:
-// there is no fixed cap.
+// stop.  MARCH_LOOP: lib/common.glsl (the driver's loop limit);
+// glvol/limits.py bounds the pieces of a ray.
 bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int n_hi,
                   inout ModeState state, inout int steps) {
     int n_first = int(floor((s_begin - grid) * u_inv_step));
@@ -95,15 +95,13 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
             ++n;
         } else {
             int n_whole_end = min(n_end, n_last - 1);
-            for (; n <= n_whole_end && !stop; ++n) {
-                stop = march_piece(ray, n, s_begin, s_end, grid, false, state, steps);
-            }
+            MARCH_LOOP(n <= n_whole_end && !stop,
+                       stop = march_piece(ray, n, s_begin, s_end, grid, false, state, steps); ++n)
         }
     }
 #else
-    for (; n <= n_end && !stop; ++n) {
-        stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps);
-    }
+    MARCH_LOOP(n <= n_end && !stop,
+               stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps); ++n)
 #endif
     return stop;
 }

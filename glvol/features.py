@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
 from .constants import MAX_CLIP_PLANES, MAX_COUNTS
+from .limits import needs_long_rays
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -68,6 +69,7 @@ FLAGS: tuple[str, ...] = (
     "SHADOW_VOLUME",
     "OCCLUSION",
     "UBER",
+    "LONG_RAYS",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -117,6 +119,7 @@ class Features:
     shadow_volume: bool = False
     occlusion: bool = False
     uber: bool = False
+    long_rays: bool = False  # glvol/limits.py: rays too long for the plain loops
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -228,7 +231,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     iso = mode == "iso"
     shading = dvr and settings.shading
     plain = dvr and settings.accumulation == "plain"  # log accumulation has its own Kahan sums
-    return Features(
+    features = Features(
         mode=mode,
         filter=settings.filter,
         accumulation=settings.accumulation if dvr else "plain",
@@ -255,6 +258,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         shadow_volume=dvr and settings.shadows and settings.shadow_method == "volume",
         occlusion=dvr and settings.occlusion,
     )
+    return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 
 
 def uber_features(features: Features) -> Features:

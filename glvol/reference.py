@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import cubic, effects, preintegration, reference_iso
+from . import cubic, effects, limits, preintegration, reference_iso
 from .camera import intersect_box
 from .errors import UnsupportedError
 from .scene import Scene
@@ -157,6 +157,7 @@ def render_outputs(
     field: Field | None = None,
 ) -> ReferenceOutput:
     """Reference colour, depth, per-pixel sample counts (and iso normals); see :func:`render`."""
+    limits.check_reference(scene, step)
     settings = scene.render
     mode = settings.mode
     if mode not in ("dvr", "mip", "minip", "average", "iso"):

@@ -18,7 +18,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from . import cubic, preintegration, skipping
+from . import cubic, limits, preintegration, skipping
 from . import iso as iso_params
 from .context import HeadlessContext, create_context
 from .errors import GlvolError, ShaderError, UnsupportedError, VolumeError
@@ -652,6 +652,7 @@ class Renderer:
     def _render(self, scene: Scene, features: Features) -> RenderOutput:
         if not features.mode.startswith("ceiling"):
             self.check_supported(scene, features)
+        limits.check_gpu(scene, features)
         settings = scene.render
         width, height = settings.width, settings.height
         if max(width, height) > self.max_2d_texture_size:

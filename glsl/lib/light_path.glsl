@@ -6,26 +6,32 @@
 // table's alpha is for a full camera step; a piece of another length gets
 // the same opacity correction as dvr.  Twin: glvol/effects.py.
 
+// 1 - alpha of piece n of that grid, cut to [s0, s1].
+float light_piece_transmittance(vec3 p, vec3 dir, float s0, float s1, float piece, int n, bool cut) {
+    float sa = max(float(n) * piece, s0);
+    float sb = min(float(n + 1) * piece, s1);
+    float dt = sb - sa;
+    if (dt <= PIECE_EPSILON * piece) {
+        return 1.0;
+    }
+    float alpha = tf_lookup(sample_volume(to_texcoord(p + (0.5 * (sa + sb)) * dir))).a;
+#if OPACITY_CORRECTION
+    bool full_step = piece == u_step && !cut;
+    if (!full_step && alpha < 1.0) {
+        alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
+    }
+#endif
+    return 1.0 - alpha;
+}
+
+// MARCH_LOOP: lib/common.glsl.
 float light_path_transmittance(vec3 p, vec3 dir, float s0, float s1, float piece) {
     float transmittance = 1.0;
     int n_first = int(floor(s0 / piece));
     int n_last = int(ceil(s1 / piece)) - 1;
-    for (int n = n_first; n <= n_last; ++n) {
-        float sa = max(float(n) * piece, s0);
-        float sb = min(float(n + 1) * piece, s1);
-        float dt = sb - sa;
-        if (dt <= PIECE_EPSILON * piece) {
-            continue;
-        }
-        float alpha = tf_lookup(sample_volume(to_texcoord(p + (0.5 * (sa + sb)) * dir))).a;
-#if OPACITY_CORRECTION
-        bool full_step = piece == u_step && n != n_first && n != n_last;
-        if (!full_step && alpha < 1.0) {
-            alpha = 1.0 - pow(1.0 - alpha, dt * u_inv_step);
-        }
-#endif
-        transmittance *= 1.0 - alpha;
-    }
+    int n = n_first;
+    MARCH_LOOP(n <= n_last,
+               transmittance *= light_piece_transmittance(p, dir, s0, s1, piece, n, n == n_first || n == n_last); ++n)
     return transmittance;
 }
 
