@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from .constants import MAX_CLIP_PLANES, MAX_COUNTS
 from .limits import needs_long_rays
+from .transfer import interpolation_errors
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -70,6 +71,7 @@ FLAGS: tuple[str, ...] = (
     "OCCLUSION",
     "UBER",
     "LONG_RAYS",
+    "LERP_OPTICAL_DEPTH",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -120,6 +122,7 @@ class Features:
     occlusion: bool = False
     uber: bool = False
     long_rays: bool = False  # glvol/limits.py: rays too long for the plain loops
+    lerp_optical_depth: bool = False  # dvr: opacity from the table's optical-depth row
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -213,6 +216,23 @@ def near_opaque(scene: Scene) -> bool:
     return -math.expm1(ratio * math.log1p(-a)) > NEAR_OPAQUE_ALPHA
 
 
+# Above this error of a full step's opacity read from the table's corrected
+# alpha (transfer.interpolation_errors), dvr interpolates the optical-depth
+# row instead, when that errs less: steps much longer than reference_step.
+# A compile-time switch: the second table read costs in the hot loop.
+ALPHA_LERP_TOLERANCE = 1.0e-6
+
+
+def lerp_optical_depth(scene: Scene) -> bool:
+    """Whether the table's optical depth gives a step's opacity better than its alpha (see ALPHA_LERP_TOLERANCE)."""
+    tf = scene.transfer
+    if tf is None:
+        return False
+    ratio = scene.world_step / scene.reference_length
+    from_alpha, from_tau = interpolation_errors(tf, scene.render.tf_resolution, ratio)
+    return from_alpha > ALPHA_LERP_TOLERANCE and from_tau < from_alpha
+
+
 def resolve_skipping(scene: Scene) -> str:
     """The skipping kind a scene asks for, with ``"auto"`` resolved (see SKIPPING_EXACT_MODES)."""
     requested = scene.render.skipping
@@ -257,6 +277,8 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         shadows=dvr and settings.shadows,
         shadow_volume=dvr and settings.shadows and settings.shadow_method == "volume",
         occlusion=dvr and settings.occlusion,
+        lerp_optical_depth=plain and settings.opacity_correction and not settings.preintegrated
+        and lerp_optical_depth(scene),
     )
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 

@@ -9,6 +9,7 @@ Coincident points make a step: at the jump value the later point wins
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,6 +143,35 @@ def step_optical_depth_row(tf: TransferFunction, resolution: int, step_ratio: fl
     with np.errstate(divide="ignore"):
         tau = -ratio * np.log1p(-np.minimum(a, 1.0))
     return np.minimum(tau, OPTICAL_DEPTH_CAP).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=64)
+def interpolation_errors(tf: TransferFunction, resolution: int, step_ratio: float) -> tuple[float, float]:
+    """Largest error of a full step's opacity read from the GPU's table, by row.
+
+    The shader interpolates linearly between entries.  Returns (error when
+    it interpolates row 0's corrected alpha, error when it interpolates row
+    1's optical depth and takes ``1 - exp(-tau)``), against the exact
+    ``1 - (1 - a(v))**step_ratio``, in float64, at every entry's midpoint and
+    every control point.  A step much longer than ``reference_step`` bends
+    the corrected alpha within one entry (``1 - (1 - a)**1000`` goes from 0
+    to 1 while ``a`` moves by 1e-3), where the optical depth stays linear.
+    """
+    v0, v1 = tf.value_range
+    index = np.arange(resolution, dtype=np.float64)
+    entries = v0 + (v1 - v0) * index / (resolution - 1)
+    a = tf.evaluate(entries)[:, 3]
+    alpha = corrected_alpha(a, step_ratio)
+    with np.errstate(divide="ignore"):
+        tau = np.minimum(-step_ratio * np.log1p(-np.minimum(a, 1.0)), OPTICAL_DEPTH_CAP)
+    inside = [p[0] for p in tf.points if v0 < p[0] < v1]
+    x = np.concatenate([index[:-1] + 0.5, (np.asarray(inside, dtype=np.float64) - v0) / (v1 - v0) * (resolution - 1)])
+    i = np.minimum(x.astype(np.int64), resolution - 2)
+    w = x - i
+    exact = corrected_alpha(tf.evaluate(v0 + (v1 - v0) * x / (resolution - 1))[:, 3], step_ratio)
+    from_alpha = alpha[i] * (1 - w) + alpha[i + 1] * w
+    from_tau = -np.expm1(-(tau[i] * (1 - w) + tau[i + 1] * w))
+    return float(np.max(np.abs(from_alpha - exact))), float(np.max(np.abs(from_tau - exact)))
 
 
 def corrected_alpha(a: np.ndarray, ratio: np.ndarray | float) -> np.ndarray:

@@ -72,7 +72,8 @@ void mode_begin(out ModeState state) {
 
 #if ACCUMULATION == ACCUMULATION_LOG
 const float TAU_OPAQUE = 64.0;  // transfer.TAU_MAX: what the tables hold for a = 1
-
+#endif
+#if ACCUMULATION == ACCUMULATION_LOG || LERP_OPTICAL_DEPTH
 // 1 - exp(-tau) without cancellation for small tau (relative error < 1e-7).
 float opacity_of(float tau) {
     return tau < 1.0e-2 ? tau * (1.0 - 0.5 * tau * (1.0 - tau * (1.0 / 3.0))) : 1.0 - exp(-tau);
@@ -124,6 +125,12 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     }
 #endif
     float alpha = opacity_of(tau);
+#elif LERP_OPTICAL_DEPTH
+    // The step is so much longer than reference_step that the corrected
+    // alpha bends within one table entry; the optical depth does not
+    // (features.py, ALPHA_LERP_TOLERANCE).  r scales it for a partial piece.
+    float tau_step = tf_step_optical_depth(value);
+    float alpha = opacity_of(partial ? tau_step * r : tau_step);
 #else
     float alpha = c.a;
 #if OPACITY_CORRECTION
@@ -208,7 +215,11 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
         float x = tau >= TAU_OPAQUE ? 0.0 : dt * (0.69314718 - tau_before) / tau;
 #else
         // T falls as exp(-tau x / dt) in the piece; tau of this piece.
+#if LERP_OPTICAL_DEPTH
+        float tau_piece = partial ? tau_step * r : tau_step;
+#else
         float tau_piece = -log(1.0 - alpha);
+#endif
 #if NEAR_OPAQUE
         if (alpha > 0.984375) {
             tau_piece = tf_step_optical_depth(value) * r;
