@@ -73,6 +73,19 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     return mode_step(state, value, tc, ray, sa, dt, partial);
 }
 
+#if SPLIT_PARTIAL_PIECES
+// Whole grid piece n, its sample point tc_first + n * tc_step in texture
+// coordinates (the same point as march_piece's, one multiply-add instead of
+// a position and its mapping per sample).
+bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
+                       inout ModeState state, inout int steps) {
+    vec3 tc = tc_first + float(n) * tc_step;
+    float value = sample_volume(tc);
+    steps += 1;
+    return mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
+}
+#endif
+
 // March the grid pieces that overlap [s_begin, s_end], only those numbered
 // n_lo..n_hi (empty-space skipping picks them); true if the mode asked to
 // stop.  MARCH_LOOP: lib/common.glsl (the driver's loop limit);
@@ -95,8 +108,15 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
             ++n;
         } else {
             int n_whole_end = min(n_end, n_last - 1);
+#if PREINTEGRATED
+            const float at = 1.0;  // the back end (march_piece)
+#else
+            const float at = 0.5;
+#endif
+            vec3 tc_first = to_texcoord(ray.origin + (grid + at * u_step) * ray.dir);
+            vec3 tc_step = ray.dir * (u_step * u_inv_extent);
             MARCH_LOOP(n <= n_whole_end && !stop,
-                       stop = march_piece(ray, n, s_begin, s_end, grid, false, state, steps); ++n)
+                       stop = march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps); ++n)
         }
     }
 #else

@@ -82,8 +82,10 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # Integers derived from the flags: output locations, and SPLIT_PARTIAL_PIECES
 # (raycast.frag marches the two pieces an interval cuts apart from the whole
 # ones, so that the hot loop has none of their extra work: dvr's opacity
-# correction; measured 10-12% on dvr.  Iso, whose partial pieces sample their
-# ends, gains 13% at step 1 but loses 10% at step 4, so it keeps one loop).
+# correction; measured 10-12% on dvr.  mip/minip/average: the cut-piece test
+# alone made mip 1.5x slower than a bare loop (scripts/peers/bare_loop.py).
+# Iso, whose partial pieces sample their ends, gains 13% at step 1 but loses
+# 10% at step 4, so it keeps one loop).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
 
 
@@ -159,7 +161,8 @@ class Features:
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
         out.append(("LOC_NORMAL", loc_normal))
-        out.append(("SPLIT_PARTIAL_PIECES", int(self.mode == "dvr" and self.opacity_correction)))
+        split = (self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
+        out.append(("SPLIT_PARTIAL_PIECES", int(split)))
         return out
 
     def summary(self) -> str:

@@ -443,7 +443,7 @@ class Renderer:
         if key == self._shadow_key and tex is not None and scene.volume is self._volume:
             return tex
         compute_features = Features(filter=features.filter, opacity_correction=features.opacity_correction,
-                                    clip_planes=len(planes), shadows=True)
+                                    clip_planes=len(planes), shadows=True, long_rays=features.long_rays)
         compute = self._shadow_programs.get(compute_features)
         if compute is None:
             source = assemble("shadow_volume.comp", compute_features)

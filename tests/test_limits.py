@@ -81,6 +81,20 @@ def test_shadow_rays_of_every_sample_march_completely(renderer):
     np.testing.assert_allclose(image, expected, rtol=0, atol=1e-5)
 
 
+@pytest.mark.gl
+def test_the_light_volume_pass_marches_long_shadow_rays_completely(renderer):
+    """shadow_method = "volume": one shadow ray per voxel centre in a compute pass,
+    160 000 pieces long here.  The pass was compiled without LONG_RAYS (cut at
+    65 535 pieces: rgb off by 9e-4), and its plain float32 product of 1 - alpha
+    rounded every piece the same way (7e-5).  Both rays now sum with Kahan
+    compensation; against the float64 reference, 1e-6 is ~16 ulps of rgb."""
+    scene = slab_scene(160_000, shadows=True, shadow_method="volume")
+    assert features_for(scene).long_rays
+    expected = glvol.reference.render(scene)
+    assert float(expected[..., 3].min()) > 0.07
+    np.testing.assert_allclose(renderer.render(scene), expected, rtol=0, atol=1e-6)
+
+
 def test_a_step_too_small_for_the_gpu_is_refused_with_the_sample_count():
     scene = slab_scene(1).with_render(step=1e-30)
     with pytest.raises(SceneError, match=r"^\[render\] step = 1e-30: a ray would take 8\.\d+e\+30 samples, "

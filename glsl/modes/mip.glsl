@@ -1,48 +1,59 @@
 // Modes mip / minip: the max / min of the sampled values, mapped through the
-// TF as rgb = c * a, alpha = a.  Depth: where the running extreme's opacity
-// first reaches 0.5.  Twin: reference.py (extreme_step).
+// TF as rgb = c * a, alpha = a, once after the loop (SPEC: the TF of the
+// extreme).  Depth: where the running extreme's opacity first reaches 0.5.
+// Twin: reference.py (extreme_step).
+//
+// The per-sample work is one max (min); the running extreme starts at -inf
+// (+inf), which no volume value is (volumes are finite), so "no sample"
+// needs no counter.  Only DEPTH_OUTPUT reads the TF inside the loop.
+
+const float MIP_NONE = uintBitsToFloat(MODE == MODE_MIP ? 0xFF800000u : 0x7F800000u);  // -inf / +inf
 
 struct ModeState {
     float value;
-    int samples;
+#if DEPTH_OUTPUT
     float depth;
     bool has_depth;
+#endif
 };
 
 void mode_begin(out ModeState state) {
-#if MODE == MODE_MIP
-    state.value = -BIG;
-#else
-    state.value = BIG;
-#endif
-    state.samples = 0;
+    state.value = MIP_NONE;
+#if DEPTH_OUTPUT
     state.depth = 0.0;
     state.has_depth = false;
+#endif
 }
 
 bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
+#if DEPTH_OUTPUT
 #if MODE == MODE_MIP
     bool better = value > state.value;
 #else
     bool better = value < state.value;
 #endif
-    if (better) {
-        state.value = value;
-#if DEPTH_OUTPUT
-        if (!state.has_depth && tf_lookup(value).a >= 0.5) {
-            state.depth = ray.t_offset + sa + 0.5 * dt;
-            state.has_depth = true;
-        }
-#endif
+    if (better && !state.has_depth && tf_lookup(value).a >= 0.5) {
+        state.depth = ray.t_offset + sa + 0.5 * dt;
+        state.has_depth = true;
     }
-    state.samples += 1;
+#endif
+#if MODE == MODE_MIP
+    state.value = max(state.value, value);
+#else
+    state.value = min(state.value, value);
+#endif
     return false;
 }
 
 vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
+#if DEPTH_OUTPUT
     depth = state.depth;
     has_depth = state.has_depth;
-    if (state.samples == 0) {
+#else
+    depth = 0.0;
+    has_depth = false;
+#endif
+    if (state.value == MIP_NONE) {
         return vec4(0.0);
     }
     vec4 c = tf_lookup(state.value);
