@@ -13,7 +13,7 @@ occupied: the dense case of issue 15).
 prints a table (best of interleaved rounds: wall ms/frame, samples/s, and
 the process's CPU ms per frame, all of llvmpipe's threads: on a machine
 shared with other work the CPU time is the steadier comparison) and writes
-docs/bench-mip-bare.csv.  ``glvol ceiling``: the same march with no TF and
+docs/mip_bare_llvmpipe.csv.  ``glvol ceiling``: the same march with no TF and
 no compositing (glvol bench render), what the loop itself costs.  The images are compared too: the bare loop
 places its samples like glvol's pieces except at the far end of each ray,
 so they agree to the change of one sample there, not exactly.
@@ -34,7 +34,6 @@ import glvol
 from glvol import synthetic
 from glvol.bench.common import format_table, write_csv
 from glvol.bench.render import BENCH_TF, bench_scene
-from glvol.features import features_for
 
 # The issue's dense case: a grey TF opaque from zero occupies every brick, so
 # occupancy skipping cannot help mip.
@@ -120,7 +119,7 @@ def main() -> int:
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--image", type=int, default=512)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[2] / "docs" / "bench-mip-bare.csv")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[2] / "docs" / "mip_bare_llvmpipe.csv")
     args = parser.parse_args()
     volume = glvol.Volume(synthetic.blobs(args.size), name=f"blobs {args.size}^3")
     rows = []
