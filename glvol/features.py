@@ -19,6 +19,8 @@ import numpy as np
 from . import skipping as skipping_structures
 from .constants import MAX_CLIP_PLANES, MAX_COUNTS, NEAR_OPAQUE_ALPHA
 from .errors import UnsupportedError
+from .limits import needs_long_rays
+from .transfer import interpolation_errors
 
 if TYPE_CHECKING:
     from .scene import Scene
@@ -73,6 +75,8 @@ FLAGS: tuple[str, ...] = (
     "SHADOW_VOLUME",
     "OCCLUSION",
     "UBER",
+    "LONG_RAYS",
+    "LERP_OPTICAL_DEPTH",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -83,8 +87,10 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # Integers derived from the flags: output locations, and SPLIT_PARTIAL_PIECES
 # (raycast.frag marches the two pieces an interval cuts apart from the whole
 # ones, so that the hot loop has none of their extra work: dvr's opacity
-# correction; measured 10-12% on dvr.  Iso, whose partial pieces sample their
-# ends, gains 13% at step 1 but loses 10% at step 4, so it keeps one loop).
+# correction; measured 10-12% on dvr.  mip/minip/average: the cut-piece test
+# alone made mip 1.5x slower than a bare loop (scripts/peers/bare_loop.py).
+# Iso, whose partial pieces sample their ends, gains 13% at step 1 but loses
+# 10% at step 4, so it keeps one loop).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
 
 
@@ -122,6 +128,8 @@ class Features:
     shadow_volume: bool = False
     occlusion: bool = False
     uber: bool = False
+    long_rays: bool = False  # glvol/limits.py: rays too long for the plain loops
+    lerp_optical_depth: bool = False  # dvr: opacity from the table's optical-depth row
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -158,7 +166,8 @@ class Features:
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
         out.append(("LOC_NORMAL", loc_normal))
-        out.append(("SPLIT_PARTIAL_PIECES", int(self.mode == "dvr" and self.opacity_correction)))
+        split = (self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
+        out.append(("SPLIT_PARTIAL_PIECES", int(split)))
         return out
 
     def summary(self) -> str:
@@ -210,6 +219,23 @@ def near_opaque(scene: Scene) -> bool:
         return True
     ratio = scene.world_step / scene.reference_length
     return -math.expm1(ratio * math.log1p(-a)) > NEAR_OPAQUE_ALPHA
+
+
+# Above this error of a full step's opacity read from the table's corrected
+# alpha (transfer.interpolation_errors), dvr interpolates the optical-depth
+# row instead, when that errs less: steps much longer than reference_step.
+# A compile-time switch: the second table read costs in the hot loop.
+ALPHA_LERP_TOLERANCE = 1.0e-6
+
+
+def lerp_optical_depth(scene: Scene) -> bool:
+    """Whether the table's optical depth gives a step's opacity better than its alpha (see ALPHA_LERP_TOLERANCE)."""
+    tf = scene.transfer
+    if tf is None:
+        return False
+    ratio = scene.world_step / scene.reference_length
+    from_alpha, from_tau = interpolation_errors(tf, scene.render.tf_resolution, ratio)
+    return from_alpha > ALPHA_LERP_TOLERANCE and from_tau < from_alpha
 
 
 def resolve_skipping(scene: Scene) -> str:
@@ -287,7 +313,7 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
     iso = mode == "iso"
     shading = dvr and settings.shading
     plain = dvr and settings.accumulation == "plain"  # log accumulation has its own Kahan sums
-    return Features(
+    features = Features(
         mode=mode,
         filter=settings.filter,
         accumulation=settings.accumulation if dvr else "plain",
@@ -313,7 +339,10 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
         shadows=dvr and settings.shadows,
         shadow_volume=dvr and settings.shadows and settings.shadow_method == "volume",
         occlusion=dvr and settings.occlusion,
+        lerp_optical_depth=plain and settings.opacity_correction and not settings.preintegrated
+        and lerp_optical_depth(scene),
     )
+    return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 
 
 def uber_features(features: Features) -> Features:

@@ -30,6 +30,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from . import limits
 from .constants import (
     EFFECT_OCCLUSION,
     EFFECT_SHADOWS,
@@ -312,6 +313,7 @@ class Renderer:
     def _render(self, scene: Scene, features: Features) -> RenderOutput:
         if not features.mode.startswith("ceiling"):
             self.check_supported(scene, features)
+        limits.check_gpu(scene, features)
         settings = scene.render
         width, height = settings.width, settings.height
         if max(width, height) > self.max_2d_texture_size:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import cubic
+from .. import cubic, limits
 from ..camera import intersect_box
 from ..features import features_for
 from ..scene import Scene
@@ -112,6 +112,7 @@ def render_outputs(
     Twin: glsl/raycast.frag:main.
     """
     check_reference_supported(scene, features_for(scene))
+    limits.check_reference(scene, step)
     settings = scene.render
     mode = MODULES[settings.mode]
     volume = scene.volume
