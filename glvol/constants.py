@@ -66,6 +66,8 @@ MAX_PYRAMID_LEVELS = 16  # u_level_offset[] entries
 EFFECT_SHADOWS = 1  # bits of u_effects (uber program)
 EFFECT_OCCLUSION = 2
 LIGHT_VOLUME_GROUP = 4  # shadow_volume.comp work-group side
+OCCLUSION_RAYS = 6  # ambient occlusion: rays along the six axis directions
+OCCLUSION_PIECES = 4  # ambient occlusion: pieces per ray within the radius
 
 GLSL_CONSTANTS: dict[str, int | float] = {
     name: value for name, value in dict(globals()).items()

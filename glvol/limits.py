@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from .constants import OCCLUSION_PIECES, OCCLUSION_RAYS
 from .errors import SceneError
 
 if TYPE_CHECKING:
@@ -75,13 +76,11 @@ def _camera_pieces(scene: Scene, world_step: float) -> float:
 
 def _secondary_per_sample(scene: Scene, shadow_rays: bool, occlusion: bool, pieces: float) -> float:
     """Samples of the secondary rays of one camera sample."""
-    from .effects import OCCLUSION_DIRS, OCCLUSION_PIECES
-
     out = 0.0
     if shadow_rays:
         out += pieces
     if occlusion:
-        out += len(OCCLUSION_DIRS) * (OCCLUSION_PIECES + 1)
+        out += OCCLUSION_RAYS * (OCCLUSION_PIECES + 1)
     return out
 
 
@@ -116,9 +115,7 @@ def count_gpu(scene: Scene, features: Features) -> SampleCount:
     if shadow_rays:
         iterations += pieces * (math.ceil(pieces / unroll) + 1)
     if occlusion:  # six rays, each one loop of <= 5 pieces: 2 iterations per ray
-        from .effects import OCCLUSION_DIRS
-
-        iterations += pieces * 2 * len(OCCLUSION_DIRS)
+        iterations += pieces * 2 * OCCLUSION_RAYS
     if features.mode == "iso":
         count = max(features.iso_count, 1)
         per_piece = 3 * count if count > 1 else 0  # iso_segment's loops over the iso values

@@ -13,8 +13,6 @@
 
 uniform float u_occlusion_radius;  // world units
 
-const int OCCLUSION_RAYS = 6;
-const int OCCLUSION_PIECES = 4;
 const vec3 OCCLUSION_DIRS[OCCLUSION_RAYS] = vec3[](
     vec3(1.0, 0.0, 0.0), vec3(-1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0),
     vec3(0.0, -1.0, 0.0), vec3(0.0, 0.0, 1.0), vec3(0.0, 0.0, -1.0));

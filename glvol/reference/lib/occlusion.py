@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...constants import OCCLUSION_PIECES, OCCLUSION_RAYS
 from .light_path import Medium, light_path_transmittance
 
 OCCLUSION_DIRS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64
 )  # glsl/lib/occlusion.glsl
-OCCLUSION_PIECES = 4
+assert len(OCCLUSION_DIRS) == OCCLUSION_RAYS
 
 
 def ambient_occlusion(medium: Medium, points: np.ndarray, radius: float) -> np.ndarray:
