@@ -96,28 +96,51 @@ def _reduce_axis(arr: np.ndarray, axis: int, brick: int, fn: np.ufunc, apron: in
     return core
 
 
-def brick_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, apron: int = 1) -> BrickRanges:
+def _slab_ranges(texels: np.ndarray, brick: int, apron: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per z-layer of bricks, the min and max over its slices plus ``apron``
+    slices each side: two ``(nbz, ny, nx)`` arrays in the input's dtype.
+
+    One layer's slices at a time (a few MiB, cache-resident), each reduced
+    along z, the outermost axis: an elementwise pass over whole slices that
+    numpy vectorizes, instead of a reduce over 8-element rows of the full array.
+    """
+    nz = texels.shape[0]
+    nbz = -(-nz // brick)
+    lo = np.empty((nbz,) + texels.shape[1:], dtype=texels.dtype)
+    hi = np.empty_like(lo)
+    for bz in range(nbz):
+        slab = texels[max(0, bz * brick - apron) : min(nz, (bz + 1) * brick + apron)]
+        np.minimum.reduce(slab, axis=0, out=lo[bz])
+        np.maximum.reduce(slab, axis=0, out=hi[bz])
+    return lo, hi
+
+
+def brick_ranges(
+    texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, apron: int = 1, offset: float = 0.0
+) -> BrickRanges:
     """Min and max of every brick with its apron (vectorized, separable).
 
     Parameters
     ----------
     texels : (nz, ny, nx) array
-        The data as uploaded (``Volume.texture_data()``).
-    scale : float
-        Texel normalisation: the shader reads ``texels / scale`` (255 for
-        uint8, 65535 for 16-bit storage, 1 for float32).
+        The data as uploaded (``Volume.texture_data()``), or the data itself
+        with ``offset`` (see below).
+    scale, offset : float
+        The shader reads ``(texels - offset) / scale`` (``scale`` 255 for
+        uint8, 65535 for 16-bit storage, 1 for float32; ``offset`` -32768
+        for int16 data given as it is, 0 otherwise).
     apron : int
         Voxels beyond the brick that its reconstruction reads: 1 for
         nearest and trilinear, 2 for the cubic kernels.
     """
-    lo = texels
-    hi = texels
-    for axis in (2, 1, 0):  # x, y, z
+    lo, hi = _slab_ranges(np.ascontiguousarray(texels), brick, apron)
+    for axis in (1, 2):  # y, then x, on the 1/brick as large layers
         lo = _reduce_axis(lo, axis, brick, np.minimum, apron)
         hi = _reduce_axis(hi, axis, brick, np.maximum, apron)
     nz, ny, nx = texels.shape
     return BrickRanges(
-        lo=lo.astype(np.float64) / scale, hi=hi.astype(np.float64) / scale, brick=brick, size_xyz=(nx, ny, nz)
+        lo=(lo.astype(np.float64) - offset) / scale, hi=(hi.astype(np.float64) - offset) / scale,
+        brick=brick, size_xyz=(nx, ny, nz),
     )
 
 
@@ -148,10 +171,10 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
 
         return brick_ranges(cubic.texture_coefficients(volume), brick, 1.0, apron=2)
     if filter == "catmull-rom":
-        ranges = brick_ranges(volume.texture_data(), brick, storage.scale, apron=2)
+        ranges = brick_ranges(volume.data, brick, storage.scale, apron=2, offset=storage.offset)
         spread = CATMULL_ROM_OVERSHOOT * (ranges.hi - ranges.lo)
         return BrickRanges(lo=ranges.lo - spread, hi=ranges.hi + spread, brick=brick, size_xyz=ranges.size_xyz)
-    return brick_ranges(volume.texture_data(), brick, storage.scale)
+    return brick_ranges(volume.data, brick, storage.scale, offset=storage.offset)
 
 
 def table_entries(values: np.ndarray, tf_map: tuple[float, float], resolution: int) -> np.ndarray:

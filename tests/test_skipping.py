@@ -42,6 +42,27 @@ def test_brick_ranges_cover_each_brick_and_its_apron():
         assert ranges.hi[bk, bj, bi] == window.max()
 
 
+@pytest.mark.parametrize("apron", [1, 2])
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.int16])
+def test_brick_ranges_match_brute_force_for_every_dtype_and_apron(dtype, apron):
+    """The slab-wise reduction against a direct min/max per brick window, in texel units;
+    int16 data read as it is (``offset``) gives the ranges of its shifted uint16 texels."""
+    rng = np.random.default_rng(5)
+    info = np.iinfo(dtype) if dtype != np.float32 else None
+    data = (rng.random((11, 9, 19)) * 2 - 1).astype(np.float32) if info is None else \
+        rng.integers(info.min, info.max, (11, 9, 19), endpoint=True).astype(dtype)
+    volume = glvol.Volume(data)
+    storage = volume.storage
+    ranges = skipping.brick_ranges(volume.data, 4, storage.scale, apron=apron, offset=storage.offset)
+    texels = volume.texture_data().astype(np.float64) / storage.scale
+    assert ranges.counts_xyz == (5, 3, 3)
+    for bk, bj, bi in itertools.product(range(3), range(3), range(5)):
+        window = texels[max(4 * bk - apron, 0) : 4 * bk + 4 + apron, max(4 * bj - apron, 0) : 4 * bj + 4 + apron,
+                        max(4 * bi - apron, 0) : 4 * bi + 4 + apron]
+        assert ranges.lo[bk, bj, bi] == window.min()
+        assert ranges.hi[bk, bj, bi] == window.max()
+
+
 @pytest.mark.parametrize("filter", ["linear", "nearest"])
 def test_every_sample_lies_in_its_bricks_range(filter):
     """The apron claim: reconstruction anywhere in a brick (and half a voxel past it) reads only its range."""
