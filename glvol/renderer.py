@@ -290,11 +290,13 @@ class Renderer:
         new clamp-to-edge texture that replaces it."""
         if current is not None and current.size == size and current.components == components \
                 and current.dtype == dtype:
-            current.write(data.tobytes(), alignment=1)
+            if data is not None:
+                current.write(np.ascontiguousarray(data), alignment=1)
             return current
         if current is not None:
             current.release()
-        tex = self.ctx.texture3d(size, components, data.tobytes(), alignment=1, dtype=dtype)
+        tex = self.ctx.texture3d(size, components, None if data is None else np.ascontiguousarray(data),
+                                 alignment=1, dtype=dtype)
         tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         tex.filter = (filter, filter)
         return tex
@@ -305,9 +307,9 @@ class Renderer:
         self._check_size(volume)
         nx, ny, nz = volume.size_xyz
         storage = volume.storage
-        data = volume.texture_data()
         # the filter is set per frame from the features
-        tex = self._texture3d(self._volume_texture, (nx, ny, nz), 1, data, storage.moderngl_dtype, moderngl.LINEAR)
+        tex = self._texture3d(self._volume_texture, (nx, ny, nz), 1, None, storage.moderngl_dtype, moderngl.LINEAR)
+        volume.write_texture(tex)
         self._volume_texture = tex
         self._volume = volume
         return tex

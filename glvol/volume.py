@@ -16,6 +16,8 @@ from .errors import VolumeError
 
 SUPPORTED_DTYPES = (np.uint8, np.uint16, np.int16, np.float32)
 NONFINITE_POLICIES = ("error", "zero", "min", "max")
+# Texels per write when a volume is uploaded (Volume.write_texture).
+UPLOAD_SLAB_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)
@@ -104,8 +106,12 @@ class Volume:
                     raise VolumeError(f"{name}: every voxel is non-finite")
                 fill = {"zero": 0.0, "min": finite.min(), "max": finite.max()}[nonfinite]
                 arr = np.where(bad, np.float32(fill), arr)
-        # Own a private read-only copy: the renderer caches uploads by identity.
-        arr = np.array(arr, order="C", copy=True)
+        # Own a private read-only array: the renderer caches uploads by identity.
+        # A conversion above already made a new one; only the caller's memory is copied.
+        if np.may_share_memory(arr, data) or not isinstance(data, np.ndarray):
+            arr = np.array(arr, order="C", copy=True)
+        else:
+            arr = np.ascontiguousarray(arr)
         arr.setflags(write=False)
         self._data = arr
         self.spacing: tuple[float, float, float] = spacing_t  # type: ignore[assignment]
@@ -145,10 +151,33 @@ class Volume:
         return self._range
 
     def texture_data(self) -> np.ndarray:
-        """The array as uploaded to GL (int16 shifted into uint16)."""
-        if self._data.dtype == np.int16:
-            return (self._data.astype(np.int32) + 32768).astype(np.uint16)
-        return self._data
+        """The array as uploaded to GL (int16 shifted into uint16); the data itself otherwise."""
+        return _texels(self._data)
+
+    def texture_slabs(self, max_bytes: int = UPLOAD_SLAB_BYTES):
+        """``(z0, texels)`` for runs of whole z slices of at most ``max_bytes`` (at least one slice).
+
+        Views of the data, except int16, shifted one slab at a time: an
+        upload never holds more than the data plus one slab.
+        """
+        nz, ny, nx = self._data.shape
+        step = max(1, int(max_bytes) // (ny * nx * self._data.itemsize))
+        for z0 in range(0, nz, step):
+            yield z0, _texels(self._data[z0 : z0 + step])
+
+    def write_texture(self, texture, max_bytes: int = UPLOAD_SLAB_BYTES) -> None:
+        """Write the texels into ``texture`` (a moderngl Texture3D of the volume's size and
+        ``storage.moderngl_dtype``) slab by slab, without a bytes copy."""
+        nz, ny, nx = self._data.shape
+        for z0, slab in self.texture_slabs(max_bytes):
+            texture.write(slab, viewport=(0, 0, z0, nx, ny, slab.shape[0]), alignment=1)
 
     def __repr__(self) -> str:
         return f"Volume({self.name!r}, shape={self.shape}, dtype={self._data.dtype}, spacing={self.spacing})"
+
+
+def _texels(data: np.ndarray) -> np.ndarray:
+    """``data`` as GL reads it: int16 ``v`` becomes uint16 ``v + 32768`` (the sign bit flipped)."""
+    if data.dtype == np.int16:
+        return data.view(np.uint16) ^ np.uint16(0x8000)
+    return data

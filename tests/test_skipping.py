@@ -464,3 +464,37 @@ def test_iso_value_edits_and_adaptive_steps(renderer, output_dir, kind):
         assert_same_image(renderer, edited.with_render(adaptive=True), kind, output_dir)
         counts.append(renderer.last_skipping["occupied"])
     assert counts[1] > counts[0] == counts[2]
+
+
+# ------------------------------------------------------------ upload
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.int16])
+def test_slab_upload_reads_back_the_texels(renderer, dtype):
+    """Volume.write_texture in slabs of a few slices: the texture holds exactly texture_data()."""
+    rng = np.random.default_rng(6)
+    shape = (7, 5, 6)
+    if dtype == np.float32:
+        data = rng.standard_normal(shape).astype(np.float32)
+    else:
+        info = np.iinfo(dtype)
+        data = rng.integers(info.min, info.max, shape, endpoint=True).astype(dtype)
+    volume = glvol.Volume(data)
+    if dtype == np.int16:
+        assert np.array_equal(volume.texture_data().astype(np.int32), data.astype(np.int32) + 32768)
+    tex = renderer.ctx.texture3d(volume.size_xyz, 1, None, dtype=volume.storage.moderngl_dtype)
+    try:
+        volume.write_texture(tex, max_bytes=2 * 5 * 6 * data.itemsize)  # 2 slices a write, 4 writes
+        texels = volume.texture_data()
+        back = np.frombuffer(tex.read(alignment=1), dtype=texels.dtype).reshape(shape)
+        assert np.array_equal(back, texels)
+    finally:
+        tex.release()
+
+
+def test_volume_copies_the_callers_array():
+    """Volume skips the copy only for an array it converted itself; the caller's is never aliased."""
+    source = np.zeros((4, 4, 4), np.float32)
+    volume = glvol.Volume(source)
+    source[0, 0, 0] = 1.0
+    assert volume.data[0, 0, 0] == 0.0
