@@ -38,6 +38,7 @@ SKIP_UNIT = 8
 TF_IMAGE_UNIT = 1
 PREINT_IMAGE_UNIT = 2  # the pre-integration table, likewise
 HIERARCHY_IMAGE_UNIT = 3  # the skipping pyramid (lib/hierarchy.glsl), read in the ray loop
+HIERARCHY_BOUND_IMAGE_UNIT = 4  # its per-node value bounds (mip, minip: skipping.value_pyramid)
 
 
 # Auxiliary outputs: components and the value a pixel without a sample keeps.
@@ -999,12 +1000,27 @@ class Renderer:
         elif kind == "hierarchy":
             self._skip["hierarchy_tex"].bind_to_image(HIERARCHY_IMAGE_UNIT, read=True, write=False)
             self._programs[features][0]["u_occupancy"].value = HIERARCHY_IMAGE_UNIT
+            if features.mode in skipping.VALUE_SIGN:
+                self._hierarchy_bounds(features).bind_to_image(HIERARCHY_BOUND_IMAGE_UNIT, read=True, write=False)
+                self._programs[features][0]["u_node_bound"].value = HIERARCHY_BOUND_IMAGE_UNIT
         elif kind == "segments":
             program = self._programs[features][0]
             target["heads_tex"].use(SKIP_UNIT)
             self._skip["segment_nodes_tex"].use(SKIP_UNIT + 1)
             program["u_segment_heads"].value = SKIP_UNIT
             program["u_segment_nodes"].value = SKIP_UNIT + 1
+
+    def _hierarchy_bounds(self, features: Features) -> moderngl.Texture3D:
+        """The pyramid's value bounds (skipping.value_pyramid), once per brick ranges, mode and tie rule."""
+        exact_ties = features.filter in skipping.EXACT_TIE_FILTERS
+        key = (self._ranges_key, features.mode, exact_ties)
+        if self._skip.get("hierarchy_bound_key") != key:
+            bounds = skipping.value_pyramid(self._ranges, features.mode, exact_ties=exact_ties)
+            z, y, x = bounds.shape
+            self._skip["hierarchy_bound_tex"] = self._texture3d(
+                self._skip.get("hierarchy_bound_tex"), (x, y, z), 1, bounds, "f4", moderngl.NEAREST)
+            self._skip["hierarchy_bound_key"] = key
+        return self._skip["hierarchy_bound_tex"]
 
     def _release_skipping(self) -> None:
         targets = [obj for _, target in self._skip_targets.values() for obj in target.values()]

@@ -285,6 +285,57 @@ def pyramid(occupied: np.ndarray) -> Pyramid:
     return Pyramid(any=tuple(anys), all=tuple(alls), counts_xyz=(nbx, nby, nbz))
 
 
+# Modes whose hierarchy walk also skips by value (lib/hierarchy.glsl), and
+# the sign that turns "cannot lower the running minimum" into the MIP test.
+VALUE_SIGN = {"mip": 1.0, "minip": -1.0}
+# Relative slack on a node's bound for the float error of the shader's
+# reconstruction (a few float32 ulps of the largest value it blends).
+VALUE_SLACK = 2.0**-16
+# Filters whose sample of equal voxels is that value exactly (the texture
+# unit's filter: nearest, or a lerp a + t (b - a)); the others blend in
+# shader arithmetic (mix, cubic weights), where equal inputs may round.
+EXACT_TIE_FILTERS = ("nearest", "linear")
+# Bound of the padding nodes outside the box (no ray samples there).
+NO_VALUE = -3.0e38
+
+
+def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
+    """Per pyramid node, the signed value bound of lib/hierarchy.glsl, packed like
+    :meth:`Pyramid.packed` (same levels, same x offsets) into (Z, Y, X) float32.
+
+    ``mip``: the largest value any sample in the node can take (the bricks'
+    ``hi``, with their apron), raised by ``VALUE_SLACK``; ``minip``: minus the
+    smallest (``-lo``, likewise).  A node whose bound is ``<=`` the ray's
+    signed running extreme holds no sample that could replace it: a tie
+    does not replace (``mode_step`` takes strictly greater values), so the
+    value and the depth of the first maximum are those without skipping.
+    ``exact_ties``: a brick of equal values gets no slack (its samples are
+    that value exactly: ``EXACT_TIE_FILTERS``), so it ties and is skipped
+    (a constant background); all-zero bricks never get any.
+    """
+    sign = VALUE_SIGN[mode]
+    lo, hi = (ranges.lo, ranges.hi) if sign > 0 else (-ranges.hi, -ranges.lo)
+    slack = VALUE_SLACK * np.maximum(np.abs(lo), np.abs(hi))  # 0 where all voxels are 0: samples are exactly 0
+    if exact_ties:
+        slack = np.where(hi > lo, slack, 0.0)
+    bound = (hi + slack).astype(np.float32)
+    bound = np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+    shape = tuple(_next_pow2(n) for n in bound.shape)
+    level = np.full(shape, NO_VALUE, dtype=np.float32)
+    level[: bound.shape[0], : bound.shape[1], : bound.shape[2]] = bound
+    levels = [level]
+    while max(levels[-1].shape) > 1:
+        levels.append(_halve(levels[-1], np.maximum))
+    widths = [a.shape[2] for a in levels]
+    out = np.full((shape[0], shape[1], sum(widths)), NO_VALUE, dtype=np.float32)
+    x0 = 0
+    for a in levels:
+        lz, ly, lx = a.shape
+        out[:lz, :ly, x0 : x0 + lx] = a
+        x0 += lx
+    return out
+
+
 def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:
     """First row of each run of rows with equal ``keys`` and consecutive ``pos``
     (rows sorted by keys, then pos)."""

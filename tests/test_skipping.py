@@ -16,6 +16,7 @@ from glvol.camera import Camera
 from glvol.errors import UnsupportedError
 from glvol.features import AUTO_SEGMENTS_MAX_OCCUPANCY, features_for
 from glvol.features import auto_skipping_kind as skipping_kind_for
+from glvol import reference
 from glvol.reference import sample_volume
 from glvol.scene import IsoSurface, RenderSettings, Scene
 from glvol.transfer import TransferFunction
@@ -403,15 +404,18 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
     assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
-    assert {r["scene"] for r in rows} == {"sparse", "dense"}
+    assert {r["scene"] for r in rows} == {"sparse", "sparse-grey", "dense"}
     for r in rows:  # auto: segment lists on the sparse scene, the proxy on the fully occupied one
         assert r["auto_kind"] == ("segments" if float(r["occupied_fraction"]) <= 0.10 else "proxy"), r
     for r in rows:
         assert float(r["max_diff"]) <= TOLERANCE["skipping"]
         if r["scene"] == "sparse" and r["skipping"] in ("hierarchy", "segments"):
             assert float(r["sample_reduction"]) > 3.0
-        if r["scene"] == "dense":
-            assert float(r["sample_reduction"]) == pytest.approx(1.0)
+        by_value = r["mode"] == "mip" and r["skipping"] == "hierarchy"
+        if r["scene"] in ("dense", "sparse-grey") and not by_value:
+            assert float(r["sample_reduction"]) == pytest.approx(1.0)  # every brick occupied
+        if r["scene"] == "sparse-grey" and by_value:
+            assert float(r["sample_reduction"]) > 1.5
 
 
 @pytest.mark.gl
@@ -450,7 +454,8 @@ def test_mip_skips_nothing_when_the_tf_is_transparent_only_in_the_middle(rendere
     for kind in KINDS:
         none, skipped = assert_same_image(renderer, scene, kind, output_dir)
         assert renderer.last_skipping["occupied"] == renderer.last_skipping["bricks"]
-        assert skipped == none
+        if kind != "hierarchy":  # the hierarchy also skips by value (the next tests)
+            assert skipped == none
 
 
 @pytest.mark.gl
@@ -498,3 +503,82 @@ def test_volume_copies_the_callers_array():
     volume = glvol.Volume(source)
     source[0, 0, 0] = 1.0
     assert volume.data[0, 0, 0] == 0.0
+
+
+# ------------------------------------------------------------ MIP / MinIP by value
+
+GREY_FROM_ZERO = TransferFunction(((0.0, 0, 0, 0, 0.05), (1.0, 1, 1, 1, 1.0)))
+
+
+def test_value_pyramid_bounds_every_node_from_above():
+    """Each node's bound is >= the hi (mip) or -lo (minip) of every brick under it, and
+    the bounds lie within VALUE_SLACK of the exact node extreme (brute force per node)."""
+    rng = np.random.default_rng(8)
+    data = rng.random((20, 13, 27)).astype(np.float32)
+    ranges = skipping.brick_ranges(data, brick=4)
+    pyr = skipping.pyramid(np.ones(ranges.lo.shape, dtype=bool))
+    _, offsets = pyr.packed()
+    magnitude = max(np.abs(ranges.lo).max(), np.abs(ranges.hi).max())  # the slack is relative to the brick's values
+    for mode, brick_bound in (("mip", ranges.hi), ("minip", -ranges.lo)):
+        packed = skipping.value_pyramid(ranges, mode)
+        for level, offset in enumerate(offsets):
+            w = 2**level
+            lz, ly, lx = pyr.any[level].shape
+            for k, j, i in itertools.product(range(lz), range(ly), range(lx)):
+                under = brick_bound[k * w : (k + 1) * w, j * w : (j + 1) * w, i * w : (i + 1) * w]
+                node = float(packed[k, j, offset + i])
+                if under.size == 0:
+                    assert node == np.float32(skipping.NO_VALUE)
+                    continue
+                exact = float(under.max())
+                assert exact <= node <= exact + 2 * skipping.VALUE_SLACK * magnitude, (mode, level)
+
+
+def by_value_scene(mode: str, **render: object) -> Scene:
+    """Sparse structures under a TF that is visible from the first value on: every brick
+    is occupied, so only skipping by value can skip (issue 15)."""
+    scene = sparse_scene(mode, jitter=True, **render)
+    data = glvol.synthetic.scattered(64, count=8, radius=1.8)
+    data[data < 0.02] = 0.0  # the blobs' tails cut: a background of exact zeros, like air in a CT
+    scene = scene.replace(volume=glvol.Volume(1.0 - data if mode == "minip" else data, name="scattered, cut"))
+    tf = GREY_FROM_ZERO
+    if mode == "minip":
+        tf = TransferFunction(((0.0, 1, 1, 1, 1.0), (1.0, 0, 0, 0, 0.05)))
+    return scene.replace(transfer=tf)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+@pytest.mark.parametrize("filter", ["linear", "nearest", "cubic", "catmull-rom"])
+def test_hierarchy_skips_by_value_with_the_same_image_and_depth(renderer, output_dir, mode, filter):
+    scene = by_value_scene(mode, filter=filter)
+    none, skipped = assert_same_image(renderer, scene, "hierarchy", output_dir)
+    assert renderer.last_skipping["occupied"] == renderer.last_skipping["bricks"], "occupancy alone skips nothing"
+    # measured on this 64^3 scene: linear and nearest 0.26 of the samples, catmull-rom mip 0.31.
+    # The B-spline's prefiltered coefficients ring into the background, nowhere exactly 0
+    # (0.89); Catmull-Rom's weights may round on minip's constant background of 1, so it
+    # keeps its slack and does not tie (0.93).
+    limit = 0.4 if filter in ("linear", "nearest") else 0.5 if (filter, mode) == ("catmull-rom", "mip") else 0.95
+    assert skipped < limit * none, (none, skipped)
+    if filter == "linear":
+        expected = reference.render(scene.with_render(skipping="none", jitter=False))
+        actual = renderer.render(scene.with_render(skipping="hierarchy", jitter=False))
+        compare_images(actual, expected, TOLERANCE["same_step"], output_dir)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_skipping_by_value_keeps_the_first_of_tied_maxima(renderer, output_dir, mode):
+    """uint8 blobs saturated at 255 (minip: at 0): many voxels tie with a ray's maximum
+    and the depth output is the first of them; bricks whose bound only ties are skipped."""
+    scene = by_value_scene(mode)
+    data = scene.volume.data if mode == "mip" else 1.0 - scene.volume.data
+    data = np.clip(np.round(data * 1000.0), 0, 255).astype(np.uint8)
+    if mode == "minip":
+        data = 255 - data
+    assert (data == (255 if mode == "mip" else 0)).sum() > 50
+    scene = scene.replace(volume=glvol.Volume(data, name="saturated"))
+    tf = scene.transfer
+    scene = scene.replace(transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
+    none, skipped = assert_same_image(renderer, scene, "hierarchy", output_dir)
+    assert skipped < 0.5 * none, (none, skipped)

@@ -20,6 +20,24 @@ uniform vec3 u_brick_scale;        // texture coordinate -> brick coordinate (n 
 uniform float u_skip_epsilon;      // world units: nudge into the next node
 uniform int u_skip_budget;
 
+#if MODE == MODE_MIP || MODE == MODE_MINIP
+// Skipping by value: a node is also skipped when no sample in it can replace
+// the ray's running extreme (glvol/skipping.py, value_pyramid): its signed
+// bound (mip: max, minip: -min) is <= VALUE_SIGN * state.value.  The pending
+// run is marched first when that could make the node skippable (its bound
+// is below what the run may reach), so the running extreme is current.
+// Full nodes are descended: their bricks' bounds differ.
+#define SKIP_BY_VALUE 1
+layout(r32f, binding = 4) readonly uniform image3D u_node_bound;
+#if MODE == MODE_MIP
+const float VALUE_SIGN = 1.0;
+#else
+const float VALUE_SIGN = -1.0;
+#endif
+#else
+#define SKIP_BY_VALUE 0
+#endif
+
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
     vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;   // brick coordinates at s = 0
     vec3 qd = ray.dir * u_inv_extent * u_brick_scale;    // per unit s
@@ -31,6 +49,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     float s = s_begin;
     int budget = u_skip_budget;
     int start = u_levels - 1;
+    float run_bound = -BIG;  // the largest signed bound of the nodes added since the last flush
     while (s < s_end) {
         if (--budget < 0) {
             if (run_add(run, s, s_end, ray, s_begin, s_end, grid, state, steps)) {
@@ -42,27 +61,50 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
         int level = start;
         bool occupied;
         ivec3 cell;
+        float bound = BIG;
         while (true) {
             float w = exp2(float(level));
             ivec3 dims = max(u_grid_size >> level, ivec3(1));
             cell = clamp(ivec3(floor(q / w)), ivec3(0), dims - 1);
-            vec2 node = imageLoad(u_occupancy, cell + ivec3(u_level_offset[level], 0, 0)).rg;
+            ivec3 texel = cell + ivec3(u_level_offset[level], 0, 0);
+            vec2 node = imageLoad(u_occupancy, texel).rg;
             if (node.r == 0.0) {
                 occupied = false;
                 break;
             }
+#if SKIP_BY_VALUE
+            bound = imageLoad(u_node_bound, texel).r;
+            if (bound > VALUE_SIGN * state.value && run.open && bound <= run_bound) {
+                if (run_flush(run, ray, s_begin, s_end, grid, state, steps)) {
+                    return true;
+                }
+                run_bound = -BIG;
+            }
+            if (bound <= VALUE_SIGN * state.value) {
+                occupied = false;
+                break;
+            }
+            if (level == 0) {
+                occupied = true;
+                break;
+            }
+#else
             if (node.g > 0.0 || level == 0) {
                 occupied = true;
                 break;
             }
+#endif
             --level;
         }
         start = min(level + 1, u_levels - 1);
         float w = exp2(float(level));
         vec3 t = ((vec3(cell) + upper) * w - q0) * inv_qd;
         float s_exit = max(min(min(t.x, t.y), t.z), s + u_skip_epsilon);
-        if (occupied && run_add(run, s, s_exit, ray, s_begin, s_end, grid, state, steps)) {
-            return true;
+        if (occupied) {
+            run_bound = max(run_bound, bound);
+            if (run_add(run, s, s_exit, ray, s_begin, s_end, grid, state, steps)) {
+                return true;
+            }
         }
         s = s_exit;
     }

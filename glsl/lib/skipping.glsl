@@ -27,17 +27,20 @@ const int SKIP_PAD = 1;
 const int SKIP_PAD = 0;
 #endif
 
-// A pending range of piece indices lo..hi, marched when a gap follows it.
+// A pending range of piece indices lo..hi, marched when a gap follows it
+// (or when run_flush asks); pieces up to done are marched already.
 struct Run {
     int lo;
     int hi;
     bool open;
+    int done;
 };
 
 void run_begin(out Run run) {
     run.lo = 0;
     run.hi = -1;
     run.open = false;
+    run.done = -2147483647;
 }
 
 // Add the occupied interval [a, b] (not before the previous one); true if
@@ -51,6 +54,10 @@ bool run_add(inout Run run, float a, float b, Ray ray, float s_begin, float s_en
     }
     int lo = int(floor((a - grid) * u_inv_step)) - SKIP_PAD;
     int hi = max(int(ceil((b - grid) * u_inv_step)) - 1, lo + SKIP_PAD) + SKIP_PAD;
+    lo = max(lo, run.done + 1);
+    if (hi < lo) {
+        return false;
+    }
     if (run.open && lo <= run.hi + 1) {
         run.hi = max(run.hi, hi);
         return false;
@@ -60,6 +67,18 @@ bool run_add(inout Run run, float a, float b, Ray ray, float s_begin, float s_en
     run.hi = hi;
     run.open = true;
     return stop;
+}
+
+// March the pending range now (the mode state then counts its samples);
+// true if the mode asked to stop.
+bool run_flush(inout Run run, Ray ray, float s_begin, float s_end, float grid, inout ModeState state,
+               inout int steps) {
+    if (!run.open) {
+        return false;
+    }
+    run.open = false;
+    run.done = run.hi;
+    return march_pieces(ray, s_begin, s_end, grid, run.lo, run.hi, state, steps);
 }
 
 bool run_end(Run run, Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {

@@ -6,8 +6,11 @@ on one context in one run:
 - ``sparse``: many small structures scattered through a 256^3 box (a few
   per cent of the bricks occupied; the fragmented case SparseLeap was made
   for, where a proxy that only moves the ray's start skips little);
+- ``sparse-grey``: the same volume in mip under a grey TF visible from 0:
+  every brick is occupied, and only the hierarchy's skipping by value
+  (a brick whose maximum cannot raise the ray's running maximum) skips;
 - ``dense``: the blobs volume with a TF that is non-zero almost everywhere
-  (nearly every brick occupied: skipping can only cost).
+  (nearly every brick occupied: skipping can only cost, except by value).
 
 Columns: ``samples_per_ray`` is the mean over the pixels whose ray meets
 the box; ``ms_per_frame`` is wall time and ``cpu_ms_per_frame`` this
@@ -47,6 +50,10 @@ SPARSE_TF = TransferFunction(
 SPARSE_TF_EDIT = TransferFunction(
     ((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.0), (0.5, 1.0, 0.6, 0.2, 0.4), (1.0, 1, 1, 1, 0.9))
 )
+# Visible from the first value on: occupancy alone occupies every brick, only
+# skipping by value (mip in the hierarchy) can skip (issue 15).
+GREY_TF = TransferFunction(((0.0, 0, 0, 0, 0.05), (1.0, 1, 1, 1, 1.0)))
+GREY_TF_EDIT = TransferFunction(((0.0, 0, 0, 0, 0.1), (1.0, 1, 1, 1, 1.0)))
 DENSE_TF = TransferFunction(
     ((0.0, 0.1, 0.1, 0.3, 0.004), (0.3, 0.2, 0.5, 1.0, 0.01), (0.7, 1.0, 0.6, 0.2, 0.05), (1.0, 1, 1, 1, 0.2))
 )
@@ -109,18 +116,20 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     n = 48 if quick else 256
     image = 48 if quick else 256
     repeats = 1 if quick else 7
+    sparse = sparse_volume(n)
     scenes = [
-        ("sparse", sparse_volume(n), SPARSE_TF, SPARSE_TF_EDIT),
-        ("dense", Volume(synthetic.blobs(n), name=f"blobs {n}^3"), DENSE_TF, DENSE_TF_EDIT),
+        ("sparse", sparse, SPARSE_TF, SPARSE_TF_EDIT, ("dvr", "mip")),
+        ("sparse-grey", sparse, GREY_TF, GREY_TF_EDIT, ("mip",)),
+        ("dense", Volume(synthetic.blobs(n), name=f"blobs {n}^3"), DENSE_TF, DENSE_TF_EDIT, ("dvr", "mip")),
     ]
     rows = []
     with Renderer(backend) as renderer:
         device = renderer.ctx.info["GL_RENDERER"]
-        for name, volume, tf, edit in scenes:
+        for name, volume, tf, edit, modes in scenes:
             start = time.perf_counter()
-            skipping.brick_ranges(volume.texture_data(), skipping.BRICK, volume.storage.scale)
+            skipping.reconstruction_ranges(volume, "linear")
             ranges_ms = (time.perf_counter() - start) * 1e3
-            for mode in ("dvr", "mip"):
+            for mode in modes:
                 assert mode in SKIPPING_EXACT_MODES
                 scene = scene_for(volume, tf, mode, image)
                 timings = _round_robin(renderer, scene, repeats)
