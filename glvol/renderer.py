@@ -1016,9 +1016,9 @@ class Renderer:
         key = (self._ranges_key, features.mode, exact_ties)
         if self._skip.get("hierarchy_bound_key") != key:
             bounds = skipping.value_pyramid(self._ranges, features.mode, exact_ties=exact_ties)
-            z, y, x = bounds.shape
+            z, y, x = bounds.shape[:3]
             self._skip["hierarchy_bound_tex"] = self._texture3d(
-                self._skip.get("hierarchy_bound_tex"), (x, y, z), 1, bounds, "f4", moderngl.NEAREST)
+                self._skip.get("hierarchy_bound_tex"), (x, y, z), 2, bounds, "f4", moderngl.NEAREST)
             self._skip["hierarchy_bound_key"] = key
         return self._skip["hierarchy_bound_tex"]
 

@@ -300,18 +300,21 @@ NO_VALUE = -3.0e38
 
 
 def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
-    """Per pyramid node, the signed value bound of lib/hierarchy.glsl, packed like
-    :meth:`Pyramid.packed` (same levels, same x offsets) into (Z, Y, X) float32.
+    """Per pyramid node, the signed value bounds of lib/hierarchy.glsl, packed like
+    :meth:`Pyramid.packed` (same levels, same x offsets) into (Z, Y, X, 2) float32.
 
-    ``mip``: the largest value any sample in the node can take (the bricks'
-    ``hi``, with their apron), raised by ``VALUE_SLACK``; ``minip``: minus the
-    smallest (``-lo``, likewise).  A node whose bound is ``<=`` the ray's
-    signed running extreme holds no sample that could replace it: a tie
-    does not replace (``mode_step`` takes strictly greater values), so the
-    value and the depth of the first maximum are those without skipping.
-    ``exact_ties``: a brick of equal values gets no slack (its samples are
-    that value exactly: ``EXACT_TIE_FILTERS``), so it ties and is skipped
-    (a constant background); all-zero bricks never get any.
+    A brick's signed bound is, for ``mip``, the largest value any sample in
+    it can take (its ``hi``, with the apron) raised by ``VALUE_SLACK``; for
+    ``minip`` minus the smallest (``-lo``, likewise).  Channel 0: the largest
+    bound of the bricks under the node; channel 1: the smallest (the walk
+    descends a full node only if some brick in it could be skipped).  A node
+    whose channel 0 is ``<=`` the ray's signed running extreme holds no
+    sample that could replace it: a tie does not replace (``mode_step``
+    takes strictly greater values), so the value and the depth of the first
+    maximum are those without skipping.  ``exact_ties``: a brick of equal
+    values gets no slack (its samples are that value exactly:
+    ``EXACT_TIE_FILTERS``), so a constant background ties and is skipped;
+    all-zero bricks never get any.  Padding nodes: ``NO_VALUE`` / ``-NO_VALUE``.
     """
     sign = VALUE_SIGN[mode]
     lo, hi = (ranges.lo, ranges.hi) if sign > 0 else (-ranges.hi, -ranges.lo)
@@ -321,17 +324,22 @@ def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> n
     bound = (hi + slack).astype(np.float32)
     bound = np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
     shape = tuple(_next_pow2(n) for n in bound.shape)
-    level = np.full(shape, NO_VALUE, dtype=np.float32)
-    level[: bound.shape[0], : bound.shape[1], : bound.shape[2]] = bound
-    levels = [level]
-    while max(levels[-1].shape) > 1:
-        levels.append(_halve(levels[-1], np.maximum))
-    widths = [a.shape[2] for a in levels]
-    out = np.full((shape[0], shape[1], sum(widths)), NO_VALUE, dtype=np.float32)
+    nz, ny, nx = bound.shape
+    largest = np.full(shape, NO_VALUE, dtype=np.float32)
+    smallest = np.full(shape, -NO_VALUE, dtype=np.float32)
+    largest[:nz, :ny, :nx] = bound
+    smallest[:nz, :ny, :nx] = bound
+    levels = [(largest, smallest)]
+    while max(levels[-1][0].shape) > 1:
+        levels.append((_halve(levels[-1][0], np.maximum), _halve(levels[-1][1], np.minimum)))
+    widths = [a.shape[2] for a, _ in levels]
+    out = np.zeros((shape[0], shape[1], sum(widths), 2), dtype=np.float32)
+    out[..., 0], out[..., 1] = NO_VALUE, -NO_VALUE
     x0 = 0
-    for a in levels:
+    for a, b in levels:
         lz, ly, lx = a.shape
-        out[:lz, :ly, x0 : x0 + lx] = a
+        out[:lz, :ly, x0 : x0 + lx, 0] = a
+        out[:lz, :ly, x0 : x0 + lx, 1] = b
         x0 += lx
     return out
 

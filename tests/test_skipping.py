@@ -511,16 +511,17 @@ GREY_FROM_ZERO = TransferFunction(((0.0, 0, 0, 0, 0.05), (1.0, 1, 1, 1, 1.0)))
 
 
 def test_value_pyramid_bounds_every_node_from_above():
-    """Each node's bound is >= the hi (mip) or -lo (minip) of every brick under it, and
-    the bounds lie within VALUE_SLACK of the exact node extreme (brute force per node)."""
+    """Channel 0 of each node is >= the hi (mip) or -lo (minip) of every brick under it,
+    channel 1 >= the smallest of them, each within VALUE_SLACK of the exact value
+    (brute force per node)."""
     rng = np.random.default_rng(8)
     data = rng.random((20, 13, 27)).astype(np.float32)
     ranges = skipping.brick_ranges(data, brick=4)
     pyr = skipping.pyramid(np.ones(ranges.lo.shape, dtype=bool))
     _, offsets = pyr.packed()
     magnitude = max(np.abs(ranges.lo).max(), np.abs(ranges.hi).max())  # the slack is relative to the brick's values
-    for mode, brick_bound in (("mip", ranges.hi), ("minip", -ranges.lo)):
-        packed = skipping.value_pyramid(ranges, mode)
+    for (mode, brick_bound), channel in itertools.product((("mip", ranges.hi), ("minip", -ranges.lo)), (0, 1)):
+        packed = skipping.value_pyramid(ranges, mode)[..., channel]
         for level, offset in enumerate(offsets):
             w = 2**level
             lz, ly, lx = pyr.any[level].shape
@@ -528,9 +529,9 @@ def test_value_pyramid_bounds_every_node_from_above():
                 under = brick_bound[k * w : (k + 1) * w, j * w : (j + 1) * w, i * w : (i + 1) * w]
                 node = float(packed[k, j, offset + i])
                 if under.size == 0:
-                    assert node == np.float32(skipping.NO_VALUE)
+                    assert node == np.float32(skipping.NO_VALUE if channel == 0 else -skipping.NO_VALUE)
                     continue
-                exact = float(under.max())
+                exact = float(under.max() if channel == 0 else under.min())
                 assert exact <= node <= exact + 2 * skipping.VALUE_SLACK * magnitude, (mode, level)
 
 

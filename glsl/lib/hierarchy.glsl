@@ -22,13 +22,15 @@ uniform int u_skip_budget;
 
 #if MODE == MODE_MIP || MODE == MODE_MINIP
 // Skipping by value: a node is also skipped when no sample in it can replace
-// the ray's running extreme (glvol/skipping.py, value_pyramid): its signed
-// bound (mip: max, minip: -min) is <= VALUE_SIGN * state.value.  The pending
-// run is marched first when that could make the node skippable (its bound
-// is below what the run may reach), so the running extreme is current.
-// Full nodes are descended: their bricks' bounds differ.
+// the ray's running extreme (glvol/skipping.py, value_pyramid): the largest
+// signed bound of its bricks (mip: max, minip: -min) is <= VALUE_SIGN *
+// state.value.  A full node is marched whole unless one of its bricks could
+// be skipped (its smallest bound is <= the running extreme).  The pending
+// run is marched first when that could make a brick of the node skippable
+// (the smallest bound is below what the run may reach): the running extreme
+// is then current.
 #define SKIP_BY_VALUE 1
-layout(r32f, binding = 4) readonly uniform image3D u_node_bound;
+layout(rg32f, binding = 4) readonly uniform image3D u_node_bound;
 #if MODE == MODE_MIP
 const float VALUE_SIGN = 1.0;
 #else
@@ -73,18 +75,22 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
                 break;
             }
 #if SKIP_BY_VALUE
-            bound = imageLoad(u_node_bound, texel).r;
-            if (bound > VALUE_SIGN * state.value && run.open && bound <= run_bound) {
+            vec2 bounds = imageLoad(u_node_bound, texel).rg;  // largest, smallest brick bound
+            bound = bounds.x;
+            float running = VALUE_SIGN * state.value;
+            if (bounds.y > running && run.open && bounds.y <= run_bound) {
                 if (run_flush(run, ray, s_begin, s_end, grid, state, steps)) {
                     return true;
                 }
                 run_bound = -BIG;
+                running = VALUE_SIGN * state.value;
             }
-            if (bound <= VALUE_SIGN * state.value) {
+            if (bound <= running) {
                 occupied = false;
                 break;
             }
-            if (level == 0) {
+            // before the first sample (running = -BIG) descend: the first brick sets the extreme
+            if (level == 0 || (node.g > 0.0 && bounds.y > running && running > -0.5 * BIG)) {
                 occupied = true;
                 break;
             }
