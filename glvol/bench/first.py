@@ -15,6 +15,8 @@ rendering one 512² image of a dense volume read from an ``.npy`` file:
   read-back);
 - ``first_s``: compile plus the first ``render`` (what a user waits for after
   the context: everything but reading and converting);
+- ``first_cpu_s``, ``later_cpu_ms``: the same in process CPU time
+  (llvmpipe renders on this process's threads; robust to a loaded machine);
 - ``later_ms``: the median of three more frames;
 - ``peak_rss_mib``: the process's peak resident memory (llvmpipe's texture
   lives in host memory too), next to ``data_mib``.
@@ -115,6 +117,7 @@ def child(path: str, skipping_setting: str, backend: str) -> dict:
     renderer = Renderer(backend)
     row["context_s"] = time.perf_counter() - start
     with renderer:
+        cpu_start = time.process_time()
         start = time.perf_counter()
         features = renderer.features_for(scene)
         choose_s = time.perf_counter() - start  # skipping auto: ranges and occupancy, counted there
@@ -125,18 +128,21 @@ def child(path: str, skipping_setting: str, backend: str) -> dict:
         renderer.render(scene)
         renderer.ctx.finish()
         render_s = time.perf_counter() - start
+        row["first_cpu_s"] = time.process_time() - cpu_start
         for stage in ("upload_s", "ranges_s", "occupancy_s", "structure_s"):
             row[stage] = times.get(stage, 0.0)
         row["frame_s"] = render_s + choose_s - sum(row[s] for s in ("upload_s", "ranges_s", "occupancy_s",
                                                                      "structure_s"))
         row["first_s"] = choose_s + row["compile_s"] + render_s
-        later = []
+        later, later_cpu = [], []
         for _ in range(3):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             renderer.render(scene)
             renderer.ctx.finish()
             later.append((time.perf_counter() - start) * 1e3)
+            later_cpu.append((time.process_time() - cpu) * 1e3)
         row["later_ms"] = statistics.median(later)
+        row["later_cpu_ms"] = statistics.median(later_cpu)
         row["kind"] = renderer.last_features.skipping
         row["device"] = renderer.ctx.info["GL_RENDERER"]
     row["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -170,7 +176,8 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                     result = json.loads(lines[-1][4:])
                     row = {"volume": f"{n}^3", "dtype": dtype, "skipping": setting, "kind": result["kind"]}
                     row.update({stage: result[stage] for stage in STAGES})
-                    row["later_ms"] = result["later_ms"]
+                    for key in ("first_cpu_s", "later_ms", "later_cpu_ms"):
+                        row[key] = result[key]
                     row["data_mib"] = n**3 * np.dtype(dtype).itemsize / 2**20
                     row["peak_rss_mib"] = result["peak_rss_mib"]
                     row["device"] = result["device"]
