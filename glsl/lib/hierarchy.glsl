@@ -29,15 +29,12 @@ uniform int u_skip_budget;
 // run is marched first when that could make a brick of the node skippable
 // (the smallest bound is below what the run may reach): the running extreme
 // is then current.
-#define SKIP_BY_VALUE 1
 layout(rg32f, binding = 4) readonly uniform image3D u_node_bound;
 #if MODE == MODE_MIP
 const float VALUE_SIGN = 1.0;
 #else
 const float VALUE_SIGN = -1.0;
 #endif
-#else
-#define SKIP_BY_VALUE 0
 #endif
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
@@ -74,7 +71,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
                 occupied = false;
                 break;
             }
-#if SKIP_BY_VALUE
+#if MODE == MODE_MIP || MODE == MODE_MINIP
             vec2 bounds = imageLoad(u_node_bound, texel).rg;  // largest, smallest brick bound
             bound = bounds.x;
             float running = VALUE_SIGN * state.value;

@@ -36,7 +36,7 @@ def main() -> int:
     top = 1.0 if data.dtype == np.float32 else float(np.iinfo(data.dtype).max)
     n = data.shape[0]
     cmap = Colormap(colors=[p[1:] for p in BENCH_TF], controls=[p[0] for p in BENCH_TF])
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     canvas = scene.SceneCanvas(size=(512, 512), show=False)
     view = canvas.central_widget.add_view()
     scene.visuals.Volume(data, parent=view.scene, method="translucent", cmap=cmap, relative_step_size=1.0,
@@ -45,14 +45,16 @@ def main() -> int:
                                                 distance=1.96 * n)
     view.camera.center = (n / 2, n / 2, n / 2)
     image = canvas.render()
-    first_s = time.perf_counter() - start
-    later = []
+    first_s, first_cpu_s = time.perf_counter() - start, time.process_time() - cpu
+    later, later_cpu = [], []
     for _ in range(3):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         canvas.render()
         later.append((time.perf_counter() - t) * 1e3)
+        later_cpu.append((time.process_time() - c) * 1e3)
     print(f"vispy {vispy.__version__}, {n}^3 {data.dtype}, 512^2: import {IMPORT_S:.2f} s, read {read_s:.2f} s, "
-          f"first image {first_s:.2f} s (canvas to read-back), later {statistics.median(later):.0f} ms, "
+          f"first image {first_s:.2f} s ({first_cpu_s:.2f} s CPU; canvas to read-back), "
+          f"later {statistics.median(later):.0f} ms ({statistics.median(later_cpu):.0f} ms CPU), "
           f"image mean {image[..., :3].mean():.1f}")
     canvas.close()
     return 0
