@@ -53,6 +53,7 @@ LIGHT_OUT_IMAGE_UNIT = 0  # shadow_volume.comp writes the light volume here
 TF_IMAGE_UNIT = 1  # the TF table (imageLoad is cheaper than texelFetch on llvmpipe)
 PREINT_IMAGE_UNIT = 2  # the pre-integration table
 HIERARCHY_IMAGE_UNIT = 3  # the skipping pyramid
+HIERARCHY_BOUND_IMAGE_UNIT = 4  # its per-node value bounds (mip, minip: skipping.value_pyramid)
 
 # --- storage buffers of segments.frag
 SEGMENT_HEADS_BUFFER = 0

@@ -16,6 +16,7 @@ from glvol.camera import Camera
 from glvol.errors import UnsupportedError
 from glvol.features import AUTO_SEGMENTS_MAX_OCCUPANCY, features_for
 from glvol.features import auto_skipping_kind as skipping_kind_for
+from glvol import reference
 from glvol.reference import sample_volume
 from glvol.scene import IsoSurface, RenderSettings, Scene
 from glvol.transfer import TransferFunction
@@ -38,6 +39,27 @@ def test_brick_ranges_cover_each_brick_and_its_apron():
     assert ranges.counts_xyz == (5, 3, 4)
     for bk, bj, bi in itertools.product(range(4), range(3), range(5)):
         window = data[max(4 * bk - 1, 0) : 4 * bk + 5, max(4 * bj - 1, 0) : 4 * bj + 5, max(4 * bi - 1, 0) : 4 * bi + 5]
+        assert ranges.lo[bk, bj, bi] == window.min()
+        assert ranges.hi[bk, bj, bi] == window.max()
+
+
+@pytest.mark.parametrize("apron", [1, 2])
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.int16])
+def test_brick_ranges_match_brute_force_for_every_dtype_and_apron(dtype, apron):
+    """The slab-wise reduction against a direct min/max per brick window, in texel units;
+    int16 data read as it is (``offset``) gives the ranges of its shifted uint16 texels."""
+    rng = np.random.default_rng(5)
+    info = np.iinfo(dtype) if dtype != np.float32 else None
+    data = (rng.random((11, 9, 19)) * 2 - 1).astype(np.float32) if info is None else \
+        rng.integers(info.min, info.max, (11, 9, 19), endpoint=True).astype(dtype)
+    volume = glvol.Volume(data)
+    storage = volume.storage
+    ranges = skipping.brick_ranges(volume.data, 4, storage.scale, apron=apron, offset=storage.offset)
+    texels = volume.texture_data().astype(np.float64) / storage.scale
+    assert ranges.counts_xyz == (5, 3, 3)
+    for bk, bj, bi in itertools.product(range(3), range(3), range(5)):
+        window = texels[max(4 * bk - apron, 0) : 4 * bk + 4 + apron, max(4 * bj - apron, 0) : 4 * bj + 4 + apron,
+                        max(4 * bi - apron, 0) : 4 * bi + 4 + apron]
         assert ranges.lo[bk, bj, bi] == window.min()
         assert ranges.hi[bk, bj, bi] == window.max()
 
@@ -382,15 +404,18 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
     assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
-    assert {r["scene"] for r in rows} == {"sparse", "dense"}
+    assert {r["scene"] for r in rows} == {"sparse", "sparse-grey", "dense"}
     for r in rows:  # auto: segment lists on the sparse scene, the proxy on the fully occupied one
         assert r["auto_kind"] == ("segments" if float(r["occupied_fraction"]) <= 0.10 else "proxy"), r
     for r in rows:
         assert float(r["max_diff"]) <= TOLERANCE["skipping"]
         if r["scene"] == "sparse" and r["skipping"] in ("hierarchy", "segments"):
             assert float(r["sample_reduction"]) > 3.0
-        if r["scene"] == "dense":
-            assert float(r["sample_reduction"]) == pytest.approx(1.0)
+        by_value = r["mode"] == "mip" and r["skipping"] == "hierarchy"
+        if r["scene"] in ("dense", "sparse-grey") and not by_value:
+            assert float(r["sample_reduction"]) == pytest.approx(1.0)  # every brick occupied
+        if r["scene"] == "sparse-grey" and by_value:
+            assert float(r["sample_reduction"]) > 1.5
 
 
 @pytest.mark.gl
@@ -429,7 +454,8 @@ def test_mip_skips_nothing_when_the_tf_is_transparent_only_in_the_middle(rendere
     for kind in KINDS:
         none, skipped = assert_same_image(renderer, scene, kind, output_dir)
         assert renderer.last_skipping["occupied"] == renderer.last_skipping["bricks"]
-        assert skipped == none
+        if kind != "hierarchy":  # the hierarchy also skips by value (the next tests)
+            assert skipped == none
 
 
 @pytest.mark.gl
@@ -443,3 +469,117 @@ def test_iso_value_edits_and_adaptive_steps(renderer, output_dir, kind):
         assert_same_image(renderer, edited.with_render(adaptive=True), kind, output_dir)
         counts.append(renderer.last_skipping["occupied"])
     assert counts[1] > counts[0] == counts[2]
+
+
+# ------------------------------------------------------------ upload
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.int16])
+def test_slab_upload_reads_back_the_texels(renderer, dtype):
+    """Volume.write_texture in slabs of a few slices: the texture holds exactly texture_data()."""
+    rng = np.random.default_rng(6)
+    shape = (7, 5, 6)
+    if dtype == np.float32:
+        data = rng.standard_normal(shape).astype(np.float32)
+    else:
+        info = np.iinfo(dtype)
+        data = rng.integers(info.min, info.max, shape, endpoint=True).astype(dtype)
+    volume = glvol.Volume(data)
+    if dtype == np.int16:
+        assert np.array_equal(volume.texture_data().astype(np.int32), data.astype(np.int32) + 32768)
+    tex = renderer.ctx.texture3d(volume.size_xyz, 1, None, dtype=volume.storage.moderngl_dtype)
+    try:
+        volume.write_texture(tex, max_bytes=2 * 5 * 6 * data.itemsize)  # 2 slices a write, 4 writes
+        texels = volume.texture_data()
+        back = np.frombuffer(tex.read(alignment=1), dtype=texels.dtype).reshape(shape)
+        assert np.array_equal(back, texels)
+    finally:
+        tex.release()
+
+
+def test_volume_copies_the_callers_array():
+    """Volume skips the copy only for an array it converted itself; the caller's is never aliased."""
+    source = np.zeros((4, 4, 4), np.float32)
+    volume = glvol.Volume(source)
+    source[0, 0, 0] = 1.0
+    assert volume.data[0, 0, 0] == 0.0
+
+
+# ------------------------------------------------------------ MIP / MinIP by value
+
+GREY_FROM_ZERO = TransferFunction(((0.0, 0, 0, 0, 0.05), (1.0, 1, 1, 1, 1.0)))
+
+
+def test_value_pyramid_bounds_every_node_from_above():
+    """Channel 0 of each node is >= the hi (mip) or -lo (minip) of every brick under it,
+    channel 1 >= the smallest of them, each within VALUE_SLACK of the exact value
+    (brute force per node)."""
+    rng = np.random.default_rng(8)
+    data = rng.random((20, 13, 27)).astype(np.float32)
+    ranges = skipping.brick_ranges(data, brick=4)
+    pyr = skipping.pyramid(np.ones(ranges.lo.shape, dtype=bool))
+    _, offsets = pyr.packed()
+    magnitude = max(np.abs(ranges.lo).max(), np.abs(ranges.hi).max())  # the slack is relative to the brick's values
+    for (mode, brick_bound), channel in itertools.product((("mip", ranges.hi), ("minip", -ranges.lo)), (0, 1)):
+        packed = skipping.value_pyramid(ranges, mode)[..., channel]
+        for level, offset in enumerate(offsets):
+            w = 2**level
+            lz, ly, lx = pyr.any[level].shape
+            for k, j, i in itertools.product(range(lz), range(ly), range(lx)):
+                under = brick_bound[k * w : (k + 1) * w, j * w : (j + 1) * w, i * w : (i + 1) * w]
+                node = float(packed[k, j, offset + i])
+                if under.size == 0:
+                    assert node == np.float32(skipping.NO_VALUE if channel == 0 else -skipping.NO_VALUE)
+                    continue
+                exact = float(under.max() if channel == 0 else under.min())
+                assert exact <= node <= exact + 2 * skipping.VALUE_SLACK * magnitude, (mode, level)
+
+
+def by_value_scene(mode: str, **render: object) -> Scene:
+    """Sparse structures under a TF that is visible from the first value on: every brick
+    is occupied, so only skipping by value can skip (issue 15)."""
+    scene = sparse_scene(mode, jitter=True, **render)
+    data = glvol.synthetic.scattered(64, count=8, radius=1.8)
+    data[data < 0.02] = 0.0  # the blobs' tails cut: a background of exact zeros, like air in a CT
+    scene = scene.replace(volume=glvol.Volume(1.0 - data if mode == "minip" else data, name="scattered, cut"))
+    tf = GREY_FROM_ZERO
+    if mode == "minip":
+        tf = TransferFunction(((0.0, 1, 1, 1, 1.0), (1.0, 0, 0, 0, 0.05)))
+    return scene.replace(transfer=tf)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+@pytest.mark.parametrize("filter", ["linear", "nearest", "cubic", "catmull-rom"])
+def test_hierarchy_skips_by_value_with_the_same_image_and_depth(renderer, output_dir, mode, filter):
+    scene = by_value_scene(mode, filter=filter)
+    none, skipped = assert_same_image(renderer, scene, "hierarchy", output_dir)
+    assert renderer.last_skipping["occupied"] == renderer.last_skipping["bricks"], "occupancy alone skips nothing"
+    # measured on this 64^3 scene: linear and nearest 0.26 of the samples, catmull-rom mip 0.31.
+    # The B-spline's prefiltered coefficients ring into the background, nowhere exactly 0
+    # (0.89); Catmull-Rom's weights may round on minip's constant background of 1, so it
+    # keeps its slack and does not tie (0.93).
+    limit = 0.4 if filter in ("linear", "nearest") else 0.5 if (filter, mode) == ("catmull-rom", "mip") else 0.95
+    assert skipped < limit * none, (none, skipped)
+    if filter == "linear":
+        expected = reference.render(scene.with_render(skipping="none", jitter=False))
+        actual = renderer.render(scene.with_render(skipping="hierarchy", jitter=False))
+        compare_images(actual, expected, TOLERANCE["same_step"], output_dir)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_skipping_by_value_keeps_the_first_of_tied_maxima(renderer, output_dir, mode):
+    """uint8 blobs saturated at 255 (minip: at 0): many voxels tie with a ray's maximum
+    and the depth output is the first of them; bricks whose bound only ties are skipped."""
+    scene = by_value_scene(mode)
+    data = scene.volume.data if mode == "mip" else 1.0 - scene.volume.data
+    data = np.clip(np.round(data * 1000.0), 0, 255).astype(np.uint8)
+    if mode == "minip":
+        data = 255 - data
+    assert (data == (255 if mode == "mip" else 0)).sum() > 50
+    scene = scene.replace(volume=glvol.Volume(data, name="saturated"))
+    tf = scene.transfer
+    scene = scene.replace(transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
+    none, skipped = assert_same_image(renderer, scene, "hierarchy", output_dir)
+    assert skipped < 0.5 * none, (none, skipped)

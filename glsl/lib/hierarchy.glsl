@@ -20,6 +20,23 @@ uniform vec3 u_brick_scale;        // texture coordinate -> brick coordinate (n 
 uniform float u_skip_epsilon;      // world units: nudge into the next node
 uniform int u_skip_budget;
 
+#if MODE == MODE_MIP || MODE == MODE_MINIP
+// Skipping by value: a node is also skipped when no sample in it can replace
+// the ray's running extreme (glvol/skipping.py, value_pyramid): the largest
+// signed bound of its bricks (mip: max, minip: -min) is <= VALUE_SIGN *
+// state.value.  A full node is marched whole unless one of its bricks could
+// be skipped (its smallest bound is <= the running extreme).  The pending
+// run is marched first when that could make a brick of the node skippable
+// (the smallest bound is below what the run may reach): the running extreme
+// is then current.
+layout(rg32f, binding = HIERARCHY_BOUND_IMAGE_UNIT) readonly uniform image3D u_node_bound;
+#if MODE == MODE_MIP
+const float VALUE_SIGN = 1.0;
+#else
+const float VALUE_SIGN = -1.0;
+#endif
+#endif
+
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
     vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;   // brick coordinates at s = 0
     vec3 qd = ray.dir * u_inv_extent * u_brick_scale;    // per unit s
@@ -31,6 +48,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     float s = s_begin;
     int budget = u_skip_budget;
     int start = u_levels - 1;
+    float run_bound = -BIG;  // the largest signed bound of the nodes added since the last flush
     while (s < s_end) {
         if (--budget < 0) {
             if (run_add(run, s, s_end, ray, s_begin, s_end, grid, state, steps)) {
@@ -42,27 +60,54 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
         int level = start;
         bool occupied;
         ivec3 cell;
+        float bound = BIG;
         while (true) {
             float w = exp2(float(level));
             ivec3 dims = max(u_grid_size >> level, ivec3(1));
             cell = clamp(ivec3(floor(q / w)), ivec3(0), dims - 1);
-            vec2 node = imageLoad(u_occupancy, cell + ivec3(u_level_offset[level], 0, 0)).rg;
+            ivec3 texel = cell + ivec3(u_level_offset[level], 0, 0);
+            vec2 node = imageLoad(u_occupancy, texel).rg;
             if (node.r == 0.0) {
                 occupied = false;
                 break;
             }
+#if MODE == MODE_MIP || MODE == MODE_MINIP
+            vec2 bounds = imageLoad(u_node_bound, texel).rg;  // largest, smallest brick bound
+            bound = bounds.x;
+            float running = VALUE_SIGN * state.value;
+            if (bounds.y > running && run.open && bounds.y <= run_bound) {
+                if (run_flush(run, ray, s_begin, s_end, grid, state, steps)) {
+                    return true;
+                }
+                run_bound = -BIG;
+                running = VALUE_SIGN * state.value;
+            }
+            if (bound <= running) {
+                occupied = false;
+                break;
+            }
+            // before the first sample (running = -BIG) descend: the first brick sets the extreme
+            if (level == 0 || (node.g > 0.0 && bounds.y > running && running > -0.5 * BIG)) {
+                occupied = true;
+                break;
+            }
+#else
             if (node.g > 0.0 || level == 0) {
                 occupied = true;
                 break;
             }
+#endif
             --level;
         }
         start = min(level + 1, u_levels - 1);
         float w = exp2(float(level));
         vec3 t = ((vec3(cell) + upper) * w - q0) * inv_qd;
         float s_exit = max(min(min(t.x, t.y), t.z), s + u_skip_epsilon);
-        if (occupied && run_add(run, s, s_exit, ray, s_begin, s_end, grid, state, steps)) {
-            return true;
+        if (occupied) {
+            run_bound = max(run_bound, bound);
+            if (run_add(run, s, s_exit, ray, s_begin, s_end, grid, state, steps)) {
+                return true;
+            }
         }
         s = s_exit;
     }

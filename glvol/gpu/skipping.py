@@ -22,6 +22,7 @@ import numpy as np
 from .. import skipping
 from ..constants import (
     BIG,
+    HIERARCHY_BOUND_IMAGE_UNIT,
     HIERARCHY_IMAGE_UNIT,
     MAX_PYRAMID_LEVELS,
     PROXY_UNIT,
@@ -64,13 +65,16 @@ class SkippingStructures(Resource):
         self.stats: dict[str, dict[str, Any]] = {}
         self.hierarchy_texture: moderngl.Texture3D | None = None
         self.hierarchy_uniforms: dict[str, Any] = {}
+        self.bounds_texture: moderngl.Texture3D | None = None  # mip/minip: per-node value bounds
+        self.bounds_key: tuple | None = None
         self.targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
         self.segment_nodes: moderngl.Buffer | None = None
         self.segment_nodes_texture: moderngl.Texture | None = None
         self.last: dict[str, Any] = {}
 
     def gl_objects(self) -> list[Any]:
-        return collect_gl_objects([self.faces, self.hierarchy_texture, [t for _, t in self.targets.values()],
+        return collect_gl_objects([self.faces, self.hierarchy_texture, self.bounds_texture,
+                                   [t for _, t in self.targets.values()],
                                    self.segment_nodes, self.segment_nodes_texture])
 
     def release(self) -> None:
@@ -196,8 +200,12 @@ class SkippingStructures(Resource):
         volume = scene.volume
         if kind == "hierarchy":
             n = np.array(volume.size_xyz, dtype=np.float64)
-            return {**self.hierarchy_uniforms, "u_brick_scale": tuple(n / skipping.BRICK),
-                    "u_skip_epsilon": 1e-3 * min(volume.spacing), "u_occupancy": HIERARCHY_IMAGE_UNIT}
+            uniforms = {**self.hierarchy_uniforms, "u_brick_scale": tuple(n / skipping.BRICK),
+                        "u_skip_epsilon": 1e-3 * min(volume.spacing), "u_occupancy": HIERARCHY_IMAGE_UNIT}
+            if features.mode in skipping.VALUE_SIGN:
+                self._update_bounds(features)
+                uniforms["u_node_bound"] = HIERARCHY_BOUND_IMAGE_UNIT
+            return uniforms
         with gl_pass(f"skipping {kind} pass"):
             self._pass(scene, kind, camera, live_fbo)
         if kind == "proxy":
@@ -261,6 +269,17 @@ class SkippingStructures(Resource):
         if used:
             self.segment_nodes_texture.write(self.segment_nodes, viewport=(0, 0, row, -(-used // row)))
 
+    def _update_bounds(self, features: Features) -> None:
+        """The pyramid's value bounds (skipping.value_pyramid), once per brick ranges, mode and tie rule."""
+        exact_ties = features.filter in skipping.EXACT_TIE_FILTERS
+        key = (self.ranges_key, features.mode, exact_ties)
+        if key != self.bounds_key or self.bounds_texture is None:
+            bounds = skipping.value_pyramid(self.ranges, features.mode, exact_ties=exact_ties)
+            z, y, x = bounds.shape[:3]
+            self.bounds_texture = texture3d(self.ctx, self.bounds_texture, (x, y, z), 2, bounds, "f4",
+                                            moderngl.NEAREST)
+            self.bounds_key = key
+
     def bind(self, features: Features) -> None:
         kind = features.skipping
         target = self.targets[kind][1] if kind in self.targets else {}
@@ -268,6 +287,8 @@ class SkippingStructures(Resource):
             target["tex"].use(PROXY_UNIT)
         elif kind == "hierarchy":
             self.hierarchy_texture.bind_to_image(HIERARCHY_IMAGE_UNIT, read=True, write=False)
+            if features.mode in skipping.VALUE_SIGN:
+                self.bounds_texture.bind_to_image(HIERARCHY_BOUND_IMAGE_UNIT, read=True, write=False)
         elif kind == "segments":
             target["heads_tex"].use(SEGMENT_HEADS_UNIT)
             self.segment_nodes_texture.use(SEGMENT_NODES_UNIT)

@@ -42,8 +42,9 @@ class VolumeTextures(Resource):
         if volume is self.volume and self.texture is not None:
             return self.texture
         self.check_size(volume)
-        self.texture = texture3d(self.ctx, self.texture, volume.size_xyz, 1, volume.texture_data(),
+        self.texture = texture3d(self.ctx, self.texture, volume.size_xyz, 1, None,
                                  volume.storage.moderngl_dtype, moderngl.LINEAR)
+        volume.write_texture(self.texture)  # in slabs, straight from the array
         self.volume = volume
         return self.texture
 
