@@ -487,14 +487,15 @@ def test_slab_upload_reads_back_the_texels(renderer, dtype):
     volume = glvol.Volume(data)
     if dtype == np.int16:
         assert np.array_equal(volume.texture_data().astype(np.int32), data.astype(np.int32) + 32768)
-    tex = renderer.ctx.texture3d(volume.size_xyz, 1, None, dtype=volume.storage.moderngl_dtype)
-    try:
-        volume.write_texture(tex, max_bytes=2 * 5 * 6 * data.itemsize)  # 2 slices a write, 4 writes
-        texels = volume.texture_data()
-        back = np.frombuffer(tex.read(alignment=1), dtype=texels.dtype).reshape(shape)
-        assert np.array_equal(back, texels)
-    finally:
-        tex.release()
+    with renderer.current():  # direct use of the renderer's context
+        tex = renderer.ctx.texture3d(volume.size_xyz, 1, None, dtype=volume.storage.moderngl_dtype)
+        try:
+            volume.write_texture(tex, max_bytes=2 * 5 * 6 * data.itemsize)  # 2 slices a write, 4 writes
+            texels = volume.texture_data()
+            back = np.frombuffer(tex.read(alignment=1), dtype=texels.dtype).reshape(shape)
+            assert np.array_equal(back, texels)
+        finally:
+            tex.release()
 
 
 def test_volume_copies_the_callers_array():
