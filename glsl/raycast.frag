@@ -11,6 +11,7 @@
 #include "lib/clipping.glsl"
 #if JITTER
 #include "lib/hash.glsl"
+uniform uint u_jitter_pass;  // [render] samples: which of the jittered passes this is
 #endif
 
 uniform float u_step;        // dt, world units
@@ -143,7 +144,7 @@ void main() {
     float s_far;
     if (intersect_box(ray, s_near, s_far)) {
 #if JITTER
-        float jitter = pixel_jitter(gl_FragCoord.xy, u_viewport);
+        float jitter = pixel_jitter(gl_FragCoord.xy, u_viewport, u_jitter_pass);
 #else
         const float jitter = 1.0;
 #endif

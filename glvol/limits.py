@@ -128,7 +128,7 @@ def count_gpu(scene: Scene, features: Features) -> SampleCount:
             sub = math.hypot(*scene.volume.extent) / min_step
             iterations += pieces + sub
             per_ray += sub
-    per_frame = per_ray * settings.width * settings.height
+    per_frame = per_ray * settings.width * settings.height * settings.samples  # every jittered pass
     if shadows and features.shadow_volume:
         per_frame += math.prod(scene.volume.size_xyz) * pieces
     return SampleCount(per_ray, per_frame, iterations)
@@ -196,7 +196,7 @@ def check_reference(
     shadow_rays = settings.mode == "dvr" and settings.shadows and settings.shadow_method == "rays"
     occlusion = settings.mode == "dvr" and settings.occlusion
     per_ray = pieces * (1.0 + _secondary_per_sample(scene, shadow_rays, occlusion, pieces))
-    per_frame = per_ray * settings.width * settings.height
+    per_frame = per_ray * settings.width * settings.height * settings.samples  # every jittered pass
     if settings.mode == "dvr" and settings.shadows and settings.shadow_method == "volume":
         per_frame += math.prod(scene.volume.size_xyz) * pieces
     where = f"reference: step = {settings.step if step is None else step:g}"

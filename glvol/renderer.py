@@ -361,18 +361,40 @@ class Renderer:
         if features.skipping != "none":
             self.skipping.bind(features)
         with gl_pass("ray-casting pass"):
-            self.target.clear_outputs(settings.background)
-            self.raycast.draw(features, uniforms, camera.back_faces)
-            out = RenderOutput(color=self.target.read("color"))
-            if features.depth_output:
-                out.depth = self.target.read("depth")[..., 0]
-            if features.aov_steps:
-                out.steps = self.target.read("steps")[..., 0]
-            if features.aov_normal:
-                out.normal = self.target.read("normal")[..., :3]
+            out = self._draw_passes(features, uniforms, camera, settings)
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"ray-casting pass: OpenGL error after rendering: {error}")
+        return out
+
+    def _draw_passes(self, features: Features, uniforms: dict[str, Any], camera: CameraUniforms,
+                     settings: Any) -> RenderOutput:
+        """``[render] samples`` passes of the ray caster, each with its own jitter
+        (``u_jitter_pass``): the colour is their mean (summed in float64), steps their
+        total; depth and normal are pass 0's.  Twin: glvol/reference/raycast.py:render_outputs."""
+        total: np.ndarray | None = None
+        for jitter_pass in range(settings.samples):
+            if features.jitter:
+                uniforms["u_jitter_pass"] = jitter_pass
+            self.target.clear_outputs(settings.background)
+            self.raycast.draw(features, uniforms, camera.back_faces)
+            color = self.target.read("color")
+            if jitter_pass == 0:
+                out = RenderOutput(color=color)
+                if features.depth_output:
+                    out.depth = self.target.read("depth")[..., 0]
+                if features.aov_steps:
+                    out.steps = self.target.read("steps")[..., 0]
+                if features.aov_normal:
+                    out.normal = self.target.read("normal")[..., :3]
+                if settings.samples > 1:
+                    total = color.astype(np.float64)
+            else:
+                total += color
+                if features.aov_steps:
+                    out.steps = out.steps + self.target.read("steps")[..., 0]
+        if total is not None:
+            out.color = (total / settings.samples).astype(np.float32)
         return out
 
     def _resident_bytes(self, scene: Scene, features: Features) -> int:

@@ -36,6 +36,7 @@ AOVS = ("steps", "normal")
 REFINE_METHODS = ("bisection", "secant")
 SHADOW_METHODS = ("rays", "volume")
 MAX_IMAGE_SIDE = 16384
+MAX_SAMPLES = 4096  # [render] samples: jittered passes averaged (docs/accuracy.md)
 _log = logging.getLogger("glvol")  # the package adds a NullHandler; the CLI prints to stderr
 # 1 - termination must be below 1 in float32 (the GPU's u_min_transmittance):
 # below 2^-24 the GPU stops after the first piece while the float64
@@ -94,6 +95,7 @@ class RenderSettings:
     occlusion: bool = False
     occlusion_radius: float = 4.0
     aov: tuple[str, ...] = ()
+    samples: int = 1
 
     def __post_init__(self) -> None:
         _choice("[render] mode", self.mode, MODES)
@@ -139,6 +141,12 @@ class RenderSettings:
         for index, name in enumerate(aov):
             _choice(f"[render] aov[{index}]", name, AOVS)
         object.__setattr__(self, "aov", aov)
+        if not (_is_int(self.samples) and 1 <= self.samples <= MAX_SAMPLES):
+            raise SceneError(f"[render] samples: expected an integer in 1..{MAX_SAMPLES} (jittered passes), "
+                             f"got {self.samples!r}")
+        if self.samples > 1 and not self.jitter:
+            raise SceneError(f"[render] samples = {self.samples}: the passes differ only by their jitter; "
+                             "set jitter = true")
 
 
 @dataclass(frozen=True)
@@ -749,6 +757,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             occlusion=r.boolean("occlusion"),
             occlusion_radius=r.number("occlusion_radius"),
             aov=tuple(aov) if aov is not None else None,
+            samples=r.integer("samples"),
         )
     )
     r.done()

@@ -71,7 +71,7 @@ def render(
     return (out.color, out.depth) if depth else out.color
 
 
-def camera_rays(scene: Scene, dt: float) -> Rays:
+def camera_rays(scene: Scene, dt: float, jitter_pass: int = 0) -> Rays:
     """The rays of every pixel cut to the box and the clip planes, with their grid.
 
     Twin: glsl/raycast.frag:main (camera_ray, intersect_box, the grid, clip_ray).
@@ -86,7 +86,7 @@ def camera_rays(scene: Scene, dt: float) -> Rays:
     hit, s_near, s_far = intersect_box(origin, direction, 0.5 * scene.volume.extent)
     s_near = np.maximum(s_near, -t_offset)
     hit &= s_far > s_near
-    jitter = pixel_jitter(width, height).reshape(-1) if settings.jitter else np.ones(origin.shape[0])
+    jitter = pixel_jitter(width, height, jitter_pass).reshape(-1) if settings.jitter else np.ones(origin.shape[0])
     # the grid is anchored at the entry; jitter shifts it back by a fraction of a step
     grid = s_near - (1.0 - jitter) * dt
     # clip planes and the crop box cut the interval, not the grid
@@ -118,7 +118,6 @@ def render_outputs(
     volume = scene.volume
     spacing = np.asarray(volume.spacing, dtype=np.float64)
     dt = (settings.step if step is None else step) * float(spacing.min())
-    rays = camera_rays(scene, dt)
     coefficients = cubic.bspline_coefficients(volume.data) if settings.filter == "cubic" and field is None else None
 
     def sample(points: np.ndarray) -> np.ndarray:
@@ -126,14 +125,25 @@ def render_outputs(
             return np.asarray(field(points), dtype=np.float64)
         return sample_volume(volume.data, spacing, points, settings.filter, coefficients)
 
-    if settings.mode == "iso":
-        state = mode.mode_begin(scene, rays, sample, refine=refine)
-    else:
-        state = mode.mode_begin(scene, rays, sample)
-    samples = march(rays, mode, state, sample, chunk)
-    rgba, depth = mode.mode_end(state)
-    normal = mode.mode_normal(state) if hasattr(mode, "mode_normal") else None
-    return finish(scene, rgba, depth, samples, normal)
+    # [render] samples: the mean of N passes with different jitter; depth and
+    # normal are pass 0's, steps the total over the passes (as on the GPU)
+    total_rgba = total_samples = None
+    for jitter_pass in range(settings.samples):
+        rays = camera_rays(scene, dt, jitter_pass)
+        if settings.mode == "iso":
+            state = mode.mode_begin(scene, rays, sample, refine=refine)
+        else:
+            state = mode.mode_begin(scene, rays, sample)
+        samples = march(rays, mode, state, sample, chunk)
+        rgba, pass_depth = mode.mode_end(state)
+        if jitter_pass == 0:
+            depth = pass_depth
+            normal = mode.mode_normal(state) if hasattr(mode, "mode_normal") else None
+            total_rgba, total_samples = rgba, samples
+        else:
+            total_rgba = total_rgba + rgba
+            total_samples = total_samples + samples
+    return finish(scene, total_rgba / settings.samples, depth, total_samples, normal)
 
 
 def finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,

@@ -15,11 +15,13 @@ def pcg_hash(v: np.ndarray) -> np.ndarray:
     return ((word >> np.uint64(22)) ^ word) & mask
 
 
-def pixel_jitter(width: int, height: int) -> np.ndarray:
-    """A fraction in (0, 1] per pixel, shape (H, W), row 0 on top.
+def pixel_jitter(width: int, height: int, pass_index: int = 0) -> np.ndarray:
+    """A fraction in (0, 1] per pixel, shape (H, W), row 0 on top, in pass ``pass_index``
+    of ``[render] samples`` (pass 0 is the single-pass jitter).
 
     Twin: glsl/lib/hash.glsl:pixel_jitter.
     """
     py, px = np.meshgrid(np.arange(height), np.arange(width), indexing="ij")
-    h = pcg_hash(py.astype(np.uint64) * np.uint64(width) + px.astype(np.uint64))
+    offset = np.uint64(pass_index) * np.uint64(width * height)  # uint32 wrap-around in pcg_hash, as in GLSL
+    h = pcg_hash(py.astype(np.uint64) * np.uint64(width) + px.astype(np.uint64) + offset)
     return ((h >> np.uint64(8)).astype(np.float64) + 1.0) / 16777216.0
