@@ -12,6 +12,7 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -70,6 +71,8 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for smoke tests")
     sub.add_parser("presets", help="list the transfer-function presets and the data each suits")
 
+    _add_render_many(sub)
+
     animate = sub.add_parser("animate", help="render a turntable or the scene's [[keyframe]]s to a video or frames")
     animate.add_argument("scene", type=Path)
     which = animate.add_mutually_exclusive_group(required=True)
@@ -82,6 +85,32 @@ def _build_parser() -> argparse.ArgumentParser:
     animate.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
                          help="draw a TF colour bar / a scale bar onto every frame (repeatable)")
     return parser
+
+
+def _add_render_many(sub: Any) -> None:
+    many = sub.add_parser("render-many", help="render many scene files on a Dask cluster (frame farm)")
+    many.add_argument("scenes", type=Path, nargs="+", help="scene files (TOML); output name = scene stem")
+    many.add_argument("--out", type=Path, required=True, help="output folder (made if its parent exists)")
+    many.add_argument("--workers", type=int, default=None,
+                      help="local worker processes, one thread each (default 1)")
+    many.add_argument("--scheduler", default=None, metavar="ADDR",
+                      help="use an existing Dask scheduler (tcp://HOST:PORT) instead of local workers")
+    many.add_argument("--resume", action="store_true", help="skip frames whose output is already complete")
+    many.add_argument("--format", default="png", choices=("png", "exr"), help="output format (default png)")
+    many.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
+
+
+def _cmd_render_many(args: argparse.Namespace) -> int:
+    from . import farm
+
+    outputs = farm.outputs_for(args.scenes, args.out, args.format)
+    if not args.out.is_dir():
+        if not args.out.parent.is_dir():
+            raise GlvolError(f"--out {args.out}: folder {args.out.parent} does not exist")
+        args.out.mkdir(exist_ok=True)
+    farm.render_files(args.scenes, outputs, workers=args.workers, scheduler=args.scheduler,
+                      resume=args.resume, backend=args.backend)
+    return 0
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
@@ -276,7 +305,7 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         command = {"render": _cmd_render, "view": _cmd_view, "tune": _cmd_tune, "bench": _cmd_bench,
-                   "presets": _cmd_presets, "animate": _cmd_animate}[args.command]
+                   "presets": _cmd_presets, "animate": _cmd_animate, "render-many": _cmd_render_many}[args.command]
         code = command(args)
         notes.flush_to_stderr()
         return code

@@ -1,0 +1,172 @@
+"""Frame farm on Dask distributed (glvol.farm): one local cluster of 2 worker processes.
+
+Every output is compared exactly with the single-process render of the same
+scene (same code, same device: the farm must reproduce it bit for bit), and
+the frames of a batch differ from each other, so a frame written under
+another frame's name fails too.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import egl_devices, farm, io, synthetic
+from glvol.cli import main
+
+from .conftest import get_renderer
+
+pytestmark = pytest.mark.gl
+
+TF = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.05), (1.0, 1.0, 0.8, 0.3, 0.6)))
+
+
+@pytest.fixture(scope="module")
+def client():
+    with farm.client_for(workers=2) as c:
+        yield c
+
+
+def turntable(volume: glvol.Volume, frames: int, source=None) -> list[glvol.Scene]:
+    base = glvol.Scene(volume=volume, transfer=TF, source=source,
+                       render=glvol.RenderSettings(width=32, height=32, step=0.5))
+    radius = 3.0 * float(max(volume.extent))
+    return [base.replace(camera=glvol.Camera(
+        eye=(radius * math.sin(2 * math.pi * i / frames), 0.3 * radius, radius * math.cos(2 * math.pi * i / frames)),
+        target=(0, 0, 0), fov=30.0)) for i in range(frames)]
+
+
+def file_scene(tmp_path: Path, size: int = 20) -> glvol.Scene:
+    """A scene file whose volume is a .npy file (the worker reads the file itself)."""
+    np.save(tmp_path / "vol.npy", synthetic.blobs(size))
+    (tmp_path / "base.toml").write_text(
+        '[volume]\npath = "vol.npy"\n[transfer]\npoints = [[0.0, 0, 0, 0, 0], [0.3, 0.2, 0.5, 1.0, 0.05], '
+        '[1.0, 1.0, 0.8, 0.3, 0.6]]\n[render]\nwidth = 32\nheight = 32\n'
+    )
+    return glvol.Scene.load(tmp_path / "base.toml")
+
+
+def single_process(scenes: list[glvol.Scene]) -> list[np.ndarray]:
+    renderer = get_renderer("egl")
+    renderer.make_current()
+    return [renderer.render(s) for s in scenes]
+
+
+def assert_outputs_equal(outputs: list[Path], expected: list[np.ndarray]) -> None:
+    for path, want in zip(outputs, expected, strict=True):
+        got = io.read_image(path)
+        assert got.shape == want.shape, path
+        np.testing.assert_array_equal(got, want, err_msg=str(path))
+    # a frame swapped with another would pass only if the frames were alike
+    assert all(not np.array_equal(expected[0], e) for e in expected[1:])
+
+
+def test_batch_equals_single_process_and_loads_each_volume_once_per_worker(client, tmp_path):
+    loaded = file_scene(tmp_path)
+    in_memory = glvol.Volume(synthetic.blobs(18), spacing=(1.0, 1.0, 1.5))
+    scenes = turntable(loaded.volume, 10, source=loaded.source) + turntable(in_memory, 6)
+    outputs = [tmp_path / f"f{i:03d}.exr" for i in range(len(scenes))]
+    result = farm.render_scenes(scenes, outputs, client=client)
+    assert result.rendered == list(range(len(scenes))) and result.skipped == []
+    assert_outputs_equal(outputs, single_process(scenes))
+    assert sorted(p.name for p in tmp_path.glob("*.exr")) == [p.name for p in outputs]
+    assert len({info["pid"] for info in result.tasks.values()}) == 2  # both workers took frames
+    # each worker's cache count grows by at most one per distinct volume over the batch
+    for pid in {info["pid"] for info in result.tasks.values()}:
+        counts = [result.tasks[i]["uploads"] for i in sorted(result.tasks) if result.tasks[i]["pid"] == pid]
+        assert counts == sorted(counts) and counts[-1] - counts[0] <= 1, counts
+
+
+def test_resume_renders_only_missing_frames(client, tmp_path):
+    scenes = turntable(glvol.Volume(synthetic.sphere(16)), 6)
+    outputs = [tmp_path / f"t{i}.png" for i in range(6)]
+    farm.render_scenes(scenes, outputs, client=client)
+    mtimes = {p: p.stat().st_mtime_ns for p in outputs}
+    outputs[2].unlink()
+    outputs[4].write_bytes(b"not an image")  # an incomplete file is no reason to skip
+    result = farm.render_scenes(scenes, outputs, client=client, resume=True)
+    assert result.rendered == [2, 4] and result.skipped == [0, 1, 3, 5]
+    assert all(outputs[i].stat().st_mtime_ns == mtimes[outputs[i]] for i in (0, 1, 3, 5))
+    expected = single_process(scenes)
+    for i in (2, 4):
+        got = np.round(io.read_image(outputs[i]) * 255).astype(np.uint8)  # PNG: 8-bit sRGB
+        np.testing.assert_array_equal(got, io.to_png_pixels(expected[i]))
+
+
+def test_killed_worker_loses_and_duplicates_no_frame(client, tmp_path):
+    scenes = turntable(glvol.Volume(synthetic.blobs(24)), 24)
+    outputs = [tmp_path / f"k{i:02d}.exr" for i in range(len(scenes))]
+    pids = client.run(os.getpid)
+    killed: dict = {}
+
+    def kill_a_busy_worker(index: int) -> None:
+        if killed:
+            return
+        busy = {addr: keys for addr, keys in client.processing().items() if keys and addr in pids}
+        if busy:
+            addr, keys = next(iter(busy.items()))
+            killed.update(pid=pids[addr], frames={int(str(k).split("-")[2]) for k in keys})
+            os.kill(pids[addr], signal.SIGKILL)
+
+    result = farm.render_scenes(scenes, outputs, client=client, on_done=kill_a_busy_worker)
+    assert killed, "no worker was busy when a frame finished"
+    assert result.rendered == list(range(len(scenes)))
+    # the frames the dead worker held were rendered again by another process
+    assert all(result.tasks[i]["pid"] != killed["pid"] for i in killed["frames"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == [p.name for p in outputs]  # no temp file left
+    assert_outputs_equal(outputs, single_process(scenes))
+    client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
+
+
+def test_bad_frame_fails_the_batch_with_its_one_line_error(client, tmp_path, capsys):
+    good = tmp_path / "good.toml"
+    good.write_text('[volume]\nsynthetic = "sphere"\nsize = 8\n[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n'
+                    '[render]\nwidth = 32\nheight = 32\n')
+    bad = tmp_path / "bad.toml"
+    bad.write_text(good.read_text().replace('synthetic = "sphere"\nsize = 8', 'path = "missing.npy"'))
+    with pytest.raises(glvol.VolumeError) as info:
+        farm.render_files([good, bad], [tmp_path / "good.png", tmp_path / "bad.png"], client=client)
+    message = str(info.value)
+    assert message.startswith(f"{bad}: ") and "missing.npy" in message and "\n" not in message
+    assert not (tmp_path / "bad.png").exists()
+    # the CLI on the same cluster (--scheduler): one line, exit 2
+    address = client.scheduler.address
+    code = main(["render-many", str(good), str(bad), "--out", str(tmp_path / "out"), "--scheduler", address])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"glvol: error: {bad}: "), err
+    code = main(["render-many", str(good), "--out", str(tmp_path / "out"), "--scheduler", address, "--format", "exr"])
+    assert code == 0
+    np.testing.assert_array_equal(io.read_image(tmp_path / "out" / "good.exr"),
+                                  single_process([glvol.Scene.load(good)])[0])
+
+
+def test_cli_refuses_same_stem_and_both_cluster_flags(tmp_path, capsys):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    for d in ("a", "b"):
+        (tmp_path / d / "s.toml").write_text("")
+    code = main(["render-many", str(tmp_path / "a" / "s.toml"), str(tmp_path / "b" / "s.toml"), "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "both would write s.png" in err[0]
+    code = main(["render-many", str(tmp_path / "a" / "s.toml"), "--out", str(tmp_path), "--workers", "2",
+                 "--scheduler", "tcp://127.0.0.1:1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "not both" in err[0]
+
+
+def test_egl_device_enumeration_and_selection():
+    devices = egl_devices.query_devices()
+    assert devices and [d.index for d in devices] == list(range(len(devices)))
+    scene = turntable(glvol.Volume(synthetic.blobs(16)), 3)[1]
+    expected = single_process([scene])[0]
+    with egl_devices.create_device_context(0) as context, glvol.Renderer(ctx=context.ctx) as renderer:
+        np.testing.assert_array_equal(renderer.render(scene), expected)
+    with pytest.raises(glvol.ContextError) as info:
+        egl_devices.create_device_context(len(devices))
+    assert f"device {len(devices)} does not exist" in str(info.value) and "\n" not in str(info.value)
