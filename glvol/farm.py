@@ -49,6 +49,8 @@ PLUGIN_NAME = "glvol-renderer"
 IMAGE_FORMATS = ("png", "exr")
 # Distinct volumes a worker keeps loaded (the renderer holds one upload at a time).
 VOLUME_CACHE_SIZE = 4
+# Environment variable that pins a worker's EGL device index (beats every other rule).
+DEVICE_ENV = "GLVOL_EGL_DEVICE"
 
 
 def _require_distributed() -> Any:
@@ -148,9 +150,12 @@ class RendererPlugin(_WorkerPluginBase):  # type: ignore[misc,valid-type]
 
     ``devices``: None renders on EGL's default device; a list of EGL device
     indices gives the worker named ``i`` (LocalCluster names workers 0..N-1)
-    ``devices[i % len(devices)]``; ``"auto"`` does that over the host's
-    hardware devices (CUDA order where ``EGL_NV_device_cuda`` says it) when
-    there are two or more, else uses the default device.  The renderer is
+    ``devices[i % len(devices)]``; ``"auto"`` (when the host has two or more
+    hardware EGL devices, else the default device) takes the device whose
+    ``EGL_CUDA_DEVICE_NV`` is the first entry of ``CUDA_VISIBLE_DEVICES``
+    (how dask-cuda hands each worker its GPU), else the worker named ``i``
+    gets hardware device ``i % count`` in CUDA order.  ``GLVOL_EGL_DEVICE``
+    in a worker's environment overrides all of this.  The renderer is
     made on first use, in the worker's task thread (an EGL context is current
     in one thread); ``teardown`` releases it on that thread.
     """
@@ -180,21 +185,34 @@ class RendererPlugin(_WorkerPluginBase):  # type: ignore[misc,valid-type]
                              f"{worker.state.nthreads} (start them with --nthreads 1)")
 
     def _choose_device(self) -> int | None:
-        if self.devices is None:
-            return None
+        """The EGL device index this worker renders on (None: EGL's default device)."""
         from . import egl_devices
 
+        override = os.environ.get(DEVICE_ENV)
+        if override is not None:
+            try:
+                return int(override)
+            except ValueError:
+                raise GlvolError(f"{DEVICE_ENV}: expected an EGL device index, got {override!r}") from None
+        if self.devices is None:
+            return None
         name = self._worker.name if self._worker is not None else 0
-        if self.devices == "auto":
-            hardware = egl_devices.hardware_devices()
-            if len(hardware) < 2:
-                return None
-            indices = [d.index for d in hardware]
-        else:
-            indices = list(self.devices)  # type: ignore[arg-type]
-        if not isinstance(name, int):
-            raise GlvolError(f"glvol farm: worker {name!r} has no integer name to pick an EGL device by")
-        return indices[name % len(indices)]
+        if self.devices != "auto":
+            if not isinstance(name, int):
+                raise GlvolError(f"glvol farm: worker {name!r} has no integer name to pick an EGL device by "
+                                 f"(set {DEVICE_ENV} per worker instead)")
+            return list(self.devices)[name % len(self.devices)]  # type: ignore[arg-type]
+        hardware = egl_devices.hardware_devices()
+        if len(hardware) < 2:
+            return None
+        visible = os.environ.get("CUDA_VISIBLE_DEVICES", "").split(",")[0].strip()
+        if visible.isdigit():  # dask-cuda gives each worker its own GPU first in this list
+            for device in hardware:
+                if device.cuda_ordinal == int(visible):
+                    return device.index
+        if isinstance(name, int):
+            return hardware[name % len(hardware)].index
+        return None
 
     def renderer(self) -> Any:
         """This worker's Renderer, made on first call."""
@@ -366,7 +384,7 @@ def client_for(workers: int | None = None, scheduler: str | None = None, *, back
     with contextlib.ExitStack() as stack:
         if scheduler is None:
             cluster = stack.enter_context(distributed.LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                 silence_logs=logging.CRITICAL, worker_class=distributed.Nanny))
             client = stack.enter_context(distributed.Client(cluster, set_as_default=False))
         else:

@@ -170,3 +170,59 @@ def test_egl_device_enumeration_and_selection():
     with pytest.raises(glvol.ContextError) as info:
         egl_devices.create_device_context(len(devices))
     assert f"device {len(devices)} does not exist" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_worker_device_choice(monkeypatch):
+    from types import SimpleNamespace
+
+    gpus = [egl_devices.EglDevice(index=2, extensions=("EGL_NV_device_cuda",), drm_path=None, cuda_ordinal=0,
+                                  renderer=None),
+            egl_devices.EglDevice(index=0, extensions=("EGL_NV_device_cuda",), drm_path=None, cuda_ordinal=1,
+                                  renderer=None)]
+    monkeypatch.setattr(egl_devices, "hardware_devices", lambda devices=None: gpus)
+    monkeypatch.delenv(farm.DEVICE_ENV, raising=False)
+    monkeypatch.delenv("CUDA_VISIBLE_DEVICES", raising=False)
+    plugin = farm.RendererPlugin(devices="auto")
+    plugin._worker = SimpleNamespace(name=1)
+    assert plugin._choose_device() == 0  # worker 1 -> second GPU in CUDA order (EGL index 0)
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "0,1")
+    assert plugin._choose_device() == 2  # its first visible CUDA device, matched by EGL_CUDA_DEVICE_NV
+    monkeypatch.setenv(farm.DEVICE_ENV, "5")
+    assert plugin._choose_device() == 5
+    monkeypatch.setattr(egl_devices, "hardware_devices", lambda devices=None: gpus[:1])
+    monkeypatch.delenv(farm.DEVICE_ENV)
+    assert plugin._choose_device() is None  # one GPU: EGL's default device
+    plugin = farm.RendererPlugin(devices=[3, 4])
+    plugin._worker = SimpleNamespace(name=5)
+    assert plugin._choose_device() == 4
+
+
+def test_plugin_renders_on_a_chosen_egl_device():
+    from types import SimpleNamespace
+
+    scene = turntable(glvol.Volume(synthetic.blobs(16)), 4)[2]
+    plugin = farm.RendererPlugin(devices=[0])
+    plugin._worker = SimpleNamespace(name=0)
+    try:
+        got = plugin.renderer().render(scene)
+        assert plugin.device == 0 and plugin._context is not None
+    finally:
+        plugin._release()
+    np.testing.assert_array_equal(got, single_process([scene])[0])
+
+
+def test_bench_turntable_orbit_and_quick_run(tmp_path):
+    from glvol.bench.farm import orbit
+
+    eye = np.array([3.0, 2.0, 0.0])
+    np.testing.assert_allclose(orbit(eye, np.zeros(3), np.array([0.0, 1.0, 0.0]), math.pi / 2), [0, 2, -3], atol=1e-12)
+    target = np.array([1.0, -1.0, 2.0])
+    quarter = orbit(eye, target, np.array([0.0, 0.0, 2.0]), math.pi / 2)  # about +z through target
+    np.testing.assert_allclose(quarter, [-2.0, 1.0, 0.0], atol=1e-12)  # (2, 3, -2) -> (-3, 2, -2) from target
+    import csv
+
+    assert main(["bench", "farm", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "farm.csv")))
+    assert [r["workers"] for r in rows] == ["in-process", "1", "2"]
+    assert all(float(r["frames_per_s"]) > 0 and r["frames"] == "16" for r in rows)
+    assert float(rows[2]["volume_bytes_per_frame"]) == 2 * float(rows[1]["volume_bytes_per_frame"]) > 0

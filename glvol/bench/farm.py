@@ -1,0 +1,110 @@
+"""``glvol bench farm``: frames/s of the Dask frame farm for 1, 2 and 4 local workers.
+
+A 64-frame turntable (the eye rotated about the target around the up axis)
+of a small volume read from a .npy file, written as PNG.  Each worker count gets a fresh
+LocalCluster; every worker renders one restricted warm-up frame first (its
+context, programs and the volume's upload), so the timed batch measures the
+steady state.  ``in-process`` is the same loop on one Renderer in the driver.
+
+Bytes per frame are serialized (pickled) sizes: the task sent to a worker
+(the scene without its volume), the small result it returns; the volume's
+share is what the workers read from the (shared) file, once each:
+``file bytes x workers / frames``; ``output`` is the PNG written to disk.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import farm, io, synthetic
+from ..renderer import Renderer
+from ..scene import Camera, RenderSettings, Scene, VolumeSource
+from ..volume import Volume
+from .common import format_table, write_csv
+from .render import BENCH_TF
+
+
+def orbit(eye: np.ndarray, target: np.ndarray, up: np.ndarray, angle: float) -> np.ndarray:
+    """``eye`` rotated by ``angle`` radians about the axis through ``target`` along ``up`` (Rodrigues)."""
+    k = up / np.linalg.norm(up)
+    v = eye - target
+    rotated = v * math.cos(angle) + np.cross(k, v) * math.sin(angle) + k * np.dot(k, v) * (1 - math.cos(angle))
+    return target + rotated
+
+
+def turntable(volume: Volume, frames: int, size: int, source: VolumeSource | None = None) -> list[Scene]:
+    """``frames`` views evenly spaced on a full turn around the volume."""
+    extent = float(max(volume.extent))
+    eye0 = np.array([0.9 * extent, 0.7 * extent, 1.6 * extent])
+    target, up = np.zeros(3), np.array([0.0, 1.0, 0.0])
+    base = Scene(volume=volume, transfer=BENCH_TF, source=source, render=RenderSettings(width=size, height=size, step=0.5))
+    return [base.replace(camera=Camera(eye=tuple(orbit(eye0, target, up, 2 * math.pi * i / frames)),
+                                       target=(0, 0, 0), up=(0, 1, 0), fov=30.0))
+            for i in range(frames)]
+
+
+def _warm_up(client, scene: Scene, folder: Path) -> None:
+    """One frame on each worker: its context, programs and the volume's load and upload."""
+    fields = {k: v for k, v in vars(scene).items() if k != "volume"}
+    key = farm.volume_key(scene)
+    futures = [client.submit(farm.render_frame,
+                             farm.FrameJob(index=-1, output=str(folder / f"warm{n}.png"), label="warm-up",
+                                           scene_fields=fields, volume_key=key),
+                             workers=[address], allow_other_workers=False, pure=False)
+               for n, address in enumerate(client.scheduler_info(n_workers=-1)["workers"])]
+    client.gather(futures)
+
+
+def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
+    frames, size, n = (16, 64, 32) if quick else (64, 256, 64)
+    counts = (1, 2) if quick else (1, 2, 4)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="glvol-bench-farm-") as tmp:
+        folder = Path(tmp)
+        volume_file = folder / "blobs.npy"
+        np.save(volume_file, synthetic.blobs(n))
+        volume = Volume(np.load(volume_file), name=str(volume_file))
+        scenes = turntable(volume, frames, size, VolumeSource(path=volume_file))
+        outputs = [folder / f"frame{i:03d}.png" for i in range(frames)]
+        with Renderer(backend) as renderer:
+            renderer.render(scenes[0])
+            start = time.perf_counter()
+            for scene, output in zip(scenes, outputs, strict=True):
+                io.write_image(output, renderer.render(scene))
+            in_process = time.perf_counter() - start
+            device = renderer.ctx.info["GL_RENDERER"]
+        reference = {p.name: p.read_bytes() for p in outputs}
+        output_bytes = sum(len(b) for b in reference.values()) / frames
+        fields = {k: v for k, v in vars(scenes[1]).items() if k != "volume"}
+        task_bytes = len(pickle.dumps(farm.FrameJob(index=1, output=str(outputs[1]), label="frame 1",
+                                                    scene_fields=fields)))
+        rows.append({"workers": "in-process", "frames": frames, "image": f"{size}^2", "volume": f"{n}^3",
+                     "seconds": in_process, "frames_per_s": frames / in_process, "speedup": 1.0,
+                     "task_bytes_per_frame": 0, "result_bytes_per_frame": 0, "volume_bytes_per_frame": 0.0,
+                     "output_bytes_per_frame": output_bytes, "device": device})
+        for workers in counts:
+            for p in outputs:
+                p.unlink()
+            with farm.client_for(workers=workers, backend=backend) as client:
+                _warm_up(client, scenes[0], folder)
+                result = farm.render_scenes(scenes, outputs, client=client, progress=False)
+            if {p.name: p.read_bytes() for p in outputs} != reference:
+                raise RuntimeError(f"bench farm: {workers} workers wrote other frames than the in-process loop")
+            result_bytes = len(pickle.dumps(result.tasks[1]))
+            rows.append({"workers": workers, "frames": frames, "image": f"{size}^2", "volume": f"{n}^3",
+                         "seconds": result.seconds, "frames_per_s": frames / result.seconds,
+                         "speedup": in_process / result.seconds, "task_bytes_per_frame": task_bytes,
+                         "result_bytes_per_frame": result_bytes,
+                         "volume_bytes_per_frame": volume_file.stat().st_size * workers / frames,
+                         "output_bytes_per_frame": output_bytes, "device": device})
+            print(f"  {workers} workers: {frames / result.seconds:.1f} frames/s", flush=True)
+    write_csv(out / "farm.csv", rows)
+    print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
+    print(f"device: {device}; wrote {out / 'farm.csv'}")
+    return rows
