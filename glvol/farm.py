@@ -533,6 +533,9 @@ def render_files(
     parameters as :func:`render_scenes`.
     """
     paths = _check_outputs(outputs, len(scene_files))
+    for scene_file in scene_files:  # before any cluster starts
+        if not Path(scene_file).is_file():
+            raise GlvolError(f"{scene_file}: scene file not found")
     jobs, skipped = [], []
     for i, (scene_file, output) in enumerate(zip(scene_files, paths, strict=True)):
         if resume and is_complete(output):

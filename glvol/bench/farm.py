@@ -2,9 +2,16 @@
 
 A 64-frame turntable (the eye rotated about the target around the up axis)
 of a small volume read from a .npy file, written as PNG.  Each worker count gets a fresh
-LocalCluster; every worker renders one restricted warm-up frame first (its
-context, programs and the volume's upload), so the timed batch measures the
-steady state.  ``in-process`` is the same loop on one Renderer in the driver.
+LocalCluster, all up at once; every worker renders one restricted warm-up
+frame first (its context, programs and the volume's load and upload), so the
+batches measure the steady state.  ``in-process`` is the same loop on one
+Renderer in the driver.  The variants run in interleaved rounds and each
+keeps its best time (the machine is shared; the best is what it can do).
+Every batch must write the same PNG bytes as the in-process loop.
+
+``median_task_ms`` is the time inside one frame's task (scene, render,
+PNG write; for in-process the mean frame time): against ``1000 / frames_per_s
+x workers`` it separates rendering from the farm's overhead.
 
 Bytes per frame are serialized (pickled) sizes: the task sent to a worker
 (the scene without its volume), the small result it returns; the volume's
@@ -14,8 +21,10 @@ share is what the workers read from the (shared) file, once each:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import pickle
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -62,48 +71,64 @@ def _warm_up(client, scene: Scene, folder: Path) -> None:
 
 
 def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
-    frames, size, n = (16, 64, 32) if quick else (64, 256, 64)
+    frames, size, n, rounds = (16, 64, 32, 1) if quick else (64, 256, 64, 3)
     counts = (1, 2) if quick else (1, 2, 4)
-    rows = []
-    with tempfile.TemporaryDirectory(prefix="glvol-bench-farm-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="glvol-bench-farm-") as tmp, contextlib.ExitStack() as stack:
         folder = Path(tmp)
         volume_file = folder / "blobs.npy"
         np.save(volume_file, synthetic.blobs(n))
         volume = Volume(np.load(volume_file), name=str(volume_file))
         scenes = turntable(volume, frames, size, VolumeSource(path=volume_file))
         outputs = [folder / f"frame{i:03d}.png" for i in range(frames)]
-        with Renderer(backend) as renderer:
-            renderer.render(scenes[0])
+        renderer = stack.enter_context(Renderer(backend))
+        device = renderer.ctx.info["GL_RENDERER"]
+        renderer.render(scenes[0])
+        clients = {}
+        for workers in counts:  # all clusters up at once: the rounds interleave them
+            clients[workers] = stack.enter_context(farm.client_for(workers=workers, backend=backend))
+            _warm_up(clients[workers], scenes[0], folder)
+
+        def in_process() -> float:
             start = time.perf_counter()
             for scene, output in zip(scenes, outputs, strict=True):
                 io.write_image(output, renderer.render(scene))
-            in_process = time.perf_counter() - start
-            device = renderer.ctx.info["GL_RENDERER"]
-        reference = {p.name: p.read_bytes() for p in outputs}
+            return time.perf_counter() - start
+
+        reference: dict[str, bytes] = {}
+        best = {key: float("inf") for key in ("in-process", *counts)}
+        results = {}
+        for _ in range(rounds):
+            for key in best:
+                for p in outputs:
+                    p.unlink(missing_ok=True)
+                if key == "in-process":
+                    seconds = in_process()
+                    reference = reference or {p.name: p.read_bytes() for p in outputs}
+                else:
+                    results[key] = farm.render_scenes(scenes, outputs, client=clients[key], progress=False)
+                    seconds = results[key].seconds
+                    if {p.name: p.read_bytes() for p in outputs} != reference:
+                        raise RuntimeError(f"bench farm: {key} workers wrote other frames than the in-process loop")
+                best[key] = min(best[key], seconds)
         output_bytes = sum(len(b) for b in reference.values()) / frames
         fields = {k: v for k, v in vars(scenes[1]).items() if k != "volume"}
         task_bytes = len(pickle.dumps(farm.FrameJob(index=1, output=str(outputs[1]), label="frame 1",
-                                                    scene_fields=fields)))
-        rows.append({"workers": "in-process", "frames": frames, "image": f"{size}^2", "volume": f"{n}^3",
-                     "seconds": in_process, "frames_per_s": frames / in_process, "speedup": 1.0,
-                     "task_bytes_per_frame": 0, "result_bytes_per_frame": 0, "volume_bytes_per_frame": 0.0,
-                     "output_bytes_per_frame": output_bytes, "device": device})
-        for workers in counts:
-            for p in outputs:
-                p.unlink()
-            with farm.client_for(workers=workers, backend=backend) as client:
-                _warm_up(client, scenes[0], folder)
-                result = farm.render_scenes(scenes, outputs, client=client, progress=False)
-            if {p.name: p.read_bytes() for p in outputs} != reference:
-                raise RuntimeError(f"bench farm: {workers} workers wrote other frames than the in-process loop")
-            result_bytes = len(pickle.dumps(result.tasks[1]))
-            rows.append({"workers": workers, "frames": frames, "image": f"{size}^2", "volume": f"{n}^3",
-                         "seconds": result.seconds, "frames_per_s": frames / result.seconds,
-                         "speedup": in_process / result.seconds, "task_bytes_per_frame": task_bytes,
-                         "result_bytes_per_frame": result_bytes,
-                         "volume_bytes_per_frame": volume_file.stat().st_size * workers / frames,
-                         "output_bytes_per_frame": output_bytes, "device": device})
-            print(f"  {workers} workers: {frames / result.seconds:.1f} frames/s", flush=True)
+                                                    scene_fields=fields, volume_key=farm.volume_key(scenes[1]))))
+        rows = []
+        for key, seconds in best.items():
+            farmed = key != "in-process"
+            rows.append({
+                "workers": key, "frames": frames, "image": f"{size}^2", "volume": f"{n}^3", "rounds": rounds,
+                "best_seconds": seconds, "frames_per_s": frames / seconds,
+                "speedup": best["in-process"] / seconds,
+                "task_bytes_per_frame": task_bytes if farmed else 0,
+                "median_task_ms": 1e3 * statistics.median(t["seconds"] for t in results[key].tasks.values())
+                if farmed else 1e3 * seconds / frames,
+                "result_bytes_per_frame": len(pickle.dumps(results[key].tasks[1])) if farmed else 0,
+                "volume_bytes_per_frame": volume_file.stat().st_size * key / frames if farmed else 0.0,
+                "output_bytes_per_frame": output_bytes, "device": device,
+            })
+            print(f"  {key} workers: {frames / seconds:.1f} frames/s", flush=True)
     write_csv(out / "farm.csv", rows)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
     print(f"device: {device}; wrote {out / 'farm.csv'}")
