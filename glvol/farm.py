@@ -514,8 +514,8 @@ def render_scenes(
         volumes: dict[int, Any] = {}
         scattered: dict[int, Any] = {}
         for i, volume in in_memory:  # one transfer per distinct volume and worker
-            if id(volume) not in scattered:
-                scattered[id(volume)] = active.scatter(volume, hash=False)
+            if id(volume) not in scattered:  # on every worker: a copy outlives a killed worker
+                scattered[id(volume)] = active.scatter(volume, hash=False, broadcast=True)
             volumes[i] = scattered[id(volume)]
         return _run(jobs, skipped, client=active, volumes=volumes, progress=progress, on_done=on_done)
 

@@ -83,7 +83,7 @@ def test_batch_equals_single_process_and_loads_each_volume_once_per_worker(clien
         assert counts == sorted(counts) and counts[-1] - counts[0] <= 1, counts
 
 
-def test_resume_renders_only_missing_frames(client, tmp_path):
+def test_resume_renders_only_missing_frames(client, tmp_path, capsys):
     scenes = turntable(glvol.Volume(synthetic.sphere(16)), 6)
     outputs = [tmp_path / f"t{i}.png" for i in range(6)]
     farm.render_scenes(scenes, outputs, client=client)
@@ -92,6 +92,7 @@ def test_resume_renders_only_missing_frames(client, tmp_path):
     outputs[4].write_bytes(b"not an image")  # an incomplete file is no reason to skip
     result = farm.render_scenes(scenes, outputs, client=client, resume=True)
     assert result.rendered == [2, 4] and result.skipped == [0, 1, 3, 5]
+    assert capsys.readouterr().err == ""  # the progress bar stays quiet when stderr is not a terminal
     assert all(outputs[i].stat().st_mtime_ns == mtimes[outputs[i]] for i in (0, 1, 3, 5))
     expected = single_process(scenes)
     for i in (2, 4):
