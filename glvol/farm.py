@@ -371,8 +371,10 @@ def client_for(workers: int | None = None, scheduler: str | None = None, *, back
 
     ``scheduler`` connects to an existing cluster (``tcp://HOST:PORT``);
     otherwise a LocalCluster of ``workers`` processes (1 thread each) is
-    started in-process and closed on exit.  The plugin is removed on exit
-    either way, which releases every worker's renderer.
+    started in-process and closed on exit, which releases every worker's
+    renderer.  On an existing cluster the plugin is registered once (a later
+    client keeps the registered one, with its settings) and stays: each
+    worker releases its renderer when it shuts down.
     """
     distributed = _require_distributed()
     if scheduler is not None and workers is not None:
@@ -392,12 +394,12 @@ def client_for(workers: int | None = None, scheduler: str | None = None, *, back
                 client = stack.enter_context(distributed.Client(scheduler, timeout="10s", set_as_default=False))
             except OSError as exc:
                 raise GlvolError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        client.register_plugin(RendererPlugin(backend, devices), name=PLUGIN_NAME)
-        try:
-            yield client
-        finally:
-            with contextlib.suppress(Exception):
-                client.unregister_worker_plugin(PLUGIN_NAME)
+        # On an existing cluster the plugin stays with the workers (their renderers
+        # stay warm for the next batch, from any client); the first registration wins.
+        plugin = RendererPlugin(backend, devices)
+        plugin.idempotent = scheduler is not None
+        client.register_plugin(plugin, name=PLUGIN_NAME)
+        yield client
 
 
 def _progress_bar(total: int, initial: int, enabled: bool) -> Any:

@@ -127,8 +127,8 @@ def test_killed_worker_loses_and_duplicates_no_frame(client, tmp_path):
 
 def test_bad_frame_fails_the_batch_with_its_one_line_error(client, tmp_path, capsys):
     good = tmp_path / "good.toml"
-    good.write_text('[volume]\nsynthetic = "sphere"\nsize = 8\n[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n'
-                    '[render]\nwidth = 32\nheight = 32\n')
+    good.write_text('[volume]\nsynthetic = "sphere"\nsize = 8\n'
+                    '[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n[render]\nwidth = 32\nheight = 32\n')
     bad = tmp_path / "bad.toml"
     bad.write_text(good.read_text().replace('synthetic = "sphere"\nsize = 8', 'path = "missing.npy"'))
     with pytest.raises(glvol.VolumeError) as info:
@@ -145,6 +145,8 @@ def test_bad_frame_fails_the_batch_with_its_one_line_error(client, tmp_path, cap
     assert code == 0
     np.testing.assert_array_equal(io.read_image(tmp_path / "out" / "good.exr"),
                                   single_process([glvol.Scene.load(good)])[0])
+    # the CLI's client leaves the workers' plugin (and its warm renderer) to the cluster
+    assert all(client.run(lambda dask_worker: farm.PLUGIN_NAME in dask_worker.plugins).values())
 
 
 def test_cli_refuses_same_stem_and_both_cluster_flags(tmp_path, capsys):
@@ -227,3 +229,18 @@ def test_bench_turntable_orbit_and_quick_run(tmp_path):
     assert [r["workers"] for r in rows] == ["in-process", "1", "2"]
     assert all(float(r["frames_per_s"]) > 0 and r["frames"] == "16" for r in rows)
     assert float(rows[2]["volume_bytes_per_frame"]) == 2 * float(rows[1]["volume_bytes_per_frame"]) > 0
+
+
+def test_scene_files_sharing_a_volume_file_share_its_upload(client, tmp_path):
+    base = file_scene(tmp_path, size=22)
+    files, scenes = [], []
+    for i, scene in enumerate(turntable(base.volume, 6, source=base.source)):
+        files.append(scene.save(tmp_path / f"view{i}.toml"))
+        scenes.append(glvol.Scene.load(files[-1]))
+    outputs = farm.outputs_for(files, tmp_path / "out", "exr")
+    (tmp_path / "out").mkdir()
+    result = farm.render_files(files, outputs, client=client)
+    assert_outputs_equal(outputs, single_process(scenes))
+    for pid in {info["pid"] for info in result.tasks.values()}:
+        counts = [result.tasks[i]["uploads"] for i in sorted(result.tasks) if result.tasks[i]["pid"] == pid]
+        assert counts[-1] - counts[0] <= 1, counts  # one cached volume object per worker for the 6 files

@@ -52,7 +52,8 @@ def turntable(volume: Volume, frames: int, size: int, source: VolumeSource | Non
     extent = float(max(volume.extent))
     eye0 = np.array([0.9 * extent, 0.7 * extent, 1.6 * extent])
     target, up = np.zeros(3), np.array([0.0, 1.0, 0.0])
-    base = Scene(volume=volume, transfer=BENCH_TF, source=source, render=RenderSettings(width=size, height=size, step=0.5))
+    base = Scene(volume=volume, transfer=BENCH_TF, source=source,
+                 render=RenderSettings(width=size, height=size, step=0.5))
     return [base.replace(camera=Camera(eye=tuple(orbit(eye0, target, up, 2 * math.pi * i / frames)),
                                        target=(0, 0, 0), up=(0, 1, 0), fov=30.0))
             for i in range(frames)]
