@@ -18,7 +18,7 @@ elsewhere replaces nothing but an identical file.
 Volumes travel once per worker, not once per frame: a volume read from a
 file (or a synthetic one) is loaded by the worker from its source and kept
 in a per-worker cache keyed by (path, mtime, size, read options, spacing);
-a volume built in code is scattered once and fetched by each worker once.
+a volume built in code is scattered once per batch to every worker.
 The Renderer caches its upload by identity, so consecutive frames of one
 volume upload it once per worker.
 """
