@@ -147,4 +147,7 @@ def create_device_context(index: int) -> HeadlessContext:
                                       device_index=index)
     except Exception as exc:  # moderngl/glcontext raise plain Exception subclasses
         raise ContextError(f"egl: no OpenGL 4.5 core context on EGL device {index} ({exc})") from None
-    return HeadlessContext(ctx=ctx, backend="egl")
+    ctx.__enter__()  # as context.create_context does: keep the EGL handle for its current-thread checks
+    lib = _libegl()
+    lib.eglGetCurrentContext.restype = ctypes.c_void_p
+    return HeadlessContext(ctx=ctx, backend="egl", _egl_handle=lib.eglGetCurrentContext() or None)

@@ -30,7 +30,6 @@ import dataclasses
 import glob
 import logging
 import os
-import sys
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
@@ -39,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import GlvolError
+from .progress import progress as show_progress
 
 try:  # the farm extra; without it the module imports and every entry point says what to install
     from distributed import WorkerPlugin as _WorkerPluginBase
@@ -402,17 +402,6 @@ def client_for(workers: int | None = None, scheduler: str | None = None, *, back
         yield client
 
 
-def _progress_bar(total: int, initial: int, enabled: bool) -> Any:
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    # disable=None: no bar when stderr is not a terminal
-    return tqdm(total=total, initial=initial, unit="frame", desc="glvol", disable=None, file=sys.stderr)
-
-
 def _run(jobs: list[FrameJob], skipped: list[int], *, client: Any, volumes: dict[int, Any],
          progress: bool, on_done: Callable[[int], None] | None) -> FarmResult:
     from distributed import as_completed
@@ -426,9 +415,10 @@ def _run(jobs: list[FrameJob], skipped: list[int], *, client: Any, volumes: dict
         args = (job,) if job.index not in volumes else (job, volumes[job.index])
         future = client.submit(render_frame, *args, key=f"glvol-frame-{job.index}-{token}", pure=False)
         futures[future] = job
-    bar = _progress_bar(len(jobs) + len(skipped), len(skipped), progress)
-    try:
-        for future in as_completed(list(futures), loop=client.loop):
+    done = as_completed(list(futures), loop=client.loop)
+    try:  # the bar shows on a terminal only (glvol.progress)
+        for future in show_progress(done, total=len(jobs), desc="frames", unit="frame",
+                                    enabled=None if progress else False):
             job = futures[future]
             try:
                 info = future.result()
@@ -438,13 +428,9 @@ def _run(jobs: list[FrameJob], skipped: list[int], *, client: Any, volumes: dict
                 raise GlvolError(f"{job.label}: the workers rendering this frame died repeatedly") from None
             result.rendered.append(job.index)
             result.tasks[job.index] = info
-            if bar is not None:
-                bar.update(1)
             if on_done is not None:
                 on_done(job.index)
     finally:
-        if bar is not None:
-            bar.close()
         pending = [f for f in futures if not f.done()]
         if pending:
             client.cancel(pending)
