@@ -355,13 +355,25 @@ def is_complete(path: Path, width: int | None = None, height: int | None = None)
         inp.close()
 
 
-def _remove_stale_temps(outputs: Sequence[Path]) -> None:
-    """Delete temp files a killed worker left beside ``outputs`` (io's ``.STEM.XXXXXXXX.EXT``)."""
-    for output in outputs:
-        pattern = str(output.parent / f".{glob.escape(output.stem)}.{'?' * 8}{glob.escape(output.suffix)}")
+def _remove_stale_temps(outputs: Sequence[Path], since: float) -> None:
+    """Delete the temporaries a killed worker left in the outputs' folders.
+
+    ``glvol.io`` writes ``.glvol-XXXXXXXX<suffix>`` beside an output and
+    renames it; when the batch is over, one made since the batch began
+    (``since``, seconds since the epoch) that is still there belongs to a
+    write that never finished.  (Another glvol process writing into the same
+    folder at the same time could lose a temporary: give batches their own
+    folders.)
+    """
+    from . import io
+
+    patterns = {str(o.parent / f"{glob.escape(io.TEMP_PREFIX)}{'?' * 8}{glob.escape(o.suffix.lower())}")
+                for o in outputs}
+    for pattern in patterns:
         for stale in glob.glob(pattern):
             with contextlib.suppress(OSError):
-                os.unlink(stale)
+                if os.stat(stale).st_mtime >= since - 1.0:  # 1 s: file systems with coarse mtimes
+                    os.unlink(stale)
 
 
 @contextlib.contextmanager
@@ -408,7 +420,7 @@ def _run(jobs: list[FrameJob], skipped: list[int], *, client: Any, volumes: dict
     from distributed.scheduler import KilledWorker
 
     result = FarmResult(skipped=skipped, workers=len(client.scheduler_info(n_workers=-1)["workers"]))
-    start = time.perf_counter()
+    start, began = time.perf_counter(), time.time()
     futures = {}
     token = f"{os.getpid()}-{time.monotonic_ns()}"
     for job in jobs:
@@ -434,7 +446,7 @@ def _run(jobs: list[FrameJob], skipped: list[int], *, client: Any, volumes: dict
         pending = [f for f in futures if not f.done()]
         if pending:
             client.cancel(pending)
-        _remove_stale_temps([Path(j.output) for j in jobs])
+        _remove_stale_temps([Path(j.output) for j in jobs], began)
     result.rendered.sort()
     result.seconds = time.perf_counter() - start
     return result

@@ -244,3 +244,17 @@ def test_scene_files_sharing_a_volume_file_share_its_upload(client, tmp_path):
     for pid in {info["pid"] for info in result.tasks.values()}:
         counts = [result.tasks[i]["uploads"] for i in sorted(result.tasks) if result.tasks[i]["pid"] == pid]
         assert counts[-1] - counts[0] <= 1, counts  # one cached volume object per worker for the 6 files
+
+
+def test_stale_temporaries_of_the_batch_are_removed(tmp_path):
+    import time
+
+    since = time.time()
+    fresh = tmp_path / f"{io.TEMP_PREFIX}abcdefgh.exr"  # what a worker killed mid-write leaves
+    old = tmp_path / f"{io.TEMP_PREFIX}ijklmnop.exr"  # older than the batch: not ours
+    other = tmp_path / f"{io.TEMP_PREFIX}qrstuvwx.png"  # another suffix than the batch writes
+    for path in (fresh, old, other):
+        path.write_bytes(b"x")
+    os.utime(old, (since - 3600, since - 3600))
+    farm._remove_stale_temps([tmp_path / "f0.exr", tmp_path / "f1.exr"], since)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([old.name, other.name])
