@@ -9,7 +9,9 @@ Renderer in the driver.  The variants run in interleaved rounds and each
 keeps its best time (the machine is shared; the best is what it can do).
 Every batch must write the same PNG bytes as the in-process loop.
 
-``median_task_ms`` is the time inside one frame's task (scene, render,
+``cores_busy`` is CPU time over wall time during the batch: of the driver
+for in-process, summed over the worker processes for the farm (how much of
+the machine the renderers kept busy).  ``median_task_ms`` is the time inside one frame's task (scene, render,
 PNG write; for in-process the mean frame time): against ``1000 / frames_per_s
 x workers`` it separates rendering from the farm's overhead.
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import math
 import pickle
+import resource
 import statistics
 import tempfile
 import time
@@ -57,6 +60,12 @@ def turntable(volume: Volume, frames: int, size: int, source: VolumeSource | Non
     return [base.replace(camera=Camera(eye=tuple(orbit(eye0, target, up, 2 * math.pi * i / frames)),
                                        target=(0, 0, 0), up=(0, 1, 0), fov=30.0))
             for i in range(frames)]
+
+
+def _cpu_seconds() -> float:
+    """CPU time (user + system, all threads) this process has used."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 def _warm_up(client, scene: Scene, folder: Path) -> None:
@@ -95,22 +104,33 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 io.write_image(output, renderer.render(scene))
             return time.perf_counter() - start
 
+        def worker_cpu(client) -> float:
+            return sum(client.run(_cpu_seconds).values())
+
         reference: dict[str, bytes] = {}
         best = {key: float("inf") for key in ("in-process", *counts)}
+        cores_busy: dict = {}
         results = {}
         for _ in range(rounds):
             for key in best:
                 for p in outputs:
                     p.unlink(missing_ok=True)
                 if key == "in-process":
+                    cpu = _cpu_seconds()
                     seconds = in_process()
+                    cpu = _cpu_seconds() - cpu
                     reference = reference or {p.name: p.read_bytes() for p in outputs}
                 else:
-                    results[key] = farm.render_scenes(scenes, outputs, client=clients[key], progress=False)
-                    seconds = results[key].seconds
+                    cpu = worker_cpu(clients[key])
+                    batch = farm.render_scenes(scenes, outputs, client=clients[key], progress=False)
+                    seconds = batch.seconds
+                    cpu = worker_cpu(clients[key]) - cpu
                     if {p.name: p.read_bytes() for p in outputs} != reference:
                         raise RuntimeError(f"bench farm: {key} workers wrote other frames than the in-process loop")
-                best[key] = min(best[key], seconds)
+                if seconds < best[key]:  # every column of a row comes from its best round
+                    best[key], cores_busy[key] = seconds, cpu / seconds
+                    if key != "in-process":
+                        results[key] = batch
         output_bytes = sum(len(b) for b in reference.values()) / frames
         fields = {k: v for k, v in vars(scenes[1]).items() if k != "volume"}
         task_bytes = len(pickle.dumps(farm.FrameJob(index=1, output=str(outputs[1]), label="frame 1",
@@ -121,7 +141,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
             rows.append({
                 "workers": key, "frames": frames, "image": f"{size}^2", "volume": f"{n}^3", "rounds": rounds,
                 "best_seconds": seconds, "frames_per_s": frames / seconds,
-                "speedup": best["in-process"] / seconds,
+                "speedup": best["in-process"] / seconds, "cores_busy": cores_busy[key],
                 "task_bytes_per_frame": task_bytes if farmed else 0,
                 "median_task_ms": 1e3 * statistics.median(t["seconds"] for t in results[key].tasks.values())
                 if farmed else 1e3 * seconds / frames,
