@@ -115,7 +115,8 @@ def render_animation(scenes: Sequence[Scene], renderer: object) -> Iterable[np.n
         yield renderer.render(s)  # type: ignore[attr-defined]
 
 
-def _numbered(path: Path) -> bool:
+def is_numbered(path: Path) -> bool:
+    """Whether ``path`` is a numbered-frames pattern such as ``frames/%04d.png``."""
     return re.search(r"%0?\d*d", path.name) is not None
 
 
@@ -125,7 +126,7 @@ def check_output(path: Path) -> None:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise GlvolError(f"{path}: output folder {folder} does not exist")
-    if _numbered(path):
+    if is_numbered(path):
         if suffix != ".png":
             raise GlvolError(f"{path}: numbered frames must be .png files (e.g. frames/%04d.png)")
         return
@@ -154,7 +155,7 @@ def write_frames(path: str | Path, frames: Iterable[np.ndarray], fps: float = 24
     check_output(path)
     if not (np.isfinite(fps) and fps > 0):
         raise GlvolError(f"--fps: expected a number > 0, got {fps}")
-    if _numbered(path):
+    if is_numbered(path):
         written = []
         for n, rgba in enumerate(frames):
             target = path.with_name(path.name % n)

@@ -84,6 +84,12 @@ def _build_parser() -> argparse.ArgumentParser:
     animate.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     animate.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
                          help="draw a TF colour bar / a scale bar onto every frame (repeatable)")
+    animate.add_argument("--workers", type=int, default=None,
+                         help="render the frames on N local worker processes (Dask; the farm extra)")
+    animate.add_argument("--scheduler", default=None, metavar="ADDR",
+                         help="render the frames on an existing Dask cluster (tcp://HOST:PORT)")
+    animate.add_argument("--resume", action="store_true",
+                         help="numbered frames on workers: skip frames already complete")
     return parser
 
 
@@ -124,8 +130,44 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     if count < 1:
         raise GlvolError(f"glvol animate: expected N >= 1 frames, got {count}")
     scenes = animate.turntable(scene, count) if args.turntable is not None else animate.keyframe_scenes(scene, count)
+    if args.workers is not None or args.scheduler is not None:
+        return _animate_on_workers(args, scenes)
+    if args.resume:
+        raise GlvolError("glvol animate: --resume needs --workers or --scheduler")
     with Renderer(args.backend) as renderer:
         frames = animate.render_animation(scenes, renderer)
+        if args.overlay:
+            from . import overlay
+
+            frames = (overlay.draw(f, s, args.overlay) for f, s in zip(frames, scenes, strict=True))
+        animate.write_frames(args.output, frames, fps=args.fps)
+    return 0
+
+
+def _animate_on_workers(args: argparse.Namespace, scenes: list) -> int:
+    """The frames on a Dask cluster (glvol.farm): numbered PNGs straight to their files;
+    a video (or overlays) through EXR frames in a temporary folder beside the output."""
+    import tempfile
+
+    from . import animate, farm, io
+
+    if args.workers is not None and args.scheduler is not None:
+        raise GlvolError("glvol animate: give --workers or --scheduler, not both")
+    if args.workers is not None and args.workers < 1:
+        raise GlvolError(f"--workers: expected N >= 1, got {args.workers}")
+    numbered = animate.is_numbered(args.output)
+    if args.resume and (not numbered or args.overlay):
+        raise GlvolError("glvol animate: --resume is for numbered frames without overlays (frames/%04d.png)")
+    cluster = dict(workers=args.workers, scheduler=args.scheduler, backend=args.backend)
+    if numbered and not args.overlay:
+        outputs = [args.output.with_name(args.output.name % i) for i in range(len(scenes))]
+        farm.render_scenes(scenes, outputs, resume=args.resume, **cluster)
+        return 0
+    folder = args.output.parent if str(args.output.parent) else Path(".")
+    with tempfile.TemporaryDirectory(prefix=".glvol-frames-", dir=folder) as tmp:
+        outputs = [Path(tmp) / f"{i:06d}.exr" for i in range(len(scenes))]
+        farm.render_scenes(scenes, outputs, **cluster)
+        frames = (io.read_image(p) for p in outputs)
         if args.overlay:
             from . import overlay
 

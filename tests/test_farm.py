@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -258,3 +260,23 @@ def test_stale_temporaries_of_the_batch_are_removed(tmp_path):
     os.utime(old, (since - 3600, since - 3600))
     farm._remove_stale_temps([tmp_path / "f0.exr", tmp_path / "f1.exr"], since)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([old.name, other.name])
+
+
+def test_animate_on_workers_writes_the_single_process_frames(client, tmp_path):
+    """glvol animate --scheduler: numbered frames equal the in-process animation, byte for byte."""
+    scene_file = tmp_path / "turn.toml"
+    scene_file.write_text('[volume]\nsynthetic = "blobs"\nsize = 16\n[transfer]\n'
+                          'points = [[0.0, 0, 0, 0, 0], [0.3, 0.2, 0.5, 1.0, 0.05], [1.0, 1.0, 0.8, 0.3, 0.6]]\n'
+                          '[render]\nwidth = 32\nheight = 24\n')
+    (tmp_path / "farm").mkdir()
+    (tmp_path / "local").mkdir()
+    address = client.scheduler.address
+    assert main(["animate", str(scene_file), "--turntable", "5", "-o", str(tmp_path / "farm" / "%03d.png"),
+                 "--scheduler", address]) == 0
+    # the in-process path in a subprocess: a second Renderer here would take the session's context away
+    run = subprocess.run([sys.executable, "-m", "glvol.cli", "animate", str(scene_file), "--turntable", "5",
+                          "-o", str(tmp_path / "local" / "%03d.png")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    for i in range(5):
+        assert (tmp_path / "farm" / f"{i:03d}.png").read_bytes() == (tmp_path / "local" / f"{i:03d}.png").read_bytes()
+    assert main(["animate", str(scene_file), "--turntable", "5", "-o", str(tmp_path / "x.gif"), "--resume"]) == 2
