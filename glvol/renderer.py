@@ -270,10 +270,16 @@ class Renderer:
         out = self.render_outputs(scene, depth=depth)
         return (out.color, out.depth) if depth else out.color  # type: ignore[return-value]
 
-    def render_outputs(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> RenderOutput:
-        """Render ``scene`` and return every requested output (see :class:`RenderOutput`)."""
+    def render_outputs(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
+                       first_pass: int = 0) -> RenderOutput:
+        """Render ``scene`` and return every requested output (see :class:`RenderOutput`).
+
+        ``first_pass``: with jitter, the ``[render] samples`` passes are the jitter
+        passes ``first_pass .. first_pass + samples - 1`` (the viewer refines a still
+        view by rendering one further pass at a time).
+        """
         with self.current():
-            return self._render(scene, self.features_for(scene, depth=depth, aov=aov))
+            return self._render(scene, self.features_for(scene, depth=depth, aov=aov), first_pass)
 
     def render_features(self, scene: Scene, features: Features) -> RenderOutput:
         """Render with an explicit feature set (benchmarks use this for variants)."""
@@ -310,7 +316,7 @@ class Renderer:
             self.transfer.bind()
             return tf_map
 
-    def _render(self, scene: Scene, features: Features) -> RenderOutput:
+    def _render(self, scene: Scene, features: Features, first_pass: int = 0) -> RenderOutput:
         if not features.mode.startswith("ceiling"):
             self.check_supported(scene, features)
         limits.check_gpu(scene, features)
@@ -361,21 +367,21 @@ class Renderer:
         if features.skipping != "none":
             self.skipping.bind(features)
         with gl_pass("ray-casting pass"):
-            out = self._draw_passes(features, uniforms, camera, settings)
+            out = self._draw_passes(features, uniforms, camera, settings, first_pass)
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"ray-casting pass: OpenGL error after rendering: {error}")
         return out
 
     def _draw_passes(self, features: Features, uniforms: dict[str, Any], camera: CameraUniforms,
-                     settings: Any) -> RenderOutput:
+                     settings: Any, first_pass: int = 0) -> RenderOutput:
         """``[render] samples`` passes of the ray caster, each with its own jitter
         (``u_jitter_pass``): the colour is their mean (summed in float64), steps their
         total; depth and normal are pass 0's.  Twin: glvol/reference/raycast.py:render_outputs."""
         total: np.ndarray | None = None
         for jitter_pass in range(settings.samples):
             if features.jitter:
-                uniforms["u_jitter_pass"] = jitter_pass
+                uniforms["u_jitter_pass"] = first_pass + jitter_pass
             self.target.clear_outputs(settings.background)
             self.raycast.draw(features, uniforms, camera.back_faces)
             color = self.target.read("color")

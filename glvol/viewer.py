@@ -77,6 +77,7 @@ ISO_FRACTION = 0.02
 SETTLE_SECONDS = 0.2        # full quality once the camera rests this long
 COARSE_STEP = 2.0           # while moving: step x 2 ...
 COARSE_SCALE = 0.5          # ... and resolution x 1/2
+PROGRESSIVE_PASSES = 8      # jitter on and still: refine to this many passes (or [render] samples)
 SCRIPT_FPS = 30.0
 POLE_MARGIN_DEG = 1.0
 
@@ -348,6 +349,9 @@ class Viewer:
         self.frame_index = 0
         self.frame_ms = 0.0
         self.full_quality = False     # did the last render use the full settings?
+        self.passes = 0               # jittered passes in the displayed full-quality image
+        self._mean: np.ndarray | None = None
+        self._shown: np.ndarray | None = None
         self.last_motion = -math.inf
         self.dirty = True
         self.closing = False
@@ -557,8 +561,13 @@ class Viewer:
         glfw.make_context_current(self._window)  # another context may have been used meanwhile
         start = time.perf_counter()
         coarse = self.moving
-        need = self.dirty or (not coarse and not self.full_quality) or self.scripted
-        if need:
+        # a still jittered view is refined pass by pass instead of being rendered again
+        still_jittered = self.full_quality and not self.dirty and not coarse and self.scene.render.jitter
+        need = self.dirty or (not coarse and not self.full_quality) or (self.scripted and not still_jittered)
+        if not need and self.refining:
+            self._refine()
+            need = True
+        elif need:
             scene = self.scene
             if coarse:
                 r = scene.render
@@ -578,7 +587,10 @@ class Viewer:
                 self.dirty = True
                 return self.render_frame()
             self._upload(image)
+            self._shown = image
             self.full_quality = not coarse
+            self.passes = 0 if coarse else self.scene.render.samples
+            self._mean = None
             self.dirty = False
         width, height = glfw.get_framebuffer_size(self._window)
         screen = self.ctx.screen
@@ -601,6 +613,24 @@ class Viewer:
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"viewer: OpenGL error after a frame: {error}")
+
+    @property
+    def refining(self) -> bool:
+        """A still, full-quality, jittered view that has not yet all its passes."""
+        r = self.scene.render
+        return (self.full_quality and not self.dirty and not self.moving and r.jitter
+                and self.passes < max(r.samples, PROGRESSIVE_PASSES))
+
+    def _refine(self) -> None:
+        """Progressive refinement: one more jittered pass, averaged into the shown image
+        (after n passes it is exactly the ``samples = n`` render)."""
+        scene = self.scene.with_render(samples=1)
+        image = self.renderer.render_outputs(scene, first_pass=self.passes).color.astype(np.float64)
+        if self._mean is None:
+            self._mean = self._shown.astype(np.float64)
+        self._mean = (self._mean * self.passes + image) / (self.passes + 1)
+        self.passes += 1
+        self._upload(self._mean.astype(np.float32))
 
     def _upload(self, image: np.ndarray) -> None:
         height, width = image.shape[:2]
@@ -661,6 +691,8 @@ class Viewer:
             parts.append(f"iso {self.scene.isos[0].value:.4g}")
         parts += [f"skip {r.skipping}", f"shading {'on' if r.shading else 'off'}",
                   f"{self.frame_ms:.1f} ms" + (" (coarse)" if coarse else "")]
+        if r.jitter and not coarse:
+            parts.append(f"pass {self.passes}/{max(r.samples, PROGRESSIVE_PASSES)}")
         title = " | ".join(parts + [m for m in (self.message, self.status) if m])
         self.title = title
         self._glfw.set_window_title(self._window, title)
@@ -710,7 +742,7 @@ class Viewer:
         while not self.closing and not glfw.window_should_close(self._window):
             if frames is not None and self.frame_index >= frames:
                 break
-            if frames is None and not self.dirty and not self.moving and self.full_quality:
+            if frames is None and not self.dirty and not self.moving and self.full_quality and not self.refining:
                 glfw.wait_events_timeout(0.1)
             else:
                 glfw.poll_events()

@@ -314,3 +314,30 @@ def test_viewer_and_headless_renderer_share_a_process(display, tmp_path):
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "leaked 0 same True" in result.stdout, result.stdout
+
+
+@pytest.mark.gl
+def test_a_still_jittered_view_refines_to_the_many_pass_render(display, tmp_path, renderer, output_dir):
+    """Jitter on, no input: frame 0 is one pass, each later frame adds one; after
+    PROGRESSIVE_PASSES passes the window shows exactly the ``samples = 8`` render."""
+    from glvol.viewer import PROGRESSIVE_PASSES
+
+    scene_text = SCENE.replace("step = 0.5\n", "step = 2.0\njitter = true\n")
+    folder = tmp_path
+    (folder / "scene.toml").write_text(scene_text)
+    (folder / "events.json").write_text("[]")
+    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
+    env["DISPLAY"] = display
+    result = subprocess.run(
+        [sys.executable, "-m", "glvol.cli", "view", "scene.toml", "--frames", str(PROGRESSIVE_PASSES + 3),
+         "--screenshot", "out.png", "--events", "events.json"],
+        cwd=folder, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert f"pass {PROGRESSIVE_PASSES}/{PROGRESSIVE_PASSES}" in result.stdout, result.stdout
+    shot = np.round(io.read_image(folder / "out.png")[..., :3] * 255.0).astype(np.int32)
+    base = Scene.load(folder / "scene.toml")
+    many = _expected_pixels(renderer, base.with_render(samples=PROGRESSIVE_PASSES))
+    one = _expected_pixels(renderer, base)
+    _compare(shot, many, output_dir)
+    assert np.abs(many - one).max() > 2 * WINDOW_TOLERANCE  # the refinement is visible, not a no-op
