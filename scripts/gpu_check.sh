@@ -49,10 +49,14 @@ run() {
     fi
     export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
     mkdir -p "$out"
-    "$PYTHON" -c "import glvol; r = glvol.Renderer('egl'); print(r.ctx.info['GL_RENDERER'], r.ctx.info['GL_VERSION']); r.release()" \
-        | tee "$out/device.txt"
+    "$PYTHON" - <<'PY' | tee "$out/device.txt"
+import glvol
+with glvol.Renderer("egl") as r, r.current():
+    print(r.ctx.info["GL_RENDERER"], r.ctx.info["GL_VERSION"])
+PY
     "$PYTHON" -m glvol.cli bench render --out "$out" | tail -12
     "$PYTHON" scripts/tf_read_cost.py --size 256 --image 1024 --out "$out" | tail -10
+    "$PYTHON" scripts/peers/bare_loop.py --size 256 --image 512 --out "$out/mip_bare.csv" | tail -8
     "$PYTHON" -m pytest -q -p no:cacheprovider tests/test_gpu_matches_reference.py tests/test_closed_form.py \
         > "$out/tests.txt" 2>&1 || true
     tail -3 "$out/tests.txt"
