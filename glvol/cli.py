@@ -81,7 +81,44 @@ def _build_parser() -> argparse.ArgumentParser:
     animate.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     animate.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
                          help="draw a TF colour bar / a scale bar onto every frame (repeatable)")
+    teach = sub.add_parser("teach", help="a teaching figure from the real pipeline (matplotlib, the plot extra)")
+    teach.add_argument("name", nargs="?", help="which figure (--list shows them)")
+    teach.add_argument("scene", nargs="?", help="scene file (TOML) or a built-in scene name; default: the figure's")
+    teach.add_argument("-o", "--output", type=Path, help="the figure to write (.png)")
+    teach.add_argument("--list", action="store_true", help="list the figures and the built-in scenes")
+    teach.add_argument("--size", type=int, default=None, help="longer image side in pixels (default: the scene's)")
+    teach.add_argument("--pixel", type=int, nargs=2, metavar=("X", "Y"), default=None,
+                       help="one-ray: the pixel (column, row from the top); default: the terminated ray "
+                            "with the most samples")
+    teach.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     return parser
+
+
+def _cmd_teach(args: argparse.Namespace) -> int:
+    from . import teach
+    from .renderer import Renderer
+
+    if args.list:
+        print(teach.describe())
+        print("built-in scenes: " + ", ".join(teach.SCENES))
+        return 0
+    if args.name is None or args.output is None:
+        raise GlvolError("glvol teach: expected NAME [SCENE] -o FIGURE.png (or --list)")
+    module = teach.figure(args.name)
+    teach.common.check_output(args.output)
+    options = {}
+    if args.pixel is not None:
+        if module is not teach.one_ray:
+            raise GlvolError(f"glvol teach: --pixel belongs to figure one-ray, not {args.name}")
+        options["pixel"] = tuple(args.pixel)
+    teach.common.pyplot()  # the plot extra, before any rendering
+    scene = teach.scene_for(args.name, args.scene, args.size)
+    with Renderer(args.backend) as renderer:
+        result = teach.make(renderer, args.name, scene, args.output, **options)
+    for line in result.lines():
+        print(line)
+    print(f"wrote {args.output}")
+    return 0
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
@@ -276,7 +313,7 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         command = {"render": _cmd_render, "view": _cmd_view, "tune": _cmd_tune, "bench": _cmd_bench,
-                   "presets": _cmd_presets, "animate": _cmd_animate}[args.command]
+                   "presets": _cmd_presets, "animate": _cmd_animate, "teach": _cmd_teach}[args.command]
         code = command(args)
         notes.flush_to_stderr()
         return code

@@ -107,8 +107,16 @@ def grid_pieces(rays: Rays, ids: np.ndarray, offset: int, chunk: int) -> Pieces:
     return Pieces(rays, ids, k, in_range, sa, sb, piece, valid)
 
 
-def march(rays: Rays, mode: ModuleType, state: Any, sample: Sampler, chunk: int) -> np.ndarray:
+Observer = Callable[[Pieces, np.ndarray, np.ndarray, np.ndarray], None]
+
+
+def march(rays: Rays, mode: ModuleType, state: Any, sample: Sampler, chunk: int,
+          observe: Observer | None = None) -> np.ndarray:
     """March every ray's pieces through ``mode``'s hooks; returns the samples per ray.
+
+    ``observe(pieces, values, done, used)``, if given, is called after each
+    ``mode_step`` (with ``state`` updated): the seam :mod:`.trace` records a
+    ray's march through, sample by sample, with ``chunk = 1``.
 
     Twin: glsl/raycast.frag:march_pieces.
     """
@@ -120,6 +128,8 @@ def march(rays: Rays, mode: ModuleType, state: Any, sample: Sampler, chunk: int)
         pieces = grid_pieces(rays, ids, offset, chunk)
         values = sample(pieces.points(mode.sample_position(state, pieces)))
         done, used = mode.mode_step(state, pieces, values)
+        if observe is not None:
+            observe(pieces, values, done, used)
         samples[ids] += used.sum(axis=1)
         active[ids[done | ~pieces.in_range[:, -1]]] = False
         offset += chunk

@@ -24,7 +24,7 @@ from ..support import check_reference_supported
 from .lib.clipping import clip_ray
 from .lib.hash import pixel_jitter
 from .lib.volume import sample_volume
-from .march import Rays, march
+from .march import Rays, Sampler, march
 from .modes import MODULES
 
 DEFAULT_CHUNK = 64
@@ -99,6 +99,20 @@ def camera_rays(scene: Scene, dt: float) -> Rays:
     return Rays(origin, direction, t_offset, hit, s_near, s_far, grid, n_first, n_last, dt)
 
 
+def volume_sampler(scene: Scene, field: Field | None = None) -> Sampler:
+    """The reconstruction ``march`` samples: ``field`` if given, else the volume with the scene's filter."""
+    volume, settings = scene.volume, scene.render
+    spacing = np.asarray(volume.spacing, dtype=np.float64)
+    coefficients = cubic.bspline_coefficients(volume.data) if settings.filter == "cubic" and field is None else None
+
+    def sample(points: np.ndarray) -> np.ndarray:
+        if field is not None:
+            return np.asarray(field(points), dtype=np.float64)
+        return sample_volume(volume.data, spacing, points, settings.filter, coefficients)
+
+    return sample
+
+
 def render_outputs(
     scene: Scene,
     *,
@@ -118,13 +132,7 @@ def render_outputs(
     spacing = np.asarray(volume.spacing, dtype=np.float64)
     dt = (settings.step if step is None else step) * float(spacing.min())
     rays = camera_rays(scene, dt)
-    coefficients = cubic.bspline_coefficients(volume.data) if settings.filter == "cubic" and field is None else None
-
-    def sample(points: np.ndarray) -> np.ndarray:
-        if field is not None:
-            return np.asarray(field(points), dtype=np.float64)
-        return sample_volume(volume.data, spacing, points, settings.filter, coefficients)
-
+    sample = volume_sampler(scene, field)
     if settings.mode == "iso":
         state = mode.mode_begin(scene, rays, sample, refine=refine)
     else:

@@ -1,0 +1,121 @@
+"""Shared by the teaching figures: the built-in scenes, matplotlib, display and saving.
+
+Every figure is computed with the renderer's public API and the reference
+integrator (:mod:`glvol.reference`); this module only frames and draws.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import GlvolError
+from ..io import linear_to_srgb
+from ..scene import Scene, scene_from_dict
+
+# Built-in scenes, as scene files (glvol teach NAME without SCENE uses the figure's).
+SCENES: dict[str, str] = {
+    "blobs": """
+[volume]
+synthetic = "blobs"
+size = 64
+[transfer]
+points = [[0.0, 0, 0, 0, 0], [0.25, 0.1, 0.3, 0.9, 0.03], [0.5, 0.2, 0.7, 1.0, 0.3],
+          [0.75, 1.0, 0.6, 0.2, 0.8], [1.0, 1.0, 1.0, 0.9, 0.95]]
+[render]
+width = 256
+height = 256
+step = 0.5
+termination = 0.99
+[camera]
+view = "anterior"
+azimuth = 30.0
+elevation = 20.0
+zoom = 1.3
+""",
+    "sparse": """
+[volume]
+synthetic = "scattered"
+size = 128
+[transfer]
+points = [[0.00, 0.0, 0.0, 0.0, 0.0], [0.20, 0.2, 0.5, 1.0, 0.0], [0.45, 1.0, 0.6, 0.2, 0.4],
+          [1.00, 1.0, 1.0, 1.0, 0.9]]
+[render]
+width = 256
+height = 256
+step = 0.5
+[camera]
+view = "anterior"
+azimuth = 30.0
+elevation = 20.0
+zoom = 1.3
+""",
+}
+
+
+def builtin_scene(name: str) -> Scene:
+    """One of :data:`SCENES`, read as a scene file is."""
+    if name not in SCENES:
+        raise GlvolError(f"teach: no built-in scene {name!r} (built-in: {', '.join(SCENES)})")
+    return scene_from_dict(tomllib.loads(SCENES[name]))
+
+
+def sized(scene: Scene, size: int | None) -> Scene:
+    """``scene`` with its longer image side ``size`` pixels (the aspect kept); None keeps it."""
+    if size is None:
+        return scene
+    if not 4 <= size <= 4096:
+        raise GlvolError(f"teach --size: expected 4..4096 pixels, got {size}")
+    w, h = scene.render.width, scene.render.height
+    if w >= h:
+        return scene.with_render(width=size, height=max(1, round(size * h / w)))
+    return scene.with_render(width=max(1, round(size * w / h)), height=size)
+
+
+def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend, or a one-line error naming the extra."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise GlvolError("glvol teach needs matplotlib: pip install 'glvol[plot]'") from None
+    return plt
+
+
+def display(rgba: np.ndarray) -> np.ndarray:
+    """Premultiplied linear RGBA over black, sRGB-encoded: what ``glvol render`` shows."""
+    return linear_to_srgb(np.asarray(rgba, dtype=np.float64)[..., :3])
+
+
+def rmse(a: np.ndarray, b: np.ndarray) -> float:
+    """Root-mean-square difference over every pixel and RGBA channel."""
+    return float(np.sqrt(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2)))
+
+
+def check_output(path: Path) -> None:
+    if path.suffix.lower() != ".png":
+        raise GlvolError(f"{path}: a teaching figure is written as .png")
+    if not path.parent.is_dir():
+        raise GlvolError(f"{path}: the folder {path.parent} does not exist")
+
+
+def save_figure(figure: Any, path: Path, dpi: int = 110) -> Path:
+    """Write ``figure`` to ``path`` (PNG) through a temporary file renamed when complete."""
+    check_output(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        figure.savefig(tmp, dpi=dpi)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        pyplot().close(figure)
+    return path

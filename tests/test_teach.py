@@ -1,0 +1,173 @@
+"""glvol teach: every delivered figure generated at a small size, and the numbers it
+shows checked against the renderer and the reference integrator computed here
+independently (issue 20)."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import cli, teach
+from glvol.reference.trace import back_to_front, composited_pieces, trace_ray
+from glvol.transfer import TransferFunction
+
+from .helpers import TOLERANCE, blob_scene, require_module
+
+# The trace runs the reference's own march and dvr hooks in float64, one piece
+# per step; ReferenceOutput stores float32, so the two agree to float32
+# rounding of values <= 1 (6e-8), and the chunk size changes nothing else.
+TRACE_VS_REFERENCE = 1e-6
+
+
+def _opaque_scene(**render):
+    scene = blob_scene(size=24, image=24, **render)
+    return scene.replace(transfer=TransferFunction(((0.0, 0, 0, 0, 0), (0.5, 1, 0.5, 0.2, 0.6), (1.0, 1, 1, 1, 1))))
+
+
+# --------------------------------------------------------------------------- the trace seam (no GL)
+
+@pytest.mark.parametrize("render", [{"termination": 0.95}, {"termination": 1.0, "jitter": True},
+                                    {"opacity_correction": False, "background": (0.2, 0.3, 0.4)}])
+def test_trace_ends_where_the_reference_pixel_is(render):
+    scene = _opaque_scene(**render)
+    ref = glvol.reference.render_outputs(scene)
+    for px, py in ((12, 12), (5, 7), (15, 10), (0, 0)):
+        tr = trace_ray(scene, px, py)
+        np.testing.assert_allclose(tr.final, ref.color[py, px], atol=TRACE_VS_REFERENCE)
+        assert int(tr.used.sum()) == ref.steps[py, px]
+        if len(tr.t):
+            assert np.all(np.diff(tr.opacity) >= 0) and np.all(np.diff(tr.t) > 0)
+            assert tr.entry <= tr.sa[0] and tr.sb[-1] <= tr.exit + 1e-9
+            if scene.render.background is None:
+                assert tr.opacity[-1] == pytest.approx(tr.final[3])
+
+
+def test_trace_marks_termination_after_the_sample_that_reaches_it():
+    scene = _opaque_scene(termination=0.9)
+    tr = trace_ray(scene, 12, 12)
+    assert tr.terminated is not None and tr.terminated < tr.exit
+    stop = int(np.argmax(tr.opacity >= 0.9))
+    assert tr.opacity[stop - 1] < 0.9 <= tr.opacity[stop] and stop == len(tr.t) - 1
+    assert tr.terminated == pytest.approx(tr.sb[stop])
+
+
+def test_trace_refuses_other_modes_and_pixels_outside():
+    with pytest.raises(glvol.UnsupportedError, match="mode dvr"):
+        trace_ray(blob_scene(size=8, image=8, mode="mip"), 1, 1)
+    with pytest.raises(glvol.SceneError, match=r"pixel \(8, 0\) lies outside the 8x8 image"):
+        trace_ray(blob_scene(size=8, image=8), 8, 0)
+
+
+def test_back_to_front_of_the_recorded_pieces_is_the_reference_image():
+    scene = _opaque_scene(termination=1.0)
+    pieces = composited_pieces(scene, block=100)  # several blocks
+    ref = glvol.reference.render(scene)
+    np.testing.assert_allclose(pieces.front_to_back.reshape(ref.shape), ref, atol=TRACE_VS_REFERENCE)
+    assert np.abs(back_to_front(pieces) - pieces.front_to_back).max() < 1e-12  # float64 rounding
+
+
+# --------------------------------------------------------------------------- figures (GL)
+
+@pytest.fixture
+def plt():
+    require_module("matplotlib")
+
+
+@pytest.mark.gl
+def test_one_ray_figure_shows_the_pixels_gpu_and_reference_values(renderer, plt, tmp_path):
+    scene = teach.scene_for("one-ray", size=32)
+    result = teach.make(renderer, "one-ray", scene, tmp_path / "one.png")
+    assert (tmp_path / "one.png").stat().st_size > 10_000
+    px, py = result.trace.pixel
+    ref = glvol.reference.render_outputs(scene)
+    gpu = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
+    np.testing.assert_allclose(result.trace.final, ref.color[py, px], atol=TRACE_VS_REFERENCE)
+    # GPU vs reference at the same step: TOLERANCE["same_step"] (float32, the TF table)
+    np.testing.assert_allclose(result.gpu, gpu.color[py, px], atol=0)
+    assert np.abs(result.gpu - ref.color[py, px]).max() <= TOLERANCE["same_step"]
+    assert result.trace.terminated is not None, "the default pixel is a terminated ray"
+    assert result.gpu_steps == gpu.steps[py, px] == int(result.trace.used.sum())
+    text = "\n".join(result.lines())
+    shown = [float(x) for x in re.search(r"reference \(([^)]*)\)", text).group(1).split(",")]
+    np.testing.assert_allclose(shown, ref.color[py, px], atol=1e-6)
+
+
+@pytest.mark.gl
+def test_compositing_figure_orders_agree_and_saving_is_the_aov_sums(renderer, plt, tmp_path):
+    scene = teach.scene_for("compositing", size=32)
+    result = teach.make(renderer, "compositing", scene, tmp_path / "comp.png")
+    assert (tmp_path / "comp.png").stat().st_size > 10_000
+    full = scene.with_render(termination=1.0)
+    ref = glvol.reference.render_outputs(full)
+    assert result.order_difference < 1e-12
+    np.testing.assert_allclose(result.reference_f2b, ref.color, atol=TRACE_VS_REFERENCE)
+    assert result.gpu_difference.max() <= TOLERANCE["same_step"]
+    steps_full = renderer.render_outputs(full, aov=("steps",)).steps.sum()
+    steps_early = renderer.render_outputs(full.with_render(termination=0.99), aov=("steps",)).steps.sum()
+    assert steps_full == ref.steps.sum()  # no threshold to straddle: the same pieces
+    saving = 100 * (1 - steps_early / steps_full)
+    assert result.saving == pytest.approx(saving) and saving > 5
+    shown = float(re.search(r"\(([\d.]+) % saved\)", "\n".join(result.lines())).group(1))
+    assert shown == pytest.approx(saving, abs=0.05)
+    ref_early = glvol.reference.render_outputs(full.with_render(termination=0.99)).steps.sum()
+    assert abs(ref_early - steps_early) <= 0.01 * steps_early  # rays within float32 of the threshold
+
+
+@pytest.mark.gl
+def test_opacity_correction_numbers_are_the_errors_against_the_reference(renderer, plt, tmp_path):
+    scene = teach.scene_for("opacity-correction", size=24)
+    result = teach.make(renderer, "opacity-correction", scene, tmp_path / "oc.png")
+    assert (tmp_path / "oc.png").stat().st_size > 10_000
+    exact = glvol.reference.render(scene, step=teach.opacity_correction.EXACT_STEP).astype(np.float64)
+    shown = {}
+    for line in result.lines()[1:]:
+        step, on, error = re.fullmatch(r"step (\S+) correction (on|off) ?: RMSE (\S+)", line).groups()
+        shown[float(step), on == "on"] = float(error)
+    assert set(shown) == {(s, c) for s in (2.0, 1.0, 0.5, 0.25) for c in (True, False)}
+    for (step, corrected), value in shown.items():
+        image = renderer.render(scene.with_render(step=step, opacity_correction=corrected)).astype(np.float64)
+        error = float(np.sqrt(np.mean((image - exact) ** 2)))
+        assert value == pytest.approx(error, rel=5e-3)  # printed to 3 significant digits
+    on = [shown[s, True] for s in (2.0, 1.0, 0.5, 0.25)]
+    assert on == sorted(on, reverse=True), "with correction the error falls with the step"
+    for step in (2.0, 0.5, 0.25):
+        assert shown[step, False] > 5 * shown[step, True]
+
+
+# --------------------------------------------------------------------------- the command
+
+def test_teach_list(capsys):
+    assert cli.main(["teach", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in teach.FIGURES:
+        assert name in out
+    assert "built-in scenes: blobs" in out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["teach", "nope", "-o", "x.png"], "no figure 'nope'"),
+    (["teach", "one-ray", "-o", "x.jpg"], "written as .png"),
+    (["teach", "one-ray"], "expected NAME"),
+    (["teach", "compositing", "--pixel", "1", "1", "-o", "x.png"], "--pixel belongs to figure one-ray"),
+    (["teach", "one-ray", "nothere.toml", "-o", "x.png"], "nothere.toml"),
+])
+def test_teach_bad_input_is_one_line(capsys, tmp_path, monkeypatch, argv, message):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.gl
+def test_teach_command_on_a_scene_file(renderer, plt, tmp_path, capsys):
+    path = _opaque_scene(termination=0.95).save(tmp_path / "scene.toml")
+    out = tmp_path / "fig.png"
+    assert cli.main(["teach", "one-ray", str(path), "--pixel", "12", "12", "-o", str(out)]) == 0
+    assert out.is_file()
+    text = capsys.readouterr().out
+    assert "pixel (12, 12)" in text and f"wrote {out}" in text
+    assert cli.main(["teach", "one-ray", str(path), "--pixel", "24", "0", "-o", str(out)]) == 2
