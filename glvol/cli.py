@@ -88,8 +88,8 @@ def _build_parser() -> argparse.ArgumentParser:
     teach.add_argument("--list", action="store_true", help="list the figures and the built-in scenes")
     teach.add_argument("--size", type=int, default=None, help="longer image side in pixels (default: the scene's)")
     teach.add_argument("--pixel", type=int, nargs=2, metavar=("X", "Y"), default=None,
-                       help="one-ray: the pixel (column, row from the top); default: the terminated ray "
-                            "with the most samples")
+                       help="one-ray: the pixel (column, row from the top); default: a terminated ray that "
+                            "took and saved many samples")
     teach.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     return parser
 

@@ -113,8 +113,8 @@ def draw(result: Compositing) -> Any:
     saved = result.gpu.steps - result.early.steps
     im = f.imshow(saved, cmap="inferno", vmin=0, vmax=max(1.0, float(saved.max())), interpolation="nearest")
     fig.colorbar(im, ax=f, label="samples saved per pixel")
-    f.set_title(f"samples saved: {result.saving:.1f} %\n"
-                f"image change max {result.image_change:.2g} (≤ 1 − termination)")
+    f.set_title(f"early termination saves {result.saving:.1f} %\n"
+                f"image change {result.image_change:.2g} ≤ {1 - result.termination:.2g}")
     for ax in axes.flat:
         ax.set_xlabel("x (pixels)")
         ax.set_ylabel("y (pixels)")

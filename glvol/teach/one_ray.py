@@ -52,11 +52,11 @@ class OneRay:
         ]
 
 
-def default_pixel(out: RenderOutput, termination: float) -> tuple[int, int]:
-    """The terminated ray with the most samples; else the most opaque pixel."""
+def default_pixel(out: RenderOutput, full_steps: np.ndarray, termination: float) -> tuple[int, int]:
+    """A terminated ray that both took and saved many samples (max of min(taken, saved)); else the most opaque pixel."""
     alpha, steps = out.color[..., 3], out.steps
     stopped = alpha >= termination if termination < 1.0 else np.zeros_like(alpha, dtype=bool)
-    score = np.where(stopped, steps, -1.0) if stopped.any() else alpha
+    score = np.where(stopped, np.minimum(steps, full_steps - steps), -1.0) if stopped.any() else alpha
     py, px = np.unravel_index(int(np.argmax(score)), score.shape)
     return int(px), int(py)
 
@@ -68,7 +68,11 @@ def compute(renderer: Renderer, scene: Scene, pixel: tuple[int, int] | None = No
     # the steps AOV without skipping (which skips samples the reference marches) and without the
     # background (which makes every alpha 1)
     bare = renderer.render_outputs(scene.with_render(skipping="none", background=None), aov=("steps",))
-    px, py = default_pixel(bare, scene.render.termination) if pixel is None else pixel
+    if pixel is None:
+        full = renderer.render_outputs(scene.with_render(skipping="none", background=None, termination=1.0),
+                                       aov=("steps",))
+        pixel = default_pixel(bare, full.steps, scene.render.termination)
+    px, py = pixel
     trace = trace_ray(scene, px, py)
     return OneRay(scene, out, trace, out.color[py, px].astype(np.float64), int(bare.steps[py, px]))
 
@@ -127,10 +131,10 @@ def draw(result: OneRay) -> Any:
         ax.grid(alpha=0.3)
     if np.isfinite(tr.entry):
         top = axes[0]
-        top.text(tr.entry, 1.02, "entry", transform=top.get_xaxis_transform(), ha="center", fontsize=8)
-        top.text(tr.exit, 1.02, "exit", transform=top.get_xaxis_transform(), ha="center", fontsize=8)
+        top.text(tr.entry, 0.95, " entry", transform=top.get_xaxis_transform(), va="top", fontsize=8)
+        top.text(tr.exit, 0.95, "exit ", transform=top.get_xaxis_transform(), va="top", ha="right", fontsize=8)
         if tr.terminated is not None:
-            top.text(tr.terminated, 1.02, "terminated", transform=top.get_xaxis_transform(), ha="center",
+            top.text(tr.terminated, 0.95, " terminated", transform=top.get_xaxis_transform(), va="top",
                      fontsize=8, color="red")
     axes[3].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
     fig.suptitle("One ray, sample by sample (reference integrator's march; the GPU pixel for comparison)")
