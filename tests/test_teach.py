@@ -171,3 +171,49 @@ def test_teach_command_on_a_scene_file(renderer, plt, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "pixel (12, 12)" in text and f"wrote {out}" in text
     assert cli.main(["teach", "one-ray", str(path), "--pixel", "24", "0", "-o", str(out)]) == 2
+
+
+# Rasterized face points are perspective-correct float32 interpolations of
+# the box corners: error ~ a few ulp of the extent in texture units (1/E of a
+# world unit); measured 1.1e-6 at 128 px.  The slab test in the shader runs in
+# float32 on the same ray: measured 1.7e-7.
+FACE_TOLERANCE = 2e-5
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("camera", [None, {"projection": "orthographic", "ortho_height": 40.0}])
+def test_ray_setup_colours_are_the_box_entry_and_exit(renderer, plt, tmp_path, camera):
+    scene = teach.scene_for("ray-setup", size=32)
+    if camera is not None:
+        c = scene.camera
+        scene = scene.replace(camera=glvol.Camera(eye=c.eye, target=c.target, up=c.up, **camera))
+    result = teach.make(renderer, "ray-setup", scene, tmp_path / "rs.png")
+    assert (tmp_path / "rs.png").stat().st_size > 10_000
+    origin, direction, t_offset = scene.camera.rays(32, 32)
+    extent = np.asarray(scene.volume.extent)
+    hit, s0, s1 = glvol.camera.intersect_box(origin, direction, extent / 2)
+    s0 = np.maximum(s0, -t_offset)
+    hit &= s1 > s0
+    entry = (origin + s0[..., None] * direction) / extent + 0.5
+    exit_ = (origin + s1[..., None] * direction) / extent + 0.5
+    front, back = result.front[..., 3] > 0, result.back[..., 3] > 0
+    assert front.sum() > 200
+    assert np.sum(back != hit) <= 0.05 * hit.sum()  # silhouette pixels: raster tie rule vs exact test
+    assert np.abs(result.front[front & hit, :3] - entry[front & hit]).max() <= FACE_TOLERANCE
+    assert np.abs(result.back[back & hit, :3] - exit_[back & hit]).max() <= FACE_TOLERANCE
+    both = back & hit
+    assert np.abs(result.exit[both, :3] - exit_[both]).max() <= FACE_TOLERANCE
+    # the exit face: the plane each direction's sign picks, nearest first
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (np.sign(direction) * extent / 2 - origin) / direction
+    s = np.where(direction != 0, s, np.inf)
+    axis = np.argmin(s, axis=-1)
+    face = 2 * axis + (np.take_along_axis(direction, axis[..., None], -1)[..., 0] > 0)
+    agree = result.exit_face[both] == face[both]
+    assert agree.mean() > 0.98  # pixels whose ray leaves through an edge may pick either face
+    edge = ~agree
+    if edge.any():  # there the two candidate planes are at the same distance
+        ss = np.sort(s[both][edge], axis=-1)
+        assert np.all(ss[:, 1] - ss[:, 0] < 1e-4 * np.linalg.norm(extent))
+    assert result.front_error == pytest.approx(np.abs(result.front[front & hit & (result.entry[..., 3] > 0), :3]
+                                                      - entry[front & hit & (result.entry[..., 3] > 0)]).max())

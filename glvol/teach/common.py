@@ -38,6 +38,24 @@ azimuth = 30.0
 elevation = 20.0
 zoom = 1.3
 """,
+    "blobs-whole": """
+[volume]
+synthetic = "blobs"
+size = 64
+[transfer]
+points = [[0.0, 0, 0, 0, 0], [0.25, 0.1, 0.3, 0.9, 0.03], [0.5, 0.2, 0.7, 1.0, 0.3],
+          [0.75, 1.0, 0.6, 0.2, 0.8], [1.0, 1.0, 1.0, 0.9, 0.95]]
+[render]
+width = 256
+height = 256
+step = 0.5
+termination = 0.99
+[camera]
+view = "anterior"
+azimuth = 30.0
+elevation = 20.0
+zoom = 1.0
+""",
     "sparse": """
 [volume]
 synthetic = "scattered"
