@@ -217,3 +217,23 @@ def test_ray_setup_colours_are_the_box_entry_and_exit(renderer, plt, tmp_path, c
         assert np.all(ss[:, 1] - ss[:, 0] < 1e-4 * np.linalg.norm(extent))
     assert result.front_error == pytest.approx(np.abs(result.front[front & hit & (result.entry[..., 3] > 0), :3]
                                                       - entry[front & hit & (result.entry[..., 3] > 0)]).max())
+
+
+@pytest.mark.gl
+def test_skipping_figure_counts_are_the_steps_aov_and_images_are_unchanged(renderer, plt, tmp_path):
+    scene = teach.scene_for("skipping", size=32)
+    result = teach.make(renderer, "skipping", scene, tmp_path / "sk.png", repeats=1)
+    assert (tmp_path / "sk.png").stat().st_size > 10_000
+    lines = {m.group(1): m for m in (re.match(r"(\w+)\s*: (\d+) samples \(([\d.]+) per pixel.*?([\d.]+) ms, "
+                                              r"speed-up ([\d.]+)x, image max \|diff\| vs none (\S+)", line)
+                                     for line in result.lines()[1:])}
+    assert set(lines) == {"none", "proxy", "hierarchy", "segments"}
+    none = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
+    for kind, m in lines.items():
+        out = renderer.render_outputs(scene.with_render(skipping=kind), aov=("steps",))
+        assert int(m.group(2)) == out.steps.sum()
+        assert float(m.group(6)) <= TOLERANCE["skipping"]
+        assert np.abs(out.color - none.color).max() <= TOLERANCE["skipping"]
+        assert float(m.group(5)) == pytest.approx(result.ms["none"] / result.ms[kind], abs=0.006)
+        if kind != "none":
+            assert out.steps.sum() < 0.5 * none.steps.sum(), f"{kind} skips most of the sparse scene"
