@@ -237,3 +237,23 @@ def test_skipping_figure_counts_are_the_steps_aov_and_images_are_unchanged(rende
         assert float(m.group(5)) == pytest.approx(result.ms["none"] / result.ms[kind], abs=0.006)
         if kind != "none":
             assert out.steps.sum() < 0.5 * none.steps.sum(), f"{kind} skips most of the sparse scene"
+
+
+@pytest.mark.gl
+def test_preintegration_figure_table_and_errors(renderer, plt, tmp_path):
+    scene = teach.scene_for("preintegration", size=24)
+    result = teach.make(renderer, "preintegration", scene, tmp_path / "pi.png")
+    assert (tmp_path / "pi.png").stat().st_size > 10_000
+    # the table's diagonal is a homogeneous piece: alpha = 1 - (1 - a(v))^(dt / d_ref)
+    a = scene.transfer.evaluate(result.values)[:, 3]
+    ratio = scene.world_step / scene.reference_length
+    np.testing.assert_allclose(np.diagonal(result.table[..., 3]), 1 - (1 - a) ** ratio, atol=1e-6)
+    exact = glvol.reference.render(scene, step=teach.preintegration.EXACT_STEP).astype(np.float64)
+    errors = {}
+    for pre in (False, True):
+        image = renderer.render(scene.with_render(preintegrated=pre)).astype(np.float64)
+        errors[pre] = float(np.sqrt(np.mean((image - exact) ** 2)))
+    m = re.search(r"post-classified (\S+), pre-integrated (\S+)", result.lines()[1])
+    assert float(m.group(1)) == pytest.approx(errors[False], rel=5e-3)
+    assert float(m.group(2)) == pytest.approx(errors[True], rel=5e-3)
+    assert errors[True] < errors[False] / 3, "pre-integration resolves the spike a step of 4 voxels misses"

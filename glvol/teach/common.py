@@ -56,6 +56,24 @@ azimuth = 30.0
 elevation = 20.0
 zoom = 1.0
 """,
+    "shell": """
+# a thin shell: the sphere's signed distance (voxels) through a TF spike at 8
+[volume]
+synthetic = "sphere"
+size = 64
+[transfer]
+points = [[-8.0, 0, 0, 0, 0], [7.0, 1.0, 0.5, 0.1, 0.0], [8.0, 1.0, 0.8, 0.3, 0.9],
+          [9.0, 0.2, 0.4, 1.0, 0.0], [24.0, 0, 0, 0, 0]]
+[render]
+width = 256
+height = 256
+step = 4.0
+[camera]
+view = "anterior"
+azimuth = 20.0
+elevation = 15.0
+zoom = 1.8
+""",
     "sparse": """
 [volume]
 synthetic = "scattered"
