@@ -14,8 +14,9 @@ You should see:
   difference ~1e-15, float64 rounding), and a heatmap of the samples that
   early termination saved, bright where the volume is opaque early;
 - a line with both sample totals; for the MRI head at 128 px:
-  ``samples 8.23e+05 -> 3.52e+05 with termination 0.99 (57 % saved),
-  image change 0.01 <= 0.01``.
+  ``samples 5.6e+05 -> 1.31e+05 with termination 0.99 (77 % saved),
+  image change 0.01 <= 0.01`` (``glvol teach compositing`` draws the
+  same comparison from the reference's own pieces, with colour scales).
 """
 
 from __future__ import annotations

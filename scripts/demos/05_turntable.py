@@ -11,7 +11,7 @@ You should see:
 - ``frames/frame_000.png`` ... one per step of 360/N degrees, and
   ``05_turntable.mp4`` when imageio-ffmpeg is available;
 - a line with the frame count and the mean time per frame, e.g.
-  ``24 frames 160x160, 70.3 ms per frame`` on llvmpipe.
+  ``24 frames 160x160, 36.3 ms per frame`` on llvmpipe (2 shared cores).
 """
 
 from __future__ import annotations
