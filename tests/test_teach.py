@@ -257,3 +257,30 @@ def test_preintegration_figure_table_and_errors(renderer, plt, tmp_path):
     assert float(m.group(1)) == pytest.approx(errors[False], rel=5e-3)
     assert float(m.group(2)) == pytest.approx(errors[True], rel=5e-3)
     assert errors[True] < errors[False] / 3, "pre-integration resolves the spike a step of 4 voxels misses"
+
+
+@pytest.mark.gl
+def test_image_order_figure_rmse_and_slice_polygons(renderer, plt, tmp_path):
+    from glvol.slicer import SliceRenderer, slice_polygons
+
+    scene = teach.scene_for("image-order", size=32)
+    result = teach.make(renderer, "image-order", scene, tmp_path / "io.png")
+    assert (tmp_path / "io.png").stat().st_size > 10_000
+    full = scene.with_render(termination=1.0)
+    with SliceRenderer(renderer) as slicer:
+        slices = slicer.render(full).astype(np.float64)
+        count = slicer.slice_count
+    rays = renderer.render(full).astype(np.float64)
+    error = float(np.sqrt(np.mean((rays - slices) ** 2)))
+    m = re.search(r"(\d+) slices; ray casting vs slicing RMSE (\S+), max \|diff\| (\S+)", result.lines()[0])
+    assert int(m.group(1)) == count
+    assert float(m.group(2)) == pytest.approx(error, rel=5e-3)
+    assert float(m.group(3)) == pytest.approx(np.abs(rays - slices).max(), rel=5e-3)
+    assert 0 < error < 0.01  # the same integral; only the sample positions differ (measured ~1e-4)
+    # the 3-D panel: planes perpendicular to f, inside the box, about the asked count
+    f = result.scene.camera.basis()[0]
+    depth = (result.coarse_triangles - np.asarray(scene.camera.eye)) @ f
+    assert np.ptp(depth, axis=1).max() < 1e-3
+    assert np.all(np.abs(result.coarse_triangles) <= 0.5 * np.asarray(scene.volume.extent) + 1e-3)
+    assert abs(result.coarse_count - teach.image_order.COARSE_SLICES) <= 1
+    assert result.coarse_count == slice_polygons(result.coarse)[1]

@@ -15,10 +15,10 @@ from typing import Any
 from ..errors import GlvolError
 from ..renderer import Renderer
 from ..scene import Scene
-from . import compositing, one_ray, opacity_correction, preintegration, ray_setup, skipping
+from . import compositing, image_order, one_ray, opacity_correction, preintegration, ray_setup, skipping
 from .common import SCENES, builtin_scene, save_figure, sized
 
-FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, compositing, opacity_correction, preintegration, skipping)}
+FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction, preintegration, skipping)}
 
 
 def figure(name: str) -> ModuleType:
