@@ -88,8 +88,7 @@ def _build_parser() -> argparse.ArgumentParser:
     teach.add_argument("--list", action="store_true", help="list the figures and the built-in scenes")
     teach.add_argument("--size", type=int, default=None, help="longer image side in pixels (default: the scene's)")
     teach.add_argument("--pixel", type=int, nargs=2, metavar=("X", "Y"), default=None,
-                       help="one-ray: the pixel (column, row from the top); default: a terminated ray that "
-                            "took and saved many samples")
+                       help="one-ray, isosurface: the pixel (column, row from the top); default: the figure's choice")
     teach.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     return parser
 
@@ -108,8 +107,9 @@ def _cmd_teach(args: argparse.Namespace) -> int:
     teach.common.check_output(args.output)
     options = {}
     if args.pixel is not None:
-        if module is not teach.one_ray:
-            raise GlvolError(f"glvol teach: --pixel belongs to figure one-ray, not {args.name}")
+        if not teach.takes_pixel(module):
+            raise GlvolError(f"glvol teach: --pixel belongs to figures {', '.join(teach.PIXEL_FIGURES)}, "
+                             f"not {args.name}")
         options["pixel"] = tuple(args.pixel)
     teach.common.pyplot()  # the plot extra, before any rendering
     scene = teach.scene_for(args.name, args.scene, args.size)

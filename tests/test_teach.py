@@ -151,7 +151,7 @@ def test_teach_list(capsys):
     (["teach", "nope", "-o", "x.png"], "no figure 'nope'"),
     (["teach", "one-ray", "-o", "x.jpg"], "written as .png"),
     (["teach", "one-ray"], "expected NAME"),
-    (["teach", "compositing", "--pixel", "1", "1", "-o", "x.png"], "--pixel belongs to figure one-ray"),
+    (["teach", "compositing", "--pixel", "1", "1", "-o", "x.png"], "--pixel belongs to figures one-ray, isosurface"),
     (["teach", "one-ray", "nothere.toml", "-o", "x.png"], "nothere.toml"),
 ])
 def test_teach_bad_input_is_one_line(capsys, tmp_path, monkeypatch, argv, message):
@@ -284,3 +284,34 @@ def test_image_order_figure_rmse_and_slice_polygons(renderer, plt, tmp_path):
     assert np.all(np.abs(result.coarse_triangles) <= 0.5 * np.asarray(scene.volume.extent) + 1e-3)
     assert abs(result.coarse_count - teach.image_order.COARSE_SLICES) <= 1
     assert result.coarse_count == slice_polygons(result.coarse)[1]
+
+
+@pytest.mark.gl
+def test_isosurface_figure_refinement_and_depth_errors(renderer, plt, tmp_path):
+    scene = teach.scene_for("isosurface", size=32)
+    result = teach.make(renderer, "isosurface", scene, tmp_path / "iso.png")
+    assert (tmp_path / "iso.png").stat().st_size > 10_000
+    voxel = min(scene.volume.spacing)
+    exact = glvol.reference.render_outputs(scene).depth.astype(np.float64)
+    shown = {int(m.group(1)): (float(m.group(2)), float(m.group(3))) for m in
+             (re.match(r"refine (\d+): depth error mean (\S+), max (\S+) voxels", line) for line in result.lines())
+             if m}
+    assert set(shown) == set(teach.isosurface.REFINES)
+    for k, (mean, worst) in shown.items():
+        depth = renderer.render_outputs(scene.with_render(refine=k), depth=True).depth.astype(np.float64)
+        both = np.isfinite(depth) & np.isfinite(exact)
+        error = np.abs(depth[both] - exact[both]) / voxel
+        assert mean == pytest.approx(error.mean(), rel=5e-3) and worst == pytest.approx(error.max(), rel=5e-3)
+        # bisection halves a bracket one step long: at most step / 2^(k+1), plus float32 depth
+        assert worst <= scene.render.step / 2 ** (k + 1) + TOLERANCE["depth"] / voxel
+    # the traced ray: the bracket holds the hit, bisection and secant converge, and the GPU's
+    # depth at that pixel is the reference's bisection estimate after `refine` steps
+    r = result.ray
+    a, b = r.bracket
+    assert a <= r.exact <= b
+    est = r.estimates["bisection"]
+    assert np.all(np.abs(est - r.exact) <= (b - a) / 2.0 ** (np.arange(len(est)) + 1) + 1e-9)
+    assert abs(r.estimates["secant"][-1] - r.exact) < 1e-6 * voxel
+    px, py = r.pixel
+    for k in teach.isosurface.REFINES:
+        assert result.depths[k][py, px] == pytest.approx(est[k], abs=TOLERANCE["depth"])

@@ -15,10 +15,17 @@ from typing import Any
 from ..errors import GlvolError
 from ..renderer import Renderer
 from ..scene import Scene
-from . import compositing, image_order, one_ray, opacity_correction, preintegration, ray_setup, skipping
+from . import compositing, image_order, isosurface, one_ray, opacity_correction, preintegration, ray_setup, skipping
 from .common import SCENES, builtin_scene, save_figure, sized
 
-FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction, preintegration, skipping)}
+FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction, isosurface, preintegration, skipping)}
+
+
+def takes_pixel(module: ModuleType) -> bool:
+    """Whether the figure's ``compute`` takes a ``pixel`` (the ``--pixel`` flag)."""
+    import inspect
+
+    return "pixel" in inspect.signature(module.compute).parameters
 
 
 def figure(name: str) -> ModuleType:
@@ -51,5 +58,7 @@ def make(renderer: Renderer, name: str, scene: Scene, output: Path | None = None
         save_figure(module.draw(result), Path(output))
     return result
 
+
+PIXEL_FIGURES = tuple(name for name, module in FIGURES.items() if takes_pixel(module))
 
 __all__ = ["FIGURES", "SCENES", "builtin_scene", "describe", "figure", "make", "scene_for"]

@@ -74,6 +74,26 @@ azimuth = 20.0
 elevation = 15.0
 zoom = 1.8
 """,
+    "marschner-lobb": """
+# the Marschner-Lobb test signal, iso 0.5, at a coarse step where refinement matters
+[volume]
+synthetic = "marschner_lobb"
+size = 41
+[render]
+mode = "iso"
+width = 256
+height = 256
+step = 2.0
+refine = 4
+[[iso]]
+value = 0.5
+color = [0.9, 0.8, 0.6]
+[camera]
+view = "anterior"
+azimuth = 30.0
+elevation = 35.0
+zoom = 1.2
+""",
     "sparse": """
 [volume]
 synthetic = "scattered"
