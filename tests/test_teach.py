@@ -315,3 +315,23 @@ def test_isosurface_figure_refinement_and_depth_errors(renderer, plt, tmp_path):
     px, py = r.pixel
     for k in teach.isosurface.REFINES:
         assert result.depths[k][py, px] == pytest.approx(est[k], abs=TOLERANCE["depth"])
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name", list(teach.FIGURES))
+def test_every_figure_runs_on_a_scene_file(renderer, plt, tmp_path, capsys, name):
+    """`glvol teach NAME FILE`: the figure's default scene saved as a file, read back, drawn small."""
+    path = teach.builtin_scene(teach.FIGURES[name].DEFAULT_SCENE).save(tmp_path / "scene.toml")
+    out = tmp_path / "fig.png"
+    assert cli.main(["teach", name, str(path), "--size", "16", "-o", str(out)]) == 0
+    assert out.stat().st_size > 10_000 and f"wrote {out}" in capsys.readouterr().out
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name, scene", [("compositing", "marschner-lobb"), ("isosurface", "blobs")])
+def test_a_figure_refuses_a_scene_of_the_wrong_mode(renderer, capsys, tmp_path, name, scene):
+    out = tmp_path / "fig.png"
+    assert cli.main(["teach", name, scene, "--size", "8", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "needs [render] mode" in err
+    assert not out.exists()

@@ -18,7 +18,9 @@ from ..scene import Scene
 from . import compositing, image_order, isosurface, one_ray, opacity_correction, preintegration, ray_setup, skipping
 from .common import SCENES, builtin_scene, save_figure, sized
 
-FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction, isosurface, preintegration, skipping)}
+# in the lecture's order
+FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction,
+                                                      isosurface, preintegration, skipping)}
 
 
 def takes_pixel(module: ModuleType) -> bool:

@@ -191,7 +191,8 @@ def draw(result: Isosurface) -> Any:
     if np.isfinite(r.entry):
         t = np.linspace(r.entry, r.exit, 1500)
         along.plot(t, field_at(t), color="0.6", lw=1, label="field (reference reconstruction)")
-    along.plot(r.t, r.v, ".", color="k", markersize=4, label=f"the iso mode's samples (step {result.scene.render.step:g})")
+    along.plot(r.t, r.v, ".", color="k", markersize=4,
+               label=f"the iso mode's samples (step {result.scene.render.step:g})")
     for value in {i.value for i in result.scene.isos}:
         along.axhline(value, color="tab:orange", ls="--", lw=1)
     if r.bracket is not None:

@@ -166,7 +166,8 @@ def draw(result: RaySetup) -> Any:
     spread = result.direction - view
     scale = max(float(np.abs(np.where(covered, spread, 0.0)).max()), 1e-12)
     c.imshow(np.where(covered, np.clip(0.5 + 0.5 * spread / scale, 0, 1), 0.0), interpolation="nearest")
-    c.set_title(f"ray direction d (lib/camera.glsl camera_ray):\ncolour = ½ + ½ (d − d_centre) / {scale:.3f}, world x y z")
+    c.set_title("ray direction d (lib/camera.glsl camera_ray):\n"
+                f"colour = ½ + ½ (d − d_centre) / {scale:.3f}, world x y z")
     faces = result.exit_face.astype(float)
     palette = ListedColormap(["black", "#d62728", "#ff9896", "#2ca02c", "#98df8a", "#1f77b4", "#aec7e8"])
     im = d.imshow(faces, cmap=palette, norm=BoundaryNorm(np.arange(-1.5, 6.5), palette.N), interpolation="nearest")
@@ -185,7 +186,8 @@ def draw(result: RaySetup) -> Any:
     length = np.where(result.ref_hit, result.ref_length, np.nan)
     im = f.imshow(length, cmap="viridis", interpolation="nearest")
     fig.colorbar(im, ax=f, label="exit − entry (world units)")
-    f.set_title(f"ray length in the box (numpy slab test);\nthe march takes length / {result.scene.world_step:g} pieces")
+    f.set_title("ray length in the box (numpy slab test);\n"
+                f"the march takes length / {result.scene.world_step:g} pieces")
     for ax in axes.flat:
         ax.set_xlabel("x (pixels)")
         ax.set_ylabel("y (pixels)")
