@@ -99,7 +99,7 @@ def _cmd_teach(args: argparse.Namespace) -> int:
 
     if args.list:
         print(teach.describe())
-        print("built-in scenes: " + ", ".join(teach.SCENES))
+        print("built-in scenes: " + ", ".join(teach.builtin_names()))
         return 0
     if args.name is None or args.output is None:
         raise GlvolError("glvol teach: expected NAME [SCENE] -o FIGURE.png (or --list)")

@@ -335,3 +335,23 @@ def test_a_figure_refuses_a_scene_of_the_wrong_mode(renderer, capsys, tmp_path, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "needs [render] mode" in err
     assert not out.exists()
+
+
+@pytest.mark.gl
+def test_adaptive_figure_finds_every_ray_the_reference_sees(renderer, plt, tmp_path):
+    scene = teach.scene_for("adaptive", size=32)
+    result = teach.make(renderer, "adaptive", scene, tmp_path / "ad.png")
+    assert (tmp_path / "ad.png").stat().st_size > 10_000
+    truth = glvol.reference.render_outputs(scene, step=teach.adaptive.FINE_STEP).depth
+    seen = np.isfinite(truth)
+    assert seen.sum() > 100
+    found = {}
+    for adaptive in (False, True):
+        depth = renderer.render_outputs(scene.with_render(adaptive=adaptive), depth=True).depth
+        found[adaptive] = 100 * np.isfinite(depth)[seen].mean()
+        assert not np.any(np.isfinite(depth) & ~seen)
+    m = re.search(r"fixed (\S+) %, adaptive (\S+) % \(depth error max (\S+) voxels", result.lines()[1])
+    assert float(m.group(1)) == pytest.approx(found[False], abs=0.05)
+    assert float(m.group(2)) == pytest.approx(found[True], abs=0.05) == 100.0
+    assert found[False] < 90  # base step 4 jumps over part of a sheet one voxel thick
+    assert float(m.group(3)) < 0.01  # docs/iso.md: depth within 0.01 voxel

@@ -15,12 +15,12 @@ from typing import Any
 from ..errors import GlvolError
 from ..renderer import Renderer
 from ..scene import Scene
-from . import compositing, image_order, isosurface, one_ray, opacity_correction, preintegration, ray_setup, skipping
-from .common import SCENES, builtin_scene, save_figure, sized
+from . import adaptive, compositing, image_order, isosurface, one_ray, opacity_correction, preintegration, ray_setup, skipping
+from .common import SCENES, builtin_names, builtin_scene, save_figure, sized
 
 # in the lecture's order
 FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction,
-                                                      isosurface, preintegration, skipping)}
+                                                      isosurface, adaptive, preintegration, skipping)}
 
 
 def takes_pixel(module: ModuleType) -> bool:
@@ -45,7 +45,7 @@ def scene_for(name: str, scene: Scene | str | Path | None = None, size: int | No
     """The figure's scene: ``scene`` (a Scene, a built-in name or a file), or its default built-in."""
     if scene is None:
         scene = figure(name).DEFAULT_SCENE
-    if isinstance(scene, str) and scene in SCENES:
+    if isinstance(scene, str) and scene in builtin_names():
         scene = builtin_scene(scene)
     elif not isinstance(scene, Scene):  # a scene file
         scene = Scene.load(scene)
@@ -63,4 +63,4 @@ def make(renderer: Renderer, name: str, scene: Scene, output: Path | None = None
 
 PIXEL_FIGURES = tuple(name for name, module in FIGURES.items() if takes_pixel(module))
 
-__all__ = ["FIGURES", "SCENES", "builtin_scene", "describe", "figure", "make", "scene_for"]
+__all__ = ["FIGURES", "SCENES", "builtin_names", "builtin_scene", "describe", "figure", "make", "scene_for"]

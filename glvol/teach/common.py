@@ -114,10 +114,51 @@ zoom = 1.3
 }
 
 
+SHEET_SIZE = 32
+
+
+def sheet_scene() -> Scene:
+    """A sheet one voxel thick (value 1 in slice z = 16 of a 32^3 zero volume), iso 0.5 at base step 4."""
+    data = np.zeros((SHEET_SIZE,) * 3, np.float32)
+    data[SHEET_SIZE // 2] = 1.0
+    doc = tomllib.loads("""
+[volume]
+synthetic = "sphere"
+size = 32
+[render]
+mode = "iso"
+width = 256
+height = 256
+step = 4.0
+refine = 8
+[[iso]]
+value = 0.5
+color = [1.0, 0.6, 0.3]
+[camera]
+view = "anterior"
+azimuth = 25.0
+elevation = 35.0
+""")
+    scene = scene_from_dict(doc)  # the sphere only frames the camera: the box is the same
+    from ..volume import Volume
+
+    return scene.replace(volume=Volume(data, name="thin sheet"), source=None)
+
+
+# built in code, not as a scene file (a volume no synthetic name makes)
+BUILT: dict[str, Any] = {"sheet": sheet_scene}
+
+
+def builtin_names() -> tuple[str, ...]:
+    return (*SCENES, *BUILT)
+
+
 def builtin_scene(name: str) -> Scene:
-    """One of :data:`SCENES`, read as a scene file is."""
+    """One of :data:`SCENES` (read as a scene file is) or :data:`BUILT`."""
+    if name in BUILT:
+        return BUILT[name]()
     if name not in SCENES:
-        raise GlvolError(f"teach: no built-in scene {name!r} (built-in: {', '.join(SCENES)})")
+        raise GlvolError(f"teach: no built-in scene {name!r} (built-in: {', '.join(builtin_names())})")
     return scene_from_dict(tomllib.loads(SCENES[name]))
 
 
