@@ -4,7 +4,7 @@ Each panel is the ``steps`` AOV of a GPU render (:meth:`Renderer.render_outputs`
 with ``skipping = none | proxy | hierarchy | segments``; the colour scale is
 shared.  The speed-up is measured: the median wall time of ``repeats``
 renders of each kind after one warm-up render (which builds the kind's
-structures), on this machine, against ``none``.  Skipping is exact: the
+structures), in interleaved rounds, on this machine, against ``none``.  Skipping is exact: the
 images are compared with ``none`` too.
 """
 
@@ -61,15 +61,16 @@ def compute(renderer: Renderer, scene: Scene, repeats: int = REPEATS) -> Skippin
     if repeats < 1:
         raise SceneError(f"teach {NAME}: repeats: expected >= 1, got {repeats}")
     result = Skipping(scene, repeats)
-    for kind in KINDS:
-        variant = scene.with_render(skipping=kind)
-        result.outputs[kind] = renderer.render_outputs(variant, aov=("steps",))  # warm-up: builds structures
-        times = []
-        for _ in range(repeats):
+    variants = {kind: scene.with_render(skipping=kind) for kind in KINDS}
+    for kind, variant in variants.items():  # also the warm-up: compiles, builds the structures
+        result.outputs[kind] = renderer.render_outputs(variant, aov=("steps",))
+    times: dict[str, list[float]] = {kind: [] for kind in KINDS}
+    for _ in range(repeats):  # interleaved rounds: a load change on the machine hits every kind alike
+        for kind, variant in variants.items():
             start = time.perf_counter()
             renderer.render(variant)
-            times.append(time.perf_counter() - start)
-        result.ms[kind] = 1000.0 * float(np.median(times))
+            times[kind].append(time.perf_counter() - start)
+    result.ms = {kind: 1000.0 * float(np.median(t)) for kind, t in times.items()}
     return result
 
 
