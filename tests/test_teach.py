@@ -11,6 +11,7 @@ import pytest
 
 import glvol
 from glvol import cli, teach
+from glvol.reference import trace
 from glvol.reference.trace import back_to_front, composited_pieces, trace_ray
 from glvol.transfer import TransferFunction
 
@@ -61,12 +62,17 @@ def test_trace_refuses_other_modes_and_pixels_outside():
         trace_ray(blob_scene(size=8, image=8), 8, 0)
 
 
-def test_back_to_front_of_the_recorded_pieces_is_the_reference_image():
+def test_back_to_front_of_the_recorded_pieces_is_the_reference_image(monkeypatch):
     scene = _opaque_scene(termination=1.0)
-    pieces = composited_pieces(scene, block=100)  # several blocks
     ref = glvol.reference.render(scene)
+    pieces = composited_pieces(scene)
     np.testing.assert_allclose(pieces.front_to_back.reshape(ref.shape), ref, atol=TRACE_VS_REFERENCE)
     assert np.abs(back_to_front(pieces) - pieces.front_to_back).max() < 1e-12  # float64 rounding
+    # in blocks (a small budget: many blocks), the same numbers
+    monkeypatch.setattr(trace, "PIECES_BLOCK_BYTES", 100 * 32 * 60)
+    f2b, b2f = trace.both_orders(scene)
+    np.testing.assert_array_equal(f2b, pieces.front_to_back)
+    np.testing.assert_array_equal(b2f, back_to_front(pieces))
 
 
 # --------------------------------------------------------------------------- figures (GL)

@@ -107,7 +107,7 @@ def trace_ray(scene: Scene, px: int, py: int, *, step: float | None = None) -> R
 
 @dataclass(frozen=True)
 class CompositedPieces:
-    """Every ray's pieces as composited (mode dvr): ``alpha`` (rays, n) and premultiplied ``emitted``
+    """Some rays' pieces as composited (mode dvr): ``alpha`` (rays, n) and premultiplied ``emitted``
     (rays, n, 3), the piece's own ``alpha_i c_i`` (0 past a ray's last piece), front first;
     ``front_to_back`` the reference's own accumulated RGBA per ray (rays, 4), before the background."""
 
@@ -116,33 +116,25 @@ class CompositedPieces:
     front_to_back: np.ndarray
 
 
-def composited_pieces(scene: Scene, *, block: int = 4096) -> CompositedPieces:
-    """The pieces of every pixel's ray, recorded from the reference's march (``chunk = 1``), ``block`` rays at a time.
+PIECES_BLOCK_BYTES = 1 << 27  # what one block of recorded pieces may hold (128 MiB)
+
+
+def composited_pieces(scene: Scene, rows: slice | None = None) -> CompositedPieces:
+    """The pieces of the rays ``rows`` (all pixels, row-major; default all), recorded from the
+    reference's march (``chunk = 1``).
 
     Each piece's opacity is ``1 - T_after / T_before`` and its premultiplied
     colour ``(C_after - C_before) / T_before``, read from the mode's state.
     """
-    settings = scene.render
-    if settings.mode != "dvr":
-        raise UnsupportedError(f"trace: pieces are recorded in mode dvr only, the scene has mode {settings.mode!r}")
-    check_reference_supported(scene, features_for(scene))
+    rays, sample = _dvr_rays(scene)
+    part = _subset(rays, slice(0, rays.count) if rows is None else rows)
+    n = _max_pieces(part)
+    alpha = np.zeros((part.count, n))
+    emitted = np.zeros((part.count, n, 3))
     mode = MODULES["dvr"]
-    rays = camera_rays(scene, scene.world_step)
-    count = rays.count
-    pieces = np.where(rays.hit, rays.n_last - rays.n_first + 1, 0)
-    n = int(pieces.max(initial=0)) + 1  # march's last step looks one piece past the range
-    alpha = np.zeros((count, n))
-    emitted = np.zeros((count, n, 3))
-    f2b = np.zeros((count, 4))
-    sample = volume_sampler(scene)
-    for start in range(0, count, block):
-        rows = slice(start, min(count, start + block))
-        part = _subset(rays, rows)
-        state = mode.mode_begin(scene, part, sample)
-        recorder = _PieceRecorder(state, alpha[rows], emitted[rows])
-        march(part, mode, state, sample, 1, recorder)
-        f2b[rows] = mode.mode_end(state)[0]
-    return CompositedPieces(alpha, emitted, f2b)
+    state = mode.mode_begin(scene, part, sample)
+    march(part, mode, state, sample, 1, _PieceRecorder(state, alpha, emitted))
+    return CompositedPieces(alpha, emitted, mode.mode_end(state)[0])
 
 
 def back_to_front(pieces: CompositedPieces) -> np.ndarray:
@@ -154,6 +146,36 @@ def back_to_front(pieces: CompositedPieces) -> np.ndarray:
         color = pieces.emitted[:, i] + (1.0 - a)[:, None] * color
         opacity = a + (1.0 - a) * opacity
     return np.concatenate([color, opacity[:, None]], axis=1)
+
+
+def both_orders(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Every pixel's ray composited front to back (the reference's own sum) and back to front
+    (:func:`back_to_front` of its recorded pieces): two (rays, 4) arrays, before the background.
+
+    Rays are recorded in blocks of at most :data:`PIECES_BLOCK_BYTES`, so the
+    memory does not grow with the image.
+    """
+    rays, _ = _dvr_rays(scene)
+    per_ray = 32 * _max_pieces(rays)  # alpha and emitted, float64
+    block = max(1, min(rays.count, PIECES_BLOCK_BYTES // per_ray))
+    f2b, b2f = np.zeros((rays.count, 4)), np.zeros((rays.count, 4))
+    for start in range(0, rays.count, block):
+        rows = slice(start, min(rays.count, start + block))
+        pieces = composited_pieces(scene, rows)
+        f2b[rows], b2f[rows] = pieces.front_to_back, back_to_front(pieces)
+    return f2b, b2f
+
+
+def _dvr_rays(scene: Scene) -> tuple[Rays, Any]:
+    if scene.render.mode != "dvr":
+        raise UnsupportedError(f"trace: pieces are recorded in mode dvr only, the scene has mode {scene.render.mode!r}")
+    check_reference_supported(scene, features_for(scene))
+    return camera_rays(scene, scene.world_step), volume_sampler(scene)
+
+
+def _max_pieces(rays: Rays) -> int:
+    pieces = np.where(rays.hit, rays.n_last - rays.n_first + 1, 0)
+    return int(pieces.max(initial=0)) + 1  # march's last step looks one piece past the range
 
 
 class _PieceRecorder:

@@ -1,8 +1,8 @@
 """Figure "compositing": front to back vs back to front, and what early termination saves.
 
 The pieces of every ray are recorded from the reference integrator's march
-(:func:`glvol.reference.trace.composited_pieces`) and composited back to
-front (:func:`~glvol.reference.trace.back_to_front`); the GPU renders the
+and composited back to front (:func:`glvol.reference.trace.both_orders`,
+block by block); the GPU renders the
 same scene front to back.  The ``steps`` AOV of two GPU renders (termination
 off, and on) gives the samples each pixel evaluates and the saving.
 """
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SceneError
-from ..reference.trace import back_to_front, composited_pieces
+from ..reference.trace import both_orders
 from ..renderer import Renderer, RenderOutput
 from ..scene import Scene
 from .common import display, pyplot
@@ -81,10 +81,9 @@ def compute(renderer: Renderer, scene: Scene) -> Compositing:
     full = scene.with_render(termination=1.0)
     gpu = renderer.render_outputs(full, aov=("steps",))
     early = renderer.render_outputs(full.with_render(termination=termination), aov=("steps",))
-    pieces = composited_pieces(full)
+    f2b, b2f = both_orders(full)
     shape = (settings.height, settings.width, 4)
-    return Compositing(full, termination, gpu, early, pieces.front_to_back.reshape(shape),
-                       back_to_front(pieces).reshape(shape))
+    return Compositing(full, termination, gpu, early, f2b.reshape(shape), b2f.reshape(shape))
 
 
 def draw(result: Compositing) -> Any:
