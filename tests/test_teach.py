@@ -361,3 +361,13 @@ def test_adaptive_figure_finds_every_ray_the_reference_sees(renderer, plt, tmp_p
     assert float(m.group(2)) == pytest.approx(found[True], abs=0.05) == 100.0
     assert found[False] < 90  # base step 4 jumps over part of a sheet one voxel thick
     assert float(m.group(3)) < 0.01  # docs/iso.md: depth within 0.01 voxel
+
+
+@pytest.mark.gl
+def test_image_order_leaves_out_what_the_slicer_cannot_do(renderer, plt):
+    scene = _opaque_scene(shading=True).replace(clips=(glvol.scene.ClipPlane((1.0, 0.0, 0.0), 0.0),))
+    result = teach.image_order.compute(renderer, scene)
+    assert result.lines()[-1] == "left out of both images (the slicer has none of them): shading, [[clip]]"
+    plain = _opaque_scene(shading=False, termination=1.0)
+    np.testing.assert_array_equal(result.raycast, renderer.render(plain))
+    assert result.rmse < 0.01

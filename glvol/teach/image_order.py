@@ -36,6 +36,7 @@ class ImageOrder:
     coarse: Scene                  # the scene at the coarse step
     coarse_triangles: np.ndarray   # (n, 3, 3) world units, back to front
     coarse_count: int
+    left_out: tuple[str, ...] = ()  # the scene's features neither image uses (the slicer has none of them)
 
     @property
     def rmse(self) -> float:
@@ -49,7 +50,9 @@ class ImageOrder:
     def lines(self) -> list[str]:
         return [f"step {self.scene.render.step:g} voxels: {self.slice_count} slices; ray casting vs slicing "
                 f"RMSE {self.rmse:.3g}, max |diff| {float(self.difference.max()):.3g}",
-                f"3-D panel: {self.coarse_count} slices at step {self.coarse.render.step:.3g} voxels"]
+                f"3-D panel: {self.coarse_count} slices at step {self.coarse.render.step:.3g} voxels",
+                *([f"left out of both images (the slicer has none of them): {', '.join(self.left_out)}"]
+                  if self.left_out else [])]
 
 
 def compute(renderer: Renderer, scene: Scene, coarse_slices: int = COARSE_SLICES) -> ImageOrder:
@@ -57,8 +60,16 @@ def compute(renderer: Renderer, scene: Scene, coarse_slices: int = COARSE_SLICES
         raise SceneError(f"teach {NAME}: needs [render] mode = \"dvr\", the scene has {scene.render.mode!r}")
     if coarse_slices < 1:
         raise SceneError(f"teach {NAME}: coarse_slices: expected >= 1, got {coarse_slices}")
-    # the slicer composites every slice: compare with the ray caster without early termination
-    scene = scene.with_render(termination=1.0, jitter=False)
+    # what the slicer does not do is left out of both (it composites every slice, classifies
+    # each sample once, unshaded, and knows no clip planes or meshes)
+    left_out = [name for name, on in (
+        ("shading", scene.render.shading), ("shadows", scene.render.shadows),
+        ("occlusion", scene.render.occlusion), ("preintegrated", scene.render.preintegrated),
+        ("[[clip]]", bool(scene.clips)), ("[crop]", scene.crop is not None), ("[[mesh]]", bool(scene.meshes)),
+    ) if on]
+    scene = scene.with_render(termination=1.0, jitter=False, shading=False, shadows=False, occlusion=False,
+                              preintegrated=False)
+    scene = scene.replace(clips=(), crop=None, meshes=())
     with SliceRenderer(renderer) as slicer:
         slices = slicer.render(scene)
         count = slicer.slice_count
@@ -70,7 +81,7 @@ def compute(renderer: Renderer, scene: Scene, coarse_slices: int = COARSE_SLICES
     coarse = scene.with_render(step=depth_range / coarse_slices / float(min(scene.volume.spacing)))
     vertices, coarse_count = slice_polygons(coarse)
     return ImageOrder(scene, raycast, slices, count, coarse, vertices.reshape(-1, 3, 3).astype(np.float64),
-                      coarse_count)
+                      coarse_count, tuple(left_out))
 
 
 def draw(result: ImageOrder) -> Any:
@@ -123,5 +134,6 @@ def draw(result: ImageOrder) -> Any:
     bar = fig.colorbar(cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax3, shrink=0.7, pad=0.1)
     bar.set_label("distance from the eye along f (world units)")
     ax3.set_title(f"the slice polygons for {result.coarse_count} slices\n(perpendicular to f, cut by the box)")
-    fig.suptitle("Image order vs object order: the same emission-absorption integral, two loops")
+    note = f" (left out of both: {', '.join(result.left_out)})" if result.left_out else ""
+    fig.suptitle("Image order vs object order: the same emission-absorption integral, two loops" + note)
     return fig
