@@ -35,6 +35,7 @@ class Preintegration:
     pre: np.ndarray             # GPU, pre-integrated
     exact: np.ndarray           # reference at EXACT_STEP
     exact_step: float
+    left_out: tuple[str, ...] = ()  # the scene's features pre-integration does not combine with
 
     @property
     def post_error(self) -> float:
@@ -51,13 +52,19 @@ class Preintegration:
             f"{self.scene.render.step:g} voxels",
             f"RMSE over RGBA against the reference at step {self.exact_step:g}: post-classified "
             f"{self.post_error:.3g}, pre-integrated {self.pre_error:.3g}",
+            *([f"left out of all three images (pre-integration does not combine with them): "
+               f"{', '.join(self.left_out)}"] if self.left_out else []),
         ]
 
 
 def compute(renderer: Renderer, scene: Scene, exact_step: float = EXACT_STEP) -> Preintegration:
     if scene.render.mode != "dvr":
         raise SceneError(f"teach {NAME}: needs [render] mode = \"dvr\", the scene has {scene.render.mode!r}")
-    scene = scene.with_render(jitter=False, preintegrated=False)
+    r = scene.render
+    # pre-integration does not combine with these (glvol.support): left out of all three images
+    left_out = tuple(name for name, on in (("shading", r.shading), ("shadows", r.shadows),
+                                           ("occlusion", r.occlusion)) if on)
+    scene = scene.with_render(jitter=False, preintegrated=False, shading=False, shadows=False, occlusion=False)
     settings = scene.render
     n = preintegration.resolution_for(settings.tf_resolution)
     ratio = scene.world_step / scene.reference_length if settings.opacity_correction else 1.0
@@ -66,7 +73,7 @@ def compute(renderer: Renderer, scene: Scene, exact_step: float = EXACT_STEP) ->
     pre = renderer.render(scene.with_render(preintegrated=True))
     exact = reference.render(scene, step=exact_step)
     return Preintegration(scene, table, preintegration.table_values(scene.transfer, n), post, pre, exact,
-                          exact_step)
+                          exact_step, left_out)
 
 
 def draw(result: Preintegration) -> Any:
@@ -95,5 +102,6 @@ def draw(result: Preintegration) -> Any:
     axes[2].set_xlabel(f"RMSE {result.post_error:.3g}", fontsize=12)
     axes[3].set_xlabel(f"RMSE {result.pre_error:.3g}", fontsize=12)
     axes[4].set_xlabel("the exact image (GPU renders' error against it)")
-    fig.suptitle("Pre-integration: a piece's colour and opacity looked up by its front and back values")
+    note = f" (left out: {', '.join(result.left_out)})" if result.left_out else ""
+    fig.suptitle("Pre-integration: a piece's colour and opacity looked up by its front and back values" + note)
     return fig
