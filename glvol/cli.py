@@ -12,6 +12,7 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -70,6 +71,9 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for smoke tests")
     sub.add_parser("presets", help="list the transfer-function presets and the data each suits")
 
+    _add_render_many(sub)
+    _add_teach(sub)
+
     animate = sub.add_parser("animate", help="render a turntable or the scene's [[keyframe]]s to a video or frames")
     animate.add_argument("scene", type=Path)
     which = animate.add_mutually_exclusive_group(required=True)
@@ -81,6 +85,42 @@ def _build_parser() -> argparse.ArgumentParser:
     animate.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     animate.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
                          help="draw a TF colour bar / a scale bar onto every frame (repeatable)")
+    animate.add_argument("--workers", type=int, default=None,
+                         help="render the frames on N local worker processes (Dask; the farm extra)")
+    animate.add_argument("--scheduler", default=None, metavar="ADDR",
+                         help="render the frames on an existing Dask cluster (tcp://HOST:PORT)")
+    animate.add_argument("--resume", action="store_true",
+                         help="numbered frames on workers: skip frames already complete")
+    return parser
+
+
+def _add_render_many(sub: Any) -> None:
+    many = sub.add_parser("render-many", help="render many scene files on a Dask cluster (frame farm)")
+    many.add_argument("scenes", type=Path, nargs="+", help="scene files (TOML); output name = scene stem")
+    many.add_argument("--out", type=Path, required=True, help="output folder (made if its parent exists)")
+    many.add_argument("--workers", type=int, default=None,
+                      help="local worker processes, one thread each (default 1)")
+    many.add_argument("--scheduler", default=None, metavar="ADDR",
+                      help="use an existing Dask scheduler (tcp://HOST:PORT) instead of local workers")
+    many.add_argument("--resume", action="store_true", help="skip frames whose output is already complete")
+    many.add_argument("--format", default="png", choices=("png", "exr"), help="output format (default png)")
+    many.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
+
+
+def _cmd_render_many(args: argparse.Namespace) -> int:
+    from . import farm
+
+    outputs = farm.outputs_for(args.scenes, args.out, args.format)
+    if not args.out.is_dir():
+        if not args.out.parent.is_dir():
+            raise GlvolError(f"--out {args.out}: folder {args.out.parent} does not exist")
+        args.out.mkdir(exist_ok=True)
+    farm.render_files(args.scenes, outputs, workers=args.workers, scheduler=args.scheduler,
+                      resume=args.resume, backend=args.backend)
+    return 0
+
+
+def _add_teach(sub: Any) -> None:
     teach = sub.add_parser("teach", help="a teaching figure from the real pipeline (matplotlib, the plot extra)")
     teach.add_argument("name", nargs="?", help="which figure (--list shows them)")
     teach.add_argument("scene", nargs="?", help="scene file (TOML) or a built-in scene name; default: the figure's")
@@ -90,7 +130,6 @@ def _build_parser() -> argparse.ArgumentParser:
     teach.add_argument("--pixel", type=int, nargs=2, metavar=("X", "Y"), default=None,
                        help="one-ray, isosurface: the pixel (column, row from the top); default: the figure's choice")
     teach.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
-    return parser
 
 
 def _cmd_teach(args: argparse.Namespace) -> int:
@@ -132,8 +171,44 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     if count < 1:
         raise GlvolError(f"glvol animate: expected N >= 1 frames, got {count}")
     scenes = animate.turntable(scene, count) if args.turntable is not None else animate.keyframe_scenes(scene, count)
+    if args.workers is not None or args.scheduler is not None:
+        return _animate_on_workers(args, scenes)
+    if args.resume:
+        raise GlvolError("glvol animate: --resume needs --workers or --scheduler")
     with Renderer(args.backend) as renderer:
         frames = animate.render_animation(scenes, renderer)
+        if args.overlay:
+            from . import overlay
+
+            frames = (overlay.draw(f, s, args.overlay) for f, s in zip(frames, scenes, strict=True))
+        animate.write_frames(args.output, frames, fps=args.fps)
+    return 0
+
+
+def _animate_on_workers(args: argparse.Namespace, scenes: list) -> int:
+    """The frames on a Dask cluster (glvol.farm): numbered PNGs straight to their files;
+    a video (or overlays) through EXR frames in a temporary folder beside the output."""
+    import tempfile
+
+    from . import animate, farm, io
+
+    if args.workers is not None and args.scheduler is not None:
+        raise GlvolError("glvol animate: give --workers or --scheduler, not both")
+    if args.workers is not None and args.workers < 1:
+        raise GlvolError(f"--workers: expected N >= 1, got {args.workers}")
+    numbered = animate.is_numbered(args.output)
+    if args.resume and (not numbered or args.overlay):
+        raise GlvolError("glvol animate: --resume is for numbered frames without overlays (frames/%04d.png)")
+    cluster = dict(workers=args.workers, scheduler=args.scheduler, backend=args.backend)
+    if numbered and not args.overlay:
+        outputs = [args.output.with_name(args.output.name % i) for i in range(len(scenes))]
+        farm.render_scenes(scenes, outputs, resume=args.resume, **cluster)
+        return 0
+    folder = args.output.parent if str(args.output.parent) else Path(".")
+    with tempfile.TemporaryDirectory(prefix=".glvol-frames-", dir=folder) as tmp:
+        outputs = [Path(tmp) / f"{i:06d}.exr" for i in range(len(scenes))]
+        farm.render_scenes(scenes, outputs, **cluster)
+        frames = (io.read_image(p) for p in outputs)
         if args.overlay:
             from . import overlay
 
@@ -313,7 +388,8 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         command = {"render": _cmd_render, "view": _cmd_view, "tune": _cmd_tune, "bench": _cmd_bench,
-                   "presets": _cmd_presets, "animate": _cmd_animate, "teach": _cmd_teach}[args.command]
+                   "presets": _cmd_presets, "animate": _cmd_animate, "render-many": _cmd_render_many,
+                   "teach": _cmd_teach}[args.command]
         code = command(args)
         notes.flush_to_stderr()
         return code

@@ -53,6 +53,7 @@ LIGHT_OUT_IMAGE_UNIT = 0  # shadow_volume.comp writes the light volume here
 TF_IMAGE_UNIT = 1  # the TF table (imageLoad is cheaper than texelFetch on llvmpipe)
 PREINT_IMAGE_UNIT = 2  # the pre-integration table
 HIERARCHY_IMAGE_UNIT = 3  # the skipping pyramid
+HIERARCHY_BOUND_IMAGE_UNIT = 4  # its per-node value bounds (mip, minip: skipping.value_pyramid)
 
 # --- storage buffers of segments.frag
 SEGMENT_HEADS_BUFFER = 0
@@ -66,6 +67,8 @@ MAX_PYRAMID_LEVELS = 16  # u_level_offset[] entries
 EFFECT_SHADOWS = 1  # bits of u_effects (uber program)
 EFFECT_OCCLUSION = 2
 LIGHT_VOLUME_GROUP = 4  # shadow_volume.comp work-group side
+OCCLUSION_RAYS = 6  # ambient occlusion: rays along the six axis directions
+OCCLUSION_PIECES = 4  # ambient occlusion: pieces per ray within the radius
 
 GLSL_CONSTANTS: dict[str, int | float] = {
     name: value for name, value in dict(globals()).items()

@@ -96,28 +96,51 @@ def _reduce_axis(arr: np.ndarray, axis: int, brick: int, fn: np.ufunc, apron: in
     return core
 
 
-def brick_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, apron: int = 1) -> BrickRanges:
+def _slab_ranges(texels: np.ndarray, brick: int, apron: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per z-layer of bricks, the min and max over its slices plus ``apron``
+    slices each side: two ``(nbz, ny, nx)`` arrays in the input's dtype.
+
+    One layer's slices at a time (a few MiB, cache-resident), each reduced
+    along z, the outermost axis: an elementwise pass over whole slices that
+    numpy vectorizes, instead of a reduce over 8-element rows of the full array.
+    """
+    nz = texels.shape[0]
+    nbz = -(-nz // brick)
+    lo = np.empty((nbz,) + texels.shape[1:], dtype=texels.dtype)
+    hi = np.empty_like(lo)
+    for bz in range(nbz):
+        slab = texels[max(0, bz * brick - apron) : min(nz, (bz + 1) * brick + apron)]
+        np.minimum.reduce(slab, axis=0, out=lo[bz])
+        np.maximum.reduce(slab, axis=0, out=hi[bz])
+    return lo, hi
+
+
+def brick_ranges(
+    texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, apron: int = 1, offset: float = 0.0
+) -> BrickRanges:
     """Min and max of every brick with its apron (vectorized, separable).
 
     Parameters
     ----------
     texels : (nz, ny, nx) array
-        The data as uploaded (``Volume.texture_data()``).
-    scale : float
-        Texel normalisation: the shader reads ``texels / scale`` (255 for
-        uint8, 65535 for 16-bit storage, 1 for float32).
+        The data as uploaded (``Volume.texture_data()``), or the data itself
+        with ``offset`` (see below).
+    scale, offset : float
+        The shader reads ``(texels - offset) / scale`` (``scale`` 255 for
+        uint8, 65535 for 16-bit storage, 1 for float32; ``offset`` -32768
+        for int16 data given as it is, 0 otherwise).
     apron : int
         Voxels beyond the brick that its reconstruction reads: 1 for
         nearest and trilinear, 2 for the cubic kernels.
     """
-    lo = texels
-    hi = texels
-    for axis in (2, 1, 0):  # x, y, z
+    lo, hi = _slab_ranges(np.ascontiguousarray(texels), brick, apron)
+    for axis in (1, 2):  # y, then x, on the 1/brick as large layers
         lo = _reduce_axis(lo, axis, brick, np.minimum, apron)
         hi = _reduce_axis(hi, axis, brick, np.maximum, apron)
     nz, ny, nx = texels.shape
     return BrickRanges(
-        lo=lo.astype(np.float64) / scale, hi=hi.astype(np.float64) / scale, brick=brick, size_xyz=(nx, ny, nz)
+        lo=(lo.astype(np.float64) - offset) / scale, hi=(hi.astype(np.float64) - offset) / scale,
+        brick=brick, size_xyz=(nx, ny, nz),
     )
 
 
@@ -148,10 +171,10 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
 
         return brick_ranges(cubic.texture_coefficients(volume), brick, 1.0, apron=2)
     if filter == "catmull-rom":
-        ranges = brick_ranges(volume.texture_data(), brick, storage.scale, apron=2)
+        ranges = brick_ranges(volume.data, brick, storage.scale, apron=2, offset=storage.offset)
         spread = CATMULL_ROM_OVERSHOOT * (ranges.hi - ranges.lo)
         return BrickRanges(lo=ranges.lo - spread, hi=ranges.hi + spread, brick=brick, size_xyz=ranges.size_xyz)
-    return brick_ranges(volume.texture_data(), brick, storage.scale)
+    return brick_ranges(volume.data, brick, storage.scale, offset=storage.offset)
 
 
 def table_entries(values: np.ndarray, tf_map: tuple[float, float], resolution: int) -> np.ndarray:
@@ -260,6 +283,65 @@ def pyramid(occupied: np.ndarray) -> Pyramid:
         anys.append(_halve(anys[-1], np.logical_or))
         alls.append(_halve(alls[-1], np.logical_and))
     return Pyramid(any=tuple(anys), all=tuple(alls), counts_xyz=(nbx, nby, nbz))
+
+
+# Modes whose hierarchy walk also skips by value (lib/hierarchy.glsl), and
+# the sign that turns "cannot lower the running minimum" into the MIP test.
+VALUE_SIGN = {"mip": 1.0, "minip": -1.0}
+# Relative slack on a node's bound for the float error of the shader's
+# reconstruction (a few float32 ulps of the largest value it blends).
+VALUE_SLACK = 2.0**-16
+# Filters whose sample of equal voxels is that value exactly (the texture
+# unit's filter: nearest, or a lerp a + t (b - a)); the others blend in
+# shader arithmetic (mix, cubic weights), where equal inputs may round.
+EXACT_TIE_FILTERS = ("nearest", "linear")
+# Bound of the padding nodes outside the box (no ray samples there).
+NO_VALUE = -3.0e38
+
+
+def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
+    """Per pyramid node, the signed value bounds of lib/hierarchy.glsl, packed like
+    :meth:`Pyramid.packed` (same levels, same x offsets) into (Z, Y, X, 2) float32.
+
+    A brick's signed bound is, for ``mip``, the largest value any sample in
+    it can take (its ``hi``, with the apron) raised by ``VALUE_SLACK``; for
+    ``minip`` minus the smallest (``-lo``, likewise).  Channel 0: the largest
+    bound of the bricks under the node; channel 1: the smallest (the walk
+    descends a full node only if some brick in it could be skipped).  A node
+    whose channel 0 is ``<=`` the ray's signed running extreme holds no
+    sample that could replace it: a tie does not replace (``mode_step``
+    takes strictly greater values), so the value and the depth of the first
+    maximum are those without skipping.  ``exact_ties``: a brick of equal
+    values gets no slack (its samples are that value exactly:
+    ``EXACT_TIE_FILTERS``), so a constant background ties and is skipped;
+    all-zero bricks never get any.  Padding nodes: ``NO_VALUE`` / ``-NO_VALUE``.
+    """
+    sign = VALUE_SIGN[mode]
+    lo, hi = (ranges.lo, ranges.hi) if sign > 0 else (-ranges.hi, -ranges.lo)
+    slack = VALUE_SLACK * np.maximum(np.abs(lo), np.abs(hi))  # 0 where all voxels are 0: samples are exactly 0
+    if exact_ties:
+        slack = np.where(hi > lo, slack, 0.0)
+    bound = (hi + slack).astype(np.float32)
+    bound = np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+    shape = tuple(_next_pow2(n) for n in bound.shape)
+    nz, ny, nx = bound.shape
+    largest = np.full(shape, NO_VALUE, dtype=np.float32)
+    smallest = np.full(shape, -NO_VALUE, dtype=np.float32)
+    largest[:nz, :ny, :nx] = bound
+    smallest[:nz, :ny, :nx] = bound
+    levels = [(largest, smallest)]
+    while max(levels[-1][0].shape) > 1:
+        levels.append((_halve(levels[-1][0], np.maximum), _halve(levels[-1][1], np.minimum)))
+    widths = [a.shape[2] for a, _ in levels]
+    out = np.zeros((shape[0], shape[1], sum(widths), 2), dtype=np.float32)
+    out[..., 0], out[..., 1] = NO_VALUE, -NO_VALUE
+    x0 = 0
+    for a, b in levels:
+        lz, ly, lx = a.shape
+        out[:lz, :ly, x0 : x0 + lx, 0] = a
+        out[:lz, :ly, x0 : x0 + lx, 1] = b
+        x0 += lx
+    return out
 
 
 def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:

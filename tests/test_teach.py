@@ -379,3 +379,15 @@ def test_preintegration_leaves_out_shading(renderer, plt):
     result = teach.preintegration.compute(renderer, scene)
     assert result.lines()[-1].endswith("pre-integration does not combine with them): shading")
     np.testing.assert_array_equal(result.pre, renderer.render(scene.with_render(shading=False, preintegrated=True)))
+
+
+@pytest.mark.gl
+def test_one_ray_and_compositing_follow_one_pass_of_a_multi_sample_scene(renderer):
+    """[render] samples = N averages N jittered passes; the figures trace single rays, so they
+    render one pass (pass 0, the trace's) and still match the reference."""
+    scene = _opaque_scene(termination=0.95, jitter=True, samples=4)
+    one = teach.one_ray.compute(renderer, scene, pixel=(12, 12))
+    assert one.scene.render.samples == 1
+    assert np.abs(one.gpu - one.trace.final).max() <= TOLERANCE["same_step"]
+    comp = teach.compositing.compute(renderer, scene)
+    assert comp.gpu_difference.max() <= TOLERANCE["same_step"]

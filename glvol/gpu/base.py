@@ -180,11 +180,12 @@ def texture3d(ctx: moderngl.Context, current: moderngl.Texture3D | None, size: t
     if current is not None and current.size == size and current.components == components \
             and current.dtype == dtype:
         if data is not None:
-            current.write(data.tobytes(), alignment=1)
+            current.write(np.ascontiguousarray(data), alignment=1)  # no bytes copy of a contiguous array
         return current
     if current is not None:
         current.release()
-    tex = ctx.texture3d(size, components, None if data is None else data.tobytes(), alignment=1, dtype=dtype)
+    tex = ctx.texture3d(size, components, None if data is None else np.ascontiguousarray(data), alignment=1,
+                        dtype=dtype)
     tex.repeat_x = tex.repeat_y = tex.repeat_z = False
     tex.filter = (filter, filter)
     return tex

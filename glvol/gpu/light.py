@@ -51,7 +51,7 @@ class LightVolume(Resource):
             return self.texture
         with gl_pass("light volume pass"):
             compute_features = Features(filter=features.filter, opacity_correction=features.opacity_correction,
-                                        clip_planes=len(planes), shadows=True)
+                                        clip_planes=len(planes), shadows=True, long_rays=features.long_rays)
             compiled = self._programs.compute(LIGHT_VOLUME_FILE, compute_features)
             size = tuple(scene.volume.size_xyz)
             self.texture = texture3d(self.ctx, self.texture, size, 1, None, "f4", moderngl.LINEAR)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import limits
 from ..errors import SceneError, UnsupportedError
 from ..features import features_for
 from ..scene import Scene
@@ -57,7 +58,10 @@ class RayTrace:
 
 
 def trace_ray(scene: Scene, px: int, py: int, *, step: float | None = None) -> RayTrace:
-    """Trace pixel ``(px, py)`` (column, row; row 0 at the top) of ``scene`` in mode dvr."""
+    """Trace pixel ``(px, py)`` (column, row; row 0 at the top) of ``scene`` in mode dvr.
+
+    With ``[render] samples`` > 1 (jittered passes averaged) this is pass 0's ray.
+    """
     settings = scene.render
     if settings.mode != "dvr":
         raise UnsupportedError(f"trace: a ray is traced in mode dvr only, the scene has mode {settings.mode!r}")
@@ -153,7 +157,7 @@ def both_orders(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     (:func:`back_to_front` of its recorded pieces): two (rays, 4) arrays, before the background.
 
     Rays are recorded in blocks of at most :data:`PIECES_BLOCK_BYTES`, so the
-    memory does not grow with the image.
+    memory does not grow with the image.  With ``[render] samples`` > 1, pass 0's rays.
     """
     rays, _ = _dvr_rays(scene)
     per_ray = 32 * _max_pieces(rays)  # alpha and emitted, float64
@@ -170,6 +174,7 @@ def _dvr_rays(scene: Scene) -> tuple[Rays, Any]:
     if scene.render.mode != "dvr":
         raise UnsupportedError(f"trace: pieces are recorded in mode dvr only, the scene has mode {scene.render.mode!r}")
     check_reference_supported(scene, features_for(scene))
+    limits.check_reference(scene)
     return camera_rays(scene, scene.world_step), volume_sampler(scene)
 
 

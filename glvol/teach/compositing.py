@@ -75,8 +75,8 @@ def compute(renderer: Renderer, scene: Scene) -> Compositing:
     settings = scene.render
     if settings.mode != "dvr":
         raise SceneError(f"teach {NAME}: needs [render] mode = \"dvr\", the scene has {settings.mode!r}")
-    if settings.background is not None:  # compare the accumulation itself
-        scene = scene.with_render(background=None)
+    # compare the accumulation itself (no background), one ray per pixel (not an average of passes)
+    scene = scene.with_render(background=None, samples=1)
     termination = settings.termination if settings.termination < 1.0 else DEFAULT_TERMINATION
     full = scene.with_render(termination=1.0)
     gpu = renderer.render_outputs(full, aov=("steps",))

@@ -64,6 +64,7 @@ def default_pixel(out: RenderOutput, full_steps: np.ndarray, termination: float)
 def compute(renderer: Renderer, scene: Scene, pixel: tuple[int, int] | None = None) -> OneRay:
     if scene.render.mode != "dvr":
         raise SceneError(f"teach {NAME}: needs [render] mode = \"dvr\", the scene has {scene.render.mode!r}")
+    scene = scene.with_render(samples=1)  # the trace follows one ray, not an average of jittered passes
     out = renderer.render_outputs(scene)
     # the steps AOV without skipping (which skips samples the reference marches) and without the
     # background (which makes every alpha 1)
