@@ -391,3 +391,16 @@ def test_one_ray_and_compositing_follow_one_pass_of_a_multi_sample_scene(rendere
     assert np.abs(one.gpu - one.trace.final).max() <= TOLERANCE["same_step"]
     comp = teach.compositing.compute(renderer, scene)
     assert comp.gpu_difference.max() <= TOLERANCE["same_step"]
+
+
+def test_teach_without_matplotlib_is_one_line(capsys, tmp_path, monkeypatch):
+    import sys
+
+    for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises ImportError
+    out = tmp_path / "fig.png"
+    assert cli.main(["teach", "one-ray", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'glvol[plot]'" in err
+    assert not out.exists()
