@@ -72,6 +72,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.add_parser("presets", help="list the transfer-function presets and the data each suits")
 
     _add_render_many(sub)
+    _add_teach(sub)
 
     animate = sub.add_parser("animate", help="render a turntable or the scene's [[keyframe]]s to a video or frames")
     animate.add_argument("scene", type=Path)
@@ -116,6 +117,46 @@ def _cmd_render_many(args: argparse.Namespace) -> int:
         args.out.mkdir(exist_ok=True)
     farm.render_files(args.scenes, outputs, workers=args.workers, scheduler=args.scheduler,
                       resume=args.resume, backend=args.backend)
+    return 0
+
+
+def _add_teach(sub: Any) -> None:
+    teach = sub.add_parser("teach", help="a teaching figure from the real pipeline (matplotlib, the plot extra)")
+    teach.add_argument("name", nargs="?", help="which figure (--list shows them)")
+    teach.add_argument("scene", nargs="?", help="scene file (TOML) or a built-in scene name; default: the figure's")
+    teach.add_argument("-o", "--output", type=Path, help="the figure to write (.png)")
+    teach.add_argument("--list", action="store_true", help="list the figures and the built-in scenes")
+    teach.add_argument("--size", type=int, default=None, help="longer image side in pixels (default: the scene's)")
+    teach.add_argument("--pixel", type=int, nargs=2, metavar=("X", "Y"), default=None,
+                       help="one-ray, isosurface: the pixel (column, row from the top); default: the figure's choice")
+    teach.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
+
+
+def _cmd_teach(args: argparse.Namespace) -> int:
+    from . import teach
+    from .renderer import Renderer
+
+    if args.list:
+        print(teach.describe())
+        print("built-in scenes: " + ", ".join(teach.builtin_names()))
+        return 0
+    if args.name is None or args.output is None:
+        raise GlvolError("glvol teach: expected NAME [SCENE] -o FIGURE.png (or --list)")
+    module = teach.figure(args.name)
+    teach.common.check_output(args.output)
+    options = {}
+    if args.pixel is not None:
+        if not teach.takes_pixel(module):
+            raise GlvolError(f"glvol teach: --pixel belongs to figures {', '.join(teach.PIXEL_FIGURES)}, "
+                             f"not {args.name}")
+        options["pixel"] = tuple(args.pixel)
+    teach.common.pyplot()  # the plot extra, before any rendering
+    scene = teach.scene_for(args.name, args.scene, args.size)
+    with Renderer(args.backend) as renderer:
+        result = teach.make(renderer, args.name, scene, args.output, **options)
+    for line in result.lines():
+        print(line)
+    print(f"wrote {args.output}")
     return 0
 
 
@@ -347,7 +388,8 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         command = {"render": _cmd_render, "view": _cmd_view, "tune": _cmd_tune, "bench": _cmd_bench,
-                   "presets": _cmd_presets, "animate": _cmd_animate, "render-many": _cmd_render_many}[args.command]
+                   "presets": _cmd_presets, "animate": _cmd_animate, "render-many": _cmd_render_many,
+                   "teach": _cmd_teach}[args.command]
         code = command(args)
         notes.flush_to_stderr()
         return code
