@@ -44,11 +44,9 @@ SKIPPING_EXACT_MODES: tuple[str, ...] = ("dvr", "mip", "minip", "iso")
 # What "auto" resolves to from the scene alone, before features_for looks
 # at the occupancy (auto_skipping_kind).
 AUTO_SKIPPING = "segments"
-# Segment lists pay per box a ray crosses: they win on sparse data (4 % of
-# the bricks occupied: 5.2x faster than none in dvr, proxy 2.7x) but lose
-# on compact structures (the iso sphere, 18 %: segments 3x slower than the
-# proxy; a spherical shell, 39 %: segments 1.3x slower than none, proxy
-# 1.8x faster).  Measured in docs/skipping.md.
+# Segment lists pay per box a ray crosses: they win on sparse data and lose
+# to the proxy on compact structures; the threshold and the measurements
+# behind it are in docs/skipping.md (glvol bench ess).
 AUTO_SEGMENTS_MAX_OCCUPANCY = 0.10
 
 
@@ -87,10 +85,9 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # Integers derived from the flags: output locations, and SPLIT_PARTIAL_PIECES
 # (raycast.frag marches the two pieces an interval cuts apart from the whole
 # ones, so that the hot loop has none of their extra work: dvr's opacity
-# correction; measured 10-12% on dvr.  mip/minip/average: the cut-piece test
-# alone made mip 1.5x slower than a bare loop (scripts/peers/bare_loop.py).
-# Iso, whose partial pieces sample their ends, gains 13% at step 1 but loses
-# 10% at step 4, so it keeps one loop).
+# correction, the cut-piece test of mip/minip/average.  Iso, whose partial
+# pieces sample their ends, keeps one loop: splitting did not pay at large
+# steps.  Measured by glvol bench render and scripts/peers/bare_loop.py).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
 
 
@@ -206,7 +203,8 @@ def max_pieces(scene: Scene) -> float:
 
 
 # NEAR_OPAQUE_ALPHA (glvol.constants) is a compile-time switch: the float64
-# row's fetch costs ~25 % on llvmpipe even in a branch no pixel takes.
+# row's fetch costs time even in a branch no pixel takes (docs/hard-cases.md,
+# "Cost of the fixes").
 
 
 def near_opaque(scene: Scene) -> bool:

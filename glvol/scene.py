@@ -40,9 +40,9 @@ MAX_SAMPLES = 4096  # [render] samples: jittered passes averaged (docs/accuracy.
 _log = logging.getLogger("glvol")  # the package adds a NullHandler; the CLI prints to stderr
 # 1 - termination must be below 1 in float32 (the GPU's u_min_transmittance):
 # below 2^-24 the GPU stops after the first piece while the float64
-# reference (below 2^-53) takes none; measured 1e-20: 4.7e-3 apart.
+# reference (below 2^-53) takes none (docs/hard-cases.md, the ranges table).
 MIN_TERMINATION = 1e-7
-# A float32 uniform: 1e-300 voxels was 0 on the GPU (image wrong by 0.97); 1e-30 is exact.
+# A float32 uniform: far below this it rounds to 0 on the GPU (docs/hard-cases.md).
 MIN_OCCLUSION_RADIUS = 1e-30
 # An eye farther from the box centre than this many box diagonals puts more
 # float64 error into the centre-plane point q (|eye| * 2^-52) than float32
@@ -51,7 +51,7 @@ FAR_EYE_DIAGONALS = 1e8
 # The image must be at least this fraction of the box diagonal tall where it
 # meets the box's far side (ortho_height, or 2 d tan(fov/2) at distance d):
 # smaller views lose the box in the rasterized proxy's float32 projection
-# (measured on llvmpipe: 3.6e-8 renders, 3.6e-9 is empty; 1e-5 keeps a margin).
+# (docs/hard-cases.md: where it broke on llvmpipe; this keeps a wide margin).
 MIN_VIEW_FRACTION = 1e-5
 # Light intensities up to this keep the shaded colour of MAX_LIGHTS lights finite in float32.
 MAX_LIGHT_INTENSITY = 1e30
@@ -60,7 +60,7 @@ MAX_LIGHT_INTENSITY = 1e30
 LIGHT_DIRECTION_LENGTH = (1e-150, 1e150)
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 # The TF's value span: (tf_resolution - 1) / span is a float32 uniform
-# (measured: 1e-30 matches the reference to 3e-7, 1e-34 errs by 6e-4, 1e-36 by 0.99).
+# that must stay well inside float32's range (docs/hard-cases.md, the ranges table).
 MIN_TF_SPAN = 1e-30
 
 

@@ -10,6 +10,7 @@ Coincident points make a step: at the jump value the later point wins
 from __future__ import annotations
 
 import functools
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,9 +39,19 @@ class TransferFunction:
     reference_step: float = 1.0
 
     def __post_init__(self) -> None:
-        pts = tuple(tuple(float(x) for x in p) for p in self.points)
+        where = "transfer function"
+        if isinstance(self.points, (str, bytes)) or not hasattr(self.points, "__iter__"):
+            raise SceneError(f"{where}: points: expected a sequence of [value, r, g, b, a], got {self.points!r}")
+        pts = []
+        for index, p in enumerate(self.points):
+            if isinstance(p, (str, bytes)) or not hasattr(p, "__iter__") or not all(_is_real(x) for x in p):
+                raise SceneError(f"{where}: points[{index}]: expected [value, r, g, b, a] numbers, got {p!r}")
+            pts.append(tuple(float(x) for x in p))
+        pts = tuple(pts)
         object.__setattr__(self, "points", pts)
-        validate_points(pts, where="transfer function")
+        validate_points(pts, where=where)
+        if not _is_real(self.reference_step):
+            raise SceneError(f"{where}: reference_step: expected a number > 0 (voxels), got {self.reference_step!r}")
         if not (np.isfinite(self.reference_step) and self.reference_step > 0):
             raise SceneError(
                 f"transfer function: reference_step must be > 0, got {self.reference_step}"
@@ -184,6 +195,10 @@ def corrected_alpha(a: np.ndarray, ratio: np.ndarray | float) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         out = -np.expm1(ratio * np.log1p(-a))
     return np.where(a >= 1.0, np.where(ratio > 0, 1.0, 0.0), out)
+
+
+def _is_real(x: object) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 def validate_points(points: tuple, where: str) -> None:
