@@ -25,6 +25,7 @@ Keys (also printed by ``H``)::
     K          next empty-space-skipping setting
     L          toggle gradient shading (dvr)
     R          reset the camera
+    F / V      teach mode: the next lecture figure of this scene (glvol teach) / back to the view
     P          screenshot: glvol-shot-NNN.png in the working folder
     S          save the view as a scene: glvol-view-NNN.toml
     H          print this help;  Q / Esc  close
@@ -78,10 +79,33 @@ SETTLE_SECONDS = 0.2        # full quality once the camera rests this long
 COARSE_STEP = 2.0           # while moving: step x 2 ...
 COARSE_SCALE = 0.5          # ... and resolution x 1/2
 PROGRESSIVE_PASSES = 8      # jitter on and still: refine to this many passes (or [render] samples)
+TEACH_SIZE = 128            # teach mode: the figures' renders, longer image side in pixels
+MIN_FIGURE_DPI = 24         # teach mode: smallest dpi a figure is drawn at (fonts stay valid)
 SCRIPT_FPS = 30.0
 POLE_MARGIN_DEG = 1.0
 
 HELP = __doc__.split("Keys (also printed by ``H``)::")[1].split("A setting this")[0]
+
+
+def figure_pixels(fig: Any, width: int, height: int) -> np.ndarray:
+    """A matplotlib figure drawn to fit ``width`` x ``height`` pixels with its own aspect and
+    layout (the dpi scales, down to MIN_FIGURE_DPI: a smaller window shows the figure's
+    centre), centred on black: (height, width, 3) uint8 sRGB.  Closes it."""
+    from .teach.common import pyplot
+
+    try:
+        w_in, h_in = fig.get_size_inches()
+        fig.set_dpi(max(MIN_FIGURE_DPI, min(width / w_in, height / h_in)))
+        fig.canvas.draw()
+        drawn = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+    finally:
+        pyplot().close(fig)
+    h, w = min(drawn.shape[0], height), min(drawn.shape[1], width)
+    sy, sx = (drawn.shape[0] - h) // 2, (drawn.shape[1] - w) // 2
+    out = np.zeros((height, width, 3), np.uint8)
+    y0, x0 = (height - h) // 2, (width - w) // 2
+    out[y0:y0 + h, x0:x0 + w] = drawn[sy:sy + h, sx:sx + w]
+    return out
 
 
 def rotate(v: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
@@ -352,6 +376,7 @@ class Viewer:
         self.passes = 0               # jittered passes in the displayed full-quality image
         self._mean: np.ndarray | None = None
         self._shown: np.ndarray | None = None
+        self.figure: str | None = None  # teach mode: the glvol.teach figure shown instead of the view
         self.last_motion = -math.inf
         self.dirty = True
         self.closing = False
@@ -474,6 +499,11 @@ class Viewer:
             self._counters["view"] += 1
             path = Path(f"glvol-view-{self._counters['view']:03d}.toml")
             self.save_view(path)
+        elif key == glfw.KEY_F:
+            self.next_figure()
+        elif key == glfw.KEY_V and self.figure is not None:
+            self.figure = None
+            self.dirty = True
         elif key == glfw.KEY_H:
             print(HELP, file=sys.stderr)
 
@@ -577,7 +607,16 @@ class Viewer:
                     height=max(1, round(r.height * COARSE_SCALE)),
                 )
             try:
-                image = self._render_scene(scene)
+                if self.figure is not None and not coarse:
+                    width, height = glfw.get_framebuffer_size(self._window)
+                    try:
+                        image = self.figure_image(width, height)
+                    except GlvolError as exc:  # e.g. a figure for another mode: say so, show the view
+                        self.message = f"teach {self.figure}: " + " ".join(str(exc).split())
+                        self.figure = None
+                        image = self._render_scene(scene)
+                else:
+                    image = self._render_scene(scene)
                 self.good = self.scene
             except GlvolError as exc:  # UnsupportedError among others: undo the change
                 if self.scene is self.good:
@@ -614,11 +653,33 @@ class Viewer:
         if error != "GL_NO_ERROR":
             raise GlvolError(f"viewer: OpenGL error after a frame: {error}")
 
+    def next_figure(self) -> None:
+        """Teach mode: step to the next figure of :data:`glvol.teach.FIGURES` (after the last, the view)."""
+        from . import teach
+
+        names = list(teach.FIGURES)
+        index = names.index(self.figure) + 1 if self.figure is not None else 0
+        self.figure = names[index] if index < len(names) else None
+        self.dirty = True
+
+    def figure_image(self, width: int, height: int) -> np.ndarray:
+        """The current teach figure of this scene, drawn at ``width`` x ``height`` pixels by the
+        same code as ``glvol teach`` (renders at TEACH_SIZE), as premultiplied linear RGBA."""
+        from . import teach
+        from .transfer import srgb_to_linear
+
+        module = teach.figure(self.figure)
+        result = module.compute(self.renderer, teach.scene_for(self.figure, self.scene, TEACH_SIZE))
+        pixels = figure_pixels(module.draw(result), width, height).astype(np.float64) / 255.0
+        rgba = np.ones(pixels.shape[:2] + (4,), np.float32)
+        rgba[..., :3] = srgb_to_linear(pixels)  # the display pass encodes sRGB again
+        return rgba
+
     @property
     def refining(self) -> bool:
         """A still, full-quality, jittered view that has not yet all its passes."""
         r = self.scene.render
-        return (self.full_quality and not self.dirty and not self.moving and r.jitter
+        return (self.full_quality and not self.dirty and not self.moving and r.jitter and self.figure is None
                 and self.passes < max(r.samples, PROGRESSIVE_PASSES))
 
     def _refine(self) -> None:
@@ -693,6 +754,8 @@ class Viewer:
                   f"{self.frame_ms:.1f} ms" + (" (coarse)" if coarse else "")]
         if r.jitter and not coarse:
             parts.append(f"pass {self.passes}/{max(r.samples, PROGRESSIVE_PASSES)}")
+        if self.figure is not None:
+            parts = [f"glvol teach {self.figure} (F next, V view)"]
         title = " | ".join(parts + [m for m in (self.message, self.status) if m])
         self.title = title
         self._glfw.set_window_title(self._window, title)

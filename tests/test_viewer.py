@@ -26,7 +26,7 @@ from glvol.camera import Camera
 from glvol.errors import GlvolError
 from glvol.scene import IsoSurface, Scene
 
-from .helpers import missing
+from .helpers import missing, require_module
 
 SCENE = """\
 [volume]
@@ -341,3 +341,28 @@ def test_a_still_jittered_view_refines_to_the_many_pass_render(display, tmp_path
     one = _expected_pixels(renderer, base)
     _compare(shot, many, output_dir)
     assert np.abs(many - one).max() > 2 * WINDOW_TOLERANCE  # the refinement is visible, not a no-op
+
+
+@pytest.mark.gl
+def test_teach_mode_shows_the_lecture_figure_of_the_viewed_scene(display, tmp_path, renderer, output_dir):
+    """F: the window shows glvol teach's ray-setup figure of this scene (drawn by the same code as
+    ``glvol teach``); F steps on, V returns to the view."""
+    require_module("matplotlib")
+    from glvol import teach
+    from glvol.viewer import figure_pixels
+
+    events = [{"frame": 0, "type": "resize", "size": [320, 240]}, {"frame": 1, "type": "key", "key": "F"}]
+    shot, stdout = _view(display, tmp_path, events, frames=3)
+    assert "glvol teach ray-setup" in stdout.split("title: ", 1)[1], stdout
+    base = Scene.load(tmp_path / "scene.toml")
+    viewed = base.with_render(width=320, height=240)  # the viewer renders at its window's size
+    module = teach.figure("ray-setup")
+    fig = module.draw(module.compute(renderer, teach.scene_for("ray-setup", viewed, 128)))
+    expected = figure_pixels(fig, 320, 240).astype(np.int32)
+    assert shot.shape == expected.shape and expected.std() > 20  # a figure, not a blank window
+    # sRGB decoded for the float texture and encoded again by the display pass: at most 1 level
+    assert np.abs(shot - expected).max() <= 1
+    # V: back to the live view
+    events = [{"frame": 1, "type": "key", "key": "F"}, {"frame": 2, "type": "key", "key": "V"}]
+    shot, _ = _view(display, tmp_path, events, frames=4)  # 48 x 40: the figure's centre, then the view
+    _compare(shot, _expected_pixels(renderer, base), output_dir)
