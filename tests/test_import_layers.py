@@ -9,8 +9,10 @@ implicit edge is left out (otherwise every module would reach ``glvol``).
 Layers:
 
 - ``glvol.constants`` is the lowest: it imports nothing from glvol.
-- The GPU side (``glvol.renderer``, ``glvol.gpu.*``, ``glvol.slicer``,
-  ``glvol.viewer``) never needs the numpy twin ``glvol.reference``.
+- The GPU side (``glvol.renderer``, ``glvol.gpu.*``, ``glvol.slicer``) never
+  needs the numpy twin ``glvol.reference``.  The applications above both
+  (``glvol.cli``, ``glvol.viewer`` with its teach mode, ``glvol.teach``,
+  ``glvol.tune``, ``glvol.bench``) may use either.
 - The reference (``glvol.reference.*``) never needs moderngl or the GPU side.
 """
 
@@ -23,7 +25,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "glvol"
-GPU_SIDE = ("glvol.renderer", "glvol.gpu", "glvol.slicer", "glvol.viewer")
+GPU_SIDE = ("glvol.renderer", "glvol.gpu", "glvol.slicer")
 GL_MODULES = ("moderngl", "moderngl_window", "glcontext")
 
 
