@@ -75,6 +75,7 @@ FLAGS: tuple[str, ...] = (
     "UBER",
     "LONG_RAYS",
     "LERP_OPTICAL_DEPTH",
+    "ISO_OPAQUE",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -86,8 +87,10 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # (raycast.frag marches the two pieces an interval cuts apart from the whole
 # ones, so that the hot loop has none of their extra work: dvr's opacity
 # correction, the cut-piece test of mip/minip/average.  Iso, whose partial
-# pieces sample their ends, keeps one loop: splitting did not pay at large
-# steps.  Measured by glvol bench render and scripts/peers/bare_loop.py).
+# pieces sample their ends, keeps one loop (splitting did not pay at large
+# steps with the hit in the loop) unless ISO_OPAQUE takes the hit out of the
+# loop.  Measured by glvol bench render, scripts/peers/bare_loop.py and
+# docs/performance.md).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
 
 
@@ -127,6 +130,11 @@ class Features:
     uber: bool = False
     long_rays: bool = False  # glvol/limits.py: rays too long for the plain loops
     lerp_optical_depth: bool = False  # dvr: opacity from the table's optical-depth row
+    # iso: every surface opaque and no adaptive sub-sampling, so the first
+    # bracket ends the ray: the march only finds it, mode_end refines and
+    # shades it once per ray (a CPU rasterizer runs an in-loop hit branch at
+    # every sample; docs/performance.md)
+    iso_opaque: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -139,6 +147,8 @@ class Features:
                 raise ValueError(f"feature {name.lower()}: expected an integer in 0..{MAX_COUNTS[name]}, got {value!r}")
         if self.mode == "iso" and self.iso_count < 1:
             raise ValueError("feature iso_count: mode iso needs at least one iso value")
+        if self.iso_opaque and (self.mode != "iso" or self.adaptive):
+            raise ValueError("feature iso_opaque: needs mode iso without adaptive sampling")
         if self.shadow_volume and not self.shadows:
             raise ValueError("feature shadow_volume: needs shadows")
 
@@ -163,7 +173,8 @@ class Features:
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
         out.append(("LOC_NORMAL", loc_normal))
-        split = (self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
+        split = ((self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
+                 or self.iso_opaque)
         out.append(("SPLIT_PARTIAL_PIECES", int(split)))
         return out
 
@@ -339,6 +350,7 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
         occlusion=dvr and settings.occlusion,
         lerp_optical_depth=plain and settings.opacity_correction and not settings.preintegrated
         and lerp_optical_depth(scene),
+        iso_opaque=iso and not settings.adaptive and all(s.opacity >= 1.0 for s in scene.isos),
     )
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 

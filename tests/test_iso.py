@@ -424,3 +424,47 @@ def test_crossings_within_one_bracket_composite_nearest_first(renderer, output_d
     # front to back: the outer (red) shell dominates the centre pixel
     centre = gpu[24, 24]
     assert centre[0] > centre[1] > centre[2], centre
+
+
+# ------------------------------------------------------------ opaque fast path
+
+
+def test_opaque_surfaces_take_the_deferred_hit_path_only_when_exact():
+    """ISO_OPAQUE (the first bracket ends the ray, refined and shaded after
+    the march) only where that is exact: every surface opaque, no adaptive
+    sub-sampling (which needs the in-loop bracket work)."""
+    scene = sphere_scene(1.0, 4)
+    assert glvol.features_for(scene).iso_opaque
+    assert not glvol.features_for(scene.with_render(adaptive=True)).iso_opaque
+    two = Scene(volume=scene.volume, render=scene.render, camera=scene.camera,
+                isos=(IsoSurface(-4.0, (0.2, 0.4, 1.0), opacity=1.0), IsoSurface(0.0, (1.0, 0.6, 0.3), opacity=0.5)))
+    assert not glvol.features_for(two).iso_opaque
+    opaque = Scene(volume=two.volume, render=two.render, camera=two.camera,
+                   isos=tuple(IsoSurface(i.value, i.color, opacity=1.0) for i in two.isos))
+    assert glvol.features_for(opaque).iso_opaque
+
+
+@pytest.mark.parametrize("refine_method", ["bisection", "secant"])
+def test_deferred_opaque_hit_matches_the_in_loop_hit_and_the_reference(renderer, output_dir, refine_method):
+    """Two opaque surfaces (the nearer one first in some brackets), step 2,
+    with depth and normals: the deferred path gives the in-loop path's image
+    to float rounding (the same arithmetic compiled in another place: a few
+    float32 ulps of values <= 1, measured 1.1e-6), and both match the reference."""
+    import dataclasses
+
+    base = sphere_scene(2.0, 4, refine_method=refine_method)
+    scene = Scene(volume=base.volume, render=base.render, camera=base.camera,
+                  isos=(IsoSurface(-3.0, (0.2, 0.4, 1.0)), IsoSurface(0.0, (1.0, 0.6, 0.3))))
+    fast = renderer.features_for(scene, depth=True, aov=("normal",))
+    assert fast.iso_opaque
+    slow = dataclasses.replace(fast, iso_opaque=False)
+    a = renderer.render_features(scene, fast)
+    b = renderer.render_features(scene, slow)
+    assert np.abs(a.color - b.color).max() <= 1e-5
+    finite = np.isfinite(b.depth)
+    assert np.array_equal(finite, np.isfinite(a.depth))
+    assert np.abs(a.depth[finite] - b.depth[finite]).max() <= 1e-4
+    assert np.abs(a.normal - b.normal).max() <= 1e-5
+    twin = glvol.reference.render_outputs(scene, refine=4)
+    assert (twin.color[..., 3] > 0.5).mean() > 0.3
+    compare_images(a.color, twin.color, TOLERANCE["same_step"], output_dir)

@@ -9,6 +9,10 @@
 // crossings between the same two samples are composited nearest first.
 // With ADAPTIVE, a bracket in which the field could reach an iso value and
 // come back (by a Lipschitz bound on the trilinear field) is sub-sampled.
+// With ISO_OPAQUE (every surface opaque, no ADAPTIVE) the first bracket ends
+// the ray: the march only detects it and mode_end refines and shades it, so
+// the hot loop carries none of that work (a CPU rasterizer executes an
+// in-loop branch at every sample, taken or not).
 
 #include "lib/gradient.glsl"
 #include "lib/shading.glsl"
@@ -31,6 +35,11 @@ struct ModeState {
     float depth;          // t of the first hit
     bool has_depth;
     vec3 normal;          // n at the first hit (0: degenerate)
+#if ISO_OPAQUE
+    bool bracketed;       // (s_prev, v_prev) .. (s_next, v_next) holds the first crossing
+    float s_next;
+    float v_next;
+#endif
 };
 
 void mode_begin(out ModeState state) {
@@ -42,6 +51,11 @@ void mode_begin(out ModeState state) {
     state.depth = 0.0;
     state.has_depth = false;
     state.normal = vec3(0.0);
+#if ISO_OPAQUE
+    state.bracketed = false;
+    state.s_next = 0.0;
+    state.v_next = 0.0;
+#endif
 }
 
 float iso_sample(Ray ray, float s) {
@@ -204,8 +218,31 @@ bool iso_adaptive(inout ModeState state, Ray ray, float s0, float v0, float s1, 
 }
 #endif
 
+#if ISO_OPAQUE
+// Whether some iso value is crossed between two samples.
+bool iso_bracketed(float v0, float v1) {
+    bool crossed = false;
+    for (int k = 0; k < ISO_COUNT; ++k) {
+        crossed = crossed || ((v0 >= u_iso_value[k]) != (v1 >= u_iso_value[k]));
+    }
+    return crossed;
+}
+#endif
+
 // Hand one sample to the bracket test against the previous one.
 bool iso_next(inout ModeState state, Ray ray, float s, float value) {
+#if ISO_OPAQUE
+    if (state.has_prev && iso_bracketed(state.v_prev, value)) {
+        state.bracketed = true;
+        state.s_next = s;
+        state.v_next = value;
+        return true;
+    }
+    state.s_prev = s;
+    state.v_prev = value;
+    state.has_prev = true;
+    return false;
+#else
     bool stop = false;
     if (state.has_prev) {
 #if ADAPTIVE
@@ -218,6 +255,7 @@ bool iso_next(inout ModeState state, Ray ray, float s, float value) {
     state.v_prev = value;
     state.has_prev = true;
     return stop;
+#endif
 }
 
 // Samples: every piece's midpoint, and on a partial piece (the first and
@@ -234,7 +272,12 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     return partial && iso_next(state, ray, sa + dt, iso_sample(ray, sa + dt));
 }
 
-vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
+vec4 mode_end(inout ModeState state, Ray ray, out float depth, out bool has_depth) {
+#if ISO_OPAQUE
+    if (state.bracketed) {
+        iso_segment(state, ray, state.s_prev, state.v_prev, state.s_next, state.v_next);
+    }
+#endif
     depth = state.depth;
     has_depth = state.has_depth;
     return vec4(state.color, 1.0 - state.transmittance);
