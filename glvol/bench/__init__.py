@@ -11,13 +11,13 @@ from pathlib import Path
 
 from ..errors import GlvolError
 
-SUITES = ("render", "iso", "effects", "accuracy", "ess", "first", "farm")
+SUITES = ("render", "iso", "iso-dvr", "effects", "accuracy", "ess", "first", "farm")
 
 
 def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:
     if suite not in SUITES:
         raise GlvolError(f"glvol bench: unknown suite {suite!r}; expected one of {', '.join(SUITES)}")
-    module = importlib.import_module(f".{suite}", __name__)
+    module = importlib.import_module(f".{suite.replace('-', '_')}", __name__)
     out.mkdir(parents=True, exist_ok=True)
     module.run(out=out, backend=backend, quick=quick)
     return 0
