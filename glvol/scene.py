@@ -982,7 +982,7 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
             raise SceneError(f"[volume] size: expected an integer in 1..1024, got {size}")
         v.done()
         data = synthetic.make(name, size)
-        vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}")
+        vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}", copy=False)
         return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
     file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
     options = io.read_options_from_table(v)
@@ -1003,7 +1003,7 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
     if spacing_t is None and file_spacing is None:
         assumed.append("spacing = [1, 1, 1]")
     vol = Volume(
-        data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
+        data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path), copy=False
     )
     if assumed:  # said once the volume is known good, so an error is the only line
         _log.warning("%s: the file has no %s; assumed %s (set %s in [volume])", file_path.name,

@@ -61,6 +61,10 @@ class Volume:
         by 0 or by the finite minimum / maximum.
     name : str
         Where the data came from, for error messages.
+    copy : bool
+        Keep a private copy of the caller's array (default).  ``False``
+        takes the array over instead (made read-only, no copy): for an array
+        nobody else writes, such as one just read from a file.
     """
 
     def __init__(
@@ -70,6 +74,7 @@ class Volume:
         *,
         nonfinite: str = "error",
         name: str = "volume",
+        copy: bool = True,
     ) -> None:
         arr = np.asarray(data)
         if not arr.dtype.isnative:  # big-endian .npy / .raw: same numbers, native order
@@ -111,10 +116,16 @@ class Volume:
             raise VolumeError(
                 f"{name}: nonfinite policy must be one of {NONFINITE_POLICIES}, got {nonfinite!r}"
             )
+        value_range = None
         if arr.dtype == np.float32:
-            bad = ~np.isfinite(arr)
-            count = int(bad.sum())
-            if count:
+            # min / max propagate NaN and show +-inf: no full-size boolean
+            # temporary unless there is something to replace.
+            lo, hi = arr.min(), arr.max()
+            if np.isfinite(lo) and np.isfinite(hi):
+                value_range = (float(lo), float(hi))
+            else:
+                bad = ~np.isfinite(arr)
+                count = int(bad.sum())
                 if nonfinite == "error":
                     first = tuple(int(x) for x in np.argwhere(bad)[0])
                     raise VolumeError(
@@ -125,10 +136,12 @@ class Volume:
                 if finite.size == 0:
                     raise VolumeError(f"{name}: every voxel is non-finite")
                 fill = {"zero": 0.0, "min": finite.min(), "max": finite.max()}[nonfinite]
+                del finite
                 arr = np.where(bad, np.float32(fill), arr)
         # Own a private read-only array: the renderer caches uploads by identity.
-        # A conversion above already made a new one; only the caller's memory is copied.
-        if np.may_share_memory(arr, data) or not isinstance(data, np.ndarray):
+        # A conversion above already made a new one; only the caller's memory
+        # is copied, and only if asked to (copy=False takes it over).
+        if copy and (np.may_share_memory(arr, data) or not isinstance(data, np.ndarray)):
             arr = np.array(arr, order="C", copy=True)
         else:
             arr = np.ascontiguousarray(arr)
@@ -136,7 +149,7 @@ class Volume:
         self._data = arr
         self.spacing: tuple[float, float, float] = spacing_t  # type: ignore[assignment]
         self.name = name
-        self._range: tuple[float, float] | None = None
+        self._range: tuple[float, float] | None = value_range
 
     @property
     def data(self) -> np.ndarray:
