@@ -14,9 +14,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .errors import GlvolError, ShaderError
+from .stopwatch import Stopwatch
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,6 +45,8 @@ def _build_parser() -> argparse.ArgumentParser:
                         help="render with the numpy reference integrator instead of the GPU")
     render.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
                         help="draw a TF colour bar / a scale bar in world units onto the image (repeatable)")
+    render.add_argument("--timings", action="store_true",
+                        help="print the time of each start-up stage to stderr (renders a second frame)")
 
     view = sub.add_parser("view", help="explore a scene in a GLFW window")
     view.add_argument("scene", type=Path)
@@ -225,12 +226,16 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from . import io
     from .features import features_for
     from .renderer import Renderer
     from .scene import Scene
 
-    scene = Scene.load(args.scene)
+    timer = Stopwatch(enabled=args.timings)
+    with timer("scene load"):
+        scene = Scene.load(args.scene)
     aovs: dict[str, Path] = {}
     for item in args.aov:
         name, sep, file = item.partition("=")
@@ -271,8 +276,15 @@ def _cmd_render(args: argparse.Namespace) -> int:
         ref = reference.render_outputs(scene)
         color, depth, steps, normal = ref.color, ref.depth, ref.steps, ref.normal
     else:
-        with Renderer(args.backend) as renderer:
+        with timer("context"):
+            renderer = Renderer(args.backend)
+        with renderer:
+            renderer.stage_times = timer.stages if args.timings else None
             out = renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
+            if args.timings:  # the same frame again: what the first one spent on JIT and caches
+                renderer.stage_times = None
+                with timer("frame again"):
+                    renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
         color, depth, steps, normal = out.color, out.depth, out.steps, out.normal
     if args.overlay:
         from . import overlay
@@ -280,7 +292,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         color = overlay.draw(color, scene, args.overlay)
     # All or nothing: every output is encoded to a temporary first, and the
     # temporaries are renamed only when all of them were written.
-    with io.StagedOutputs() as staged:
+    with timer("write"), io.StagedOutputs() as staged:
         staged.add(args.output, *io.image_pixels(args.output, color))
         if args.depth is not None:
             staged.add(args.depth, depth.astype(np.float32), ["Z"])
@@ -289,6 +301,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         if "normal" in aovs:
             staged.add(aovs["normal"], normal.astype(np.float32), ["X", "Y", "Z"])
         staged.commit()
+    timer.report()
     return 0
 
 

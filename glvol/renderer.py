@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import time
 import weakref
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -121,6 +122,9 @@ class Renderer:
         self._released = False
         self.last_features: Features | None = None
         self.last_skipping: dict[str, Any] = {}
+        # Set to a dict to have renders add their stages' wall time (s) to it
+        # (``glvol render --timings``); each stage then waits for the GPU.
+        self.stage_times: dict[str, float] | None = None
         with self.current():
             self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
             self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
@@ -279,7 +283,9 @@ class Renderer:
         view by rendering one further pass at a time).
         """
         with self.current():
-            return self._render(scene, self.features_for(scene, depth=depth, aov=aov), first_pass)
+            with self._stage("features"):
+                features = self.features_for(scene, depth=depth, aov=aov)
+            return self._render(scene, features, first_pass)
 
     def render_features(self, scene: Scene, features: Features) -> RenderOutput:
         """Render with an explicit feature set (benchmarks use this for variants)."""
@@ -328,10 +334,10 @@ class Renderer:
             )
         self.volume.check_size(scene.volume)
         need = check_budget(self.ctx, scene, features, resident_gpu=self._resident_bytes(scene, features))
-        with gl_pass("ray-casting program"):
+        with self._stage("compile"), gl_pass("ray-casting program"):
             self.raycast.program(features)
         self.last_features = features
-        with gl_pass("upload"):
+        with self._stage("upload"), gl_pass("upload"):
             volume_texture = self.volume.for_features(scene.volume, features)
             tf_map = self.transfer.update(scene, features)
             fbo = self.target.update(width, height, features)
@@ -347,7 +353,8 @@ class Renderer:
         uniforms = self._uniforms(scene, features, camera, tf_map)
         self.last_skipping = {}
         if features.skipping != "none":
-            uniforms.update(self.skipping.frame(scene, features, self.transfer, camera, fbo))
+            with self._stage("skipping"):
+                uniforms.update(self.skipping.frame(scene, features, self.transfer, camera, fbo))
             self.last_skipping = self.skipping.last
         if features.preintegrated and features.mode == "dvr":  # lib/preintegration.glsl is dvr's
             with gl_pass("pre-integration table"):
@@ -366,7 +373,7 @@ class Renderer:
         self.transfer.bind()
         if features.skipping != "none":
             self.skipping.bind(features)
-        with gl_pass("ray-casting pass"):
+        with self._stage("frame"), gl_pass("ray-casting pass"):
             out = self._draw_passes(features, uniforms, camera, settings, first_pass)
         error = self.ctx.error
         if error != "GL_NO_ERROR":
@@ -402,6 +409,19 @@ class Renderer:
         if total is not None:
             out.color = (total / settings.samples).astype(np.float32)
         return out
+
+    @contextlib.contextmanager
+    def _stage(self, name: str) -> Iterator[None]:
+        """Add the block's wall time to ``stage_times[name]`` (GPU work finished) when timing."""
+        if self.stage_times is None:
+            yield
+            return
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.ctx.finish()
+            self.stage_times[name] = self.stage_times.get(name, 0.0) + time.perf_counter() - start
 
     def _resident_bytes(self, scene: Scene, features: Features) -> int:
         """GPU bytes of this render already held (the same volume uploaded before)."""
