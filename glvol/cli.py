@@ -421,9 +421,9 @@ def _main(argv: Sequence[str] | None) -> int:
         print("glvol: error: terminated (SIGTERM); temporary outputs removed", file=sys.stderr)
         return 128 + signal.SIGTERM
     finally:
-        from . import io
-
-        io.remove_temporaries()
+        io = sys.modules.get(f"{__package__}.io")  # only a command that imported it can have temporaries
+        if io is not None:
+            io.remove_temporaries()
         logging.getLogger("glvol").removeHandler(notes)
 
 

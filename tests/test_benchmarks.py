@@ -82,3 +82,22 @@ def test_bench_iso_dvr_quick_writes_csv(tmp_path, renderer):
     for s in {r["skipping"] for r in rows}:
         assert samples[("iso", s)] == samples[("iso, hit in loop", s)]
         assert samples[("iso", s)] < samples[("dvr", s)]
+
+
+def test_bench_memory_quick_writes_csv(tmp_path, renderer):
+    assert cli.main(["bench", "memory", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "memory.csv")))
+    assert {(r["volume"], r["dtype"]) for r in rows} == {("64x64x64", "float32"), ("64x64x64", "int16")}
+    for r in rows:  # a process holds at least its interpreter; the budget is data x 3 above it
+        assert float(r["peak_rss_mib"]) >= float(r["base_mib"]) > 0
+        assert float(r["budget_mib"]) == pytest.approx(float(r["base_mib"]) + 3 * float(r["data_mib"]))
+
+
+def test_bench_startup_quick_writes_csv(tmp_path, renderer):
+    assert cli.main(["bench", "startup", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "startup.csv")))
+    renders = [r for r in rows if r["shader cache"] in ("cold", "warm")]
+    assert {(r["mode"], r["shader cache"]) for r in renders} == {(m, c) for m in ("dvr", "iso") for c in ("cold", "warm")}
+    for r in renders:
+        assert float(r["total"]) >= float(r["import"]) > 0 and float(r["frame"]) > 0
+    assert {r["mode"] for r in rows if r["shader cache"] == "-"} == {"python -c pass", "import glvol", "glvol --help"}

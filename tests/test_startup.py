@@ -75,3 +75,10 @@ def test_render_timings_prints_every_stage(tmp_path):
     assert set(seconds) == expected, done.stderr
     assert 0 < seconds["import"] < seconds["total"]
     assert Path(tmp_path / "o.png").stat().st_size > 0
+
+
+def test_help_loads_nothing_heavy():
+    tops = {m.split(".")[0] for m in loaded_after(
+        "import contextlib, io\nfrom glvol import cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n    cli.main(['--help'])")}
+    assert not tops & {*HEAVY, "moderngl", "numpy"}, tops & {*HEAVY, "moderngl", "numpy"}
