@@ -101,3 +101,20 @@ def test_bench_startup_quick_writes_csv(tmp_path, renderer):
     for r in renders:
         assert float(r["total"]) >= float(r["import"]) > 0 and float(r["frame"]) > 0
     assert {r["mode"] for r in rows if r["shader cache"] == "-"} == {"python -c pass", "import glvol", "glvol --help"}
+
+
+def test_bench_edits_quick_writes_csv_and_never_uploads_the_volume_again(tmp_path, renderer, monkeypatch):
+    from glvol import volume as volume_module
+
+    writes = []
+    original = volume_module.Volume.write_texture
+    monkeypatch.setattr(volume_module.Volume, "write_texture",
+                        lambda self, *a, **k: (writes.append(self), original(self, *a, **k))[1])
+    assert cli.main(["bench", "edits", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "edits.csv")))
+    assert [r["edit"] for r in rows] == ["dvr: transfer function", "iso: iso value", "dvr: clip plane",
+                                         "dvr: camera (no edit of the data)"]
+    for r in rows:
+        assert float(r["edit_ms"]) > 0 and float(r["static_ms"]) > 0 and float(r["beyond_frame_ms"]) >= 0
+    # one upload per renderer (the edited one and the static one), never one per edit
+    assert len(writes) == 2

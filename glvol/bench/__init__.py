@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..errors import GlvolError
 
-SUITES = ("render", "iso", "iso-dvr", "effects", "accuracy", "ess", "first", "farm", "memory", "startup")
+SUITES = ("render", "iso", "iso-dvr", "effects", "accuracy", "ess", "first", "farm", "memory", "startup", "edits")
 
 
 def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:
