@@ -10,7 +10,9 @@ it is never uploaded again); a second renderer renders the unedited scene
 median over edits of the stages other than the ray-casting pass
 (``features``: skipping's occupancy, ``compile``, ``upload``: TF table and
 targets, ``skipping``: structures and their pass; Renderer.stage_times),
-and ``static_beyond_ms``, the same stages without an edit.  Target (issue
+and ``static_beyond_ms``, the same stages without an edit (skipping's
+per-frame pass is in both); ``reclassify_ms``: ``Renderer.prepare_skipping``
+alone on each edit (occupancy and structures, the edit's own work).  Target (issue
 15): < 10 ms beyond the frame.
 """
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
+import time
 from pathlib import Path
 
 from .. import presets, synthetic
@@ -85,12 +88,18 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 static.stage_times = None
 
             times = time_interleaved({"edit": edit, "static": still}, edited, repeats=repeats)
+            reclassify = []
+            for k in range(2 * repeats):  # the classification alone: occupancy and structures
+                start = time.perf_counter()
+                edited.prepare_skipping((b, a)[k % 2])
+                reclassify.append((time.perf_counter() - start) * 1e3)
             row = {
                 "volume": f"{n}^3 int16", "image": f"{image}^2", "edit": name,
                 "skipping": edited.last_features.skipping,
                 "edit_ms": times["edit"], "static_ms": times["static"],
                 "beyond_frame_ms": statistics.median(_beyond_frame(s) for s in edit_stages),
                 "static_beyond_ms": statistics.median(_beyond_frame(s) for s in static_stages),
+                "reclassify_ms": statistics.median(reclassify),
                 "edit_frame_ms": statistics.median(s.get("frame", 0.0) * 1e3 for s in edit_stages),
                 "device": device,
             }
