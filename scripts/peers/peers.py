@@ -1,0 +1,109 @@
+"""Peers side by side in one run: glvol, VTK (and vispy's timings) on the same scene.
+
+The scene of ``glvol bench render``: ``synthetic.blobs(N)`` float32,
+BENCH_TF, one sample per voxel, 512², the bench camera; modes dvr and mip.
+For each renderer: ms/frame (best of 5), samples/s (glvol's sample count
+of the same rays: every renderer marches one sample per voxel of path) and
+agreement with glvol's numpy reference integrator (``glvol.reference``),
+in 8-bit levels of the linear premultiplied colour (max, 99th percentile,
+mean over pixels and channels).  Peers are optional and run in their own
+interpreters, so their packages need not be in glvol's environment:
+
+    python scripts/peers/peers.py --out DIR [--size 256] [--vtk-python PY] [--vispy-python PY]
+
+``--vtk-python``: an interpreter with ``vtk`` (default: this one, if it
+has it); ``--vispy-python``: one with vispy, glfw and PyOpenGL, run under
+``xvfb-run -a`` (timings only: scripts/peers/vispy_volume.py saves no image).
+Writes DIR/peers.csv and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import glvol
+from glvol.bench.common import format_table, time_interleaved, write_csv
+from glvol.bench.render import bench_scene
+
+HERE = Path(__file__).resolve().parent
+
+
+def agreement(image: np.ndarray, reference: np.ndarray) -> dict[str, float]:
+    d = np.abs(image[..., :3].astype(np.float64) - reference[..., :3]) * 255.0
+    return {"max_levels": float(d.max()), "p99_levels": float(np.percentile(d, 99)), "mean_levels": float(d.mean())}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--vtk-python", default=sys.executable if importlib.util.find_spec("vtk") else None)
+    parser.add_argument("--vispy-python", default=None)
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"blobs{args.size}.npy"
+    np.save(path, glvol.synthetic.blobs(args.size))
+    volume = glvol.Volume(np.load(path), name=path.name, copy=False)
+    scenes = {mode: bench_scene(volume, mode, 1.0) for mode in ("dvr", "mip")}
+    rows = []
+    references, samples = {}, {}
+    with glvol.Renderer() as renderer:
+        device = renderer.ctx.info["GL_RENDERER"]
+        images = {}
+        for mode, scene in scenes.items():
+            out = renderer.render_features(scene, renderer.features_for(scene, aov=("steps",)))
+            samples[mode] = float(out.steps.sum(dtype=np.float64))
+            images[mode] = renderer.render(scene)
+        for label, skipping in (("glvol", "auto"), ("glvol, skipping none", "none")):
+            times = time_interleaved({m: (lambda s=s.with_render(skipping=skipping): renderer.render(s))
+                                      for m, s in scenes.items()}, renderer, repeats=5)
+            for mode, ms in times.items():
+                rows.append({"renderer": label, "mode": mode, "ms_per_frame": ms,
+                             "msamples_per_s": samples[mode] / ms / 1e3, "image": images[mode]})
+    for mode, scene in scenes.items():
+        print(f"  reference {mode} ...", flush=True)
+        references[mode] = glvol.reference.render(scene)
+    if args.vtk_python:
+        proc = subprocess.run([args.vtk_python, str(HERE / "vtk_volume.py"), str(path), str(args.out)],
+                              capture_output=True, text=True, check=False)
+        lines = [json.loads(ln) for ln in proc.stdout.splitlines() if ln.startswith("{")]
+        if proc.returncode != 0 or not lines:
+            print(f"VTK failed:\n{proc.stderr[-2000:]}", file=sys.stderr)
+        for item in lines:
+            rows.append({"renderer": item["peer"], "mode": item["mode"], "ms_per_frame": item["ms"],
+                         "msamples_per_s": samples[item["mode"]] / item["ms"] / 1e3,
+                         "image": np.load(args.out / f"vtk_{item['mode']}.npy")})
+    if args.vispy_python and shutil.which("xvfb-run"):
+        proc = subprocess.run(["xvfb-run", "-a", args.vispy_python, str(HERE / "vispy_volume.py"), str(path)],
+                              capture_output=True, text=True, check=False)
+        m = re.search(r"(vispy \S+),.*translucent (\d+) ms, mip (\d+) ms", proc.stdout)
+        if m is None:
+            print(f"vispy failed:\n{proc.stdout[-1000:]}{proc.stderr[-2000:]}", file=sys.stderr)
+        else:
+            for mode, ms in (("dvr", float(m.group(2))), ("mip", float(m.group(3)))):
+                rows.append({"renderer": m.group(1).rstrip(","), "mode": mode, "ms_per_frame": ms,
+                             "msamples_per_s": samples[mode] / ms / 1e3, "image": None})
+    table = []
+    for row in rows:
+        image = row.pop("image")
+        nan = {"max_levels": float("nan"), "p99_levels": float("nan"), "mean_levels": float("nan")}
+        row.update(agreement(image, references[row["mode"]]) if image is not None else nan)
+        row.update(volume=f"{args.size}^3 float32", image_size="512^2", device=device)
+        table.append(row)
+    write_csv(args.out / "peers.csv", table)
+    print(format_table([{k: v for k, v in r.items() if k not in ("device", "volume", "image_size")} for r in table]))
+    print(f"{args.size}^3 float32, 512^2, one sample per voxel; glvol on {device}; wrote {args.out / 'peers.csv'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
