@@ -97,7 +97,8 @@ def test_bench_startup_quick_writes_csv(tmp_path, renderer):
     assert cli.main(["bench", "startup", "--quick", "--out", str(tmp_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "startup.csv")))
     renders = [r for r in rows if r["shader cache"] in ("cold", "warm")]
-    assert {(r["mode"], r["shader cache"]) for r in renders} == {(m, c) for m in ("dvr", "iso") for c in ("cold", "warm")}
+    assert {(r["mode"], r["shader cache"]) for r in renders} == {
+        (m, c) for m in ("dvr", "iso") for c in ("cold", "warm")}
     for r in renders:
         assert float(r["total"]) >= float(r["import"]) > 0 and float(r["frame"]) > 0
     assert {r["mode"] for r in rows if r["shader cache"] == "-"} == {"python -c pass", "import glvol", "glvol --help"}

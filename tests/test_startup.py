@@ -52,7 +52,8 @@ def test_render_loads_neither_the_reference_nor_heavy_extras(tmp_path):
     scene.write_text('[volume]\nsynthetic = "sphere"\nsize = 16\n[render]\nmode = "iso"\nwidth = 16\nheight = 16\n'
                      '[[iso]]\nvalue = 0.0\ncolor = [1, 0.5, 0.2]\n')
     out = tmp_path / "o.png"
-    loaded = loaded_after(f"from glvol import cli\nassert cli.main(['render', {str(scene)!r}, '-o', {str(out)!r}]) == 0")
+    loaded = loaded_after(
+        f"from glvol import cli\nassert cli.main(['render', {str(scene)!r}, '-o', {str(out)!r}]) == 0")
     tops = {m.split(".")[0] for m in loaded}
     assert not tops & {"matplotlib", "dask", "scipy"}
     assert not {m for m in loaded if m.startswith("glvol.reference")}
@@ -63,7 +64,8 @@ def test_render_loads_neither_the_reference_nor_heavy_extras(tmp_path):
 @pytest.mark.gl
 def test_render_timings_prints_every_stage(tmp_path):
     scene = tmp_path / "s.toml"
-    scene.write_text('[volume]\nsynthetic = "sphere"\nsize = 16\n[transfer]\npoints = [[-8, 0, 0, 0, 0], [8, 1, 1, 1, 1]]\n'
+    scene.write_text('[volume]\nsynthetic = "sphere"\nsize = 16\n'
+                     '[transfer]\npoints = [[-8, 0, 0, 0, 0], [8, 1, 1, 1, 1]]\n'
                      '[render]\nwidth = 16\nheight = 16\nskipping = "proxy"\n')
     done = subprocess.run([sys.executable, "-m", "glvol.cli", "render", str(scene), "-o", str(tmp_path / "o.png"),
                            "--timings"], capture_output=True, text=True, timeout=300)

@@ -74,14 +74,14 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
             edit_stages: list[dict[str, float]] = []
             static_stages: list[dict[str, float]] = []
 
-            def edit() -> None:
+            def edit(toggle: list[Scene] = toggle, edit_stages: list[dict[str, float]] = edit_stages) -> None:
                 toggle.reverse()
                 edited.stage_times = {}
                 edited.render(toggle[0])
                 edit_stages.append(edited.stage_times)
                 edited.stage_times = None
 
-            def still() -> None:
+            def still(a: Scene = a, static_stages: list[dict[str, float]] = static_stages) -> None:
                 static.stage_times = {}
                 static.render(a)
                 static_stages.append(static.stage_times)

@@ -64,8 +64,9 @@ def main() -> int:
             samples[mode] = float(out.steps.sum(dtype=np.float64))
             images[mode] = renderer.render(scene)
         for label, skipping in (("glvol", "auto"), ("glvol, skipping none", "none")):
-            times = time_interleaved({m: (lambda s=s.with_render(skipping=skipping): renderer.render(s))
-                                      for m, s in scenes.items()}, renderer, repeats=5)
+            variants = {m: s.with_render(skipping=skipping) for m, s in scenes.items()}
+            times = time_interleaved({m: (lambda s=s: renderer.render(s)) for m, s in variants.items()},
+                                     renderer, repeats=5)
             for mode, ms in times.items():
                 rows.append({"renderer": label, "mode": mode, "ms_per_frame": ms,
                              "msamples_per_s": samples[mode] / ms / 1e3, "image": images[mode]})
