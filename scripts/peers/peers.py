@@ -3,7 +3,8 @@
 The scene of ``glvol bench render``: ``synthetic.blobs(N)`` float32,
 BENCH_TF, one sample per voxel, 512², the bench camera; modes dvr and mip.
 For each renderer: ms/frame (best of 5), samples/s (glvol's sample count
-of the same rays: every renderer marches one sample per voxel of path) and
+of the same rays without skipping: one sample per voxel of path, what every
+renderer marches; with skipping it is the rate that would be needed without) and
 agreement with glvol's numpy reference integrator (``glvol.reference``),
 in 8-bit levels of the linear premultiplied colour (max, 99th percentile,
 mean over pixels and channels).  Peers are optional and run in their own
@@ -60,7 +61,8 @@ def main() -> int:
         device = renderer.ctx.info["GL_RENDERER"]
         images = {}
         for mode, scene in scenes.items():
-            out = renderer.render_features(scene, renderer.features_for(scene, aov=("steps",)))
+            plain = scene.with_render(skipping="none")  # every sample along every ray
+            out = renderer.render_features(plain, renderer.features_for(plain, aov=("steps",)))
             samples[mode] = float(out.steps.sum(dtype=np.float64))
             images[mode] = renderer.render(scene)
         for label, skipping in (("glvol", "auto"), ("glvol, skipping none", "none")):
