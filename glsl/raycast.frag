@@ -36,6 +36,10 @@ uniform vec3 u_background;   // linear RGB, composited last
 #error "unknown MODE"
 #endif
 
+#if BRICKS != BRICKS_NONE
+#include "lib/bricks.glsl"
+#endif
+
 layout(location = 0) out vec4 out_color;
 #if DEPTH_OUTPUT
 layout(location = LOC_DEPTH) out float out_depth;
@@ -68,7 +72,14 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 #else
     vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
 #endif
+#if BRICKS == BRICKS_MARCH
+    if (!in_brick(tc)) {
+        return false;  // another brick's piece
+    }
+    float value = sample_volume(brick_texcoord(tc));
+#else
     float value = sample_volume(tc);
+#endif
     steps += 1;
     return mode_step(state, value, tc, ray, sa, dt, partial);
 }
@@ -80,7 +91,14 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
                        inout ModeState state, inout int steps) {
     vec3 tc = tc_first + float(n) * tc_step;
+#if BRICKS == BRICKS_MARCH
+    if (!in_brick(tc)) {
+        return false;
+    }
+    float value = sample_volume(brick_texcoord(tc));
+#else
     float value = sample_volume(tc);
+#endif
     steps += 1;
     return mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
 }
@@ -134,14 +152,39 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
 #include "lib/skipping.glsl"
 #endif
 
+#if BRICKS == BRICKS_MARCH
+// The pieces of [s_begin, s_end] whose sample lies in this brick: a range
+// of piece numbers around the brick's interval (one piece of margin each
+// side), each piece then tested by in_brick.
+bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    float b_near;
+    float b_far;
+    if (!intersect_brick(ray, b_near, b_far)) {
+        return false;
+    }
+    int n_lo = int(floor((b_near - grid) * u_inv_step)) - 1;
+    int n_hi = int(ceil((b_far - grid) * u_inv_step)) + 1;
+    return march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
+}
+#endif
+
 void main() {
     Ray ray = camera_ray(gl_FragCoord.xy);
     ModeState state;
-    mode_begin(state);
     int steps = 0;
+#if BRICKS == BRICKS_NONE
+    mode_begin(state);
+#else
+    brick_state_load(state, steps);
+#endif
+#if BRICKS != BRICKS_RESOLVE
     float s_near;
     float s_far;
+#if BRICKS == BRICKS_MARCH
+    if (!brick_ray_done(state) && intersect_box(ray, s_near, s_far)) {
+#else
     if (intersect_box(ray, s_near, s_far)) {
+#endif
 #if JITTER
         float jitter = pixel_jitter(gl_FragCoord.xy, u_viewport);
 #else
@@ -152,13 +195,19 @@ void main() {
         float grid = s_near - (1.0 - jitter) * u_step;
         // Clip planes, crop box and mesh depth cut the interval, not the grid.
         if (clip_ray(ray, s_near, s_far)) {
-#if SKIPPING == SKIPPING_NONE
+#if BRICKS == BRICKS_MARCH
+            march_brick(ray, s_near, s_far, grid, state, steps);
+#elif SKIPPING == SKIPPING_NONE
             march(ray, s_near, s_far, grid, state, steps);
 #else
             march_skipping(ray, s_near, s_far, grid, state, steps);
 #endif
         }
     }
+#endif
+#if BRICKS == BRICKS_MARCH
+    brick_state_store(state, steps);
+#else
     float depth = 0.0;
     bool has_depth = false;
     vec4 color = mode_end(state, ray, depth, has_depth);
@@ -178,5 +227,6 @@ void main() {
 #endif
 #if AOV_NORMAL
     out_normal = vec4(mode_normal(state), 0.0);
+#endif
 #endif
 }

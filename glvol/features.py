@@ -36,6 +36,9 @@ ENUMS: dict[str, tuple[str, ...]] = {
     # and colour summed with Kahan compensation (for very small steps).
     "ACCUMULATION": ("plain", "log"),
     "SKIPPING": ("none", "proxy", "hierarchy", "segments"),
+    # bricked rendering (glvol/gpu/bricks.py): the single pass, one brick's
+    # march (state in images), or the pass that turns the state into pixels
+    "BRICKS": ("none", "march", "resolve"),
 }
 
 # Modes in which empty-space skipping is exact (glvol/skipping.py says why);
@@ -130,6 +133,7 @@ class Features:
     uber: bool = False
     long_rays: bool = False  # glvol/limits.py: rays too long for the plain loops
     lerp_optical_depth: bool = False  # dvr: opacity from the table's optical-depth row
+    bricks: str = "none"  # glvol/gpu/bricks.py: "march" one brick, "resolve" the image
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():

@@ -44,6 +44,7 @@ from .context import HeadlessContext, create_context
 from .errors import ContextError, GlvolError, UnsupportedError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
+from .gpu.bricks import BrickPass, brick_size_for
 from .gpu.budget import check_budget
 from .gpu.light import LightVolume
 from .gpu.mesh import MeshPass
@@ -56,7 +57,7 @@ from .gpu.uniforms import CameraUniforms, LipschitzCache, camera_uniforms, shadi
 from .gpu.volume import VolumeTextures
 from .scene import Scene
 from .shaders import Source
-from .support import check_supported
+from .support import check_bricks_supported, check_supported
 
 
 @dataclass
@@ -103,9 +104,14 @@ class Renderer:
         Render into an existing context instead (e.g. the viewer's window);
         the renderer then never releases it, and may be used only from the
         thread that created it.
+    max_texture_size : int, optional
+        Use at most this many texels per 3-D texture axis (below the GL
+        limit; tests force bricking with it).  A volume with a longer axis is
+        rendered in bricks (docs/bricks.md).
     """
 
-    def __init__(self, backend: str = "egl", *, ctx: moderngl.Context | None = None) -> None:
+    def __init__(self, backend: str = "egl", *, ctx: moderngl.Context | None = None,
+                 max_texture_size: int | None = None) -> None:
         self._owned: HeadlessContext | None = None
         self._lock = threading.RLock()
         self._depth = 0
@@ -123,6 +129,8 @@ class Renderer:
         self.last_skipping: dict[str, Any] = {}
         with self.current():
             self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
+            if max_texture_size is not None:
+                self.max_3d_texture_size = min(self.max_3d_texture_size, int(max_texture_size))
             self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
             self.programs = Programs(ctx)
             self.volume = VolumeTextures(ctx)
@@ -133,13 +141,15 @@ class Renderer:
             self.light_volume = LightVolume(ctx, self.programs)
             self.meshes = MeshPass(ctx, self.programs)
             self.raycast = RaycastPass(ctx, self.programs)
+            self.bricks = BrickPass(ctx, self.programs)
+            self.volume.max_size = self.max_3d_texture_size
         self._lipschitz = LipschitzCache()
 
     # ------------------------------------------------------------------ lifetime and threads
 
     def _resources(self) -> tuple[Any, ...]:
         # release order: users of programs first, the programs last
-        return (self.raycast, self.meshes, self.light_volume, self.skipping, self.target, self.preintegration,
+        return (self.bricks, self.raycast, self.meshes, self.light_volume, self.skipping, self.target, self.preintegration,
                 self.transfer, self.volume, self.programs)
 
     @contextlib.contextmanager
@@ -320,6 +330,9 @@ class Renderer:
             raise GlvolError(
                 f"[render] width/height: {width}x{height} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
             )
+        brick = brick_size_for(scene, self.max_3d_texture_size)
+        if brick is not None:
+            return self._render_bricked(scene, features, brick)
         self.volume.check_size(scene.volume)
         need = check_budget(self.ctx, scene, features, resident_gpu=self._resident_bytes(scene, features))
         with gl_pass("ray-casting program"):
@@ -374,6 +387,36 @@ class Renderer:
         if error != "GL_NO_ERROR":
             raise GlvolError(f"ray-casting pass: OpenGL error after rendering: {error}")
         return out
+
+    def _render_bricked(self, scene: Scene, features: Features, brick: int) -> RenderOutput:
+        """The volume in bricks (:class:`glvol.gpu.bricks.BrickPass`); the same image as one texture."""
+        check_bricks_supported(scene, features)
+        self.last_features = features
+        with gl_pass("bricks: upload"):
+            tf_map = self.transfer.update(scene, features)
+            fbo = self.target.update(scene.render.width, scene.render.height, features)
+        camera = camera_uniforms(scene)
+        uniforms = self._uniforms(scene, features, camera, tf_map)
+        self.transfer.bind()
+        self.last_skipping = {}
+        with gl_pass("bricks: ray-casting passes"):
+            self.target.clear_outputs(scene.render.background)
+            self.bricks.render(scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
+                               alpha=self.transfer.alpha)
+            out = RenderOutput(color=self.target.read("color"))
+            if features.depth_output:
+                out.depth = self.target.read("depth")[..., 0]
+            if features.aov_steps:
+                out.steps = self.target.read("steps")[..., 0]
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise GlvolError(f"bricks: OpenGL error after rendering: {error}")
+        return out
+
+    @property
+    def last_bricks(self) -> dict[str, Any]:
+        """Statistics of the last bricked render: bricks, occupied, drawn, uploaded, evicted, resident, bytes."""
+        return self.bricks.last
 
     def _resident_bytes(self, scene: Scene, features: Features) -> int:
         """GPU bytes of this render already held (the same volume uploaded before)."""

@@ -61,6 +61,22 @@ FLOAT32_MAX = float(np.finfo(np.float32).max)
 # The TF's value span: (tf_resolution - 1) / span is a float32 uniform
 # (measured: 1e-30 matches the reference to 3e-7, 1e-34 errs by 6e-4, 1e-36 by 0.99).
 MIN_TF_SPAN = 1e-30
+# [render] brick_size: voxels per brick axis (glvol/bricks.py; docs/bricks.md)
+MAX_BRICK_SIZE = 4096
+_BYTE_UNITS = {"B": 1, "KB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12,
+               "KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40}
+
+
+def parse_bytes(where: str, text: Any) -> int:
+    """A byte count written as ``"512MiB"``, ``"1.5 GiB"``, ``"800MB"`` or ``"4096B"`` (> 0)."""
+    import re
+
+    match = re.fullmatch(r"\s*([0-9]+(?:\.[0-9]*)?)\s*([A-Za-z]+)\s*", text) if isinstance(text, str) else None
+    unit = match.group(2).upper() if match else ""
+    if match is None or unit not in _BYTE_UNITS or float(match.group(1)) * _BYTE_UNITS[unit] < 1:
+        raise SceneError(f"{where}: expected a size such as \"512MiB\" (units B, KB, MB, GB, TB, KiB, MiB, GiB, TiB), "
+                         f"got {text!r}")
+    return int(float(match.group(1)) * _BYTE_UNITS[unit])
 
 
 @dataclass(frozen=True)
@@ -94,6 +110,8 @@ class RenderSettings:
     occlusion: bool = False
     occlusion_radius: float = 4.0
     aov: tuple[str, ...] = ()
+    brick_size: int | None = None
+    memory_budget: str | None = None
 
     def __post_init__(self) -> None:
         _choice("[render] mode", self.mode, MODES)
@@ -129,6 +147,11 @@ class RenderSettings:
                 raise SceneError(f"[render] {key}: expected true or false, got {getattr(self, key)!r}")
         if self.preintegrated is True and self.mode != "dvr":
             raise SceneError(f"[render] preintegrated: only mode \"dvr\" uses it, got mode {self.mode!r}")
+        if self.brick_size is not None and not (_is_int(self.brick_size) and 1 <= self.brick_size <= MAX_BRICK_SIZE):
+            raise SceneError(f"[render] brick_size: expected an integer in 1..{MAX_BRICK_SIZE} (voxels), "
+                             f"got {self.brick_size!r}")
+        if self.memory_budget is not None:
+            parse_bytes("[render] memory_budget", self.memory_budget)
         if self.accumulation != "plain" and self.mode != "dvr":
             raise SceneError(
                 f"[render] accumulation: only mode \"dvr\" composites, got mode {self.mode!r}"
@@ -749,6 +772,8 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             occlusion=r.boolean("occlusion"),
             occlusion_radius=r.number("occlusion_radius"),
             aov=tuple(aov) if aov is not None else None,
+            brick_size=r.integer("brick_size"),
+            memory_budget=r.string("memory_budget"),
         )
     )
     r.done()

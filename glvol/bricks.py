@@ -1,0 +1,215 @@
+"""Bricks on the CPU side: the brick grid, each brick's texels with their apron,
+the visibility order, per-brick value ranges and the LRU cache of resident bricks.
+
+Pure numpy (no GL); :mod:`glvol.gpu.bricks` uploads and draws what this
+module describes.  See docs/bricks.md for the design.
+
+Brick grid
+    Brick ``b`` (per axis) owns the voxels ``b*B .. min((b+1)*B, n) - 1`` and
+    the part of the box whose sample points have voxel coordinate
+    ``u = tc*n`` with ``floor(u / B) == b`` (clamped to the grid), exactly the
+    test ``in_brick`` of ``glsl/lib/bricks.glsl``.  Its texture holds the
+    core plus an apron of ``APRON`` voxels on each side (clamped to the
+    volume's edge, which is what the single texture's clamp-to-edge
+    returns), padded to a power of two per axis so that the shader's mapping
+    from volume to brick texture coordinates is exact in float32.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import UnsupportedError
+
+# Voxels beyond a brick's core that its reconstruction reads: nearest and
+# trilinear read one (the cubic kernels would need two; not implemented).
+APRON = 1
+# Core voxels per axis when bricking is chosen automatically (an axis over
+# the texture limit, no [render] brick_size): 2^k - 2 APRON so the texture is
+# exactly 2^k; docs/bricks.md measures the choice.
+AUTO_BRICK_TEXTURE = 256
+# [render] memory_budget when the scene does not set one.
+DEFAULT_MEMORY_BUDGET = 1 << 30
+
+
+def _next_pow2(n: int) -> int:
+    return 1 << max(0, int(n) - 1).bit_length()
+
+
+def auto_brick_size(max_texture_size: int) -> int:
+    """Core voxels of an automatic brick: the texture ``min(AUTO_BRICK_TEXTURE, limit)`` (a power of two) minus aprons."""
+    texture = min(AUTO_BRICK_TEXTURE, 1 << (int(max_texture_size).bit_length() - 1))
+    return max(1, texture - 2 * APRON)
+
+
+@dataclass(frozen=True)
+class BrickGrid:
+    """The bricks of a volume of ``size_xyz`` voxels with ``brick`` core voxels per axis.
+
+    ``count``: bricks per axis (x, y, z); ``texture``: the brick texture's
+    size per axis (x, y, z), a power of two >= core + 2 aprons.
+    """
+
+    size_xyz: tuple[int, int, int]
+    brick: int
+    apron: int = APRON
+
+    @property
+    def count(self) -> tuple[int, int, int]:
+        return tuple(-(-n // self.brick) for n in self.size_xyz)  # type: ignore[return-value]
+
+    @property
+    def texture(self) -> tuple[int, int, int]:
+        return tuple(_next_pow2(min(self.brick, n) + 2 * self.apron) for n in self.size_xyz)  # type: ignore[return-value]
+
+    @property
+    def total(self) -> int:
+        nx, ny, nz = self.count
+        return nx * ny * nz
+
+    def indices(self) -> Iterator[tuple[int, int, int]]:
+        """Every brick index (bx, by, bz)."""
+        nx, ny, nz = self.count
+        for bz in range(nz):
+            for by in range(ny):
+                for bx in range(nx):
+                    yield bx, by, bz
+
+    def core(self, index: tuple[int, int, int]) -> tuple[tuple[int, int], ...]:
+        """Voxel ranges [lo, hi) of the brick's core per axis (x, y, z)."""
+        return tuple((b * self.brick, min((b + 1) * self.brick, n)) for b, n in zip(index, self.size_xyz, strict=True))
+
+    def texel_origin(self, index: tuple[int, int, int]) -> tuple[float, float, float]:
+        """Voxel coordinate (x, y, z) of the brick texture's first texel: core origin - apron."""
+        return tuple(float(b * self.brick - self.apron) for b in index)  # type: ignore[return-value]
+
+    def world_box(self, index: tuple[int, int, int], spacing: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """The brick core's world box (lo, hi): the volume box is centred on the origin."""
+        size = np.asarray(self.size_xyz, dtype=np.float64)
+        sp = np.asarray(spacing, dtype=np.float64)
+        core = np.asarray(self.core(index), dtype=np.float64)
+        return (core[:, 0] - size / 2) * sp, (core[:, 1] - size / 2) * sp
+
+    def texels(self, data: Any, index: tuple[int, int, int], convert: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """The brick texture's texels, shape (tz, ty, tx), C order: the core, the apron
+        (edge voxels repeated beyond the volume), zeros in the power-of-two padding.
+
+        ``data`` is sliced once per brick (a lazy array reads only that
+        block); ``convert`` maps data to texels (``glvol.volume._texels``).
+        """
+        lo = [b * self.brick - self.apron for b in index]
+        hi = [min((b + 1) * self.brick, n) + self.apron for b, n in zip(index, self.size_xyz, strict=True)]
+        clo = [max(0, v) for v in lo]
+        chi = [min(n, v) for v, n in zip(hi, self.size_xyz, strict=True)]
+        block = convert(np.asarray(data[clo[2]:chi[2], clo[1]:chi[1], clo[0]:chi[0]]))
+        pad = [(clo[a] - lo[a], hi[a] - chi[a]) for a in (2, 1, 0)]
+        block = np.pad(block, pad, mode="edge")
+        tx, ty, tz = self.texture
+        out = np.zeros((tz, ty, tx), dtype=block.dtype)
+        out[: block.shape[0], : block.shape[1], : block.shape[2]] = block
+        return out
+
+    def visibility_order(self, eye: np.ndarray | None, direction: np.ndarray,
+                         spacing: tuple[float, float, float]) -> list[tuple[int, int, int]]:
+        """Brick indices so that every ray meets its bricks in this order.
+
+        Perspective (``eye`` given): along a ray from the eye each coordinate
+        moves monotonically away from the eye's, so the per-axis distance in
+        bricks from the eye's brick (clamped to the grid) never decreases and
+        grows at every brick face: sorting by its sum over the axes is a
+        visibility order.  Orthographic (``eye`` None): per axis the index
+        counted along the sign of ``direction``.
+        """
+        count = np.asarray(self.count)
+        idx = np.stack(np.meshgrid(*[np.arange(c) for c in count], indexing="ij"), axis=-1).reshape(-1, 3)
+        if eye is not None:
+            size = np.asarray(self.size_xyz, dtype=np.float64)
+            voxel = np.asarray(eye, dtype=np.float64) / np.asarray(spacing) + size / 2
+            eye_brick = np.clip(np.floor(voxel / self.brick), 0, count - 1)
+            key = np.abs(idx - eye_brick).sum(axis=1)
+        else:
+            d = np.asarray(direction, dtype=np.float64)
+            key = np.where(d >= 0, idx, count - 1 - idx).sum(axis=1)
+        order = np.argsort(key, kind="stable")
+        return [tuple(int(v) for v in idx[i]) for i in order]
+
+
+def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
+
+    One pass over the data, one z slab of bricks at a time: a lazy array is
+    read once and no more than one slab is held (the bricks' blocks are not
+    kept).
+    """
+    nbx, nby, nbz = grid.count
+    nx, ny, nz = grid.size_xyz
+    lo = np.empty((nbz, nby, nbx), np.float64)
+    hi = np.empty((nbz, nby, nbx), np.float64)
+    a, b = grid.apron, grid.brick
+    for bz in range(nbz):
+        z0, z1 = max(0, bz * b - a), min(nz, (bz + 1) * b + a)
+        slab = np.asarray(data[z0:z1])
+        for by in range(nby):
+            y0, y1 = max(0, by * b - a), min(ny, (by + 1) * b + a)
+            rows = slab[:, y0:y1]
+            for bx in range(nbx):
+                x0, x1 = max(0, bx * b - a), min(nx, (bx + 1) * b + a)
+                block = rows[:, :, x0:x1]
+                lo[bz, by, bx] = block.min()
+                hi[bz, by, bx] = block.max()
+    return (lo - offset) / scale, (hi - offset) / scale
+
+
+class BrickCache:
+    """Resident bricks, least recently used evicted first, within ``capacity`` slots.
+
+    ``make()`` creates a slot object, ``fill(slot, key)`` writes a brick
+    into it, ``release(slot)`` frees it.  Evicted slots are re-filled, not
+    re-created.  ``uploaded`` and ``evicted`` count since :meth:`reset_stats`.
+    """
+
+    def __init__(self, capacity: int, make: Callable[[], Any], fill: Callable[[Any, Any], None],
+                 release: Callable[[Any], None]) -> None:
+        if capacity < 1:
+            raise UnsupportedError("bricks: the memory budget holds no brick")
+        self.capacity = capacity
+        self._make, self._fill, self._release = make, fill, release
+        self.slots: OrderedDict[Any, Any] = OrderedDict()
+        self.reset_stats()
+
+    def reset_stats(self) -> None:
+        self.uploaded = 0
+        self.evicted = 0
+
+    def get(self, key: Any) -> Any:
+        """The slot holding brick ``key``, uploading it (and evicting the LRU brick) if needed."""
+        slot = self.slots.get(key)
+        if slot is not None:
+            self.slots.move_to_end(key)
+            return slot
+        if len(self.slots) >= self.capacity:
+            _, slot = self.slots.popitem(last=False)
+            self.evicted += 1
+        else:
+            slot = self._make()
+        try:
+            self._fill(slot, key)
+        except BaseException:
+            self._release(slot)
+            raise
+        self.uploaded += 1
+        self.slots[key] = slot
+        return slot
+
+    def __len__(self) -> int:
+        return len(self.slots)
+
+    def release(self) -> None:
+        for slot in self.slots.values():
+            self._release(slot)
+        self.slots = OrderedDict()

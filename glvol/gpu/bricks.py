@@ -1,0 +1,226 @@
+"""Bricked rendering on the GPU: one texture per resident brick (an LRU cache
+within ``[render] memory_budget``), one draw per brick in visibility order,
+the ray's mode state kept between draws in three rgba32f images, then one
+full-screen resolve pass that writes the outputs.  docs/bricks.md.
+
+Every draw uses the single-pass program's code (glsl/raycast.frag with
+``BRICKS`` = march / resolve), so the pieces, their sample points, the
+opacity correction and early termination are the single texture's: the
+image equals it (tests/test_bricks.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from .. import bricks
+from ..constants import BRICK_STATE_IMAGE_UNIT
+from ..features import Features, brick_occupancy
+from ..scene import Scene, parse_bytes
+from ..skipping import BrickRanges
+from ..volume import Volume, _texels
+from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
+from .programs import Programs
+from .raycast import RAYCAST_FILES, box_geometry
+
+_BYTES = {"f1": 1, "nu2": 2, "f4": 4}
+
+
+def memory_budget(scene: Scene) -> int:
+    """``[render] memory_budget`` in bytes, or :data:`glvol.bricks.DEFAULT_MEMORY_BUDGET`."""
+    text = scene.render.memory_budget
+    return bricks.DEFAULT_MEMORY_BUDGET if text is None else parse_bytes("[render] memory_budget", text)
+
+
+def brick_size_for(scene: Scene, max_texture_size: int) -> int | None:
+    """Core voxels per brick for ``scene``, or None for the single texture."""
+    if scene.render.brick_size is not None:
+        return scene.render.brick_size
+    if max(scene.volume.size_xyz) > max_texture_size:
+        return bricks.auto_brick_size(max_texture_size)
+    return None
+
+
+class BrickPass(Resource):
+    """The brick cache, the state images, and the draws of one bricked render."""
+
+    def __init__(self, ctx: moderngl.Context, programs: Programs) -> None:
+        super().__init__(ctx)
+        self._programs = programs  # shared, not owned
+        corners, triangles = box_geometry()
+        self.box_vbo = ctx.buffer(corners.tobytes())
+        self.box_ibo = ctx.buffer(triangles.tobytes())
+        self.clear()
+        self.last: dict[str, Any] = {}
+
+    def clear(self) -> None:
+        self.vaos: dict[int, tuple[CompiledProgram, moderngl.VertexArray]] = {}
+        self.states: tuple[moderngl.Texture, ...] = ()
+        self.state_zeros: moderngl.Buffer | None = None
+        self.state_size: tuple[int, int] | None = None
+        self.cache: bricks.BrickCache | None = None
+        self.cache_key: tuple | None = None
+        self.ranges: tuple[Any, BrickRanges] | None = None
+
+    def gl_objects(self) -> list[Any]:
+        slots = list(self.cache.slots.values()) if self.cache is not None else []
+        return collect_gl_objects([self.box_vbo, self.box_ibo, [v for _, v in self.vaos.values()],
+                                   list(self.states), self.state_zeros, slots])
+
+    def release(self) -> None:
+        if self.cache is not None:
+            self.cache.release()
+        release_objects([self.box_vbo, self.box_ibo, [v for _, v in self.vaos.values()], list(self.states),
+                         self.state_zeros])
+        self.box_vbo = self.box_ibo = None
+        self.clear()
+
+    # ------------------------------------------------------------------ pieces
+
+    def _vao(self, compiled: CompiledProgram) -> moderngl.VertexArray:
+        key = id(compiled.program)
+        cached = self.vaos.get(key)
+        if cached is None or cached[0] is not compiled:
+            if cached is not None:
+                cached[1].release()
+            if compiled.features.bricks == "resolve":
+                vao = self.ctx.vertex_array(compiled.program, [])
+            else:
+                vao = self.ctx.vertex_array(compiled.program, [(self.box_vbo, "3f", "in_corner")],
+                                            index_buffer=self.box_ibo)
+            self.vaos[key] = (compiled, vao)
+        return self.vaos[key][1]
+
+    def _states(self, width: int, height: int) -> None:
+        if self.state_size != (width, height):
+            release_objects([list(self.states), self.state_zeros])
+            self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(3))
+            self.state_zeros = self.ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
+            self.state_size = (width, height)
+        for i, tex in enumerate(self.states):
+            tex.write(self.state_zeros)
+            tex.bind_to_image(BRICK_STATE_IMAGE_UNIT + i, read=True, write=True)
+
+    def _cache(self, volume: Volume, grid: bricks.BrickGrid, budget: int) -> bricks.BrickCache:
+        storage = volume.storage
+        key = (id(volume), grid, budget)
+        if self.cache is not None and self.cache_key == key and self.cache_volume is volume:
+            return self.cache
+        if self.cache is not None:
+            self.cache.release()
+        tx, ty, tz = grid.texture
+        slot_bytes = tx * ty * tz * _BYTES[storage.moderngl_dtype]
+        if slot_bytes > budget:
+            from ..errors import UnsupportedError
+
+            raise UnsupportedError(f"[render] memory_budget: {budget:,} bytes hold no brick of "
+                                   f"{tx}x{ty}x{tz} texels ({slot_bytes:,} bytes); raise it or lower brick_size")
+
+        def make() -> list:
+            return [texture3d(self.ctx, None, grid.texture, 1, None, storage.moderngl_dtype, moderngl.LINEAR), None]
+
+        def fill(slot: list, index: tuple[int, int, int]) -> None:
+            slot[0].write(grid.texels(volume.data, index, _texels), alignment=1)
+            slot[1] = index
+
+        self.cache = bricks.BrickCache(budget // slot_bytes, make, fill, lambda slot: slot[0].release())
+        self.cache_key = key
+        self.cache_volume = volume
+        self.slot_bytes = slot_bytes
+        return self.cache
+
+    def _occupancy(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray) -> np.ndarray:
+        volume = scene.volume
+        key = (id(volume), grid)
+        if self.ranges is None or self.ranges[0] != key or self.ranges_volume is not volume:
+            lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+            self.ranges = (key, BrickRanges(lo=lo, hi=hi, brick=grid.brick, size_xyz=grid.size_xyz))
+            self.ranges_volume = volume
+        occupancy = brick_occupancy(scene, features, self.ranges[1], alpha)
+        return occupancy  # (nbz, nby, nbx)
+
+    # ------------------------------------------------------------------ render
+
+    def render(self, scene: Scene, features: Features, brick: int, *, uniforms: dict[str, Any],
+               camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray) -> None:
+        """Draw every occupied brick, then resolve into ``fbo`` (cleared by the caller).
+
+        ``uniforms``: the single pass's uniforms for ``features`` (the
+        renderer's); ``camera``: its :class:`~glvol.gpu.uniforms.CameraUniforms`.
+        """
+        volume = scene.volume
+        settings = scene.render
+        grid = bricks.BrickGrid(volume.size_xyz, brick)
+        budget = memory_budget(scene)
+        cache = self._cache(volume, grid, budget)
+        cache.reset_stats()
+        occupied = self._occupancy(scene, features, grid, alpha)
+        march = dataclasses.replace(features, bricks="march", skipping="none")
+        resolve = dataclasses.replace(features, bricks="resolve", skipping="none")
+        march_program = self._programs.graphics(*RAYCAST_FILES, march)
+        resolve_program = self._programs.graphics(*RAYCAST_FILES, resolve)
+        self._states(settings.width, settings.height)
+        ctx = self.ctx
+        cam = scene.camera
+        eye = None if cam.projection == "orthographic" else np.asarray(cam.eye, dtype=np.float64)
+        f = np.asarray(cam.basis()[0], dtype=np.float64)
+        margin = np.asarray(camera.proxy_half) - 0.5 * volume.extent
+        spacing = np.asarray(volume.spacing, dtype=np.float64)
+        grow = 1e-3 * spacing  # the brick's slab test: a fraction of a voxel (march_brick adds a piece)
+        diag = float(np.linalg.norm(volume.extent))
+        tx, ty, tz = grid.texture
+        states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in range(3)}
+        base = {**uniforms, **states}
+        base.update(u_brick_count=grid.count, u_brick_size=float(grid.brick),
+                    u_brick_inv_texture=(1.0 / tx, 1.0 / ty, 1.0 / tz))
+        vao = self._vao(march_program)
+        filter_ = (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else \
+            (moderngl.NEAREST, moderngl.NEAREST)
+        fbo.use()
+        fbo.color_mask = (False, False, False, False)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        ctx.enable(moderngl.CULL_FACE)
+        ctx.front_face = "ccw"
+        drawn = 0
+        try:
+            for index in grid.visibility_order(eye, f, volume.spacing):
+                bx, by, bz = index
+                if not occupied[bz, by, bx]:
+                    continue
+                slot = cache.get(index)
+                texture = slot[0]
+                texture.filter = filter_
+                texture.use(uniforms["u_volume"])
+                lo, hi = grid.world_box(index, volume.spacing)
+                centre = 0.5 * (lo + hi)
+                half_proxy = 0.5 * (hi - lo) + margin
+                if eye is None:
+                    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+                    back = float(((centre + signs * half_proxy - np.asarray(cam.eye)) @ f).min()) <= 1e-6 * diag
+                else:
+                    back = float(np.linalg.norm(np.maximum(np.abs(eye - centre) - half_proxy, 0.0))) <= 1e-6 * diag
+                ctx.cull_face = "front" if back else "back"
+                values = dict(base)
+                values.update(u_brick_index=index, u_brick_texel_origin=grid.texel_origin(index),
+                              u_brick_lo=tuple(lo - grow), u_brick_hi=tuple(hi + grow),
+                              u_brick_centre=tuple(centre), u_proxy_half=tuple(half_proxy))
+                set_uniforms(march_program, values)
+                vao.render(moderngl.TRIANGLES)
+                ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
+                drawn += 1
+        finally:
+            fbo.color_mask = (True, True, True, True)
+        ctx.disable(moderngl.CULL_FACE)
+        set_uniforms(resolve_program, {**uniforms, **states})
+        self._vao(resolve_program).render(moderngl.TRIANGLES, vertices=3)
+        self.last = {
+            "bricks": grid.total, "occupied": int(occupied.sum()), "drawn": drawn,
+            "uploaded": cache.uploaded, "evicted": cache.evicted, "resident": len(cache),
+            "resident_bytes": len(cache) * self.slot_bytes, "budget_bytes": budget,
+            "brick_size": grid.brick, "texture_size": grid.texture,
+        }
+
