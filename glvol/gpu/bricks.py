@@ -181,7 +181,9 @@ class BrickPass(Resource):
         filter_ = (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else \
             (moderngl.NEAREST, moderngl.NEAREST)
         fbo.use()
-        fbo.color_mask = (False, False, False, False)
+        mask = fbo.color_mask
+        attachments = len(fbo.color_attachments)
+        fbo.color_mask = (False,) * 4 if attachments == 1 else ((False,) * 4,) * attachments
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
@@ -213,7 +215,7 @@ class BrickPass(Resource):
                 ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
                 drawn += 1
         finally:
-            fbo.color_mask = (True, True, True, True)
+            fbo.color_mask = mask
         ctx.disable(moderngl.CULL_FACE)
         set_uniforms(resolve_program, {**uniforms, **states})
         self._vao(resolve_program).render(moderngl.TRIANGLES, vertices=3)

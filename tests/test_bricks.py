@@ -1,0 +1,179 @@
+"""Bricked rendering equals the single texture; the brick cache, the budget and the refusals.
+
+Tolerance: the brick draws run the single pass's code on the same pieces
+with the same sample points (glsl/lib/bricks.glsl), and the mapping into
+a brick's power-of-two texture is exact, so the only difference is the
+order of float32 operations the compiler may pick: 1e-5 per channel of
+premultiplied RGBA is the issue's bound (measured: 0 for nearest, 6e-8 for
+linear).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import bricks
+from glvol.errors import SceneError, UnsupportedError
+from glvol.scene import ClipPlane, RenderSettings, parse_bytes
+from glvol.transfer import TransferFunction
+
+from .helpers import blob_scene
+
+EXACT = 1e-5
+
+
+def _pair(renderer, scene, **bricked):
+    single = renderer.render_outputs(scene, depth=True)
+    tiled = renderer.render_outputs(scene.with_render(**bricked), depth=True)
+    return single, tiled
+
+
+@pytest.mark.parametrize("mode", ["dvr", "mip", "minip"])
+@pytest.mark.parametrize("filter", ["nearest", "linear"])
+@pytest.mark.parametrize("jitter", [False, True])
+def test_bricked_equals_single_texture(renderer, mode, filter, jitter):
+    scene = blob_scene(30, 40, mode=mode, filter=filter, jitter=jitter)
+    single, tiled = _pair(renderer, scene, brick_size=8)
+    assert renderer.last_bricks["drawn"] > 8
+    assert float(np.abs(single.color).max()) > 1e-3  # something to compare
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert (np.isfinite(tiled.depth) == finite).all()
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=1e-4)
+
+
+def test_bricked_with_clip_plane_background_and_termination(renderer):
+    scene = blob_scene(27, 40, termination=0.6, background=(0.1, 0.2, 0.3))
+    scene = scene.replace(clips=(ClipPlane(normal=(1.0, 0.3, 0.0), offset=2.0),),
+                          transfer=TransferFunction(((0.0, 1, 1, 1, 0.0), (0.2, 1, 0.5, 0.2, 0.9), (1.0, 1, 1, 1, 1.0))))
+    single, tiled = _pair(renderer, scene, brick_size=7)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    steps_single = renderer.render_outputs(scene, aov=("steps",)).steps
+    steps_tiled = renderer.render_outputs(scene.with_render(brick_size=7), aov=("steps",)).steps
+    # early termination across bricks: exactly the same samples are taken
+    np.testing.assert_array_equal(steps_tiled, steps_single)
+    assert steps_single.max() < renderer.render_outputs(scene.with_render(termination=1.0), aov=("steps",)).steps.max()
+
+
+def test_orthographic_and_camera_inside(renderer):
+    scene = blob_scene(24, 32, mode="dvr")
+    ortho = scene.replace(camera=glvol.Camera(eye=(5.0, -30.0, 40.0), target=(0, 0, 0), projection="orthographic",
+                                              ortho_height=40.0))
+    single, tiled = _pair(renderer, ortho, brick_size=8)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    inside = scene.replace(camera=glvol.Camera(eye=(2.0, 1.0, 3.0), target=(0, 0, -10), fov=70.0))
+    single, tiled = _pair(renderer, inside, brick_size=8)
+    assert float(single.color[..., 3].max()) > 1e-3
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+
+
+def test_texture_limit_forces_bricks():
+    scene = blob_scene(40, 32, mode="mip")
+    with glvol.Renderer() as big, glvol.Renderer(max_texture_size=16) as small:
+        single = big.render(scene)
+        tiled = small.render(scene)
+        assert small.last_bricks["brick_size"] == 14 and small.last_bricks["texture_size"] == (16, 16, 16)
+        assert big.last_bricks == {}
+    np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
+
+
+def test_tiny_budget_streams_and_evicts(renderer):
+    scene = blob_scene(32, 40, mode="dvr")
+    single = renderer.render(scene)
+    slot = 16**3 * 4  # an 8-voxel brick's 16^3 float32 texture
+    tiled = renderer.render(scene.with_render(brick_size=8, memory_budget=f"{3 * slot}B"))
+    stats = renderer.last_bricks
+    assert stats["resident"] == 3 and stats["resident_bytes"] == 3 * slot
+    assert stats["uploaded"] == stats["drawn"] and stats["evicted"] == stats["drawn"] - 3
+    np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
+    with pytest.raises(UnsupportedError, match="hold no brick"):
+        renderer.render(scene.with_render(brick_size=8, memory_budget="1KiB"))
+
+
+def test_bricks_the_tf_leaves_empty_are_never_uploaded(renderer):
+    data = np.zeros((32, 32, 32), np.float32)
+    data[4:12, 20:28, 8:16] = 1.0  # one block: a few bricks
+    volume = glvol.Volume(data, name="block")
+    tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.2, 1, 0.5, 0.2, 0.0), (1.0, 1, 1, 1, 0.8)))
+    scene = blob_scene(32, 40).replace(volume=volume, transfer=tf)
+    single = renderer.render(scene)
+    renderer.render(scene.with_render(brick_size=8, memory_budget="1GiB"))  # cache warm
+    tiled = renderer.render(scene.with_render(brick_size=8, memory_budget="1GiB"))
+    stats = renderer.last_bricks
+    assert stats["uploaded"] == 0 and stats["occupied"] < stats["bricks"] // 4
+    assert stats["resident"] == stats["occupied"]
+    np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
+    assert float(single[..., 3].max()) > 0.5
+
+
+@pytest.mark.parametrize("render, match", [
+    (dict(mode="average"), "mode 'average'"),
+    (dict(shading=True), "shading"),
+    (dict(shadows=True), "shadows read the volume beyond a brick"),
+    (dict(filter="cubic"), "filter 'cubic'"),
+])
+def test_unsupported_is_refused_in_one_line(renderer, render, match):
+    scene = blob_scene(16, 8, brick_size=8, **render)
+    with pytest.raises(UnsupportedError, match=match) as info:
+        renderer.render(scene)
+    assert "\n" not in str(info.value)
+
+
+def test_render_keys_are_validated():
+    assert parse_bytes("x", "512MiB") == 512 << 20 and parse_bytes("x", "1.5 GiB") == 3 << 29
+    assert parse_bytes("x", "800MB") == 800_000_000
+    for bad in ("512", "12 parsecs", "-1MiB", "0B", 512):
+        with pytest.raises(SceneError, match="memory_budget"):
+            RenderSettings(memory_budget=bad)
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(SceneError, match="brick_size"):
+            RenderSettings(brick_size=bad)
+
+
+def test_brick_grid_and_visibility_order():
+    grid = bricks.BrickGrid((20, 9, 8), 8)
+    assert grid.count == (3, 2, 1) and grid.texture == (16, 16, 16)
+    data = np.arange(8 * 9 * 20, dtype=np.float32).reshape(8, 9, 20)
+    tex = grid.texels(data, (2, 1, 0), lambda a: a)
+    # core voxels x 16..19, y 8; apron x 15 and the edge repeated at x 20, y 9
+    assert tex[1, 1, 1] == data[0, 8, 16] and tex[1, 0, 0] == data[0, 7, 15]
+    assert tex[1, 1, 5] == data[0, 8, 19] and tex[1, 2, 5] == data[0, 8, 19]
+    assert auto_ok(bricks.auto_brick_size(2048), 254) and auto_ok(bricks.auto_brick_size(16), 14)
+    # every ray from the eye meets its bricks in order: check along random rays
+    rng = np.random.default_rng(1)
+    grid = bricks.BrickGrid((40, 24, 32), 8)
+    spacing = (1.0, 1.0, 1.0)
+    for eye in ((100.0, 3.0, -7.0), (1.0, 2.0, 3.0), None):
+        d0 = np.array([0.3, -0.5, 0.8])
+        order = {b: i for i, b in enumerate(grid.visibility_order(None if eye is None else np.array(eye), d0,
+                                                                  spacing))}
+        for _ in range(200):
+            d = d0 if eye is None else rng.normal(size=3)
+            o = rng.uniform(-20, 20, 3) - 60 * d0 if eye is None else np.array(eye)
+            s = np.linspace(0, 200, 4000)[:, None]
+            p = o + s * (d / np.linalg.norm(d))
+            u = p + np.array(grid.size_xyz) / 2
+            inside = ((u >= 0) & (u < np.array(grid.size_xyz))).all(axis=1)
+            idx = [tuple(int(v) for v in x) for x in np.floor(u[inside] / 8)]
+            ranks = [order[b] for b in idx]
+            assert ranks == sorted(ranks)
+
+
+def auto_ok(value, expected):
+    return value == expected
+
+
+def test_lru_cache():
+    made, filled, released = [], [], []
+    cache = bricks.BrickCache(2, lambda: made.append(1) or [None], lambda s, k: (s.__setitem__(0, k),
+                                                                                  filled.append(k)),
+                              lambda s: released.append(s[0]))
+    for key in ("a", "b", "a", "c", "b"):
+        cache.get(key)
+    # c evicts b (a was used later), then b evicts a
+    assert filled == ["a", "b", "c", "b"] and cache.evicted == 2 and len(made) == 2
+    assert list(cache.slots) == ["c", "b"]
+    cache.release()
+    assert sorted(released) == ["b", "c"]
