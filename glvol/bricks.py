@@ -142,26 +142,37 @@ class BrickGrid:
 def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
     """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
 
-    One pass over the data, one z slab of bricks at a time: a lazy array is
-    read once and no more than one slab is held (the bricks' blocks are not
-    kept).
+    One pass over the data in z slabs of one brick layer each, every voxel
+    read once (a chunked store whose chunks align with the bricks reads
+    each chunk once): a slab is finished when the next one has been read,
+    with the planes of its neighbours as the z apron, so at most two slabs
+    are held and none is kept.
     """
     nbx, nby, nbz = grid.count
     nx, ny, nz = grid.size_xyz
     lo = np.empty((nbz, nby, nbx), np.float64)
     hi = np.empty((nbz, nby, nbx), np.float64)
     a, b = grid.apron, grid.brick
-    for bz in range(nbz):
-        z0, z1 = max(0, bz * b - a), min(nz, (bz + 1) * b + a)
-        slab = np.asarray(data[z0:z1])
+
+    def finish(bz: int, ext: np.ndarray) -> None:
         for by in range(nby):
             y0, y1 = max(0, by * b - a), min(ny, (by + 1) * b + a)
-            rows = slab[:, y0:y1]
+            rows = ext[:, y0:y1]
             for bx in range(nbx):
                 x0, x1 = max(0, bx * b - a), min(nx, (bx + 1) * b + a)
                 block = rows[:, :, x0:x1]
                 lo[bz, by, bx] = block.min()
                 hi[bz, by, bx] = block.max()
+
+    before: np.ndarray | None = None  # the last `a` planes of the slab before the current one
+    current: np.ndarray | None = None
+    for bz in range(nbz + 1):
+        following = np.asarray(data[bz * b:min(nz, (bz + 1) * b)]) if bz < nbz else None
+        if current is not None:
+            parts = [p for p in (before, current, None if following is None else following[:a]) if p is not None]
+            finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current)
+            before = current[-a:]
+        current = following
     return (lo - offset) / scale, (hi - offset) / scale
 
 

@@ -158,6 +158,12 @@ def read_volume(
     path = Path(path)
     if str(path) in ("", ".") or path.name == "":
         raise SceneError(f"[volume] path: empty path {str(path)!r}; expected a volume file or a DICOM folder")
+    from . import stores
+
+    if stores.is_zarr_store(path):  # chunked, read lazily (docs/bricks.md)
+        if shape is not None or dtype is not None or oblique != "error" or allow_outside_data:
+            raise SceneError(f"{path}: [volume] shape, dtype, oblique and allow_outside_data are not for zarr stores")
+        return stores.open_zarr(path)
     kind = file_kind(path)
     if kind == "a folder":
         if allow_outside_data:

@@ -261,7 +261,10 @@ class Renderer:
 
     def features_for(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
         """:func:`glvol.features.features_for` with this renderer's cached occupancy."""
-        return features_for(scene, depth=depth, aov=aov, occupied_fraction=self.occupied_fraction)
+        # bricked renders skip per brick (glvol/gpu/bricks.py): "auto" needs no pass over the volume
+        bricked = brick_size_for(scene, self.max_3d_texture_size) is not None
+        return features_for(scene, depth=depth, aov=aov,
+                            occupied_fraction=(lambda s, f: 1.0) if bricked else self.occupied_fraction)
 
     def occupied_fraction(self, scene: Scene, features: Features) -> float:
         """Fraction of the volume's bricks that ``features``' classification occupies."""

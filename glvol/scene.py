@@ -1018,9 +1018,9 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         assumed.append('orientation = "RAS" (index i -> +x right, j -> +y anterior, k -> +z superior)')
     if spacing_t is None and file_spacing is None:
         assumed.append("spacing = [1, 1, 1]")
-    vol = Volume(
-        data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path)
-    )
+    from .stores import make_volume  # a zarr store stays lazy (glvol/stores.py)
+
+    vol = make_volume(data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path))
     if assumed:  # said once the volume is known good, so an error is the only line
         _log.warning("%s: the file has no %s; assumed %s (set %s in [volume])", file_path.name,
                      " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed),

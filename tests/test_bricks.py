@@ -19,7 +19,7 @@ from glvol.errors import SceneError, UnsupportedError
 from glvol.scene import ClipPlane, RenderSettings, parse_bytes
 from glvol.transfer import TransferFunction
 
-from .helpers import blob_scene
+from .helpers import blob_scene, require_module
 
 EXACT = 1e-5
 
@@ -165,6 +165,18 @@ def auto_ok(value, expected):
     return value == expected
 
 
+def test_brick_value_ranges_match_the_skipping_ranges():
+    from glvol.skipping import brick_ranges
+
+    data = np.random.default_rng(5).random((19, 23, 17), dtype=np.float32)
+    for b in (4, 7, 8):
+        grid = bricks.BrickGrid((17, 23, 19), b)
+        lo, hi = bricks.brick_value_ranges(data, grid, 1.0, 0.0)
+        ref = brick_ranges(data, b, 1.0, apron=1)
+        np.testing.assert_array_equal(lo, ref.lo)
+        np.testing.assert_array_equal(hi, ref.hi)
+
+
 def test_lru_cache():
     made, filled, released = [], [], []
     cache = bricks.BrickCache(2, lambda: made.append(1) or [None], lambda s, k: (s.__setitem__(0, k),
@@ -177,3 +189,101 @@ def test_lru_cache():
     assert list(cache.slots) == ["c", "b"]
     cache.release()
     assert sorted(released) == ["b", "c"]
+
+
+# ----------------------------------------------------------------- lazy stores
+
+class _CountingStore:
+    """A zarr LocalStore that records the chunk keys it is asked for."""
+
+    def __new__(cls, root):
+        require_module("zarr")
+        from zarr.storage import LocalStore
+
+        class Counting(LocalStore):
+            reads: list = []
+
+            async def get(self, key, prototype=None, byte_range=None):
+                if key.startswith("c/"):  # v3 chunk keys
+                    Counting.reads.append(key)
+                return await super().get(key, prototype, byte_range)
+
+        Counting.reads = []
+        return Counting(root)
+
+
+def _block_store(tmp_path, zarr_format=3):
+    """A 32^3 float32 store in 8^3 chunks, written chunk by chunk; only the block's chunks exist."""
+    zarr = require_module("zarr")
+    data = np.zeros((32, 32, 32), np.float32)
+    data[9:15, 17:23, 1:7] = np.linspace(0.5, 1.0, 6, dtype=np.float32)[None, None, :]  # within chunk (1, 2, 0)
+    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
+                          fill_value=0.0, zarr_format=zarr_format)
+    for k in range(0, 32, 8):
+        for j in range(0, 32, 8):
+            for i in range(0, 32, 8):
+                chunk = data[k:k + 8, j:j + 8, i:i + 8]
+                if chunk.any():
+                    z[k:k + 8, j:j + 8, i:i + 8] = chunk
+    return data
+
+
+def test_zarr_store_reads_only_the_chunks_a_render_needs(renderer, tmp_path):
+    zarr = require_module("zarr")
+    from glvol.stores import LazyVolume
+
+    data = _block_store(tmp_path)
+    present = sorted(p.relative_to(tmp_path / "s.zarr").as_posix() for p in (tmp_path / "s.zarr").rglob("c/*/*/*"))
+    assert len(present) == 1  # empty chunks are absent
+    store = _CountingStore(tmp_path / "s.zarr")
+    array = zarr.open_array(store=store, mode="r")
+    volume = LazyVolume(array, name="s.zarr")
+    tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.2, 1, 0.5, 0.2, 0.0), (1.0, 1, 1, 1, 0.8)))
+    lazy = blob_scene(32, 40, brick_size=8).replace(volume=volume, transfer=tf)
+    assert type(store).reads == []  # making the volume and the scene reads nothing
+    image = renderer.render(lazy)
+    expected = renderer.render(blob_scene(32, 40).replace(volume=glvol.Volume(data), transfer=tf))
+    np.testing.assert_allclose(image, expected, rtol=0, atol=EXACT)
+    stats = renderer.last_bricks
+    assert stats["occupied"] < 8 and stats["uploaded"] == stats["occupied"]
+    # the range pass reads each of the 64 chunk keys once (absent ones answer nothing);
+    # the one occupied brick (0, 2, 1) is read with its apron, voxels x 0..8, y 15..24,
+    # z 7..16: 2 x 3 x 3 chunks.  Empty bricks are never read again.
+    reads = type(store).reads
+    assert stats["occupied"] == 1 and len(reads) == 64 + 18 and len(set(reads)) == 64
+    type(store).reads = []
+    renderer.render(lazy)
+    assert type(store).reads == []  # warm: ranges and bricks cached
+
+
+def test_ome_zarr_spacing_and_scene_path(renderer, tmp_path):
+    zarr = require_module("zarr")
+    data = np.random.default_rng(3).random((12, 10, 16), dtype=np.float32)
+    root = zarr.open_group(str(tmp_path / "ome.zarr"), mode="w", zarr_format=2)
+    root.create_array("0", shape=(1, 12, 10, 16), chunks=(1, 4, 4, 4), dtype="float32")[:] = data[None]
+    root.attrs["multiscales"] = [{
+        "version": "0.4", "axes": [{"name": n} for n in "czyx"],
+        "datasets": [{"path": "0", "coordinateTransformations": [{"type": "scale", "scale": [1.0, 2.0, 0.5, 0.25]}]}],
+    }]
+    (tmp_path / "s.toml").write_text('[volume]\npath = "ome.zarr"\n[transfer]\npoints = [[0, 1, 1, 1, 0], [1, 1, 1, 1, 0.5]]\n'
+                                     '[render]\nmode = "mip"\nwidth = 24\nheight = 24\nbrick_size = 6\n')
+    scene = glvol.Scene.load(tmp_path / "s.toml")
+    assert scene.volume.spacing == (0.25, 0.5, 2.0) and scene.volume.shape == (12, 10, 16)
+    from glvol.stores import LazyVolume
+
+    assert isinstance(scene.volume, LazyVolume)
+    image = renderer.render(scene)
+    expected = renderer.render(scene.replace(volume=glvol.Volume(data, (0.25, 0.5, 2.0))).with_render(brick_size=None))
+    np.testing.assert_allclose(image, expected, rtol=0, atol=EXACT)
+    assert float(image[..., 3].max()) > 0.1
+
+
+def test_memmap_npy_renders_bricked(renderer, tmp_path):
+    from glvol.stores import LazyVolume, open_npy
+
+    data = glvol.synthetic.blobs(24)
+    np.save(tmp_path / "v.npy", data)
+    volume = LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy")
+    scene = blob_scene(24, 32, brick_size=8)
+    image = renderer.render(scene.replace(volume=volume))
+    np.testing.assert_allclose(image, renderer.render(scene.with_render(brick_size=None)), rtol=0, atol=EXACT)

@@ -1,0 +1,252 @@
+"""Volumes that stay on disk: chunked stores (zarr v2/v3, OME-Zarr) and memory maps,
+read lazily, only where a render needs them.
+
+A :class:`LazyVolume` is a :class:`glvol.volume.Volume` whose ``data`` is
+any array that slices lazily (``np.memmap``, a zarr array, a dask array):
+nothing is read when it is made.  Bricked rendering (docs/bricks.md) reads
+one brick's block at a time, and the per-brick value ranges come from one
+pass over z slabs that keeps none of them (:func:`glvol.bricks.brick_value_ranges`);
+bricks the TF leaves empty are then never read again.  Checks that need
+every voxel (non-finite float voxels, the value range) are done in slabs,
+once, when asked for.
+"""
+
+from __future__ import annotations
+
+import numbers
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import GlvolError, VolumeError
+from .volume import _STORAGE, Volume
+
+# Bytes of one slab when a check passes over the whole array.
+SLAB_BYTES = 64 << 20
+
+
+def is_lazy(data: Any) -> bool:
+    """True for an array that slices lazily: np.memmap, zarr, dask (not a plain ndarray)."""
+    if isinstance(data, (np.memmap, _Squeezed)):
+        return True
+    if isinstance(data, np.ndarray):
+        return False
+    return type(data).__module__.split(".")[0] in ("zarr", "dask")
+
+
+def _slabs(data: Any) -> Any:
+    nz, ny, nx = data.shape
+    step = max(1, SLAB_BYTES // max(1, ny * nx * np.dtype(data.dtype).itemsize))
+    for z0 in range(0, nz, step):
+        yield z0, np.asarray(data[z0 : z0 + step])
+
+
+class LazyVolume(Volume):
+    """A read-only volume whose voxels stay in ``data`` (a lazily sliced array) until read.
+
+    Same parameters as :class:`Volume`; ``nonfinite`` must be ``"error"``
+    (a replacement would rewrite the store), checked in slabs on first use
+    of :attr:`value_range` or :meth:`check_finite`.
+    """
+
+    def __init__(self, data: Any, spacing: tuple[float, float, float] = (1.0, 1.0, 1.0), *,
+                 nonfinite: str = "error", name: str = "volume") -> None:
+        dtype = np.dtype(data.dtype)
+        if dtype not in _STORAGE or not dtype.isnative:
+            raise VolumeError(f"{name}: a lazily read volume must be uint8, uint16, int16 or float32 in native "
+                              f"byte order, got {dtype}")
+        if len(data.shape) != 3 or 0 in data.shape:
+            raise VolumeError(f"{name}: expected a non-empty 3-D array (nz, ny, nx), got shape {tuple(data.shape)}")
+        if nonfinite != "error":
+            raise VolumeError(f"{name}: [volume] nonfinite = {nonfinite!r} is not available for a lazily read volume")
+        # Volume's own checks of spacing and box size, on a one-voxel stand-in
+        probe = Volume(np.zeros((1, 1, 1), dtype), spacing, name=name)
+        extent = max(n * s for n, s in zip(tuple(data.shape)[::-1], probe.spacing, strict=True))
+        from .volume import WORLD_LIMIT
+
+        if extent > WORLD_LIMIT:
+            raise VolumeError(f"{name}: the box is {extent:.3g} world units wide (shape x spacing), beyond {WORLD_LIMIT:g}")
+        self._data = data
+        self.spacing = probe.spacing
+        self.name = name
+        self._range: tuple[float, float] | None = None
+        self._finite_checked = dtype != np.float32
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(int(n) for n in self._data.shape)  # type: ignore[return-value]
+
+    @property
+    def size_xyz(self) -> tuple[int, int, int]:
+        nz, ny, nx = self.shape
+        return nx, ny, nz
+
+    @property
+    def storage(self) -> Any:
+        return _STORAGE[np.dtype(self._data.dtype)]
+
+    def check_finite(self) -> None:
+        """Raise :class:`VolumeError` if a float voxel is NaN or inf (one pass in slabs)."""
+        if self._finite_checked:
+            return
+        for z0, slab in _slabs(self._data):
+            bad = ~np.isfinite(slab)
+            if bad.any():
+                first = np.argwhere(bad)[0] + (z0, 0, 0)
+                raise VolumeError(f"{self.name}: non-finite voxel (NaN or inf) at index [k, j, i] = "
+                                  f"{[int(x) for x in first]}; a lazily read volume must be finite")
+        self._finite_checked = True
+
+    @property
+    def value_range(self) -> tuple[float, float]:
+        if self._range is None:
+            self.check_finite()
+            lo, hi = np.inf, -np.inf
+            for _, slab in _slabs(self._data):
+                lo, hi = min(lo, float(slab.min())), max(hi, float(slab.max()))
+            self._range = (lo, hi)
+        return self._range
+
+    def __repr__(self) -> str:
+        return f"LazyVolume({self.name!r}, shape={self.shape}, dtype={np.dtype(self._data.dtype)}, spacing={self.spacing})"
+
+
+def make_volume(data: Any, spacing: tuple[float, float, float], *, nonfinite: str = "error", name: str) -> Volume:
+    """A :class:`LazyVolume` for a lazily sliced array, else a :class:`Volume`."""
+    if is_lazy(data):
+        return LazyVolume(data, spacing, nonfinite=nonfinite, name=name)
+    return Volume(data, spacing, nonfinite=nonfinite, name=name)
+
+
+# ----------------------------------------------------------------- readers
+
+
+def _zarr(path: Path) -> Any:
+    try:
+        import zarr
+    except ImportError:
+        raise GlvolError(f"{path}: reading zarr stores needs zarr-python (pip install 'glvol[zarr]')") from None
+    return zarr
+
+
+def is_zarr_store(path: Path) -> bool:
+    """A folder holding zarr metadata (v3 ``zarr.json``, v2 ``.zarray`` / ``.zgroup``), or a name ending in .zarr."""
+    return path.name.lower().endswith(".zarr") or any((path / m).is_file() for m in ("zarr.json", ".zarray", ".zgroup"))
+
+
+def _multiscales(attrs: dict[str, Any]) -> list[Any] | None:
+    if "multiscales" in attrs:  # OME-NGFF 0.4 (zarr v2)
+        return attrs["multiscales"]
+    ome = attrs.get("ome")
+    if isinstance(ome, dict) and "multiscales" in ome:  # OME-NGFF 0.5 (zarr v3)
+        return ome["multiscales"]
+    return None
+
+
+def _scale(transforms: Any, where: str) -> np.ndarray | None:
+    scale = None
+    for t in transforms or ():
+        if isinstance(t, dict) and t.get("type") == "scale":
+            values = t.get("scale")
+            if not isinstance(values, list) or not all(isinstance(v, numbers.Real) for v in values):
+                raise VolumeError(f"{where}: coordinateTransformations scale must be a list of numbers, got {values!r}")
+            scale = np.asarray(values, dtype=np.float64) if scale is None else scale * np.asarray(values)
+    return scale
+
+
+def open_zarr(path: str | Path, level: int = 0) -> tuple[Any, tuple[float, float, float] | None]:
+    """The 3-D array of a zarr store (v2 or v3), lazily, and its spacing (x, y, z) or None.
+
+    A group with OME-Zarr ``multiscales`` gives dataset ``level`` (0 = full
+    resolution) and its ``coordinateTransformations`` scale (times the
+    multiscale's own) as spacing; leading axes of length 1 (t, c) are dropped.
+    A plain group must hold exactly one array.
+    """
+    path = Path(path)
+    zarr = _zarr(path)
+    if not path.exists():
+        raise VolumeError(f"{path}: zarr store not found")
+    try:
+        node = zarr.open(str(path), mode="r")
+    except Exception as exc:
+        raise VolumeError(f"{path}: not a readable zarr store ({' '.join(str(exc).split())})") from None
+    spacing = None
+    where = str(path)
+    if not hasattr(node, "shape"):  # a group
+        attrs = dict(node.attrs)
+        multiscales = _multiscales(attrs)
+        if multiscales:
+            ms = multiscales[0]
+            datasets = ms.get("datasets", [])
+            if not (0 <= level < len(datasets)):
+                raise VolumeError(f"{path}: OME-Zarr multiscales has {len(datasets)} levels, asked for {level}")
+            ds = datasets[level]
+            where = f"{path}/{ds.get('path')}"
+            array = node[ds["path"]]
+            scale = _scale(ds.get("coordinateTransformations"), where)
+            outer = _scale(ms.get("coordinateTransformations"), str(path))
+            if scale is not None and outer is not None:
+                scale = scale * outer
+            elif scale is None:
+                scale = outer
+        else:
+            arrays = list(node.array_keys())
+            if len(arrays) != 1:
+                raise VolumeError(f"{path}: a zarr group without OME-Zarr multiscales must hold one array, "
+                                  f"has {len(arrays)}")
+            array, scale = node[arrays[0]], None
+    else:
+        array, scale = node, None
+    shape = tuple(array.shape)
+    drop = 0
+    while len(shape) - drop > 3 and shape[drop] == 1:
+        drop += 1
+    if len(shape) - drop != 3:
+        raise VolumeError(f"{where}: expected a 3-D array (z, y, x) after dropping leading axes of length 1, "
+                          f"got shape {list(shape)}")
+    if drop:
+        array = _Squeezed(array, drop)
+    if scale is not None:
+        if len(scale) != len(shape) or not np.all(np.isfinite(scale)) or np.any(scale[-3:] <= 0):
+            raise VolumeError(f"{where}: scale {scale.tolist()} does not fit shape {list(shape)} (positive numbers)")
+        spacing = tuple(float(s) for s in scale[-3:][::-1])
+    return array, spacing  # type: ignore[return-value]
+
+
+class _Squeezed:
+    """A lazy view of an array without its first ``drop`` axes (each of length 1)."""
+
+    def __init__(self, array: Any, drop: int) -> None:
+        self.array, self.drop = array, drop
+        self.shape = tuple(array.shape)[drop:]
+        self.dtype = array.dtype
+        self.chunks = tuple(getattr(array, "chunks", ()))[drop:]
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        key = key if isinstance(key, tuple) else (key,)
+        return np.asarray(self.array[(0,) * self.drop + key])
+
+
+def open_npy(path: str | Path) -> np.memmap:
+    """A ``.npy`` file memory-mapped read-only (pickles refused)."""
+    try:
+        data = np.load(path, mmap_mode="r", allow_pickle=False)
+    except Exception as exc:
+        raise VolumeError(f"{path}: cannot map .npy ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, np.memmap):
+        raise VolumeError(f"{path}: .npy could not be memory-mapped")
+    return data
+
+
+def open_raw(path: str | Path, shape: tuple[int, int, int], dtype: str, byte_order: str = "little") -> np.memmap:
+    """A raw file of ``shape`` (nz, ny, nx) and ``dtype`` memory-mapped read-only (native byte order only)."""
+    dt = np.dtype(dtype).newbyteorder("<" if byte_order == "little" else ">")
+    need = int(np.prod(shape)) * dt.itemsize
+    size = Path(path).stat().st_size
+    if size != need:
+        raise VolumeError(f"{path}: file has {size} bytes, shape {list(shape)} x {dtype} needs {need}")
+    if not dt.isnative:
+        raise VolumeError(f"{path}: a memory-mapped raw file must be in native byte order")
+    return np.memmap(path, dtype=dt, mode="r", shape=tuple(shape))
+
