@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..errors import GlvolError
 
-SUITES = ("render", "iso", "effects", "accuracy", "ess", "first")
+SUITES = ("render", "iso", "effects", "accuracy", "ess", "first", "bricks")
 
 
 def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:

@@ -1,0 +1,140 @@
+"""``glvol bench bricks``: the price of bricking, and a lazily read sparse store.
+
+- ``dense``: the blobs volume (256^3 float32; ``--quick`` 64^3) in dvr and
+  mip, rendered from one texture and in bricks of 30 / 62 / 126 core
+  voxels (textures 32^3 / 64^3 / 128^3), frames interleaved on one context.
+  ``price`` is the bricked frame time over the single texture's minus 1;
+  ``max_diff`` the largest per-channel difference of the images (premultiplied
+  RGBA); ``first_ms`` the first bricked frame (every brick uploaded).
+- ``sparse-store``: a zarr store of ``--quick`` 128^3 (else 512 x 512 x 256)
+  uint16 written chunk by chunk with empty chunks absent (a few blobs),
+  rendered bricked within a 64 MiB budget: first and warm frame, bricks
+  resident, bytes of chunks read (``chunk_bytes_read``) and the process's
+  peak RSS.
+
+Writes ``bricks.csv`` into ``--out``; docs/bricks.md quotes a run.
+"""
+
+from __future__ import annotations
+
+import resource
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import synthetic
+from ..renderer import Renderer
+from ..scene import Camera, RenderSettings, Scene
+from ..transfer import TransferFunction
+from ..volume import Volume
+from .common import format_table, time_interleaved, write_csv
+
+TF = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.3, 0.2, 0.5, 1.0, 0.02), (0.7, 1.0, 0.6, 0.2, 0.2),
+                       (1.0, 1, 1, 1, 0.6)))
+BRICK_SIZES = (30, 62, 126)
+
+
+def _scene(volume: Volume, image: int, mode: str) -> Scene:
+    n = max(volume.extent)
+    camera = Camera(eye=(0.8 * n, 0.6 * n, 2.0 * n), target=(0, 0, 0), fov=35.0)
+    return Scene(volume=volume, transfer=TF, camera=camera,
+                 render=RenderSettings(mode=mode, width=image, height=image, step=1.0))
+
+
+def _peak_rss_bytes() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
+    size, image = (64, 64) if quick else (256, 256)
+    volume = Volume(synthetic.blobs(size), name="blobs")
+    rows = []
+    for mode in ("dvr", "mip"):
+        base = _scene(volume, image, mode)
+        single = renderer.render(base)
+        renders = {"single": lambda s=base: renderer.render(s)}
+        first = {}
+        for b in BRICK_SIZES:
+            bricked = base.with_render(brick_size=b)
+            start = time.perf_counter()
+            image_b = renderer.render(bricked)
+            renderer.finish()
+            first[b] = ((time.perf_counter() - start) * 1e3, float(np.abs(image_b - single).max()),
+                        dict(renderer.last_bricks))
+            renders[b] = lambda s=bricked: renderer.render(s)
+        best = time_interleaved(renders, renderer.ctx, warmup=1, repeats=2 if quick else 5)
+        rows.append({"case": f"dense {size}^3", "mode": mode, "variant": "single", "brick_size": "", "bricks_drawn": 1,
+                     "ms_per_frame": best["single"], "price": 0.0, "max_diff": 0.0, "first_ms": "",
+                     "resident_mib": volume.data.nbytes / 2**20})
+        for b in BRICK_SIZES:
+            ms, diff, stats = first[b]
+            rows.append({"case": f"dense {size}^3", "mode": mode, "variant": "bricked", "brick_size": b,
+                         "bricks_drawn": stats["drawn"], "ms_per_frame": best[b],
+                         "price": best[b] / best["single"] - 1.0, "max_diff": diff, "first_ms": ms,
+                         "resident_mib": stats["resident_bytes"] / 2**20})
+    return rows
+
+
+def _sparse_store(renderer: Renderer, quick: bool, folder: Path) -> list[dict[str, Any]]:
+    import zarr
+    from zarr.storage import LocalStore
+
+    from ..stores import LazyVolume
+
+    shape, chunk = ((128, 128, 128), 32) if quick else ((256, 512, 512), 64)
+    z = zarr.create_array(str(folder / "sparse.zarr"), shape=shape, chunks=(chunk,) * 3, dtype="uint16",
+                          fill_value=0)
+    rng = np.random.default_rng(7)
+    nz, ny, nx = shape
+    for _ in range(6):  # a few blobs, each written as the chunks it touches
+        c = np.array([rng.integers(chunk, n - chunk) for n in shape])
+        k0, j0, i0 = (c // chunk) * chunk
+        kk, jj, ii = np.mgrid[k0:k0 + chunk, j0:j0 + chunk, i0:i0 + chunk]
+        r2 = ((kk - c[0]) ** 2 + (jj - c[1]) ** 2 + (ii - c[2]) ** 2) / (0.3 * chunk) ** 2
+        z[k0:k0 + chunk, j0:j0 + chunk, i0:i0 + chunk] = (60000 * np.exp(-r2)).astype(np.uint16)
+
+    read = {"bytes": 0}
+
+    class Counting(LocalStore):
+        async def get(self, key, prototype=None, byte_range=None):  # type: ignore[override]
+            value = await super().get(key, prototype, byte_range)
+            if value is not None and key.startswith("c/"):
+                read["bytes"] += len(value)
+            return value
+
+    array = zarr.open_array(store=Counting(folder / "sparse.zarr"), mode="r")
+    volume = LazyVolume(array, name="sparse.zarr")
+    tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (6000.0, 0.2, 0.5, 1.0, 0.0), (40000.0, 1.0, 0.8, 0.4, 0.5),
+                           (65535.0, 1, 1, 1, 0.9)))
+    scene = _scene(volume, 128 if quick else 512, "dvr").replace(transfer=tf).with_render(
+        brick_size=chunk - 2, memory_budget="64MiB")
+    start = time.perf_counter()
+    renderer.render(scene)
+    renderer.finish()
+    first_ms = (time.perf_counter() - start) * 1e3
+    stats = dict(renderer.last_bricks)
+    first_bytes = read["bytes"]
+    start = time.perf_counter()
+    renderer.render(scene)
+    renderer.finish()
+    warm_ms = (time.perf_counter() - start) * 1e3
+    return [{"case": f"sparse store {nz}x{ny}x{nx} uint16", "mode": "dvr", "variant": "bricked lazy",
+             "brick_size": chunk - 2, "bricks_drawn": stats["drawn"], "ms_per_frame": warm_ms, "price": "",
+             "max_diff": "", "first_ms": first_ms, "resident_mib": stats["resident_bytes"] / 2**20,
+             "bricks": stats["bricks"], "occupied": stats["occupied"],
+             "chunk_bytes_read": first_bytes, "logical_mib": array.nbytes / 2**20,
+             "peak_rss_mib": _peak_rss_bytes() / 2**20}]
+
+
+def run(*, out: Path, backend: str = "egl", quick: bool = False) -> None:
+    with Renderer(backend) as renderer:
+        rows = _dense(renderer, quick)
+        with tempfile.TemporaryDirectory() as tmp:
+            store_rows = _sparse_store(renderer, quick, Path(tmp))
+    keys = list(store_rows[0].keys())
+    rows = [{k: r.get(k, "") for k in keys} for r in rows + store_rows]
+    print(format_table(rows))
+    write_csv(out / "bricks.csv", rows)
