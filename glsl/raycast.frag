@@ -73,9 +73,6 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
 #endif
 #if BRICKS == BRICKS_MARCH
-    if (!in_brick(tc)) {
-        return false;  // another brick's piece
-    }
     float value = sample_volume(brick_texcoord(tc));
 #else
     float value = sample_volume(tc);
@@ -92,9 +89,6 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
                        inout ModeState state, inout int steps) {
     vec3 tc = tc_first + float(n) * tc_step;
 #if BRICKS == BRICKS_MARCH
-    if (!in_brick(tc)) {
-        return false;
-    }
     float value = sample_volume(brick_texcoord(tc));
 #else
     float value = sample_volume(tc);
@@ -153,17 +147,49 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
 #endif
 
 #if BRICKS == BRICKS_MARCH
-// The pieces of [s_begin, s_end] whose sample lies in this brick: a range
-// of piece numbers around the brick's interval (one piece of margin each
-// side), each piece then tested by in_brick.
+// The sample point march_pieces computes for piece n (the same expressions,
+// so the same float32 values).
+vec3 piece_texcoord(Ray ray, int n, int n_first, int n_last, float s_begin, float s_end, float grid) {
+#if SPLIT_PARTIAL_PIECES
+    if (n != n_first && n != n_last) {
+        vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);
+        vec3 tc_step = ray.dir * (u_step * u_inv_extent);
+        return tc_first + float(n) * tc_step;
+    }
+#endif
+    float sa = grid + float(n) * u_step;
+    float sb = sa + u_step;
+    if (n == n_first || n == n_last) {
+        sa = max(sa, s_begin);
+        sb = min(sb, s_end);
+    }
+    return to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
+}
+
+// March the pieces of [s_begin, s_end] whose sample lies in this brick
+// (in_brick).  Sample points move monotonically along the ray, so those
+// pieces are one run of piece numbers: its ends are found by testing the
+// pieces around the brick's slab interval (one piece of margin each side),
+// and the run is marched without a test per sample.
 bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
     float b_near;
     float b_far;
     if (!intersect_brick(ray, b_near, b_far)) {
         return false;
     }
-    int n_lo = int(floor((b_near - grid) * u_inv_step)) - 1;
-    int n_hi = int(ceil((b_far - grid) * u_inv_step)) + 1;
+    int n_first = int(floor((s_begin - grid) * u_inv_step));
+    int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+    int n_lo = max(int(floor((b_near - grid) * u_inv_step)) - 1, n_first);
+    int n_hi = min(int(ceil((b_far - grid) * u_inv_step)) + 1, n_last);
+    while (n_lo <= n_hi && !in_brick(piece_texcoord(ray, n_lo, n_first, n_last, s_begin, s_end, grid))) {
+        ++n_lo;
+    }
+    while (n_hi >= n_lo && !in_brick(piece_texcoord(ray, n_hi, n_first, n_last, s_begin, s_end, grid))) {
+        --n_hi;
+    }
+    if (n_lo > n_hi) {
+        return false;
+    }
     return march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
 }
 #endif

@@ -6,7 +6,10 @@
   ``price`` is the bricked frame time over the single texture's minus 1;
   ``max_diff`` the largest per-channel difference of the images (premultiplied
   RGBA); ``first_ms`` the first bricked frame (every brick uploaded).
-- ``sparse-store``: a zarr store of ``--quick`` 128^3 (else 512 x 512 x 256)
+  ``single, skipping none`` separates what the single texture's empty-space
+  skipping (``auto``) gains from what bricking costs (bricked draws skip
+  whole empty bricks only).
+- ``sparse-store`` (run first, so its peak RSS is its own): a zarr store of ``--quick`` 128^3 (else 512 x 512 x 256)
   uint16 written chunk by chunk with empty chunks absent (a few blobs),
   rendered bricked within a 64 MiB budget: first and warm frame, bricks
   resident, bytes of chunks read (``chunk_bytes_read``) and the process's
@@ -55,7 +58,8 @@ def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
     for mode in ("dvr", "mip"):
         base = _scene(volume, image, mode)
         single = renderer.render(base)
-        renders = {"single": lambda s=base: renderer.render(s)}
+        plain = base.with_render(skipping="none")
+        renders = {"single": lambda s=base: renderer.render(s), "single-none": lambda s=plain: renderer.render(s)}
         first = {}
         for b in BRICK_SIZES:
             bricked = base.with_render(brick_size=b)
@@ -68,6 +72,10 @@ def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
         best = time_interleaved(renders, renderer.ctx, warmup=1, repeats=2 if quick else 5)
         rows.append({"case": f"dense {size}^3", "mode": mode, "variant": "single", "brick_size": "", "bricks_drawn": 1,
                      "ms_per_frame": best["single"], "price": 0.0, "max_diff": 0.0, "first_ms": "",
+                     "resident_mib": volume.data.nbytes / 2**20})
+        rows.append({"case": f"dense {size}^3", "mode": mode, "variant": "single, skipping none", "brick_size": "",
+                     "bricks_drawn": 1, "ms_per_frame": best["single-none"],
+                     "price": best["single-none"] / best["single"] - 1.0, "max_diff": 0.0, "first_ms": "",
                      "resident_mib": volume.data.nbytes / 2**20})
         for b in BRICK_SIZES:
             ms, diff, stats = first[b]
@@ -131,9 +139,9 @@ def _sparse_store(renderer: Renderer, quick: bool, folder: Path) -> list[dict[st
 
 def run(*, out: Path, backend: str = "egl", quick: bool = False) -> None:
     with Renderer(backend) as renderer:
-        rows = _dense(renderer, quick)
-        with tempfile.TemporaryDirectory() as tmp:
+        with tempfile.TemporaryDirectory() as tmp:  # first: its peak RSS is the process's so far
             store_rows = _sparse_store(renderer, quick, Path(tmp))
+        rows = _dense(renderer, quick)
     keys = list(store_rows[0].keys())
     rows = [{k: r.get(k, "") for k in keys} for r in rows + store_rows]
     print(format_table(rows))
