@@ -170,7 +170,7 @@ vec3 piece_texcoord(Ray ray, int n, int n_first, int n_last, float s_begin, floa
 // (in_brick).  Sample points move monotonically along the ray, so those
 // pieces are one run of piece numbers: its ends are found by testing the
 // pieces around the brick's slab interval (one piece of margin each side),
-// and the run is marched without a test per sample.
+// and the run is marched without a test per sample.  False if it has no pieces.
 bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
     float b_near;
     float b_far;
@@ -190,7 +190,8 @@ bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
     if (n_lo > n_hi) {
         return false;
     }
-    return march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
+    march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
+    return true;
 }
 #endif
 
@@ -207,6 +208,7 @@ void main() {
     float s_near;
     float s_far;
 #if BRICKS == BRICKS_MARCH
+    bool marched = false;  // a fragment whose ray takes no piece here leaves its state as it is
     if (!brick_ray_done(state) && intersect_box(ray, s_near, s_far)) {
 #else
     if (intersect_box(ray, s_near, s_far)) {
@@ -222,7 +224,7 @@ void main() {
         // Clip planes, crop box and mesh depth cut the interval, not the grid.
         if (clip_ray(ray, s_near, s_far)) {
 #if BRICKS == BRICKS_MARCH
-            march_brick(ray, s_near, s_far, grid, state, steps);
+            marched = march_brick(ray, s_near, s_far, grid, state, steps);
 #elif SKIPPING == SKIPPING_NONE
             march(ray, s_near, s_far, grid, state, steps);
 #else
@@ -232,7 +234,9 @@ void main() {
     }
 #endif
 #if BRICKS == BRICKS_MARCH
-    brick_state_store(state, steps);
+    if (marched) {
+        brick_state_store(state, steps);
+    }
 #else
     float depth = 0.0;
     bool has_depth = false;

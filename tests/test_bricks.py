@@ -57,6 +57,13 @@ def test_bricked_with_clip_plane_background_and_termination(renderer):
     assert steps_single.max() < renderer.render_outputs(scene.with_render(termination=1.0), aov=("steps",)).steps.max()
 
 
+def test_compensated_sums_carry_across_bricks(renderer):
+    scene = blob_scene(16, 16, step=0.01)  # > 1024 pieces a ray: Kahan-compensated sums
+    assert renderer.features_for(scene).compensation
+    single, tiled = _pair(renderer, scene, brick_size=6)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+
+
 def test_orthographic_and_camera_inside(renderer):
     scene = blob_scene(24, 32, mode="dvr")
     ortho = scene.replace(camera=glvol.Camera(eye=(5.0, -30.0, 40.0), target=(0, 0, 0), projection="orthographic",

@@ -9,9 +9,16 @@
 // order.  Between draws a ray's mode state lives in three rgba32f images
 // (one texel per pixel: a fragment reads and writes only its own).
 
-layout(binding = BRICK_STATE_IMAGE_UNIT, rgba32f) uniform coherent image2D u_brick_state0;
-layout(binding = BRICK_STATE_IMAGE_UNIT + 1, rgba32f) uniform coherent image2D u_brick_state1;
-layout(binding = BRICK_STATE_IMAGE_UNIT + 2, rgba32f) uniform coherent image2D u_brick_state2;
+// state0 = (depth or -1 if none, mip/minip's extreme, samples, 1 once a
+// brick has stored); dvr adds state1 = (colour, transmittance) and, with
+// COMPENSATION, state2 = their Kahan carries (glvol/gpu/bricks.py:state_images).
+layout(binding = BRICK_STATE_IMAGE_UNIT, rgba32f) uniform image2D u_brick_state0;
+#if MODE == MODE_DVR
+layout(binding = BRICK_STATE_IMAGE_UNIT + 1, rgba32f) uniform image2D u_brick_state1;
+#if COMPENSATION
+layout(binding = BRICK_STATE_IMAGE_UNIT + 2, rgba32f) uniform image2D u_brick_state2;
+#endif
+#endif
 
 #if BRICKS == BRICKS_MARCH
 uniform ivec3 u_brick_index;        // this brick, (bx, by, bz)
@@ -62,27 +69,29 @@ bool intersect_brick(Ray ray, out float s_near, out float s_far) {
 // The ray's state after the bricks drawn so far; mode_begin's if none has run.
 void brick_state_load(out ModeState state, out int steps) {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
-    vec4 s0 = imageLoad(u_brick_state0, pixel);
-    vec4 s1 = imageLoad(u_brick_state1, pixel);
-    vec4 s2 = imageLoad(u_brick_state2, pixel);
+    vec4 meta = imageLoad(u_brick_state0, pixel);
     mode_begin(state);
     steps = 0;
-    if (s2.w == 0.0) {
+    if (meta.w == 0.0) {
         return;
     }
-    steps = int(s2.z);
+    steps = int(meta.z);
 #if MODE == MODE_DVR
-    state.color = s0.rgb;
-    state.transmittance = s0.a;
-    state.color_carry = s1.rgb;
-    state.transmittance_carry = s1.a;
-    state.depth = s2.x;
-    state.has_depth = s2.y != 0.0;
+    vec4 s1 = imageLoad(u_brick_state1, pixel);
+    state.color = s1.rgb;
+    state.transmittance = s1.a;
+#if COMPENSATION
+    vec4 s2 = imageLoad(u_brick_state2, pixel);
+    state.color_carry = s2.rgb;
+    state.transmittance_carry = s2.a;
+#endif
+    state.depth = max(meta.x, 0.0);
+    state.has_depth = meta.x >= 0.0;
 #elif MODE == MODE_MIP || MODE == MODE_MINIP
-    state.value = s0.r;
+    state.value = meta.y;
 #if DEPTH_OUTPUT
-    state.depth = s2.x;
-    state.has_depth = s2.y != 0.0;
+    state.depth = max(meta.x, 0.0);
+    state.has_depth = meta.x >= 0.0;
 #endif
 #else
 #error "bricked rendering: mode not implemented (glvol/support.py refuses it)"
@@ -91,21 +100,21 @@ void brick_state_load(out ModeState state, out int steps) {
 
 void brick_state_store(ModeState state, int steps) {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
-    float depth = 0.0;
-    float has_depth = 0.0;
+    float depth = -1.0;
+    float value = 0.0;
 #if MODE == MODE_DVR
-    imageStore(u_brick_state0, pixel, vec4(state.color, state.transmittance));
-    imageStore(u_brick_state1, pixel, vec4(state.color_carry, state.transmittance_carry));
-    depth = state.depth;
-    has_depth = state.has_depth ? 1.0 : 0.0;
+    imageStore(u_brick_state1, pixel, vec4(state.color, state.transmittance));
+#if COMPENSATION
+    imageStore(u_brick_state2, pixel, vec4(state.color_carry, state.transmittance_carry));
+#endif
+    depth = state.has_depth ? state.depth : -1.0;
 #else
-    imageStore(u_brick_state0, pixel, vec4(state.value, 0.0, 0.0, 0.0));
+    value = state.value;
 #if DEPTH_OUTPUT
-    depth = state.depth;
-    has_depth = state.has_depth ? 1.0 : 0.0;
+    depth = state.has_depth ? state.depth : -1.0;
 #endif
 #endif
-    imageStore(u_brick_state2, pixel, vec4(depth, has_depth, float(steps), 1.0));
+    imageStore(u_brick_state0, pixel, vec4(depth, value, float(steps), 1.0));
 }
 
 // True if the single pass would have stopped this ray already (early termination).

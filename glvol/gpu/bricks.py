@@ -45,6 +45,13 @@ def brick_size_for(scene: Scene, max_texture_size: int) -> int | None:
     return None
 
 
+def state_images(features: Features) -> int:
+    """Images of a ray's state between bricks (glsl/lib/bricks.glsl): mip/minip 1, dvr 2, 3 with compensation."""
+    if features.mode != "dvr":
+        return 1
+    return 3 if features.compensation else 2
+
+
 class BrickPass(Resource):
     """The brick cache, the state images, and the draws of one bricked render."""
 
@@ -173,7 +180,7 @@ class BrickPass(Resource):
         grow = 1e-3 * spacing  # the brick's slab test: a fraction of a voxel (march_brick adds a piece)
         diag = float(np.linalg.norm(volume.extent))
         tx, ty, tz = grid.texture
-        states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in range(3)}
+        states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in range(state_images(features))}
         base = {**uniforms, **states}
         base.update(u_brick_count=grid.count, u_brick_size=float(grid.brick),
                     u_brick_inv_texture=(1.0 / tx, 1.0 / ty, 1.0 / tz))
