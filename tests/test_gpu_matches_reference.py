@@ -117,9 +117,11 @@ def test_background_is_composited_last(renderer):
     assert np.all(over[..., 3] == 1.0)
 
 
-def test_volume_larger_than_the_3d_texture_limit_is_a_clear_error(renderer):
+def test_volume_larger_than_the_3d_texture_limit_is_bricked(renderer):
     limit = renderer.max_3d_texture_size
     volume = glvol.Volume(np.zeros((1, 1, limit + 1), np.uint8), name="wide")
     scene = blob_scene(image=4).replace(volume=volume)
-    with pytest.raises(glvol.VolumeError, match=f"{limit + 1} voxels along x exceed GL_MAX_3D_TEXTURE_SIZE"):
-        renderer.render(scene)
+    assert np.all(renderer.render(scene) == 0.0)  # docs/bricks.md; tests/test_bricks.py compares images
+    assert renderer.last_bricks["bricks"] > 1
+    with pytest.raises(glvol.UnsupportedError, match="over the texture limit.*filter 'cubic'"):
+        renderer.render(scene.with_render(filter="cubic"))
