@@ -294,3 +294,17 @@ def test_memmap_npy_renders_bricked(renderer, tmp_path):
     scene = blob_scene(24, 32, brick_size=8)
     image = renderer.render(scene.replace(volume=volume))
     np.testing.assert_allclose(image, renderer.render(scene.with_render(brick_size=None)), rtol=0, atol=EXACT)
+
+
+def test_bench_bricks_quick_writes_csv(tmp_path, renderer):
+    import csv
+
+    from glvol import cli
+
+    require_module("zarr")
+    assert cli.main(["bench", "bricks", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "bricks.csv")))
+    bricked = [r for r in rows if r["variant"] == "bricked"]
+    assert len(bricked) == 6 and all(float(r["max_diff"]) <= EXACT for r in bricked)
+    store = [r for r in rows if r["variant"] == "bricked lazy"][0]
+    assert 0 < int(store["occupied"]) < int(store["bricks"]) and int(store["chunk_bytes_read"]) > 0
