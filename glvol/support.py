@@ -60,7 +60,7 @@ def check_supported(scene: Scene, features: Features) -> None:
 
 
 # What bricked rendering (glvol/gpu/bricks.py) implements so far; docs/bricks.md.
-BRICKED_MODES = ("dvr", "mip", "minip")
+BRICKED_MODES = ("dvr", "mip", "minip", "average")
 BRICKED_FILTERS = ("nearest", "linear")
 
 

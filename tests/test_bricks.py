@@ -30,7 +30,7 @@ def _pair(renderer, scene, **bricked):
     return single, tiled
 
 
-@pytest.mark.parametrize("mode", ["dvr", "mip", "minip"])
+@pytest.mark.parametrize("mode", ["dvr", "mip", "minip", "average"])
 @pytest.mark.parametrize("filter", ["nearest", "linear"])
 @pytest.mark.parametrize("jitter", [False, True])
 def test_bricked_equals_single_texture(renderer, mode, filter, jitter):
@@ -116,13 +116,17 @@ def test_bricks_the_tf_leaves_empty_are_never_uploaded(renderer):
 
 
 @pytest.mark.parametrize("render, match", [
-    (dict(mode="average"), "mode 'average'"),
+    (dict(mode="iso"), "mode 'iso'"),
     (dict(shading=True), "shading"),
     (dict(shadows=True), "shadows read the volume beyond a brick"),
     (dict(filter="cubic"), "filter 'cubic'"),
 ])
 def test_unsupported_is_refused_in_one_line(renderer, render, match):
-    scene = blob_scene(16, 8, brick_size=8, **render)
+    import dataclasses
+
+    base = blob_scene(16, 8, brick_size=8)
+    isos = (glvol.IsoSurface(value=0.5),) if render.get("mode") == "iso" else ()
+    scene = base.replace(render=dataclasses.replace(base.render, **render), isos=isos)
     with pytest.raises(UnsupportedError, match=match) as info:
         renderer.render(scene)
     assert "\n" not in str(info.value)

@@ -11,10 +11,13 @@
 
 // state0 = (depth or -1 if none, mip/minip's extreme, samples, 1 once a
 // brick has stored); dvr adds state1 = (colour, transmittance) and, with
-// COMPENSATION, state2 = their Kahan carries (glvol/gpu/bricks.py:state_images).
+// COMPENSATION, state2 = their Kahan carries; average state1 = (weighted
+// sum, length) (glvol/gpu/bricks.py:state_images).
 layout(binding = BRICK_STATE_IMAGE_UNIT, rgba32f) uniform image2D u_brick_state0;
-#if MODE == MODE_DVR
+#if MODE == MODE_DVR || MODE == MODE_AVERAGE
 layout(binding = BRICK_STATE_IMAGE_UNIT + 1, rgba32f) uniform image2D u_brick_state1;
+#endif
+#if MODE == MODE_DVR
 #if COMPENSATION
 layout(binding = BRICK_STATE_IMAGE_UNIT + 2, rgba32f) uniform image2D u_brick_state2;
 #endif
@@ -93,6 +96,12 @@ void brick_state_load(out ModeState state, out int steps) {
     state.depth = max(meta.x, 0.0);
     state.has_depth = meta.x >= 0.0;
 #endif
+#elif MODE == MODE_AVERAGE
+    vec4 s1 = imageLoad(u_brick_state1, pixel);
+    state.weighted_sum = s1.x;
+    state.length = s1.y;
+    state.depth = max(meta.x, 0.0);
+    state.has_depth = meta.x >= 0.0;
 #else
 #error "bricked rendering: mode not implemented (glvol/support.py refuses it)"
 #endif
@@ -107,6 +116,9 @@ void brick_state_store(ModeState state, int steps) {
 #if COMPENSATION
     imageStore(u_brick_state2, pixel, vec4(state.color_carry, state.transmittance_carry));
 #endif
+    depth = state.has_depth ? state.depth : -1.0;
+#elif MODE == MODE_AVERAGE
+    imageStore(u_brick_state1, pixel, vec4(state.weighted_sum, state.length, 0.0, 0.0));
     depth = state.has_depth ? state.depth : -1.0;
 #else
     value = state.value;

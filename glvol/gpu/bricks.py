@@ -46,7 +46,10 @@ def brick_size_for(scene: Scene, max_texture_size: int) -> int | None:
 
 
 def state_images(features: Features) -> int:
-    """Images of a ray's state between bricks (glsl/lib/bricks.glsl): mip/minip 1, dvr 2, 3 with compensation."""
+    """Images of a ray's state between bricks (glsl/lib/bricks.glsl): mip/minip 1, average 2, dvr 2
+    (3 with compensation)."""
+    if features.mode == "average":
+        return 2
     if features.mode != "dvr":
         return 1
     return 3 if features.compensation else 2
@@ -147,8 +150,9 @@ class BrickPass(Resource):
             lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
             self.ranges = (key, BrickRanges(lo=lo, hi=hi, brick=grid.brick, size_xyz=grid.size_xyz))
             self.ranges_volume = volume
-        occupancy = brick_occupancy(scene, features, self.ranges[1], alpha)
-        return occupancy  # (nbz, nby, nbx)
+        if features.mode == "average":  # every sample is part of the mean: no brick is empty
+            return np.ones(self.ranges[1].lo.shape, dtype=bool)
+        return brick_occupancy(scene, features, self.ranges[1], alpha)  # (nbz, nby, nbx)
 
     # ------------------------------------------------------------------ render
 
