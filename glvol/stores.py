@@ -98,6 +98,15 @@ class LazyVolume(Volume):
                                   f"{[int(x) for x in first]}; a lazily read volume must be finite")
         self._finite_checked = True
 
+    def texture_slabs(self, max_bytes: int = SLAB_BYTES):
+        """:meth:`Volume.texture_slabs`, each slab checked for non-finite voxels as it is read."""
+        for z0, slab in super().texture_slabs(max_bytes):
+            if not self._finite_checked and not np.isfinite(slab).all():
+                first = np.argwhere(~np.isfinite(slab))[0] + (z0, 0, 0)
+                raise VolumeError(f"{self.name}: non-finite voxel (NaN or inf) at index [k, j, i] = "
+                                  f"{[int(x) for x in first]}; a lazily read volume must be finite")
+            yield z0, slab
+
     @property
     def value_range(self) -> tuple[float, float]:
         if self._range is None:

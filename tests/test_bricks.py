@@ -289,6 +289,20 @@ def test_ome_zarr_spacing_and_scene_path(renderer, tmp_path):
     assert float(image[..., 3].max()) > 0.1
 
 
+def test_lazy_volume_with_nan_is_an_error_in_both_paths(renderer, tmp_path):
+    from glvol.errors import VolumeError
+    from glvol.stores import LazyVolume, open_npy
+
+    data = glvol.synthetic.blobs(16)
+    data[3, 4, 5] = np.nan
+    np.save(tmp_path / "v.npy", data)
+    scene = blob_scene(16, 8).replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy"))
+    with pytest.raises(VolumeError, match=r"v.npy: non-finite voxels .* brick \[bx, by, bz\] = \[0, 0, 0\]"):
+        renderer.render(scene.with_render(brick_size=8))
+    with pytest.raises(VolumeError, match=r"v.npy: non-finite voxel .* \[k, j, i\] = \[3, 4, 5\]"):
+        renderer.render(scene.with_render(skipping="none"))
+
+
 def test_memmap_npy_renders_bricked(renderer, tmp_path):
     from glvol.stores import LazyVolume, open_npy
 

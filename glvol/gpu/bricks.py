@@ -22,6 +22,7 @@ from ..constants import BRICK_STATE_IMAGE_UNIT
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
 from ..skipping import BrickRanges
+from ..errors import VolumeError
 from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
@@ -148,6 +149,11 @@ class BrickPass(Resource):
         key = (id(volume), grid)
         if self.ranges is None or self.ranges[0] != key or self.ranges_volume is not volume:
             lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+            bad = ~(np.isfinite(lo) & np.isfinite(hi))
+            if bad.any():  # a lazy volume is checked here, in the same pass
+                bz, by, bx = (int(v) for v in np.argwhere(bad)[0])
+                raise VolumeError(f"{volume.name}: non-finite voxels (NaN or inf) in brick [bx, by, bz] = "
+                                  f"{[bx, by, bz]} (voxels from {list(grid.texel_origin((bx, by, bz)))} + 1)")
             self.ranges = (key, BrickRanges(lo=lo, hi=hi, brick=grid.brick, size_xyz=grid.size_xyz))
             self.ranges_volume = volume
         if features.mode == "average":  # every sample is part of the mean: no brick is empty
