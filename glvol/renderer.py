@@ -405,7 +405,7 @@ class Renderer:
         with gl_pass("bricks: ray-casting passes"):
             self.target.clear_outputs(scene.render.background)
             self.bricks.render(scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
-                               alpha=self.transfer.alpha)
+                               alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size)
             out = RenderOutput(color=self.target.read("color"))
             if features.depth_output:
                 out.depth = self.target.read("depth")[..., 0]

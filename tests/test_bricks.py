@@ -83,6 +83,8 @@ def test_texture_limit_forces_bricks():
         tiled = small.render(scene)
         assert small.last_bricks["brick_size"] == 14 and small.last_bricks["texture_size"] == (16, 16, 16)
         assert big.last_bricks == {}
+        with pytest.raises(UnsupportedError, match="brick_size = 20: its texture of 32 texels"):
+            small.render(scene.with_render(brick_size=20))
     np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
 
 

@@ -22,7 +22,7 @@ from ..constants import BRICK_STATE_IMAGE_UNIT
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
 from ..skipping import BrickRanges
-from ..errors import VolumeError
+from ..errors import UnsupportedError, VolumeError
 from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
@@ -75,7 +75,10 @@ class BrickPass(Resource):
         self.state_size: tuple[int, int] | None = None
         self.cache: bricks.BrickCache | None = None
         self.cache_key: tuple | None = None
+        self.cache_volume: Volume | None = None
+        self.slot_bytes = 0
         self.ranges: tuple[Any, BrickRanges] | None = None
+        self.ranges_volume: Volume | None = None
 
     def gl_objects(self) -> list[Any]:
         slots = list(self.cache.slots.values()) if self.cache is not None else []
@@ -126,8 +129,6 @@ class BrickPass(Resource):
         tx, ty, tz = grid.texture
         slot_bytes = tx * ty * tz * _BYTES[storage.moderngl_dtype]
         if slot_bytes > budget:
-            from ..errors import UnsupportedError
-
             raise UnsupportedError(f"[render] memory_budget: {budget:,} bytes hold no brick of "
                                    f"{tx}x{ty}x{tz} texels ({slot_bytes:,} bytes); raise it or lower brick_size")
 
@@ -163,7 +164,7 @@ class BrickPass(Resource):
     # ------------------------------------------------------------------ render
 
     def render(self, scene: Scene, features: Features, brick: int, *, uniforms: dict[str, Any],
-               camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray) -> None:
+               camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray, max_texture_size: int) -> None:
         """Draw every occupied brick, then resolve into ``fbo`` (cleared by the caller).
 
         ``uniforms``: the single pass's uniforms for ``features`` (the
@@ -172,6 +173,9 @@ class BrickPass(Resource):
         volume = scene.volume
         settings = scene.render
         grid = bricks.BrickGrid(volume.size_xyz, brick)
+        if max(grid.texture) > max_texture_size:
+            raise UnsupportedError(f"[render] brick_size = {brick}: its texture of {max(grid.texture)} texels a side "
+                                   f"(core + apron, a power of two) exceeds the texture limit {max_texture_size}")
         budget = memory_budget(scene)
         cache = self._cache(volume, grid, budget)
         cache.reset_stats()
