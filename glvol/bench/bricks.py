@@ -3,7 +3,8 @@
 - ``dense``: the blobs volume (256^3 float32; ``--quick`` 64^3) in dvr and
   mip, rendered from one texture and in bricks of 30 / 62 / 126 core
   voxels (textures 32^3 / 64^3 / 128^3), frames interleaved on one context.
-  ``price`` is the bricked frame time over the single texture's minus 1;
+  ``price`` is the bricked frame time over the single texture's (timed in
+  alternation with it) minus 1;
   ``max_diff`` the largest per-channel difference of the images (premultiplied
   RGBA); ``first_ms`` the first bricked frame (every brick uploaded).
   ``single, skipping none`` separates what the single texture's empty-space
@@ -59,17 +60,23 @@ def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
         base = _scene(volume, image, mode)
         single = renderer.render(base)
         plain = base.with_render(skipping="none")
-        renders = {"single": lambda s=base: renderer.render(s), "single-none": lambda s=plain: renderer.render(s)}
+        repeats = 2 if quick else 5
+        best = time_interleaved({"single": lambda s=base: renderer.render(s),
+                                 "single-none": lambda s=plain: renderer.render(s)}, renderer.ctx, repeats=repeats)
         first = {}
         for b in BRICK_SIZES:
+            # one brick size at a time against the single texture: the brick
+            # cache holds one grid, and alternating sizes would re-upload
             bricked = base.with_render(brick_size=b)
             start = time.perf_counter()
             image_b = renderer.render(bricked)
             renderer.finish()
             first[b] = ((time.perf_counter() - start) * 1e3, float(np.abs(image_b - single).max()),
                         dict(renderer.last_bricks))
-            renders[b] = lambda s=bricked: renderer.render(s)
-        best = time_interleaved(renders, renderer.ctx, warmup=1, repeats=2 if quick else 5)
+            pair = time_interleaved({"single": lambda s=base: renderer.render(s),
+                                     b: lambda s=bricked: renderer.render(s)}, renderer.ctx, repeats=repeats)
+            best[b] = pair[b]
+            best[("single", b)] = pair["single"]
         rows.append({"case": f"dense {size}^3", "mode": mode, "variant": "single", "brick_size": "", "bricks_drawn": 1,
                      "ms_per_frame": best["single"], "price": 0.0, "max_diff": 0.0, "first_ms": "",
                      "resident_mib": volume.data.nbytes / 2**20})
@@ -81,7 +88,7 @@ def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
             ms, diff, stats = first[b]
             rows.append({"case": f"dense {size}^3", "mode": mode, "variant": "bricked", "brick_size": b,
                          "bricks_drawn": stats["drawn"], "ms_per_frame": best[b],
-                         "price": best[b] / best["single"] - 1.0, "max_diff": diff, "first_ms": ms,
+                         "price": best[b] / best[("single", b)] - 1.0, "max_diff": diff, "first_ms": ms,
                          "resident_mib": stats["resident_bytes"] / 2**20})
     return rows
 
