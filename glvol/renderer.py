@@ -283,10 +283,16 @@ class Renderer:
         out = self.render_outputs(scene, depth=depth)
         return (out.color, out.depth) if depth else out.color  # type: ignore[return-value]
 
-    def render_outputs(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> RenderOutput:
-        """Render ``scene`` and return every requested output (see :class:`RenderOutput`)."""
+    def render_outputs(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
+                       first_pass: int = 0) -> RenderOutput:
+        """Render ``scene`` and return every requested output (see :class:`RenderOutput`).
+
+        ``first_pass``: with jitter, the ``[render] samples`` passes are the jitter
+        passes ``first_pass .. first_pass + samples - 1`` (the viewer refines a still
+        view by rendering one further pass at a time).
+        """
         with self.current():
-            return self._render(scene, self.features_for(scene, depth=depth, aov=aov))
+            return self._render(scene, self.features_for(scene, depth=depth, aov=aov), first_pass)
 
     def render_features(self, scene: Scene, features: Features) -> RenderOutput:
         """Render with an explicit feature set (benchmarks use this for variants)."""
@@ -323,7 +329,7 @@ class Renderer:
             self.transfer.bind()
             return tf_map
 
-    def _render(self, scene: Scene, features: Features) -> RenderOutput:
+    def _render(self, scene: Scene, features: Features, first_pass: int = 0) -> RenderOutput:
         if not features.mode.startswith("ceiling"):
             self.check_supported(scene, features)
         limits.check_gpu(scene, features)
@@ -335,7 +341,7 @@ class Renderer:
             )
         brick = brick_size_for(scene, self.max_3d_texture_size)
         if brick is not None:
-            return self._render_bricked(scene, features, brick)
+            return self._render_bricked(scene, features, brick, first_pass)
         self.volume.check_size(scene.volume)
         need = check_budget(self.ctx, scene, features, resident_gpu=self._resident_bytes(scene, features))
         with gl_pass("ray-casting program"):
@@ -377,40 +383,78 @@ class Renderer:
         if features.skipping != "none":
             self.skipping.bind(features)
         with gl_pass("ray-casting pass"):
-            self.target.clear_outputs(settings.background)
-            self.raycast.draw(features, uniforms, camera.back_faces)
-            out = RenderOutput(color=self.target.read("color"))
-            if features.depth_output:
-                out.depth = self.target.read("depth")[..., 0]
-            if features.aov_steps:
-                out.steps = self.target.read("steps")[..., 0]
-            if features.aov_normal:
-                out.normal = self.target.read("normal")[..., :3]
+            out = self._draw_passes(features, uniforms, camera, settings, first_pass)
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"ray-casting pass: OpenGL error after rendering: {error}")
         return out
 
-    def _render_bricked(self, scene: Scene, features: Features, brick: int) -> RenderOutput:
-        """The volume in bricks (:class:`glvol.gpu.bricks.BrickPass`); the same image as one texture."""
+    def _draw_passes(self, features: Features, uniforms: dict[str, Any], camera: CameraUniforms,
+                     settings: Any, first_pass: int = 0) -> RenderOutput:
+        """``[render] samples`` passes of the ray caster, each with its own jitter
+        (``u_jitter_pass``): the colour is their mean (summed in float64), steps their
+        total; depth and normal are pass 0's.  Twin: glvol/reference/raycast.py:render_outputs."""
+        total: np.ndarray | None = None
+        for jitter_pass in range(settings.samples):
+            if features.jitter:
+                uniforms["u_jitter_pass"] = first_pass + jitter_pass
+            self.target.clear_outputs(settings.background)
+            self.raycast.draw(features, uniforms, camera.back_faces)
+            color = self.target.read("color")
+            if jitter_pass == 0:
+                out = RenderOutput(color=color)
+                if features.depth_output:
+                    out.depth = self.target.read("depth")[..., 0]
+                if features.aov_steps:
+                    out.steps = self.target.read("steps")[..., 0]
+                if features.aov_normal:
+                    out.normal = self.target.read("normal")[..., :3]
+                if settings.samples > 1:
+                    total = color.astype(np.float64)
+            else:
+                total += color
+                if features.aov_steps:
+                    out.steps = out.steps + self.target.read("steps")[..., 0]
+        if total is not None:
+            out.color = (total / settings.samples).astype(np.float32)
+        return out
+
+    def _render_bricked(self, scene: Scene, features: Features, brick: int, first_pass: int = 0) -> RenderOutput:
+        """The volume in bricks (:class:`glvol.gpu.bricks.BrickPass`); the same image as one texture,
+        ``[render] samples`` jitter passes as in :meth:`_draw_passes`."""
         check_bricks_supported(scene, features)
         self.last_features = features
+        settings = scene.render
         with gl_pass("bricks: upload"):
             tf_map = self.transfer.update(scene, features)
-            fbo = self.target.update(scene.render.width, scene.render.height, features)
+            fbo = self.target.update(settings.width, settings.height, features)
         camera = camera_uniforms(scene)
         uniforms = self._uniforms(scene, features, camera, tf_map)
         self.transfer.bind()
         self.last_skipping = {}
+        total: np.ndarray | None = None
         with gl_pass("bricks: ray-casting passes"):
-            self.target.clear_outputs(scene.render.background)
-            self.bricks.render(scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
-                               alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size)
-            out = RenderOutput(color=self.target.read("color"))
-            if features.depth_output:
-                out.depth = self.target.read("depth")[..., 0]
-            if features.aov_steps:
-                out.steps = self.target.read("steps")[..., 0]
+            for jitter_pass in range(settings.samples):
+                if features.jitter:
+                    uniforms["u_jitter_pass"] = first_pass + jitter_pass
+                self.target.clear_outputs(settings.background)
+                self.bricks.render(scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
+                                   alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size)
+                color = self.target.read("color")
+                if jitter_pass == 0:
+                    out = RenderOutput(color=color)
+                    if features.depth_output:
+                        out.depth = self.target.read("depth")[..., 0]
+                    if features.aov_steps:
+                        out.steps = self.target.read("steps")[..., 0]
+                    if settings.samples > 1:
+                        total = color.astype(np.float64)
+                else:
+                    total += color
+                    if features.aov_steps:
+                        out.steps = out.steps + self.target.read("steps")[..., 0]
+        if total is not None:
+            out.color = (total / settings.samples).astype(np.float32)
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"bricks: OpenGL error after rendering: {error}")

@@ -25,6 +25,7 @@ Keys (also printed by ``H``)::
     K          next empty-space-skipping setting
     L          toggle gradient shading (dvr)
     R          reset the camera
+    F / V      teach mode: the next lecture figure of this scene (glvol teach) / back to the view
     P          screenshot: glvol-shot-NNN.png in the working folder
     S          save the view as a scene: glvol-view-NNN.toml
     H          print this help;  Q / Esc  close
@@ -77,10 +78,34 @@ ISO_FRACTION = 0.02
 SETTLE_SECONDS = 0.2        # full quality once the camera rests this long
 COARSE_STEP = 2.0           # while moving: step x 2 ...
 COARSE_SCALE = 0.5          # ... and resolution x 1/2
+PROGRESSIVE_PASSES = 8      # jitter on and still: refine to this many passes (or [render] samples)
+TEACH_SIZE = 128            # teach mode: the figures' renders, longer image side in pixels
+MIN_FIGURE_DPI = 24         # teach mode: smallest dpi a figure is drawn at (fonts stay valid)
 SCRIPT_FPS = 30.0
 POLE_MARGIN_DEG = 1.0
 
 HELP = __doc__.split("Keys (also printed by ``H``)::")[1].split("A setting this")[0]
+
+
+def figure_pixels(fig: Any, width: int, height: int) -> np.ndarray:
+    """A matplotlib figure drawn to fit ``width`` x ``height`` pixels with its own aspect and
+    layout (the dpi scales, down to MIN_FIGURE_DPI: a smaller window shows the figure's
+    centre), centred on black: (height, width, 3) uint8 sRGB.  Closes it."""
+    from .teach.common import pyplot
+
+    try:
+        w_in, h_in = fig.get_size_inches()
+        fig.set_dpi(max(MIN_FIGURE_DPI, min(width / w_in, height / h_in)))
+        fig.canvas.draw()
+        drawn = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+    finally:
+        pyplot().close(fig)
+    h, w = min(drawn.shape[0], height), min(drawn.shape[1], width)
+    sy, sx = (drawn.shape[0] - h) // 2, (drawn.shape[1] - w) // 2
+    out = np.zeros((height, width, 3), np.uint8)
+    y0, x0 = (height - h) // 2, (width - w) // 2
+    out[y0:y0 + h, x0:x0 + w] = drawn[sy:sy + h, sx:sx + w]
+    return out
 
 
 def rotate(v: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
@@ -348,6 +373,10 @@ class Viewer:
         self.frame_index = 0
         self.frame_ms = 0.0
         self.full_quality = False     # did the last render use the full settings?
+        self.passes = 0               # jittered passes in the displayed full-quality image
+        self._mean: np.ndarray | None = None
+        self._shown: np.ndarray | None = None
+        self.figure: str | None = None  # teach mode: the glvol.teach figure shown instead of the view
         self.last_motion = -math.inf
         self.dirty = True
         self.closing = False
@@ -470,6 +499,11 @@ class Viewer:
             self._counters["view"] += 1
             path = Path(f"glvol-view-{self._counters['view']:03d}.toml")
             self.save_view(path)
+        elif key == glfw.KEY_F:
+            self.next_figure()
+        elif key == glfw.KEY_V and self.figure is not None:
+            self.figure = None
+            self.dirty = True
         elif key == glfw.KEY_H:
             print(HELP, file=sys.stderr)
 
@@ -557,8 +591,13 @@ class Viewer:
         glfw.make_context_current(self._window)  # another context may have been used meanwhile
         start = time.perf_counter()
         coarse = self.moving
-        need = self.dirty or (not coarse and not self.full_quality) or self.scripted
-        if need:
+        # a still jittered view is refined pass by pass instead of being rendered again
+        still_jittered = self.full_quality and not self.dirty and not coarse and self.scene.render.jitter
+        need = self.dirty or (not coarse and not self.full_quality) or (self.scripted and not still_jittered)
+        if not need and self.refining:
+            self._refine()
+            need = True
+        elif need:
             scene = self.scene
             if coarse:
                 r = scene.render
@@ -568,7 +607,16 @@ class Viewer:
                     height=max(1, round(r.height * COARSE_SCALE)),
                 )
             try:
-                image = self._render_scene(scene)
+                if self.figure is not None and not coarse:
+                    width, height = glfw.get_framebuffer_size(self._window)
+                    try:
+                        image = self.figure_image(width, height)
+                    except GlvolError as exc:  # e.g. a figure for another mode: say so, show the view
+                        self.message = f"teach {self.figure}: " + " ".join(str(exc).split())
+                        self.figure = None
+                        image = self._render_scene(scene)
+                else:
+                    image = self._render_scene(scene)
                 self.good = self.scene
             except GlvolError as exc:  # UnsupportedError among others: undo the change
                 if self.scene is self.good:
@@ -578,7 +626,10 @@ class Viewer:
                 self.dirty = True
                 return self.render_frame()
             self._upload(image)
+            self._shown = image
             self.full_quality = not coarse
+            self.passes = 0 if coarse else self.scene.render.samples
+            self._mean = None
             self.dirty = False
         width, height = glfw.get_framebuffer_size(self._window)
         screen = self.ctx.screen
@@ -601,6 +652,46 @@ class Viewer:
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"viewer: OpenGL error after a frame: {error}")
+
+    def next_figure(self) -> None:
+        """Teach mode: step to the next figure of :data:`glvol.teach.FIGURES` (after the last, the view)."""
+        from . import teach
+
+        names = list(teach.FIGURES)
+        index = names.index(self.figure) + 1 if self.figure is not None else 0
+        self.figure = names[index] if index < len(names) else None
+        self.dirty = True
+
+    def figure_image(self, width: int, height: int) -> np.ndarray:
+        """The current teach figure of this scene, drawn at ``width`` x ``height`` pixels by the
+        same code as ``glvol teach`` (renders at TEACH_SIZE), as premultiplied linear RGBA."""
+        from . import teach
+        from .transfer import srgb_to_linear
+
+        module = teach.figure(self.figure)
+        result = module.compute(self.renderer, teach.scene_for(self.figure, self.scene, TEACH_SIZE))
+        pixels = figure_pixels(module.draw(result), width, height).astype(np.float64) / 255.0
+        rgba = np.ones(pixels.shape[:2] + (4,), np.float32)
+        rgba[..., :3] = srgb_to_linear(pixels)  # the display pass encodes sRGB again
+        return rgba
+
+    @property
+    def refining(self) -> bool:
+        """A still, full-quality, jittered view that has not yet all its passes."""
+        r = self.scene.render
+        return (self.full_quality and not self.dirty and not self.moving and r.jitter and self.figure is None
+                and self.passes < max(r.samples, PROGRESSIVE_PASSES))
+
+    def _refine(self) -> None:
+        """Progressive refinement: one more jittered pass, averaged into the shown image
+        (after n passes it is exactly the ``samples = n`` render)."""
+        scene = self.scene.with_render(samples=1)
+        image = self.renderer.render_outputs(scene, first_pass=self.passes).color.astype(np.float64)
+        if self._mean is None:
+            self._mean = self._shown.astype(np.float64)
+        self._mean = (self._mean * self.passes + image) / (self.passes + 1)
+        self.passes += 1
+        self._upload(self._mean.astype(np.float32))
 
     def _upload(self, image: np.ndarray) -> None:
         height, width = image.shape[:2]
@@ -661,6 +752,10 @@ class Viewer:
             parts.append(f"iso {self.scene.isos[0].value:.4g}")
         parts += [f"skip {r.skipping}", f"shading {'on' if r.shading else 'off'}",
                   f"{self.frame_ms:.1f} ms" + (" (coarse)" if coarse else "")]
+        if r.jitter and not coarse:
+            parts.append(f"pass {self.passes}/{max(r.samples, PROGRESSIVE_PASSES)}")
+        if self.figure is not None:
+            parts = [f"glvol teach {self.figure} (F next, V view)"]
         title = " | ".join(parts + [m for m in (self.message, self.status) if m])
         self.title = title
         self._glfw.set_window_title(self._window, title)
@@ -710,7 +805,7 @@ class Viewer:
         while not self.closing and not glfw.window_should_close(self._window):
             if frames is not None and self.frame_index >= frames:
                 break
-            if frames is None and not self.dirty and not self.moving and self.full_quality:
+            if frames is None and not self.dirty and not self.moving and self.full_quality and not self.refining:
                 glfw.wait_events_timeout(0.1)
             else:
                 glfw.poll_events()

@@ -57,6 +57,13 @@ def test_bricked_with_clip_plane_background_and_termination(renderer):
     assert steps_single.max() < renderer.render_outputs(scene.with_render(termination=1.0), aov=("steps",)).steps.max()
 
 
+def test_jitter_passes_average_alike(renderer):
+    scene = blob_scene(24, 24, jitter=True, samples=3)
+    single, tiled = _pair(renderer, scene, brick_size=8)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    assert float(np.abs(single.color - renderer.render(scene.with_render(samples=1))).max()) > 1e-4
+
+
 def test_compensated_sums_carry_across_bricks(renderer):
     scene = blob_scene(16, 16, step=0.01)  # > 1024 pieces a ray: Kahan-compensated sums
     assert renderer.features_for(scene).compensation

@@ -26,7 +26,7 @@ from glvol.camera import Camera
 from glvol.errors import GlvolError
 from glvol.scene import IsoSurface, Scene
 
-from .helpers import missing
+from .helpers import missing, require_module
 
 SCENE = """\
 [volume]
@@ -314,3 +314,55 @@ def test_viewer_and_headless_renderer_share_a_process(display, tmp_path):
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "leaked 0 same True" in result.stdout, result.stdout
+
+
+@pytest.mark.gl
+def test_a_still_jittered_view_refines_to_the_many_pass_render(display, tmp_path, renderer, output_dir):
+    """Jitter on, no input: frame 0 is one pass, each later frame adds one; after
+    PROGRESSIVE_PASSES passes the window shows exactly the ``samples = 8`` render."""
+    from glvol.viewer import PROGRESSIVE_PASSES
+
+    scene_text = SCENE.replace("step = 0.5\n", "step = 2.0\njitter = true\n")
+    folder = tmp_path
+    (folder / "scene.toml").write_text(scene_text)
+    (folder / "events.json").write_text("[]")
+    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
+    env["DISPLAY"] = display
+    result = subprocess.run(
+        [sys.executable, "-m", "glvol.cli", "view", "scene.toml", "--frames", str(PROGRESSIVE_PASSES + 3),
+         "--screenshot", "out.png", "--events", "events.json"],
+        cwd=folder, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert f"pass {PROGRESSIVE_PASSES}/{PROGRESSIVE_PASSES}" in result.stdout, result.stdout
+    shot = np.round(io.read_image(folder / "out.png")[..., :3] * 255.0).astype(np.int32)
+    base = Scene.load(folder / "scene.toml")
+    many = _expected_pixels(renderer, base.with_render(samples=PROGRESSIVE_PASSES))
+    one = _expected_pixels(renderer, base)
+    _compare(shot, many, output_dir)
+    assert np.abs(many - one).max() > 2 * WINDOW_TOLERANCE  # the refinement is visible, not a no-op
+
+
+@pytest.mark.gl
+def test_teach_mode_shows_the_lecture_figure_of_the_viewed_scene(display, tmp_path, renderer, output_dir):
+    """F: the window shows glvol teach's ray-setup figure of this scene (drawn by the same code as
+    ``glvol teach``); F steps on, V returns to the view."""
+    require_module("matplotlib")
+    from glvol import teach
+    from glvol.viewer import figure_pixels
+
+    events = [{"frame": 0, "type": "resize", "size": [320, 240]}, {"frame": 1, "type": "key", "key": "F"}]
+    shot, stdout = _view(display, tmp_path, events, frames=3)
+    assert "glvol teach ray-setup" in stdout.split("title: ", 1)[1], stdout
+    base = Scene.load(tmp_path / "scene.toml")
+    viewed = base.with_render(width=320, height=240)  # the viewer renders at its window's size
+    module = teach.figure("ray-setup")
+    fig = module.draw(module.compute(renderer, teach.scene_for("ray-setup", viewed, 128)))
+    expected = figure_pixels(fig, 320, 240).astype(np.int32)
+    assert shot.shape == expected.shape and expected.std() > 20  # a figure, not a blank window
+    # sRGB decoded for the float texture and encoded again by the display pass: at most 1 level
+    assert np.abs(shot - expected).max() <= 1
+    # V: back to the live view
+    events = [{"frame": 1, "type": "key", "key": "F"}, {"frame": 2, "type": "key", "key": "V"}]
+    shot, _ = _view(display, tmp_path, events, frames=4)  # 48 x 40: the figure's centre, then the view
+    _compare(shot, _expected_pixels(renderer, base), output_dir)
