@@ -37,6 +37,10 @@ uniform vec3 u_background;   // linear RGB, composited last
 #error "unknown MODE"
 #endif
 
+#if BRICKS != BRICKS_NONE
+#include "lib/bricks.glsl"
+#endif
+
 layout(location = 0) out vec4 out_color;
 #if DEPTH_OUTPUT
 layout(location = LOC_DEPTH) out float out_depth;
@@ -69,7 +73,11 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 #else
     vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
 #endif
+#if BRICKS == BRICKS_MARCH
+    float value = sample_volume(brick_texcoord(tc));
+#else
     float value = sample_volume(tc);
+#endif
     steps += 1;
     return mode_step(state, value, tc, ray, sa, dt, partial);
 }
@@ -81,7 +89,11 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
                        inout ModeState state, inout int steps) {
     vec3 tc = tc_first + float(n) * tc_step;
+#if BRICKS == BRICKS_MARCH && FILTER != FILTER_LINEAR
+    float value = sample_volume(brick_texcoord(tc));
+#else
     float value = sample_volume(tc);
+#endif
     steps += 1;
     return mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
 }
@@ -116,6 +128,17 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
 #endif
             vec3 tc_first = to_texcoord(ray.origin + (grid + at * u_step) * ray.dir);
             vec3 tc_step = ray.dir * (u_step * u_inv_extent);
+#if BRICKS == BRICKS_MARCH && FILTER == FILTER_LINEAR
+            // Whole pieces step through the brick texture's coordinates: its
+            // weights then differ from the single texture's by float32
+            // rounding (~1e-6 of a texel, ~1e-7 in the image), and a mapping
+            // per sample made the loop 2x slower on llvmpipe (docs/bricks.md).
+            // Nearest maps every sample exactly (a rounding could pick the
+            // neighbouring texel).  tc reaches mode_step in brick coordinates:
+            // the modes that read it (shading, shadows) are refused.
+            tc_first = brick_texcoord(tc_first);
+            tc_step *= vec3(u_volume_size) * u_brick_inv_texture;
+#endif
             MARCH_LOOP(n <= n_whole_end && !stop,
                        stop = march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps); ++n)
         }
@@ -135,14 +158,73 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
 #include "lib/skipping.glsl"
 #endif
 
+#if BRICKS == BRICKS_MARCH
+// The sample point march_pieces computes for piece n (the same expressions,
+// so the same float32 values).
+vec3 piece_texcoord(Ray ray, int n, int n_first, int n_last, float s_begin, float s_end, float grid) {
+#if SPLIT_PARTIAL_PIECES
+    if (n != n_first && n != n_last) {
+        vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);
+        vec3 tc_step = ray.dir * (u_step * u_inv_extent);
+        return tc_first + float(n) * tc_step;
+    }
+#endif
+    float sa = grid + float(n) * u_step;
+    float sb = sa + u_step;
+    if (n == n_first || n == n_last) {
+        sa = max(sa, s_begin);
+        sb = min(sb, s_end);
+    }
+    return to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
+}
+
+// March the pieces of [s_begin, s_end] whose sample lies in this brick
+// (in_brick).  Sample points move monotonically along the ray, so those
+// pieces are one run of piece numbers: its ends are found by testing the
+// pieces around the brick's slab interval (one piece of margin each side),
+// and the run is marched without a test per sample.  False if it has no pieces.
+bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    float b_near;
+    float b_far;
+    if (!intersect_brick(ray, b_near, b_far)) {
+        return false;
+    }
+    int n_first = int(floor((s_begin - grid) * u_inv_step));
+    int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+    int n_lo = max(int(floor((b_near - grid) * u_inv_step)) - 1, n_first);
+    int n_hi = min(int(ceil((b_far - grid) * u_inv_step)) + 1, n_last);
+    while (n_lo <= n_hi && !in_brick(piece_texcoord(ray, n_lo, n_first, n_last, s_begin, s_end, grid))) {
+        ++n_lo;
+    }
+    while (n_hi >= n_lo && !in_brick(piece_texcoord(ray, n_hi, n_first, n_last, s_begin, s_end, grid))) {
+        --n_hi;
+    }
+    if (n_lo > n_hi) {
+        return false;
+    }
+    march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
+    return true;
+}
+#endif
+
 void main() {
     Ray ray = camera_ray(gl_FragCoord.xy);
     ModeState state;
-    mode_begin(state);
     int steps = 0;
+#if BRICKS == BRICKS_NONE
+    mode_begin(state);
+#else
+    brick_state_load(state, steps);
+#endif
+#if BRICKS != BRICKS_RESOLVE
     float s_near;
     float s_far;
+#if BRICKS == BRICKS_MARCH
+    bool marched = false;  // a fragment whose ray takes no piece here leaves its state as it is
+    if (!brick_ray_done(state) && intersect_box(ray, s_near, s_far)) {
+#else
     if (intersect_box(ray, s_near, s_far)) {
+#endif
 #if JITTER
         float jitter = pixel_jitter(gl_FragCoord.xy, u_viewport, u_jitter_pass);
 #else
@@ -153,13 +235,21 @@ void main() {
         float grid = s_near - (1.0 - jitter) * u_step;
         // Clip planes, crop box and mesh depth cut the interval, not the grid.
         if (clip_ray(ray, s_near, s_far)) {
-#if SKIPPING == SKIPPING_NONE
+#if BRICKS == BRICKS_MARCH
+            marched = march_brick(ray, s_near, s_far, grid, state, steps);
+#elif SKIPPING == SKIPPING_NONE
             march(ray, s_near, s_far, grid, state, steps);
 #else
             march_skipping(ray, s_near, s_far, grid, state, steps);
 #endif
         }
     }
+#endif
+#if BRICKS == BRICKS_MARCH
+    if (marched) {
+        brick_state_store(state, steps);
+    }
+#else
     float depth = 0.0;
     bool has_depth = false;
     vec4 color = mode_end(state, ray, depth, has_depth);
@@ -179,5 +269,6 @@ void main() {
 #endif
 #if AOV_NORMAL
     out_normal = vec4(mode_normal(state), 0.0);
+#endif
 #endif
 }

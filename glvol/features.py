@@ -36,6 +36,9 @@ ENUMS: dict[str, tuple[str, ...]] = {
     # and colour summed with Kahan compensation (for very small steps).
     "ACCUMULATION": ("plain", "log"),
     "SKIPPING": ("none", "proxy", "hierarchy", "segments"),
+    # bricked rendering (glvol/gpu/bricks.py): the single pass, one brick's
+    # march (state in images), or the pass that turns the state into pixels
+    "BRICKS": ("none", "march", "resolve"),
 }
 
 # Modes in which empty-space skipping is exact (glvol/skipping.py says why);
@@ -135,6 +138,7 @@ class Features:
     # shades it once per ray (a CPU rasterizer runs an in-loop hit branch at
     # every sample; docs/performance.md)
     iso_opaque: bool = False
+    bricks: str = "none"  # glvol/gpu/bricks.py: "march" one brick, "resolve" the image
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():

@@ -23,7 +23,7 @@ import contextlib
 import threading
 import time
 import weakref
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,6 +45,7 @@ from .context import HeadlessContext, create_context
 from .errors import ContextError, GlvolError, UnsupportedError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
+from .gpu.bricks import BrickPass, brick_size_for
 from .gpu.budget import check_budget
 from .gpu.light import LightVolume
 from .gpu.mesh import MeshPass
@@ -57,7 +58,7 @@ from .gpu.uniforms import CameraUniforms, LipschitzCache, camera_uniforms, shadi
 from .gpu.volume import VolumeTextures
 from .scene import Scene
 from .shaders import Source
-from .support import check_supported
+from .support import check_bricks_supported, check_supported
 
 
 @dataclass
@@ -104,9 +105,14 @@ class Renderer:
         Render into an existing context instead (e.g. the viewer's window);
         the renderer then never releases it, and may be used only from the
         thread that created it.
+    max_texture_size : int, optional
+        Use at most this many texels per 3-D texture axis (below the GL
+        limit; tests force bricking with it).  A volume with a longer axis is
+        rendered in bricks (docs/bricks.md).
     """
 
-    def __init__(self, backend: str = "egl", *, ctx: moderngl.Context | None = None) -> None:
+    def __init__(self, backend: str = "egl", *, ctx: moderngl.Context | None = None,
+                 max_texture_size: int | None = None) -> None:
         self._owned: HeadlessContext | None = None
         self._lock = threading.RLock()
         self._depth = 0
@@ -127,6 +133,8 @@ class Renderer:
         self.stage_times: dict[str, float] | None = None
         with self.current():
             self.max_3d_texture_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
+            if max_texture_size is not None:
+                self.max_3d_texture_size = min(self.max_3d_texture_size, int(max_texture_size))
             self.max_2d_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])
             self.programs = Programs(ctx)
             self.volume = VolumeTextures(ctx)
@@ -137,13 +145,15 @@ class Renderer:
             self.light_volume = LightVolume(ctx, self.programs)
             self.meshes = MeshPass(ctx, self.programs)
             self.raycast = RaycastPass(ctx, self.programs)
+            self.bricks = BrickPass(ctx, self.programs)
+            self.volume.max_size = self.max_3d_texture_size
         self._lipschitz = LipschitzCache()
 
     # ------------------------------------------------------------------ lifetime and threads
 
     def _resources(self) -> tuple[Any, ...]:
         # release order: users of programs first, the programs last
-        return (self.raycast, self.meshes, self.light_volume, self.skipping, self.target, self.preintegration,
+        return (self.bricks, self.raycast, self.meshes, self.light_volume, self.skipping, self.target, self.preintegration,
                 self.transfer, self.volume, self.programs)
 
     @contextlib.contextmanager
@@ -255,7 +265,10 @@ class Renderer:
 
     def features_for(self, scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
         """:func:`glvol.features.features_for` with this renderer's cached occupancy."""
-        return features_for(scene, depth=depth, aov=aov, occupied_fraction=self.occupied_fraction)
+        # bricked renders skip per brick (glvol/gpu/bricks.py): "auto" needs no pass over the volume
+        bricked = brick_size_for(scene, self.max_3d_texture_size) is not None
+        return features_for(scene, depth=depth, aov=aov,
+                            occupied_fraction=(lambda s, f: 1.0) if bricked else self.occupied_fraction)
 
     def occupied_fraction(self, scene: Scene, features: Features) -> float:
         """Fraction of the volume's bricks that ``features``' classification occupies."""
@@ -332,6 +345,9 @@ class Renderer:
             raise GlvolError(
                 f"[render] width/height: {width}x{height} exceeds GL_MAX_TEXTURE_SIZE = {self.max_2d_texture_size}"
             )
+        brick = brick_size_for(scene, self.max_3d_texture_size)
+        if brick is not None:
+            return self._render_bricked(scene, features, brick, first_pass)
         self.volume.check_size(scene.volume)
         need = check_budget(self.ctx, scene, features, resident_gpu=self._resident_bytes(scene, features))
         with self._stage("compile"), gl_pass("ray-casting program"):
@@ -374,23 +390,24 @@ class Renderer:
         if features.skipping != "none":
             self.skipping.bind(features)
         with self._stage("frame"), gl_pass("ray-casting pass"):
-            out = self._draw_passes(features, uniforms, camera, settings, first_pass)
+            out = self._draw_passes(features, uniforms, settings, first_pass,
+                                    lambda: self.raycast.draw(features, uniforms, camera.back_faces))
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"ray-casting pass: OpenGL error after rendering: {error}")
         return out
 
-    def _draw_passes(self, features: Features, uniforms: dict[str, Any], camera: CameraUniforms,
-                     settings: Any, first_pass: int = 0) -> RenderOutput:
-        """``[render] samples`` passes of the ray caster, each with its own jitter
-        (``u_jitter_pass``): the colour is their mean (summed in float64), steps their
+    def _draw_passes(self, features: Features, uniforms: dict[str, Any], settings: Any, first_pass: int,
+                     draw: Callable[[], None]) -> RenderOutput:
+        """``[render] samples`` passes of ``draw`` (the ray caster, or its bricks), each with its
+        own jitter (``u_jitter_pass``): the colour is their mean (summed in float64), steps their
         total; depth and normal are pass 0's.  Twin: glvol/reference/raycast.py:render_outputs."""
         total: np.ndarray | None = None
         for jitter_pass in range(settings.samples):
             if features.jitter:
                 uniforms["u_jitter_pass"] = first_pass + jitter_pass
             self.target.clear_outputs(settings.background)
-            self.raycast.draw(features, uniforms, camera.back_faces)
+            draw()
             color = self.target.read("color")
             if jitter_pass == 0:
                 out = RenderOutput(color=color)
@@ -422,6 +439,33 @@ class Renderer:
         finally:
             self.ctx.finish()
             self.stage_times[name] = self.stage_times.get(name, 0.0) + time.perf_counter() - start
+
+    def _render_bricked(self, scene: Scene, features: Features, brick: int, first_pass: int = 0) -> RenderOutput:
+        """The volume in bricks (:class:`glvol.gpu.bricks.BrickPass`); the same image as one texture,
+        ``[render] samples`` jitter passes as in :meth:`_draw_passes`."""
+        check_bricks_supported(scene, features)
+        self.last_features = features
+        settings = scene.render
+        with gl_pass("bricks: upload"):
+            tf_map = self.transfer.update(scene, features)
+            fbo = self.target.update(settings.width, settings.height, features)
+        camera = camera_uniforms(scene)
+        uniforms = self._uniforms(scene, features, camera, tf_map)
+        self.transfer.bind()
+        self.last_skipping = {}
+        with gl_pass("bricks: ray-casting passes"):
+            out = self._draw_passes(features, uniforms, settings, first_pass, lambda: self.bricks.render(
+                scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
+                alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size))
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise GlvolError(f"bricks: OpenGL error after rendering: {error}")
+        return out
+
+    @property
+    def last_bricks(self) -> dict[str, Any]:
+        """Statistics of the last bricked render: bricks, occupied, drawn, uploaded, evicted, resident, bytes."""
+        return self.bricks.last
 
     def _resident_bytes(self, scene: Scene, features: Features) -> int:
         """GPU bytes of this render already held (the same volume uploaded before)."""

@@ -1,0 +1,337 @@
+"""Bricked rendering equals the single texture; the brick cache, the budget and the refusals.
+
+Tolerance: the brick draws run the single pass's code on the same pieces
+with the same sample points (glsl/lib/bricks.glsl); nearest maps every
+sample exactly into the brick's power-of-two texture, linear steps through
+brick coordinates (float32 rounding of the weights, ~1e-6 of a texel).
+1e-5 per channel of premultiplied RGBA is the issue's bound (measured: 0
+for nearest, <= 6e-7 for linear).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import bricks
+from glvol.errors import SceneError, UnsupportedError
+from glvol.scene import ClipPlane, RenderSettings, parse_bytes
+from glvol.transfer import TransferFunction
+
+from .helpers import blob_scene, require_module
+
+EXACT = 1e-5
+
+
+def _pair(renderer, scene, **bricked):
+    single = renderer.render_outputs(scene, depth=True)
+    tiled = renderer.render_outputs(scene.with_render(**bricked), depth=True)
+    return single, tiled
+
+
+@pytest.mark.parametrize("mode", ["dvr", "mip", "minip", "average"])
+@pytest.mark.parametrize("filter", ["nearest", "linear"])
+@pytest.mark.parametrize("jitter", [False, True])
+def test_bricked_equals_single_texture(renderer, mode, filter, jitter):
+    scene = blob_scene(30, 40, mode=mode, filter=filter, jitter=jitter)
+    single, tiled = _pair(renderer, scene, brick_size=8)
+    assert renderer.last_bricks["drawn"] > 8
+    assert float(np.abs(single.color).max()) > 1e-3  # something to compare
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert (np.isfinite(tiled.depth) == finite).all()
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=1e-4)
+
+
+def test_bricked_with_clip_plane_background_and_termination(renderer):
+    scene = blob_scene(27, 40, termination=0.6, background=(0.1, 0.2, 0.3))
+    scene = scene.replace(clips=(ClipPlane(normal=(1.0, 0.3, 0.0), offset=2.0),),
+                          transfer=TransferFunction(((0.0, 1, 1, 1, 0.0), (0.2, 1, 0.5, 0.2, 0.9), (1.0, 1, 1, 1, 1.0))))
+    single, tiled = _pair(renderer, scene, brick_size=7)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    steps_single = renderer.render_outputs(scene, aov=("steps",)).steps
+    steps_tiled = renderer.render_outputs(scene.with_render(brick_size=7), aov=("steps",)).steps
+    # early termination across bricks: exactly the same samples are taken
+    np.testing.assert_array_equal(steps_tiled, steps_single)
+    assert steps_single.max() < renderer.render_outputs(scene.with_render(termination=1.0), aov=("steps",)).steps.max()
+
+
+def test_jitter_passes_average_alike(renderer):
+    scene = blob_scene(24, 24, jitter=True, samples=3)
+    single, tiled = _pair(renderer, scene, brick_size=8)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    assert float(np.abs(single.color - renderer.render(scene.with_render(samples=1))).max()) > 1e-4
+
+
+def test_compensated_sums_carry_across_bricks(renderer):
+    scene = blob_scene(16, 16, step=0.01)  # > 1024 pieces a ray: Kahan-compensated sums
+    assert renderer.features_for(scene).compensation
+    single, tiled = _pair(renderer, scene, brick_size=6)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+
+
+def test_orthographic_and_camera_inside(renderer):
+    scene = blob_scene(24, 32, mode="dvr")
+    ortho = scene.replace(camera=glvol.Camera(eye=(5.0, -30.0, 40.0), target=(0, 0, 0), projection="orthographic",
+                                              ortho_height=40.0))
+    single, tiled = _pair(renderer, ortho, brick_size=8)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    inside = scene.replace(camera=glvol.Camera(eye=(2.0, 1.0, 3.0), target=(0, 0, -10), fov=70.0))
+    single, tiled = _pair(renderer, inside, brick_size=8)
+    assert float(single.color[..., 3].max()) > 1e-3
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+
+
+def test_texture_limit_forces_bricks():
+    scene = blob_scene(40, 32, mode="mip")
+    with glvol.Renderer() as big, glvol.Renderer(max_texture_size=16) as small:
+        single = big.render(scene)
+        tiled = small.render(scene)
+        assert small.last_bricks["brick_size"] == 14 and small.last_bricks["texture_size"] == (16, 16, 16)
+        assert big.last_bricks == {}
+        with pytest.raises(UnsupportedError, match="brick_size = 20: its texture of 32 texels"):
+            small.render(scene.with_render(brick_size=20))
+    np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
+
+
+def test_tiny_budget_streams_and_evicts(renderer):
+    scene = blob_scene(32, 40, mode="dvr")
+    single = renderer.render(scene)
+    slot = 16**3 * 4  # an 8-voxel brick's 16^3 float32 texture
+    tiled = renderer.render(scene.with_render(brick_size=8, memory_budget=f"{3 * slot}B"))
+    stats = renderer.last_bricks
+    assert stats["resident"] == 3 and stats["resident_bytes"] == 3 * slot
+    assert stats["uploaded"] == stats["drawn"] and stats["evicted"] == stats["drawn"] - 3
+    np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
+    with pytest.raises(UnsupportedError, match="hold no brick"):
+        renderer.render(scene.with_render(brick_size=8, memory_budget="1KiB"))
+
+
+def test_bricks_the_tf_leaves_empty_are_never_uploaded(renderer):
+    data = np.zeros((32, 32, 32), np.float32)
+    data[4:12, 20:28, 8:16] = 1.0  # one block: a few bricks
+    volume = glvol.Volume(data, name="block")
+    tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.2, 1, 0.5, 0.2, 0.0), (1.0, 1, 1, 1, 0.8)))
+    scene = blob_scene(32, 40).replace(volume=volume, transfer=tf)
+    single = renderer.render(scene)
+    renderer.render(scene.with_render(brick_size=8, memory_budget="1GiB"))  # cache warm
+    tiled = renderer.render(scene.with_render(brick_size=8, memory_budget="1GiB"))
+    stats = renderer.last_bricks
+    assert stats["uploaded"] == 0 and stats["occupied"] < stats["bricks"] // 4
+    assert stats["resident"] == stats["occupied"]
+    np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
+    assert float(single[..., 3].max()) > 0.5
+
+
+@pytest.mark.parametrize("render, match", [
+    (dict(mode="iso"), "mode 'iso'"),
+    (dict(shading=True), "shading"),
+    (dict(shadows=True), "shadows read the volume beyond a brick"),
+    (dict(filter="cubic"), "filter 'cubic'"),
+])
+def test_unsupported_is_refused_in_one_line(renderer, render, match):
+    import dataclasses
+
+    base = blob_scene(16, 8, brick_size=8)
+    isos = (glvol.IsoSurface(value=0.5),) if render.get("mode") == "iso" else ()
+    scene = base.replace(render=dataclasses.replace(base.render, **render), isos=isos)
+    with pytest.raises(UnsupportedError, match=match) as info:
+        renderer.render(scene)
+    assert "\n" not in str(info.value)
+
+
+def test_render_keys_are_validated():
+    assert parse_bytes("x", "512MiB") == 512 << 20 and parse_bytes("x", "1.5 GiB") == 3 << 29
+    assert parse_bytes("x", "800MB") == 800_000_000
+    for bad in ("512", "12 parsecs", "-1MiB", "0B", 512):
+        with pytest.raises(SceneError, match="memory_budget"):
+            RenderSettings(memory_budget=bad)
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(SceneError, match="brick_size"):
+            RenderSettings(brick_size=bad)
+
+
+def test_brick_grid_and_visibility_order():
+    grid = bricks.BrickGrid((20, 9, 8), 8)
+    assert grid.count == (3, 2, 1) and grid.texture == (16, 16, 16)
+    data = np.arange(8 * 9 * 20, dtype=np.float32).reshape(8, 9, 20)
+    tex = grid.texels(data, (2, 1, 0), lambda a: a)
+    # core voxels x 16..19, y 8; apron x 15 and the edge repeated at x 20, y 9
+    assert tex[1, 1, 1] == data[0, 8, 16] and tex[1, 0, 0] == data[0, 7, 15]
+    assert tex[1, 1, 5] == data[0, 8, 19] and tex[1, 2, 5] == data[0, 8, 19]
+    assert auto_ok(bricks.auto_brick_size(2048), 254) and auto_ok(bricks.auto_brick_size(16), 14)
+    # every ray from the eye meets its bricks in order: check along random rays
+    rng = np.random.default_rng(1)
+    grid = bricks.BrickGrid((40, 24, 32), 8)
+    spacing = (1.0, 1.0, 1.0)
+    for eye in ((100.0, 3.0, -7.0), (1.0, 2.0, 3.0), None):
+        d0 = np.array([0.3, -0.5, 0.8])
+        order = {b: i for i, b in enumerate(grid.visibility_order(None if eye is None else np.array(eye), d0,
+                                                                  spacing))}
+        for _ in range(200):
+            d = d0 if eye is None else rng.normal(size=3)
+            o = rng.uniform(-20, 20, 3) - 60 * d0 if eye is None else np.array(eye)
+            s = np.linspace(0, 200, 4000)[:, None]
+            p = o + s * (d / np.linalg.norm(d))
+            u = p + np.array(grid.size_xyz) / 2
+            inside = ((u >= 0) & (u < np.array(grid.size_xyz))).all(axis=1)
+            idx = [tuple(int(v) for v in x) for x in np.floor(u[inside] / 8)]
+            ranks = [order[b] for b in idx]
+            assert ranks == sorted(ranks)
+
+
+def auto_ok(value, expected):
+    return value == expected
+
+
+def test_brick_value_ranges_match_the_skipping_ranges():
+    from glvol.skipping import brick_ranges
+
+    data = np.random.default_rng(5).random((19, 23, 17), dtype=np.float32)
+    for b in (4, 7, 8):
+        grid = bricks.BrickGrid((17, 23, 19), b)
+        lo, hi = bricks.brick_value_ranges(data, grid, 1.0, 0.0)
+        ref = brick_ranges(data, b, 1.0, apron=1)
+        np.testing.assert_array_equal(lo, ref.lo)
+        np.testing.assert_array_equal(hi, ref.hi)
+
+
+def test_lru_cache():
+    made, filled, released = [], [], []
+    cache = bricks.BrickCache(2, lambda: made.append(1) or [None], lambda s, k: (s.__setitem__(0, k),
+                                                                                  filled.append(k)),
+                              lambda s: released.append(s[0]))
+    for key in ("a", "b", "a", "c", "b"):
+        cache.get(key)
+    # c evicts b (a was used later), then b evicts a
+    assert filled == ["a", "b", "c", "b"] and cache.evicted == 2 and len(made) == 2
+    assert list(cache.slots) == ["c", "b"]
+    cache.release()
+    assert sorted(released) == ["b", "c"]
+
+
+# ----------------------------------------------------------------- lazy stores
+
+class _CountingStore:
+    """A zarr LocalStore that records the chunk keys it is asked for."""
+
+    def __new__(cls, root):
+        require_module("zarr")
+        from zarr.storage import LocalStore
+
+        class Counting(LocalStore):
+            reads: list = []
+
+            async def get(self, key, prototype=None, byte_range=None):
+                if key.startswith("c/"):  # v3 chunk keys
+                    Counting.reads.append(key)
+                return await super().get(key, prototype, byte_range)
+
+        Counting.reads = []
+        return Counting(root)
+
+
+def _block_store(tmp_path, zarr_format=3):
+    """A 32^3 float32 store in 8^3 chunks, written chunk by chunk; only the block's chunks exist."""
+    zarr = require_module("zarr")
+    data = np.zeros((32, 32, 32), np.float32)
+    data[9:15, 17:23, 1:7] = np.linspace(0.5, 1.0, 6, dtype=np.float32)[None, None, :]  # within chunk (1, 2, 0)
+    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
+                          fill_value=0.0, zarr_format=zarr_format)
+    for k in range(0, 32, 8):
+        for j in range(0, 32, 8):
+            for i in range(0, 32, 8):
+                chunk = data[k:k + 8, j:j + 8, i:i + 8]
+                if chunk.any():
+                    z[k:k + 8, j:j + 8, i:i + 8] = chunk
+    return data
+
+
+def test_zarr_store_reads_only_the_chunks_a_render_needs(renderer, tmp_path):
+    zarr = require_module("zarr")
+    from glvol.stores import LazyVolume
+
+    data = _block_store(tmp_path)
+    present = sorted(p.relative_to(tmp_path / "s.zarr").as_posix() for p in (tmp_path / "s.zarr").rglob("c/*/*/*"))
+    assert len(present) == 1  # empty chunks are absent
+    store = _CountingStore(tmp_path / "s.zarr")
+    array = zarr.open_array(store=store, mode="r")
+    volume = LazyVolume(array, name="s.zarr")
+    tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.2, 1, 0.5, 0.2, 0.0), (1.0, 1, 1, 1, 0.8)))
+    lazy = blob_scene(32, 40, brick_size=8).replace(volume=volume, transfer=tf)
+    assert type(store).reads == []  # making the volume and the scene reads nothing
+    image = renderer.render(lazy)
+    expected = renderer.render(blob_scene(32, 40).replace(volume=glvol.Volume(data), transfer=tf))
+    np.testing.assert_allclose(image, expected, rtol=0, atol=EXACT)
+    stats = renderer.last_bricks
+    assert stats["occupied"] < 8 and stats["uploaded"] == stats["occupied"]
+    # the range pass reads each of the 64 chunk keys once (absent ones answer nothing);
+    # the one occupied brick (0, 2, 1) is read with its apron, voxels x 0..8, y 15..24,
+    # z 7..16: 2 x 3 x 3 chunks.  Empty bricks are never read again.
+    reads = type(store).reads
+    assert stats["occupied"] == 1 and len(reads) == 64 + 18 and len(set(reads)) == 64
+    type(store).reads = []
+    renderer.render(lazy)
+    assert type(store).reads == []  # warm: ranges and bricks cached
+
+
+def test_ome_zarr_spacing_and_scene_path(renderer, tmp_path):
+    zarr = require_module("zarr")
+    data = np.random.default_rng(3).random((12, 10, 16), dtype=np.float32)
+    root = zarr.open_group(str(tmp_path / "ome.zarr"), mode="w", zarr_format=2)
+    root.create_array("0", shape=(1, 12, 10, 16), chunks=(1, 4, 4, 4), dtype="float32")[:] = data[None]
+    root.attrs["multiscales"] = [{
+        "version": "0.4", "axes": [{"name": n} for n in "czyx"],
+        "datasets": [{"path": "0", "coordinateTransformations": [{"type": "scale", "scale": [1.0, 2.0, 0.5, 0.25]}]}],
+    }]
+    (tmp_path / "s.toml").write_text('[volume]\npath = "ome.zarr"\n[transfer]\npoints = [[0, 1, 1, 1, 0], [1, 1, 1, 1, 0.5]]\n'
+                                     '[render]\nmode = "mip"\nwidth = 24\nheight = 24\nbrick_size = 6\n')
+    scene = glvol.Scene.load(tmp_path / "s.toml")
+    assert scene.volume.spacing == (0.25, 0.5, 2.0) and scene.volume.shape == (12, 10, 16)
+    from glvol.stores import LazyVolume
+
+    assert isinstance(scene.volume, LazyVolume)
+    image = renderer.render(scene)
+    expected = renderer.render(scene.replace(volume=glvol.Volume(data, (0.25, 0.5, 2.0))).with_render(brick_size=None))
+    np.testing.assert_allclose(image, expected, rtol=0, atol=EXACT)
+    assert float(image[..., 3].max()) > 0.1
+
+
+def test_lazy_volume_with_nan_is_an_error_in_both_paths(renderer, tmp_path):
+    from glvol.errors import VolumeError
+    from glvol.stores import LazyVolume, open_npy
+
+    data = glvol.synthetic.blobs(16)
+    data[3, 4, 5] = np.nan
+    np.save(tmp_path / "v.npy", data)
+    scene = blob_scene(16, 8).replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy"))
+    with pytest.raises(VolumeError, match=r"v.npy: non-finite voxels .* brick \[bx, by, bz\] = \[0, 0, 0\]"):
+        renderer.render(scene.with_render(brick_size=8))
+    with pytest.raises(VolumeError, match=r"v.npy: non-finite voxel .* \[k, j, i\] = \[3, 4, 5\]"):
+        renderer.render(scene.with_render(skipping="none"))
+
+
+def test_memmap_npy_renders_bricked(renderer, tmp_path):
+    from glvol.stores import LazyVolume, open_npy
+
+    data = glvol.synthetic.blobs(24)
+    np.save(tmp_path / "v.npy", data)
+    volume = LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy")
+    scene = blob_scene(24, 32, brick_size=8)
+    image = renderer.render(scene.replace(volume=volume))
+    np.testing.assert_allclose(image, renderer.render(scene.with_render(brick_size=None)), rtol=0, atol=EXACT)
+
+
+def test_bench_bricks_quick_writes_csv(tmp_path, renderer):
+    import csv
+
+    from glvol import cli
+
+    require_module("zarr")
+    assert cli.main(["bench", "bricks", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "bricks.csv")))
+    bricked = [r for r in rows if r["variant"] == "bricked"]
+    assert len(bricked) == 6 and all(float(r["max_diff"]) <= EXACT for r in bricked)
+    store = [r for r in rows if r["variant"] == "bricked lazy"][0]
+    assert 0 < int(store["occupied"]) < int(store["bricks"]) and int(store["chunk_bytes_read"]) > 0
