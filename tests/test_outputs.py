@@ -190,9 +190,12 @@ SLOW_WRITER = textwrap.dedent("""
 def test_a_signal_mid_write_leaves_no_temporary_and_no_output(tmp_path, signum, code):
     scene = _scene(tmp_path)
     (tmp_path / "o.exr").write_bytes(b"old image")
+    # A shell starts background jobs with SIGINT ignored, and Python then installs no
+    # KeyboardInterrupt handler: give the child the default a user's terminal gives it.
     proc = subprocess.Popen(
         [sys.executable, "-c", SLOW_WRITER, "render", str(scene), "-o", str(tmp_path / "o.exr"), "--reference"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         line = proc.stdout.readline()
