@@ -42,7 +42,8 @@ def _next_pow2(n: int) -> int:
 
 
 def auto_brick_size(max_texture_size: int) -> int:
-    """Core voxels of an automatic brick: the texture ``min(AUTO_BRICK_TEXTURE, limit)`` (a power of two) minus aprons."""
+    """Core voxels of an automatic brick: the texture ``min(AUTO_BRICK_TEXTURE, limit)``
+    (a power of two) minus aprons."""
     texture = min(AUTO_BRICK_TEXTURE, 1 << (int(max_texture_size).bit_length() - 1))
     return max(1, texture - 2 * APRON)
 
@@ -88,7 +89,8 @@ class BrickGrid:
         """Voxel coordinate (x, y, z) of the brick texture's first texel: core origin - apron."""
         return tuple(float(b * self.brick - self.apron) for b in index)  # type: ignore[return-value]
 
-    def world_box(self, index: tuple[int, int, int], spacing: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    def world_box(self, index: tuple[int, int, int],
+                  spacing: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
         """The brick core's world box (lo, hi): the volume box is centred on the origin."""
         size = np.asarray(self.size_xyz, dtype=np.float64)
         sp = np.asarray(spacing, dtype=np.float64)

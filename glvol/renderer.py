@@ -42,7 +42,7 @@ from .constants import (
     VOLUME_UNIT,
 )
 from .context import HeadlessContext, create_context
-from .errors import ContextError, GlvolError, UnsupportedError
+from .errors import ContextError, GlvolError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
 from .gpu.bricks import BrickPass, brick_size_for
@@ -153,8 +153,8 @@ class Renderer:
 
     def _resources(self) -> tuple[Any, ...]:
         # release order: users of programs first, the programs last
-        return (self.bricks, self.raycast, self.meshes, self.light_volume, self.skipping, self.target, self.preintegration,
-                self.transfer, self.volume, self.programs)
+        return (self.bricks, self.raycast, self.meshes, self.light_volume, self.skipping, self.target,
+                self.preintegration, self.transfer, self.volume, self.programs)
 
     @contextlib.contextmanager
     def current(self) -> Iterator[moderngl.Context]:

@@ -115,7 +115,8 @@ class SliceRenderer:
         """The slice program for ``features`` (filter, mode dvr), cached."""
         if features not in self._programs:
             sources = {"vertex": assemble("slices.vert", features), "fragment": assemble("slices.frag", features)}
-            self._programs[features] = compile_program(self.renderer.ctx, sources, features, "slices.vert + slices.frag")
+            self._programs[features] = compile_program(self.renderer.ctx, sources, features,
+                                                       "slices.vert + slices.frag")
         return self._programs[features]
 
     def render(self, scene: Scene) -> np.ndarray:

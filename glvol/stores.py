@@ -66,7 +66,8 @@ class LazyVolume(Volume):
         from .volume import WORLD_LIMIT
 
         if extent > WORLD_LIMIT:
-            raise VolumeError(f"{name}: the box is {extent:.3g} world units wide (shape x spacing), beyond {WORLD_LIMIT:g}")
+            raise VolumeError(f"{name}: the box is {extent:.3g} world units wide (shape x spacing), "
+                              f"beyond {WORLD_LIMIT:g}")
         self._data = data
         self.spacing = probe.spacing
         self.name = name
@@ -118,7 +119,8 @@ class LazyVolume(Volume):
         return self._range
 
     def __repr__(self) -> str:
-        return f"LazyVolume({self.name!r}, shape={self.shape}, dtype={np.dtype(self._data.dtype)}, spacing={self.spacing})"
+        dtype = np.dtype(self._data.dtype)
+        return f"LazyVolume({self.name!r}, shape={self.shape}, dtype={dtype}, spacing={self.spacing})"
 
 
 def make_volume(data: Any, spacing: tuple[float, float, float], *, nonfinite: str = "error", name: str,

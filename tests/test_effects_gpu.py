@@ -19,8 +19,8 @@ import glvol
 from glvol import reference
 from glvol.camera import Camera, intersect_box
 from glvol.features import features_for, uber_features
-from glvol.scene import ClipPlane, CropBox, Light, MeshSpec, RenderSettings, Scene
 from glvol.gpu.base import compile_program
+from glvol.scene import ClipPlane, CropBox, Light, MeshSpec, RenderSettings, Scene
 from glvol.shaders import Source, active_source
 from glvol.transfer import TransferFunction
 

@@ -236,7 +236,8 @@ TF = TransferFunction(((0.0, 0, 0, 0, 0), (1.0, 1, 1, 1, 1)))
     (lambda: glvol.Volume(np.zeros((2, 2, 2)), spacing=5), "spacing must be three finite numbers > 0"),
     (lambda: TransferFunction("x"), "transfer function: points: expected a sequence of [value, r, g, b, a]"),
     (lambda: TransferFunction(5), "transfer function: points: expected a sequence"),
-    (lambda: TransferFunction([["a", 0, 0, 0, 0]]), "transfer function: points[0]: expected [value, r, g, b, a] numbers"),
+    (lambda: TransferFunction([["a", 0, 0, 0, 0]]),
+     "transfer function: points[0]: expected [value, r, g, b, a] numbers"),
     (lambda: TransferFunction([5]), "transfer function: points[0]: expected [value, r, g, b, a] numbers, got 5"),
     (lambda: TransferFunction([[0, 0, 0, 0, 0]], reference_step="1"), "transfer function: reference_step: expected"),
 ])

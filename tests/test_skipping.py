@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 
 import glvol
-from glvol import skipping
+from glvol import reference, skipping
 from glvol.camera import Camera
 from glvol.errors import UnsupportedError
 from glvol.features import AUTO_SEGMENTS_MAX_OCCUPANCY, features_for
 from glvol.features import auto_skipping_kind as skipping_kind_for
-from glvol import reference
 from glvol.reference import sample_volume
 from glvol.scene import IsoSurface, RenderSettings, Scene
 from glvol.transfer import TransferFunction

@@ -148,7 +148,8 @@ def test_tune_cli_writes_a_scene_within_budget_and_reports_the_full_size_error(t
     assert measured < 2 * budget and 0.33 < measured / predicted < 3, (predicted, measured)
     # the tuned scene really renders within budget against the fine-step truth at full size
     truth = tune.ground_truth(renderer.render, original).image
-    assert tune.errors(renderer.render(tuned), truth)["rmse"] == pytest.approx(measured, rel=0.01)  # printed to 3 digits
+    # (printed to 3 digits)
+    assert tune.errors(renderer.render(tuned), truth)["rmse"] == pytest.approx(measured, rel=0.01)
     assert plot.stat().st_size > 5000
 
 

@@ -19,10 +19,10 @@ import numpy as np
 
 from .. import bricks
 from ..constants import BRICK_STATE_IMAGE_UNIT
+from ..errors import UnsupportedError, VolumeError
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
 from ..skipping import BrickRanges
-from ..errors import UnsupportedError, VolumeError
 from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs

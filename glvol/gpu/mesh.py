@@ -117,7 +117,8 @@ class MeshPass(Resource):
             ahead = depths[depths > 0]
             near = max(0.5 * float(ahead.min()) if ahead.size else 1e-3, far * 1e-6)
         uniforms = camera_uniforms(scene).ray
-        uniforms["u_view_projection"] = tuple(cam.view_projection(width / height, near, far).T.astype(np.float32).ravel())
+        projection = cam.view_projection(width / height, near, far)
+        uniforms["u_view_projection"] = tuple(projection.T.astype(np.float32).ravel())
         uniforms["u_light_travel"] = tuple(scene.light_direction())
         ctx = self.ctx
         fbo = target["fbo"]

@@ -15,7 +15,17 @@ from typing import Any
 from ..errors import GlvolError
 from ..renderer import Renderer
 from ..scene import Scene
-from . import adaptive, compositing, image_order, isosurface, one_ray, opacity_correction, preintegration, ray_setup, skipping
+from . import (
+    adaptive,
+    compositing,
+    image_order,
+    isosurface,
+    one_ray,
+    opacity_correction,
+    preintegration,
+    ray_setup,
+    skipping,
+)
 from .common import SCENES, builtin_names, builtin_scene, save_figure, sized
 
 # in the lecture's order

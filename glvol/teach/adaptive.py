@@ -77,7 +77,7 @@ def draw(result: Adaptive) -> Any:
     panels = ((result.fixed, result.fixed_depth, f"fixed step {step:g} voxels"),
               (result.adaptive, result.adaptive_depth, f"adaptive sampling, base step {step:g}"),
               (result.truth, result.truth_depth, f"reference, step {result.fine_step:g}"))
-    for ax, (image, depth, title) in zip(axes, panels, strict=True):
+    for ax, (image, _depth, title) in zip(axes, panels, strict=True):
         ax.imshow(display(image), interpolation="nearest")
         ax.set_title(title)
         ax.set_xticks([])

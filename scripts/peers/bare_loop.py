@@ -119,7 +119,8 @@ def main() -> int:
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--image", type=int, default=512)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[2] / "docs" / "mip_bare_llvmpipe.csv")
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    parser.add_argument("--out", type=Path, default=docs / "mip_bare_llvmpipe.csv")
     args = parser.parse_args()
     volume = glvol.Volume(synthetic.blobs(args.size), name=f"blobs {args.size}^3")
     rows = []
