@@ -15,6 +15,8 @@ import glvol
 from glvol.camera import VIEWS, fit_camera
 from glvol.scene import Scene
 
+from .helpers import require_module
+
 # view -> where the bright (left, anterior, superior) marker appears: (image side, top/bottom)
 EXPECTED = {
     "anterior": ("right", "top"),    # facing the patient: their left is on our right
@@ -27,7 +29,7 @@ EXPECTED = {
 
 
 def _marker_file(tmp_path) -> None:
-    nib = pytest.importorskip("nibabel")
+    nib = require_module("nibabel")
     ni, nj, nk = 12, 10, 14
     data = np.zeros((ni, nj, nk), np.float32)  # NIfTI order [i, j, k]
     # affine: i -> posterior (1.5 mm), j -> left (2 mm), k -> superior (1 mm)

@@ -11,6 +11,8 @@ import glvol
 from glvol import cli
 from glvol.scene import Scene
 
+from .helpers import require_module
+
 
 def _array() -> np.ndarray:
     return np.arange(3 * 4 * 5, dtype=np.float32).reshape(3, 4, 5)  # [k, j, i]
@@ -64,7 +66,7 @@ def test_bad_orientation(tmp_path, value):
 
 
 def test_orientation_refused_for_files_that_carry_one(tmp_path):
-    nib = pytest.importorskip("nibabel")
+    nib = require_module("nibabel")
     nib.save(nib.Nifti1Image(_array().transpose(2, 1, 0), np.eye(4)), tmp_path / "v.nii.gz")
     with pytest.raises(glvol.SceneError, match="carries its own orientation"):
         _load(tmp_path, 'path = "v.nii.gz"\norientation = "LPS"')

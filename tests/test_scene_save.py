@@ -13,7 +13,7 @@ import glvol
 from glvol.camera import Camera
 from glvol.scene import IsoSurface, Light, Scene, _toml_value
 
-from .helpers import CI, blob_scene
+from .helpers import blob_scene, require_module
 
 
 def _same(a: Scene, b: Scene) -> None:
@@ -155,7 +155,7 @@ max = [2, 3.5, 4]
 
 def _scenes(tmp_path: Path) -> dict[str, Path]:
     """Scenes that between them set every key the loader knows to a non-default value."""
-    nrrd = pytest.importorskip("nrrd") if not CI else __import__("nrrd")
+    nrrd = require_module("nrrd")
     (tmp_path / "m.ply").write_text(MESH_PLY)
     (np.arange(3 * 4 * 5, dtype=">u2").reshape(3, 4, 5)).tofile(tmp_path / "v.dat")
     (tmp_path / "hdr").mkdir()
