@@ -38,24 +38,6 @@ azimuth = 30.0
 elevation = 20.0
 zoom = 1.3
 """,
-    "blobs-whole": """
-[volume]
-synthetic = "blobs"
-size = 64
-[transfer]
-points = [[0.0, 0, 0, 0, 0], [0.25, 0.1, 0.3, 0.9, 0.03], [0.5, 0.2, 0.7, 1.0, 0.3],
-          [0.75, 1.0, 0.6, 0.2, 0.8], [1.0, 1.0, 1.0, 0.9, 0.95]]
-[render]
-width = 256
-height = 256
-step = 0.5
-termination = 0.99
-[camera]
-view = "anterior"
-azimuth = 30.0
-elevation = 20.0
-zoom = 1.0
-""",
     "shell": """
 # a thin shell: the sphere's signed distance (voxels) through a TF spike at 8
 [volume]
@@ -112,6 +94,8 @@ elevation = 20.0
 zoom = 1.3
 """,
 }
+# the blobs seen whole: the same scene without the zoom
+SCENES["blobs-whole"] = SCENES["blobs"].replace("zoom = 1.3", "zoom = 1.0")
 
 
 SHEET_SIZE = 32
