@@ -10,11 +10,13 @@ in 8-bit levels of the linear premultiplied colour (max, 99th percentile,
 mean over pixels and channels).  Peers are optional and run in their own
 interpreters, so their packages need not be in glvol's environment:
 
-    python scripts/peers/peers.py --out DIR [--size 256] [--vtk-python PY] [--vispy-python PY]
+    python scripts/peers/peers.py --out DIR [--size 256] [--vtk-python PY] [--vispy-python PY] [--pygfx-python PY]
 
 ``--vtk-python``: an interpreter with ``vtk`` (default: this one, if it
 has it); ``--vispy-python``: one with vispy, glfw and PyOpenGL, run under
-``xvfb-run -a`` (timings only: scripts/peers/vispy_volume.py saves no image).
+``xvfb-run -a`` (timings only: scripts/peers/vispy_volume.py saves no image);
+``--pygfx-python``: one with pygfx (wgpu, on Vulkan: Mesa's lavapipe
+without a GPU), mip only (pygfx has no emission-absorption compositing).
 Writes DIR/peers.csv and prints the table.
 """
 
@@ -49,6 +51,7 @@ def main() -> int:
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--vtk-python", default=sys.executable if importlib.util.find_spec("vtk") else None)
     parser.add_argument("--vispy-python", default=None)
+    parser.add_argument("--pygfx-python", default=None)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"blobs{args.size}.npy"
@@ -75,16 +78,18 @@ def main() -> int:
     for mode, scene in scenes.items():
         print(f"  reference {mode} ...", flush=True)
         references[mode] = glvol.reference.render(scene)
-    if args.vtk_python:
-        proc = subprocess.run([args.vtk_python, str(HERE / "vtk_volume.py"), str(path), str(args.out)],
+    for peer, python in (("vtk", args.vtk_python), ("pygfx", args.pygfx_python)):
+        if not python:
+            continue
+        proc = subprocess.run([python, str(HERE / f"{peer}_volume.py"), str(path), str(args.out)],
                               capture_output=True, text=True, check=False)
         lines = [json.loads(ln) for ln in proc.stdout.splitlines() if ln.startswith("{")]
         if proc.returncode != 0 or not lines:
-            print(f"VTK failed:\n{proc.stderr[-2000:]}", file=sys.stderr)
+            print(f"{peer} failed:\n{proc.stderr[-2000:]}", file=sys.stderr)
         for item in lines:
             rows.append({"renderer": item["peer"], "mode": item["mode"], "ms_per_frame": item["ms"],
                          "msamples_per_s": samples[item["mode"]] / item["ms"] / 1e3,
-                         "image": np.load(args.out / f"vtk_{item['mode']}.npy")})
+                         "image": np.load(args.out / f"{peer}_{item['mode']}.npy")})
     if args.vispy_python and shutil.which("xvfb-run"):
         proc = subprocess.run(["xvfb-run", "-a", args.vispy_python, str(HERE / "vispy_volume.py"), str(path)],
                               capture_output=True, text=True, check=False)
