@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import threading
-import time
 import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -58,6 +57,7 @@ from .gpu.uniforms import CameraUniforms, LipschitzCache, camera_uniforms, shadi
 from .gpu.volume import VolumeTextures
 from .scene import Scene
 from .shaders import Source
+from .stopwatch import timed
 from .support import check_bricks_supported, check_supported
 
 
@@ -427,18 +427,9 @@ class Renderer:
             out.color = (total / settings.samples).astype(np.float32)
         return out
 
-    @contextlib.contextmanager
-    def _stage(self, name: str) -> Iterator[None]:
+    def _stage(self, name: str) -> contextlib.AbstractContextManager[None]:
         """Add the block's wall time to ``stage_times[name]`` (GPU work finished) when timing."""
-        if self.stage_times is None:
-            yield
-            return
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.ctx.finish()
-            self.stage_times[name] = self.stage_times.get(name, 0.0) + time.perf_counter() - start
+        return timed(self.stage_times, name, sync=self.ctx.finish)
 
     def _render_bricked(self, scene: Scene, features: Features, brick: int, first_pass: int = 0) -> RenderOutput:
         """The volume in bricks (:class:`glvol.gpu.bricks.BrickPass`); the same image as one texture,

@@ -15,7 +15,7 @@ import contextlib
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 # The order stages are printed in (others follow in the order they came).
 ORDER = ("import", "scene load", "context", "features", "compile", "upload", "skipping", "frame", "frame again",
@@ -33,6 +33,25 @@ def process_age() -> float | None:
         return None
 
 
+@contextlib.contextmanager
+def timed(stages: dict[str, float] | None, name: str, sync: Callable[[], None] | None = None) -> Iterator[None]:
+    """Add the block's wall time in seconds to ``stages[name]``; nothing when ``stages`` is None.
+
+    ``sync`` runs before the clock stops (the renderer's ``ctx.finish``, so
+    that GPU work the block queued counts).
+    """
+    if stages is None:
+        yield
+        return
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        if sync is not None:
+            sync()
+        stages[name] = stages.get(name, 0.0) + time.perf_counter() - start
+
+
 class Stopwatch:
     """Accumulates named stage times; does nothing unless ``enabled``."""
 
@@ -44,16 +63,8 @@ class Stopwatch:
             if age is not None:
                 self.stages["import"] = age
 
-    @contextlib.contextmanager
-    def __call__(self, name: str) -> Iterator[None]:
-        if not self.enabled:
-            yield
-            return
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - start
+    def __call__(self, name: str) -> contextlib.AbstractContextManager[None]:
+        return timed(self.stages if self.enabled else None, name)
 
     def table(self) -> str:
         names = [n for n in ORDER if n in self.stages] + [n for n in self.stages if n not in ORDER]
