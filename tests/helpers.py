@@ -36,6 +36,19 @@ def require_module(name: str) -> ModuleType:
         missing(f"{name} is not installed (pip install -e '.[all]')")
 
 
+# The smallest scene file the CLI and loader tests start from: an 8³ sphere,
+# a linear white TF, an 8×8 image (the default camera).
+TINY_SCENE = """[volume]
+synthetic = "sphere"
+size = 8
+[transfer]
+points = [[0.0, 0, 0, 0, 0], [1.0, 1, 1, 1, 1]]
+[render]
+width = 8
+height = 8
+"""
+
+
 # Tolerances, each with the reason it has that size.  Max abs error on
 # premultiplied RGBA in [0, 1] unless stated.
 TOLERANCE = {

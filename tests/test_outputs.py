@@ -17,15 +17,9 @@ import pytest
 
 from glvol import cli, io
 
-SCENE = """[volume]
-synthetic = "sphere"
-size = 8
-[transfer]
-points = [[0.0, 0, 0, 0, 0], [1.0, 1, 1, 1, 1]]
-[render]
-width = 8
-height = 8
-[camera]
+from .helpers import TINY_SCENE
+
+SCENE = TINY_SCENE + """[camera]
 eye = [0, 0, 40]
 """
 

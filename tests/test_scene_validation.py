@@ -12,18 +12,9 @@ from glvol.errors import SceneError, VolumeError
 from glvol.scene import Scene
 from glvol.volume import Volume
 
-BASE = """
-[volume]
-synthetic = "sphere"
-size = 8
+from .helpers import TINY_SCENE
 
-[transfer]
-points = [[0.0, 0, 0, 0, 0], [1.0, 1, 1, 1, 1]]
-
-[render]
-width = 8
-height = 8
-"""
+BASE = TINY_SCENE
 
 
 def write(tmp_path: Path, text: str, name: str = "scene.toml") -> Path:
