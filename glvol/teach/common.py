@@ -129,8 +129,43 @@ elevation = 35.0
     return scene.replace(volume=Volume(data, name="thin sheet"), source=None)
 
 
+LAYERS_SIZE = 128
+# (y index, inner radius, outer radius) in voxels: a disc at the back, a ring, a small disc in front
+LAYERS = ((12, 0.0, 56.0), (60, 20.0, 44.0), (108, 0.0, 24.0))
+
+
+def layers_scene() -> Scene:
+    """Three thin layers (value 1 in one y slice each, in the middle of a brick) of a 128^3 zero
+    volume, across the anterior view: much empty space between structures along every ray."""
+    n = LAYERS_SIZE
+    c = np.arange(n) - 0.5 * n + 0.5
+    r = np.hypot(c[:, None], c[None, :])  # over (z, x)
+    data = np.zeros((n,) * 3, np.float32)
+    for y, inner, outer in LAYERS:
+        data[:, y, :] = ((r >= inner) & (r <= outer)).astype(np.float32)
+    doc = tomllib.loads("""
+[volume]
+synthetic = "sphere"
+size = 128
+[transfer]
+points = [[0.0, 0, 0, 0, 0], [0.2, 0.3, 0.5, 1.0, 0.0], [1.0, 1.0, 0.8, 0.4, 0.3]]
+[render]
+width = 256
+height = 256
+step = 0.5
+[camera]
+view = "anterior"
+azimuth = 15.0
+elevation = 10.0
+""")
+    scene = scene_from_dict(doc)  # the sphere only frames the camera: the box is the same
+    from ..volume import Volume
+
+    return scene.replace(volume=Volume(data, name="three layers"), source=None)
+
+
 # built in code, not as a scene file (a volume no synthetic name makes)
-BUILT: dict[str, Any] = {"sheet": sheet_scene}
+BUILT: dict[str, Any] = {"sheet": sheet_scene, "layers": layers_scene}
 
 
 def builtin_names() -> tuple[str, ...]:
