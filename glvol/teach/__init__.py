@@ -18,11 +18,13 @@ from ..scene import Scene
 from . import (
     adaptive,
     compositing,
+    hierarchy_walk,
     image_order,
     isosurface,
     one_ray,
     opacity_correction,
     preintegration,
+    proxy_geometry,
     ray_setup,
     skipping,
 )
@@ -30,7 +32,8 @@ from .common import SCENES, builtin_names, builtin_scene, save_figure, sized
 
 # in the lecture's order
 FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction,
-                                                      isosurface, adaptive, preintegration, skipping)}
+                                                      isosurface, adaptive, preintegration, skipping,
+                                                      proxy_geometry, hierarchy_walk)}
 
 
 def takes_pixel(module: ModuleType) -> bool:

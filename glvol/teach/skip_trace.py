@@ -109,10 +109,7 @@ def pixel_rays(scene: Scene, ids: np.ndarray | None = None) -> Rays:
     """The camera rays of every pixel (or of pixels ``ids``), row-major with row 0 on top (the
     reference's twin of raycast.frag:main: box, jitter pass 0, clip planes, the grid)."""
     rays = camera_rays(scene, scene.world_step)
-    if ids is None:
-        return rays
-    ids = np.asarray(ids, np.int64)
-    return Rays(*(getattr(rays, f.name)[ids] for f in fields(Rays) if f.name != "dt"), dt=rays.dt)
+    return rays if ids is None else subset(rays, np.asarray(ids, np.int64))
 
 
 # --------------------------------------------------------------------------- proxy
@@ -372,3 +369,25 @@ def piece_midpoints(rays: Rays, ray: int, n: int) -> np.ndarray:
     sa = np.maximum(rays.grid[ray] + k * rays.dt, rays.s_near[ray])
     sb = np.minimum(rays.grid[ray] + (k + 1) * rays.dt, rays.s_far[ray])
     return 0.5 * (sa + sb)
+
+
+def subset(rays: Rays, ids: np.ndarray) -> Rays:
+    """Rays ``ids`` of ``rays``."""
+    return Rays(*(getattr(rays, f.name)[ids] for f in fields(Rays) if f.name != "dt"), dt=rays.dt)
+
+
+def twin_steps(rays: Rays, ray: np.ndarray, a: np.ndarray, b: np.ndarray, pad: int, steps_none: np.ndarray,
+               block: int = 2048) -> np.ndarray:
+    """:func:`marched_pieces`'s steps for every ray, ``block`` rays at a time (bounded memory)."""
+    ray = np.asarray(ray, np.int64)
+    steps_none = np.asarray(steps_none).reshape(-1)
+    out = np.zeros(rays.count, np.int64)
+    order = np.argsort(ray, kind="stable")
+    ray, a, b = ray[order], np.asarray(a)[order], np.asarray(b)[order]
+    for start in range(0, rays.count, block):
+        ids = np.arange(start, min(rays.count, start + block))
+        lo, hi = np.searchsorted(ray, [ids[0], ids[-1] + 1])
+        part = subset(rays, ids)
+        _, steps = marched_pieces(part, ray[lo:hi] - start, a[lo:hi], b[lo:hi], pad, steps_none[ids])
+        out[ids] = steps
+    return out
