@@ -230,19 +230,188 @@ def test_skipping_figure_counts_are_the_steps_aov_and_images_are_unchanged(rende
     scene = teach.scene_for("skipping", size=32)
     result = teach.make(renderer, "skipping", scene, tmp_path / "sk.png", repeats=1)
     assert (tmp_path / "sk.png").stat().st_size > 10_000
+    text = result.lines()
     lines = {m.group(1): m for m in (re.match(r"(\w+)\s*: (\d+) samples \(([\d.]+) per pixel.*?([\d.]+) ms, "
                                               r"speed-up ([\d.]+)x, image max \|diff\| vs none (\S+)", line)
-                                     for line in result.lines()[1:])}
+                                     for line in text[1:5])}
     assert set(lines) == {"none", "proxy", "hierarchy", "segments"}
     none = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
+    steps = {}
     for kind, m in lines.items():
         out = renderer.render_outputs(scene.with_render(skipping=kind), aov=("steps",))
+        steps[kind] = out.steps.sum()
         assert int(m.group(2)) == out.steps.sum()
         assert float(m.group(6)) <= TOLERANCE["skipping"]
         assert np.abs(out.color - none.color).max() <= TOLERANCE["skipping"]
         assert float(m.group(5)) == pytest.approx(result.ms["none"] / result.ms[kind], abs=0.006)
         if kind != "none":
-            assert out.steps.sum() < 0.5 * none.steps.sum(), f"{kind} skips most of the sparse scene"
+            assert out.steps.sum() < 0.5 * none.steps.sum(), f"{kind} skips most of the layers scene"
+    # the layers scene: the proxy keeps the empty space between the layers, the others do not
+    assert steps["proxy"] > 2 * steps["hierarchy"] and steps["proxy"] > 2 * steps["segments"]
+    # the list entries shown are the segment pass's own atomic counter
+    renderer.render(scene.with_render(skipping="segments"))
+    count = renderer.skipping.last["segment_nodes"]
+    assert int(re.search(r"segments: (\d+) list entries", text[-1]).group(1)) == count == result.list_lengths.sum()
+
+
+def _occupancy(scene):
+    """The bricks the scene's classification occupies, without GL (numpy, glvol.features)."""
+    from glvol import features, skipping
+
+    f = features.features_for(scene)
+    ranges = skipping.reconstruction_ranges(scene.volume, f.filter)
+    alpha = features.tf_table_rgba(scene, f)[:, 3].copy() if f.mode != "iso" else None
+    return features.brick_occupancy(scene, f, ranges, alpha), ranges
+
+
+def _boxes_crossed(origin, direction, lo, hi):
+    """Slab test of rays (n, 3) against boxes (m, 3): (n, m) near, far; near > far where missed."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (lo[None] - origin[:, None]) / direction[:, None]
+        b = (hi[None] - origin[:, None]) / direction[:, None]
+    return np.nanmax(np.minimum(a, b), axis=2), np.nanmin(np.maximum(a, b), axis=2)
+
+
+@pytest.mark.gl
+def test_proxy_geometry_is_the_renderers_faces_and_their_crossings(renderer, plt, tmp_path):
+    from glvol import skipping
+    from glvol.gpu.uniforms import camera_uniforms
+
+    scene = teach.scene_for("proxy-geometry", size=32)
+    result = teach.make(renderer, "proxy-geometry", scene, tmp_path / "pg.png")
+    assert (tmp_path / "pg.png").stat().st_size > 10_000
+    occupancy, ranges = _occupancy(scene)
+    faces = skipping.boundary_faces(occupancy, ranges, scene.volume.spacing)
+    np.testing.assert_array_equal(result.structures.faces, faces)  # the vertex buffer, read back
+    assert result.lines()[0].startswith(f"{occupancy.sum()} of {occupancy.size} bricks occupied")
+    assert f"{len(faces) // 6} boundary faces" in result.lines()[0]
+    # per pixel, the first entry into and the last exit from the occupied bricks (grown by the face
+    # margin as faces.vert grows them), by a slab test on every occupied brick
+    rays = result.rays
+    nbx, nby, nbz = ranges.counts_xyz
+    z, y, x = np.nonzero(occupancy)
+    planes = skipping._brick_planes(ranges.size_xyz, ranges.brick, scene.volume.spacing)
+    margin = camera_uniforms(scene).face_margin
+    lo = np.stack([planes[0][x], planes[1][y], planes[2][z]], axis=1) - margin
+    hi = np.stack([planes[0][x + 1], planes[1][y + 1], planes[2][z + 1]], axis=1) + margin
+    near, far = _boxes_crossed(rays.origin, rays.direction, lo, hi)
+    met = (near <= far) & (far >= rays.s_near[:, None]) & (near <= rays.s_far[:, None])
+    some = met.any(axis=1) & rays.hit
+    entry = np.where(met, np.maximum(near, rays.s_near[:, None]), np.inf).min(axis=1) + rays.t_offset
+    exit_ = np.where(met, np.minimum(far, rays.s_far[:, None]), -np.inf).max(axis=1) + rays.t_offset
+    shown = result.some.reshape(-1)
+    assert some.sum() > 100
+    assert np.sum(shown != some) <= 0.02 * some.sum()  # pixels at a face's edge: the raster tie rule
+    both = shown & some
+    # float32 crossings of world distances ~300: a few ulps (3e-5 each)
+    assert np.abs(result.entry.reshape(-1)[both] - entry[both]).max() < 1e-3
+    assert np.abs(result.exit.reshape(-1)[both] - exit_[both]).max() < 1e-3
+    # the interval shown is the one the ray caster marched: its pieces are the steps AOV
+    from glvol.teach import skip_trace
+
+    none = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",)).steps
+    ids = np.flatnonzero(shown)
+    twin = skip_trace.twin_steps(rays, ids, result.entry.reshape(-1)[ids] - rays.t_offset[ids],
+                                 result.exit.reshape(-1)[ids] - rays.t_offset[ids], 0, none)
+    gpu = result.render.steps.reshape(-1)
+    assert np.sum(twin != gpu) <= 0.01 * rays.hit.sum() and np.abs(twin - gpu).max() <= 1
+
+
+def _twin_agrees(result, lines):
+    """The figure's twin steps equal the GPU's steps AOV but for float rounding, and say so."""
+    pixels, differ, worst = result.disagreement
+    assert differ <= 0.005 * pixels and worst <= 1
+    m = re.search(r"differ at (\d+) of (\d+) pixels \(by at most (\d+)\)", lines[-1])
+    assert (int(m.group(1)), int(m.group(2)), int(m.group(3))) == (differ, pixels, worst)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name, pixel", [("layers", None), ("marschner-lobb", (12, 20))])
+def test_hierarchy_walk_twin_takes_the_gpus_steps_through_the_renderers_pyramid(renderer, plt, tmp_path, name,
+                                                                                 pixel):
+    from glvol import skipping
+
+    scene = teach.scene_for("hierarchy-walk", name, size=32)
+    result = teach.make(renderer, "hierarchy-walk", scene, tmp_path / "hw.png", pixel=pixel)
+    assert (tmp_path / "hw.png").stat().st_size > 10_000
+    occupancy, _ = _occupancy(scene)
+    pyramid = skipping.pyramid(occupancy)
+    packed, offsets = pyramid.packed()
+    structures = renderer.skipping
+    np.testing.assert_array_equal(teach.skip_trace.structures(renderer, result.scene).pyramid, packed)
+    assert list(structures.hierarchy_uniforms["u_level_offset"][:pyramid.levels]) == offsets
+    gpu = renderer.render_outputs(result.scene, aov=("steps",)).steps
+    none = renderer.render_outputs(result.scene.with_render(skipping="none"), aov=("steps",)).steps
+    np.testing.assert_array_equal(result.render.steps, gpu)
+    _twin_agrees(result, result.lines())
+    px, py = result.pixel
+    assert result.twin[py, px] == gpu[py, px] == result.marched.sum()
+    m = re.search(r"without skipping (\d+), hierarchy (\d+) \(twin\) / (\d+)", result.lines()[1])
+    assert tuple(int(g) for g in m.groups()) == (none[py, px], gpu[py, px], gpu[py, px])
+    # the walk of the pixel: nodes one after another along the ray, from its entry past its exit;
+    # an occupied node has every brick under it occupied, an empty one none
+    v = result.visits()
+    i = result.index
+    assert v["s"][0] == pytest.approx(result.rays.s_near[i]) and v["s_exit"][-1] >= result.rays.s_far[i]
+    np.testing.assert_array_equal(v["s"][1:], v["s_exit"][:-1])
+    assert np.all(v["level"] <= v["start"])
+    for level, cell, occupied in zip(v["level"], v["cell"], v["occupied"], strict=True):
+        w = 2 ** int(level)
+        x, y, z = (int(c) * w for c in cell)
+        under = occupancy[z:z + w, y:y + w, x:x + w]
+        assert under.size and (under.all() if occupied else not under.any())
+    # every sample skipped lies in an empty brick
+    n = len(result.sample_t)
+    one = teach.skip_trace.pixel_rays(result.scene, [i])
+    s = teach.skip_trace.piece_midpoints(one, 0, n)
+    tc = (one.origin[0] + s[:, None] * one.direction[0]) / np.asarray(scene.volume.extent) + 0.5
+    brick = np.clip(np.floor(tc * np.asarray(scene.volume.size_xyz) / skipping.BRICK).astype(int), 0,
+                    np.array(occupancy.shape[::-1]) - 1)
+    skipped = result.valid & ~result.marched
+    assert skipped.sum() > 0 or name != "layers"
+    assert not occupancy[brick[skipped, 2], brick[skipped, 1], brick[skipped, 0]].any()
+
+
+def test_hierarchy_walk_refuses_mip(capsys, tmp_path):
+    path = blob_scene(size=8, image=8, mode="mip").save(tmp_path / "mip.toml")
+    assert cli.main(["teach", "hierarchy-walk", str(path), "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "needs [render] mode = one of dvr, iso" in err
+
+
+@pytest.mark.gl
+def test_segment_list_is_the_gpus_and_its_intervals_give_the_steps_aov(renderer, plt, tmp_path):
+    from glvol import skipping
+    from glvol.gpu.uniforms import camera_uniforms
+
+    scene = teach.scene_for("segment-list", size=32)
+    result = teach.make(renderer, "segment-list", scene, tmp_path / "sl.png")
+    assert (tmp_path / "sl.png").stat().st_size > 10_000
+    occupancy, ranges = _occupancy(scene)
+    boxes = skipping.occupancy_boxes(occupancy)
+    faces = skipping.box_faces(boxes, ranges, scene.volume.spacing)
+    structures = teach.skip_trace.structures(renderer, result.scene)
+    np.testing.assert_array_equal(structures.faces, faces)
+    assert result.lengths.sum() == renderer.skipping.last["segment_nodes"] == len(structures.nodes)
+    gpu = renderer.render_outputs(result.scene, aov=("steps",)).steps
+    np.testing.assert_array_equal(result.render.steps, gpu)
+    _twin_agrees(result, result.lines())
+    px, py = result.pixel
+    assert result.twin[py, px] == gpu[py, px] == result.marched.sum() > 0
+    assert len(result.intervals) >= 2
+    # the pixel's list: where its ray enters and leaves each box (grown by the face margin)
+    planes = skipping._brick_planes(ranges.size_xyz, ranges.brick, scene.volume.spacing)
+    margin = camera_uniforms(scene).face_margin
+    lo = np.stack([planes[a][boxes[:, a]] for a in range(3)], axis=1) - margin
+    hi = np.stack([planes[a][boxes[:, 3 + a]] for a in range(3)], axis=1) + margin
+    i = result.index
+    near, far = _boxes_crossed(result.rays.origin[[i]], result.rays.direction[[i]], lo, hi)
+    met = near[0] <= far[0]
+    expected = np.sort(np.concatenate([near[0][met], far[0][met]]))
+    np.testing.assert_allclose(np.sort(result.keys), expected, atol=1e-3)  # float32 of distances ~300
+    assert result.entries.sum() == met.sum() == len(result.boxes)
+    shown = re.search(r"segments (\d+) \(twin\) / (\d+)", result.lines()[2]).groups()
+    assert tuple(int(g) for g in shown) == (gpu[py, px], gpu[py, px])
 
 
 @pytest.mark.gl

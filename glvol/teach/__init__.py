@@ -26,6 +26,7 @@ from . import (
     preintegration,
     proxy_geometry,
     ray_setup,
+    segment_list,
     skipping,
 )
 from .common import SCENES, builtin_names, builtin_scene, save_figure, sized
@@ -33,7 +34,7 @@ from .common import SCENES, builtin_names, builtin_scene, save_figure, sized
 # in the lecture's order
 FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction,
                                                       isosurface, adaptive, preintegration, skipping,
-                                                      proxy_geometry, hierarchy_walk)}
+                                                      proxy_geometry, hierarchy_walk, segment_list)}
 
 
 def takes_pixel(module: ModuleType) -> bool:

@@ -55,9 +55,12 @@ class HierarchyWalk:
         return self.pixel[1] * self.scene.render.width + self.pixel[0]
 
     @property
-    def agreement(self) -> float:
+    def disagreement(self) -> tuple[int, int, int]:
+        """Over the pixels whose ray meets the box: (pixels, those where the twin's steps differ from
+        the GPU's, the largest difference)."""
         hit = self.rays.hit.reshape(self.twin.shape)
-        return float(np.mean(self.twin[hit] == self.render.steps[hit])) if hit.any() else 1.0
+        diff = np.abs(self.twin[hit] - self.render.steps[hit])
+        return int(hit.sum()), int(np.sum(diff > 0)), int(diff.max(initial=0))
 
     def visits(self) -> dict[str, np.ndarray]:
         return self.walk.of(self.index)
@@ -69,12 +72,13 @@ class HierarchyWalk:
                               f"{int(np.sum(v['occupied'] & (v['level'] == level)))} marched"
                               for level in range(self.levels))
         hit = self.rays.hit.reshape(self.twin.shape)
+        pixels, differ, worst = self.disagreement
         return [
             f"pixel ({px}, {py}): {len(v['s'])} nodes visited (level {per_level})",
             f"samples: without skipping {int(self.steps_none[py, px])}, hierarchy {int(self.marched.sum())} "
             f"(twin) / {int(self.render.steps[py, px])} (GPU steps AOV)",
-            f"twin vs GPU steps AOV over the image: equal at {100 * self.agreement:.2f} % of {int(hit.sum())} "
-            f"pixels, {int(self.twin[hit].sum())} vs {int(self.render.steps[hit].sum())} samples in all",
+            f"twin vs GPU steps AOV over the image: differ at {differ} of {pixels} pixels (by at most {worst}), "
+            f"{int(self.twin[hit].sum())} vs {int(self.render.steps[hit].sum())} samples in all",
         ]
 
 

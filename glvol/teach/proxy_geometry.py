@@ -136,7 +136,8 @@ def draw(result: ProxyGeometry) -> Any:
     ax3.set_ylabel("y (world)")
     ax3.set_zlabel("z (world)")
     f = -scene.camera.basis()[0]  # from the target toward the eye
-    ax3.view_init(elev=float(np.degrees(np.arcsin(np.clip(f[2], -1, 1)))), azim=float(np.degrees(np.arctan2(f[1], f[0]))))
+    ax3.view_init(elev=float(np.degrees(np.arcsin(np.clip(f[2], -1, 1)))),
+                  azim=float(np.degrees(np.arctan2(f[1], f[0]))))
     ax3.legend(handles=[Patch(color=c, label=f"face normal along {'xyz'[k]}") for k, c in enumerate(AXIS_COLOURS)],
                loc="lower left", fontsize=8)
     ax3.set_title(f"{len(quads)} boundary faces of {int(result.structures.occupancy.sum())} occupied bricks\n"
