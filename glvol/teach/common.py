@@ -148,7 +148,7 @@ def layers_scene() -> Scene:
 synthetic = "sphere"
 size = 128
 [transfer]
-points = [[0.0, 0, 0, 0, 0], [0.2, 0.3, 0.5, 1.0, 0.0], [1.0, 1.0, 0.8, 0.4, 0.3]]
+points = [[0.0, 0, 0, 0, 0], [0.2, 0.2, 0.4, 1.0, 0.0], [1.0, 1.0, 0.55, 0.15, 0.35]]
 [render]
 width = 256
 height = 256

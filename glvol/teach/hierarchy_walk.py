@@ -143,7 +143,7 @@ def draw(result: HierarchyWalk) -> Any:
     image.imshow(display(result.render.color), interpolation="nearest")
     px, py = result.pixel
     image.plot([px], [py], marker="+", color="red", markersize=18, markeredgewidth=2)
-    image.set_title(f"GPU render (skipping = hierarchy), pixel ({px}, {py})")
+    image.set_title(f"GPU render (skipping = hierarchy)\npixel ({px}, {py})")
     image.set_xlabel("x (pixels)")
     image.set_ylabel("y (pixels)")
     note = fig.add_subplot(grid[2, 0])
