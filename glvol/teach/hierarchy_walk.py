@@ -93,6 +93,8 @@ def default_pixel(result_twin: np.ndarray, gpu: np.ndarray, none: np.ndarray, wa
     np.add.at(switches, walk.ray[1:][change], 1)
     saved = (none - gpu).reshape(-1)
     score = np.where((result_twin == gpu).reshape(-1) & (gpu.reshape(-1) > 0), switches * 1e6 + saved, -1.0)
+    if score.max(initial=-1.0) < 0:  # no ray marches anything: the centre pixel's walk is all leaps
+        return shape[1] // 2, shape[0] // 2
     py, px = np.unravel_index(int(np.argmax(score)), shape)
     return int(px), int(py)
 
@@ -190,10 +192,16 @@ def draw(result: HierarchyWalk) -> Any:
     if scene.render.mode == "iso":
         for iso in scene.isos:
             value_ax.axhline(iso.value, color="tab:red", lw=0.8, ls="--", label=f"iso {iso.value:g}")
+    if scene.render.mode == "dvr" and len(t):
+        alpha_ax = value_ax.twinx()
+        alpha_ax.plot(t[result.valid], scene.transfer.evaluate(result.value[result.valid])[:, 3], color="tab:orange",
+                      lw=0.9, alpha=0.8)
+        alpha_ax.set_ylabel("TF opacity a(value)", color="tab:orange")
+        alpha_ax.set_ylim(bottom=0)
     value_ax.set_ylabel("value at the sample\n(data units)")
     value_ax.set_xlabel("t: distance along the ray from the eye (world units)")
     value_ax.set_title("the volume there: every skipped sample lies in an empty brick")
-    value_ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    value_ax.legend(loc="center left", fontsize=8)
     for ax in (walk_ax, samples_ax, value_ax):
         ax.grid(alpha=0.3)
         hit = result.rays.hit[result.index]
