@@ -573,3 +573,13 @@ def test_teach_without_matplotlib_is_one_line(capsys, tmp_path, monkeypatch):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "pip install 'glvol[plot]'" in err
     assert not out.exists()
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name", ["hierarchy-walk", "segment-list"])
+def test_skipping_pixel_figures_refuse_a_pixel_outside(renderer, plt, capsys, tmp_path, name):
+    out = tmp_path / "fig.png"
+    assert cli.main(["teach", name, "--size", "8", "--pixel", "8", "0", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pixel (8, 0) lies outside the 8x8 image" in err
+    assert not out.exists()
