@@ -118,6 +118,7 @@ def proxy_interval(proxy: np.ndarray, rays: Rays) -> tuple[np.ndarray, np.ndarra
     """lib/skipping.glsl (proxy): per pixel the one interval [a, b] marched and whether there is one.
 
     ``proxy``: (H, W, 4) as read back; returns flat (H*W,) arrays.
+    Twin: glsl/lib/skipping.glsl:march_skipping
     """
     c = proxy.reshape(-1, 4).astype(np.float64)
     some = ~((c[:, 0] >= NONE_MARK) & (c[:, 1] >= NONE_MARK)) & rays.hit
@@ -160,7 +161,10 @@ SEGMENT_MAX = 64  # lib/segments.glsl: a longer list marches the whole ray
 
 
 def sweep_segments(keys: np.ndarray, entries: np.ndarray, s_begin: float, s_end: float) -> list[tuple[float, float]]:
-    """lib/segments.glsl: the sorted crossings swept with a depth counter into intervals [a, b]."""
+    """lib/segments.glsl: the sorted crossings swept with a depth counter into intervals [a, b].
+
+    Twin: glsl/lib/segments.glsl:march_skipping
+    """
     if len(keys) > SEGMENT_MAX:
         return [(s_begin, s_end)]
     order = np.argsort(keys, kind="stable")  # the shader's insertion sort is stable too
@@ -227,7 +231,10 @@ def pyramid_levels(packed: np.ndarray, uniforms: dict[str, Any]) -> list[tuple[n
 def walk_hierarchy(scene: Scene, rays: Rays, packed: np.ndarray, uniforms: dict[str, Any],
                    ids: np.ndarray | None = None) -> Walk:
     """lib/hierarchy.glsl's ``march_skipping`` (no value skipping) for rays ``ids`` (default all hit),
-    float64: the nodes each visits and whether it marches or leaps over them."""
+    float64: the nodes each visits and whether it marches or leaps over them.
+
+    Twin: glsl/lib/hierarchy.glsl:march_skipping
+    """
     ids = np.flatnonzero(rays.hit) if ids is None else np.asarray(ids)
     ids = ids[rays.hit[ids]]
     levels = pyramid_levels(packed, uniforms)
@@ -316,7 +323,10 @@ def pad_for(scene: Scene) -> int:
 
 def piece_ranges(rays: Rays, ray: np.ndarray, a: np.ndarray, b: np.ndarray, pad: int) -> tuple[np.ndarray, ...]:
     """run_add: the piece-number range lo..hi each occupied interval [a, b] of ray ``ray`` marks
-    (cut to the ray's interval; rows with b < a dropped)."""
+    (cut to the ray's interval; rows with b < a dropped).
+
+    Twin: glsl/lib/skipping.glsl:run_add
+    """
     a = np.maximum(a, rays.s_near[ray])
     b = np.minimum(b, rays.s_far[ray])
     keep = b >= a
