@@ -52,6 +52,7 @@ SEGMENT_NODES_UNIT = 9  # skipping "segments": list nodes
 LIGHT_OUT_IMAGE_UNIT = 0  # shadow_volume.comp writes the light volume here
 TF_IMAGE_UNIT = 1  # the TF table (imageLoad is cheaper than texelFetch on llvmpipe)
 PREINT_IMAGE_UNIT = 2  # the pre-integration table
+TF2D_IMAGE_UNIT = 2  # the 2-D TF table ([transfer2d]; never with pre-integration: glvol/support.py)
 HIERARCHY_IMAGE_UNIT = 3  # the skipping pyramid
 HIERARCHY_BOUND_IMAGE_UNIT = 4  # its per-node value bounds (mip, minip: skipping.value_pyramid)
 BRICK_STATE_IMAGE_UNIT = 5  # bricked rendering: a ray's mode state between bricks (3 units from here)

@@ -79,6 +79,7 @@ FLAGS: tuple[str, ...] = (
     "LONG_RAYS",
     "LERP_OPTICAL_DEPTH",
     "ISO_OPAQUE",
+    "TRANSFER_2D",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -139,6 +140,7 @@ class Features:
     # every sample; docs/performance.md)
     iso_opaque: bool = False
     bricks: str = "none"  # glvol/gpu/bricks.py: "march" one brick, "resolve" the image
+    transfer_2d: bool = False  # dvr: RGBA over value x |gradient| ([transfer2d], glvol/transfer2d.py)
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -258,6 +260,8 @@ def resolve_skipping(scene: Scene) -> str:
         return requested
     if scene.render.preintegrated:  # pieces pair with the previous sample: not across a gap
         return "none"
+    if scene.transfer2d is not None:  # no occupancy rule for a 2-D TF yet (glvol/support.py)
+        return "none"
     return AUTO_SKIPPING if scene.render.mode in SKIPPING_EXACT_MODES else "none"
 
 
@@ -355,6 +359,7 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
         lerp_optical_depth=plain and settings.opacity_correction and not settings.preintegrated
         and lerp_optical_depth(scene),
         iso_opaque=iso and not settings.adaptive and all(s.opacity >= 1.0 for s in scene.isos),
+        transfer_2d=dvr and scene.transfer2d is not None,
     )
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 

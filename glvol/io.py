@@ -210,7 +210,8 @@ def carries_orientation(path: Path) -> bool:
     return Path(path).is_dir() or Path(path).name.lower().endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".dcm"))
 
 
-def _read_npy(path: Path) -> np.ndarray:
+def npy_header(path: Path) -> tuple[tuple[int, ...], bool, np.dtype, int]:
+    """``(shape, fortran_order, dtype, data offset)`` of an ``.npy`` file, read without its body."""
     try:
         with open(path, "rb") as fh:
             version = np.lib.format.read_magic(fh)
@@ -225,6 +226,11 @@ def _read_npy(path: Path) -> np.ndarray:
         raise
     except Exception as exc:
         raise VolumeError(f"{path}: not a valid .npy file ({exc})") from None
+    return shape, fortran, dtype, offset
+
+
+def _read_npy(path: Path) -> np.ndarray:
+    shape, _, dtype, offset = npy_header(path)
     if dtype.hasobject:
         raise VolumeError(f"{path}: .npy holds Python objects (dtype {dtype}); pickled data is refused")
     nbytes = _check_allocation(path, shape, dtype.itemsize)

@@ -54,6 +54,7 @@ from .gpu.raycast import RAYCAST_FILES, RaycastPass
 from .gpu.skipping import SkippingStructures
 from .gpu.tables import PreintegrationTable, TransferTable
 from .gpu.targets import RenderTarget
+from .gpu.transfer2d import Transfer2DTable
 from .gpu.uniforms import CameraUniforms, LipschitzCache, camera_uniforms, shading_uniforms
 from .gpu.volume import VolumeTextures
 from .scene import Scene
@@ -140,6 +141,7 @@ class Renderer:
             self.volume = VolumeTextures(ctx)
             self.transfer = TransferTable(ctx)
             self.preintegration = PreintegrationTable(ctx)
+            self.transfer2d = Transfer2DTable(ctx)
             self.target = RenderTarget(ctx)
             self.skipping = SkippingStructures(ctx, self.programs)
             self.light_volume = LightVolume(ctx, self.programs)
@@ -154,7 +156,7 @@ class Renderer:
     def _resources(self) -> tuple[Any, ...]:
         # release order: users of programs first, the programs last
         return (self.bricks, self.raycast, self.meshes, self.light_volume, self.skipping, self.target,
-                self.preintegration, self.transfer, self.volume, self.programs)
+                self.preintegration, self.transfer2d, self.transfer, self.volume, self.programs)
 
     @contextlib.contextmanager
     def current(self) -> Iterator[moderngl.Context]:
@@ -376,6 +378,10 @@ class Renderer:
             with gl_pass("pre-integration table"):
                 uniforms.update(self.preintegration.update(scene, features))
                 self.preintegration.bind()
+        if features.transfer_2d:  # [transfer2d]: lib/transfer2d.glsl (shares the pre-integration unit)
+            with gl_pass("2-D transfer function table"):
+                uniforms.update(self.transfer2d.update(scene, features))
+                self.transfer2d.bind()
         if features.shadow_volume and features.mode == "dvr":
             self.transfer.bind()
             self.light_volume.update(scene, features, volume_texture, self.transfer.key,

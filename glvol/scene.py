@@ -26,6 +26,7 @@ from .camera import PROJECTIONS, Camera, unit_vector
 from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS, WORLD_LIMIT
 from .errors import GlvolError, SceneError
 from .transfer import TransferFunction, validate_points, window_points
+from .transfer2d import TransferFunction2D, load_transfer2d
 from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
@@ -428,13 +429,15 @@ class Scene:
     keyframes: tuple[Keyframe, ...] = ()  # [[keyframe]]: only animations (glvol animate) use them
     transfer_keys: TableKeys | None = None  # [transfer] as written (presets, windows): see TableKeys
     camera_keys: TableKeys | None = None    # [camera] as written (named views): see TableKeys
+    transfer2d: TransferFunction2D | None = None  # [transfer2d]: instead of [transfer] (glvol/transfer2d.py)
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
             if not isinstance(self.volume, np.ndarray):
                 raise SceneError(f"Scene volume: expected a glvol.Volume or a numpy array, got {_type(self.volume)}")
             object.__setattr__(self, "volume", Volume(self.volume))
-        for name, cls in (("transfer", TransferFunction), ("crop", CropBox), ("source", VolumeSource)):
+        for name, cls in (("transfer", TransferFunction), ("crop", CropBox), ("source", VolumeSource),
+                          ("transfer2d", TransferFunction2D)):
             value = getattr(self, name)
             if value is not None and not isinstance(value, cls):
                 raise SceneError(f"Scene {name}: expected a {cls.__name__} or None, got {_type(value)}")
@@ -483,8 +486,10 @@ class Scene:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
             if len(self.isos) > MAX_ISOS:
                 raise SceneError(f"[[iso]]: at most {MAX_ISOS} entries, got {len(self.isos)}")
-        elif self.transfer is None:
+        elif self.transfer is None and self.transfer2d is None:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+        if self.transfer is not None and self.transfer2d is not None:
+            raise SceneError("[transfer2d]: a scene has either [transfer] or [transfer2d], not both")
         _check_keyframes(self)
         if len(self.lights) > MAX_LIGHTS:
             raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
@@ -529,7 +534,8 @@ class Scene:
     @property
     def reference_length(self) -> float:
         """``d_ref = reference_step * min(spacing)`` in world units."""
-        ref = self.transfer.reference_step if self.transfer is not None else 1.0
+        ref = self.transfer.reference_step if self.transfer is not None else (
+            self.transfer2d.reference_step if self.transfer2d is not None else 1.0)
         return ref * min(self.volume.spacing)
 
     def replace(self, **changes: Any) -> Scene:
@@ -676,7 +682,8 @@ class _Table:
 
 
 _REQUIRED = object()
-_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop", "keyframe")
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop", "keyframe",
+              "transfer2d")
 
 
 def _kwargs(**values: Any) -> dict[str, Any]:
@@ -842,6 +849,8 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
         crop=crop, source=source, path=path, keyframes=_load_keyframes(doc),
         transfer_keys=TableKeys.of(doc.get("transfer")), camera_keys=TableKeys.of(doc.get("camera")),
+        transfer2d=load_transfer2d(_Table(doc["transfer2d"], "[transfer2d]"), base_dir) if "transfer2d" in doc
+        else None,
     )
 
 
@@ -1158,6 +1167,8 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
         else:
             points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
             parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
+    if scene.transfer2d is not None:
+        parts.append(_transfer2d_toml(scene.transfer2d, path))
     r = scene.render
     parts.append(_toml_table("[render]", [
         (f.name, list(getattr(r, f.name)) if isinstance(getattr(r, f.name), tuple) else getattr(r, f.name))
@@ -1197,6 +1208,24 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     return "# glvol scene\n" + "\n".join(parts)
 
 
+def _relative(target: Path, path: Path) -> str:
+    """``target`` as written in a scene file at ``path``: relative to its folder where possible."""
+    try:
+        return Path(os.path.relpath(Path(target).resolve(), path.resolve().parent)).as_posix()
+    except ValueError:  # another drive (Windows)
+        return str(Path(target).resolve())
+
+
+def _transfer2d_toml(tf: TransferFunction2D, path: Path) -> str:
+    """``[transfer2d]`` and its ``[[transfer2d.widget]]`` tables."""
+    from .transfer2d import toml_items
+
+    if tf.table is not None and tf.path is None:
+        raise SceneError(f"{path}: the [transfer2d] table has no file (built in code); use Scene.save")
+    items, widgets = toml_items(tf, _relative(tf.path, path) if tf.table is not None else None)
+    return "\n".join([_toml_table("[transfer2d]", items)] + [_toml_table("[[transfer2d.widget]]", w) for w in widgets])
+
+
 def save_scene(scene: Scene, path: str | Path) -> Path:
     """Write ``scene`` to ``path`` (TOML, written to a temporary name and renamed)."""
 
@@ -1205,11 +1234,14 @@ def save_scene(scene: Scene, path: str | Path) -> Path:
     if not folder.is_dir():
         raise SceneError(f"{path}: output folder {folder} does not exist")
     if scene.source is None:
-        import numpy as np
-
         array_path = path.with_name(path.stem + ".volume.npy")
         np.save(array_path, scene.volume.data, allow_pickle=False)
         scene = scene.replace(source=VolumeSource(path=array_path))
+    tf2d = scene.transfer2d
+    if tf2d is not None and tf2d.table is not None and tf2d.path is None:
+        table_path = path.with_name(path.stem + ".tf2d.npy")
+        np.save(table_path, tf2d.nodes, allow_pickle=False)
+        scene = scene.replace(transfer2d=dataclasses.replace(tf2d, path=table_path))
     text = scene_to_toml(scene, path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".toml", dir=folder)
     try:

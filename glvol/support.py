@@ -51,12 +51,28 @@ def check_supported(scene: Scene, features: Features) -> None:
             f"[render] skipping = {features.skipping!r} with preintegrated = true is not implemented "
             "(a piece after a skipped gap would pair with the sample before the gap); use 'none' or 'auto'"
         )
+    check_transfer2d_supported(scene, features)
     if len(scene.all_clip_planes) > features.clip_planes:
         raise GlvolError(
             f"features: clip_planes = {features.clip_planes} but the scene has {len(scene.all_clip_planes)}"
         )
     if bool(scene.meshes) != features.mesh:
         raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
+
+
+def check_transfer2d_supported(scene: Scene, features: Features) -> None:
+    """Raise :class:`UnsupportedError` for what the 2-D transfer function (``[transfer2d]``) lacks (yet)."""
+    if scene.transfer2d is None:
+        return
+    settings = scene.render
+    if features.mode != "dvr":
+        raise UnsupportedError(f"[transfer2d]: implemented for mode \"dvr\" only, not {features.mode!r}")
+    for flag, name in ((settings.preintegrated, "preintegrated = true"),
+                       (settings.accumulation == "log", 'accumulation = "log"'),
+                       (settings.shadows, "shadows = true"), (settings.occlusion, "occlusion = true"),
+                       (features.skipping != "none", f"skipping = {features.skipping!r}")):
+        if flag:
+            raise UnsupportedError(f"[transfer2d] with [render] {name} is not implemented yet")
 
 
 # What bricked rendering (glvol/gpu/bricks.py) implements so far; docs/bricks.md.
@@ -83,7 +99,8 @@ def check_bricks_supported(scene: Scene, features: Features) -> None:
             raise UnsupportedError(f"{where}: {name} read the volume beyond a brick; not implemented")
     for flag, name in ((settings.shading, "shading = true"), (settings.preintegrated, "preintegrated = true"),
                        (settings.accumulation == "log", 'accumulation = "log"'), (bool(scene.meshes), "[[mesh]]"),
-                       (features.aov_normal, 'aov "normal"'), (features.uber, "the uber program")):
+                       (features.aov_normal, 'aov "normal"'), (features.uber, "the uber program"),
+                       (features.transfer_2d, "[transfer2d]")):
         if flag:
             raise UnsupportedError(f"{where}: {name} is not implemented")
 

@@ -153,6 +153,9 @@ max = [2, 3.5, 4]
 """
 
 
+TF2D = "[transfer2d]\nvalue_range = [0.0, 1.0]\ngradient_range = [0.0, 0.5]\nreference_step = 0.75\n"
+
+
 def _scenes(tmp_path: Path) -> dict[str, Path]:
     """Scenes that between them set every key the loader knows to a non-default value."""
     nrrd = require_module("nrrd")
@@ -175,6 +178,9 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
     volumes["oriented"] = volumes["raw"] + 'orientation = "LPI"\n'
     volumes["preset-view"] = volumes["synthetic"]
     volumes["window"] = volumes["synthetic"]
+    volumes["tf2d-widgets"] = volumes["synthetic"]
+    volumes["tf2d-table"] = volumes["synthetic"]
+    np.save(tmp_path / "tf2d.npy", np.full((3, 4, 4), 0.25))
     out = {}
     for name, volume in volumes.items():
         out[name] = tmp_path / f"{name}.toml"
@@ -191,6 +197,12 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
                                     'azimuth = 20.0\nelevation = -10.0\ntarget = [0.5, 0, 0]\nfov = 41.5\n\n')
         if name == "window":
             common = common.replace(transfer, "[transfer]\nwindow = [0.4, 0.5]\n\n")
+        if name == "tf2d-widgets":  # [transfer2d] instead of [transfer]
+            common = common.replace(transfer, TF2D + 'resolution = [9, 5]\n\n[[transfer2d.widget]]\n'
+                                    'shape = "triangle"\nvalue = 0.5\nwidth = 0.25\ngradient = [0.0, 0.5]\n'
+                                    'color = [1, 0.5, 0]\nopacity = 0.5\n\n')
+        if name == "tf2d-table":
+            common = common.replace(transfer, TF2D + 'table = "tf2d.npy"\n\n')
         out[name].write_text(volume + common)
     return out
 
@@ -235,13 +247,14 @@ def test_save_writes_every_key_the_loader_accepts(tmp_path):
     assert written - schema == set(), f"keys Scene.save writes that the loader does not know: {written - schema}"
 
 
-@pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd", "oriented", "preset-view", "window"])
+@pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd", "oriented", "preset-view", "window", "tf2d-widgets",
+                                  "tf2d-table"])
 def test_every_key_round_trips(tmp_path, name):
     path = _scenes(tmp_path)[name]
     a = Scene.load(path)
     (tmp_path / "saved").mkdir()
     b = Scene.load(a.save(tmp_path / "saved" / "s.toml"))
-    for key in ("transfer", "render", "camera", "isos", "lights", "clips", "meshes", "crop"):
+    for key in ("transfer", "render", "camera", "isos", "lights", "clips", "meshes", "crop", "transfer2d"):
         assert getattr(a, key) == getattr(b, key), key
     assert a.crop is not None and a.meshes[0].transform[0] == (2.0, 0.0, 0.0, 1.0)
     assert a.volume.spacing == b.volume.spacing

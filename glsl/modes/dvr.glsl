@@ -34,6 +34,12 @@ uniform float u_shading_gradient;   // |grad v| (texel units per world unit) of 
 #if OCCLUSION
 #include "lib/occlusion.glsl"
 #endif
+#if TRANSFER_2D
+// [transfer2d]: the sample's RGBA from value and |grad v|, the gradient
+// computed as shading computes it (and shared with it).
+#include "lib/gradient.glsl"
+#include "lib/transfer2d.glsl"
+#endif
 
 struct ModeState {
     vec3 color;           // premultiplied
@@ -88,11 +94,18 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     state.s_front = sa + dt;
     state.has_front = true;
 #else
+#if TRANSFER_2D
+    vec3 g = volume_gradient(tc);
+    vec4 c = tf2d_lookup(value, length(g));      // rgb not premultiplied
+#else
     vec4 c = tf_lookup(value);                   // rgb not premultiplied
+#endif
 #if SHADING
     if (c.a > 0.0) {
         vec3 view = -ray.dir;
+#if !TRANSFER_2D
         vec3 g = volume_gradient(tc);
+#endif
         float weight = min(1.0, length(g) / u_shading_gradient);
         vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
         c.rgb = mix(c.rgb, shade(c.rgb, p, surface_normal(g, view), view), weight);

@@ -26,6 +26,7 @@ from ..lib.light_path import Medium
 from ..lib.occlusion import ambient_occlusion
 from ..lib.shading import shade, surface_normal
 from ..lib.shadows import light_transmittance
+from ..lib.transfer2d import tf2d_lookup
 from ..march import Pieces, Rays, Sampler, record_first_crossing
 from ..shadow_volume import shadow_volume
 
@@ -117,11 +118,17 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
         alpha = segment[..., 3]
         emitted = segment[..., :3]  # premultiplied: weight T only
     else:
-        rgba = tf.evaluate(values)
+        g = None
+        if scene.transfer2d is not None:  # [transfer2d]: RGBA from value and |grad v| (lib/transfer2d)
+            g = volume_gradient(sample, scene.volume.data, state.medium.spacing, pieces.points(pieces.midpoint))
+            rgba = tf2d_lookup(scene.transfer2d, values, g)
+        else:
+            rgba = tf.evaluate(values)
         if settings.shading:
             p = pieces.points(pieces.midpoint)
             view = np.broadcast_to(-direction[rays, None, :], p.shape)
-            g = volume_gradient(sample, scene.volume.data, state.medium.spacing, p)
+            if g is None:
+                g = volume_gradient(sample, scene.volume.data, state.medium.spacing, p)
             rgba = np.concatenate([shade_sample(rgba[..., :3], g, view, scene), rgba[..., 3:]], axis=-1)
         a = rgba[..., 3]
         alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
