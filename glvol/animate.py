@@ -109,6 +109,36 @@ def keyframe_scenes(scene: Scene, frames: int) -> list[Scene]:
     return [scene_at(scene, float(t)) for t in frame_times(scene, frames)]
 
 
+class TimeSteps(Sequence):
+    """The scenes of a time series, frame ``k`` = step ``k`` (:meth:`Scene.at_time`), each read from
+    its file when asked for; the last one is kept, so that iterating twice in step (frames and their
+    overlays) reads each step once."""
+
+    def __init__(self, scene: Scene) -> None:
+        if scene.source is None or scene.source.steps is None:
+            raise GlvolError("glvol animate --time: the scene's [volume] is not a time series "
+                             "(a 4-D .npy or NIfTI file, or [volume] paths, with time = k)")
+        self.scene = scene
+        self._last: tuple[int, Scene] | None = None
+
+    def __len__(self) -> int:
+        return int(self.scene.source.steps)
+
+    def __getitem__(self, k: int) -> Scene:  # type: ignore[override]
+        if not isinstance(k, int):
+            raise TypeError("TimeSteps: integer indices only")
+        if not 0 <= k < len(self):
+            raise IndexError(k)
+        if self._last is None or self._last[0] != k:
+            self._last = (k, self.scene.at_time(k))
+        return self._last[1]
+
+
+def time_scenes(scene: Scene) -> TimeSteps:
+    """One scene per time step of the scene's volume (``glvol animate --time``)."""
+    return TimeSteps(scene)
+
+
 def render_animation(scenes: Sequence[Scene], renderer: object) -> Iterable[np.ndarray]:
     """Render each scene (premultiplied linear RGBA), with a progress bar on a terminal."""
     for s in progress(scenes, total=len(scenes), desc="frames", unit="frame"):

@@ -80,6 +80,8 @@ def _build_parser() -> argparse.ArgumentParser:
     which = animate.add_mutually_exclusive_group(required=True)
     which.add_argument("--turntable", type=int, metavar="N", help="N frames turning the camera once about its up axis")
     which.add_argument("--frames", type=int, metavar="N", help="N frames evenly spaced over the [[keyframe]]s")
+    which.add_argument("--time", action="store_true",
+                       help="one frame per time step of the scene's [volume] time series (frame k = step k)")
     animate.add_argument("-o", "--output", type=Path, required=True,
                          help="out.mp4 (video extra), out.gif, or numbered frames such as frames/%%04d.png")
     animate.add_argument("--fps", type=float, default=24.0, help="frames per second (video; default 24)")
@@ -168,10 +170,16 @@ def _cmd_animate(args: argparse.Namespace) -> int:
 
     animate.check_output(args.output)
     scene = Scene.load(args.scene)
-    count = args.turntable if args.turntable is not None else args.frames
-    if count < 1:
-        raise GlvolError(f"glvol animate: expected N >= 1 frames, got {count}")
-    scenes = animate.turntable(scene, count) if args.turntable is not None else animate.keyframe_scenes(scene, count)
+    if args.time:
+        scenes = animate.time_scenes(scene)
+        if args.workers is not None or args.scheduler is not None:
+            raise GlvolError("glvol animate --time: not on workers yet (each step would be sent from memory)")
+    else:
+        count = args.turntable if args.turntable is not None else args.frames
+        if count < 1:
+            raise GlvolError(f"glvol animate: expected N >= 1 frames, got {count}")
+        scenes = animate.turntable(scene, count) if args.turntable is not None else \
+            animate.keyframe_scenes(scene, count)
     if args.workers is not None or args.scheduler is not None:
         return _animate_on_workers(args, scenes)
     if args.resume:

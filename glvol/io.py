@@ -137,8 +137,10 @@ def read_volume(
     byte_order: str = "little",
     oblique: str = "error",
     allow_outside_data: bool = False,
+    time: int | None = None,
 ) -> tuple[np.ndarray, tuple[float, float, float] | None]:
-    """Read a volume file (or a DICOM series folder).
+    """Read a volume file (or a DICOM series folder); ``time``: step ``time`` of a time series
+    (a 4-D ``.npy`` or NIfTI file, :func:`time_steps`).
 
     Formats by name: ``.npy``, ``.raw`` (+ ``shape``, ``dtype``,
     ``byte_order``), ``.nrrd``/``.nhdr``, ``.nii``/``.nii.gz``,
@@ -160,6 +162,9 @@ def read_volume(
         raise SceneError(f"[volume] path: empty path {str(path)!r}; expected a volume file or a DICOM folder")
     from . import stores
 
+    if time is not None and (stores.is_zarr_store(path) or file_kind(path) == "a folder"):
+        raise SceneError(f"[volume] time: {path.name} is not a time series (a 4-D .npy (t, z, y, x) or "
+                         "NIfTI (i, j, k, t) file; or give [volume] paths)")
     if stores.is_zarr_store(path):  # chunked, read lazily (docs/bricks.md)
         if shape is not None or dtype is not None or oblique != "error" or allow_outside_data:
             raise SceneError(f"{path}: [volume] shape, dtype, oblique and allow_outside_data are not for zarr stores")
@@ -185,6 +190,16 @@ def read_volume(
         raise SceneError(f"{path}: [volume] oblique is only for NRRD, NIfTI and DICOM files")
     if allow_outside_data and not name.endswith((".nrrd", ".nhdr")):
         raise SceneError(f"{path}: [volume] allow_outside_data is only for NRRD files")
+    if time is not None:
+        steps = time_steps(path)
+        if steps is None:
+            raise SceneError(f"[volume] time: {path.name} is not a time series (a 4-D .npy (t, z, y, x) or "
+                             "NIfTI (i, j, k, t) file; or give [volume] paths)")
+        if not 0 <= time < steps:
+            raise SceneError(f"[volume] time = {time}: {path.name} has {steps} time steps (0..{steps - 1})")
+        if name.endswith(".npy"):
+            return _read_npy_step(path, time), None
+        return _read_nifti(path, oblique, time)
     if name.endswith(".npy"):
         return _read_npy(path), None
     if is_raw:
@@ -227,6 +242,44 @@ def npy_header(path: Path) -> tuple[tuple[int, ...], bool, np.dtype, int]:
     except Exception as exc:
         raise VolumeError(f"{path}: not a valid .npy file ({exc})") from None
     return shape, fortran, dtype, offset
+
+
+def time_steps(path: str | Path) -> int | None:
+    """Time steps of a 4-D ``.npy`` (t, z, y, x) or NIfTI (i, j, k, t) file, from its header; None for
+    any other file (a 3-D volume, another format)."""
+    path = Path(path)
+    name = path.name.lower()
+    if file_kind(path) is not None:
+        return None
+    if name.endswith(".npy"):
+        shape = npy_header(path)[0]
+        return int(shape[0]) if len(shape) == 4 else None
+    if name.endswith((".nii", ".nii.gz")):
+        try:
+            import nibabel  # noqa: F401
+        except ImportError:
+            raise _missing_extra(path, "NIfTI", "nibabel") from None
+        dim = _check_nifti_header(path, series=True)
+        if dim[0] >= 4 and dim[4] > 1 and all(d == 1 for d in dim[5: dim[0] + 1]):
+            return dim[4]
+    return None
+
+
+def _read_npy_step(path: Path, time: int) -> np.ndarray:
+    """Step ``time`` of a 4-D ``.npy`` (t, z, y, x): only that step is read (memory-mapped)."""
+    shape, _, dtype, offset = npy_header(path)
+    if dtype.hasobject:
+        raise VolumeError(f"{path}: .npy holds Python objects (dtype {dtype}); pickled data is refused")
+    _check_allocation(path, shape[1:], dtype.itemsize)
+    nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    if path.stat().st_size < offset + nbytes:
+        raise VolumeError(f"{path}: truncated .npy: header says {nbytes} bytes of data, file has "
+                          f"{path.stat().st_size - offset}")
+    try:
+        series = np.load(path, mmap_mode="r", allow_pickle=False)
+        return np.ascontiguousarray(series[time])
+    except Exception as exc:
+        raise VolumeError(f"{path}: cannot read .npy ({exc})") from None
 
 
 def _read_npy(path: Path) -> np.ndarray:
@@ -551,10 +604,12 @@ def _nrrd_decode(path: Path, header: dict, fh: Any, nbytes: int) -> bytes:
 # --------------------------------------------------------------------------- NIfTI
 
 
-def _check_nifti_header(path: Path) -> None:
+def _check_nifti_header(path: Path, series: bool = False) -> list[int]:
     """Check the header as stored (nibabel's loader silently "fixes" zero
     pixdims and guesses byte order from ``dim[0]``) before anything is read:
-    ``dim``, ``pixdim`` where used, scaling, and the declared body size."""
+    ``dim``, ``pixdim`` where used, scaling, and the declared body size.
+    Returns ``dim``.  ``series``: one time step (dims 1..3) is read, so only
+    it is checked against memory."""
     from nibabel.nifti1 import Nifti1Header
     from nibabel.nifti2 import Nifti2Header
 
@@ -574,7 +629,9 @@ def _check_nifti_header(path: Path) -> None:
     if not 1 <= dim[0] <= 7:
         raise VolumeError(f"{path}: dim[0] = {dim[0]}: expected the number of dimensions, 1..7")
     shape = _check_dims_from(path, "dim", dim[1: dim[0] + 1], first_index=1)
-    nbytes = _check_allocation(path, shape, header.get_data_dtype().itemsize)
+    itemsize = header.get_data_dtype().itemsize
+    nbytes = _check_allocation(path, shape[:3] if series else shape, itemsize)
+    nbytes = int(np.prod(shape, dtype=object)) * itemsize
     size = path.stat().st_size
     offset = int(header.get_data_offset())
     if compressed:
@@ -594,9 +651,11 @@ def _check_nifti_header(path: Path) -> None:
         value = float(header[field])
         if np.isinf(value):
             raise VolumeError(f"{path}: {field} = {value}: expected a finite number (or NaN/0 for none)")
+    return dim
 
 
-def _read_nifti(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+def _read_nifti(path: Path, oblique: str,
+                time: int | None = None) -> tuple[np.ndarray, tuple[float, float, float] | None]:
     """NIfTI-1/2 via nibabel: the sform (else qform) affine, scl_slope/inter applied.
 
     With neither sform nor qform set (both codes 0, "method 1" of the
@@ -610,13 +669,16 @@ def _read_nifti(path: Path, oblique: str) -> tuple[np.ndarray, tuple[float, floa
     except ImportError:
         raise _missing_extra(path, "NIfTI", "nibabel") from None
     try:
-        _check_nifti_header(path)
+        dim = _check_nifti_header(path, series=time is not None)
         image = nibabel.load(str(path))
         header = image.header
         if not hasattr(header, "get_sform"):
             raise ValueError(f"not a NIfTI image ({type(image).__name__})")
         sform_code, qform_code = int(header["sform_code"]), int(header["qform_code"])
-        raw = np.asanyarray(image.dataobj)
+        if time is None:
+            raw = np.asanyarray(image.dataobj)
+        else:  # one step of (i, j, k, t[, 1...]): only its bytes are read (time_steps checked the range)
+            raw = np.asanyarray(image.dataobj[(slice(None),) * 3 + (time,) + (0,) * (dim[0] - 4)])
         if sform_code > 0:
             affine = header.get_sform()
         elif qform_code > 0:

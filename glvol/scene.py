@@ -366,6 +366,10 @@ class VolumeSource:
     options: tuple[tuple[str, Any], ...] = ()
     nonfinite: str = "error"
     orientation: str | None = None  # [volume] orientation of a bare array
+    # time series ([volume] time, paths; docs/tf2d-time.md): ``path`` is the file read
+    paths: tuple[Path, ...] | None = None  # [volume] paths: one 3-D file per time step
+    time: int | None = None  # the step shown
+    steps: int | None = None  # how many the series has
 
 
 def _frozen(value: Any) -> Any:
@@ -537,6 +541,20 @@ class Scene:
         ref = self.transfer.reference_step if self.transfer is not None else (
             self.transfer2d.reference_step if self.transfer2d is not None else 1.0)
         return ref * min(self.volume.spacing)
+
+    def at_time(self, time: int) -> Scene:
+        """This scene at step ``time`` of its volume's time series (``[volume] time``); only the
+        volume (and its source) changes.  The step is read from its file now."""
+        src = self.source
+        if src is None or src.steps is None:
+            raise SceneError("[volume] time: the scene's volume is not a time series")
+        if not (_is_int(time) and 0 <= time < src.steps):
+            raise SceneError(f"[volume] time = {time!r}: the series has {src.steps} steps (0..{src.steps - 1})")
+        if time == src.time:
+            return self
+        volume, source = _read_file_volume(None if src.paths else src.path, src.paths, time, dict(src.options),
+                                           src.orientation, src.nonfinite, self.volume.spacing, announce=False)
+        return self.replace(volume=volume, source=source)
 
     def replace(self, **changes: Any) -> Scene:
         """A copy with top-level fields replaced (``render=``, ``camera=``, ...)."""
@@ -1005,9 +1023,9 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         raise SceneError(f"[volume] spacing: expected 3 numbers > 0, got {list(spacing_t)}")
     nonfinite = v.string("nonfinite", "error")
     _choice("[volume] nonfinite", nonfinite, NONFINITE_POLICIES)
-    has_path, has_synth = v.has("path"), v.has("synthetic")
-    if has_path == has_synth:
-        raise SceneError("[volume]: give exactly one of path or synthetic")
+    has_path, has_synth, has_paths = v.has("path"), v.has("synthetic"), v.has("paths")
+    if has_path + has_synth + has_paths != 1:
+        raise SceneError("[volume]: give exactly one of path or synthetic (or paths, a time series)")
     if has_synth:
         name = v.string("synthetic")
         _choice("[volume] synthetic", name, synthetic.NAMES)
@@ -1018,17 +1036,56 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         data = synthetic.make(name, size)
         vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}", copy=False)
         return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
-    file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
+    paths = None
+    if has_paths:
+        listed = v.array("paths")
+        if not listed or not all(isinstance(p, str) for p in listed):
+            raise SceneError(f"[volume] paths: expected a non-empty list of file names (one per time step), "
+                             f"got {listed!r}")
+        paths = tuple(_resolve(base_dir, _nonempty_path(f"[volume] paths[{i}]", p)) for i, p in enumerate(listed))
+    else:
+        file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
     options = io.read_options_from_table(v)
     orientation = v.string("orientation")
+    time = v.integer("time")
     v.done()
+    return _read_file_volume(file_path if paths is None else None, paths, time, options, orientation, nonfinite,
+                             spacing_t)
+
+
+def _read_file_volume(file_path: Path | None, paths: tuple[Path, ...] | None, time: int | None,
+                      options: dict[str, Any], orientation: str | None, nonfinite: str,
+                      spacing_t: tuple[float, float, float] | None,
+                      announce: bool = True) -> tuple[Volume, VolumeSource]:
+    """A volume file, or step ``time`` of a time series (a 4-D file, or ``paths``); checks the step
+    before anything is read.  ``announce``: log what was assumed (once per scene, not per step)."""
+    from . import io
+
+    steps = None
+    if paths is not None:
+        steps = len(paths)
+        if time is None:
+            raise SceneError(f"[volume] time: required with paths (a series of {steps} steps: 0..{steps - 1})")
+        if not 0 <= time < steps:
+            raise SceneError(f"[volume] time = {time}: the series has {steps} steps (0..{steps - 1})")
+        file_path = paths[time]
+        if io.file_kind(file_path) == "not found":
+            raise SceneError(f"[volume] paths[{time}]: file not found: {file_path}")
+    else:
+        steps = io.time_steps(file_path)
+        if steps is not None and time is None:
+            raise SceneError(f"[volume] time: {file_path.name} is a time series of {steps} steps; "
+                             f"set time = 0..{steps - 1}")
     oriented = io.carries_orientation(file_path)
     if orientation is not None:
         if oriented:
             raise SceneError(f"[volume] orientation: {file_path.name} carries its own orientation; "
                              "the key is for .npy, raw and TIFF files")
         axes = orientation_axes(orientation)
-    data, file_spacing = io.read_volume(file_path, **options)
+    if paths is None and time is not None:
+        data, file_spacing = io.read_volume(file_path, time=time, **options)
+    else:
+        data, file_spacing = io.read_volume(file_path, **options)
     if orientation is not None:
         data, _ = io.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
     assumed = []
@@ -1038,14 +1095,15 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         assumed.append("spacing = [1, 1, 1]")
     from .stores import make_volume  # a zarr store stays lazy (glvol/stores.py)
 
-    vol = make_volume(data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path),
+    name = str(file_path) if time is None else f"{file_path} (time step {time})"
+    vol = make_volume(data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=name,
                       copy=False)
-    if assumed:  # said once the volume is known good, so an error is the only line
+    if assumed and announce:  # said once the volume is known good, so an error is the only line
         _log.warning("%s: the file has no %s; assumed %s (set %s in [volume])", file_path.name,
                      " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed),
                      "them" if len(assumed) > 1 else "it")
     return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite,
-                             orientation=orientation)
+                             orientation=orientation, paths=paths, time=time, steps=steps)
 
 
 _ORIENTATION_LETTERS = {"R": (0, 1.0), "L": (0, -1.0), "A": (1, 1.0), "P": (1, -1.0), "S": (2, 1.0), "I": (2, -1.0)}
@@ -1143,16 +1201,15 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     volume: list[tuple[str, Any]] = []
     if source.synthetic is not None:
         volume += [("synthetic", source.synthetic), ("size", source.size)]
+    elif source.paths is not None:
+        volume.append(("paths", [_relative(p, path) for p in source.paths]))
+        volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
     else:
         assert source.path is not None
-        volume_path = Path(source.path).resolve()
-        folder = path.resolve().parent
-        try:
-            written: Any = Path(os.path.relpath(volume_path, folder)).as_posix()
-        except ValueError:  # another drive (Windows)
-            written = str(volume_path)
-        volume.append(("path", written))
+        volume.append(("path", _relative(source.path, path)))
         volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
+    if source.time is not None:
+        volume.append(("time", source.time))
     if source.orientation is not None:
         volume.append(("orientation", source.orientation))
     volume.append(("spacing", list(scene.volume.spacing)))

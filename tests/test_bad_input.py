@@ -405,7 +405,7 @@ def test_big_endian_raw_and_npy_read_as_the_same_numbers(tmp_path):
 @pytest.mark.parametrize(
     "array, needle",
     [
-        (np.zeros((2, 2, 2, 2), np.float32), "3-D"),
+        (np.zeros((2, 2, 2, 2, 2), np.float32), "3-D"),  # 4-D is a time series (tests/test_time_series.py)
         (np.zeros((4, 4), np.float32), "3-D"),
         (np.zeros((0, 4, 4), np.float32), "empty"),
         (np.zeros((4, 0, 0), np.uint8), "empty"),
@@ -418,7 +418,7 @@ def test_big_endian_raw_and_npy_read_as_the_same_numbers(tmp_path):
         (np.full((2, 2, 2), 1e300), "float32 range"),
     ],
     ids=[
-        "4-D",
+        "5-D",
         "2-D",
         "0-size",
         "0-size-2",

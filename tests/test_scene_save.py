@@ -181,6 +181,11 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
     volumes["tf2d-widgets"] = volumes["synthetic"]
     volumes["tf2d-table"] = volumes["synthetic"]
     np.save(tmp_path / "tf2d.npy", np.full((3, 4, 4), 0.25))
+    np.save(tmp_path / "series.npy", np.arange(2 * 3 * 4 * 5, dtype=np.uint16).reshape(2, 3, 4, 5))
+    for k in range(2):
+        np.save(tmp_path / f"t{k}.npy", np.full((3, 4, 5), k, np.uint8))
+    volumes["series"] = '[volume]\npath = "series.npy"\ntime = 1\norientation = "LPS"\n'
+    volumes["series-paths"] = '[volume]\npaths = ["t0.npy", "t1.npy"]\ntime = 0\n'
     out = {}
     for name, volume in volumes.items():
         out[name] = tmp_path / f"{name}.toml"
@@ -248,7 +253,7 @@ def test_save_writes_every_key_the_loader_accepts(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd", "oriented", "preset-view", "window", "tf2d-widgets",
-                                  "tf2d-table"])
+                                  "tf2d-table", "series", "series-paths"])
 def test_every_key_round_trips(tmp_path, name):
     path = _scenes(tmp_path)[name]
     a = Scene.load(path)
@@ -262,6 +267,8 @@ def test_every_key_round_trips(tmp_path, name):
     assert a.source.options == b.source.options and a.source.nonfinite == b.source.nonfinite
     assert (a.source.synthetic, a.source.size) == (b.source.synthetic, b.source.size)
     assert Path(a.source.path or ".").resolve() == Path(b.source.path or ".").resolve()
+    assert (a.source.time, a.source.steps) == (b.source.time, b.source.steps)
+    assert [p.resolve() for p in a.source.paths or ()] == [p.resolve() for p in b.source.paths or ()]
 
 
 def test_presets_windows_and_views_are_saved_as_written_while_they_still_resolve_the_same(tmp_path):

@@ -25,6 +25,7 @@ class TransferTable(Resource):
 
     def __init__(self, ctx: moderngl.Context) -> None:
         super().__init__(ctx)
+        self.builds = 0  # table uploads so far (tests count them)
         self.clear()
 
     def clear(self) -> None:
@@ -56,6 +57,7 @@ class TransferTable(Resource):
                 self.texture = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
                 self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.key = key
+            self.builds += 1
         self.tf_map = tf_index_map(scene, resolution)
         return self.tf_map
 

@@ -21,6 +21,7 @@ class VolumeTextures(Resource):
     def __init__(self, ctx: moderngl.Context) -> None:
         super().__init__(ctx)
         self.max_size = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
+        self.uploads = 0  # volume texture writes so far (a time series uploads once per step: tests count them)
         self.clear()
 
     def clear(self) -> None:
@@ -45,6 +46,7 @@ class VolumeTextures(Resource):
         self.texture = texture3d(self.ctx, self.texture, volume.size_xyz, 1, None,
                                  volume.storage.moderngl_dtype, moderngl.LINEAR)
         volume.write_texture(self.texture)  # in slabs, straight from the array
+        self.uploads += 1
         self.volume = volume
         return self.texture
 
