@@ -361,3 +361,30 @@ def test_bad_tables_are_refused(tmp_path, table, message):
     (tmp_path / "a.toml").write_text(text)
     with pytest.raises(SceneError, match=re.escape(message)):
         Scene.load(tmp_path / "a.toml")
+
+
+# ------------------------------------------------------------------ a 2-D TF constant along |grad v| is the 1-D TF
+
+@pytest.mark.gl
+def test_a_2d_tf_constant_along_the_gradient_renders_the_1d_tf(renderer, output_dir):
+    from glvol.bench.tf2d import preset_as_2d
+
+    scene = blob_scene(size=24, image=40, skipping="none")
+    as_2d = scene.replace(transfer=None, transfer2d=preset_as_2d(scene))
+    # both interpolate 4096 entries of the same TF: the 1-D table's corrected alpha, the 2-D table's raw a
+    # corrected per sample, which differ by ~1e-5 per sample on this smooth TF (TOLERANCE["same_step"])
+    compare_images(renderer.render(as_2d), renderer.render(scene), TOLERANCE["same_step"], output_dir)
+
+
+@pytest.mark.gl
+def test_bench_tf2d_quick_writes_csv(tmp_path, renderer):
+    import csv
+
+    from glvol import cli
+
+    assert cli.main(["bench", "tf2d", "--quick", "--out", str(tmp_path)]) == 0
+    rows = {r["tf"]: r for r in csv.DictReader(open(tmp_path / "tf2d.csv"))}
+    assert set(rows) == {"1-D TF", "1-D TF, shaded", "2-D TF = 1-D TF", "2-D TF, shaded", "2-D TF, boundaries"}
+    assert all(float(r["ms_per_frame"]) > 0 for r in rows.values())
+    assert float(rows["2-D TF = 1-D TF"]["max_diff_vs_1d"]) <= TOLERANCE["same_step"]
+    assert float(rows["2-D TF, boundaries"]["max_diff_vs_1d"]) > 0.1  # a different classification
