@@ -215,7 +215,7 @@ def test_the_2d_tf_appears_in_the_program_only_when_used():
     features = features_for(scene)
     assert features.transfer_2d and "transfer_2d" in features.summary()
     text = active_source(assemble("raycast.frag", features))
-    assert "// ---- lib/transfer2d.glsl" in text and "tf2d_lookup(value, length(g))" in text
+    assert "// ---- lib/transfer2d.glsl" in text and "c = tf2d_lookup(value, length(g))" in text
     assert "tf_lookup(value)" not in text  # the 1-D lookup is not in the march
     plain = active_source(assemble("raycast.frag", features_for(blob_scene(size=12, image=16))))
     assert "tf2d" not in plain

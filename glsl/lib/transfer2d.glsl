@@ -16,7 +16,7 @@ layout(rgba32f, binding = TF2D_IMAGE_UNIT) readonly uniform image2D u_tf2d;
 // node coordinates = (texel value, |gradient| in texel units per world unit)
 //                    * u_tf2d_map.xz + u_tf2d_map.yw
 uniform vec4 u_tf2d_map;
-uniform ivec2 u_tf2d_last;        // (nv - 1, ng - 1)
+uniform ivec2 u_tf2d_last;        // (nv - 1, ng - 1); row ng: tf2d_visible
 uniform float u_tf2d_step_ratio;  // dt / d_ref (1 without opacity correction)
 
 // -ln(1 - a) and 1 - exp(-tau) without cancellation for small a, tau
@@ -29,10 +29,26 @@ float tf2d_opacity(float tau) {
     return tau < 1.0e-2 ? tau * (1.0 - 0.5 * tau * (1.0 - tau * (1.0 / 3.0))) : 1.0 - exp(-tau);
 }
 
+// Node coordinate along the value axis (one expression for both functions below).
+float tf2d_value_coordinate(float texel_value) {
+    return clamp(texel_value * u_tf2d_map.x + u_tf2d_map.y, 0.0, float(u_tf2d_last.x));
+}
+
+// Whether some gradient gives this value an opacity > 0: row ng of the
+// table holds each value node's largest opacity over the gradient nodes, so
+// false means all four nodes tf2d_lookup would read are 0 (exactly); the
+// march then needs no gradient for this sample.
+bool tf2d_visible(float texel_value) {
+    float x = tf2d_value_coordinate(texel_value);
+    int i = min(int(x), u_tf2d_last.x - 1);
+    int row = u_tf2d_last.y + 1;
+    return mix(imageLoad(u_tf2d, ivec2(i, row)).a, imageLoad(u_tf2d, ivec2(i + 1, row)).a, x - float(i)) > 0.0;
+}
+
 // rgb not premultiplied; alpha for a full step (opacity 1 stays 1).
 vec4 tf2d_lookup(float texel_value, float gradient_length) {
-    vec2 last = vec2(u_tf2d_last);
-    vec2 x = clamp(vec2(texel_value, gradient_length) * u_tf2d_map.xz + u_tf2d_map.yw, vec2(0.0), last);
+    vec2 x = vec2(tf2d_value_coordinate(texel_value),
+                  clamp(gradient_length * u_tf2d_map.z + u_tf2d_map.w, 0.0, float(u_tf2d_last.y)));
     ivec2 i = min(ivec2(x), u_tf2d_last - 1);
     vec2 f = x - vec2(i);
     vec4 bottom = mix(imageLoad(u_tf2d, i), imageLoad(u_tf2d, i + ivec2(1, 0)), f.x);

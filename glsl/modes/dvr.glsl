@@ -95,8 +95,12 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     state.has_front = true;
 #else
 #if TRANSFER_2D
-    vec3 g = volume_gradient(tc);
-    vec4 c = tf2d_lookup(value, length(g));      // rgb not premultiplied
+    vec3 g = vec3(0.0);
+    vec4 c = vec4(0.0);                          // rgb not premultiplied
+    if (tf2d_visible(value)) {
+        g = volume_gradient(tc);
+        c = tf2d_lookup(value, length(g));
+    }
 #else
     vec4 c = tf_lookup(value);                   // rgb not premultiplied
 #endif

@@ -46,13 +46,15 @@ class Transfer2DTable(Resource):
         key = tf.key
         ng, nv, _ = tf.nodes.shape
         if key != self.key or self.texture is None:
-            table = tf.nodes.astype(np.float32)
-            if self.texture is not None and self.texture.size == (nv, ng):
+            table = np.empty((ng + 1, nv, 4), np.float32)  # row ng: each value's largest opacity
+            table[:ng] = tf.nodes
+            table[ng] = tf.nodes[..., 3].max(axis=0)[:, None]
+            if self.texture is not None and self.texture.size == (nv, ng + 1):
                 self.texture.write(table.tobytes())
             else:
                 if self.texture is not None:
                     self.texture.release()
-                self.texture = self.ctx.texture((nv, ng), 4, table.tobytes(), dtype="f4")
+                self.texture = self.ctx.texture((nv, ng + 1), 4, table.tobytes(), dtype="f4")
                 self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)  # interpolated in the shader
             self.key = key
             self.builds += 1
