@@ -107,6 +107,9 @@ def render_need(scene: Scene, features: Features, resident_gpu: int = 0) -> Need
         gpu += pixels * (1 + 4 + 4) + 16 * 4 * pixels
     if features.preintegrated:
         gpu += 256 * 256 * 16
+    if features.transfer_2d:  # the node table and its max-opacity row (glvol/gpu/transfer2d.py)
+        ng, nv, _ = scene.transfer2d.nodes.shape
+        gpu += (ng + 1) * nv * 16
     # host: the read-back outputs (and their flipped copies), the TF table,
     # and the coefficient or texel copy uploaded
     outputs = 4 + (1 if features.depth_output else 0) + (1 if features.aov_steps else 0) + (
