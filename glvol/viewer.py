@@ -385,7 +385,8 @@ class Viewer:
         self._buttons: set[int] = set()
         self._mods = 0
         self._cursor: tuple[float, float] | None = None
-        self._tf_names = (("scene",) if scene.transfer is not None else ()) + presets.NAMES
+        scene_tf = scene.transfer is not None or scene.transfer2d is not None
+        self._tf_names = (("scene",) if scene_tf else ()) + presets.NAMES
         self._tf_index = 0
         self._skip_index = SKIPPING.index(scene.render.skipping)
         self._counters = {"shot": 0, "view": 0}
@@ -549,7 +550,7 @@ class Viewer:
         if mode == "iso" and not s.isos:
             lo, hi = s.volume.value_range
             s = s.replace(isos=(IsoSurface(value=0.5 * (lo + hi)),))
-        if mode != "iso" and s.transfer is None:
+        if mode != "iso" and s.transfer is None and s.transfer2d is None:
             s = s.replace(transfer=presets.preset("ramp", s.volume))
         self.set_scene(s.with_render(mode=mode))
 
@@ -567,8 +568,11 @@ class Viewer:
     def next_preset(self) -> None:
         self._tf_index = (self._tf_index + 1) % len(self._tf_names)
         name = self._tf_names[self._tf_index]
-        tf = self.initial.transfer if name == "scene" else presets.preset(name, self.scene.volume)
-        self.set_scene(self.scene.replace(transfer=tf), f"tf {name}")
+        if name == "scene":  # the scene's own TF: [transfer] or [transfer2d]
+            scene = self.scene.replace(transfer=self.initial.transfer, transfer2d=self.initial.transfer2d)
+        else:
+            scene = self.scene.replace(transfer=presets.preset(name, self.scene.volume), transfer2d=None)
+        self.set_scene(scene, f"tf {name}")
 
     def save_view(self, path: Path) -> Path:
         """Save the current view (camera and settings, full quality) as a scene file."""

@@ -157,9 +157,10 @@ def display():
         proc.wait(timeout=10)
 
 
-def _view(display: str, folder: Path, events: list[dict], frames: int) -> tuple[np.ndarray, str]:
+def _view(display: str, folder: Path, events: list[dict], frames: int,
+          scene_text: str = SCENE) -> tuple[np.ndarray, str]:
     scene_path = folder / "scene.toml"
-    scene_path.write_text(SCENE)
+    scene_path.write_text(scene_text)
     (folder / "events.json").write_text(json.dumps(events))
     env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
     env["DISPLAY"] = display
@@ -366,3 +367,33 @@ def test_teach_mode_shows_the_lecture_figure_of_the_viewed_scene(display, tmp_pa
     events = [{"frame": 1, "type": "key", "key": "F"}, {"frame": 2, "type": "key", "key": "V"}]
     shot, _ = _view(display, tmp_path, events, frames=4)  # 48 x 40: the figure's centre, then the view
     _compare(shot, _expected_pixels(renderer, base), output_dir)
+
+
+TF2D_SCENE = SCENE.replace(SCENE[SCENE.index("[transfer]"):SCENE.index("[render]")], """[transfer2d]
+value_range = [0.0, 1.0]
+gradient_range = [0.0, 0.2]
+resolution = [64, 16]
+
+[[transfer2d.widget]]
+shape = "triangle"
+value = 0.45
+width = 0.5
+gradient = [0.0, 0.2]
+color = [1.0, 0.6, 0.2]
+opacity = 0.5
+
+""")
+
+
+@pytest.mark.gl
+def test_a_2d_tf_scene_takes_mode_and_preset_keys(display, tmp_path, renderer, output_dir):
+    """[transfer2d]: a mode it does not support is refused and undone; T swaps it for a preset."""
+    from glvol import presets
+
+    events = [{"frame": 1, "type": "key", "key": "2"},   # mip: refused ([transfer2d] is dvr only), undone
+              {"frame": 3, "type": "key", "key": "T"}]   # the first preset after the scene's own TF
+    shot, stdout = _view(display, tmp_path, events, frames=12, scene_text=TF2D_SCENE)
+    base = Scene.load(tmp_path / "scene.toml")
+    assert base.transfer2d is not None
+    expected = base.replace(transfer=presets.preset(presets.NAMES[0], base.volume), transfer2d=None)
+    _compare(shot, _expected_pixels(renderer, expected), output_dir)
