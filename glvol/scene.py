@@ -26,6 +26,7 @@ from .camera import PROJECTIONS, Camera, unit_vector
 from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS, WORLD_LIMIT
 from .errors import GlvolError, SceneError
 from .transfer import TransferFunction, validate_points, window_points
+from .transfer2d import TransferFunction2D, load_transfer2d
 from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
@@ -365,6 +366,10 @@ class VolumeSource:
     options: tuple[tuple[str, Any], ...] = ()
     nonfinite: str = "error"
     orientation: str | None = None  # [volume] orientation of a bare array
+    # time series ([volume] time, paths; docs/tf2d-time.md): ``path`` is the file read
+    paths: tuple[Path, ...] | None = None  # [volume] paths: one 3-D file per time step
+    time: int | None = None  # the step shown
+    steps: int | None = None  # how many the series has
 
 
 def _frozen(value: Any) -> Any:
@@ -428,13 +433,15 @@ class Scene:
     keyframes: tuple[Keyframe, ...] = ()  # [[keyframe]]: only animations (glvol animate) use them
     transfer_keys: TableKeys | None = None  # [transfer] as written (presets, windows): see TableKeys
     camera_keys: TableKeys | None = None    # [camera] as written (named views): see TableKeys
+    transfer2d: TransferFunction2D | None = None  # [transfer2d]: instead of [transfer] (glvol/transfer2d.py)
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
             if not isinstance(self.volume, np.ndarray):
                 raise SceneError(f"Scene volume: expected a glvol.Volume or a numpy array, got {_type(self.volume)}")
             object.__setattr__(self, "volume", Volume(self.volume))
-        for name, cls in (("transfer", TransferFunction), ("crop", CropBox), ("source", VolumeSource)):
+        for name, cls in (("transfer", TransferFunction), ("crop", CropBox), ("source", VolumeSource),
+                          ("transfer2d", TransferFunction2D)):
             value = getattr(self, name)
             if value is not None and not isinstance(value, cls):
                 raise SceneError(f"Scene {name}: expected a {cls.__name__} or None, got {_type(value)}")
@@ -483,8 +490,10 @@ class Scene:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
             if len(self.isos) > MAX_ISOS:
                 raise SceneError(f"[[iso]]: at most {MAX_ISOS} entries, got {len(self.isos)}")
-        elif self.transfer is None:
+        elif self.transfer is None and self.transfer2d is None:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
+        if self.transfer is not None and self.transfer2d is not None:
+            raise SceneError("[transfer2d]: a scene has either [transfer] or [transfer2d], not both")
         _check_keyframes(self)
         if len(self.lights) > MAX_LIGHTS:
             raise SceneError(f"[[light]]: at most {MAX_LIGHTS} entries, got {len(self.lights)}")
@@ -529,8 +538,23 @@ class Scene:
     @property
     def reference_length(self) -> float:
         """``d_ref = reference_step * min(spacing)`` in world units."""
-        ref = self.transfer.reference_step if self.transfer is not None else 1.0
+        ref = self.transfer.reference_step if self.transfer is not None else (
+            self.transfer2d.reference_step if self.transfer2d is not None else 1.0)
         return ref * min(self.volume.spacing)
+
+    def at_time(self, time: int) -> Scene:
+        """This scene at step ``time`` of its volume's time series (``[volume] time``); only the
+        volume (and its source) changes.  The step is read from its file now."""
+        src = self.source
+        if src is None or src.steps is None:
+            raise SceneError("[volume] time: the scene's volume is not a time series")
+        if not (_is_int(time) and 0 <= time < src.steps):
+            raise SceneError(f"[volume] time = {time!r}: the series has {src.steps} steps (0..{src.steps - 1})")
+        if time == src.time:
+            return self
+        volume, source = _read_file_volume(None if src.paths else src.path, src.paths, time, dict(src.options),
+                                           src.orientation, src.nonfinite, self.volume.spacing, announce=False)
+        return self.replace(volume=volume, source=source)
 
     def replace(self, **changes: Any) -> Scene:
         """A copy with top-level fields replaced (``render=``, ``camera=``, ...)."""
@@ -676,7 +700,8 @@ class _Table:
 
 
 _REQUIRED = object()
-_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop", "keyframe")
+_TOP_LEVEL = ("volume", "transfer", "render", "camera", "iso", "light", "clip", "mesh", "crop", "keyframe",
+              "transfer2d")
 
 
 def _kwargs(**values: Any) -> dict[str, Any]:
@@ -842,6 +867,8 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
         crop=crop, source=source, path=path, keyframes=_load_keyframes(doc),
         transfer_keys=TableKeys.of(doc.get("transfer")), camera_keys=TableKeys.of(doc.get("camera")),
+        transfer2d=load_transfer2d(_Table(doc["transfer2d"], "[transfer2d]"), base_dir) if "transfer2d" in doc
+        else None,
     )
 
 
@@ -996,9 +1023,9 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         raise SceneError(f"[volume] spacing: expected 3 numbers > 0, got {list(spacing_t)}")
     nonfinite = v.string("nonfinite", "error")
     _choice("[volume] nonfinite", nonfinite, NONFINITE_POLICIES)
-    has_path, has_synth = v.has("path"), v.has("synthetic")
-    if has_path == has_synth:
-        raise SceneError("[volume]: give exactly one of path or synthetic")
+    has_path, has_synth, has_paths = v.has("path"), v.has("synthetic"), v.has("paths")
+    if has_path + has_synth + has_paths != 1:
+        raise SceneError("[volume]: give exactly one of path or synthetic (or paths, a time series)")
     if has_synth:
         name = v.string("synthetic")
         _choice("[volume] synthetic", name, synthetic.NAMES)
@@ -1009,17 +1036,56 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         data = synthetic.make(name, size)
         vol = Volume(data, spacing_t or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=f"synthetic {name}", copy=False)
         return vol, VolumeSource(synthetic=name, size=size, nonfinite=nonfinite)
-    file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
+    paths = None
+    if has_paths:
+        listed = v.array("paths")
+        if not listed or not all(isinstance(p, str) for p in listed):
+            raise SceneError(f"[volume] paths: expected a non-empty list of file names (one per time step), "
+                             f"got {listed!r}")
+        paths = tuple(_resolve(base_dir, _nonempty_path(f"[volume] paths[{i}]", p)) for i, p in enumerate(listed))
+    else:
+        file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
     options = io.read_options_from_table(v)
     orientation = v.string("orientation")
+    time = v.integer("time")
     v.done()
+    return _read_file_volume(file_path if paths is None else None, paths, time, options, orientation, nonfinite,
+                             spacing_t)
+
+
+def _read_file_volume(file_path: Path | None, paths: tuple[Path, ...] | None, time: int | None,
+                      options: dict[str, Any], orientation: str | None, nonfinite: str,
+                      spacing_t: tuple[float, float, float] | None,
+                      announce: bool = True) -> tuple[Volume, VolumeSource]:
+    """A volume file, or step ``time`` of a time series (a 4-D file, or ``paths``); checks the step
+    before anything is read.  ``announce``: log what was assumed (once per scene, not per step)."""
+    from . import io
+
+    steps = None
+    if paths is not None:
+        steps = len(paths)
+        if time is None:
+            raise SceneError(f"[volume] time: required with paths (a series of {steps} steps: 0..{steps - 1})")
+        if not 0 <= time < steps:
+            raise SceneError(f"[volume] time = {time}: the series has {steps} steps (0..{steps - 1})")
+        file_path = paths[time]
+        if io.file_kind(file_path) == "not found":
+            raise SceneError(f"[volume] paths[{time}]: file not found: {file_path}")
+    else:
+        steps = io.time_steps(file_path)
+        if steps is not None and time is None:
+            raise SceneError(f"[volume] time: {file_path.name} is a time series of {steps} steps; "
+                             f"set time = 0..{steps - 1}")
     oriented = io.carries_orientation(file_path)
     if orientation is not None:
         if oriented:
             raise SceneError(f"[volume] orientation: {file_path.name} carries its own orientation; "
                              "the key is for .npy, raw and TIFF files")
         axes = orientation_axes(orientation)
-    data, file_spacing = io.read_volume(file_path, **options)
+    if paths is None and time is not None:
+        data, file_spacing = io.read_volume(file_path, time=time, **options)
+    else:
+        data, file_spacing = io.read_volume(file_path, **options)
     if orientation is not None:
         data, _ = io.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
     assumed = []
@@ -1029,14 +1095,15 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         assumed.append("spacing = [1, 1, 1]")
     from .stores import make_volume  # a zarr store stays lazy (glvol/stores.py)
 
-    vol = make_volume(data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path),
+    name = str(file_path) if time is None else f"{file_path} (time step {time})"
+    vol = make_volume(data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=name,
                       copy=False)
-    if assumed:  # said once the volume is known good, so an error is the only line
+    if assumed and announce:  # said once the volume is known good, so an error is the only line
         _log.warning("%s: the file has no %s; assumed %s (set %s in [volume])", file_path.name,
                      " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed),
                      "them" if len(assumed) > 1 else "it")
     return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite,
-                             orientation=orientation)
+                             orientation=orientation, paths=paths, time=time, steps=steps)
 
 
 _ORIENTATION_LETTERS = {"R": (0, 1.0), "L": (0, -1.0), "A": (1, 1.0), "P": (1, -1.0), "S": (2, 1.0), "I": (2, -1.0)}
@@ -1134,16 +1201,15 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     volume: list[tuple[str, Any]] = []
     if source.synthetic is not None:
         volume += [("synthetic", source.synthetic), ("size", source.size)]
+    elif source.paths is not None:
+        volume.append(("paths", [_relative(p, path) for p in source.paths]))
+        volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
     else:
         assert source.path is not None
-        volume_path = Path(source.path).resolve()
-        folder = path.resolve().parent
-        try:
-            written: Any = Path(os.path.relpath(volume_path, folder)).as_posix()
-        except ValueError:  # another drive (Windows)
-            written = str(volume_path)
-        volume.append(("path", written))
+        volume.append(("path", _relative(source.path, path)))
         volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
+    if source.time is not None:
+        volume.append(("time", source.time))
     if source.orientation is not None:
         volume.append(("orientation", source.orientation))
     volume.append(("spacing", list(scene.volume.spacing)))
@@ -1158,6 +1224,8 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
         else:
             points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
             parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
+    if scene.transfer2d is not None:
+        parts.append(_transfer2d_toml(scene.transfer2d, path))
     r = scene.render
     parts.append(_toml_table("[render]", [
         (f.name, list(getattr(r, f.name)) if isinstance(getattr(r, f.name), tuple) else getattr(r, f.name))
@@ -1197,6 +1265,24 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     return "# glvol scene\n" + "\n".join(parts)
 
 
+def _relative(target: Path, path: Path) -> str:
+    """``target`` as written in a scene file at ``path``: relative to its folder where possible."""
+    try:
+        return Path(os.path.relpath(Path(target).resolve(), path.resolve().parent)).as_posix()
+    except ValueError:  # another drive (Windows)
+        return str(Path(target).resolve())
+
+
+def _transfer2d_toml(tf: TransferFunction2D, path: Path) -> str:
+    """``[transfer2d]`` and its ``[[transfer2d.widget]]`` tables."""
+    from .transfer2d import toml_items
+
+    if tf.table is not None and tf.path is None:
+        raise SceneError(f"{path}: the [transfer2d] table has no file (built in code); use Scene.save")
+    items, widgets = toml_items(tf, _relative(tf.path, path) if tf.table is not None else None)
+    return "\n".join([_toml_table("[transfer2d]", items)] + [_toml_table("[[transfer2d.widget]]", w) for w in widgets])
+
+
 def save_scene(scene: Scene, path: str | Path) -> Path:
     """Write ``scene`` to ``path`` (TOML, written to a temporary name and renamed)."""
 
@@ -1205,11 +1291,14 @@ def save_scene(scene: Scene, path: str | Path) -> Path:
     if not folder.is_dir():
         raise SceneError(f"{path}: output folder {folder} does not exist")
     if scene.source is None:
-        import numpy as np
-
         array_path = path.with_name(path.stem + ".volume.npy")
         np.save(array_path, scene.volume.data, allow_pickle=False)
         scene = scene.replace(source=VolumeSource(path=array_path))
+    tf2d = scene.transfer2d
+    if tf2d is not None and tf2d.table is not None and tf2d.path is None:
+        table_path = path.with_name(path.stem + ".tf2d.npy")
+        np.save(table_path, tf2d.nodes, allow_pickle=False)
+        scene = scene.replace(transfer2d=dataclasses.replace(tf2d, path=table_path))
     text = scene_to_toml(scene, path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".toml", dir=folder)
     try:
