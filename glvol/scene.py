@@ -21,10 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from . import layers as layer_model
 from . import synthetic
 from .camera import PROJECTIONS, Camera, unit_vector
 from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS, WORLD_LIMIT
 from .errors import GlvolError, SceneError
+from .layers import BLENDS, VolumeLayer
 from .transfer import TransferFunction, validate_points, window_points
 from .volume import NONFINITE_POLICIES, Volume
 
@@ -114,6 +116,7 @@ class RenderSettings:
     samples: int = 1
     brick_size: int | None = None
     memory_budget: str | None = None
+    blend: str | None = None  # several volumes: "mix" | "additive" | "max" (glvol/layers.py; docs/volumes.md)
 
     def __post_init__(self) -> None:
         _choice("[render] mode", self.mode, MODES)
@@ -167,6 +170,8 @@ class RenderSettings:
         if not (_is_int(self.samples) and 1 <= self.samples <= MAX_SAMPLES):
             raise SceneError(f"[render] samples: expected an integer in 1..{MAX_SAMPLES} (jittered passes), "
                              f"got {self.samples!r}")
+        if self.blend is not None:
+            _choice("[render] blend", self.blend, BLENDS)
         if self.samples > 1 and not self.jitter:
             raise SceneError(f"[render] samples = {self.samples}: the passes differ only by their jitter; "
                              "set jitter = true")
@@ -428,6 +433,9 @@ class Scene:
     keyframes: tuple[Keyframe, ...] = ()  # [[keyframe]]: only animations (glvol animate) use them
     transfer_keys: TableKeys | None = None  # [transfer] as written (presets, windows): see TableKeys
     camera_keys: TableKeys | None = None    # [camera] as written (named views): see TableKeys
+    # [[volume]] entries (several volumes in one ray cast, glvol/layers.py); empty for the
+    # single [volume] form.  With layers, ``volume`` and ``transfer`` are the first layer's.
+    layers: tuple[VolumeLayer, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.volume, Volume):
@@ -459,7 +467,8 @@ class Scene:
                     f"[transfer] points: the values span {span:.3g} ({min(values):.6g} to {max(values):.6g}); "
                     f"the GPU's table index (tf_resolution - 1) / span overflows float32 below {MIN_TF_SPAN:g}"
                 )
-        diagonal = float(np.linalg.norm(self.volume.extent))
+        _check_layers(self)
+        diagonal = float(np.linalg.norm(self.box_extent))
         eye = _length(self.camera.eye)
         if eye > FAR_EYE_DIAGONALS * diagonal:
             raise SceneError(
@@ -483,7 +492,7 @@ class Scene:
                 raise SceneError("[render] mode = \"iso\" needs at least one [[iso]] entry")
             if len(self.isos) > MAX_ISOS:
                 raise SceneError(f"[[iso]]: at most {MAX_ISOS} entries, got {len(self.isos)}")
-        elif self.transfer is None:
+        elif self.transfer is None and not self.layers:
             raise SceneError(f"[transfer] is required for mode {self.render.mode!r}")
         _check_keyframes(self)
         if len(self.lights) > MAX_LIGHTS:
@@ -523,8 +532,24 @@ class Scene:
 
     @property
     def world_step(self) -> float:
-        """Step length in world units: ``step * min(spacing)``."""
+        """Step length in world units: ``step * min(spacing)`` (several volumes: of the finest world voxel edge)."""
+        if self.layers:
+            return self.render.step * layer_model.step_unit(self.layers)
         return self.render.step * min(self.volume.spacing)
+
+    @property
+    def box_extent(self) -> np.ndarray:
+        """Extent of the box the camera sees: the volume's, or (several volumes) the origin-centred box holding all."""
+        return layer_model.symmetric_extent(self.layers) if self.layers else self.volume.extent
+
+    @classmethod
+    def of_layers(cls, volume_layers: Any, **fields: Any) -> Scene:
+        """A scene of several volumes (:class:`glvol.layers.VolumeLayer`); ``fields`` as for :class:`Scene`."""
+        volume_layers = tuple(volume_layers)
+        if not volume_layers:
+            raise SceneError("Scene.of_layers: expected at least one VolumeLayer")
+        return cls(volume=volume_layers[0].volume, transfer=volume_layers[0].transfer, layers=volume_layers,
+                   **fields)
 
     @property
     def reference_length(self) -> float:
@@ -624,7 +649,7 @@ class _Table:
 
     def _ask(self, key: str) -> None:
         if _Table.schema_log is not None:
-            _Table.schema_log.add((re.sub(r"\[\d+\]$", "", self.where), key))
+            _Table.schema_log.add((re.sub(r"\[\d+\]", "", self.where), key))
 
     def has(self, key: str) -> bool:
         self._ask(key)
@@ -741,11 +766,17 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         raise SceneError(f"unknown table [{unknown[0]}]")
     if "volume" not in doc:
         raise SceneError("[volume]: required table is missing")
-    volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir)
-
     render_doc = doc.get("render", {})
     mode = render_doc.get("mode", "dvr") if isinstance(render_doc, dict) else "dvr"
+    scene_layers: tuple[VolumeLayer, ...] = ()
     transfer, hints = None, {}
+    if isinstance(doc["volume"], list):  # [[volume]]: several volumes (glvol/layers.py)
+        if "transfer" in doc:
+            raise SceneError("[transfer]: with [[volume]] each volume has its own [volume.transfer]")
+        scene_layers = _load_layers(doc["volume"], base_dir, mode)
+        volume, source, transfer = scene_layers[0].volume, scene_layers[0].source, scene_layers[0].transfer
+    else:
+        volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir)
     if "transfer" in doc:
         transfer, hints = _load_transfer(_Table(doc["transfer"], "[transfer]"), volume, mode)
 
@@ -783,11 +814,12 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
             samples=r.integer("samples"),
             brick_size=r.integer("brick_size"),
             memory_budget=r.string("memory_budget"),
+            blend=r.string("blend"),
         )
     )
     r.done()
 
-    camera = _load_camera(_Table(doc.get("camera", {}), "[camera]"), volume, render)
+    camera = _load_camera(_Table(doc.get("camera", {}), "[camera]"), _camera_volume(volume, scene_layers), render)
 
     isos = []
     for t in _entries(doc, "iso"):
@@ -842,6 +874,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         isos=tuple(isos), lights=tuple(lights), clips=tuple(clips), meshes=tuple(meshes),
         crop=crop, source=source, path=path, keyframes=_load_keyframes(doc),
         transfer_keys=TableKeys.of(doc.get("transfer")), camera_keys=TableKeys.of(doc.get("camera")),
+        layers=scene_layers,
     )
 
 
@@ -987,7 +1020,7 @@ def _resolve(base_dir: Path, value: str) -> Path:
     return p if p.is_absolute() else (base_dir / p)
 
 
-def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
+def _load_volume(v: _Table, base_dir: Path, make: Any = None) -> tuple[Volume, VolumeSource]:
     from . import io  # io imports scene-free helpers only; import here to keep modules light
 
     spacing = v.array("spacing")
@@ -1029,14 +1062,157 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
         assumed.append("spacing = [1, 1, 1]")
     from .stores import make_volume  # a zarr store stays lazy (glvol/stores.py)
 
-    vol = make_volume(data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite, name=str(file_path),
-                      copy=False)
+    vol = (make or make_volume)(data, spacing_t or file_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite,
+                                name=str(file_path), copy=False)
     if assumed:  # said once the volume is known good, so an error is the only line
         _log.warning("%s: the file has no %s; assumed %s (set %s in [volume])", file_path.name,
                      " or ".join(a.split(" = ")[0] for a in assumed), " and ".join(assumed),
                      "them" if len(assumed) > 1 else "it")
     return vol, VolumeSource(path=file_path, options=tuple(sorted(options.items())), nonfinite=nonfinite,
                              orientation=orientation)
+
+
+# --------------------------------------------------------------------------- several volumes ([[volume]])
+
+# The keys of a [[volume]] entry beyond [volume]'s (glvol/layers.py; docs/contract.md, docs/volumes.md).
+_LAYER_KEYS = ("transfer", "transform", "labels", "label", "label_opacity", "reference_step", "mask",
+               "mask_labels", "visible")
+
+
+def _check_layers(scene: Scene) -> None:
+    """``Scene.layers``: VolumeLayers, at most MAX_VOLUMES, the first one's volume and TF, masks on label layers."""
+    found = scene.layers
+    if isinstance(found, (str, bytes)) or not isinstance(found, (tuple, list)):
+        raise SceneError(f"Scene layers: expected a tuple of VolumeLayer, got {_type(found)}")
+    object.__setattr__(scene, "layers", tuple(found))
+    if not found:
+        if scene.render.blend is not None:
+            raise SceneError("[render] blend: only for several volumes ([[volume]] entries)")
+        return
+    for index, layer in enumerate(found):
+        if not isinstance(layer, VolumeLayer):
+            raise SceneError(f"Scene layers[{index}]: expected a VolumeLayer, got {_type(layer)}")
+    if len(found) > layer_model.MAX_VOLUMES:
+        raise SceneError(f"[[volume]]: at most {layer_model.MAX_VOLUMES} entries, got {len(found)}")
+    if scene.volume is not found[0].volume or scene.transfer is not found[0].transfer:
+        raise SceneError("Scene: with layers, volume and transfer are the first layer's (use Scene.of_layers)")
+    for index, layer in enumerate(found):
+        mask = layer.mask
+        if mask is None:
+            continue
+        where = f"[[volume]][{index}] mask"
+        if not (0 <= mask.layer < len(found)) or mask.layer == index:
+            raise SceneError(f"{where}: expected the index of another [[volume]] entry (0..{len(found) - 1}), "
+                             f"got {mask.layer}")
+        if not found[mask.layer].is_labels:
+            raise SceneError(f"{where}: [[volume]][{mask.layer}] is not a label volume (labels = true)")
+
+
+def _camera_volume(volume: Volume, scene_layers: tuple[VolumeLayer, ...]) -> Volume:
+    """What a named view is fitted to: the volume, or a stand-in box holding every layer."""
+    if not scene_layers:
+        return volume
+    extent = layer_model.symmetric_extent(scene_layers)
+    return Volume(np.zeros((1, 1, 1), np.float32), tuple(float(e) for e in extent), name="the volumes' box")
+
+
+def _relabel(where: str, exc: SceneError, old: str) -> SceneError:
+    """``exc`` with a leading ``old`` table name replaced by ``where`` (messages of the [volume]/[transfer] loaders)."""
+    message = str(exc)
+    return SceneError(where + message[len(old):] if message.startswith(old) else f"{where}: {message}")
+
+
+def _load_layers(entries: list, base_dir: Path, mode: Any) -> tuple[VolumeLayer, ...]:
+    from .stores import make_volume
+
+    if not 1 <= len(entries) <= layer_model.MAX_VOLUMES:
+        raise SceneError(f"[[volume]]: expected 1..{layer_model.MAX_VOLUMES} entries, got {len(entries)}")
+    out: list[VolumeLayer] = []
+    masks: list[tuple[str, int, int, Any]] = []
+    for index, item in enumerate(entries):
+        where = f"[[volume]][{index}]"
+        if not isinstance(item, dict):
+            raise SceneError(f"{where}: expected a table, got {type(item).__name__}")
+        t = _Table({k: v for k, v in item.items() if k in _LAYER_KEYS}, where)
+        is_labels = t.boolean("labels", False)
+
+        def make(data: Any, spacing: Any, *, nonfinite: str, name: str, copy: bool,
+                 labels: bool = is_labels) -> Volume:
+            if labels:
+                return layer_model.label_volume(np.asarray(data), spacing, name=name)
+            return make_volume(data, spacing, nonfinite=nonfinite, name=name, copy=copy)
+
+        try:
+            volume, source = _load_volume(_Table({k: v for k, v in item.items() if k not in _LAYER_KEYS}, where),
+                                          base_dir, make)
+        except SceneError as exc:
+            raise _relabel(where, exc, "[volume]") from None
+        transform = t.array("transform")
+        transfer = transfer_keys = label_table = None
+        if is_labels:
+            if t.has("transfer"):
+                raise SceneError(f"{where}: a label volume (labels = true) has a label table, not [volume.transfer]")
+            label_table = _load_label_table(t, where)
+        else:
+            for key in ("label", "label_opacity", "reference_step"):
+                if t.has(key):
+                    raise SceneError(f"{where} {key}: only for a label volume (labels = true)")
+            if not t.has("transfer"):
+                raise SceneError(f"{where}: [volume.transfer] is required (or labels = true)")
+            raw = t.data["transfer"]
+            t.used.add("transfer")
+            try:
+                transfer, _ = _load_transfer(_Table(raw, f"{where}.transfer"), volume, mode)
+            except SceneError as exc:
+                raise _relabel(f"{where}.transfer", exc, "[transfer]") from None
+            transfer_keys = TableKeys.of(raw)
+        if t.has("mask_labels") and not t.has("mask"):
+            raise SceneError(f"{where} mask_labels: only with mask")
+        mask_index = t.integer("mask")
+        if mask_index is not None:
+            masks.append((where, index, mask_index, t.array("mask_labels")))
+        visible = t.boolean("visible", True)
+        t.done()
+        try:
+            out.append(VolumeLayer(volume, transfer, transform if transform is not None else layer_model.IDENTITY,
+                                   label_table, None, visible, source, transfer_keys))
+        except SceneError as exc:
+            raise _relabel(where, exc, "[[volume]]") from None
+    resolved = list(out)
+    for where, index, target, kept in masks:
+        if not (0 <= target < len(out)) or target == index:
+            raise SceneError(f"{where} mask: expected the index of another [[volume]] entry (0..{len(out) - 1}), "
+                             f"got {target}")
+        if not out[target].is_labels:
+            raise SceneError(f"{where} mask: [[volume]][{target}] is not a label volume (labels = true)")
+        if kept is None:
+            kept_t = tuple(range(1, layer_model.label_entries(out[target])))
+        else:
+            if not all(_is_int(v) and 0 <= v <= layer_model.MAX_LABEL for v in kept) or not kept:
+                raise SceneError(f"{where} mask_labels: expected a non-empty list of labels in "
+                                 f"0..{layer_model.MAX_LABEL}, got {kept!r}")
+            kept_t = tuple(sorted(set(kept)))
+        resolved[index] = dataclasses.replace(out[index], mask=layer_model.Mask(target, kept_t))
+    return tuple(resolved)
+
+
+def _load_label_table(t: _Table, where: str) -> layer_model.LabelTable:
+    """``[[volume.label]]`` entries (value, color, opacity, visible, name), label_opacity, reference_step."""
+    entries = t.array("label", [])
+    labels = []
+    for number, raw in enumerate(entries):
+        e = _Table(raw, f"{where}.label[{number}]")
+        value = e.integer("value", _REQUIRED)
+        color = e.array("color")
+        default = layer_model.default_label(value if _is_int(value) and value > 0 else 1)
+        labels.append(layer_model.Label(
+            value, tuple(color) if color is not None else default.color,
+            e.number("opacity", t.data.get("label_opacity", layer_model.DEFAULT_LABEL_OPACITY)),
+            e.boolean("visible", True), e.string("name", f"label {value}"),
+        ))
+        e.done()
+    return layer_model.LabelTable(tuple(labels), t.number("label_opacity", layer_model.DEFAULT_LABEL_OPACITY),
+                                  t.number("reference_step", 1.0))
 
 
 _ORIENTATION_LETTERS = {"R": (0, 1.0), "L": (0, -1.0), "A": (1, 1.0), "P": (1, -1.0), "S": (2, 1.0), "I": (2, -1.0)}
@@ -1115,7 +1291,7 @@ def _intent_keys(scene: Scene, table: str) -> dict[str, Any] | None:
     if "eye" in keys:
         return None
     try:
-        resolved = _load_camera(_Table(keys, "[camera]"), scene.volume, scene.render)
+        resolved = _load_camera(_Table(keys, "[camera]"), _camera_volume(scene.volume, scene.layers), scene.render)
     except SceneError:
         return None
     return keys if resolved == scene.camera else None
@@ -1131,6 +1307,23 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
     source = scene.source
     if source is None:
         raise SceneError(f"{path}: the scene's volume has no source file (built in code); use Scene.save")
+    if scene.layers:
+        parts = [_layer_toml(layer, path, scene.render.mode) for layer in scene.layers]
+    else:
+        parts = [_toml_table("[volume]", _volume_items(source, scene.volume, path))]
+    if scene.transfer is not None and not scene.layers:
+        tf = scene.transfer
+        keys = _intent_keys(scene, "transfer")
+        if keys is not None:
+            parts.append(_toml_table("[transfer]", list(keys.items())))
+        else:
+            points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
+            parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
+    return _scene_rest_toml(scene, parts)
+
+
+def _volume_items(source: VolumeSource, vol: Volume, path: Path) -> list[tuple[str, Any]]:
+    """The ``[volume]`` keys of a volume read from ``source``, with paths relative to ``path``'s folder."""
     volume: list[tuple[str, Any]] = []
     if source.synthetic is not None:
         volume += [("synthetic", source.synthetic), ("size", source.size)]
@@ -1146,18 +1339,50 @@ def scene_to_toml(scene: Scene, path: str | Path) -> str:
         volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]
     if source.orientation is not None:
         volume.append(("orientation", source.orientation))
-    volume.append(("spacing", list(scene.volume.spacing)))
+    volume.append(("spacing", list(vol.spacing)))
     if source.nonfinite != "error":
         volume.append(("nonfinite", source.nonfinite))
-    parts = [_toml_table("[volume]", volume)]
-    if scene.transfer is not None:
-        tf = scene.transfer
-        keys = _intent_keys(scene, "transfer")
-        if keys is not None:
-            parts.append(_toml_table("[transfer]", list(keys.items())))
-        else:
-            points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
-            parts.append(f"[transfer]\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n")
+    return volume
+
+
+def _transfer_toml(header: str, tf: TransferFunction, written: TableKeys | None, volume: Volume, mode: str) -> str:
+    """A transfer table: the keys as written if they still resolve to ``tf``, else its points."""
+    if written is not None and "points" not in written.as_dict():
+        try:
+            resolved, _ = _load_transfer(_Table(written.as_dict(), header), volume, mode)
+        except SceneError:
+            resolved = None
+        if resolved == tf:
+            return _toml_table(header, list(written.as_dict().items()))
+    points = "\n".join(f"  {_toml_value(list(p))}," for p in tf.points)
+    return f"{header}\npoints = [\n{points}\n]\nreference_step = {_toml_value(tf.reference_step)}\n"
+
+
+def _layer_toml(layer: VolumeLayer, path: Path, mode: str) -> str:
+    """One ``[[volume]]`` entry with its ``[volume.transfer]`` or ``[[volume.label]]`` tables."""
+    if not isinstance(layer.source, VolumeSource):
+        raise SceneError(f"{path}: volume {layer.volume.name!r} has no source file (built in code)")
+    items = _volume_items(layer.source, layer.volume, path)
+    if layer.transform != layer_model.IDENTITY:
+        items.append(("transform", [list(row) for row in layer.transform]))
+    if not layer.visible:
+        items.append(("visible", False))
+    if layer.mask is not None:
+        items += [("mask", layer.mask.layer), ("mask_labels", list(layer.mask.labels))]
+    if layer.labels is None:
+        return _toml_table("[[volume]]", items) + _transfer_toml("[volume.transfer]", layer.transfer,
+                                                                 layer.transfer_keys, layer.volume, mode)
+    table = layer.labels
+    items += [("labels", True), ("label_opacity", table.default_opacity), ("reference_step", table.reference_step)]
+    parts = [_toml_table("[[volume]]", items)]
+    for label in table.labels:
+        parts.append(_toml_table("[[volume.label]]", [
+            ("value", label.value), ("color", list(label.color)), ("opacity", label.opacity),
+            ("visible", label.visible), ("name", label.name)]))
+    return "".join(parts)
+
+
+def _scene_rest_toml(scene: Scene, parts: list[str]) -> str:
     r = scene.render
     parts.append(_toml_table("[render]", [
         (f.name, list(getattr(r, f.name)) if isinstance(getattr(r, f.name), tuple) else getattr(r, f.name))
@@ -1204,9 +1429,16 @@ def save_scene(scene: Scene, path: str | Path) -> Path:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise SceneError(f"{path}: output folder {folder} does not exist")
+    if scene.layers and any(layer.source is None for layer in scene.layers):
+        written = []
+        for index, layer in enumerate(scene.layers):
+            if layer.source is None:
+                array_path = path.with_name(f"{path.stem}.volume{index}.npy")
+                np.save(array_path, layer.volume.data, allow_pickle=False)
+                layer = dataclasses.replace(layer, source=VolumeSource(path=array_path))
+            written.append(layer)
+        scene = scene.replace(layers=tuple(written), source=written[0].source)
     if scene.source is None:
-        import numpy as np
-
         array_path = path.with_name(path.stem + ".volume.npy")
         np.save(array_path, scene.volume.data, allow_pickle=False)
         scene = scene.replace(source=VolumeSource(path=array_path))

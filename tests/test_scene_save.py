@@ -173,6 +173,8 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
         "nrrd": '[volume]\npath = "hdr/v.nhdr"\noblique = "nearest"\nallow_outside_data = true\n',
     }
     volumes["oriented"] = volumes["raw"] + 'orientation = "LPI"\n'
+    np.save(tmp_path / "labels.npy", (np.arange(60).reshape(3, 4, 5) % 3).astype(np.int32))
+    volumes["layers"] = LAYERS
     volumes["preset-view"] = volumes["synthetic"]
     volumes["window"] = volumes["synthetic"]
     out = {}
@@ -191,8 +193,46 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
                                     'azimuth = 20.0\nelevation = -10.0\ntarget = [0.5, 0, 0]\nfov = 41.5\n\n')
         if name == "window":
             common = common.replace(transfer, "[transfer]\nwindow = [0.4, 0.5]\n\n")
+        if name == "layers":  # each [[volume]] has its own transfer; blend is for several volumes
+            common = common.replace(transfer, "").replace('mode = "dvr"\n', 'mode = "dvr"\nblend = "additive"\n')
+            common = common.replace('accumulation = "log"\n', "").replace("shadows = true\n", "")
         out[name].write_text(volume + common)
     return out
+
+
+LAYERS = """[[volume]]
+synthetic = "blobs"
+size = 9
+spacing = [0.5, 0.75, 1.25]
+mask = 1
+mask_labels = [2]
+[volume.transfer]
+preset = "ramp"
+range = [0.1, 0.9]
+
+[[volume]]
+path = "labels.npy"
+spacing = [2.0, 1.0, 1.0]
+orientation = "LPS"
+labels = true
+label_opacity = 0.25
+reference_step = 2.0
+visible = false
+transform = [[0, -1, 0, 1], [1, 0, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]]
+[[volume.label]]
+value = 1
+color = [0.1, 0.2, 0.3]
+opacity = 0.75
+visible = false
+name = "liver"
+
+[[volume]]
+synthetic = "sphere"
+size = 5
+[volume.transfer]
+points = [[0.0, 0, 0, 0, 0], [1.0, 0.5, 0.5, 1, 0.5]]
+reference_step = 0.5
+"""
 
 
 def _rotation(degrees: float) -> np.ndarray:
@@ -217,25 +257,46 @@ def _keys_in(doc: dict) -> set[tuple[str, str]]:
     for table, value in doc.items():
         if isinstance(value, list):  # array of tables
             keys |= {(f"[[{table}]]", k) for item in value for k in item}
+            for item in value:  # [[volume]]'s [volume.transfer] and [[volume.label]]
+                for k, sub in item.items():
+                    for entry in sub if isinstance(sub, list) else [sub]:
+                        if isinstance(entry, dict):
+                            keys |= {(f"[[{table}]].{k}", kk) for kk in entry}
         else:
             keys |= {(f"[{table}]", k) for k in value}
     return keys
 
 
+def _shared_tables(keys: set[tuple[str, str]]) -> set[tuple[str, str]]:
+    """[[volume]] entries read and write the [volume] and [transfer] keys with the same code
+    (scene._load_volume / _load_transfer, _volume_items / _transfer_toml): counted as those tables'."""
+    from glvol.scene import _LAYER_KEYS
+
+    out = set()
+    for table, key in keys:
+        if table == "[[volume]]" and key not in _LAYER_KEYS:
+            table = "[volume]"
+        elif table == "[[volume]].transfer":
+            table = "[transfer]"
+        out.add((table, key))
+    return out
+
+
 def test_save_writes_every_key_the_loader_accepts(tmp_path):
     scenes = _scenes(tmp_path)
-    schema = _loader_schema(scenes.values())
+    schema = _shared_tables(_loader_schema(scenes.values()))
     assert len(schema) > 50 and ("[crop]", "min") in schema and ("[[mesh]]", "transform") in schema
     written = set()
     (tmp_path / "saved").mkdir()
     for name, path in scenes.items():
         saved = Scene.load(path).save(tmp_path / "saved" / f"{name}.toml")
         written |= _keys_in(tomllib.loads(saved.read_text()))
+    written = _shared_tables(written)
     assert schema - written == set(), f"keys the loader accepts but Scene.save never writes: {schema - written}"
     assert written - schema == set(), f"keys Scene.save writes that the loader does not know: {written - schema}"
 
 
-@pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd", "oriented", "preset-view", "window"])
+@pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd", "oriented", "preset-view", "window", "layers"])
 def test_every_key_round_trips(tmp_path, name):
     path = _scenes(tmp_path)[name]
     a = Scene.load(path)
@@ -243,6 +304,12 @@ def test_every_key_round_trips(tmp_path, name):
     b = Scene.load(a.save(tmp_path / "saved" / "s.toml"))
     for key in ("transfer", "render", "camera", "isos", "lights", "clips", "meshes", "crop"):
         assert getattr(a, key) == getattr(b, key), key
+    assert len(a.layers) == len(b.layers) == (3 if name == "layers" else 0)
+    for la, lb in zip(a.layers, b.layers, strict=True):
+        assert (la.transfer, la.transform, la.labels, la.mask, la.visible) == \
+            (lb.transfer, lb.transform, lb.labels, lb.mask, lb.visible)
+        np.testing.assert_array_equal(la.volume.data, lb.volume.data)
+        assert la.volume.spacing == lb.volume.spacing
     assert a.crop is not None and a.meshes[0].transform[0] == (2.0, 0.0, 0.0, 1.0)
     assert a.volume.spacing == b.volume.spacing
     np.testing.assert_array_equal(a.volume.data, b.volume.data)
