@@ -96,6 +96,16 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # docs/performance.md).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
 
+# Several volumes in one ray cast (glsl/volumes.frag, glvol/layers.py, docs/volumes.md).
+# Defined only in the programs of scenes with [[volume]] entries (volume_count > 0), so
+# that a single-volume program is exactly what it was before they existed.
+# VOLUME_COUNT: layers; BLEND: how they combine; LABEL_LAYERS / MASK_LAYERS:
+# bit i set where layer i is a label volume / is restricted by a mask.
+VOLUMES_ENUMS: dict[str, tuple[str, ...]] = {"BLEND": ("mix", "additive", "max")}
+VOLUMES_COUNTS: tuple[str, ...] = ("VOLUME_COUNT", "LABEL_LAYERS", "MASK_LAYERS")
+VOLUMES_MAX = 4  # glvol.layers.MAX_VOLUMES
+LAYER_UNIT = 10  # first texture unit of the layers' samplers (units LAYER_UNIT .. + VOLUME_COUNT - 1)
+
 
 def enum_constant(feature: str, value: str) -> str:
     """GLSL spelling of an enum value, e.g. ``("FILTER", "linear-exact") -> FILTER_LINEAR_EXACT``."""
@@ -139,6 +149,11 @@ class Features:
     # every sample; docs/performance.md)
     iso_opaque: bool = False
     bricks: str = "none"  # glvol/gpu/bricks.py: "march" one brick, "resolve" the image
+    # several volumes (VOLUMES_ENUMS, VOLUMES_COUNTS): 0 = the single-volume program raycast.frag
+    volume_count: int = 0
+    blend: str = "mix"
+    label_layers: int = 0
+    mask_layers: int = 0
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -155,6 +170,14 @@ class Features:
             raise ValueError("feature iso_opaque: needs mode iso without adaptive sampling")
         if self.shadow_volume and not self.shadows:
             raise ValueError("feature shadow_volume: needs shadows")
+        if self.blend not in VOLUMES_ENUMS["BLEND"]:
+            raise ValueError(f"feature blend: expected one of {VOLUMES_ENUMS['BLEND']}, got {self.blend!r}")
+        if not (isinstance(self.volume_count, int) and 0 <= self.volume_count <= VOLUMES_MAX):
+            raise ValueError(f"feature volume_count: expected an integer in 0..{VOLUMES_MAX}, got {self.volume_count!r}")
+        for name in ("label_layers", "mask_layers"):
+            bits = getattr(self, name)
+            if not (isinstance(bits, int) and 0 <= bits < (1 << max(self.volume_count, 0))):
+                raise ValueError(f"feature {name}: expected a bit mask of the {self.volume_count} layers, got {bits!r}")
 
     def defines(self) -> list[tuple[str, int]]:
         """All ``#define NAME VALUE`` pairs, enum constants first, in a fixed order."""
@@ -180,12 +203,20 @@ class Features:
         split = ((self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
                  or self.iso_opaque)
         out.append(("SPLIT_PARTIAL_PIECES", int(split)))
+        if self.volume_count:
+            for name, allowed in VOLUMES_ENUMS.items():
+                out += [(enum_constant(name, value), index) for index, value in enumerate(allowed)]
+                out.append((name, allowed.index(getattr(self, name.lower()))))
+            out += [(name, int(getattr(self, name.lower()))) for name in VOLUMES_COUNTS]
+            out.append(("LAYER_UNIT", LAYER_UNIT))
         return out
 
     def summary(self) -> str:
         """Short human-readable form for error messages and ``--print-shader``."""
         parts = []
         for f in fields(self):
+            if f.name == "blend" and not self.volume_count:
+                continue
             value = getattr(self, f.name)
             if isinstance(value, bool):
                 if value:
@@ -202,6 +233,14 @@ def all_identifiers() -> set[str]:
     """Every identifier the Python side defines for GLSL."""
     names = set(ENUMS) | set(FLAGS) | set(COUNTS) | set(DERIVED)
     for name, allowed in ENUMS.items():
+        names |= {enum_constant(name, v) for v in allowed}
+    return names | volumes_identifiers()
+
+
+def volumes_identifiers() -> set[str]:
+    """The identifiers defined only in programs of several volumes (``volume_count > 0``)."""
+    names = set(VOLUMES_ENUMS) | set(VOLUMES_COUNTS) | {"LAYER_UNIT"}
+    for name, allowed in VOLUMES_ENUMS.items():
         names |= {enum_constant(name, v) for v in allowed}
     return names
 
@@ -274,6 +313,8 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     computes it (the renderer passes its cached one; default: computed in
     numpy, the same arithmetic, :func:`brick_occupied_fraction`).
     """
+    if scene.layers:
+        return layers_features(scene, depth, aov)
     features = _scene_features(scene, depth, aov)
     if scene.render.skipping == "auto" and features.skipping != "none":
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
@@ -357,6 +398,38 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
         iso_opaque=iso and not settings.adaptive and all(s.opacity >= 1.0 for s in scene.isos),
     )
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
+
+
+def layers_features(scene: Scene, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
+    """The features of a scene with ``[[volume]]`` entries (glsl/volumes.frag).
+
+    ``skipping = "auto"`` resolves to "none" (no per-layer skipping yet;
+    anything else is refused by glvol.support); the blend defaults to "mix"
+    in dvr and "additive" in mip.
+    """
+    settings = scene.render
+    mode = settings.mode
+    label_bits = sum(1 << i for i, layer in enumerate(scene.layers) if layer.is_labels)
+    mask_bits = sum(1 << i for i, layer in enumerate(scene.layers) if layer.mask is not None)
+    return Features(
+        mode=mode,
+        filter=settings.filter,
+        skipping="none" if settings.skipping == "auto" else settings.skipping,
+        opacity_correction=mode == "dvr" and settings.opacity_correction,
+        termination=mode == "dvr" and settings.termination < 1.0,
+        jitter=settings.jitter,
+        background=settings.background is not None,
+        depth_output=depth,
+        aov_steps="steps" in aov or "steps" in settings.aov,
+        aov_normal="normal" in aov or "normal" in settings.aov,
+        clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
+        mesh=bool(scene.meshes),
+        iso_count=len(scene.isos) if mode == "iso" else 0,  # refused by glvol.support
+        volume_count=len(scene.layers),
+        blend=settings.blend or ("mix" if mode == "dvr" else "additive"),
+        label_layers=label_bits,
+        mask_layers=mask_bits,
+    )
 
 
 def uber_features(features: Features) -> Features:

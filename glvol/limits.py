@@ -205,3 +205,26 @@ def check_reference(
     if per_frame > max_per_frame:
         _refuse(where, "a frame", per_frame, max_per_frame, "REFERENCE_MAX_SAMPLES_PER_FRAME")
     return SampleCount(per_ray, per_frame, 0.0)
+
+
+# --------------------------------------------------------------------------- several volumes
+
+
+def layers_loop_iterations(scene: Scene) -> float:
+    """Loop iterations of one pixel of glsl/volumes.frag: per piece the piece loop and three loops
+    over the layers; per ray the interval, event-sort and segment loops."""
+    count = len(scene.layers)
+    diagonal = math.hypot(*scene.box_extent)
+    pieces = diagonal / scene.world_step + 2 * (2 * count - 1)
+    return pieces * (1 + 3 * count) + count * (4 + 4 * count)
+
+
+def check_layers_gpu(scene: Scene) -> None:
+    """Refuse (:class:`SceneError`) a render of several volumes whose loops could reach the driver's limit."""
+    iterations = layers_loop_iterations(scene)
+    if iterations > DRIVER_LOOP_LIMIT - LOOP_MARGIN:
+        raise SceneError(
+            f"[render] step: {len(scene.layers)} volumes at step {scene.render.step:g} would take "
+            f"{iterations:.3g} loop iterations per pixel, more than the driver's {DRIVER_LOOP_LIMIT - LOOP_MARGIN} "
+            "(glvol.limits.DRIVER_LOOP_LIMIT); use a larger step"
+        )

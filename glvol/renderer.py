@@ -47,6 +47,7 @@ from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
 from .gpu.bricks import BrickPass, brick_size_for
 from .gpu.budget import check_budget
+from .gpu.layers import LAYERS_FILES, LayerStack
 from .gpu.light import LightVolume
 from .gpu.mesh import MeshPass
 from .gpu.programs import Programs
@@ -146,6 +147,7 @@ class Renderer:
             self.meshes = MeshPass(ctx, self.programs)
             self.raycast = RaycastPass(ctx, self.programs)
             self.bricks = BrickPass(ctx, self.programs)
+            self.layers = LayerStack(ctx)
             self.volume.max_size = self.max_3d_texture_size
         self._lipschitz = LipschitzCache()
 
@@ -153,7 +155,7 @@ class Renderer:
 
     def _resources(self) -> tuple[Any, ...]:
         # release order: users of programs first, the programs last
-        return (self.bricks, self.raycast, self.meshes, self.light_volume, self.skipping, self.target,
+        return (self.layers, self.bricks, self.raycast, self.meshes, self.light_volume, self.skipping, self.target,
                 self.preintegration, self.transfer, self.volume, self.programs)
 
     @contextlib.contextmanager
@@ -336,6 +338,8 @@ class Renderer:
             return tf_map
 
     def _render(self, scene: Scene, features: Features, first_pass: int = 0) -> RenderOutput:
+        if features.volume_count:  # several volumes: glvol/gpu/layers.py, glsl/volumes.frag
+            return self._render_layers(scene, features, first_pass)
         if not features.mode.startswith("ceiling"):
             self.check_supported(scene, features)
         limits.check_gpu(scene, features)
@@ -392,6 +396,36 @@ class Renderer:
         with self._stage("frame"), gl_pass("ray-casting pass"):
             out = self._draw_passes(features, uniforms, settings, first_pass,
                                     lambda: self.raycast.draw(features, uniforms, camera.back_faces))
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise GlvolError(f"ray-casting pass: OpenGL error after rendering: {error}")
+        return out
+
+    def _render_layers(self, scene: Scene, features: Features, first_pass: int = 0) -> RenderOutput:
+        """A scene with ``[[volume]]`` entries: every layer in one ray cast (docs/volumes.md)."""
+        self.check_supported(scene, features)
+        limits.check_layers_gpu(scene)
+        settings = scene.render
+        with self._stage("compile"), gl_pass("ray-casting program"):
+            self.raycast.program(features, LAYERS_FILES)
+        self.last_features = features
+        self.last_skipping = {}
+        with self._stage("upload"), gl_pass("upload"):
+            layer_uniforms = self.layers.update(scene, features)
+            self.target.update(settings.width, settings.height, features)
+        camera = camera_uniforms(scene)
+        uniforms = dict(camera.ray, u_view_projection=camera.view_projection, u_proxy_half=camera.proxy_half,
+                        u_step=scene.world_step, u_inv_step=1.0 / scene.world_step, **layer_uniforms)
+        if features.termination:
+            uniforms["u_min_transmittance"] = 1.0 - settings.termination
+        if features.background:
+            uniforms["u_background"] = settings.background
+        if features.clip_planes > 0:
+            uniforms["u_clip_planes"] = scene.clip_plane_array(features.clip_planes)
+        self.layers.bind()
+        with self._stage("frame"), gl_pass("ray-casting pass"):
+            out = self._draw_passes(features, uniforms, settings, first_pass,
+                                    lambda: self.raycast.draw(features, uniforms, camera.back_faces, LAYERS_FILES))
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"ray-casting pass: OpenGL error after rendering: {error}")

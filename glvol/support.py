@@ -26,6 +26,9 @@ def check_supported(scene: Scene, features: Features) -> None:
     or a benchmark's variant); a variant inconsistent with the scene (fewer
     clip planes, a mesh pass without meshes) raises :class:`GlvolError`.
     """
+    if scene.layers:
+        check_layers_supported(scene, features)
+        return
     settings = scene.render
     mode = features.mode
     if settings.preintegrated and (settings.shading or settings.shadows or settings.occlusion):
@@ -57,6 +60,49 @@ def check_supported(scene: Scene, features: Features) -> None:
         )
     if bool(scene.meshes) != features.mesh:
         raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
+
+
+# --------------------------------------------------------------------------- several volumes
+# What glsl/volumes.frag implements (docs/volumes.md); every other request is refused here.
+LAYERS_MODES = ("dvr", "mip")
+LAYERS_FILTERS = ("nearest", "linear")
+LAYERS_BLENDS = {"dvr": ("mix", "additive", "max"), "mip": ("additive", "max")}
+
+
+def check_layers_supported(scene: Scene, features: Features) -> None:
+    """Raise :class:`UnsupportedError` for what several volumes ([[volume]] entries) do not implement (yet)."""
+    settings = scene.render
+    where = f"[[volume]] ({len(scene.layers)} volumes)"
+    if features.mode not in LAYERS_MODES:
+        raise UnsupportedError(f"{where}: mode {features.mode!r} is not implemented (only {', '.join(LAYERS_MODES)})")
+    if features.blend not in LAYERS_BLENDS[features.mode]:
+        raise UnsupportedError(f"{where}: [render] blend = {features.blend!r} does not apply to mode "
+                               f"{features.mode!r} (use {' or '.join(map(repr, LAYERS_BLENDS[features.mode]))})")
+    if features.filter not in LAYERS_FILTERS:
+        raise UnsupportedError(f"{where}: filter {features.filter!r} is not implemented "
+                               f"(only {', '.join(LAYERS_FILTERS)}; label volumes are always nearest)")
+    if features.skipping != "none":
+        raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented for several volumes; "
+                               "use 'none' or 'auto'")
+    if features.mode == "mip" and features.label_layers & ~features.mask_layers and any(
+            layer.is_labels and layer.visible for layer in scene.layers):
+        raise UnsupportedError(f"{where}: a visible label volume in mode mip (the maximum label means nothing); "
+                               "set visible = false and use it as a mask, or use mode dvr")
+    for flag, name in ((settings.shading, "shading"), (settings.shadows, "shadows"),
+                       (settings.occlusion, "occlusion"), (settings.preintegrated, "preintegrated"),
+                       (settings.adaptive, "adaptive"), (settings.accumulation != "plain", 'accumulation = "log"'),
+                       (not settings.opacity_correction and features.mode == "dvr", "opacity_correction = false"),
+                       (settings.brick_size is not None or settings.memory_budget is not None,
+                        "brick_size / memory_budget (bricks)"),
+                       (bool(scene.meshes), "[[mesh]]"), (features.depth_output, "depth output"),
+                       (features.aov_normal, 'aov "normal"'), (features.uber, "the uber program"),
+                       (bool(scene.keyframes), "[[keyframe]]")):
+        if flag:
+            raise UnsupportedError(f"{where}: {name} is not implemented for several volumes")
+    if len(scene.all_clip_planes) > features.clip_planes:
+        raise GlvolError(
+            f"features: clip_planes = {features.clip_planes} but the scene has {len(scene.all_clip_planes)}"
+        )
 
 
 # What bricked rendering (glvol/gpu/bricks.py) implements so far; docs/bricks.md.

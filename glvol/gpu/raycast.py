@@ -56,8 +56,9 @@ class RaycastPass(Resource):
         self.box_vbo = self.box_ibo = None
         self.clear()
 
-    def program(self, features: Features) -> CompiledProgram:
-        return self._programs.graphics(*RAYCAST_FILES, features)
+    def program(self, features: Features, files: tuple[str, str] = RAYCAST_FILES) -> CompiledProgram:
+        """The program of ``features`` (``files``: the vertex and fragment stage, e.g. glvol.gpu.layers')."""
+        return self._programs.graphics(*files, features)
 
     def _vao(self, compiled: CompiledProgram) -> moderngl.VertexArray:
         key = id(compiled.program)
@@ -79,9 +80,10 @@ class RaycastPass(Resource):
         if cached is not None:
             cached[1].release()
 
-    def draw(self, features: Features, uniforms: dict[str, Any], back_faces: bool) -> None:
+    def draw(self, features: Features, uniforms: dict[str, Any], back_faces: bool,
+             files: tuple[str, str] = RAYCAST_FILES) -> None:
         """Set ``uniforms`` on the program of ``features`` and draw into the bound framebuffer."""
-        compiled = self.program(features)
+        compiled = self.program(features, files)
         vao = self._vao(compiled)
         set_uniforms(compiled, uniforms)
         ctx = self.ctx

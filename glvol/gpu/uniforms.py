@@ -41,7 +41,7 @@ def camera_uniforms(scene: Scene) -> CameraUniforms:
     aspect = width / height
     f, r, t = cam.basis()
     q, z0 = cam.centre_plane()
-    half = 0.5 * scene.volume.extent
+    half = 0.5 * scene.box_extent  # several volumes: the origin-centred box holding them all
     diag = float(np.linalg.norm(2 * half))
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
     eye = np.asarray(cam.eye)
@@ -78,7 +78,7 @@ def camera_uniforms(scene: Scene) -> CameraUniforms:
         far = max(far, near * 4.0)
     view_projection = cam.view_projection(aspect, near, far)
     ray = {
-        "u_box_half": tuple(0.5 * scene.volume.extent),
+        "u_box_half": tuple(half),
         "u_cam_q": tuple(q),
         "u_cam_f": tuple(f),
         "u_cam_r": tuple(r),

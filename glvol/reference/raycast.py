@@ -23,6 +23,7 @@ from ..scene import Scene
 from ..support import check_reference_supported
 from .lib.clipping import clip_ray
 from .lib.hash import pixel_jitter
+from . import volumes
 from .lib.volume import sample_volume
 from .march import Rays, Sampler, march
 from .modes import MODULES
@@ -125,6 +126,9 @@ def render_outputs(
 
     Twin: glsl/raycast.frag:main.
     """
+    if scene.layers:  # several volumes: glvol/reference/volumes.py
+        rgba, samples = volumes.render_layers(scene, step=step, chunk=chunk)
+        return finish(scene, rgba, np.full(len(samples), np.inf), samples)
     check_reference_supported(scene, features_for(scene))
     limits.check_reference(scene, step)
     settings = scene.render
