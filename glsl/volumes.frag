@@ -18,6 +18,10 @@
 // opacity-corrected for a full step, raw in mip), 3i + 1 the full step's
 // optical depth in .r, 3i + 2 the kept labels of the layer's mask (1 or 0).
 
+#if VOLUME_COUNT < 1
+#error "volumes.frag: VOLUME_COUNT must be at least 1"
+#endif
+
 #include "lib/common.glsl"
 #include "lib/camera.glsl"
 #include "lib/clipping.glsl"
@@ -50,9 +54,16 @@ layout(location = 0) out vec4 out_color;
 layout(location = LOC_STEPS) out float out_steps;
 #endif
 
+#if LABEL_LAYERS != 0 || MASK_LAYERS != 0
 bool is_label(int i) {
     return ((LABEL_LAYERS >> i) & 1) != 0;
 }
+
+int label_entry(int i, float texel) {
+    vec4 t = u_layer_table[i];
+    return clamp(int(floor(texel * t.x + t.y + 0.5)), 0, int(t.z));
+}
+#endif
 
 // The ray's interval in layer i's box (the slab test of lib/camera.glsl in
 // box coordinates), cut to the ray's start; false if empty.
@@ -83,17 +94,14 @@ float sample_layer(int i, vec3 p) {
     return texture(u_layers[i], tc).r;
 }
 
-int label_entry(int i, float texel) {
-    vec4 t = u_layer_table[i];
-    return clamp(int(floor(texel * t.x + t.y + 0.5)), 0, int(t.z));
-}
-
 // Layer i's straight colour (.rgb) and full-step optical depth (.a) at a texel value.
 vec4 classify(int i, float texel) {
+#if LABEL_LAYERS != 0
     if (is_label(i)) {
         ivec2 at = ivec2(label_entry(i, texel), 3 * i);
         return vec4(imageLoad(u_layer_tf, at).rgb, imageLoad(u_layer_tf, at + ivec2(0, 1)).r);
     }
+#endif
     vec4 t = u_layer_table[i];
     float x = clamp(texel * t.x + t.y, 0.0, t.z);
     int k = min(int(x), int(t.z) - 1);
@@ -105,9 +113,11 @@ vec4 classify(int i, float texel) {
 
 // Layer i's TF at a texel value as rgba (alpha: the table's row 0), for mip.
 vec4 layer_rgba(int i, float texel) {
+#if LABEL_LAYERS != 0
     if (is_label(i)) {
         return imageLoad(u_layer_tf, ivec2(label_entry(i, texel), 3 * i));
     }
+#endif
     vec4 t = u_layer_table[i];
     float x = clamp(texel * t.x + t.y, 0.0, t.z);
     int k = min(int(x), int(t.z) - 1);

@@ -173,7 +173,8 @@ class Features:
         if self.blend not in VOLUMES_ENUMS["BLEND"]:
             raise ValueError(f"feature blend: expected one of {VOLUMES_ENUMS['BLEND']}, got {self.blend!r}")
         if not (isinstance(self.volume_count, int) and 0 <= self.volume_count <= VOLUMES_MAX):
-            raise ValueError(f"feature volume_count: expected an integer in 0..{VOLUMES_MAX}, got {self.volume_count!r}")
+            raise ValueError(f"feature volume_count: expected an integer in 0..{VOLUMES_MAX}, "
+                             f"got {self.volume_count!r}")
         for name in ("label_layers", "mask_layers"):
             bits = getattr(self, name)
             if not (isinstance(bits, int) and 0 <= bits < (1 << max(self.volume_count, 0))):

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from glvol.errors import ShaderError
-from glvol.features import ENUMS, Features, all_identifiers
+from glvol.features import ENUMS, Features, all_identifiers, volumes_identifiers
 from glvol.shaders import assemble, glsl_dir
 
 _PREPROCESSOR_CONDITION = re.compile(r"^\s*#\s*(?:if|elif)\b(.*)$")
@@ -61,8 +61,14 @@ def test_defines_follow_version_and_every_flag_is_defined():
     assert defines["FILTER"] == defines["FILTER_NEAREST"]
     assert defines["JITTER"] == "1"
     assert defines["DEPTH_OUTPUT"] == "0"
-    for name in all_identifiers():
+    # a single-volume program has every identifier but those of several volumes (glsl/volumes.frag)
+    for name in all_identifiers() - volumes_identifiers():
         assert name in defines, name
+    assert not set(defines) & volumes_identifiers()
+    several_text = assemble("volumes.frag", Features(volume_count=2)).text
+    several = dict(re.findall(r"^#define (\w+) (-?\d+)$", several_text, re.M))
+    for name in all_identifiers():
+        assert name in several, name
 
 
 def test_line_markers_name_included_files():

@@ -87,7 +87,7 @@ class LayerStack(Resource):
                 self.table.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.key = key
         uniforms: dict[str, Any] = {
-            "u_layers": list(range(LAYER_UNIT, LAYER_UNIT + len(layers))),
+            "u_layers": list(range(LAYER_UNIT, LAYER_UNIT + len(layers))) if len(layers) > 1 else LAYER_UNIT,
             "u_world_to_box": np.stack([layer.world_to_box().T for layer in layers]),
             "u_layer_half": np.array([[*(0.5 * layer.volume.extent), 0.0] for layer in layers]),
             "u_layer_inv_extent": np.array([[*(1.0 / layer.volume.extent), 0.0] for layer in layers]),

@@ -21,9 +21,9 @@ from ..camera import intersect_box
 from ..features import features_for
 from ..scene import Scene
 from ..support import check_reference_supported
+from . import volumes
 from .lib.clipping import clip_ray
 from .lib.hash import pixel_jitter
-from . import volumes
 from .lib.volume import sample_volume
 from .march import Rays, Sampler, march
 from .modes import MODULES

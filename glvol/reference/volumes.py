@@ -149,7 +149,7 @@ def sample_layers(scene: Scene, points: np.ndarray) -> np.ndarray:
 
 
 def mode_step(state: VolumesState, pieces: Pieces, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Twin: glsl/volumes.frag:mix_step, layers_step, mip_step."""
+    """Twin: glsl/volumes.frag:layers_step, counting_layers, classify."""
     scene, setup = state.scene, state.setup
     rows = pieces.rays
     valid = pieces.valid
@@ -208,7 +208,7 @@ def mode_step(state: VolumesState, pieces: Pieces, values: np.ndarray) -> tuple[
 
 
 def mode_end(state: VolumesState) -> np.ndarray:
-    """(n, 4) premultiplied RGBA.  Twin: glsl/volumes.frag:volumes_end."""
+    """(n, 4) premultiplied RGBA.  Twin: glsl/volumes.frag:volumes_end, layer_rgba."""
     scene = state.scene
     blend = blend_of(scene)
     if scene.render.mode == "mip":
