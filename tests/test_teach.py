@@ -404,3 +404,25 @@ def test_teach_without_matplotlib_is_one_line(capsys, tmp_path, monkeypatch):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "pip install 'glvol[plot]'" in err
     assert not out.exists()
+
+
+@pytest.mark.gl
+def test_mixing_figure_numbers_are_the_reference_blends(renderer, plt, tmp_path):
+    scene = teach.scene_for("mixing", size=32)
+    result = teach.make(renderer, "mixing", scene, tmp_path / "mix.png")
+    assert (tmp_path / "mix.png").stat().st_size > 10_000
+    mixed = glvol.reference.render(scene)
+    added = glvol.reference.render(scene.with_render(blend="additive"))
+    np.testing.assert_allclose(result.mixed, mixed, atol=TOLERANCE["same_step"])
+    np.testing.assert_allclose(result.added, added, atol=TOLERANCE["same_step"])
+    for layer, alone in zip(scene.layers, result.alone, strict=True):
+        single = glvol.Scene.of_layers((layer,), render=scene.render, camera=scene.camera)
+        np.testing.assert_allclose(alone, glvol.reference.render(single), atol=TOLERANCE["same_step"])
+    a, b = result.alone
+    np.testing.assert_allclose(result.over, a + (1 - a[..., 3:]) * b, atol=1e-7)
+    diff = np.abs(mixed - added).max(axis=-1)
+    assert result.mix_vs_added == pytest.approx(float(diff.max()), abs=2 * TOLERANCE["same_step"])
+    assert result.mix_vs_added > 0.1  # the media overlap: the two pictures differ visibly
+    px, py = result.pixel
+    assert diff[py, px] == pytest.approx(float(diff.max()), abs=2 * TOLERANCE["same_step"])
+    assert f"{result.mix_vs_added:.3g}" in "\n".join(result.lines())

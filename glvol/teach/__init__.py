@@ -20,6 +20,7 @@ from . import (
     compositing,
     image_order,
     isosurface,
+    mixing,
     one_ray,
     opacity_correction,
     preintegration,
@@ -30,7 +31,7 @@ from .common import SCENES, builtin_names, builtin_scene, save_figure, sized
 
 # in the lecture's order
 FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction,
-                                                      isosurface, adaptive, preintegration, skipping)}
+                                                      isosurface, adaptive, preintegration, skipping, mixing)}
 
 
 def takes_pixel(module: ModuleType) -> bool:

@@ -96,6 +96,30 @@ zoom = 1.3
 }
 # the blobs seen whole: the same scene without the zoom
 SCENES["blobs-whole"] = SCENES["blobs"].replace("zoom = 1.3", "zoom = 1.0")
+# two media (glvol teach mixing; docs/volumes.md): a red and a blue blob field, overlapping
+SCENES["two-media"] = """
+[[volume]]
+synthetic = "blobs"
+size = 48
+transform = [[1, 0, 0, -10], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+[volume.transfer]
+points = [[0.0, 0, 0, 0, 0], [0.3, 1.0, 0.15, 0.05, 0.0], [1.0, 1.0, 0.3, 0.1, 0.35]]
+[[volume]]
+synthetic = "blobs"
+size = 48
+transform = [[0, -1, 0, 10], [1, 0, 0, 0], [0, 0, 1, 4], [0, 0, 0, 1]]
+[volume.transfer]
+points = [[0.0, 0, 0, 0, 0], [0.3, 0.05, 0.3, 1.0, 0.0], [1.0, 0.1, 0.5, 1.0, 0.35]]
+[render]
+width = 256
+height = 256
+step = 0.5
+termination = 1.0
+[camera]
+view = "anterior"
+elevation = 20.0
+zoom = 1.2
+"""
 
 
 SHEET_SIZE = 32
