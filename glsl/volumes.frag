@@ -40,6 +40,12 @@ uniform vec4 u_layer_table[VOLUME_COUNT];
 #if MASK_LAYERS != 0
 uniform vec4 u_layer_mask[VOLUME_COUNT];      // .x: index of the label layer masking layer i
 #endif
+#if SKIPPING != SKIPPING_NONE
+// SKIPPING_PROXY: per layer the box of its occupied bricks (glvol.layers.occupied_box),
+// in its box coordinates; .w = 1 if it has any.  Outside it the layer adds nothing.
+uniform vec4 u_occupied_lo[VOLUME_COUNT];
+uniform vec4 u_occupied_hi[VOLUME_COUNT];
+#endif
 uniform float u_step;
 uniform float u_inv_step;
 #if TERMINATION
@@ -87,6 +93,35 @@ bool layer_interval(Ray ray, int i, out float s_near, out float s_far) {
     s_near = max(s_near, -ray.t_offset);
     return s_far > s_near;
 }
+
+#if SKIPPING != SKIPPING_NONE
+// The ray's interval in layer i's occupied box (the slab test on [lo, hi]); false if empty.
+bool occupied_interval(Ray ray, int i, out float s_near, out float s_far) {
+    s_near = BIG;
+    s_far = -BIG;
+    if (u_occupied_lo[i].w < 0.5) {
+        return false;
+    }
+    vec3 o = (u_world_to_box[i] * vec4(ray.origin, 1.0)).xyz;
+    vec3 d = mat3(u_world_to_box[i]) * ray.dir;
+    vec3 lo = u_occupied_lo[i].xyz;
+    vec3 hi = u_occupied_hi[i].xyz;
+    s_near = -BIG;
+    s_far = BIG;
+    for (int axis = 0; axis < 3; ++axis) {
+        if (d[axis] > 0.0) {
+            s_near = max(s_near, (lo[axis] - o[axis]) / d[axis]);
+            s_far = min(s_far, (hi[axis] - o[axis]) / d[axis]);
+        } else if (d[axis] < 0.0) {
+            s_near = max(s_near, (hi[axis] - o[axis]) / d[axis]);
+            s_far = min(s_far, (lo[axis] - o[axis]) / d[axis]);
+        } else if (o[axis] < lo[axis] || o[axis] > hi[axis]) {
+            return false;
+        }
+    }
+    return s_far > s_near;
+}
+#endif
 
 // Layer i's texel value at world point p (the texture's filter: labels nearest).
 float sample_layer(int i, vec3 p) {
@@ -266,12 +301,15 @@ vec4 volumes_end(LayersState state) {
 #endif
 }
 
-// March the grid pieces of [s_begin, s_end] (the layers `present` throughout),
-// each cut to the segment, sampled at its midpoint; true if the ray may stop.
-bool march_segment(Ray ray, float s_begin, float s_end, float grid, int present, inout LayersState state,
-                   inout int steps) {
-    int n = int(floor((s_begin - grid) * u_inv_step));
-    int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+// March the grid pieces of [s_begin, s_end] (the layers `present` throughout)
+// that overlap [s_lo, s_hi], each cut to the segment, sampled at its
+// midpoint; true if the ray may stop.  Skipping narrows [s_lo, s_hi] to the
+// present layers' occupied boxes: the pieces left out add nothing, the
+// others are the same pieces as without skipping.
+bool march_segment(Ray ray, float s_begin, float s_end, float s_lo, float s_hi, float grid, int present,
+                   inout LayersState state, inout int steps) {
+    int n = max(int(floor((s_begin - grid) * u_inv_step)), int(floor((s_lo - grid) * u_inv_step)));
+    int n_last = min(int(ceil((s_end - grid) * u_inv_step)), int(ceil((s_hi - grid) * u_inv_step))) - 1;
     bool stop = false;
     // glvol.layers.check_loop_iterations keeps the loops within llvmpipe's limit (lib/common.glsl)
     while (n <= n_last && !stop) {
@@ -313,6 +351,13 @@ void march_layers(Ray ray, inout LayersState state, inout int steps) {
     if (!clip_ray(ray, s_begin, s_end)) {
         return;
     }
+#if SKIPPING != SKIPPING_NONE
+    float occupied_near[VOLUME_COUNT];
+    float occupied_far[VOLUME_COUNT];
+    for (int i = 0; i < VOLUME_COUNT; ++i) {
+        occupied_interval(ray, i, occupied_near[i], occupied_far[i]);
+    }
+#endif
     float events[2 * VOLUME_COUNT];
     for (int i = 0; i < VOLUME_COUNT; ++i) {
         events[2 * i] = hit[i] ? clamp(near[i], s_begin, s_end) : s_begin;
@@ -337,7 +382,21 @@ void march_layers(Ray ray, inout LayersState state, inout int steps) {
                 present |= 1 << i;
             }
         }
-        if (b > a && present != 0 && march_segment(ray, a, b, grid, present, state, steps)) {
+#if SKIPPING != SKIPPING_NONE
+        float s_lo = BIG;
+        float s_hi = -BIG;
+        for (int i = 0; i < VOLUME_COUNT; ++i) {
+            if (((present >> i) & 1) != 0) {
+                s_lo = min(s_lo, occupied_near[i]);
+                s_hi = max(s_hi, occupied_far[i]);
+            }
+        }
+#else
+        float s_lo = a;
+        float s_hi = b;
+#endif
+        if (b > a && present != 0 && s_hi > s_lo
+            && march_segment(ray, a, b, s_lo, s_hi, grid, present, state, steps)) {
             return;
         }
     }

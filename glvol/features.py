@@ -401,12 +401,20 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 
 
+def layers_skipping(scene: Scene) -> str:
+    """Skipping of several volumes: "proxy" (each layer's box of occupied bricks, exact in dvr) or "none";
+    ``"auto"`` is "proxy" in dvr, "none" in mip (the TF of a maximum is not bounded by occupancy)."""
+    requested = scene.render.skipping
+    if requested == "auto":
+        return "proxy" if scene.render.mode == "dvr" else "none"
+    return requested
+
+
 def layers_features(scene: Scene, depth: bool = False, aov: tuple[str, ...] = ()) -> Features:
     """The features of a scene with ``[[volume]]`` entries (glsl/volumes.frag).
 
-    ``skipping = "auto"`` resolves to "none" (no per-layer skipping yet;
-    anything else is refused by glvol.support); the blend defaults to "mix"
-    in dvr and "additive" in mip.
+    Skipping as :func:`layers_skipping` says (what it cannot do is refused
+    by glvol.support); the blend defaults to "mix" in dvr and "additive" in mip.
     """
     settings = scene.render
     mode = settings.mode
@@ -415,7 +423,7 @@ def layers_features(scene: Scene, depth: bool = False, aov: tuple[str, ...] = ()
     return Features(
         mode=mode,
         filter=settings.filter,
-        skipping="none" if settings.skipping == "auto" else settings.skipping,
+        skipping=layers_skipping(scene),
         opacity_correction=mode == "dvr" and settings.opacity_correction,
         termination=mode == "dvr" and settings.termination < 1.0,
         jitter=settings.jitter,

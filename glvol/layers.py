@@ -290,3 +290,33 @@ def mask_row(mask: Mask, layers: tuple[VolumeLayer, ...]) -> np.ndarray:
     kept = [v for v in mask.labels if v < entries]
     row[kept] = 1.0
     return row
+
+
+# --------------------------------------------------------------------------- per-volume empty-space skipping
+
+# Voxels the occupied box is grown by on each side (float32 rounding at its faces; docs/volumes.md).
+OCCUPIED_MARGIN = 1.0
+
+
+def occupied_box(layer: VolumeLayer, alpha: np.ndarray, tf_map: tuple[float, float],
+                 filter: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The box (lo, hi, in the layer's centred box coordinates) of the bricks whose samples can have
+    non-zero table alpha (:func:`glvol.skipping.tf_occupancy`), grown by OCCUPIED_MARGIN voxels;
+    None where no brick is occupied or the layer is not visible.  Outside it the layer adds nothing."""
+    from . import skipping
+
+    if not layer.visible:
+        return None
+    ranges = skipping.reconstruction_ranges(layer.volume, "nearest" if layer.is_labels else filter)
+    occupied = skipping.tf_occupancy(ranges, alpha, tf_map, "range")
+    if not occupied.any():
+        return None
+    where = np.argwhere(occupied)  # (k, j, i) brick indices
+    first = where.min(axis=0)[::-1].astype(np.float64) * ranges.brick
+    last = (where.max(axis=0)[::-1].astype(np.float64) + 1) * ranges.brick
+    size = np.asarray(layer.volume.size_xyz, dtype=np.float64)
+    first = np.maximum(first - OCCUPIED_MARGIN, 0.0)
+    last = np.minimum(last + OCCUPIED_MARGIN, size)
+    spacing = np.asarray(layer.volume.spacing)
+    half = 0.5 * layer.volume.extent
+    return first * spacing - half, last * spacing - half

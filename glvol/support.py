@@ -81,9 +81,10 @@ def check_layers_supported(scene: Scene, features: Features) -> None:
     if features.filter not in LAYERS_FILTERS:
         raise UnsupportedError(f"{where}: filter {features.filter!r} is not implemented "
                                f"(only {', '.join(LAYERS_FILTERS)}; label volumes are always nearest)")
-    if features.skipping != "none":
-        raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented for several volumes; "
-                               "use 'none' or 'auto'")
+    if features.skipping not in ("none", "proxy") or (features.skipping == "proxy" and features.mode != "dvr"):
+        allowed = "'none', 'auto' or 'proxy'" if features.mode == "dvr" else "'none' or 'auto'"
+        raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented for several volumes "
+                               f"in mode {features.mode!r}; use {allowed}")
     if features.mode == "mip" and features.label_layers & ~features.mask_layers and any(
             layer.is_labels and layer.visible for layer in scene.layers):
         raise UnsupportedError(f"{where}: a visible label volume in mode mip (the maximum label means nothing); "

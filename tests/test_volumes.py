@@ -176,7 +176,7 @@ def test_gpu_matches_reference(renderer, output_dir, mode, blend):
 
 @pytest.mark.gl
 def test_gpu_matches_reference_jitter_clip_background(renderer, output_dir):
-    scene = mixed_scene(step=0.45, jitter=True, background=(0.1, 0.2, 0.3))
+    scene = mixed_scene(step=0.45, jitter=True, background=(0.1, 0.2, 0.3), skipping="none")
     scene = scene.replace(clips=(ClipPlane((0.3, 1.0, 0.2), 3.0),))
     out = renderer.render_outputs(scene, aov=("steps",))
     ref = glvol.reference.render_outputs(scene)
@@ -325,6 +325,43 @@ def test_a_layers_program_defines_its_features():
     assert (features.volume_count, features.blend) == (2, "max")
     text = assemble("volumes.frag", features).text
     assert "#define VOLUME_COUNT 2" in text and "#define BLEND 2" in text
+
+
+# ------------------------------------------------------------------ per-volume empty-space skipping
+
+
+def sparse_layers(**render) -> Scene:
+    # two small structures in large empty boxes on different grids, one rotated
+    a = np.zeros((48, 48, 48), np.float32)
+    a[5:15, 30:40, 8:20] = 1.0
+    b = np.zeros((32, 40, 24), np.float32)
+    b[20:28, 4:12, 10:16] = 1.0
+    tf = lambda c: TransferFunction(((0.0, *c, 0.0), (0.4, *c, 0.0), (1.0, *c, 0.3)))  # noqa: E731
+    rotated = ((0.8, -0.6, 0.0, 5.0), (0.6, 0.8, 0.0, -3.0), (0.0, 0.0, 1.0, 2.0), (0.0, 0.0, 0.0, 1.0))
+    layers = (VolumeLayer(Volume(a), tf((1.0, 0.3, 0.1))), VolumeLayer(Volume(b, (1.5,) * 3), tf((0.1, 0.4, 1.0)),
+                                                                        rotated))
+    return Scene.of_layers(layers, render=RenderSettings(width=48, height=48, **render),
+                           camera=Camera(eye=(60.0, 40.0, 90.0), fov=40.0))
+
+
+@pytest.mark.gl
+def test_per_volume_skipping_is_exact_and_skips(renderer, output_dir):
+    scene = sparse_layers(jitter=True)
+    plain = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
+    skipped = renderer.render_outputs(scene, aov=("steps",))  # "auto": each layer's occupied box
+    assert renderer.last_features.skipping == "proxy"
+    # the pieces marched are the same pieces; those left out add exactly nothing
+    compare_images(skipped.color, plain.color, TOLERANCE["skipping"], output_dir)
+    assert skipped.steps.sum() < 0.7 * plain.steps.sum()
+    assert np.all(skipped.steps <= plain.steps)
+    compare_images(skipped.color, glvol.reference.render(scene), TOLERANCE["same_step"], output_dir)
+
+
+def test_skipping_of_several_volumes_resolves_and_refuses():
+    assert features_for(sparse_layers()).skipping == "proxy"
+    assert features_for(sparse_layers(mode="mip")).skipping == "none"
+    with pytest.raises(UnsupportedError, match="skipping = 'proxy' is not implemented .* mode 'mip'"):
+        glvol.reference.render(sparse_layers(mode="mip", skipping="proxy"))
 
 
 # ------------------------------------------------------------------ refusals and edits

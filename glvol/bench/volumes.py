@@ -64,11 +64,11 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     rows = []
     with Renderer(backend) as renderer:
         device = renderer.ctx.info["GL_RENDERER"]
-        for _, (_, _, _, scene) in variants.items():  # compile and upload outside the timing
+        for _, _, _, scene in variants.values():  # compile and upload outside the timing
             renderer.render(scene)
         times = time_interleaved({name: (lambda s=v[3]: renderer.render(s)) for name, v in variants.items()},
                                  renderer, repeats=REPEATS)
-    for name, (mode, blend, count, scene) in variants.items():
+    for name, (mode, blend, count, _) in variants.items():
         rows.append({"variant": name, "mode": mode, "blend": blend, "channels": count,
                      "label_mask": name.endswith("mask"), "volume": f"{n}^3", "image": f"{image}^2",
                      "ms_per_frame": times[name], "device": device})

@@ -39,6 +39,7 @@ class LayerStack(Resource):
         self.table: moderngl.Texture | None = None
         self.key: tuple | None = None
         self.uploads = 0  # volume uploads so far (tests: an edit that keeps the volumes uploads none)
+        self.occupied: list | None = None  # per layer glvol.layers.occupied_box, for self.key
 
     def gl_objects(self) -> list[Any]:
         return [t for t in (*self.textures, self.table) if t is not None]
@@ -86,6 +87,11 @@ class LayerStack(Resource):
                 self.table = self.ctx.texture((rows.shape[1], rows.shape[0]), 4, rows.tobytes(), dtype="f4")
                 self.table.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.key = key
+            self.occupied = None
+        if features.skipping != "none" and self.occupied is None:
+            self.occupied = [layer_model.occupied_box(layer, rows[3 * i, :int(params[i, 2]) + 1, 3],
+                                                      (params[i, 0], params[i, 1]),
+                                                      features.filter) for i, layer in enumerate(layers)]
         uniforms: dict[str, Any] = {
             "u_layers": list(range(LAYER_UNIT, LAYER_UNIT + len(layers))) if len(layers) > 1 else LAYER_UNIT,
             "u_world_to_box": np.stack([layer.world_to_box().T for layer in layers]),
@@ -94,6 +100,11 @@ class LayerStack(Resource):
             "u_layer_table": params,
             "u_layer_tf": TF_IMAGE_UNIT,
         }
+        if features.skipping != "none":
+            boxes = [box if box is not None else (np.zeros(3), np.zeros(3)) for box in self.occupied]
+            flags = [float(box is not None) for box in self.occupied]
+            uniforms["u_occupied_lo"] = np.array([[*lo, f] for (lo, _), f in zip(boxes, flags, strict=True)])
+            uniforms["u_occupied_hi"] = np.array([[*hi, f] for (_, hi), f in zip(boxes, flags, strict=True)])
         if features.mask_layers:
             uniforms["u_layer_mask"] = np.array([[layer.mask.layer if layer.mask else -1, 0, 0, 0]
                                                  for layer in layers], dtype=np.float64)
