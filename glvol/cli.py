@@ -253,7 +253,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
         # the features render() uses (skipping = "auto" resolved on the occupancy, in numpy)
         features = features_for(scene, depth=args.depth is not None, aov=tuple(aovs))
-        source = assemble("raycast.frag", features)
+        source = assemble("volumes.frag" if features.volume_count else "raycast.frag", features)  # [[volume]]
         print(f"// features: {features.summary()}")
         print(active_source(source) if args.print_shader == "active" else source.text, end="")
         return 0

@@ -239,7 +239,7 @@ class Renderer:
 
     def source(self, features: Features) -> dict[str, Source]:
         """The assembled vertex and fragment sources of the ray caster for ``features``."""
-        return self.programs.sources(RAYCAST_FILES, features)
+        return self.programs.sources(LAYERS_FILES if features.volume_count else RAYCAST_FILES, features)
 
     def program(self, features: Features) -> CompiledProgram:
         """The compiled ray-casting program for ``features`` (cached per renderer/context)."""

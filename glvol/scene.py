@@ -1135,6 +1135,8 @@ def _load_layers(entries: list, base_dir: Path, mode: Any) -> tuple[VolumeLayer,
             raise SceneError(f"{where}: expected a table, got {type(item).__name__}")
         t = _Table({k: v for k, v in item.items() if k in _LAYER_KEYS}, where)
         is_labels = t.boolean("labels", False)
+        if is_labels and "synthetic" in item:
+            raise SceneError(f"{where} labels: a synthetic volume holds no labels; give a path")
 
         def make(data: Any, spacing: Any, *, nonfinite: str, name: str, copy: bool,
                  labels: bool = is_labels) -> Volume:

@@ -119,3 +119,13 @@ def test_bench_edits_quick_writes_csv_and_never_uploads_the_volume_again(tmp_pat
         assert float(r["edit_ms"]) > 0 and float(r["static_ms"]) > 0 and float(r["beyond_frame_ms"]) >= 0
     # one upload per renderer (the edited one and the static one), never one per edit
     assert len(writes) == 2
+
+
+def test_bench_volumes_quick_writes_csv(tmp_path, renderer):
+    assert cli.main(["bench", "volumes", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "volumes.csv")))
+    channels = {(r["mode"], r["blend"], r["channels"], r["label_mask"]) for r in rows}
+    for count in ("1", "2", "4"):
+        assert ("dvr", "mix", count, "False") in channels and ("mip", "additive", count, "False") in channels
+    assert ("dvr", "mix", "1", "True") in channels and ("dvr", "-", "1", "False") in channels
+    assert all(float(r["ms_per_frame"]) > 0 for r in rows)

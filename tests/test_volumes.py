@@ -302,6 +302,24 @@ def test_label_nifti_next_to_its_image(tmp_path):
     np.testing.assert_array_equal(lab.data, (img.data > 0.5) * 3)  # the same orientation rules
 
 
+def test_label_nrrd_next_to_its_image(tmp_path):
+    nrrd = require_module("nrrd")
+    rng = np.random.default_rng(4)
+    image = rng.random((5, 4, 3)).astype(np.float32)  # NRRD (i, j, k), fastest first
+    header = {"space": "left-posterior-superior", "space directions": np.diag([0.5, 0.75, 2.0]),
+              "space origin": [0.0, 0.0, 0.0]}
+    nrrd.write(str(tmp_path / "image.nrrd"), image, header)
+    nrrd.write(str(tmp_path / "labels.nrrd"), (image > 0.4).astype(np.int32) * 7, header)
+    (tmp_path / "s.toml").write_text(
+        '[[volume]]\npath = "image.nrrd"\n[volume.transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 0.5]]\n'
+        '[[volume]]\npath = "labels.nrrd"\nlabels = true\n')
+    scene = Scene.load(tmp_path / "s.toml")
+    img, lab = scene.layers[0].volume, scene.layers[1].volume
+    assert img.spacing == lab.spacing == (0.5, 0.75, 2.0)
+    np.testing.assert_array_equal(lab.data, (img.data > 0.4) * 7)
+    assert lab.data.dtype == np.uint8
+
+
 # ------------------------------------------------------------------ the single-volume program
 
 
@@ -364,6 +382,37 @@ def test_skipping_of_several_volumes_resolves_and_refuses():
         glvol.reference.render(sparse_layers(mode="mip", skipping="proxy"))
 
 
+def test_print_shader_shows_only_what_the_layers_use(tmp_path, capsys):
+    from glvol import cli
+
+    text = (LAYERS_TOML + '[render]\nwidth = 8\nheight = 8\n')
+    (tmp_path / "plain.toml").write_text(text)
+    np.save(tmp_path / "labels.npy", np.arange(24).reshape(2, 3, 4) % 3)
+    (tmp_path / "labels.toml").write_text(text.replace('synthetic = "sphere"\nsize = 6\n[volume.transfer]\n'
+                                                       'points = [[0, 0, 0, 0, 0], [1, 0, 0, 1, 0.5]]\n',
+                                                       'path = "labels.npy"\nlabels = true\n'))
+    shown = {}
+    for name in ("plain", "labels"):
+        assert cli.main(["render", str(tmp_path / f"{name}.toml"), "--print-shader"]) == 0
+        shown[name] = capsys.readouterr().out
+    assert "volume_count=2" in shown["plain"] and "uniform sampler3D u_layers[VOLUME_COUNT]" in shown["plain"]
+    assert "is_label" not in shown["plain"] and "is_label" in shown["labels"]
+    assert "u_occupied_lo" in shown["plain"]  # skipping auto = proxy in dvr
+
+
+LAYERS_TOML = """[[volume]]
+synthetic = "blobs"
+size = 8
+[volume.transfer]
+points = [[0, 0, 0, 0, 0], [1, 1, 0, 0, 0.5]]
+[[volume]]
+synthetic = "sphere"
+size = 6
+[volume.transfer]
+points = [[0, 0, 0, 0, 0], [1, 0, 0, 1, 0.5]]
+"""
+
+
 # ------------------------------------------------------------------ refusals and edits
 
 
@@ -389,6 +438,7 @@ def test_scene_errors_name_the_entry(tmp_path):
         base + '[transfer]\npoints = [[0, 0, 0, 0, 0]]\n': "each volume has its own",
         base.replace("size = 4", "size = 4\ntransform = [[1, 0], [0, 1]]"): "transform: expected 4 rows",
         base.replace("size = 4", "size = 0"): "[[volume]][0] size",
+        base.replace("size = 4", "size = 4\nlabels = true"): "[[volume]][0] labels: a synthetic volume",
         base.replace("[[0, 0, 0, 0, 0]]", "[[0, 0, 0, 0, 2]]"): "[[volume]][0].transfer",
         '[volume]\nsynthetic = "sphere"\n[transfer]\npoints = [[0, 0, 0, 0, 0]]\n[render]\nblend = "max"\n':
             "blend: only for several volumes",
