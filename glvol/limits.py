@@ -221,6 +221,7 @@ def layers_loop_iterations(scene: Scene) -> float:
 
 def check_layers_gpu(scene: Scene) -> None:
     """Refuse (:class:`SceneError`) a render of several volumes whose loops could reach the driver's limit."""
+    check_layers_samples(scene)
     iterations = layers_loop_iterations(scene)
     if iterations > DRIVER_LOOP_LIMIT - LOOP_MARGIN:
         raise SceneError(
@@ -228,3 +229,27 @@ def check_layers_gpu(scene: Scene) -> None:
             f"{iterations:.3g} loop iterations per pixel, more than the driver's {DRIVER_LOOP_LIMIT - LOOP_MARGIN} "
             "(glvol.limits.DRIVER_LOOP_LIMIT); use a larger step"
         )
+
+
+def check_layers_samples(scene: Scene, step: float | None = None, *, reference: bool = False) -> SampleCount:
+    """Refuse (:class:`SceneError`) a render of several volumes over the sample budget (every layer's
+    sample counts); ``step`` in voxels as in reference.render."""
+    settings = scene.render
+    unit = scene.world_step / settings.step
+    world_step = (settings.step if step is None else step) * unit
+    if not (math.isfinite(world_step) and world_step > 0):
+        raise SceneError(f"reference: step must be a finite number > 0, got {step!r}")
+    count = len(scene.layers)
+    per_ray = (math.hypot(*scene.box_extent) / world_step + 2 * (2 * count - 1)) * count
+    per_frame = per_ray * settings.width * settings.height * settings.samples
+    where = f"{'reference: ' if reference else ''}[[volume]] ({count} volumes), step = " \
+            f"{settings.step if step is None else step:g}"
+    limit_ray = REFERENCE_MAX_SAMPLES_PER_RAY if reference else MAX_SAMPLES_PER_RAY
+    limit_frame = REFERENCE_MAX_SAMPLES_PER_FRAME if reference else MAX_SAMPLES_PER_FRAME
+    if per_ray > limit_ray:
+        _refuse(where, "a ray", per_ray, limit_ray, "REFERENCE_MAX_SAMPLES_PER_RAY" if reference
+                else "MAX_SAMPLES_PER_RAY")
+    if per_frame > limit_frame:
+        _refuse(where, "a frame", per_frame, limit_frame, "REFERENCE_MAX_SAMPLES_PER_FRAME" if reference
+                else "MAX_SAMPLES_PER_FRAME")
+    return SampleCount(per_ray, per_frame, 0.0)

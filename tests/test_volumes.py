@@ -462,5 +462,15 @@ def test_a_transfer_edit_uploads_no_volume(renderer):
     assert renderer.layers.uploads == before
 
 
+@pytest.mark.gl
+def test_sample_budgets_count_every_layer(renderer):
+    scene = mixed_scene(step=1e-4)
+    with pytest.raises(SceneError, match=r"reference: \[\[volume\]\] \(2 volumes\).*REFERENCE_MAX_SAMPLES") as info:
+        glvol.reference.render(scene)
+    assert "\n" not in str(info.value)
+    with pytest.raises(SceneError, match=r"MAX_SAMPLES_PER_RAY|DRIVER_LOOP_LIMIT"):
+        renderer.render(scene)
+
+
 def test_identity_is_the_default_transform():
     assert VolumeLayer(slab((2, 2, 2)), flat_tf(RED, 0.1)).transform == IDENTITY

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import layers as layer_model
+from .. import limits
 from ..camera import intersect_box
 from ..features import features_for
 from ..layers import VolumeLayer
@@ -250,6 +251,7 @@ def render_layers(scene: Scene, *, step: float | None = None,
     finishes the image (background, shapes).  Twin: glsl/volumes.frag:main.
     """
     check_reference_supported(scene, features_for(scene))
+    limits.check_layers_samples(scene, step, reference=True)
     settings = scene.render
     dt = (settings.step if step is None else step) * layer_model.step_unit(scene.layers)
     width, height = settings.width, settings.height
