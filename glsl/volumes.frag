@@ -123,10 +123,19 @@ bool occupied_interval(Ray ray, int i, out float s_near, out float s_far) {
 }
 #endif
 
-// Layer i's texel value at world point p (the texture's filter: labels nearest).
-float sample_layer(int i, vec3 p) {
-    vec3 tc = (u_world_to_box[i] * vec4(p, 1.0)).xyz * u_layer_inv_extent[i].xyz + 0.5;
-    return texture(u_layers[i], tc).r;
+// Layer i's texture coordinate along the ray: tc(s) = first + s * per_s (one
+// multiply-add per sample instead of a matrix: glvol/reference/volumes.py
+// maps each point exactly; the two differ by float32 rounding).
+struct LayerRay {
+    vec3 first;   // at s = 0
+    vec3 per_s;   // per unit of s
+};
+
+LayerRay layer_ray(Ray ray, int i) {
+    LayerRay lr;
+    lr.first = (u_world_to_box[i] * vec4(ray.origin, 1.0)).xyz * u_layer_inv_extent[i].xyz + 0.5;
+    lr.per_s = (mat3(u_world_to_box[i]) * ray.dir) * u_layer_inv_extent[i].xyz;
+    return lr;
 }
 
 // Layer i's straight colour (.rgb) and full-step optical depth (.a) at a texel value.
@@ -211,11 +220,11 @@ int counting_layers(int present, float values[VOLUME_COUNT]) {
     return counting;
 }
 
-// One piece of length dt at world point p with the layers `present`; true if the ray may stop.
-bool layers_step(inout LayersState state, vec3 p, int present, float dt) {
+// One piece of length dt sampled at ray parameter s, the layers `present`; true if the ray may stop.
+bool layers_step(inout LayersState state, LayerRay rays[VOLUME_COUNT], float s, int present, float dt) {
     float values[VOLUME_COUNT];
     for (int i = 0; i < VOLUME_COUNT; ++i) {
-        values[i] = ((present >> i) & 1) != 0 ? sample_layer(i, p) : 0.0;
+        values[i] = ((present >> i) & 1) != 0 ? texture(u_layers[i], rays[i].first + s * rays[i].per_s).r : 0.0;
     }
     int counting = counting_layers(present, values);
 #if MODE == MODE_MIP
@@ -306,8 +315,8 @@ vec4 volumes_end(LayersState state) {
 // midpoint; true if the ray may stop.  Skipping narrows [s_lo, s_hi] to the
 // present layers' occupied boxes: the pieces left out add nothing, the
 // others are the same pieces as without skipping.
-bool march_segment(Ray ray, float s_begin, float s_end, float s_lo, float s_hi, float grid, int present,
-                   inout LayersState state, inout int steps) {
+bool march_segment(LayerRay rays[VOLUME_COUNT], float s_begin, float s_end, float s_lo, float s_hi, float grid,
+                   int present, inout LayersState state, inout int steps) {
     int n = max(int(floor((s_begin - grid) * u_inv_step)), int(floor((s_lo - grid) * u_inv_step)));
     int n_last = min(int(ceil((s_end - grid) * u_inv_step)), int(ceil((s_hi - grid) * u_inv_step))) - 1;
     bool stop = false;
@@ -317,7 +326,7 @@ bool march_segment(Ray ray, float s_begin, float s_end, float s_lo, float s_hi, 
         float sb = min(sa + u_step, s_end);
         sa = max(sa, s_begin);
         if (sb - sa > PIECE_EPSILON * u_step) {
-            stop = layers_step(state, ray.origin + (0.5 * (sa + sb)) * ray.dir, present, sb - sa);
+            stop = layers_step(state, rays, 0.5 * (sa + sb), present, sb - sa);
             steps += 1;
         }
         ++n;
@@ -358,6 +367,10 @@ void march_layers(Ray ray, inout LayersState state, inout int steps) {
         occupied_interval(ray, i, occupied_near[i], occupied_far[i]);
     }
 #endif
+    LayerRay rays[VOLUME_COUNT];
+    for (int i = 0; i < VOLUME_COUNT; ++i) {
+        rays[i] = layer_ray(ray, i);
+    }
     float events[2 * VOLUME_COUNT];
     for (int i = 0; i < VOLUME_COUNT; ++i) {
         events[2 * i] = hit[i] ? clamp(near[i], s_begin, s_end) : s_begin;
@@ -396,7 +409,7 @@ void march_layers(Ray ray, inout LayersState state, inout int steps) {
         float s_hi = b;
 #endif
         if (b > a && present != 0 && s_hi > s_lo
-            && march_segment(ray, a, b, s_lo, s_hi, grid, present, state, steps)) {
+            && march_segment(rays, a, b, s_lo, s_hi, grid, present, state, steps)) {
             return;
         }
     }

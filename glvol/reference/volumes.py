@@ -140,7 +140,7 @@ def sample_position(state: VolumesState, pieces: Pieces) -> np.ndarray:
 
 def sample_layers(scene: Scene, points: np.ndarray) -> np.ndarray:
     """(..., N) values of every layer at world points (..., 3): scalar layers with the scene's filter,
-    label layers nearest.  Twin: glsl/volumes.frag:sample_layer."""
+    label layers nearest.  Twin: glsl/volumes.frag:layer_ray, layers_step."""
     out = []
     for layer in scene.layers:
         spacing = np.asarray(layer.volume.spacing, dtype=np.float64)
