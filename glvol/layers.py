@@ -65,13 +65,10 @@ class Label:
         where = f"[[volume.label]] value {self.value!r}"
         if not (isinstance(self.value, int) and not isinstance(self.value, bool) and 0 <= self.value <= MAX_LABEL):
             raise SceneError(f"[[volume.label]] value: expected an integer in 0..{MAX_LABEL}, got {self.value!r}")
-        try:
-            color = tuple(float(c) for c in self.color if _is_num(c))
-        except TypeError:
-            color = ()
-        if len(color) != 3 or len(tuple(self.color)) != 3 or not all(0.0 <= c <= 1.0 for c in color):
+        color = tuple(self.color) if isinstance(self.color, (tuple, list)) else ()
+        if len(color) != 3 or not all(_is_num(c) and 0.0 <= c <= 1.0 for c in color):
             raise SceneError(f"{where} color: expected 3 numbers in [0, 1], got {self.color!r}")
-        object.__setattr__(self, "color", color)
+        object.__setattr__(self, "color", tuple(float(c) for c in color))
         if not (_is_num(self.opacity) and 0.0 <= self.opacity <= 1.0):
             raise SceneError(f"{where} opacity: expected a number in [0, 1], got {self.opacity!r}")
         object.__setattr__(self, "opacity", float(self.opacity))

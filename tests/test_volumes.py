@@ -439,6 +439,10 @@ def test_scene_errors_name_the_entry(tmp_path):
         base.replace("size = 4", "size = 4\ntransform = [[1, 0], [0, 1]]"): "transform: expected 4 rows",
         base.replace("size = 4", "size = 0"): "[[volume]][0] size",
         base.replace("size = 4", "size = 4\nlabels = true"): "[[volume]][0] labels: a synthetic volume",
+        base * 5: "[[volume]]: expected 1..4 entries, got 5",
+        base.replace("size = 4", "size = 4\nmask_labels = [1]"): "[[volume]][0] mask_labels: only with mask",
+        base.replace("size = 4", "size = 4\nlabel_opacity = 0.5"): "[[volume]][0] label_opacity: only for a label",
+        base.replace("size = 4", "size = 4\ncolour = 1"): "[[volume]][0]: unknown key 'colour'",
         base.replace("[[0, 0, 0, 0, 0]]", "[[0, 0, 0, 0, 2]]"): "[[volume]][0].transfer",
         '[volume]\nsynthetic = "sphere"\n[transfer]\npoints = [[0, 0, 0, 0, 0]]\n[render]\nblend = "max"\n':
             "blend: only for several volumes",
@@ -470,6 +474,25 @@ def test_sample_budgets_count_every_layer(renderer):
     assert "\n" not in str(info.value)
     with pytest.raises(SceneError, match=r"MAX_SAMPLES_PER_RAY|DRIVER_LOOP_LIMIT"):
         renderer.render(scene)
+
+
+def test_a_scene_built_in_code_saves_each_layer_beside_it(tmp_path):
+    scene = masked_scene()
+    layers = (scene.layers[0], dataclasses.replace(scene.layers[1], transform=translate(1.0, 2.0, 3.0, 40.0)))
+    scene = Scene.of_layers(layers, render=scene.render.__class__(blend="max"), camera=scene.camera)
+    path = scene.save(tmp_path / "s.toml")
+    assert sorted(p.name for p in tmp_path.glob("*.npy")) == ["s.volume0.npy", "s.volume1.npy"]
+    again = Scene.load(path)
+    assert again.render == scene.render
+    for a, b in zip(scene.layers, again.layers, strict=True):
+        assert (a.transfer, a.transform, a.labels, a.mask, a.visible) == (b.transfer, b.transform, b.labels,
+                                                                          b.mask, b.visible)
+        np.testing.assert_array_equal(a.volume.data, b.volume.data)
+
+
+def test_duplicate_labels_are_an_error():
+    with pytest.raises(SceneError, match="label 2 is listed twice"):
+        LabelTable((Label(2, (1.0, 0.0, 0.0)), Label(2, (0.0, 1.0, 0.0))))
 
 
 def test_identity_is_the_default_transform():
