@@ -106,6 +106,13 @@ def check_layers_supported(scene: Scene, features: Features) -> None:
         )
 
 
+def check_viewer_supported(scene: Scene) -> None:
+    """``glvol view``: its slices, TF editor and presets edit one volume; several are refused."""
+    if scene.layers:
+        raise UnsupportedError(f"glvol view: [[volume]] ({len(scene.layers)} volumes) is not implemented in the "
+                               "viewer (its slices and TF editor edit one volume); use glvol render")
+
+
 # What bricked rendering (glvol/gpu/bricks.py) implements so far; docs/bricks.md.
 BRICKED_MODES = ("dvr", "mip", "minip", "average")
 BRICKED_FILTERS = ("nearest", "linear")

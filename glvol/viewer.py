@@ -69,6 +69,7 @@ from .errors import GlvolError
 from .renderer import Renderer
 from .scene import MODES, SKIPPING, IsoSurface, Scene
 from .shaders import glsl_dir
+from .support import check_viewer_supported
 
 DEGREES_PER_PIXEL = 0.5     # turntable speed (window coordinates)
 ZOOM_PER_NOTCH = 0.9        # distance factor per wheel notch (towards the target)
@@ -842,6 +843,7 @@ def run(
         raise GlvolError(f"{screenshot}: --screenshot must be a .png file")
     script = load_events(events) if events is not None else []
     scene = Scene.load(scene_path)
+    check_viewer_supported(scene)
     scripted = frames is not None
     viewer = Viewer(scene, title=f"glvol {Path(scene_path).name}", scripted=scripted)
     try:

@@ -490,6 +490,15 @@ def test_a_scene_built_in_code_saves_each_layer_beside_it(tmp_path):
         np.testing.assert_array_equal(a.volume.data, b.volume.data)
 
 
+def test_the_viewer_refuses_several_volumes_in_one_line(tmp_path, capsys):
+    from glvol import cli
+
+    (tmp_path / "s.toml").write_text(LAYERS_TOML)
+    assert cli.main(["view", str(tmp_path / "s.toml"), "--frames", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not implemented in the viewer" in err
+
+
 def test_duplicate_labels_are_an_error():
     with pytest.raises(SceneError, match="label 2 is listed twice"):
         LabelTable((Label(2, (1.0, 0.0, 0.0)), Label(2, (0.0, 1.0, 0.0))))
