@@ -254,7 +254,7 @@ bool layers_step(inout LayersState state, LayerRay rays[VOLUME_COUNT], float s, 
     }
     if (tau > 0.0) {
         float alpha = opacity_of(tau);
-        state.color += (state.transmittance * alpha / tau) * emitted;
+        state.color += (state.transmittance * alpha) * (emitted / tau);  // emitted / tau: a colour in [0, 1]
         state.transmittance -= state.transmittance * alpha;
     }
     return state.transmittance <= min_t;

@@ -243,6 +243,18 @@ def test_label_boundaries_show_only_the_labels_that_meet(renderer, output_dir):
         assert 0 < both.sum() < (out[..., 3] > 0.01).sum()
 
 
+@pytest.mark.gl
+def test_opaque_labels_in_front_of_a_medium(renderer):
+    # an opaque label (optical depth stored as 1e30) in front: its colour exactly, nothing of what is behind
+    labels = VolumeLayer(label_volume(np.ones((2, 16, 16), np.uint8)), labels=LabelTable((Label(1, (0.2, 0.4, 0.8),
+                                                                                                1.0),)),
+                         transform=translate(z=3.0))
+    body = VolumeLayer(slab((16, 16, 4)), flat_tf(RED, 0.5))
+    scene = Scene.of_layers((labels, body), **looking_down(image=8, step=0.7))
+    for out in (renderer.render(scene), glvol.reference.render(scene)):
+        np.testing.assert_allclose(out[4, 4], [0.2, 0.4, 0.8, 1.0], atol=2e-6)
+
+
 def test_label_table_defaults_and_the_palette():
     table = LabelTable((Label(2, (0.5, 0.5, 0.5), 0.8, False, "hidden"),))
     rgba = table.rgba(4)

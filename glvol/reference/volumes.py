@@ -33,6 +33,7 @@ from ..features import features_for
 from ..layers import VolumeLayer
 from ..scene import Scene
 from ..support import check_reference_supported
+from ..transfer import OPTICAL_DEPTH_CAP
 from .lib.clipping import clip_ray
 from .lib.hash import pixel_jitter
 from .lib.volume import sample_volume
@@ -176,8 +177,8 @@ def mode_step(state: VolumesState, pieces: Pieces, values: np.ndarray) -> tuple[
     rgb = np.zeros(active.shape + (3,))
     for i in range(n_layers):
         c = classify(scene, setup, i, values[..., i])
-        with np.errstate(divide="ignore"):
-            full = -setup.ratio[i] * np.log1p(-np.minimum(c[..., 3], 1.0))
+        with np.errstate(divide="ignore"):  # opacity 1: the GPU table's stand-in for +inf
+            full = np.minimum(-setup.ratio[i] * np.log1p(-np.minimum(c[..., 3], 1.0)), OPTICAL_DEPTH_CAP)
         tau[..., i] = np.where(present[..., i], full * pieces.piece / pieces.source.dt, 0.0)
         rgb[..., i, :] = c[..., :3]
     done = np.zeros(len(rows), dtype=bool)
