@@ -168,6 +168,44 @@ vec4 layer_rgba(int i, float texel) {
     return mix(imageLoad(u_layer_tf, ivec2(k, 3 * i)), imageLoad(u_layer_tf, ivec2(k + 1, 3 * i)), x - float(k));
 }
 
+#if SMOOTH_LABELS != 0
+uniform vec4 u_layer_size[VOLUME_COUNT];  // voxels (nx, ny, nz)
+
+// Label layer i with its labels' indicators interpolated trilinearly
+// (label_boundaries = "smooth"): the 8 neighbours' labels mixed as media by
+// their weights, so only labels present there appear.  (rgb, tau) as classify.
+vec4 smooth_label(int i, vec3 tc) {
+    vec3 size = u_layer_size[i].xyz;
+    ivec3 last = ivec3(size) - 1;
+    vec3 x = clamp(tc * size - 0.5, vec3(0.0), size - 1.0);
+    ivec3 i0 = clamp(ivec3(floor(x)), ivec3(0), max(last - 1, ivec3(0)));
+    ivec3 i1 = min(i0 + 1, last);
+    vec3 f = x - vec3(i0);
+    float tau = 0.0;
+    vec3 emitted = vec3(0.0);
+    for (int corner = 0; corner < 8; ++corner) {
+        bvec3 upper = bvec3((corner & 1) != 0, (corner & 2) != 0, (corner & 4) != 0);
+        vec3 w3 = mix(1.0 - f, f, upper);
+        float w = w3.x * w3.y * w3.z;
+        int entry = label_entry(i, texelFetch(u_layers[i], mix(i0, i1, upper), 0).r);
+        float t = w * imageLoad(u_layer_tf, ivec2(entry, 3 * i + 1)).r;
+        tau += t;
+        emitted += t * imageLoad(u_layer_tf, ivec2(entry, 3 * i)).rgb;
+    }
+    return vec4(tau > 0.0 ? emitted / tau : vec3(0.0), tau);
+}
+#endif
+
+// Layer i's medium at the sample: classify of its texel, or a smooth label layer's mixture at s.
+vec4 medium(int i, float texel, LayerRay lr, float s) {
+#if SMOOTH_LABELS != 0
+    if (((SMOOTH_LABELS >> i) & 1) != 0) {
+        return smooth_label(i, lr.first + s * lr.per_s);
+    }
+#endif
+    return classify(i, texel);
+}
+
 float opacity_of(float tau) {
     return tau < 1.0e-2 ? tau * (1.0 - 0.5 * tau * (1.0 - tau * (1.0 / 3.0))) : 1.0 - exp(-tau);
 }
@@ -246,7 +284,7 @@ bool layers_step(inout LayersState state, LayerRay rays[VOLUME_COUNT], float s, 
     vec3 emitted = vec3(0.0);
     for (int i = 0; i < VOLUME_COUNT; ++i) {
         if (((counting >> i) & 1) != 0) {
-            vec4 c = classify(i, values[i]);
+            vec4 c = medium(i, values[i], rays[i], s);
             float tau_i = c.a * r;
             tau += tau_i;
             emitted += tau_i * c.rgb;
@@ -262,7 +300,7 @@ bool layers_step(inout LayersState state, LayerRay rays[VOLUME_COUNT], float s, 
     bool all_done = true;
     for (int i = 0; i < VOLUME_COUNT; ++i) {
         if (((counting >> i) & 1) != 0 && state.transmittance[i] > min_t) {
-            vec4 c = classify(i, values[i]);
+            vec4 c = medium(i, values[i], rays[i], s);
             float alpha = opacity_of(c.a * r);
             state.color[i] += (state.transmittance[i] * alpha) * c.rgb;
             state.transmittance[i] -= state.transmittance[i] * alpha;

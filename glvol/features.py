@@ -100,9 +100,10 @@ DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTI
 # Defined only in the programs of scenes with [[volume]] entries (volume_count > 0), so
 # that a single-volume program is exactly what it was before they existed.
 # VOLUME_COUNT: layers; BLEND: how they combine; LABEL_LAYERS / MASK_LAYERS:
-# bit i set where layer i is a label volume / is restricted by a mask.
+# bit i set where layer i is a label volume / is restricted by a mask; SMOOTH_LABELS: where a
+# label volume interpolates its labels' indicators (label_boundaries = "smooth").
 VOLUMES_ENUMS: dict[str, tuple[str, ...]] = {"BLEND": ("mix", "additive", "max")}
-VOLUMES_COUNTS: tuple[str, ...] = ("VOLUME_COUNT", "LABEL_LAYERS", "MASK_LAYERS")
+VOLUMES_COUNTS: tuple[str, ...] = ("VOLUME_COUNT", "LABEL_LAYERS", "MASK_LAYERS", "SMOOTH_LABELS")
 VOLUMES_MAX = 4  # glvol.layers.MAX_VOLUMES
 LAYER_UNIT = 10  # first texture unit of the layers' samplers (units LAYER_UNIT .. + VOLUME_COUNT - 1)
 
@@ -154,6 +155,7 @@ class Features:
     blend: str = "mix"
     label_layers: int = 0
     mask_layers: int = 0
+    smooth_labels: int = 0
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -175,7 +177,7 @@ class Features:
         if not (isinstance(self.volume_count, int) and 0 <= self.volume_count <= VOLUMES_MAX):
             raise ValueError(f"feature volume_count: expected an integer in 0..{VOLUMES_MAX}, "
                              f"got {self.volume_count!r}")
-        for name in ("label_layers", "mask_layers"):
+        for name in ("label_layers", "mask_layers", "smooth_labels"):
             bits = getattr(self, name)
             if not (isinstance(bits, int) and 0 <= bits < (1 << max(self.volume_count, 0))):
                 raise ValueError(f"feature {name}: expected a bit mask of the {self.volume_count} layers, got {bits!r}")
@@ -438,6 +440,7 @@ def layers_features(scene: Scene, depth: bool = False, aov: tuple[str, ...] = ()
         blend=settings.blend or ("mix" if mode == "dvr" else "additive"),
         label_layers=label_bits,
         mask_layers=mask_bits,
+        smooth_labels=sum(1 << i for i, layer in enumerate(scene.layers) if layer.is_smooth_labels),
     )
 
 

@@ -32,6 +32,10 @@ BLENDS = ("mix", "additive", "max")
 # Label values are indices into a dense table of this many entries (a row of
 # the GPU's table image; GL guarantees 16384 texels per row).
 MAX_LABEL = 16383
+# How a label volume is sampled between voxel centres (docs/volumes.md): "nearest" (the
+# nearest voxel's label), "smooth" (each label's indicator interpolated trilinearly: the
+# labels of the 8 neighbours mixed as media, in proportion to their weights).
+LABEL_BOUNDARIES = ("nearest", "smooth")
 LABEL_DTYPES = ("bool", "uint8", "uint16", "int8", "int16", "int32", "int64", "uint32", "uint64")
 # Opacity of a label without an entry in the table (per reference step).
 DEFAULT_LABEL_OPACITY = 0.5
@@ -96,6 +100,7 @@ class LabelTable:
     labels: tuple[Label, ...] = ()
     default_opacity: float = DEFAULT_LABEL_OPACITY
     reference_step: float = 1.0
+    boundaries: str = "nearest"  # LABEL_BOUNDARIES
 
     def __post_init__(self) -> None:
         values = [label.value for label in self.labels]
@@ -106,6 +111,9 @@ class LabelTable:
             raise SceneError(f"[[volume]] label_opacity: expected a number in [0, 1], got {self.default_opacity!r}")
         if not (_is_num(self.reference_step) and math.isfinite(self.reference_step) and self.reference_step > 0):
             raise SceneError(f"[[volume]] reference_step: expected a number > 0 (voxels), got {self.reference_step!r}")
+        if self.boundaries not in LABEL_BOUNDARIES:
+            raise SceneError(f"[[volume]] label_boundaries: expected one of {', '.join(map(repr, LABEL_BOUNDARIES))}, "
+                             f"got {self.boundaries!r}")
 
     def entry(self, value: int) -> Label:
         for label in self.labels:
@@ -168,6 +176,10 @@ class VolumeLayer:
     @property
     def is_labels(self) -> bool:
         return self.labels is not None
+
+    @property
+    def is_smooth_labels(self) -> bool:
+        return self.labels is not None and self.labels.boundaries == "smooth"
 
     @property
     def matrix(self) -> np.ndarray:

@@ -1076,7 +1076,7 @@ def _load_volume(v: _Table, base_dir: Path, make: Any = None) -> tuple[Volume, V
 
 # The keys of a [[volume]] entry beyond [volume]'s (glvol/layers.py; docs/contract.md, docs/volumes.md).
 _LAYER_KEYS = ("transfer", "transform", "labels", "label", "label_opacity", "reference_step", "mask",
-               "mask_labels", "visible")
+               "mask_labels", "visible", "label_boundaries")
 
 
 def _check_layers(scene: Scene) -> None:
@@ -1156,7 +1156,7 @@ def _load_layers(entries: list, base_dir: Path, mode: Any) -> tuple[VolumeLayer,
                 raise SceneError(f"{where}: a label volume (labels = true) has a label table, not [volume.transfer]")
             label_table = _load_label_table(t, where)
         else:
-            for key in ("label", "label_opacity", "reference_step"):
+            for key in ("label", "label_opacity", "reference_step", "label_boundaries"):
                 if t.has(key):
                     raise SceneError(f"{where} {key}: only for a label volume (labels = true)")
             if not t.has("transfer"):
@@ -1214,7 +1214,7 @@ def _load_label_table(t: _Table, where: str) -> layer_model.LabelTable:
         ))
         e.done()
     return layer_model.LabelTable(tuple(labels), t.number("label_opacity", layer_model.DEFAULT_LABEL_OPACITY),
-                                  t.number("reference_step", 1.0))
+                                  t.number("reference_step", 1.0), t.string("label_boundaries", "nearest"))
 
 
 _ORIENTATION_LETTERS = {"R": (0, 1.0), "L": (0, -1.0), "A": (1, 1.0), "P": (1, -1.0), "S": (2, 1.0), "I": (2, -1.0)}
@@ -1375,7 +1375,8 @@ def _layer_toml(layer: VolumeLayer, path: Path, mode: str) -> str:
         return _toml_table("[[volume]]", items) + _transfer_toml("[volume.transfer]", layer.transfer,
                                                                  layer.transfer_keys, layer.volume, mode)
     table = layer.labels
-    items += [("labels", True), ("label_opacity", table.default_opacity), ("reference_step", table.reference_step)]
+    items += [("labels", True), ("label_opacity", table.default_opacity), ("reference_step", table.reference_step),
+              ("label_boundaries", table.boundaries)]
     parts = [_toml_table("[[volume]]", items)]
     for label in table.labels:
         parts.append(_toml_table("[[volume.label]]", [

@@ -217,6 +217,7 @@ orientation = "LPS"
 labels = true
 label_opacity = 0.25
 reference_step = 2.0
+label_boundaries = "smooth"
 visible = false
 transform = [[0, -1, 0, 1], [1, 0, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]]
 [[volume.label]]

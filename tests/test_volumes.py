@@ -219,11 +219,12 @@ def test_blends_closed_form(mode, blend, renderer):
 # ------------------------------------------------------------------ labels and masks
 
 
-def label_scene(filter: str = "linear") -> Scene:
+def label_scene(filter: str = "linear", boundaries: str = "nearest") -> Scene:
     # labels 1 | 3 meet at a plane tilted in x-z; label 2 exists in the table (green) but not in the data
     k, j, i = np.mgrid[0:12, 0:12, 0:12]
     data = np.where(i + 0.5 * k < 9, 1, 3).astype(np.int32)
-    table = LabelTable((Label(1, tuple(RED), 0.4), Label(2, tuple(GREEN), 0.9), Label(3, tuple(BLUE), 0.4)))
+    table = LabelTable((Label(1, tuple(RED), 0.4), Label(2, tuple(GREEN), 0.9), Label(3, tuple(BLUE), 0.4)),
+                       boundaries=boundaries)
     labels = VolumeLayer(label_volume(data), labels=table)
     camera = Camera(eye=(30.0, 10.0, 35.0), fov=30.0)
     return Scene.of_layers((labels,), render=RenderSettings(width=40, height=40, filter=filter, step=0.3),
@@ -253,6 +254,20 @@ def test_opaque_labels_in_front_of_a_medium(renderer):
     scene = Scene.of_layers((labels, body), **looking_down(image=8, step=0.7))
     for out in (renderer.render(scene), glvol.reference.render(scene)):
         np.testing.assert_allclose(out[4, 4], [0.2, 0.4, 0.8, 1.0], atol=2e-6)
+
+
+@pytest.mark.gl
+def test_smooth_label_boundaries_mix_only_the_labels_that_meet(renderer, output_dir):
+    # label_boundaries = "smooth": each label's indicator interpolated; still no label 2 between 1 and 3
+    scene = label_scene(boundaries="smooth")
+    gpu = renderer.render(scene)
+    ref = glvol.reference.render(scene)
+    compare_images(gpu, ref, TOLERANCE["same_step"], output_dir)  # texelFetch and float32 weights: measured 2e-6
+    nearest = glvol.reference.render(label_scene())
+    for out in (gpu, ref):
+        assert np.max(out[..., 1]) == 0.0
+    assert np.abs(ref - nearest).max() > 0.01  # a different reconstruction of the same labels
+    assert features_for(scene).smooth_labels == 1 and features_for(label_scene()).smooth_labels == 0
 
 
 def test_label_table_defaults_and_the_palette():

@@ -105,6 +105,8 @@ class LayerStack(Resource):
             flags = [float(box is not None) for box in self.occupied]
             uniforms["u_occupied_lo"] = np.array([[*lo, f] for (lo, _), f in zip(boxes, flags, strict=True)])
             uniforms["u_occupied_hi"] = np.array([[*hi, f] for (_, hi), f in zip(boxes, flags, strict=True)])
+        if features.smooth_labels:
+            uniforms["u_layer_size"] = np.array([[*layer.volume.size_xyz, 0.0] for layer in layers], dtype=np.float64)
         if features.mask_layers:
             uniforms["u_layer_mask"] = np.array([[layer.mask.layer if layer.mask else -1, 0, 0, 0]
                                                  for layer in layers], dtype=np.float64)

@@ -82,6 +82,7 @@ class Classified:
     ratio: np.ndarray        # (N,) dt / d_ref of each layer
     label_rgba: list         # per layer: (entries, 4) raw label colours/opacities, or None
     mask_rows: list          # per layer: (entries of its mask layer,) 0/1, or None
+    smooth: list             # per layer (smooth labels): per-voxel full-step tau (nz, ny, nx) and tau * rgb (3, ...)
 
 
 def classify_setup(scene: Scene, dt: float) -> Classified:
@@ -90,7 +91,16 @@ def classify_setup(scene: Scene, dt: float) -> Classified:
             for layer in scene.layers]
     masks = [layer_model.mask_row(layer.mask, scene.layers) if layer.mask is not None else None
              for layer in scene.layers]
-    return Classified(ratio, rgba, masks)
+    smooth = []
+    for i, layer in enumerate(scene.layers):
+        if not layer.is_smooth_labels:
+            smooth.append(None)
+            continue
+        with np.errstate(divide="ignore"):
+            tau = np.minimum(-ratio[i] * np.log1p(-np.minimum(rgba[i][:, 3], 1.0)), OPTICAL_DEPTH_CAP)
+        labels = np.asarray(layer.volume.data, dtype=np.int64)
+        smooth.append((tau[labels], np.stack([tau[labels] * rgba[i][labels, k] for k in range(3)])))
+    return Classified(ratio, rgba, masks, smooth)
 
 
 def classify(scene: Scene, setup: Classified, index: int, values: np.ndarray) -> np.ndarray:
@@ -151,7 +161,7 @@ def sample_layers(scene: Scene, points: np.ndarray) -> np.ndarray:
 
 
 def mode_step(state: VolumesState, pieces: Pieces, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Twin: glsl/volumes.frag:layers_step, counting_layers, classify."""
+    """Twin: glsl/volumes.frag:layers_step, counting_layers, classify, medium, smooth_label."""
     scene, setup = state.scene, state.setup
     rows = pieces.rays
     valid = pieces.valid
@@ -176,9 +186,19 @@ def mode_step(state: VolumesState, pieces: Pieces, values: np.ndarray) -> tuple[
     tau = np.zeros(active.shape)
     rgb = np.zeros(active.shape + (3,))
     for i in range(n_layers):
-        c = classify(scene, setup, i, values[..., i])
-        with np.errstate(divide="ignore"):  # opacity 1: the GPU table's stand-in for +inf
-            full = np.minimum(-setup.ratio[i] * np.log1p(-np.minimum(c[..., 3], 1.0)), OPTICAL_DEPTH_CAP)
+        if setup.smooth[i] is not None:  # each label's indicator interpolated: per-voxel tau and tau c, trilinear
+            layer = scene.layers[i]
+            points = layer_points(layer, pieces.points(pieces.midpoint))
+            spacing = np.asarray(layer.volume.spacing, dtype=np.float64)
+            voxel_tau, voxel_emitted = setup.smooth[i]
+            full = sample_volume(voxel_tau, spacing, points, "linear")
+            emitted = np.stack([sample_volume(e, spacing, points, "linear") for e in voxel_emitted], axis=-1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                c = np.where(full[..., None] > 0, emitted / np.where(full > 0, full, 1.0)[..., None], 0.0)
+        else:
+            c = classify(scene, setup, i, values[..., i])
+            with np.errstate(divide="ignore"):  # opacity 1: the GPU table's stand-in for +inf
+                full = np.minimum(-setup.ratio[i] * np.log1p(-np.minimum(c[..., 3], 1.0)), OPTICAL_DEPTH_CAP)
         tau[..., i] = np.where(present[..., i], full * pieces.piece / pieces.source.dt, 0.0)
         rgb[..., i, :] = c[..., :3]
     done = np.zeros(len(rows), dtype=bool)
