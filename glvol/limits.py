@@ -205,3 +205,51 @@ def check_reference(
     if per_frame > max_per_frame:
         _refuse(where, "a frame", per_frame, max_per_frame, "REFERENCE_MAX_SAMPLES_PER_FRAME")
     return SampleCount(per_ray, per_frame, 0.0)
+
+
+# --------------------------------------------------------------------------- several volumes
+
+
+def layers_loop_iterations(scene: Scene) -> float:
+    """Loop iterations of one pixel of glsl/volumes.frag: per piece the piece loop and three loops
+    over the layers; per ray the interval, event-sort and segment loops."""
+    count = len(scene.layers)
+    diagonal = math.hypot(*scene.box_extent)
+    pieces = diagonal / scene.world_step + 2 * (2 * count - 1)
+    return pieces * (1 + 3 * count) + count * (4 + 4 * count)
+
+
+def check_layers_gpu(scene: Scene) -> None:
+    """Refuse (:class:`SceneError`) a render of several volumes whose loops could reach the driver's limit."""
+    check_layers_samples(scene)
+    iterations = layers_loop_iterations(scene)
+    if iterations > DRIVER_LOOP_LIMIT - LOOP_MARGIN:
+        raise SceneError(
+            f"[render] step: {len(scene.layers)} volumes at step {scene.render.step:g} would take "
+            f"{iterations:.3g} loop iterations per pixel, more than the driver's {DRIVER_LOOP_LIMIT - LOOP_MARGIN} "
+            "(glvol.limits.DRIVER_LOOP_LIMIT); use a larger step"
+        )
+
+
+def check_layers_samples(scene: Scene, step: float | None = None, *, reference: bool = False) -> SampleCount:
+    """Refuse (:class:`SceneError`) a render of several volumes over the sample budget (every layer's
+    sample counts); ``step`` in voxels as in reference.render."""
+    settings = scene.render
+    unit = scene.world_step / settings.step
+    world_step = (settings.step if step is None else step) * unit
+    if not (math.isfinite(world_step) and world_step > 0):
+        raise SceneError(f"reference: step must be a finite number > 0, got {step!r}")
+    count = len(scene.layers)
+    per_ray = (math.hypot(*scene.box_extent) / world_step + 2 * (2 * count - 1)) * count
+    per_frame = per_ray * settings.width * settings.height * settings.samples
+    where = f"{'reference: ' if reference else ''}[[volume]] ({count} volumes), step = " \
+            f"{settings.step if step is None else step:g}"
+    limit_ray = REFERENCE_MAX_SAMPLES_PER_RAY if reference else MAX_SAMPLES_PER_RAY
+    limit_frame = REFERENCE_MAX_SAMPLES_PER_FRAME if reference else MAX_SAMPLES_PER_FRAME
+    if per_ray > limit_ray:
+        _refuse(where, "a ray", per_ray, limit_ray, "REFERENCE_MAX_SAMPLES_PER_RAY" if reference
+                else "MAX_SAMPLES_PER_RAY")
+    if per_frame > limit_frame:
+        _refuse(where, "a frame", per_frame, limit_frame, "REFERENCE_MAX_SAMPLES_PER_FRAME" if reference
+                else "MAX_SAMPLES_PER_FRAME")
+    return SampleCount(per_ray, per_frame, 0.0)

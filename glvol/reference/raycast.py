@@ -21,6 +21,7 @@ from ..camera import intersect_box
 from ..features import features_for
 from ..scene import Scene
 from ..support import check_reference_supported
+from . import volumes
 from .lib.clipping import clip_ray
 from .lib.hash import pixel_jitter
 from .lib.volume import sample_volume
@@ -125,6 +126,9 @@ def render_outputs(
 
     Twin: glsl/raycast.frag:main.
     """
+    if scene.layers:  # several volumes: glvol/reference/volumes.py
+        rgba, samples = volumes.render_layers(scene, step=step, chunk=chunk)
+        return finish(scene, rgba, np.full(len(samples), np.inf), samples)
     check_reference_supported(scene, features_for(scene))
     limits.check_reference(scene, step)
     settings = scene.render

@@ -21,6 +21,7 @@ from . import (
     hierarchy_walk,
     image_order,
     isosurface,
+    mixing,
     one_ray,
     opacity_correction,
     preintegration,
@@ -34,7 +35,7 @@ from .common import SCENES, builtin_names, builtin_scene, save_figure, sized
 # in the lecture's order
 FIGURES: dict[str, ModuleType] = {m.NAME: m for m in (ray_setup, one_ray, image_order, compositing, opacity_correction,
                                                       isosurface, adaptive, preintegration, skipping,
-                                                      proxy_geometry, hierarchy_walk, segment_list)}
+                                                      proxy_geometry, hierarchy_walk, segment_list, mixing)}
 
 
 def takes_pixel(module: ModuleType) -> bool:
