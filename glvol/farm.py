@@ -124,7 +124,7 @@ def volume_key(scene: Any) -> VolumeKey | None:
 
 def _load_volume(key: VolumeKey) -> Any:
     from . import io, synthetic
-    from .volume import Volume
+    from .stores import make_volume
 
     if key.kind == "synthetic":
         data = synthetic.make(key.path, key.size)
@@ -135,7 +135,7 @@ def _load_volume(key: VolumeKey) -> Any:
             raise GlvolError(f"{key.path}: the volume file changed while the batch ran")
         data, _ = io.read_volume(key.path, **dict(key.options))
         name = key.path
-    volume = Volume(data, key.spacing, nonfinite=key.nonfinite, name=name)
+    volume = make_volume(data, key.spacing, nonfinite=key.nonfinite, name=name, copy=False)  # a zarr store stays lazy
     if (tuple(volume.shape), str(volume.data.dtype)) != (key.shape, key.dtype):
         raise GlvolError(f"{name}: the worker read shape {volume.shape} {volume.data.dtype}, "
                          f"the driver had {key.shape} {key.dtype}")

@@ -462,6 +462,39 @@ class Renderer:
             raise GlvolError(f"bricks: OpenGL error after rendering: {error}")
         return out
 
+    def render_region_states(self, scene: Scene, region: Any) -> tuple[Features, list[list[np.ndarray]]]:
+        """Sort-last's part of a frame (:mod:`glvol.sortlast`): only ``region``'s bricks of the
+        grid of ``[render] brick_size``, each ``[render] samples`` jitter pass's ray state left
+        unresolved.  Returns the features and, per pass, the state images
+        (:meth:`glvol.gpu.bricks.BrickPass.read_states`)."""
+        brick = scene.render.brick_size
+        if brick is None:
+            raise GlvolError("sort-last: the scene sent to a worker has no [render] brick_size")
+        with self.current():
+            features = self.features_for(scene)
+            check_supported(scene, features)
+            check_bricks_supported(scene, features)
+            limits.check_gpu(scene, features)
+            self.last_features = features
+            settings = scene.render
+            tf_map = self.transfer.update(scene, features)
+            fbo = self.target.update(settings.width, settings.height, features)
+            camera = camera_uniforms(scene)
+            uniforms = self._uniforms(scene, features, camera, tf_map)
+            self.transfer.bind()
+            passes = []
+            for jitter_pass in range(settings.samples):
+                if features.jitter:
+                    uniforms["u_jitter_pass"] = jitter_pass
+                self.bricks.render(scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
+                                   alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size,
+                                   region=region, resolve=False)
+                passes.append(self.bricks.read_states(features))
+            error = self.ctx.error
+            if error != "GL_NO_ERROR":
+                raise GlvolError(f"sort-last region: OpenGL error after rendering: {error}")
+            return features, passes
+
     @property
     def last_bricks(self) -> dict[str, Any]:
         """Statistics of the last bricked render: bricks, occupied, drawn, uploaded, evicted, resident, bytes."""

@@ -93,3 +93,32 @@ def check_reference_supported(scene: Scene, features: Features) -> None:
     check_supported(scene, features)
     if scene.meshes:
         raise UnsupportedError(f"reference: [[mesh]] is not implemented ({len(scene.meshes)} in the scene)")
+
+
+# What sort-last rendering across workers (glvol/sortlast.py) composites exactly: docs/farm.md.
+SORT_LAST_MODES = ("dvr", "mip", "minip", "average")
+
+
+def check_sort_last_supported(scene: Scene, features: Features) -> None:
+    """Raise :class:`UnsupportedError` for what does not decompose into regions composited in
+    visibility order (``--workers`` on one frame), then what bricked rendering lacks.
+
+    Shadows and occlusion read the volume beyond a region; the depth and
+    steps outputs are defined by a running value (opacity 0.5, the running
+    extreme or mean; a count that early termination ends) that a region
+    cannot know without the rays' state in front of it.
+    """
+    settings = scene.render
+    where = "sort-last rendering (--workers on one frame)"
+    if features.mode not in SORT_LAST_MODES:
+        raise UnsupportedError(f"{where}: mode {features.mode!r} is not composited "
+                               f"(only {', '.join(SORT_LAST_MODES)})")
+    for flag, name in ((settings.shadows, "shadows"), (settings.occlusion, "occlusion")):
+        if flag:
+            raise UnsupportedError(f"{where}: {name} read the volume beyond a worker's region; not decomposable")
+    if features.depth_output:
+        raise UnsupportedError(f"{where}: depth output is where a running value first crosses a threshold, "
+                               "which depends on the regions in front; not decomposable")
+    if features.aov_steps or features.aov_normal:
+        raise UnsupportedError(f"{where}: AOVs are not composited")
+    check_bricks_supported(scene, features)

@@ -27,6 +27,7 @@ from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
 from .raycast import RAYCAST_FILES, box_geometry
+from .targets import read_texture
 
 _BYTES = {"f1": 1, "nu2": 2, "f4": 4}
 
@@ -145,11 +146,15 @@ class BrickPass(Resource):
         self.slot_bytes = slot_bytes
         return self.cache
 
-    def _occupancy(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray) -> np.ndarray:
+    def _occupancy(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray,
+                   region: Any = None) -> np.ndarray:
         volume = scene.volume
-        key = (id(volume), grid)
+        key = (id(volume), grid, None if region is None else region.key)
         if self.ranges is None or self.ranges[0] != key or self.ranges_volume is not volume:
-            lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+            if region is None:
+                lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+            else:  # only the region's bricks are read
+                lo, hi = region.value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
             bad = ~(np.isfinite(lo) & np.isfinite(hi))
             if bad.any():  # a lazy volume is checked here, in the same pass
                 bz, by, bx = (int(v) for v in np.argwhere(bad)[0])
@@ -158,17 +163,24 @@ class BrickPass(Resource):
             self.ranges = (key, BrickRanges(lo=lo, hi=hi, brick=grid.brick, size_xyz=grid.size_xyz))
             self.ranges_volume = volume
         if features.mode == "average":  # every sample is part of the mean: no brick is empty
-            return np.ones(self.ranges[1].lo.shape, dtype=bool)
-        return brick_occupancy(scene, features, self.ranges[1], alpha)  # (nbz, nby, nbx)
+            occupied = np.ones(self.ranges[1].lo.shape, dtype=bool)
+        else:
+            occupied = brick_occupancy(scene, features, self.ranges[1], alpha)  # (nbz, nby, nbx)
+        return occupied if region is None else occupied & region.mask(grid)
 
     # ------------------------------------------------------------------ render
 
     def render(self, scene: Scene, features: Features, brick: int, *, uniforms: dict[str, Any],
-               camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray, max_texture_size: int) -> None:
+               camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray, max_texture_size: int,
+               region: Any = None, resolve: bool = True) -> None:
         """Draw every occupied brick, then resolve into ``fbo`` (cleared by the caller).
 
         ``uniforms``: the single pass's uniforms for ``features`` (the
         renderer's); ``camera``: its :class:`~glvol.gpu.uniforms.CameraUniforms`.
+        ``region`` (sort-last, :class:`glvol.sortlast.Region`): draw only its
+        bricks (``region.mask(grid)``; ``region.value_ranges`` reads only
+        them); ``resolve=False`` leaves the rays' state in the state images
+        (:meth:`read_states`) instead of resolving it.
         """
         volume = scene.volume
         settings = scene.render
@@ -179,7 +191,7 @@ class BrickPass(Resource):
         budget = memory_budget(scene)
         cache = self._cache(volume, grid, budget)
         cache.reset_stats()
-        occupied = self._occupancy(scene, features, grid, alpha)
+        occupied = self._occupancy(scene, features, grid, alpha, region)
         march = dataclasses.replace(features, bricks="march", skipping="none")
         resolve = dataclasses.replace(features, bricks="resolve", skipping="none")
         march_program = self._programs.graphics(*RAYCAST_FILES, march)
@@ -238,8 +250,9 @@ class BrickPass(Resource):
         finally:
             fbo.color_mask = mask
         ctx.disable(moderngl.CULL_FACE)
-        set_uniforms(resolve_program, {**uniforms, **states})
-        self._vao(resolve_program).render(moderngl.TRIANGLES, vertices=3)
+        if resolve:
+            set_uniforms(resolve_program, {**uniforms, **states})
+            self._vao(resolve_program).render(moderngl.TRIANGLES, vertices=3)
         self.last = {
             "bricks": grid.total, "occupied": int(occupied.sum()), "drawn": drawn,
             "uploaded": cache.uploaded, "evicted": cache.evicted, "resident": len(cache),
@@ -247,3 +260,8 @@ class BrickPass(Resource):
             "brick_size": grid.brick, "texture_size": grid.texture,
         }
 
+    def read_states(self, features: Features) -> list[np.ndarray]:
+        """The state images of the last render (``state_images(features)`` of them), each
+        (H, W, 4) float32, row 0 at the top; layout in ``glsl/lib/bricks.glsl``."""
+        self.ctx.memory_barrier(moderngl.TEXTURE_UPDATE_BARRIER_BIT)
+        return [read_texture(tex, 4) for tex in self.states[:state_images(features)]]

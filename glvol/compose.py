@@ -1,0 +1,149 @@
+"""Sort-last compositing: tiles of unresolved ray state, their exact combiners,
+and the resolve that classifies the composite once, as the single pass does.
+
+Pure numpy (no GL).  :mod:`glvol.sortlast` renders the tiles on workers and
+composites them in visibility order; docs/farm.md ("Sort-last").
+
+A tile holds, per pixel and per ``[render] samples`` jitter pass, the state a
+ray has after the samples of one region (``glsl/lib/bricks.glsl``'s, reduced
+to what the combiners need), in these channels:
+
+- ``dvr``: premultiplied RGBA (colour, 1 - transmittance); combined with
+  *over* (front ``F``, back ``B``: ``F + (1 - F.a) B``), associative but not
+  commutative, so tiles are combined in visibility order (a tree that keeps
+  the order is fine);
+- ``mip`` / ``minip``: the running max / min of the samples (-inf / +inf for
+  none); combined with max / min;
+- ``average``: the length-weighted sum of the samples and the length;
+  combined by addition.
+
+Pixels a region's rays do not reach hold the identity of the combiner.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import UnsupportedError
+
+# Channels of a tile per mode, and the identity of its combiner.
+CHANNELS = {"dvr": 4, "mip": 1, "minip": 1, "average": 2}
+IDENTITY = {"dvr": (0.0, 0.0, 0.0, 0.0), "mip": (-np.inf,), "minip": (np.inf,), "average": (0.0, 0.0)}
+
+
+def _check_mode(mode: str) -> None:
+    if mode not in CHANNELS:
+        raise UnsupportedError(f"sort-last compositing: mode {mode!r} has no combiner "
+                               f"(only {', '.join(CHANNELS)})")
+
+
+@dataclass
+class Tile:
+    """One region's ray state over the pixel rectangle ``rect = (x0, y0, x1, y1)``
+    ([x0, x1) x [y0, y1), row 0 at the top of the image); ``data`` float32 of
+    shape (passes, y1 - y0, x1 - x0, CHANNELS[mode])."""
+
+    rect: tuple[int, int, int, int]
+    data: np.ndarray
+
+    @property
+    def empty(self) -> bool:
+        x0, y0, x1, y1 = self.rect
+        return x1 <= x0 or y1 <= y0
+
+
+def identity_tile(mode: str, passes: int, rect: tuple[int, int, int, int]) -> Tile:
+    """A tile over ``rect`` that every pixel's combiner leaves as it is."""
+    _check_mode(mode)
+    x0, y0, x1, y1 = rect
+    data = np.empty((passes, max(0, y1 - y0), max(0, x1 - x0), CHANNELS[mode]), np.float32)
+    data[...] = IDENTITY[mode]
+    return Tile(rect=rect, data=data)
+
+
+def _combine_into(mode: str, front: np.ndarray, back: np.ndarray) -> None:
+    """``front = front (+) back`` in place, front in front of back along the rays."""
+    if mode == "dvr":
+        front += (1.0 - front[..., 3:4]) * back
+    elif mode == "mip":
+        np.maximum(front, back, out=front)
+    elif mode == "minip":
+        np.minimum(front, back, out=front)
+    else:
+        front += back
+
+
+def combine(mode: str, front: Tile, back: Tile) -> Tile:
+    """The tile of ``front`` then ``back`` (``front`` nearer the eye), over the union of their rects."""
+    _check_mode(mode)
+    if back.empty:
+        return front
+    if front.empty:
+        return back
+    fx0, fy0, fx1, fy1 = front.rect
+    bx0, by0, bx1, by1 = back.rect
+    rect = (min(fx0, bx0), min(fy0, by0), max(fx1, bx1), max(fy1, by1))
+    if rect == front.rect:
+        out = Tile(rect=rect, data=front.data.copy())
+    else:
+        out = identity_tile(mode, front.data.shape[0], rect)
+        out.data[:, fy0 - rect[1]:fy1 - rect[1], fx0 - rect[0]:fx1 - rect[0]] = front.data
+    _combine_into(mode, out.data[:, by0 - rect[1]:by1 - rect[1], bx0 - rect[0]:bx1 - rect[0]], back.data)
+    return out
+
+
+def composite(mode: str, tiles: Sequence[Tile]) -> Tile:
+    """The tiles combined in the given order (front first) by a pairwise tree that keeps the order."""
+    if not tiles:
+        raise ValueError("composite: no tiles")
+    level = list(tiles)
+    while len(level) > 1:
+        level = [combine(mode, level[i], level[i + 1]) if i + 1 < len(level) else level[i]
+                 for i in range(0, len(level), 2)]
+    return level[0]
+
+
+def tf_lookup(table: np.ndarray, tf_map: tuple[float, float], value: np.ndarray) -> np.ndarray:
+    """``glsl/lib/transfer.glsl:tf_lookup`` in float32: two entries of ``table`` (N, 4) and a lerp."""
+    last = table.shape[0] - 1
+    x = np.clip(value.astype(np.float32) * np.float32(tf_map[0]) + np.float32(tf_map[1]),
+                np.float32(0.0), np.float32(last))
+    i = np.minimum(x.astype(np.int64), last - 1)
+    f = (x - i.astype(np.float32))[..., None]
+    return table[i] * (np.float32(1.0) - f) + table[i + 1] * f
+
+
+def resolve(mode: str, state: Tile, *, width: int, height: int, table: np.ndarray | None,
+            tf_map: tuple[float, float], background: tuple[float, float, float] | None) -> np.ndarray:
+    """The (H, W, 4) float32 premultiplied RGBA image of a composited ``state``: each pass's
+    ``mode_end`` (the TF applied once, to the combined extreme or mean), the background, then
+    the mean over the jitter passes in float64 (``Renderer._draw_passes``'s)."""
+    _check_mode(mode)
+    whole = identity_tile(mode, state.data.shape[0], (0, 0, width, height))
+    if not state.empty:
+        x0, y0, x1, y1 = state.rect
+        whole.data[:, y0:y1, x0:x1] = state.data
+    data = whole.data
+    if mode == "dvr":
+        color = data.copy()
+    else:
+        if table is None:
+            raise ValueError(f"resolve: mode {mode!r} needs the TF table")
+        if mode == "average":
+            seen = data[..., 1] > 0.0
+            value = np.where(seen, data[..., 0] / np.where(seen, data[..., 1], np.float32(1.0)), np.float32(0.0))
+        else:
+            seen = np.isfinite(data[..., 0])
+            value = np.where(seen, data[..., 0], np.float32(0.0))
+        c = tf_lookup(table, tf_map, value)
+        color = np.concatenate([c[..., :3] * c[..., 3:4], c[..., 3:4]], axis=-1)
+        color[~seen] = 0.0
+    if background is not None:
+        color[..., :3] += (np.float32(1.0) - color[..., 3:4]) * np.asarray(background, np.float32)
+        color[..., 3] = 1.0
+    if color.shape[0] == 1:
+        return np.ascontiguousarray(color[0], dtype=np.float32)
+    return (color.astype(np.float64).sum(axis=0) / color.shape[0]).astype(np.float32)

@@ -1,0 +1,400 @@
+"""Sort-last rendering: one frame across the workers of a Dask cluster.
+
+The volume's brick grid (:class:`glvol.bricks.BrickGrid`) is split by a k-d
+tree into one convex box of bricks per worker (balanced by voxels).  Each
+worker's long-lived renderer (:class:`glvol.farm.RendererPlugin`) draws only
+its region's bricks with the bricked path's code (the sample grid is the
+ray's, anchored at its entry into the whole box, and every sample belongs to
+exactly one brick, hence to one region), and returns its rays' unresolved
+state cropped to the pixels they reached (:class:`glvol.compose.Tile`).  The
+driver combines the tiles along the k-d tree, nearer child first, and
+classifies the result once (:func:`glvol.compose.resolve`).  docs/farm.md
+("Sort-last").
+
+Early termination stays on in the regions: a region does not know the
+transmittance in front of it, so it stops later than the single pass would
+(never earlier), and the composite differs from the single pass by at most
+``1 - termination`` per channel (times the TF's largest colour); docs/farm.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import compose
+from .bricks import APRON, BrickGrid
+from .errors import GlvolError, UnsupportedError
+
+# Core voxels per brick tried when the scene sets no [render] brick_size, largest
+# first (2^k - 2 aprons: no texture padding); the first whose k-d split is balanced.
+AUTO_BRICK_SIZES = (254, 126, 62, 30, 14, 6)
+# Largest region's voxels over the mean region's that the automatic brick size accepts.
+BALANCE = 1.25
+
+
+# --------------------------------------------------------------------------- the split
+
+
+@dataclass(frozen=True)
+class Region:
+    """A box of bricks ``lo <= (bx, by, bz) < hi`` of a brick grid: one worker's part of a frame.
+
+    The seam :meth:`glvol.gpu.bricks.BrickPass.render` draws through:
+    :meth:`mask` says which bricks, :meth:`value_ranges` reads only them.
+    """
+
+    lo: tuple[int, int, int]
+    hi: tuple[int, int, int]
+
+    @property
+    def key(self) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+        return self.lo, self.hi
+
+    @property
+    def bricks(self) -> int:
+        return int(np.prod([h - lo for lo, h in zip(self.lo, self.hi, strict=True)]))
+
+    def voxel_box(self, grid: BrickGrid) -> tuple[tuple[int, int], ...]:
+        """Voxel ranges [lo, hi) per axis (x, y, z) of the region's brick cores."""
+        return tuple((lo * grid.brick, min(hi * grid.brick, n))
+                     for lo, hi, n in zip(self.lo, self.hi, grid.size_xyz, strict=True))
+
+    def voxels(self, grid: BrickGrid) -> int:
+        return int(np.prod([hi - lo for lo, hi in self.voxel_box(grid)]))
+
+    def mask(self, grid: BrickGrid) -> np.ndarray:
+        """(nbz, nby, nbx) bool: True for the region's bricks."""
+        nx, ny, nz = grid.count
+        mask = np.zeros((nz, ny, nx), dtype=bool)
+        (x0, y0, z0), (x1, y1, z1) = self.lo, self.hi
+        mask[z0:z1, y0:y1, x0:x1] = True
+        return mask
+
+    def value_ranges(self, data: Any, grid: BrickGrid, scale: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`glvol.bricks.brick_value_ranges` for the region's bricks only (core and apron; one
+        read of each brick's block); other bricks get 0 (the mask leaves them out)."""
+        nx, ny, nz = grid.count
+        lo = np.zeros((nz, ny, nx), np.float64)
+        hi = np.zeros((nz, ny, nx), np.float64)
+        a, b = grid.apron, grid.brick
+        sx, sy, sz = grid.size_xyz
+        for bz in range(self.lo[2], self.hi[2]):
+            for by in range(self.lo[1], self.hi[1]):
+                for bx in range(self.lo[0], self.hi[0]):
+                    block = np.asarray(data[max(0, bz * b - a):min(sz, (bz + 1) * b + a),
+                                            max(0, by * b - a):min(sy, (by + 1) * b + a),
+                                            max(0, bx * b - a):min(sx, (bx + 1) * b + a)])
+                    lo[bz, by, bx] = block.min()
+                    hi[bz, by, bx] = block.max()
+        return (lo - offset) / scale, (hi - offset) / scale
+
+
+@dataclass(frozen=True)
+class KdNode:
+    """A node of the k-d split: a leaf holds ``region`` (``leaf`` = its number); an inner node
+    splits its box at brick ``split`` along ``axis`` (0 = x): ``low`` holds indices < split."""
+
+    box: Region
+    axis: int = -1
+    split: int = 0
+    low: KdNode | None = None
+    high: KdNode | None = None
+    leaf: int = -1
+
+    def leaves(self) -> list[KdNode]:
+        """Leaves left to right (their numbers are in this order)."""
+        if self.low is None:
+            return [self]
+        return self.low.leaves() + self.high.leaves()  # type: ignore[union-attr]
+
+
+def kd_split(grid: BrickGrid, parts: int) -> KdNode:
+    """Split the whole grid into ``parts`` boxes of bricks, balanced by voxels.
+
+    Each node splits its longest axis (in voxels) that has two or more
+    bricks, at the brick face that best matches ``parts // 2`` : ``parts -
+    parts // 2`` of its voxels.
+    """
+    if parts < 1:
+        raise GlvolError(f"sort-last: expected 1 or more regions, got {parts}")
+    if parts > grid.total:
+        raise UnsupportedError(f"sort-last: {parts} regions but the brick grid has only {grid.total} bricks "
+                               f"(bricks of {grid.brick} voxels); lower [render] brick_size")
+    counter = iter(range(parts))
+
+    def build(region: Region, n: int) -> KdNode:
+        if n == 1:
+            return KdNode(box=region, leaf=next(counter))
+        box = region.voxel_box(grid)
+        axes = sorted((a for a in range(3) if region.hi[a] - region.lo[a] >= 2),
+                      key=lambda a: -(box[a][1] - box[a][0]))
+        n_low = n // 2
+        best = None
+        for axis in axes:  # the longest axis whose best cut leaves bricks enough on both sides
+            width = box[axis][1] - box[axis][0]
+            others = region.voxels(grid) // width
+            for s in range(region.lo[axis] + 1, region.hi[axis]):
+                low = Region(region.lo, tuple(s if a == axis else region.hi[a] for a in range(3)))
+                high = Region(tuple(s if a == axis else region.lo[a] for a in range(3)), region.hi)
+                if low.bricks < n_low or high.bricks < n - n_low:
+                    continue
+                error = abs((min(s * grid.brick, grid.size_xyz[axis]) - box[axis][0]) * others
+                            - region.voxels(grid) * n_low / n)
+                if best is None or error < best[0]:
+                    best = (error, axis, s, low, high)
+            if best is not None:
+                break
+        if best is None:
+            raise UnsupportedError(f"sort-last: cannot split {region.bricks} bricks into {n} boxes")
+        _, axis, s, low, high = best
+        return KdNode(box=region, axis=axis, split=s, low=build(low, n_low), high=build(high, n - n_low))
+
+    return build(Region((0, 0, 0), grid.count), parts)
+
+
+def near_first(node: KdNode, grid: BrickGrid, eye_voxel: np.ndarray | None, direction: np.ndarray) -> bool:
+    """True if every ray meets ``node.low``'s samples before ``node.high``'s.
+
+    Perspective (``eye_voxel``, the eye in voxel coordinates): the low side
+    first when the eye is below the split face (a ray from an eye on the
+    face meets one side only).  Orthographic: along the sign of the view
+    direction, as :meth:`BrickGrid.visibility_order`.
+    """
+    if eye_voxel is not None:
+        return bool(eye_voxel[node.axis] < node.split * grid.brick)
+    return bool(direction[node.axis] >= 0)
+
+
+def visibility_order(tree: KdNode, grid: BrickGrid, eye_voxel: np.ndarray | None,
+                     direction: np.ndarray) -> list[int]:
+    """Leaf numbers front to back."""
+    if tree.low is None:
+        return [tree.leaf]
+    first, second = (tree.low, tree.high) if near_first(tree, grid, eye_voxel, direction) else (tree.high, tree.low)
+    return visibility_order(first, grid, eye_voxel, direction) + \
+        visibility_order(second, grid, eye_voxel, direction)  # type: ignore[arg-type]
+
+
+def view_of(scene: Any) -> tuple[np.ndarray | None, np.ndarray]:
+    """(the eye in voxel coordinates or None for orthographic, the view direction)."""
+    cam = scene.camera
+    volume = scene.volume
+    direction = np.asarray(cam.basis()[0], dtype=np.float64)
+    if cam.projection == "orthographic":
+        return None, direction
+    size = np.asarray(volume.size_xyz, dtype=np.float64)
+    return np.asarray(cam.eye, dtype=np.float64) / np.asarray(volume.spacing, dtype=np.float64) + size / 2, direction
+
+
+def composite_tree(mode: str, tree: KdNode, tiles: Sequence[compose.Tile], grid: BrickGrid,
+                   eye_voxel: np.ndarray | None, direction: np.ndarray) -> compose.Tile:
+    """The tiles (indexed by leaf number) combined along the k-d tree, nearer child first."""
+    if tree.low is None:
+        return tiles[tree.leaf]
+    low = composite_tree(mode, tree.low, tiles, grid, eye_voxel, direction)
+    high = composite_tree(mode, tree.high, tiles, grid, eye_voxel, direction)  # type: ignore[arg-type]
+    if near_first(tree, grid, eye_voxel, direction):
+        return compose.combine(mode, low, high)
+    return compose.combine(mode, high, low)
+
+
+def _split_error(grid: BrickGrid, parts: int) -> float:
+    voxels = [leaf.box.voxels(grid) for leaf in kd_split(grid, parts).leaves()]
+    return max(voxels) / (sum(voxels) / parts)
+
+
+def choose_brick_size(scene: Any, parts: int) -> int:
+    """``[render] brick_size`` if set, else the largest of :data:`AUTO_BRICK_SIZES` whose k-d split
+    into ``parts`` is balanced within :data:`BALANCE` (the smallest if none is)."""
+    if scene.render.brick_size is not None:
+        return int(scene.render.brick_size)
+    size = scene.volume.size_xyz
+    for brick in AUTO_BRICK_SIZES:
+        grid = BrickGrid(size, brick)
+        if grid.total >= parts and _split_error(grid, parts) <= BALANCE:
+            return brick
+    return AUTO_BRICK_SIZES[-1]
+
+
+# --------------------------------------------------------------------------- the worker side
+
+
+@dataclass(frozen=True)
+class RegionJob:
+    """One worker's part of a frame: ``region`` of the grid of the scene's ``[render] brick_size``."""
+
+    leaf: int
+    region: Region
+    label: str
+    scene_fields: dict[str, Any]
+    volume_key: Any = None
+
+
+def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
+    """A region's state images (:meth:`glvol.renderer.Renderer.render_region_states`, per pass)
+    reduced to :mod:`glvol.compose`'s channels, cropped to the pixels its rays reached."""
+    stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]  # (passes, H, W, 4) each
+    meta = stacked[0]
+    reached = meta[..., 3] == 1.0  # glsl/lib/bricks.glsl: w = 1 once a brick has stored
+    if mode == "dvr":
+        s1 = stacked[1]
+        data = np.concatenate([s1[..., :3], 1.0 - s1[..., 3:4]], axis=-1)
+    elif mode in ("mip", "minip"):
+        data = meta[..., 1:2].copy()
+    else:
+        data = stacked[1][..., :2].copy()
+    data[~reached] = compose.IDENTITY[mode]
+    any_pass = reached.any(axis=0)
+    rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
+    if rows.size == 0:
+        return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), 0, 0, data.shape[-1]), np.float32))
+    y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    return compose.Tile(rect=(x0, y0, x1, y1), data=np.ascontiguousarray(data[:, y0:y1, x0:x1], np.float32))
+
+
+def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
+    """The task: this worker's renderer draws ``job.region``; returns its tile and statistics.
+
+    Bad input comes back as the same glvol error class, one line, the frame's label first.
+    """
+    from . import farm
+
+    plugin = farm._plugin()
+    start = time.perf_counter()
+    try:
+        frame = farm.FrameJob(index=job.leaf, output="", label=job.label, scene_fields=job.scene_fields,
+                              volume_key=job.volume_key)
+        scene = farm._frame_scene(plugin, frame, volume)
+        renderer = plugin.renderer()
+        features, passes = renderer.render_region_states(scene, job.region)
+        tile = state_tile(features.mode, passes)
+    except GlvolError as exc:
+        message = " | ".join(str(exc).splitlines())
+        if not message.startswith(job.label):
+            message = f"{job.label}: {message}"
+        raise farm._remote_error(exc, message) from None
+    return {"leaf": job.leaf, "tile": tile, "seconds": time.perf_counter() - start, "pid": os.getpid(),
+            "bricks": dict(renderer.last_bricks), "uploads": plugin.uploads}
+
+
+# --------------------------------------------------------------------------- the driver side
+
+
+@dataclass
+class SortLastResult:
+    """A frame rendered across workers: ``color`` (H, W, 4) float32 premultiplied RGBA (row 0 at
+    the top), the split, per-region task info, and where the driver's time and the bytes went."""
+
+    color: np.ndarray
+    brick_size: int
+    tree: KdNode
+    order: list[int]
+    tasks: dict[int, dict[str, Any]] = field(default_factory=dict)
+    seconds: float = 0.0
+    composite_seconds: float = 0.0
+    resolve_seconds: float = 0.0
+
+    @property
+    def tile_bytes(self) -> int:
+        """Bytes of the tiles the workers returned (the frame's payload to the driver)."""
+        return sum(int(info["tile"].data.nbytes) for info in self.tasks.values())
+
+
+def prepare(scene: Any, parts: int) -> tuple[Any, Any, BrickGrid, KdNode]:
+    """Check ``scene`` decomposes; return it with the chosen ``[render] brick_size``, its features,
+    the brick grid and the k-d split into ``parts`` regions."""
+    from .features import features_for
+    from .support import check_sort_last_supported, check_supported
+
+    brick = choose_brick_size(scene, parts)
+    bricked = scene.with_render(brick_size=brick)
+    features = features_for(bricked, occupied_fraction=lambda s, f: 1.0)
+    check_supported(bricked, features)
+    check_sort_last_supported(bricked, features)
+    grid = BrickGrid(bricked.volume.size_xyz, brick, APRON)
+    return bricked, features, grid, kd_split(grid, parts)
+
+
+def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile]) -> tuple[
+        np.ndarray, float, float]:
+    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, s, s)."""
+    from .features import tf_index_map, tf_table_rgba
+
+    eye_voxel, direction = view_of(scene)
+    start = time.perf_counter()
+    state = composite_tree(features.mode, tree, tiles, grid, eye_voxel, direction)
+    composited = time.perf_counter()
+    settings = scene.render
+    table = None if features.mode == "dvr" else tf_table_rgba(scene, features)
+    color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
+                            tf_map=tf_index_map(scene, settings.tf_resolution), background=settings.background)
+    return color, composited - start, time.perf_counter() - composited
+
+
+def _worker_addresses(client: Any) -> list[str]:
+    return sorted(client.scheduler_info(n_workers=-1)["workers"])
+
+
+def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastResult:
+    """Render ``scene`` across ``client``'s workers (``parts`` regions, default one per worker)."""
+    from . import farm
+    from .scene import Scene
+
+    start = time.perf_counter()
+    addresses = _worker_addresses(client)
+    parts = len(addresses) if parts is None else parts
+    bricked, features, grid, tree = prepare(scene, parts)
+    key = farm.volume_key(bricked)
+    fields = {f.name: getattr(bricked, f.name) for f in dataclasses.fields(Scene) if f.name != "volume"}
+    label = str(scene.path) if scene.path is not None else "sort-last frame"
+    extra: tuple[Any, ...] = ()
+    if key is None:  # a volume built in code: every worker gets a copy
+        extra = (client.scatter(bricked.volume, hash=False, broadcast=True),)
+    token = f"{os.getpid()}-{time.monotonic_ns()}"
+    futures = []
+    for leaf in tree.leaves():
+        job = RegionJob(leaf=leaf.leaf, region=leaf.box, label=label, scene_fields=fields, volume_key=key)
+        futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf.leaf}-{token}",
+                                     pure=False, workers=[addresses[leaf.leaf % len(addresses)]],
+                                     allow_other_workers=True))
+    try:
+        infos = client.gather(futures)
+    except GlvolError as exc:
+        raise exc.with_traceback(None) from None
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+    tasks = {info["leaf"]: info for info in infos}
+    tiles = [tasks[i]["tile"] for i in range(parts)]
+    color, composite_s, resolve_s = finish(bricked, features, grid, tree, tiles)
+    eye_voxel, direction = view_of(bricked)
+    return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
+                          order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
+                          seconds=time.perf_counter() - start, composite_seconds=composite_s,
+                          resolve_seconds=resolve_s)
+
+
+def render(scene: Any, *, workers: int | None = None, scheduler: str | None = None, client: Any = None,
+           parts: int | None = None, backend: str = "egl",
+           devices: Sequence[int] | str | None = "auto") -> SortLastResult:
+    """Render one frame of ``scene`` across workers (sort-last; docs/farm.md).
+
+    ``workers``: local worker processes (default 1); ``scheduler``: an
+    existing cluster; ``client``: an existing client whose workers carry
+    :class:`glvol.farm.RendererPlugin` (:func:`glvol.farm.client_for`).
+    ``parts``: regions (default one per worker).  Refuses what does not
+    decompose (:func:`glvol.support.check_sort_last_supported`) before any
+    cluster starts.
+    """
+    from . import farm
+
+    if client is None:
+        prepare(scene, parts or workers or 1)  # bad input fails before a cluster starts
+    with farm._client_or(client, workers, scheduler, backend, devices) as active:
+        return render_on(active, scene, parts=parts)
