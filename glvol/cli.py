@@ -45,6 +45,10 @@ def _build_parser() -> argparse.ArgumentParser:
                         help="render with the numpy reference integrator instead of the GPU")
     render.add_argument("--overlay", action="append", default=[], choices=("colorbar", "scalebar"),
                         help="draw a TF colour bar / a scale bar in world units onto the image (repeatable)")
+    render.add_argument("--workers", type=int, default=None,
+                        help="render this frame sort-last across N local worker processes (Dask; the farm extra)")
+    render.add_argument("--scheduler", default=None,
+                        help="render this frame sort-last on an existing Dask cluster (tcp://HOST:PORT)")
     render.add_argument("--timings", action="store_true",
                         help="print the time of each start-up stage to stderr (renders a second frame)")
 
@@ -270,7 +274,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     io.check_distinct_outputs(outputs)
     for _, file in outputs:
         io.check_output_path(file)
-    if args.reference:
+    if args.workers is not None or args.scheduler is not None:
+        color = _render_sort_last(args, scene, depth=args.depth is not None, aov=tuple(aovs))
+        depth = steps = normal = None
+    elif args.reference:
         from . import reference
 
         ref = reference.render_outputs(scene)
@@ -303,6 +310,21 @@ def _cmd_render(args: argparse.Namespace) -> int:
         staged.commit()
     timer.report()
     return 0
+
+
+def _render_sort_last(args: argparse.Namespace, scene: Any, *, depth: bool, aov: tuple[str, ...]) -> Any:
+    """``glvol render --workers N | --scheduler ADDR``: one frame across workers (glvol.sortlast)."""
+    from . import sortlast
+
+    for flag, name in ((args.reference, "--reference"), (args.timings, "--timings")):
+        if flag:
+            raise GlvolError(f"glvol render: {name} is not for a frame rendered across workers")
+    if args.workers is not None and args.scheduler is not None:
+        raise GlvolError("glvol render: give --workers or --scheduler, not both")
+    if args.workers is not None and args.workers < 1:
+        raise GlvolError(f"--workers: expected N >= 1, got {args.workers}")
+    sortlast.prepare(scene, args.workers or 1, depth=depth, aov=aov)  # refused before a cluster starts
+    return sortlast.render(scene, workers=args.workers, scheduler=args.scheduler, backend=args.backend).color
 
 
 def _cmd_view(args: argparse.Namespace) -> int:

@@ -307,15 +307,17 @@ class SortLastResult:
         return sum(int(info["tile"].data.nbytes) for info in self.tasks.values())
 
 
-def prepare(scene: Any, parts: int) -> tuple[Any, Any, BrickGrid, KdNode]:
-    """Check ``scene`` decomposes; return it with the chosen ``[render] brick_size``, its features,
-    the brick grid and the k-d split into ``parts`` regions."""
+def prepare(scene: Any, parts: int, *, depth: bool = False, aov: tuple[str, ...] = ()) -> tuple[
+        Any, Any, BrickGrid, KdNode]:
+    """Check ``scene`` (with the ``depth`` / ``aov`` outputs asked for) decomposes; return it with
+    the chosen ``[render] brick_size``, its features, the brick grid and the k-d split into
+    ``parts`` regions."""
     from .features import features_for
     from .support import check_sort_last_supported, check_supported
 
     brick = choose_brick_size(scene, parts)
     bricked = scene.with_render(brick_size=brick)
-    features = features_for(bricked, occupied_fraction=lambda s, f: 1.0)
+    features = features_for(bricked, depth=depth, aov=aov, occupied_fraction=lambda s, f: 1.0)
     check_supported(bricked, features)
     check_sort_last_supported(bricked, features)
     grid = BrickGrid(bricked.volume.size_xyz, brick, APRON)

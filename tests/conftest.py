@@ -45,6 +45,15 @@ def renderer() -> glvol.Renderer:
     assert r.gl_error() == "GL_NO_ERROR"
 
 
+@pytest.fixture(scope="session")
+def farm_client():
+    """One local Dask cluster of 2 worker processes for every farm test (glvol.farm, glvol.sortlast)."""
+    from glvol import farm
+
+    with farm.client_for(workers=2) as client:
+        yield client
+
+
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     for r in _renderers.values():
         r.release()

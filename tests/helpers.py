@@ -107,3 +107,29 @@ def compare_images(actual: np.ndarray, expected: np.ndarray, tolerance: float, o
         io.write_image(output_dir / "diff.png", diff.astype(np.float32))
     assert error <= tolerance, f"max abs error {error:.3g} > tolerance {tolerance:.3g}"
     return error
+
+
+class ChunkCounter:
+    """An array that forwards slices to ``array`` (e.g. a zarr array) and records, in
+    ``reads``, the index (k, j, i) of every chunk of ``chunks`` voxels each slice touches.
+
+    Picklable (it travels to Dask workers inside a LazyVolume); each copy counts its own reads.
+    """
+
+    def __init__(self, array, chunks: tuple[int, int, int]) -> None:
+        self.array = array
+        self.chunks = tuple(chunks)
+        self.shape = tuple(array.shape)
+        self.dtype = array.dtype
+        self.reads: list[tuple[int, int, int]] = []
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        ranges = []
+        for axis, n in enumerate(self.shape):
+            s = key[axis] if axis < len(key) else slice(None)
+            start, stop, _ = s.indices(n)
+            c = self.chunks[axis]
+            ranges.append(range(start // c, -(-stop // c)) if stop > start else range(0))
+        self.reads.extend((k, j, i) for k in ranges[0] for j in ranges[1] for i in ranges[2])
+        return np.asarray(self.array[key])

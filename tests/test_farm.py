@@ -29,10 +29,10 @@ pytestmark = pytest.mark.gl
 TF = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.05), (1.0, 1.0, 0.8, 0.3, 0.6)))
 
 
-@pytest.fixture(scope="module")
-def client():
-    with farm.client_for(workers=2) as c:
-        yield c
+@pytest.fixture
+def client(farm_client):
+    farm_client.wait_for_workers(2, timeout=60)
+    return farm_client
 
 
 def turntable(volume: glvol.Volume, frames: int, source=None) -> list[glvol.Scene]:

@@ -1,0 +1,234 @@
+"""Sort-last rendering (glvol.sortlast, glvol.compose): one frame across the farm's 2 workers.
+
+Every composite is compared with the single-process, single-texture render
+of the same scene on the same device.  Tolerance 1e-5 per channel
+(``SORT_LAST``): the regions run the bricked path's code (≤ 6e-7 from the
+single texture, docs/bricks.md) and the composite re-associates float32
+sums (over: ``F + (1 - F.a) B``, average: the region sums added), a few
+ulps of values ≤ 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import compose, farm, io, sortlast, synthetic
+from glvol.bricks import BrickGrid
+from glvol.cli import main
+from glvol.errors import UnsupportedError
+from glvol.stores import LazyVolume
+
+from .conftest import get_renderer
+from .helpers import ChunkCounter, require_module
+
+SORT_LAST = 1e-5
+TF = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.05), (1.0, 1.0, 0.8, 0.3, 0.6)))
+# minip: the inverted blobs, seen through the mirrored TF (the minimum is where a blob is)
+TF_MINIP = glvol.TransferFunction(((0.0, 1.0, 0.8, 0.3, 0.6), (0.7, 0.2, 0.5, 1.0, 0.05), (1.0, 0, 0, 0, 0)))
+OUTSIDE = glvol.Camera(eye=(70, 30, 90), target=(0, 0, 0), fov=30.0)
+INSIDE = glvol.Camera(eye=(3, 2, 5), target=(0, 0, -30), fov=60.0)  # the box is 40 x 40 x 60
+ORTHO = glvol.Camera(eye=(-70, 30, -90), target=(0, 0, 0), projection="orthographic", ortho_height=80.0)
+
+
+def base_scene(isos=(), **render) -> glvol.Scene:
+    settings = dict(width=48, height=40, step=0.5, termination=1.0)
+    settings.update(render)
+    return glvol.Scene(volume=glvol.Volume(synthetic.blobs(40), spacing=(1.0, 1.0, 1.5)), transfer=TF,
+                       camera=OUTSIDE, isos=isos, render=glvol.RenderSettings(**settings))
+
+
+def single_process(scene: glvol.Scene) -> np.ndarray:
+    renderer = get_renderer("egl")
+    renderer.make_current()
+    return renderer.render(scene)
+
+
+@pytest.fixture
+def client(farm_client):
+    farm_client.wait_for_workers(2, timeout=60)
+    return farm_client
+
+
+# ----------------------------------------------------------------- the split and the order (numpy)
+
+@pytest.mark.parametrize("size,brick,parts", [((40, 40, 40), 6, 2), ((64, 20, 33), 6, 5), ((30, 30, 30), 14, 8)])
+def test_kd_split_partitions_the_grid_and_balances_voxels(size, brick, parts):
+    grid = BrickGrid(size, brick)
+    leaves = sortlast.kd_split(grid, parts).leaves()
+    assert [leaf.leaf for leaf in leaves] == list(range(parts))
+    owners = sum(leaf.box.mask(grid).astype(int) for leaf in leaves)
+    np.testing.assert_array_equal(owners, 1)  # every brick in exactly one region
+    voxels = [leaf.box.voxels(grid) for leaf in leaves]
+    assert sum(voxels) == math.prod(size)
+    if parts == 2:  # one cut: the best brick face; 40 voxels in bricks of 6 cut at 18 | 22
+        assert sorted(voxels) == [18 * 40 * 40, 22 * 40 * 40]
+
+
+def test_too_many_regions_for_the_grid_is_one_line():
+    with pytest.raises(UnsupportedError, match="8 regions but the brick grid has only 1 bricks"):
+        sortlast.kd_split(BrickGrid((10, 10, 10), 14), 8)
+
+
+@pytest.mark.parametrize("camera", [OUTSIDE, INSIDE, ORTHO], ids=["outside", "inside", "ortho"])
+def test_visibility_order_holds_along_random_rays(camera):
+    """Along every ray the regions of its sample points come in the order the composite uses."""
+    scene = base_scene().replace(camera=camera)
+    grid = BrickGrid(scene.volume.size_xyz, 6)
+    tree = sortlast.kd_split(grid, 7)
+    eye_voxel, direction = sortlast.view_of(scene)
+    rank = {leaf: i for i, leaf in enumerate(sortlast.visibility_order(tree, grid, eye_voxel, direction))}
+    owner = np.zeros(grid.count[::-1], int)
+    for leaf in tree.leaves():
+        owner[leaf.box.mask(grid)] = leaf.leaf
+    rng = np.random.default_rng(3)
+    size = np.asarray(grid.size_xyz, float)
+    spacing = np.asarray(scene.volume.spacing)
+    for _ in range(300):
+        if eye_voxel is None:  # parallel rays from a random point of a plane in front of the box
+            origin = np.asarray(camera.eye) + rng.uniform(-40, 40, 3)
+            d = direction
+        else:
+            origin = np.asarray(camera.eye, float)
+            d = rng.normal(size=3)
+            d /= np.linalg.norm(d)
+        points = origin + np.linspace(0, 250, 4000)[:, None] * d
+        u = points / spacing + size / 2
+        inside = np.all((u >= 0) & (u < size), axis=1)
+        b = np.clip(np.floor(u[inside] / grid.brick).astype(int), 0, np.asarray(grid.count) - 1)
+        ranks = [rank[owner[z, y, x]] for x, y, z in b]
+        assert ranks == sorted(ranks)
+
+
+def test_combiners_against_sequential_accumulation():
+    """over of two tiles = one front-to-back accumulation; max/min/sum; identity outside a rect."""
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0, 1, (1, 3, 4, 4)).astype(np.float32)
+    a[..., :3] *= a[..., 3:4]  # premultiplied
+    b = rng.uniform(0, 1, (1, 5, 2, 4)).astype(np.float32)
+    b[..., :3] *= b[..., 3:4]
+    front, back = compose.Tile((1, 0, 5, 3), a), compose.Tile((2, 1, 4, 6), b)
+    out = compose.combine("dvr", front, back)
+    assert out.rect == (1, 0, 5, 6)
+    whole_f = compose.resolve("dvr", front, width=6, height=7, table=None, tf_map=(0, 0), background=None)
+    whole_b = compose.resolve("dvr", back, width=6, height=7, table=None, tf_map=(0, 0), background=None)
+    want = whole_f + (1 - whole_f[..., 3:4]) * whole_b
+    got = compose.resolve("dvr", out, width=6, height=7, table=None, tf_map=(0, 0), background=None)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-7)
+    assert np.all(got[6] == 0) and np.all(got[:, 0] == 0)  # nothing outside both rects
+    for mode, op in (("mip", np.maximum), ("minip", np.minimum), ("average", np.add)):
+        c = compose.CHANNELS[mode]
+        f = compose.Tile((0, 0, 2, 2), rng.uniform(0, 1, (1, 2, 2, c)).astype(np.float32))
+        k = compose.Tile((0, 0, 2, 2), rng.uniform(0, 1, (1, 2, 2, c)).astype(np.float32))
+        np.testing.assert_array_equal(compose.combine(mode, f, k).data, op(f.data, k.data))
+
+
+# ----------------------------------------------------------------- composites on 2 workers
+
+@pytest.mark.parametrize("mode,camera", [("dvr", OUTSIDE), ("mip", OUTSIDE), ("minip", OUTSIDE),
+                                         ("average", OUTSIDE), ("dvr", INSIDE), ("dvr", ORTHO), ("mip", ORTHO)],
+                         ids=["dvr", "mip", "minip", "average", "dvr-inside", "dvr-ortho", "mip-ortho"])
+def test_composite_equals_single_process(client, mode, camera):
+    scene = base_scene(mode=mode).replace(camera=camera)
+    if mode == "minip":
+        scene = scene.replace(volume=glvol.Volume(1 - synthetic.blobs(40), spacing=(1.0, 1.0, 1.5)), transfer=TF_MINIP)
+    want = single_process(scene)
+    result = sortlast.render(scene, client=client)
+    np.testing.assert_allclose(result.color, want, rtol=0, atol=SORT_LAST)
+    assert float(want[..., 3].max()) > 0.1  # the frame is not empty
+    assert len(result.tasks) == 2 and len({t["pid"] for t in result.tasks.values()}) == 2  # both workers
+    tiles = [t["tile"] for t in result.tasks.values()]
+    assert all(not tile.empty for tile in tiles)
+    if camera is not INSIDE:  # each tile is cropped to its region's footprint, not the whole frame
+        assert all(tile.data.shape[1] * tile.data.shape[2] < 48 * 40 for tile in tiles)
+        assert result.tile_bytes < 2 * 48 * 40 * 4 * compose.CHANNELS[mode]
+
+
+def test_more_regions_than_workers_background_and_jitter_passes(client):
+    scene = base_scene(background=(0.2, 0.3, 0.4), jitter=True, samples=2)
+    want = single_process(scene)
+    result = sortlast.render(scene, client=client, parts=5)
+    assert sorted(result.order) == list(range(5))
+    np.testing.assert_allclose(result.color, want, rtol=0, atol=SORT_LAST)
+    assert all(t["tile"].data.shape[0] == 2 for t in result.tasks.values())  # one state per pass
+
+
+def test_early_termination_bound(client):
+    """Regions do not know the transmittance in front of them, so each stops later than the
+    single pass (never earlier): the composite differs by at most 1 - termination (the TF's
+    colours are <= 1), and by more than 1e-5 here, so the bound is what is tested."""
+    termination = 0.9
+    scene = base_scene(termination=termination)
+    want = single_process(scene)
+    got = sortlast.render(scene, client=client).color
+    diff = float(np.abs(got - want).max())
+    assert 1e-3 < diff <= (1 - termination) + SORT_LAST
+    # without termination in the single pass the composite is exact again (regions march it all)
+    assert float(np.abs(got - single_process(scene.with_render(termination=1.0))).max()) <= (1 - termination)
+
+
+def test_cli_render_with_scheduler(client, tmp_path, capsys):
+    scene_file = tmp_path / "s.toml"
+    scene_file.write_text('[volume]\nsynthetic = "blobs"\nsize = 24\n'
+                          '[transfer]\npoints = [[0.0, 0, 0, 0, 0], [0.3, 0.2, 0.5, 1.0, 0.05], '
+                          '[1.0, 1, 0.8, 0.3, 0.6]]\n'
+                          '[camera]\neye = [50, 20, 60]\n'
+                          '[render]\nwidth = 32\nheight = 32\nmode = "mip"\n')
+    out = tmp_path / "out.exr"
+    assert main(["render", str(scene_file), "-o", str(out), "--scheduler", client.scheduler.address]) == 0
+    np.testing.assert_allclose(io.read_image(out), single_process(glvol.Scene.load(scene_file)),
+                               rtol=0, atol=SORT_LAST)
+    # what does not decompose: one line, exit 2, before any cluster starts
+    for extra, words in ((["--depth", str(tmp_path / "d.exr")], "depth output"),
+                         (["--aov", f"steps={tmp_path / 's.exr'}"], "AOVs")):
+        code = main(["render", str(scene_file), "-o", str(tmp_path / "x.png"), "--workers", "2", *extra])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and err[0].startswith("glvol: error: sort-last") and words in err[0], err
+    assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize("render,words", [(dict(shadows=True), "shadows read the volume beyond"),
+                                          (dict(occlusion=True), "occlusion read the volume beyond"),
+                                          (dict(mode="iso"), "mode 'iso' is not composited")])
+def test_what_does_not_decompose_is_refused(render, words):
+    scene = base_scene(isos=(glvol.IsoSurface(value=0.5),) if render.get("mode") == "iso" else (), **render)
+    with pytest.raises(UnsupportedError, match=words) as info:
+        sortlast.render(scene, workers=2)  # refused before a cluster starts
+    assert "\n" not in str(info.value)
+
+
+def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path):
+    """Each worker reads, from a zarr store, only the chunks its region's bricks (and their
+    one-voxel apron) overlap; the driver reads none."""
+    zarr = require_module("zarr")
+    data = synthetic.blobs(40).astype(np.float32)
+    z = zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")
+    z[:] = data
+    counted = ChunkCounter(zarr.open_array(str(tmp_path / "v.zarr"), mode="r"), (8, 8, 8))
+    lazy = LazyVolume(counted, name="v.zarr")
+    scene = base_scene(brick_size=6).replace(volume=lazy)
+    result = sortlast.render(scene, client=client)
+    np.testing.assert_allclose(result.color, single_process(base_scene().replace(volume=glvol.Volume(data))),
+                               rtol=0, atol=SORT_LAST)
+    assert counted.reads == []
+
+    def worker_reads(dask_worker):
+        plugin = dask_worker.plugins[farm.PLUGIN_NAME]
+        return [sorted(set(v.data.reads)) for v in plugin._volumes.values() if isinstance(v.data, ChunkCounter)]
+
+    reads = {addr: r[-1] for addr, r in client.run(worker_reads).items() if r}
+    grid = BrickGrid(lazy.size_xyz, 6)
+    regions = {t["pid"]: t for t in result.tasks.values()}
+    assert len(reads) == 2 == len(regions)
+    pids = client.run(lambda: __import__("os").getpid())
+    every = {(k, j, i) for k in range(5) for j in range(5) for i in range(5)}
+    for addr, chunks in reads.items():
+        box = [leaf.box for leaf in result.tree.leaves() if leaf.leaf == regions[pids[addr]]["leaf"]][0]
+        (x0, x1), (y0, y1), (z0, z1) = box.voxel_box(grid)
+        allowed = {(k, j, i) for k in range(max(0, z0 - 1) // 8, -(-min(40, z1 + 1) // 8))
+                   for j in range(max(0, y0 - 1) // 8, -(-min(40, y1 + 1) // 8))
+                   for i in range(max(0, x0 - 1) // 8, -(-min(40, x1 + 1) // 8))}
+        assert set(chunks) <= allowed and len(chunks) < len(every), (addr, len(chunks))
