@@ -95,6 +95,19 @@ def combine(mode: str, front: Tile, back: Tile) -> Tile:
     return out
 
 
+def fold(mode: str, tiles: Sequence[Tile], width: int, height: int) -> Tile:
+    """The tiles, front first, folded one by one into a full frame: each pixel of a tile is
+    combined once, in place (what the driver does; no tile-sized copies)."""
+    _check_mode(mode)
+    passes = next((t.data.shape[0] for t in tiles if not t.empty), 1)
+    frame = identity_tile(mode, passes, (0, 0, width, height))
+    for tile in tiles:
+        if not tile.empty:
+            x0, y0, x1, y1 = tile.rect
+            _combine_into(mode, frame.data[:, y0:y1, x0:x1], tile.data)
+    return frame
+
+
 def composite(mode: str, tiles: Sequence[Tile]) -> Tile:
     """The tiles combined in the given order (front first) by a pairwise tree that keeps the order."""
     if not tiles:

@@ -7,8 +7,8 @@ its region's bricks with the bricked path's code (the sample grid is the
 ray's, anchored at its entry into the whole box, and every sample belongs to
 exactly one brick, hence to one region), and returns its rays' unresolved
 state cropped to the pixels they reached (:class:`glvol.compose.Tile`).  The
-driver combines the tiles along the k-d tree, nearer child first, and
-classifies the result once (:func:`glvol.compose.resolve`).  docs/farm.md
+driver combines the tiles in the visibility order the k-d tree gives (at
+each split the nearer child first) and classifies the result once (:func:`glvol.compose.resolve`).  docs/farm.md
 ("Sort-last").
 
 Early termination stays on in the regions: a region does not know the
@@ -19,6 +19,7 @@ transmittance in front of it, so it stops later than the single pass would
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import time
@@ -119,8 +120,8 @@ def kd_split(grid: BrickGrid, parts: int) -> KdNode:
     """Split the whole grid into ``parts`` boxes of bricks, balanced by voxels.
 
     Each node splits its longest axis (in voxels) that has two or more
-    bricks, at the brick face that best matches ``parts // 2`` : ``parts -
-    parts // 2`` of its voxels.
+    bricks at the brick face, and gives each side the share of its regions,
+    that make the voxels per region of the two sides most alike.
     """
     if parts < 1:
         raise GlvolError(f"sort-last: expected 1 or more regions, got {parts}")
@@ -135,25 +136,26 @@ def kd_split(grid: BrickGrid, parts: int) -> KdNode:
         box = region.voxel_box(grid)
         axes = sorted((a for a in range(3) if region.hi[a] - region.lo[a] >= 2),
                       key=lambda a: -(box[a][1] - box[a][0]))
-        n_low = n // 2
+        total = region.voxels(grid)
         best = None
-        for axis in axes:  # the longest axis whose best cut leaves bricks enough on both sides
+        for axis in axes:  # the longest axis with a cut that leaves bricks enough on both sides
             width = box[axis][1] - box[axis][0]
-            others = region.voxels(grid) // width
             for s in range(region.lo[axis] + 1, region.hi[axis]):
                 low = Region(region.lo, tuple(s if a == axis else region.hi[a] for a in range(3)))
                 high = Region(tuple(s if a == axis else region.lo[a] for a in range(3)), region.hi)
-                if low.bricks < n_low or high.bricks < n - n_low:
+                fraction = (min(s * grid.brick, grid.size_xyz[axis]) - box[axis][0]) / width
+                # the low side's share of the n regions: its share of the voxels, as near as the bricks allow
+                n_low = min(max(round(n * fraction), 1, n - high.bricks), n - 1, low.bricks)
+                if n - n_low > high.bricks:
                     continue
-                error = abs((min(s * grid.brick, grid.size_xyz[axis]) - box[axis][0]) * others
-                            - region.voxels(grid) * n_low / n)
+                error = abs(fraction * total / n_low - (1 - fraction) * total / (n - n_low))
                 if best is None or error < best[0]:
-                    best = (error, axis, s, low, high)
+                    best = (error, axis, s, low, high, n_low)
             if best is not None:
                 break
         if best is None:
             raise UnsupportedError(f"sort-last: cannot split {region.bricks} bricks into {n} boxes")
-        _, axis, s, low, high = best
+        _, axis, s, low, high, n_low = best
         return KdNode(box=region, axis=axis, split=s, low=build(low, n_low), high=build(high, n - n_low))
 
     return build(Region((0, 0, 0), grid.count), parts)
@@ -218,8 +220,9 @@ def choose_brick_size(scene: Any, parts: int) -> int:
     size = scene.volume.size_xyz
     for brick in AUTO_BRICK_SIZES:
         grid = BrickGrid(size, brick)
-        if grid.total >= parts and _split_error(grid, parts) <= BALANCE:
-            return brick
+        with contextlib.suppress(UnsupportedError):
+            if grid.total >= parts and _split_error(grid, parts) <= BALANCE:
+                return brick
     return AUTO_BRICK_SIZES[-1]
 
 
@@ -326,14 +329,19 @@ def prepare(scene: Any, parts: int, *, depth: bool = False, aov: tuple[str, ...]
 
 def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile]) -> tuple[
         np.ndarray, float, float]:
-    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, s, s)."""
+    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, s, s).
+
+    The driver folds them front to back into one frame (:func:`glvol.compose.fold`);
+    :func:`composite_tree` combines the same order pairwise along the k-d tree (what a
+    reduction on the workers would do): the same image up to float32 re-association."""
     from .features import tf_index_map, tf_table_rgba
 
     eye_voxel, direction = view_of(scene)
-    start = time.perf_counter()
-    state = composite_tree(features.mode, tree, tiles, grid, eye_voxel, direction)
-    composited = time.perf_counter()
     settings = scene.render
+    start = time.perf_counter()
+    order = visibility_order(tree, grid, eye_voxel, direction)
+    state = compose.fold(features.mode, [tiles[i] for i in order], settings.width, settings.height)
+    composited = time.perf_counter()
     table = None if features.mode == "dvr" else tf_table_rgba(scene, features)
     color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
                             tf_map=tf_index_map(scene, settings.tf_resolution), background=settings.background)
@@ -400,3 +408,51 @@ def render(scene: Any, *, workers: int | None = None, scheduler: str | None = No
         prepare(scene, parts or workers or 1)  # bad input fails before a cluster starts
     with farm._client_or(client, workers, scheduler, backend, devices) as active:
         return render_on(active, scene, parts=parts)
+
+
+def footprint(scene: Any, grid: BrickGrid, region: Region) -> tuple[int, int, int, int]:
+    """The pixel rect (x0, y0, x1, y1), row 0 at the top, that the region's box (its brick cores,
+    grown by one voxel) projects to, clamped to the frame; the whole frame if the box reaches
+    behind the eye.  An upper bound of the tile a worker returns (it crops to the pixels its
+    rays reached); the compositing benchmark uses it."""
+    settings, cam, volume = scene.render, scene.camera, scene.volume
+    width, height = settings.width, settings.height
+    box = np.asarray(region.voxel_box(grid), dtype=np.float64)
+    size, spacing = np.asarray(grid.size_xyz, np.float64), np.asarray(volume.spacing, np.float64)
+    lo, hi = (box[:, 0] - 1 - size / 2) * spacing, (box[:, 1] + 1 - size / 2) * spacing
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    f, r, t = cam.basis()
+    d = corners - np.asarray(cam.eye, dtype=np.float64)
+    aspect = width / height
+    if cam.projection == "orthographic":
+        half = 0.5 * cam.ortho_height
+        x, y = (d @ r) / (half * aspect), (d @ t) / half
+    else:
+        z = d @ f
+        if np.any(z <= 0.0):
+            return 0, 0, width, height
+        tan_half = np.tan(np.radians(cam.fov) / 2.0)
+        x, y = (d @ r) / (z * tan_half * aspect), (d @ t) / (z * tan_half)
+    px, py = (x + 1.0) / 2.0 * width, (1.0 - y) / 2.0 * height
+    x0, x1 = int(np.clip(np.floor(px.min()), 0, width)), int(np.clip(np.ceil(px.max()), 0, width))
+    y0, y1 = int(np.clip(np.floor(py.min()), 0, height)), int(np.clip(np.ceil(py.max()), 0, height))
+    return x0, y0, x1, y1
+
+
+def render_local(renderer: Any, scene: Any, parts: int) -> SortLastResult:
+    """Sort-last in one process: every region drawn on ``renderer`` in turn, then composited as
+    the driver does (the figure script; what a worker computes, without Dask)."""
+    start = time.perf_counter()
+    bricked, features, grid, tree = prepare(scene, parts)
+    tasks = {}
+    for leaf in tree.leaves():
+        began = time.perf_counter()
+        _, passes = renderer.render_region_states(bricked, leaf.box)
+        tasks[leaf.leaf] = {"leaf": leaf.leaf, "tile": state_tile(features.mode, passes),
+                            "seconds": time.perf_counter() - began, "pid": os.getpid()}
+    color, composite_s, resolve_s = finish(bricked, features, grid, tree, [tasks[i]["tile"] for i in range(parts)])
+    eye_voxel, direction = view_of(bricked)
+    return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
+                          order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
+                          seconds=time.perf_counter() - start, composite_seconds=composite_s,
+                          resolve_seconds=resolve_s)

@@ -232,3 +232,58 @@ def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path):
                    for j in range(max(0, y0 - 1) // 8, -(-min(40, y1 + 1) // 8))
                    for i in range(max(0, x0 - 1) // 8, -(-min(40, x1 + 1) // 8))}
         assert set(chunks) <= allowed and len(chunks) < len(every), (addr, len(chunks))
+
+
+def test_tiles_lie_within_the_projected_footprint(client):
+    """The benchmark's model of a tile (the region box projected) bounds what workers return."""
+    for camera in (OUTSIDE, ORTHO):
+        scene = base_scene().replace(camera=camera)
+        result = sortlast.render(scene, client=client)
+        grid = BrickGrid(scene.volume.size_xyz, result.brick_size)
+        for leaf in result.tree.leaves():
+            x0, y0, x1, y1 = result.tasks[leaf.leaf]["tile"].rect
+            fx0, fy0, fx1, fy1 = sortlast.footprint(scene, grid, leaf.box)
+            assert fx0 <= x0 and fy0 <= y0 and x1 <= fx1 and y1 <= fy1, ((x0, y0, x1, y1), (fx0, fy0, fx1, fy1))
+            assert (fx1 - fx0) * (fy1 - fy0) < 48 * 40
+
+
+def test_bench_rows_quick(client):
+    """``glvol bench farm-sortlast``'s two tables at quick sizes: bytes from the tile sizes, and
+    every sort-last frame within the tolerance of the in-process single texture."""
+    from glvol.bench import farm_sortlast
+
+    rows = farm_sortlast.composite_rows((64,), (2, 4), ("dvr", "mip"), 64, 1)
+    assert [(r["tiles"], r["mode"]) for r in rows] == [(2, "dvr"), (2, "mip"), (4, "dvr"), (4, "mip")]
+    for row in rows:
+        assert row["tile_bytes"] == row["tile_pixels_over_frame"] * row["frame_state_bytes"]
+        assert row["composite_ms"] > 0 and row["resolve_ms"] > 0
+    scene = farm_sortlast.turntable(glvol.Volume(synthetic.blobs(24)), 1, 32)[0].with_render(termination=1.0)
+    frames = farm_sortlast.frame_rows({2: client}, get_renderer("egl"), scene, rounds=1)
+    assert [r["variant"] for r in frames][2:] == ["sort-last, 2 worker(s)"]
+    assert all(r["max_diff"] <= SORT_LAST for r in frames)
+    assert frames[2]["received_bytes"] > frames[2]["sent_bytes"] > 0
+
+
+def test_fold_and_tree_give_the_same_composite():
+    """The driver's front-to-back fold and the pairwise tree along the k-d split: one order."""
+    scene = base_scene()
+    grid = BrickGrid(scene.volume.size_xyz, 6)
+    tree = sortlast.kd_split(grid, 6)
+    eye_voxel, direction = sortlast.view_of(scene)
+    rng = np.random.default_rng(1)
+    tiles = []
+    for leaf in tree.leaves():
+        x0, y0, x1, y1 = sortlast.footprint(scene, grid, leaf.box)
+        data = rng.uniform(0, 1, (1, y1 - y0, x1 - x0, 4)).astype(np.float32)
+        data[..., :3] *= data[..., 3:4]
+        tiles.append(compose.Tile((x0, y0, x1, y1), data))
+    order = sortlast.visibility_order(tree, grid, eye_voxel, direction)
+    folded = compose.fold("dvr", [tiles[i] for i in order], 48, 40)
+    paired = sortlast.composite_tree("dvr", tree, tiles, grid, eye_voxel, direction)
+    resolve = dict(width=48, height=40, table=None, tf_map=(0, 0), background=None)
+    np.testing.assert_allclose(compose.resolve("dvr", paired, **resolve), compose.resolve("dvr", folded, **resolve),
+                               rtol=0, atol=1e-6)
+    # over is not commutative: the reverse order is another image (so the comparison above can fail)
+    backwards = compose.fold("dvr", [tiles[i] for i in order[::-1]], 48, 40)
+    assert float(np.abs(compose.resolve("dvr", backwards, **resolve)
+                        - compose.resolve("dvr", folded, **resolve)).max()) > 1e-2
