@@ -18,6 +18,8 @@ to what the combiners need), in these channels:
   combined by addition.
 
 Pixels a region's rays do not reach hold the identity of the combiner.
+Tiles are planar (one array per channel), so that every numpy loop runs
+along image rows: an interleaved RGBA broadcast loops four values at a time.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def _check_mode(mode: str) -> None:
 class Tile:
     """One region's ray state over the pixel rectangle ``rect = (x0, y0, x1, y1)``
     ([x0, x1) x [y0, y1), row 0 at the top of the image); ``data`` float32 of
-    shape (passes, y1 - y0, x1 - x0, CHANNELS[mode])."""
+    shape (passes, CHANNELS[mode], y1 - y0, x1 - x0), planar."""
 
     rect: tuple[int, int, int, int]
     data: np.ndarray
@@ -59,15 +61,16 @@ def identity_tile(mode: str, passes: int, rect: tuple[int, int, int, int]) -> Ti
     """A tile over ``rect`` that every pixel's combiner leaves as it is."""
     _check_mode(mode)
     x0, y0, x1, y1 = rect
-    data = np.empty((passes, max(0, y1 - y0), max(0, x1 - x0), CHANNELS[mode]), np.float32)
-    data[...] = IDENTITY[mode]
+    data = np.empty((passes, CHANNELS[mode], max(0, y1 - y0), max(0, x1 - x0)), np.float32)
+    for c, value in enumerate(IDENTITY[mode]):
+        data[:, c] = value
     return Tile(rect=rect, data=data)
 
 
 def _combine_into(mode: str, front: np.ndarray, back: np.ndarray) -> None:
     """``front = front (+) back`` in place, front in front of back along the rays."""
     if mode == "dvr":
-        front += (1.0 - front[..., 3:4]) * back
+        front += (np.float32(1.0) - front[:, 3:4]) * back
     elif mode == "mip":
         np.maximum(front, back, out=front)
     elif mode == "minip":
@@ -90,8 +93,8 @@ def combine(mode: str, front: Tile, back: Tile) -> Tile:
         out = Tile(rect=rect, data=front.data.copy())
     else:
         out = identity_tile(mode, front.data.shape[0], rect)
-        out.data[:, fy0 - rect[1]:fy1 - rect[1], fx0 - rect[0]:fx1 - rect[0]] = front.data
-    _combine_into(mode, out.data[:, by0 - rect[1]:by1 - rect[1], bx0 - rect[0]:bx1 - rect[0]], back.data)
+        out.data[:, :, fy0 - rect[1]:fy1 - rect[1], fx0 - rect[0]:fx1 - rect[0]] = front.data
+    _combine_into(mode, out.data[:, :, by0 - rect[1]:by1 - rect[1], bx0 - rect[0]:bx1 - rect[0]], back.data)
     return out
 
 
@@ -104,7 +107,7 @@ def fold(mode: str, tiles: Sequence[Tile], width: int, height: int) -> Tile:
     for tile in tiles:
         if not tile.empty:
             x0, y0, x1, y1 = tile.rect
-            _combine_into(mode, frame.data[:, y0:y1, x0:x1], tile.data)
+            _combine_into(mode, frame.data[:, :, y0:y1, x0:x1], tile.data)
     return frame
 
 
@@ -119,14 +122,19 @@ def composite(mode: str, tiles: Sequence[Tile]) -> Tile:
     return level[0]
 
 
-def tf_lookup(table: np.ndarray, tf_map: tuple[float, float], value: np.ndarray) -> np.ndarray:
-    """``glsl/lib/transfer.glsl:tf_lookup`` in float32: two entries of ``table`` (N, 4) and a lerp."""
+def tf_lookup(table: np.ndarray, tf_map: tuple[float, float], value: np.ndarray) -> list[np.ndarray]:
+    """``glsl/lib/transfer.glsl:tf_lookup`` in float32: two entries of ``table`` (N, 4) and a lerp;
+    the four channels as arrays of ``value``'s shape."""
     last = table.shape[0] - 1
-    x = np.clip(value.astype(np.float32) * np.float32(tf_map[0]) + np.float32(tf_map[1]),
-                np.float32(0.0), np.float32(last))
-    i = np.minimum(x.astype(np.int64), last - 1)
-    f = (x - i.astype(np.float32))[..., None]
-    return table[i] * (np.float32(1.0) - f) + table[i + 1] * f
+    x = value.astype(np.float32) * np.float32(tf_map[0])
+    x += np.float32(tf_map[1])
+    np.clip(x, np.float32(0.0), np.float32(last), out=x)
+    i = x.astype(np.int32)
+    np.minimum(i, last - 1, out=i)
+    f = x - i.astype(np.float32)
+    g = np.float32(1.0) - f
+    columns = np.ascontiguousarray(table.T, dtype=np.float32)  # (4, N)
+    return [columns[c][i] * g + columns[c][i + 1] * f for c in range(4)]
 
 
 def resolve(mode: str, state: Tile, *, width: int, height: int, table: np.ndarray | None,
@@ -135,28 +143,34 @@ def resolve(mode: str, state: Tile, *, width: int, height: int, table: np.ndarra
     ``mode_end`` (the TF applied once, to the combined extreme or mean), the background, then
     the mean over the jitter passes in float64 (``Renderer._draw_passes``'s)."""
     _check_mode(mode)
-    whole = identity_tile(mode, state.data.shape[0], (0, 0, width, height))
+    if mode != "dvr" and table is None:
+        raise ValueError(f"resolve: mode {mode!r} needs the TF table")
+    passes = state.data.shape[0]
+    whole = identity_tile(mode, passes, (0, 0, width, height))
     if not state.empty:
         x0, y0, x1, y1 = state.rect
-        whole.data[:, y0:y1, x0:x1] = state.data
-    data = whole.data
-    if mode == "dvr":
-        color = data.copy()
-    else:
-        if table is None:
-            raise ValueError(f"resolve: mode {mode!r} needs the TF table")
-        if mode == "average":
-            seen = data[..., 1] > 0.0
-            value = np.where(seen, data[..., 0] / np.where(seen, data[..., 1], np.float32(1.0)), np.float32(0.0))
+        whole.data[:, :, y0:y1, x0:x1] = state.data
+    total = None
+    for p in range(passes):
+        data = whole.data[p]  # (channels, H, W)
+        if mode == "dvr":
+            planes = list(data)
         else:
-            seen = np.isfinite(data[..., 0])
-            value = np.where(seen, data[..., 0], np.float32(0.0))
-        c = tf_lookup(table, tf_map, value)
-        color = np.concatenate([c[..., :3] * c[..., 3:4], c[..., 3:4]], axis=-1)
-        color[~seen] = 0.0
-    if background is not None:
-        color[..., :3] += (np.float32(1.0) - color[..., 3:4]) * np.asarray(background, np.float32)
-        color[..., 3] = 1.0
-    if color.shape[0] == 1:
-        return np.ascontiguousarray(color[0], dtype=np.float32)
-    return (color.astype(np.float64).sum(axis=0) / color.shape[0]).astype(np.float32)
+            if mode == "average":
+                seen = data[1] > 0.0
+                value = np.divide(data[0], data[1], out=np.zeros((height, width), np.float32), where=seen)
+            else:
+                seen = np.isfinite(data[0])
+                value = np.where(seen, data[0], np.float32(0.0))
+            r, g, b, a = tf_lookup(table, tf_map, value)
+            a *= seen  # mode_end of a ray without samples: transparent black
+            planes = [r * a, g * a, b * a, a]
+        if background is not None:
+            clear = np.float32(1.0) - planes[3]
+            planes = [planes[c] + clear * np.float32(background[c]) for c in range(3)] + \
+                [np.ones((height, width), np.float32)]
+        color = np.stack(planes, axis=-1).astype(np.float32, copy=False)
+        if passes == 1:
+            return color
+        total = color.astype(np.float64) if total is None else total + color
+    return (total / passes).astype(np.float32)

@@ -246,20 +246,26 @@ def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
     stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]  # (passes, H, W, 4) each
     meta = stacked[0]
     reached = meta[..., 3] == 1.0  # glsl/lib/bricks.glsl: w = 1 once a brick has stored
-    if mode == "dvr":
-        s1 = stacked[1]
-        data = np.concatenate([s1[..., :3], 1.0 - s1[..., 3:4]], axis=-1)
-    elif mode in ("mip", "minip"):
-        data = meta[..., 1:2].copy()
-    else:
-        data = stacked[1][..., :2].copy()
-    data[~reached] = compose.IDENTITY[mode]
     any_pass = reached.any(axis=0)
     rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
+    channels = compose.CHANNELS[mode]
     if rows.size == 0:
-        return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), 0, 0, data.shape[-1]), np.float32))
+        return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), channels, 0, 0), np.float32))
     y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
-    return compose.Tile(rect=(x0, y0, x1, y1), data=np.ascontiguousarray(data[:, y0:y1, x0:x1], np.float32))
+    crop = (slice(None), slice(y0, y1), slice(x0, x1))
+    if mode == "dvr":
+        s1 = stacked[1][crop]
+        planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3]]
+    elif mode in ("mip", "minip"):
+        planes = [meta[crop][..., 1]]
+    else:
+        s1 = stacked[1][crop]
+        planes = [s1[..., 0], s1[..., 1]]
+    data = np.stack(planes, axis=1).astype(np.float32)  # (passes, channels, h, w)
+    missed = ~reached[crop]
+    for c, value in enumerate(compose.IDENTITY[mode]):
+        data[:, c][missed] = value
+    return compose.Tile(rect=(x0, y0, x1, y1), data=data)
 
 
 def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:

@@ -106,10 +106,10 @@ def test_visibility_order_holds_along_random_rays(camera):
 def test_combiners_against_sequential_accumulation():
     """over of two tiles = one front-to-back accumulation; max/min/sum; identity outside a rect."""
     rng = np.random.default_rng(0)
-    a = rng.uniform(0, 1, (1, 3, 4, 4)).astype(np.float32)
-    a[..., :3] *= a[..., 3:4]  # premultiplied
-    b = rng.uniform(0, 1, (1, 5, 2, 4)).astype(np.float32)
-    b[..., :3] *= b[..., 3:4]
+    a = rng.uniform(0, 1, (1, 4, 3, 4)).astype(np.float32)  # (passes, channels, h, w)
+    a[:, :3] *= a[:, 3:4]  # premultiplied
+    b = rng.uniform(0, 1, (1, 4, 5, 2)).astype(np.float32)
+    b[:, :3] *= b[:, 3:4]
     front, back = compose.Tile((1, 0, 5, 3), a), compose.Tile((2, 1, 4, 6), b)
     out = compose.combine("dvr", front, back)
     assert out.rect == (1, 0, 5, 6)
@@ -121,8 +121,8 @@ def test_combiners_against_sequential_accumulation():
     assert np.all(got[6] == 0) and np.all(got[:, 0] == 0)  # nothing outside both rects
     for mode, op in (("mip", np.maximum), ("minip", np.minimum), ("average", np.add)):
         c = compose.CHANNELS[mode]
-        f = compose.Tile((0, 0, 2, 2), rng.uniform(0, 1, (1, 2, 2, c)).astype(np.float32))
-        k = compose.Tile((0, 0, 2, 2), rng.uniform(0, 1, (1, 2, 2, c)).astype(np.float32))
+        f = compose.Tile((0, 0, 2, 2), rng.uniform(0, 1, (1, c, 2, 2)).astype(np.float32))
+        k = compose.Tile((0, 0, 2, 2), rng.uniform(0, 1, (1, c, 2, 2)).astype(np.float32))
         np.testing.assert_array_equal(compose.combine(mode, f, k).data, op(f.data, k.data))
 
 
@@ -143,7 +143,7 @@ def test_composite_equals_single_process(client, mode, camera):
     tiles = [t["tile"] for t in result.tasks.values()]
     assert all(not tile.empty for tile in tiles)
     if camera is not INSIDE:  # each tile is cropped to its region's footprint, not the whole frame
-        assert all(tile.data.shape[1] * tile.data.shape[2] < 48 * 40 for tile in tiles)
+        assert all(tile.data.shape[2] * tile.data.shape[3] < 48 * 40 for tile in tiles)
         assert result.tile_bytes < 2 * 48 * 40 * 4 * compose.CHANNELS[mode]
 
 
@@ -274,8 +274,8 @@ def test_fold_and_tree_give_the_same_composite():
     tiles = []
     for leaf in tree.leaves():
         x0, y0, x1, y1 = sortlast.footprint(scene, grid, leaf.box)
-        data = rng.uniform(0, 1, (1, y1 - y0, x1 - x0, 4)).astype(np.float32)
-        data[..., :3] *= data[..., 3:4]
+        data = rng.uniform(0, 1, (1, 4, y1 - y0, x1 - x0)).astype(np.float32)
+        data[:, :3] *= data[:, 3:4]
         tiles.append(compose.Tile((x0, y0, x1, y1), data))
     order = sortlast.visibility_order(tree, grid, eye_voxel, direction)
     folded = compose.fold("dvr", [tiles[i] for i in order], 48, 40)

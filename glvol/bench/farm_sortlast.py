@@ -46,11 +46,11 @@ from .render import BENCH_TF
 
 def _random_tile(mode: str, rect: tuple[int, int, int, int], rng: np.random.Generator) -> compose.Tile:
     x0, y0, x1, y1 = rect
-    data = rng.uniform(0.0, 1.0, (1, y1 - y0, x1 - x0, compose.CHANNELS[mode])).astype(np.float32)
+    data = rng.uniform(0.0, 1.0, (1, compose.CHANNELS[mode], y1 - y0, x1 - x0)).astype(np.float32)
     if mode == "dvr":
-        data[..., :3] *= data[..., 3:4]
+        data[:, :3] *= data[:, 3:4]
     elif mode == "average":
-        data[..., 1] += 0.5
+        data[:, 1] += 0.5
     return compose.Tile(rect=rect, data=data)
 
 
@@ -91,7 +91,7 @@ def composite_rows(sizes: tuple[int, ...], counts: tuple[int, ...], modes: tuple
                     "image": f"{size}^2", "tiles": count, "mode": mode, "volume": f"{n}^3", "brick_size": brick,
                     "composite_ms": 1e3 * best_c, "tree_ms": 1e3 * best_t, "resolve_ms": 1e3 * best_r,
                     "tile_bytes": tile_bytes, "frame_state_bytes": size * size * 4 * compose.CHANNELS[mode],
-                    "tile_pixels_over_frame": sum(t.data.shape[1] * t.data.shape[2] for t in tiles) / size**2,
+                    "tile_pixels_over_frame": sum(t.data.shape[2] * t.data.shape[3] for t in tiles) / size**2,
                     "repeats": repeats,
                 })
                 print(f"  {size}^2 {count} tiles {mode}: composite {1e3 * best_c:.1f} ms", flush=True)
