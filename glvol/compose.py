@@ -69,8 +69,12 @@ def identity_tile(mode: str, passes: int, rect: tuple[int, int, int, int]) -> Ti
 
 def _combine_into(mode: str, front: np.ndarray, back: np.ndarray) -> None:
     """``front = front (+) back`` in place, front in front of back along the rays."""
-    if mode == "dvr":
-        front += (np.float32(1.0) - front[:, 3:4]) * back
+    if mode == "dvr":  # one channel at a time through one scratch plane: few large temporaries
+        transmittance = np.subtract(np.float32(1.0), front[:, 3])
+        scratch = np.empty_like(transmittance)
+        for c in range(4):
+            np.multiply(transmittance, back[:, c], out=scratch)
+            front[:, c] += scratch
     elif mode == "mip":
         np.maximum(front, back, out=front)
     elif mode == "minip":

@@ -287,3 +287,25 @@ def test_fold_and_tree_give_the_same_composite():
     backwards = compose.fold("dvr", [tiles[i] for i in order[::-1]], 48, 40)
     assert float(np.abs(compose.resolve("dvr", backwards, **resolve)
                         - compose.resolve("dvr", folded, **resolve)).max()) > 1e-2
+
+
+def test_a_scene_file_naming_a_zarr_store_is_opened_lazily_by_each_worker(client, tmp_path):
+    zarr = require_module("zarr")
+    data = synthetic.blobs(40).astype(np.float32)
+    zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")[:] = data
+    (tmp_path / "s.toml").write_text(
+        '[volume]\npath = "v.zarr"\n[transfer]\npoints = [[0.0, 0, 0, 0, 0], [0.3, 0.2, 0.5, 1.0, 0.05], '
+        '[1.0, 1.0, 0.8, 0.3, 0.6]]\n[camera]\neye = [70, 30, 90]\n[render]\nwidth = 48\nheight = 40\n'
+        'step = 0.5\ntermination = 1.0\n')
+    scene = glvol.Scene.load(tmp_path / "s.toml")
+    assert isinstance(scene.volume, LazyVolume) and farm.volume_key(scene).kind == "file"
+    result = sortlast.render(scene, client=client)
+    np.testing.assert_allclose(result.color, single_process(scene.replace(volume=glvol.Volume(data))),
+                               rtol=0, atol=SORT_LAST)
+
+    def cached_kinds(dask_worker):
+        plugin = dask_worker.plugins[farm.PLUGIN_NAME]
+        return [type(v).__name__ for key, v in plugin._volumes.items()
+                if getattr(key, "path", None) == str((tmp_path / "v.zarr").resolve())]
+
+    assert sorted(client.run(cached_kinds).values()) == [["LazyVolume"], ["LazyVolume"]]
