@@ -23,6 +23,7 @@ import contextlib
 import dataclasses
 import os
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -289,6 +290,8 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
         if not message.startswith(job.label):
             message = f"{job.label}: {message}"
         raise farm._remote_error(exc, message) from None
+    except OSError as exc:  # e.g. the store vanished between the driver's look and the worker's
+        raise GlvolError(f"{job.label}: {exc.filename or 'volume'}: {exc.strerror or exc}") from None
     return {"leaf": job.leaf, "tile": tile, "seconds": time.perf_counter() - start, "pid": os.getpid(),
             "bricks": dict(renderer.last_bricks), "uploads": plugin.uploads}
 
@@ -354,6 +357,21 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     return color, composited - start, time.perf_counter() - composited
 
 
+# Volumes built in code, scattered to a client's workers: {volume: {id(client): (client, future)}}.
+# Kept while the volume lives, so that frame after frame of one volume sends it once.
+_SCATTERED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _scattered(client: Any, volume: Any) -> Any:
+    """The future of ``volume`` on every worker of ``client`` (scattered on first use)."""
+    per_client = _SCATTERED.setdefault(volume, {})
+    held = per_client.get(id(client))
+    if held is None or held[0] is not client or held[1].status != "finished":
+        held = (client, client.scatter(volume, hash=False, broadcast=True))
+        per_client[id(client)] = held
+    return held[1]
+
+
 def _worker_addresses(client: Any) -> list[str]:
     return sorted(client.scheduler_info(n_workers=-1)["workers"])
 
@@ -371,8 +389,8 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastR
     fields = {f.name: getattr(bricked, f.name) for f in dataclasses.fields(Scene) if f.name != "volume"}
     label = str(scene.path) if scene.path is not None else "sort-last frame"
     extra: tuple[Any, ...] = ()
-    if key is None:  # a volume built in code: every worker gets a copy
-        extra = (client.scatter(bricked.volume, hash=False, broadcast=True),)
+    if key is None:  # a volume built in code: every worker gets a copy, once per client
+        extra = (_scattered(client, bricked.volume),)
     token = f"{os.getpid()}-{time.monotonic_ns()}"
     futures = []
     for leaf in tree.leaves():

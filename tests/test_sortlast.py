@@ -309,3 +309,15 @@ def test_a_scene_file_naming_a_zarr_store_is_opened_lazily_by_each_worker(client
                 if getattr(key, "path", None) == str((tmp_path / "v.zarr").resolve())]
 
     assert sorted(client.run(cached_kinds).values()) == [["LazyVolume"], ["LazyVolume"]]
+
+
+def test_bad_input_found_on_a_worker_fails_the_frame_with_one_line(client, tmp_path):
+    """A budget that holds no brick is found by the worker's BrickPass, not by the driver."""
+    (tmp_path / "s.toml").write_text('[volume]\nsynthetic = "blobs"\nsize = 20\n'
+                                     '[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n'
+                                     '[render]\nwidth = 16\nheight = 16\nmemory_budget = "1KiB"\n')
+    with pytest.raises(UnsupportedError) as info:
+        sortlast.render(glvol.Scene.load(tmp_path / "s.toml"), client=client)
+    message = str(info.value)
+    assert message.startswith(f"{tmp_path / 's.toml'}: [render] memory_budget: 1,024 bytes hold no brick")
+    assert "\n" not in message and "Traceback" not in message

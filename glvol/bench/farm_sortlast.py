@@ -17,8 +17,9 @@ workers send the driver per frame (float32 channels: dvr 4, mip 1, average
 
 ``farm_sortlast.csv`` — one real frame (dvr, blobs, ``[render] step`` 0.5)
 rendered sort-last on 1 and 2 local workers against the in-process single
-texture and the in-process bricked render of the same brick size, rounds
-interleaved, best of each: ``frame_s`` on the driver, the slowest
+texture and the in-process bricked render, all bricked variants with the
+brick size chosen for 2 regions, rounds interleaved, best of each (the
+in-memory volume is scattered to the workers once, in the warm-up): ``frame_s`` on the driver, the slowest
 region's time inside its task, the composite and resolve, the bytes sent
 (pickled tasks) and received (pickled results), and the largest difference
 from the in-process single texture.
@@ -101,28 +102,29 @@ def composite_rows(sizes: tuple[int, ...], counts: tuple[int, ...], modes: tuple
 def frame_rows(clients: dict[int, object], renderer: Renderer, scene: Scene, rounds: int) -> list[dict]:
     """One real frame sort-last on each client against the in-process renders (the second table)."""
     brick = sortlast.choose_brick_size(scene, max(clients))
+    bricked_scene = scene.with_render(brick_size=brick)  # one brick size for every bricked variant
     want = renderer.render(scene)
     single, bricked = "in-process single texture", f"in-process bricked ({brick})"
     variants: dict[str, object] = {single: None, bricked: None, **{str(w): c for w, c in clients.items()}}
     best: dict[str, float] = {name: float("inf") for name in variants}
     info: dict[str, dict] = {}
     for client in clients.values():  # warm: contexts, programs, the volume on every worker
-        sortlast.render_on(client, scene)
-    renderer.render(scene.with_render(brick_size=brick))
+        sortlast.render_on(client, bricked_scene)
+    renderer.render(bricked_scene)
     for _ in range(rounds):
         for name, client in variants.items():
             start = time.perf_counter()
             if client is None:
-                image = renderer.render(scene if name == single else scene.with_render(brick_size=brick))
+                image = renderer.render(scene if name == single else bricked_scene)
                 seconds, result = time.perf_counter() - start, None
             else:
-                result = sortlast.render_on(client, scene)
+                result = sortlast.render_on(client, bricked_scene)
                 image, seconds = result.color, result.seconds
             if seconds < best[name]:
                 best[name] = seconds
                 info[name] = {"result": result, "diff": float(np.abs(image - want).max())}
     rows = []
-    fields = {k: v for k, v in vars(scene.with_render(brick_size=brick)).items() if k != "volume"}
+    fields = {k: v for k, v in vars(bricked_scene).items() if k != "volume"}
     for name, seconds in best.items():
         result = info[name]["result"]
         row = {"variant": name if result is None else f"sort-last, {name} worker(s)",
