@@ -398,10 +398,14 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastR
         futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf.leaf}-{token}",
                                      pure=False, workers=[addresses[leaf.leaf % len(addresses)]],
                                      allow_other_workers=True))
+    from distributed.scheduler import KilledWorker
+
     try:
         infos = client.gather(futures)
     except GlvolError as exc:
         raise exc.with_traceback(None) from None
+    except KilledWorker:
+        raise GlvolError(f"{label}: the workers rendering a region of this frame died repeatedly") from None
     finally:
         client.cancel([f for f in futures if not f.done()])
     tasks = {info["leaf"]: info for info in infos}

@@ -321,3 +321,36 @@ def test_bad_input_found_on_a_worker_fails_the_frame_with_one_line(client, tmp_p
     message = str(info.value)
     assert message.startswith(f"{tmp_path / 's.toml'}: [render] memory_budget: 1,024 bytes hold no brick")
     assert "\n" not in message and "Traceback" not in message
+
+
+def test_a_worker_killed_mid_frame_loses_no_region(client):
+    """The killed worker's region is re-run on the other worker; the composite is unchanged."""
+    import os
+    import signal
+    import threading
+
+    scene = base_scene(width=160, height=128, brick_size=6)
+    want = single_process(scene)
+    pids = client.run(os.getpid)
+    killed: dict = {}
+
+    def kill_a_busy_worker() -> None:
+        for _ in range(3000):
+            busy = [addr for addr, keys in client.processing().items()
+                    if addr in pids and any(str(k).startswith("glvol-region-") for k in keys)]
+            if busy:
+                killed["pid"] = pids[busy[0]]
+                os.kill(pids[busy[0]], signal.SIGKILL)
+                return
+            threading.Event().wait(0.005)
+
+    killer = threading.Thread(target=kill_a_busy_worker)
+    killer.start()
+    try:
+        result = sortlast.render(scene, client=client)
+    finally:
+        killer.join()
+    assert killed, "no worker was busy with a region"
+    np.testing.assert_allclose(result.color, want, rtol=0, atol=SORT_LAST)
+    assert len(result.tasks) == 2 and killed["pid"] not in {t["pid"] for t in result.tasks.values()}
+    client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests

@@ -15,10 +15,15 @@ SUITES = ("render", "iso", "iso-dvr", "effects", "accuracy", "ess", "first", "fa
           "bricks", "farm-sortlast")
 
 
+# Suites that run others after themselves: bench farm ends with the sort-last tables.
+FOLLOWED_BY = {"farm": ("farm-sortlast",)}
+
+
 def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:
     if suite not in SUITES:
         raise GlvolError(f"glvol bench: unknown suite {suite!r}; expected one of {', '.join(SUITES)}")
-    module = importlib.import_module(f".{suite.replace('-', '_')}", __name__)
     out.mkdir(parents=True, exist_ok=True)
-    module.run(out=out, backend=backend, quick=quick)
+    for name in (suite, *FOLLOWED_BY.get(suite, ())):
+        module = importlib.import_module(f".{name.replace('-', '_')}", __name__)
+        module.run(out=out, backend=backend, quick=quick)
     return 0

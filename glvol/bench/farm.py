@@ -153,6 +153,4 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     write_csv(out / "farm.csv", rows)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
     print(f"device: {device}; wrote {out / 'farm.csv'}")
-    from . import farm_sortlast  # the sort-last tables (glvol bench farm-sortlast alone)
-
-    return rows + farm_sortlast.run(out, backend, quick)
+    return rows
