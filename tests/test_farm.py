@@ -231,6 +231,10 @@ def test_bench_turntable_orbit_and_quick_run(tmp_path):
     assert [r["workers"] for r in rows] == ["in-process", "1", "2"]
     assert all(float(r["frames_per_s"]) > 0 and r["frames"] == "16" for r in rows)
     assert float(rows[2]["volume_bytes_per_frame"]) == 2 * float(rows[1]["volume_bytes_per_frame"]) > 0
+    # bench farm ends with the sort-last tables (glvol bench farm-sortlast)
+    assert len(list(csv.DictReader(open(tmp_path / "farm_composite.csv")))) == 2 * 3  # quick: 64^2; 2, 4 tiles; 3 modes
+    frames = list(csv.DictReader(open(tmp_path / "farm_sortlast.csv")))
+    assert len(frames) == 4 and all(float(r["max_diff"]) <= 1e-5 for r in frames)
 
 
 def test_scene_files_sharing_a_volume_file_share_its_upload(client, tmp_path):
