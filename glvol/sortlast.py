@@ -120,9 +120,11 @@ class KdNode:
 def kd_split(grid: BrickGrid, parts: int) -> KdNode:
     """Split the whole grid into ``parts`` boxes of bricks, balanced by voxels.
 
-    Each node splits its longest axis (in voxels) that has two or more
-    bricks at the brick face, and gives each side the share of its regions,
-    that make the voxels per region of the two sides most alike.
+    Each node gives half its regions to each side (``n // 2`` low) and cuts
+    its longest axis (in voxels) that allows it at the brick face that makes
+    the voxels per region of the two sides most alike; where no cut leaves
+    both halves bricks enough, the sides get the shares of the regions
+    their voxels ask for (9 bricks into 8 regions: 3 and 5).
     """
     if parts < 1:
         raise GlvolError(f"sort-last: expected 1 or more regions, got {parts}")
@@ -139,19 +141,26 @@ def kd_split(grid: BrickGrid, parts: int) -> KdNode:
                       key=lambda a: -(box[a][1] - box[a][0]))
         total = region.voxels(grid)
         best = None
-        for axis in axes:  # the longest axis with a cut that leaves bricks enough on both sides
-            width = box[axis][1] - box[axis][0]
-            for s in range(region.lo[axis] + 1, region.hi[axis]):
-                low = Region(region.lo, tuple(s if a == axis else region.hi[a] for a in range(3)))
-                high = Region(tuple(s if a == axis else region.lo[a] for a in range(3)), region.hi)
-                fraction = (min(s * grid.brick, grid.size_xyz[axis]) - box[axis][0]) / width
-                # the low side's share of the n regions: its share of the voxels, as near as the bricks allow
-                n_low = min(max(round(n * fraction), 1, n - high.bricks), n - 1, low.bricks)
-                if n - n_low > high.bricks:
-                    continue
-                error = abs(fraction * total / n_low - (1 - fraction) * total / (n - n_low))
-                if best is None or error < best[0]:
-                    best = (error, axis, s, low, high, n_low)
+        # halves first (a balanced tree of compact boxes); other shares only where no cut
+        # leaves both halves bricks enough
+        for flexible in (False, True):
+            for axis in axes:  # the longest axis with a cut that leaves bricks enough on both sides
+                width = box[axis][1] - box[axis][0]
+                for s in range(region.lo[axis] + 1, region.hi[axis]):
+                    low = Region(region.lo, tuple(s if a == axis else region.hi[a] for a in range(3)))
+                    high = Region(tuple(s if a == axis else region.lo[a] for a in range(3)), region.hi)
+                    fraction = (min(s * grid.brick, grid.size_xyz[axis]) - box[axis][0]) / width
+                    # flexible: the low side's share of the n regions is its share of the voxels,
+                    # as near as the bricks allow
+                    n_low = min(max(round(n * fraction), 1, n - high.bricks), n - 1, low.bricks) \
+                        if flexible else n // 2
+                    if n_low > low.bricks or n - n_low > high.bricks:
+                        continue
+                    error = abs(fraction * total / n_low - (1 - fraction) * total / (n - n_low))
+                    if best is None or error < best[0]:
+                        best = (error, axis, s, low, high, n_low)
+                if best is not None:
+                    break
             if best is not None:
                 break
         if best is None:

@@ -166,7 +166,8 @@ def test_early_termination_bound(client):
     got = sortlast.render(scene, client=client).color
     diff = float(np.abs(got - want).max())
     assert 1e-3 < diff <= (1 - termination) + SORT_LAST
-    # without termination in the single pass the composite is exact again (regions march it all)
+    # and within the same bound of the render without termination (what turning it off in the
+    # regions would converge to): neither choice is exact against the single pass with termination
     assert float(np.abs(got - single_process(scene.with_render(termination=1.0))).max()) <= (1 - termination)
 
 
