@@ -108,8 +108,8 @@ def main() -> int:
         x0, y0, x1, y1 = result.tasks[leaf.leaf]["tile"].rect
         c = colours[rank[leaf.leaf]]
         ax.add_patch(plt.Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False, ec=c, lw=1.5))
-        ax.text(x0 + 2, y0 + 10, f"#{rank[leaf.leaf]}", color=c, fontsize=8,
-                bbox=dict(fc="white", ec="none", alpha=0.8, pad=1))
+        ax.text(x0 + 2, y0 + 10, f"#{rank[leaf.leaf]}", color="black", fontsize=8,
+                bbox=dict(fc=c, ec="none", pad=1))
     ax.set_axis_off()
     ax.set_title(f"(b) the composite and each region's tile\n(max |composite - single pass| = {diff:.1e})",
                  fontsize=9)
