@@ -29,10 +29,10 @@ pytestmark = pytest.mark.gl
 TF = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.05), (1.0, 1.0, 0.8, 0.3, 0.6)))
 
 
-@pytest.fixture(scope="module")
-def client():
-    with farm.client_for(workers=2) as c:
-        yield c
+@pytest.fixture
+def client(farm_client):
+    farm_client.wait_for_workers(2, timeout=60)
+    return farm_client
 
 
 def turntable(volume: glvol.Volume, frames: int, source=None) -> list[glvol.Scene]:
@@ -231,6 +231,10 @@ def test_bench_turntable_orbit_and_quick_run(tmp_path):
     assert [r["workers"] for r in rows] == ["in-process", "1", "2"]
     assert all(float(r["frames_per_s"]) > 0 and r["frames"] == "16" for r in rows)
     assert float(rows[2]["volume_bytes_per_frame"]) == 2 * float(rows[1]["volume_bytes_per_frame"]) > 0
+    # bench farm ends with the sort-last tables (glvol bench farm-sortlast)
+    assert len(list(csv.DictReader(open(tmp_path / "farm_composite.csv")))) == 2 * 3  # quick: 64^2; 2, 4 tiles; 3 modes
+    frames = list(csv.DictReader(open(tmp_path / "farm_sortlast.csv")))
+    assert len(frames) == 4 and all(float(r["max_diff"]) <= 1e-5 for r in frames)
 
 
 def test_scene_files_sharing_a_volume_file_share_its_upload(client, tmp_path):
