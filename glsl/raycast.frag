@@ -22,6 +22,9 @@ uniform float u_min_transmittance;  // 1 - termination
 #if BACKGROUND
 uniform vec3 u_background;   // linear RGB, composited last
 #endif
+#if AOV_ERROR
+#include "lib/coarse.glsl"
+#endif
 
 #if MODE == MODE_DVR
 #include "modes/dvr.glsl"
@@ -51,6 +54,13 @@ layout(location = LOC_STEPS) out float out_steps;
 #if AOV_NORMAL
 layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.glsl
 #endif
+#if AOV_ERROR
+// differences of the coarser rules (lib/coarse.glsl): step 2h even - odd,
+// step 4h phase 0 - 2 and 1 - 3
+layout(location = LOC_COARSE) out vec4 out_coarse_2h;
+layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h_even;
+layout(location = LOC_COARSE + 2) out vec4 out_coarse_4h_odd;
+#endif
 
 // Grid piece n, cut to [s_begin, s_end] if it is partial: sample it at its
 // midpoint and hand it to the mode; true if the mode asked to stop (early
@@ -79,7 +89,14 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     float value = sample_volume(tc);
 #endif
     steps += 1;
-    return mode_step(state, value, tc, ray, sa, dt, partial);
+    bool stop = mode_step(state, value, tc, ray, sa, dt, partial);
+#if AOV_ERROR
+    vec2 cells2;
+    vec4 cells4;
+    coarse_rules(n, dt, cells2, cells4);
+    mode_coarse_step(state, value, cells2, cells4);
+#endif
+    return stop;
 }
 
 #if SPLIT_PARTIAL_PIECES
@@ -95,7 +112,14 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
     float value = sample_volume(tc);
 #endif
     steps += 1;
-    return mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
+    bool stop = mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
+#if AOV_ERROR
+    vec2 cells2;
+    vec4 cells4;
+    coarse_rules(n, u_step, cells2, cells4);
+    mode_coarse_step(state, value, cells2, cells4);
+#endif
+    return stop;
 }
 #endif
 
@@ -110,6 +134,9 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     int n = max(n_first, n_lo);
     int n_end = min(n_last, n_hi);
     bool stop = false;
+#if AOV_ERROR
+    coarse_begin(n_first, n_last, s_begin, s_end, grid);
+#endif
 #if SPLIT_PARTIAL_PIECES
     // The mode does extra work on the two pieces the interval cuts (dvr:
     // opacity correction).  They take the outer loop; whole pieces run in
@@ -261,6 +288,18 @@ void main() {
     color.a = 1.0;
 #endif
     out_color = color;
+#if AOV_ERROR
+    vec4 rules[6];  // step 2h phases 0, 1; step 4h phases 0..3
+    for (int rule = 0; rule < 6; ++rule) {
+        rules[rule] = mode_end_coarse(state, rule);
+#if BACKGROUND
+        rules[rule] = vec4(rules[rule].rgb + (1.0 - rules[rule].a) * u_background, 1.0);
+#endif
+    }
+    out_coarse_2h = rules[0] - rules[1];
+    out_coarse_4h_even = rules[2] - rules[4];
+    out_coarse_4h_odd = rules[3] - rules[5];
+#endif
 #if DEPTH_OUTPUT
     out_depth = has_depth ? depth : uintBitsToFloat(0x7F800000u);
 #endif

@@ -35,7 +35,8 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--depth", type=Path, help="also write the depth image (.exr, one channel Z)")
     render.add_argument("--aov", action="append", default=[], metavar="NAME=FILE.exr",
                         help="extra output, e.g. steps=steps.exr (samples per pixel), "
-                             "normal=n.exr (iso normal at the first hit)")
+                             "normal=n.exr (iso normal at the first hit), "
+                             "error=err.exr (estimated abs error per pixel, docs/accuracy.md)")
     render.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     render.add_argument("--print-shader", nargs="?", const="active", choices=("active", "full"),
                         help="print this scene's fragment shader and exit: only the code the "
@@ -241,8 +242,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         name, sep, file = item.partition("=")
         if not sep or not file:
             raise GlvolError(f"--aov: expected NAME=FILE.exr, got {item!r}")
-        if name not in ("steps", "normal"):
-            raise GlvolError(f"--aov: unknown output {name!r} (expected steps or normal)")
+        if name not in ("steps", "normal", "error"):
+            raise GlvolError(f"--aov: unknown output {name!r} (expected steps, normal or error)")
         if Path(file).suffix.lower() != ".exr":
             raise GlvolError(f"--aov {name}: output must be an .exr file, got {file}")
         if name in aovs:
@@ -273,8 +274,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.reference:
         from . import reference
 
-        ref = reference.render_outputs(scene)
-        color, depth, steps, normal = ref.color, ref.depth, ref.steps, ref.normal
+        ref = reference.render_outputs(scene, aov=tuple(aovs))
+        color, depth, steps, normal, error = ref.color, ref.depth, ref.steps, ref.normal, ref.error
     else:
         with timer("context"):
             renderer = Renderer(args.backend)
@@ -285,7 +286,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
                 renderer.stage_times = None
                 with timer("frame again"):
                     renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
-        color, depth, steps, normal = out.color, out.depth, out.steps, out.normal
+        color, depth, steps, normal, error = out.color, out.depth, out.steps, out.normal, out.error
     if args.overlay:
         from . import overlay
 
@@ -300,6 +301,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
             staged.add(aovs["steps"], steps.astype(np.float32), ["Z"])
         if "normal" in aovs:
             staged.add(aovs["normal"], normal.astype(np.float32), ["X", "Y", "Z"])
+        if "error" in aovs:
+            staged.add(aovs["error"], error.astype(np.float32), ["Z"])
         staged.commit()
     timer.report()
     return 0

@@ -79,6 +79,7 @@ FLAGS: tuple[str, ...] = (
     "LONG_RAYS",
     "LERP_OPTICAL_DEPTH",
     "ISO_OPAQUE",
+    "AOV_ERROR",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -94,7 +95,7 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # steps with the hit in the loop) unless ISO_OPAQUE takes the hit out of the
 # loop.  Measured by glvol bench render, scripts/peers/bare_loop.py and
 # docs/performance.md).
-DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
+DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "LOC_COARSE", "SPLIT_PARTIAL_PIECES")
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -139,6 +140,8 @@ class Features:
     # every sample; docs/performance.md)
     iso_opaque: bool = False
     bricks: str = "none"  # glvol/gpu/bricks.py: "march" one brick, "resolve" the image
+    # AOV "error": the coarser rules marched beside the image (glsl/lib/coarse.glsl)
+    aov_error: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -174,9 +177,12 @@ class Features:
         loc_steps = location if self.aov_steps else -1
         location += int(self.aov_steps)
         loc_normal = location if self.aov_normal else -1
+        location += int(self.aov_normal)
+        loc_coarse = location if self.aov_error else -1
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
         out.append(("LOC_NORMAL", loc_normal))
+        out.append(("LOC_COARSE", loc_coarse))  # three outputs from here
         split = ((self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
                  or self.iso_opaque)
         out.append(("SPLIT_PARTIAL_PIECES", int(split)))
@@ -326,11 +332,13 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
     iso = mode == "iso"
     shading = dvr and settings.shading
     plain = dvr and settings.accumulation == "plain"  # log accumulation has its own Kahan sums
+    error = "error" in aov or "error" in settings.aov
     features = Features(
         mode=mode,
         filter=settings.filter,
         accumulation=settings.accumulation if dvr else "plain",
-        skipping=resolve_skipping(scene),
+        # the coarser rules need every piece; "auto" skips none then (skipping is exact)
+        skipping="none" if error and settings.skipping == "auto" else resolve_skipping(scene),
         opacity_correction=dvr and settings.opacity_correction,
         preintegrated=dvr and settings.preintegrated,
         termination=mode in ("dvr", "iso") and settings.termination < 1.0,
@@ -355,6 +363,7 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
         lerp_optical_depth=plain and settings.opacity_correction and not settings.preintegrated
         and lerp_optical_depth(scene),
         iso_opaque=iso and not settings.adaptive and all(s.opacity >= 1.0 for s in scene.isos),
+        aov_error=error,
     )
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 

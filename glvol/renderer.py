@@ -42,6 +42,7 @@ from .constants import (
     VOLUME_UNIT,
 )
 from .context import HeadlessContext, create_context
+from .error_estimate import estimate_error
 from .errors import ContextError, GlvolError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
@@ -53,7 +54,7 @@ from .gpu.programs import Programs
 from .gpu.raycast import RAYCAST_FILES, RaycastPass
 from .gpu.skipping import SkippingStructures
 from .gpu.tables import PreintegrationTable, TransferTable
-from .gpu.targets import RenderTarget
+from .gpu.targets import COARSE_OUTPUTS, RenderTarget
 from .gpu.uniforms import CameraUniforms, LipschitzCache, camera_uniforms, shading_uniforms
 from .gpu.volume import VolumeTextures
 from .scene import Scene
@@ -69,12 +70,17 @@ class RenderOutput:
     depth : (H, W) float32 world distance from the ray origin, +inf = none
     steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
     normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
+    error : (H, W) float32 estimated abs error of ``color`` (AOV ``error``, :mod:`glvol.error_estimate`)
+    coarse : (3, H, W, 4) float32 the differences of the coarser rules ``error`` is estimated from
+        (AOV ``error``; :mod:`glvol.error_estimate`)
     """
 
     color: np.ndarray
     depth: np.ndarray | None = None
     steps: np.ndarray | None = None
     normal: np.ndarray | None = None
+    error: np.ndarray | None = None
+    coarse: np.ndarray | None = None
 
     def save(self, path: str | Path) -> Path:
         """Write the colour image (PNG 8-bit sRGB or EXR linear float, by extension); see :func:`glvol.save_image`."""
@@ -400,9 +406,11 @@ class Renderer:
     def _draw_passes(self, features: Features, uniforms: dict[str, Any], settings: Any, first_pass: int,
                      draw: Callable[[], None]) -> RenderOutput:
         """``[render] samples`` passes of ``draw`` (the ray caster, or its bricks), each with its
-        own jitter (``u_jitter_pass``): the colour is their mean (summed in float64), steps their
-        total; depth and normal are pass 0's.  Twin: glvol/reference/raycast.py:render_outputs."""
+        own jitter (``u_jitter_pass``): the colour (and AOV error's coarse differences) is their mean
+        (summed in float64), steps their total; depth and normal are pass 0's; the error estimate
+        is made from the means.  Twin: glvol/reference/raycast.py:render_outputs."""
         total: np.ndarray | None = None
+        coarse: np.ndarray | None = None
         for jitter_pass in range(settings.samples):
             if features.jitter:
                 uniforms["u_jitter_pass"] = first_pass + jitter_pass
@@ -423,8 +431,14 @@ class Renderer:
                 total += color
                 if features.aov_steps:
                     out.steps = out.steps + self.target.read("steps")[..., 0]
+            if features.aov_error:
+                rules = np.stack([self.target.read(name) for name in COARSE_OUTPUTS]).astype(np.float64)
+                coarse = rules if coarse is None else coarse + rules
         if total is not None:
             out.color = (total / settings.samples).astype(np.float32)
+        if coarse is not None:
+            out.coarse = (coarse / settings.samples).astype(np.float32)
+            out.error = estimate_error(out.coarse, features.mode)
         return out
 
     @contextlib.contextmanager

@@ -38,6 +38,8 @@ def check_supported(scene: Scene, features: Features) -> None:
         raise UnsupportedError(f"[render] shading = true: applies to mode dvr (iso is always shaded), not {mode!r}")
     if features.aov_normal and mode != "iso":
         raise UnsupportedError(f"[render] aov \"normal\": only mode iso has normals, not {mode!r}")
+    if features.aov_error:
+        check_error_supported(scene, features)
     for flag in ("shadows", "occlusion"):
         if getattr(settings, flag) and mode != "dvr":
             raise UnsupportedError(f"[render] {flag} = true: implemented for mode \"dvr\" only")
@@ -57,6 +59,28 @@ def check_supported(scene: Scene, features: Features) -> None:
         )
     if bool(scene.meshes) != features.mesh:
         raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
+
+
+# Modes with the coarser rules of AOV "error" (glsl/lib/coarse.glsl)
+ERROR_MODES = ("dvr", "mip", "minip")
+
+
+def check_error_supported(scene: Scene, features: Features) -> None:
+    """Raise :class:`UnsupportedError` for what AOV ``error`` does not implement."""
+    settings = scene.render
+    where = '[render] aov "error"'
+    if features.mode not in ERROR_MODES:
+        raise UnsupportedError(f"{where}: mode {features.mode!r} is not implemented (only {', '.join(ERROR_MODES)})")
+    if features.mode == "dvr" and not settings.opacity_correction:
+        raise UnsupportedError(f"{where}: needs opacity_correction = true (without it the image does not "
+                               "converge as the step shrinks, so step halving says nothing about its error)")
+    if features.preintegrated:
+        raise UnsupportedError(f"{where}: preintegrated = true is not implemented")
+    if features.skipping != "none":
+        raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented "
+                               "(the coarser rules need every piece); use 'none' or 'auto'")
+    if scene.meshes:
+        raise UnsupportedError(f"{where}: [[mesh]] is not implemented")
 
 
 # What bricked rendering (glvol/gpu/bricks.py) implements so far; docs/bricks.md.
@@ -83,7 +107,8 @@ def check_bricks_supported(scene: Scene, features: Features) -> None:
             raise UnsupportedError(f"{where}: {name} read the volume beyond a brick; not implemented")
     for flag, name in ((settings.shading, "shading = true"), (settings.preintegrated, "preintegrated = true"),
                        (settings.accumulation == "log", 'accumulation = "log"'), (bool(scene.meshes), "[[mesh]]"),
-                       (features.aov_normal, 'aov "normal"'), (features.uber, "the uber program")):
+                       (features.aov_normal, 'aov "normal"'), (features.aov_error, 'aov "error"'),
+                       (features.uber, "the uber program")):
         if flag:
             raise UnsupportedError(f"{where}: {name} is not implemented")
 

@@ -19,6 +19,10 @@
 // Shadows and ambient occlusion scale a sample's colour (lib/shadows.glsl,
 // lib/occlusion.glsl); they exist only in programs of scenes that ask.
 // (SHADING, SHADOWS, OCCLUSION: not with PREINTEGRATED; the renderer refuses.)
+//
+// AOV_ERROR: six more front-to-back sums, the coarser rules of
+// lib/coarse.glsl, from the same samples (colour and optical depth of a
+// full step kept by mode_step): each sample of a rule counts for its cell.
 
 #if PREINTEGRATED
 #include "lib/preintegration.glsl"
@@ -51,6 +55,11 @@ struct ModeState {
     float s_front;
     bool has_front;
 #endif
+#if AOV_ERROR
+    vec4 coarse[6];       // premultiplied rgb, transmittance of the rules (2h: 0, 1; 4h: 2..5)
+    vec3 sample_rgb;      // the last sample's colour (shaded)
+    float sample_tau;     // and its optical depth over a full step dt
+#endif
 };
 
 void mode_begin(out ModeState state) {
@@ -68,6 +77,13 @@ void mode_begin(out ModeState state) {
     state.front = 0.0;
     state.s_front = 0.0;
     state.has_front = false;
+#endif
+#if AOV_ERROR
+    for (int rule = 0; rule < 6; ++rule) {
+        state.coarse[rule] = vec4(0.0, 0.0, 0.0, 1.0);
+    }
+    state.sample_rgb = vec3(0.0);
+    state.sample_tau = 0.0;
 #endif
 }
 
@@ -115,6 +131,21 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #endif
 #endif
     float r = dt * u_inv_step;                   // 1 for a full piece
+#if AOV_ERROR
+    state.sample_rgb = c.rgb;
+#if ACCUMULATION == ACCUMULATION_LOG
+    state.sample_tau = c.a;
+#elif LERP_OPTICAL_DEPTH
+    state.sample_tau = tf_step_optical_depth(value);
+#else
+    state.sample_tau = -log(max(1.0 - c.a, 1.0e-30));
+#if NEAR_OPAQUE
+    if (c.a > NEAR_OPAQUE_ALPHA) {
+        state.sample_tau = tf_step_optical_depth(value);
+    }
+#endif
+#endif
+#endif
 #if ACCUMULATION == ACCUMULATION_LOG
     float tau = c.a;
 #if OPACITY_CORRECTION
@@ -242,3 +273,32 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
     has_depth = state.has_depth;
     return vec4(state.color, 1.0 - state.transmittance);
 }
+
+#if AOV_ERROR
+// One sample of a coarser rule over `cells` full steps; acc.a is its transmittance.
+void coarse_composite(inout vec4 acc, vec3 rgb, float tau, float cells) {
+    float x = tau * cells;
+    float alpha = x < 1.0e-2 ? x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0))) : 1.0 - exp(-x);
+    acc.rgb += (acc.a * alpha) * rgb;
+    acc.a -= acc.a * alpha;
+}
+
+// The last sample (mode_step's) in the rules it belongs to (cells > 0: its
+// cell in full steps dt; lib/coarse.glsl).
+void mode_coarse_step(inout ModeState state, float value, vec2 cells2, vec4 cells4) {
+    for (int r = 0; r < 2; ++r) {
+        if (cells2[r] > 0.0) {
+            coarse_composite(state.coarse[r], state.sample_rgb, state.sample_tau, cells2[r]);
+        }
+    }
+    for (int r = 0; r < 4; ++r) {
+        if (cells4[r] > 0.0) {
+            coarse_composite(state.coarse[2 + r], state.sample_rgb, state.sample_tau, cells4[r]);
+        }
+    }
+}
+
+vec4 mode_end_coarse(ModeState state, int rule) {
+    return vec4(state.coarse[rule].rgb, 1.0 - state.coarse[rule].a);
+}
+#endif

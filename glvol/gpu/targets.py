@@ -11,13 +11,17 @@ from ..features import Features
 from .base import Resource, release_objects
 
 # Auxiliary outputs: components and the value a pixel without a sample keeps.
-AUX_OUTPUTS = {"depth": (1, np.inf), "steps": (1, 0.0), "normal": (4, 0.0)}
+# AOV error: the differences of the coarser rules (glsl/lib/coarse.glsl).
+COARSE_OUTPUTS = ("coarse_2h", "coarse_4h_even", "coarse_4h_odd")
+AUX_OUTPUTS = {"depth": (1, np.inf), "steps": (1, 0.0), "normal": (4, 0.0),
+               **{name: (4, 0.0) for name in COARSE_OUTPUTS}}
 
 
 def wanted_outputs(features: Features) -> tuple[str, ...]:
     """The auxiliary outputs ``features`` writes, in attachment order."""
     return tuple(name for name, on in (
-        ("depth", features.depth_output), ("steps", features.aov_steps), ("normal", features.aov_normal)) if on)
+        ("depth", features.depth_output), ("steps", features.aov_steps), ("normal", features.aov_normal),
+        *((name, features.aov_error) for name in COARSE_OUTPUTS)) if on)
 
 
 def read_texture(texture: moderngl.Texture, components: int) -> np.ndarray:

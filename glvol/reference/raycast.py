@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import cubic, limits
 from ..camera import intersect_box
+from ..error_estimate import estimate_error
 from ..features import features_for
 from ..scene import Scene
 from ..support import check_reference_supported
@@ -40,6 +41,8 @@ class ReferenceOutput:
     depth: np.ndarray
     steps: np.ndarray
     normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
+    error: np.ndarray | None = None   # AOV error: (H, W) estimated abs error of color
+    coarse: np.ndarray | None = None  # AOV error: (3, H, W, 4) the coarser rules' differences
 
 
 def render(
@@ -120,12 +123,15 @@ def render_outputs(
     chunk: int = DEFAULT_CHUNK,
     refine: int | None = None,
     field: Field | None = None,
+    aov: tuple[str, ...] = (),
 ) -> ReferenceOutput:
     """Reference colour, depth, per-pixel sample counts (and iso normals); see :func:`render`.
 
+    ``aov``: ``("error",)`` adds the error estimate (``[render] aov`` asks too).
     Twin: glsl/raycast.frag:main.
     """
-    check_reference_supported(scene, features_for(scene))
+    features = features_for(scene, aov=aov)
+    check_reference_supported(scene, features)
     limits.check_reference(scene, step)
     settings = scene.render
     mode = MODULES[settings.mode]
@@ -136,23 +142,36 @@ def render_outputs(
 
     # [render] samples: the mean of N passes with different jitter; depth and
     # normal are pass 0's, steps the total over the passes (as on the GPU)
-    total_rgba = total_samples = None
+    total_rgba = total_samples = total_coarse = None
     for jitter_pass in range(settings.samples):
         rays = camera_rays(scene, dt, jitter_pass)
         if settings.mode == "iso":
             state = mode.mode_begin(scene, rays, sample, refine=refine)
+        elif features.aov_error:
+            state = mode.mode_begin(scene, rays, sample, coarse=True)
         else:
             state = mode.mode_begin(scene, rays, sample)
         samples = march(rays, mode, state, sample, chunk)
         rgba, pass_depth = mode.mode_end(state)
+        coarse = mode.mode_end_coarse(state) if features.aov_error else None
         if jitter_pass == 0:
             depth = pass_depth
             normal = mode.mode_normal(state) if hasattr(mode, "mode_normal") else None
-            total_rgba, total_samples = rgba, samples
+            total_rgba, total_samples, total_coarse = rgba, samples, coarse
         else:
             total_rgba = total_rgba + rgba
             total_samples = total_samples + samples
-    return finish(scene, total_rgba / settings.samples, depth, total_samples, normal)
+            if coarse is not None:
+                total_coarse = total_coarse + coarse
+    out = finish(scene, total_rgba / settings.samples, depth, total_samples, normal)
+    if total_coarse is not None:
+        # the background on each rule's image, as on the colour (finish); then the differences
+        # 2h even - odd, 4h phase 0 - 2, 1 - 3 (Twin: glsl/raycast.frag:main)
+        rules = [finish(scene, c / settings.samples, depth, total_samples).color.astype(np.float64)
+                 for c in total_coarse]
+        out.coarse = np.stack([rules[0] - rules[1], rules[2] - rules[4], rules[3] - rules[5]]).astype(np.float32)
+        out.error = estimate_error(out.coarse, settings.mode)
+    return out
 
 
 def finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,

@@ -21,6 +21,7 @@ from ... import iso as params
 from ... import preintegration
 from ...scene import Scene
 from ...transfer import corrected_alpha
+from ..lib.coarse import RULES, coarse_rules
 from ..lib.gradient import volume_gradient
 from ..lib.light_path import Medium
 from ..lib.occlusion import ambient_occlusion
@@ -42,9 +43,10 @@ class ModeState:
     light_volume: np.ndarray | None
     occlusion_radius: float    # world units
     preint_table: np.ndarray | None
+    coarse: np.ndarray | None = None  # AOV error: (6, n, 4) rgb, transmittance of lib.coarse's rules
 
 
-def mode_begin(scene: Scene, rays: Rays, sample: Sampler) -> ModeState:
+def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, coarse: bool = False) -> ModeState:
     """Twin: glsl/modes/dvr.glsl:mode_begin (and the tables the renderer uploads)."""
     settings = scene.render
     spacing = np.asarray(scene.volume.spacing, dtype=np.float64)
@@ -66,6 +68,7 @@ def mode_begin(scene: Scene, rays: Rays, sample: Sampler) -> ModeState:
         scene=scene, sample=sample, color=np.zeros((n, 3)), transmittance=np.ones(n),
         depth=np.full(n, np.inf), medium=medium, light=light, light_volume=light_volume,
         occlusion_radius=settings.occlusion_radius * float(spacing.min()), preint_table=table,
+        coarse=np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (len(RULES), n, 1)) if coarse else None,
     )
 
 
@@ -146,6 +149,8 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
         w = np.where(processed, t_before * alpha, 0.0)
         state.color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
     t_after = t_before - t_before * alpha
+    if state.coarse is not None:
+        coarse_step(state, pieces, a, rgba[..., :3], processed)
 
     def within(i: np.ndarray, j: np.ndarray) -> np.ndarray:
         # T falls as exp(-tau x / dti) in the piece: solve T(x) = 0.5.  tau
@@ -164,6 +169,30 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
     state.transmittance[rays] = np.minimum(state.transmittance[rays], last_processed)
     done = state.transmittance[rays] <= min_transmittance if termination else np.zeros(len(rays), dtype=bool)
     return done, processed
+
+
+def coarse_step(state: ModeState, pieces: Pieces, a: np.ndarray, rgb: np.ndarray, processed: np.ndarray) -> None:
+    """The samples in the coarser rules (``a``: TF opacity per reference length, ``rgb`` shaded).
+
+    Twin: glsl/modes/dvr.glsl:mode_coarse_step.
+    """
+    with np.errstate(divide="ignore"):
+        tau = -np.log1p(-a) * (pieces.source.dt / state.scene.reference_length)  # a full step dt
+    rays = pieces.rays
+    for rule, cells in enumerate(coarse_rules(pieces)):
+        acc = state.coarse[rule]
+        al = np.where(processed & (cells > 0), -np.expm1(-tau * cells), 0.0)
+        t_before = acc[rays, 3, None] * np.cumprod(
+            np.concatenate([np.ones((len(rays), 1)), 1.0 - al[:, :-1]], axis=1), axis=1)
+        acc[rays, :3] += np.sum((t_before * al)[..., None] * rgb, axis=1)
+        acc[rays, 3] = t_before[:, -1] * (1.0 - al[:, -1])
+
+
+def mode_end_coarse(state: ModeState) -> np.ndarray:
+    """(6, n, 4) the coarser rules' premultiplied colour and opacity.  Twin: glsl/modes/dvr.glsl:mode_end_coarse."""
+    out = state.coarse.copy()
+    out[..., 3] = 1.0 - out[..., 3]
+    return out
 
 
 def mode_end(state: ModeState) -> tuple[np.ndarray, np.ndarray]:

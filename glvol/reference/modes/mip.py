@@ -13,6 +13,7 @@ import numpy as np
 
 from ...scene import Scene
 from ...transfer import TransferFunction
+from ..lib.coarse import RULES, coarse_rules
 from ..march import Pieces, Rays, Sampler, record_first_crossing
 
 
@@ -23,9 +24,10 @@ class ModeState:
     value: np.ndarray    # the extreme so far (-inf for mip, +inf for minip)
     samples: np.ndarray  # valid samples so far
     depth: np.ndarray    # inf where none
+    coarse: np.ndarray | None = None  # AOV error: (6, n) the extremes of lib.coarse's rules
 
 
-def mode_begin(scene: Scene, rays: Rays, sample: Sampler) -> ModeState:
+def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, coarse: bool = False) -> ModeState:
     """Twin: glsl/modes/mip.glsl:mode_begin."""
     mip = scene.render.mode == "mip"
     n = rays.count
@@ -35,6 +37,7 @@ def mode_begin(scene: Scene, rays: Rays, sample: Sampler) -> ModeState:
         value=np.full(n, -np.inf if mip else np.inf),
         samples=np.zeros(n, dtype=np.int64),
         depth=np.full(n, np.inf),
+        coarse=np.full((len(RULES), n), -np.inf if mip else np.inf) if coarse else None,
     )
 
 
@@ -56,6 +59,10 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
     record_first_crossing(state.depth, pieces, better & (a >= 0.5), lambda i, j: 0.5 * pieces.piece[i, j])
     state.value[rays] = sign * running[:, -1]
     state.samples[rays] += valid.sum(axis=1)
+    if state.coarse is not None:  # Twin: glsl/modes/mip.glsl:mode_coarse_step
+        for rule, cells in enumerate(coarse_rules(pieces)):
+            extreme = np.where(valid & (cells > 0), sign * values, -np.inf).max(axis=1)
+            state.coarse[rule, rays] = sign * np.maximum(sign * state.coarse[rule, rays], extreme)
     return np.zeros(len(rays), dtype=bool), valid
 
 
@@ -66,3 +73,12 @@ def mode_end(state: ModeState) -> tuple[np.ndarray, np.ndarray]:
     rgba = np.concatenate([c[:, :3] * c[:, 3:4], c[:, 3:4]], axis=1)
     rgba[state.samples == 0] = 0.0
     return rgba, state.depth
+
+
+def mode_end_coarse(state: ModeState) -> np.ndarray:
+    """(6, n, 4) the TF of each coarser rule's extreme.  Twin: glsl/modes/mip.glsl:mode_end_coarse."""
+    out = np.zeros((*state.coarse.shape, 4))
+    some = np.isfinite(state.coarse)
+    rgba = state.transfer.evaluate(state.coarse[some])
+    out[some] = np.concatenate([rgba[..., :3] * rgba[..., 3:], rgba[..., 3:]], axis=-1)
+    return out

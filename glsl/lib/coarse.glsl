@@ -1,0 +1,81 @@
+#ifndef GLVOL_LIB_COARSE
+#define GLVOL_LIB_COARSE
+// AOV "error": coarser rules marched alongside the step-h one, from the same
+// samples (docs/accuracy.md, "Per-pixel error estimate").  The h pieces of a
+// ray are n_first..n_last.  A rule of period P (2: step 2h, 4: step 4h) and
+// phase r samples the pieces n with n % P == r; each sample counts for a
+// cell: itself, the pieces nearer to it than to the rule's next sample on
+// either side, half of a piece halfway between, and every piece beyond the
+// rule's first (last) sample.  So each rule covers the interval once.  A
+// rule with no sample on a ray (a ray of fewer than P pieces) counts each
+// piece for itself, as the h rule does.  Twin: glvol/reference/lib/coarse.py.
+
+int coarse_n_first;
+int coarse_n_last;
+float coarse_dt_first;  // length of piece n_first (cut to the interval)
+float coarse_dt_last;
+
+// The ray's pieces n_first..n_last of the grid, cut to [s_begin, s_end] (the
+// same expressions as march_piece, so the same float32 lengths).
+void coarse_begin(int n_first, int n_last, float s_begin, float s_end, float grid) {
+    coarse_n_first = n_first;
+    coarse_n_last = n_last;
+    float a = grid + float(n_first) * u_step;
+    coarse_dt_first = min(a + u_step, s_end) - max(a, s_begin);
+    a = grid + float(n_last) * u_step;
+    coarse_dt_last = min(a + u_step, s_end) - max(a, s_begin);
+}
+
+// Total length of pieces a..b (within n_first..n_last), world units.
+float coarse_range(int a, int b) {
+    if (a > b) {
+        return 0.0;
+    }
+    float length = float(b - a + 1) * u_step;
+    if (a == coarse_n_first) {
+        length -= u_step - coarse_dt_first;
+    }
+    if (b == coarse_n_last && b != coarse_n_first) {
+        length -= u_step - coarse_dt_last;
+    }
+    return length;
+}
+
+// Cell of the rule of period P sampled at piece n, world units.
+float coarse_cell(int n, int period) {
+    int half_period = period / 2;
+    float cell = coarse_range(n, n);
+    if (n - period < coarse_n_first) {
+        cell += coarse_range(coarse_n_first, n - 1);
+    } else {
+        cell += coarse_range(n - half_period + 1, n - 1) + 0.5 * coarse_range(n - half_period, n - half_period);
+    }
+    if (n + period > coarse_n_last) {
+        cell += coarse_range(n + 1, coarse_n_last);
+    } else {
+        cell += coarse_range(n + 1, n + half_period - 1) + 0.5 * coarse_range(n + half_period, n + half_period);
+    }
+    return cell;
+}
+
+// Piece n (of length dt) in the rule of period P, phase r: its cell in steps
+// dt, 0 if it is not a sample of the rule.
+float coarse_member(int n, float dt, int period, int r) {
+    int first = coarse_n_first + ((r - coarse_n_first) & (period - 1));
+    if (first > coarse_n_last) {
+        return dt * u_inv_step;
+    }
+    return (n & (period - 1)) == r ? coarse_cell(n, period) * u_inv_step : 0.0;
+}
+
+// The cells of piece n in the two rules of step 2h and the four of step 4h.
+void coarse_rules(int n, float dt, out vec2 cells2, out vec4 cells4) {
+    for (int r = 0; r < 2; ++r) {
+        cells2[r] = coarse_member(n, dt, 2, r);
+    }
+    for (int r = 0; r < 4; ++r) {
+        cells4[r] = coarse_member(n, dt, 4, r);
+    }
+}
+
+#endif

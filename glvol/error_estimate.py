@@ -1,0 +1,79 @@
+"""AOV ``error``: a per-pixel estimate of a render's error, from one march (docs/accuracy.md).
+
+The march that makes the image at step h also composites the same samples
+into coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the even-
+and the odd-numbered pieces) and four of step 4h (pieces n % 4 == 0..3),
+each sample counting for a cell centred on it.  Rules of one step on grids
+h apart differ where the image depends on where its samples fall, which is
+what its error is made of (the discretisation along the ray and, with
+jitter, the noise).  The renderer returns their differences (``coarse``):
+2h even - odd, 4h phase 0 - 2 and 1 - 3.
+
+The estimate of pixel p is
+
+    E(p) = factor(mode) * RMS over the 5 x 5 pixels around p of S2 / 2^q
+
+where S2 = |2h even - 2h odd| and S4 = (|4h 0 - 2| + |4h 1 - 3|) / 2 (the
+largest of the premultiplied RGBA channels) and q = log2(sum S4 / sum S2)
+over the image, clipped to [0, 2], is the order at which the spread falls
+from 4h to 2h: S2 / 2^q carries the spread of the 2h rules to step h.  For
+one jump in the integrand S2 is the same whatever the phase and S2 / 2 is
+the largest error at step h (q = 1): factor 1 for dvr.  A sampled maximum
+(mip, minip) errs most where the two 2h rules are equally far from the
+peak, which is where they agree: factor 1.65, the ratio of the 95th
+percentile of the error to the RMS of S2 / 2^q for a peak at a uniformly
+random offset from the samples (a tent, q = 1; a parabola with q = 2 gives
+1.56).  The neighbourhood stands in for the phases a single pixel does not
+show.  Pure numpy; the GPU renderer and the reference both call
+:func:`estimate_error`; ``glvol bench error`` measures it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+NEIGHBOURHOOD = 5            # pixels on a side of the RMS window
+ORDER_LIMITS = (0.0, 2.0)    # q is clipped to these
+MODE_FACTOR = {"dvr": 1.0, "mip": 1.65, "minip": 1.65}
+
+
+def spreads(coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(S2, S4): the spreads of the 2h and the 4h rules, (H, W) float64, largest channel."""
+    coarse = np.asarray(coarse, np.float64)
+    s2 = np.abs(coarse[0]).max(axis=-1)
+    s4 = 0.5 * (np.abs(coarse[1]) + np.abs(coarse[2])).max(axis=-1)
+    return s2, s4
+
+
+def observed_order(coarse: np.ndarray) -> float:
+    """q: log2 of how much the spread grows from the 2h to the 4h rules, clipped to ORDER_LIMITS."""
+    s2, s4 = spreads(coarse)
+    total2, total4 = float(s2.sum()), float(s4.sum())
+    if total2 <= 0.0:
+        return ORDER_LIMITS[1]
+    if total4 <= 0.0:
+        return ORDER_LIMITS[0]
+    return min(max(math.log2(total4 / total2), ORDER_LIMITS[0]), ORDER_LIMITS[1])
+
+
+def box_mean(image: np.ndarray, size: int) -> np.ndarray:
+    """Mean over the size x size window around each pixel (edges repeated)."""
+    r = size // 2
+    padded = np.pad(image, r, mode="edge")
+    total = np.cumsum(np.cumsum(padded, axis=0), axis=1)
+    total = np.pad(total, ((1, 0), (1, 0)))
+    h, w = image.shape
+    window = total[size:size + h, size:size + w] - total[:h, size:size + w] - total[size:size + h, :w] + total[:h, :w]
+    return window / (size * size)
+
+
+def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:
+    """(H, W) float32 estimated abs error of the image, from ``coarse`` (3, H, W, 4).
+
+    Units: premultiplied linear RGBA, the largest channel.
+    """
+    s2, _ = spreads(coarse)
+    rms = np.sqrt(np.maximum(box_mean(s2 * s2, NEIGHBOURHOOD), 0.0))
+    return (MODE_FACTOR[mode] * rms / 2.0 ** observed_order(coarse)).astype(np.float32)
