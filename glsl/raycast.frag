@@ -55,11 +55,10 @@ layout(location = LOC_STEPS) out float out_steps;
 layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.glsl
 #endif
 #if AOV_ERROR
-// differences of the coarser rules (lib/coarse.glsl): step 2h even - odd,
-// step 4h phase 0 - 2 and 1 - 3
+// differences of the coarser rules (lib/coarse.glsl): step 2h phase 0 - 1,
+// step 4h phase 0 - 2 (0 off the order tiles)
 layout(location = LOC_COARSE) out vec4 out_coarse_2h;
-layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h_even;
-layout(location = LOC_COARSE + 2) out vec4 out_coarse_4h_odd;
+layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h;
 #endif
 
 // Grid piece n, cut to [s_begin, s_end] if it is partial: sample it at its
@@ -91,10 +90,7 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, sa, dt, partial);
 #if AOV_ERROR
-    vec2 cells2;
-    vec4 cells4;
-    coarse_rules(n, dt, cells2, cells4);
-    mode_coarse_step(state, value, cells2, cells4);
+    mode_coarse_step(state, value, n, dt);
 #endif
     return stop;
 }
@@ -114,10 +110,7 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
 #if AOV_ERROR
-    vec2 cells2;
-    vec4 cells4;
-    coarse_rules(n, u_step, cells2, cells4);
-    mode_coarse_step(state, value, cells2, cells4);
+    mode_coarse_interior(state, value, n);  // march_pieces keeps the ends out of this loop
 #endif
     return stop;
 }
@@ -142,12 +135,19 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     // opacity correction).  They take the outer loop; whole pieces run in
     // the inner loop, compiled with partial = false, so its body has none of
     // that work (a CPU rasterizer runs both sides of a divergent branch).
+    // AOV_ERROR: so do the pieces whose coarser cells are not the interior
+    // ones (lib/coarse.glsl: coarse_interior).
+#if AOV_ERROR
+    const int end_pieces = 4;
+#else
+    const int end_pieces = 1;
+#endif
     while (n <= n_end && !stop) {
-        if (n == n_first || n == n_last) {
-            stop = march_piece(ray, n, s_begin, s_end, grid, true, state, steps);
+        if (n - n_first < end_pieces || n_last - n < end_pieces) {
+            stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps);
             ++n;
         } else {
-            int n_whole_end = min(n_end, n_last - 1);
+            int n_whole_end = min(n_end, n_last - end_pieces);
 #if PREINTEGRATED
             const float at = 1.0;  // the back end (march_piece)
 #else
@@ -289,16 +289,15 @@ void main() {
 #endif
     out_color = color;
 #if AOV_ERROR
-    vec4 rules[6];  // step 2h phases 0, 1; step 4h phases 0..3
-    for (int rule = 0; rule < 6; ++rule) {
+    vec4 rules[4];  // step 2h phases 0, 1; step 4h phases 0, 2
+    for (int rule = 0; rule < 4; ++rule) {
         rules[rule] = mode_end_coarse(state, rule);
 #if BACKGROUND
         rules[rule] = vec4(rules[rule].rgb + (1.0 - rules[rule].a) * u_background, 1.0);
 #endif
     }
     out_coarse_2h = rules[0] - rules[1];
-    out_coarse_4h_even = rules[2] - rules[4];
-    out_coarse_4h_odd = rules[3] - rules[5];
+    out_coarse_4h = rules[2] - rules[3];
 #endif
 #if DEPTH_OUTPUT
     out_depth = has_depth ? depth : uintBitsToFloat(0x7F800000u);

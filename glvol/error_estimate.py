@@ -2,20 +2,21 @@
 
 The march that makes the image at step h also composites the same samples
 into coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the even-
-and the odd-numbered pieces) and four of step 4h (pieces n % 4 == 0..3),
-each sample counting for a cell centred on it.  Rules of one step on grids
-h apart differ where the image depends on where its samples fall, which is
-what its error is made of (the discretisation along the ray and, with
-jitter, the noise).  The renderer returns their differences (``coarse``):
-2h even - odd, 4h phase 0 - 2 and 1 - 3.
+and the odd-numbered pieces) and, on one 8 x 8 tile of pixels in four,
+two of step 4h (pieces n % 4 == 0 and 2), each sample counting for a cell
+centred on it.  Rules of one step on grids apart differ where the image
+depends on where its samples fall, which is what its error is made of (the
+discretisation along the ray and, with jitter, the noise).  The renderer
+returns their differences (``coarse``): 2h phase 0 - 1, 4h phase 0 - 2
+(0 off the tiles).
 
 The estimate of pixel p is
 
-    E(p) = factor(mode) * RMS over the 5 x 5 pixels around p of S2 / 2^q
+    E(p) = factor(mode) * (RMS over the 5 x 5 pixels around p of S2) / 2^q
 
-where S2 = |2h even - 2h odd| and S4 = (|4h 0 - 2| + |4h 1 - 3|) / 2 (the
+where S2 = |2h phase 0 - phase 1| and S4 = |4h phase 0 - phase 2| (the
 largest of the premultiplied RGBA channels) and q = log2(sum S4 / sum S2)
-over the image, clipped to [0, 2], is the order at which the spread falls
+over the tiles, clipped to [0, 2], is the order at which the spread falls
 from 4h to 2h: S2 / 2^q carries the spread of the 2h rules to step h.  For
 one jump in the integrand S2 is the same whatever the phase and S2 / 2 is
 the largest error at step h (q = 1): factor 1 for dvr.  A sampled maximum
@@ -34,23 +35,39 @@ import math
 
 import numpy as np
 
+from .constants import ERROR_ORDER_TILE
+
 NEIGHBOURHOOD = 5            # pixels on a side of the RMS window
 ORDER_LIMITS = (0.0, 2.0)    # q is clipped to these
 MODE_FACTOR = {"dvr": 1.0, "mip": 1.65, "minip": 1.65}
 
 
+def _largest_channel(image: np.ndarray) -> np.ndarray:
+    """(H, W) max over the last axis of abs(image) (4 channels), without a slow axis reduction."""
+    a = np.abs(image)
+    return np.maximum(np.maximum(a[..., 0], a[..., 1]), np.maximum(a[..., 2], a[..., 3]))
+
+
 def spreads(coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(S2, S4): the spreads of the 2h and the 4h rules, (H, W) float64, largest channel."""
-    coarse = np.asarray(coarse, np.float64)
-    s2 = np.abs(coarse[0]).max(axis=-1)
-    s4 = 0.5 * (np.abs(coarse[1]) + np.abs(coarse[2])).max(axis=-1)
-    return s2, s4
+    """(S2, S4): the spreads of the 2h and the 4h rules, (H, W) float32, largest channel."""
+    coarse = np.asarray(coarse, np.float32)
+    return _largest_channel(coarse[0]), _largest_channel(coarse[1])
 
 
-def observed_order(coarse: np.ndarray) -> float:
-    """q: log2 of how much the spread grows from the 2h to the 4h rules, clipped to ORDER_LIMITS."""
-    s2, s4 = spreads(coarse)
-    total2, total4 = float(s2.sum()), float(s4.sum())
+def order_tiles(height: int, width: int) -> np.ndarray:
+    """(H, W) bool: the pixels that march the 4h rules, row 0 at the top.
+
+    Twin: glsl/lib/coarse.glsl:coarse_order_tile (GL counts rows from the bottom).
+    """
+    rows = (height - 1 - np.arange(height)) // ERROR_ORDER_TILE
+    cols = np.arange(width) // ERROR_ORDER_TILE
+    return ((rows[:, None] | cols[None, :]) & 1) == 0
+
+
+def order_of(s2: np.ndarray, s4: np.ndarray) -> float:
+    """q: log2 of how much the spread grows from the 2h to the 4h rules on the order tiles, clipped."""
+    tiles = order_tiles(*s2.shape)
+    total2, total4 = float(s2[tiles].sum(dtype=np.float64)), float(s4[tiles].sum(dtype=np.float64))
     if total2 <= 0.0:
         return ORDER_LIMITS[1]
     if total4 <= 0.0:
@@ -58,22 +75,27 @@ def observed_order(coarse: np.ndarray) -> float:
     return min(max(math.log2(total4 / total2), ORDER_LIMITS[0]), ORDER_LIMITS[1])
 
 
+def observed_order(coarse: np.ndarray) -> float:
+    """q of a render's ``coarse`` differences (see :func:`order_of`)."""
+    return order_of(*spreads(coarse))
+
+
 def box_mean(image: np.ndarray, size: int) -> np.ndarray:
-    """Mean over the size x size window around each pixel (edges repeated)."""
+    """Mean over the size x size window around each pixel (edges repeated), float64."""
     r = size // 2
-    padded = np.pad(image, r, mode="edge")
-    total = np.cumsum(np.cumsum(padded, axis=0), axis=1)
-    total = np.pad(total, ((1, 0), (1, 0)))
+    padded = np.pad(np.asarray(image, np.float64), r, mode="edge")
+    total = np.zeros((padded.shape[0] + 1, padded.shape[1] + 1))
+    np.cumsum(np.cumsum(padded, axis=0), axis=1, out=total[1:, 1:])
     h, w = image.shape
     window = total[size:size + h, size:size + w] - total[:h, size:size + w] - total[size:size + h, :w] + total[:h, :w]
     return window / (size * size)
 
 
 def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:
-    """(H, W) float32 estimated abs error of the image, from ``coarse`` (3, H, W, 4).
+    """(H, W) float32 estimated abs error of the image, from ``coarse`` (2, H, W, 4).
 
     Units: premultiplied linear RGBA, the largest channel.
     """
-    s2, _ = spreads(coarse)
+    s2, s4 = spreads(coarse)
     rms = np.sqrt(np.maximum(box_mean(s2 * s2, NEIGHBOURHOOD), 0.0))
-    return (MODE_FACTOR[mode] * rms / 2.0 ** observed_order(coarse)).astype(np.float32)
+    return (MODE_FACTOR[mode] / 2.0 ** order_of(s2, s4) * rms).astype(np.float32)

@@ -8,17 +8,29 @@
 // either side, half of a piece halfway between, and every piece beyond the
 // rule's first (last) sample.  So each rule covers the interval once.  A
 // rule with no sample on a ray (a ray of fewer than P pieces) counts each
-// piece for itself, as the h rule does.  Twin: glvol/reference/lib/coarse.py.
+// piece for itself, as the h rule does.  The rules marched: step 2h phases
+// 0 and 1 on every pixel, step 4h phases 0 and 2 (their difference gives
+// the observed order, glvol/error_estimate.py) on the pixels of one
+// ERROR_ORDER_TILE-square tile in four (coarse_order_pixel), which keeps
+// the branch the same within a tile.  Twin: glvol/reference/lib/coarse.py.
 
 int coarse_n_first;
 int coarse_n_last;
 float coarse_dt_first;  // length of piece n_first (cut to the interval)
 float coarse_dt_last;
+bool coarse_order_pixel;  // this pixel marches the step-4h rules
+
+// One ERROR_ORDER_TILE-square tile in four, counted from the lower left (GL's window coordinates).
+bool coarse_order_tile(vec2 frag) {
+    ivec2 tile = ivec2(frag) / ERROR_ORDER_TILE;
+    return ((tile.x | tile.y) & 1) == 0;
+}
 
 // The ray's pieces n_first..n_last of the grid, cut to [s_begin, s_end] (the
 // same expressions as march_piece, so the same float32 lengths).
 void coarse_begin(int n_first, int n_last, float s_begin, float s_end, float grid) {
     coarse_n_first = n_first;
+    coarse_order_pixel = coarse_order_tile(gl_FragCoord.xy);
     coarse_n_last = n_last;
     float a = grid + float(n_first) * u_step;
     coarse_dt_first = min(a + u_step, s_end) - max(a, s_begin);
@@ -68,14 +80,17 @@ float coarse_member(int n, float dt, int period, int r) {
     return (n & (period - 1)) == r ? coarse_cell(n, period) * u_inv_step : 0.0;
 }
 
-// The cells of piece n in the two rules of step 2h and the four of step 4h.
-void coarse_rules(int n, float dt, out vec2 cells2, out vec4 cells4) {
-    for (int r = 0; r < 2; ++r) {
-        cells2[r] = coarse_member(n, dt, 2, r);
-    }
-    for (int r = 0; r < 4; ++r) {
-        cells4[r] = coarse_member(n, dt, 4, r);
-    }
+// Whether piece n is 4 or more pieces from either end of the ray: then it
+// is whole, a sample of the rules of phases n % 2 and n % 4 only, with
+// cells of exactly 2 and 4 steps, and every rule has samples.
+bool coarse_interior(int n) {
+    return n - coarse_n_first >= 4 && coarse_n_last - n >= 4;
+}
+
+// The cells of piece n in the rules of step 2h (phases 0, 1) and of step 4h (phases 0, 2).
+void coarse_rules(int n, float dt, out vec2 cells2, out vec2 cells4) {
+    cells2 = vec2(coarse_member(n, dt, 2, 0), coarse_member(n, dt, 2, 1));
+    cells4 = vec2(coarse_member(n, dt, 4, 0), coarse_member(n, dt, 4, 2));
 }
 
 #endif

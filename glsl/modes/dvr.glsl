@@ -20,7 +20,7 @@
 // lib/occlusion.glsl); they exist only in programs of scenes that ask.
 // (SHADING, SHADOWS, OCCLUSION: not with PREINTEGRATED; the renderer refuses.)
 //
-// AOV_ERROR: six more front-to-back sums, the coarser rules of
+// AOV_ERROR: four more front-to-back sums, the coarser rules of
 // lib/coarse.glsl, from the same samples (colour and optical depth of a
 // full step kept by mode_step): each sample of a rule counts for its cell.
 
@@ -56,9 +56,12 @@ struct ModeState {
     bool has_front;
 #endif
 #if AOV_ERROR
-    vec4 coarse[6];       // premultiplied rgb, transmittance of the rules (2h: 0, 1; 4h: 2..5)
+    // the rules of lib/coarse.glsl, one per component: premultiplied r, g,
+    // b and transmittance of the step-2h (phases 0, 1) and step-4h (0, 2) rules
+    vec2 coarse2_r, coarse2_g, coarse2_b, coarse2_t;
+    vec2 coarse4_r, coarse4_g, coarse4_b, coarse4_t;
     vec3 sample_rgb;      // the last sample's colour (shaded)
-    float sample_tau;     // and its optical depth over a full step dt
+    float sample_alpha;   // and its opacity over a full step dt
 #endif
 };
 
@@ -79,11 +82,12 @@ void mode_begin(out ModeState state) {
     state.has_front = false;
 #endif
 #if AOV_ERROR
-    for (int rule = 0; rule < 6; ++rule) {
-        state.coarse[rule] = vec4(0.0, 0.0, 0.0, 1.0);
-    }
+    state.coarse2_r = state.coarse2_g = state.coarse2_b = vec2(0.0);
+    state.coarse2_t = vec2(1.0);
+    state.coarse4_r = state.coarse4_g = state.coarse4_b = vec2(0.0);
+    state.coarse4_t = vec2(1.0);
     state.sample_rgb = vec3(0.0);
-    state.sample_tau = 0.0;
+    state.sample_alpha = 0.0;
 #endif
 }
 
@@ -134,16 +138,11 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #if AOV_ERROR
     state.sample_rgb = c.rgb;
 #if ACCUMULATION == ACCUMULATION_LOG
-    state.sample_tau = c.a;
+    state.sample_alpha = opacity_of(c.a);
 #elif LERP_OPTICAL_DEPTH
-    state.sample_tau = tf_step_optical_depth(value);
+    state.sample_alpha = opacity_of(tf_step_optical_depth(value));
 #else
-    state.sample_tau = -log(max(1.0 - c.a, 1.0e-30));
-#if NEAR_OPAQUE
-    if (c.a > NEAR_OPAQUE_ALPHA) {
-        state.sample_tau = tf_step_optical_depth(value);
-    }
-#endif
+    state.sample_alpha = c.a;
 #endif
 #endif
 #if ACCUMULATION == ACCUMULATION_LOG
@@ -275,30 +274,74 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
 }
 
 #if AOV_ERROR
-// One sample of a coarser rule over `cells` full steps; acc.a is its transmittance.
-void coarse_composite(inout vec4 acc, vec3 rgb, float tau, float cells) {
-    float x = tau * cells;
-    float alpha = x < 1.0e-2 ? x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0))) : 1.0 - exp(-x);
-    acc.rgb += (acc.a * alpha) * rgb;
-    acc.a -= acc.a * alpha;
+// Optical depth of a full step dt of the last sample (opacity alpha), for cells of other lengths.
+float coarse_tau(float value, float alpha) {
+#if ACCUMULATION == ACCUMULATION_LOG
+    return tf_lookup(value).a;
+#elif LERP_OPTICAL_DEPTH
+    return tf_step_optical_depth(value);
+#else
+    float tau = -log(max(1.0 - alpha, 1.0e-30));
+#if NEAR_OPAQUE
+    if (alpha > NEAR_OPAQUE_ALPHA) {
+        tau = tf_step_optical_depth(value);
+    }
+#endif
+    return tau;
+#endif
 }
 
-// The last sample (mode_step's) in the rules it belongs to (cells > 0: its
-// cell in full steps dt; lib/coarse.glsl).
-void mode_coarse_step(inout ModeState state, float value, vec2 cells2, vec4 cells4) {
-    for (int r = 0; r < 2; ++r) {
-        if (cells2[r] > 0.0) {
-            coarse_composite(state.coarse[r], state.sample_rgb, state.sample_tau, cells2[r]);
-        }
-    }
-    for (int r = 0; r < 4; ++r) {
-        if (cells4[r] > 0.0) {
-            coarse_composite(state.coarse[2 + r], state.sample_rgb, state.sample_tau, cells4[r]);
-        }
+// 1 - exp(-x) per component, without cancellation for small x.
+vec2 coarse_opacity(vec2 x) {
+    vec2 series = x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0)));
+    return mix(1.0 - exp(-x), series, lessThan(x, vec2(1.0e-2)));
+}
+
+void coarse_add(inout vec2 r, inout vec2 g, inout vec2 b, inout vec2 t, vec3 rgb, vec2 alpha) {
+    vec2 w = t * alpha;
+    r += w * rgb.r;
+    g += w * rgb.g;
+    b += w * rgb.b;
+    t -= w;
+}
+
+// The last sample (mode_step's) of interior piece n (lib/coarse.glsl:
+// coarse_interior) in its rules: cells of 2 and 4 full steps, opacities
+// 1 - (1 - a)^2 and 1 - (1 - a)^4.
+void mode_coarse_interior(inout ModeState state, float value, int n) {
+    float two = state.sample_alpha * (2.0 - state.sample_alpha);
+    coarse_add(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
+               two * vec2(equal(ivec2(n & 1), ivec2(0, 1))));
+    if (coarse_order_pixel) {
+        coarse_add(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
+                   (two * (2.0 - two)) * vec2(equal(ivec2(n & 3), ivec2(0, 2))));
     }
 }
 
+// The last sample (mode_step's, piece n of length dt) in the rules it belongs to.
+void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
+    if (coarse_interior(n)) {
+        mode_coarse_interior(state, value, n);
+        return;
+    }
+    vec2 cells2;
+    vec2 cells4;
+    coarse_rules(n, dt, cells2, cells4);
+    float tau = coarse_tau(value, state.sample_alpha);
+    coarse_add(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
+               coarse_opacity(tau * cells2));
+    if (coarse_order_pixel) {
+        coarse_add(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
+                   coarse_opacity(tau * cells4));
+    }
+}
+
+// Rule 0, 1: step 2h phases 0, 1; 2, 3: step 4h phases 0, 2 (premultiplied rgb, opacity).
 vec4 mode_end_coarse(ModeState state, int rule) {
-    return vec4(state.coarse[rule].rgb, 1.0 - state.coarse[rule].a);
+    if (rule < 2) {
+        return vec4(state.coarse2_r[rule], state.coarse2_g[rule], state.coarse2_b[rule], 1.0 - state.coarse2_t[rule]);
+    }
+    int r = rule - 2;
+    return vec4(state.coarse4_r[r], state.coarse4_g[r], state.coarse4_b[r], 1.0 - state.coarse4_t[r]);
 }
 #endif

@@ -12,7 +12,8 @@ const float MIP_NONE = uintBitsToFloat(MODE == MODE_MIP ? 0xFF800000u : 0x7F8000
 struct ModeState {
     float value;
 #if AOV_ERROR
-    float coarse[6];      // the extremes of the rules of lib/coarse.glsl (2h: 0, 1; 4h: 2..5)
+    vec2 coarse2;         // the extremes of the rules of lib/coarse.glsl: step 2h phases 0, 1
+    vec2 coarse4;         // step 4h phases 0, 2
 #endif
 #if DEPTH_OUTPUT
     float depth;
@@ -23,9 +24,8 @@ struct ModeState {
 void mode_begin(out ModeState state) {
     state.value = MIP_NONE;
 #if AOV_ERROR
-    for (int rule = 0; rule < 6; ++rule) {
-        state.coarse[rule] = MIP_NONE;
-    }
+    state.coarse2 = vec2(MIP_NONE);
+    state.coarse4 = vec2(MIP_NONE);
 #endif
 #if DEPTH_OUTPUT
     state.depth = 0.0;
@@ -77,29 +77,36 @@ vec4 extreme_color(float value) {
     return vec4(c.rgb * c.a, c.a);
 }
 
-void coarse_extreme(inout float extreme, float value) {
+void coarse_extremes(inout ModeState state, float value, bvec2 in2, bvec2 in4) {
 #if MODE == MODE_MIP
-    extreme = max(extreme, value);
+    state.coarse2 = mix(state.coarse2, max(state.coarse2, vec2(value)), in2);
 #else
-    extreme = min(extreme, value);
+    state.coarse2 = mix(state.coarse2, min(state.coarse2, vec2(value)), in2);
 #endif
-}
-
-// The sample in the rules it belongs to (cells > 0; the cell length does not matter).
-void mode_coarse_step(inout ModeState state, float value, vec2 cells2, vec4 cells4) {
-    for (int r = 0; r < 2; ++r) {
-        if (cells2[r] > 0.0) {
-            coarse_extreme(state.coarse[r], value);
-        }
-    }
-    for (int r = 0; r < 4; ++r) {
-        if (cells4[r] > 0.0) {
-            coarse_extreme(state.coarse[2 + r], value);
-        }
+    if (coarse_order_pixel) {
+#if MODE == MODE_MIP
+        state.coarse4 = mix(state.coarse4, max(state.coarse4, vec2(value)), in4);
+#else
+        state.coarse4 = mix(state.coarse4, min(state.coarse4, vec2(value)), in4);
+#endif
     }
 }
 
+// The sample of interior piece n (lib/coarse.glsl: coarse_interior) in its rules.
+void mode_coarse_interior(inout ModeState state, float value, int n) {
+    coarse_extremes(state, value, equal(ivec2(n & 1), ivec2(0, 1)), equal(ivec2(n & 3), ivec2(0, 2)));
+}
+
+// The sample (piece n) in the rules it belongs to (the cell length does not matter).
+void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
+    vec2 cells2;
+    vec2 cells4;
+    coarse_rules(n, dt, cells2, cells4);
+    coarse_extremes(state, value, greaterThan(cells2, vec2(0.0)), greaterThan(cells4, vec2(0.0)));
+}
+
+// Rule 0, 1: step 2h phases 0, 1; 2, 3: step 4h phases 0, 2.
 vec4 mode_end_coarse(ModeState state, int rule) {
-    return extreme_color(state.coarse[rule]);
+    return extreme_color(rule < 2 ? state.coarse2[rule] : state.coarse4[rule - 2]);
 }
 #endif

@@ -12,7 +12,7 @@ from pathlib import Path
 from ..errors import GlvolError
 
 SUITES = ("render", "iso", "iso-dvr", "effects", "accuracy", "ess", "first", "farm", "memory", "startup", "edits",
-          "bricks")
+          "bricks", "error")
 
 
 def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import cubic, limits
 from ..camera import intersect_box
-from ..error_estimate import estimate_error
+from ..error_estimate import estimate_error, order_tiles
 from ..features import features_for
 from ..scene import Scene
 from ..support import check_reference_supported
@@ -42,7 +42,7 @@ class ReferenceOutput:
     steps: np.ndarray
     normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
     error: np.ndarray | None = None   # AOV error: (H, W) estimated abs error of color
-    coarse: np.ndarray | None = None  # AOV error: (3, H, W, 4) the coarser rules' differences
+    coarse: np.ndarray | None = None  # AOV error: (2, H, W, 4) the coarser rules' differences
 
 
 def render(
@@ -166,10 +166,11 @@ def render_outputs(
     out = finish(scene, total_rgba / settings.samples, depth, total_samples, normal)
     if total_coarse is not None:
         # the background on each rule's image, as on the colour (finish); then the differences
-        # 2h even - odd, 4h phase 0 - 2, 1 - 3 (Twin: glsl/raycast.frag:main)
+        # 2h phase 0 - 1, 4h phase 0 - 2 on the order tiles (Twin: glsl/raycast.frag:main)
         rules = [finish(scene, c / settings.samples, depth, total_samples).color.astype(np.float64)
                  for c in total_coarse]
-        out.coarse = np.stack([rules[0] - rules[1], rules[2] - rules[4], rules[3] - rules[5]]).astype(np.float32)
+        tiles = order_tiles(settings.height, settings.width)[..., None]
+        out.coarse = np.stack([rules[0] - rules[1], np.where(tiles, rules[2] - rules[3], 0.0)]).astype(np.float32)
         out.error = estimate_error(out.coarse, settings.mode)
     return out
 

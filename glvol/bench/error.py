@@ -1,0 +1,162 @@
+"""``glvol bench error``: how well AOV ``error`` estimates each pixel's error, and what it costs.
+
+On the synthetic scenes of ``glvol bench accuracy`` (slab, sphere and
+Gaussian against closed forms; Marschner-Lobb dvr and mip against the
+reference on the analytic signal and against the reference on the voxels
+with the same filter at a fine step; blobs with a narrow-peak TF against the
+reference at a fine step), at steps 0.5, 1 and 2 voxels, with and without
+jitter, and 4 jittered passes: the GPU image with AOV ``error`` against the
+truth.  Per pixel, the true error is the largest abs difference of the
+premultiplied RGBA channels, as the estimate is (``glvol.error_estimate``).
+
+Columns: ``above_floor`` the fraction of pixels whose true error exceeds
+FLOOR; over those, ``coverage`` the fraction the estimate bounds
+(estimate >= true error), ``mean_ratio`` mean(estimate) / mean(true error),
+``median_ratio`` the median of the per-pixel ratios; ``coverage_all`` over
+every pixel, a pixel at or below the floor counting as bounded; ``q`` the
+observed order; ``ms_without`` / ``ms_with`` the frame without and with the
+AOV (interleaved, best of the repeats; with it: the six coarser sums, three
+more outputs read back and the estimate in numpy); ``meets`` whether
+coverage >= 0.95 and 1/3 <= mean_ratio <= 3 (``below floor`` where no
+pixel's error exceeds the floor).  Writes ``OUT/error.csv`` and, with
+matplotlib, ``OUT/error.png`` (image, true error, estimate of two scenes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from .. import reference
+from ..error_estimate import observed_order
+from ..renderer import Renderer
+from . import accuracy
+from .common import format_table, time_interleaved, write_csv
+
+FLOOR = 1.0e-4      # premultiplied RGBA: 1/39 of an 8-bit level; float32 sums and the TF table err ~1e-5
+COVERAGE = 0.95
+MAX_RATIO = 3.0
+
+
+def error_metrics(estimate: np.ndarray, true: np.ndarray, floor: float = FLOOR) -> dict[str, float | str]:
+    """Coverage and ratios of an (H, W) estimate against the (H, W) true abs error (see the module)."""
+    above = true > floor
+    out: dict[str, float | str] = {"above_floor": float(above.mean()), "true_mean": float(true.mean()),
+                                   "estimate_mean": float(estimate.mean())}
+    out["coverage_all"] = float(np.mean(above <= (estimate >= true)))
+    if not above.any():
+        return {**out, "coverage": "", "mean_ratio": "", "median_ratio": "", "meets": "below floor"}
+    coverage = float(np.mean(estimate[above] >= true[above]))
+    mean_ratio = float(estimate[above].mean() / true[above].mean())
+    median_ratio = float(np.median(estimate[above] / true[above]))
+    meets = coverage >= COVERAGE and 1.0 / MAX_RATIO <= mean_ratio <= MAX_RATIO
+    return {**out, "coverage": coverage, "mean_ratio": mean_ratio, "median_ratio": median_ratio,
+            "meets": "yes" if meets else "no"}
+
+
+def true_error(color: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """(H, W) largest abs difference of the premultiplied RGBA channels."""
+    return np.abs(np.asarray(color, np.float64) - truth).max(axis=-1)
+
+
+def settings(quick: bool) -> list[tuple[str, dict]]:
+    """(label, ``[render]`` changes) of each row."""
+    if quick:
+        return [("step 0.5", {"step": 0.5}), ("step 2 jitter", {"step": 2.0, "jitter": True})]
+    rows = []
+    for jitter in (False, True):
+        for step in (0.5, 1.0, 2.0):
+            rows.append((f"step {step:g}" + (" jitter" if jitter else ""), {"step": step, "jitter": jitter}))
+    rows.append(("step 1 jitter 4 passes", {"step": 1.0, "jitter": True, "samples": 4}))
+    return rows
+
+
+def studies(quick: bool) -> list[tuple[accuracy.Study, list[tuple[str, np.ndarray]]]]:
+    """The six scenes of ``bench accuracy`` (iso has no colour truth) and their truths."""
+    if quick:
+        chosen = [accuracy.slab_study(8), accuracy.sphere_study(24, 24), accuracy.ml_study(24, 0.25, "dvr"),
+                  accuracy.blobs_study(24, 24, 0.125)]
+        fine = 0.25
+    else:
+        image = 64
+        chosen = [accuracy.slab_study(16), accuracy.sphere_study(64, image), accuracy.gaussian_study(64, image),
+                  accuracy.ml_study(image, 0.125, "dvr"), accuracy.ml_study(image, 0.125, "mip"),
+                  accuracy.blobs_study(64, image, 1 / 16)]
+        fine = 0.125
+    out = []
+    for study in chosen:
+        truths = [(study.truth_kind, study.truth)]
+        if study.name.startswith("ml"):  # what the estimate is of: the same filter on the voxels
+            truths.append((f"reference on the voxels, step {fine:g}",
+                           reference.render(study.scene, step=fine).astype(np.float64)))
+        out.append((study, truths))
+    return out
+
+
+def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
+    rows: list[dict] = []
+    repeats = 2 if quick else 5
+    examples: dict[str, tuple] = {}
+    with Renderer(backend) as renderer:
+        device = renderer.ctx.info["GL_RENDERER"]
+        for study, truths in studies(quick):
+            for label, changes in settings(quick):
+                scene = study.scene.with_render(**changes)
+                # both without skipping (the AOV marches every piece; skipping is exact)
+                with_error = renderer.features_for(scene, aov=("error",))
+                plain = dataclasses.replace(with_error, aov_error=False)
+                output = renderer.render_features(scene, with_error)
+                times = time_interleaved({
+                    "without": lambda s=scene, f=plain: renderer.render_features(s, f),
+                    "with": lambda s=scene, f=with_error: renderer.render_features(s, f),
+                }, renderer, warmup=1, repeats=repeats)
+                q = observed_order(output.coarse)
+                for kind, truth in truths:
+                    true = true_error(output.color, truth)
+                    rows.append({"scene": study.name, "truth": kind, "setting": label, "q": q,
+                                 **error_metrics(output.error, true),
+                                 "ms_without": times["without"], "ms_with": times["with"],
+                                 "cost": times["with"] / times["without"], "device": device})
+                    r = rows[-1]
+                    print(f"  {study.name:10s} {label:24s} {kind[:28]:28s} coverage {r['coverage']!s:.5s} "
+                          f"mean ratio {r['mean_ratio']!s:.5s} cost {r['cost']:.2f}", flush=True)
+                    if label == "step 1" and kind == truths[-1][0]:
+                        examples[study.name] = (output.color, true, output.error)
+    write_csv(out / "error.csv", rows)
+    print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
+    print(f"device: {device}; wrote {out / 'error.csv'}")
+    if plot(examples, out / "error.png"):
+        print(f"wrote {out / 'error.png'}")
+    return rows
+
+
+def plot(examples: dict[str, tuple], path: Path) -> bool:
+    """Image, true error and estimate (one colour scale per scene) of ml and blobs-peak; False without matplotlib."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    chosen = [name for name in ("ml", "blobs-peak") if name in examples]
+    if not chosen:
+        return False
+    fig, axes = plt.subplots(len(chosen), 3, figsize=(9.5, 3.2 * len(chosen)), squeeze=False)
+    for row, name in zip(axes, chosen, strict=True):
+        color, true, estimate = examples[name]
+        row[0].imshow(np.clip(color[..., :3] + (1.0 - color[..., 3:]), 0.0, 1.0) ** (1 / 2.2))
+        row[0].set_title(f"{name}, step 1 (on white)", fontsize=9)
+        top = float(max(true.max(), estimate.max(), 1e-12))
+        for ax, image, title in ((row[1], true, "true error"), (row[2], estimate, "AOV error (estimate)")):
+            im = ax.imshow(image, cmap="magma", vmin=0.0, vmax=top)
+            ax.set_title(title, fontsize=9)
+        fig.colorbar(im, ax=row[1:], shrink=0.8, label="abs error, premultiplied RGBA (largest channel)")
+        for ax in row:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
