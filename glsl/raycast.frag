@@ -56,9 +56,10 @@ layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.
 #endif
 #if AOV_ERROR
 // differences of the coarser rules (lib/coarse.glsl): step 2h phase 0 - 1,
-// step 4h phase 0 - 2 (0 off the order tiles)
+// step 4h phases 0 - 2 and 1 - 3 (0 off the order tiles)
 layout(location = LOC_COARSE) out vec4 out_coarse_2h;
-layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h;
+layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h_even;
+layout(location = LOC_COARSE + 2) out vec4 out_coarse_4h_odd;
 #endif
 
 // Grid piece n, cut to [s_begin, s_end] if it is partial: sample it at its
@@ -289,15 +290,16 @@ void main() {
 #endif
     out_color = color;
 #if AOV_ERROR
-    vec4 rules[4];  // step 2h phases 0, 1; step 4h phases 0, 2
-    for (int rule = 0; rule < 4; ++rule) {
+    vec4 rules[6];  // step 2h phases 0, 1; step 4h phases 0..3
+    for (int rule = 0; rule < 6; ++rule) {
         rules[rule] = mode_end_coarse(state, rule);
 #if BACKGROUND
         rules[rule] = vec4(rules[rule].rgb + (1.0 - rules[rule].a) * u_background, 1.0);
 #endif
     }
     out_coarse_2h = rules[0] - rules[1];
-    out_coarse_4h = rules[2] - rules[3];
+    out_coarse_4h_even = rules[2] - rules[4];
+    out_coarse_4h_odd = rules[3] - rules[5];
 #endif
 #if DEPTH_OUTPUT
     out_depth = has_depth ? depth : uintBitsToFloat(0x7F800000u);

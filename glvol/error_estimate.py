@@ -3,19 +3,19 @@
 The march that makes the image at step h also composites the same samples
 into coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the even-
 and the odd-numbered pieces) and, on one 8 x 8 tile of pixels in four,
-two of step 4h (pieces n % 4 == 0 and 2), each sample counting for a cell
+four of step 4h (pieces n % 4 == 0..3), each sample counting for a cell
 centred on it.  Rules of one step on grids apart differ where the image
 depends on where its samples fall, which is what its error is made of (the
 discretisation along the ray and, with jitter, the noise).  The renderer
-returns their differences (``coarse``): 2h phase 0 - 1, 4h phase 0 - 2
-(0 off the tiles).
+returns their differences (``coarse``): 2h phase 0 - 1, 4h phases 0 - 2
+and 1 - 3 (0 off the tiles).
 
 The estimate of pixel p is
 
     E(p) = factor(mode) * (RMS over the 5 x 5 pixels around p of S2) / 2^q
 
-where S2 = |2h phase 0 - phase 1| and S4 = |4h phase 0 - phase 2| (the
-largest of the premultiplied RGBA channels) and q = log2(sum S4 / sum S2)
+where S2 = |2h phase 0 - phase 1| and S4 = (|4h 0 - 2| + |4h 1 - 3|) / 2
+(each the largest of the premultiplied RGBA channels) and q = log2(sum S4 / sum S2)
 over the tiles, clipped to [0, 2], is the order at which the spread falls
 from 4h to 2h: S2 / 2^q carries the spread of the 2h rules to step h.  For
 one jump in the integrand S2 is the same whatever the phase and S2 / 2 is
@@ -51,7 +51,7 @@ def _largest_channel(image: np.ndarray) -> np.ndarray:
 def spreads(coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(S2, S4): the spreads of the 2h and the 4h rules, (H, W) float32, largest channel."""
     coarse = np.asarray(coarse, np.float32)
-    return _largest_channel(coarse[0]), _largest_channel(coarse[1])
+    return _largest_channel(coarse[0]), 0.5 * (_largest_channel(coarse[1]) + _largest_channel(coarse[2]))
 
 
 def order_tiles(height: int, width: int) -> np.ndarray:
@@ -92,7 +92,7 @@ def box_mean(image: np.ndarray, size: int) -> np.ndarray:
 
 
 def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:
-    """(H, W) float32 estimated abs error of the image, from ``coarse`` (2, H, W, 4).
+    """(H, W) float32 estimated abs error of the image, from ``coarse`` (3, H, W, 4).
 
     Units: premultiplied linear RGBA, the largest channel.
     """

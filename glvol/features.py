@@ -182,7 +182,7 @@ class Features:
         out.append(("LOC_DEPTH", loc_depth))
         out.append(("LOC_STEPS", loc_steps))
         out.append(("LOC_NORMAL", loc_normal))
-        out.append(("LOC_COARSE", loc_coarse))  # two outputs from here
+        out.append(("LOC_COARSE", loc_coarse))  # three outputs from here
         split = ((self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
                  or self.iso_opaque)
         out.append(("SPLIT_PARTIAL_PIECES", int(split)))

@@ -71,7 +71,7 @@ class RenderOutput:
     steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
     normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
     error : (H, W) float32 estimated abs error of ``color`` (AOV ``error``, :mod:`glvol.error_estimate`)
-    coarse : (2, H, W, 4) float32 the differences of the coarser rules ``error`` is estimated from
+    coarse : (3, H, W, 4) float32 the differences of the coarser rules ``error`` is estimated from
         (AOV ``error``; :mod:`glvol.error_estimate`)
     """
 

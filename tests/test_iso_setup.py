@@ -121,4 +121,4 @@ def test_cli_rejects_an_unknown_aov(tmp_path, capsys):
     path = tmp_path / "iso.toml"
     path.write_text(ISO_SCENE.format(render=""))
     code = cli.main(["render", str(path), "-o", str(tmp_path / "x.png"), "--aov", "curvature=c.exr"])
-    assert code == 2 and "expected steps or normal" in capsys.readouterr().err
+    assert code == 2 and "expected steps, normal or error" in capsys.readouterr().err

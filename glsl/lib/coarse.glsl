@@ -9,8 +9,8 @@
 // rule's first (last) sample.  So each rule covers the interval once.  A
 // rule with no sample on a ray (a ray of fewer than P pieces) counts each
 // piece for itself, as the h rule does.  The rules marched: step 2h phases
-// 0 and 1 on every pixel, step 4h phases 0 and 2 (their difference gives
-// the observed order, glvol/error_estimate.py) on the pixels of one
+// 0 and 1 on every pixel, step 4h phases 0..3 (their differences give the
+// observed order, glvol/error_estimate.py) on the pixels of one
 // ERROR_ORDER_TILE-square tile in four (coarse_order_pixel), which keeps
 // the branch the same within a tile.  Twin: glvol/reference/lib/coarse.py.
 
@@ -87,10 +87,11 @@ bool coarse_interior(int n) {
     return n - coarse_n_first >= 4 && coarse_n_last - n >= 4;
 }
 
-// The cells of piece n in the rules of step 2h (phases 0, 1) and of step 4h (phases 0, 2).
-void coarse_rules(int n, float dt, out vec2 cells2, out vec2 cells4) {
+// The cells of piece n in the rules of step 2h (phases 0, 1) and of step 4h (phases 0..3).
+void coarse_rules(int n, float dt, out vec2 cells2, out vec4 cells4) {
     cells2 = vec2(coarse_member(n, dt, 2, 0), coarse_member(n, dt, 2, 1));
-    cells4 = vec2(coarse_member(n, dt, 4, 0), coarse_member(n, dt, 4, 2));
+    cells4 = vec4(coarse_member(n, dt, 4, 0), coarse_member(n, dt, 4, 1), coarse_member(n, dt, 4, 2),
+                  coarse_member(n, dt, 4, 3));
 }
 
 #endif

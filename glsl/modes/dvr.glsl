@@ -20,7 +20,7 @@
 // lib/occlusion.glsl); they exist only in programs of scenes that ask.
 // (SHADING, SHADOWS, OCCLUSION: not with PREINTEGRATED; the renderer refuses.)
 //
-// AOV_ERROR: four more front-to-back sums, the coarser rules of
+// AOV_ERROR: six more front-to-back sums, the coarser rules of
 // lib/coarse.glsl, from the same samples (colour and optical depth of a
 // full step kept by mode_step): each sample of a rule counts for its cell.
 
@@ -57,9 +57,9 @@ struct ModeState {
 #endif
 #if AOV_ERROR
     // the rules of lib/coarse.glsl, one per component: premultiplied r, g,
-    // b and transmittance of the step-2h (phases 0, 1) and step-4h (0, 2) rules
+    // b and transmittance of the step-2h (phases 0, 1) and step-4h (0..3) rules
     vec2 coarse2_r, coarse2_g, coarse2_b, coarse2_t;
-    vec2 coarse4_r, coarse4_g, coarse4_b, coarse4_t;
+    vec4 coarse4_r, coarse4_g, coarse4_b, coarse4_t;
     vec3 sample_rgb;      // the last sample's colour (shaded)
     float sample_alpha;   // and its opacity over a full step dt
 #endif
@@ -84,8 +84,8 @@ void mode_begin(out ModeState state) {
 #if AOV_ERROR
     state.coarse2_r = state.coarse2_g = state.coarse2_b = vec2(0.0);
     state.coarse2_t = vec2(1.0);
-    state.coarse4_r = state.coarse4_g = state.coarse4_b = vec2(0.0);
-    state.coarse4_t = vec2(1.0);
+    state.coarse4_r = state.coarse4_g = state.coarse4_b = vec4(0.0);
+    state.coarse4_t = vec4(1.0);
     state.sample_rgb = vec3(0.0);
     state.sample_alpha = 0.0;
 #endif
@@ -292,13 +292,21 @@ float coarse_tau(float value, float alpha) {
 }
 
 // 1 - exp(-x) per component, without cancellation for small x.
-vec2 coarse_opacity(vec2 x) {
-    vec2 series = x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0)));
-    return mix(1.0 - exp(-x), series, lessThan(x, vec2(1.0e-2)));
+vec4 coarse_opacity(vec4 x) {
+    vec4 series = x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0)));
+    return mix(1.0 - exp(-x), series, lessThan(x, vec4(1.0e-2)));
 }
 
-void coarse_add(inout vec2 r, inout vec2 g, inout vec2 b, inout vec2 t, vec3 rgb, vec2 alpha) {
+void coarse_add2(inout vec2 r, inout vec2 g, inout vec2 b, inout vec2 t, vec3 rgb, vec2 alpha) {
     vec2 w = t * alpha;
+    r += w * rgb.r;
+    g += w * rgb.g;
+    b += w * rgb.b;
+    t -= w;
+}
+
+void coarse_add4(inout vec4 r, inout vec4 g, inout vec4 b, inout vec4 t, vec3 rgb, vec4 alpha) {
+    vec4 w = t * alpha;
     r += w * rgb.r;
     g += w * rgb.g;
     b += w * rgb.b;
@@ -310,11 +318,11 @@ void coarse_add(inout vec2 r, inout vec2 g, inout vec2 b, inout vec2 t, vec3 rgb
 // 1 - (1 - a)^2 and 1 - (1 - a)^4.
 void mode_coarse_interior(inout ModeState state, float value, int n) {
     float two = state.sample_alpha * (2.0 - state.sample_alpha);
-    coarse_add(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
-               two * vec2(equal(ivec2(n & 1), ivec2(0, 1))));
+    coarse_add2(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
+                two * vec2(equal(ivec2(n & 1), ivec2(0, 1))));
     if (coarse_order_pixel) {
-        coarse_add(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
-                   (two * (2.0 - two)) * vec2(equal(ivec2(n & 3), ivec2(0, 2))));
+        coarse_add4(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
+                    (two * (2.0 - two)) * vec4(equal(ivec4(n & 3), ivec4(0, 1, 2, 3))));
     }
 }
 
@@ -325,18 +333,18 @@ void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
         return;
     }
     vec2 cells2;
-    vec2 cells4;
+    vec4 cells4;
     coarse_rules(n, dt, cells2, cells4);
     float tau = coarse_tau(value, state.sample_alpha);
-    coarse_add(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
-               coarse_opacity(tau * cells2));
+    coarse_add2(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
+                coarse_opacity(vec4(tau * cells2, 0.0, 0.0)).xy);
     if (coarse_order_pixel) {
-        coarse_add(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
-                   coarse_opacity(tau * cells4));
+        coarse_add4(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
+                    coarse_opacity(tau * cells4));
     }
 }
 
-// Rule 0, 1: step 2h phases 0, 1; 2, 3: step 4h phases 0, 2 (premultiplied rgb, opacity).
+// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3 (premultiplied rgb, opacity).
 vec4 mode_end_coarse(ModeState state, int rule) {
     if (rule < 2) {
         return vec4(state.coarse2_r[rule], state.coarse2_g[rule], state.coarse2_b[rule], 1.0 - state.coarse2_t[rule]);

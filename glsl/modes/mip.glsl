@@ -13,7 +13,7 @@ struct ModeState {
     float value;
 #if AOV_ERROR
     vec2 coarse2;         // the extremes of the rules of lib/coarse.glsl: step 2h phases 0, 1
-    vec2 coarse4;         // step 4h phases 0, 2
+    vec4 coarse4;         // step 4h phases 0..3
 #endif
 #if DEPTH_OUTPUT
     float depth;
@@ -25,7 +25,7 @@ void mode_begin(out ModeState state) {
     state.value = MIP_NONE;
 #if AOV_ERROR
     state.coarse2 = vec2(MIP_NONE);
-    state.coarse4 = vec2(MIP_NONE);
+    state.coarse4 = vec4(MIP_NONE);
 #endif
 #if DEPTH_OUTPUT
     state.depth = 0.0;
@@ -77,7 +77,7 @@ vec4 extreme_color(float value) {
     return vec4(c.rgb * c.a, c.a);
 }
 
-void coarse_extremes(inout ModeState state, float value, bvec2 in2, bvec2 in4) {
+void coarse_extremes(inout ModeState state, float value, bvec2 in2, bvec4 in4) {
 #if MODE == MODE_MIP
     state.coarse2 = mix(state.coarse2, max(state.coarse2, vec2(value)), in2);
 #else
@@ -85,27 +85,27 @@ void coarse_extremes(inout ModeState state, float value, bvec2 in2, bvec2 in4) {
 #endif
     if (coarse_order_pixel) {
 #if MODE == MODE_MIP
-        state.coarse4 = mix(state.coarse4, max(state.coarse4, vec2(value)), in4);
+        state.coarse4 = mix(state.coarse4, max(state.coarse4, vec4(value)), in4);
 #else
-        state.coarse4 = mix(state.coarse4, min(state.coarse4, vec2(value)), in4);
+        state.coarse4 = mix(state.coarse4, min(state.coarse4, vec4(value)), in4);
 #endif
     }
 }
 
 // The sample of interior piece n (lib/coarse.glsl: coarse_interior) in its rules.
 void mode_coarse_interior(inout ModeState state, float value, int n) {
-    coarse_extremes(state, value, equal(ivec2(n & 1), ivec2(0, 1)), equal(ivec2(n & 3), ivec2(0, 2)));
+    coarse_extremes(state, value, equal(ivec2(n & 1), ivec2(0, 1)), equal(ivec4(n & 3), ivec4(0, 1, 2, 3)));
 }
 
 // The sample (piece n) in the rules it belongs to (the cell length does not matter).
 void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
     vec2 cells2;
-    vec2 cells4;
+    vec4 cells4;
     coarse_rules(n, dt, cells2, cells4);
-    coarse_extremes(state, value, greaterThan(cells2, vec2(0.0)), greaterThan(cells4, vec2(0.0)));
+    coarse_extremes(state, value, greaterThan(cells2, vec2(0.0)), greaterThan(cells4, vec4(0.0)));
 }
 
-// Rule 0, 1: step 2h phases 0, 1; 2, 3: step 4h phases 0, 2.
+// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3.
 vec4 mode_end_coarse(ModeState state, int rule) {
     return extreme_color(rule < 2 ? state.coarse2[rule] : state.coarse4[rule - 2]);
 }

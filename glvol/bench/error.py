@@ -18,8 +18,11 @@ observed order; ``ms_without`` / ``ms_with`` the frame without and with the
 AOV (interleaved, best of the repeats; with it: the six coarser sums, three
 more outputs read back and the estimate in numpy); ``meets`` whether
 coverage >= 0.95 and 1/3 <= mean_ratio <= 3 (``below floor`` where no
-pixel's error exceeds the floor).  Writes ``OUT/error.csv`` and, with
-matplotlib, ``OUT/error.png`` (image, true error, estimate of two scenes).
+pixel's error exceeds the floor).  At these small images the frame's
+fixed costs (read-back, the estimate in numpy) weigh most; ``OUT/error_cost.csv``
+times the AOV on frames of COST_IMAGE^2 pixels (blobs, dvr and mip).  Writes
+``OUT/error.csv``, ``OUT/error_cost.csv`` and, with matplotlib, ``OUT/error.png``
+(image, true error, estimate of two scenes).
 """
 
 from __future__ import annotations
@@ -30,14 +33,19 @@ from pathlib import Path
 import numpy as np
 
 from .. import reference
+from ..camera import Camera
 from ..error_estimate import observed_order
 from ..renderer import Renderer
+from ..scene import RenderSettings, Scene
+from ..synthetic import blobs
+from ..volume import Volume
 from . import accuracy
 from .common import format_table, time_interleaved, write_csv
 
 FLOOR = 1.0e-4      # premultiplied RGBA: 1/39 of an 8-bit level; float32 sums and the TF table err ~1e-5
 COVERAGE = 0.95
 MAX_RATIO = 3.0
+COST_IMAGE = 256
 
 
 def error_metrics(estimate: np.ndarray, true: np.ndarray, floor: float = FLOOR) -> dict[str, float | str]:
@@ -124,11 +132,38 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                           f"mean ratio {r['mean_ratio']!s:.5s} cost {r['cost']:.2f}", flush=True)
                     if label == "step 1" and kind == truths[-1][0]:
                         examples[study.name] = (output.color, true, output.error)
+        costs = cost_rows(renderer, quick, repeats)
     write_csv(out / "error.csv", rows)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
-    print(f"device: {device}; wrote {out / 'error.csv'}")
+    write_csv(out / "error_cost.csv", costs)
+    print(format_table([{k: v for k, v in r.items() if k != "device"} for r in costs]))
+    print(f"device: {device}; wrote {out / 'error.csv'}, {out / 'error_cost.csv'}")
     if plot(examples, out / "error.png"):
         print(f"wrote {out / 'error.png'}")
+    return rows
+
+
+def cost_rows(renderer: Renderer, quick: bool, repeats: int) -> list[dict]:
+    """ms/frame without and with AOV error on the blobs scene, dvr and mip, at COST_IMAGE^2 pixels."""
+    image = 64 if quick else COST_IMAGE
+    n = 32 if quick else 64
+    scene = Scene(volume=Volume(blobs(n), name="blobs"), transfer=accuracy.PEAK_TF,
+                  camera=Camera(eye=(0.8 * n, 0.6 * n, 2.0 * n), target=(0, 0, 0), fov=35.0),
+                  render=RenderSettings(width=image, height=image, termination=1.0))
+    rows = []
+    for mode in ("dvr", "mip"):
+        for step in ((1.0,) if quick else (0.5, 1.0)):
+            variant = scene.with_render(mode=mode, step=step)
+            with_error = renderer.features_for(variant, aov=("error",))
+            plain = dataclasses.replace(with_error, aov_error=False)
+            times = time_interleaved({
+                "without": lambda s=variant, f=plain: renderer.render_features(s, f),
+                "with": lambda s=variant, f=with_error: renderer.render_features(s, f),
+            }, renderer, warmup=1, repeats=repeats)
+            rows.append({"scene": f"blobs {n}^3", "mode": mode, "step": step, "pixels": f"{image}x{image}",
+                         "ms_without": times["without"], "ms_with": times["with"],
+                         "cost": times["with"] / times["without"], "device": renderer.ctx.info["GL_RENDERER"]})
+            print(f"  cost {mode} step {step:g}: {times['without']:.1f} -> {times['with']:.1f} ms", flush=True)
     return rows
 
 

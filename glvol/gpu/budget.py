@@ -110,7 +110,7 @@ def render_need(scene: Scene, features: Features, resident_gpu: int = 0) -> Need
     # host: the read-back outputs (and their flipped copies), the TF table,
     # and the coefficient or texel copy uploaded
     outputs = 4 + (1 if features.depth_output else 0) + (1 if features.aov_steps else 0) + (
-        4 if features.aov_normal else 0) + (8 if features.aov_error else 0)
+        4 if features.aov_normal else 0) + (12 if features.aov_error else 0)
     host = 2 * 4 * pixels * outputs + 2 * settings.tf_resolution * 16
     if features.filter == "cubic":
         host += voxels * 8

@@ -12,7 +12,7 @@ from .base import Resource, release_objects
 
 # Auxiliary outputs: components and the value a pixel without a sample keeps.
 # AOV error: the differences of the coarser rules (glsl/lib/coarse.glsl).
-COARSE_OUTPUTS = ("coarse_2h", "coarse_4h")
+COARSE_OUTPUTS = ("coarse_2h", "coarse_4h_even", "coarse_4h_odd")
 AUX_OUTPUTS = {"depth": (1, np.inf), "steps": (1, 0.0), "normal": (4, 0.0),
                **{name: (4, 0.0) for name in COARSE_OUTPUTS}}
 

@@ -42,7 +42,7 @@ class ReferenceOutput:
     steps: np.ndarray
     normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
     error: np.ndarray | None = None   # AOV error: (H, W) estimated abs error of color
-    coarse: np.ndarray | None = None  # AOV error: (2, H, W, 4) the coarser rules' differences
+    coarse: np.ndarray | None = None  # AOV error: (3, H, W, 4) the coarser rules' differences
 
 
 def render(
@@ -166,11 +166,12 @@ def render_outputs(
     out = finish(scene, total_rgba / settings.samples, depth, total_samples, normal)
     if total_coarse is not None:
         # the background on each rule's image, as on the colour (finish); then the differences
-        # 2h phase 0 - 1, 4h phase 0 - 2 on the order tiles (Twin: glsl/raycast.frag:main)
+        # 2h phase 0 - 1, 4h phases 0 - 2 and 1 - 3 on the order tiles (Twin: glsl/raycast.frag:main)
         rules = [finish(scene, c / settings.samples, depth, total_samples).color.astype(np.float64)
                  for c in total_coarse]
         tiles = order_tiles(settings.height, settings.width)[..., None]
-        out.coarse = np.stack([rules[0] - rules[1], np.where(tiles, rules[2] - rules[3], 0.0)]).astype(np.float32)
+        out.coarse = np.stack([rules[0] - rules[1], np.where(tiles, rules[2] - rules[4], 0.0),
+                               np.where(tiles, rules[3] - rules[5], 0.0)]).astype(np.float32)
         out.error = estimate_error(out.coarse, settings.mode)
     return out
 

@@ -4,7 +4,7 @@ A rule of period P (2 or 4) and phase r samples the pieces n with
 n % P == r; each sample counts for itself, the pieces nearer to it than to
 the rule's next sample, half of a piece halfway between, and every piece
 beyond the rule's first (last) sample; a rule with no sample on a ray
-counts each piece for itself.  Rules in order: 2h phases 0, 1; 4h phases 0, 2
+counts each piece for itself.  Rules in order: 2h phases 0, 1; 4h phases 0..3
 (the GPU marches the 4h ones only on the order tiles; here every pixel does).
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 if TYPE_CHECKING:
     from ..march import Pieces
 
-RULES = ((2, 0), (2, 1), (4, 0), (4, 2))  # (period, phase)
+RULES = ((2, 0), (2, 1), (4, 0), (4, 1), (4, 2), (4, 3))  # (period, phase)
 
 
 def coarse_range(pieces: Pieces, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -51,7 +51,7 @@ def coarse_cell(pieces: Pieces, period: int) -> np.ndarray:
 
 
 def coarse_rules(pieces: Pieces) -> np.ndarray:
-    """(4, rows, chunk): each piece's cell in steps dt in each rule of :data:`RULES`, 0 where not a sample.
+    """(6, rows, chunk): each piece's cell in steps dt in each rule of :data:`RULES`, 0 where not a sample.
 
     Twin: glsl/lib/coarse.glsl:coarse_rules, coarse_member.
     """

@@ -43,7 +43,7 @@ class ModeState:
     light_volume: np.ndarray | None
     occlusion_radius: float    # world units
     preint_table: np.ndarray | None
-    coarse: np.ndarray | None = None  # AOV error: (4, n, 4) rgb, transmittance of lib.coarse's rules
+    coarse: np.ndarray | None = None  # AOV error: (6, n, 4) rgb, transmittance of lib.coarse's rules
 
 
 def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, coarse: bool = False) -> ModeState:
@@ -189,7 +189,7 @@ def coarse_step(state: ModeState, pieces: Pieces, a: np.ndarray, rgb: np.ndarray
 
 
 def mode_end_coarse(state: ModeState) -> np.ndarray:
-    """(4, n, 4) the coarser rules' premultiplied colour and opacity.  Twin: glsl/modes/dvr.glsl:mode_end_coarse."""
+    """(6, n, 4) the coarser rules' premultiplied colour and opacity.  Twin: glsl/modes/dvr.glsl:mode_end_coarse."""
     out = state.coarse.copy()
     out[..., 3] = 1.0 - out[..., 3]
     return out

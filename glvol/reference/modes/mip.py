@@ -24,7 +24,7 @@ class ModeState:
     value: np.ndarray    # the extreme so far (-inf for mip, +inf for minip)
     samples: np.ndarray  # valid samples so far
     depth: np.ndarray    # inf where none
-    coarse: np.ndarray | None = None  # AOV error: (4, n) the extremes of lib.coarse's rules
+    coarse: np.ndarray | None = None  # AOV error: (6, n) the extremes of lib.coarse's rules
 
 
 def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, coarse: bool = False) -> ModeState:
@@ -76,7 +76,7 @@ def mode_end(state: ModeState) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mode_end_coarse(state: ModeState) -> np.ndarray:
-    """(4, n, 4) the TF of each coarser rule's extreme.  Twin: glsl/modes/mip.glsl:mode_end_coarse."""
+    """(6, n, 4) the TF of each coarser rule's extreme.  Twin: glsl/modes/mip.glsl:mode_end_coarse."""
     out = np.zeros((*state.coarse.shape, 4))
     some = np.isfinite(state.coarse)
     rgba = state.transfer.evaluate(state.coarse[some])
