@@ -1,0 +1,217 @@
+"""AOV ``error`` (glvol/error_estimate.py, glsl/lib/coarse.glsl): the coarser rules, GPU = reference,
+what is refused, and the estimate against exact answers on the synthetic scenes of ``bench accuracy``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import cli
+from glvol.bench import accuracy
+from glvol.bench import error as error_bench
+from glvol.errors import UnsupportedError
+from glvol.error_estimate import box_mean, order_tiles
+from glvol.features import features_for
+from glvol.reference.lib.coarse import RULES, coarse_rules
+from glvol.reference.march import grid_pieces
+from glvol.reference.raycast import camera_rays
+from glvol.scene import ClipPlane
+from glvol.shaders import active_source, assemble
+
+from .helpers import TOLERANCE, blob_scene, smooth_tf
+
+# ------------------------------------------------------------------ GPU-free
+
+
+@pytest.mark.parametrize("step", [0.7, 3.0, 9.0])
+def test_every_coarse_rule_covers_each_interval_once(step):
+    # each rule's cells (in steps dt) over its samples add up to the interval, on rays of 1 to
+    # many pieces (step 9 on a 16^3 box: silhouette rays have 1..3 pieces, where a rule of
+    # period 4 may have no sample and counts each piece for itself), jittered and clipped
+    scene = blob_scene(size=16, image=24, jitter=True, step=step).replace(
+        clips=(ClipPlane((1.0, 0.2, 0.0), 2.5),))
+    rays = camera_rays(scene, scene.world_step)
+    ids = np.nonzero(rays.hit & (rays.n_last >= rays.n_first))[0]
+    longest = int((rays.n_last - rays.n_first)[ids].max()) + 1
+    pieces = grid_pieces(rays, ids, 0, longest)
+    cells = coarse_rules(pieces)
+    length = rays.s_far[ids] - rays.s_near[ids]
+    for rule, (period, phase) in enumerate(RULES):
+        total = np.where(pieces.in_range, cells[rule], 0.0).sum(axis=1) * rays.dt
+        np.testing.assert_allclose(total, length, rtol=1e-12, atol=1e-9, err_msg=f"rule {period}h phase {phase}")
+        members = (cells[rule] > 0) & pieces.in_range
+        assert np.all(members.sum(axis=1) >= 1)
+    assert np.any(rays.n_last[ids] - rays.n_first[ids] < 3)  # the short rays are there
+
+
+def test_box_mean_is_the_mean_of_the_window():
+    rng = np.random.default_rng(1)
+    image = rng.random((9, 13))
+    padded = np.pad(image, 2, mode="edge")
+    brute = np.mean([padded[i:i + 9, j:j + 13] for i in range(5) for j in range(5)], axis=0)
+    np.testing.assert_allclose(box_mean(image, 5), brute, rtol=1e-12)
+
+
+def test_order_tiles_are_one_tile_in_four_counted_from_the_bottom_row():
+    tiles = order_tiles(20, 20)
+    assert tiles[19, 0] and tiles[19, 7] and not tiles[19, 8] and tiles[19, 16]  # GL row 0 = last row
+    assert tiles[12, 0] and not tiles[11, 0]  # GL rows 0..7 = image rows 19..12
+    assert order_tiles(64, 48).mean() == 0.25  # whole tiles: one in four
+
+
+def test_without_the_aov_the_program_has_no_coarse_rules():
+    scene = blob_scene(size=16, image=16)
+    plain = features_for(scene)
+    assert not plain.aov_error and features_for(scene, aov=("error",)).aov_error
+    def code(features):
+        return "\n".join(line.split("//")[0] for line in active_source(assemble("raycast.frag", features)).splitlines())
+
+    assert "coarse" not in code(plain) and "coarse" in code(features_for(scene, aov=("error",)))
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"mode": "iso"}, "mode 'iso' is not implemented"),
+    ({"mode": "average"}, "mode 'average' is not implemented"),
+    ({"preintegrated": True}, "preintegrated = true is not implemented"),
+    ({"skipping": "segments"}, "skipping = 'segments' is not implemented"),
+    ({"opacity_correction": False}, "needs opacity_correction = true"),
+])
+def test_what_the_aov_does_not_implement_is_refused_with_one_line(changes, message):
+    scene = blob_scene(size=16, image=16)
+    if changes.get("mode") == "iso":
+        scene = scene.replace(isos=(glvol.scene.IsoSurface(0.5),))
+    scene = scene.with_render(**changes)
+    with pytest.raises(UnsupportedError, match="aov \"error\"") as info:
+        glvol.reference.render_outputs(scene, aov=("error",))
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_auto_skipping_marches_every_piece_with_the_aov():
+    scene = blob_scene(size=16, image=16).with_render(skipping="auto")
+    assert features_for(scene, aov=("error",)).skipping == "none"
+
+
+# ------------------------------------------------------------------ GPU
+
+
+SCENES = {
+    "dvr jitter background clip": blob_scene(size=24, image=32, jitter=True, step=0.7).replace(
+        clips=(ClipPlane((1.0, 0.2, 0.0), 2.5),)).with_render(background=(0.1, 0.2, 0.3)),
+    "dvr shading termination": blob_scene(size=24, image=32, step=1.3, shading=True, termination=0.9),
+    "dvr log accumulation": blob_scene(size=24, image=32, step=1.5, accumulation="log"),
+    "dvr long steps (optical-depth row)": blob_scene(size=24, image=32, step=6.0).replace(transfer=smooth_tf(0.9)),
+    "dvr 3 jittered passes": blob_scene(size=24, image=32, step=1.0, jitter=True, samples=3),
+    "mip": blob_scene(size=24, image=32, mode="mip", step=0.9),
+    "minip jitter": blob_scene(size=24, image=32, mode="minip", step=1.7, jitter=True),
+}
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name", list(SCENES))
+def test_the_gpu_coarse_rules_and_estimate_equal_the_reference(renderer, name):
+    scene = SCENES[name]
+    gpu = renderer.render_outputs(scene, aov=("error",))
+    ref = glvol.reference.render_outputs(scene, aov=("error",))
+    # each rule's image is a composite like the colour, within TOLERANCE["same_step"] of the
+    # reference's (float32 sums, the TF table): a difference of two within twice that
+    np.testing.assert_allclose(gpu.coarse, ref.coarse, atol=2 * TOLERANCE["same_step"])
+    # the estimate: 1.65 (mip) x the RMS of S2 / 2^q; the RMS of a window moves by at most the
+    # largest move of its pixels, q by a few % (a log of sums that move by 2e-4 each)
+    np.testing.assert_allclose(gpu.error, ref.error, rtol=0.05, atol=1.65 * 2 * TOLERANCE["same_step"])
+    assert np.any(ref.error > 10 * TOLERANCE["same_step"])
+    # the image is the one without the AOV: only the rounding of the four end pieces' sample
+    # points (march_piece instead of the inner loop's multiply-add) differs
+    np.testing.assert_allclose(gpu.color, renderer.render_outputs(scene).color, atol=1e-5)
+
+
+@pytest.mark.gl
+def test_bricked_rendering_refuses_the_aov(tmp_path):
+    scene = blob_scene(size=24, image=16)
+    with glvol.Renderer(max_texture_size=16) as bricked, pytest.raises(UnsupportedError, match='aov "error"'):
+        bricked.render_outputs(scene, aov=("error",))
+
+
+@pytest.mark.gl
+def test_cli_writes_the_estimate_and_refuses_it_for_iso(tmp_path, capsys):
+    path = tmp_path / "blobs.toml"
+    path.write_text('[volume]\nsynthetic = "blobs"\nsize = 24\n[transfer]\npreset = "ramp"\n'
+                    '[render]\nwidth = 24\nheight = 24\njitter = true\n')
+    out = tmp_path / "err.exr"
+    assert cli.main(["render", str(path), "-o", str(tmp_path / "o.png"), "--aov", f"error={out}"]) == 0
+    written = glvol.io.read_image(out)[..., 0]
+    expected = glvol.reference.render_outputs(glvol.Scene.load(path), aov=("error",)).error
+    np.testing.assert_allclose(written, expected, rtol=0.05, atol=2 * TOLERANCE["same_step"])
+    iso = tmp_path / "iso.toml"
+    iso.write_text('[volume]\nsynthetic = "sphere"\nsize = 16\n[render]\nmode = "iso"\nwidth = 8\nheight = 8\n'
+                   '[[iso]]\nvalue = 0.0\n')
+    capsys.readouterr()
+    assert cli.main(["render", str(iso), "-o", str(tmp_path / "i.png"), "--aov", f"error={tmp_path / 'e.exr'}"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("glvol: error:") and 'aov "error"' in err and err.count("\n") == 1
+    assert not (tmp_path / "i.png").exists() and not (tmp_path / "e.exr").exists()
+
+
+# ------------------------------------------------------------------ against exact answers
+
+# The settings of ``glvol bench error`` (steps 0.5, 1, 2 voxels, with and without jitter, 4
+# jittered passes) on its scenes at its sizes; docs/accuracy.md has the table.  The issue's
+# criteria, coverage >= 0.95 and mean ratio <= 3 (error_bench.error_metrics: over the pixels whose
+# true error exceeds FLOOR), hold where STRICT names them; elsewhere the measured shortfall is
+# bounded by the bands below (dvr: coverage 0.90, ratio 3.6 at most in the bench; mip 0.76, 3.5),
+# so that a change making the estimate worse fails here.
+STRICT = {("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"), ("ml", "step 2 jitter"),
+          ("blobs-peak", "step 0.5"), ("blobs-peak", "step 0.5 jitter"), ("blobs-peak", "step 2 jitter"),
+          ("sphere", "step 0.5 jitter")}
+BANDS = {"dvr": (0.90, 4.5), "mip": (0.75, 4.0)}
+
+
+def _studies():
+    from glvol import reference
+
+    image = 64
+    ml = accuracy.ml_study(image, 0.125, "dvr")
+    mip = accuracy.ml_study(image, 0.125, "mip")
+    blobs = accuracy.blobs_study(64, image, 1 / 16)
+    # Marschner-Lobb against the reference on the voxels with the same filter (what the estimate
+    # is of: the step's error, not the reconstruction's; docs/accuracy.md)
+    return {"ml": (ml.scene, reference.render(ml.scene, step=0.125).astype(np.float64), "dvr"),
+            "ml-mip": (mip.scene, reference.render(mip.scene, step=0.125).astype(np.float64), "mip"),
+            "blobs-peak": (blobs.scene, blobs.truth, "dvr")}
+
+
+@pytest.mark.gl
+def test_the_estimate_bounds_the_error_of_the_synthetic_scenes(renderer):
+    studies = _studies()
+    sphere = accuracy.sphere_study(64, 64)
+    failures = []
+    for label, changes in error_bench.settings(quick=False):
+        cases = dict(studies)
+        if changes.get("jitter"):  # a fixed grid on the centred sphere: see the next test
+            cases["sphere"] = (sphere.scene, sphere.truth, "dvr")
+        for name, (scene, truth, kind) in cases.items():
+            out = renderer.render_outputs(scene.with_render(**changes), aov=("error",))
+            m = error_bench.error_metrics(out.error, error_bench.true_error(out.color, truth))
+            least, most = (error_bench.COVERAGE, error_bench.MAX_RATIO) if (name, label) in STRICT else BANDS[kind]
+            if not (m["coverage"] >= least and 1.0 / error_bench.MAX_RATIO <= m["mean_ratio"] <= most):
+                failures.append(f"{name} {label}: coverage {m['coverage']:.3f}, mean ratio {m['mean_ratio']:.2f}")
+    assert not failures, failures
+
+
+@pytest.mark.gl
+def test_slab_and_gaussian_have_errors_below_the_floor_and_so_has_the_estimate(renderer):
+    for study in (accuracy.slab_study(16), accuracy.gaussian_study(64, 64)):
+        for changes in ({"step": 2.0}, {"step": 2.0, "jitter": True}):
+            out = renderer.render_outputs(study.scene.with_render(**changes), aov=("error",))
+            true = error_bench.true_error(out.color, study.truth)
+            assert true.max() < error_bench.FLOOR and out.error.max() < error_bench.FLOOR, (study.name, changes)
+
+
+@pytest.mark.gl
+def test_on_a_fixed_grid_the_centred_sphere_shows_no_spread(renderer):
+    # the documented blind spot (docs/accuracy.md): every ray is symmetric about the sphere's
+    # centre and crosses a whole number of steps, so the even and the odd rule count the same
+    # samples inside it and agree exactly, while the image errs by up to a step's opacity
+    sphere = accuracy.sphere_study(64, 64)
+    out = renderer.render_outputs(sphere.scene.with_render(step=1.0), aov=("error",))
+    assert error_bench.true_error(out.color, sphere.truth).max() > 0.01 and out.error.max() < 1e-5
