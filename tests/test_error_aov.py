@@ -10,8 +10,8 @@ import glvol
 from glvol import cli
 from glvol.bench import accuracy
 from glvol.bench import error as error_bench
-from glvol.errors import UnsupportedError
 from glvol.error_estimate import box_mean, order_tiles
+from glvol.errors import UnsupportedError
 from glvol.features import features_for
 from glvol.reference.lib.coarse import RULES, coarse_rules
 from glvol.reference.march import grid_pieces
@@ -215,3 +215,18 @@ def test_on_a_fixed_grid_the_centred_sphere_shows_no_spread(renderer):
     sphere = accuracy.sphere_study(64, 64)
     out = renderer.render_outputs(sphere.scene.with_render(step=1.0), aov=("error",))
     assert error_bench.true_error(out.color, sphere.truth).max() > 0.01 and out.error.max() < 1e-5
+
+
+@pytest.mark.gl
+def test_bench_error_quick_writes_both_tables(tmp_path, renderer):
+    import csv
+
+    assert cli.main(["bench", "error", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "error.csv")))
+    assert {r["scene"] for r in rows} == {"slab", "sphere", "ml", "blobs-peak"}
+    assert all(r["meets"] == "below floor" for r in rows if r["scene"] == "slab")
+    voxels = [r for r in rows if r["scene"] == "ml" and r["truth"].startswith("reference on the voxels")]
+    assert len(voxels) == 2 and all(0.0 < float(r["coverage"]) <= 1.0 for r in voxels)
+    costs = list(csv.DictReader(open(tmp_path / "error_cost.csv")))
+    assert {r["mode"] for r in costs} == {"dvr", "mip"}
+    assert all(float(r["ms_with"]) > 0 and float(r["ms_without"]) > 0 for r in costs)

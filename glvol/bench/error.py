@@ -14,13 +14,12 @@ FLOOR; over those, ``coverage`` the fraction the estimate bounds
 (estimate >= true error), ``mean_ratio`` mean(estimate) / mean(true error),
 ``median_ratio`` the median of the per-pixel ratios; ``coverage_all`` over
 every pixel, a pixel at or below the floor counting as bounded; ``q`` the
-observed order; ``ms_without`` / ``ms_with`` the frame without and with the
-AOV (interleaved, best of the repeats; with it: the six coarser sums, three
-more outputs read back and the estimate in numpy); ``meets`` whether
-coverage >= 0.95 and 1/3 <= mean_ratio <= 3 (``below floor`` where no
-pixel's error exceeds the floor).  At these small images the frame's
-fixed costs (read-back, the estimate in numpy) weigh most; ``OUT/error_cost.csv``
-times the AOV on frames of COST_IMAGE^2 pixels (blobs, dvr and mip).  Writes
+observed order; ``meets`` whether coverage >= 0.95 and 1/3 <= mean_ratio
+<= 3 (``below floor`` where no pixel's error exceeds the floor).
+``OUT/error_cost.csv``: ms/frame without and with the AOV (interleaved,
+best of the repeats; with it: the coarser sums, three more outputs read
+back and the estimate in numpy) on frames of COST_IMAGE^2 pixels (blobs,
+dvr and mip; at the 64^2 images above, timings are noise).  Writes
 ``OUT/error.csv``, ``OUT/error_cost.csv`` and, with matplotlib, ``OUT/error.png``
 (image, true error, estimate of two scenes).
 """
@@ -112,24 +111,16 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
         for study, truths in studies(quick):
             for label, changes in settings(quick):
                 scene = study.scene.with_render(**changes)
-                # both without skipping (the AOV marches every piece; skipping is exact)
                 with_error = renderer.features_for(scene, aov=("error",))
-                plain = dataclasses.replace(with_error, aov_error=False)
                 output = renderer.render_features(scene, with_error)
-                times = time_interleaved({
-                    "without": lambda s=scene, f=plain: renderer.render_features(s, f),
-                    "with": lambda s=scene, f=with_error: renderer.render_features(s, f),
-                }, renderer, warmup=1, repeats=repeats)
                 q = observed_order(output.coarse)
                 for kind, truth in truths:
                     true = true_error(output.color, truth)
                     rows.append({"scene": study.name, "truth": kind, "setting": label, "q": q,
-                                 **error_metrics(output.error, true),
-                                 "ms_without": times["without"], "ms_with": times["with"],
-                                 "cost": times["with"] / times["without"], "device": device})
+                                 **error_metrics(output.error, true), "device": device})
                     r = rows[-1]
                     print(f"  {study.name:10s} {label:24s} {kind[:28]:28s} coverage {r['coverage']!s:.5s} "
-                          f"mean ratio {r['mean_ratio']!s:.5s} cost {r['cost']:.2f}", flush=True)
+                          f"mean ratio {r['mean_ratio']!s:.5s}", flush=True)
                     if label == "step 1" and kind == truths[-1][0]:
                         examples[study.name] = (output.color, true, output.error)
         costs = cost_rows(renderer, quick, repeats)
@@ -154,6 +145,7 @@ def cost_rows(renderer: Renderer, quick: bool, repeats: int) -> list[dict]:
     for mode in ("dvr", "mip"):
         for step in ((1.0,) if quick else (0.5, 1.0)):
             variant = scene.with_render(mode=mode, step=step)
+            # both without skipping (the AOV marches every piece; skipping is exact)
             with_error = renderer.features_for(variant, aov=("error",))
             plain = dataclasses.replace(with_error, aov_error=False)
             times = time_interleaved({
@@ -188,10 +180,11 @@ def plot(examples: dict[str, tuple], path: Path) -> bool:
         for ax, image, title in ((row[1], true, "true error"), (row[2], estimate, "AOV error (estimate)")):
             im = ax.imshow(image, cmap="magma", vmin=0.0, vmax=top)
             ax.set_title(title, fontsize=9)
-        fig.colorbar(im, ax=row[1:], shrink=0.8, label="abs error, premultiplied RGBA (largest channel)")
+        fig.colorbar(im, ax=row[1:], shrink=0.8, label="abs error")
         for ax in row:
             ax.set_xticks([])
             ax.set_yticks([])
+    fig.suptitle("glvol bench error: abs error per pixel, premultiplied RGBA, largest channel", fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
