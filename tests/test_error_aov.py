@@ -3,6 +3,8 @@ what is refused, and the estimate against exact answers on the synthetic scenes 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -100,7 +102,10 @@ SCENES = {
         clips=(ClipPlane((1.0, 0.2, 0.0), 2.5),)).with_render(background=(0.1, 0.2, 0.3)),
     "dvr shading termination": blob_scene(size=24, image=32, step=1.3, shading=True, termination=0.9),
     "dvr log accumulation": blob_scene(size=24, image=32, step=1.5, accumulation="log"),
-    "dvr long steps (optical-depth row)": blob_scene(size=24, image=32, step=6.0).replace(transfer=smooth_tf(0.9)),
+    "dvr near-opaque TF": blob_scene(size=24, image=32, step=6.0).replace(transfer=smooth_tf(0.9)),
+    "dvr steps >> reference_step (optical-depth row)": blob_scene(size=24, image=32, step=1.5).replace(
+        transfer=dataclasses.replace(smooth_tf(0.3), reference_step=1.5e-3)),
+    "dvr shadows occlusion": blob_scene(size=16, image=24, step=1.5, shadows=True, occlusion=True),
     "dvr 3 jittered passes": blob_scene(size=24, image=32, step=1.0, jitter=True, samples=3),
     "mip": blob_scene(size=24, image=32, mode="mip", step=0.9),
     "minip jitter": blob_scene(size=24, image=32, mode="minip", step=1.7, jitter=True),
@@ -111,6 +116,8 @@ SCENES = {
 @pytest.mark.parametrize("name", list(SCENES))
 def test_the_gpu_coarse_rules_and_estimate_equal_the_reference(renderer, name):
     scene = SCENES[name]
+    features = features_for(scene, aov=("error",))
+    assert features.near_opaque >= ("near-opaque" in name) and features.lerp_optical_depth == ("optical-depth" in name)
     gpu = renderer.render_outputs(scene, aov=("error",))
     ref = glvol.reference.render_outputs(scene, aov=("error",))
     # each rule's image is a composite like the colour, within TOLERANCE["same_step"] of the
