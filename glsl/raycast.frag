@@ -136,10 +136,11 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     // opacity correction).  They take the outer loop; whole pieces run in
     // the inner loop, compiled with partial = false, so its body has none of
     // that work (a CPU rasterizer runs both sides of a divergent branch).
-    // AOV_ERROR: so do the pieces whose coarser cells are not the interior
-    // ones (lib/coarse.glsl: coarse_interior).
+    // AOV_ERROR: so do the pieces whose coarser cells may not be the
+    // interior ones (lib/coarse.glsl: coarse_interior, 4 from the rules'
+    // ends, which coarse_begin may move one piece in).
 #if AOV_ERROR
-    const int end_pieces = 4;
+    const int end_pieces = 5;
 #else
     const int end_pieces = 1;
 #endif

@@ -16,6 +16,7 @@ from glvol.error_estimate import box_mean, order_tiles
 from glvol.errors import UnsupportedError
 from glvol.features import features_for
 from glvol.reference.lib.coarse import RULES, coarse_rules
+from glvol.reference.lib.common import PIECE_EPSILON
 from glvol.reference.march import grid_pieces
 from glvol.reference.raycast import camera_rays
 from glvol.scene import ClipPlane
@@ -38,13 +39,33 @@ def test_every_coarse_rule_covers_each_interval_once(step):
     longest = int((rays.n_last - rays.n_first)[ids].max()) + 1
     pieces = grid_pieces(rays, ids, 0, longest)
     cells = coarse_rules(pieces)
-    length = rays.s_far[ids] - rays.s_near[ids]
+    # what the march covers: the interval less the end pieces it drops (shorter than PIECE_EPSILON steps)
+    length = np.where(pieces.valid, pieces.piece, 0.0).sum(axis=1)
+    assert np.allclose(length, rays.s_far[ids] - rays.s_near[ids], rtol=0, atol=2 * PIECE_EPSILON * rays.dt)
     for rule, (period, phase) in enumerate(RULES):
-        total = np.where(pieces.in_range, cells[rule], 0.0).sum(axis=1) * rays.dt
+        total = np.where(pieces.valid, cells[rule], 0.0).sum(axis=1) * rays.dt
         np.testing.assert_allclose(total, length, rtol=1e-12, atol=1e-9, err_msg=f"rule {period}h phase {phase}")
-        members = (cells[rule] > 0) & pieces.in_range
+        members = (cells[rule] > 0) & pieces.valid
         assert np.all(members.sum(axis=1) >= 1)
     assert np.any(rays.n_last[ids] - rays.n_first[ids] < 3)  # the short rays are there
+
+
+def test_a_dropped_end_piece_takes_no_cell():
+    # a ray whose interval ends 1e-7 of a step into its last piece: march drops that piece, and
+    # the coarser rules cover the rest once (before, its rule lost half of the piece before it)
+    scene = blob_scene(size=16, image=8, step=0.5)
+    rays = camera_rays(scene, scene.world_step)
+    dt = rays.dt
+    count = np.floor((rays.s_far - rays.grid) / dt)
+    rays = dataclasses.replace(rays, s_far=np.where(rays.hit, rays.grid + (count + 1e-7) * dt, rays.s_far),
+                               n_last=np.where(rays.hit, count.astype(np.int64), rays.n_last))
+    ids = np.nonzero(rays.hit)[0]
+    pieces = grid_pieces(rays, ids, 0, int((rays.n_last - rays.n_first)[ids].max()) + 1)
+    assert np.all(~pieces.valid[np.arange(len(ids)), rays.n_last[ids] - rays.n_first[ids]])
+    length = np.where(pieces.valid, pieces.piece, 0.0).sum(axis=1)
+    for rule in range(len(RULES)):
+        total = np.where(pieces.valid, coarse_rules(pieces)[rule], 0.0).sum(axis=1) * dt
+        np.testing.assert_allclose(total, length, rtol=1e-12)
 
 
 def test_box_mean_is_the_mean_of_the_window():

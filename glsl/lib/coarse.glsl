@@ -26,16 +26,27 @@ bool coarse_order_tile(vec2 frag) {
     return ((tile.x | tile.y) & 1) == 0;
 }
 
-// The ray's pieces n_first..n_last of the grid, cut to [s_begin, s_end] (the
-// same expressions as march_piece, so the same float32 lengths).
+// Length of piece n cut to [s_begin, s_end] (march_piece's expressions, so its float32 length).
+float coarse_cut_length(int n, float s_begin, float s_end, float grid) {
+    float a = grid + float(n) * u_step;
+    return min(a + u_step, s_end) - max(a, s_begin);
+}
+
+// The ray's pieces n_first..n_last of the grid, cut to [s_begin, s_end].  An
+// end piece that march_piece drops (PIECE_EPSILON) is no piece of the
+// coarser rules either; then the ray's end pieces are one further in.
 void coarse_begin(int n_first, int n_last, float s_begin, float s_end, float grid) {
-    coarse_n_first = n_first;
     coarse_order_pixel = coarse_order_tile(gl_FragCoord.xy);
+    if (n_first < n_last && coarse_cut_length(n_first, s_begin, s_end, grid) <= PIECE_EPSILON * u_step) {
+        ++n_first;
+    }
+    if (n_first < n_last && coarse_cut_length(n_last, s_begin, s_end, grid) <= PIECE_EPSILON * u_step) {
+        --n_last;
+    }
+    coarse_n_first = n_first;
     coarse_n_last = n_last;
-    float a = grid + float(n_first) * u_step;
-    coarse_dt_first = min(a + u_step, s_end) - max(a, s_begin);
-    a = grid + float(n_last) * u_step;
-    coarse_dt_last = min(a + u_step, s_end) - max(a, s_begin);
+    coarse_dt_first = coarse_cut_length(n_first, s_begin, s_end, grid);
+    coarse_dt_last = coarse_cut_length(n_last, s_begin, s_end, grid);
 }
 
 // Total length of pieces a..b (within n_first..n_last), world units.
