@@ -432,12 +432,12 @@ class Renderer:
                 if features.aov_steps:
                     out.steps = out.steps + self.target.read("steps")[..., 0]
             if features.aov_error:
-                rules = np.stack([self.target.read(name) for name in COARSE_OUTPUTS])
+                rules = self.target.read_stack(COARSE_OUTPUTS)
                 coarse = rules if coarse is None else coarse + rules
         if total is not None:
             out.color = (total / settings.samples).astype(np.float32)
         if coarse is not None:
-            out.coarse = (coarse / settings.samples).astype(np.float32)
+            out.coarse = coarse if settings.samples == 1 else (coarse / settings.samples).astype(np.float32)
             out.error = estimate_error(out.coarse, features.mode)
         return out
 

@@ -24,11 +24,14 @@ def wanted_outputs(features: Features) -> tuple[str, ...]:
         *((name, features.aov_error) for name in COARSE_OUTPUTS)) if on)
 
 
-def read_texture(texture: moderngl.Texture, components: int) -> np.ndarray:
-    """Read a float texture; the one place where GL's bottom-up rows are flipped."""
+def read_texture(texture: moderngl.Texture, components: int, out: np.ndarray | None = None) -> np.ndarray:
+    """Read a float texture (into ``out``, if given); the one place where GL's bottom-up rows are flipped."""
     width, height = texture.size
     pixels = np.frombuffer(texture.read(), dtype=np.float32).reshape(height, width, components)
-    return np.ascontiguousarray(pixels[::-1])
+    if out is None:
+        return np.ascontiguousarray(pixels[::-1])
+    out[...] = pixels[::-1]
+    return out
 
 
 def target_bytes(width: int, height: int, features: Features) -> int:
@@ -90,18 +93,29 @@ class RenderTarget(Resource):
         fbo.use()
         fbo.viewport = (0, 0, *self.size)
         # The clear reaches every attachment, so the auxiliary outputs are
-        # then reset from their own buffers.
+        # then reset from their own buffers (those that fill with 0 need not
+        # be without a background).
         if background is not None:
             fbo.clear(*background, 1.0)
         else:
             fbo.clear(0.0, 0.0, 0.0, 0.0)
         for name in self.outputs:
-            self.objects[name].write(self.objects[name + "_clear"])
+            if background is not None or AUX_OUTPUTS[name][1] != 0.0:
+                self.objects[name].write(self.objects[name + "_clear"])
 
     def read(self, name: str) -> np.ndarray:
         """One output as an (H, W, components) float32 array, row 0 at the top."""
         texture = self.objects[name]
         return read_texture(texture, texture.components)
+
+    def read_stack(self, names: tuple[str, ...]) -> np.ndarray:
+        """Outputs of 4 components as one (len(names), H, W, 4) float32 array, row 0 at the top."""
+        assert self.size is not None
+        width, height = self.size
+        out = np.empty((len(names), height, width, 4), np.float32)
+        for index, name in enumerate(names):
+            read_texture(self.objects[name], 4, out[index])
+        return out
 
     def gl_objects(self) -> list[Any]:
         from .base import collect_gl_objects
