@@ -23,7 +23,10 @@ RULES = ((2, 0), (2, 1), (4, 0), (4, 1), (4, 2), (4, 3))  # (period, phase)
 
 
 def cut_length(pieces: Pieces, k: np.ndarray) -> np.ndarray:
-    """Length of grid piece ``k`` of each row's ray cut to its interval.  Twin: glsl/lib/coarse.glsl:coarse_cut_length."""
+    """Length of grid piece ``k`` of each row's ray cut to its interval.
+
+    Twin: glsl/lib/coarse.glsl:coarse_cut_length.
+    """
     rays, dt = pieces.source, pieces.source.dt
     a = rays.grid[pieces.rays, None] + k * dt
     return np.minimum(a + dt, rays.s_far[pieces.rays, None]) - np.maximum(a, rays.s_near[pieces.rays, None])
