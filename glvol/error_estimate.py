@@ -25,7 +25,7 @@ peak, which is where they agree: factor 1.65, the ratio of the 95th
 percentile of the error to the RMS of S2 / 2^q for a peak at a uniformly
 random offset from the samples (a tent, q = 1; a parabola with q = 2 gives
 1.56).  The neighbourhood stands in for the phases a single pixel does not
-show.  Pure numpy; the GPU renderer and the reference both call
+show.  With ``[render] samples = N`` see :class:`PassSpreads`.  Pure numpy; the GPU renderer and the reference both call
 :func:`estimate_error`; ``glvol bench error`` measures it.
 """
 
@@ -40,6 +40,10 @@ from .constants import ERROR_ORDER_TILE
 NEIGHBOURHOOD = 5            # pixels on a side of the RMS window
 ORDER_LIMITS = (0.0, 2.0)    # q is clipped to these
 MODE_FACTOR = {"dvr": 1.0, "mip": 1.65, "minip": 1.65}
+# Whether the mean of jittered passes divides the error the spread measures by
+# sqrt(N) (PassSpreads): in dvr it is noise about the limit; a sampled maximum
+# (minimum) is never above (below) the true one, so its error is a bias.
+PASSES_AVERAGE_IT = {"dvr": True, "mip": False, "minip": False}
 
 
 def _largest_channel(image: np.ndarray) -> np.ndarray:
@@ -91,11 +95,60 @@ def box_mean(image: np.ndarray, size: int) -> np.ndarray:
     return window / (size * size)
 
 
+class PassSpreads:
+    """The spreads of ``[render] samples`` passes, added one pass at a time (:meth:`add`).
+
+    What the spread measures is the part of the error that depends on where
+    the samples fall; in dvr jitter turns it into noise about the limit,
+    which the mean of N passes divides by sqrt(N).  So the estimate of N
+    passes is the single pass's, with S2 the RMS over the passes, divided by
+    sqrt(N) in dvr (not in mip and minip: PASSES_AVERAGE_IT), and q comes
+    from the spreads of all passes.  (The spread of the passes' mean would not do:
+    every pass's grid starts at the ray's entry, so the even rule always
+    holds the first piece, and that part of the spread does not average out
+    although the image's error does.)
+    """
+
+    def __init__(self) -> None:
+        self.passes = 0
+        self.s2_squares: np.ndarray | None = None
+        self.total2 = 0.0
+        self.total4 = 0.0
+
+    def add(self, coarse: np.ndarray) -> None:
+        """One pass's ``coarse`` differences (3, H, W, 4)."""
+        s2, s4 = spreads(coarse)
+        tiles = order_tiles(*s2.shape)
+        squares = s2.astype(np.float64) ** 2
+        self.s2_squares = squares if self.s2_squares is None else self.s2_squares + squares
+        self.total2 += float(s2[tiles].sum(dtype=np.float64))
+        self.total4 += float(s4[tiles].sum(dtype=np.float64))
+        self.passes += 1
+
+    def order(self) -> float:
+        """q over every pass (see :func:`order_of`)."""
+        if self.total2 <= 0.0:
+            return ORDER_LIMITS[1]
+        if self.total4 <= 0.0:
+            return ORDER_LIMITS[0]
+        return min(max(math.log2(self.total4 / self.total2), ORDER_LIMITS[0]), ORDER_LIMITS[1])
+
+    def estimate(self, mode: str) -> np.ndarray:
+        """(H, W) float32 estimated abs error of the passes' mean image (premultiplied RGBA, largest channel)."""
+        assert self.s2_squares is not None, "no pass added"
+        mean_squares = self.s2_squares / self.passes
+        rms = np.sqrt(np.maximum(box_mean(mean_squares, NEIGHBOURHOOD), 0.0))
+        scale = MODE_FACTOR[mode] / 2.0 ** self.order()
+        if PASSES_AVERAGE_IT[mode]:
+            scale /= math.sqrt(self.passes)
+        return (scale * rms).astype(np.float32)
+
+
 def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:
-    """(H, W) float32 estimated abs error of the image, from ``coarse`` (3, H, W, 4).
+    """(H, W) float32 estimated abs error of a one-pass image, from its ``coarse`` (3, H, W, 4).
 
     Units: premultiplied linear RGBA, the largest channel.
     """
-    s2, s4 = spreads(coarse)
-    rms = np.sqrt(np.maximum(box_mean(s2 * s2, NEIGHBOURHOOD), 0.0))
-    return (MODE_FACTOR[mode] / 2.0 ** order_of(s2, s4) * rms).astype(np.float32)
+    spread = PassSpreads()
+    spread.add(coarse)
+    return spread.estimate(mode)

@@ -42,7 +42,7 @@ from .constants import (
     VOLUME_UNIT,
 )
 from .context import HeadlessContext, create_context
-from .error_estimate import estimate_error
+from .error_estimate import PassSpreads
 from .errors import ContextError, GlvolError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
@@ -72,7 +72,8 @@ class RenderOutput:
     normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
     error : (H, W) float32 estimated abs error of ``color`` (AOV ``error``, :mod:`glvol.error_estimate`)
     coarse : (3, H, W, 4) float32 the differences of the coarser rules ``error`` is estimated from
-        (AOV ``error``; :mod:`glvol.error_estimate`)
+        (AOV ``error``; :mod:`glvol.error_estimate`), the mean over the passes
+    error_order : the observed order q the estimate used (AOV ``error``)
     """
 
     color: np.ndarray
@@ -81,6 +82,7 @@ class RenderOutput:
     normal: np.ndarray | None = None
     error: np.ndarray | None = None
     coarse: np.ndarray | None = None
+    error_order: float | None = None
 
     def save(self, path: str | Path) -> Path:
         """Write the colour image (PNG 8-bit sRGB or EXR linear float, by extension); see :func:`glvol.save_image`."""
@@ -408,9 +410,11 @@ class Renderer:
         """``[render] samples`` passes of ``draw`` (the ray caster, or its bricks), each with its
         own jitter (``u_jitter_pass``): the colour (and AOV error's coarse differences) is their mean
         (summed in float64), steps their total; depth and normal are pass 0's; the error estimate
-        is made from the means.  Twin: glvol/reference/raycast.py:render_outputs."""
+        is made from every pass's spreads (glvol.error_estimate.PassSpreads).
+        Twin: glvol/reference/raycast.py:render_outputs."""
         total: np.ndarray | None = None
         coarse: np.ndarray | None = None
+        spreads = PassSpreads()
         for jitter_pass in range(settings.samples):
             if features.jitter:
                 uniforms["u_jitter_pass"] = first_pass + jitter_pass
@@ -433,12 +437,14 @@ class Renderer:
                     out.steps = out.steps + self.target.read("steps")[..., 0]
             if features.aov_error:
                 rules = self.target.read_stack(COARSE_OUTPUTS)
+                spreads.add(rules)
                 coarse = rules if coarse is None else coarse + rules
         if total is not None:
             out.color = (total / settings.samples).astype(np.float32)
         if coarse is not None:
             out.coarse = coarse if settings.samples == 1 else (coarse / settings.samples).astype(np.float32)
-            out.error = estimate_error(out.coarse, features.mode)
+            out.error = spreads.estimate(features.mode)
+            out.error_order = spreads.order()
         return out
 
     @contextlib.contextmanager

@@ -186,12 +186,12 @@ def test_cli_writes_the_estimate_and_refuses_it_for_iso(tmp_path, capsys):
 # jittered passes) on its scenes at its sizes; docs/accuracy.md has the table.  The issue's
 # criteria, coverage >= 0.95 and mean ratio <= 3 (error_bench.error_metrics: over the pixels whose
 # true error exceeds FLOOR), hold where STRICT names them; elsewhere the measured shortfall is
-# bounded by the bands below (dvr: coverage 0.90, ratio 3.6 at most in the bench; mip 0.76, 3.5),
+# bounded by the bands below (dvr: coverage 0.90, ratio 3.33 at worst in the bench; mip 0.84, 3.48),
 # so that a change making the estimate worse fails here.
 STRICT = {("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"), ("ml", "step 2 jitter"),
           ("blobs-peak", "step 0.5"), ("blobs-peak", "step 0.5 jitter"), ("blobs-peak", "step 2 jitter"),
-          ("sphere", "step 0.5 jitter")}
-BANDS = {"dvr": (0.90, 4.5), "mip": (0.75, 4.0)}
+          ("sphere", "step 0.5 jitter"), ("ml-mip", "step 1 jitter 4 passes")}
+BANDS = {"dvr": (0.90, 3.4), "mip": (0.83, 3.6)}
 
 
 def _studies():

@@ -33,7 +33,6 @@ import numpy as np
 
 from .. import reference
 from ..camera import Camera
-from ..error_estimate import observed_order
 from ..renderer import Renderer
 from ..scene import RenderSettings, Scene
 from ..synthetic import blobs
@@ -113,7 +112,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 scene = study.scene.with_render(**changes)
                 with_error = renderer.features_for(scene, aov=("error",))
                 output = renderer.render_features(scene, with_error)
-                q = observed_order(output.coarse)
+                q = output.error_order
                 for kind, truth in truths:
                     true = true_error(output.color, truth)
                     rows.append({"scene": study.name, "truth": kind, "setting": label, "q": q,

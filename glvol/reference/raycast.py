@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import cubic, limits
 from ..camera import intersect_box
-from ..error_estimate import estimate_error, order_tiles
+from ..error_estimate import PassSpreads, order_tiles
 from ..features import features_for
 from ..scene import Scene
 from ..support import check_reference_supported
@@ -43,6 +43,7 @@ class ReferenceOutput:
     normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
     error: np.ndarray | None = None   # AOV error: (H, W) estimated abs error of color
     coarse: np.ndarray | None = None  # AOV error: (3, H, W, 4) the coarser rules' differences
+    error_order: float | None = None  # AOV error: the observed order q the estimate used
 
 
 def render(
@@ -143,6 +144,7 @@ def render_outputs(
     # [render] samples: the mean of N passes with different jitter; depth and
     # normal are pass 0's, steps the total over the passes (as on the GPU)
     total_rgba = total_samples = total_coarse = None
+    spreads = PassSpreads()
     for jitter_pass in range(settings.samples):
         rays = camera_rays(scene, dt, jitter_pass)
         if settings.mode == "iso":
@@ -153,7 +155,9 @@ def render_outputs(
             state = mode.mode_begin(scene, rays, sample)
         samples = march(rays, mode, state, sample, chunk)
         rgba, pass_depth = mode.mode_end(state)
-        coarse = mode.mode_end_coarse(state) if features.aov_error else None
+        coarse = coarse_differences(scene, mode.mode_end_coarse(state)) if features.aov_error else None
+        if coarse is not None:
+            spreads.add(coarse)
         if jitter_pass == 0:
             depth = pass_depth
             normal = mode.mode_normal(state) if hasattr(mode, "mode_normal") else None
@@ -165,15 +169,27 @@ def render_outputs(
                 total_coarse = total_coarse + coarse
     out = finish(scene, total_rgba / settings.samples, depth, total_samples, normal)
     if total_coarse is not None:
-        # the background on each rule's image, as on the colour (finish); then the differences
-        # 2h phase 0 - 1, 4h phases 0 - 2 and 1 - 3 on the order tiles (Twin: glsl/raycast.frag:main)
-        rules = [finish(scene, c / settings.samples, depth, total_samples).color.astype(np.float64)
-                 for c in total_coarse]
-        tiles = order_tiles(settings.height, settings.width)[..., None]
-        out.coarse = np.stack([rules[0] - rules[1], np.where(tiles, rules[2] - rules[4], 0.0),
-                               np.where(tiles, rules[3] - rules[5], 0.0)]).astype(np.float32)
-        out.error = estimate_error(out.coarse, settings.mode)
+        out.coarse = (total_coarse / settings.samples).astype(np.float32)
+        out.error = spreads.estimate(settings.mode)
+        out.error_order = spreads.order()
     return out
+
+
+def coarse_differences(scene: Scene, rules: np.ndarray) -> np.ndarray:
+    """(3, H, W, 4) float32 from the rules' (6, n, 4) colours: the background on each (as
+    :func:`finish` puts it on the colour), then 2h phase 0 - 1 and, on the order tiles, 4h
+    phases 0 - 2 and 1 - 3.  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
+    settings = scene.render
+    images = []
+    for rgba in rules:
+        rgba = rgba.copy()
+        if settings.background is not None:
+            rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
+            rgba[:, 3] = 1.0
+        images.append(rgba.reshape(settings.height, settings.width, 4))
+    tiles = order_tiles(settings.height, settings.width)[..., None]
+    return np.stack([images[0] - images[1], np.where(tiles, images[2] - images[4], 0.0),
+                     np.where(tiles, images[3] - images[5], 0.0)]).astype(np.float32)
 
 
 def finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,
