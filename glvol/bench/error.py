@@ -12,7 +12,8 @@ premultiplied RGBA channels, as the estimate is (``glvol.error_estimate``).
 Columns: ``above_floor`` the fraction of pixels whose true error exceeds
 FLOOR; over those, ``coverage`` the fraction the estimate bounds
 (estimate >= true error), ``mean_ratio`` mean(estimate) / mean(true error),
-``median_ratio`` the median of the per-pixel ratios; ``coverage_all`` over
+``median_ratio`` the median and ``geometric_ratio`` the geometric mean of
+the per-pixel ratios (an estimate of 0 counts as 1e-12); ``coverage_all`` over
 every pixel, a pixel at or below the floor counting as bounded; ``q`` the
 observed order; ``meets`` whether coverage >= 0.95 and 1/3 <= mean_ratio
 <= 3 (``below floor`` where no pixel's error exceeds the floor).
@@ -53,13 +54,16 @@ def error_metrics(estimate: np.ndarray, true: np.ndarray, floor: float = FLOOR) 
                                    "estimate_mean": float(estimate.mean())}
     out["coverage_all"] = float(np.mean(above <= (estimate >= true)))
     if not above.any():
-        return {**out, "coverage": "", "mean_ratio": "", "median_ratio": "", "meets": "below floor"}
+        return {**out, "coverage": "", "mean_ratio": "", "median_ratio": "", "geometric_ratio": "",
+                "meets": "below floor"}
     coverage = float(np.mean(estimate[above] >= true[above]))
     mean_ratio = float(estimate[above].mean() / true[above].mean())
-    median_ratio = float(np.median(estimate[above] / true[above]))
+    ratios = estimate[above] / true[above]
+    median_ratio = float(np.median(ratios))
+    geometric_ratio = float(np.exp(np.mean(np.log(np.maximum(ratios, 1e-12)))))
     meets = coverage >= COVERAGE and 1.0 / MAX_RATIO <= mean_ratio <= MAX_RATIO
     return {**out, "coverage": coverage, "mean_ratio": mean_ratio, "median_ratio": median_ratio,
-            "meets": "yes" if meets else "no"}
+            "geometric_ratio": geometric_ratio, "meets": "yes" if meets else "no"}
 
 
 def true_error(color: np.ndarray, truth: np.ndarray) -> np.ndarray:
