@@ -139,14 +139,16 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     // AOV_ERROR: so do the pieces whose coarser cells may not be the
     // interior ones (lib/coarse.glsl: coarse_interior, 4 from the rules'
     // ends, which coarse_begin may move one piece in).
-#if AOV_ERROR
-    const int end_pieces = 5;
-#else
-    const int end_pieces = 1;
-#endif
     while (n <= n_end && !stop) {
+#if AOV_ERROR
+        const int end_pieces = 5;
         if (n - n_first < end_pieces || n_last - n < end_pieces) {
             stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps);
+#else
+        const int end_pieces = 1;
+        if (n == n_first || n == n_last) {
+            stop = march_piece(ray, n, s_begin, s_end, grid, true, state, steps);
+#endif
             ++n;
         } else {
             int n_whole_end = min(n_end, n_last - end_pieces);
