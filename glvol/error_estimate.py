@@ -25,8 +25,10 @@ peak, which is where they agree: factor 1.65, the ratio of the 95th
 percentile of the error to the RMS of S2 / 2^q for a peak at a uniformly
 random offset from the samples (a tent, q = 1; a parabola with q = 2 gives
 1.56).  The neighbourhood stands in for the phases a single pixel does not
-show.  With ``[render] samples = N`` see :class:`PassSpreads`.  Pure numpy; the GPU renderer and the reference both call
-:func:`estimate_error`; ``glvol bench error`` measures it.
+show.  With ``[render] samples = N`` see :class:`PassSpreads`.  Pure numpy;
+the GPU renderer and the reference both use :class:`PassSpreads`
+(:func:`estimate_error` is the one-pass case); ``glvol bench error``
+measures it.
 """
 
 from __future__ import annotations
@@ -68,20 +70,13 @@ def order_tiles(height: int, width: int) -> np.ndarray:
     return ((rows[:, None] | cols[None, :]) & 1) == 0
 
 
-def order_of(s2: np.ndarray, s4: np.ndarray) -> float:
-    """q: log2 of how much the spread grows from the 2h to the 4h rules on the order tiles, clipped."""
-    tiles = order_tiles(*s2.shape)
-    total2, total4 = float(s2[tiles].sum(dtype=np.float64)), float(s4[tiles].sum(dtype=np.float64))
+def order_from_totals(total2: float, total4: float) -> float:
+    """q = log2(sum S4 / sum S2) over the order tiles, clipped to ORDER_LIMITS."""
     if total2 <= 0.0:
         return ORDER_LIMITS[1]
     if total4 <= 0.0:
         return ORDER_LIMITS[0]
     return min(max(math.log2(total4 / total2), ORDER_LIMITS[0]), ORDER_LIMITS[1])
-
-
-def observed_order(coarse: np.ndarray) -> float:
-    """q of a render's ``coarse`` differences (see :func:`order_of`)."""
-    return order_of(*spreads(coarse))
 
 
 def box_mean(image: np.ndarray, size: int) -> np.ndarray:
@@ -126,12 +121,8 @@ class PassSpreads:
         self.passes += 1
 
     def order(self) -> float:
-        """q over every pass (see :func:`order_of`)."""
-        if self.total2 <= 0.0:
-            return ORDER_LIMITS[1]
-        if self.total4 <= 0.0:
-            return ORDER_LIMITS[0]
-        return min(max(math.log2(self.total4 / self.total2), ORDER_LIMITS[0]), ORDER_LIMITS[1])
+        """q over every pass (:func:`order_from_totals`)."""
+        return order_from_totals(self.total2, self.total4)
 
     def estimate(self, mode: str) -> np.ndarray:
         """(H, W) float32 estimated abs error of the passes' mean image (premultiplied RGBA, largest channel)."""
