@@ -12,7 +12,7 @@ import glvol
 from glvol import cli
 from glvol.bench import accuracy
 from glvol.bench import error as error_bench
-from glvol.error_estimate import box_mean, order_tiles
+from glvol.error_estimate import MODE_FACTOR, NEIGHBOURHOOD, PassSpreads, box_mean, estimate_error, order_tiles
 from glvol.errors import UnsupportedError
 from glvol.features import features_for
 from glvol.reference.lib.coarse import RULES, coarse_rules
@@ -74,6 +74,22 @@ def test_box_mean_is_the_mean_of_the_window():
     padded = np.pad(image, 2, mode="edge")
     brute = np.mean([padded[i:i + 9, j:j + 13] for i in range(5) for j in range(5)], axis=0)
     np.testing.assert_allclose(box_mean(image, 5), brute, rtol=1e-12)
+
+
+def test_passes_divide_the_dvr_estimate_by_sqrt_n_and_leave_mip_s():
+    rng = np.random.default_rng(2)
+    passes = [(rng.random((3, 24, 24, 4)) - 0.5).astype(np.float32) * 1e-2 for _ in range(4)]
+    for mode, divisor in (("dvr", 2.0), ("mip", 1.0)):
+        spreads = PassSpreads()
+        for coarse in passes:
+            spreads.add(coarse)
+        # the single-pass estimate of the passes' RMS spread, over sqrt(4) in dvr only
+        rms = np.sqrt(np.mean([np.abs(c[0]).max(axis=-1) ** 2 for c in passes], axis=0))
+        single = MODE_FACTOR[mode] * np.sqrt(box_mean(rms ** 2, NEIGHBOURHOOD)) / 2.0 ** spreads.order()
+        np.testing.assert_allclose(spreads.estimate(mode), single / divisor, rtol=1e-5)
+    one = PassSpreads()
+    one.add(passes[0])
+    np.testing.assert_array_equal(one.estimate("dvr"), estimate_error(passes[0], "dvr"))
 
 
 def test_order_tiles_are_one_tile_in_four_counted_from_the_bottom_row():
