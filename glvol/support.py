@@ -41,6 +41,8 @@ def check_supported(scene: Scene, features: Features) -> None:
         raise UnsupportedError(f"[render] shading = true: applies to mode dvr (iso is always shaded), not {mode!r}")
     if features.aov_normal and mode != "iso":
         raise UnsupportedError(f"[render] aov \"normal\": only mode iso has normals, not {mode!r}")
+    if features.aov_error:
+        check_error_supported(scene, features)
     for flag in ("shadows", "occlusion"):
         if getattr(settings, flag) and mode != "dvr":
             raise UnsupportedError(f"[render] {flag} = true: implemented for mode \"dvr\" only")
@@ -112,8 +114,8 @@ def check_layers_supported(scene: Scene, features: Features) -> None:
                        (settings.brick_size is not None or settings.memory_budget is not None,
                         "brick_size / memory_budget (bricks)"),
                        (bool(scene.meshes), "[[mesh]]"), (features.depth_output, "depth output"),
-                       (features.aov_normal, 'aov "normal"'), (features.uber, "the uber program"),
-                       (bool(scene.keyframes), "[[keyframe]]")):
+                       (features.aov_normal, 'aov "normal"'), (features.aov_error, 'aov "error"'),
+                       (features.uber, "the uber program"), (bool(scene.keyframes), "[[keyframe]]")):
         if flag:
             raise UnsupportedError(f"{where}: {name} is not implemented for several volumes")
     if len(scene.all_clip_planes) > features.clip_planes:
@@ -127,6 +129,30 @@ def check_viewer_supported(scene: Scene) -> None:
     if scene.layers:
         raise UnsupportedError(f"glvol view: [[volume]] ({len(scene.layers)} volumes) is not implemented in the "
                                "viewer (its slices and TF editor edit one volume); use glvol render")
+
+
+# Modes with the coarser rules of AOV "error" (glsl/lib/coarse.glsl)
+ERROR_MODES = ("dvr", "mip", "minip")
+
+
+def check_error_supported(scene: Scene, features: Features) -> None:
+    """Raise :class:`UnsupportedError` for what AOV ``error`` does not implement."""
+    settings = scene.render
+    where = '[render] aov "error"'
+    if features.mode not in ERROR_MODES:
+        raise UnsupportedError(f"{where}: mode {features.mode!r} is not implemented (only {', '.join(ERROR_MODES)})")
+    if features.mode == "dvr" and not settings.opacity_correction:
+        raise UnsupportedError(f"{where}: needs opacity_correction = true (without it the image does not "
+                               "converge as the step shrinks, so step halving says nothing about its error)")
+    if features.preintegrated:
+        raise UnsupportedError(f"{where}: preintegrated = true is not implemented")
+    if features.skipping != "none":
+        raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented "
+                               "(the coarser rules need every piece); use 'none' or 'auto'")
+    if scene.meshes:
+        raise UnsupportedError(f"{where}: [[mesh]] is not implemented")
+    if features.transfer_2d:
+        raise UnsupportedError(f"{where}: [transfer2d] is not implemented")
 
 
 # What bricked rendering (glvol/gpu/bricks.py) implements so far; docs/bricks.md.
@@ -153,8 +179,8 @@ def check_bricks_supported(scene: Scene, features: Features) -> None:
             raise UnsupportedError(f"{where}: {name} read the volume beyond a brick; not implemented")
     for flag, name in ((settings.shading, "shading = true"), (settings.preintegrated, "preintegrated = true"),
                        (settings.accumulation == "log", 'accumulation = "log"'), (bool(scene.meshes), "[[mesh]]"),
-                       (features.aov_normal, 'aov "normal"'), (features.uber, "the uber program"),
-                       (features.transfer_2d, "[transfer2d]")):
+                       (features.aov_normal, 'aov "normal"'), (features.aov_error, 'aov "error"'),
+                       (features.uber, "the uber program"), (features.transfer_2d, "[transfer2d]")):
         if flag:
             raise UnsupportedError(f"{where}: {name} is not implemented")
 
@@ -190,6 +216,8 @@ def check_sort_last_supported(scene: Scene, features: Features) -> None:
     if features.depth_output:
         raise UnsupportedError(f"{where}: depth output is where a running value first crosses a threshold, "
                                "which depends on the regions in front; not decomposable")
-    if features.aov_steps or features.aov_normal:
+    if features.aov_steps or features.aov_normal or features.aov_error:
         raise UnsupportedError(f"{where}: AOVs are not composited")
+    if scene.layers:
+        raise UnsupportedError(f"{where}: [[volume]] entries (several volumes) are not implemented")
     check_bricks_supported(scene, features)

@@ -11,6 +11,10 @@ const float MIP_NONE = uintBitsToFloat(MODE == MODE_MIP ? 0xFF800000u : 0x7F8000
 
 struct ModeState {
     float value;
+#if AOV_ERROR
+    vec2 coarse2;         // the extremes of the rules of lib/coarse.glsl: step 2h phases 0, 1
+    vec4 coarse4;         // step 4h phases 0..3
+#endif
 #if DEPTH_OUTPUT
     float depth;
     bool has_depth;
@@ -19,6 +23,10 @@ struct ModeState {
 
 void mode_begin(out ModeState state) {
     state.value = MIP_NONE;
+#if AOV_ERROR
+    state.coarse2 = vec2(MIP_NONE);
+    state.coarse4 = vec4(MIP_NONE);
+#endif
 #if DEPTH_OUTPUT
     state.depth = 0.0;
     state.has_depth = false;
@@ -59,3 +67,46 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
     vec4 c = tf_lookup(state.value);
     return vec4(c.rgb * c.a, c.a);
 }
+
+#if AOV_ERROR
+vec4 extreme_color(float value) {
+    if (value == MIP_NONE) {
+        return vec4(0.0);
+    }
+    vec4 c = tf_lookup(value);
+    return vec4(c.rgb * c.a, c.a);
+}
+
+void coarse_extremes(inout ModeState state, float value, bvec2 in2, bvec4 in4) {
+#if MODE == MODE_MIP
+    state.coarse2 = mix(state.coarse2, max(state.coarse2, vec2(value)), in2);
+#else
+    state.coarse2 = mix(state.coarse2, min(state.coarse2, vec2(value)), in2);
+#endif
+    if (coarse_order_pixel) {
+#if MODE == MODE_MIP
+        state.coarse4 = mix(state.coarse4, max(state.coarse4, vec4(value)), in4);
+#else
+        state.coarse4 = mix(state.coarse4, min(state.coarse4, vec4(value)), in4);
+#endif
+    }
+}
+
+// The sample of interior piece n (lib/coarse.glsl: coarse_interior) in its rules.
+void mode_coarse_interior(inout ModeState state, float value, int n) {
+    coarse_extremes(state, value, equal(ivec2(n & 1), ivec2(0, 1)), equal(ivec4(n & 3), ivec4(0, 1, 2, 3)));
+}
+
+// The sample (piece n) in the rules it belongs to (the cell length does not matter).
+void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
+    vec2 cells2;
+    vec4 cells4;
+    coarse_rules(n, dt, cells2, cells4);
+    coarse_extremes(state, value, greaterThan(cells2, vec2(0.0)), greaterThan(cells4, vec4(0.0)));
+}
+
+// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3.
+vec4 mode_end_coarse(ModeState state, int rule) {
+    return extreme_color(rule < 2 ? state.coarse2[rule] : state.coarse4[rule - 2]);
+}
+#endif

@@ -1,0 +1,145 @@
+"""AOV ``error``: a per-pixel estimate of a render's error, from one march (docs/accuracy.md).
+
+The march that makes the image at step h also composites the same samples
+into coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the even-
+and the odd-numbered pieces) and, on one 8 x 8 tile of pixels in four,
+four of step 4h (pieces n % 4 == 0..3), each sample counting for a cell
+centred on it.  Rules of one step on grids apart differ where the image
+depends on where its samples fall, which is what its error is made of (the
+discretisation along the ray and, with jitter, the noise).  The renderer
+returns their differences (``coarse``): 2h phase 0 - 1, 4h phases 0 - 2
+and 1 - 3 (0 off the tiles).
+
+The estimate of pixel p is
+
+    E(p) = factor(mode) * (RMS over the 5 x 5 pixels around p of S2) / 2^q
+
+where S2 = |2h phase 0 - phase 1| and S4 = (|4h 0 - 2| + |4h 1 - 3|) / 2
+(each the largest of the premultiplied RGBA channels) and q = log2(sum S4 / sum S2)
+over the tiles, clipped to [0, 2], is the order at which the spread falls
+from 4h to 2h: S2 / 2^q carries the spread of the 2h rules to step h.  For
+one jump in the integrand S2 is the same whatever the phase and S2 / 2 is
+the largest error at step h (q = 1): factor 1 for dvr.  A sampled maximum
+(mip, minip) errs most where the two 2h rules are equally far from the
+peak, which is where they agree: factor 1.65, the ratio of the 95th
+percentile of the error to the RMS of S2 / 2^q for a peak at a uniformly
+random offset from the samples (a tent, q = 1; a parabola with q = 2 gives
+1.56).  The neighbourhood stands in for the phases a single pixel does not
+show.  With ``[render] samples = N`` see :class:`PassSpreads`.  Pure numpy;
+the GPU renderer and the reference both use :class:`PassSpreads`
+(:func:`estimate_error` is the one-pass case); ``glvol bench error``
+measures it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .constants import ERROR_ORDER_TILE
+
+NEIGHBOURHOOD = 5            # pixels on a side of the RMS window
+ORDER_LIMITS = (0.0, 2.0)    # q is clipped to these
+MODE_FACTOR = {"dvr": 1.0, "mip": 1.65, "minip": 1.65}
+# Whether the mean of jittered passes divides the error the spread measures by
+# sqrt(N) (PassSpreads): in dvr it is noise about the limit; a sampled maximum
+# (minimum) is never above (below) the true one, so its error is a bias.
+PASSES_AVERAGE_IT = {"dvr": True, "mip": False, "minip": False}
+
+
+def _largest_channel(image: np.ndarray) -> np.ndarray:
+    """(H, W) max over the last axis of abs(image) (4 channels), without a slow axis reduction."""
+    a = np.abs(image)
+    return np.maximum(np.maximum(a[..., 0], a[..., 1]), np.maximum(a[..., 2], a[..., 3]))
+
+
+def spreads(coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(S2, S4): the spreads of the 2h and the 4h rules, (H, W) float32, largest channel."""
+    coarse = np.asarray(coarse, np.float32)
+    return _largest_channel(coarse[0]), 0.5 * (_largest_channel(coarse[1]) + _largest_channel(coarse[2]))
+
+
+def order_tiles(height: int, width: int) -> np.ndarray:
+    """(H, W) bool: the pixels that march the 4h rules, row 0 at the top.
+
+    Twin: glsl/lib/coarse.glsl:coarse_order_tile (GL counts rows from the bottom).
+    """
+    rows = (height - 1 - np.arange(height)) // ERROR_ORDER_TILE
+    cols = np.arange(width) // ERROR_ORDER_TILE
+    return ((rows[:, None] | cols[None, :]) & 1) == 0
+
+
+def order_from_totals(total2: float, total4: float) -> float:
+    """q = log2(sum S4 / sum S2) over the order tiles, clipped to ORDER_LIMITS."""
+    if total2 <= 0.0:
+        return ORDER_LIMITS[1]
+    if total4 <= 0.0:
+        return ORDER_LIMITS[0]
+    return min(max(math.log2(total4 / total2), ORDER_LIMITS[0]), ORDER_LIMITS[1])
+
+
+def box_mean(image: np.ndarray, size: int) -> np.ndarray:
+    """Mean over the size x size window around each pixel (edges repeated), float64."""
+    r = size // 2
+    padded = np.pad(np.asarray(image, np.float64), r, mode="edge")
+    total = np.zeros((padded.shape[0] + 1, padded.shape[1] + 1))
+    np.cumsum(np.cumsum(padded, axis=0), axis=1, out=total[1:, 1:])
+    h, w = image.shape
+    window = total[size:size + h, size:size + w] - total[:h, size:size + w] - total[size:size + h, :w] + total[:h, :w]
+    return window / (size * size)
+
+
+class PassSpreads:
+    """The spreads of ``[render] samples`` passes, added one pass at a time (:meth:`add`).
+
+    What the spread measures is the part of the error that depends on where
+    the samples fall; in dvr jitter turns it into noise about the limit,
+    which the mean of N passes divides by sqrt(N).  So the estimate of N
+    passes is the single pass's, with S2 the RMS over the passes, divided by
+    sqrt(N) in dvr (not in mip and minip: PASSES_AVERAGE_IT), and q comes
+    from the spreads of all passes.  (The spread of the passes' mean would not do:
+    every pass's grid starts at the ray's entry, so the even rule always
+    holds the first piece, and that part of the spread does not average out
+    although the image's error does.)
+    """
+
+    def __init__(self) -> None:
+        self.passes = 0
+        self.s2_squares: np.ndarray | None = None
+        self.total2 = 0.0
+        self.total4 = 0.0
+
+    def add(self, coarse: np.ndarray) -> None:
+        """One pass's ``coarse`` differences (3, H, W, 4)."""
+        s2, s4 = spreads(coarse)
+        tiles = order_tiles(*s2.shape)
+        squares = s2.astype(np.float64) ** 2
+        self.s2_squares = squares if self.s2_squares is None else self.s2_squares + squares
+        self.total2 += float(s2[tiles].sum(dtype=np.float64))
+        self.total4 += float(s4[tiles].sum(dtype=np.float64))
+        self.passes += 1
+
+    def order(self) -> float:
+        """q over every pass (:func:`order_from_totals`)."""
+        return order_from_totals(self.total2, self.total4)
+
+    def estimate(self, mode: str) -> np.ndarray:
+        """(H, W) float32 estimated abs error of the passes' mean image (premultiplied RGBA, largest channel)."""
+        assert self.s2_squares is not None, "no pass added"
+        mean_squares = self.s2_squares / self.passes
+        rms = np.sqrt(np.maximum(box_mean(mean_squares, NEIGHBOURHOOD), 0.0))
+        scale = MODE_FACTOR[mode] / 2.0 ** self.order()
+        if PASSES_AVERAGE_IT[mode]:
+            scale /= math.sqrt(self.passes)
+        return (scale * rms).astype(np.float32)
+
+
+def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:
+    """(H, W) float32 estimated abs error of a one-pass image, from its ``coarse`` (3, H, W, 4).
+
+    Units: premultiplied linear RGBA, the largest channel.
+    """
+    spread = PassSpreads()
+    spread.add(coarse)
+    return spread.estimate(mode)
