@@ -447,6 +447,7 @@ def layers_features(scene: Scene, depth: bool = False, aov: tuple[str, ...] = ()
         depth_output=depth,
         aov_steps="steps" in aov or "steps" in settings.aov,
         aov_normal="normal" in aov or "normal" in settings.aov,
+        aov_error="error" in aov or "error" in settings.aov,  # refused by glvol.support
         clip_planes=len(scene.clips) + (6 if scene.crop is not None else 0),
         mesh=bool(scene.meshes),
         iso_count=len(scene.isos) if mode == "iso" else 0,  # refused by glvol.support

@@ -388,3 +388,9 @@ def test_bench_tf2d_quick_writes_csv(tmp_path, renderer):
     assert all(float(r["ms_per_frame"]) > 0 for r in rows.values())
     assert float(rows["2-D TF = 1-D TF"]["max_diff_vs_1d"]) <= TOLERANCE["same_step"]
     assert float(rows["2-D TF, boundaries"]["max_diff_vs_1d"]) > 0.1  # a different classification
+
+
+def test_the_error_aov_refuses_a_2d_tf_in_one_line():
+    with pytest.raises(UnsupportedError, match=r'aov "error": \[transfer2d\]') as info:
+        glvol.reference.render_outputs(tf2d_blob_scene(), aov=("error",))
+    assert "\n" not in str(info.value)

@@ -533,3 +533,15 @@ def test_duplicate_labels_are_an_error():
 
 def test_identity_is_the_default_transform():
     assert VolumeLayer(slab((2, 2, 2)), flat_tf(RED, 0.1)).transform == IDENTITY
+
+
+def test_the_error_aov_and_sort_last_refuse_several_volumes_in_one_line():
+    scene = mixed_scene()
+    with pytest.raises(UnsupportedError, match='aov "error"') as info:
+        glvol.reference.render_outputs(scene, aov=("error",))
+    assert "\n" not in str(info.value)
+    from glvol.support import check_sort_last_supported
+
+    with pytest.raises(UnsupportedError, match="several volumes") as info:
+        check_sort_last_supported(scene, glvol.features.features_for(scene))
+    assert "\n" not in str(info.value)
