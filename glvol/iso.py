@@ -31,6 +31,11 @@ ADAPTIVE_MIN_STEP = 0.25
 # the unshaded TF colour.
 SHADING_FULL_GRADIENT = 0.05
 
+# Shadow rays: a gradient of this fraction of the volume's value range per
+# voxel (smallest spacing) moves the ray's origin by the whole shadow_bias;
+# weaker ones (noise in homogeneous matter) proportionally less.
+SHADOW_FULL_GRADIENT = 0.01
+
 # A gradient with |g| <= this fraction of (value range / smallest spacing)
 # is degenerate (no normal).
 GRADIENT_EPSILON = 1e-6
@@ -78,6 +83,26 @@ def shading_gradient(volume: Volume) -> float:
     """|grad v| (texel units per world unit) of full dvr shading (> 0)."""
     scale = texel_range(volume) / min(volume.spacing)
     return SHADING_FULL_GRADIENT * scale if scale > 0 else 1.0
+
+
+def shadow_gradient(volume: Volume) -> float:
+    """|grad v| (texel units per world unit) of the whole shadow-ray origin move (> 0)."""
+    scale = texel_range(volume) / min(volume.spacing)
+    return SHADOW_FULL_GRADIENT * scale if scale > 0 else 1.0
+
+
+def shadow_bias(volume: Volume, step: float, light_volume: bool) -> float:
+    """World length a shadow ray's origin moves out along the normal (lib/shadows.glsl:shadow_origin).
+
+    ``step`` is the camera step (world units).  One step, how deep a sample
+    can lie inside the surface it first meets, plus one voxel (largest
+    spacing), the thickness of a partial-volume edge under trilinear
+    reconstruction.  The light volume's rays start at voxel centres and a
+    sample interpolates centres up to one voxel away: one voxel more.
+    Smaller moves leave acne on a shaded opaque sphere (docs/hard-cases.md).
+    """
+    voxel = max(volume.spacing)
+    return step + (2.0 if light_volume else 1.0) * voxel
 
 
 def lipschitz_bounds(volume: Volume) -> np.ndarray:

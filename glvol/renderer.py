@@ -54,7 +54,7 @@ from .gpu.skipping import SkippingStructures
 from .gpu.tables import PreintegrationTable, TransferTable
 from .gpu.targets import RenderTarget
 from .gpu.transfer2d import Transfer2DTable
-from .gpu.uniforms import CameraUniforms, LipschitzCache, camera_uniforms, shading_uniforms
+from .gpu.uniforms import CameraUniforms, LipschitzCache, camera_uniforms, shading_uniforms, shadow_uniforms
 from .gpu.volume import VolumeTextures
 from .scene import Scene
 from .shaders import Source
@@ -385,7 +385,7 @@ class Renderer:
         if features.shadow_volume and features.mode == "dvr":
             self.transfer.bind()
             self.light_volume.update(scene, features, volume_texture, self.transfer.key,
-                                     {**uniforms, "u_shadow_light": tuple(scene.light_direction())})
+                                     {**uniforms, **shadow_uniforms(scene, light_volume=True)})
             self.light_volume.bind()
             uniforms["u_shadow_volume"] = LIGHT_VOLUME_UNIT
         if features.mesh:
@@ -497,7 +497,7 @@ class Renderer:
             uniforms["u_background"] = settings.background
         dvr = features.mode == "dvr"  # effects live in modes/dvr.glsl
         if dvr and features.shadows and not features.shadow_volume:  # else the light volume pass reads it
-            uniforms["u_shadow_light"] = tuple(scene.light_direction())
+            uniforms.update(shadow_uniforms(scene, light_volume=False))
         if dvr and features.occlusion:
             uniforms["u_occlusion_radius"] = settings.occlusion_radius * min(scene.volume.spacing)
         if features.uber:

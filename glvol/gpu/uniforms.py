@@ -108,6 +108,18 @@ class LipschitzCache:
         return self.bounds
 
 
+def shadow_uniforms(scene: Scene, light_volume: bool) -> dict[str, Any]:
+    """lib/shadows.glsl's shadow-ray uniforms: the light and the move of the ray's origin
+    along the normal (``light_volume``: for the light volume pass, shadow_volume.comp)."""
+    volume = scene.volume
+    return {
+        "u_shadow_light": tuple(scene.light_direction()),
+        "u_shadow_bias": iso_params.shadow_bias(volume, scene.world_step, light_volume),
+        "u_shadow_gradient": iso_params.shadow_gradient(volume),
+        "u_spacing": tuple(volume.spacing),
+    }
+
+
 def shading_uniforms(scene: Scene, features: Features, lipschitz: LipschitzCache) -> dict[str, Any]:
     """Iso values, lights, gradient and adaptive-sampling uniforms (see glvol.iso)."""
     volume = scene.volume

@@ -15,6 +15,7 @@ import numpy as np
 from ...camera import intersect_box
 from ...scene import Scene
 from ...transfer import TransferFunction, corrected_alpha
+from ...volume import Volume
 from .clipping import clip_segment
 from .common import PIECE_EPSILON
 from .volume import sample_volume
@@ -26,6 +27,7 @@ POINT_CHUNK = 16384  # points per vectorized secondary-ray batch (memory, not re
 class Medium:
     """What a secondary ray needs: the field, the TF's opacity, the camera step, the clip planes."""
 
+    volume: Volume
     data: np.ndarray
     spacing: np.ndarray
     filter: str
@@ -38,6 +40,7 @@ class Medium:
     @classmethod
     def of(cls, scene: Scene, dt: float) -> Medium:
         return cls(
+            volume=scene.volume,
             data=scene.volume.data,
             spacing=np.asarray(scene.volume.spacing, dtype=np.float64),
             filter=scene.render.filter,

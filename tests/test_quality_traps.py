@@ -1,0 +1,131 @@
+"""Quality traps on real data (issue 14, item 7), each against a closed form
+and the reference integrator.
+
+- Shadow acne: a shaded opaque sphere lit from the side by one light must
+  have a smooth lit hemisphere with both shadow methods, while a second
+  sphere's shadow on it stays dark.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import iso, reference
+from glvol.camera import Camera
+from glvol.scene import Light, RenderSettings, Scene
+from glvol.synthetic import cell_centres
+from glvol.transfer import TransferFunction
+
+from .helpers import TOLERANCE, compare_images
+
+pytestmark = pytest.mark.gl
+
+# ------------------------------------------------------------------ shadow acne
+
+ACNE_N = 48                          # grid side (voxels, spacing 1)
+BIG = (np.array([-4.0, 0.0, -4.0]), 14.0)   # centre, radius: the lit sphere
+TO_LIGHT = np.array([1.0, 0.3, 0.4]) / np.linalg.norm([1.0, 0.3, 0.4])
+# its occluder, on the way from the light to a point of BIG between the light and the eye
+SMALL = (BIG[0] + BIG[1] * np.array([0.5, 0.2, 1.0]) / np.linalg.norm([0.5, 0.2, 1.0]) + 8.0 * TO_LIGHT, 5.0)
+ACNE_IMAGE = 96
+
+
+def two_spheres() -> np.ndarray:
+    """Signed distance to the union of BIG and SMALL, positive inside (voxels)."""
+    c = cell_centres(ACNE_N)
+    z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    p = np.stack([x, y, z], axis=-1)
+    return np.max([r - np.linalg.norm(p - centre, axis=-1) for centre, r in (BIG, SMALL)], axis=0).astype(np.float32)
+
+
+def acne_scene(**render: object) -> Scene:
+    # opaque within half a voxel of the surface: a hard surface, as bone is in a CT bone TF
+    tf = TransferFunction(((-0.25, 0.9, 0.9, 0.9, 0.0), (0.25, 0.9, 0.9, 0.9, 1.0)))
+    return Scene(
+        volume=glvol.Volume(two_spheres(), name="two spheres"), transfer=tf,
+        camera=Camera(eye=(-1.0, 0.0, 2.0 * ACNE_N), target=(-1.0, 0.0, 0.0), fov=22.0),
+        lights=(Light(tuple(-TO_LIGHT)),),
+        render=RenderSettings(width=ACNE_IMAGE, height=ACNE_IMAGE, step=0.5, shading=True, **render),
+    )
+
+
+def _ray_sphere(o: np.ndarray, d: np.ndarray, centre: np.ndarray, r: float) -> np.ndarray:
+    """Nearest s >= 0 where o + s d meets the sphere; inf where it misses."""
+    oc = o - centre
+    b = np.sum(oc * d, axis=-1)
+    disc = b * b - (np.sum(oc * oc, axis=-1) - r * r)
+    with np.errstate(invalid="ignore"):
+        s = -b - np.sqrt(disc)
+    return np.where((disc > 0) & (s > 0), s, np.inf)
+
+
+def acne_regions(scene: Scene, shift: float, margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (float64 ray tracing of the two spheres) whose first hit is on BIG
+    at least ``margin`` voxels inside its silhouette and outside SMALL's, and faces the light
+    (n . l > 0.2): ``lit`` where the ray from there toward the light passes
+    SMALL by more than ``shift + margin``, ``umbra`` where it passes SMALL's
+    centre closer than its radius minus ``shift + margin``.  ``shift``: how
+    far the shadow ray's origin moves out along the normal (the shadow's
+    edge moves by at most that)."""
+    o, d, t_offset = scene.camera.rays(scene.render.width, scene.render.height)
+    o = o - t_offset[..., None] * d  # from the eye
+    s_big = _ray_sphere(o, d, *BIG)
+    hit = o + np.where(np.isfinite(s_big), s_big, 0.0)[..., None] * d
+    normal = (hit - BIG[0]) / BIG[1]
+    oc = o - BIG[0]
+    miss_by = np.sqrt(np.maximum(np.sum(oc * oc, -1) - np.sum(oc * d, -1) ** 2, 0.0))  # ray to BIG's centre
+    os = o - SMALL[0]
+    misses_small_by = np.sqrt(np.maximum(np.sum(os * os, -1) - np.sum(os * d, -1) ** 2, 0.0)) - SMALL[1]
+    on_big = (np.isfinite(s_big) & (misses_small_by > margin) & (miss_by < BIG[1] - margin)
+              & (normal @ TO_LIGHT > 0.2))
+    rel = SMALL[0] - hit
+    along = rel @ TO_LIGHT
+    passes_at = np.sqrt(np.maximum(np.sum(rel * rel, -1) - along**2, 0.0))  # light ray to SMALL's centre
+    lit = on_big & ((passes_at > SMALL[1] + shift + margin) | (along < 0))
+    umbra = on_big & (passes_at < SMALL[1] - shift - margin) & (along > 0)
+    return lit, umbra
+
+
+def laplacian_rms(x: np.ndarray, mask: np.ndarray) -> float:
+    """RMS of the 5-point Laplacian of ``x`` over pixels whose 4 neighbours are in ``mask``."""
+    inner = mask[1:-1, 1:-1] & mask[:-2, 1:-1] & mask[2:, 1:-1] & mask[1:-1, :-2] & mask[1:-1, 2:]
+    lap = 4 * x[1:-1, 1:-1] - x[:-2, 1:-1] - x[2:, 1:-1] - x[1:-1, :-2] - x[1:-1, 2:]
+    return float(np.sqrt(np.mean(lap[inner] ** 2)))
+
+
+def shadow_ratio(shadowed: np.ndarray, unshadowed: np.ndarray) -> np.ndarray:
+    """Per pixel: shadowed / unshadowed colour (sum of rgb)."""
+    return shadowed[..., :3].sum(-1) / np.maximum(unshadowed[..., :3].sum(-1), 1e-9)
+
+
+@pytest.mark.parametrize("method", ["rays", "volume"])
+def test_a_shaded_opaque_sphere_has_a_smooth_lit_hemisphere(renderer, output_dir, method):
+    """Closed form: no matter lies between a point of a convex opaque sphere's lit
+    side and the light, so there the shadowed image equals the unshadowed
+    (shaded) one; where a second opaque sphere blocks the light it is dark.
+
+    Tolerances: on the lit pixels (1.5 voxels clear of the silhouette and of
+    the occluder's shadow edge, n . l > 0.2) the ratio shadowed / unshadowed
+    must stay >= 0.95 (shadow acne made it 0.17..0.7 before the shadow rays
+    started outside their own surface) and its 5-point Laplacian RMS <= 0.01,
+    less than the shading's own (0.016 at this size): the moire's dots and
+    rings alternate from pixel to pixel (RMS 0.3 before).  In the umbra the
+    light crosses SMALL's opaque middle: ratio <= 0.05.
+    """
+    plain = acne_scene()
+    scene = acne_scene(shadows=True, shadow_method=method)
+    lit, umbra = acne_regions(scene, iso.shadow_bias(scene.volume, scene.world_step, method == "volume"))
+    assert lit.sum() > 300 and umbra.sum() > 30, (lit.sum(), umbra.sum())  # the geometry is what the test says
+    gpu = renderer.render(scene)
+    ref = reference.render(scene)
+    compare_images(gpu, ref, TOLERANCE["same_step"], output_dir)
+    pairs = (("gpu", gpu, renderer.render(plain)), ("reference", ref, reference.render(plain)))
+    for name, shadowed, unshadowed in pairs:
+        ratio = shadow_ratio(shadowed, unshadowed)
+        darkened = float(np.mean(ratio[lit] < 0.95))
+        assert darkened == 0.0, (f"{name}: {darkened:.1%} of the lit hemisphere darker than unshadowed "
+                                 f"by > 5 % (min ratio {ratio[lit].min():.3f})")
+        assert laplacian_rms(ratio, lit) <= 0.01, f"{name}: high-frequency residual {laplacian_rms(ratio, lit):.4f}"
+        assert ratio[umbra].max() <= 0.05, f"{name}: the occluder's shadow is lost (ratio {ratio[umbra].max():.3f})"
