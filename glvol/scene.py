@@ -776,8 +776,6 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
 
     r = _Table(render_doc, "[render]")
     if mode == "dvr" and isinstance(render_doc, dict):  # a preset's render hints; explicit keys win
-        if render_doc.get("preintegrated") is True:
-            hints.pop("shading", None)  # the renderer cannot combine them yet: not a hint's error to raise
         r = _Table({**{k: v for k, v in hints.items() if k not in render_doc}, **render_doc}, "[render]")
     background = r.array("background")
     aov = r.array("aov")

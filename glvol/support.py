@@ -28,10 +28,6 @@ def check_supported(scene: Scene, features: Features) -> None:
     """
     settings = scene.render
     mode = features.mode
-    if settings.preintegrated and (settings.shading or settings.shadows or settings.occlusion):
-        raise UnsupportedError(
-            "[render] preintegrated = true with shading, shadows or occlusion is not implemented yet"
-        )
     if settings.accumulation == "log" and (settings.shadows or settings.occlusion):
         raise UnsupportedError("[render] accumulation = \"log\" with shadows or occlusion is not implemented yet")
     if settings.shading and mode not in ("dvr", "iso"):

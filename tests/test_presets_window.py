@@ -35,7 +35,7 @@ def test_preset_by_name_with_render_hints(tmp_path):
     assert explicit.transfer.reference_step == 2.5
     assert explicit.transfer.points == presets.preset("ct-bone").points
     pre = _scene_file(tmp_path, 'preset = "ct-bone"', "preintegrated = true")
-    assert pre.render.shading is False and pre.render.jitter is True  # no shading hint with pre-integration
+    assert pre.render.shading is True and pre.render.jitter is True  # pre-integration is shaded too
     mip = _scene_file(tmp_path, 'preset = "ct-bone"', 'mode = "mip"')
     assert mip.render.shading is False and mip.render.jitter is False  # hints are for dvr only
 

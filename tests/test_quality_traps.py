@@ -4,6 +4,8 @@ and the reference integrator.
 - Shadow acne: a shaded opaque sphere lit from the side by one light must
   have a smooth lit hemisphere with both shadow methods, while a second
   sphere's shadow on it stays dark.
+- Pre-integration with shading, shadows and occlusion: GPU against the
+  reference, and both converge to the shaded integral.
 """
 
 from __future__ import annotations
@@ -14,13 +16,15 @@ import pytest
 import glvol
 from glvol import iso, reference
 from glvol.camera import Camera
-from glvol.scene import Light, RenderSettings, Scene
+from glvol.scene import ClipPlane, Light, RenderSettings, Scene
 from glvol.synthetic import cell_centres
 from glvol.transfer import TransferFunction
 
-from .helpers import TOLERANCE, compare_images
+from .helpers import TOLERANCE, blob_scene, compare_images
 
 pytestmark = pytest.mark.gl
+
+LIGHTS = (Light((-1.0, -0.8, -0.5)), Light((0.6, -0.2, -0.8), color=(0.9, 0.8, 1.0), intensity=0.7))
 
 # ------------------------------------------------------------------ shadow acne
 
@@ -129,3 +133,46 @@ def test_a_shaded_opaque_sphere_has_a_smooth_lit_hemisphere(renderer, output_dir
                                  f"by > 5 % (min ratio {ratio[lit].min():.3f})")
         assert laplacian_rms(ratio, lit) <= 0.01, f"{name}: high-frequency residual {laplacian_rms(ratio, lit):.4f}"
         assert ratio[umbra].max() <= 0.05, f"{name}: the occluder's shadow is lost (ratio {ratio[umbra].max():.3f})"
+
+
+# ------------------------------------------------------------------ pre-integration with lighting
+
+@pytest.mark.parametrize(
+    "render, lights",
+    [
+        ({"shading": True}, LIGHTS),
+        ({"shading": True}, ()),  # the head light
+        ({"shading": True, "accumulation": "log", "jitter": True}, LIGHTS),
+        ({"shading": True, "shadows": True, "occlusion": True, "opacity_correction": False}, LIGHTS),
+        ({"shading": True, "shadows": True, "shadow_method": "volume"}, LIGHTS),
+    ],
+    ids=["shading", "headlight", "log-jitter", "shadows-occlusion-uncorrected", "light-volume"],
+)
+def test_preintegration_with_lighting_matches_the_reference(renderer, output_dir, render, lights):
+    """The pre-integrated piece's premultiplied colour is shaded (and shadowed)
+    at the piece's midpoint on both sides; a clip plane makes partial pieces.
+    Tolerance: the pre-integrated one (float32 table, bilinear lookup; measured
+    max below 2e-5 here)."""
+    scene = blob_scene(size=20, image=28, step=1.5, preintegrated=True, tf_resolution=256, **render).replace(
+        lights=lights, clips=(ClipPlane((0.2, 1.0, 0.0), 4.0),))
+    compare_images(renderer.render(scene), reference.render(scene), TOLERANCE["preintegrated"], output_dir)
+
+
+def test_preintegration_gains_as_much_shaded_as_unshaded(renderer):
+    """Against the reference at step 0.1 (the integral's limit): on a sharp TF
+    feature at step 1 pre-integration at least halves the RMSE of post-
+    classification, shaded as unshaded (measured 0.0159 vs 0.0415 unshaded,
+    0.0120 vs 0.0336 shaded).  Shading at one midpoint per piece does not
+    undo what the table gains."""
+    tf = TransferFunction(((0.0, 0.2, 0.4, 1.0, 0.0), (0.55, 0.2, 0.4, 1.0, 0.0), (0.6, 1.0, 0.8, 0.3, 0.9),
+                           (0.65, 0.2, 0.4, 1.0, 0.0), (1.0, 0.2, 0.4, 1.0, 0.0)))
+    for shading in (False, True):
+        base = blob_scene(size=24, image=32, shading=shading, tf_resolution=256).replace(lights=LIGHTS, transfer=tf)
+        exact = reference.render(base.with_render(step=0.1))
+
+        def rmse(image: np.ndarray, exact: np.ndarray = exact) -> float:
+            return float(np.sqrt(np.mean((image.astype(np.float64) - exact) ** 2)))
+
+        post = rmse(renderer.render(base.with_render(step=1.0)))
+        pre = rmse(renderer.render(base.with_render(step=1.0, preintegrated=True)))
+        assert pre < 0.5 * post, (shading, pre, post)

@@ -546,7 +546,7 @@ def test_image_order_leaves_out_what_the_slicer_cannot_do(renderer, plt):
 def test_preintegration_leaves_out_shading(renderer, plt):
     scene = teach.scene_for("preintegration", size=16).with_render(shading=True)
     result = teach.preintegration.compute(renderer, scene)
-    assert result.lines()[-1].endswith("pre-integration does not combine with them): shading")
+    assert result.lines()[-1].endswith("(the lesson compares classification alone): shading")
     np.testing.assert_array_equal(result.pre, renderer.render(scene.with_render(shading=False, preintegrated=True)))
 
 

@@ -18,7 +18,9 @@
 // so that homogeneous regions (noise-dominated gradients) keep their TF colour.
 // Shadows and ambient occlusion scale a sample's colour (lib/shadows.glsl,
 // lib/occlusion.glsl); they exist only in programs of scenes that ask.
-// (SHADING, SHADOWS, OCCLUSION: not with PREINTEGRATED; the renderer refuses.)
+// With PREINTEGRATED they apply to the piece's premultiplied colour, with the
+// gradient and the shadow at the piece's midpoint (the table's colour is the
+// integral over the piece; shading it as a whole is the usual approximation).
 
 #if PREINTEGRATED
 #include "lib/preintegration.glsl"
@@ -93,34 +95,55 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
     state.front = value;
     state.s_front = sa + dt;
     state.has_front = true;
+#if ACCUMULATION == ACCUMULATION_LOG
+    float opacity = opacity_of(c.a);             // the table holds optical depth
 #else
-#if TRANSFER_2D
+    float opacity = c.a;
+#endif
+#elif TRANSFER_2D
     vec3 g = vec3(0.0);
     vec4 c = vec4(0.0);                          // rgb not premultiplied
     if (tf2d_visible(value)) {
         g = volume_gradient(tc);
         c = tf2d_lookup(value, length(g));
     }
+    float opacity = c.a;                         // (optical depth with ACCUMULATION_LOG: the same sign)
 #else
     vec4 c = tf_lookup(value);                   // rgb not premultiplied
+    float opacity = c.a;                         // (optical depth with ACCUMULATION_LOG: the same sign)
+#endif
+#if SHADING || SHADOWS || OCCLUSION
+    vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;  // the piece's midpoint
 #endif
 #if SHADING
-    if (c.a > 0.0) {
+    if (opacity > 0.0) {
         vec3 view = -ray.dir;
-#if !TRANSFER_2D
+#if PREINTEGRATED
+        vec3 g = volume_gradient(to_texcoord(p));
+#elif !TRANSFER_2D
         vec3 g = volume_gradient(tc);
 #endif
         float weight = min(1.0, length(g) / u_shading_gradient);
-        vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
-        c.rgb = mix(c.rgb, shade(c.rgb, p, surface_normal(g, view), view), weight);
+        vec3 n = surface_normal(g, view);
+#if PREINTEGRATED
+        // shade() is affine in the colour, A base + S: the premultiplied piece
+        // colour alpha * base shades to A (alpha base) + alpha S.
+        vec3 shaded = shade(c.rgb, p, n, view) - (1.0 - opacity) * shade(vec3(0.0), p, n, view);
+#else
+        vec3 shaded = shade(c.rgb, p, n, view);
+#endif
+        c.rgb = mix(c.rgb, shaded, weight);
     }
 #endif
 #if SHADOWS || OCCLUSION
-    if (c.a > 0.0) {
-        vec3 p = ray.origin + (sa + 0.5 * dt) * ray.dir;
+    if (opacity > 0.0) {
 #if SHADOWS
         if (EFFECT_ON(EFFECT_SHADOWS)) {
+#if PREINTEGRATED
+            c.rgb *= light_transmittance(p, to_texcoord(p));
+#else
             c.rgb *= light_transmittance(p, tc);
+#endif
         }
 #endif
 #if OCCLUSION
@@ -129,7 +152,6 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
         }
 #endif
     }
-#endif
 #endif
     float r = dt * u_inv_step;                   // 1 for a full piece
 #if ACCUMULATION == ACCUMULATION_LOG

@@ -35,7 +35,7 @@ class Preintegration:
     pre: np.ndarray             # GPU, pre-integrated
     exact: np.ndarray           # reference at EXACT_STEP
     exact_step: float
-    left_out: tuple[str, ...] = ()  # the scene's features pre-integration does not combine with
+    left_out: tuple[str, ...] = ()  # the scene's lighting features, left out to compare classification alone
 
     @property
     def post_error(self) -> float:
@@ -52,7 +52,7 @@ class Preintegration:
             f"{self.scene.render.step:g} voxels",
             f"RMSE over RGBA against the reference at step {self.exact_step:g}: post-classified "
             f"{self.post_error:.3g}, pre-integrated {self.pre_error:.3g}",
-            *([f"left out of all three images (pre-integration does not combine with them): "
+            *([f"left out of all three images (the lesson compares classification alone): "
                f"{', '.join(self.left_out)}"] if self.left_out else []),
         ]
 
@@ -61,7 +61,7 @@ def compute(renderer: Renderer, scene: Scene, exact_step: float = EXACT_STEP) ->
     if scene.render.mode != "dvr":
         raise SceneError(f"teach {NAME}: needs [render] mode = \"dvr\", the scene has {scene.render.mode!r}")
     r = scene.render
-    # pre-integration does not combine with these (glvol.support): left out of all three images
+    # lighting is left out of all three images: the lesson compares classification alone
     left_out = tuple(name for name, on in (("shading", r.shading), ("shadows", r.shadows),
                                            ("occlusion", r.occlusion)) if on)
     scene = scene.with_render(jitter=False, preintegrated=False, shading=False, shadows=False, occlusion=False)

@@ -8,7 +8,9 @@ piece's premultiplied colour and opacity come from the float64 table of
 on the GPU).  Otherwise ``[render] accumulation`` changes nothing here: in
 float64 the plain and the log-transmittance sums agree to rounding.
 Shading, shadows and ambient occlusion scale a sample's colour
-(``lib/shading``, ``lib/shadows``, ``lib/occlusion``).
+(``lib/shading``, ``lib/shadows``, ``lib/occlusion``) at the piece's
+midpoint; a pre-integrated piece's premultiplied colour likewise
+(:func:`shade_premultiplied`).
 """
 
 from __future__ import annotations
@@ -91,6 +93,22 @@ def shade_sample(rgb: np.ndarray, g: np.ndarray, view: np.ndarray, scene: Scene)
     return rgb + (shaded - rgb) * weight
 
 
+def shade_premultiplied(
+    rgb: np.ndarray, opacity: np.ndarray, state: ModeState, p: np.ndarray, direction: np.ndarray, rays: np.ndarray
+) -> np.ndarray:
+    """A pre-integrated piece's premultiplied colour shaded with the gradient at its midpoint ``p``.
+
+    :func:`shade_sample` is affine in the colour, ``A base + S``; the piece's
+    ``opacity * base`` shades to ``A (opacity base) + opacity S``, i.e.
+    ``shade_sample(rgb) - (1 - opacity) shade_sample(0)``.
+    Twin: glsl/modes/dvr.glsl:mode_step (the SHADING block, PREINTEGRATED).
+    """
+    scene = state.scene
+    view = np.broadcast_to(-direction[rays, None, :], p.shape)
+    g = volume_gradient(state.sample, scene.volume.data, state.medium.spacing, p)
+    return shade_sample(rgb, g, view, scene) - (1.0 - opacity) * shade_sample(np.zeros_like(rgb), g, view, scene)
+
+
 def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Composite the pieces front to back; stop at the termination opacity.
 
@@ -102,17 +120,22 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
     tf = scene.transfer
     rays, sa, piece, valid = pieces.rays, pieces.sa, pieces.piece, pieces.valid
     dt = pieces.source.dt
-    origin, direction = pieces.source.origin, pieces.source.direction
+    direction = pieces.source.direction
     opacity_correction = settings.opacity_correction
     preintegrated = state.preint_table is not None
     termination = settings.termination < 1.0
     min_transmittance = 1.0 - settings.termination
 
+    if settings.shading or settings.shadows or settings.occlusion or scene.transfer2d is not None:
+        midpoints = pieces.points(pieces.midpoint)
     if preintegrated:
         front = sample(pieces.points(sa))
         segment = preintegration.lookup(state.preint_table, tf, front, values)
         if settings.accumulation == "log":
             segment[..., 3] = -np.expm1(-segment[..., 3])
+        if settings.shading:
+            segment[..., :3] = shade_premultiplied(segment[..., :3], segment[..., 3:], state, midpoints,
+                                                   direction, rays)
         if opacity_correction:
             segment = preintegration.partial_piece(segment, piece / dt)
         alpha = segment[..., 3]
@@ -120,28 +143,27 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
     else:
         g = None
         if scene.transfer2d is not None:  # [transfer2d]: RGBA from value and |grad v| (lib/transfer2d)
-            g = volume_gradient(sample, scene.volume.data, state.medium.spacing, pieces.points(pieces.midpoint))
+            g = volume_gradient(sample, scene.volume.data, state.medium.spacing, midpoints)
             rgba = tf2d_lookup(scene.transfer2d, values, g)
         else:
             rgba = tf.evaluate(values)
         if settings.shading:
-            p = pieces.points(pieces.midpoint)
-            view = np.broadcast_to(-direction[rays, None, :], p.shape)
+            view = np.broadcast_to(-direction[rays, None, :], midpoints.shape)
             if g is None:
-                g = volume_gradient(sample, scene.volume.data, state.medium.spacing, p)
+                g = volume_gradient(sample, scene.volume.data, state.medium.spacing, midpoints)
             rgba = np.concatenate([shade_sample(rgba[..., :3], g, view, scene), rgba[..., 3:]], axis=-1)
         a = rgba[..., 3]
         alpha = corrected_alpha(a, piece / d_ref) if opacity_correction else a
+        emitted = rgba[..., :3]  # not premultiplied: weight T alpha
     alpha = np.where(valid, alpha, 0.0)
     if settings.shadows or settings.occlusion:  # only samples with alpha > 0
         lit = alpha > 0.0
-        points = origin[rays, None, :] + (sa + 0.5 * piece)[..., None] * direction[rays, None, :]
         factor = np.ones(alpha.shape)
         if settings.shadows:
-            factor[lit] *= light_transmittance(state.medium, points[lit], state.light, state.light_volume)
+            factor[lit] *= light_transmittance(state.medium, midpoints[lit], state.light, state.light_volume)
         if settings.occlusion:
-            factor[lit] *= ambient_occlusion(state.medium, points[lit], state.occlusion_radius)
-        rgba[..., :3] *= factor[..., None]
+            factor[lit] *= ambient_occlusion(state.medium, midpoints[lit], state.occlusion_radius)
+        emitted = emitted * factor[..., None]
     t_before = state.transmittance[rays, None] * np.cumprod(
         np.concatenate([np.ones((len(rays), 1)), 1.0 - alpha[:, :-1]], axis=1), axis=1
     )
@@ -151,7 +173,7 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
         state.color[rays] += np.sum(w[..., None] * emitted, axis=1)
     else:
         w = np.where(processed, t_before * alpha, 0.0)
-        state.color[rays] += np.sum(w[..., None] * rgba[..., :3], axis=1)
+        state.color[rays] += np.sum(w[..., None] * emitted, axis=1)
     t_after = t_before - t_before * alpha
 
     def within(i: np.ndarray, j: np.ndarray) -> np.ndarray:
