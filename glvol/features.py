@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 # spelled NAME_VALUE there, e.g. MODE_DVR).
 ENUMS: dict[str, tuple[str, ...]] = {
     "MODE": ("dvr", "mip", "minip", "average", "iso", "ceiling", "ceiling-tf"),
-    "FILTER": ("nearest", "linear", "linear-exact", "cubic", "catmull-rom"),
+    "FILTER": ("nearest", "linear", "linear-exact", "cubic", "catmull-rom", "bspline"),
     # iso: how a bracketed crossing is refined (docs/iso.md)
     "REFINE_METHOD": ("bisection", "secant"),
     # dvr compositing: plain float32 front to back (SPEC), or optical depth

@@ -30,7 +30,7 @@ from .transfer2d import TransferFunction2D, load_transfer2d
 from .volume import NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
-FILTERS = ("nearest", "linear", "linear-exact", "cubic", "catmull-rom")
+FILTERS = ("nearest", "linear", "linear-exact", "cubic", "catmull-rom", "bspline")
 ACCUMULATIONS = ("plain", "log")
 SKIPPING = ("none", "proxy", "hierarchy", "segments", "auto")
 AOVS = ("steps", "normal")

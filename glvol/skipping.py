@@ -146,7 +146,7 @@ def brick_ranges(
 
 # Filters with the same brick ranges share them (renderer caches by this).
 RANGE_KIND = {"nearest": "trilinear", "linear": "trilinear", "linear-exact": "trilinear",
-              "cubic": "cubic", "catmull-rom": "catmull-rom"}
+              "cubic": "cubic", "catmull-rom": "catmull-rom", "bspline": "bspline"}
 
 # Catmull-Rom weights sum to 1 but go negative: per axis sum |w| <= 1.25
 # (at t = 1/2), so in 3-D sum |w| <= 1.25**3, and a sample lies within
@@ -164,6 +164,7 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
       voxels (apron 2).
     - catmull-rom: the voxels within two voxels, widened by the kernel's
       overshoot (``CATMULL_ROM_OVERSHOOT``).
+    - bspline: convex weights on the voxels within two voxels (apron 2).
     """
     storage = volume.storage
     if filter == "cubic":
@@ -174,6 +175,8 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
         ranges = brick_ranges(volume.data, brick, storage.scale, apron=2, offset=storage.offset)
         spread = CATMULL_ROM_OVERSHOOT * (ranges.hi - ranges.lo)
         return BrickRanges(lo=ranges.lo - spread, hi=ranges.hi + spread, brick=brick, size_xyz=ranges.size_xyz)
+    if filter == "bspline":
+        return brick_ranges(volume.data, brick, storage.scale, apron=2, offset=storage.offset)
     return brick_ranges(volume.data, brick, storage.scale, offset=storage.offset)
 
 

@@ -141,7 +141,8 @@ gl = pytest.mark.gl
 
 
 @gl
-@pytest.mark.parametrize("mode, filter", [("dvr", "cubic"), ("mip", "cubic"), ("dvr", "catmull-rom")])
+@pytest.mark.parametrize("mode, filter", [("dvr", "cubic"), ("mip", "cubic"), ("dvr", "catmull-rom"),
+                                          ("dvr", "bspline")])
 def test_cubic_filters_match_their_exact_twins(renderer, mode, filter, output_dir):
     scene = blob_scene(size=24, image=40, termination=1.0, filter=filter, mode=mode)
     compare_images(renderer.render(scene), reference.render(scene), TOLERANCE["cubic"], output_dir)

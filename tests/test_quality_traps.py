@@ -5,7 +5,9 @@ and the reference integrator.
   have a smooth lit hemisphere with both shadow methods, while a second
   sphere's shadow on it stays dark.
 - Pre-integration with shading, shadows and occlusion: GPU against the
-  reference, and both converge to the shaded integral.
+  reference, and pre-integration gains as much shaded as unshaded.
+- Slice terracing at 1.5 mm slices: measured at the slice frequency on a
+  tilted edge against the analytic field; the smoothing B-spline filter.
 """
 
 from __future__ import annotations
@@ -176,3 +178,85 @@ def test_preintegration_gains_as_much_shaded_as_unshaded(renderer):
         post = rmse(renderer.render(base.with_render(step=1.0)))
         pre = rmse(renderer.render(base.with_render(step=1.0, preintegrated=True)))
         assert pre < 0.5 * post, (shading, pre, post)
+
+
+# ------------------------------------------------------------------ slice terracing
+
+CT_SPACING = (0.957, 0.957, 1.5)  # mm: a CT head's voxels (x, y, z)
+SLAB_SHAPE = (24, 40, 40)         # nz, ny, nx
+SLICE_PROFILE = 0.64              # mm: the edge's Gaussian sigma, FWHM 1.5 mm = the slice spacing
+SLAB_HALF_HEIGHT = 10.0           # mm: half the orthographic view's height
+TERRACE_IMAGE = 96
+
+
+def slab_edge(p: np.ndarray, tilt: float) -> np.ndarray:
+    """Bone (1000) below the plane through 0 with normal (0, sin tilt, cos tilt), air (0)
+    above, across an edge blurred by a Gaussian of SLICE_PROFILE (a scanner's slice profile)."""
+    from math import erf
+
+    depth = -(p[..., 1] * np.sin(tilt) + p[..., 2] * np.cos(tilt))
+    return 500.0 * (1.0 + np.vectorize(erf)(depth / (SLICE_PROFILE * np.sqrt(2.0))))
+
+
+def slab_scene(tilt: float, **render: object) -> Scene:
+    nz, ny, nx = SLAB_SHAPE
+    sx, sy, sz = CT_SPACING
+    centres = [(np.arange(n) - n / 2 + 0.5) * s for n, s in ((nz, sz), (ny, sy), (nx, sx))]
+    z, y, x = np.meshgrid(*centres, indexing="ij")
+    data = slab_edge(np.stack([x, y, z], axis=-1), tilt).astype(np.float32)
+    tf = TransferFunction(((300.0, 0.9, 0.85, 0.8, 0.0), (700.0, 0.9, 0.85, 0.8, 1.0)))
+    return Scene(
+        volume=glvol.Volume(data, spacing=CT_SPACING, name="tilted slab"), transfer=tf,
+        camera=Camera(eye=(0.0, 0.0, 100.0), target=(0, 0, 0), projection="orthographic",
+                      ortho_height=2 * SLAB_HALF_HEIGHT),
+        lights=(Light((0.3, -0.4, -1.0)),),
+        render=RenderSettings(width=TERRACE_IMAGE, height=TERRACE_IMAGE, **{"shading": True, **render}),
+    )
+
+
+def terracing(image: np.ndarray, tilt: float) -> float:
+    """Amplitude of the image's brightness at the slice frequency, relative to its mean.
+
+    The z slices cut the plane in lines y = k dz / tan(tilt); the orthographic
+    view along -z maps y to rows, so terraces are a row-periodic pattern of
+    that period.  The rows' mean brightness over the middle half of the image
+    is projected on a complex exponential of exactly that frequency (a whole
+    number of periods: no leakage from the mean).
+    """
+    period = CT_SPACING[2] / np.tan(tilt) * TERRACE_IMAGE / (2 * SLAB_HALF_HEIGHT)  # pixels
+    n = TERRACE_IMAGE // 4
+    rows = image[n:-n, n:-n, :3].sum(axis=-1).mean(axis=1)
+    count = int(len(rows) // period * period)
+    rows = rows[:count]
+    phase = np.exp(-2j * np.pi * np.arange(count) / period)
+    return float(2 * abs(np.sum((rows - rows.mean()) * phase)) / count / rows.mean())
+
+
+@pytest.mark.parametrize("degrees", [20, 30, 45])
+def test_slice_terracing_comes_from_the_reconstruction_and_bspline_halves_it(renderer, output_dir, degrees):
+    """A tilted bone edge in CT voxels (0.957 x 0.957 x 1.5 mm, the edge as
+    sharp as the slice profile allows): the reference integrator on the
+    analytic field renders it flat (terracing < 0.1 % of the brightness);
+    trilinear on the voxels shows the z slices as stripes (1.8 % at 30
+    degrees).  They are not a sampling artefact of the ray (jitter and a
+    halved step leave them within 20 %) and the interpolating cubic kernels
+    do not help (they pass through the same aliased slices: >= 0.9x); the
+    smoothing B-spline (filter "bspline") cuts them (measured 0.61x, 0.49x,
+    0.24x at 20, 30, 45 degrees; asserted <= 0.7x), and the GPU's matches
+    the reference's B-spline."""
+    tilt = np.radians(degrees)
+    exact = reference.render(slab_scene(tilt), field=lambda p: slab_edge(p, tilt))
+    measured = {name: terracing(renderer.render(slab_scene(tilt, **render)), tilt) for name, render in {
+        "linear": {}, "jitter": {"jitter": True}, "step 0.25": {"step": 0.25},
+        "cubic": {"filter": "cubic"}, "catmull-rom": {"filter": "catmull-rom"}}.items()}
+    smooth = slab_scene(tilt, filter="bspline")
+    gpu = renderer.render(smooth)
+    compare_images(gpu, reference.render(smooth), TOLERANCE["cubic"], output_dir)
+    measured["bspline"] = terracing(gpu, tilt)
+    linear = measured["linear"]
+    assert terracing(exact, tilt) < 0.1 * linear and linear > 0.004, (terracing(exact, tilt), measured)
+    for name in ("jitter", "step 0.25"):
+        assert abs(measured[name] / linear - 1.0) < 0.2, measured
+    for name in ("cubic", "catmull-rom"):
+        assert measured[name] >= 0.9 * linear, measured
+    assert measured["bspline"] <= 0.7 * linear, measured

@@ -218,7 +218,7 @@ def test_skipping_changes_speed_never_the_image(renderer, output_dir, mode, kind
 
 
 @pytest.mark.gl
-@pytest.mark.parametrize("filter", ["cubic", "catmull-rom"])
+@pytest.mark.parametrize("filter", ["cubic", "catmull-rom", "bspline"])
 @pytest.mark.parametrize("mode", ["dvr", "mip", "iso"])
 def test_skipping_is_exact_with_the_cubic_kernels(renderer, output_dir, mode, filter):
     """The cubic kernels read two voxels beyond a brick, the B-spline on its
@@ -242,6 +242,7 @@ def test_cubic_brick_ranges_bound_the_reconstruction():
     for filter, coeffs, weights in (
         ("cubic", cubic.texture_coefficients(volume).astype(np.float64), cubic.bspline_weights),
         ("catmull-rom", data.astype(np.float64), cubic.catmull_rom_weights),
+        ("bspline", data.astype(np.float64), cubic.bspline_weights),
     ):
         ranges = skipping.reconstruction_ranges(volume, filter, brick=4)
         values = cubic.sample_cubic(coeffs, points, weight_function=weights)

@@ -1,9 +1,11 @@
 #ifndef GLVOL_LIB_CUBIC
 #define GLVOL_LIB_CUBIC
-#if FILTER == FILTER_CUBIC
+#if FILTER == FILTER_CUBIC || FILTER == FILTER_BSPLINE
 // Tricubic B-spline from 8 trilinear fetches (Sigg & Hadwiger, GPU Gems 2,
-// ch. 20).  u_volume holds B-spline *coefficients* (float32, prefiltered at
-// upload by glvol/cubic.py) so the spline interpolates the voxels.  Along
+// ch. 20).  FILTER_CUBIC: u_volume holds B-spline *coefficients* (float32,
+// prefiltered at upload by glvol/cubic.py) so the spline interpolates the
+// voxels.  FILTER_BSPLINE: u_volume is the volume itself, the spline
+// approximates (smooths) the voxels.  Along
 // each axis the 4 weights w0..w3 of coefficients i-1..i+2 become two linear
 // fetches: g0 = w0 + w1 at i - 1 + w1/g0, g1 = w2 + w3 at i + 1 + w3/g1.
 // CLAMP_TO_EDGE repeats the edge coefficient, the convention of the

@@ -40,7 +40,7 @@ float sample_volume(vec3 tc) {
     float c11 = mix(c011, c111, f.x);
     return mix(mix(c00, c10, f.y), mix(c01, c11, f.y), f.z);
 }
-#elif FILTER == FILTER_CUBIC || FILTER == FILTER_CATMULL_ROM
+#elif FILTER == FILTER_CUBIC || FILTER == FILTER_CATMULL_ROM || FILTER == FILTER_BSPLINE
 #include "lib/cubic.glsl"
 #else
 #error "unknown FILTER"

@@ -11,7 +11,7 @@ from ..features import Features
 from ..volume import Volume
 from .base import Resource, texture3d
 
-_HARDWARE_LINEAR = ("linear", "catmull-rom")  # filters that read the texture with GL_LINEAR
+_HARDWARE_LINEAR = ("linear", "catmull-rom", "bspline")  # filters that read the texture with GL_LINEAR
 
 
 class VolumeTextures(Resource):

@@ -34,6 +34,8 @@ def sample_volume(
         return cubic.sample_bspline(coefficients, x)
     if filter == "catmull-rom":
         return cubic.sample_cubic(data.astype(np.float64), x, cubic.catmull_rom_weights)
+    if filter == "bspline":  # the B-spline on the raw voxels: it smooths them
+        return cubic.sample_bspline(data.astype(np.float64), x)
     x = np.clip(x, 0.0, size - 1.0)
     if filter == "nearest":
         # GL nearest: texel floor(tc * n) = floor(x + 0.5), clamped
