@@ -53,7 +53,7 @@ def acne_scene(**render: object) -> Scene:
         volume=glvol.Volume(two_spheres(), name="two spheres"), transfer=tf,
         camera=Camera(eye=(-1.0, 0.0, 2.0 * ACNE_N), target=(-1.0, 0.0, 0.0), fov=22.0),
         lights=(Light(tuple(-TO_LIGHT)),),
-        render=RenderSettings(width=ACNE_IMAGE, height=ACNE_IMAGE, step=0.5, shading=True, **render),
+        render=RenderSettings(width=ACNE_IMAGE, height=ACNE_IMAGE, **{"step": 0.5, "shading": True, **render}),
     )
 
 
@@ -114,11 +114,12 @@ def test_a_shaded_opaque_sphere_has_a_smooth_lit_hemisphere(renderer, output_dir
 
     Tolerances: on the lit pixels (1.5 voxels clear of the silhouette and of
     the occluder's shadow edge, n . l > 0.2) the ratio shadowed / unshadowed
-    must stay >= 0.95 (shadow acne made it 0.17..0.7 before the shadow rays
-    started outside their own surface) and its 5-point Laplacian RMS <= 0.01,
-    less than the shading's own (0.016 at this size): the moire's dots and
-    rings alternate from pixel to pixel (RMS 0.3 before).  In the umbra the
-    light crosses SMALL's opaque middle: ratio <= 0.05.
+    must stay >= 0.95 (shadow acne made it as low as 0.18 before the shadow
+    rays started outside their own surface) and its 5-point Laplacian RMS
+    <= 0.01: the moire's dots and rings alternate from pixel to pixel (0.12
+    to 0.26 before, >= 0.038 with too small a bias), the unshadowed
+    shading's own is 0.0008.  In the umbra the light crosses SMALL's opaque
+    middle: ratio <= 0.05.  Numbers: scripts/quality_traps.py.
     """
     plain = acne_scene()
     scene = acne_scene(shadows=True, shadow_method=method)

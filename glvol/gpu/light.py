@@ -17,7 +17,7 @@ LIGHT_VOLUME_FILE = "shadow_volume.comp"
 
 class LightVolume(Resource):
     """An r32f 3D texture filled by ``shadow_volume.comp``, recomputed only when the
-    volume, TF, light, step, filter or clip planes change."""
+    volume, TF, light, shadow bias, step, filter or clip planes change."""
 
     def __init__(self, ctx: moderngl.Context, programs: Programs) -> None:
         super().__init__(ctx)
@@ -45,8 +45,8 @@ class LightVolume(Resource):
         """``uniforms``: the ray caster's (camera, volume, TF, step, light); the pass takes what it
         declares.  The TF table must be bound."""
         planes = scene.clip_plane_array()
-        key = (id(scene.volume), id(volume_texture), tf_key, uniforms["u_shadow_light"], scene.world_step,
-               features.filter, features.opacity_correction, planes.tobytes())
+        key = (id(scene.volume), id(volume_texture), tf_key, uniforms["u_shadow_light"], uniforms["u_shadow_bias"],
+               scene.world_step, features.filter, features.opacity_correction, planes.tobytes())
         if key == self.key and self.texture is not None:
             return self.texture
         with gl_pass("light volume pass"):
