@@ -178,8 +178,8 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
         w = np.where(processed, t_before * alpha, 0.0)
         state.color[rays] += np.sum(w[..., None] * emitted, axis=1)
     t_after = t_before - t_before * alpha
-    if state.coarse is not None:
-        coarse_step(state, pieces, a, rgba[..., :3], processed)
+    if state.coarse is not None:  # (not pre-integrated: refused) emitted is the shaded, shadowed colour
+        coarse_step(state, pieces, a, emitted, processed)
 
     def within(i: np.ndarray, j: np.ndarray) -> np.ndarray:
         # T falls as exp(-tau x / dti) in the piece: solve T(x) = 0.5.  tau
