@@ -53,6 +53,14 @@ AUTO_SKIPPING = "segments"
 AUTO_SEGMENTS_MAX_OCCUPANCY = 0.10
 
 
+# Above this fraction of bricks that are certainly occupied (a lower bound
+# from a few voxels per brick, skipping.sampled_ranges), "auto" takes "none":
+# the structures cannot shorten the rays by more than the empty bricks, and
+# building them (a pass over every voxel) would make the first image slower
+# than no skipping (issue 21; docs/first-image.md).
+AUTO_NONE_MIN_OCCUPANCY = 0.90
+
+
 def auto_skipping_kind(occupied_fraction: float) -> str:
     """The kind ``skipping = "auto"`` uses, given the fraction of occupied bricks."""
     return "segments" if occupied_fraction <= AUTO_SEGMENTS_MAX_OCCUPANCY else "proxy"
@@ -265,17 +273,24 @@ OccupiedFraction = Callable[["Scene", "Features"], float]
 
 
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
-                 occupied_fraction: OccupiedFraction | None = None) -> Features:
+                 occupied_fraction: OccupiedFraction | None = None,
+                 occupied_lower_bound: OccupiedFraction | None = None) -> Features:
     """The features ``render()`` uses for ``scene``: only what it calls for is compiled in.
 
     The one place that decides them (the renderer, ``--print-shader`` and
-    the benchmarks all call it).  ``skipping = "auto"`` is resolved here on
-    the volume's occupancy (:func:`auto_skipping_kind`); ``occupied_fraction``
-    computes it (the renderer passes its cached one; default: computed in
-    numpy, the same arithmetic, :func:`brick_occupied_fraction`).
+    the benchmarks all call it).  ``skipping = "auto"`` is resolved here:
+    first on a lower bound of the occupied fraction from a few voxels per
+    brick (``occupied_lower_bound``, default :func:`brick_occupied_lower_bound`):
+    above ``AUTO_NONE_MIN_OCCUPANCY`` the volume is dense under this
+    classification and "auto" takes "none" without a pass over the volume;
+    else on the exact fraction (:func:`auto_skipping_kind`), which
+    ``occupied_fraction`` computes (the renderer passes its cached ones;
+    default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`).
     """
     features = _scene_features(scene, depth, aov)
     if scene.render.skipping == "auto" and features.skipping != "none":
+        if (occupied_lower_bound or brick_occupied_lower_bound)(scene, features) > AUTO_NONE_MIN_OCCUPANCY:
+            return dataclasses.replace(features, skipping="none")
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
         features = dataclasses.replace(features, skipping=auto_skipping_kind(fraction))
     return features
@@ -317,6 +332,25 @@ def brick_occupied_fraction(scene: Scene, features: Features) -> float:
     ranges = skipping_structures.reconstruction_ranges(scene.volume, features.filter)
     alpha = tf_table_rgba(scene, features)[:, 3].copy() if features.mode != "iso" else None
     return float(brick_occupancy(scene, features, ranges, alpha).mean())
+
+
+def sampled_ranges(scene: Scene) -> skipping_structures.BrickRanges:
+    """Sub-ranges of the bricks from a few voxels each (skipping.sampled_ranges), in texel units.
+
+    Voxel values for every filter: the interpolating kernels (trilinear,
+    Catmull-Rom, the prefiltered B-spline) take them at the voxel centres, so
+    they lie within the reconstruction ranges too (up to the prefilter's
+    float error; the bound only decides "auto", never the image).
+    """
+    storage = scene.volume.storage
+    return skipping_structures.sampled_ranges(scene.volume.data, skipping_structures.BRICK, storage.scale,
+                                              storage.offset)
+
+
+def brick_occupied_lower_bound(scene: Scene, features: Features) -> float:
+    """A lower bound of :func:`brick_occupied_fraction` from :func:`sampled_ranges` (numpy, uncached)."""
+    alpha = tf_table_rgba(scene, features)[:, 3].copy() if features.mode != "iso" else None
+    return float(brick_occupancy(scene, features, sampled_ranges(scene), alpha).mean())
 
 
 def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features:

@@ -268,13 +268,20 @@ class Renderer:
         # bricked renders skip per brick (glvol/gpu/bricks.py): "auto" needs no pass over the volume
         bricked = brick_size_for(scene, self.max_3d_texture_size) is not None
         return features_for(scene, depth=depth, aov=aov,
-                            occupied_fraction=(lambda s, f: 1.0) if bricked else self.occupied_fraction)
+                            occupied_fraction=(lambda s, f: 1.0) if bricked else self.occupied_fraction,
+                            occupied_lower_bound=(lambda s, f: 0.0) if bricked else self.occupied_lower_bound)
 
     def occupied_fraction(self, scene: Scene, features: Features) -> float:
         """Fraction of the volume's bricks that ``features``' classification occupies."""
         with self.current():
             self.transfer.update(scene, features)
             return float(self.skipping.update_occupancy(scene, features, self.transfer).mean())
+
+    def occupied_lower_bound(self, scene: Scene, features: Features) -> float:
+        """A cheap lower bound of :meth:`occupied_fraction` (features.brick_occupied_lower_bound, cached)."""
+        with self.current():
+            self.transfer.update(scene, features)
+            return self.skipping.occupied_lower_bound(scene, features, self.transfer)
 
     # ------------------------------------------------------------------ rendering
 

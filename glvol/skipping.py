@@ -144,6 +144,36 @@ def brick_ranges(
     )
 
 
+def sampled_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, offset: float = 0.0) -> BrickRanges:
+    """Per-brick min and max of a few of its voxels: a sub-range of :func:`brick_ranges`.
+
+    Two voxels per axis per brick (offsets ``brick/4`` and ``3 brick/4``, so
+    8 of 512 at ``brick = 8``): ``lo`` and ``hi`` lie inside the brick's true
+    range, so any occupancy rule that is monotone in the range (all of them:
+    a wider range touches more table entries and holds more iso values)
+    occupies a subset of the true occupancy.  ``features_for`` uses it to
+    see that a volume is dense without a pass over every voxel.  A partial
+    last brick takes its last voxel instead where it is too short.
+    """
+    nz, ny, nx = texels.shape
+    if nz % brick == 0 and ny % brick == 0 and nx % brick == 0:
+        step = brick // 2
+        sub = texels[brick // 4 :: step, brick // 4 :: step, brick // 4 :: step]  # a strided view
+    else:
+        picks = [np.minimum(np.arange(-(-n // brick))[:, None] * brick + [brick // 4, 3 * brick // 4], n - 1).ravel()
+                 for n in (nz, ny, nx)]
+        sub = texels[np.ix_(*picks)]
+    lo, hi = sub, sub
+    for axis in range(3):  # sample j lies in brick j // 2: reduce the pairs
+        even = (slice(None),) * axis + (slice(0, None, 2),)
+        odd = (slice(None),) * axis + (slice(1, None, 2),)
+        lo, hi = np.minimum(lo[even], lo[odd]), np.maximum(hi[even], hi[odd])
+    return BrickRanges(
+        lo=(lo.astype(np.float64) - offset) / scale, hi=(hi.astype(np.float64) - offset) / scale,
+        brick=brick, size_xyz=(nx, ny, nz),
+    )
+
+
 # Filters with the same brick ranges share them (renderer caches by this).
 RANGE_KIND = {"nearest": "trilinear", "linear": "trilinear", "linear-exact": "trilinear",
               "cubic": "cubic", "catmull-rom": "catmull-rom"}

@@ -17,14 +17,17 @@ import pytest
 from glvol import cli
 from glvol.errors import GlvolError, SceneError, ShaderError
 from glvol.features import (
+    AUTO_NONE_MIN_OCCUPANCY,
     AUTO_SEGMENTS_MAX_OCCUPANCY,
     MAX_CLIP_PLANES,
     Features,
     brick_occupied_fraction,
+    brick_occupied_lower_bound,
     features_for,
     uber_features,
 )
 from glvol.scene import ClipPlane, CropBox, MeshSpec, Scene
+from glvol.transfer import TransferFunction
 from glvol.shaders import active_source, assemble, evaluate_condition
 
 from .helpers import blob_scene, require_module
@@ -154,9 +157,14 @@ def test_a_scene_without_lighting_has_no_gradient_fetches():
 
 def test_features_derived_from_a_scene():
     scene = blob_scene()
-    # skipping = "auto" resolves on the occupancy: the blobs fill most bricks, so the proxy
-    assert brick_occupied_fraction(scene, Features(skipping="segments")) > AUTO_SEGMENTS_MAX_OCCUPANCY
-    assert features_for(scene) == Features(mode="dvr", skipping="proxy")
+    # skipping = "auto" resolves on the occupancy: the blobs fill every brick
+    # (seen from a few voxels per brick), so none; under a TF that hides the
+    # low values they fill over half, so the proxy
+    assert brick_occupied_lower_bound(scene, Features(skipping="segments")) > AUTO_NONE_MIN_OCCUPANCY
+    assert features_for(scene) == Features(mode="dvr", skipping="none")
+    compact = scene.replace(transfer=TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1, 0), (1.0, 1, 1, 1, 0.8))))
+    assert AUTO_SEGMENTS_MAX_OCCUPANCY < brick_occupied_fraction(compact, Features(skipping="segments")) < 0.9
+    assert features_for(compact) == Features(mode="dvr", skipping="proxy")
     clipped = scene.replace(
         clips=(ClipPlane((1, 0, 0), 0.0),), crop=CropBox((-1, -1, -1), (1, 1, 1))
     )

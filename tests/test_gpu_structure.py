@@ -131,22 +131,29 @@ def _very_sparse() -> Scene:
     return scene_for(sparse_volume(64), SPARSE_TF, "dvr", 16)
 
 
-@pytest.mark.parametrize("make", [_very_sparse, lambda: blob_scene(size=16, image=16)], ids=["sparse", "compact"])
+def _compact() -> Scene:
+    """The blobs under a TF that hides their low values: over half the bricks occupied, auto takes the proxy."""
+    return blob_scene(size=32, image=16).replace(
+        transfer=TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1, 0), (1.0, 1, 1, 1, 0.8))))
+
+
+@pytest.mark.parametrize("make", [_very_sparse, _compact, lambda: blob_scene(size=16, image=16)],
+                         ids=["sparse", "compact", "dense"])
 def test_one_features_for(renderer, make):
     scene = make()
     """skipping = "auto" resolves in glvol.features.features_for; the renderer's cached
     occupancy gives the same features, and render() uses them."""
     assert scene.render.skipping == "auto"
     expected = features_for(scene)
-    assert expected.skipping in ("segments", "proxy")
     assert renderer.features_for(scene) == expected
     renderer.render(scene)
     assert renderer.last_features == expected
 
 
-def test_auto_resolves_to_both_kinds():
+def test_auto_resolves_to_every_kind():
     assert features_for(_very_sparse()).skipping == "segments"
-    assert features_for(blob_scene(size=16, image=16)).skipping == "proxy"
+    assert features_for(_compact()).skipping == "proxy"
+    assert features_for(blob_scene(size=16, image=16)).skipping == "none"  # every brick occupied
 
 
 # ------------------------------------------------------------------ threads

@@ -173,6 +173,44 @@ def test_boundary_faces_are_the_faces_between_occupied_and_empty():
     assert np.all(np.abs(faces[:, :3]) <= half + 1e-6)
 
 
+@pytest.mark.parametrize("shape", [(16, 16, 16), (13, 10, 17), (3, 8, 5), (1, 1, 1)])
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.int16])
+def test_sampled_ranges_lie_inside_the_brick_ranges(shape, dtype):
+    """skipping.sampled_ranges (a few voxels per brick) against the full ranges, brick by brick,
+    partial bricks included; so the occupancy it gives is a subset for every rule, and
+    "auto"'s lower bound never exceeds the occupied fraction."""
+    rng = np.random.default_rng(12)
+    info = np.iinfo(dtype) if dtype != np.float32 else None
+    data = rng.random(shape).astype(np.float32) if info is None else \
+        rng.integers(info.min, info.max, shape, endpoint=True).astype(dtype)
+    volume = glvol.Volume(data)
+    storage = volume.storage
+    full = skipping.brick_ranges(volume.data, scale=storage.scale, offset=storage.offset)
+    sub = skipping.sampled_ranges(volume.data, scale=storage.scale, offset=storage.offset)
+    assert sub.lo.shape == full.lo.shape
+    assert np.all(full.lo <= sub.lo) and np.all(sub.lo <= sub.hi) and np.all(sub.hi <= full.hi)
+    alpha = np.zeros(64)
+    alpha[40:50] = 1.0
+    for rule in skipping.RULES:
+        occupied = skipping.tf_occupancy(full, alpha, (63.0, 0.0), rule)
+        assert not np.any(skipping.tf_occupancy(sub, alpha, (63.0, 0.0), rule) & ~occupied), rule
+
+
+def test_auto_sees_dense_data_from_a_few_voxels_per_brick():
+    """Every brick occupied: the lower bound from a few voxels says so and "auto" takes
+    none, without the brick ranges (issue 21); the bound is below the exact fraction."""
+    from glvol.features import AUTO_NONE_MIN_OCCUPANCY, brick_occupied_fraction, brick_occupied_lower_bound
+
+    dense = sparse_scene("dvr").replace(transfer=TransferFunction(((0.0, 0, 0, 0, 0.1), (1.0, 1, 1, 1, 0.5))))
+    assert features_for(dense).skipping == "none"
+    for scene in (dense, sparse_scene("dvr"), sparse_scene("mip"), sparse_scene("iso")):
+        features = dataclasses.replace(features_for(scene.with_render(skipping="proxy")))
+        bound = brick_occupied_lower_bound(scene, features)
+        assert bound <= brick_occupied_fraction(scene, features)
+    assert brick_occupied_lower_bound(dense, features_for(dense.with_render(skipping="proxy"))) \
+        > AUTO_NONE_MIN_OCCUPANCY
+
+
 # ------------------------------------------------------------------ on the GPU
 
 
@@ -383,6 +421,27 @@ def test_the_renderer_resolves_auto_on_the_occupancy(renderer, output_dir):
 
 
 @pytest.mark.gl
+def test_the_first_frame_of_dense_data_builds_no_brick_ranges(renderer):
+    """skipping = "auto" on a volume whose every brick is occupied: the renderer resolves it
+    to none from the sampled lower bound and never computes the brick ranges (the pass over
+    every voxel that made the first image slower than no skipping, issue 21)."""
+    volume = glvol.Volume(glvol.synthetic.blobs(32), name="dense blobs")
+    scene = Scene(volume=volume, transfer=TransferFunction(((0.0, 0, 0, 0, 0.1), (1.0, 1, 1, 1, 0.5))),
+                  camera=Camera(eye=(30, 20, 60), fov=40.0), render=RenderSettings(width=24, height=24))
+    calls = []
+    original = skipping.reconstruction_ranges
+    try:
+        skipping.reconstruction_ranges = lambda *a, **k: calls.append(a) or original(*a, **k)
+        image = renderer.render(scene)
+        assert renderer.last_features.skipping == "none" and calls == []
+        renderer.render(scene.with_render(skipping="proxy"))  # an explicit kind does build them
+        assert len(calls) == 1 and calls[0][0] is volume
+    finally:
+        skipping.reconstruction_ranges = original
+    assert np.array_equal(image, renderer.render(scene.with_render(skipping="none")))
+
+
+@pytest.mark.gl
 def test_explicit_skipping_in_average_is_an_error(renderer):
     with pytest.raises(UnsupportedError, match="not exact for mode 'average'"):
         renderer.render(sparse_scene("average", skipping="hierarchy"))
@@ -404,8 +463,9 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
     assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
     assert {r["scene"] for r in rows} == {"sparse", "sparse-grey", "dense"}
-    for r in rows:  # auto: segment lists on the sparse scene, the proxy on the fully occupied one
-        assert r["auto_kind"] == ("segments" if float(r["occupied_fraction"]) <= 0.10 else "proxy"), r
+    for r in rows:  # auto: segment lists on the sparse scene, none on the fully occupied one
+        fraction = float(r["occupied_fraction"])
+        assert r["auto_kind"] == ("segments" if fraction <= 0.10 else "none" if fraction == 1.0 else "proxy"), r
     for r in rows:
         assert float(r["max_diff"]) <= TOLERANCE["skipping"]
         if r["scene"] == "sparse" and r["skipping"] in ("hierarchy", "segments"):

@@ -35,7 +35,7 @@ from ..constants import (
     SEGMENT_ROW,
 )
 from ..errors import GlvolError
-from ..features import Features, brick_occupancy
+from ..features import Features, brick_occupancy, sampled_ranges
 from ..scene import Scene
 from .base import Resource, collect_gl_objects, gl_pass, release_objects, set_uniforms, texture3d
 from .programs import Programs
@@ -60,6 +60,9 @@ class SkippingStructures(Resource):
         self.occupancy_key: tuple | None = None
         self.occupancy: np.ndarray | None = None
         self.occupancy_version = 0
+        self.sampled_key: tuple | None = None  # "auto"'s lower bound (features.sampled_ranges)
+        self.sampled: skipping.BrickRanges | None = None
+        self.lower_bound: tuple[tuple, float] | None = None  # (classification key, bound)
         self.built: dict[str, int] = {}
         self.faces: dict[str, dict[str, Any]] = {}  # kind -> vbo, vao, count
         self.stats: dict[str, dict[str, Any]] = {}
@@ -91,16 +94,31 @@ class SkippingStructures(Resource):
             self.ranges = skipping.reconstruction_ranges(volume, features.filter)
             self.ranges_key = ranges_key
             self.occupancy_key = None
-        if features.mode == "iso":
-            key: tuple = ("iso", tuple(iso.value for iso in scene.isos), volume.storage)
-        else:
-            key = (skipping.RULE_FOR_MODE.get(features.mode), tf.key, tf.tf_map)
+        key = self._classification_key(scene, features, tf)
         if key != self.occupancy_key:
             self.occupancy = brick_occupancy(scene, features, self.ranges, tf.alpha)
             self.occupancy_key = key
             self.occupancy_version += 1
         assert self.occupancy is not None
         return self.occupancy
+
+    def occupied_lower_bound(self, scene: Scene, features: Features, tf: TransferTable) -> float:
+        """features.brick_occupied_lower_bound, cached per volume and classification: no pass
+        over the volume (a few voxels per brick), so that "auto" can see dense data cheaply."""
+        if self.sampled_key != (scene.volume,) or self.sampled is None:
+            self.sampled = sampled_ranges(scene)
+            self.sampled_key = (scene.volume,)
+            self.lower_bound = None
+        key = self._classification_key(scene, features, tf)
+        if self.lower_bound is None or self.lower_bound[0] != key:
+            self.lower_bound = (key, float(brick_occupancy(scene, features, self.sampled, tf.alpha).mean()))
+        return self.lower_bound[1]
+
+    @staticmethod
+    def _classification_key(scene: Scene, features: Features, tf: TransferTable) -> tuple:
+        if features.mode == "iso":
+            return ("iso", tuple(iso.value for iso in scene.isos), scene.volume.storage)
+        return (skipping.RULE_FOR_MODE.get(features.mode), tf.key, tf.tf_map)
 
     def update(self, scene: Scene, features: Features, tf: TransferTable) -> dict[str, Any]:
         """Occupancy and the structure of ``features.skipping`` up to date; returns statistics."""
