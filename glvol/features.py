@@ -102,7 +102,15 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # steps with the hit in the loop) unless ISO_OPAQUE takes the hit out of the
 # loop.  Measured by glvol bench render, scripts/peers/bare_loop.py and
 # docs/performance.md).
-DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES")
+DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTIAL_PIECES", "VALUE_SKIPPING")
+
+
+def value_skipping(features: Features) -> bool:
+    """Whether mip / minip skip by value in the proxy and segment lists (glvol/skipping.py:
+    value_occupancy, box_value_bounds; lib/skipping.glsl).  Not with depth output: the depth
+    is that of the first sample reaching the extreme, which skipping by value may skip."""
+    return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments")
+            and not features.depth_output and features.bricks == "none")
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -188,6 +196,7 @@ class Features:
         split = ((self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
                  or self.iso_opaque)
         out.append(("SPLIT_PARTIAL_PIECES", int(split)))
+        out.append(("VALUE_SKIPPING", int(value_skipping(self))))
         return out
 
     def summary(self) -> str:
@@ -324,7 +333,11 @@ def brick_occupancy(scene: Scene, features: Features, ranges: skipping_structure
         raise UnsupportedError(
             f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}"
         )
-    return skipping_structures.tf_occupancy(ranges, tf_alpha, tf_index_map(scene, scene.render.tf_resolution), rule)
+    occupied = skipping_structures.tf_occupancy(ranges, tf_alpha, tf_index_map(scene, scene.render.tf_resolution),
+                                                rule)
+    if value_skipping(features):  # and the bricks that can raise the running maximum
+        occupied &= skipping_structures.value_occupancy(ranges, features.mode, features.filter)
+    return occupied
 
 
 def brick_occupied_fraction(scene: Scene, features: Features) -> float:

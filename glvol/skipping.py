@@ -329,6 +329,18 @@ EXACT_TIE_FILTERS = ("nearest", "linear")
 NO_VALUE = -3.0e38
 
 
+def brick_value_bounds(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
+    """Per brick, the signed bound of :func:`value_pyramid` (float32, rounded up): for ``mip``
+    the largest value a sample in the brick can take, for ``minip`` minus the smallest."""
+    sign = VALUE_SIGN[mode]
+    lo, hi = (ranges.lo, ranges.hi) if sign > 0 else (-ranges.hi, -ranges.lo)
+    slack = VALUE_SLACK * np.maximum(np.abs(lo), np.abs(hi))  # 0 where all voxels are 0: samples are exactly 0
+    if exact_ties:
+        slack = np.where(hi > lo, slack, 0.0)
+    bound = (hi + slack).astype(np.float32)
+    return np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+
+
 def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
     """Per pyramid node, the signed value bounds of lib/hierarchy.glsl, packed like
     :meth:`Pyramid.packed` (same levels, same x offsets) into (Z, Y, X, 2) float32.
@@ -346,13 +358,7 @@ def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> n
     ``EXACT_TIE_FILTERS``), so a constant background ties and is skipped;
     all-zero bricks never get any.  Padding nodes: ``NO_VALUE`` / ``-NO_VALUE``.
     """
-    sign = VALUE_SIGN[mode]
-    lo, hi = (ranges.lo, ranges.hi) if sign > 0 else (-ranges.hi, -ranges.lo)
-    slack = VALUE_SLACK * np.maximum(np.abs(lo), np.abs(hi))  # 0 where all voxels are 0: samples are exactly 0
-    if exact_ties:
-        slack = np.where(hi > lo, slack, 0.0)
-    bound = (hi + slack).astype(np.float32)
-    bound = np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+    bound = brick_value_bounds(ranges, mode, exact_ties)
     shape = tuple(_next_pow2(n) for n in bound.shape)
     nz, ny, nx = bound.shape
     largest = np.full(shape, NO_VALUE, dtype=np.float32)
@@ -372,6 +378,38 @@ def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> n
         out[:lz, :ly, x0 : x0 + lx, 1] = b
         x0 += lx
     return out
+
+
+# Filters whose every sample of non-negative data is non-negative, whatever
+# the rounding (non-negative weights; Catmull-Rom's go negative).
+NON_NEGATIVE_FILTERS = ("nearest", "linear", "linear-exact", "cubic")
+
+
+def value_floor(ranges: BrickRanges, mode: str, filter: str) -> float | None:
+    """The value every sample of the volume is ``>=`` (mip), exactly, or None.
+
+    Only 0 qualifies, where the data has no negative value and the filter
+    keeps it so (``NON_NEGATIVE_FILTERS``): a weighted sum of non-negative
+    values with non-negative weights rounds to a non-negative number, while
+    a positive minimum may be undershot by a rounding.  MinIP would need a
+    ceiling no sample exceeds, which rounding cannot promise: None.
+    """
+    if mode != "mip" or filter not in NON_NEGATIVE_FILTERS or ranges.lo.size == 0:
+        return None
+    return 0.0 if float(ranges.lo.min()) == 0.0 else None
+
+
+def value_occupancy(ranges: BrickRanges, mode: str, filter: str) -> np.ndarray:
+    """Bricks that can hold a sample above the value floor (mip): the others are exactly 0.
+
+    With the floor, a ray's running maximum starts at 0 (lib/skipping.glsl,
+    where the ray has a sample), so a brick whose every sample is 0 cannot
+    raise it: skipped, exactly.  All occupied without a floor.
+    """
+    floor = value_floor(ranges, mode, filter)
+    if floor is None:
+        return np.ones(ranges.lo.shape, dtype=bool)
+    return brick_value_bounds(ranges, mode) > floor
 
 
 def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:

@@ -462,18 +462,18 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
     assert done.returncode == 0, done.stderr
     rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
     assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
-    assert {r["scene"] for r in rows} == {"sparse", "sparse-grey", "dense"}
+    assert {r["scene"] for r in rows} == {"sparse", "sparse-grey", "sparse-grey-512", "dense"}
     for r in rows:  # auto: segment lists on the sparse scene, none on the fully occupied one
-        fraction = float(r["occupied_fraction"])
+        fraction = float(r["auto_occupied_fraction"])
         assert r["auto_kind"] == ("segments" if fraction <= 0.10 else "none" if fraction == 1.0 else "proxy"), r
     for r in rows:
         assert float(r["max_diff"]) <= TOLERANCE["skipping"]
         if r["scene"] == "sparse" and r["skipping"] in ("hierarchy", "segments"):
             assert float(r["sample_reduction"]) > 3.0
-        by_value = r["mode"] == "mip" and r["skipping"] == "hierarchy"
-        if r["scene"] in ("dense", "sparse-grey") and not by_value:
+        by_value = r["mode"] == "mip" and r["skipping"] != "none"  # every kind skips mip by value
+        if r["scene"] == "dense" and not by_value:
             assert float(r["sample_reduction"]) == pytest.approx(1.0)  # every brick occupied
-        if r["scene"] == "sparse-grey" and by_value:
+        if r["scene"].startswith("sparse-grey") and by_value:
             assert float(r["sample_reduction"]) > 1.5
 
 
@@ -643,3 +643,77 @@ def test_skipping_by_value_keeps_the_first_of_tied_maxima(renderer, output_dir, 
     scene = scene.replace(transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
     none, skipped = assert_same_image(renderer, scene, "hierarchy", output_dir)
     assert skipped < 0.5 * none, (none, skipped)
+
+
+# ------------------------------------------------- MIP by value in the proxy and segment lists
+
+
+def test_value_floor_is_zero_only_where_no_sample_can_round_below_it():
+    """mip's floor (skipping.value_floor): 0 where the data's minimum is 0 and the filter's
+    weights are non-negative; none for a positive minimum, Catmull-Rom, or minip.  The
+    bricks value_occupancy leaves out are exactly the all-zero ones (apron included)."""
+    data = np.zeros((16, 16, 24), dtype=np.float32)
+    data[3, 4, 5] = 0.5  # brick (0, 0, 0) and, through the apron, none other
+    data[12, 12, 20] = 1.0  # brick (1, 1, 2)
+    ranges = skipping.brick_ranges(data)
+    assert skipping.value_floor(ranges, "mip", "linear") == 0.0
+    assert skipping.value_floor(ranges, "mip", "cubic") == 0.0
+    assert skipping.value_floor(ranges, "mip", "catmull-rom") is None
+    assert skipping.value_floor(ranges, "minip", "linear") is None
+    assert skipping.value_floor(skipping.brick_ranges(data + 0.25), "mip", "linear") is None
+    occupied = skipping.value_occupancy(ranges, "mip", "linear")
+    np.testing.assert_array_equal(occupied, ranges.hi > 0)
+    assert occupied.sum() == 2 and occupied[0, 0, 0] and occupied[1, 1, 2]
+    assert skipping.value_occupancy(ranges, "mip", "catmull-rom").all()
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("kind", ["proxy", "segments"])
+@pytest.mark.parametrize("filter", ["linear", "nearest", "cubic", "catmull-rom"])
+def test_proxy_and_segments_skip_mip_by_value_with_the_same_image(renderer, output_dir, kind, filter):
+    """A grey TF visible from 0 occupies every brick; skipping by value leaves out the bricks
+    of exact zeros and starts each ray's maximum at 0 (issue 15).  Same image as none
+    (jitter on), far fewer samples; with depth output it is not compiled in and the
+    occupancy skips nothing, still exact.  Catmull-Rom (no floor: its weights go negative)
+    and the B-spline (its prefiltered coefficients ring below 0 around the blobs) skip nothing."""
+    scene = by_value_scene("mip", filter=filter)
+    expected = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
+    actual = renderer.render_outputs(scene.with_render(skipping=kind), aov=("steps",))
+    assert renderer.last_features.skipping == kind
+    compare_images(actual.color, expected.color, TOLERANCE["skipping"], output_dir)
+    occupied, bricks = renderer.last_skipping["occupied"], renderer.last_skipping["bricks"]
+    if filter in ("catmull-rom", "cubic"):
+        assert occupied == bricks
+    else:
+        assert occupied < 0.3 * bricks
+        # measured with linear: segments 0.17 of the samples, proxy 0.21
+        assert actual.steps.sum() < 0.35 * expected.steps.sum()
+    none, skipped = assert_same_image(renderer, scene, kind, output_dir)  # with depth: no skipping by value
+    assert renderer.last_skipping["occupied"] == renderer.last_skipping["bricks"]
+    if filter == "linear":
+        reference_image = reference.render(scene.with_render(skipping="none", jitter=False))
+        compare_images(renderer.render(scene.with_render(skipping=kind, jitter=False)), reference_image,
+                       TOLERANCE["same_step"], output_dir)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("variant", ["uint8", "positive minimum", "minip", "sparse tf"])
+def test_segments_by_value_variants(renderer, output_dir, variant):
+    """uint8 data (the floor is texel 0); a volume whose minimum is not 0 (no floor: nothing
+    skipped by value); minip (no floor); a TF that is zero up to 0.2 (occupancy and value
+    together).  Each the image of none."""
+    scene = by_value_scene("minip" if variant == "minip" else "mip")
+    if variant == "uint8":
+        data = np.round(scene.volume.data * 255).astype(np.uint8)
+        scene = scene.replace(volume=glvol.Volume(data, name="uint8"), transfer=TransferFunction(
+            tuple((p[0] * 255.0,) + tuple(p[1:]) for p in scene.transfer.points)))
+    elif variant == "positive minimum":
+        scene = scene.replace(volume=glvol.Volume(scene.volume.data + 0.125, name="shifted"))
+    elif variant == "sparse tf":
+        scene = scene.replace(transfer=SPARSE_TF)
+    expected = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
+    actual = renderer.render_outputs(scene.with_render(skipping="segments"), aov=("steps",))
+    compare_images(actual.color, expected.color, TOLERANCE["skipping"], output_dir)
+    occupied, bricks = renderer.last_skipping["occupied"], renderer.last_skipping["bricks"]
+    assert (occupied == bricks) == (variant in ("positive minimum", "minip")), (occupied, bricks)
+    assert expected.color[..., 3].max() > 0.3

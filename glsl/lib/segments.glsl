@@ -18,6 +18,11 @@ layout(binding = SEGMENT_NODES_UNIT) uniform usampler2D u_segment_nodes;
 const int SEGMENT_MAX = 64;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+#if VALUE_SKIPPING
+    if (!value_floor_begin(state, s_begin, s_end, grid)) {
+        return march(ray, s_begin, s_end, grid, state, steps);
+    }
+#endif
     float keys[SEGMENT_MAX];
     bool entry[SEGMENT_MAX];
     int count = 0;

@@ -85,6 +85,38 @@ bool run_end(Run run, Ray ray, float s_begin, float s_end, float grid, inout Mod
     return run.open && march_pieces(ray, s_begin, s_end, grid, run.lo, run.hi, state, steps);
 }
 
+#if VALUE_SKIPPING
+// MIP / MinIP by value in the proxy and segment lists (glvol/skipping.py:
+// value_floor, value_occupancy).  u_value_floor: a value no sample of the
+// volume is below (mip), exactly; -inf (MinIP: +inf) where there is none.
+// The bricks whose every sample equals it are left out of the occupancy,
+// and the running extreme of a ray that has a sample starts there, as if it
+// had sampled them: the maximum of the rest is the maximum of all.  Depth
+// output is not compiled with it (the first sample reaching the maximum may
+// lie in a skipped brick).
+uniform float u_value_floor;
+
+#if MODE == MODE_MIP
+#define VALUE_EXTREME(a, b) max((a), (b))
+#else
+#define VALUE_EXTREME(a, b) min((a), (b))
+#endif
+
+// False if the ray takes fewer than three pieces (then it is marched whole,
+// where whether it has a sample at all is decided piece by piece); else its
+// running extreme starts at the floor: piece n_first + 1 is whole, so "none"
+// samples it and its extreme is at least the floor.
+bool value_floor_begin(inout ModeState state, float s_begin, float s_end, float grid) {
+    int n_first = int(floor((s_begin - grid) * u_inv_step));
+    int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+    if (n_last - n_first < 2) {
+        return false;
+    }
+    state.value = VALUE_EXTREME(state.value, u_value_floor);
+    return true;
+}
+#endif
+
 #if SKIPPING == SKIPPING_PROXY
 // Per pixel (first entry, first exit, -last exit) of the occupied set's
 // boundary faces, BIG where none (proxy.frag).  An exit before any entry
@@ -92,6 +124,11 @@ bool run_end(Run run, Ray ray, float s_begin, float s_end, float grid, inout Mod
 layout(binding = PROXY_UNIT) uniform sampler2D u_proxy;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+#if VALUE_SKIPPING
+    if (!value_floor_begin(state, s_begin, s_end, grid)) {
+        return march(ray, s_begin, s_end, grid, state, steps);
+    }
+#endif
     vec4 c = texelFetch(u_proxy, ivec2(gl_FragCoord.xy), 0);
     const float NONE = 0.5 * BIG;
     if (c.r >= NONE && c.g >= NONE) {

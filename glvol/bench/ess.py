@@ -7,8 +7,12 @@ on one context in one run:
   per cent of the bricks occupied; the fragmented case SparseLeap was made
   for, where a proxy that only moves the ray's start skips little);
 - ``sparse-grey``: the same volume in mip under a grey TF visible from 0:
-  every brick is occupied, and only the hierarchy's skipping by value
-  (a brick whose maximum cannot raise the ray's running maximum) skips;
+  the TF occupies every brick, and only skipping by value skips (the
+  hierarchy: a brick whose maximum cannot raise the ray's running maximum;
+  proxy and segments: the bricks of exact zeros, with each ray's maximum
+  starting at 0, glvol.skipping.value_occupancy);
+- ``sparse-grey-512``: the same at 512^2 and one sample per voxel, the
+  sparse MIP case of issue 15 (the peers' settings in scripts/peers/);
 - ``dense``: the blobs volume with a TF that is non-zero almost everywhere
   (nearly every brick occupied: skipping can only cost, except by value).
 
@@ -20,7 +24,8 @@ shared machine's load), ``wall_speedup`` and ``sample_reduction`` are
 against ``none`` of the same scene and mode; ``update_ms`` is the time to bring occupancy and the
 kind's structure up to date after a TF edit (median of alternating edits);
 ``ranges_ms`` the one-off min-max brick pass over the volume;
-``auto_kind`` the kind ``skipping = "auto"`` takes for the scene.  Every
+``auto_kind`` the kind ``skipping = "auto"`` takes for the scene, and
+``auto_occupied_fraction`` the occupancy it decides on.  Every
 skipped image is also checked against ``none`` (``max_diff``).
 """
 
@@ -34,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import skipping, synthetic
-from ..features import SKIPPING_EXACT_MODES
+from ..features import AUTO_SKIPPING, SKIPPING_EXACT_MODES
 from ..renderer import Renderer
 from ..scene import Camera, RenderSettings, Scene
 from ..transfer import TransferFunction
@@ -67,11 +72,11 @@ def sparse_volume(n: int) -> Volume:
     return Volume(synthetic.scattered(n), name=f"scattered {n}^3")
 
 
-def scene_for(volume: Volume, tf: TransferFunction, mode: str, image: int) -> Scene:
+def scene_for(volume: Volume, tf: TransferFunction, mode: str, image: int, step: float = 0.5) -> Scene:
     extent = float(max(volume.extent))
     camera = Camera(eye=(0.9 * extent, 0.7 * extent, 1.6 * extent), target=(0, 0, 0), fov=30.0)
     return Scene(volume=volume, transfer=tf, camera=camera,
-                 render=RenderSettings(mode=mode, width=image, height=image))
+                 render=RenderSettings(mode=mode, width=image, height=image, step=step))
 
 
 def _update_ms(renderer: Renderer, scene: Scene, edit: TransferFunction, kind: str, repeats: int) -> float:
@@ -117,23 +122,30 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     image = 48 if quick else 256
     repeats = 1 if quick else 7
     sparse = sparse_volume(n)
+    # (name, volume, TF, TF edit, modes, image size, step in voxels)
     scenes = [
-        ("sparse", sparse, SPARSE_TF, SPARSE_TF_EDIT, ("dvr", "mip")),
-        ("sparse-grey", sparse, GREY_TF, GREY_TF_EDIT, ("mip",)),
-        ("dense", Volume(synthetic.blobs(n), name=f"blobs {n}^3"), DENSE_TF, DENSE_TF_EDIT, ("dvr", "mip")),
+        ("sparse", sparse, SPARSE_TF, SPARSE_TF_EDIT, ("dvr", "mip"), image, 0.5),
+        ("sparse-grey", sparse, GREY_TF, GREY_TF_EDIT, ("mip",), image, 0.5),
+        # issue 15's sparse MIP case: 512^2, one sample per voxel, as scripts/peers/ measures the peers
+        ("sparse-grey-512", sparse, GREY_TF, GREY_TF_EDIT, ("mip",), 2 * image, 1.0),
+        ("dense", Volume(synthetic.blobs(n), name=f"blobs {n}^3"), DENSE_TF, DENSE_TF_EDIT, ("dvr", "mip"),
+         image, 0.5),
     ]
     rows = []
     with Renderer(backend) as renderer:
         device = renderer.ctx.info["GL_RENDERER"]
-        for name, volume, tf, edit, modes in scenes:
+        for name, volume, tf, edit, modes, image_size, step in scenes:
             start = time.perf_counter()
             skipping.reconstruction_ranges(volume, "linear")
             ranges_ms = (time.perf_counter() - start) * 1e3
             for mode in modes:
                 assert mode in SKIPPING_EXACT_MODES
-                scene = scene_for(volume, tf, mode, image)
+                scene = scene_for(volume, tf, mode, image_size, step)
                 timings = _round_robin(renderer, scene, repeats)
                 auto_kind = renderer.features_for(scene).skipping  # what skipping = "auto" renders with
+                # the occupancy "auto" decides on (mip: by value too, features.value_skipping)
+                auto_occupied = renderer.occupied_fraction(
+                    scene, dataclasses.replace(renderer.features_for(scene), skipping=AUTO_SKIPPING))
                 base = None
                 for kind in KINDS:
                     features = dataclasses.replace(renderer.features_for(scene), skipping=kind)
@@ -149,7 +161,8 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                     occupied = (renderer.prepare_skipping(scene, dataclasses.replace(features, skipping="hierarchy"))
                                 if kind == "none" else stats)
                     rows.append({
-                        "scene": name, "volume": f"{n}^3", "image": f"{image}^2", "mode": mode, "skipping": kind,
+                        "scene": name, "volume": f"{n}^3", "image": f"{image_size}^2", "step": step, "mode": mode,
+                        "skipping": kind,
                         "occupied_fraction": occupied["occupied"] / occupied["bricks"],
                         "ms_per_frame": ms, "cpu_ms_per_frame": cpu_ms, "samples_per_ray": samples,
                         "speedup": base[0] / cpu_ms, "wall_speedup": base[2] / ms,
@@ -158,6 +171,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                         "ranges_ms": ranges_ms,
                         "max_diff": float(np.abs(outputs.color - base[1].color).max()),
                         "auto_kind": auto_kind,
+                        "auto_occupied_fraction": auto_occupied,
                         "device": device,
                     })
                     r = rows[-1]
@@ -166,5 +180,6 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                           f"update {r['update_ms']:.1f} ms, max diff {r['max_diff']:.2g}", flush=True)
     write_csv(out / "ess.csv", rows)
     print(format_table([{k: v for k, v in r.items() if k not in ("device", "volume", "image")} for r in rows]))
-    print(f"device: {device}; {n}^3 volumes, {image}^2 images; wrote {out / 'ess.csv'}")
+    print(f"device: {device}; {n}^3 volumes, {image}^2 images (sparse-grey-512: {2 * image}^2, step 1); "
+          f"wrote {out / 'ess.csv'}")
     return rows

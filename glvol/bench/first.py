@@ -22,7 +22,8 @@ rendering one 512² image of a dense volume read from an ``.npy`` file:
   lives in host memory too), next to ``data_mib``.
 
 Sizes: 128³, 256³, 512³; set ``GLVOL_BENCH_FIRST_SIZES=128,256,512,1024``
-for more (1024³ float32 is 4 GiB of data, and the texture as much again).
+for more (1024³ float32 is 4 GiB of data, and the texture as much again), and
+``GLVOL_BENCH_FIRST_DTYPES=uint8,uint16`` for fewer types.
 """
 
 from __future__ import annotations
@@ -158,11 +159,16 @@ def sizes(quick: bool) -> tuple[int, ...]:
     return tuple(int(s) for s in env.split(","))
 
 
+def dtypes() -> tuple[str, ...]:
+    env = os.environ.get("GLVOL_BENCH_FIRST_DTYPES")
+    return DTYPES if not env else tuple(env.split(","))
+
+
 def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory(prefix="glvol-bench-first-") as tmp:
         for n in sizes(quick):
-            for dtype in DTYPES:
+            for dtype in dtypes():
                 path = Path(tmp) / f"dense{n}_{dtype}.npy"
                 np.save(path, bench_data(n, dtype))
                 for setting in SKIPPING:

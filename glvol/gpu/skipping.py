@@ -35,13 +35,14 @@ from ..constants import (
     SEGMENT_ROW,
 )
 from ..errors import GlvolError
-from ..features import Features, brick_occupancy, sampled_ranges
+from ..features import Features, brick_occupancy, sampled_ranges, value_skipping
 from ..scene import Scene
 from .base import Resource, collect_gl_objects, gl_pass, release_objects, set_uniforms, texture3d
 from .programs import Programs
 from .tables import TransferTable
 from .uniforms import CameraUniforms
 
+OCCUPANCIES_KEPT = 4  # classifications cached at once
 FACE_FILES = {"proxy": ("faces.vert", "proxy.frag"), "segments": ("faces.vert", "segments.frag")}
 
 
@@ -60,6 +61,8 @@ class SkippingStructures(Resource):
         self.occupancy_key: tuple | None = None
         self.occupancy: np.ndarray | None = None
         self.occupancy_version = 0
+        self.occupancies: dict[tuple, tuple[np.ndarray, int]] = {}  # classification key -> (occupancy, version)
+        self.versions = 0
         self.sampled_key: tuple | None = None  # "auto"'s lower bound (features.sampled_ranges)
         self.sampled: skipping.BrickRanges | None = None
         self.lower_bound: tuple[tuple, float] | None = None  # (classification key, bound)
@@ -94,11 +97,16 @@ class SkippingStructures(Resource):
             self.ranges = skipping.reconstruction_ranges(volume, features.filter)
             self.ranges_key = ranges_key
             self.occupancy_key = None
+            self.occupancies = {}
         key = self._classification_key(scene, features, tf)
         if key != self.occupancy_key:
-            self.occupancy = brick_occupancy(scene, features, self.ranges, tf.alpha)
+            if key not in self.occupancies:  # kinds with and without skipping by value alternate in benchmarks
+                if len(self.occupancies) >= OCCUPANCIES_KEPT:
+                    del self.occupancies[next(iter(self.occupancies))]
+                self.versions += 1
+                self.occupancies[key] = (brick_occupancy(scene, features, self.ranges, tf.alpha), self.versions)
+            self.occupancy, self.occupancy_version = self.occupancies[key]
             self.occupancy_key = key
-            self.occupancy_version += 1
         assert self.occupancy is not None
         return self.occupancy
 
@@ -118,7 +126,8 @@ class SkippingStructures(Resource):
     def _classification_key(scene: Scene, features: Features, tf: TransferTable) -> tuple:
         if features.mode == "iso":
             return ("iso", tuple(iso.value for iso in scene.isos), scene.volume.storage)
-        return (skipping.RULE_FOR_MODE.get(features.mode), tf.key, tf.tf_map)
+        by_value = (features.mode, features.filter) if value_skipping(features) else None
+        return (skipping.RULE_FOR_MODE.get(features.mode), tf.key, tf.tf_map, by_value)
 
     def update(self, scene: Scene, features: Features, tf: TransferTable) -> dict[str, Any]:
         """Occupancy and the structure of ``features.skipping`` up to date; returns statistics."""
@@ -226,9 +235,13 @@ class SkippingStructures(Resource):
             return uniforms
         with gl_pass(f"skipping {kind} pass"):
             self._pass(scene, kind, camera, live_fbo)
+        uniforms: dict[str, Any] = {}
+        if value_skipping(features):
+            floor = skipping.value_floor(self.ranges, features.mode, features.filter)
+            uniforms["u_value_floor"] = floor if floor is not None else skipping.VALUE_SIGN[features.mode] * -np.inf
         if kind == "proxy":
-            return {"u_proxy": PROXY_UNIT}
-        return {"u_segment_heads": SEGMENT_HEADS_UNIT, "u_segment_nodes": SEGMENT_NODES_UNIT}
+            return {**uniforms, "u_proxy": PROXY_UNIT}
+        return {**uniforms, "u_segment_heads": SEGMENT_HEADS_UNIT, "u_segment_nodes": SEGMENT_NODES_UNIT}
 
     def _pass(self, scene: Scene, kind: str, camera: CameraUniforms, live_fbo: moderngl.Framebuffer) -> None:
         width, height = scene.render.width, scene.render.height
