@@ -27,8 +27,8 @@ from glvol.features import (
     uber_features,
 )
 from glvol.scene import ClipPlane, CropBox, MeshSpec, Scene
-from glvol.transfer import TransferFunction
 from glvol.shaders import active_source, assemble, evaluate_condition
+from glvol.transfer import TransferFunction
 
 from .helpers import blob_scene, require_module
 
