@@ -10,7 +10,12 @@ in 8-bit levels of the linear premultiplied colour (max, 99th percentile,
 mean over pixels and channels).  Peers are optional and run in their own
 interpreters, so their packages need not be in glvol's environment:
 
-    python scripts/peers/peers.py --out DIR [--size 256] [--vtk-python PY] [--vispy-python PY]
+    python scripts/peers/peers.py --out DIR [--size 256] [--case sparse-mip] [--vtk-python PY] [--vispy-python PY]
+
+``--case sparse-mip``: issue 15's sparse MIP case instead, mip only:
+``synthetic.scattered(N)`` (glvol bench ess's sparse volume) under
+glvol.bench.ess.GREY_TF, a grey ramp visible from 0 (vispy keeps its own
+colour map: timings only).
 
 ``--vtk-python``: an interpreter with ``vtk`` (default: this one, if it
 has it); ``--vispy-python``: one with vispy, glfw and PyOpenGL, run under
@@ -33,6 +38,7 @@ import numpy as np
 
 import glvol
 from glvol.bench.common import format_table, time_interleaved, write_csv
+from glvol.bench.ess import GREY_TF
 from glvol.bench.render import bench_scene
 
 HERE = Path(__file__).resolve().parent
@@ -47,14 +53,19 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--case", choices=("dense", "sparse-mip"), default="dense")
     parser.add_argument("--vtk-python", default=sys.executable if importlib.util.find_spec("vtk") else None)
     parser.add_argument("--vispy-python", default=None)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"blobs{args.size}.npy"
-    np.save(path, glvol.synthetic.blobs(args.size))
+    sparse = args.case == "sparse-mip"
+    path = args.out / f"{'scattered' if sparse else 'blobs'}{args.size}.npy"
+    np.save(path, glvol.synthetic.scattered(args.size) if sparse else glvol.synthetic.blobs(args.size))
     volume = glvol.Volume(np.load(path), name=path.name, copy=False)
-    scenes = {mode: bench_scene(volume, mode, 1.0) for mode in ("dvr", "mip")}
+    if sparse:
+        scenes = {"mip": bench_scene(volume, "mip", 1.0).replace(transfer=GREY_TF)}
+    else:
+        scenes = {mode: bench_scene(volume, mode, 1.0) for mode in ("dvr", "mip")}
     rows = []
     references, samples = {}, {}
     with glvol.Renderer() as renderer:
@@ -65,7 +76,10 @@ def main() -> int:
             out = renderer.render_features(plain, renderer.features_for(plain, aov=("steps",)))
             samples[mode] = float(out.steps.sum(dtype=np.float64))
             images[mode] = renderer.render(scene)
-        for label, skipping in (("glvol", "auto"), ("glvol, skipping none", "none")):
+        labels = [("glvol", "auto"), ("glvol, skipping none", "none")]
+        if sparse:  # auto takes the proxy there (over 10 % of the bricks hold a value above 0)
+            labels.append(("glvol, skipping segments", "segments"))
+        for label, skipping in labels:
             variants = {m: s.with_render(skipping=skipping) for m, s in scenes.items()}
             times = time_interleaved({m: (lambda s=s: renderer.render(s)) for m, s in variants.items()},
                                      renderer, repeats=5)
@@ -76,12 +90,12 @@ def main() -> int:
         print(f"  reference {mode} ...", flush=True)
         references[mode] = glvol.reference.render(scene)
     if args.vtk_python:
-        proc = subprocess.run([args.vtk_python, str(HERE / "vtk_volume.py"), str(path), str(args.out)],
-                              capture_output=True, text=True, check=False)
+        proc = subprocess.run([args.vtk_python, str(HERE / "vtk_volume.py"), str(path), str(args.out)]
+                              + (["grey"] if sparse else []), capture_output=True, text=True, check=False)
         lines = [json.loads(ln) for ln in proc.stdout.splitlines() if ln.startswith("{")]
         if proc.returncode != 0 or not lines:
             print(f"VTK failed:\n{proc.stderr[-2000:]}", file=sys.stderr)
-        for item in lines:
+        for item in (item for item in lines if item["mode"] in scenes):
             rows.append({"renderer": item["peer"], "mode": item["mode"], "ms_per_frame": item["ms"],
                          "msamples_per_s": samples[item["mode"]] / item["ms"] / 1e3,
                          "image": np.load(args.out / f"vtk_{item['mode']}.npy")})
@@ -93,6 +107,8 @@ def main() -> int:
             print(f"vispy failed:\n{proc.stdout[-1000:]}{proc.stderr[-2000:]}", file=sys.stderr)
         else:
             for mode, ms in (("dvr", float(m.group(2))), ("mip", float(m.group(3)))):
+                if mode not in scenes:
+                    continue
                 rows.append({"renderer": m.group(1).rstrip(","), "mode": mode, "ms_per_frame": ms,
                              "msamples_per_s": samples[mode] / ms / 1e3, "image": None})
     table = []

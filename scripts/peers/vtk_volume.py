@@ -8,7 +8,10 @@ jitter, trilinear, 512×512, the bench camera (eye (0.9, 0.7, 1.6) × the box
 size, target the centre, 30° vertical field of view, +y up).  The box is
 glvol's: voxel (i, j, k) centred at -E/2 + (i, j, k) + 0.5.
 
-    python scripts/peers/vtk_volume.py VOLUME.npy OUT_DIR
+    python scripts/peers/vtk_volume.py VOLUME.npy OUT_DIR [grey]
+
+``grey``: glvol.bench.ess.GREY_TF instead (a grey ramp visible from 0, the
+sparse MIP case of issue 15).
 
 prints one JSON line per mode (dvr, mip) with ms (best of 5, render and
 read-back) and writes OUT_DIR/vtk_<mode>.npy, the (H, W, 3) image in [0, 1],
@@ -28,6 +31,8 @@ from vtk.util import numpy_support
 
 BENCH_TF = ((0.0, 0, 0, 0, 0), (0.2, 0.1, 0.2, 0.8, 0.0), (0.5, 0.2, 0.6, 1.0, 0.02),
             (0.8, 1.0, 0.7, 0.2, 0.08), (1.0, 1.0, 1.0, 1.0, 0.2))
+# glvol.bench.ess.GREY_TF
+GREY_TF = ((0.0, 0, 0, 0, 0.05), (1.0, 1, 1, 1, 1.0))
 SIZE = 512
 
 
@@ -52,7 +57,7 @@ def main() -> int:
 
     colour = vtk.vtkColorTransferFunction()
     opacity = vtk.vtkPiecewiseFunction()
-    for v, r, g, b, a in BENCH_TF:
+    for v, r, g, b, a in GREY_TF if sys.argv[3:] == ["grey"] else BENCH_TF:
         colour.AddRGBPoint(v, r, g, b)
         opacity.AddPoint(v, a)
     prop = vtk.vtkVolumeProperty()
