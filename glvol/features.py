@@ -107,7 +107,7 @@ DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "SPLIT_PARTI
 
 def value_skipping(features: Features) -> bool:
     """Whether mip / minip skip by value in the proxy and segment lists (glvol/skipping.py:
-    value_occupancy, box_value_bounds; lib/skipping.glsl).  Not with depth output: the depth
+    value_floor, value_occupancy; lib/skipping.glsl).  Not with depth output: the depth
     is that of the first sample reaching the extreme, which skipping by value may skip."""
     return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments")
             and not features.depth_output and features.bricks == "none")
@@ -323,7 +323,8 @@ def tf_table_rgba(scene: Scene, features: Features) -> np.ndarray:
 
 def brick_occupancy(scene: Scene, features: Features, ranges: skipping_structures.BrickRanges,
                     tf_alpha: np.ndarray | None) -> np.ndarray:
-    """Which bricks ``features``' classification occupies (glvol.skipping), from brick ranges."""
+    """Which bricks ``features``' classification occupies (glvol.skipping), from brick ranges;
+    for mip skipping by value (:func:`value_skipping`) also only those above the value floor."""
     volume = scene.volume
     if features.mode == "iso":
         values = tuple(iso.value for iso in scene.isos)
