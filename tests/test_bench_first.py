@@ -38,3 +38,13 @@ def test_bench_first_quick_writes_the_stages(tmp_path):
         assert (preparation > 0.0) == (r["skipping"] == "auto"), r
         assert preparation + stages["upload_s"] + stages["compile_s"] <= stages["first_s"], r
         assert float(r["peak_rss_mib"]) > float(r["data_mib"])
+
+
+def test_a_configuration_the_device_refuses_is_a_row_that_says_so():
+    """llvmpipe refuses a 2 GiB texture (1024^3 uint16): the row carries the message and no numbers."""
+    from glvol.bench.first import failed_row
+
+    row = failed_row(1024, "uint16", "auto", "upload: OpenGL error GL_OUT_OF_MEMORY allocating about 2 GB")
+    assert row["kind"] == "failed: upload: OpenGL error GL_OUT_OF_MEMORY allocating about 2 GB"
+    assert row["data_mib"] == 2048.0
+    assert all(np.isnan(row[k]) for k in STAGES)

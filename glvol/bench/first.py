@@ -159,6 +159,15 @@ def sizes(quick: bool) -> tuple[int, ...]:
     return tuple(int(s) for s in env.split(","))
 
 
+def failed_row(n: int, dtype: str, setting: str, message: str) -> dict:
+    """A row for a configuration the device refused (its message in ``kind``, no numbers)."""
+    row = {"volume": f"{n}^3", "dtype": dtype, "skipping": setting, "kind": f"failed: {message}"}
+    row.update({key: float("nan") for key in STAGES + ("first_cpu_s", "later_ms", "later_cpu_ms", "peak_rss_mib")})
+    row["data_mib"] = n**3 * np.dtype(dtype).itemsize / 2**20
+    row["device"] = ""
+    return row
+
+
 def dtypes() -> tuple[str, ...]:
     env = os.environ.get("GLVOL_BENCH_FIRST_DTYPES")
     return DTYPES if not env else tuple(env.split(","))
@@ -177,6 +186,12 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                     proc = subprocess.run([sys.executable, "-c", code, str(path), setting, backend],
                                           capture_output=True, text=True, check=False)
                     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("ROW ")]
+                    last = (proc.stderr.strip().splitlines() or [""])[-1]
+                    if proc.returncode != 0 and last.startswith("glvol.errors."):
+                        # the device's limit (llvmpipe: a 2 GiB texture is out of memory): a row that says so
+                        rows.append(failed_row(n, dtype, setting, last.split(": ", 1)[-1]))
+                        print(f"  {n}^3 {dtype} skipping {setting}: {rows[-1]['kind']}", flush=True)
+                        continue
                     if proc.returncode != 0 or not lines:
                         raise RuntimeError(f"bench first: {n}^3 {dtype} skipping {setting} failed:\n{proc.stderr}")
                     result = json.loads(lines[-1][4:])
@@ -193,5 +208,6 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 path.unlink()
     write_csv(out / "first.csv", rows)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
-    print(f"device: {rows[0]['device']}; {IMAGE}^2 images; wrote {out / 'first.csv'}")
+    device = next((r["device"] for r in rows if r["device"]), "none answered")
+    print(f"device: {device}; {IMAGE}^2 images; wrote {out / 'first.csv'}")
     return rows
