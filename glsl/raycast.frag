@@ -141,6 +141,11 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
 #endif
             MARCH_LOOP(n <= n_whole_end && !stop,
                        stop = march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps); ++n)
+#if ISO_DEFERRED
+            if (stop) {
+                stop = mode_resume(state, ray);  // modes/iso.glsl: the bracket the loop stopped at
+            }
+#endif
         }
     }
 #else

@@ -87,6 +87,7 @@ FLAGS: tuple[str, ...] = (
     "LONG_RAYS",
     "LERP_OPTICAL_DEPTH",
     "ISO_OPAQUE",
+    "ISO_DEFERRED",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -154,6 +155,11 @@ class Features:
     # shades it once per ray (a CPU rasterizer runs an in-loop hit branch at
     # every sample; docs/performance.md)
     iso_opaque: bool = False
+    # iso otherwise (translucent surfaces, adaptive sub-sampling): the whole
+    # pieces' loop only tests for a bracket (with adaptive: or a pair that
+    # needs sub-sampling) and stops there; mode_resume does the bracket's
+    # work and the march goes on (raycast.frag:march_pieces)
+    iso_deferred: bool = False
     bricks: str = "none"  # glvol/gpu/bricks.py: "march" one brick, "resolve" the image
 
     def __post_init__(self) -> None:
@@ -169,6 +175,8 @@ class Features:
             raise ValueError("feature iso_count: mode iso needs at least one iso value")
         if self.iso_opaque and (self.mode != "iso" or self.adaptive):
             raise ValueError("feature iso_opaque: needs mode iso without adaptive sampling")
+        if self.iso_deferred and (self.mode != "iso" or self.iso_opaque):
+            raise ValueError("feature iso_deferred: needs mode iso without iso_opaque")
         if self.shadow_volume and not self.shadows:
             raise ValueError("feature shadow_volume: needs shadows")
 
@@ -194,7 +202,7 @@ class Features:
         out.append(("LOC_STEPS", loc_steps))
         out.append(("LOC_NORMAL", loc_normal))
         split = ((self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
-                 or self.iso_opaque)
+                 or self.iso_opaque or self.iso_deferred)
         out.append(("SPLIT_PARTIAL_PIECES", int(split)))
         out.append(("VALUE_SKIPPING", int(value_skipping(self))))
         return out
@@ -403,6 +411,7 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
         lerp_optical_depth=plain and settings.opacity_correction and not settings.preintegrated
         and lerp_optical_depth(scene),
         iso_opaque=iso and not settings.adaptive and all(s.opacity >= 1.0 for s in scene.isos),
+        iso_deferred=iso and (settings.adaptive or any(s.opacity < 1.0 for s in scene.isos)),
     )
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 

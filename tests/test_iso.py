@@ -468,3 +468,37 @@ def test_deferred_opaque_hit_matches_the_in_loop_hit_and_the_reference(renderer,
     twin = glvol.reference.render_outputs(scene, refine=4)
     assert (twin.color[..., 3] > 0.5).mean() > 0.3
     compare_images(a.color, twin.color, TOLERANCE["same_step"], output_dir)
+
+
+@pytest.mark.parametrize("variant", ["translucent", "adaptive", "adaptive translucent"])
+def test_deferred_bracket_work_matches_the_in_loop_path_and_the_reference(renderer, output_dir, variant):
+    """ISO_DEFERRED: translucent surfaces and adaptive sub-sampling stop the whole pieces'
+    loop at a pair that needs work and resume after it (mode_resume), instead of doing the
+    work in a branch at every sample.  Same image, depth and normals as the in-loop path
+    to float rounding: the deferred path marches whole pieces at tc_first + n tc_step
+    (SPLIT_PARTIAL_PIECES), the in-loop one maps each piece's position, so sample values
+    differ by ~1 ulp, which moves adaptive sub-samples (measured here: translucent
+    identical, adaptive 3.6e-7, adaptive translucent 3.1e-5; 1.2e-4 at worst on a 128^3
+    sphere, so the same-step tolerance), and without
+    adaptive sub-sampling (which the reference does not do) the reference's.  The thin-sheet
+    and silhouette tests above run adaptive on the deferred path too."""
+    import dataclasses
+
+    base = sphere_scene(3.0 if "adaptive" in variant else 1.0, 4, adaptive="adaptive" in variant)
+    isos = (IsoSurface(-3.0, (0.2, 0.4, 1.0), opacity=0.4), IsoSurface(0.0, (1.0, 0.6, 0.3), opacity=0.7))
+    if variant == "adaptive":
+        isos = (IsoSurface(0.0, (1.0, 0.6, 0.3)),)
+    scene = Scene(volume=base.volume, render=base.render, camera=base.camera, isos=isos)
+    fast = renderer.features_for(scene, depth=True, aov=("normal",))
+    assert fast.iso_deferred and not fast.iso_opaque
+    slow = dataclasses.replace(fast, iso_deferred=False)
+    a = renderer.render_features(scene, fast)
+    b = renderer.render_features(scene, slow)
+    assert np.abs(a.color - b.color).max() <= TOLERANCE["same_step"]
+    finite = np.isfinite(b.depth)
+    assert np.array_equal(finite, np.isfinite(a.depth)) and finite.mean() > 0.3
+    assert np.abs(a.depth[finite] - b.depth[finite]).max() <= 1e-3
+    assert np.abs(a.normal - b.normal).max() <= 1e-4
+    if variant == "translucent":
+        twin = glvol.reference.render_outputs(scene, refine=4)
+        compare_images(a.color, twin.color, TOLERANCE["same_step"], output_dir)

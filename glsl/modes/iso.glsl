@@ -12,7 +12,11 @@
 // With ISO_OPAQUE (every surface opaque, no ADAPTIVE) the first bracket ends
 // the ray: the march only detects it and mode_end refines and shades it, so
 // the hot loop carries none of that work (a CPU rasterizer executes an
-// in-loop branch at every sample, taken or not).
+// in-loop branch at every sample, taken or not).  With ISO_DEFERRED (the
+// other cases) the whole pieces' loop likewise only detects a bracket (with
+// ADAPTIVE: or a pair that needs sub-sampling) and stops; mode_resume does
+// the work the in-loop path does there and the march goes on.  Cut pieces
+// (outside that loop) keep the in-loop path.
 
 #include "lib/gradient.glsl"
 #include "lib/shading.glsl"
@@ -35,7 +39,7 @@ struct ModeState {
     float depth;          // t of the first hit
     bool has_depth;
     vec3 normal;          // n at the first hit (0: degenerate)
-#if ISO_OPAQUE
+#if ISO_OPAQUE || ISO_DEFERRED
     bool bracketed;       // (s_prev, v_prev) .. (s_next, v_next) holds the first crossing
     float s_next;
     float v_next;
@@ -51,7 +55,7 @@ void mode_begin(out ModeState state) {
     state.depth = 0.0;
     state.has_depth = false;
     state.normal = vec3(0.0);
-#if ISO_OPAQUE
+#if ISO_OPAQUE || ISO_DEFERRED
     state.bracketed = false;
     state.s_next = 0.0;
     state.v_next = 0.0;
@@ -218,7 +222,7 @@ bool iso_adaptive(inout ModeState state, Ray ray, float s0, float v0, float s1, 
 }
 #endif
 
-#if ISO_OPAQUE
+#if ISO_OPAQUE || ISO_DEFERRED
 // Whether some iso value is crossed between two samples.
 bool iso_bracketed(float v0, float v1) {
     bool crossed = false;
@@ -226,6 +230,49 @@ bool iso_bracketed(float v0, float v1) {
         crossed = crossed || ((v0 >= u_iso_value[k]) != (v1 >= u_iso_value[k]));
     }
     return crossed;
+}
+#endif
+
+#if ISO_DEFERRED
+// A whole piece's sample: true (the march stops) when the pair it makes
+// with the previous sample needs work, i.e. where the in-loop path's
+// iso_segment (iso_adaptive) would do any: a crossing, or with ADAPTIVE
+// sub-sampling (iso_adaptive's test, the same expression).  Elsewhere that
+// path changes nothing but the previous sample.
+bool iso_defer(inout ModeState state, Ray ray, float s, float value) {
+    bool work = state.has_prev && iso_bracketed(state.v_prev, value);
+#if ADAPTIVE
+    float lipschitz = dot(abs(ray.dir), u_lipschitz);
+    work = work || (state.has_prev && lipschitz > 0.0
+                    && iso_distance(state.v_prev) + iso_distance(value) <= lipschitz * (s - state.s_prev));
+#endif
+    if (work) {
+        state.bracketed = true;
+        state.s_next = s;
+        state.v_next = value;
+        return true;
+    }
+    state.s_prev = s;
+    state.v_prev = value;
+    state.has_prev = true;
+    return false;
+}
+
+// After the loop stopped: the pending pair's work, as the in-loop path does
+// it; true if the ray ends (also when it stopped for another reason).
+bool mode_resume(inout ModeState state, Ray ray) {
+    if (!state.bracketed) {
+        return true;
+    }
+    state.bracketed = false;
+#if ADAPTIVE
+    bool stop = iso_adaptive(state, ray, state.s_prev, state.v_prev, state.s_next, state.v_next);
+#else
+    bool stop = iso_segment(state, ray, state.s_prev, state.v_prev, state.s_next, state.v_next);
+#endif
+    state.s_prev = state.s_next;
+    state.v_prev = state.v_next;
+    return stop;
 }
 #endif
 
@@ -263,6 +310,11 @@ bool iso_next(inout ModeState state, Ray ray, float s, float value) {
 // midpoint, the end after the midpoint -- so that the whole interval
 // [s_begin, s_end] lies between samples.
 bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, float dt, bool partial) {
+#if ISO_DEFERRED
+    if (!partial) {
+        return iso_defer(state, ray, sa + 0.5 * dt, value);
+    }
+#endif
     if (partial && !state.has_prev && iso_next(state, ray, sa, iso_sample(ray, sa))) {
         return true;
     }

@@ -7,6 +7,9 @@ samples per frame (the ``steps`` AOV: march pieces; iso refinement and
 gradient fetches are not counted) and samples/s.  ``iso, hit in loop`` is
 the program before ISO_OPAQUE (glvol/features.py): the hit's refinement and
 shading inside the march, which a CPU rasterizer executes at every sample.
+``iso translucent`` (the bone at opacity 0.5 over the skin at -300 HU,
+0.3) and ``iso adaptive`` (the opaque bone with adaptive sub-sampling) take
+ISO_DEFERRED; their ``hit in loop`` rows are the programs before it.
 """
 
 from __future__ import annotations
@@ -27,13 +30,20 @@ BONE_HU = 400.0
 REPEATS = 3
 
 
-def bench_scene(volume: Volume, image: int, mode: str, skipping: str, shading: bool = False) -> Scene:
+SKIN_HU = -300.0
+TRANSLUCENT = (IsoSurface(SKIN_HU, (0.9, 0.6, 0.5), opacity=0.3), IsoSurface(BONE_HU, (0.95, 0.9, 0.8), opacity=0.5))
+
+
+def bench_scene(volume: Volume, image: int, mode: str, skipping: str, shading: bool = False,
+                isos: tuple[IsoSurface, ...] = (IsoSurface(BONE_HU, (0.95, 0.9, 0.8)),),
+                adaptive: bool = False) -> Scene:
     """The head seen from the front and a little above, perspective."""
     n = volume.shape[0]
     camera = Camera(eye=(0.3 * n, -1.6 * n, 0.5 * n))
-    settings = RenderSettings(mode=mode, width=image, height=image, step=1.0, skipping=skipping, shading=shading)
+    settings = RenderSettings(mode=mode, width=image, height=image, step=1.0, skipping=skipping, shading=shading,
+                              adaptive=adaptive)
     if mode == "iso":
-        return Scene(volume=volume, render=settings, camera=camera, isos=(IsoSurface(BONE_HU, (0.95, 0.9, 0.8)),))
+        return Scene(volume=volume, render=settings, camera=camera, isos=isos)
     return Scene(volume=volume, transfer=presets.preset("ct-bone"), render=settings, camera=camera)
 
 
@@ -51,6 +61,12 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
                 ("dvr shaded", bench_scene(volume, image, "dvr", skipping, shading=True), {}),
                 ("iso", bench_scene(volume, image, "iso", skipping), {}),
                 ("iso, hit in loop", bench_scene(volume, image, "iso", skipping), {"iso_opaque": False}),
+                ("iso translucent", bench_scene(volume, image, "iso", skipping, isos=TRANSLUCENT), {}),
+                ("iso translucent, hit in loop", bench_scene(volume, image, "iso", skipping, isos=TRANSLUCENT),
+                 {"iso_deferred": False}),
+                ("iso adaptive", bench_scene(volume, image, "iso", skipping, adaptive=True), {}),
+                ("iso adaptive, hit in loop", bench_scene(volume, image, "iso", skipping, adaptive=True),
+                 {"iso_deferred": False}),
             ):
                 features = dataclasses.replace(renderer.features_for(scene), **patch)
                 variants[label] = (scene, features)
