@@ -73,14 +73,18 @@ def test_tf_read_cost_script_reads_the_same_table_every_way(tmp_path):
 def test_bench_iso_dvr_quick_writes_csv(tmp_path, renderer):
     assert cli.main(["bench", "iso-dvr", "--quick", "--out", str(tmp_path)]) == 0
     rows = list(csv.DictReader(open(tmp_path / "iso-dvr.csv")))
+    isos = ("iso", "iso translucent", "iso adaptive")
     assert {(r["renderer"], r["skipping"] == "none") for r in rows} == {
-        (k, s) for k in ("dvr", "dvr shaded", "iso", "iso, hit in loop") for s in (True, False)}
+        (k, s) for k in ("dvr", "dvr shaded") + isos + tuple(f"{i}, hit in loop" for i in isos)
+        for s in (True, False)}
     for r in rows:
         assert float(r["ms_per_frame"]) > 0 and float(r["samples_per_frame"]) > 0
-    # the two iso programs march the same pieces; the bone surface ends rays before dvr's near-opaque bone does
+    # each iso program marches the pieces of its in-loop twin; the bone surface ends rays before dvr's
+    # near-opaque bone does
     samples = {(r["renderer"], r["skipping"]): float(r["samples_per_frame"]) for r in rows}
     for s in {r["skipping"] for r in rows}:
-        assert samples[("iso", s)] == samples[("iso, hit in loop", s)]
+        for i in isos:
+            assert samples[(i, s)] == samples[(f"{i}, hit in loop", s)], i
         assert samples[("iso", s)] < samples[("dvr", s)]
 
 
