@@ -53,6 +53,14 @@ AUTO_SKIPPING = "segments"
 AUTO_SEGMENTS_MAX_OCCUPANCY = 0.10
 
 
+# Above this fraction of bricks that are certainly occupied (a lower bound
+# from a few voxels per brick, skipping.sampled_ranges), "auto" takes "none":
+# the structures cannot shorten the rays by more than the empty bricks, and
+# building them (a pass over every voxel) would make the first image slower
+# than no skipping (issue 21; docs/first-image.md).
+AUTO_NONE_MIN_OCCUPANCY = 0.90
+
+
 def auto_skipping_kind(occupied_fraction: float) -> str:
     """The kind ``skipping = "auto"`` uses, given the fraction of occupied bricks."""
     return "segments" if occupied_fraction <= AUTO_SEGMENTS_MAX_OCCUPANCY else "proxy"
@@ -81,6 +89,7 @@ FLAGS: tuple[str, ...] = (
     "ISO_OPAQUE",
     "TRANSFER_2D",
     "AOV_ERROR",
+    "ISO_DEFERRED",
 )
 
 # Counts (array sizes; 0 = none): ISO_COUNT [[iso]] entries, NUM_LIGHTS
@@ -96,7 +105,8 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # steps with the hit in the loop) unless ISO_OPAQUE takes the hit out of the
 # loop.  Measured by glvol bench render, scripts/peers/bare_loop.py and
 # docs/performance.md).
-DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "LOC_COARSE", "SPLIT_PARTIAL_PIECES")
+DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "LOC_COARSE", "SPLIT_PARTIAL_PIECES",
+                            "VALUE_SKIPPING")
 
 # Several volumes in one ray cast (glsl/volumes.frag, glvol/layers.py, docs/volumes.md).
 # Defined only in the programs of scenes with [[volume]] entries (volume_count > 0), so
@@ -108,6 +118,14 @@ VOLUMES_ENUMS: dict[str, tuple[str, ...]] = {"BLEND": ("mix", "additive", "max")
 VOLUMES_COUNTS: tuple[str, ...] = ("VOLUME_COUNT", "LABEL_LAYERS", "MASK_LAYERS", "SMOOTH_LABELS")
 VOLUMES_MAX = 4  # glvol.layers.MAX_VOLUMES
 LAYER_UNIT = 10  # first texture unit of the layers' samplers (units LAYER_UNIT .. + VOLUME_COUNT - 1)
+
+
+def value_skipping(features: Features) -> bool:
+    """Whether mip / minip skip by value in the proxy and segment lists (glvol/skipping.py:
+    value_floor, value_occupancy; lib/skipping.glsl).  Not with depth output: the depth
+    is that of the first sample reaching the extreme, which skipping by value may skip."""
+    return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments")
+            and not features.depth_output and features.bricks == "none")
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -151,6 +169,11 @@ class Features:
     # shades it once per ray (a CPU rasterizer runs an in-loop hit branch at
     # every sample; docs/performance.md)
     iso_opaque: bool = False
+    # iso otherwise (translucent surfaces, adaptive sub-sampling): the whole
+    # pieces' loop only tests for a bracket (with adaptive: or a pair that
+    # needs sub-sampling) and stops there; mode_resume does the bracket's
+    # work and the march goes on (raycast.frag:march_pieces)
+    iso_deferred: bool = False
     bricks: str = "none"  # glvol/gpu/bricks.py: "march" one brick, "resolve" the image
     transfer_2d: bool = False  # dvr: RGBA over value x |gradient| ([transfer2d], glvol/transfer2d.py)
     # several volumes (VOLUMES_ENUMS, VOLUMES_COUNTS): 0 = the single-volume program raycast.frag
@@ -175,6 +198,8 @@ class Features:
             raise ValueError("feature iso_count: mode iso needs at least one iso value")
         if self.iso_opaque and (self.mode != "iso" or self.adaptive):
             raise ValueError("feature iso_opaque: needs mode iso without adaptive sampling")
+        if self.iso_deferred and (self.mode != "iso" or self.iso_opaque):
+            raise ValueError("feature iso_deferred: needs mode iso without iso_opaque")
         if self.shadow_volume and not self.shadows:
             raise ValueError("feature shadow_volume: needs shadows")
         if self.blend not in VOLUMES_ENUMS["BLEND"]:
@@ -212,7 +237,7 @@ class Features:
         out.append(("LOC_NORMAL", loc_normal))
         out.append(("LOC_COARSE", loc_coarse))  # three outputs from here
         split = ((self.mode == "dvr" and self.opacity_correction) or self.mode not in ("dvr", "iso")
-                 or self.iso_opaque)
+                 or self.iso_opaque or self.iso_deferred)
         out.append(("SPLIT_PARTIAL_PIECES", int(split)))
         if self.volume_count:
             for name, allowed in VOLUMES_ENUMS.items():
@@ -220,6 +245,7 @@ class Features:
                 out.append((name, allowed.index(getattr(self, name.lower()))))
             out += [(name, int(getattr(self, name.lower()))) for name in VOLUMES_COUNTS]
             out.append(("LAYER_UNIT", LAYER_UNIT))
+        out.append(("VALUE_SKIPPING", int(value_skipping(self))))
         return out
 
     def summary(self) -> str:
@@ -317,19 +343,26 @@ OccupiedFraction = Callable[["Scene", "Features"], float]
 
 
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
-                 occupied_fraction: OccupiedFraction | None = None) -> Features:
+                 occupied_fraction: OccupiedFraction | None = None,
+                 occupied_lower_bound: OccupiedFraction | None = None) -> Features:
     """The features ``render()`` uses for ``scene``: only what it calls for is compiled in.
 
     The one place that decides them (the renderer, ``--print-shader`` and
-    the benchmarks all call it).  ``skipping = "auto"`` is resolved here on
-    the volume's occupancy (:func:`auto_skipping_kind`); ``occupied_fraction``
-    computes it (the renderer passes its cached one; default: computed in
-    numpy, the same arithmetic, :func:`brick_occupied_fraction`).
+    the benchmarks all call it).  ``skipping = "auto"`` is resolved here:
+    first on a lower bound of the occupied fraction from a few voxels per
+    brick (``occupied_lower_bound``, default :func:`brick_occupied_lower_bound`):
+    above ``AUTO_NONE_MIN_OCCUPANCY`` the volume is dense under this
+    classification and "auto" takes "none" without a pass over the volume;
+    else on the exact fraction (:func:`auto_skipping_kind`), which
+    ``occupied_fraction`` computes (the renderer passes its cached ones;
+    default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`).
     """
     if scene.layers:
         return layers_features(scene, depth, aov)
     features = _scene_features(scene, depth, aov)
     if scene.render.skipping == "auto" and features.skipping != "none":
+        if (occupied_lower_bound or brick_occupied_lower_bound)(scene, features) > AUTO_NONE_MIN_OCCUPANCY:
+            return dataclasses.replace(features, skipping="none")
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
         features = dataclasses.replace(features, skipping=auto_skipping_kind(fraction))
     return features
@@ -353,7 +386,8 @@ def tf_table_rgba(scene: Scene, features: Features) -> np.ndarray:
 
 def brick_occupancy(scene: Scene, features: Features, ranges: skipping_structures.BrickRanges,
                     tf_alpha: np.ndarray | None) -> np.ndarray:
-    """Which bricks ``features``' classification occupies (glvol.skipping), from brick ranges."""
+    """Which bricks ``features``' classification occupies (glvol.skipping), from brick ranges;
+    for mip skipping by value (:func:`value_skipping`) also only those above the value floor."""
     volume = scene.volume
     if features.mode == "iso":
         values = tuple(iso.value for iso in scene.isos)
@@ -363,7 +397,11 @@ def brick_occupancy(scene: Scene, features: Features, ranges: skipping_structure
         raise UnsupportedError(
             f"[render] skipping = {features.skipping!r}: no occupancy rule for mode {features.mode!r}"
         )
-    return skipping_structures.tf_occupancy(ranges, tf_alpha, tf_index_map(scene, scene.render.tf_resolution), rule)
+    occupied = skipping_structures.tf_occupancy(ranges, tf_alpha, tf_index_map(scene, scene.render.tf_resolution),
+                                                rule)
+    if value_skipping(features):  # and the bricks that can raise the running maximum
+        occupied &= skipping_structures.value_occupancy(ranges, features.mode, features.filter)
+    return occupied
 
 
 def brick_occupied_fraction(scene: Scene, features: Features) -> float:
@@ -371,6 +409,25 @@ def brick_occupied_fraction(scene: Scene, features: Features) -> float:
     ranges = skipping_structures.reconstruction_ranges(scene.volume, features.filter)
     alpha = tf_table_rgba(scene, features)[:, 3].copy() if features.mode != "iso" else None
     return float(brick_occupancy(scene, features, ranges, alpha).mean())
+
+
+def sampled_ranges(scene: Scene) -> skipping_structures.BrickRanges:
+    """Sub-ranges of the bricks from a few voxels each (skipping.sampled_ranges), in texel units.
+
+    Voxel values for every filter: the interpolating kernels (trilinear,
+    Catmull-Rom, the prefiltered B-spline) take them at the voxel centres, so
+    they lie within the reconstruction ranges too (up to the prefilter's
+    float error; the bound only decides "auto", never the image).
+    """
+    storage = scene.volume.storage
+    return skipping_structures.sampled_ranges(scene.volume.data, skipping_structures.BRICK, storage.scale,
+                                              storage.offset)
+
+
+def brick_occupied_lower_bound(scene: Scene, features: Features) -> float:
+    """A lower bound of :func:`brick_occupied_fraction` from :func:`sampled_ranges` (numpy, uncached)."""
+    alpha = tf_table_rgba(scene, features)[:, 3].copy() if features.mode != "iso" else None
+    return float(brick_occupancy(scene, features, sampled_ranges(scene), alpha).mean())
 
 
 def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features:
@@ -413,6 +470,7 @@ def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features
         iso_opaque=iso and not settings.adaptive and all(s.opacity >= 1.0 for s in scene.isos),
         transfer_2d=dvr and scene.transfer2d is not None,
         aov_error=error,
+        iso_deferred=iso and (settings.adaptive or any(s.opacity < 1.0 for s in scene.isos)),
     )
     return dataclasses.replace(features, long_rays=needs_long_rays(scene, features))
 

@@ -144,6 +144,36 @@ def brick_ranges(
     )
 
 
+def sampled_ranges(texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, offset: float = 0.0) -> BrickRanges:
+    """Per-brick min and max of a few of its voxels: a sub-range of :func:`brick_ranges`.
+
+    Two voxels per axis per brick (offsets ``brick/4`` and ``3 brick/4``, so
+    8 of 512 at ``brick = 8``): ``lo`` and ``hi`` lie inside the brick's true
+    range, so any occupancy rule that is monotone in the range (all of them:
+    a wider range touches more table entries and holds more iso values)
+    occupies a subset of the true occupancy.  ``features_for`` uses it to
+    see that a volume is dense without a pass over every voxel.  A partial
+    last brick takes its last voxel instead where it is too short.
+    """
+    nz, ny, nx = texels.shape
+    if nz % brick == 0 and ny % brick == 0 and nx % brick == 0:
+        step = brick // 2
+        sub = texels[brick // 4 :: step, brick // 4 :: step, brick // 4 :: step]  # a strided view
+    else:
+        picks = [np.minimum(np.arange(-(-n // brick))[:, None] * brick + [brick // 4, 3 * brick // 4], n - 1).ravel()
+                 for n in (nz, ny, nx)]
+        sub = texels[np.ix_(*picks)]
+    lo, hi = sub, sub
+    for axis in range(3):  # sample j lies in brick j // 2: reduce the pairs
+        even = (slice(None),) * axis + (slice(0, None, 2),)
+        odd = (slice(None),) * axis + (slice(1, None, 2),)
+        lo, hi = np.minimum(lo[even], lo[odd]), np.maximum(hi[even], hi[odd])
+    return BrickRanges(
+        lo=(lo.astype(np.float64) - offset) / scale, hi=(hi.astype(np.float64) - offset) / scale,
+        brick=brick, size_xyz=(nx, ny, nz),
+    )
+
+
 # Filters with the same brick ranges share them (renderer caches by this).
 RANGE_KIND = {"nearest": "trilinear", "linear": "trilinear", "linear-exact": "trilinear",
               "cubic": "cubic", "catmull-rom": "catmull-rom", "bspline": "bspline"}
@@ -302,6 +332,18 @@ EXACT_TIE_FILTERS = ("nearest", "linear")
 NO_VALUE = -3.0e38
 
 
+def brick_value_bounds(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
+    """Per brick, the signed bound of :func:`value_pyramid` (float32, rounded up): for ``mip``
+    the largest value a sample in the brick can take, for ``minip`` minus the smallest."""
+    sign = VALUE_SIGN[mode]
+    lo, hi = (ranges.lo, ranges.hi) if sign > 0 else (-ranges.hi, -ranges.lo)
+    slack = VALUE_SLACK * np.maximum(np.abs(lo), np.abs(hi))  # 0 where all voxels are 0: samples are exactly 0
+    if exact_ties:
+        slack = np.where(hi > lo, slack, 0.0)
+    bound = (hi + slack).astype(np.float32)
+    return np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+
+
 def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
     """Per pyramid node, the signed value bounds of lib/hierarchy.glsl, packed like
     :meth:`Pyramid.packed` (same levels, same x offsets) into (Z, Y, X, 2) float32.
@@ -319,13 +361,7 @@ def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> n
     ``EXACT_TIE_FILTERS``), so a constant background ties and is skipped;
     all-zero bricks never get any.  Padding nodes: ``NO_VALUE`` / ``-NO_VALUE``.
     """
-    sign = VALUE_SIGN[mode]
-    lo, hi = (ranges.lo, ranges.hi) if sign > 0 else (-ranges.hi, -ranges.lo)
-    slack = VALUE_SLACK * np.maximum(np.abs(lo), np.abs(hi))  # 0 where all voxels are 0: samples are exactly 0
-    if exact_ties:
-        slack = np.where(hi > lo, slack, 0.0)
-    bound = (hi + slack).astype(np.float32)
-    bound = np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+    bound = brick_value_bounds(ranges, mode, exact_ties)
     shape = tuple(_next_pow2(n) for n in bound.shape)
     nz, ny, nx = bound.shape
     largest = np.full(shape, NO_VALUE, dtype=np.float32)
@@ -345,6 +381,38 @@ def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> n
         out[:lz, :ly, x0 : x0 + lx, 1] = b
         x0 += lx
     return out
+
+
+# Filters whose every sample of non-negative data is non-negative, whatever
+# the rounding (non-negative weights; Catmull-Rom's go negative).
+NON_NEGATIVE_FILTERS = ("nearest", "linear", "linear-exact", "cubic")
+
+
+def value_floor(ranges: BrickRanges, mode: str, filter: str) -> float | None:
+    """The value every sample of the volume is ``>=`` (mip), exactly, or None.
+
+    Only 0 qualifies, where the data has no negative value and the filter
+    keeps it so (``NON_NEGATIVE_FILTERS``): a weighted sum of non-negative
+    values with non-negative weights rounds to a non-negative number, while
+    a positive minimum may be undershot by a rounding.  MinIP would need a
+    ceiling no sample exceeds, which rounding cannot promise: None.
+    """
+    if mode != "mip" or filter not in NON_NEGATIVE_FILTERS or ranges.lo.size == 0:
+        return None
+    return 0.0 if float(ranges.lo.min()) == 0.0 else None
+
+
+def value_occupancy(ranges: BrickRanges, mode: str, filter: str) -> np.ndarray:
+    """Bricks that can hold a sample above the value floor (mip): the others are exactly 0.
+
+    With the floor, a ray's running maximum starts at 0 (lib/skipping.glsl,
+    where the ray has a sample), so a brick whose every sample is 0 cannot
+    raise it: skipped, exactly.  All occupied without a floor.
+    """
+    floor = value_floor(ranges, mode, filter)
+    if floor is None:
+        return np.ones(ranges.lo.shape, dtype=bool)
+    return brick_value_bounds(ranges, mode) > floor
 
 
 def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:

@@ -11,7 +11,9 @@ image over black that glvol and VTK write), trilinear, 512×512, the bench camer
 (eye (0.9, 0.7, 1.6) × the box size, target the centre, 30° field of view,
 +y up), glvol's box: voxel (i, j, k) centred at -E/2 + (i, j, k) + 0.5.
 
-    python scripts/peers/pygfx_volume.py VOLUME.npy OUT_DIR
+    python scripts/peers/pygfx_volume.py VOLUME.npy OUT_DIR [grey]
+
+``grey``: glvol.bench.ess.GREY_TF instead (issue 15's sparse MIP case).
 
 prints one JSON line (mode mip) with ms (best of 5, render and read-back)
 and writes OUT_DIR/pygfx_mip.npy, the (H, W, 3) image in [0, 1], row 0 at
@@ -36,12 +38,13 @@ from rendercanvas.offscreen import RenderCanvas  # noqa: E402
 
 BENCH_TF = ((0.0, 0, 0, 0, 0), (0.2, 0.1, 0.2, 0.8, 0.0), (0.5, 0.2, 0.6, 1.0, 0.02),
             (0.8, 1.0, 0.7, 0.2, 0.08), (1.0, 1.0, 1.0, 1.0, 0.2))
+GREY_TF = ((0.0, 0, 0, 0, 0.05), (1.0, 1, 1, 1, 1.0))  # glvol.bench.ess.GREY_TF
 SIZE = 512
 
 
-def colour_map(entries: int = 256) -> np.ndarray:
-    """BENCH_TF at the texel centres of an ``entries``-texel map over [0, 1]: (c·a, 1), float32."""
-    points = np.array(BENCH_TF, dtype=np.float64)
+def colour_map(tf: tuple, entries: int = 256) -> np.ndarray:
+    """``tf`` at the texel centres of an ``entries``-texel map over [0, 1]: (c·a, 1), float32."""
+    points = np.array(tf, dtype=np.float64)
     v = (np.arange(entries) + 0.5) / entries
     rgba = np.stack([np.interp(v, points[:, 0], points[:, c]) for c in range(1, 5)], axis=1)
     premultiplied = np.concatenate([rgba[:, :3] * rgba[:, 3:], np.ones((entries, 1))], axis=1)
@@ -57,7 +60,8 @@ def main() -> int:
     renderer = gfx.renderers.WgpuRenderer(canvas, pixel_scale=1, ppaa="none")  # 512² rays, as the others
     scene = gfx.Scene()
     scene.add(gfx.Background(None, gfx.BackgroundMaterial((0.0, 0.0, 0.0, 1.0))))
-    cmap = gfx.TextureMap(gfx.Texture(colour_map(), dim=1), filter="linear")
+    tf = GREY_TF if sys.argv[3:] == ["grey"] else BENCH_TF
+    cmap = gfx.TextureMap(gfx.Texture(colour_map(tf), dim=1), filter="linear")
     material = gfx.VolumeMipMaterial(clim=(0.0, 1.0), map=cmap, interpolation="linear")
     volume = gfx.Volume(gfx.Geometry(grid=gfx.Texture(data, dim=3)), material)
     volume.local.position = tuple(-extent / 2 + 0.5)
