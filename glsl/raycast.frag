@@ -73,11 +73,7 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 #else
     vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
 #endif
-#if BRICKS == BRICKS_MARCH
-    float value = sample_volume(brick_texcoord(tc));
-#else
     float value = sample_volume(tc);
-#endif
     steps += 1;
     return mode_step(state, value, tc, ray, sa, dt, partial);
 }
@@ -89,8 +85,10 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
                        inout ModeState state, inout int steps) {
     vec3 tc = tc_first + float(n) * tc_step;
-#if BRICKS == BRICKS_MARCH && FILTER != FILTER_LINEAR
-    float value = sample_volume(brick_texcoord(tc));
+#if BRICKS == BRICKS_MARCH && FILTER == FILTER_LINEAR && !SHADING && MODE != MODE_ISO
+    // bricked linear filtering without shading or iso: tc is in the brick
+    // texture's coordinates (march_pieces)
+    float value = texture(u_volume, tc).r;
 #else
     float value = sample_volume(tc);
 #endif
@@ -128,15 +126,15 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
 #endif
             vec3 tc_first = to_texcoord(ray.origin + (grid + at * u_step) * ray.dir);
             vec3 tc_step = ray.dir * (u_step * u_inv_extent);
-#if BRICKS == BRICKS_MARCH && FILTER == FILTER_LINEAR
+#if BRICKS == BRICKS_MARCH && FILTER == FILTER_LINEAR && !SHADING && MODE != MODE_ISO
             // Whole pieces step through the brick texture's coordinates: its
             // weights then differ from the single texture's by float32
             // rounding (~1e-6 of a texel, ~1e-7 in the image), and a mapping
             // per sample made the loop 2x slower on llvmpipe (docs/bricks.md).
             // Nearest maps every sample exactly (a rounding could pick the
-            // neighbouring texel).  tc reaches mode_step in brick coordinates:
-            // the modes that read it (shading, shadows) are refused.
-            tc_first = brick_texcoord(tc_first);
+            // neighbouring texel); shading reads tc and iso's depths must be
+            // identical, so they map every sample too.
+            tc_first = volume_lookup(tc_first);
             tc_step *= vec3(u_volume_size) * u_brick_inv_texture;
 #endif
             MARCH_LOOP(n <= n_whole_end && !stop,
@@ -162,9 +160,14 @@ bool march(Ray ray, float s_begin, float s_end, float grid, inout ModeState stat
 // The sample point march_pieces computes for piece n (the same expressions,
 // so the same float32 values).
 vec3 piece_texcoord(Ray ray, int n, int n_first, int n_last, float s_begin, float s_end, float grid) {
+#if PREINTEGRATED
+    const float at = 1.0;
+#else
+    const float at = 0.5;
+#endif
 #if SPLIT_PARTIAL_PIECES
     if (n != n_first && n != n_last) {
-        vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);
+        vec3 tc_first = to_texcoord(ray.origin + (grid + at * u_step) * ray.dir);
         vec3 tc_step = ray.dir * (u_step * u_inv_extent);
         return tc_first + float(n) * tc_step;
     }
@@ -175,15 +178,22 @@ vec3 piece_texcoord(Ray ray, int n, int n_first, int n_last, float s_begin, floa
         sa = max(sa, s_begin);
         sb = min(sb, s_end);
     }
+#if PREINTEGRATED
+    return to_texcoord(ray.origin + sb * ray.dir);
+#else
     return to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);
+#endif
 }
 
 // March the pieces of [s_begin, s_end] whose sample lies in this brick
-// (in_brick).  Sample points move monotonically along the ray, so those
+// (in_brick).  Sample points move monotonically along the ray, so the owned
 // pieces are one run of piece numbers: its ends are found by testing the
 // pieces around the brick's slab interval (one piece of margin each side),
-// and the run is marched without a test per sample.  False if it has no pieces.
-bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+// and the run is marched without a test per sample.  `marched`: whether
+// any piece was; returns true if the mode asked to stop.
+bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps,
+                 out bool marched) {
+    marched = false;
     float b_near;
     float b_far;
     if (!intersect_brick(ray, b_near, b_far)) {
@@ -202,8 +212,17 @@ bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
     if (n_lo > n_hi) {
         return false;
     }
-    march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
-    return true;
+    marched = true;
+    bool stop = march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
+#if MODE == MODE_ISO && ISO_OPAQUE
+    // The single pass refines the first bracket in mode_end; the volume is
+    // this brick's texture only here (the bracket lies within the apron).
+    if (state.bracketed) {
+        iso_segment(state, ray, state.s_prev, state.v_prev, state.s_next, state.v_next);
+        state.bracketed = false;
+    }
+#endif
+    return stop;
 }
 #endif
 
@@ -214,14 +233,15 @@ void main() {
 #if BRICKS == BRICKS_NONE
     mode_begin(state);
 #else
-    brick_state_load(state, steps);
+    bool ended;
+    brick_state_load(state, steps, ended);
 #endif
 #if BRICKS != BRICKS_RESOLVE
     float s_near;
     float s_far;
 #if BRICKS == BRICKS_MARCH
     bool marched = false;  // a fragment whose ray takes no piece here leaves its state as it is
-    if (!brick_ray_done(state) && intersect_box(ray, s_near, s_far)) {
+    if (!ended && intersect_box(ray, s_near, s_far)) {
 #else
     if (intersect_box(ray, s_near, s_far)) {
 #endif
@@ -236,7 +256,7 @@ void main() {
         // Clip planes, crop box and mesh depth cut the interval, not the grid.
         if (clip_ray(ray, s_near, s_far)) {
 #if BRICKS == BRICKS_MARCH
-            marched = march_brick(ray, s_near, s_far, grid, state, steps);
+            ended = march_brick(ray, s_near, s_far, grid, state, steps, marched);
 #elif SKIPPING == SKIPPING_NONE
             march(ray, s_near, s_far, grid, state, steps);
 #else
@@ -247,7 +267,7 @@ void main() {
 #endif
 #if BRICKS == BRICKS_MARCH
     if (marched) {
-        brick_state_store(state, steps);
+        brick_state_store(state, steps, ended);
     }
 #else
     float depth = 0.0;

@@ -16,9 +16,11 @@ uniform vec3 u_brick_centre;             // world centre of the brick drawn
 // a fragment, and the rasterizer's tie rule drops pixel centres that lie
 // exactly on a right or top edge.  Extra fragments find no box and stay empty.
 void main() {
-#if MESH || BRICKS == BRICKS_RESOLVE
-    // A mesh (or the resolve pass of bricked rendering) may cover pixels outside the box: every pixel runs, through one
-    // screen-filling triangle (vertex ids 0, 1, 2; no attributes).
+#if (MESH && BRICKS == BRICKS_NONE) || BRICKS == BRICKS_RESOLVE
+    // A mesh (composited by the single pass or by the resolve pass of bricked
+    // rendering) may cover pixels outside the box: every pixel runs, through one
+    // screen-filling triangle (vertex ids 0, 1, 2; no attributes).  A brick's
+    // draw marches only within its box.
     gl_Position = vec4(gl_VertexID == 1 ? 3.0 : -1.0, gl_VertexID == 2 ? 3.0 : -1.0, 0.0, 1.0);
 #elif BRICKS == BRICKS_MARCH
     gl_Position = u_view_projection * vec4(u_brick_centre + in_corner * u_proxy_half, 1.0);

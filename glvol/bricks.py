@@ -26,9 +26,11 @@ import numpy as np
 
 from .errors import UnsupportedError
 
-# Voxels beyond a brick's core that its reconstruction reads: nearest and
-# trilinear read one (the cubic kernels would need two; not implemented).
+# Voxels beyond a brick's core that nearest and trilinear reconstruction
+# read at a sample the brick owns (apron_for adds what other features read).
 APRON = 1
+# Voxels read beyond a point by each filter: trilinear one, the cubic kernels two.
+FILTER_REACH = {"nearest": 1, "linear": 1, "linear-exact": 1, "cubic": 2, "catmull-rom": 2}
 # Core voxels per axis when bricking is chosen automatically (an axis over
 # the texture limit, no [render] brick_size): 2^k - 2 APRON so the texture is
 # exactly 2^k; docs/bricks.md measures the choice.
@@ -37,15 +39,25 @@ AUTO_BRICK_TEXTURE = 256
 DEFAULT_MEMORY_BUDGET = 1 << 30
 
 
+def apron_for(filter_: str, *, gradient: bool, sample_reach: float) -> int:
+    """Voxels of apron a brick needs: what ``filter_`` reads around a point,
+    one more for central-difference gradients (shading, iso normals), and
+    ``sample_reach``: how far (voxels, any axis) beyond the brick's core the
+    points it samples may lie (iso's refinement and padding pieces,
+    pre-integration's front values: 1.5 steps, glsl/lib/bricks.glsl)."""
+    reach = int(np.ceil(sample_reach - 1e-9)) if sample_reach > 0 else 0
+    return FILTER_REACH[filter_] + (1 if gradient else 0) + reach
+
+
 def _next_pow2(n: int) -> int:
     return 1 << max(0, int(n) - 1).bit_length()
 
 
-def auto_brick_size(max_texture_size: int) -> int:
+def auto_brick_size(max_texture_size: int, apron: int = APRON) -> int:
     """Core voxels of an automatic brick: the texture ``min(AUTO_BRICK_TEXTURE, limit)``
     (a power of two) minus aprons."""
     texture = min(AUTO_BRICK_TEXTURE, 1 << (int(max_texture_size).bit_length() - 1))
-    return max(1, texture - 2 * APRON)
+    return max(1, texture - 2 * apron)
 
 
 @dataclass(frozen=True)

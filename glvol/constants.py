@@ -54,7 +54,7 @@ TF_IMAGE_UNIT = 1  # the TF table (imageLoad is cheaper than texelFetch on llvmp
 PREINT_IMAGE_UNIT = 2  # the pre-integration table
 HIERARCHY_IMAGE_UNIT = 3  # the skipping pyramid
 HIERARCHY_BOUND_IMAGE_UNIT = 4  # its per-node value bounds (mip, minip: skipping.value_pyramid)
-BRICK_STATE_IMAGE_UNIT = 5  # bricked rendering: a ray's mode state between bricks (3 units from here)
+BRICK_STATE_IMAGE_UNIT = 5  # bricked rendering: a ray's mode state between bricks (4 units from here)
 
 # --- storage buffers of segments.frag
 SEGMENT_HEADS_BUFFER = 0

@@ -451,6 +451,13 @@ class Renderer:
             fbo = self.target.update(settings.width, settings.height, features)
         camera = camera_uniforms(scene)
         uniforms = self._uniforms(scene, features, camera, tf_map)
+        if features.preintegrated and features.mode == "dvr":
+            with gl_pass("pre-integration table"):
+                uniforms.update(self.preintegration.update(scene, features))
+                self.preintegration.bind()
+        if features.mesh:
+            self.meshes.update(scene)
+            self.meshes.bind()
         self.transfer.bind()
         self.last_skipping = {}
         with gl_pass("bricks: ray-casting passes"):

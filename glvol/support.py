@@ -59,33 +59,31 @@ def check_supported(scene: Scene, features: Features) -> None:
         raise GlvolError(f"features: mesh = {features.mesh} but the scene has {len(scene.meshes)} meshes")
 
 
-# What bricked rendering (glvol/gpu/bricks.py) implements so far; docs/bricks.md.
-BRICKED_MODES = ("dvr", "mip", "minip", "average")
-BRICKED_FILTERS = ("nearest", "linear")
+# What bricked rendering (glvol/gpu/bricks.py) implements; docs/bricks.md.
+BRICKED_MODES = ("dvr", "mip", "minip", "average", "iso")
+# Skipping kinds inside a bricked render: the occupied bricks' boxes are its
+# proxy (empty bricks are never drawn, whatever the kind).
+BRICKED_SKIPPING = ("none", "proxy")
 
 
 def check_bricks_supported(scene: Scene, features: Features) -> None:
-    """Raise :class:`UnsupportedError` for what bricked rendering does not implement (yet).
+    """Raise :class:`UnsupportedError` for what bricked rendering does not implement.
 
-    Shadows and occlusion read the volume beyond a brick; gradients (shading)
-    and the cubic kernels would need a wider apron; the other modes and
-    accumulations need their state carried between bricks.
+    Shadows and occlusion read the volume beyond a brick; the hierarchy and
+    segment lists are structures of the single texture.
     """
     settings = scene.render
     where = "bricked rendering ([render] brick_size, or an axis over the texture limit)"
     if features.mode not in BRICKED_MODES:
         raise UnsupportedError(f"{where}: mode {features.mode!r} is not implemented (only {', '.join(BRICKED_MODES)})")
-    if features.filter not in BRICKED_FILTERS:
-        raise UnsupportedError(f"{where}: filter {features.filter!r} is not implemented "
-                               f"(only {', '.join(BRICKED_FILTERS)})")
     for flag, name in ((settings.shadows, "shadows"), (settings.occlusion, "occlusion")):
         if flag:
             raise UnsupportedError(f"{where}: {name} read the volume beyond a brick; not implemented")
-    for flag, name in ((settings.shading, "shading = true"), (settings.preintegrated, "preintegrated = true"),
-                       (settings.accumulation == "log", 'accumulation = "log"'), (bool(scene.meshes), "[[mesh]]"),
-                       (features.aov_normal, 'aov "normal"'), (features.uber, "the uber program")):
-        if flag:
-            raise UnsupportedError(f"{where}: {name} is not implemented")
+    if features.skipping not in BRICKED_SKIPPING:
+        raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented "
+                               f"(only {', '.join(BRICKED_SKIPPING)}: empty bricks are never drawn)")
+    if features.uber:
+        raise UnsupportedError(f"{where}: the uber program is not implemented")
 
 
 def check_reference_supported(scene: Scene, features: Features) -> None:

@@ -46,8 +46,8 @@ def test_bricked_equals_single_texture(renderer, mode, filter, jitter):
 
 def test_bricked_with_clip_plane_background_and_termination(renderer):
     scene = blob_scene(27, 40, termination=0.6, background=(0.1, 0.2, 0.3))
-    scene = scene.replace(clips=(ClipPlane(normal=(1.0, 0.3, 0.0), offset=2.0),),
-                          transfer=TransferFunction(((0.0, 1, 1, 1, 0.0), (0.2, 1, 0.5, 0.2, 0.9), (1.0, 1, 1, 1, 1.0))))
+    tf = TransferFunction(((0.0, 1, 1, 1, 0.0), (0.2, 1, 0.5, 0.2, 0.9), (1.0, 1, 1, 1, 1.0)))
+    scene = scene.replace(clips=(ClipPlane(normal=(1.0, 0.3, 0.0), offset=2.0),), transfer=tf)
     single, tiled = _pair(renderer, scene, brick_size=7)
     np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
     steps_single = renderer.render_outputs(scene, aov=("steps",)).steps
@@ -124,21 +124,143 @@ def test_bricks_the_tf_leaves_empty_are_never_uploaded(renderer):
     assert float(single[..., 3].max()) > 0.5
 
 
-@pytest.mark.parametrize("render, match", [
-    (dict(mode="iso"), "mode 'iso'"),
-    (dict(shading=True), "shading"),
-    (dict(shadows=True), "shadows read the volume beyond a brick"),
-    (dict(filter="cubic"), "filter 'cubic'"),
-])
-def test_unsupported_is_refused_in_one_line(renderer, render, match):
+def _variant(scene, isos=None, **render):
     import dataclasses
 
-    base = blob_scene(16, 8, brick_size=8)
-    isos = (glvol.IsoSurface(value=0.5),) if render.get("mode") == "iso" else ()
-    scene = base.replace(render=dataclasses.replace(base.render, **render), isos=isos)
+    render = dataclasses.replace(scene.render, **render)
+    return scene.replace(render=render) if isos is None else scene.replace(render=render, isos=isos)
+
+
+ISO_ONE = (glvol.IsoSurface(value=0.25, color=(1.0, 0.6, 0.3)),)
+ISO_TWO = (glvol.IsoSurface(value=0.3, color=(0.2, 0.6, 1.0), opacity=0.4),
+           glvol.IsoSurface(value=0.6, color=(1.0, 0.7, 0.2), opacity=0.7))
+
+
+@pytest.mark.parametrize("render, isos", [
+    (dict(shading=True), None),
+    (dict(shading=True, filter="nearest", jitter=True), None),
+    (dict(filter="cubic"), None),
+    (dict(filter="catmull-rom", shading=True), None),
+    (dict(filter="linear-exact"), None),
+    (dict(preintegrated=True), None),
+    (dict(preintegrated=True, jitter=True, step=0.7), None),
+    (dict(accumulation="log"), None),
+    (dict(mode="iso"), ISO_ONE),
+    (dict(mode="iso", refine_method="secant", jitter=True), ISO_ONE),
+    (dict(mode="iso", filter="cubic"), ISO_ONE),
+    (dict(mode="iso", filter="catmull-rom", step=1.3), ISO_ONE),
+    (dict(mode="iso", termination=0.7), ISO_TWO),
+    (dict(mode="iso", adaptive=True), ISO_TWO),
+])
+def test_bricked_equals_single_texture_with_wider_aprons_and_carried_state(renderer, render, isos):
+    """Shading, the cubic kernels, pre-integration, log accumulation and iso (its
+    samples, refinement and normals reach beyond a brick: a wider apron; its
+    previous sample, pre-integration's front value carried between bricks)."""
+    scene = _variant(blob_scene(30, 40), isos, **render)
+    single = renderer.render_outputs(scene, depth=True, aov=("steps",))
+    tiled = renderer.render_outputs(scene.with_render(brick_size=6), depth=True, aov=("steps",))
+    stats = renderer.last_bricks
+    assert stats["drawn"] > 27 and max(stats["texture_size"]) <= 16
+    assert float(np.abs(single.color).max()) > 0.1
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert finite.mean() > 0.1 and (np.isfinite(tiled.depth) == finite).all()
+    # iso: the refined hit in float32; 2 ulps at t ~ 64 where the two programs' compilers
+    # contract the secant's arithmetic differently (measured: 0 for bisection)
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0,
+                               atol=2e-5 if render.get("mode") == "iso" else 1e-4)
+    if isos is None:  # no brick is empty here: the same samples (iso leaves bricks empty, and pads runs)
+        np.testing.assert_array_equal(tiled.steps, single.steps)
+
+
+def test_iso_depths_are_identical_with_bisection(renderer):
+    scene = _variant(blob_scene(30, 40), ISO_ONE, mode="iso")
+    single = renderer.render_outputs(scene, depth=True, aov=("normal",))
+    tiled = renderer.render_outputs(scene.with_render(brick_size=5), depth=True, aov=("normal",))
+    finite = np.isfinite(single.depth)
+    assert finite.mean() > 0.1
+    np.testing.assert_array_equal(tiled.depth, single.depth)
+    np.testing.assert_allclose(tiled.normal, single.normal, rtol=0, atol=EXACT)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+
+
+@pytest.mark.parametrize("render, isos", [
+    (dict(mode="iso", step=2.0), ISO_ONE),
+    (dict(mode="iso", refine_method="secant", step=2.0, jitter=True), ISO_TWO),
+    (dict(preintegrated=True, step=2.0), None),
+    (dict(shading=True), None),
+])
+def test_empty_bricks_between_occupied_ones(renderer, render, isos):
+    """Bricks the classification leaves empty are not drawn, though iso pairs a sample
+    with the one before it and a pre-integrated piece spans its front: the apron covers
+    1.5 steps, so a brick whose sample pairs with a neighbour's across a crossing holds
+    both in its range and is not empty (docs/bricks.md).  Steps of 2 voxels: a brick's
+    first sample lies beyond a one-voxel apron."""
+    z, y, x = np.mgrid[0:48, 0:48, 0:48].astype(np.float32)
+    data = np.clip(1.2 - np.sqrt((x - 23.3) ** 2 + (y - 24.7) ** 2 + (z - 22.1) ** 2) / 9.0, 0.0, 1.0)
+    scene = _variant(blob_scene(48, 40).replace(volume=glvol.Volume(data, name="ball")), isos, **render)
+    if isos is None:
+        scene = scene.replace(transfer=TransferFunction(((0.0, 0, 0, 0, 0.0), (0.25, 1, 0.5, 0.2, 0.0),
+                                                         (1.0, 1, 1, 1, 0.9))))
+    single = renderer.render_outputs(scene, depth=True)
+    tiled = renderer.render_outputs(scene.with_render(brick_size=6), depth=True)
+    stats = renderer.last_bricks
+    assert stats["occupied"] < 0.6 * stats["bricks"] and max(stats["texture_size"]) == 16
+    assert float(np.abs(single.color).max()) > 0.1
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert (np.isfinite(tiled.depth) == finite).all()
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=2e-5)
+
+
+def test_apron_covers_what_the_features_read():
+    assert bricks.apron_for("linear", gradient=False, sample_reach=0.0) == 1
+    assert bricks.apron_for("cubic", gradient=True, sample_reach=0.0) == 3
+    assert bricks.apron_for("linear", gradient=True, sample_reach=0.75) == 3
+    assert bricks.apron_for("catmull-rom", gradient=True, sample_reach=1.5) == 5
+    from glvol.gpu.bricks import brick_apron
+
+    scene = _variant(blob_scene(16, 8), ISO_ONE, mode="iso", step=0.5)
+    assert brick_apron(scene) == 3  # trilinear 1, gradient 1, 1.5 steps of 0.5 voxel: 1
+
+
+@pytest.mark.parametrize("render, match", [
+    (dict(shadows=True), "shadows read the volume beyond a brick"),
+    (dict(occlusion=True), "occlusion read the volume beyond a brick"),
+    (dict(skipping="segments"), "skipping = 'segments' is not implemented"),
+    (dict(skipping="hierarchy"), "skipping = 'hierarchy' is not implemented"),
+])
+def test_unsupported_is_refused_in_one_line(renderer, render, match):
+    scene = _variant(blob_scene(16, 8, brick_size=8), **render)
     with pytest.raises(UnsupportedError, match=match) as info:
         renderer.render(scene)
     assert "\n" not in str(info.value)
+
+
+def test_a_mesh_cuts_the_rays_and_is_composited_behind_the_bricks(renderer, tmp_path):
+    trimesh = require_module("trimesh")
+    from glvol.scene import MeshSpec
+
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=6.0)
+    sphere.apply_translation((4.0, 1.0, -2.0))
+    sphere.export(tmp_path / "sphere.ply")
+    scene = blob_scene(30, 40).replace(meshes=(MeshSpec(tmp_path / "sphere.ply", color=(0.2, 0.8, 0.4)),))
+    single = renderer.render_outputs(scene, depth=True)
+    tiled = renderer.render_outputs(scene.with_render(brick_size=8), depth=True)
+    assert renderer.last_bricks["drawn"] > 8
+    assert float(np.abs(single.color - renderer.render(scene.replace(meshes=()))).max()) > 0.1  # the mesh shows
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert (np.isfinite(tiled.depth) == finite).all()
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=1e-4)
+
+
+def test_skipping_proxy_and_none_render_the_same_bricks(renderer):
+    scene = blob_scene(24, 32)
+    single = renderer.render(scene)
+    for kind in ("proxy", "none"):
+        tiled = renderer.render(scene.with_render(brick_size=8, skipping=kind))
+        np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
 
 
 def test_render_keys_are_validated():
@@ -161,6 +283,7 @@ def test_brick_grid_and_visibility_order():
     assert tex[1, 1, 1] == data[0, 8, 16] and tex[1, 0, 0] == data[0, 7, 15]
     assert tex[1, 1, 5] == data[0, 8, 19] and tex[1, 2, 5] == data[0, 8, 19]
     assert auto_ok(bricks.auto_brick_size(2048), 254) and auto_ok(bricks.auto_brick_size(16), 14)
+    assert bricks.auto_brick_size(2048, apron=3) == 250
     # every ray from the eye meets its bricks in order: check along random rays
     rng = np.random.default_rng(1)
     grid = bricks.BrickGrid((40, 24, 32), 8)
@@ -285,7 +408,8 @@ def test_ome_zarr_spacing_and_scene_path(renderer, tmp_path):
         "version": "0.4", "axes": [{"name": n} for n in "czyx"],
         "datasets": [{"path": "0", "coordinateTransformations": [{"type": "scale", "scale": [1.0, 2.0, 0.5, 0.25]}]}],
     }]
-    (tmp_path / "s.toml").write_text('[volume]\npath = "ome.zarr"\n[transfer]\npoints = [[0, 1, 1, 1, 0], [1, 1, 1, 1, 0.5]]\n'
+    (tmp_path / "s.toml").write_text('[volume]\npath = "ome.zarr"\n'
+                                     '[transfer]\npoints = [[0, 1, 1, 1, 0], [1, 1, 1, 1, 0.5]]\n'
                                      '[render]\nmode = "mip"\nwidth = 24\nheight = 24\nbrick_size = 6\n')
     scene = glvol.Scene.load(tmp_path / "s.toml")
     assert scene.volume.spacing == (0.25, 0.5, 2.0) and scene.volume.shape == (12, 10, 16)

@@ -26,14 +26,14 @@ float sample_volume(vec3 tc) {
     vec3 inv = 1.0 / size;
     vec3 t0 = (i - 0.5 + w1 / g0) * inv;
     vec3 t1 = (i + 1.5 + w3 / g1) * inv;
-    float c000 = texture(u_volume, vec3(t0.x, t0.y, t0.z)).r;
-    float c100 = texture(u_volume, vec3(t1.x, t0.y, t0.z)).r;
-    float c010 = texture(u_volume, vec3(t0.x, t1.y, t0.z)).r;
-    float c110 = texture(u_volume, vec3(t1.x, t1.y, t0.z)).r;
-    float c001 = texture(u_volume, vec3(t0.x, t0.y, t1.z)).r;
-    float c101 = texture(u_volume, vec3(t1.x, t0.y, t1.z)).r;
-    float c011 = texture(u_volume, vec3(t0.x, t1.y, t1.z)).r;
-    float c111 = texture(u_volume, vec3(t1.x, t1.y, t1.z)).r;
+    float c000 = texture(u_volume, volume_lookup(vec3(t0.x, t0.y, t0.z))).r;
+    float c100 = texture(u_volume, volume_lookup(vec3(t1.x, t0.y, t0.z))).r;
+    float c010 = texture(u_volume, volume_lookup(vec3(t0.x, t1.y, t0.z))).r;
+    float c110 = texture(u_volume, volume_lookup(vec3(t1.x, t1.y, t0.z))).r;
+    float c001 = texture(u_volume, volume_lookup(vec3(t0.x, t0.y, t1.z))).r;
+    float c101 = texture(u_volume, volume_lookup(vec3(t1.x, t0.y, t1.z))).r;
+    float c011 = texture(u_volume, volume_lookup(vec3(t0.x, t1.y, t1.z))).r;
+    float c111 = texture(u_volume, volume_lookup(vec3(t1.x, t1.y, t1.z))).r;
     float z0 = g0.y * (g0.x * c000 + g1.x * c100) + g1.y * (g0.x * c010 + g1.x * c110);
     float z1 = g0.y * (g0.x * c001 + g1.x * c101) + g1.y * (g0.x * c011 + g1.x * c111);
     return g0.z * z0 + g1.z * z1;
@@ -66,7 +66,7 @@ float sample_volume(vec3 tc) {
         for (int b = 0; b < 3; ++b) {
             float ysum = 0.0;
             for (int a = 0; a < 3; ++a) {
-                ysum += w[a].x * texture(u_volume, vec3(t[a].x, t[b].y, t[c].z)).r;
+                ysum += w[a].x * texture(u_volume, volume_lookup(vec3(t[a].x, t[b].y, t[c].z))).r;
             }
             zsum += w[b].y * ysum;
         }

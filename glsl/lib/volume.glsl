@@ -12,10 +12,37 @@ vec3 to_texcoord(vec3 p) {
     return p * u_inv_extent + 0.5;
 }
 
+#if BRICKS == BRICKS_MARCH
+// Bricked rendering (lib/bricks.glsl): u_volume is one brick's texture, its
+// first texel at voxel u_brick_texel_origin (core origin - apron), padded to
+// a power of two per axis.  tc * size is the voxel coordinate the single
+// texture's sampler computes; subtracting an integer and dividing by a
+// power of two are exact, so the filter picks the single texture's texels
+// with the same weights (within the apron: glvol/bricks.py:apron_for).
+uniform vec3 u_brick_texel_origin;
+uniform vec3 u_brick_inv_texture;
+
+vec3 volume_lookup(vec3 tc) {
+    return (tc * vec3(u_volume_size) - u_brick_texel_origin) * u_brick_inv_texture;
+}
+
+ivec3 volume_texel(ivec3 i) {
+    return i - ivec3(u_brick_texel_origin);
+}
+#else
+vec3 volume_lookup(vec3 tc) {
+    return tc;
+}
+
+ivec3 volume_texel(ivec3 i) {
+    return i;
+}
+#endif
+
 #if FILTER == FILTER_NEAREST || FILTER == FILTER_LINEAR
 // The sampler's filter (GL_NEAREST or GL_LINEAR, clamp to edge) does the work.
 float sample_volume(vec3 tc) {
-    return texture(u_volume, tc).r;
+    return texture(u_volume, volume_lookup(tc)).r;
 }
 #elif FILTER == FILTER_LINEAR_EXACT
 // Trilinear from 8 texelFetch and float32 weights: GPUs filter with
@@ -26,14 +53,14 @@ float sample_volume(vec3 tc) {
     ivec3 i0 = clamp(ivec3(floor(x)), ivec3(0), max(u_volume_size - 2, ivec3(0)));
     ivec3 i1 = min(i0 + 1, u_volume_size - 1);
     vec3 f = x - vec3(i0);
-    float c000 = texelFetch(u_volume, ivec3(i0.x, i0.y, i0.z), 0).r;
-    float c100 = texelFetch(u_volume, ivec3(i1.x, i0.y, i0.z), 0).r;
-    float c010 = texelFetch(u_volume, ivec3(i0.x, i1.y, i0.z), 0).r;
-    float c110 = texelFetch(u_volume, ivec3(i1.x, i1.y, i0.z), 0).r;
-    float c001 = texelFetch(u_volume, ivec3(i0.x, i0.y, i1.z), 0).r;
-    float c101 = texelFetch(u_volume, ivec3(i1.x, i0.y, i1.z), 0).r;
-    float c011 = texelFetch(u_volume, ivec3(i0.x, i1.y, i1.z), 0).r;
-    float c111 = texelFetch(u_volume, ivec3(i1.x, i1.y, i1.z), 0).r;
+    float c000 = texelFetch(u_volume, volume_texel(ivec3(i0.x, i0.y, i0.z)), 0).r;
+    float c100 = texelFetch(u_volume, volume_texel(ivec3(i1.x, i0.y, i0.z)), 0).r;
+    float c010 = texelFetch(u_volume, volume_texel(ivec3(i0.x, i1.y, i0.z)), 0).r;
+    float c110 = texelFetch(u_volume, volume_texel(ivec3(i1.x, i1.y, i0.z)), 0).r;
+    float c001 = texelFetch(u_volume, volume_texel(ivec3(i0.x, i0.y, i1.z)), 0).r;
+    float c101 = texelFetch(u_volume, volume_texel(ivec3(i1.x, i0.y, i1.z)), 0).r;
+    float c011 = texelFetch(u_volume, volume_texel(ivec3(i0.x, i1.y, i1.z)), 0).r;
+    float c111 = texelFetch(u_volume, volume_texel(ivec3(i1.x, i1.y, i1.z)), 0).r;
     float c00 = mix(c000, c100, f.x);
     float c10 = mix(c010, c110, f.x);
     float c01 = mix(c001, c101, f.x);

@@ -17,16 +17,18 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from .. import bricks
+from .. import bricks, cubic
 from ..constants import BRICK_STATE_IMAGE_UNIT
 from ..errors import UnsupportedError, VolumeError
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
-from ..skipping import BrickRanges
+from ..skipping import CATMULL_ROM_OVERSHOOT, BrickRanges
+from ..stores import LazyVolume
 from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
 from .raycast import RAYCAST_FILES, box_geometry
+from .volume import _HARDWARE_LINEAR
 
 _BYTES = {"f1": 1, "nu2": 2, "f4": 4}
 
@@ -37,23 +39,43 @@ def memory_budget(scene: Scene) -> int:
     return bricks.DEFAULT_MEMORY_BUDGET if text is None else parse_bytes("[render] memory_budget", text)
 
 
+def brick_apron(scene: Scene) -> int:
+    """Apron voxels of ``scene``'s bricks (:func:`glvol.bricks.apron_for`): its filter, gradients
+    for shading and iso, and iso's and pre-integration's samples up to 1.5 steps beyond a brick."""
+    settings = scene.render
+    iso = settings.mode == "iso"
+    dvr = settings.mode == "dvr"
+    reaching = iso or (dvr and settings.preintegrated)
+    step_voxels = scene.world_step / min(scene.volume.spacing)
+    return bricks.apron_for(settings.filter, gradient=iso or (dvr and settings.shading),
+                            sample_reach=1.5 * step_voxels if reaching else 0.0)
+
+
 def brick_size_for(scene: Scene, max_texture_size: int) -> int | None:
     """Core voxels per brick for ``scene``, or None for the single texture."""
     if scene.render.brick_size is not None:
         return scene.render.brick_size
     if max(scene.volume.size_xyz) > max_texture_size:
-        return bricks.auto_brick_size(max_texture_size)
+        return bricks.auto_brick_size(max_texture_size, brick_apron(scene))
     return None
 
 
-def state_images(features: Features) -> int:
-    """Images of a ray's state between bricks (glsl/lib/bricks.glsl): mip/minip 1, average 2, dvr 2
-    (3 with compensation)."""
-    if features.mode == "average":
-        return 2
-    if features.mode != "dvr":
-        return 1
-    return 3 if features.compensation else 2
+def state_images(features: Features) -> tuple[int, ...]:
+    """Which of the four images of a ray's state between bricks a program uses
+    (glsl/lib/bricks.glsl: BRICK_STATE1..3)."""
+    mode = features.mode
+    used = [0]
+    if mode in ("dvr", "average", "iso"):
+        used.append(1)
+    log = features.accumulation == "log"
+    if mode == "iso" or (mode == "dvr" and (features.compensation or log)):
+        used.append(2)
+    if mode == "dvr" and (log or features.preintegrated):
+        used.append(3)
+    return tuple(used)
+
+
+STATE_IMAGES = 4
 
 
 class BrickPass(Resource):
@@ -112,31 +134,40 @@ class BrickPass(Resource):
     def _states(self, width: int, height: int) -> None:
         if self.state_size != (width, height):
             release_objects([list(self.states), self.state_zeros])
-            self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(3))
+            self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(STATE_IMAGES))
             self.state_zeros = self.ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
             self.state_size = (width, height)
         for i, tex in enumerate(self.states):
             tex.write(self.state_zeros)
             tex.bind_to_image(BRICK_STATE_IMAGE_UNIT + i, read=True, write=True)
 
-    def _cache(self, volume: Volume, grid: bricks.BrickGrid, budget: int) -> bricks.BrickCache:
+    def _cache(self, volume: Volume, grid: bricks.BrickGrid, budget: int, coefficients: bool) -> bricks.BrickCache:
+        """``coefficients``: bricks of the cubic B-spline's coefficients (float32 texel units)."""
         storage = volume.storage
-        key = (id(volume), grid, budget)
+        key = (id(volume), grid, budget, coefficients)
         if self.cache is not None and self.cache_key == key and self.cache_volume is volume:
             return self.cache
         if self.cache is not None:
             self.cache.release()
+        dtype = "f4" if coefficients else storage.moderngl_dtype
+        if coefficients:
+            if isinstance(volume, LazyVolume):
+                raise UnsupportedError(f"{volume.name}: filter \"cubic\" prefilters the whole volume in memory; "
+                                       "not available for a lazily read volume (use catmull-rom or linear)")
+            source, convert = cubic.texture_coefficients(volume), (lambda block: block)
+        else:
+            source, convert = volume.data, _texels
         tx, ty, tz = grid.texture
-        slot_bytes = tx * ty * tz * _BYTES[storage.moderngl_dtype]
+        slot_bytes = tx * ty * tz * _BYTES[dtype]
         if slot_bytes > budget:
             raise UnsupportedError(f"[render] memory_budget: {budget:,} bytes hold no brick of "
                                    f"{tx}x{ty}x{tz} texels ({slot_bytes:,} bytes); raise it or lower brick_size")
 
         def make() -> list:
-            return [texture3d(self.ctx, None, grid.texture, 1, None, storage.moderngl_dtype, moderngl.LINEAR), None]
+            return [texture3d(self.ctx, None, grid.texture, 1, None, dtype, moderngl.LINEAR), None]
 
         def fill(slot: list, index: tuple[int, int, int]) -> None:
-            slot[0].write(grid.texels(volume.data, index, _texels), alignment=1)
+            slot[0].write(grid.texels(source, index, convert), alignment=1)
             slot[1] = index
 
         self.cache = bricks.BrickCache(budget // slot_bytes, make, fill, lambda slot: slot[0].release())
@@ -147,9 +178,15 @@ class BrickPass(Resource):
 
     def _occupancy(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray) -> np.ndarray:
         volume = scene.volume
-        key = (id(volume), grid)
+        key = (id(volume), grid, features.filter)
         if self.ranges is None or self.ranges[0] != key or self.ranges_volume is not volume:
-            lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+            if features.filter == "cubic":  # convex weights on the coefficients (glvol.skipping)
+                lo, hi = bricks.brick_value_ranges(cubic.texture_coefficients(volume), grid, 1.0, 0.0)
+            else:
+                lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+                if features.filter == "catmull-rom":  # the kernel's overshoot (glvol.skipping)
+                    spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
+                    lo, hi = lo - spread, hi + spread
             bad = ~(np.isfinite(lo) & np.isfinite(hi))
             if bad.any():  # a lazy volume is checked here, in the same pass
                 bz, by, bx = (int(v) for v in np.argwhere(bad)[0])
@@ -172,12 +209,12 @@ class BrickPass(Resource):
         """
         volume = scene.volume
         settings = scene.render
-        grid = bricks.BrickGrid(volume.size_xyz, brick)
+        grid = bricks.BrickGrid(volume.size_xyz, brick, brick_apron(scene))
         if max(grid.texture) > max_texture_size:
             raise UnsupportedError(f"[render] brick_size = {brick}: its texture of {max(grid.texture)} texels a side "
                                    f"(core + apron, a power of two) exceeds the texture limit {max_texture_size}")
         budget = memory_budget(scene)
-        cache = self._cache(volume, grid, budget)
+        cache = self._cache(volume, grid, budget, features.filter == "cubic")
         cache.reset_stats()
         occupied = self._occupancy(scene, features, grid, alpha)
         march = dataclasses.replace(features, bricks="march", skipping="none")
@@ -194,12 +231,13 @@ class BrickPass(Resource):
         grow = 1e-3 * spacing  # the brick's slab test: a fraction of a voxel (march_brick adds a piece)
         diag = float(np.linalg.norm(volume.extent))
         tx, ty, tz = grid.texture
-        states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in range(state_images(features))}
+        states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in state_images(features)}
         base = {**uniforms, **states}
         base.update(u_brick_count=grid.count, u_brick_size=float(grid.brick),
                     u_brick_inv_texture=(1.0 / tx, 1.0 / ty, 1.0 / tz))
         vao = self._vao(march_program)
-        filter_ = (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else \
+        linear = features.filter in _HARDWARE_LINEAR or features.filter == "cubic"  # cubic: linear fetches
+        filter_ = (moderngl.LINEAR, moderngl.LINEAR) if linear else \
             (moderngl.NEAREST, moderngl.NEAREST)
         fbo.use()
         mask = fbo.color_mask
