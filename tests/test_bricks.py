@@ -459,3 +459,58 @@ def test_bench_bricks_quick_writes_csv(tmp_path, renderer):
     assert len(bricked) == 6 and all(float(r["max_diff"]) <= EXACT for r in bricked)
     store = [r for r in rows if r["variant"] == "bricked lazy"][0]
     assert 0 < int(store["occupied"]) < int(store["bricks"]) and int(store["chunk_bytes_read"]) > 0
+
+
+# ----------------------------------------------------------------- the reference on lazy volumes
+
+@pytest.mark.parametrize("render, isos", [
+    (dict(), None),
+    (dict(filter="nearest", mode="mip"), None),
+    (dict(filter="catmull-rom", shading=True), None),
+    (dict(mode="iso"), ISO_ONE),
+])
+def test_reference_reads_a_lazy_volume_block_by_block(tmp_path, render, isos):
+    """The reference on a memory-mapped volume, read in blocks of brick_size within the
+    memory budget, gives the in-memory reference's values to the last bit."""
+    from glvol import reference
+    from glvol.reference.lib.volume import BlockReader
+    from glvol.reference.raycast import volume_sampler
+    from glvol.stores import LazyVolume, open_npy
+
+    data = glvol.synthetic.blobs(40)[:, :32, :36].copy()
+    np.save(tmp_path / "v.npy", data)
+    scene = _variant(blob_scene(40, 24).replace(volume=glvol.Volume(data)), isos, **render)
+    lazy = scene.replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy")).with_render(
+        brick_size=8, memory_budget="40KiB")
+    expected = reference.render_outputs(scene)
+    actual = reference.render_outputs(lazy)
+    assert float(np.abs(expected.color).max()) > 0.1
+    np.testing.assert_array_equal(actual.color, expected.color)
+    np.testing.assert_array_equal(actual.depth, expected.depth)
+    reader = volume_sampler(lazy)
+    assert isinstance(reader, BlockReader)
+    reader(np.random.default_rng(2).uniform(-20, 20, (5000, 3)))
+    block = 12 ** 3 * 4  # 8 + 2 aprons a side, float32
+    assert reader.bytes_read > 40 << 10 and block <= reader.peak_bytes <= 40 << 10  # evicted, within the budget
+
+
+def test_gpu_bricks_match_the_reference_on_a_lazy_volume_beyond_the_texture_limit(tmp_path):
+    """A volume over the (forced) texture limit, memory-mapped: the GPU in bricks against the
+    reference reading it block by block."""
+    from glvol import reference
+    from glvol.stores import LazyVolume, open_npy
+
+    from .helpers import TOLERANCE
+
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(40)[:, :32, :36].copy())
+    scene = blob_scene(40, 32).replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy"))
+    scene = scene.with_render(memory_budget="64KiB")
+    with glvol.Renderer(max_texture_size=16) as small:
+        for render, isos in ((dict(), None), (dict(mode="iso"), ISO_ONE), (dict(shading=True), None)):
+            variant = _variant(scene, isos, **render)
+            image = small.render(variant)
+            stats = small.last_bricks
+            assert stats["texture_size"] == (16, 16, 16) and stats["evicted"] > 0
+            expected = reference.render(variant, refine=variant.render.refine)
+            assert float(np.abs(expected).max()) > 0.1
+            np.testing.assert_allclose(image, expected, rtol=0, atol=TOLERANCE["same_step"])

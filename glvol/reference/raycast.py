@@ -17,17 +17,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import cubic, limits
+from ..bricks import DEFAULT_MEMORY_BUDGET
 from ..camera import intersect_box
+from ..errors import UnsupportedError
 from ..features import features_for
-from ..scene import Scene
+from ..scene import Scene, parse_bytes
+from ..stores import LazyVolume
 from ..support import check_reference_supported
 from .lib.clipping import clip_ray
 from .lib.hash import pixel_jitter
-from .lib.volume import sample_volume
+from .lib.volume import BlockReader, sample_volume
 from .march import Rays, Sampler, march
 from .modes import MODULES
 
 DEFAULT_CHUNK = 64
+# Voxels a side of the blocks a lazily read volume is read in (without [render] brick_size).
+READ_BLOCK = 64
 
 Field = Callable[[np.ndarray], np.ndarray]
 
@@ -100,9 +105,23 @@ def camera_rays(scene: Scene, dt: float, jitter_pass: int = 0) -> Rays:
 
 
 def volume_sampler(scene: Scene, field: Field | None = None) -> Sampler:
-    """The reconstruction ``march`` samples: ``field`` if given, else the volume with the scene's filter."""
+    """The reconstruction ``march`` samples: ``field`` if given, else the volume with the scene's filter.
+
+    A lazily read volume (:class:`glvol.stores.LazyVolume`) is read block by
+    block (:class:`.lib.volume.BlockReader`), holding at most the scene's
+    ``[render] memory_budget`` of blocks: the same values, bounded memory.
+    """
     volume, settings = scene.volume, scene.render
     spacing = np.asarray(volume.spacing, dtype=np.float64)
+    if field is None and isinstance(volume, LazyVolume):
+        if settings.shadows or settings.occlusion:
+            raise UnsupportedError("reference: shadows and occlusion read the whole volume; not available for a "
+                                   f"lazily read volume ({volume.name})")
+        volume.check_finite()
+        budget = settings.memory_budget
+        return BlockReader(volume.data, spacing, settings.filter, block=settings.brick_size or READ_BLOCK,
+                           max_bytes=DEFAULT_MEMORY_BUDGET if budget is None else
+                           parse_bytes("[render] memory_budget", budget))
     coefficients = cubic.bspline_coefficients(volume.data) if settings.filter == "cubic" and field is None else None
 
     def sample(points: np.ndarray) -> np.ndarray:
