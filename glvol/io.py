@@ -108,6 +108,8 @@ def read_options_from_table(table: Any) -> dict[str, Any]:
         options["oblique"] = policy
     if table.has("allow_outside_data"):
         options["allow_outside_data"] = table.boolean("allow_outside_data")
+    if table.has("lazy"):
+        options["lazy"] = table.boolean("lazy")
     return options
 
 
@@ -137,8 +139,14 @@ def read_volume(
     byte_order: str = "little",
     oblique: str = "error",
     allow_outside_data: bool = False,
+    lazy: bool = False,
 ) -> tuple[np.ndarray, tuple[float, float, float] | None]:
     """Read a volume file (or a DICOM series folder).
+
+    ``lazy``: memory-map a ``.npy`` or ``.raw`` file read-only instead of
+    reading it (a :class:`numpy.memmap`; :class:`glvol.stores.LazyVolume`
+    reads only the blocks a render needs); zarr stores are always lazy,
+    other formats cannot be.
 
     Formats by name: ``.npy``, ``.raw`` (+ ``shape``, ``dtype``,
     ``byte_order``), ``.nrrd``/``.nhdr``, ``.nii``/``.nii.gz``,
@@ -185,10 +193,13 @@ def read_volume(
         raise SceneError(f"{path}: [volume] oblique is only for NRRD, NIfTI and DICOM files")
     if allow_outside_data and not name.endswith((".nrrd", ".nhdr")):
         raise SceneError(f"{path}: [volume] allow_outside_data is only for NRRD files")
+    if lazy and not (name.endswith(".npy") or is_raw):
+        raise SceneError(f"{path}: [volume] lazy = true: only .npy and .raw files are memory-mapped "
+                         "(zarr stores are always read lazily)")
     if name.endswith(".npy"):
-        return _read_npy(path), None
+        return _read_npy(path, lazy), None
     if is_raw:
-        return _read_raw(path, shape, dtype, byte_order), None
+        return _read_raw(path, shape, dtype, byte_order, lazy), None
     if name.endswith((".nrrd", ".nhdr")):
         return _read_nrrd(path, oblique, allow_outside_data)
     if name.endswith((".nii", ".nii.gz")):
@@ -210,7 +221,7 @@ def carries_orientation(path: Path) -> bool:
     return Path(path).is_dir() or Path(path).name.lower().endswith((".nrrd", ".nhdr", ".nii", ".nii.gz", ".dcm"))
 
 
-def _read_npy(path: Path) -> np.ndarray:
+def _read_npy(path: Path, lazy: bool = False) -> np.ndarray:
     try:
         with open(path, "rb") as fh:
             version = np.lib.format.read_magic(fh)
@@ -227,21 +238,31 @@ def _read_npy(path: Path) -> np.ndarray:
         raise VolumeError(f"{path}: not a valid .npy file ({exc})") from None
     if dtype.hasobject:
         raise VolumeError(f"{path}: .npy holds Python objects (dtype {dtype}); pickled data is refused")
-    nbytes = _check_allocation(path, shape, dtype.itemsize)
+    nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize if lazy else \
+        _check_allocation(path, shape, dtype.itemsize)
     if path.stat().st_size < offset + nbytes:
         raise VolumeError(
             f"{path}: truncated .npy: header says {nbytes} bytes of data, file has "
             f"{path.stat().st_size - offset}"
         )
+    if lazy:
+        from . import stores
+
+        return stores.open_npy(path)
     try:
         return np.load(path, allow_pickle=False)
     except Exception as exc:
         raise VolumeError(f"{path}: cannot read .npy ({exc})") from None
 
 
-def _read_raw(path: Path, shape: tuple[int, int, int] | None, dtype: str | None, byte_order: str) -> np.ndarray:
+def _read_raw(path: Path, shape: tuple[int, int, int] | None, dtype: str | None, byte_order: str,
+              lazy: bool = False) -> np.ndarray:
     if shape is None or dtype is None:
         raise SceneError(f"{path}: a .raw volume needs [volume] shape = [nz, ny, nx] and dtype")
+    if lazy:
+        from . import stores
+
+        return stores.open_raw(path, shape, dtype, byte_order)
     dt = np.dtype(dtype).newbyteorder("<" if byte_order == "little" else ">")
     nbytes = _check_allocation(path, shape, dt.itemsize)
     size = path.stat().st_size

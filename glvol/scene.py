@@ -13,6 +13,7 @@ import math
 import numbers
 import os
 import re
+import sys
 import tempfile
 import tomllib
 from dataclasses import dataclass, field
@@ -26,7 +27,7 @@ from .camera import PROJECTIONS, Camera, unit_vector
 from .constants import MAX_CLIP_PLANES, MAX_ISOS, MAX_LIGHTS, WORLD_LIMIT
 from .errors import GlvolError, SceneError
 from .transfer import TransferFunction, validate_points, window_points
-from .volume import NONFINITE_POLICIES, Volume
+from .volume import _STORAGE, NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
 FILTERS = ("nearest", "linear", "linear-exact", "cubic", "catmull-rom")
@@ -741,9 +742,10 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         raise SceneError(f"unknown table [{unknown[0]}]")
     if "volume" not in doc:
         raise SceneError("[volume]: required table is missing")
-    volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir)
-
     render_doc = doc.get("render", {})
+    bricked = isinstance(render_doc, dict) and render_doc.get("brick_size") is not None
+    volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir, bricked)
+
     mode = render_doc.get("mode", "dvr") if isinstance(render_doc, dict) else "dvr"
     transfer, hints = None, {}
     if "transfer" in doc:
@@ -987,7 +989,10 @@ def _resolve(base_dir: Path, value: str) -> Path:
     return p if p.is_absolute() else (base_dir / p)
 
 
-def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
+def _load_volume(v: _Table, base_dir: Path, bricked: bool = False) -> tuple[Volume, VolumeSource]:
+    """``bricked``: the scene sets ``[render] brick_size``; a ``.npy`` or ``.raw`` file is then
+    memory-mapped unless ``[volume] lazy = false`` (or it needs the whole array: an
+    orientation, a nonfinite policy)."""
     from . import io  # io imports scene-free helpers only; import here to keep modules light
 
     spacing = v.array("spacing")
@@ -1019,7 +1024,15 @@ def _load_volume(v: _Table, base_dir: Path) -> tuple[Volume, VolumeSource]:
             raise SceneError(f"[volume] orientation: {file_path.name} carries its own orientation; "
                              "the key is for .npy, raw and TIFF files")
         axes = orientation_axes(orientation)
-    data, file_spacing = io.read_volume(file_path, **options)
+    if options.get("lazy") and (orientation is not None or nonfinite != "error"):
+        raise SceneError("[volume] lazy = true: orientation and nonfinite need the whole array in memory")
+    name = file_path.name.lower()
+    mappable = name.endswith(".npy") or name.endswith(".raw") or "shape" in options
+    native = options.get("byte_order", "little") == sys.byteorder
+    auto_lazy = bricked and mappable and native and orientation is None and nonfinite == "error"
+    data, file_spacing = io.read_volume(file_path, **{**options, "lazy": options.get("lazy", auto_lazy)})
+    if "lazy" not in options and auto_lazy and np.dtype(data.dtype) not in _STORAGE:
+        data, file_spacing = io.read_volume(file_path, **options)  # a type the GPU converts in memory
     if orientation is not None:
         data, _ = io.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
     assumed = []

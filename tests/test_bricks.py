@@ -514,3 +514,50 @@ def test_gpu_bricks_match_the_reference_on_a_lazy_volume_beyond_the_texture_limi
             expected = reference.render(variant, refine=variant.render.refine)
             assert float(np.abs(expected).max()) > 0.1
             np.testing.assert_allclose(image, expected, rtol=0, atol=TOLERANCE["same_step"])
+
+
+# ----------------------------------------------------------------- [volume] lazy
+
+_TF_LINES = '[transfer]\npoints = [[0, 1, 1, 1, 0], [0.3, 1, 0.6, 0.2, 0.3], [1, 1, 1, 1, 0.9]]\n'
+
+
+def _scene_file(tmp_path, volume_lines, render_lines=""):
+    text = f'[volume]\n{volume_lines}\n{_TF_LINES}[render]\nwidth = 24\nheight = 24\n{render_lines}\n'
+    text += '[camera]\neye = [20.0, 14.0, 44.0]\ntarget = [0.0, 0.0, 0.0]\n'
+    (tmp_path / "s.toml").write_text(text)
+    return glvol.Scene.load(tmp_path / "s.toml")
+
+
+def test_scene_npy_and_raw_are_memory_mapped_when_bricked_or_asked(renderer, tmp_path):
+    from glvol.stores import LazyVolume
+
+    data = glvol.synthetic.blobs(20)
+    np.save(tmp_path / "v.npy", data)
+    data.tofile(tmp_path / "v.raw")
+    raw = 'path = "v.raw"\nshape = [20, 20, 20]\ndtype = "float32"'
+    expected = renderer.render(_scene_file(tmp_path, 'path = "v.npy"'))
+    assert float(expected[..., 3].max()) > 0.1
+    for volume_lines, render_lines, lazy in (
+        ('path = "v.npy"', "brick_size = 8", True), (raw, "brick_size = 8", True),
+        ('path = "v.npy"\nlazy = true', "", True), (raw + "\nlazy = true", "", True),
+        ('path = "v.npy"\nlazy = false', "brick_size = 8", False), ('path = "v.npy"', "", False),
+    ):
+        scene = _scene_file(tmp_path, volume_lines, render_lines)
+        assert isinstance(scene.volume, LazyVolume) == lazy, (volume_lines, render_lines)
+        assert isinstance(scene.volume.data, np.memmap) == lazy
+        np.testing.assert_allclose(renderer.render(scene), expected, rtol=0, atol=EXACT)
+        scene.save(tmp_path / "again.toml")  # the key round-trips
+        assert isinstance(glvol.Scene.load(tmp_path / "again.toml").volume, LazyVolume) == lazy
+
+
+def test_scene_lazy_refusals_are_one_line(tmp_path):
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(8))
+    (tmp_path / "v.tif").write_bytes(b"II*\0" + bytes(16))
+    for volume_lines, match in (
+        ('path = "v.tif"\nlazy = true', "only .npy and .raw files are memory-mapped"),
+        ('path = "v.npy"\nlazy = true\norientation = "LPS"', "orientation and nonfinite need the whole array"),
+        ('path = "v.npy"\nlazy = 1', "lazy"),
+    ):
+        with pytest.raises(SceneError, match=match) as info:
+            _scene_file(tmp_path, volume_lines)
+        assert "\n" not in str(info.value)

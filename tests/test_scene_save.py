@@ -169,7 +169,7 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
         + "\n")
     volumes = {
         "synthetic": '[volume]\nsynthetic = "blobs"\nsize = 9\nspacing = [0.5, 0.75, 1.25]\nnonfinite = "max"\n',
-        "raw": '[volume]\npath = "v.dat"\nshape = [3, 4, 5]\ndtype = "uint16"\nbyte_order = "big"\n',
+        "raw": '[volume]\npath = "v.dat"\nshape = [3, 4, 5]\ndtype = "uint16"\nbyte_order = "big"\nlazy = false\n',
         "nrrd": '[volume]\npath = "hdr/v.nhdr"\noblique = "nearest"\nallow_outside_data = true\n',
     }
     volumes["oriented"] = volumes["raw"] + 'orientation = "LPI"\n'
