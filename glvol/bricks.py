@@ -130,14 +130,23 @@ class BrickGrid:
 
     def visibility_order(self, eye: np.ndarray | None, direction: np.ndarray,
                          spacing: tuple[float, float, float]) -> list[tuple[int, int, int]]:
-        """Brick indices so that every ray meets its bricks in this order.
+        """Brick indices so that every ray meets its bricks in this order (the groups of
+        :meth:`visibility_groups`, one after the other)."""
+        return [index for group in self.visibility_groups(eye, direction, spacing) for index in group]
+
+    def visibility_groups(self, eye: np.ndarray | None, direction: np.ndarray,
+                          spacing: tuple[float, float, float]) -> list[list[tuple[int, int, int]]]:
+        """Brick indices in groups: every ray meets its bricks group after group, and
+        no ray meets two bricks of one group.
 
         Perspective (``eye`` given): along a ray from the eye each coordinate
         moves monotonically away from the eye's, so the per-axis distance in
         bricks from the eye's brick (clamped to the grid) never decreases and
-        grows at every brick face: sorting by its sum over the axes is a
-        visibility order.  Orthographic (``eye`` None): per axis the index
-        counted along the sign of ``direction``.
+        grows at every brick face: its sum over the axes grows by one at every
+        face a ray crosses.  Orthographic (``eye`` None): the same with the
+        index counted along the sign of ``direction``.  A group is one value of
+        that sum, so the draws of a group touch disjoint pixels' states
+        (glvol/gpu/bricks.py needs no barrier between them).
         """
         count = np.asarray(self.count)
         idx = np.stack(np.meshgrid(*[np.arange(c) for c in count], indexing="ij"), axis=-1).reshape(-1, 3)
@@ -150,43 +159,70 @@ class BrickGrid:
             d = np.asarray(direction, dtype=np.float64)
             key = np.where(d >= 0, idx, count - 1 - idx).sum(axis=1)
         order = np.argsort(key, kind="stable")
-        return [tuple(int(v) for v in idx[i]) for i in order]
+        groups: list[list[tuple[int, int, int]]] = []
+        last = None
+        for i in order:
+            if key[i] != last:
+                groups.append([])
+                last = key[i]
+            groups[-1].append(tuple(int(v) for v in idx[i]))
+        return groups
 
 
-def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+# Bytes of voxels the range pass holds per slab (two slabs and their apron at once).
+RANGE_SLAB_BYTES = 64 << 20
+
+
+def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
+                       slab_bytes: int = RANGE_SLAB_BYTES) -> tuple[np.ndarray, np.ndarray]:
     """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
 
     One pass over the data in z slabs of one brick layer each, every voxel
     read once (a chunked store whose chunks align with the bricks reads
     each chunk once): a slab is finished when the next one has been read,
     with the planes of its neighbours as the z apron, so at most two slabs
-    are held and none is kept.
+    are held and none is kept.  A slab of more than ``slab_bytes`` is cut
+    into columns of whole bricks in y and x (each read with its apron), so
+    host memory stays bounded whatever the volume's size.
     """
     nbx, nby, nbz = grid.count
     nx, ny, nz = grid.size_xyz
     lo = np.empty((nbz, nby, nbx), np.float64)
     hi = np.empty((nbz, nby, nbx), np.float64)
     a, b = grid.apron, grid.brick
+    itemsize = np.dtype(data.dtype).itemsize
+    # columns of cy x cx bricks whose slab (b planes, with the apron) fits slab_bytes
+    cx, cy = nbx, nby
+    while cx > 1 and b * (min(ny, cy * b) + 2 * a) * (min(nx, cx * b) + 2 * a) * itemsize > slab_bytes:
+        cx = (cx + 1) // 2
+    while cy > 1 and b * (min(ny, cy * b) + 2 * a) * (min(nx, cx * b) + 2 * a) * itemsize > slab_bytes:
+        cy = (cy + 1) // 2
+    for by0 in range(0, nby, cy):
+        for bx0 in range(0, nbx, cx):
+            by1, bx1 = min(nby, by0 + cy), min(nbx, bx0 + cx)
+            ya, yb = max(0, by0 * b - a), min(ny, by1 * b + a)
+            xa, xb = max(0, bx0 * b - a), min(nx, bx1 * b + a)
 
-    def finish(bz: int, ext: np.ndarray) -> None:
-        for by in range(nby):
-            y0, y1 = max(0, by * b - a), min(ny, (by + 1) * b + a)
-            rows = ext[:, y0:y1]
-            for bx in range(nbx):
-                x0, x1 = max(0, bx * b - a), min(nx, (bx + 1) * b + a)
-                block = rows[:, :, x0:x1]
-                lo[bz, by, bx] = block.min()
-                hi[bz, by, bx] = block.max()
+            def finish(bz: int, ext: np.ndarray) -> None:
+                for by in range(by0, by1):
+                    y0, y1 = max(0, by * b - a) - ya, min(ny, (by + 1) * b + a) - ya
+                    rows = ext[:, y0:y1]
+                    for bx in range(bx0, bx1):
+                        x0, x1 = max(0, bx * b - a) - xa, min(nx, (bx + 1) * b + a) - xa
+                        block = rows[:, :, x0:x1]
+                        lo[bz, by, bx] = block.min()
+                        hi[bz, by, bx] = block.max()
 
-    before: np.ndarray | None = None  # the last `a` planes of the slab before the current one
-    current: np.ndarray | None = None
-    for bz in range(nbz + 1):
-        following = np.asarray(data[bz * b:min(nz, (bz + 1) * b)]) if bz < nbz else None
-        if current is not None:
-            parts = [p for p in (before, current, None if following is None else following[:a]) if p is not None]
-            finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current)
-            before = current[-a:]
-        current = following
+            before: np.ndarray | None = None  # the last `a` planes of the slab before the current one
+            current: np.ndarray | None = None
+            for bz in range(nbz + 1):
+                following = np.asarray(data[bz * b:min(nz, (bz + 1) * b), ya:yb, xa:xb]) if bz < nbz else None
+                if current is not None:
+                    parts = [p for p in (before, current, None if following is None else following[:a])
+                             if p is not None]
+                    finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current)
+                    before = current[-a:]
+                current = following
     return (lo - offset) / scale, (hi - offset) / scale
 
 

@@ -292,6 +292,9 @@ def test_brick_grid_and_visibility_order():
         d0 = np.array([0.3, -0.5, 0.8])
         order = {b: i for i, b in enumerate(grid.visibility_order(None if eye is None else np.array(eye), d0,
                                                                   spacing))}
+        groups = grid.visibility_groups(None if eye is None else np.array(eye), d0, spacing)
+        group_of = {b: g for g, members in enumerate(groups) for b in members}
+        assert len(groups) < grid.total and sorted(group_of) == sorted(order)
         for _ in range(200):
             d = d0 if eye is None else rng.normal(size=3)
             o = rng.uniform(-20, 20, 3) - 60 * d0 if eye is None else np.array(eye)
@@ -302,6 +305,9 @@ def test_brick_grid_and_visibility_order():
             idx = [tuple(int(v) for v in x) for x in np.floor(u[inside] / 8)]
             ranks = [order[b] for b in idx]
             assert ranks == sorted(ranks)
+            # no ray meets two bricks of one group (their draws share no barrier)
+            met = list(dict.fromkeys(idx))
+            assert len({group_of[b] for b in met}) == len(met)
 
 
 def auto_ok(value, expected):
@@ -318,6 +324,11 @@ def test_brick_value_ranges_match_the_skipping_ranges():
         ref = brick_ranges(data, b, 1.0, apron=1)
         np.testing.assert_array_equal(lo, ref.lo)
         np.testing.assert_array_equal(hi, ref.hi)
+        # a slab over the byte bound is cut into columns of bricks: the same ranges
+        for bound in (1, 4 * b * b * b * 4):
+            lo_c, hi_c = bricks.brick_value_ranges(data, grid, 1.0, 0.0, slab_bytes=bound)
+            np.testing.assert_array_equal(lo_c, ref.lo)
+            np.testing.assert_array_equal(hi_c, ref.hi)
 
 
 def test_lru_cache():

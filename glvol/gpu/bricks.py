@@ -137,8 +137,8 @@ class BrickPass(Resource):
             self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(STATE_IMAGES))
             self.state_zeros = self.ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
             self.state_size = (width, height)
+        self.states[0].write(self.state_zeros)  # flag 0: the others are read only where a brick stored
         for i, tex in enumerate(self.states):
-            tex.write(self.state_zeros)
             tex.bind_to_image(BRICK_STATE_IMAGE_UNIT + i, read=True, write=True)
 
     def _cache(self, volume: Volume, grid: bricks.BrickGrid, budget: int, coefficients: bool) -> bricks.BrickCache:
@@ -247,32 +247,43 @@ class BrickPass(Resource):
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
         drawn = 0
+        program = march_program.program
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
         try:
-            for index in grid.visibility_order(eye, f, volume.spacing):
-                bx, by, bz = index
-                if not occupied[bz, by, bx]:
-                    continue
-                slot = cache.get(index)
-                texture = slot[0]
-                texture.filter = filter_
-                texture.use(uniforms["u_volume"])
-                lo, hi = grid.world_box(index, volume.spacing)
-                centre = 0.5 * (lo + hi)
-                half_proxy = 0.5 * (hi - lo) + margin
-                if eye is None:
-                    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-                    back = float(((centre + signs * half_proxy - np.asarray(cam.eye)) @ f).min()) <= 1e-6 * diag
-                else:
-                    back = float(np.linalg.norm(np.maximum(np.abs(eye - centre) - half_proxy, 0.0))) <= 1e-6 * diag
-                ctx.cull_face = "front" if back else "back"
-                values = dict(base)
-                values.update(u_brick_index=index, u_brick_texel_origin=grid.texel_origin(index),
-                              u_brick_lo=tuple(lo - grow), u_brick_hi=tuple(hi + grow),
-                              u_brick_centre=tuple(centre), u_proxy_half=tuple(half_proxy))
-                set_uniforms(march_program, values)
-                vao.render(moderngl.TRIANGLES)
-                ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
-                drawn += 1
+            for group in grid.visibility_groups(eye, f, volume.spacing):
+                group_drawn = 0
+                for index in group:
+                    bx, by, bz = index
+                    if not occupied[bz, by, bx]:
+                        continue
+                    slot = cache.get(index)
+                    texture = slot[0]
+                    texture.filter = filter_
+                    texture.use(uniforms["u_volume"])
+                    lo, hi = grid.world_box(index, volume.spacing)
+                    centre = 0.5 * (lo + hi)
+                    half_proxy = 0.5 * (hi - lo) + margin
+                    if eye is None:
+                        back = float(((centre + signs * half_proxy - np.asarray(cam.eye)) @ f).min()) <= 1e-6 * diag
+                    else:
+                        back = float(np.linalg.norm(np.maximum(np.abs(eye - centre) - half_proxy, 0.0))) \
+                            <= 1e-6 * diag
+                    ctx.cull_face = "front" if back else "back"
+                    values = {"u_brick_index": index, "u_brick_texel_origin": grid.texel_origin(index),
+                              "u_brick_lo": tuple(lo - grow), "u_brick_hi": tuple(hi + grow),
+                              "u_brick_centre": tuple(centre), "u_proxy_half": tuple(half_proxy)}
+                    if drawn == 0:  # every uniform, checked; then only the brick's own
+                        set_uniforms(march_program, {**base, **values})
+                    else:
+                        for name, value in values.items():
+                            if name in program:
+                                program[name].value = value
+                    vao.render(moderngl.TRIANGLES)
+                    drawn += 1
+                    group_drawn += 1
+                # no ray meets two bricks of a group: only the next group reads what this one wrote
+                if group_drawn:
+                    ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
         finally:
             fbo.color_mask = mask
         ctx.disable(moderngl.CULL_FACE)
