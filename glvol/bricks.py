@@ -174,7 +174,7 @@ RANGE_SLAB_BYTES = 64 << 20
 
 
 def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
-                       slab_bytes: int = RANGE_SLAB_BYTES) -> tuple[np.ndarray, np.ndarray]:
+                       slab_bytes: int = RANGE_SLAB_BYTES, presence: Any = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
 
     One pass over the data in z slabs of one brick layer each, every voxel
@@ -184,7 +184,13 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
     are held and none is kept.  A slab of more than ``slab_bytes`` is cut
     into columns of whole bricks in y and x (each read with its apron), so
     host memory stays bounded whatever the volume's size.
+
+    ``presence`` (:class:`glvol.stores.ChunkPresence`, a sparse zarr store):
+    a brick whose core and apron touch only absent chunks has the fill
+    value as its range, unread; the others are read brick by brick.
     """
+    if presence is not None and presence.present.mean() < 0.5:
+        return _sparse_value_ranges(data, grid, presence, scale, offset)
     nbx, nby, nbz = grid.count
     nx, ny, nz = grid.size_xyz
     lo = np.empty((nbz, nby, nbx), np.float64)
@@ -197,22 +203,21 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
         cx = (cx + 1) // 2
     while cy > 1 and b * (min(ny, cy * b) + 2 * a) * (min(nx, cx * b) + 2 * a) * itemsize > slab_bytes:
         cy = (cy + 1) // 2
+    def finish(bz: int, ext: np.ndarray, bys: range, bxs: range, ya: int, xa: int) -> None:
+        for by in bys:
+            y0, y1 = max(0, by * b - a) - ya, min(ny, (by + 1) * b + a) - ya
+            rows = ext[:, y0:y1]
+            for bx in bxs:
+                x0, x1 = max(0, bx * b - a) - xa, min(nx, (bx + 1) * b + a) - xa
+                block = rows[:, :, x0:x1]
+                lo[bz, by, bx] = block.min()
+                hi[bz, by, bx] = block.max()
+
     for by0 in range(0, nby, cy):
         for bx0 in range(0, nbx, cx):
-            by1, bx1 = min(nby, by0 + cy), min(nbx, bx0 + cx)
-            ya, yb = max(0, by0 * b - a), min(ny, by1 * b + a)
-            xa, xb = max(0, bx0 * b - a), min(nx, bx1 * b + a)
-
-            def finish(bz: int, ext: np.ndarray) -> None:
-                for by in range(by0, by1):
-                    y0, y1 = max(0, by * b - a) - ya, min(ny, (by + 1) * b + a) - ya
-                    rows = ext[:, y0:y1]
-                    for bx in range(bx0, bx1):
-                        x0, x1 = max(0, bx * b - a) - xa, min(nx, (bx + 1) * b + a) - xa
-                        block = rows[:, :, x0:x1]
-                        lo[bz, by, bx] = block.min()
-                        hi[bz, by, bx] = block.max()
-
+            bys, bxs = range(by0, min(nby, by0 + cy)), range(bx0, min(nbx, bx0 + cx))
+            ya, yb = max(0, by0 * b - a), min(ny, bys[-1] * b + b + a)
+            xa, xb = max(0, bx0 * b - a), min(nx, bxs[-1] * b + b + a)
             before: np.ndarray | None = None  # the last `a` planes of the slab before the current one
             current: np.ndarray | None = None
             for bz in range(nbz + 1):
@@ -220,9 +225,55 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
                 if current is not None:
                     parts = [p for p in (before, current, None if following is None else following[:a])
                              if p is not None]
-                    finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current)
+                    finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current, bys, bxs, ya, xa)
                     before = current[-a:]
                 current = following
+    return (lo - offset) / scale, (hi - offset) / scale
+
+
+def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float,
+                         offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """Brick ranges from the stored chunks only, each read once (LRU within RANGE_SLAB_BYTES):
+    a brick's range is that of its parts of stored chunks, and the fill value if it
+    touches an absent one."""
+    nbx, nby, nbz = grid.count
+    lo = np.full((nbz, nby, nbx), presence.fill, np.float64)
+    hi = np.full((nbz, nby, nbx), presence.fill, np.float64)
+    a, b = grid.apron, grid.brick
+    shape = grid.size_xyz[::-1]
+    size = np.asarray(presence.chunks)
+    held: OrderedDict[tuple[int, ...], np.ndarray] = OrderedDict()
+
+    def stored(coords: tuple[int, ...]) -> np.ndarray:
+        block = held.get(coords)
+        if block is None:
+            c0 = np.asarray(coords) * size
+            c1 = np.minimum(c0 + size, shape)
+            block = np.asarray(data[c0[0]:c1[0], c0[1]:c1[1], c0[2]:c1[2]])
+            while held and sum(v.nbytes for v in held.values()) + block.nbytes > RANGE_SLAB_BYTES:
+                held.popitem(last=False)
+            held[coords] = block
+        held.move_to_end(coords)
+        return block
+
+    for bz, by, bx in np.ndindex(nbz, nby, nbx):
+        v0 = np.array([max(0, i * b - a) for i in (bz, by, bx)])
+        v1 = np.array([min(n, (i + 1) * b + a) for i, n in zip((bz, by, bx), shape, strict=True)])
+        c0, c1 = v0 // size, (v1 - 1) // size + 1
+        touched = presence.present[c0[0]:c1[0], c0[1]:c1[1], c0[2]:c1[2]]
+        if not touched.any():
+            continue
+        values_lo = [] if touched.all() else [presence.fill]
+        values_hi = list(values_lo)
+        for rel in zip(*np.nonzero(touched), strict=True):
+            coords = tuple(int(c) for c in c0 + np.asarray(rel))
+            origin = np.asarray(coords) * size
+            s0, s1 = np.maximum(v0, origin) - origin, np.minimum(v1, origin + size) - origin
+            part = stored(coords)[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]]
+            values_lo.append(part.min())
+            values_hi.append(part.max())
+        lo[bz, by, bx] = min(values_lo)
+        hi[bz, by, bx] = max(values_hi)
     return (lo - offset) / scale, (hi - offset) / scale
 
 

@@ -70,6 +70,8 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=Path("bench-out"), help="output folder")
     bench.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for smoke tests")
+    bench.add_argument("--scratch", type=Path, default=None,
+                       help="folder for the temporary files a suite writes (bricks: its zarr stores; default /tmp)")
     sub.add_parser("presets", help="list the transfer-function presets and the data each suits")
 
     _add_render_many(sub)
@@ -342,7 +344,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
-    return bench.run(args.suite, out=args.out, backend=args.backend, quick=args.quick)
+    return bench.run(args.suite, out=args.out, backend=args.backend, quick=args.quick, scratch=args.scratch)
 
 
 class _Notes(logging.Handler):

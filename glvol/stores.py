@@ -14,6 +14,7 @@ once, when asked for.
 from __future__ import annotations
 
 import numbers
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -239,6 +240,42 @@ class _Squeezed:
     def __getitem__(self, key: Any) -> np.ndarray:
         key = key if isinstance(key, tuple) else (key,)
         return np.asarray(self.array[(0,) * self.drop + key])
+
+
+@dataclass(frozen=True)
+class ChunkPresence:
+    """Which chunks of a zarr array are stored: the others read as ``fill`` (data units).
+
+    ``chunks``: chunk shape (nz, ny, nx); ``present``: bool array over the
+    chunk grid (z, y, x).
+    """
+
+    chunks: tuple[int, int, int]
+    present: np.ndarray
+    fill: float
+
+
+def chunk_presence(array: Any) -> ChunkPresence | None:
+    """:class:`ChunkPresence` of a zarr array (or its squeezed view), listed from its store; None
+    for other arrays, sharded ones, or where zarr's listing is not available."""
+    drop = 0
+    if isinstance(array, _Squeezed):
+        array, drop = array.array, array.drop
+    if type(array).__module__.split(".")[0] != "zarr" or getattr(array, "shards", None) is not None:
+        return None
+    try:  # zarr-python 3: the listing behind Array.nchunks_initialized
+        from zarr.core.array import _shards_initialized
+        from zarr.core.sync import sync
+
+        keys = set(sync(_shards_initialized(array._async_array)))
+        grid = tuple(-(-n // c) for n, c in zip(array.shape, array.chunks, strict=True))
+        present = np.zeros(grid[drop:], dtype=bool)
+        for coords in np.ndindex(*grid[drop:]):
+            present[coords] = array.metadata.encode_chunk_key((0,) * drop + coords) in keys
+        fill = float(array.fill_value if array.fill_value is not None else 0)
+    except Exception:  # noqa: BLE001 - an older or newer zarr: read everything instead
+        return None
+    return ChunkPresence(tuple(int(c) for c in array.chunks[drop:]), present, fill)  # type: ignore[arg-type]
 
 
 def open_npy(path: str | Path) -> np.memmap:

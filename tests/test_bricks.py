@@ -314,6 +314,30 @@ def auto_ok(value, expected):
     return value == expected
 
 
+def test_brick_value_ranges_from_the_stored_chunks_of_a_sparse_store(tmp_path):
+    from glvol.stores import chunk_presence
+
+    zarr = require_module("zarr")
+    data = np.zeros((20, 24, 28), np.float32)
+    data[3:9, 10:13, 14:25] = np.random.default_rng(4).random((6, 3, 11), dtype=np.float32) + 0.5
+    data[15, 2, 3] = -1.0
+    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(4, 4, 4), dtype="float32",
+                          fill_value=0.0)
+    for k, j, i in np.ndindex(5, 6, 7):
+        block = data[4 * k:4 * k + 4, 4 * j:4 * j + 4, 4 * i:4 * i + 4]
+        if block.any():
+            z[4 * k:4 * k + 4, 4 * j:4 * j + 4, 4 * i:4 * i + 4] = block
+    presence = chunk_presence(z)
+    assert presence is not None and 0 < presence.present.sum() < 0.2 * presence.present.size
+    for b in (3, 5, 8):
+        grid = bricks.BrickGrid((28, 24, 20), b)
+        expected = bricks.brick_value_ranges(data, grid, 1.0, 0.0)
+        actual = bricks.brick_value_ranges(z, grid, 1.0, 0.0, presence=presence)
+        np.testing.assert_array_equal(actual[0], expected[0])
+        np.testing.assert_array_equal(actual[1], expected[1])
+    assert chunk_presence(data) is None
+
+
 def test_brick_value_ranges_match_the_skipping_ranges():
     from glvol.skipping import brick_ranges
 
@@ -400,11 +424,12 @@ def test_zarr_store_reads_only_the_chunks_a_render_needs(renderer, tmp_path):
     np.testing.assert_allclose(image, expected, rtol=0, atol=EXACT)
     stats = renderer.last_bricks
     assert stats["occupied"] < 8 and stats["uploaded"] == stats["occupied"]
-    # the range pass reads each of the 64 chunk keys once (absent ones answer nothing);
-    # the one occupied brick (0, 2, 1) is read with its apron, voxels x 0..8, y 15..24,
-    # z 7..16: 2 x 3 x 3 chunks.  Empty bricks are never read again.
+    # the range pass reads only the stored chunk, once (the store's listing says which
+    # are stored); the one occupied brick (0, 2, 1) is read with its apron, voxels
+    # x 0..8, y 15..24, z 7..16: 2 x 3 x 3 chunk keys.  Empty bricks are never read.
     reads = type(store).reads
-    assert stats["occupied"] == 1 and len(reads) == 64 + 18 and len(set(reads)) == 64
+    assert stats["occupied"] == 1 and len(reads) == 1 + 18 and len(set(reads)) == 18
+    assert reads[0] == "c/1/2/0"
     type(store).reads = []
     renderer.render(lazy)
     assert type(store).reads == []  # warm: ranges and bricks cached

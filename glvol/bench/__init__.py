@@ -15,10 +15,21 @@ SUITES = ("render", "iso", "iso-dvr", "effects", "accuracy", "ess", "first", "fa
           "bricks")
 
 
-def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False) -> int:
+# Suites that write temporary files (``--scratch DIR``).
+SCRATCH_SUITES = ("bricks",)
+
+
+def run(suite: str, *, out: Path, backend: str = "egl", quick: bool = False, scratch: Path | None = None) -> int:
     if suite not in SUITES:
         raise GlvolError(f"glvol bench: unknown suite {suite!r}; expected one of {', '.join(SUITES)}")
+    if scratch is not None and suite not in SCRATCH_SUITES:
+        raise GlvolError(f"glvol bench {suite}: --scratch is only for {', '.join(SCRATCH_SUITES)}")
+    if scratch is not None and not scratch.is_dir():
+        raise GlvolError(f"glvol bench {suite}: --scratch {scratch}: not a folder")
     module = importlib.import_module(f".{suite.replace('-', '_')}", __name__)
     out.mkdir(parents=True, exist_ok=True)
-    module.run(out=out, backend=backend, quick=quick)
+    if suite in SCRATCH_SUITES:
+        module.run(out=out, backend=backend, quick=quick, scratch=scratch)
+    else:
+        module.run(out=out, backend=backend, quick=quick)
     return 0

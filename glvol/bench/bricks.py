@@ -1,8 +1,16 @@
-"""``glvol bench bricks``: the price of bricking, and a lazily read sparse store.
+"""``glvol bench bricks``: the price of bricking, and lazily read sparse stores.
 
-- ``dense``: the blobs volume (256^3 float32; ``--quick`` 64^3) in dvr and
-  mip, rendered from one texture and in bricks of 30 / 62 / 126 core
-  voxels (textures 32^3 / 64^3 / 128^3), frames interleaved on one context.
+- ``big-store`` (not with ``--quick``; run first, so its peak RSS is its
+  own): the issue's store, 2048 x 2048 x 1024 uint16 (8 GiB logical) in
+  128^3 chunks, written chunk by chunk with empty chunks absent (a few
+  Gaussian blobs) into ``--scratch`` (default the temp folder; deleted
+  after), rendered at 512^2 in bricks of 126 (128^3 textures) within a
+  512 MiB budget: first frame (the range pass over the store, every
+  occupied brick read and uploaded) and warm frame, bricks resident, bytes
+  of chunks read, peak RSS of the process.
+- ``dense``: the blobs volume (512^3 float32 rendered at 256^2; ``--quick``
+  64^3 at 64^2) in dvr and mip, rendered from one texture and in bricks of
+  62 / 126 / 254 core voxels (``--quick``: 30 / 62 / 126), frames interleaved on one context.
   ``price`` is the bricked frame time over the single texture's (timed in
   alternation with it) minus 1;
   ``max_diff`` the largest per-channel difference of the images (premultiplied
@@ -38,7 +46,8 @@ from .common import format_table, time_interleaved, write_csv
 
 TF = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.3, 0.2, 0.5, 1.0, 0.02), (0.7, 1.0, 0.6, 0.2, 0.2),
                        (1.0, 1, 1, 1, 0.6)))
-BRICK_SIZES = (30, 62, 126)
+BRICK_SIZES = (62, 126, 254)
+QUICK_BRICK_SIZES = (30, 62, 126)
 
 
 def _scene(volume: Volume, image: int, mode: str) -> Scene:
@@ -53,18 +62,19 @@ def _peak_rss_bytes() -> int:
 
 
 def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
-    size, image = (64, 64) if quick else (256, 256)
+    size, image = (64, 64) if quick else (512, 256)
+    sizes = QUICK_BRICK_SIZES if quick else BRICK_SIZES
     volume = Volume(synthetic.blobs(size), name="blobs")
     rows = []
     for mode in ("dvr", "mip"):
         base = _scene(volume, image, mode)
         single = renderer.render(base)
         plain = base.with_render(skipping="none")
-        repeats = 2 if quick else 5
+        repeats = 2 if quick else 3
         best = time_interleaved({"single": lambda s=base: renderer.render(s),
                                  "single-none": lambda s=plain: renderer.render(s)}, renderer.ctx, repeats=repeats)
         first = {}
-        for b in BRICK_SIZES:
+        for b in sizes:
             # one brick size at a time against the single texture: the brick
             # cache holds one grid, and alternating sizes would re-upload
             bricked = base.with_render(brick_size=b)
@@ -84,7 +94,7 @@ def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
                      "bricks_drawn": 1, "ms_per_frame": best["single-none"],
                      "price": best["single-none"] / best["single"] - 1.0, "max_diff": 0.0, "first_ms": "",
                      "resident_mib": volume.data.nbytes / 2**20})
-        for b in BRICK_SIZES:
+        for b in sizes:
             ms, diff, stats = first[b]
             rows.append({"case": f"dense {size}^3", "mode": mode, "variant": "bricked", "brick_size": b,
                          "bricks_drawn": stats["drawn"], "ms_per_frame": best[b],
@@ -144,12 +154,87 @@ def _sparse_store(renderer: Renderer, quick: bool, folder: Path) -> list[dict[st
              "peak_rss_mib": _peak_rss_bytes() / 2**20}]
 
 
-def run(*, out: Path, backend: str = "egl", quick: bool = False) -> None:
+BIG_SHAPE = (1024, 2048, 2048)  # (nz, ny, nx): 8 GiB of uint16
+BIG_CHUNK = 128
+BIG_BRICK = 126
+
+
+def _big_store(renderer: Renderer, folder: Path) -> list[dict[str, Any]]:
+    """The issue's 2048 x 2048 x 1024 uint16 store, sparse, at 512^2 within 512 MiB."""
+    import zarr
+    from zarr.storage import LocalStore
+
+    from ..stores import LazyVolume
+
+    shape, chunk = BIG_SHAPE, BIG_CHUNK
+    start = time.perf_counter()
+    z = zarr.create_array(str(folder / "big.zarr"), shape=shape, chunks=(chunk,) * 3, dtype="uint16", fill_value=0)
+    rng = np.random.default_rng(11)
+    written = 0
+    for _ in range(6):  # Gaussian blobs, sigma 40 voxels, cut where they fall below 1 level; chunk by chunk
+        c = np.array([rng.integers(200, n - 200) for n in shape], dtype=np.float64)
+        sigma, reach = 40.0, 160
+        lo = np.maximum(((c - reach) // chunk).astype(int), 0)
+        hi = np.minimum(((c + reach) // chunk).astype(int) + 1, np.array(shape) // chunk)
+        for k in range(lo[0], hi[0]):
+            for j in range(lo[1], hi[1]):
+                for i in range(lo[2], hi[2]):
+                    o = np.array([k, j, i]) * chunk
+                    kk, jj, ii = np.ogrid[o[0]:o[0] + chunk, o[1]:o[1] + chunk, o[2]:o[2] + chunk]
+                    r2 = ((kk - c[0]) ** 2 + (jj - c[1]) ** 2 + (ii - c[2]) ** 2).astype(np.float32)
+                    block = (60000.0 * np.exp(-r2 / np.float32(2 * sigma * sigma))).astype(np.uint16)
+                    if block.any():
+                        region = (slice(o[0], o[0] + chunk), slice(o[1], o[1] + chunk), slice(o[2], o[2] + chunk))
+                        z[region] = np.maximum(z[region], block)
+                        written += 1
+    write_s = time.perf_counter() - start
+    on_disk = sum(p.stat().st_size for p in (folder / "big.zarr").rglob("*") if p.is_file())
+    read = {"bytes": 0}
+
+    class Counting(LocalStore):
+        async def get(self, key, prototype=None, byte_range=None):  # type: ignore[override]
+            value = await super().get(key, prototype, byte_range)
+            if value is not None and key.startswith("c/"):
+                read["bytes"] += len(value)
+            return value
+
+    array = zarr.open_array(store=Counting(folder / "big.zarr"), mode="r")
+    volume = LazyVolume(array, name="big.zarr")
+    tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (6000.0, 0.2, 0.5, 1.0, 0.0), (40000.0, 1.0, 0.8, 0.4, 0.3),
+                           (65535.0, 1, 1, 1, 0.9)))
+    scene = _scene(volume, 512, "dvr").replace(transfer=tf).with_render(brick_size=BIG_BRICK,
+                                                                        memory_budget="512MiB")
+    start = time.perf_counter()
+    renderer.render(scene)
+    renderer.finish()
+    first_ms = (time.perf_counter() - start) * 1e3
+    stats = dict(renderer.last_bricks)
+    first_bytes = read["bytes"]
+    start = time.perf_counter()
+    renderer.render(scene)
+    renderer.finish()
+    warm_ms = (time.perf_counter() - start) * 1e3
+    warm = dict(renderer.last_bricks)
+    nz, ny, nx = shape
+    return [{"case": f"sparse store {nx}x{ny}x{nz} uint16", "mode": "dvr", "variant": "bricked lazy, 512^2",
+             "brick_size": BIG_BRICK, "bricks_drawn": stats["drawn"], "ms_per_frame": warm_ms, "price": "",
+             "max_diff": "", "first_ms": first_ms, "resident_mib": stats["resident_bytes"] / 2**20,
+             "bricks": stats["bricks"], "occupied": stats["occupied"], "uploaded_warm": warm["uploaded"],
+             "chunk_bytes_read": first_bytes, "logical_mib": array.nbytes / 2**20,
+             "chunks_written": written, "store_mib_on_disk": on_disk / 2**20, "write_s": write_s,
+             "peak_rss_mib": _peak_rss_bytes() / 2**20}]
+
+
+def run(*, out: Path, backend: str = "egl", quick: bool = False, scratch: Path | None = None) -> None:
     with Renderer(backend) as renderer:
-        with tempfile.TemporaryDirectory() as tmp:  # first: its peak RSS is the process's so far
-            store_rows = _sparse_store(renderer, quick, Path(tmp))
+        store_rows = []
+        if not quick:  # first: its peak RSS is the process's so far
+            with tempfile.TemporaryDirectory(dir=scratch) as tmp:
+                store_rows += _big_store(renderer, Path(tmp))
+        with tempfile.TemporaryDirectory(dir=scratch) as tmp:
+            store_rows += _sparse_store(renderer, quick, Path(tmp))
         rows = _dense(renderer, quick)
-    keys = list(store_rows[0].keys())
+    keys = list(dict.fromkeys(k for r in store_rows for k in r))
     rows = [{k: r.get(k, "") for k in keys} for r in rows + store_rows]
     print(format_table(rows))
     write_csv(out / "bricks.csv", rows)

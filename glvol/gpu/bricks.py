@@ -23,7 +23,7 @@ from ..errors import UnsupportedError, VolumeError
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
 from ..skipping import CATMULL_ROM_OVERSHOOT, BrickRanges
-from ..stores import LazyVolume
+from ..stores import LazyVolume, chunk_presence
 from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
@@ -183,7 +183,9 @@ class BrickPass(Resource):
             if features.filter == "cubic":  # convex weights on the coefficients (glvol.skipping)
                 lo, hi = bricks.brick_value_ranges(cubic.texture_coefficients(volume), grid, 1.0, 0.0)
             else:
-                lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+                presence = chunk_presence(volume.data) if isinstance(volume, LazyVolume) else None
+                lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset,
+                                                   presence=presence)
                 if features.filter == "catmull-rom":  # the kernel's overshoot (glvol.skipping)
                     spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
                     lo, hi = lo - spread, hi + spread
