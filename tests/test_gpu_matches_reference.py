@@ -123,5 +123,5 @@ def test_volume_larger_than_the_3d_texture_limit_is_bricked(renderer):
     scene = blob_scene(image=4).replace(volume=volume)
     assert np.all(renderer.render(scene) == 0.0)  # docs/bricks.md; tests/test_bricks.py compares images
     assert renderer.last_bricks["bricks"] > 1
-    with pytest.raises(glvol.UnsupportedError, match="over the texture limit.*filter 'cubic'"):
-        renderer.render(scene.with_render(filter="cubic"))
+    with pytest.raises(glvol.UnsupportedError, match="over the texture limit.*skipping = 'segments' is not"):
+        renderer.render(scene.with_render(skipping="segments"))

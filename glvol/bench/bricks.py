@@ -10,7 +10,8 @@
   of chunks read, peak RSS of the process.
 - ``dense``: the blobs volume (512^3 float32 rendered at 256^2; ``--quick``
   64^3 at 64^2) in dvr and mip, rendered from one texture and in bricks of
-  62 / 126 / 254 core voxels (``--quick``: 30 / 62 / 126), frames interleaved on one context.
+  62 / 126 / 254 core voxels (``--quick``: 30 / 62 / 126) within a budget that
+  holds them all, frames interleaved on one context.
   ``price`` is the bricked frame time over the single texture's (timed in
   alternation with it) minus 1;
   ``max_diff`` the largest per-channel difference of the images (premultiplied
@@ -48,6 +49,9 @@ TF = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.3, 0.2, 0.5, 1.0, 0.02), (0.7, 1.
                        (1.0, 1, 1, 1, 0.6)))
 BRICK_SIZES = (62, 126, 254)
 QUICK_BRICK_SIZES = (30, 62, 126)
+# The dense volume's bricks all stay resident (27 bricks of 254: 27 x 64 MiB), so
+# the price measured is bricking's, not streaming's.
+DENSE_BUDGET = "2GiB"
 
 
 def _scene(volume: Volume, image: int, mode: str) -> Scene:
@@ -77,7 +81,7 @@ def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
         for b in sizes:
             # one brick size at a time against the single texture: the brick
             # cache holds one grid, and alternating sizes would re-upload
-            bricked = base.with_render(brick_size=b)
+            bricked = base.with_render(brick_size=b, memory_budget=DENSE_BUDGET)  # all resident: no streaming
             start = time.perf_counter()
             image_b = renderer.render(bricked)
             renderer.finish()
