@@ -174,7 +174,9 @@ RANGE_SLAB_BYTES = 64 << 20
 
 
 def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
-                       slab_bytes: int = RANGE_SLAB_BYTES, presence: Any = None) -> tuple[np.ndarray, np.ndarray]:
+                       slab_bytes: int = RANGE_SLAB_BYTES, presence: Any = None,
+                       read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
 
     One pass over the data in z slabs of one brick layer each, every voxel
@@ -187,10 +189,12 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
 
     ``presence`` (:class:`glvol.stores.ChunkPresence`, a sparse zarr store):
     a brick whose core and apron touch only absent chunks has the fill
-    value as its range, unread; the others are read brick by brick.
+    value as its range, unread; the others from their parts of the stored
+    chunks, each chunk read once (``read_chunk(coords)`` reads one; default:
+    from ``data``, cached here).
     """
     if presence is not None and presence.present.mean() < 0.5:
-        return _sparse_value_ranges(data, grid, presence, scale, offset)
+        return _sparse_value_ranges(data, grid, presence, scale, offset, read_chunk)
     nbx, nby, nbz = grid.count
     nx, ny, nz = grid.size_xyz
     lo = np.empty((nbz, nby, nbx), np.float64)
@@ -231,8 +235,8 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
     return (lo - offset) / scale, (hi - offset) / scale
 
 
-def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float,
-                         offset: float) -> tuple[np.ndarray, np.ndarray]:
+def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float, offset: float,
+                         read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
     """Brick ranges from the stored chunks only, each read once (LRU within RANGE_SLAB_BYTES):
     a brick's range is that of its parts of stored chunks, and the fill value if it
     touches an absent one."""
@@ -244,7 +248,7 @@ def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float
     size = np.asarray(presence.chunks)
     held: OrderedDict[tuple[int, ...], np.ndarray] = OrderedDict()
 
-    def stored(coords: tuple[int, ...]) -> np.ndarray:
+    def stored_here(coords: tuple[int, ...]) -> np.ndarray:
         block = held.get(coords)
         if block is None:
             c0 = np.asarray(coords) * size
@@ -269,7 +273,7 @@ def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float
             coords = tuple(int(c) for c in c0 + np.asarray(rel))
             origin = np.asarray(coords) * size
             s0, s1 = np.maximum(v0, origin) - origin, np.minimum(v1, origin + size) - origin
-            part = stored(coords)[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]]
+            part = (read_chunk or stored_here)(coords)[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]]
             values_lo.append(part.min())
             values_hi.append(part.max())
         lo[bz, by, bx] = min(values_lo)

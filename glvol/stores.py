@@ -14,6 +14,7 @@ once, when asked for.
 from __future__ import annotations
 
 import numbers
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -276,6 +277,61 @@ def chunk_presence(array: Any) -> ChunkPresence | None:
     except Exception:  # noqa: BLE001 - an older or newer zarr: read everything instead
         return None
     return ChunkPresence(tuple(int(c) for c in array.chunks[drop:]), present, fill)  # type: ignore[arg-type]
+
+
+class StoredChunks:
+    """Blocks of a sparse zarr array assembled from its stored chunks: absent chunks are
+    the fill value, unread; stored ones are read once into an LRU of decoded chunks
+    within ``max_bytes`` (bricks whose blocks straddle chunk faces share them).
+
+    ``reader[z0:z1, y0:y1, x0:x1]`` (plain slices, step 1) returns the block;
+    ``chunks_read`` counts the chunks read.
+    """
+
+    def __init__(self, array: Any, presence: ChunkPresence, max_bytes: int = 128 << 20) -> None:
+        self.array, self.presence, self.max_bytes = array, presence, int(max_bytes)
+        self.shape = tuple(int(n) for n in array.shape)
+        self.dtype = np.dtype(array.dtype)
+        self.held: OrderedDict[tuple[int, ...], np.ndarray] = OrderedDict()
+        self.held_bytes = 0
+        self.chunks_read = 0
+
+    def read_chunk(self, coords: tuple[int, ...]) -> np.ndarray:
+        """Stored chunk ``coords`` (z, y, x), decoded (from the LRU if held)."""
+        block = self.held.get(coords)
+        if block is not None:
+            self.held.move_to_end(coords)
+            return block
+        size = self.presence.chunks
+        lo = [c * n for c, n in zip(coords, size, strict=True)]
+        hi = [min(v + n, m) for v, n, m in zip(lo, size, self.shape, strict=True)]
+        block = np.asarray(self.array[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]])
+        self.chunks_read += 1
+        while self.held and self.held_bytes + block.nbytes > self.max_bytes:
+            _, old = self.held.popitem(last=False)
+            self.held_bytes -= old.nbytes
+        self.held[coords] = block
+        self.held_bytes += block.nbytes
+        return block
+
+    def __getitem__(self, key: tuple[slice, slice, slice]) -> np.ndarray:
+        lo = [0 if k.start is None else int(k.start) for k in key]
+        hi = [n if k.stop is None else int(k.stop) for k, n in zip(key, self.shape, strict=True)]
+        out = np.full([b - a for a, b in zip(lo, hi, strict=True)], self.presence.fill, dtype=self.dtype)
+        size = self.presence.chunks
+        c0 = [a // n for a, n in zip(lo, size, strict=True)]
+        c1 = [(b - 1) // n + 1 for b, n in zip(hi, size, strict=True)]
+        for coords in np.ndindex(*[b - a for a, b in zip(c0, c1, strict=True)]):
+            coords = tuple(int(c + o) for c, o in zip(coords, c0, strict=True))
+            if not self.presence.present[coords]:
+                continue
+            origin = [c * n for c, n in zip(coords, size, strict=True)]
+            s0 = [max(a, o) for a, o in zip(lo, origin, strict=True)]
+            s1 = [min(b, o + n) for b, o, n in zip(hi, origin, size, strict=True)]
+            part = self.read_chunk(coords)[s0[0] - origin[0]:s1[0] - origin[0], s0[1] - origin[1]:s1[1] - origin[1],
+                                       s0[2] - origin[2]:s1[2] - origin[2]]
+            out[s0[0] - lo[0]:s1[0] - lo[0], s0[1] - lo[1]:s1[1] - lo[1], s0[2] - lo[2]:s1[2] - lo[2]] = part
+        return out
 
 
 def open_npy(path: str | Path) -> np.memmap:

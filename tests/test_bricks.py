@@ -336,6 +336,18 @@ def test_brick_value_ranges_from_the_stored_chunks_of_a_sparse_store(tmp_path):
         np.testing.assert_array_equal(actual[0], expected[0])
         np.testing.assert_array_equal(actual[1], expected[1])
     assert chunk_presence(data) is None
+    # blocks assembled from the stored chunks, each chunk read once while it is held
+    from glvol.stores import StoredChunks
+
+    reader = StoredChunks(z, presence)
+    rng = np.random.default_rng(6)
+    for _ in range(30):
+        lo = [int(rng.integers(0, n - 1)) for n in data.shape]
+        hi = [int(rng.integers(a + 1, n + 1)) for a, n in zip(lo, data.shape)]
+        np.testing.assert_array_equal(reader[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]],
+                                      data[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]])
+    np.testing.assert_array_equal(reader[0:20, 0:24, 0:28], data)
+    assert reader.chunks_read == presence.present.sum()  # each once: all held (25 KiB of chunks)
 
 
 def test_brick_value_ranges_match_the_skipping_ranges():
@@ -424,12 +436,12 @@ def test_zarr_store_reads_only_the_chunks_a_render_needs(renderer, tmp_path):
     np.testing.assert_allclose(image, expected, rtol=0, atol=EXACT)
     stats = renderer.last_bricks
     assert stats["occupied"] < 8 and stats["uploaded"] == stats["occupied"]
-    # the range pass reads only the stored chunk, once (the store's listing says which
-    # are stored); the one occupied brick (0, 2, 1) is read with its apron, voxels
-    # x 0..8, y 15..24, z 7..16: 2 x 3 x 3 chunk keys.  Empty bricks are never read.
+    # the store's listing says which chunks are stored: the one stored chunk is read
+    # once, for the range pass and for the upload of the one occupied brick (0, 2, 1),
+    # whose block with its apron (x 0..8, y 15..24, z 7..16) touches 2 x 3 x 3 chunks,
+    # the others absent (the fill value, unread).  Empty bricks are never read.
     reads = type(store).reads
-    assert stats["occupied"] == 1 and len(reads) == 1 + 18 and len(set(reads)) == 18
-    assert reads[0] == "c/1/2/0"
+    assert stats["occupied"] == 1 and reads == ["c/1/2/0"]
     type(store).reads = []
     renderer.render(lazy)
     assert type(store).reads == []  # warm: ranges and bricks cached

@@ -23,7 +23,7 @@ from ..errors import UnsupportedError, VolumeError
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
 from ..skipping import CATMULL_ROM_OVERSHOOT, BrickRanges
-from ..stores import LazyVolume, chunk_presence
+from ..stores import LazyVolume, StoredChunks, chunk_presence
 from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
@@ -101,6 +101,7 @@ class BrickPass(Resource):
         self.slot_bytes = 0
         self.ranges: tuple[Any, BrickRanges] | None = None
         self.ranges_volume: Volume | None = None
+        self.reader: tuple[Volume, Any] | None = None
 
     def gl_objects(self) -> list[Any]:
         slots = list(self.cache.slots.values()) if self.cache is not None else []
@@ -156,7 +157,7 @@ class BrickPass(Resource):
                                        "not available for a lazily read volume (use catmull-rom or linear)")
             source, convert = cubic.texture_coefficients(volume), (lambda block: block)
         else:
-            source, convert = volume.data, _texels
+            source, convert = self._reader(volume), _texels
         tx, ty, tz = grid.texture
         slot_bytes = tx * ty * tz * _BYTES[dtype]
         if slot_bytes > budget:
@@ -176,6 +177,17 @@ class BrickPass(Resource):
         self.slot_bytes = slot_bytes
         return self.cache
 
+    def _reader(self, volume: Volume) -> Any:
+        """What bricks are read from: a sparse zarr store's stored chunks (each read once while
+        the bricks that share it are filled, :class:`glvol.stores.StoredChunks`), else the data."""
+        if self.reader is not None and self.reader[0] is volume:
+            return self.reader[1]
+        presence = chunk_presence(volume.data) if isinstance(volume, LazyVolume) else None
+        reader = volume.data if presence is None or presence.present.mean() >= 0.5 else \
+            StoredChunks(volume.data, presence)
+        self.reader = (volume, reader)
+        return reader
+
     def _occupancy(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray) -> np.ndarray:
         volume = scene.volume
         key = (id(volume), grid, features.filter)
@@ -183,9 +195,11 @@ class BrickPass(Resource):
             if features.filter == "cubic":  # convex weights on the coefficients (glvol.skipping)
                 lo, hi = bricks.brick_value_ranges(cubic.texture_coefficients(volume), grid, 1.0, 0.0)
             else:
-                presence = chunk_presence(volume.data) if isinstance(volume, LazyVolume) else None
-                lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset,
-                                                   presence=presence)
+                reader = self._reader(volume)
+                sparse = isinstance(reader, StoredChunks)  # one read of each stored chunk for ranges and uploads
+                lo, hi = bricks.brick_value_ranges(reader, grid, volume.storage.scale, volume.storage.offset,
+                                                   presence=reader.presence if sparse else None,
+                                                   read_chunk=reader.read_chunk if sparse else None)
                 if features.filter == "catmull-rom":  # the kernel's overshoot (glvol.skipping)
                     spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
                     lo, hi = lo - spread, hi + spread
