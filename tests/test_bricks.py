@@ -343,7 +343,7 @@ def test_brick_value_ranges_from_the_stored_chunks_of_a_sparse_store(tmp_path):
     rng = np.random.default_rng(6)
     for _ in range(30):
         lo = [int(rng.integers(0, n - 1)) for n in data.shape]
-        hi = [int(rng.integers(a + 1, n + 1)) for a, n in zip(lo, data.shape)]
+        hi = [int(rng.integers(a + 1, n + 1)) for a, n in zip(lo, data.shape, strict=True)]
         np.testing.assert_array_equal(reader[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]],
                                       data[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]])
     np.testing.assert_array_equal(reader[0:20, 0:24, 0:28], data)
