@@ -26,9 +26,11 @@ import numpy as np
 
 from .errors import UnsupportedError
 
-# Voxels beyond a brick's core that its reconstruction reads: nearest and
-# trilinear read one (the cubic kernels would need two; not implemented).
+# Voxels beyond a brick's core that nearest and trilinear reconstruction
+# read at a sample the brick owns (apron_for adds what other features read).
 APRON = 1
+# Voxels read beyond a point by each filter: trilinear one, the cubic kernels two.
+FILTER_REACH = {"nearest": 1, "linear": 1, "linear-exact": 1, "cubic": 2, "catmull-rom": 2, "bspline": 2}
 # Core voxels per axis when bricking is chosen automatically (an axis over
 # the texture limit, no [render] brick_size): 2^k - 2 APRON so the texture is
 # exactly 2^k; docs/bricks.md measures the choice.
@@ -37,15 +39,25 @@ AUTO_BRICK_TEXTURE = 256
 DEFAULT_MEMORY_BUDGET = 1 << 30
 
 
+def apron_for(filter_: str, *, gradient: bool, sample_reach: float) -> int:
+    """Voxels of apron a brick needs: what ``filter_`` reads around a point,
+    one more for central-difference gradients (shading, iso normals), and
+    ``sample_reach``: how far (voxels, any axis) beyond the brick's core the
+    points it samples may lie (iso's refinement and padding pieces,
+    pre-integration's front values: 1.5 steps, glsl/lib/bricks.glsl)."""
+    reach = int(np.ceil(sample_reach - 1e-9)) if sample_reach > 0 else 0
+    return FILTER_REACH[filter_] + (1 if gradient else 0) + reach
+
+
 def _next_pow2(n: int) -> int:
     return 1 << max(0, int(n) - 1).bit_length()
 
 
-def auto_brick_size(max_texture_size: int) -> int:
+def auto_brick_size(max_texture_size: int, apron: int = APRON) -> int:
     """Core voxels of an automatic brick: the texture ``min(AUTO_BRICK_TEXTURE, limit)``
     (a power of two) minus aprons."""
     texture = min(AUTO_BRICK_TEXTURE, 1 << (int(max_texture_size).bit_length() - 1))
-    return max(1, texture - 2 * APRON)
+    return max(1, texture - 2 * apron)
 
 
 @dataclass(frozen=True)
@@ -118,14 +130,23 @@ class BrickGrid:
 
     def visibility_order(self, eye: np.ndarray | None, direction: np.ndarray,
                          spacing: tuple[float, float, float]) -> list[tuple[int, int, int]]:
-        """Brick indices so that every ray meets its bricks in this order.
+        """Brick indices so that every ray meets its bricks in this order (the groups of
+        :meth:`visibility_groups`, one after the other)."""
+        return [index for group in self.visibility_groups(eye, direction, spacing) for index in group]
+
+    def visibility_groups(self, eye: np.ndarray | None, direction: np.ndarray,
+                          spacing: tuple[float, float, float]) -> list[list[tuple[int, int, int]]]:
+        """Brick indices in groups: every ray meets its bricks group after group, and
+        no ray meets two bricks of one group.
 
         Perspective (``eye`` given): along a ray from the eye each coordinate
         moves monotonically away from the eye's, so the per-axis distance in
         bricks from the eye's brick (clamped to the grid) never decreases and
-        grows at every brick face: sorting by its sum over the axes is a
-        visibility order.  Orthographic (``eye`` None): per axis the index
-        counted along the sign of ``direction``.
+        grows at every brick face: its sum over the axes grows by one at every
+        face a ray crosses.  Orthographic (``eye`` None): the same with the
+        index counted along the sign of ``direction``.  A group is one value of
+        that sum, so the draws of a group touch disjoint pixels' states
+        (glvol/gpu/bricks.py needs no barrier between them).
         """
         count = np.asarray(self.count)
         idx = np.stack(np.meshgrid(*[np.arange(c) for c in count], indexing="ij"), axis=-1).reshape(-1, 3)
@@ -138,43 +159,125 @@ class BrickGrid:
             d = np.asarray(direction, dtype=np.float64)
             key = np.where(d >= 0, idx, count - 1 - idx).sum(axis=1)
         order = np.argsort(key, kind="stable")
-        return [tuple(int(v) for v in idx[i]) for i in order]
+        groups: list[list[tuple[int, int, int]]] = []
+        last = None
+        for i in order:
+            if key[i] != last:
+                groups.append([])
+                last = key[i]
+            groups[-1].append(tuple(int(v) for v in idx[i]))
+        return groups
 
 
-def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+# Bytes of voxels the range pass holds per slab (two slabs and their apron at once).
+RANGE_SLAB_BYTES = 64 << 20
+
+
+def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
+                       slab_bytes: int = RANGE_SLAB_BYTES, presence: Any = None,
+                       read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
 
     One pass over the data in z slabs of one brick layer each, every voxel
     read once (a chunked store whose chunks align with the bricks reads
     each chunk once): a slab is finished when the next one has been read,
     with the planes of its neighbours as the z apron, so at most two slabs
-    are held and none is kept.
+    are held and none is kept.  A slab of more than ``slab_bytes`` is cut
+    into columns of whole bricks in y and x (each read with its apron), so
+    host memory stays bounded whatever the volume's size.
+
+    ``presence`` (:class:`glvol.stores.ChunkPresence`, a sparse zarr store):
+    a brick whose core and apron touch only absent chunks has the fill
+    value as its range, unread; the others from their parts of the stored
+    chunks, each chunk read once (``read_chunk(coords)`` reads one; default:
+    from ``data``, cached here).
     """
+    if presence is not None and presence.present.mean() < 0.5:
+        return _sparse_value_ranges(data, grid, presence, scale, offset, read_chunk)
     nbx, nby, nbz = grid.count
     nx, ny, nz = grid.size_xyz
     lo = np.empty((nbz, nby, nbx), np.float64)
     hi = np.empty((nbz, nby, nbx), np.float64)
     a, b = grid.apron, grid.brick
-
-    def finish(bz: int, ext: np.ndarray) -> None:
-        for by in range(nby):
-            y0, y1 = max(0, by * b - a), min(ny, (by + 1) * b + a)
+    itemsize = np.dtype(data.dtype).itemsize
+    # columns of cy x cx bricks whose slab (b planes, with the apron) fits slab_bytes
+    cx, cy = nbx, nby
+    while cx > 1 and b * (min(ny, cy * b) + 2 * a) * (min(nx, cx * b) + 2 * a) * itemsize > slab_bytes:
+        cx = (cx + 1) // 2
+    while cy > 1 and b * (min(ny, cy * b) + 2 * a) * (min(nx, cx * b) + 2 * a) * itemsize > slab_bytes:
+        cy = (cy + 1) // 2
+    def finish(bz: int, ext: np.ndarray, bys: range, bxs: range, ya: int, xa: int) -> None:
+        for by in bys:
+            y0, y1 = max(0, by * b - a) - ya, min(ny, (by + 1) * b + a) - ya
             rows = ext[:, y0:y1]
-            for bx in range(nbx):
-                x0, x1 = max(0, bx * b - a), min(nx, (bx + 1) * b + a)
+            for bx in bxs:
+                x0, x1 = max(0, bx * b - a) - xa, min(nx, (bx + 1) * b + a) - xa
                 block = rows[:, :, x0:x1]
                 lo[bz, by, bx] = block.min()
                 hi[bz, by, bx] = block.max()
 
-    before: np.ndarray | None = None  # the last `a` planes of the slab before the current one
-    current: np.ndarray | None = None
-    for bz in range(nbz + 1):
-        following = np.asarray(data[bz * b:min(nz, (bz + 1) * b)]) if bz < nbz else None
-        if current is not None:
-            parts = [p for p in (before, current, None if following is None else following[:a]) if p is not None]
-            finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current)
-            before = current[-a:]
-        current = following
+    for by0 in range(0, nby, cy):
+        for bx0 in range(0, nbx, cx):
+            bys, bxs = range(by0, min(nby, by0 + cy)), range(bx0, min(nbx, bx0 + cx))
+            ya, yb = max(0, by0 * b - a), min(ny, bys[-1] * b + b + a)
+            xa, xb = max(0, bx0 * b - a), min(nx, bxs[-1] * b + b + a)
+            before: np.ndarray | None = None  # the last `a` planes of the slab before the current one
+            current: np.ndarray | None = None
+            for bz in range(nbz + 1):
+                following = np.asarray(data[bz * b:min(nz, (bz + 1) * b), ya:yb, xa:xb]) if bz < nbz else None
+                if current is not None:
+                    parts = [p for p in (before, current, None if following is None else following[:a])
+                             if p is not None]
+                    finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current, bys, bxs, ya, xa)
+                    before = current[-a:]
+                current = following
+    return (lo - offset) / scale, (hi - offset) / scale
+
+
+def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float, offset: float,
+                         read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Brick ranges from the stored chunks only, each read once (LRU within RANGE_SLAB_BYTES):
+    a brick's range is that of its parts of stored chunks, and the fill value if it
+    touches an absent one."""
+    nbx, nby, nbz = grid.count
+    lo = np.full((nbz, nby, nbx), presence.fill, np.float64)
+    hi = np.full((nbz, nby, nbx), presence.fill, np.float64)
+    a, b = grid.apron, grid.brick
+    shape = grid.size_xyz[::-1]
+    size = np.asarray(presence.chunks)
+    held: OrderedDict[tuple[int, ...], np.ndarray] = OrderedDict()
+
+    def stored_here(coords: tuple[int, ...]) -> np.ndarray:
+        block = held.get(coords)
+        if block is None:
+            c0 = np.asarray(coords) * size
+            c1 = np.minimum(c0 + size, shape)
+            block = np.asarray(data[c0[0]:c1[0], c0[1]:c1[1], c0[2]:c1[2]])
+            while held and sum(v.nbytes for v in held.values()) + block.nbytes > RANGE_SLAB_BYTES:
+                held.popitem(last=False)
+            held[coords] = block
+        held.move_to_end(coords)
+        return block
+
+    for bz, by, bx in np.ndindex(nbz, nby, nbx):
+        v0 = np.array([max(0, i * b - a) for i in (bz, by, bx)])
+        v1 = np.array([min(n, (i + 1) * b + a) for i, n in zip((bz, by, bx), shape, strict=True)])
+        c0, c1 = v0 // size, (v1 - 1) // size + 1
+        touched = presence.present[c0[0]:c1[0], c0[1]:c1[1], c0[2]:c1[2]]
+        if not touched.any():
+            continue
+        values_lo = [] if touched.all() else [presence.fill]
+        values_hi = list(values_lo)
+        for rel in zip(*np.nonzero(touched), strict=True):
+            coords = tuple(int(c) for c in c0 + np.asarray(rel))
+            origin = np.asarray(coords) * size
+            s0, s1 = np.maximum(v0, origin) - origin, np.minimum(v1, origin + size) - origin
+            part = (read_chunk or stored_here)(coords)[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]]
+            values_lo.append(part.min())
+            values_hi.append(part.max())
+        lo[bz, by, bx] = min(values_lo)
+        hi[bz, by, bx] = max(values_hi)
     return (lo - offset) / scale, (hi - offset) / scale
 
 

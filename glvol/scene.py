@@ -13,6 +13,7 @@ import math
 import numbers
 import os
 import re
+import sys
 import tempfile
 import tomllib
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ from .errors import GlvolError, SceneError
 from .layers import BLENDS, VolumeLayer
 from .transfer import TransferFunction, validate_points, window_points
 from .transfer2d import TransferFunction2D, load_transfer2d
-from .volume import NONFINITE_POLICIES, Volume
+from .volume import _STORAGE, NONFINITE_POLICIES, Volume
 
 MODES = ("dvr", "mip", "minip", "average", "iso")
 FILTERS = ("nearest", "linear", "linear-exact", "cubic", "catmull-rom", "bspline")
@@ -795,6 +796,8 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     if "volume" not in doc:
         raise SceneError("[volume]: required table is missing")
     render_doc = doc.get("render", {})
+    bricked = isinstance(render_doc, dict) and render_doc.get("brick_size") is not None
+
     mode = render_doc.get("mode", "dvr") if isinstance(render_doc, dict) else "dvr"
     scene_layers: tuple[VolumeLayer, ...] = ()
     transfer, hints = None, {}
@@ -804,7 +807,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
         scene_layers = _load_layers(doc["volume"], base_dir, mode)
         volume, source, transfer = scene_layers[0].volume, scene_layers[0].source, scene_layers[0].transfer
     else:
-        volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir)
+        volume, source = _load_volume(_Table(doc["volume"], "[volume]"), base_dir, bricked=bricked)
     if "transfer" in doc:
         transfer, hints = _load_transfer(_Table(doc["transfer"], "[transfer]"), volume, mode)
 
@@ -1048,7 +1051,10 @@ def _resolve(base_dir: Path, value: str) -> Path:
     return p if p.is_absolute() else (base_dir / p)
 
 
-def _load_volume(v: _Table, base_dir: Path, make: Any = None) -> tuple[Volume, VolumeSource]:
+def _load_volume(v: _Table, base_dir: Path, make: Any = None, bricked: bool = False) -> tuple[Volume, VolumeSource]:
+    """``make``: see :func:`_read_file_volume`.  ``bricked``: the scene sets ``[render] brick_size``;
+    a ``.npy`` or ``.raw`` file is then memory-mapped unless ``[volume] lazy = false`` (or it needs
+    the whole array: an orientation, a nonfinite policy, a time step)."""
     from . import io  # io imports scene-free helpers only; import here to keep modules light
 
     spacing = v.array("spacing")
@@ -1084,13 +1090,14 @@ def _load_volume(v: _Table, base_dir: Path, make: Any = None) -> tuple[Volume, V
     time = v.integer("time")
     v.done()
     return _read_file_volume(file_path if paths is None else None, paths, time, options, orientation, nonfinite,
-                             spacing_t, make=make)
+                             spacing_t, make=make, bricked=bricked)
 
 
 def _read_file_volume(file_path: Path | None, paths: tuple[Path, ...] | None, time: int | None,
                       options: dict[str, Any], orientation: str | None, nonfinite: str,
                       spacing_t: tuple[float, float, float] | None,
-                      announce: bool = True, make: Any = None) -> tuple[Volume, VolumeSource]:
+                      announce: bool = True, make: Any = None, bricked: bool = False
+                      ) -> tuple[Volume, VolumeSource]:
     """A volume file, or step ``time`` of a time series (a 4-D file, or ``paths``); checks the step
     before anything is read.  ``announce``: log what was assumed (once per scene, not per step);
     ``make``: builds the Volume from the array (a label volume for ``[[volume]]`` labels;
@@ -1118,10 +1125,18 @@ def _read_file_volume(file_path: Path | None, paths: tuple[Path, ...] | None, ti
             raise SceneError(f"[volume] orientation: {file_path.name} carries its own orientation; "
                              "the key is for .npy, raw and TIFF files")
         axes = orientation_axes(orientation)
-    if paths is None and time is not None:
-        data, file_spacing = io.read_volume(file_path, time=time, **options)
-    else:
-        data, file_spacing = io.read_volume(file_path, **options)
+    if options.get("lazy") and (orientation is not None or nonfinite != "error"):
+        raise SceneError("[volume] lazy = true: orientation and nonfinite need the whole array in memory")
+    step_of_file = paths is None and time is not None  # a step of a 4-D file: read into memory
+    lower = file_path.name.lower()
+    mappable = lower.endswith(".npy") or lower.endswith(".raw") or "shape" in options
+    native = options.get("byte_order", "little") == sys.byteorder
+    auto_lazy = bricked and mappable and native and orientation is None and nonfinite == "error" \
+        and not step_of_file
+    read = {**options, "time": time} if step_of_file else dict(options)
+    data, file_spacing = io.read_volume(file_path, **{**read, "lazy": read.get("lazy", auto_lazy)})
+    if "lazy" not in options and auto_lazy and np.dtype(data.dtype) not in _STORAGE:
+        data, file_spacing = io.read_volume(file_path, **read)  # a type the GPU converts in memory
     if orientation is not None:
         data, _ = io.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
     assumed = []

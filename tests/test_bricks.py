@@ -46,8 +46,8 @@ def test_bricked_equals_single_texture(renderer, mode, filter, jitter):
 
 def test_bricked_with_clip_plane_background_and_termination(renderer):
     scene = blob_scene(27, 40, termination=0.6, background=(0.1, 0.2, 0.3))
-    scene = scene.replace(clips=(ClipPlane(normal=(1.0, 0.3, 0.0), offset=2.0),),
-                          transfer=TransferFunction(((0.0, 1, 1, 1, 0.0), (0.2, 1, 0.5, 0.2, 0.9), (1.0, 1, 1, 1, 1.0))))
+    tf = TransferFunction(((0.0, 1, 1, 1, 0.0), (0.2, 1, 0.5, 0.2, 0.9), (1.0, 1, 1, 1, 1.0)))
+    scene = scene.replace(clips=(ClipPlane(normal=(1.0, 0.3, 0.0), offset=2.0),), transfer=tf)
     single, tiled = _pair(renderer, scene, brick_size=7)
     np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
     steps_single = renderer.render_outputs(scene, aov=("steps",)).steps
@@ -124,21 +124,145 @@ def test_bricks_the_tf_leaves_empty_are_never_uploaded(renderer):
     assert float(single[..., 3].max()) > 0.5
 
 
-@pytest.mark.parametrize("render, match", [
-    (dict(mode="iso"), "mode 'iso'"),
-    (dict(shading=True), "shading"),
-    (dict(shadows=True), "shadows read the volume beyond a brick"),
-    (dict(filter="cubic"), "filter 'cubic'"),
-])
-def test_unsupported_is_refused_in_one_line(renderer, render, match):
+def _variant(scene, isos=None, **render):
     import dataclasses
 
-    base = blob_scene(16, 8, brick_size=8)
-    isos = (glvol.IsoSurface(value=0.5),) if render.get("mode") == "iso" else ()
-    scene = base.replace(render=dataclasses.replace(base.render, **render), isos=isos)
+    render = dataclasses.replace(scene.render, **render)
+    return scene.replace(render=render) if isos is None else scene.replace(render=render, isos=isos)
+
+
+ISO_ONE = (glvol.IsoSurface(value=0.25, color=(1.0, 0.6, 0.3)),)
+ISO_TWO = (glvol.IsoSurface(value=0.3, color=(0.2, 0.6, 1.0), opacity=0.4),
+           glvol.IsoSurface(value=0.6, color=(1.0, 0.7, 0.2), opacity=0.7))
+
+
+@pytest.mark.parametrize("render, isos", [
+    (dict(shading=True), None),
+    (dict(shading=True, filter="nearest", jitter=True), None),
+    (dict(filter="cubic"), None),
+    (dict(filter="catmull-rom", shading=True), None),
+    (dict(filter="linear-exact"), None),
+    (dict(filter="bspline", shading=True), None),
+    (dict(preintegrated=True), None),
+    (dict(preintegrated=True, shading=True), None),
+    (dict(preintegrated=True, jitter=True, step=0.7), None),
+    (dict(accumulation="log"), None),
+    (dict(mode="iso"), ISO_ONE),
+    (dict(mode="iso", refine_method="secant", jitter=True), ISO_ONE),
+    (dict(mode="iso", filter="cubic"), ISO_ONE),
+    (dict(mode="iso", filter="catmull-rom", step=1.3), ISO_ONE),
+    (dict(mode="iso", termination=0.7), ISO_TWO),
+    (dict(mode="iso", adaptive=True), ISO_TWO),
+])
+def test_bricked_equals_single_texture_with_wider_aprons_and_carried_state(renderer, render, isos):
+    """Shading, the cubic kernels, pre-integration, log accumulation and iso (its
+    samples, refinement and normals reach beyond a brick: a wider apron; its
+    previous sample, pre-integration's front value carried between bricks)."""
+    scene = _variant(blob_scene(30, 40), isos, **render)
+    single = renderer.render_outputs(scene, depth=True, aov=("steps",))
+    tiled = renderer.render_outputs(scene.with_render(brick_size=6), depth=True, aov=("steps",))
+    stats = renderer.last_bricks
+    assert stats["drawn"] > 27 and max(stats["texture_size"]) <= 16
+    assert float(np.abs(single.color).max()) > 0.1
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert finite.mean() > 0.1 and (np.isfinite(tiled.depth) == finite).all()
+    # iso: the refined hit in float32; 2 ulps at t ~ 64 where the two programs' compilers
+    # contract the secant's arithmetic differently (measured: 0 for bisection)
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0,
+                               atol=2e-5 if render.get("mode") == "iso" else 1e-4)
+    if isos is None:  # no brick is empty here: the same samples (iso leaves bricks empty, and pads runs)
+        np.testing.assert_array_equal(tiled.steps, single.steps)
+
+
+def test_iso_depths_are_identical_with_bisection(renderer):
+    scene = _variant(blob_scene(30, 40), ISO_ONE, mode="iso")
+    single = renderer.render_outputs(scene, depth=True, aov=("normal",))
+    tiled = renderer.render_outputs(scene.with_render(brick_size=5), depth=True, aov=("normal",))
+    finite = np.isfinite(single.depth)
+    assert finite.mean() > 0.1
+    np.testing.assert_array_equal(tiled.depth, single.depth)
+    np.testing.assert_allclose(tiled.normal, single.normal, rtol=0, atol=EXACT)
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+
+
+@pytest.mark.parametrize("render, isos", [
+    (dict(mode="iso", step=2.0), ISO_ONE),
+    (dict(mode="iso", refine_method="secant", step=2.0, jitter=True), ISO_TWO),
+    (dict(preintegrated=True, step=2.0), None),
+    (dict(shading=True), None),
+])
+def test_empty_bricks_between_occupied_ones(renderer, render, isos):
+    """Bricks the classification leaves empty are not drawn, though iso pairs a sample
+    with the one before it and a pre-integrated piece spans its front: the apron covers
+    1.5 steps, so a brick whose sample pairs with a neighbour's across a crossing holds
+    both in its range and is not empty (docs/bricks.md).  Steps of 2 voxels: a brick's
+    first sample lies beyond a one-voxel apron."""
+    z, y, x = np.mgrid[0:48, 0:48, 0:48].astype(np.float32)
+    data = np.clip(1.2 - np.sqrt((x - 23.3) ** 2 + (y - 24.7) ** 2 + (z - 22.1) ** 2) / 9.0, 0.0, 1.0)
+    scene = _variant(blob_scene(48, 40).replace(volume=glvol.Volume(data, name="ball")), isos, **render)
+    if isos is None:
+        scene = scene.replace(transfer=TransferFunction(((0.0, 0, 0, 0, 0.0), (0.25, 1, 0.5, 0.2, 0.0),
+                                                         (1.0, 1, 1, 1, 0.9))))
+    single = renderer.render_outputs(scene, depth=True)
+    tiled = renderer.render_outputs(scene.with_render(brick_size=6), depth=True)
+    stats = renderer.last_bricks
+    assert stats["occupied"] < 0.6 * stats["bricks"] and max(stats["texture_size"]) == 16
+    assert float(np.abs(single.color).max()) > 0.1
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert (np.isfinite(tiled.depth) == finite).all()
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=2e-5)
+
+
+def test_apron_covers_what_the_features_read():
+    assert bricks.apron_for("linear", gradient=False, sample_reach=0.0) == 1
+    assert bricks.apron_for("cubic", gradient=True, sample_reach=0.0) == 3
+    assert bricks.apron_for("linear", gradient=True, sample_reach=0.75) == 3
+    assert bricks.apron_for("catmull-rom", gradient=True, sample_reach=1.5) == 5
+    from glvol.gpu.bricks import brick_apron
+
+    scene = _variant(blob_scene(16, 8), ISO_ONE, mode="iso", step=0.5)
+    assert brick_apron(scene) == 3  # trilinear 1, gradient 1, 1.5 steps of 0.5 voxel: 1
+
+
+@pytest.mark.parametrize("render, match", [
+    (dict(shadows=True), "shadows read the volume beyond a brick"),
+    (dict(occlusion=True), "occlusion read the volume beyond a brick"),
+    (dict(skipping="segments"), "skipping = 'segments' is not implemented"),
+    (dict(skipping="hierarchy"), "skipping = 'hierarchy' is not implemented"),
+])
+def test_unsupported_is_refused_in_one_line(renderer, render, match):
+    scene = _variant(blob_scene(16, 8, brick_size=8), **render)
     with pytest.raises(UnsupportedError, match=match) as info:
         renderer.render(scene)
     assert "\n" not in str(info.value)
+
+
+def test_a_mesh_cuts_the_rays_and_is_composited_behind_the_bricks(renderer, tmp_path):
+    trimesh = require_module("trimesh")
+    from glvol.scene import MeshSpec
+
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=6.0)
+    sphere.apply_translation((4.0, 1.0, -2.0))
+    sphere.export(tmp_path / "sphere.ply")
+    scene = blob_scene(30, 40).replace(meshes=(MeshSpec(tmp_path / "sphere.ply", color=(0.2, 0.8, 0.4)),))
+    single = renderer.render_outputs(scene, depth=True)
+    tiled = renderer.render_outputs(scene.with_render(brick_size=8), depth=True)
+    assert renderer.last_bricks["drawn"] > 8
+    assert float(np.abs(single.color - renderer.render(scene.replace(meshes=()))).max()) > 0.1  # the mesh shows
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert (np.isfinite(tiled.depth) == finite).all()
+    np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=1e-4)
+
+
+def test_skipping_proxy_and_none_render_the_same_bricks(renderer):
+    scene = blob_scene(24, 32)
+    single = renderer.render(scene)
+    for kind in ("proxy", "none"):
+        tiled = renderer.render(scene.with_render(brick_size=8, skipping=kind))
+        np.testing.assert_allclose(tiled, single, rtol=0, atol=EXACT)
 
 
 def test_render_keys_are_validated():
@@ -161,6 +285,7 @@ def test_brick_grid_and_visibility_order():
     assert tex[1, 1, 1] == data[0, 8, 16] and tex[1, 0, 0] == data[0, 7, 15]
     assert tex[1, 1, 5] == data[0, 8, 19] and tex[1, 2, 5] == data[0, 8, 19]
     assert auto_ok(bricks.auto_brick_size(2048), 254) and auto_ok(bricks.auto_brick_size(16), 14)
+    assert bricks.auto_brick_size(2048, apron=3) == 250
     # every ray from the eye meets its bricks in order: check along random rays
     rng = np.random.default_rng(1)
     grid = bricks.BrickGrid((40, 24, 32), 8)
@@ -169,6 +294,9 @@ def test_brick_grid_and_visibility_order():
         d0 = np.array([0.3, -0.5, 0.8])
         order = {b: i for i, b in enumerate(grid.visibility_order(None if eye is None else np.array(eye), d0,
                                                                   spacing))}
+        groups = grid.visibility_groups(None if eye is None else np.array(eye), d0, spacing)
+        group_of = {b: g for g, members in enumerate(groups) for b in members}
+        assert len(groups) < grid.total and sorted(group_of) == sorted(order)
         for _ in range(200):
             d = d0 if eye is None else rng.normal(size=3)
             o = rng.uniform(-20, 20, 3) - 60 * d0 if eye is None else np.array(eye)
@@ -179,10 +307,49 @@ def test_brick_grid_and_visibility_order():
             idx = [tuple(int(v) for v in x) for x in np.floor(u[inside] / 8)]
             ranks = [order[b] for b in idx]
             assert ranks == sorted(ranks)
+            # no ray meets two bricks of one group (their draws share no barrier)
+            met = list(dict.fromkeys(idx))
+            assert len({group_of[b] for b in met}) == len(met)
 
 
 def auto_ok(value, expected):
     return value == expected
+
+
+def test_brick_value_ranges_from_the_stored_chunks_of_a_sparse_store(tmp_path):
+    from glvol.stores import chunk_presence
+
+    zarr = require_module("zarr")
+    data = np.zeros((20, 24, 28), np.float32)
+    data[3:9, 10:13, 14:25] = np.random.default_rng(4).random((6, 3, 11), dtype=np.float32) + 0.5
+    data[15, 2, 3] = -1.0
+    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(4, 4, 4), dtype="float32",
+                          fill_value=0.0)
+    for k, j, i in np.ndindex(5, 6, 7):
+        block = data[4 * k:4 * k + 4, 4 * j:4 * j + 4, 4 * i:4 * i + 4]
+        if block.any():
+            z[4 * k:4 * k + 4, 4 * j:4 * j + 4, 4 * i:4 * i + 4] = block
+    presence = chunk_presence(z)
+    assert presence is not None and 0 < presence.present.sum() < 0.2 * presence.present.size
+    for b in (3, 5, 8):
+        grid = bricks.BrickGrid((28, 24, 20), b)
+        expected = bricks.brick_value_ranges(data, grid, 1.0, 0.0)
+        actual = bricks.brick_value_ranges(z, grid, 1.0, 0.0, presence=presence)
+        np.testing.assert_array_equal(actual[0], expected[0])
+        np.testing.assert_array_equal(actual[1], expected[1])
+    assert chunk_presence(data) is None
+    # blocks assembled from the stored chunks, each chunk read once while it is held
+    from glvol.stores import StoredChunks
+
+    reader = StoredChunks(z, presence)
+    rng = np.random.default_rng(6)
+    for _ in range(30):
+        lo = [int(rng.integers(0, n - 1)) for n in data.shape]
+        hi = [int(rng.integers(a + 1, n + 1)) for a, n in zip(lo, data.shape, strict=True)]
+        np.testing.assert_array_equal(reader[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]],
+                                      data[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]])
+    np.testing.assert_array_equal(reader[0:20, 0:24, 0:28], data)
+    assert reader.chunks_read == presence.present.sum()  # each once: all held (25 KiB of chunks)
 
 
 def test_brick_value_ranges_match_the_skipping_ranges():
@@ -195,6 +362,11 @@ def test_brick_value_ranges_match_the_skipping_ranges():
         ref = brick_ranges(data, b, 1.0, apron=1)
         np.testing.assert_array_equal(lo, ref.lo)
         np.testing.assert_array_equal(hi, ref.hi)
+        # a slab over the byte bound is cut into columns of bricks: the same ranges
+        for bound in (1, 4 * b * b * b * 4):
+            lo_c, hi_c = bricks.brick_value_ranges(data, grid, 1.0, 0.0, slab_bytes=bound)
+            np.testing.assert_array_equal(lo_c, ref.lo)
+            np.testing.assert_array_equal(hi_c, ref.hi)
 
 
 def test_lru_cache():
@@ -266,11 +438,12 @@ def test_zarr_store_reads_only_the_chunks_a_render_needs(renderer, tmp_path):
     np.testing.assert_allclose(image, expected, rtol=0, atol=EXACT)
     stats = renderer.last_bricks
     assert stats["occupied"] < 8 and stats["uploaded"] == stats["occupied"]
-    # the range pass reads each of the 64 chunk keys once (absent ones answer nothing);
-    # the one occupied brick (0, 2, 1) is read with its apron, voxels x 0..8, y 15..24,
-    # z 7..16: 2 x 3 x 3 chunks.  Empty bricks are never read again.
+    # the store's listing says which chunks are stored: the one stored chunk is read
+    # once, for the range pass and for the upload of the one occupied brick (0, 2, 1),
+    # whose block with its apron (x 0..8, y 15..24, z 7..16) touches 2 x 3 x 3 chunks,
+    # the others absent (the fill value, unread).  Empty bricks are never read.
     reads = type(store).reads
-    assert stats["occupied"] == 1 and len(reads) == 64 + 18 and len(set(reads)) == 64
+    assert stats["occupied"] == 1 and reads == ["c/1/2/0"]
     type(store).reads = []
     renderer.render(lazy)
     assert type(store).reads == []  # warm: ranges and bricks cached
@@ -285,7 +458,8 @@ def test_ome_zarr_spacing_and_scene_path(renderer, tmp_path):
         "version": "0.4", "axes": [{"name": n} for n in "czyx"],
         "datasets": [{"path": "0", "coordinateTransformations": [{"type": "scale", "scale": [1.0, 2.0, 0.5, 0.25]}]}],
     }]
-    (tmp_path / "s.toml").write_text('[volume]\npath = "ome.zarr"\n[transfer]\npoints = [[0, 1, 1, 1, 0], [1, 1, 1, 1, 0.5]]\n'
+    (tmp_path / "s.toml").write_text('[volume]\npath = "ome.zarr"\n'
+                                     '[transfer]\npoints = [[0, 1, 1, 1, 0], [1, 1, 1, 1, 0.5]]\n'
                                      '[render]\nmode = "mip"\nwidth = 24\nheight = 24\nbrick_size = 6\n')
     scene = glvol.Scene.load(tmp_path / "s.toml")
     assert scene.volume.spacing == (0.25, 0.5, 2.0) and scene.volume.shape == (12, 10, 16)
@@ -335,3 +509,105 @@ def test_bench_bricks_quick_writes_csv(tmp_path, renderer):
     assert len(bricked) == 6 and all(float(r["max_diff"]) <= EXACT for r in bricked)
     store = [r for r in rows if r["variant"] == "bricked lazy"][0]
     assert 0 < int(store["occupied"]) < int(store["bricks"]) and int(store["chunk_bytes_read"]) > 0
+
+
+# ----------------------------------------------------------------- the reference on lazy volumes
+
+@pytest.mark.parametrize("render, isos", [
+    (dict(), None),
+    (dict(filter="nearest", mode="mip"), None),
+    (dict(filter="catmull-rom", shading=True), None),
+    (dict(mode="iso"), ISO_ONE),
+])
+def test_reference_reads_a_lazy_volume_block_by_block(tmp_path, render, isos):
+    """The reference on a memory-mapped volume, read in blocks of brick_size within the
+    memory budget, gives the in-memory reference's values to the last bit."""
+    from glvol import reference
+    from glvol.reference.lib.volume import BlockReader
+    from glvol.reference.raycast import volume_sampler
+    from glvol.stores import LazyVolume, open_npy
+
+    data = glvol.synthetic.blobs(40)[:, :32, :36].copy()
+    np.save(tmp_path / "v.npy", data)
+    scene = _variant(blob_scene(40, 24).replace(volume=glvol.Volume(data)), isos, **render)
+    lazy = scene.replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy")).with_render(
+        brick_size=8, memory_budget="40KiB")
+    expected = reference.render_outputs(scene)
+    actual = reference.render_outputs(lazy)
+    assert float(np.abs(expected.color).max()) > 0.1
+    np.testing.assert_array_equal(actual.color, expected.color)
+    np.testing.assert_array_equal(actual.depth, expected.depth)
+    reader = volume_sampler(lazy)
+    assert isinstance(reader, BlockReader)
+    reader(np.random.default_rng(2).uniform(-20, 20, (5000, 3)))
+    block = 12 ** 3 * 4  # 8 + 2 aprons a side, float32
+    assert reader.bytes_read > 40 << 10 and block <= reader.peak_bytes <= 40 << 10  # evicted, within the budget
+
+
+def test_gpu_bricks_match_the_reference_on_a_lazy_volume_beyond_the_texture_limit(tmp_path):
+    """A volume over the (forced) texture limit, memory-mapped: the GPU in bricks against the
+    reference reading it block by block."""
+    from glvol import reference
+    from glvol.stores import LazyVolume, open_npy
+
+    from .helpers import TOLERANCE
+
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(40)[:, :32, :36].copy())
+    scene = blob_scene(40, 32).replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy"))
+    scene = scene.with_render(memory_budget="64KiB")
+    with glvol.Renderer(max_texture_size=16) as small:
+        for render, isos in ((dict(), None), (dict(mode="iso"), ISO_ONE), (dict(shading=True), None)):
+            variant = _variant(scene, isos, **render)
+            image = small.render(variant)
+            stats = small.last_bricks
+            assert stats["texture_size"] == (16, 16, 16) and stats["evicted"] > 0
+            expected = reference.render(variant, refine=variant.render.refine)
+            assert float(np.abs(expected).max()) > 0.1
+            np.testing.assert_allclose(image, expected, rtol=0, atol=TOLERANCE["same_step"])
+
+
+# ----------------------------------------------------------------- [volume] lazy
+
+_TF_LINES = '[transfer]\npoints = [[0, 1, 1, 1, 0], [0.3, 1, 0.6, 0.2, 0.3], [1, 1, 1, 1, 0.9]]\n'
+
+
+def _scene_file(tmp_path, volume_lines, render_lines=""):
+    text = f'[volume]\n{volume_lines}\n{_TF_LINES}[render]\nwidth = 24\nheight = 24\n{render_lines}\n'
+    text += '[camera]\neye = [20.0, 14.0, 44.0]\ntarget = [0.0, 0.0, 0.0]\n'
+    (tmp_path / "s.toml").write_text(text)
+    return glvol.Scene.load(tmp_path / "s.toml")
+
+
+def test_scene_npy_and_raw_are_memory_mapped_when_bricked_or_asked(renderer, tmp_path):
+    from glvol.stores import LazyVolume
+
+    data = glvol.synthetic.blobs(20)
+    np.save(tmp_path / "v.npy", data)
+    data.tofile(tmp_path / "v.raw")
+    raw = 'path = "v.raw"\nshape = [20, 20, 20]\ndtype = "float32"'
+    expected = renderer.render(_scene_file(tmp_path, 'path = "v.npy"'))
+    assert float(expected[..., 3].max()) > 0.1
+    for volume_lines, render_lines, lazy in (
+        ('path = "v.npy"', "brick_size = 8", True), (raw, "brick_size = 8", True),
+        ('path = "v.npy"\nlazy = true', "", True), (raw + "\nlazy = true", "", True),
+        ('path = "v.npy"\nlazy = false', "brick_size = 8", False), ('path = "v.npy"', "", False),
+    ):
+        scene = _scene_file(tmp_path, volume_lines, render_lines)
+        assert isinstance(scene.volume, LazyVolume) == lazy, (volume_lines, render_lines)
+        assert isinstance(scene.volume.data, np.memmap) == lazy
+        np.testing.assert_allclose(renderer.render(scene), expected, rtol=0, atol=EXACT)
+        scene.save(tmp_path / "again.toml")  # the key round-trips
+        assert isinstance(glvol.Scene.load(tmp_path / "again.toml").volume, LazyVolume) == lazy
+
+
+def test_scene_lazy_refusals_are_one_line(tmp_path):
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(8))
+    (tmp_path / "v.tif").write_bytes(b"II*\0" + bytes(16))
+    for volume_lines, match in (
+        ('path = "v.tif"\nlazy = true', "only .npy and .raw files are memory-mapped"),
+        ('path = "v.npy"\nlazy = true\norientation = "LPS"', "orientation and nonfinite need the whole array"),
+        ('path = "v.npy"\nlazy = 1', "lazy"),
+    ):
+        with pytest.raises(SceneError, match=match) as info:
+            _scene_file(tmp_path, volume_lines)
+        assert "\n" not in str(info.value)

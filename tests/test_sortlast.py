@@ -193,7 +193,9 @@ def test_cli_render_with_scheduler(client, tmp_path, capsys):
 
 @pytest.mark.parametrize("render,words", [(dict(shadows=True), "shadows read the volume beyond"),
                                           (dict(occlusion=True), "occlusion read the volume beyond"),
-                                          (dict(mode="iso"), "mode 'iso' is not composited")])
+                                          (dict(mode="iso"), "mode 'iso' is not composited"),
+                                          (dict(preintegrated=True), "preintegrated = true"),
+                                          (dict(accumulation="log"), 'accumulation = "log"')])
 def test_what_does_not_decompose_is_refused(render, words):
     scene = base_scene(isos=(glvol.IsoSurface(value=0.5),) if render.get("mode") == "iso" else (), **render)
     with pytest.raises(UnsupportedError, match=words) as info:

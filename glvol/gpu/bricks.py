@@ -17,17 +17,19 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from .. import bricks
+from .. import bricks, cubic
 from ..constants import BRICK_STATE_IMAGE_UNIT
 from ..errors import UnsupportedError, VolumeError
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
-from ..skipping import BrickRanges
+from ..skipping import CATMULL_ROM_OVERSHOOT, BrickRanges
+from ..stores import LazyVolume, StoredChunks, chunk_presence
 from ..volume import Volume, _texels
 from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
 from .raycast import RAYCAST_FILES, box_geometry
 from .targets import read_texture
+from .volume import _HARDWARE_LINEAR
 
 _BYTES = {"f1": 1, "nu2": 2, "f4": 4}
 
@@ -38,23 +40,43 @@ def memory_budget(scene: Scene) -> int:
     return bricks.DEFAULT_MEMORY_BUDGET if text is None else parse_bytes("[render] memory_budget", text)
 
 
+def brick_apron(scene: Scene) -> int:
+    """Apron voxels of ``scene``'s bricks (:func:`glvol.bricks.apron_for`): its filter, gradients
+    for shading and iso, and iso's and pre-integration's samples up to 1.5 steps beyond a brick."""
+    settings = scene.render
+    iso = settings.mode == "iso"
+    dvr = settings.mode == "dvr"
+    reaching = iso or (dvr and settings.preintegrated)
+    step_voxels = scene.world_step / min(scene.volume.spacing)
+    return bricks.apron_for(settings.filter, gradient=iso or (dvr and settings.shading),
+                            sample_reach=1.5 * step_voxels if reaching else 0.0)
+
+
 def brick_size_for(scene: Scene, max_texture_size: int) -> int | None:
     """Core voxels per brick for ``scene``, or None for the single texture."""
     if scene.render.brick_size is not None:
         return scene.render.brick_size
     if max(scene.volume.size_xyz) > max_texture_size:
-        return bricks.auto_brick_size(max_texture_size)
+        return bricks.auto_brick_size(max_texture_size, brick_apron(scene))
     return None
 
 
-def state_images(features: Features) -> int:
-    """Images of a ray's state between bricks (glsl/lib/bricks.glsl): mip/minip 1, average 2, dvr 2
-    (3 with compensation)."""
-    if features.mode == "average":
-        return 2
-    if features.mode != "dvr":
-        return 1
-    return 3 if features.compensation else 2
+def state_images(features: Features) -> tuple[int, ...]:
+    """Which of the four images of a ray's state between bricks a program uses
+    (glsl/lib/bricks.glsl: BRICK_STATE1..3)."""
+    mode = features.mode
+    used = [0]
+    if mode in ("dvr", "average", "iso"):
+        used.append(1)
+    log = features.accumulation == "log"
+    if mode == "iso" or (mode == "dvr" and (features.compensation or log)):
+        used.append(2)
+    if mode == "dvr" and (log or features.preintegrated):
+        used.append(3)
+    return tuple(used)
+
+
+STATE_IMAGES = 4
 
 
 class BrickPass(Resource):
@@ -80,6 +102,7 @@ class BrickPass(Resource):
         self.slot_bytes = 0
         self.ranges: tuple[Any, BrickRanges] | None = None
         self.ranges_volume: Volume | None = None
+        self.reader: tuple[Volume, Any] | None = None
 
     def gl_objects(self) -> list[Any]:
         slots = list(self.cache.slots.values()) if self.cache is not None else []
@@ -113,31 +136,40 @@ class BrickPass(Resource):
     def _states(self, width: int, height: int) -> None:
         if self.state_size != (width, height):
             release_objects([list(self.states), self.state_zeros])
-            self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(3))
+            self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(STATE_IMAGES))
             self.state_zeros = self.ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
             self.state_size = (width, height)
+        self.states[0].write(self.state_zeros)  # flag 0: the others are read only where a brick stored
         for i, tex in enumerate(self.states):
-            tex.write(self.state_zeros)
             tex.bind_to_image(BRICK_STATE_IMAGE_UNIT + i, read=True, write=True)
 
-    def _cache(self, volume: Volume, grid: bricks.BrickGrid, budget: int) -> bricks.BrickCache:
+    def _cache(self, volume: Volume, grid: bricks.BrickGrid, budget: int, coefficients: bool) -> bricks.BrickCache:
+        """``coefficients``: bricks of the cubic B-spline's coefficients (float32 texel units)."""
         storage = volume.storage
-        key = (id(volume), grid, budget)
+        key = (id(volume), grid, budget, coefficients)
         if self.cache is not None and self.cache_key == key and self.cache_volume is volume:
             return self.cache
         if self.cache is not None:
             self.cache.release()
+        dtype = "f4" if coefficients else storage.moderngl_dtype
+        if coefficients:
+            if isinstance(volume, LazyVolume):
+                raise UnsupportedError(f"{volume.name}: filter \"cubic\" prefilters the whole volume in memory; "
+                                       "not available for a lazily read volume (use catmull-rom or linear)")
+            source, convert = cubic.texture_coefficients(volume), (lambda block: block)
+        else:
+            source, convert = self._reader(volume), _texels
         tx, ty, tz = grid.texture
-        slot_bytes = tx * ty * tz * _BYTES[storage.moderngl_dtype]
+        slot_bytes = tx * ty * tz * _BYTES[dtype]
         if slot_bytes > budget:
             raise UnsupportedError(f"[render] memory_budget: {budget:,} bytes hold no brick of "
                                    f"{tx}x{ty}x{tz} texels ({slot_bytes:,} bytes); raise it or lower brick_size")
 
         def make() -> list:
-            return [texture3d(self.ctx, None, grid.texture, 1, None, storage.moderngl_dtype, moderngl.LINEAR), None]
+            return [texture3d(self.ctx, None, grid.texture, 1, None, dtype, moderngl.LINEAR), None]
 
         def fill(slot: list, index: tuple[int, int, int]) -> None:
-            slot[0].write(grid.texels(volume.data, index, _texels), alignment=1)
+            slot[0].write(grid.texels(source, index, convert), alignment=1)
             slot[1] = index
 
         self.cache = bricks.BrickCache(budget // slot_bytes, make, fill, lambda slot: slot[0].release())
@@ -146,15 +178,37 @@ class BrickPass(Resource):
         self.slot_bytes = slot_bytes
         return self.cache
 
+    def _reader(self, volume: Volume) -> Any:
+        """What bricks are read from: a sparse zarr store's stored chunks (each read once while
+        the bricks that share it are filled, :class:`glvol.stores.StoredChunks`), else the data."""
+        if self.reader is not None and self.reader[0] is volume:
+            return self.reader[1]
+        presence = chunk_presence(volume.data) if isinstance(volume, LazyVolume) else None
+        reader = volume.data if presence is None or presence.present.mean() >= 0.5 else \
+            StoredChunks(volume.data, presence)
+        self.reader = (volume, reader)
+        return reader
+
     def _occupancy(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray,
                    region: Any = None) -> np.ndarray:
         volume = scene.volume
-        key = (id(volume), grid, None if region is None else region.key)
+        key = (id(volume), grid, features.filter, None if region is None else region.key)
         if self.ranges is None or self.ranges[0] != key or self.ranges_volume is not volume:
-            if region is None:
-                lo, hi = bricks.brick_value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
-            else:  # only the region's bricks are read
+            if features.filter == "cubic":  # convex weights on the coefficients (glvol.skipping)
+                coefficients = cubic.texture_coefficients(volume)
+                lo, hi = (bricks.brick_value_ranges(coefficients, grid, 1.0, 0.0) if region is None
+                          else region.value_ranges(coefficients, grid, 1.0, 0.0))
+            elif region is not None:  # sort-last: only the region's bricks are read
                 lo, hi = region.value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+            else:
+                reader = self._reader(volume)
+                sparse = isinstance(reader, StoredChunks)  # one read of each stored chunk for ranges and uploads
+                lo, hi = bricks.brick_value_ranges(reader, grid, volume.storage.scale, volume.storage.offset,
+                                                   presence=reader.presence if sparse else None,
+                                                   read_chunk=reader.read_chunk if sparse else None)
+            if features.filter == "catmull-rom":  # the kernel's overshoot (glvol.skipping)
+                spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
+                lo, hi = lo - spread, hi + spread
             bad = ~(np.isfinite(lo) & np.isfinite(hi))
             if bad.any():  # a lazy volume is checked here, in the same pass
                 bz, by, bx = (int(v) for v in np.argwhere(bad)[0])
@@ -184,12 +238,12 @@ class BrickPass(Resource):
         """
         volume = scene.volume
         settings = scene.render
-        grid = bricks.BrickGrid(volume.size_xyz, brick)
+        grid = bricks.BrickGrid(volume.size_xyz, brick, brick_apron(scene))
         if max(grid.texture) > max_texture_size:
             raise UnsupportedError(f"[render] brick_size = {brick}: its texture of {max(grid.texture)} texels a side "
                                    f"(core + apron, a power of two) exceeds the texture limit {max_texture_size}")
         budget = memory_budget(scene)
-        cache = self._cache(volume, grid, budget)
+        cache = self._cache(volume, grid, budget, features.filter == "cubic")
         cache.reset_stats()
         occupied = self._occupancy(scene, features, grid, alpha, region)
         march = dataclasses.replace(features, bricks="march", skipping="none")
@@ -206,12 +260,13 @@ class BrickPass(Resource):
         grow = 1e-3 * spacing  # the brick's slab test: a fraction of a voxel (march_brick adds a piece)
         diag = float(np.linalg.norm(volume.extent))
         tx, ty, tz = grid.texture
-        states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in range(state_images(features))}
+        states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in state_images(features)}
         base = {**uniforms, **states}
         base.update(u_brick_count=grid.count, u_brick_size=float(grid.brick),
                     u_brick_inv_texture=(1.0 / tx, 1.0 / ty, 1.0 / tz))
         vao = self._vao(march_program)
-        filter_ = (moderngl.LINEAR, moderngl.LINEAR) if features.filter == "linear" else \
+        linear = features.filter in _HARDWARE_LINEAR or features.filter == "cubic"  # cubic: linear fetches
+        filter_ = (moderngl.LINEAR, moderngl.LINEAR) if linear else \
             (moderngl.NEAREST, moderngl.NEAREST)
         fbo.use()
         mask = fbo.color_mask
@@ -221,32 +276,43 @@ class BrickPass(Resource):
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
         drawn = 0
+        program = march_program.program
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
         try:
-            for index in grid.visibility_order(eye, f, volume.spacing):
-                bx, by, bz = index
-                if not occupied[bz, by, bx]:
-                    continue
-                slot = cache.get(index)
-                texture = slot[0]
-                texture.filter = filter_
-                texture.use(uniforms["u_volume"])
-                lo, hi = grid.world_box(index, volume.spacing)
-                centre = 0.5 * (lo + hi)
-                half_proxy = 0.5 * (hi - lo) + margin
-                if eye is None:
-                    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-                    back = float(((centre + signs * half_proxy - np.asarray(cam.eye)) @ f).min()) <= 1e-6 * diag
-                else:
-                    back = float(np.linalg.norm(np.maximum(np.abs(eye - centre) - half_proxy, 0.0))) <= 1e-6 * diag
-                ctx.cull_face = "front" if back else "back"
-                values = dict(base)
-                values.update(u_brick_index=index, u_brick_texel_origin=grid.texel_origin(index),
-                              u_brick_lo=tuple(lo - grow), u_brick_hi=tuple(hi + grow),
-                              u_brick_centre=tuple(centre), u_proxy_half=tuple(half_proxy))
-                set_uniforms(march_program, values)
-                vao.render(moderngl.TRIANGLES)
-                ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
-                drawn += 1
+            for group in grid.visibility_groups(eye, f, volume.spacing):
+                group_drawn = 0
+                for index in group:
+                    bx, by, bz = index
+                    if not occupied[bz, by, bx]:
+                        continue
+                    slot = cache.get(index)
+                    texture = slot[0]
+                    texture.filter = filter_
+                    texture.use(uniforms["u_volume"])
+                    lo, hi = grid.world_box(index, volume.spacing)
+                    centre = 0.5 * (lo + hi)
+                    half_proxy = 0.5 * (hi - lo) + margin
+                    if eye is None:
+                        back = float(((centre + signs * half_proxy - np.asarray(cam.eye)) @ f).min()) <= 1e-6 * diag
+                    else:
+                        back = float(np.linalg.norm(np.maximum(np.abs(eye - centre) - half_proxy, 0.0))) \
+                            <= 1e-6 * diag
+                    ctx.cull_face = "front" if back else "back"
+                    values = {"u_brick_index": index, "u_brick_texel_origin": grid.texel_origin(index),
+                              "u_brick_lo": tuple(lo - grow), "u_brick_hi": tuple(hi + grow),
+                              "u_brick_centre": tuple(centre), "u_proxy_half": tuple(half_proxy)}
+                    if drawn == 0:  # every uniform, checked; then only the brick's own
+                        set_uniforms(march_program, {**base, **values})
+                    else:
+                        for name, value in values.items():
+                            if name in program:
+                                program[name].value = value
+                    vao.render(moderngl.TRIANGLES)
+                    drawn += 1
+                    group_drawn += 1
+                # no ray meets two bricks of a group: only the next group reads what this one wrote
+                if group_drawn:
+                    ctx.memory_barrier(moderngl.SHADER_IMAGE_ACCESS_BARRIER_BIT)
         finally:
             fbo.color_mask = mask
         ctx.disable(moderngl.CULL_FACE)
@@ -261,7 +327,7 @@ class BrickPass(Resource):
         }
 
     def read_states(self, features: Features) -> list[np.ndarray]:
-        """The state images of the last render (``state_images(features)`` of them), each
-        (H, W, 4) float32, row 0 at the top; layout in ``glsl/lib/bricks.glsl``."""
+        """The state images of the last render, those ``state_images(features)`` names in its
+        order, each (H, W, 4) float32, row 0 at the top; layout in ``glsl/lib/bricks.glsl``."""
         self.ctx.memory_barrier(moderngl.TEXTURE_UPDATE_BARRIER_BIT)
-        return [read_texture(tex, 4) for tex in self.states[:state_images(features)]]
+        return [read_texture(self.states[i], 4) for i in state_images(features)]
