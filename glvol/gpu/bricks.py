@@ -247,9 +247,9 @@ class BrickPass(Resource):
         cache.reset_stats()
         occupied = self._occupancy(scene, features, grid, alpha, region)
         march = dataclasses.replace(features, bricks="march", skipping="none")
-        resolve = dataclasses.replace(features, bricks="resolve", skipping="none")
+        resolving = dataclasses.replace(features, bricks="resolve", skipping="none")
         march_program = self._programs.graphics(*RAYCAST_FILES, march)
-        resolve_program = self._programs.graphics(*RAYCAST_FILES, resolve)
+        resolve_program = self._programs.graphics(*RAYCAST_FILES, resolving)
         self._states(settings.width, settings.height)
         ctx = self.ctx
         cam = scene.camera
