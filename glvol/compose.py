@@ -178,3 +178,110 @@ def resolve(mode: str, state: Tile, *, width: int, height: int, table: np.ndarra
             return color
         total = color.astype(np.float64) if total is None else total + color
     return (total / passes).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- dvr with early termination
+
+# Status of a ray (one pixel of one jitter pass) in a :class:`TerminatingFold`.
+ACTIVE, PAUSED, DONE = 0, 1, 2
+# A ray that already holds colour pauses at a tile whose composite transmittance is within this
+# of the threshold (float32 re-association moves the fold's T by ~1e-7 from the single pass's):
+# the seeded re-render decides such a tie exactly, as the single pass does.
+TIE_MARGIN = 1e-4
+
+
+@dataclass
+class Seed:
+    """The rays one region continues in sort-last's second round: over ``rect`` (x0, y0, x1, y1),
+    ``data`` (passes, 4, h, w) float32, the dvr state in front of the region (premultiplied
+    colour, 1 - transmittance), and ``mask`` (passes, h, w) bool, the rays to continue."""
+
+    rect: tuple[int, int, int, int]
+    data: np.ndarray
+    mask: np.ndarray
+
+    @property
+    def rays(self) -> int:
+        return int(self.mask.sum())
+
+
+@dataclass
+class TerminatingFold:
+    """The front-to-back fold of dvr tiles that ends each ray where the single pass's early
+    termination does (docs/farm.md, "Early termination").
+
+    A tile is its region's state started at full transmittance, so it is exact
+    for a ray only while the region does not reach the threshold from the
+    ray's true state: a ray that already holds colour (T < 1 in front) and
+    whose composite transmittance reaches ``min_transmittance`` (+ :data:`TIE_MARGIN`)
+    at tile k *pauses* there; its region is re-rendered seeded with the state in
+    front (:meth:`seed`, :meth:`resume`), so its loop stops at the single pass's
+    sample.  A ray that reaches the threshold is *done*: later tiles are not
+    combined into it (the single pass never reaches them).
+
+    ``frame``: (passes, 4, H, W) the state so far; ``position``: (passes, H, W)
+    the index, in visibility order, of the next tile a ray takes; ``status``:
+    ACTIVE, PAUSED (at tile ``position``) or DONE.
+    """
+
+    frame: Tile
+    position: np.ndarray
+    status: np.ndarray
+    min_transmittance: np.float32
+
+    @classmethod
+    def start(cls, passes: int, width: int, height: int, min_transmittance: float) -> TerminatingFold:
+        return cls(frame=identity_tile("dvr", passes, (0, 0, width, height)),
+                   position=np.zeros((passes, height, width), np.int32),
+                   status=np.full((passes, height, width), ACTIVE, np.uint8),
+                   min_transmittance=np.float32(min_transmittance))
+
+    def sweep(self, tiles: Sequence[Tile]) -> None:
+        """Fold every active ray's tiles from its position on (``tiles`` front first) until it
+        pauses or ends."""
+        limit = self.min_transmittance + np.float32(TIE_MARGIN)
+        for k, tile in enumerate(tiles):
+            if tile.empty:
+                continue
+            x0, y0, x1, y1 = tile.rect
+            front = self.frame.data[:, :, y0:y1, x0:x1]
+            status = self.status[:, y0:y1, x0:x1]
+            position = self.position[:, y0:y1, x0:x1]
+            take = (status == ACTIVE) & (position <= k)
+            if not take.any():
+                continue
+            new = front.copy()
+            _combine_into("dvr", new, tile.data)
+            t_front = np.float32(1.0) - front[:, 3]
+            t_new = np.float32(1.0) - new[:, 3]
+            pause = take & (t_front < 1.0) & (t_new <= limit)
+            apply = take & ~pause
+            np.copyto(front, new, where=apply[:, None])
+            position[apply] = k + 1
+            status[pause] = PAUSED
+            position[pause] = k
+            status[apply & (t_new <= self.min_transmittance)] = DONE  # T in front was 1: the tile's own stop
+
+    def paused(self) -> dict[int, np.ndarray]:
+        """{tile index: (passes, H, W) mask of the rays paused there}."""
+        where = self.status == PAUSED
+        return {int(k): where & (self.position == k) for k in np.unique(self.position[where])}
+
+    def seed(self, mask: np.ndarray) -> Seed:
+        """The seed of the rays of ``mask`` (passes, H, W), cropped to their bounding rect."""
+        any_pass = mask.any(axis=0)
+        rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
+        y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        return Seed(rect=(x0, y0, x1, y1), data=self.frame.data[:, :, y0:y1, x0:x1].copy(),
+                    mask=mask[:, y0:y1, x0:x1].copy())
+
+    def resume(self, k: int, seed: Seed, state: np.ndarray, stopped: np.ndarray) -> None:
+        """Take the re-rendered state of the rays of ``seed`` (paused at tile ``k``): ``state``
+        (passes, 4, h, w) over ``seed.rect``, ``stopped`` (passes, h, w) where their loop ended
+        at the threshold."""
+        x0, y0, x1, y1 = seed.rect
+        mask = seed.mask
+        front = self.frame.data[:, :, y0:y1, x0:x1]
+        np.copyto(front, state, where=mask[:, None])
+        self.position[:, y0:y1, x0:x1][mask] = k + 1
+        self.status[:, y0:y1, x0:x1][mask] = np.where(stopped[mask], DONE, ACTIVE)

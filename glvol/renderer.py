@@ -493,11 +493,13 @@ class Renderer:
             raise GlvolError(f"bricks: OpenGL error after rendering: {error}")
         return out
 
-    def render_region_states(self, scene: Scene, region: Any) -> tuple[Features, list[list[np.ndarray]]]:
+    def render_region_states(self, scene: Scene, region: Any,
+                             seeds: list[list[np.ndarray]] | None = None) -> tuple[Features, list[list[np.ndarray]]]:
         """Sort-last's part of a frame (:mod:`glvol.sortlast`): only ``region``'s bricks of the
         grid of ``[render] brick_size``, each ``[render] samples`` jitter pass's ray state left
         unresolved.  Returns the features and, per pass, the state images
-        (:meth:`glvol.gpu.bricks.BrickPass.read_states`)."""
+        (:meth:`glvol.gpu.bricks.BrickPass.read_states`).  ``seeds``: per pass, the state images
+        the rays start from (``BrickPass.render``'s ``seed``)."""
         brick = scene.render.brick_size
         if brick is None:
             raise GlvolError("sort-last: the scene sent to a worker has no [render] brick_size")
@@ -519,7 +521,8 @@ class Renderer:
                     uniforms["u_jitter_pass"] = jitter_pass
                 self.bricks.render(scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
                                    alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size,
-                                   region=region, resolve=False)
+                                   region=region, resolve=False,
+                                   seed=None if seeds is None else seeds[jitter_pass])
                 passes.append(self.bricks.read_states(features))
             error = self.ctx.error
             if error != "GL_NO_ERROR":

@@ -11,10 +11,12 @@ driver combines the tiles in the visibility order the k-d tree gives (at
 each split the nearer child first) and classifies the result once (:func:`glvol.compose.resolve`).  docs/farm.md
 ("Sort-last").
 
-Early termination stays on in the regions: a region does not know the
-transmittance in front of it, so it stops later than the single pass would
-(never earlier), and the composite differs from the single pass by at most
-``1 - termination`` per channel (times the TF's largest colour); docs/farm.md.
+dvr with early termination is exact too: a region starts its rays at full
+transmittance, so where a ray's threshold falls inside a region behind the
+first that colours it, the driver pauses the ray there and has the region
+re-render it seeded with the state in front (a second round, in parallel
+over the regions; :class:`glvol.compose.TerminatingFold`); later tiles are
+not combined into a ray that has ended.  docs/farm.md ("Early termination").
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import dataclasses
 import os
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -248,6 +250,7 @@ class RegionJob:
     label: str
     scene_fields: dict[str, Any]
     volume_key: Any = None
+    seed: compose.Seed | None = None  # the second round: the rays continued from the state in front
 
 
 def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
@@ -278,6 +281,41 @@ def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
     return compose.Tile(rect=(x0, y0, x1, y1), data=data)
 
 
+def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> list[list[np.ndarray]]:
+    """Per pass, the state images (``glsl/lib/bricks.glsl``'s layout) a seeded region starts
+    from: the rays of ``seed.mask`` hold the state in front (no Kahan carry); every other ray
+    holds transmittance 0, so its draws end at once (``brick_ray_done``)."""
+    from .gpu.bricks import state_images
+
+    x0, y0, x1, y1 = seed.rect
+    passes = []
+    for p in range(seed.data.shape[0]):
+        meta = np.zeros((height, width, 4), np.float32)
+        meta[..., 0] = -1.0  # no depth
+        meta[..., 3] = 1.0  # a stored state: brick_state_load reads it
+        state1 = np.zeros((height, width, 4), np.float32)
+        mask = seed.mask[p]
+        window = state1[y0:y1, x0:x1]
+        for c in range(3):
+            window[..., c][mask] = seed.data[p, c][mask]
+        window[..., 3][mask] = np.float32(1.0) - seed.data[p, 3][mask]
+        images = [meta, state1]
+        if state_images(features) > 2:
+            images.append(np.zeros((height, width, 4), np.float32))
+        passes.append(images)
+    return passes
+
+
+def seeded_tile(passes: list[list[np.ndarray]], seed: compose.Seed, min_transmittance: float) -> tuple[
+        compose.Tile, np.ndarray]:
+    """A seeded region's states over ``seed.rect``: the tile of the rays' whole state (colour,
+    1 - transmittance) and where each ray's loop ended at the threshold."""
+    x0, y0, x1, y1 = seed.rect
+    s1 = np.stack([p[1][y0:y1, x0:x1] for p in passes])  # (passes, h, w, 4)
+    data = np.stack([s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]], axis=1)
+    return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), s1[..., 3] <= np.float32(min_transmittance)
+
+
 def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
     """The task: this worker's renderer draws ``job.region``; returns its tile and statistics.
 
@@ -292,8 +330,15 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
                               volume_key=job.volume_key)
         scene = farm._frame_scene(plugin, frame, volume)
         renderer = plugin.renderer()
-        features, passes = renderer.render_region_states(scene, job.region)
-        tile = state_tile(features.mode, passes)
+        stopped = None
+        if job.seed is None:
+            features, passes = renderer.render_region_states(scene, job.region)
+            tile = state_tile(features.mode, passes)
+        else:
+            features = renderer.features_for(scene)
+            seeds = seed_states(features, job.seed, scene.render.width, scene.render.height)
+            features, passes = renderer.render_region_states(scene, job.region, seeds)
+            tile, stopped = seeded_tile(passes, job.seed, 1.0 - scene.render.termination)
     except GlvolError as exc:
         message = " | ".join(str(exc).splitlines())
         if not message.startswith(job.label):
@@ -301,7 +346,8 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
         raise farm._remote_error(exc, message) from None
     except OSError as exc:  # e.g. the store vanished between the driver's look and the worker's
         raise GlvolError(f"{job.label}: {exc.filename or 'volume'}: {exc.strerror or exc}") from None
-    return {"leaf": job.leaf, "tile": tile, "seconds": time.perf_counter() - start, "pid": os.getpid(),
+    return {"leaf": job.leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - start,
+            "pid": os.getpid(),
             "bricks": dict(renderer.last_bricks), "uploads": plugin.uploads}
 
 
@@ -321,6 +367,7 @@ class SortLastResult:
     seconds: float = 0.0
     composite_seconds: float = 0.0
     resolve_seconds: float = 0.0
+    second: SecondRound = field(default_factory=lambda: SecondRound())
 
     @property
     def tile_bytes(self) -> int:
@@ -345,25 +392,77 @@ def prepare(scene: Any, parts: int, *, depth: bool = False, aov: tuple[str, ...]
     return bricked, features, grid, kd_split(grid, parts)
 
 
-def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile]) -> tuple[
-        np.ndarray, float, float]:
-    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, s, s).
+# A region's re-render in the second round: (leaf, seed) -> the task's info (its "tile", "stopped").
+Rerender = Callable[[list[tuple[int, compose.Seed]]], list[dict[str, Any]]]
+
+
+@dataclass
+class SecondRound:
+    """What early termination cost beyond the first round: seeded re-renders of regions for the
+    rays whose threshold falls inside them (:class:`glvol.compose.TerminatingFold`)."""
+
+    rounds: int = 0
+    regions: int = 0  # region re-renders, all rounds
+    rays: int = 0  # rays continued (pixels x jitter passes), all rounds
+    pixels: int = 0  # distinct pixels continued in any pass
+    seconds: float = 0.0  # the rounds' wall time on the driver (tasks, transfers, folds)
+    tasks: list[dict[str, Any]] = field(default_factory=list)
+
+
+def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile],
+           rerender: Rerender | None = None) -> tuple[np.ndarray, float, float, SecondRound]:
+    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, s, s, the
+    second round).
 
     The driver folds them front to back into one frame (:func:`glvol.compose.fold`);
     :func:`composite_tree` combines the same order pairwise along the k-d tree (what a
-    reduction on the workers would do): the same image up to float32 re-association."""
+    reduction on the workers would do): the same image up to float32 re-association.
+    dvr with early termination folds with :class:`glvol.compose.TerminatingFold`:
+    ``rerender`` continues the rays paused at a region, round after round, until every
+    ray has ended where the single pass's does."""
     from .features import tf_index_map, tf_table_rgba
 
     eye_voxel, direction = view_of(scene)
     settings = scene.render
     start = time.perf_counter()
     order = visibility_order(tree, grid, eye_voxel, direction)
-    state = compose.fold(features.mode, [tiles[i] for i in order], settings.width, settings.height)
+    ordered = [tiles[i] for i in order]
+    second = SecondRound()
+    if features.mode == "dvr" and features.termination:
+        if rerender is None:
+            raise GlvolError("sort-last: dvr with early termination needs the regions' re-render")
+        passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
+        fold = compose.TerminatingFold.start(passes, settings.width, settings.height, 1.0 - settings.termination)
+        fold.sweep(ordered)
+        continued = np.zeros((settings.height, settings.width), bool)
+        while True:
+            paused = fold.paused()
+            if not paused:
+                break
+            if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
+                raise GlvolError("sort-last: early termination did not settle (internal error)")
+            began = time.perf_counter()
+            seeds = [(k, fold.seed(mask)) for k, mask in paused.items()]
+            infos = rerender([(order[k], seed) for k, seed in seeds])
+            for (k, seed), info in zip(seeds, infos, strict=True):
+                fold.resume(k, seed, info["tile"].data, info["stopped"])
+                x0, y0, x1, y1 = seed.rect
+                continued[y0:y1, x0:x1] |= seed.mask.any(axis=0)
+                second.rays += seed.rays
+                second.tasks.append({k: v for k, v in info.items() if k not in ("tile", "stopped")})
+            fold.sweep(ordered)
+            second.rounds += 1
+            second.regions += len(seeds)
+            second.seconds += time.perf_counter() - began
+        second.pixels = int(continued.sum())
+        state = fold.frame
+    else:
+        state = compose.fold(features.mode, ordered, settings.width, settings.height)
     composited = time.perf_counter()
     table = None if features.mode == "dvr" else tf_table_rgba(scene, features)
     color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
                             tf_map=tf_index_map(scene, settings.tf_resolution), background=settings.background)
-    return color, composited - start, time.perf_counter() - composited
+    return color, composited - start - second.seconds, time.perf_counter() - composited, second
 
 
 # Volumes built in code, scattered to a client's workers: {volume: {id(client): (client, future)}}.
@@ -401,30 +500,40 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastR
     if key is None:  # a volume built in code: every worker gets a copy, once per client
         extra = (_scattered(client, bricked.volume),)
     token = f"{os.getpid()}-{time.monotonic_ns()}"
-    futures = []
-    for leaf in tree.leaves():
-        job = RegionJob(leaf=leaf.leaf, region=leaf.box, label=label, scene_fields=fields, volume_key=key)
-        futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf.leaf}-{token}",
-                                     pure=False, workers=[addresses[leaf.leaf % len(addresses)]],
-                                     allow_other_workers=True))
-    from distributed.scheduler import KilledWorker
+    regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
+    rounds = iter(range(1 << 30))
 
-    try:
-        infos = client.gather(futures)
-    except GlvolError as exc:
-        raise exc.with_traceback(None) from None
-    except KilledWorker:
-        raise GlvolError(f"{label}: the workers rendering a region of this frame died repeatedly") from None
-    finally:
-        client.cancel([f for f in futures if not f.done()])
+    def run(work: list[tuple[int, compose.Seed | None]]) -> list[dict[str, Any]]:
+        """One round of region tasks, each on the worker that rendered its region first (its bricks
+        are resident there)."""
+        from distributed.scheduler import KilledWorker
+
+        n = next(rounds)
+        futures = []
+        for leaf, seed in work:
+            job = RegionJob(leaf=leaf, region=regions[leaf], label=label, scene_fields=fields, volume_key=key,
+                            seed=seed)
+            futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
+                                         pure=False, workers=[addresses[leaf % len(addresses)]],
+                                         allow_other_workers=True))
+        try:
+            return client.gather(futures)
+        except GlvolError as exc:
+            raise exc.with_traceback(None) from None
+        except KilledWorker:
+            raise GlvolError(f"{label}: the workers rendering a region of this frame died repeatedly") from None
+        finally:
+            client.cancel([f for f in futures if not f.done()])
+
+    infos = run([(leaf, None) for leaf in range(parts)])
     tasks = {info["leaf"]: info for info in infos}
     tiles = [tasks[i]["tile"] for i in range(parts)]
-    color, composite_s, resolve_s = finish(bricked, features, grid, tree, tiles)
+    color, composite_s, resolve_s, second = finish(bricked, features, grid, tree, tiles, run)
     eye_voxel, direction = view_of(bricked)
     return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
                           order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
                           seconds=time.perf_counter() - start, composite_seconds=composite_s,
-                          resolve_seconds=resolve_s)
+                          resolve_seconds=resolve_s, second=second)
 
 
 def render(scene: Any, *, workers: int | None = None, scheduler: str | None = None, client: Any = None,
@@ -482,14 +591,28 @@ def render_local(renderer: Any, scene: Any, parts: int) -> SortLastResult:
     start = time.perf_counter()
     bricked, features, grid, tree = prepare(scene, parts)
     tasks = {}
-    for leaf in tree.leaves():
+    regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
+    for leaf, region in regions.items():
         began = time.perf_counter()
-        _, passes = renderer.render_region_states(bricked, leaf.box)
-        tasks[leaf.leaf] = {"leaf": leaf.leaf, "tile": state_tile(features.mode, passes),
-                            "seconds": time.perf_counter() - began, "pid": os.getpid()}
-    color, composite_s, resolve_s = finish(bricked, features, grid, tree, [tasks[i]["tile"] for i in range(parts)])
+        _, passes = renderer.render_region_states(bricked, region)
+        tasks[leaf] = {"leaf": leaf, "tile": state_tile(features.mode, passes),
+                       "seconds": time.perf_counter() - began, "pid": os.getpid()}
+
+    def rerender(work: list[tuple[int, compose.Seed]]) -> list[dict[str, Any]]:
+        infos = []
+        for leaf, seed in work:
+            began = time.perf_counter()
+            seeds = seed_states(features, seed, bricked.render.width, bricked.render.height)
+            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds)
+            tile, stopped = seeded_tile(passes, seed, 1.0 - bricked.render.termination)
+            infos.append({"leaf": leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - began,
+                          "pid": os.getpid()})
+        return infos
+
+    color, composite_s, resolve_s, second = finish(bricked, features, grid, tree,
+                                                   [tasks[i]["tile"] for i in range(parts)], rerender)
     eye_voxel, direction = view_of(bricked)
     return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
                           order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
                           seconds=time.perf_counter() - start, composite_seconds=composite_s,
-                          resolve_seconds=resolve_s)
+                          resolve_seconds=resolve_s, second=second)

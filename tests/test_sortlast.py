@@ -156,19 +156,58 @@ def test_more_regions_than_workers_background_and_jitter_passes(client):
     assert all(t["tile"].data.shape[0] == 2 for t in result.tasks.values())  # one state per pass
 
 
-def test_early_termination_bound(client):
-    """Regions do not know the transmittance in front of them, so each stops later than the
-    single pass (never earlier): the composite differs by at most 1 - termination (the TF's
-    colours are <= 1), and by more than 1e-5 here, so the bound is what is tested."""
-    termination = 0.9
-    scene = base_scene(termination=termination)
+# denser than TF: most rays reach termination = 0.99, many of them inside the region behind the first
+TF_DENSE = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.3), (1.0, 1.0, 0.8, 0.3, 1.0)))
+
+
+@pytest.mark.parametrize("parts,render,continued", [
+    (2, {}, 100), (5, dict(jitter=True, samples=2, background=(0.2, 0.3, 0.4)), 100),
+    (2, dict(step=0.06, width=24, height=20), 20)], ids=["2-regions", "5-regions-jitter", "compensation"])
+def test_early_termination_composite_equals_single_process(client, parts, render, continued):
+    """With termination = 0.99 the rays whose threshold falls inside a region behind the first
+    are continued from the state in front (the second round) and end where the single pass's
+    do: the composite equals it, where folding the first round's tiles alone is off by up to
+    1 - termination."""
+    scene = base_scene(termination=0.99, **render).replace(transfer=TF_DENSE)
+    bricked, features, grid, tree = sortlast.prepare(scene, parts)
+    assert features.termination and features.compensation == ("step" in render)
     want = single_process(scene)
-    got = sortlast.render(scene, client=client).color
-    diff = float(np.abs(got - want).max())
-    assert 1e-3 < diff <= (1 - termination) + SORT_LAST
-    # and within the same bound of the render without termination (what turning it off in the
-    # regions would converge to): neither choice is exact against the single pass with termination
-    assert float(np.abs(got - single_process(scene.with_render(termination=1.0))).max()) <= (1 - termination)
+    result = sortlast.render(scene, client=client, parts=parts)
+    np.testing.assert_allclose(result.color, want, rtol=0, atol=SORT_LAST)
+    assert result.second.pixels >= continued and result.second.rounds >= 1
+    assert result.second.rays >= result.second.pixels * scene.render.samples // 2
+    width, height = scene.render.width, scene.render.height
+    plain = compose.resolve("dvr", compose.fold("dvr", [result.tasks[i]["tile"] for i in result.order], width, height),
+                            width=width, height=height, table=None, tf_map=(0.0, 0.0),
+                            background=scene.render.background)
+    assert float(np.abs(plain - want).max()) > 1e-3
+
+
+def test_terminating_fold_pauses_ends_and_drops():
+    """One pixel per case, three tiles front to back (transmittance T of each tile alone):
+    a ray whose first coloured tile reaches the threshold ends there and takes no later tile;
+    one that holds colour and crosses it in a later tile pauses there; one that never
+    reaches it is folded as compose.fold folds it; a resumed ray goes on or ends."""
+    def tile(ts):  # premultiplied grey of alpha 1 - T per pixel
+        a = 1.0 - np.asarray(ts, np.float32)
+        return compose.Tile((0, 0, 3, 1), np.stack([a * 0.5, a * 0.5, a * 0.5, a])[None, :, None, :])
+    tiles = [tile([0.005, 0.5, 0.9]), tile([0.5, 0.01, 0.9]), tile([0.5, 0.5, 0.9])]
+    fold = compose.TerminatingFold.start(1, 3, 1, 0.01)
+    fold.sweep(tiles)
+    assert fold.status[0, 0].tolist() == [compose.DONE, compose.PAUSED, compose.ACTIVE]
+    assert fold.position[0, 0].tolist() == [1, 1, 3]
+    np.testing.assert_allclose(fold.frame.data[0, 3, 0, 0], 0.995, atol=1e-7)  # tiles 2 and 3 dropped
+    np.testing.assert_allclose(fold.frame.data[0, :, 0, 2],
+                               compose.fold("dvr", tiles, 3, 1).data[0, :, 0, 2], atol=1e-7)
+    paused = fold.paused()
+    assert list(paused) == [1] and paused[1][0, 0].tolist() == [False, True, False]
+    seed = fold.seed(paused[1])
+    assert seed.rect == (1, 0, 2, 1) and seed.rays == 1
+    np.testing.assert_allclose(seed.data[0, 3, 0, 0], 0.5, atol=1e-7)  # the state in front: tile 1's
+    fold.resume(1, seed, np.full((1, 4, 1, 1), 0.995, np.float32), np.array([[[True]]]))
+    fold.sweep(tiles)
+    assert fold.status[0, 0].tolist() == [compose.DONE] * 2 + [compose.ACTIVE] and fold.paused() == {}
+    np.testing.assert_allclose(fold.frame.data[0, 3, 0, 1], 0.995, atol=1e-7)  # tile 3 dropped
 
 
 def test_cli_render_with_scheduler(client, tmp_path, capsys):

@@ -110,14 +110,17 @@ class BrickPass(Resource):
             self.vaos[key] = (compiled, vao)
         return self.vaos[key][1]
 
-    def _states(self, width: int, height: int) -> None:
+    def _states(self, width: int, height: int, seed: list[np.ndarray] | None = None) -> None:
         if self.state_size != (width, height):
             release_objects([list(self.states), self.state_zeros])
             self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(3))
             self.state_zeros = self.ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
             self.state_size = (width, height)
         for i, tex in enumerate(self.states):
-            tex.write(self.state_zeros)
+            if seed is not None and i < len(seed):
+                tex.write(np.ascontiguousarray(seed[i][::-1], dtype=np.float32).tobytes())
+            else:
+                tex.write(self.state_zeros)
             tex.bind_to_image(BRICK_STATE_IMAGE_UNIT + i, read=True, write=True)
 
     def _cache(self, volume: Volume, grid: bricks.BrickGrid, budget: int) -> bricks.BrickCache:
@@ -172,7 +175,7 @@ class BrickPass(Resource):
 
     def render(self, scene: Scene, features: Features, brick: int, *, uniforms: dict[str, Any],
                camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray, max_texture_size: int,
-               region: Any = None, resolve: bool = True) -> None:
+               region: Any = None, resolve: bool = True, seed: list[np.ndarray] | None = None) -> None:
         """Draw every occupied brick, then resolve into ``fbo`` (cleared by the caller).
 
         ``uniforms``: the single pass's uniforms for ``features`` (the
@@ -180,7 +183,9 @@ class BrickPass(Resource):
         ``region`` (sort-last, :class:`glvol.sortlast.Region`): draw only its
         bricks (``region.mask(grid)``; ``region.value_ranges`` reads only
         them); ``resolve=False`` leaves the rays' state in the state images
-        (:meth:`read_states`) instead of resolving it.
+        (:meth:`read_states`) instead of resolving it.  ``seed``: the state images
+        (:meth:`read_states`' layout, (H, W, 4) float32, row 0 at the top) the rays start from
+        instead of none (sort-last's second round: a region continued from the state in front).
         """
         volume = scene.volume
         settings = scene.render
@@ -196,7 +201,10 @@ class BrickPass(Resource):
         resolve = dataclasses.replace(features, bricks="resolve", skipping="none")
         march_program = self._programs.graphics(*RAYCAST_FILES, march)
         resolve_program = self._programs.graphics(*RAYCAST_FILES, resolve)
-        self._states(settings.width, settings.height)
+        if seed is not None and [a.shape for a in seed] != [(settings.height, settings.width, 4)] * len(seed):
+            raise ValueError(f"bricks: seed states of shapes {[a.shape for a in seed]}, expected "
+                             f"({settings.height}, {settings.width}, 4) each")
+        self._states(settings.width, settings.height, seed)
         ctx = self.ctx
         cam = scene.camera
         eye = None if cam.projection == "orthographic" else np.asarray(cam.eye, dtype=np.float64)
