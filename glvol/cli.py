@@ -283,8 +283,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     for _, file in outputs:
         io.check_output_path(file)
     if args.workers is not None or args.scheduler is not None:
-        color = _render_sort_last(args, scene, depth=args.depth is not None, aov=tuple(aovs))
-        depth = steps = normal = None
+        color, depth = _render_sort_last(args, scene, depth=args.depth is not None, aov=tuple(aovs))
+        steps = normal = None
     elif args.reference:
         from . import reference
 
@@ -332,7 +332,8 @@ def _render_sort_last(args: argparse.Namespace, scene: Any, *, depth: bool, aov:
     if args.workers is not None and args.workers < 1:
         raise GlvolError(f"--workers: expected N >= 1, got {args.workers}")
     sortlast.prepare(scene, args.workers or 1, depth=depth, aov=aov)  # refused before a cluster starts
-    return sortlast.render(scene, workers=args.workers, scheduler=args.scheduler, backend=args.backend).color
+    result = sortlast.render(scene, workers=args.workers, scheduler=args.scheduler, backend=args.backend, depth=depth)
+    return result.color, result.depth
 
 
 def _cmd_view(args: argparse.Namespace) -> int:

@@ -185,16 +185,17 @@ def resolve(mode: str, state: Tile, *, width: int, height: int, table: np.ndarra
 # Status of a ray (one pixel of one jitter pass) in a :class:`TerminatingFold`.
 ACTIVE, PAUSED, DONE = 0, 1, 2
 # A ray that already holds colour pauses at a tile whose composite transmittance is within this
-# of the threshold (float32 re-association moves the fold's T by ~1e-7 from the single pass's):
+# of the threshold (float32 re-association moves the fold's T by some ulps from the single pass's):
 # the seeded re-render decides such a tie exactly, as the single pass does.
-TIE_MARGIN = 1e-4
+TIE_MARGIN = 1e-5
 
 
 @dataclass
 class Seed:
     """The rays one region continues in sort-last's second round: over ``rect`` (x0, y0, x1, y1),
-    ``data`` (passes, 4, h, w) float32, the dvr state in front of the region (premultiplied
-    colour, 1 - transmittance), and ``mask`` (passes, h, w) bool, the rays to continue."""
+    ``data`` (passes, 4 or 5, h, w) float32, the dvr state in front of the region (premultiplied
+    colour, 1 - transmittance, and the depth, +inf for none, where the depth is asked for), and
+    ``mask`` (passes, h, w) bool, the rays to continue."""
 
     rect: tuple[int, int, int, int]
     data: np.ndarray
@@ -208,38 +209,48 @@ class Seed:
 @dataclass
 class TerminatingFold:
     """The front-to-back fold of dvr tiles that ends each ray where the single pass's early
-    termination does (docs/farm.md, "Early termination").
+    termination does, and finds its depth where the single pass does (docs/farm.md, "Early
+    termination and depth").
 
     A tile is its region's state started at full transmittance, so it is exact
-    for a ray only while the region does not reach the threshold from the
-    ray's true state: a ray that already holds colour (T < 1 in front) and
-    whose composite transmittance reaches ``min_transmittance`` (+ :data:`TIE_MARGIN`)
-    at tile k *pauses* there; its region is re-rendered seeded with the state in
-    front (:meth:`seed`, :meth:`resume`), so its loop stops at the single pass's
-    sample.  A ray that reaches the threshold is *done*: later tiles are not
-    combined into it (the single pass never reaches them).
+    for a ray only while the region does not reach a threshold from the ray's
+    true state: a ray that already holds colour (T < 1 in front) and whose
+    composite transmittance reaches ``min_transmittance`` (early termination;
+    None: off) or, without a depth yet, 0.5 (``depth``: the depth output's
+    crossing), within :data:`TIE_MARGIN`, at tile k *pauses* there; its region
+    is re-rendered seeded with the state in front (:meth:`seed`,
+    :meth:`resume`), so its loop stops, and its depth is found, at the single
+    pass's sample.  A ray that reaches the termination threshold is *done*:
+    later tiles are not combined into it (the single pass never reaches them).
 
-    ``frame``: (passes, 4, H, W) the state so far; ``position``: (passes, H, W)
-    the index, in visibility order, of the next tile a ray takes; ``status``:
+    ``frame``: (passes, 4 or 5, H, W) the state so far (colour, 1 - T, and
+    with ``depth`` the depth, +inf for none); ``position``: (passes, H, W) the
+    index, in visibility order, of the next tile a ray takes; ``status``:
     ACTIVE, PAUSED (at tile ``position``) or DONE.
     """
 
     frame: Tile
     position: np.ndarray
     status: np.ndarray
-    min_transmittance: np.float32
+    min_transmittance: np.float32 | None
+    depth: bool = False
 
     @classmethod
-    def start(cls, passes: int, width: int, height: int, min_transmittance: float) -> TerminatingFold:
-        return cls(frame=identity_tile("dvr", passes, (0, 0, width, height)),
-                   position=np.zeros((passes, height, width), np.int32),
+    def start(cls, passes: int, width: int, height: int, min_transmittance: float | None,
+              depth: bool = False) -> TerminatingFold:
+        frame = identity_tile("dvr", passes, (0, 0, width, height))
+        if depth:
+            frame.data = np.concatenate([frame.data, np.full((passes, 1, height, width), np.inf, np.float32)],
+                                        axis=1)
+        return cls(frame=frame, position=np.zeros((passes, height, width), np.int32),
                    status=np.full((passes, height, width), ACTIVE, np.uint8),
-                   min_transmittance=np.float32(min_transmittance))
+                   min_transmittance=None if min_transmittance is None else np.float32(min_transmittance),
+                   depth=depth)
 
     def sweep(self, tiles: Sequence[Tile]) -> None:
-        """Fold every active ray's tiles from its position on (``tiles`` front first) until it
-        pauses or ends."""
-        limit = self.min_transmittance + np.float32(TIE_MARGIN)
+        """Fold every active ray's tiles from its position on (``tiles`` front first, with a depth
+        plane after the four dvr channels where ``depth``) until it pauses or ends."""
+        margin = np.float32(TIE_MARGIN)
         for k, tile in enumerate(tiles):
             if tile.empty:
                 continue
@@ -250,17 +261,27 @@ class TerminatingFold:
             take = (status == ACTIVE) & (position <= k)
             if not take.any():
                 continue
-            new = front.copy()
-            _combine_into("dvr", new, tile.data)
+            new = front[:, :4].copy()
+            _combine_into("dvr", new, tile.data[:, :4])
             t_front = np.float32(1.0) - front[:, 3]
             t_new = np.float32(1.0) - new[:, 3]
-            pause = take & (t_front < 1.0) & (t_new <= limit)
+            crossing = np.zeros(take.shape, bool)
+            if self.min_transmittance is not None:
+                crossing |= t_new <= self.min_transmittance + margin
+            if self.depth:
+                crossing |= ~np.isfinite(front[:, 4]) & (t_new <= np.float32(0.5) + margin)
+            # only a tile that lowers T can hold the crossing (a resumed ray just above a threshold
+            # would otherwise pause at every tile behind)
+            pause = take & (t_front < 1.0) & crossing & (tile.data[:, 3] > 0.0)
             apply = take & ~pause
-            np.copyto(front, new, where=apply[:, None])
+            np.copyto(front[:, :4], new, where=apply[:, None])
+            if self.depth:  # T in front was 1 or no crossing here: the tile's own depth is the ray's
+                np.copyto(front[:, 4], tile.data[:, 4], where=apply & ~np.isfinite(front[:, 4]))
             position[apply] = k + 1
             status[pause] = PAUSED
             position[pause] = k
-            status[apply & (t_new <= self.min_transmittance)] = DONE  # T in front was 1: the tile's own stop
+            if self.min_transmittance is not None:  # T in front was 1: the tile's own stop
+                status[apply & (t_new <= self.min_transmittance)] = DONE
 
     def paused(self) -> dict[int, np.ndarray]:
         """{tile index: (passes, H, W) mask of the rays paused there}."""
@@ -277,8 +298,8 @@ class TerminatingFold:
 
     def resume(self, k: int, seed: Seed, state: np.ndarray, stopped: np.ndarray) -> None:
         """Take the re-rendered state of the rays of ``seed`` (paused at tile ``k``): ``state``
-        (passes, 4, h, w) over ``seed.rect``, ``stopped`` (passes, h, w) where their loop ended
-        at the threshold."""
+        (passes, channels, h, w) over ``seed.rect``, ``stopped`` (passes, h, w) where their loop
+        ended at the termination threshold."""
         x0, y0, x1, y1 = seed.rect
         mask = seed.mask
         front = self.frame.data[:, :, y0:y1, x0:x1]

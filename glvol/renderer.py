@@ -494,17 +494,19 @@ class Renderer:
         return out
 
     def render_region_states(self, scene: Scene, region: Any,
-                             seeds: list[list[np.ndarray]] | None = None) -> tuple[Features, list[list[np.ndarray]]]:
+                             seeds: list[list[np.ndarray]] | None = None,
+                             depth: bool = False) -> tuple[Features, list[list[np.ndarray]]]:
         """Sort-last's part of a frame (:mod:`glvol.sortlast`): only ``region``'s bricks of the
         grid of ``[render] brick_size``, each ``[render] samples`` jitter pass's ray state left
         unresolved.  Returns the features and, per pass, the state images
         (:meth:`glvol.gpu.bricks.BrickPass.read_states`).  ``seeds``: per pass, the state images
-        the rays start from (``BrickPass.render``'s ``seed``)."""
+        the rays start from (``BrickPass.render``'s ``seed``); ``depth``: the depth output's
+        features (the state carries the depth where opacity first reaches 0.5)."""
         brick = scene.render.brick_size
         if brick is None:
             raise GlvolError("sort-last: the scene sent to a worker has no [render] brick_size")
         with self.current():
-            features = self.features_for(scene)
+            features = self.features_for(scene, depth=depth)
             check_supported(scene, features)
             check_bricks_supported(scene, features)
             limits.check_gpu(scene, features)

@@ -251,17 +251,24 @@ class RegionJob:
     scene_fields: dict[str, Any]
     volume_key: Any = None
     seed: compose.Seed | None = None  # the second round: the rays continued from the state in front
+    depth: bool = False  # dvr: the depth output's crossing too (a fifth channel)
 
 
-def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
+def _depth_plane(meta: np.ndarray) -> np.ndarray:
+    """glsl/lib/bricks.glsl's depth (-1: none) as the depth output's (+inf: none)."""
+    return np.where(meta[..., 0] >= 0.0, meta[..., 0], np.float32(np.inf)).astype(np.float32)
+
+
+def state_tile(mode: str, passes: list[list[np.ndarray]], depth: bool = False) -> compose.Tile:
     """A region's state images (:meth:`glvol.renderer.Renderer.render_region_states`, per pass)
-    reduced to :mod:`glvol.compose`'s channels, cropped to the pixels its rays reached."""
+    reduced to :mod:`glvol.compose`'s channels (dvr with ``depth``: a fifth, the depth, +inf for
+    none), cropped to the pixels its rays reached."""
     stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]  # (passes, H, W, 4) each
     meta = stacked[0]
     reached = meta[..., 3] == 1.0  # glsl/lib/bricks.glsl: w = 1 once a brick has stored
     any_pass = reached.any(axis=0)
     rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
-    channels = compose.CHANNELS[mode]
+    channels = compose.CHANNELS[mode] + (1 if depth else 0)
     if rows.size == 0:
         return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), channels, 0, 0), np.float32))
     y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
@@ -269,6 +276,8 @@ def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
     if mode == "dvr":
         s1 = stacked[1][crop]
         planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3]]
+        if depth:
+            planes.append(_depth_plane(meta[crop]))
     elif mode in ("mip", "minip"):
         planes = [meta[crop][..., 1]]
     else:
@@ -276,7 +285,7 @@ def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
         planes = [s1[..., 0], s1[..., 1]]
     data = np.stack(planes, axis=1).astype(np.float32)  # (passes, channels, h, w)
     missed = ~reached[crop]
-    for c, value in enumerate(compose.IDENTITY[mode]):
+    for c, value in enumerate(compose.IDENTITY[mode] + ((np.inf,) if depth else ())):
         data[:, c][missed] = value
     return compose.Tile(rect=(x0, y0, x1, y1), data=data)
 
@@ -295,6 +304,9 @@ def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> l
         meta[..., 3] = 1.0  # a stored state: brick_state_load reads it
         state1 = np.zeros((height, width, 4), np.float32)
         mask = seed.mask[p]
+        if seed.data.shape[1] > 4:
+            found = seed.data[p, 4]
+            meta[y0:y1, x0:x1, 0][mask] = np.where(np.isfinite(found), found, np.float32(-1.0))[mask]
         window = state1[y0:y1, x0:x1]
         for c in range(3):
             window[..., c][mask] = seed.data[p, c][mask]
@@ -312,7 +324,10 @@ def seeded_tile(passes: list[list[np.ndarray]], seed: compose.Seed, min_transmit
     1 - transmittance) and where each ray's loop ended at the threshold."""
     x0, y0, x1, y1 = seed.rect
     s1 = np.stack([p[1][y0:y1, x0:x1] for p in passes])  # (passes, h, w, 4)
-    data = np.stack([s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]], axis=1)
+    planes = [s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]]
+    if seed.data.shape[1] > 4:
+        planes.append(_depth_plane(np.stack([p[0][y0:y1, x0:x1] for p in passes])))
+    data = np.stack(planes, axis=1)
     return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), s1[..., 3] <= np.float32(min_transmittance)
 
 
@@ -332,12 +347,12 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
         renderer = plugin.renderer()
         stopped = None
         if job.seed is None:
-            features, passes = renderer.render_region_states(scene, job.region)
-            tile = state_tile(features.mode, passes)
+            features, passes = renderer.render_region_states(scene, job.region, depth=job.depth)
+            tile = state_tile(features.mode, passes, job.depth)
         else:
-            features = renderer.features_for(scene)
+            features = renderer.features_for(scene, depth=job.depth)
             seeds = seed_states(features, job.seed, scene.render.width, scene.render.height)
-            features, passes = renderer.render_region_states(scene, job.region, seeds)
+            features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth)
             tile, stopped = seeded_tile(passes, job.seed, 1.0 - scene.render.termination)
     except GlvolError as exc:
         message = " | ".join(str(exc).splitlines())
@@ -368,6 +383,7 @@ class SortLastResult:
     composite_seconds: float = 0.0
     resolve_seconds: float = 0.0
     second: SecondRound = field(default_factory=lambda: SecondRound())
+    depth: np.ndarray | None = None  # (H, W) float32 (depth=True), +inf for none
 
     @property
     def tile_bytes(self) -> int:
@@ -410,14 +426,14 @@ class SecondRound:
 
 
 def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile],
-           rerender: Rerender | None = None) -> tuple[np.ndarray, float, float, SecondRound]:
-    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, s, s, the
-    second round).
+           rerender: Rerender | None = None) -> tuple[np.ndarray, np.ndarray | None, float, float, SecondRound]:
+    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, depth or
+    None, s, s, the second round).
 
     The driver folds them front to back into one frame (:func:`glvol.compose.fold`);
     :func:`composite_tree` combines the same order pairwise along the k-d tree (what a
     reduction on the workers would do): the same image up to float32 re-association.
-    dvr with early termination folds with :class:`glvol.compose.TerminatingFold`:
+    dvr with early termination or the depth output folds with :class:`glvol.compose.TerminatingFold`:
     ``rerender`` continues the rays paused at a region, round after round, until every
     ray has ended where the single pass's does."""
     from .features import tf_index_map, tf_table_rgba
@@ -428,11 +444,14 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     order = visibility_order(tree, grid, eye_voxel, direction)
     ordered = [tiles[i] for i in order]
     second = SecondRound()
-    if features.mode == "dvr" and features.termination:
+    depth = None
+    if features.mode == "dvr" and (features.termination or features.depth_output):
         if rerender is None:
-            raise GlvolError("sort-last: dvr with early termination needs the regions' re-render")
+            raise GlvolError("sort-last: dvr with early termination or depth needs the regions' re-render")
         passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
-        fold = compose.TerminatingFold.start(passes, settings.width, settings.height, 1.0 - settings.termination)
+        fold = compose.TerminatingFold.start(passes, settings.width, settings.height,
+                                             1.0 - settings.termination if features.termination else None,
+                                             depth=features.depth_output)
         fold.sweep(ordered)
         continued = np.zeros((settings.height, settings.width), bool)
         while True:
@@ -455,14 +474,16 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
             second.regions += len(seeds)
             second.seconds += time.perf_counter() - began
         second.pixels = int(continued.sum())
-        state = fold.frame
+        state = compose.Tile(rect=fold.frame.rect, data=fold.frame.data[:, :4])
+        if features.depth_output:  # pass 0's, as Renderer._draw_passes
+            depth = fold.frame.data[0, 4].copy()
     else:
         state = compose.fold(features.mode, ordered, settings.width, settings.height)
     composited = time.perf_counter()
     table = None if features.mode == "dvr" else tf_table_rgba(scene, features)
     color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
                             tf_map=tf_index_map(scene, settings.tf_resolution), background=settings.background)
-    return color, composited - start - second.seconds, time.perf_counter() - composited, second
+    return color, depth, composited - start - second.seconds, time.perf_counter() - composited, second
 
 
 # Volumes built in code, scattered to a client's workers: {volume: {id(client): (client, future)}}.
@@ -484,15 +505,16 @@ def _worker_addresses(client: Any) -> list[str]:
     return sorted(client.scheduler_info(n_workers=-1)["workers"])
 
 
-def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastResult:
-    """Render ``scene`` across ``client``'s workers (``parts`` regions, default one per worker)."""
+def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool = False) -> SortLastResult:
+    """Render ``scene`` across ``client``'s workers (``parts`` regions, default one per worker;
+    ``depth``: also the depth output, dvr only)."""
     from . import farm
     from .scene import Scene
 
     start = time.perf_counter()
     addresses = _worker_addresses(client)
     parts = len(addresses) if parts is None else parts
-    bricked, features, grid, tree = prepare(scene, parts)
+    bricked, features, grid, tree = prepare(scene, parts, depth=depth)
     key = farm.volume_key(bricked)
     fields = {f.name: getattr(bricked, f.name) for f in dataclasses.fields(Scene) if f.name != "volume"}
     label = str(scene.path) if scene.path is not None else "sort-last frame"
@@ -512,7 +534,7 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastR
         futures = []
         for leaf, seed in work:
             job = RegionJob(leaf=leaf, region=regions[leaf], label=label, scene_fields=fields, volume_key=key,
-                            seed=seed)
+                            seed=seed, depth=depth)
             futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
                                          pure=False, workers=[addresses[leaf % len(addresses)]],
                                          allow_other_workers=True))
@@ -528,32 +550,33 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastR
     infos = run([(leaf, None) for leaf in range(parts)])
     tasks = {info["leaf"]: info for info in infos}
     tiles = [tasks[i]["tile"] for i in range(parts)]
-    color, composite_s, resolve_s, second = finish(bricked, features, grid, tree, tiles, run)
+    color, depth_image, composite_s, resolve_s, second = finish(bricked, features, grid, tree, tiles, run)
     eye_voxel, direction = view_of(bricked)
     return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
                           order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
                           seconds=time.perf_counter() - start, composite_seconds=composite_s,
-                          resolve_seconds=resolve_s, second=second)
+                          resolve_seconds=resolve_s, second=second, depth=depth_image)
 
 
 def render(scene: Any, *, workers: int | None = None, scheduler: str | None = None, client: Any = None,
            parts: int | None = None, backend: str = "egl",
-           devices: Sequence[int] | str | None = "auto") -> SortLastResult:
+           devices: Sequence[int] | str | None = "auto", depth: bool = False) -> SortLastResult:
     """Render one frame of ``scene`` across workers (sort-last; docs/farm.md).
 
     ``workers``: local worker processes (default 1); ``scheduler``: an
     existing cluster; ``client``: an existing client whose workers carry
     :class:`glvol.farm.RendererPlugin` (:func:`glvol.farm.client_for`).
-    ``parts``: regions (default one per worker).  Refuses what does not
+    ``parts``: regions (default one per worker).  ``depth``: also the depth
+    output (dvr; ``SortLastResult.depth``).  Refuses what does not
     decompose (:func:`glvol.support.check_sort_last_supported`) before any
     cluster starts.
     """
     from . import farm
 
     if client is None:
-        prepare(scene, parts or workers or 1)  # bad input fails before a cluster starts
+        prepare(scene, parts or workers or 1, depth=depth)  # bad input fails before a cluster starts
     with farm._client_or(client, workers, scheduler, backend, devices) as active:
-        return render_on(active, scene, parts=parts)
+        return render_on(active, scene, parts=parts, depth=depth)
 
 
 def footprint(scene: Any, grid: BrickGrid, region: Region) -> tuple[int, int, int, int]:
@@ -585,17 +608,17 @@ def footprint(scene: Any, grid: BrickGrid, region: Region) -> tuple[int, int, in
     return x0, y0, x1, y1
 
 
-def render_local(renderer: Any, scene: Any, parts: int) -> SortLastResult:
+def render_local(renderer: Any, scene: Any, parts: int, depth: bool = False) -> SortLastResult:
     """Sort-last in one process: every region drawn on ``renderer`` in turn, then composited as
     the driver does (the figure script; what a worker computes, without Dask)."""
     start = time.perf_counter()
-    bricked, features, grid, tree = prepare(scene, parts)
+    bricked, features, grid, tree = prepare(scene, parts, depth=depth)
     tasks = {}
     regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
     for leaf, region in regions.items():
         began = time.perf_counter()
-        _, passes = renderer.render_region_states(bricked, region)
-        tasks[leaf] = {"leaf": leaf, "tile": state_tile(features.mode, passes),
+        _, passes = renderer.render_region_states(bricked, region, depth=depth)
+        tasks[leaf] = {"leaf": leaf, "tile": state_tile(features.mode, passes, depth),
                        "seconds": time.perf_counter() - began, "pid": os.getpid()}
 
     def rerender(work: list[tuple[int, compose.Seed]]) -> list[dict[str, Any]]:
@@ -603,16 +626,16 @@ def render_local(renderer: Any, scene: Any, parts: int) -> SortLastResult:
         for leaf, seed in work:
             began = time.perf_counter()
             seeds = seed_states(features, seed, bricked.render.width, bricked.render.height)
-            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds)
+            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth)
             tile, stopped = seeded_tile(passes, seed, 1.0 - bricked.render.termination)
             infos.append({"leaf": leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - began,
                           "pid": os.getpid()})
         return infos
 
-    color, composite_s, resolve_s, second = finish(bricked, features, grid, tree,
-                                                   [tasks[i]["tile"] for i in range(parts)], rerender)
+    color, depth_image, composite_s, resolve_s, second = finish(bricked, features, grid, tree,
+                                                                [tasks[i]["tile"] for i in range(parts)], rerender)
     eye_voxel, direction = view_of(bricked)
     return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
                           order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
                           seconds=time.perf_counter() - start, composite_seconds=composite_s,
-                          resolve_seconds=resolve_s, second=second)
+                          resolve_seconds=resolve_s, second=second, depth=depth_image)

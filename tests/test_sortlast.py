@@ -11,6 +11,7 @@ ulps of values ≤ 1.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,6 +27,9 @@ from .conftest import get_renderer
 from .helpers import ChunkCounter, require_module
 
 SORT_LAST = 1e-5
+# dvr depth against the single texture, relative: the bricked path's own difference (its
+# linear-filter weights move T by ulps where it crosses 0.5; measured ≤ 2.5e-6 of ~143 world units)
+DEPTH_RTOL = 1e-5
 TF = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.05), (1.0, 1.0, 0.8, 0.3, 0.6)))
 # minip: the inverted blobs, seen through the mirrored TF (the minimum is where a blob is)
 TF_MINIP = glvol.TransferFunction(((0.0, 1.0, 0.8, 0.3, 0.6), (0.7, 0.2, 0.5, 1.0, 0.05), (1.0, 0, 0, 0, 0)))
@@ -41,10 +45,10 @@ def base_scene(isos=(), **render) -> glvol.Scene:
                        camera=OUTSIDE, isos=isos, render=glvol.RenderSettings(**settings))
 
 
-def single_process(scene: glvol.Scene) -> np.ndarray:
+def single_process(scene: glvol.Scene, depth: bool = False) -> Any:
     renderer = get_renderer("egl")
     renderer.make_current()
-    return renderer.render(scene)
+    return renderer.render(scene, depth=depth)
 
 
 @pytest.fixture
@@ -228,6 +232,38 @@ def test_cli_render_with_scheduler(client, tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and err[0].startswith("glvol: error: sort-last") and words in err[0], err
     assert not (tmp_path / "x.png").exists()
+    # dvr's depth output is composited
+    scene_file.write_text(scene_file.read_text().replace('mode = "mip"', 'mode = "dvr"'))
+    depth_file = tmp_path / "d.exr"
+    assert main(["render", str(scene_file), "-o", str(out), "--depth", str(depth_file),
+                 "--scheduler", client.scheduler.address]) == 0
+    color, depth = get_renderer("egl").render(glvol.Scene.load(scene_file), depth=True)
+    np.testing.assert_allclose(io.read_image(out), color, rtol=0, atol=SORT_LAST)
+    got = io.read_image(depth_file).reshape(depth.shape)
+    np.testing.assert_array_equal(np.isfinite(got), np.isfinite(depth))
+    assert np.isfinite(depth).sum() > 50
+    np.testing.assert_allclose(got[np.isfinite(depth)], depth[np.isfinite(depth)], rtol=DEPTH_RTOL, atol=0)
+
+
+@pytest.mark.parametrize("parts,render", [(2, {}), (5, dict(jitter=True, samples=2)), (2, dict(termination=1.0))],
+                         ids=["2-regions", "5-regions-jitter", "no-termination"])
+def test_dvr_depth_equals_single_process(client, parts, render):
+    """dvr's depth (where opacity first reaches 0.5) is found by the same second round: the rays
+    whose crossing falls inside a region behind the first that colours them are continued from
+    the state in front.  Within DEPTH_RTOL of the single texture's (the bricked path's own
+    difference: its linear-filter weights, docs/bricks.md, and the seed's T, some ulps from the
+    single pass's); every pixel has a depth in both or in neither."""
+    scene = base_scene(**{"termination": 0.99, **render}).replace(transfer=TF_DENSE)
+    result = sortlast.render(scene, client=client, parts=parts, depth=True)
+    color, depth = single_process(scene, depth=True)
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    found = np.isfinite(depth)
+    np.testing.assert_array_equal(np.isfinite(result.depth), found)
+    assert found.sum() > 200 and result.second.pixels >= 50
+    np.testing.assert_allclose(result.depth[found], depth[found], rtol=DEPTH_RTOL, atol=0)
+    # the first round's tiles alone: each region's own crossing, not the ray's
+    first = np.stack([np.where(np.isfinite(t["tile"].data[0, 4]), 1, 0).sum() for t in result.tasks.values()])
+    assert first.sum() > found.sum()  # rays with a crossing in two regions: only the front one counts
 
 
 @pytest.mark.parametrize("render,words", [(dict(shadows=True), "shadows read the volume beyond"),
@@ -288,7 +324,7 @@ def test_tiles_lie_within_the_projected_footprint(client):
 
 
 def test_bench_rows_quick(client):
-    """``glvol bench farm-sortlast``'s two tables at quick sizes: bytes from the tile sizes, and
+    """``glvol bench farm-sortlast``'s three tables at quick sizes: bytes from the tile sizes, and
     every sort-last frame within the tolerance of the in-process single texture."""
     from glvol.bench import farm_sortlast
 
@@ -302,6 +338,11 @@ def test_bench_rows_quick(client):
     assert [r["variant"] for r in frames][2:] == ["sort-last, 2 worker(s)"]
     assert all(r["max_diff"] <= SORT_LAST for r in frames)
     assert frames[2]["received_bytes"] > frames[2]["sent_bytes"] > 0
+    terminated = farm_sortlast.termination_rows({2: client}, get_renderer("egl"), scene.replace(transfer=TF_DENSE),
+                                                rounds=1)
+    assert [(r["regions"], r["termination"]) for r in terminated] == [(2, 0.99), (4, 0.99), (2, 1.0), (4, 1.0)]
+    assert all(r["max_diff"] <= SORT_LAST for r in terminated)
+    assert all((r["continued_pixels"] > 0) == (r["termination"] < 1) for r in terminated)
 
 
 def test_fold_and_tree_give_the_same_composite():

@@ -1,6 +1,6 @@
 """``glvol bench farm-sortlast`` (and the second part of ``glvol bench farm``): sort-last costs.
 
-Two tables (docs/farm.md, "Sort-last"):
+Three tables (docs/farm.md, "Sort-last"):
 
 ``farm_composite.csv`` — the driver's cost per frame: a 256³ volume's brick
 grid split by the k-d tree into 2, 4, 8, 16 regions (the brick size
@@ -23,6 +23,16 @@ in-memory volume is scattered to the workers once, in the warm-up): ``frame_s`` 
 region's time inside its task, the composite and resolve, the bytes sent
 (pickled tasks) and received (pickled results), and the largest difference
 from the in-process single texture.
+
+``farm_sortlast_termination.csv`` — the cost of exact early termination:
+the same frame (with the bench TF, then the opaque :data:`DENSE_TF`) with
+``termination`` 0.99 (the default) and 1.0 (off),
+sort-last on 1 and 2 workers (and 4 regions on 2 workers), rounds
+interleaved, best of each: ``frame_s``, the first round's slowest region,
+and the second round (:class:`glvol.sortlast.SecondRound`): its rounds,
+region re-renders, the rays (pixels x jitter passes) and distinct pixels
+continued, and its wall time on the driver; ``max_diff`` against the
+in-process single texture of the same termination.
 """
 
 from __future__ import annotations
@@ -38,11 +48,14 @@ import numpy as np
 from .. import compose, farm, sortlast, synthetic
 from ..bricks import BrickGrid
 from ..renderer import Renderer
-from ..scene import Camera, RenderSettings, Scene
+from ..scene import Camera, RenderSettings, Scene, TransferFunction
 from ..volume import Volume
 from .common import format_table, write_csv
 from .farm import turntable
 from .render import BENCH_TF
+
+# The third table's opaque case: most rays reach termination = 0.99, many behind the first region.
+DENSE_TF = TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.3), (1.0, 1.0, 0.8, 0.3, 1.0)))
 
 
 def _random_tile(mode: str, rect: tuple[int, int, int, int], rng: np.random.Generator) -> compose.Tile:
@@ -143,6 +156,40 @@ def frame_rows(clients: dict[int, object], renderer: Renderer, scene: Scene, rou
     return rows
 
 
+def termination_rows(clients: dict[int, object], renderer: Renderer, scene: Scene, rounds: int,
+                     tf: str = "bench") -> list[dict]:
+    """The third table: sort-last with early termination on and off (its second round's cost);
+    ``tf`` names the scene's TF in the rows."""
+    brick = sortlast.choose_brick_size(scene, 4)
+    variants = [(workers, parts, termination) for termination in (0.99, 1.0)
+                for workers, parts in ((1, 1), (2, 2), (2, 4)) if workers in clients]
+    scenes = {t: scene.with_render(brick_size=brick, termination=t) for t in (0.99, 1.0)}
+    wants = {t: renderer.render(s) for t, s in scenes.items()}
+    for workers, parts, termination in variants:  # warm: contexts, programs, the volume on every worker
+        sortlast.render_on(clients[workers], scenes[termination], parts=parts)
+    best: dict[tuple, tuple[float, object]] = {}
+    for _ in range(rounds):
+        for variant in variants:
+            workers, parts, termination = variant
+            result = sortlast.render_on(clients[workers], scenes[termination], parts=parts)
+            if variant not in best or result.seconds < best[variant][0]:
+                best[variant] = (result.seconds, result)
+    rows = []
+    for (workers, parts, termination), (seconds, result) in best.items():
+        second = result.second
+        rows.append({
+            "tf": tf, "workers": workers, "regions": parts, "termination": termination,
+            "image": f"{scene.render.width}^2", "volume": f"{scene.volume.shape[0]}^3", "brick_size": brick,
+            "frame_s": seconds, "slowest_region_s": max(t["seconds"] for t in result.tasks.values()),
+            "second_rounds": second.rounds, "second_regions": second.regions, "continued_rays": second.rays,
+            "continued_pixels": second.pixels,
+            "continued_fraction": second.pixels / (scene.render.width * scene.render.height),
+            "second_ms": 1e3 * second.seconds,
+            "max_diff": float(np.abs(result.color - wants[termination]).max()), "rounds": rounds,
+        })
+    return rows
+
+
 def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
     sizes, counts, n, repeats = ((64,), (2, 4), 64, 1) if quick else ((512, 2048), (2, 4, 8, 16), 256, 5)
     rows = composite_rows(sizes, counts, ("dvr", "mip", "average"), n, repeats)
@@ -155,9 +202,14 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
         device = renderer.ctx.info["GL_RENDERER"]
         clients = {w: stack.enter_context(farm.client_for(workers=w, backend=backend)) for w in (1, 2)}
         frames = frame_rows(clients, renderer, scene, rounds)
-    for row in frames:
+        terminated = termination_rows(clients, renderer, scene, rounds) + \
+            termination_rows(clients, renderer, scene.replace(transfer=DENSE_TF), rounds, "dense")
+    for row in frames + terminated:
         row["device"] = device
     write_csv(out / "farm_sortlast.csv", frames)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in frames]))
-    print(f"device: {device}; wrote {out / 'farm_composite.csv'} and {out / 'farm_sortlast.csv'}")
-    return rows + frames
+    write_csv(out / "farm_sortlast_termination.csv", terminated)
+    print(format_table([{k: v for k, v in r.items() if k != "device"} for r in terminated]))
+    print(f"device: {device}; wrote {out / 'farm_composite.csv'}, {out / 'farm_sortlast.csv'} and "
+          f"{out / 'farm_sortlast_termination.csv'}")
+    return rows + frames + terminated
