@@ -318,17 +318,21 @@ def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> l
     return passes
 
 
-def seeded_tile(passes: list[list[np.ndarray]], seed: compose.Seed, min_transmittance: float) -> tuple[
+def seeded_tile(passes: list[list[np.ndarray]], seed: compose.Seed, min_transmittance: float | None) -> tuple[
         compose.Tile, np.ndarray]:
     """A seeded region's states over ``seed.rect``: the tile of the rays' whole state (colour,
-    1 - transmittance) and where each ray's loop ended at the threshold."""
+    1 - transmittance, the depth where the seed has it) and where each ray's loop ended at the
+    early termination threshold (``min_transmittance``, the shader's float32 ``1 - termination``;
+    None: termination off, no ray ends)."""
     x0, y0, x1, y1 = seed.rect
     s1 = np.stack([p[1][y0:y1, x0:x1] for p in passes])  # (passes, h, w, 4)
     planes = [s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]]
     if seed.data.shape[1] > 4:
         planes.append(_depth_plane(np.stack([p[0][y0:y1, x0:x1] for p in passes])))
     data = np.stack(planes, axis=1)
-    return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), s1[..., 3] <= np.float32(min_transmittance)
+    stopped = np.zeros(s1.shape[:3], bool) if min_transmittance is None else \
+        s1[..., 3] <= np.float32(min_transmittance)
+    return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), stopped
 
 
 def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
@@ -353,7 +357,8 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
             features = renderer.features_for(scene, depth=job.depth)
             seeds = seed_states(features, job.seed, scene.render.width, scene.render.height)
             features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth)
-            tile, stopped = seeded_tile(passes, job.seed, 1.0 - scene.render.termination)
+            tile, stopped = seeded_tile(passes, job.seed,
+                                        1.0 - scene.render.termination if features.termination else None)
     except GlvolError as exc:
         message = " | ".join(str(exc).splitlines())
         if not message.startswith(job.label):
@@ -627,7 +632,8 @@ def render_local(renderer: Any, scene: Any, parts: int, depth: bool = False) -> 
             began = time.perf_counter()
             seeds = seed_states(features, seed, bricked.render.width, bricked.render.height)
             _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth)
-            tile, stopped = seeded_tile(passes, seed, 1.0 - bricked.render.termination)
+            tile, stopped = seeded_tile(passes, seed,
+                                        1.0 - bricked.render.termination if features.termination else None)
             infos.append({"leaf": leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - began,
                           "pid": os.getpid()})
         return infos

@@ -28,7 +28,7 @@ from .helpers import ChunkCounter, require_module
 
 SORT_LAST = 1e-5
 # dvr depth against the single texture, relative: the bricked path's own difference (its
-# linear-filter weights move T by ulps where it crosses 0.5; measured ≤ 2.5e-6 of ~143 world units)
+# linear-filter weights move T by ulps where it crosses 0.5; measured ≤ 4e-6 of ~143 world units)
 DEPTH_RTOL = 1e-5
 TF = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.05), (1.0, 1.0, 0.8, 0.3, 0.6)))
 # minip: the inverted blobs, seen through the mirrored TF (the minimum is where a blob is)
