@@ -11,10 +11,12 @@ driver combines the tiles in the visibility order the k-d tree gives (at
 each split the nearer child first) and classifies the result once (:func:`glvol.compose.resolve`).  docs/farm.md
 ("Sort-last").
 
-Early termination stays on in the regions: a region does not know the
-transmittance in front of it, so it stops later than the single pass would
-(never earlier), and the composite differs from the single pass by at most
-``1 - termination`` per channel (times the TF's largest colour); docs/farm.md.
+dvr with early termination is exact too: a region starts its rays at full
+transmittance, so where a ray's threshold falls inside a region behind the
+first that colours it, the driver pauses the ray there and has the region
+re-render it seeded with the state in front (a second round, in parallel
+over the regions; :class:`glvol.compose.TerminatingFold`); later tiles are
+not combined into a ray that has ended.  docs/farm.md ("Early termination").
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import dataclasses
 import os
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -248,17 +250,25 @@ class RegionJob:
     label: str
     scene_fields: dict[str, Any]
     volume_key: Any = None
+    seed: compose.Seed | None = None  # the second round: the rays continued from the state in front
+    depth: bool = False  # dvr: the depth output's crossing too (a fifth channel)
 
 
-def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
+def _depth_plane(meta: np.ndarray) -> np.ndarray:
+    """glsl/lib/bricks.glsl's depth (-1: none) as the depth output's (+inf: none)."""
+    return np.where(meta[..., 2] >= 0.0, meta[..., 2], np.float32(np.inf)).astype(np.float32)
+
+
+def state_tile(mode: str, passes: list[list[np.ndarray]], depth: bool = False) -> compose.Tile:
     """A region's state images (:meth:`glvol.renderer.Renderer.render_region_states`, per pass)
-    reduced to :mod:`glvol.compose`'s channels, cropped to the pixels its rays reached."""
+    reduced to :mod:`glvol.compose`'s channels (dvr with ``depth``: a fifth, the depth, +inf for
+    none), cropped to the pixels its rays reached."""
     stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]  # (passes, H, W, 4) each
     meta = stacked[0]
-    reached = meta[..., 3] == 1.0  # glsl/lib/bricks.glsl: w = 1 once a brick has stored
+    reached = meta[..., 0] >= 1.0  # glsl/lib/bricks.glsl: flag 1 stored, 2 ended
     any_pass = reached.any(axis=0)
     rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
-    channels = compose.CHANNELS[mode]
+    channels = compose.CHANNELS[mode] + (1 if depth else 0)
     if rows.size == 0:
         return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), channels, 0, 0), np.float32))
     y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
@@ -266,16 +276,63 @@ def state_tile(mode: str, passes: list[list[np.ndarray]]) -> compose.Tile:
     if mode == "dvr":
         s1 = stacked[1][crop]
         planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3]]
+        if depth:
+            planes.append(_depth_plane(meta[crop]))
     elif mode in ("mip", "minip"):
-        planes = [meta[crop][..., 1]]
-    else:
-        s1 = stacked[1][crop]
-        planes = [s1[..., 0], s1[..., 1]]
+        planes = [meta[crop][..., 3]]  # the extreme
+    else:  # average: the weighted sum (state0.w) and the length (state1.x)
+        planes = [meta[crop][..., 3], stacked[1][crop][..., 0]]
     data = np.stack(planes, axis=1).astype(np.float32)  # (passes, channels, h, w)
     missed = ~reached[crop]
-    for c, value in enumerate(compose.IDENTITY[mode]):
+    for c, value in enumerate(compose.IDENTITY[mode] + ((np.inf,) if depth else ())):
         data[:, c][missed] = value
     return compose.Tile(rect=(x0, y0, x1, y1), data=data)
+
+
+def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> list[list[np.ndarray]]:
+    """Per pass, the state images (``glsl/lib/bricks.glsl``'s layout) a seeded region starts
+    from: the rays of ``seed.mask`` hold the state in front (no Kahan carry); every other ray
+    holds transmittance 0, so its draws end at once (``brick_ray_done``)."""
+    from .gpu.bricks import state_images
+
+    x0, y0, x1, y1 = seed.rect
+    passes = []
+    for p in range(seed.data.shape[0]):
+        meta = np.zeros((height, width, 4), np.float32)
+        meta[..., 0] = 2.0  # flag "ended": the rays outside the seed are not marched
+        meta[..., 2] = -1.0  # no depth
+        state1 = np.zeros((height, width, 4), np.float32)
+        mask = seed.mask[p]
+        meta[y0:y1, x0:x1, 0][mask] = 1.0  # "stored": brick_state_load reads the state below
+        if seed.data.shape[1] > 4:
+            found = seed.data[p, 4]
+            meta[y0:y1, x0:x1, 2][mask] = np.where(np.isfinite(found), found, np.float32(-1.0))[mask]
+        window = state1[y0:y1, x0:x1]
+        for c in range(3):
+            window[..., c][mask] = seed.data[p, c][mask]
+        window[..., 3][mask] = np.float32(1.0) - seed.data[p, 3][mask]
+        images = [meta, state1]
+        if len(state_images(features)) > 2:
+            images.append(np.zeros((height, width, 4), np.float32))
+        passes.append(images)
+    return passes
+
+
+def seeded_tile(passes: list[list[np.ndarray]], seed: compose.Seed, min_transmittance: float | None) -> tuple[
+        compose.Tile, np.ndarray]:
+    """A seeded region's states over ``seed.rect``: the tile of the rays' whole state (colour,
+    1 - transmittance, the depth where the seed has it) and where each ray's loop ended at the
+    early termination threshold (``min_transmittance``, the shader's float32 ``1 - termination``;
+    None: termination off, no ray ends)."""
+    x0, y0, x1, y1 = seed.rect
+    s1 = np.stack([p[1][y0:y1, x0:x1] for p in passes])  # (passes, h, w, 4)
+    planes = [s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]]
+    if seed.data.shape[1] > 4:
+        planes.append(_depth_plane(np.stack([p[0][y0:y1, x0:x1] for p in passes])))
+    data = np.stack(planes, axis=1)
+    stopped = np.zeros(s1.shape[:3], bool) if min_transmittance is None else \
+        s1[..., 3] <= np.float32(min_transmittance)
+    return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), stopped
 
 
 def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
@@ -292,8 +349,16 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
                               volume_key=job.volume_key)
         scene = farm._frame_scene(plugin, frame, volume)
         renderer = plugin.renderer()
-        features, passes = renderer.render_region_states(scene, job.region)
-        tile = state_tile(features.mode, passes)
+        stopped = None
+        if job.seed is None:
+            features, passes = renderer.render_region_states(scene, job.region, depth=job.depth)
+            tile = state_tile(features.mode, passes, job.depth)
+        else:
+            features = renderer.features_for(scene, depth=job.depth)
+            seeds = seed_states(features, job.seed, scene.render.width, scene.render.height)
+            features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth)
+            tile, stopped = seeded_tile(passes, job.seed,
+                                        1.0 - scene.render.termination if features.termination else None)
     except GlvolError as exc:
         message = " | ".join(str(exc).splitlines())
         if not message.startswith(job.label):
@@ -301,7 +366,8 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
         raise farm._remote_error(exc, message) from None
     except OSError as exc:  # e.g. the store vanished between the driver's look and the worker's
         raise GlvolError(f"{job.label}: {exc.filename or 'volume'}: {exc.strerror or exc}") from None
-    return {"leaf": job.leaf, "tile": tile, "seconds": time.perf_counter() - start, "pid": os.getpid(),
+    return {"leaf": job.leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - start,
+            "pid": os.getpid(),
             "bricks": dict(renderer.last_bricks), "uploads": plugin.uploads}
 
 
@@ -321,6 +387,8 @@ class SortLastResult:
     seconds: float = 0.0
     composite_seconds: float = 0.0
     resolve_seconds: float = 0.0
+    second: SecondRound = field(default_factory=lambda: SecondRound())
+    depth: np.ndarray | None = None  # (H, W) float32 (depth=True), +inf for none
 
     @property
     def tile_bytes(self) -> int:
@@ -338,32 +406,90 @@ def prepare(scene: Any, parts: int, *, depth: bool = False, aov: tuple[str, ...]
 
     brick = choose_brick_size(scene, parts)
     bricked = scene.with_render(brick_size=brick)
-    features = features_for(bricked, depth=depth, aov=aov, occupied_fraction=lambda s, f: 1.0)
+    features = features_for(bricked, depth=depth, aov=aov, occupied_fraction=lambda s, f: 1.0,
+                            occupied_lower_bound=lambda s, f: 0.0)  # the driver reads no data
     check_supported(bricked, features)
     check_sort_last_supported(bricked, features)
     grid = BrickGrid(bricked.volume.size_xyz, brick, APRON)
     return bricked, features, grid, kd_split(grid, parts)
 
 
-def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile]) -> tuple[
-        np.ndarray, float, float]:
-    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, s, s).
+# A region's re-render in the second round: (leaf, seed) -> the task's info (its "tile", "stopped").
+Rerender = Callable[[list[tuple[int, compose.Seed]]], list[dict[str, Any]]]
+
+
+@dataclass
+class SecondRound:
+    """What early termination cost beyond the first round: seeded re-renders of regions for the
+    rays whose threshold falls inside them (:class:`glvol.compose.TerminatingFold`)."""
+
+    rounds: int = 0
+    regions: int = 0  # region re-renders, all rounds
+    rays: int = 0  # rays continued (pixels x jitter passes), all rounds
+    pixels: int = 0  # distinct pixels continued in any pass
+    seconds: float = 0.0  # the rounds' wall time on the driver (tasks, transfers, folds)
+    tasks: list[dict[str, Any]] = field(default_factory=list)
+
+
+def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile],
+           rerender: Rerender | None = None) -> tuple[np.ndarray, np.ndarray | None, float, float, SecondRound]:
+    """Composite the tiles (by leaf number) in visibility order and resolve: (colour, depth or
+    None, s, s, the second round).
 
     The driver folds them front to back into one frame (:func:`glvol.compose.fold`);
     :func:`composite_tree` combines the same order pairwise along the k-d tree (what a
-    reduction on the workers would do): the same image up to float32 re-association."""
+    reduction on the workers would do): the same image up to float32 re-association.
+    dvr with early termination or the depth output folds with :class:`glvol.compose.TerminatingFold`:
+    ``rerender`` continues the rays paused at a region, round after round, until every
+    ray has ended where the single pass's does."""
     from .features import tf_index_map, tf_table_rgba
 
     eye_voxel, direction = view_of(scene)
     settings = scene.render
     start = time.perf_counter()
     order = visibility_order(tree, grid, eye_voxel, direction)
-    state = compose.fold(features.mode, [tiles[i] for i in order], settings.width, settings.height)
+    ordered = [tiles[i] for i in order]
+    second = SecondRound()
+    depth = None
+    if features.mode == "dvr" and (features.termination or features.depth_output):
+        if rerender is None:
+            raise GlvolError("sort-last: dvr with early termination or depth needs the regions' re-render")
+        passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
+        fold = compose.TerminatingFold.start(passes, settings.width, settings.height,
+                                             1.0 - settings.termination if features.termination else None,
+                                             depth=features.depth_output)
+        fold.sweep(ordered)
+        continued = np.zeros((settings.height, settings.width), bool)
+        while True:
+            paused = fold.paused()
+            if not paused:
+                break
+            if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
+                raise GlvolError("sort-last: early termination did not settle (internal error)")
+            began = time.perf_counter()
+            seeds = [(k, fold.seed(mask)) for k, mask in paused.items()]
+            infos = rerender([(order[k], seed) for k, seed in seeds])
+            for (k, seed), info in zip(seeds, infos, strict=True):
+                fold.resume(k, seed, info["tile"].data, info["stopped"])
+                x0, y0, x1, y1 = seed.rect
+                continued[y0:y1, x0:x1] |= seed.mask.any(axis=0)
+                second.rays += seed.rays
+                second.tasks.append({k: v for k, v in info.items() if k not in ("tile", "stopped")})
+            fold.sweep(ordered)
+            second.rounds += 1
+            second.regions += len(seeds)
+            second.seconds += time.perf_counter() - began
+        second.pixels = int(continued.sum())
+        state = compose.Tile(rect=fold.frame.rect, data=fold.frame.data[:, :4])
+        if features.depth_output:  # pass 0's, as Renderer._draw_passes
+            depth = fold.frame.data[0, 4].copy()
+    else:
+        state = compose.fold(features.mode, ordered, settings.width, settings.height)
     composited = time.perf_counter()
     table = None if features.mode == "dvr" else tf_table_rgba(scene, features)
     color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
                             tf_map=tf_index_map(scene, settings.tf_resolution), background=settings.background)
-    return color, composited - start, time.perf_counter() - composited
+    return color, depth, composited - start - second.seconds, time.perf_counter() - composited, second
 
 
 # Volumes built in code, scattered to a client's workers: {volume: {id(client): (client, future)}}.
@@ -385,15 +511,16 @@ def _worker_addresses(client: Any) -> list[str]:
     return sorted(client.scheduler_info(n_workers=-1)["workers"])
 
 
-def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastResult:
-    """Render ``scene`` across ``client``'s workers (``parts`` regions, default one per worker)."""
+def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool = False) -> SortLastResult:
+    """Render ``scene`` across ``client``'s workers (``parts`` regions, default one per worker;
+    ``depth``: also the depth output, dvr only)."""
     from . import farm
     from .scene import Scene
 
     start = time.perf_counter()
     addresses = _worker_addresses(client)
     parts = len(addresses) if parts is None else parts
-    bricked, features, grid, tree = prepare(scene, parts)
+    bricked, features, grid, tree = prepare(scene, parts, depth=depth)
     key = farm.volume_key(bricked)
     fields = {f.name: getattr(bricked, f.name) for f in dataclasses.fields(Scene) if f.name != "volume"}
     label = str(scene.path) if scene.path is not None else "sort-last frame"
@@ -401,50 +528,61 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None) -> SortLastR
     if key is None:  # a volume built in code: every worker gets a copy, once per client
         extra = (_scattered(client, bricked.volume),)
     token = f"{os.getpid()}-{time.monotonic_ns()}"
-    futures = []
-    for leaf in tree.leaves():
-        job = RegionJob(leaf=leaf.leaf, region=leaf.box, label=label, scene_fields=fields, volume_key=key)
-        futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf.leaf}-{token}",
-                                     pure=False, workers=[addresses[leaf.leaf % len(addresses)]],
-                                     allow_other_workers=True))
-    from distributed.scheduler import KilledWorker
+    regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
+    rounds = iter(range(1 << 30))
 
-    try:
-        infos = client.gather(futures)
-    except GlvolError as exc:
-        raise exc.with_traceback(None) from None
-    except KilledWorker:
-        raise GlvolError(f"{label}: the workers rendering a region of this frame died repeatedly") from None
-    finally:
-        client.cancel([f for f in futures if not f.done()])
+    def run(work: list[tuple[int, compose.Seed | None]]) -> list[dict[str, Any]]:
+        """One round of region tasks, each on the worker that rendered its region first (its bricks
+        are resident there)."""
+        from distributed.scheduler import KilledWorker
+
+        n = next(rounds)
+        futures = []
+        for leaf, seed in work:
+            job = RegionJob(leaf=leaf, region=regions[leaf], label=label, scene_fields=fields, volume_key=key,
+                            seed=seed, depth=depth)
+            futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
+                                         pure=False, workers=[addresses[leaf % len(addresses)]],
+                                         allow_other_workers=True))
+        try:
+            return client.gather(futures)
+        except GlvolError as exc:
+            raise exc.with_traceback(None) from None
+        except KilledWorker:
+            raise GlvolError(f"{label}: the workers rendering a region of this frame died repeatedly") from None
+        finally:
+            client.cancel([f for f in futures if not f.done()])
+
+    infos = run([(leaf, None) for leaf in range(parts)])
     tasks = {info["leaf"]: info for info in infos}
     tiles = [tasks[i]["tile"] for i in range(parts)]
-    color, composite_s, resolve_s = finish(bricked, features, grid, tree, tiles)
+    color, depth_image, composite_s, resolve_s, second = finish(bricked, features, grid, tree, tiles, run)
     eye_voxel, direction = view_of(bricked)
     return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
                           order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
                           seconds=time.perf_counter() - start, composite_seconds=composite_s,
-                          resolve_seconds=resolve_s)
+                          resolve_seconds=resolve_s, second=second, depth=depth_image)
 
 
 def render(scene: Any, *, workers: int | None = None, scheduler: str | None = None, client: Any = None,
            parts: int | None = None, backend: str = "egl",
-           devices: Sequence[int] | str | None = "auto") -> SortLastResult:
+           devices: Sequence[int] | str | None = "auto", depth: bool = False) -> SortLastResult:
     """Render one frame of ``scene`` across workers (sort-last; docs/farm.md).
 
     ``workers``: local worker processes (default 1); ``scheduler``: an
     existing cluster; ``client``: an existing client whose workers carry
     :class:`glvol.farm.RendererPlugin` (:func:`glvol.farm.client_for`).
-    ``parts``: regions (default one per worker).  Refuses what does not
+    ``parts``: regions (default one per worker).  ``depth``: also the depth
+    output (dvr; ``SortLastResult.depth``).  Refuses what does not
     decompose (:func:`glvol.support.check_sort_last_supported`) before any
     cluster starts.
     """
     from . import farm
 
     if client is None:
-        prepare(scene, parts or workers or 1)  # bad input fails before a cluster starts
+        prepare(scene, parts or workers or 1, depth=depth)  # bad input fails before a cluster starts
     with farm._client_or(client, workers, scheduler, backend, devices) as active:
-        return render_on(active, scene, parts=parts)
+        return render_on(active, scene, parts=parts, depth=depth)
 
 
 def footprint(scene: Any, grid: BrickGrid, region: Region) -> tuple[int, int, int, int]:
@@ -476,20 +614,35 @@ def footprint(scene: Any, grid: BrickGrid, region: Region) -> tuple[int, int, in
     return x0, y0, x1, y1
 
 
-def render_local(renderer: Any, scene: Any, parts: int) -> SortLastResult:
+def render_local(renderer: Any, scene: Any, parts: int, depth: bool = False) -> SortLastResult:
     """Sort-last in one process: every region drawn on ``renderer`` in turn, then composited as
     the driver does (the figure script; what a worker computes, without Dask)."""
     start = time.perf_counter()
-    bricked, features, grid, tree = prepare(scene, parts)
+    bricked, features, grid, tree = prepare(scene, parts, depth=depth)
     tasks = {}
-    for leaf in tree.leaves():
+    regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
+    for leaf, region in regions.items():
         began = time.perf_counter()
-        _, passes = renderer.render_region_states(bricked, leaf.box)
-        tasks[leaf.leaf] = {"leaf": leaf.leaf, "tile": state_tile(features.mode, passes),
-                            "seconds": time.perf_counter() - began, "pid": os.getpid()}
-    color, composite_s, resolve_s = finish(bricked, features, grid, tree, [tasks[i]["tile"] for i in range(parts)])
+        _, passes = renderer.render_region_states(bricked, region, depth=depth)
+        tasks[leaf] = {"leaf": leaf, "tile": state_tile(features.mode, passes, depth),
+                       "seconds": time.perf_counter() - began, "pid": os.getpid()}
+
+    def rerender(work: list[tuple[int, compose.Seed]]) -> list[dict[str, Any]]:
+        infos = []
+        for leaf, seed in work:
+            began = time.perf_counter()
+            seeds = seed_states(features, seed, bricked.render.width, bricked.render.height)
+            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth)
+            tile, stopped = seeded_tile(passes, seed,
+                                        1.0 - bricked.render.termination if features.termination else None)
+            infos.append({"leaf": leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - began,
+                          "pid": os.getpid()})
+        return infos
+
+    color, depth_image, composite_s, resolve_s, second = finish(bricked, features, grid, tree,
+                                                                [tasks[i]["tile"] for i in range(parts)], rerender)
     eye_voxel, direction = view_of(bricked)
     return SortLastResult(color=color, brick_size=grid.brick, tree=tree,
                           order=visibility_order(tree, grid, eye_voxel, direction), tasks=tasks,
                           seconds=time.perf_counter() - start, composite_seconds=composite_s,
-                          resolve_seconds=resolve_s)
+                          resolve_seconds=resolve_s, second=second, depth=depth_image)

@@ -133,13 +133,17 @@ class BrickPass(Resource):
             self.vaos[key] = (compiled, vao)
         return self.vaos[key][1]
 
-    def _states(self, width: int, height: int) -> None:
+    def _states(self, width: int, height: int, seed: list[np.ndarray] | None = None) -> None:
         if self.state_size != (width, height):
             release_objects([list(self.states), self.state_zeros])
             self.states = tuple(self.ctx.texture((width, height), 4, dtype="f4") for _ in range(STATE_IMAGES))
             self.state_zeros = self.ctx.buffer(np.zeros(width * height * 4, np.float32).tobytes())
             self.state_size = (width, height)
-        self.states[0].write(self.state_zeros)  # flag 0: the others are read only where a brick stored
+        if seed is None:
+            self.states[0].write(self.state_zeros)  # flag 0: the others are read only where a brick stored
+        else:  # sort-last's second round: the state in front (glvol/sortlast.py:seed_states)
+            for tex, image in zip(self.states, seed, strict=False):
+                tex.write(np.ascontiguousarray(image[::-1], dtype=np.float32).tobytes())
         for i, tex in enumerate(self.states):
             tex.bind_to_image(BRICK_STATE_IMAGE_UNIT + i, read=True, write=True)
 
@@ -226,7 +230,7 @@ class BrickPass(Resource):
 
     def render(self, scene: Scene, features: Features, brick: int, *, uniforms: dict[str, Any],
                camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray, max_texture_size: int,
-               region: Any = None, resolve: bool = True) -> None:
+               region: Any = None, resolve: bool = True, seed: list[np.ndarray] | None = None) -> None:
         """Draw every occupied brick, then resolve into ``fbo`` (cleared by the caller).
 
         ``uniforms``: the single pass's uniforms for ``features`` (the
@@ -234,7 +238,9 @@ class BrickPass(Resource):
         ``region`` (sort-last, :class:`glvol.sortlast.Region`): draw only its
         bricks (``region.mask(grid)``; ``region.value_ranges`` reads only
         them); ``resolve=False`` leaves the rays' state in the state images
-        (:meth:`read_states`) instead of resolving it.
+        (:meth:`read_states`) instead of resolving it.  ``seed``: the state images
+        (:meth:`read_states`' layout, (H, W, 4) float32, row 0 at the top) the rays start from
+        instead of none (sort-last's second round: a region continued from the state in front).
         """
         volume = scene.volume
         settings = scene.render
@@ -250,7 +256,10 @@ class BrickPass(Resource):
         resolving = dataclasses.replace(features, bricks="resolve", skipping="none")
         march_program = self._programs.graphics(*RAYCAST_FILES, march)
         resolve_program = self._programs.graphics(*RAYCAST_FILES, resolving)
-        self._states(settings.width, settings.height)
+        if seed is not None and [a.shape for a in seed] != [(settings.height, settings.width, 4)] * len(seed):
+            raise ValueError(f"bricks: seed states of shapes {[a.shape for a in seed]}, expected "
+                             f"({settings.height}, {settings.width}, 4) each")
+        self._states(settings.width, settings.height, seed)
         ctx = self.ctx
         cam = scene.camera
         eye = None if cam.projection == "orthographic" else np.asarray(cam.eye, dtype=np.float64)
