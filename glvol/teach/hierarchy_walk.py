@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SceneError
 from ..reference.march import Rays
 from ..reference.raycast import volume_sampler
 from ..renderer import Renderer, RenderOutput
@@ -100,24 +99,16 @@ def default_pixel(result_twin: np.ndarray, gpu: np.ndarray, none: np.ndarray, wa
 
 
 def compute(renderer: Renderer, scene: Scene, pixel: tuple[int, int] | None = None) -> HierarchyWalk:
-    scene = skip_trace.check_scene(scene, NAME, MODES)
-    skip_trace.check_unbricked(renderer, scene, NAME)
-    r = scene.render
-    if pixel is not None and not (0 <= pixel[0] < r.width and 0 <= pixel[1] < r.height):
-        raise SceneError(f"teach {NAME}: pixel ({pixel[0]}, {pixel[1]}) lies outside the {r.width}x{r.height} image")
-    shape = (r.height, r.width)
-    none = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",)).steps
-    variant = scene.with_render(skipping="hierarchy")
-    out = renderer.render_outputs(variant, aov=("steps",))
-    structures = skip_trace.structures(renderer, variant)
-    rays = skip_trace.pixel_rays(scene)
+    t = skip_trace.traced(renderer, scene, NAME, MODES, "hierarchy", pixel)
+    scene, variant, shape, none, out, structures, rays = (t.scene, t.variant, t.shape, t.steps_none, t.render,
+                                                          t.structures, t.rays)
     walk = skip_trace.walk_hierarchy(variant, rays, structures.pyramid, structures.uniforms)
     occ = walk.occupied
     pad = skip_trace.pad_for(scene)
     twin = skip_trace.twin_steps(rays, walk.ray[occ], walk.s[occ], walk.s_exit[occ], pad, none).reshape(shape)
     if pixel is None:
         pixel = default_pixel(twin, out.steps, none, walk, shape)
-    index = pixel[1] * r.width + pixel[0]
+    index = pixel[1] * shape[1] + pixel[0]
     one = skip_trace.pixel_rays(scene, [index])
     mine = walk.ray == index
     pick = mine & occ

@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from .. import skipping as skip
-from ..errors import SceneError
 from ..gpu.uniforms import camera_uniforms
 from ..reference.march import Rays
 from ..renderer import Renderer, RenderOutput
@@ -91,22 +90,14 @@ class SegmentList:
 
 
 def compute(renderer: Renderer, scene: Scene, pixel: tuple[int, int] | None = None) -> SegmentList:
-    scene = skip_trace.check_scene(scene, NAME, MODES)
-    skip_trace.check_unbricked(renderer, scene, NAME)
-    r = scene.render
-    if pixel is not None and not (0 <= pixel[0] < r.width and 0 <= pixel[1] < r.height):
-        raise SceneError(f"teach {NAME}: pixel ({pixel[0]}, {pixel[1]}) lies outside the {r.width}x{r.height} image")
-    shape = (r.height, r.width)
-    none = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",)).steps
-    variant = scene.with_render(skipping="segments")
-    out = renderer.render_outputs(variant, aov=("steps",))
-    structures = skip_trace.structures(renderer, variant)
-    rays = skip_trace.pixel_rays(scene)
+    t = skip_trace.traced(renderer, scene, NAME, MODES, "segments", pixel)
+    scene, variant, shape, none, out, structures, rays = (t.scene, t.variant, t.shape, t.steps_none, t.render,
+                                                          t.structures, t.rays)
     lengths = skip_trace.list_lengths(structures)
     per_pixel: dict[int, list[tuple[float, float]]] = {}
     ray, a, b = [], [], []
     for index in np.flatnonzero(rays.hit & (lengths.reshape(-1) > 0)):
-        keys, entries = skip_trace.segment_list(structures, index % r.width, index // r.width)
+        keys, entries = skip_trace.segment_list(structures, index % shape[1], index // shape[1])
         per_pixel[index] = skip_trace.sweep_segments(keys, entries, rays.s_near[index], rays.s_far[index])
         for lo, hi in per_pixel[index]:
             ray.append(index)
@@ -123,7 +114,7 @@ def compute(renderer: Renderer, scene: Scene, pixel: tuple[int, int] | None = No
                          runs * 1e6 + saved, -1.0)
         py, px = np.unravel_index(int(np.argmax(score)), shape)
         pixel = (int(px), int(py))
-    index = pixel[1] * r.width + pixel[0]
+    index = pixel[1] * shape[1] + pixel[0]
     keys, entries = skip_trace.segment_list(structures, *pixel)
     intervals = per_pixel.get(index, [])
     one = skip_trace.pixel_rays(scene, [index])

@@ -61,6 +61,33 @@ def check_unbricked(renderer: Renderer, scene: Scene, figure: str) -> None:
 
 
 @dataclass
+class Traced:
+    """A kind's render beside ``none``'s, with what the twins need (``traced``)."""
+    scene: Scene              # the user's scene, checked
+    variant: Scene            # with the figure's skipping kind
+    shape: tuple[int, int]    # (height, width)
+    steps_none: np.ndarray    # (H, W) the GPU's steps AOV without skipping
+    render: Any               # the variant's RenderOutput (colour, steps)
+    structures: Structures
+    rays: Rays
+
+
+def traced(renderer: Renderer, scene: Scene, figure: str, modes: tuple[str, ...], kind: str,
+           pixel: tuple[int, int] | None) -> Traced:
+    """Check ``scene`` and ``pixel`` for ``figure``, render it with skipping ``none`` and ``kind``
+    (steps AOV each) and read back ``kind``'s structures."""
+    scene = check_scene(scene, figure, modes)
+    check_unbricked(renderer, scene, figure)
+    r = scene.render
+    if pixel is not None and not (0 <= pixel[0] < r.width and 0 <= pixel[1] < r.height):
+        raise SceneError(f"teach {figure}: pixel ({pixel[0]}, {pixel[1]}) lies outside the {r.width}x{r.height} image")
+    none = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",)).steps
+    variant = scene.with_render(skipping=kind)
+    out = renderer.render_outputs(variant, aov=("steps",))
+    return Traced(scene, variant, (r.height, r.width), none, out, structures(renderer, variant), pixel_rays(scene))
+
+
+@dataclass
 class Structures:
     """One kind's structures as the renderer built and used them for the last render of ``scene``."""
 
