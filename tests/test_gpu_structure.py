@@ -305,7 +305,8 @@ def test_a_render_over_the_memory_budget_is_refused_before_allocating(renderer, 
         renderer.render(scene.with_render(width=4096, height=4096))
     message = str(info.value)
     assert "\n" not in message
-    assert message.startswith("render: needs ") and "bytes of host memory" in message and "50,000 are available" in message
+    assert message.startswith("render: needs ") and "bytes of host memory" in message
+    assert "50,000 are available" in message
     assert len(renderer.gl_objects()) == before
 
 

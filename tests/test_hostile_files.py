@@ -185,7 +185,8 @@ def test_nifti_header_claiming_27_gib_is_refused_before_reading(tmp_path, monkey
 
 def test_nifti_truncated_body_is_refused_with_the_sizes(tmp_path):
     (tmp_path / "v.nii").write_bytes(_nifti_bytes([3, 4, 4, 4], body=b"\0" * 100))
-    with pytest.raises(VolumeError, match="truncated NIfTI: dim x datatype declare 256 bytes at offset 352, the file has 100"):
+    with pytest.raises(VolumeError,
+                       match="truncated NIfTI: dim x datatype declare 256 bytes at offset 352, the file has 100"):
         io.read_volume(tmp_path / "v.nii")
 
 

@@ -23,7 +23,8 @@ def test_wheel_contains_shaders_and_installed_copy_finds_them(tmp_path):
     )
     (wheel,) = wheel_dir.glob("glvol-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
-    shaders = {f"glvol/glsl/{p.relative_to(ROOT / 'glsl').as_posix()}" for p in (ROOT / "glsl").rglob("*") if p.is_file()}
+    shaders = {f"glvol/glsl/{p.relative_to(ROOT / 'glsl').as_posix()}"
+               for p in (ROOT / "glsl").rglob("*") if p.is_file()}
     assert "glvol/glsl/raycast.frag" in shaders and not shaders - set(names)
     target = tmp_path / "site"
     subprocess.run(
