@@ -221,6 +221,33 @@ vec3 piece_texcoord(Ray ray, int n, int n_first, int n_last, float s_begin, floa
 #endif
 }
 
+#if MODE == MODE_ISO
+// Sort-last (glvol/sortlast.py): a region's rays start here without the
+// sample in front of its first piece, which the region in front took.  A
+// crossing belongs to the region that holds its later sample, so the region
+// takes piece p's last sample as its previous one, by march_piece's
+// expressions (the first piece's cut end; a whole piece's midpoint, at
+// piece_texcoord's point); it lies within 1.5 steps of the brick (the apron).
+void region_previous_sample(Ray ray, int p, int n_first, int n_last, float s_begin, float s_end, float grid,
+                            inout ModeState state) {
+    float sa = grid + float(p) * u_step;
+    if (p == n_first) {
+        float sb = min(sa + u_step, s_end);
+        sa = max(sa, s_begin);
+        float dt = sb - sa;
+        if (dt <= PIECE_EPSILON * u_step) {
+            return;  // march_piece samples nothing there: the ray's first sample is this region's
+        }
+        state.s_prev = sa + dt;
+        state.v_prev = iso_sample(ray, sa + dt);
+    } else {
+        state.s_prev = sa + 0.5 * u_step;
+        state.v_prev = sample_volume(piece_texcoord(ray, p, n_first, n_last, s_begin, s_end, grid));
+    }
+    state.has_prev = true;
+}
+#endif
+
 // March the pieces of [s_begin, s_end] whose sample lies in this brick
 // (in_brick).  Sample points move monotonically along the ray, so the owned
 // pieces are one run of piece numbers: its ends are found by testing the
@@ -249,6 +276,11 @@ bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
         return false;
     }
     marched = true;
+#if MODE == MODE_ISO
+    if (u_brick_region != 0 && !state.has_prev && n_lo > n_first) {
+        region_previous_sample(ray, n_lo - 1, n_first, n_last, s_begin, s_end, grid, state);
+    }
+#endif
     bool stop = march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
 #if MODE == MODE_ISO && ISO_OPAQUE
     // The single pass refines the first bracket in mode_end; the volume is

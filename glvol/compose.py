@@ -32,8 +32,10 @@ import numpy as np
 from .errors import UnsupportedError
 
 # Channels of a tile per mode, and the identity of its combiner.
-CHANNELS = {"dvr": 4, "mip": 1, "minip": 1, "average": 2}
-IDENTITY = {"dvr": (0.0, 0.0, 0.0, 0.0), "mip": (-np.inf,), "minip": (np.inf,), "average": (0.0, 0.0)}
+# iso (opaque surfaces): the shaded first hit (premultiplied colour, opacity) and its depth (+inf: none).
+CHANNELS = {"dvr": 4, "mip": 1, "minip": 1, "average": 2, "iso": 5}
+IDENTITY = {"dvr": (0.0, 0.0, 0.0, 0.0), "mip": (-np.inf,), "minip": (np.inf,), "average": (0.0, 0.0),
+            "iso": (0.0, 0.0, 0.0, 0.0, np.inf)}
 
 
 def _check_mode(mode: str) -> None:
@@ -79,6 +81,10 @@ def _combine_into(mode: str, front: np.ndarray, back: np.ndarray) -> None:
         np.maximum(front, back, out=front)
     elif mode == "minip":
         np.minimum(front, back, out=front)
+    elif mode == "iso":  # the nearest hit: the front's where it has one (opaque surfaces end the ray)
+        missed = ~np.isfinite(front[:, 4])
+        for c in range(5):
+            np.copyto(front[:, c], back[:, c], where=missed)
     else:
         front += back
 
@@ -147,7 +153,7 @@ def resolve(mode: str, state: Tile, *, width: int, height: int, table: np.ndarra
     ``mode_end`` (the TF applied once, to the combined extreme or mean), the background, then
     the mean over the jitter passes in float64 (``Renderer._draw_passes``'s)."""
     _check_mode(mode)
-    if mode != "dvr" and table is None:
+    if mode not in ("dvr", "iso") and table is None:
         raise ValueError(f"resolve: mode {mode!r} needs the TF table")
     passes = state.data.shape[0]
     whole = identity_tile(mode, passes, (0, 0, width, height))
@@ -157,8 +163,8 @@ def resolve(mode: str, state: Tile, *, width: int, height: int, table: np.ndarra
     total = None
     for p in range(passes):
         data = whole.data[p]  # (channels, H, W)
-        if mode == "dvr":
-            planes = list(data)
+        if mode in ("dvr", "iso"):
+            planes = list(data[:4])
         else:
             if mode == "average":
                 seen = data[1] > 0.0

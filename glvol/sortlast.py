@@ -268,6 +268,7 @@ def state_tile(mode: str, passes: list[list[np.ndarray]], depth: bool = False) -
     reached = meta[..., 0] >= 1.0  # glsl/lib/bricks.glsl: flag 1 stored, 2 ended
     any_pass = reached.any(axis=0)
     rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
+    depth = depth and mode == "dvr"  # iso's tiles carry the depth always
     channels = compose.CHANNELS[mode] + (1 if depth else 0)
     if rows.size == 0:
         return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), channels, 0, 0), np.float32))
@@ -278,6 +279,9 @@ def state_tile(mode: str, passes: list[list[np.ndarray]], depth: bool = False) -
         planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3]]
         if depth:
             planes.append(_depth_plane(meta[crop]))
+    elif mode == "iso":  # the hit's colour, opacity and depth (the depth output's, +inf for none)
+        s1 = stacked[1][crop]
+        planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3], _depth_plane(meta[crop])]
     elif mode in ("mip", "minip"):
         planes = [meta[crop][..., 3]]  # the extreme
     else:  # average: the weighted sum (state0.w) and the length (state1.x)
@@ -485,8 +489,10 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
             depth = fold.frame.data[0, 4].copy()
     else:
         state = compose.fold(features.mode, ordered, settings.width, settings.height)
+        if features.mode == "iso" and features.depth_output:  # pass 0's, as Renderer._draw_passes
+            depth = state.data[0, 4].copy()
     composited = time.perf_counter()
-    table = None if features.mode == "dvr" else tf_table_rgba(scene, features)
+    table = None if features.mode in ("dvr", "iso") else tf_table_rgba(scene, features)
     color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
                             tf_map=tf_index_map(scene, settings.tf_resolution), background=settings.background)
     return color, depth, composited - start - second.seconds, time.perf_counter() - composited, second

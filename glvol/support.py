@@ -189,7 +189,7 @@ def check_reference_supported(scene: Scene, features: Features) -> None:
 
 
 # What sort-last rendering across workers (glvol/sortlast.py) composites exactly: docs/farm.md.
-SORT_LAST_MODES = ("dvr", "mip", "minip", "average")
+SORT_LAST_MODES = ("dvr", "mip", "minip", "average", "iso")
 
 
 def check_sort_last_supported(scene: Scene, features: Features) -> None:
@@ -207,13 +207,19 @@ def check_sort_last_supported(scene: Scene, features: Features) -> None:
     if features.mode not in SORT_LAST_MODES:
         raise UnsupportedError(f"{where}: mode {features.mode!r} is not composited "
                                f"(only {', '.join(SORT_LAST_MODES)})")
+    if features.mode == "iso" and settings.adaptive:
+        raise UnsupportedError(f"{where}: iso with adaptive = true sub-samples brackets that straddle regions; "
+                               "not composited (only opaque iso without adaptive)")
+    if features.mode == "iso" and not features.iso_opaque:
+        raise UnsupportedError(f"{where}: iso with [[iso]] opacity < 1 composites translucent surfaces across "
+                               "regions; not implemented (only every [[iso]] opacity = 1)")
     for flag, name in ((settings.shadows, "shadows"), (settings.occlusion, "occlusion")):
         if flag:
             raise UnsupportedError(f"{where}: {name} read the volume beyond a worker's region; not decomposable")
-    if features.depth_output and features.mode != "dvr":
+    if features.depth_output and features.mode not in ("dvr", "iso"):
         raise UnsupportedError(f"{where}: depth output of mode {features.mode!r} is where a running value first "
                                "crosses a threshold, which depends on the regions in front; not composited "
-                               "(only dvr's)")
+                               "(only dvr's and iso's)")
     if features.aov_steps or features.aov_normal or features.aov_error:
         raise UnsupportedError(f"{where}: AOVs are not composited")
     if scene.layers:

@@ -160,6 +160,55 @@ def test_more_regions_than_workers_background_and_jitter_passes(client):
     assert all(t["tile"].data.shape[0] == 2 for t in result.tasks.values())  # one state per pass
 
 
+ISO_OPAQUE = (glvol.IsoSurface(value=0.5, color=(1.0, 0.6, 0.3)),)
+ISO_TWO = (glvol.IsoSurface(value=0.35, color=(0.3, 0.6, 1.0)), glvol.IsoSurface(value=0.6, color=(1.0, 0.5, 0.2)))
+
+
+@pytest.mark.parametrize("camera,parts,isos,render", [(OUTSIDE, 2, ISO_OPAQUE, {}), (INSIDE, 5, ISO_OPAQUE, {}),
+                                                      (ORTHO, 5, ISO_TWO, dict(jitter=True, samples=2))],
+                         ids=["outside-2", "inside-5", "ortho-5-two-isos-jitter"])
+def test_opaque_iso_composite_equals_single_process(client, camera, parts, isos, render):
+    """First-hit opaque iso: the nearest region with a hit gives colour and depth (a crossing
+    belongs to the region of its later sample, which takes the sample in front as its previous
+    one).  Depths identical to the single texture's; colour within SORT_LAST."""
+    scene = base_scene(mode="iso", isos=isos, **render).replace(camera=camera)
+    color, depth = single_process(scene, depth=True)
+    result = sortlast.render(scene, client=client, parts=parts, depth=True)
+    found = np.isfinite(depth)
+    assert found.sum() > 50
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    # rays with hits in two regions: only the front one counts
+    hits = sum(int(np.isfinite(t["tile"].data[0, 4]).sum()) for t in result.tasks.values())
+    assert hits > found.sum()
+
+
+def test_iso_crossings_straddling_a_region_face(client, monkeypatch):
+    """A ramp whose iso surface is the k-d split face: every hit's two samples lie in the two
+    regions.  The composite equals the single texture; without the region's sample in front
+    (``BrickPass.region_previous`` off, in one process) most of those hits are lost."""
+    scene = base_scene(mode="iso", isos=ISO_OPAQUE)
+    _, _, grid, tree = sortlast.prepare(scene, 2)
+    n = scene.volume.size_xyz[tree.axis]
+    face = tree.split * grid.brick  # texel coordinate of the face; texel i's centre is at i + 0.5
+    ramp = ((np.arange(n, dtype=np.float32) + 0.5) / n).reshape([-1 if a == tree.axis else 1 for a in (2, 1, 0)])
+    data = np.broadcast_to(ramp, scene.volume.data.shape).astype(np.float32)
+    iso = (glvol.IsoSurface(value=float(face / n), color=(1.0, 0.6, 0.3)),)
+    scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), isos=iso)
+    color, depth = single_process(scene, depth=True)
+    found = np.isfinite(depth)
+    assert found.sum() > 300
+    result = sortlast.render(scene, client=client, depth=True)
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    renderer = get_renderer("egl")
+    renderer.make_current()
+    monkeypatch.setattr(renderer.bricks, "region_previous", False)
+    without = sortlast.render_local(renderer, scene, 2, depth=True)
+    lost = found & ~np.isfinite(without.depth)
+    assert lost.sum() > 0.5 * found.sum()
+
+
 # denser than TF: most rays reach termination = 0.99, many of them inside the region behind the first
 TF_DENSE = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.3), (1.0, 1.0, 0.8, 0.3, 1.0)))
 
@@ -268,11 +317,15 @@ def test_dvr_depth_equals_single_process(client, parts, render):
 
 @pytest.mark.parametrize("render,words", [(dict(shadows=True), "shadows read the volume beyond"),
                                           (dict(occlusion=True), "occlusion read the volume beyond"),
-                                          (dict(mode="iso"), "mode 'iso' is not composited"),
+                                          (dict(mode="iso", adaptive=True), "iso with adaptive = true"),
+                                          (dict(mode="iso", translucent=True), r"opacity < 1"),
                                           (dict(preintegrated=True), "preintegrated = true"),
                                           (dict(accumulation="log"), 'accumulation = "log"')])
 def test_what_does_not_decompose_is_refused(render, words):
-    scene = base_scene(isos=(glvol.IsoSurface(value=0.5),) if render.get("mode") == "iso" else (), **render)
+    render = dict(render)
+    opacity = 0.5 if render.pop("translucent", False) else 1.0
+    scene = base_scene(isos=(glvol.IsoSurface(value=0.5, opacity=opacity),) if render.get("mode") == "iso" else (),
+                       **render)
     with pytest.raises(UnsupportedError, match=words) as info:
         sortlast.render(scene, workers=2)  # refused before a cluster starts
     assert "\n" not in str(info.value)

@@ -33,6 +33,9 @@ layout(binding = BRICK_STATE_IMAGE_UNIT + 3, rgba32f) uniform image2D u_brick_st
 uniform ivec3 u_brick_index;        // this brick, (bx, by, bz)
 uniform ivec3 u_brick_count;        // bricks per axis
 uniform float u_brick_size;         // voxels per brick axis (the core)
+#if MODE == MODE_ISO
+uniform int u_brick_region;         // 1: a sort-last region's render (raycast.frag: region_previous_sample)
+#endif
 uniform vec3 u_brick_lo;            // world box of the brick, grown by a fraction of a voxel
 uniform vec3 u_brick_hi;
 

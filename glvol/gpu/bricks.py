@@ -82,6 +82,10 @@ STATE_IMAGES = 4
 class BrickPass(Resource):
     """The brick cache, the state images, and the draws of one bricked render."""
 
+    # iso, a sort-last region's render: its rays take the sample in front of the region
+    # (glsl/raycast.frag: region_previous_sample); False only to measure what that fixes (tests).
+    region_previous = True
+
     def __init__(self, ctx: moderngl.Context, programs: Programs) -> None:
         super().__init__(ctx)
         self._programs = programs  # shared, not owned
@@ -273,6 +277,8 @@ class BrickPass(Resource):
         base = {**uniforms, **states}
         base.update(u_brick_count=grid.count, u_brick_size=float(grid.brick),
                     u_brick_inv_texture=(1.0 / tx, 1.0 / ty, 1.0 / tz))
+        if features.mode == "iso":  # a region's rays take the sample in front (raycast.frag)
+            base["u_brick_region"] = int(region is not None and self.region_previous)
         vao = self._vao(march_program)
         linear = features.filter in _HARDWARE_LINEAR or features.filter == "cubic"  # cubic: linear fetches
         filter_ = (moderngl.LINEAR, moderngl.LINEAR) if linear else \
