@@ -492,9 +492,11 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
         if features.mode == "iso" and features.depth_output:  # pass 0's, as Renderer._draw_passes
             depth = state.data[0, 4].copy()
     composited = time.perf_counter()
-    table = None if features.mode in ("dvr", "iso") else tf_table_rgba(scene, features)
+    classified = features.mode in ("dvr", "iso")  # on the workers; iso scenes may have no TF
+    table = None if classified else tf_table_rgba(scene, features)
+    tf_map = (0.0, 0.0) if classified else tf_index_map(scene, settings.tf_resolution)
     color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
-                            tf_map=tf_index_map(scene, settings.tf_resolution), background=settings.background)
+                            tf_map=tf_map, background=settings.background)
     return color, depth, composited - start - second.seconds, time.perf_counter() - composited, second
 
 

@@ -171,7 +171,7 @@ def test_opaque_iso_composite_equals_single_process(client, camera, parts, isos,
     """First-hit opaque iso: the nearest region with a hit gives colour and depth (a crossing
     belongs to the region of its later sample, which takes the sample in front as its previous
     one).  Depths identical to the single texture's; colour within SORT_LAST."""
-    scene = base_scene(mode="iso", isos=isos, **render).replace(camera=camera)
+    scene = base_scene(mode="iso", isos=isos, **render).replace(camera=camera, transfer=None)  # iso needs no TF
     color, depth = single_process(scene, depth=True)
     result = sortlast.render(scene, client=client, parts=parts, depth=True)
     found = np.isfinite(depth)
