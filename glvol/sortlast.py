@@ -17,6 +17,10 @@ first that colours it, the driver pauses the ray there and has the region
 re-render it seeded with the state in front (a second round, in parallel
 over the regions; :class:`glvol.compose.TerminatingFold`); later tiles are
 not combined into a ray that has ended.  docs/farm.md ("Early termination").
+
+Opaque iso: the nearest region with a hit wins; a crossing whose samples
+straddle a region face belongs to the region of its later sample, whose
+rays take the sample in front as their previous one (docs/farm.md, "Opaque iso").
 """
 
 from __future__ import annotations

@@ -292,6 +292,16 @@ def test_cli_render_with_scheduler(client, tmp_path, capsys):
     np.testing.assert_array_equal(np.isfinite(got), np.isfinite(depth))
     assert np.isfinite(depth).sum() > 50
     np.testing.assert_allclose(got[np.isfinite(depth)], depth[np.isfinite(depth)], rtol=DEPTH_RTOL, atol=0)
+    # opaque iso, a scene without [transfer]: colour and identical depths
+    iso_file = tmp_path / "iso.toml"
+    iso_file.write_text('[volume]\nsynthetic = "blobs"\nsize = 24\n'
+                        '[render]\nwidth = 32\nheight = 32\nmode = "iso"\n[[iso]]\nvalue = 0.5\n')
+    assert main(["render", str(iso_file), "-o", str(out), "--depth", str(depth_file),
+                 "--scheduler", client.scheduler.address]) == 0
+    color, depth = get_renderer("egl").render(glvol.Scene.load(iso_file), depth=True)
+    np.testing.assert_allclose(io.read_image(out), color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(io.read_image(depth_file).reshape(depth.shape), depth)
+    assert np.isfinite(depth).sum() > 50
 
 
 @pytest.mark.parametrize("parts,render", [(2, {}), (5, dict(jitter=True, samples=2)), (2, dict(termination=1.0))],
