@@ -156,7 +156,7 @@ class Renderer:
             self.light_volume = LightVolume(ctx, self.programs)
             self.meshes = MeshPass(ctx, self.programs)
             self.raycast = RaycastPass(ctx, self.programs)
-            self.bricks = BrickPass(ctx, self.programs)
+            self.bricks = BrickPass(ctx, self.programs, self.raycast)
             self.layers = LayerStack(ctx)
             self.volume.max_size = self.max_3d_texture_size
         self._lipschitz = LipschitzCache()

@@ -25,9 +25,9 @@ from ..scene import Scene, parse_bytes
 from ..skipping import CATMULL_ROM_OVERSHOOT, BrickRanges
 from ..stores import LazyVolume, StoredChunks, chunk_presence
 from ..volume import Volume, _texels
-from .base import CompiledProgram, Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
+from .base import Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
-from .raycast import RAYCAST_FILES, box_geometry
+from .raycast import RAYCAST_FILES, RaycastPass
 from .targets import read_texture
 from .volume import _HARDWARE_LINEAR
 
@@ -86,17 +86,14 @@ class BrickPass(Resource):
     # (glsl/raycast.frag: region_previous_sample); False only to measure what that fixes (tests).
     region_previous = True
 
-    def __init__(self, ctx: moderngl.Context, programs: Programs) -> None:
+    def __init__(self, ctx: moderngl.Context, programs: Programs, raycast: RaycastPass) -> None:
         super().__init__(ctx)
         self._programs = programs  # shared, not owned
-        corners, triangles = box_geometry()
-        self.box_vbo = ctx.buffer(corners.tobytes())
-        self.box_ibo = ctx.buffer(triangles.tobytes())
+        self._raycast = raycast    # its box buffers and vertex arrays draw the bricks; shared, not owned
         self.clear()
         self.last: dict[str, Any] = {}
 
     def clear(self) -> None:
-        self.vaos: dict[int, tuple[CompiledProgram, moderngl.VertexArray]] = {}
         self.states: tuple[moderngl.Texture, ...] = ()
         self.state_zeros: moderngl.Buffer | None = None
         self.state_size: tuple[int, int] | None = None
@@ -110,32 +107,15 @@ class BrickPass(Resource):
 
     def gl_objects(self) -> list[Any]:
         slots = list(self.cache.slots.values()) if self.cache is not None else []
-        return collect_gl_objects([self.box_vbo, self.box_ibo, [v for _, v in self.vaos.values()],
-                                   list(self.states), self.state_zeros, slots])
+        return collect_gl_objects([list(self.states), self.state_zeros, slots])
 
     def release(self) -> None:
         if self.cache is not None:
             self.cache.release()
-        release_objects([self.box_vbo, self.box_ibo, [v for _, v in self.vaos.values()], list(self.states),
-                         self.state_zeros])
-        self.box_vbo = self.box_ibo = None
+        release_objects([list(self.states), self.state_zeros])
         self.clear()
 
     # ------------------------------------------------------------------ pieces
-
-    def _vao(self, compiled: CompiledProgram) -> moderngl.VertexArray:
-        key = id(compiled.program)
-        cached = self.vaos.get(key)
-        if cached is None or cached[0] is not compiled:
-            if cached is not None:
-                cached[1].release()
-            if compiled.features.bricks == "resolve":
-                vao = self.ctx.vertex_array(compiled.program, [])
-            else:
-                vao = self.ctx.vertex_array(compiled.program, [(self.box_vbo, "3f", "in_corner")],
-                                            index_buffer=self.box_ibo)
-            self.vaos[key] = (compiled, vao)
-        return self.vaos[key][1]
 
     def _states(self, width: int, height: int, seed: list[np.ndarray] | None = None) -> None:
         if self.state_size != (width, height):
@@ -279,7 +259,7 @@ class BrickPass(Resource):
                     u_brick_inv_texture=(1.0 / tx, 1.0 / ty, 1.0 / tz))
         if features.mode == "iso":  # a region's rays take the sample in front (raycast.frag)
             base["u_brick_region"] = int(region is not None and self.region_previous)
-        vao = self._vao(march_program)
+        vao = self._raycast.vertex_array(march_program)
         linear = features.filter in _HARDWARE_LINEAR or features.filter == "cubic"  # cubic: linear fetches
         filter_ = (moderngl.LINEAR, moderngl.LINEAR) if linear else \
             (moderngl.NEAREST, moderngl.NEAREST)
@@ -333,7 +313,7 @@ class BrickPass(Resource):
         ctx.disable(moderngl.CULL_FACE)
         if resolve:
             set_uniforms(resolve_program, {**uniforms, **states})
-            self._vao(resolve_program).render(moderngl.TRIANGLES, vertices=3)
+            self._raycast.vertex_array(resolve_program).render(moderngl.TRIANGLES, vertices=3)
         self.last = {
             "bricks": grid.total, "occupied": int(occupied.sum()), "drawn": drawn,
             "uploaded": cache.uploaded, "evicted": cache.evicted, "resident": len(cache),

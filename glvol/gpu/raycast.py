@@ -60,13 +60,17 @@ class RaycastPass(Resource):
         """The program of ``features`` (``files``: the vertex and fragment stage, e.g. glvol.gpu.layers')."""
         return self._programs.graphics(*files, features)
 
-    def _vao(self, compiled: CompiledProgram) -> moderngl.VertexArray:
+    def vertex_array(self, compiled: CompiledProgram) -> moderngl.VertexArray:
+        """``compiled``'s vertex array over the box buffers (cached per program), or an empty one
+        for the programs that draw a screen-filling triangle from vertex ids alone: the single
+        pass with meshes, and the bricks' resolve pass (glvol.gpu.bricks draws through these too)."""
         key = id(compiled.program)
         cached = self.vaos.get(key)
         if cached is None or cached[0] is not compiled:
             if cached is not None:
                 cached[1].release()
-            if compiled.features.mesh:  # a screen-filling triangle from vertex ids alone
+            features = compiled.features
+            if features.bricks == "resolve" or (features.mesh and features.bricks == "none"):
                 vao = self.ctx.vertex_array(compiled.program, [])
             else:
                 vao = self.ctx.vertex_array(compiled.program, [(self.box_vbo, "3f", "in_corner")],
@@ -84,7 +88,7 @@ class RaycastPass(Resource):
              files: tuple[str, str] = RAYCAST_FILES) -> None:
         """Set ``uniforms`` on the program of ``features`` and draw into the bound framebuffer."""
         compiled = self.program(features, files)
-        vao = self._vao(compiled)
+        vao = self.vertex_array(compiled)
         set_uniforms(compiled, uniforms)
         ctx = self.ctx
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
