@@ -189,3 +189,18 @@ def texture3d(ctx: moderngl.Context, current: moderngl.Texture3D | None, size: t
     tex.repeat_x = tex.repeat_y = tex.repeat_z = False
     tex.filter = (filter, filter)
     return tex
+
+
+def table_texture(ctx: moderngl.Context, current: moderngl.Texture | None, table: np.ndarray) -> moderngl.Texture:
+    """A float32 RGBA table ``(rows, columns, 4)`` in ``current`` if its size matches (written in
+    place), else in a new nearest-filtered texture that replaces it (the shaders interpolate)."""
+    rows, columns = table.shape[:2]
+    data = np.ascontiguousarray(table, dtype=np.float32)
+    if current is not None and current.size == (columns, rows):
+        current.write(data)
+        return current
+    if current is not None:
+        current.release()
+    tex = ctx.texture((columns, rows), 4, data, dtype="f4")
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    return tex

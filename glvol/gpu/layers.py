@@ -20,7 +20,7 @@ from ..features import LAYER_UNIT, Features
 from ..scene import Scene
 from ..transfer import step_optical_depth_row
 from ..volume import Volume
-from .base import Resource, texture3d
+from .base import Resource, table_texture, texture3d
 
 LAYERS_FILES = ("raycast.vert", "volumes.frag")
 
@@ -79,13 +79,7 @@ class LayerStack(Resource):
                tuple(layer.mask for layer in layers), scene.world_step, scene.render.tf_resolution, features.mode,
                tuple(id(layer.volume) for layer in layers))
         if key != self.key or self.table is None:
-            if self.table is not None and self.table.size == (rows.shape[1], rows.shape[0]):
-                self.table.write(rows.tobytes())
-            else:
-                if self.table is not None:
-                    self.table.release()
-                self.table = self.ctx.texture((rows.shape[1], rows.shape[0]), 4, rows.tobytes(), dtype="f4")
-                self.table.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.table = table_texture(self.ctx, self.table, rows)
             self.key = key
             self.occupied = None
         if features.skipping != "none" and self.occupied is None:

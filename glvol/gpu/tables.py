@@ -16,7 +16,7 @@ from ..constants import PREINT_IMAGE_UNIT, TF_IMAGE_UNIT
 from ..features import Features, tf_index_map, tf_table_rgba
 from ..scene import Scene
 from ..transfer import step_optical_depth_row
-from .base import Resource
+from .base import Resource, table_texture
 
 
 class TransferTable(Resource):
@@ -49,13 +49,7 @@ class TransferTable(Resource):
             table[0] = tf_table_rgba(scene, features)
             table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
             self.alpha = table[0, :, 3].copy()
-            if self.texture is not None and self.texture.width == resolution:
-                self.texture.write(table.tobytes())
-            else:
-                if self.texture is not None:
-                    self.texture.release()
-                self.texture = self.ctx.texture((resolution, 2), 4, table.tobytes(), dtype="f4")
-                self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.texture = table_texture(self.ctx, self.texture, table)
             self.key = key
             self.builds += 1
         self.tf_map = tf_index_map(scene, resolution)
@@ -89,13 +83,7 @@ class PreintegrationTable(Resource):
             start = time.perf_counter()
             table = preintegration.gpu_table(tf, n, ratio, optical_depth=log)
             self.last_build_ms = (time.perf_counter() - start) * 1e3
-            if self.texture is not None and self.texture.size == (n, n):
-                self.texture.write(table.tobytes())
-            else:
-                if self.texture is not None:
-                    self.texture.release()
-                self.texture = self.ctx.texture((n, n), 4, table.tobytes(), dtype="f4")
-                self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)  # interpolated in the shader
+            self.texture = table_texture(self.ctx, self.texture, table)
             self.key = key
         return {"u_preint_map": tf_index_map(scene, n), "u_preint_last": n - 1, "u_preint": PREINT_IMAGE_UNIT}
 

@@ -10,7 +10,7 @@ import numpy as np
 from ..constants import TF2D_IMAGE_UNIT
 from ..features import Features
 from ..scene import Scene
-from .base import Resource
+from .base import Resource, table_texture
 
 
 def tf2d_map(scene: Scene) -> tuple[float, float, float, float]:
@@ -49,13 +49,7 @@ class Transfer2DTable(Resource):
             table = np.empty((ng + 1, nv, 4), np.float32)  # row ng: each value's largest opacity
             table[:ng] = tf.nodes
             table[ng] = tf.nodes[..., 3].max(axis=0)[:, None]
-            if self.texture is not None and self.texture.size == (nv, ng + 1):
-                self.texture.write(table.tobytes())
-            else:
-                if self.texture is not None:
-                    self.texture.release()
-                self.texture = self.ctx.texture((nv, ng + 1), 4, table.tobytes(), dtype="f4")
-                self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)  # interpolated in the shader
+            self.texture = table_texture(self.ctx, self.texture, table)
             self.key = key
             self.builds += 1
         return {"u_tf2d": TF2D_IMAGE_UNIT, "u_tf2d_map": tf2d_map(scene), "u_tf2d_last": (nv - 1, ng - 1),
