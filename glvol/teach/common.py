@@ -259,3 +259,30 @@ def save_figure(figure: Any, path: Path, dpi: int = 110) -> Path:
             os.unlink(tmp)
         pyplot().close(figure)
     return path
+
+
+def volume_box_axes(ax3: Any, scene: Scene) -> np.ndarray:
+    """Draw the volume's box edges on a 3-D axes, set equal world limits and labels; returns the half extent."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    half = 0.5 * np.asarray(scene.volume.extent)
+    corners = np.array([[(i & 1) * 2 - 1, (i >> 1 & 1) * 2 - 1, (i >> 2 & 1) * 2 - 1] for i in range(8)]) * half
+    edges = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
+    ax3.add_collection3d(Line3DCollection([corners[[i, j]] for i, j in edges], colors="k", linewidths=0.8))
+    for setter, h in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), half, strict=True):
+        setter(-h, h)
+    ax3.set_box_aspect(tuple(half))
+    ax3.set_xlabel("x (world)")
+    ax3.set_ylabel("y (world)")
+    ax3.set_zlabel("z (world)")
+    return half
+
+
+def samples_taken_panel(ax: Any, sample_t: np.ndarray, valid: np.ndarray, marched: np.ndarray, kind: str) -> None:
+    """The samples ``none`` takes (piece midpoints ``sample_t``, world units) above those ``kind`` marches."""
+    ax.eventplot([sample_t[valid], sample_t[marched]], lineoffsets=[1, 0], linelengths=0.7,
+                 colors=["0.55", "k"], linewidths=0.6)
+    ax.set_yticks([1, 0])
+    ax.set_yticklabels([f"none: {int(valid.sum())}", f"{kind}: {int(marched.sum())}"])
+    ax.set_ylim(-0.6, 1.6)
+    ax.set_title("samples taken (piece midpoints)")

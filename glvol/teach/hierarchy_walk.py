@@ -25,7 +25,7 @@ from ..renderer import Renderer, RenderOutput
 from ..scene import Scene
 from ..skipping import BRICK
 from . import skip_trace
-from .common import display, pyplot
+from .common import display, pyplot, samples_taken_panel
 
 NAME = "hierarchy-walk"
 SUMMARY = "one pixel's walk through the skipping pyramid: the nodes (level, t interval) it leaps or marches, " \
@@ -169,12 +169,7 @@ def draw(result: HierarchyWalk) -> Any:
                    loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
     samples_ax = fig.add_subplot(grid[1, 1], sharex=walk_ax)
     t = result.sample_t
-    samples_ax.eventplot([t[result.valid], t[result.marched]], lineoffsets=[1, 0], linelengths=0.7,
-                         colors=["0.55", "k"], linewidths=0.6)
-    samples_ax.set_yticks([1, 0])
-    samples_ax.set_yticklabels([f"none: {int(result.valid.sum())}", f"hierarchy: {int(result.marched.sum())}"])
-    samples_ax.set_ylim(-0.6, 1.6)
-    samples_ax.set_title("samples taken (piece midpoints)")
+    samples_taken_panel(samples_ax, t, result.valid, result.marched, "hierarchy")
     value_ax = fig.add_subplot(grid[2, 1], sharex=walk_ax)
     value_ax.plot(t[result.valid], result.value[result.valid], ".", color="0.65", markersize=3,
                   label="sample skipped")

@@ -23,7 +23,7 @@ from ..reference.march import Rays
 from ..renderer import Renderer, RenderOutput
 from ..scene import Scene
 from . import skip_trace
-from .common import display, pyplot
+from .common import display, pyplot, volume_box_axes
 
 NAME = "proxy-geometry"
 SUMMARY = "the proxy's occupied-brick boundary faces (read back from the GPU) over the render and in 3-D, " \
@@ -99,7 +99,7 @@ def draw(result: ProxyGeometry) -> Any:
     plt = pyplot()
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Patch
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     scene = result.scene
     fig = plt.figure(figsize=(22, 6.2), layout="constrained")
@@ -125,16 +125,7 @@ def draw(result: ProxyGeometry) -> Any:
     face_colours[:, :3] *= shade
     ax3.add_collection3d(Poly3DCollection(quads, facecolors=face_colours, edgecolors=(0, 0, 0, 0.25),
                                           linewidths=0.2))
-    half = 0.5 * np.asarray(scene.volume.extent)
-    corners = np.array([[(i & 1) * 2 - 1, (i >> 1 & 1) * 2 - 1, (i >> 2 & 1) * 2 - 1] for i in range(8)]) * half
-    box_edges = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
-    ax3.add_collection3d(Line3DCollection([corners[[i, j]] for i, j in box_edges], colors="k", linewidths=0.8))
-    for setter, h in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), half, strict=True):
-        setter(-h, h)
-    ax3.set_box_aspect(tuple(half))
-    ax3.set_xlabel("x (world)")
-    ax3.set_ylabel("y (world)")
-    ax3.set_zlabel("z (world)")
+    volume_box_axes(ax3, scene)
     f = -scene.camera.basis()[0]  # from the target toward the eye
     ax3.view_init(elev=float(np.degrees(np.arcsin(np.clip(f[2], -1, 1)))),
                   azim=float(np.degrees(np.arctan2(f[1], f[0]))))

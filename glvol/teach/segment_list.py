@@ -28,7 +28,7 @@ from ..reference.march import Rays
 from ..renderer import Renderer, RenderOutput
 from ..scene import Scene
 from . import skip_trace
-from .common import display, pyplot
+from .common import display, pyplot, samples_taken_panel, volume_box_axes
 
 NAME = "segment-list"
 SUMMARY = "one pixel's segment list read back from the GPU: the crossings as written, sorted and swept " \
@@ -151,7 +151,7 @@ def _boxes_met(boxes: np.ndarray, planes: list[np.ndarray], one: Rays, margin: f
 def draw(result: SegmentList) -> Any:
     plt = pyplot()
     from matplotlib.lines import Line2D
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     scene = result.scene
     fig = plt.figure(figsize=(17, 8.0), layout="constrained")
@@ -180,21 +180,12 @@ def draw(result: SegmentList) -> Any:
     if cubes:
         ax3.add_collection3d(Poly3DCollection(cubes, facecolors=(1.0, 0.55, 0.1, 0.25), edgecolors=(0, 0, 0, 0.4),
                                               linewidths=0.3))
-    half = 0.5 * np.asarray(scene.volume.extent)
-    corners = np.array([[(i & 1) * 2 - 1, (i >> 1 & 1) * 2 - 1, (i >> 2 & 1) * 2 - 1] for i in range(8)]) * half
-    edges = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
-    ax3.add_collection3d(Line3DCollection([corners[[i, j]] for i, j in edges], colors="k", linewidths=0.8))
+    volume_box_axes(ax3, scene)
     i = result.index
     if result.rays.hit[i]:
         o, d = result.rays.origin[i], result.rays.direction[i]
         ends = np.array([o + result.rays.s_near[i] * d, o + result.rays.s_far[i] * d])
         ax3.plot(*ends.T, color="red", lw=1.5)
-    for setter, h in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), half, strict=True):
-        setter(-h, h)
-    ax3.set_box_aspect(tuple(half))
-    ax3.set_xlabel("x (world)")
-    ax3.set_ylabel("y (world)")
-    ax3.set_zlabel("z (world)")
     f = scene.camera.basis()[0]
     ax3.view_init(elev=25, azim=float(np.degrees(np.arctan2(f[1], f[0]))) + 75.0)  # from the side: the ray shows
     ax3.set_title(f"the {len(result.boxes)} occupancy boxes the ray (red) meets\n"
@@ -227,12 +218,7 @@ def draw(result: SegmentList) -> Any:
     depth_ax.set_title("sorted and swept with a depth counter (lib/segments.glsl): shaded, the intervals marched")
     samples_ax = fig.add_subplot(grid[2, 2], sharex=written)
     t = result.sample_t
-    samples_ax.eventplot([t[result.valid], t[result.marched]], lineoffsets=[1, 0], linelengths=0.7,
-                         colors=["0.55", "k"], linewidths=0.6)
-    samples_ax.set_yticks([1, 0])
-    samples_ax.set_yticklabels([f"none: {int(result.valid.sum())}", f"segments: {int(result.marched.sum())}"])
-    samples_ax.set_ylim(-0.6, 1.6)
-    samples_ax.set_title("samples taken (piece midpoints)")
+    samples_taken_panel(samples_ax, t, result.valid, result.marched, "segments")
     samples_ax.set_xlabel("t: distance along the ray from the eye (world units)")
     for ax in (written, depth_ax, samples_ax):
         ax.grid(alpha=0.3)
