@@ -262,7 +262,7 @@ def read_table(path: Path) -> np.ndarray:
 
 
 def load_transfer2d(t: Any, base_dir: Path) -> TransferFunction2D:
-    """``[transfer2d]`` from the scene loader's strict table ``t`` (glvol.scene._Table)."""
+    """``[transfer2d]`` from the scene loader's strict table ``t`` (glvol.scene_read._Table)."""
     value_range = t.array("value_range")
     gradient_range = t.array("gradient_range")
     if value_range is None or gradient_range is None:

@@ -11,7 +11,8 @@ import pytest
 
 import glvol
 from glvol.camera import Camera
-from glvol.scene import IsoSurface, Light, Scene, _toml_value
+from glvol.scene import IsoSurface, Light, Scene
+from glvol.scene_write import _toml_value
 
 from .helpers import blob_scene, require_module
 
@@ -82,7 +83,7 @@ def test_non_finite_numbers_are_refused():
 
 # ------------------------------------------------------------------ every key the loader accepts
 #
-# The loader's schema is what it asks its tables for (scene._Table records
+# The loader's schema is what it asks its tables for (scene_read._Table records
 # every key into ``schema_log``); a key added to the loader without save
 # support makes test_save_writes_every_key_the_loader_accepts fail.
 
@@ -259,7 +260,7 @@ def _rotation(degrees: float) -> np.ndarray:
 
 
 def _loader_schema(paths) -> set[tuple[str, str]]:
-    from glvol.scene import _Table
+    from glvol.scene_read import _Table
 
     _Table.schema_log = set()
     try:
@@ -287,8 +288,8 @@ def _keys_in(doc: dict) -> set[tuple[str, str]]:
 
 def _shared_tables(keys: set[tuple[str, str]]) -> set[tuple[str, str]]:
     """[[volume]] entries read and write the [volume] and [transfer] keys with the same code
-    (scene._load_volume / _load_transfer, _volume_items / _transfer_toml): counted as those tables'."""
-    from glvol.scene import _LAYER_KEYS
+    (scene_read._load_volume / _load_transfer, scene_write._volume_items / _transfer_toml): counted as those tables'."""
+    from glvol.scene_read import _LAYER_KEYS
 
     out = set()
     for table, key in keys:
