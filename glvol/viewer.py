@@ -33,6 +33,14 @@ Keys (also printed by ``H``)::
 A setting this build cannot render (``UnsupportedError``) is undone and
 its message shown in the title.
 
+Bricked volumes (``[render] brick_size``, or an axis over the texture limit):
+until every brick the classification occupies is resident on the GPU, the
+window shows a coarse level in one texture (:func:`glvol.levels.preview_level`:
+the store's OME-Zarr pyramid or one built by 2x downsampling) and its title
+says ``coarse level k``; between frames up to STREAM_BRICKS bricks are
+uploaded (within ``[render] memory_budget``), and once they are all resident
+(or the budget is full) the full level is drawn.  docs/viewer.md.
+
 Scripted runs (tests, demos): ``run(scene, frames=N, screenshot=PNG,
 events=JSON)`` opens a real window, renders N frames, saves the window's
 pixels of the last one and exits.  The events file is a JSON list of
@@ -63,13 +71,14 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from . import io, presets
+from . import io, levels, presets
 from .camera import Camera
 from .errors import GlvolError
+from .gpu.bricks import brick_size_for
 from .renderer import Renderer
 from .scene import MODES, SKIPPING, IsoSurface, Scene
 from .shaders import glsl_dir
-from .support import check_viewer_supported
+from .support import check_bricks_supported, check_viewer_supported
 
 DEGREES_PER_PIXEL = 0.5     # turntable speed (window coordinates)
 ZOOM_PER_NOTCH = 0.9        # distance factor per wheel notch (towards the target)
@@ -84,6 +93,7 @@ TEACH_SIZE = 128            # teach mode: the figures' renders, longer image sid
 MIN_FIGURE_DPI = 24         # teach mode: smallest dpi a figure is drawn at (fonts stay valid)
 SCRIPT_FPS = 30.0
 POLE_MARGIN_DEG = 1.0
+STREAM_BRICKS = 8           # bricked volumes: bricks uploaded between two frames
 
 HELP = __doc__.split("Keys (also printed by ``H``)::")[1].split("A setting this")[0]
 
@@ -378,6 +388,9 @@ class Viewer:
         self._mean: np.ndarray | None = None
         self._shown: np.ndarray | None = None
         self.figure: str | None = None  # teach mode: the glvol.teach figure shown instead of the view
+        self.shown_level: levels.Level | None = None  # the level drawn in the last frame (None: full)
+        self.stream: dict[str, int] | None = None  # the bricks of the current scene (BrickPass.prefetch)
+        self._levels: tuple[Any, list[levels.Level]] | None = None
         self.last_motion = -math.inf
         self.dirty = True
         self.closing = False
@@ -588,7 +601,67 @@ class Viewer:
     # ------------------------------------------------------------------ drawing
 
     def _render_scene(self, scene: Scene) -> np.ndarray:
-        return self.renderer.render(scene)  # type: ignore[return-value]
+        level = self.stand_in(scene)
+        self.shown_level = level
+        if level is None:
+            return self.renderer.render(scene)  # type: ignore[return-value]
+        return self.renderer.render(level_scene(scene, level))  # type: ignore[return-value]
+
+    @property
+    def notice(self) -> str:
+        """What the title says while a coarse level stands in for the full one ("" otherwise)."""
+        level = self.shown_level
+        if level is None:
+            return ""
+        nz, ny, nx = level.shape
+        stream = self.stream
+        done = "streaming" if stream is None else f"{stream['resident']}/{stream['occupied']} resident"
+        return f"coarse level {level.index} ({nx}x{ny}x{nz}), bricks {done}"
+
+    # ------------------------------------------------------------------ streaming bricks
+
+    def _bricked(self, scene: Scene) -> int | None:
+        return brick_size_for(scene, self.renderer.max_3d_texture_size)
+
+    def stand_in(self, scene: Scene) -> levels.Level | None:
+        """The coarse level to draw instead of ``scene``'s bricked volume while its occupied
+        bricks are not all resident; None when the full level can be drawn."""
+        brick = self._bricked(scene)
+        if brick is None:
+            return None
+        renderer = self.renderer
+        with renderer.current():  # what the full render would refuse, refused now
+            features = renderer.features_for(scene)
+            renderer.check_supported(scene, features)
+            check_bricks_supported(scene, features)
+        if self.stream is not None and self.stream.get("volume") == id(scene.volume):
+            self.stream = {**self.stream, **self.stream_bricks(scene, 0)}  # this scene's occupancy
+        if self.stream is not None and _streamed(self.stream):
+            return None
+        volume = scene.volume
+        if self._levels is None or self._levels[0] is not volume:
+            source = scene.source.path if scene.source is not None else None
+            self._levels = (volume, levels.levels(volume, source))
+        return levels.preview_level(self._levels[1], renderer.max_3d_texture_size)
+
+    def stream_bricks(self, scene: Scene, limit: int = STREAM_BRICKS) -> dict[str, int]:
+        """Upload up to ``limit`` more of ``scene``'s occupied bricks (:meth:`BrickPass.prefetch`)."""
+        renderer = self.renderer
+        with renderer.current():
+            features = renderer.features_for(scene)
+            renderer.transfer.update(scene, features)
+            stats = renderer.bricks.prefetch(scene, features, self._bricked(scene), alpha=renderer.transfer.alpha,
+                                             limit=limit)
+        return {**stats, "volume": id(scene.volume)}
+
+    def stream_step(self) -> None:
+        """Between frames: stream more bricks while a coarse level is shown; once all are
+        resident, the next frame draws the full level."""
+        if self.shown_level is None or self._bricked(self.good) is None:
+            return
+        self.stream = self.stream_bricks(self.good)
+        if _streamed(self.stream):
+            self.dirty = True
 
     def render_frame(self) -> None:
         """Render (if anything changed) and display one frame; swap buffers."""
@@ -685,7 +758,7 @@ class Viewer:
         """A still, full-quality, jittered view that has not yet all its passes."""
         r = self.scene.render
         return (self.full_quality and not self.dirty and not self.moving and r.jitter and self.figure is None
-                and self.passes < max(r.samples, PROGRESSIVE_PASSES))
+                and self.shown_level is None and self.passes < max(r.samples, PROGRESSIVE_PASSES))
 
     def _refine(self) -> None:
         """Progressive refinement: one more jittered pass, averaged into the shown image
@@ -761,7 +834,7 @@ class Viewer:
             parts.append(f"pass {self.passes}/{max(r.samples, PROGRESSIVE_PASSES)}")
         if self.figure is not None:
             parts = [f"glvol teach {self.figure} (F next, V view)"]
-        title = " | ".join(parts + [m for m in (self.message, self.status) if m])
+        title = " | ".join(parts + [m for m in (self.notice, self.message, self.status) if m])
         self.title = title
         self._glfw.set_window_title(self._window, title)
 
@@ -810,7 +883,8 @@ class Viewer:
         while not self.closing and not glfw.window_should_close(self._window):
             if frames is not None and self.frame_index >= frames:
                 break
-            if frames is None and not self.dirty and not self.moving and self.full_quality and not self.refining:
+            if frames is None and not self.dirty and not self.moving and self.full_quality and not self.refining \
+                    and self.shown_level is None:
                 glfw.wait_events_timeout(0.1)
             else:
                 glfw.poll_events()
@@ -825,8 +899,20 @@ class Viewer:
             if self.closing:
                 self.frame_index += 1
                 break
+            self.stream_step()
             self.frame_index += 1
         return self.frame_index
+
+
+def _streamed(stream: dict[str, int]) -> bool:
+    """Every occupied brick resident, or the budget full (the rest stream within a frame)."""
+    return stream["resident"] >= stream["occupied"] or stream["held"] >= stream["capacity"]
+
+
+def level_scene(scene: Scene, level: levels.Level) -> Scene:
+    """``scene`` with ``level``'s volume in one texture (no bricks): what the viewer draws
+    while the full level's bricks stream in."""
+    return scene.replace(volume=level.volume).with_render(brick_size=None, memory_budget=None)
 
 
 def run(

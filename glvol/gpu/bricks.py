@@ -321,6 +321,26 @@ class BrickPass(Resource):
             "brick_size": grid.brick, "texture_size": grid.texture,
         }
 
+    def prefetch(self, scene: Scene, features: Features, brick: int, *, alpha: np.ndarray,
+                 limit: int) -> dict[str, int]:
+        """Upload up to ``limit`` of the occupied bricks not yet resident, in z order (the
+        range pass' order), without evicting any; the interactive viewer streams bricks
+        between frames with it (glvol/viewer.py).  Returns ``occupied``, ``resident``
+        (occupied bricks resident), ``held`` (bricks resident) and ``capacity`` (slots the
+        budget holds)."""
+        grid = bricks.BrickGrid(scene.volume.size_xyz, brick, brick_apron(scene))
+        cache = self._cache(scene.volume, grid, memory_budget(scene), features.filter == "cubic")
+        occupied = self._occupancy(scene, features, grid, alpha)
+        for bz, by, bx in np.argwhere(occupied):
+            index = (int(bx), int(by), int(bz))
+            if limit <= 0 or len(cache) >= cache.capacity:
+                break
+            if index not in cache.slots:
+                cache.get(index)
+                limit -= 1
+        resident = sum(1 for bx, by, bz in cache.slots if occupied[bz, by, bx])
+        return {"occupied": int(occupied.sum()), "resident": resident, "held": len(cache), "capacity": cache.capacity}
+
     def read_states(self, features: Features) -> list[np.ndarray]:
         """The state images of the last render, those ``state_images(features)`` names in its
         order, each (H, W, 4) float32, row 0 at the top; layout in ``glsl/lib/bricks.glsl``."""

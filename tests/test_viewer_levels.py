@@ -1,0 +1,77 @@
+"""The viewer on a bricked, memory-mapped volume: a coarse level while the bricks stream in,
+said in the title, then the full level (issue 16).  Real windows under Xvfb, as tests/test_viewer.py."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import levels
+from glvol.scene import Scene
+from glvol.viewer import STREAM_BRICKS, level_scene
+
+from .test_viewer import _compare, _expected_pixels, _view, display  # noqa: F401 - display is a fixture
+
+SCENE = """\
+[volume]
+path = "v.npy"
+
+[transfer]
+points = [[0.0, 0, 0, 0, 0], [0.3, 0.2, 0.4, 1.0, 0.05], [0.7, 1.0, 0.6, 0.2, 0.3], [1.0, 1, 1, 1, 0.6]]
+
+[render]
+width = 48
+height = 40
+step = 0.5
+brick_size = 8
+{budget}
+
+[camera]
+eye = [0.0, 12.0, 60.0]
+target = [0.0, 0.0, 0.0]
+up = [0.0, 1.0, 0.0]
+fov = 35.0
+"""
+
+
+def _title(stdout: str) -> str:
+    return stdout.split("title: ", 1)[1].rsplit(", leaked", 1)[0]
+
+
+@pytest.mark.gl
+def test_first_frame_is_the_coarse_level_then_the_full_one(display, tmp_path, renderer, output_dir):  # noqa: F811
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(32))
+    text = SCENE.format(budget="")
+    (tmp_path / "scene.toml").write_text(text)
+    scene = Scene.load(tmp_path / "scene.toml")
+    assert isinstance(scene.volume, glvol.stores.LazyVolume)  # bricked: memory-mapped
+    renderer.render(scene)
+    occupied = renderer.last_bricks["occupied"]
+    assert occupied > 2 * STREAM_BRICKS  # streaming takes several frames
+    level = levels.preview_level(levels.levels(scene.volume), renderer.max_3d_texture_size)
+    assert level.index == 1 and level.shape == (16, 16, 16)
+
+    shot, stdout = _view(display, tmp_path, [], frames=1, scene_text=text)
+    assert "coarse level 1 (16x16x16), bricks streaming" in _title(stdout), stdout
+    _compare(shot, _expected_pixels(renderer, level_scene(scene, level)), output_dir)
+
+    frames = -(-occupied // STREAM_BRICKS) + 2  # every brick streamed, then the full level drawn
+    shot, stdout = _view(display, tmp_path, [], frames=frames, scene_text=text)
+    assert "coarse level" not in _title(stdout), stdout
+    _compare(shot, _expected_pixels(renderer, scene), output_dir)
+
+    shot, stdout = _view(display, tmp_path, [], frames=3, scene_text=text)  # still streaming: says how far
+    assert f"bricks {2 * STREAM_BRICKS}/{occupied} resident" in _title(stdout), stdout
+    _compare(shot, _expected_pixels(renderer, level_scene(scene, level)), output_dir)
+
+
+@pytest.mark.gl
+def test_a_budget_that_holds_fewer_bricks_streams_until_full(display, tmp_path, renderer, output_dir):  # noqa: F811
+    """The budget holds 2 bricks of the many occupied: once 2 are resident the full level is drawn
+    (its frames stream the rest through the cache), exactly."""
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(32))
+    text = SCENE.format(budget='memory_budget = "40KiB"')  # 16^3 float32 texels = 16 KiB a brick: 2 slots
+    shot, stdout = _view(display, tmp_path, [], frames=3, scene_text=text)
+    assert "coarse level" not in _title(stdout), stdout
+    _compare(shot, _expected_pixels(renderer, Scene.load(tmp_path / "scene.toml")), output_dir)
