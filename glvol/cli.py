@@ -245,6 +245,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     from . import io
     from .features import features_for
+    from .progress import reading
     from .renderer import Renderer
     from .scene import Scene
 
@@ -296,7 +297,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     else:
         with timer("context"):
             renderer = Renderer(args.backend)
-        with renderer:
+        with renderer, reading():  # a bar on a terminal when a lazy volume's reads are slow
             renderer.stage_times = timer.stages if args.timings else None
             out = renderer.render_outputs(scene, depth=args.depth is not None, aov=tuple(aovs))
             if args.timings:  # the same frame again: what the first one spent on JIT and caches

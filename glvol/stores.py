@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from .errors import GlvolError, VolumeError
+from .progress import count_read
 from .volume import _STORAGE, Volume
 
 # Bytes of one slab when a check passes over the whole array.
@@ -307,6 +308,7 @@ class StoredChunks:
         hi = [min(v + n, m) for v, n, m in zip(lo, size, self.shape, strict=True)]
         block = np.asarray(self.array[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]])
         self.chunks_read += 1
+        count_read()
         while self.held and self.held_bytes + block.nbytes > self.max_bytes:
             _, old = self.held.popitem(last=False)
             self.held_bytes -= old.nbytes
@@ -332,6 +334,35 @@ class StoredChunks:
                                        s0[2] - origin[2]:s1[2] - origin[2]]
             out[s0[0] - lo[0]:s1[0] - lo[0], s0[1] - lo[1]:s1[1] - lo[1], s0[2] - lo[2]:s1[2] - lo[2]] = part
         return out
+
+
+class CountedReads:
+    """A lazily sliced array whose reads are counted (:func:`glvol.progress.count_read`): the
+    chunks each slice touches for an array with regular ``chunks`` (zarr), one per slice
+    otherwise (``np.memmap``, dask).  ``reader[...]`` returns an ndarray."""
+
+    def __init__(self, array: Any) -> None:
+        self.array = array
+        self.shape = tuple(int(n) for n in array.shape)
+        self.dtype = np.dtype(array.dtype)
+        chunks = tuple(getattr(array, "chunks", None) or ())
+        self.chunks = chunks if len(chunks) == 3 and all(isinstance(c, numbers.Integral) for c in chunks) else None
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        key = key if isinstance(key, tuple) else (key,)
+        block = np.asarray(self.array[key])
+        touched = 1
+        if self.chunks is not None and all(isinstance(k, slice) for k in key):
+            for k, n, c in zip(key + (slice(None),) * (3 - len(key)), self.shape, self.chunks, strict=True):
+                start, stop, _ = k.indices(n)
+                touched *= max(0, -(-stop // c) - start // c)
+        count_read(touched)
+        return block
+
+
+def counted_reads(data: Any) -> Any:
+    """``data`` with its reads counted (:class:`CountedReads`) when it is lazy; else ``data``."""
+    return CountedReads(data) if is_lazy(data) and not isinstance(data, CountedReads) else data
 
 
 def open_npy(path: str | Path) -> np.memmap:

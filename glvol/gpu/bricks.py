@@ -23,7 +23,7 @@ from ..errors import UnsupportedError, VolumeError
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
 from ..skipping import CATMULL_ROM_OVERSHOOT, BrickRanges
-from ..stores import LazyVolume, StoredChunks, chunk_presence
+from ..stores import LazyVolume, StoredChunks, chunk_presence, counted_reads
 from ..volume import Volume, _texels
 from .base import Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
@@ -172,7 +172,7 @@ class BrickPass(Resource):
         if self.reader is not None and self.reader[0] is volume:
             return self.reader[1]
         presence = chunk_presence(volume.data) if isinstance(volume, LazyVolume) else None
-        reader = volume.data if presence is None or presence.present.mean() >= 0.5 else \
+        reader = counted_reads(volume.data) if presence is None or presence.present.mean() >= 0.5 else \
             StoredChunks(volume.data, presence)
         self.reader = (volume, reader)
         return reader
