@@ -175,7 +175,8 @@ RANGE_SLAB_BYTES = 64 << 20
 
 def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
                        slab_bytes: int = RANGE_SLAB_BYTES, presence: Any = None,
-                       read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None = None
+                       read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None = None,
+                       on_brick: Callable[[tuple[int, int, int], float, float], None] | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
 
@@ -191,10 +192,12 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
     a brick whose core and apron touch only absent chunks has the fill
     value as its range, unread; the others from their parts of the stored
     chunks, each chunk read once (``read_chunk(coords)`` reads one; default:
-    from ``data``, cached here).
+    from ``data``, cached here), and ``on_brick((bx, by, bz), lo, hi)`` is called
+    as soon as a brick with stored chunks has its range (texel units), while
+    those chunks are the last read.
     """
     if presence is not None and presence.present.mean() < 0.5:
-        return _sparse_value_ranges(data, grid, presence, scale, offset, read_chunk)
+        return _sparse_value_ranges(data, grid, presence, scale, offset, read_chunk, on_brick)
     nbx, nby, nbz = grid.count
     nx, ny, nz = grid.size_xyz
     lo = np.empty((nbz, nby, nbx), np.float64)
@@ -236,7 +239,9 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
 
 
 def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float, offset: float,
-                         read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+                         read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None,
+                         on_brick: Callable[[tuple[int, int, int], float, float], None] | None = None
+                         ) -> tuple[np.ndarray, np.ndarray]:
     """Brick ranges from the stored chunks only, each read once (LRU within RANGE_SLAB_BYTES):
     a brick's range is that of its parts of stored chunks, and the fill value if it
     touches an absent one."""
@@ -260,7 +265,7 @@ def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float
         held.move_to_end(coords)
         return block
 
-    for bz, by, bx in np.ndindex(nbz, nby, nbx):
+    for by, bx, bz in np.ndindex(nby, nbx, nbz):  # z innermost: a column's bricks share chunks
         v0 = np.array([max(0, i * b - a) for i in (bz, by, bx)])
         v1 = np.array([min(n, (i + 1) * b + a) for i, n in zip((bz, by, bx), shape, strict=True)])
         c0, c1 = v0 // size, (v1 - 1) // size + 1
@@ -278,6 +283,8 @@ def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float
             values_hi.append(part.max())
         lo[bz, by, bx] = min(values_lo)
         hi[bz, by, bx] = max(values_hi)
+        if on_brick is not None:
+            on_brick((int(bx), int(by), int(bz)), (lo[bz, by, bx] - offset) / scale, (hi[bz, by, bx] - offset) / scale)
     return (lo - offset) / scale, (hi - offset) / scale
 
 

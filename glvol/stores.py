@@ -27,6 +27,9 @@ from .volume import _STORAGE, Volume
 
 # Bytes of one slab when a check passes over the whole array.
 SLAB_BYTES = 64 << 20
+# Bytes of decoded chunks a sparse store's reader (StoredChunks) holds; docs/bricks.md
+# measures what it takes for the range pass and the uploads to decode each chunk once.
+STORED_CHUNKS_BYTES = 256 << 20
 
 
 def is_lazy(data: Any) -> bool:
@@ -283,14 +286,16 @@ def chunk_presence(array: Any) -> ChunkPresence | None:
 class StoredChunks:
     """Blocks of a sparse zarr array assembled from its stored chunks: absent chunks are
     the fill value, unread; stored ones are read once into an LRU of decoded chunks
-    within ``max_bytes`` (bricks whose blocks straddle chunk faces share them).
+    within ``max_bytes`` (default :data:`STORED_CHUNKS_BYTES`; bricks whose blocks
+    straddle chunk faces share them).
 
     ``reader[z0:z1, y0:y1, x0:x1]`` (plain slices, step 1) returns the block;
     ``chunks_read`` counts the chunks read.
     """
 
-    def __init__(self, array: Any, presence: ChunkPresence, max_bytes: int = 128 << 20) -> None:
-        self.array, self.presence, self.max_bytes = array, presence, int(max_bytes)
+    def __init__(self, array: Any, presence: ChunkPresence, max_bytes: int | None = None) -> None:
+        self.array, self.presence = array, presence
+        self.max_bytes = STORED_CHUNKS_BYTES if max_bytes is None else int(max_bytes)
         self.shape = tuple(int(n) for n in array.shape)
         self.dtype = np.dtype(array.dtype)
         self.held: OrderedDict[tuple[int, ...], np.ndarray] = OrderedDict()

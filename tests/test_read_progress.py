@@ -77,3 +77,45 @@ def test_glvol_render_of_a_lazy_volume_prints_no_bar_into_a_pipe(tmp_path):
                             env={k: v for k, v in os.environ.items()})
     assert result.returncode == 0, result.stderr
     assert "chunks" not in result.stderr and (tmp_path / "out.png").is_file()
+
+
+@pytest.mark.gl
+def test_a_sparse_store_decodes_each_chunk_once_for_ranges_and_uploads(tmp_path, monkeypatch):
+    """Bricks of 6 (8 voxels with the apron) over chunks of 8: each brick straddles 2 chunks an
+    axis.  With a decoded-chunk LRU of 20 of the 27 stored chunks, the range pass (bricks
+    column by column, z innermost) and the uploads of the occupied bricks right after their
+    ranges (from the chunks just decoded) ask the store for each stored chunk once; uploading
+    in the draws' visibility order instead asks for some again."""
+    zarr = require_module("zarr")
+    from glvol.gpu.bricks import BrickPass
+
+    data = np.zeros((48, 48, 48), np.float32)
+    data[16:40, 16:40, 16:40] = glvol.synthetic.blobs(24)  # 3^3 = 27 of the 216 chunks stored
+    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
+                          fill_value=0.0)
+    stored = 0
+    for k, j, i in np.ndindex(6, 6, 6):
+        chunk = data[8 * k:8 * k + 8, 8 * j:8 * j + 8, 8 * i:8 * i + 8]
+        if chunk.any():
+            z[8 * k:8 * k + 8, 8 * j:8 * j + 8, 8 * i:8 * i + 8] = chunk
+            stored += 1
+    assert stored == 27  # sparse: the reader of stored chunks is used
+    monkeypatch.setattr(glvol.stores, "STORED_CHUNKS_BYTES", 20 * 8 ** 3 * 4)
+    scene = blob_scene(48, 32, brick_size=6)
+    expected = None
+    for fused in (True, False):
+        if not fused:
+            monkeypatch.setattr(BrickPass, "_upload_while_reading", lambda self, *args: None)
+        store = _CountingStore(tmp_path / "s.zarr")
+        lazy = scene.replace(volume=LazyVolume(zarr.open_array(store=store, mode="r"), name="s.zarr"))
+        with glvol.Renderer() as fresh:
+            image = fresh.render(lazy)
+            stats = fresh.last_bricks
+        reads = type(store).reads
+        assert stats["uploaded"] == stats["occupied"] > 8 and stats["evicted"] == 0
+        if fused:
+            assert len(reads) == len(set(reads)) == stored, reads
+            expected = image
+        else:
+            assert len(reads) > len(set(reads)) == stored  # the same chunks, some decoded twice
+            np.testing.assert_array_equal(image, expected)

@@ -193,7 +193,9 @@ class BrickPass(Resource):
                 sparse = isinstance(reader, StoredChunks)  # one read of each stored chunk for ranges and uploads
                 lo, hi = bricks.brick_value_ranges(reader, grid, volume.storage.scale, volume.storage.offset,
                                                    presence=reader.presence if sparse else None,
-                                                   read_chunk=reader.read_chunk if sparse else None)
+                                                   read_chunk=reader.read_chunk if sparse else None,
+                                                   on_brick=self._upload_while_reading(scene, features, grid, alpha)
+                                                   if sparse else None)
             if features.filter == "catmull-rom":  # the kernel's overshoot (glvol.skipping)
                 spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
                 lo, hi = lo - spread, hi + spread
@@ -209,6 +211,31 @@ class BrickPass(Resource):
         else:
             occupied = brick_occupancy(scene, features, self.ranges[1], alpha)  # (nbz, nby, nbx)
         return occupied if region is None else occupied & region.mask(grid)
+
+    def _upload_while_reading(self, scene: Scene, features: Features, grid: bricks.BrickGrid,
+                              alpha: np.ndarray) -> Any:
+        """A sparse store's range pass calls this for each brick with stored chunks as soon as
+        its range is known: an occupied brick is uploaded then, from the chunks just decoded
+        (so each stored chunk is decoded once for the ranges and the uploads), while the cache
+        has free slots (beyond them the draws upload in visibility order, as without it)."""
+        cache = self.cache
+        if cache is None or features.filter == "cubic":
+            return None
+
+        def on_brick(index: tuple[int, int, int], lo: float, hi: float) -> None:
+            if len(cache) >= cache.capacity or index in cache.slots:
+                return
+            if features.filter == "catmull-rom":  # the kernel's overshoot, as in _occupancy
+                spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
+                lo, hi = lo - spread, hi + spread
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                return  # _occupancy reports it
+            one = BrickRanges(lo=np.full((1, 1, 1), lo), hi=np.full((1, 1, 1), hi), brick=grid.brick,
+                              size_xyz=grid.size_xyz)
+            if features.mode == "average" or brick_occupancy(scene, features, one, alpha)[0, 0, 0]:
+                cache.get(index)
+
+        return on_brick
 
     # ------------------------------------------------------------------ render
 
