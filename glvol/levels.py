@@ -160,28 +160,45 @@ def _slabs(data: Any, index: int, slab_bytes: int) -> Iterator[tuple[int, np.nda
     f = 1 << index
     plane = ny * nx * np.dtype(data.dtype).itemsize * f
     planes = max(1, slab_bytes // max(1, plane))
-    reader = data
-    if is_lazy(data):
-        presence = chunk_presence(data)
-        if presence is not None and presence.present.mean() < 0.5:  # a sparse store: stored chunks only
-            reader = StoredChunks(data, presence)
     out_nz = -(-nz // f)
     for z0 in range(0, out_nz, planes):
         z1 = min(out_nz, z0 + planes)
-        yield z0, np.asarray(reader[z0 * f : min(nz, z1 * f), 0:ny, 0:nx])
+        yield z0, np.asarray(data[z0 * f : min(nz, z1 * f), 0:ny, 0:nx])
+
+
+def _level_of(block: np.ndarray, index: int, dtype: np.dtype) -> np.ndarray:
+    mean = block
+    for _ in range(index):
+        mean = halve(mean)
+    return np.rint(mean) if dtype.kind in "iu" else mean
 
 
 def downsample(data: Any, index: int, slab_bytes: int = SLAB_BYTES) -> np.ndarray:
     """Level ``index`` of ``data`` (nz, ny, nx), any array that slices lazily: ``index`` halvings
     (:func:`halve`), computed slab by slab; integers rounded to the nearest (ties to even),
-    in ``data``'s type.  Host memory: the output plus one slab of ``slab_bytes``."""
+    in ``data``'s type.  Host memory: the output plus one slab of ``slab_bytes``.
+
+    A sparse zarr store whose chunks are multiples of 2^index voxels is read chunk by
+    stored chunk (each its own output block; an absent chunk's block is the fill value)."""
     if index < 1:
         raise ValueError(f"downsample: index must be >= 1, got {index}")
     dtype = np.dtype(data.dtype)
-    out = np.empty(level_shape(tuple(data.shape), index), dtype)
+    f = 1 << index
+    shape = level_shape(tuple(data.shape), index)
+    presence = chunk_presence(data) if is_lazy(data) else None
+    if presence is not None and presence.present.mean() < 0.5 and all(c % f == 0 for c in presence.chunks):
+        out = np.full(shape, _level_of(np.full((1, 1, 1), presence.fill), 0, dtype), dtype)
+        reader = StoredChunks(data, presence)
+        for coords in zip(*np.nonzero(presence.present), strict=True):
+            coords = tuple(int(c) for c in coords)
+            o = [c * n // f for c, n in zip(coords, presence.chunks, strict=True)]
+            part = _level_of(reader.read_chunk(coords), index, dtype)
+            out[o[0]:o[0] + part.shape[0], o[1]:o[1] + part.shape[1], o[2]:o[2] + part.shape[2]] = part
+            reader.held.clear()  # each chunk is read once here: hold none
+            reader.held_bytes = 0
+        return out
+    out = np.empty(shape, dtype)
     for z0, block in _slabs(data, index, slab_bytes):
-        mean = block
-        for _ in range(index):
-            mean = halve(mean)
-        out[z0 : z0 + mean.shape[0]] = np.rint(mean) if dtype.kind in "iu" else mean
+        part = _level_of(block, index, dtype)
+        out[z0 : z0 + part.shape[0]] = part
     return out

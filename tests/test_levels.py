@@ -59,14 +59,19 @@ def test_levels_cover_the_same_world_box():
 
 
 def test_a_sparse_zarr_store_is_downsampled_from_its_stored_chunks(tmp_path):
+    """Chunk by stored chunk (odd sizes at the far edges included) equals the slabs of the whole array."""
     zarr = require_module("zarr")
-    data = np.zeros((16, 16, 16), np.float32)
-    data[9:14, 2:7, 4:8] = np.random.default_rng(3).random((5, 5, 4))
+    data = np.zeros((20, 18, 17), np.float32)
+    data[9:18, 2:7, 4:8] = np.random.default_rng(3).random((9, 5, 4))
     z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
                           fill_value=0.0)
-    z[8:16, 0:8, 0:8] = data[8:16, 0:8, 0:8]  # the one chunk that is not empty
-    np.testing.assert_array_equal(levels.downsample(zarr.open_array(str(tmp_path / "s.zarr"), mode="r"), 1),
-                                  _halve_by_hand(data).astype(np.float32))
+    z[8:20, 0:8, 0:8] = data[8:20, 0:8, 0:8]  # the two chunks that are not empty
+    array = zarr.open_array(str(tmp_path / "s.zarr"), mode="r")
+    for index in (1, 2, 3):
+        expected = data.astype(np.float64)
+        for _ in range(index):
+            expected = _halve_by_hand(expected)
+        np.testing.assert_allclose(levels.downsample(array, index), expected.astype(np.float32), rtol=0, atol=1e-7)
 
 
 def test_ome_zarr_pyramid_levels_then_built_ones(tmp_path):
