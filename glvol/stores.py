@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import GlvolError, VolumeError
 from .progress import count_read
-from .volume import _STORAGE, Volume
+from .volume import _STORAGE, Volume, _texels
 
 # Bytes of one slab when a check passes over the whole array.
 SLAB_BYTES = 64 << 20
@@ -106,8 +106,12 @@ class LazyVolume(Volume):
         self._finite_checked = True
 
     def texture_slabs(self, max_bytes: int = SLAB_BYTES):
-        """:meth:`Volume.texture_slabs`, each slab checked for non-finite voxels as it is read."""
-        for z0, slab in super().texture_slabs(max_bytes):
+        """:meth:`Volume.texture_slabs` (any lazily sliced array: zarr has no ``itemsize``), each
+        slab checked for non-finite voxels as it is read."""
+        nz, ny, nx = self.shape
+        step = max(1, int(max_bytes) // (ny * nx * np.dtype(self._data.dtype).itemsize))
+        for z0 in range(0, nz, step):
+            slab = _texels(np.asarray(self._data[z0 : z0 + step]))
             if not self._finite_checked and not np.isfinite(slab).all():
                 first = np.argwhere(~np.isfinite(slab))[0] + (z0, 0, 0)
                 raise VolumeError(f"{self.name}: non-finite voxel (NaN or inf) at index [k, j, i] = "

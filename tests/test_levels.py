@@ -112,3 +112,16 @@ def test_a_coarse_level_renders_like_the_reference(renderer, tmp_path):
     np.testing.assert_allclose(image, expected, rtol=0, atol=TOLERANCE["same_step"])
     full = renderer.render(scene)
     assert np.abs(full - image).max() > 10 * TOLERANCE["same_step"]  # a coarse image, not the full one
+
+
+@pytest.mark.gl
+def test_a_zarr_level_renders_from_one_texture(renderer, tmp_path):
+    """A pyramid's level is a lazy zarr volume drawn in one texture (the viewer's coarse frame):
+    uploaded slab by slab from the store, the image of the same voxels in memory."""
+    zarr = require_module("zarr")
+    data = glvol.synthetic.blobs(24).astype(np.float32)
+    zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")[:] = data
+    lazy = LazyVolume(zarr.open_array(str(tmp_path / "s.zarr"), mode="r"), name="s.zarr")
+    scene = blob_scene(24, 32)
+    image = renderer.render(scene.replace(volume=lazy))
+    np.testing.assert_array_equal(image, renderer.render(scene.replace(volume=glvol.Volume(data))))
