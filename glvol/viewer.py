@@ -390,6 +390,7 @@ class Viewer:
         self.figure: str | None = None  # teach mode: the glvol.teach figure shown instead of the view
         self.shown_level: levels.Level | None = None  # the level drawn in the last frame (None: full)
         self.stream: dict[str, int] | None = None  # the bricks of the current scene (BrickPass.prefetch)
+        self.stream_error = ""        # why bricks cannot stream (the coarse level stays, the title says why)
         self._levels: tuple[Any, list[levels.Level]] | None = None
         self.last_motion = -math.inf
         self.dirty = True
@@ -616,6 +617,8 @@ class Viewer:
         nz, ny, nx = level.shape
         stream = self.stream
         done = "streaming" if stream is None else f"{stream['resident']}/{stream['occupied']} resident"
+        if self.stream_error:
+            done = "not streamed"
         return f"coarse level {level.index} ({nx}x{ny}x{nz}), bricks {done}"
 
     # ------------------------------------------------------------------ streaming bricks
@@ -634,9 +637,9 @@ class Viewer:
             features = renderer.features_for(scene)
             renderer.check_supported(scene, features)
             check_bricks_supported(scene, features)
-        if self.stream is not None and self.stream.get("volume") == id(scene.volume):
+        if self.stream is not None and not self.stream_error and self.stream.get("volume") == id(scene.volume):
             self.stream = {**self.stream, **self.stream_bricks(scene, 0)}  # this scene's occupancy
-        if self.stream is not None and _streamed(self.stream):
+        if self.stream is not None and not self.stream_error and _streamed(self.stream):
             return None
         volume = scene.volume
         if self._levels is None or self._levels[0] is not volume:
@@ -657,11 +660,21 @@ class Viewer:
     def stream_step(self) -> None:
         """Between frames: stream more bricks while a coarse level is shown; once all are
         resident, the next frame draws the full level."""
-        if self.shown_level is None or self._bricked(self.good) is None:
+        if not self.streaming or self._bricked(self.good) is None:
             return
-        self.stream = self.stream_bricks(self.good)
+        try:
+            self.stream = self.stream_bricks(self.good)
+        except GlvolError as exc:  # e.g. a budget that holds no brick: keep the coarse level, say why
+            self.stream_error = " ".join(str(exc).split())
+            self.message = self.stream_error
+            return
         if _streamed(self.stream):
             self.dirty = True
+
+    @property
+    def streaming(self) -> bool:
+        """A coarse level is shown and bricks are still to stream in."""
+        return self.shown_level is not None and not self.stream_error
 
     def render_frame(self) -> None:
         """Render (if anything changed) and display one frame; swap buffers."""
@@ -884,7 +897,7 @@ class Viewer:
             if frames is not None and self.frame_index >= frames:
                 break
             if frames is None and not self.dirty and not self.moving and self.full_quality and not self.refining \
-                    and self.shown_level is None:
+                    and not self.streaming:
                 glfw.wait_events_timeout(0.1)
             else:
                 glfw.poll_events()

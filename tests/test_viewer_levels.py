@@ -75,3 +75,16 @@ def test_a_budget_that_holds_fewer_bricks_streams_until_full(display, tmp_path, 
     shot, stdout = _view(display, tmp_path, [], frames=3, scene_text=text)
     assert "coarse level" not in _title(stdout), stdout
     _compare(shot, _expected_pixels(renderer, Scene.load(tmp_path / "scene.toml")), output_dir)
+
+
+@pytest.mark.gl
+def test_a_budget_that_holds_no_brick_keeps_the_coarse_level_and_says_why(display, tmp_path, renderer,  # noqa: F811
+                                                                         output_dir):
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(32))
+    text = SCENE.format(budget='memory_budget = "1KiB"')
+    shot, stdout = _view(display, tmp_path, [], frames=3, scene_text=text)
+    title = _title(stdout)
+    assert "coarse level 1 (16x16x16), bricks not streamed" in title and "hold no brick" in title, title
+    scene = Scene.load(tmp_path / "scene.toml")
+    level = levels.preview_level(levels.levels(scene.volume), renderer.max_3d_texture_size)
+    _compare(shot, _expected_pixels(renderer, level_scene(scene, level)), output_dir)
