@@ -350,15 +350,15 @@ class BrickPass(Resource):
 
     def prefetch(self, scene: Scene, features: Features, brick: int, *, alpha: np.ndarray,
                  limit: int) -> dict[str, int]:
-        """Upload up to ``limit`` of the occupied bricks not yet resident, in z order (the
-        range pass' order), without evicting any; the interactive viewer streams bricks
-        between frames with it (glvol/viewer.py).  Returns ``occupied``, ``resident``
+        """Upload up to ``limit`` of the occupied bricks not yet resident, column by column (z
+        innermost: the order of a sparse store's range pass), without evicting any; the
+        interactive viewer streams bricks between frames with it (glvol/viewer.py).  Returns ``occupied``, ``resident``
         (occupied bricks resident), ``held`` (bricks resident) and ``capacity`` (slots the
         budget holds)."""
         grid = bricks.BrickGrid(scene.volume.size_xyz, brick, brick_apron(scene))
         cache = self._cache(scene.volume, grid, memory_budget(scene), features.filter == "cubic")
         occupied = self._occupancy(scene, features, grid, alpha)
-        for bz, by, bx in np.argwhere(occupied):
+        for by, bx, bz in np.argwhere(occupied.transpose(1, 2, 0)):
             index = (int(bx), int(by), int(bz))
             if limit <= 0 or len(cache) >= cache.capacity:
                 break
