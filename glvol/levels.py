@@ -141,15 +141,16 @@ def preview_level(all_levels: list[Level], max_texture_size: int, max_bytes: int
 
 
 def halve(block: np.ndarray) -> np.ndarray:
-    """The mean of each 2x2x2 block of ``block`` (float64), an odd axis' last plane repeated."""
-    out = np.asarray(block, dtype=np.float64)
+    """The mean of each 2x2x2 block of ``block`` (float64), an odd axis' last plane repeated:
+    per axis, the even planes plus the odd ones, halved."""
+    out = block
     for axis in range(3):
         if out.shape[axis] % 2:
-            last = np.take(out, [-1], axis=axis)
-            out = np.concatenate([out, last], axis=axis)
-        shape = list(out.shape)
-        shape[axis : axis + 1] = [shape[axis] // 2, 2]
-        out = out.reshape(shape).mean(axis=axis + 1)
+            out = np.concatenate([out, np.take(out, [-1], axis=axis)], axis=axis)
+        even, odd = [slice(None)] * 3, [slice(None)] * 3
+        even[axis], odd[axis] = slice(0, None, 2), slice(1, None, 2)
+        out = np.add(out[tuple(even)], out[tuple(odd)], dtype=np.float64)
+        out *= 0.5
     return out
 
 
