@@ -11,6 +11,7 @@ from glvol import levels
 from glvol.scene import Scene
 from glvol.viewer import STREAM_BRICKS, level_scene
 
+from .helpers import require_module
 from .test_viewer import _compare, _expected_pixels, _view, display  # noqa: F401 - display is a fixture
 
 SCENE = """\
@@ -88,3 +89,28 @@ def test_a_budget_that_holds_no_brick_keeps_the_coarse_level_and_says_why(displa
     scene = Scene.load(tmp_path / "scene.toml")
     level = levels.preview_level(levels.levels(scene.volume), renderer.max_3d_texture_size)
     _compare(shot, _expected_pixels(renderer, level_scene(scene, level)), output_dir)
+
+
+@pytest.mark.gl
+def test_an_ome_zarr_pyramid_gives_the_coarse_level(display, tmp_path, renderer, output_dir):  # noqa: F811
+    """The scene's store has a multiscales pyramid: its second dataset (not a downsampling of the
+    first: a different volume, so that the window tells them apart) is what the first frame shows."""
+    zarr = require_module("zarr")
+    full = glvol.synthetic.blobs(32).astype(np.float32)
+    own = glvol.synthetic.blobs(16, seed=3).astype(np.float32)
+    root = zarr.open_group(str(tmp_path / "ome.zarr"), mode="w", zarr_format=2)
+    root.create_array("0", shape=full.shape, chunks=(8, 8, 8), dtype="float32")[:] = full
+    root.create_array("1", shape=own.shape, chunks=(8, 8, 8), dtype="float32")[:] = own
+    root.attrs["multiscales"] = [{"version": "0.4", "axes": [{"name": n} for n in "zyx"], "datasets": [
+        {"path": str(k), "coordinateTransformations": [{"type": "scale", "scale": [2.0 ** k] * 3}]} for k in (0, 1)]}]
+    text = SCENE.format(budget="").replace('path = "v.npy"', 'path = "ome.zarr"')
+    shot, stdout = _view(display, tmp_path, [], frames=1, scene_text=text)
+    assert "coarse level 1 (16x16x16), bricks streaming" in _title(stdout), stdout
+    scene = Scene.load(tmp_path / "scene.toml")
+    level = levels.levels(scene.volume, tmp_path / "ome.zarr")[1]
+    assert level.origin == "pyramid"
+    np.testing.assert_array_equal(np.asarray(level.volume.data[:]), own)
+    expected = _expected_pixels(renderer, level_scene(scene, level))
+    _compare(shot, expected, output_dir)
+    built = _expected_pixels(renderer, level_scene(scene, levels.levels(scene.volume)[1]))
+    assert np.abs(expected - built).max() > 10  # the store's own level, not one built from level 0
