@@ -603,8 +603,12 @@ class Viewer:
 
     def _render_scene(self, scene: Scene) -> np.ndarray:
         level = self.stand_in(scene)
-        self.shown_level = level
+        previous, self.shown_level = self.shown_level, level
         if level is None:
+            textures = self.renderer.volume
+            if previous is not None and textures.volume is previous.volume:  # the bricks replace it on the GPU
+                with self.renderer.current():
+                    textures.release()
             return self.renderer.render(scene)  # type: ignore[return-value]
         return self.renderer.render(level_scene(scene, level))  # type: ignore[return-value]
 

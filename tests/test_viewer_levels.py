@@ -3,6 +3,10 @@ said in the title, then the full level (issue 16).  Real windows under Xvfb, as 
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -114,3 +118,24 @@ def test_an_ome_zarr_pyramid_gives_the_coarse_level(display, tmp_path, renderer,
     _compare(shot, expected, output_dir)
     built = _expected_pixels(renderer, level_scene(scene, levels.levels(scene.volume)[1]))
     assert np.abs(expected - built).max() > 10  # the store's own level, not one built from level 0
+
+
+@pytest.mark.gl
+def test_the_coarse_texture_is_released_once_the_full_level_shows(display, tmp_path):  # noqa: F811
+    """On the GPU the coarse level is a texture beside the bricks' budget only while it is shown."""
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(32))
+    (tmp_path / "scene.toml").write_text(SCENE.format(budget=""))
+    script = (
+        "import glvol\n"
+        "from glvol.viewer import Viewer\n"
+        "v = Viewer(glvol.Scene.load('scene.toml'), scripted=True)\n"
+        "v.loop(1); held = v.renderer.volume.texture is not None\n"
+        "v.loop(16); print('coarse held', held, 'after', v.renderer.volume.texture is not None,\n"
+        "                  'level', v.shown_level, 'leaked', v.release())\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
+    env["DISPLAY"] = display
+    result = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "coarse held True after False level None leaked 0" in result.stdout, result.stdout
