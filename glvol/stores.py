@@ -22,10 +22,14 @@ from typing import Any
 import numpy as np
 
 from .errors import GlvolError, VolumeError
-from .volume import _STORAGE, Volume
+from .progress import count_read
+from .volume import _STORAGE, Volume, _texels
 
 # Bytes of one slab when a check passes over the whole array.
 SLAB_BYTES = 64 << 20
+# Bytes of decoded chunks a sparse store's reader (StoredChunks) holds; docs/bricks.md
+# measures what it takes for the range pass and the uploads to decode each chunk once.
+STORED_CHUNKS_BYTES = 256 << 20
 
 
 def is_lazy(data: Any) -> bool:
@@ -102,8 +106,12 @@ class LazyVolume(Volume):
         self._finite_checked = True
 
     def texture_slabs(self, max_bytes: int = SLAB_BYTES):
-        """:meth:`Volume.texture_slabs`, each slab checked for non-finite voxels as it is read."""
-        for z0, slab in super().texture_slabs(max_bytes):
+        """:meth:`Volume.texture_slabs` (any lazily sliced array: zarr has no ``itemsize``), each
+        slab checked for non-finite voxels as it is read."""
+        nz, ny, nx = self.shape
+        step = max(1, int(max_bytes) // (ny * nx * np.dtype(self._data.dtype).itemsize))
+        for z0 in range(0, nz, step):
+            slab = _texels(np.asarray(self._data[z0 : z0 + step]))
             if not self._finite_checked and not np.isfinite(slab).all():
                 first = np.argwhere(~np.isfinite(slab))[0] + (z0, 0, 0)
                 raise VolumeError(f"{self.name}: non-finite voxel (NaN or inf) at index [k, j, i] = "
@@ -282,14 +290,16 @@ def chunk_presence(array: Any) -> ChunkPresence | None:
 class StoredChunks:
     """Blocks of a sparse zarr array assembled from its stored chunks: absent chunks are
     the fill value, unread; stored ones are read once into an LRU of decoded chunks
-    within ``max_bytes`` (bricks whose blocks straddle chunk faces share them).
+    within ``max_bytes`` (default :data:`STORED_CHUNKS_BYTES`; bricks whose blocks
+    straddle chunk faces share them).
 
     ``reader[z0:z1, y0:y1, x0:x1]`` (plain slices, step 1) returns the block;
     ``chunks_read`` counts the chunks read.
     """
 
-    def __init__(self, array: Any, presence: ChunkPresence, max_bytes: int = 128 << 20) -> None:
-        self.array, self.presence, self.max_bytes = array, presence, int(max_bytes)
+    def __init__(self, array: Any, presence: ChunkPresence, max_bytes: int | None = None) -> None:
+        self.array, self.presence = array, presence
+        self.max_bytes = STORED_CHUNKS_BYTES if max_bytes is None else int(max_bytes)
         self.shape = tuple(int(n) for n in array.shape)
         self.dtype = np.dtype(array.dtype)
         self.held: OrderedDict[tuple[int, ...], np.ndarray] = OrderedDict()
@@ -307,6 +317,7 @@ class StoredChunks:
         hi = [min(v + n, m) for v, n, m in zip(lo, size, self.shape, strict=True)]
         block = np.asarray(self.array[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]])
         self.chunks_read += 1
+        count_read()
         while self.held and self.held_bytes + block.nbytes > self.max_bytes:
             _, old = self.held.popitem(last=False)
             self.held_bytes -= old.nbytes
@@ -332,6 +343,35 @@ class StoredChunks:
                                        s0[2] - origin[2]:s1[2] - origin[2]]
             out[s0[0] - lo[0]:s1[0] - lo[0], s0[1] - lo[1]:s1[1] - lo[1], s0[2] - lo[2]:s1[2] - lo[2]] = part
         return out
+
+
+class CountedReads:
+    """A lazily sliced array whose reads are counted (:func:`glvol.progress.count_read`): the
+    chunks each slice touches for an array with regular ``chunks`` (zarr), one per slice
+    otherwise (``np.memmap``, dask).  ``reader[...]`` returns an ndarray."""
+
+    def __init__(self, array: Any) -> None:
+        self.array = array
+        self.shape = tuple(int(n) for n in array.shape)
+        self.dtype = np.dtype(array.dtype)
+        chunks = tuple(getattr(array, "chunks", None) or ())
+        self.chunks = chunks if len(chunks) == 3 and all(isinstance(c, numbers.Integral) for c in chunks) else None
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        key = key if isinstance(key, tuple) else (key,)
+        block = np.asarray(self.array[key])
+        touched = 1
+        if self.chunks is not None and all(isinstance(k, slice) for k in key):
+            for k, n, c in zip(key + (slice(None),) * (3 - len(key)), self.shape, self.chunks, strict=True):
+                start, stop, _ = k.indices(n)
+                touched *= max(0, -(-stop // c) - start // c)
+        count_read(touched)
+        return block
+
+
+def counted_reads(data: Any) -> Any:
+    """``data`` with its reads counted (:class:`CountedReads`) when it is lazy; else ``data``."""
+    return CountedReads(data) if is_lazy(data) and not isinstance(data, CountedReads) else data
 
 
 def open_npy(path: str | Path) -> np.memmap:

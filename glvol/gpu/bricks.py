@@ -23,7 +23,7 @@ from ..errors import UnsupportedError, VolumeError
 from ..features import Features, brick_occupancy
 from ..scene import Scene, parse_bytes
 from ..skipping import CATMULL_ROM_OVERSHOOT, BrickRanges
-from ..stores import LazyVolume, StoredChunks, chunk_presence
+from ..stores import LazyVolume, StoredChunks, chunk_presence, counted_reads
 from ..volume import Volume, _texels
 from .base import Resource, collect_gl_objects, release_objects, set_uniforms, texture3d
 from .programs import Programs
@@ -172,7 +172,7 @@ class BrickPass(Resource):
         if self.reader is not None and self.reader[0] is volume:
             return self.reader[1]
         presence = chunk_presence(volume.data) if isinstance(volume, LazyVolume) else None
-        reader = volume.data if presence is None or presence.present.mean() >= 0.5 else \
+        reader = counted_reads(volume.data) if presence is None or presence.present.mean() >= 0.5 else \
             StoredChunks(volume.data, presence)
         self.reader = (volume, reader)
         return reader
@@ -193,7 +193,9 @@ class BrickPass(Resource):
                 sparse = isinstance(reader, StoredChunks)  # one read of each stored chunk for ranges and uploads
                 lo, hi = bricks.brick_value_ranges(reader, grid, volume.storage.scale, volume.storage.offset,
                                                    presence=reader.presence if sparse else None,
-                                                   read_chunk=reader.read_chunk if sparse else None)
+                                                   read_chunk=reader.read_chunk if sparse else None,
+                                                   on_brick=self._upload_while_reading(scene, features, grid, alpha)
+                                                   if sparse else None)
             if features.filter == "catmull-rom":  # the kernel's overshoot (glvol.skipping)
                 spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
                 lo, hi = lo - spread, hi + spread
@@ -209,6 +211,31 @@ class BrickPass(Resource):
         else:
             occupied = brick_occupancy(scene, features, self.ranges[1], alpha)  # (nbz, nby, nbx)
         return occupied if region is None else occupied & region.mask(grid)
+
+    def _upload_while_reading(self, scene: Scene, features: Features, grid: bricks.BrickGrid,
+                              alpha: np.ndarray) -> Any:
+        """A sparse store's range pass calls this for each brick with stored chunks as soon as
+        its range is known: an occupied brick is uploaded then, from the chunks just decoded
+        (so each stored chunk is decoded once for the ranges and the uploads), while the cache
+        has free slots (beyond them the draws upload in visibility order, as without it)."""
+        cache = self.cache
+        if cache is None or features.filter == "cubic":
+            return None
+
+        def on_brick(index: tuple[int, int, int], lo: float, hi: float) -> None:
+            if len(cache) >= cache.capacity or index in cache.slots:
+                return
+            if features.filter == "catmull-rom":  # the kernel's overshoot, as in _occupancy
+                spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
+                lo, hi = lo - spread, hi + spread
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                return  # _occupancy reports it
+            one = BrickRanges(lo=np.full((1, 1, 1), lo), hi=np.full((1, 1, 1), hi), brick=grid.brick,
+                              size_xyz=grid.size_xyz)
+            if features.mode == "average" or brick_occupancy(scene, features, one, alpha)[0, 0, 0]:
+                cache.get(index)
+
+        return on_brick
 
     # ------------------------------------------------------------------ render
 
@@ -320,6 +347,26 @@ class BrickPass(Resource):
             "resident_bytes": len(cache) * self.slot_bytes, "budget_bytes": budget,
             "brick_size": grid.brick, "texture_size": grid.texture,
         }
+
+    def prefetch(self, scene: Scene, features: Features, brick: int, *, alpha: np.ndarray,
+                 limit: int) -> dict[str, int]:
+        """Upload up to ``limit`` of the occupied bricks not yet resident, column by column (z
+        innermost: the order of a sparse store's range pass), without evicting any; the
+        interactive viewer streams bricks between frames with it (glvol/viewer.py).  Returns ``occupied``, ``resident``
+        (occupied bricks resident), ``held`` (bricks resident) and ``capacity`` (slots the
+        budget holds)."""
+        grid = bricks.BrickGrid(scene.volume.size_xyz, brick, brick_apron(scene))
+        cache = self._cache(scene.volume, grid, memory_budget(scene), features.filter == "cubic")
+        occupied = self._occupancy(scene, features, grid, alpha)
+        for by, bx, bz in np.argwhere(occupied.transpose(1, 2, 0)):
+            index = (int(bx), int(by), int(bz))
+            if limit <= 0 or len(cache) >= cache.capacity:
+                break
+            if index not in cache.slots:
+                cache.get(index)
+                limit -= 1
+        resident = sum(1 for bx, by, bz in cache.slots if occupied[bz, by, bx])
+        return {"occupied": int(occupied.sum()), "resident": resident, "held": len(cache), "capacity": cache.capacity}
 
     def read_states(self, features: Features) -> list[np.ndarray]:
         """The state images of the last render, those ``state_images(features)`` names in its
