@@ -56,7 +56,7 @@ layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.
 #endif
 #if AOV_ERROR
 // differences of the coarser rules (lib/coarse.glsl): step 2h phase 0 - 1,
-// step 4h phases 0 - 2 and 1 - 3 (0 off the order tiles)
+// step 4h phases 0 - 2 and 1 - 3 (0 where the pixel marches the other pair)
 layout(location = LOC_COARSE) out vec4 out_coarse_2h;
 layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h_even;
 layout(location = LOC_COARSE + 2) out vec4 out_coarse_4h_odd;
@@ -109,7 +109,11 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
 #if AOV_ERROR
-    mode_coarse_interior(state, value, n);  // march_pieces keeps the ends out of this loop
+    if (MODE_COARSE_ENDS_APART) {
+        mode_coarse_interior(state, value, n);  // march_pieces keeps the ends out of this loop
+    } else {
+        mode_coarse_step(state, value, n, u_step);
+    }
 #endif
     return stop;
 }
@@ -134,12 +138,12 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     // opacity correction).  They take the outer loop; whole pieces run in
     // the inner loop, compiled with partial = false, so its body has none of
     // that work (a CPU rasterizer runs both sides of a divergent branch).
-    // AOV_ERROR: so do the pieces whose coarser cells may not be the
-    // interior ones (lib/coarse.glsl: coarse_interior, 4 from the rules'
-    // ends, which coarse_begin may move one piece in).
+    // AOV_ERROR with MODE_COARSE_ENDS_APART (dvr): so do the pieces whose coarser
+    // cells may not be the interior ones (lib/coarse.glsl: coarse_interior,
+    // 4 from the rules' ends, which coarse_begin may move one piece in).
     while (n <= n_end && !stop) {
 #if AOV_ERROR
-        const int end_pieces = 5;
+        const int end_pieces = MODE_COARSE_ENDS_APART ? 5 : 1;
         if (n - n_first < end_pieces || n_last - n < end_pieces) {
             stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps);
 #else
@@ -350,7 +354,7 @@ void main() {
 #endif
     out_color = color;
 #if AOV_ERROR
-    vec4 rules[6];  // step 2h phases 0, 1; step 4h phases 0..3
+    vec4 rules[6];  // step 2h phases 0, 1; step 4h phases 0..3 (0 where not marched)
     for (int rule = 0; rule < 6; ++rule) {
         rules[rule] = mode_end_coarse(state, rule);
 #if BACKGROUND

@@ -71,9 +71,6 @@ EFFECT_OCCLUSION = 2
 LIGHT_VOLUME_GROUP = 4  # shadow_volume.comp work-group side
 OCCLUSION_RAYS = 6  # ambient occlusion: rays along the six axis directions
 OCCLUSION_PIECES = 4  # ambient occlusion: pieces per ray within the radius
-# AOV error: the step-4h rules (for the observed order) are marched on the
-# pixels of one ERROR_ORDER_TILE-square tile in four (glsl/lib/coarse.glsl)
-ERROR_ORDER_TILE = 8
 
 GLSL_CONSTANTS: dict[str, int | float] = {
     name: value for name, value in dict(globals()).items()

@@ -37,8 +37,6 @@ import math
 
 import numpy as np
 
-from .constants import ERROR_ORDER_TILE
-
 NEIGHBOURHOOD = 5            # pixels on a side of the RMS window
 ORDER_LIMITS = (0.0, 2.0)    # q is clipped to these
 MODE_FACTOR = {"dvr": 1.0, "mip": 1.65, "minip": 1.65}
@@ -46,6 +44,15 @@ MODE_FACTOR = {"dvr": 1.0, "mip": 1.65, "minip": 1.65}
 # sqrt(N) (PassSpreads): in dvr it is noise about the limit; a sampled maximum
 # (minimum) is never above (below) the true one, so its error is a bias.
 PASSES_AVERAGE_IT = {"dvr": True, "mip": False, "minip": False}
+# A step-2h spread at or below 8 float32 ulps of 1 is rounding.  Where it is
+# that on every pixel of the NEIGHBOURHOOD window, the two 2h rules agree for
+# a reason other than convergence: the rays' samples are symmetric about the
+# middle of what they cross (a centred object on a fixed grid: each rule
+# holds the mirror images of the other's samples).  There S2 says nothing
+# and the estimate is made from S4 (see the module).  (One pixel's S2 is 0
+# whenever an even number of its samples fall inside an object; 25 in a row
+# do not, unless the window is empty.)
+DEGENERATE_SPREAD = 2.0 ** -20
 
 
 def _largest_channel(image: np.ndarray) -> np.ndarray:
@@ -55,28 +62,41 @@ def _largest_channel(image: np.ndarray) -> np.ndarray:
 
 
 def spreads(coarse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(S2, S4): the spreads of the 2h and the 4h rules, (H, W) float32, largest channel."""
+    """(S2, S4): the spreads of the 2h and of the pixel's pair of 4h rules, (H, W) float32, largest channel."""
     coarse = np.asarray(coarse, np.float32)
-    return _largest_channel(coarse[0]), 0.5 * (_largest_channel(coarse[1]) + _largest_channel(coarse[2]))
+    return _largest_channel(coarse[0]), _largest_channel(coarse[1]) + _largest_channel(coarse[2])
 
 
-def order_tiles(height: int, width: int) -> np.ndarray:
-    """(H, W) bool: the pixels that march the 4h rules, row 0 at the top.
+def phase_pairs(height: int, width: int) -> np.ndarray:
+    """(H, W) int: the 4h pair each pixel marches (0: phases 0, 2; 1: phases 1, 3), row 0 at the top.
 
-    Twin: glsl/lib/coarse.glsl:coarse_order_tile (GL counts rows from the bottom).
+    Twin: glsl/lib/coarse.glsl:coarse_pair_of (GL counts rows from the bottom).
     """
-    rows = (height - 1 - np.arange(height)) // ERROR_ORDER_TILE
-    cols = np.arange(width) // ERROR_ORDER_TILE
-    return ((rows[:, None] | cols[None, :]) & 1) == 0
+    rows = height - 1 - np.arange(height)
+    return (rows[:, None] + np.arange(width)[None, :]) & 1
 
 
 def order_from_totals(total2: float, total4: float) -> float:
-    """q = log2(sum S4 / sum S2) over the order tiles, clipped to ORDER_LIMITS."""
+    """q = log2(sum S4 / sum S2) over the pixels that are not degenerate, clipped to ORDER_LIMITS."""
     if total2 <= 0.0:
         return ORDER_LIMITS[1]
     if total4 <= 0.0:
         return ORDER_LIMITS[0]
     return min(max(math.log2(total4 / total2), ORDER_LIMITS[0]), ORDER_LIMITS[1])
+
+
+def box_max(image: np.ndarray, size: int) -> np.ndarray:
+    """Max over the size x size window around each pixel (edges repeated)."""
+    r = size // 2
+    padded = np.pad(image, r, mode="edge")
+    h, w = image.shape
+    rows = padded[:h]
+    for i in range(1, size):
+        rows = np.maximum(rows, padded[i:i + h])
+    out = rows[:, :w]
+    for j in range(1, size):
+        out = np.maximum(out, rows[:, j:j + w])
+    return out
 
 
 def box_mean(image: np.ndarray, size: int) -> np.ndarray:
@@ -96,28 +116,35 @@ class PassSpreads:
     What the spread measures is the part of the error that depends on where
     the samples fall; in dvr jitter turns it into noise about the limit,
     which the mean of N passes divides by sqrt(N).  So the estimate of N
-    passes is the single pass's, with S2 the RMS over the passes, divided by
-    sqrt(N) in dvr (not in mip and minip: PASSES_AVERAGE_IT), and q comes
-    from the spreads of all passes.  (The spread of the passes' mean would not do:
-    every pass's grid starts at the ray's entry, so the even rule always
-    holds the first piece, and that part of the spread does not average out
-    although the image's error does.)
+    passes is the single pass's, with the squares averaged over the passes,
+    divided by sqrt(N) in dvr (not in mip and minip: PASSES_AVERAGE_IT), and
+    q comes from the spreads of all passes.  (The spread of the passes' mean
+    would not do: every pass's grid starts at the ray's entry, so the even
+    rule always holds the first piece, and that part of the spread does not
+    average out although the image's error does.)
     """
 
     def __init__(self) -> None:
         self.passes = 0
-        self.s2_squares: np.ndarray | None = None
+        self.s2_squares: np.ndarray | None = None   # S2^2 summed over passes, 0 where degenerate
+        self.s4_squares: np.ndarray | None = None   # (S4 / 2)^2 where degenerate
         self.total2 = 0.0
         self.total4 = 0.0
 
     def add(self, coarse: np.ndarray) -> None:
         """One pass's ``coarse`` differences (3, H, W, 4)."""
         s2, s4 = spreads(coarse)
-        tiles = order_tiles(*s2.shape)
-        squares = s2.astype(np.float64) ** 2
-        self.s2_squares = squares if self.s2_squares is None else self.s2_squares + squares
-        self.total2 += float(s2[tiles].sum(dtype=np.float64))
-        self.total4 += float(s4[tiles].sum(dtype=np.float64))
+        degenerate = box_max(s2, NEIGHBOURHOOD) <= DEGENERATE_SPREAD
+        s2 = np.where(degenerate, 0.0, s2.astype(np.float64))
+        s4 = s4.astype(np.float64)
+        s2_squares, s4_squares = s2 * s2, np.where(degenerate, 0.25 * s4 * s4, 0.0)
+        if self.s2_squares is None:
+            self.s2_squares, self.s4_squares = s2_squares, s4_squares
+        else:
+            self.s2_squares += s2_squares
+            self.s4_squares += s4_squares
+        self.total2 += float(s2.sum())
+        self.total4 += float(np.where(degenerate, 0.0, s4).sum())
         self.passes += 1
 
     def order(self) -> float:
@@ -126,13 +153,12 @@ class PassSpreads:
 
     def estimate(self, mode: str) -> np.ndarray:
         """(H, W) float32 estimated abs error of the passes' mean image (premultiplied RGBA, largest channel)."""
-        assert self.s2_squares is not None, "no pass added"
-        mean_squares = self.s2_squares / self.passes
-        rms = np.sqrt(np.maximum(box_mean(mean_squares, NEIGHBOURHOOD), 0.0))
-        scale = MODE_FACTOR[mode] / 2.0 ** self.order()
+        assert self.s2_squares is not None and self.s4_squares is not None, "no pass added"
+        mean_squares = (self.s2_squares / 4.0 ** self.order() + self.s4_squares) / self.passes
+        scale = MODE_FACTOR[mode]
         if PASSES_AVERAGE_IT[mode]:
             scale /= math.sqrt(self.passes)
-        return (scale * rms).astype(np.float32)
+        return (scale * np.sqrt(np.maximum(box_mean(mean_squares, NEIGHBOURHOOD), 0.0))).astype(np.float32)
 
 
 def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:

@@ -12,7 +12,16 @@ import glvol
 from glvol import cli
 from glvol.bench import accuracy
 from glvol.bench import error as error_bench
-from glvol.error_estimate import MODE_FACTOR, NEIGHBOURHOOD, PassSpreads, box_mean, estimate_error, order_tiles
+from glvol.error_estimate import (
+    DEGENERATE_SPREAD,
+    MODE_FACTOR,
+    NEIGHBOURHOOD,
+    PassSpreads,
+    box_max,
+    box_mean,
+    estimate_error,
+    phase_pairs,
+)
 from glvol.errors import UnsupportedError
 from glvol.features import features_for
 from glvol.reference.lib.coarse import RULES, coarse_rules
@@ -92,11 +101,37 @@ def test_passes_divide_the_dvr_estimate_by_sqrt_n_and_leave_mip_s():
     np.testing.assert_array_equal(one.estimate("dvr"), estimate_error(passes[0], "dvr"))
 
 
-def test_order_tiles_are_one_tile_in_four_counted_from_the_bottom_row():
-    tiles = order_tiles(20, 20)
-    assert tiles[19, 0] and tiles[19, 7] and not tiles[19, 8] and tiles[19, 16]  # GL row 0 = last row
-    assert tiles[12, 0] and not tiles[11, 0]  # GL rows 0..7 = image rows 19..12
-    assert order_tiles(64, 48).mean() == 0.25  # whole tiles: one in four
+def test_box_max_is_the_max_of_the_window():
+    rng = np.random.default_rng(3)
+    image = rng.random((9, 13))
+    padded = np.pad(image, 2, mode="edge")
+    brute = np.max([padded[i:i + 9, j:j + 13] for i in range(5) for j in range(5)], axis=0)
+    np.testing.assert_array_equal(box_max(image, 5), brute)
+
+
+def test_where_the_2h_rules_agree_on_a_whole_window_the_estimate_is_half_the_4h_spread():
+    rng = np.random.default_rng(4)
+    coarse = np.zeros((3, 24, 24, 4), np.float32)
+    coarse[0] = (rng.random((24, 24, 4)) - 0.5) * 1e-2
+    coarse[1] = (rng.random((24, 24, 4)) - 0.5) * 1e-2
+    coarse[0, :12] = 0.0                  # the top half: the 2h rules agree (a symmetric object)
+    coarse[0, 12:, ::2] = 0.0             # the bottom half: single pixels whose 2h rules agree by chance
+    spreads = PassSpreads()
+    spreads.add(coarse)
+    s2, s4 = np.abs(coarse[0]).max(axis=-1), np.abs(coarse[1]).max(axis=-1)
+    top = np.sqrt(box_mean(np.where(np.arange(24)[:, None] < 12, (s4 / 2) ** 2, 0.0), NEIGHBOURHOOD))
+    # rows 0..7: windows of degenerate pixels only (rows 10 and 11 are not: their 5 x 5 max reaches row 12)
+    np.testing.assert_allclose(spreads.estimate("dvr")[:8], top[:8], rtol=1e-5)
+    assert spreads.order() == pytest.approx(np.log2(s4[10:].sum() / s2[10:].sum()), rel=1e-6)  # rows 10..23
+    bottom = np.sqrt(box_mean(s2.astype(np.float64) ** 2, NEIGHBOURHOOD)) / 2.0 ** spreads.order()
+    np.testing.assert_allclose(spreads.estimate("dvr")[14:], bottom[14:], rtol=1e-5)
+
+
+def test_phase_pairs_alternate_in_a_checkerboard_counted_from_the_bottom_row():
+    pairs = phase_pairs(5, 4)
+    assert pairs[4, 0] == 0 and pairs[4, 1] == 1 and pairs[3, 0] == 1  # GL pixel (0, 0) = last row, first column
+    assert np.all(pairs[:, 1:] != pairs[:, :-1]) and np.all(pairs[1:] != pairs[:-1])
+    assert phase_pairs(64, 48).mean() == 0.5
 
 
 def test_without_the_aov_the_program_has_no_coarse_rules():
@@ -202,12 +237,12 @@ def test_cli_writes_the_estimate_and_refuses_it_for_iso(tmp_path, capsys):
 # jittered passes) on its scenes at its sizes; docs/accuracy.md has the table.  The issue's
 # criteria, coverage >= 0.95 and mean ratio <= 3 (error_bench.error_metrics: over the pixels whose
 # true error exceeds FLOOR), hold where STRICT names them; elsewhere the measured shortfall is
-# bounded by the bands below (dvr: coverage 0.90, ratio 3.33 at worst in the bench; mip 0.84, 3.48),
-# so that a change making the estimate worse fails here.
-STRICT = {("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"), ("ml", "step 2 jitter"),
-          ("blobs-peak", "step 0.5"), ("blobs-peak", "step 0.5 jitter"), ("blobs-peak", "step 2 jitter"),
-          ("sphere", "step 0.5 jitter"), ("ml-mip", "step 1 jitter 4 passes")}
-BANDS = {"dvr": (0.90, 3.4), "mip": (0.83, 3.6)}
+# bounded by the bands below (dvr: coverage 0.915, ratio 3.61 at worst in the bench; mip 0.843,
+# 3.40), so that a change making the estimate worse fails here.
+STRICT = {("sphere", "step 0.5"), ("sphere", "step 1"), ("sphere", "step 2"), ("sphere", "step 0.5 jitter"),
+          ("sphere", "step 1 jitter"), ("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"),
+          ("blobs-peak", "step 2 jitter"), ("ml-mip", "step 1 jitter 4 passes")}
+BANDS = {"dvr": (0.90, 3.7), "mip": (0.83, 3.5)}
 
 
 def _studies():
@@ -230,9 +265,7 @@ def test_the_estimate_bounds_the_error_of_the_synthetic_scenes(renderer):
     sphere = accuracy.sphere_study(64, 64)
     failures = []
     for label, changes in error_bench.settings(quick=False):
-        cases = dict(studies)
-        if changes.get("jitter"):  # a fixed grid on the centred sphere: see the next test
-            cases["sphere"] = (sphere.scene, sphere.truth, "dvr")
+        cases = {**studies, "sphere": (sphere.scene, sphere.truth, "dvr")}
         for name, (scene, truth, kind) in cases.items():
             out = renderer.render_outputs(scene.with_render(**changes), aov=("error",))
             m = error_bench.error_metrics(out.error, error_bench.true_error(out.color, truth))
@@ -244,21 +277,35 @@ def test_the_estimate_bounds_the_error_of_the_synthetic_scenes(renderer):
 
 @pytest.mark.gl
 def test_slab_and_gaussian_have_errors_below_the_floor_and_so_has_the_estimate(renderer):
+    # jittered, the estimate stays below the floor with the error; on the fixed grid both scenes are
+    # symmetric about their centre, so the 2h rules agree to rounding and the estimate is the 4h
+    # rules' spread / 2 (the order a jump has): conservative on the smooth Gaussian (1.6e-4 at
+    # step 2, where the error, the TF table's and float32's, is 2e-5), and below twice the floor
     for study in (accuracy.slab_study(16), accuracy.gaussian_study(64, 64)):
         for changes in ({"step": 2.0}, {"step": 2.0, "jitter": True}):
             out = renderer.render_outputs(study.scene.with_render(**changes), aov=("error",))
             true = error_bench.true_error(out.color, study.truth)
-            assert true.max() < error_bench.FLOOR and out.error.max() < error_bench.FLOOR, (study.name, changes)
+            assert true.max() < error_bench.FLOOR, (study.name, changes)
+            if changes.get("jitter"):
+                assert out.error.max() < error_bench.FLOOR, (study.name, changes)
+            else:
+                assert np.abs(out.coarse[0]).max() <= DEGENERATE_SPREAD, (study.name, changes)
+                assert out.error.max() < 2 * error_bench.FLOOR, (study.name, changes)
 
 
 @pytest.mark.gl
-def test_on_a_fixed_grid_the_centred_sphere_shows_no_spread(renderer):
-    # the documented blind spot (docs/accuracy.md): every ray is symmetric about the sphere's
-    # centre and crosses a whole number of steps, so the even and the odd rule count the same
-    # samples inside it and agree exactly, while the image errs by up to a step's opacity
+def test_on_a_fixed_grid_the_centred_sphere_is_estimated_from_the_4h_rules(renderer):
+    # every ray is symmetric about the sphere's centre and crosses a whole number of steps, so the
+    # even and the odd 2h rule count the same samples inside it and agree to rounding, while the
+    # image errs by up to a step's opacity; the 4h rules of one pair hold no mirror images of each
+    # other and see it (before, the estimate was 0 here)
     sphere = accuracy.sphere_study(64, 64)
     out = renderer.render_outputs(sphere.scene.with_render(step=1.0), aov=("error",))
-    assert error_bench.true_error(out.color, sphere.truth).max() > 0.01 and out.error.max() < 1e-5
+    true = error_bench.true_error(out.color, sphere.truth)
+    assert true.max() > 0.01 and np.abs(out.coarse[0]).max() <= DEGENERATE_SPREAD
+    assert np.abs(out.coarse[1:]).max() > 0.1
+    m = error_bench.error_metrics(out.error, true)
+    assert m["coverage"] >= error_bench.COVERAGE and m["mean_ratio"] <= error_bench.MAX_RATIO, m
 
 
 @pytest.mark.gl

@@ -8,22 +8,25 @@
 // either side, half of a piece halfway between, and every piece beyond the
 // rule's first (last) sample.  So each rule covers the interval once.  A
 // rule with no sample on a ray (a ray of fewer than P pieces) counts each
-// piece for itself, as the h rule does.  The rules marched: step 2h phases
-// 0 and 1 on every pixel, step 4h phases 0..3 (their differences give the
-// observed order, glvol/error_estimate.py) on the pixels of one
-// ERROR_ORDER_TILE-square tile in four (coarse_order_pixel), which keeps
-// the branch the same within a tile.  Twin: glvol/reference/lib/coarse.py.
+// piece for itself, as the h rule does.  Each pixel marches four rules, one
+// per component of a vec4: step 2h phases 0 and 1, and step 4h phases
+// coarse_pair and coarse_pair + 2, the pair alternating from pixel to pixel
+// (coarse_pair_of); the two step-4h pairs give the observed order
+// (glvol/error_estimate.py).  Twin: glvol/reference/lib/coarse.py.
 
 int coarse_n_first;
 int coarse_n_last;
 float coarse_dt_first;  // length of piece n_first (cut to the interval)
 float coarse_dt_last;
-bool coarse_order_pixel;  // this pixel marches the step-4h rules
+int coarse_pair;        // this pixel's step-4h rules: phases coarse_pair and coarse_pair + 2
+ivec4 coarse_periods;   // (2, 2, 4, 4)
+ivec4 coarse_phases;    // (0, 1, coarse_pair, coarse_pair + 2)
+bvec4 coarse_none;      // the rule has no sample on this ray
 
-// One ERROR_ORDER_TILE-square tile in four, counted from the lower left (GL's window coordinates).
-bool coarse_order_tile(vec2 frag) {
-    ivec2 tile = ivec2(frag) / ERROR_ORDER_TILE;
-    return ((tile.x | tile.y) & 1) == 0;
+// The step-4h pair of a pixel: 0 or 1 in a checkerboard, counted from the lower left (GL's window coordinates).
+int coarse_pair_of(vec2 frag) {
+    ivec2 pixel = ivec2(frag);
+    return (pixel.x + pixel.y) & 1;
 }
 
 // Length of piece n cut to [s_begin, s_end] (march_piece's expressions, so its float32 length).
@@ -36,7 +39,7 @@ float coarse_cut_length(int n, float s_begin, float s_end, float grid) {
 // end piece that march_piece drops (PIECE_EPSILON) is no piece of the
 // coarser rules either; then the ray's end pieces are one further in.
 void coarse_begin(int n_first, int n_last, float s_begin, float s_end, float grid) {
-    coarse_order_pixel = coarse_order_tile(gl_FragCoord.xy);
+    coarse_pair = coarse_pair_of(gl_FragCoord.xy);
     if (n_first < n_last && coarse_cut_length(n_first, s_begin, s_end, grid) <= PIECE_EPSILON * u_step) {
         ++n_first;
     }
@@ -47,48 +50,10 @@ void coarse_begin(int n_first, int n_last, float s_begin, float s_end, float gri
     coarse_n_last = n_last;
     coarse_dt_first = coarse_cut_length(n_first, s_begin, s_end, grid);
     coarse_dt_last = coarse_cut_length(n_last, s_begin, s_end, grid);
-}
-
-// Total length of pieces a..b (within n_first..n_last), world units.
-float coarse_range(int a, int b) {
-    if (a > b) {
-        return 0.0;
-    }
-    float length = float(b - a + 1) * u_step;
-    if (a == coarse_n_first) {
-        length -= u_step - coarse_dt_first;
-    }
-    if (b == coarse_n_last && b != coarse_n_first) {
-        length -= u_step - coarse_dt_last;
-    }
-    return length;
-}
-
-// Cell of the rule of period P sampled at piece n, world units.
-float coarse_cell(int n, int period) {
-    int half_period = period / 2;
-    float cell = coarse_range(n, n);
-    if (n - period < coarse_n_first) {
-        cell += coarse_range(coarse_n_first, n - 1);
-    } else {
-        cell += coarse_range(n - half_period + 1, n - 1) + 0.5 * coarse_range(n - half_period, n - half_period);
-    }
-    if (n + period > coarse_n_last) {
-        cell += coarse_range(n + 1, coarse_n_last);
-    } else {
-        cell += coarse_range(n + 1, n + half_period - 1) + 0.5 * coarse_range(n + half_period, n + half_period);
-    }
-    return cell;
-}
-
-// Piece n (of length dt) in the rule of period P, phase r: its cell in steps
-// dt, 0 if it is not a sample of the rule.
-float coarse_member(int n, float dt, int period, int r) {
-    int first = coarse_n_first + ((r - coarse_n_first) & (period - 1));
-    if (first > coarse_n_last) {
-        return dt * u_inv_step;
-    }
-    return (n & (period - 1)) == r ? coarse_cell(n, period) * u_inv_step : 0.0;
+    coarse_periods = ivec4(2, 2, 4, 4);
+    coarse_phases = ivec4(0, 1, coarse_pair, coarse_pair + 2);
+    ivec4 first = ivec4(n_first) + ((coarse_phases - ivec4(n_first)) & (coarse_periods - 1));
+    coarse_none = greaterThan(first, ivec4(n_last));
 }
 
 // Whether piece n is 4 or more pieces from either end of the ray: then it
@@ -98,11 +63,37 @@ bool coarse_interior(int n) {
     return n - coarse_n_first >= 4 && coarse_n_last - n >= 4;
 }
 
-// The cells of piece n in the rules of step 2h (phases 0, 1) and of step 4h (phases 0..3).
-void coarse_rules(int n, float dt, out vec2 cells2, out vec4 cells4) {
-    cells2 = vec2(coarse_member(n, dt, 2, 0), coarse_member(n, dt, 2, 1));
-    cells4 = vec4(coarse_member(n, dt, 4, 0), coarse_member(n, dt, 4, 1), coarse_member(n, dt, 4, 2),
-                  coarse_member(n, dt, 4, 3));
+// The rules piece n samples (interior or not).
+bvec4 coarse_members(int n) {
+    return equal(ivec4(n) & (coarse_periods - 1), coarse_phases);
+}
+
+// The cells of piece n (of length dt) in the four rules, in steps, 0 where
+// it is no sample of the rule.  A sample's cell reaches P/2 - 1/2 pieces to
+// either side, or, within P pieces of an end, every piece up to that end
+// (the end piece cut to the interval).
+vec4 coarse_cells(int n, float dt) {
+    vec4 period = vec4(coarse_periods);
+    vec4 half_reach = 0.5 * period - 0.5;
+    float before = float(n - coarse_n_first);  // pieces before n
+    float after = float(coarse_n_last - n);
+    vec4 left = mix(half_reach, vec4(max(before - 1.0 + coarse_dt_first * u_inv_step, 0.0)),
+                    lessThan(vec4(before), period));
+    vec4 right = mix(half_reach, vec4(max(after - 1.0 + coarse_dt_last * u_inv_step, 0.0)),
+                     lessThan(vec4(after), period));
+    float own = dt * u_inv_step;
+    vec4 cells = mix(vec4(0.0), left + own + right, coarse_members(n));
+    return mix(cells, vec4(own), coarse_none);
+}
+
+// Which component holds rule `rule` (0, 1: step 2h phases 0, 1; 2..5: step
+// 4h phases 0..3), or -1 for a step-4h rule this pixel does not march.
+int coarse_slot(int rule) {
+    if (rule < 2) {
+        return rule;
+    }
+    int phase = rule - 2;
+    return phase == coarse_pair ? 2 : (phase == coarse_pair + 2 ? 3 : -1);
 }
 
 #endif

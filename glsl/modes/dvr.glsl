@@ -22,7 +22,7 @@
 // gradient and the shadow at the piece's midpoint (the table's colour is the
 // integral over the piece; shading it as a whole is the usual approximation).
 //
-// AOV_ERROR: six more front-to-back sums, the coarser rules of
+// AOV_ERROR: four more front-to-back sums, the coarser rules of
 // lib/coarse.glsl, from the same samples (colour and optical depth of a
 // full step kept by mode_step): each sample of a rule counts for its cell.
 
@@ -64,10 +64,9 @@ struct ModeState {
     bool has_front;
 #endif
 #if AOV_ERROR
-    // the rules of lib/coarse.glsl, one per component: premultiplied r, g,
-    // b and transmittance of the step-2h (phases 0, 1) and step-4h (0..3) rules
-    vec2 coarse2_r, coarse2_g, coarse2_b, coarse2_t;
-    vec4 coarse4_r, coarse4_g, coarse4_b, coarse4_t;
+    // the four rules of lib/coarse.glsl, one per component: premultiplied
+    // r, g, b and transmittance
+    vec4 coarse_r, coarse_g, coarse_b, coarse_t;
     vec3 sample_rgb;      // the last sample's colour (shaded)
     float sample_alpha;   // and its opacity over a full step dt
 #endif
@@ -90,10 +89,8 @@ void mode_begin(out ModeState state) {
     state.has_front = false;
 #endif
 #if AOV_ERROR
-    state.coarse2_r = state.coarse2_g = state.coarse2_b = vec2(0.0);
-    state.coarse2_t = vec2(1.0);
-    state.coarse4_r = state.coarse4_g = state.coarse4_b = vec4(0.0);
-    state.coarse4_t = vec4(1.0);
+    state.coarse_r = state.coarse_g = state.coarse_b = vec4(0.0);
+    state.coarse_t = vec4(1.0);
     state.sample_rgb = vec3(0.0);
     state.sample_alpha = 0.0;
 #endif
@@ -313,6 +310,11 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
 }
 
 #if AOV_ERROR
+// The cells of the pieces near a ray's ends take a log and four exps
+// (coarse_tau, coarse_opacity): march_pieces keeps those pieces out of its
+// inner loop, whose body then has only the interior's squares.
+const bool MODE_COARSE_ENDS_APART = true;
+
 // Optical depth of a full step dt of the last sample (opacity alpha), for cells of other lengths.
 float coarse_tau(float value, float alpha) {
 #if ACCUMULATION == ACCUMULATION_LOG
@@ -336,20 +338,13 @@ vec4 coarse_opacity(vec4 x) {
     return mix(1.0 - exp(-x), series, lessThan(x, vec4(1.0e-2)));
 }
 
-void coarse_add2(inout vec2 r, inout vec2 g, inout vec2 b, inout vec2 t, vec3 rgb, vec2 alpha) {
-    vec2 w = t * alpha;
-    r += w * rgb.r;
-    g += w * rgb.g;
-    b += w * rgb.b;
-    t -= w;
-}
-
-void coarse_add4(inout vec4 r, inout vec4 g, inout vec4 b, inout vec4 t, vec3 rgb, vec4 alpha) {
-    vec4 w = t * alpha;
-    r += w * rgb.r;
-    g += w * rgb.g;
-    b += w * rgb.b;
-    t -= w;
+// The last sample (rgb, opacity alpha in each rule) composited into the four rules.
+void coarse_add(inout ModeState state, vec4 alpha) {
+    vec4 w = state.coarse_t * alpha;
+    state.coarse_r += w * state.sample_rgb.r;
+    state.coarse_g += w * state.sample_rgb.g;
+    state.coarse_b += w * state.sample_rgb.b;
+    state.coarse_t -= w;
 }
 
 // The last sample (mode_step's) of interior piece n (lib/coarse.glsl:
@@ -357,12 +352,7 @@ void coarse_add4(inout vec4 r, inout vec4 g, inout vec4 b, inout vec4 t, vec3 rg
 // 1 - (1 - a)^2 and 1 - (1 - a)^4.
 void mode_coarse_interior(inout ModeState state, float value, int n) {
     float two = state.sample_alpha * (2.0 - state.sample_alpha);
-    coarse_add2(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
-                two * vec2(equal(ivec2(n & 1), ivec2(0, 1))));
-    if (coarse_order_pixel) {
-        coarse_add4(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
-                    (two * (2.0 - two)) * vec4(equal(ivec4(n & 3), ivec4(0, 1, 2, 3))));
-    }
+    coarse_add(state, vec4(two, two, vec2(two * (2.0 - two))) * vec4(coarse_members(n)));
 }
 
 // The last sample (mode_step's, piece n of length dt) in the rules it belongs to.
@@ -371,24 +361,16 @@ void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
         mode_coarse_interior(state, value, n);
         return;
     }
-    vec2 cells2;
-    vec4 cells4;
-    coarse_rules(n, dt, cells2, cells4);
-    float tau = coarse_tau(value, state.sample_alpha);
-    coarse_add2(state.coarse2_r, state.coarse2_g, state.coarse2_b, state.coarse2_t, state.sample_rgb,
-                coarse_opacity(vec4(tau * cells2, 0.0, 0.0)).xy);
-    if (coarse_order_pixel) {
-        coarse_add4(state.coarse4_r, state.coarse4_g, state.coarse4_b, state.coarse4_t, state.sample_rgb,
-                    coarse_opacity(tau * cells4));
-    }
+    coarse_add(state, coarse_opacity(coarse_tau(value, state.sample_alpha) * coarse_cells(n, dt)));
 }
 
-// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3 (premultiplied rgb, opacity).
+// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3 (premultiplied
+// rgb, opacity); a step-4h rule this pixel does not march is 0.
 vec4 mode_end_coarse(ModeState state, int rule) {
-    if (rule < 2) {
-        return vec4(state.coarse2_r[rule], state.coarse2_g[rule], state.coarse2_b[rule], 1.0 - state.coarse2_t[rule]);
+    int slot = coarse_slot(rule);
+    if (slot < 0) {
+        return vec4(0.0);
     }
-    int r = rule - 2;
-    return vec4(state.coarse4_r[r], state.coarse4_g[r], state.coarse4_b[r], 1.0 - state.coarse4_t[r]);
+    return vec4(state.coarse_r[slot], state.coarse_g[slot], state.coarse_b[slot], 1.0 - state.coarse_t[slot]);
 }
 #endif

@@ -12,8 +12,7 @@ const float MIP_NONE = uintBitsToFloat(MODE == MODE_MIP ? 0xFF800000u : 0x7F8000
 struct ModeState {
     float value;
 #if AOV_ERROR
-    vec2 coarse2;         // the extremes of the rules of lib/coarse.glsl: step 2h phases 0, 1
-    vec4 coarse4;         // step 4h phases 0..3
+    vec4 coarse;          // the extremes of the four rules of lib/coarse.glsl
 #endif
 #if DEPTH_OUTPUT
     float depth;
@@ -24,8 +23,7 @@ struct ModeState {
 void mode_begin(out ModeState state) {
     state.value = MIP_NONE;
 #if AOV_ERROR
-    state.coarse2 = vec2(MIP_NONE);
-    state.coarse4 = vec4(MIP_NONE);
+    state.coarse = vec4(MIP_NONE);
 #endif
 #if DEPTH_OUTPUT
     state.depth = 0.0;
@@ -69,6 +67,11 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
 }
 
 #if AOV_ERROR
+// A piece's rules cost a few vector compares anywhere on the ray, so the
+// pieces near the ends run in march_pieces' inner loop like every whole
+// piece (see modes/dvr.glsl).
+const bool MODE_COARSE_ENDS_APART = false;
+
 vec4 extreme_color(float value) {
     if (value == MIP_NONE) {
         return vec4(0.0);
@@ -77,36 +80,28 @@ vec4 extreme_color(float value) {
     return vec4(c.rgb * c.a, c.a);
 }
 
-void coarse_extremes(inout ModeState state, float value, bvec2 in2, bvec4 in4) {
+void coarse_extremes(inout ModeState state, float value, bvec4 in_rule) {
 #if MODE == MODE_MIP
-    state.coarse2 = mix(state.coarse2, max(state.coarse2, vec2(value)), in2);
+    state.coarse = mix(state.coarse, max(state.coarse, vec4(value)), in_rule);
 #else
-    state.coarse2 = mix(state.coarse2, min(state.coarse2, vec2(value)), in2);
+    state.coarse = mix(state.coarse, min(state.coarse, vec4(value)), in_rule);
 #endif
-    if (coarse_order_pixel) {
-#if MODE == MODE_MIP
-        state.coarse4 = mix(state.coarse4, max(state.coarse4, vec4(value)), in4);
-#else
-        state.coarse4 = mix(state.coarse4, min(state.coarse4, vec4(value)), in4);
-#endif
-    }
 }
 
 // The sample of interior piece n (lib/coarse.glsl: coarse_interior) in its rules.
 void mode_coarse_interior(inout ModeState state, float value, int n) {
-    coarse_extremes(state, value, equal(ivec2(n & 1), ivec2(0, 1)), equal(ivec4(n & 3), ivec4(0, 1, 2, 3)));
+    coarse_extremes(state, value, coarse_members(n));
 }
 
 // The sample (piece n) in the rules it belongs to (the cell length does not matter).
 void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
-    vec2 cells2;
-    vec4 cells4;
-    coarse_rules(n, dt, cells2, cells4);
-    coarse_extremes(state, value, greaterThan(cells2, vec2(0.0)), greaterThan(cells4, vec4(0.0)));
+    coarse_extremes(state, value, greaterThan(coarse_cells(n, dt), vec4(0.0)));
 }
 
-// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3.
+// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3; a step-4h rule
+// this pixel does not march is 0.
 vec4 mode_end_coarse(ModeState state, int rule) {
-    return extreme_color(rule < 2 ? state.coarse2[rule] : state.coarse4[rule - 2]);
+    int slot = coarse_slot(rule);
+    return slot < 0 ? vec4(0.0) : extreme_color(state.coarse[slot]);
 }
 #endif

@@ -19,7 +19,7 @@ import numpy as np
 from .. import cubic, limits
 from ..bricks import DEFAULT_MEMORY_BUDGET
 from ..camera import intersect_box
-from ..error_estimate import PassSpreads, order_tiles
+from ..error_estimate import PassSpreads, phase_pairs
 from ..errors import UnsupportedError
 from ..features import features_for
 from ..scene import Scene, parse_bytes
@@ -200,8 +200,8 @@ def render_outputs(
 
 def coarse_differences(scene: Scene, rules: np.ndarray) -> np.ndarray:
     """(3, H, W, 4) float32 from the rules' (6, n, 4) colours: the background on each (as
-    :func:`finish` puts it on the colour), then 2h phase 0 - 1 and, on the order tiles, 4h
-    phases 0 - 2 and 1 - 3.  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
+    :func:`finish` puts it on the colour), then 2h phase 0 - 1 and 4h phases 0 - 2 and
+    1 - 3, each on the pixels that march that pair (0 on the others).  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
     settings = scene.render
     images = []
     for rgba in rules:
@@ -210,9 +210,9 @@ def coarse_differences(scene: Scene, rules: np.ndarray) -> np.ndarray:
             rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
             rgba[:, 3] = 1.0
         images.append(rgba.reshape(settings.height, settings.width, 4))
-    tiles = order_tiles(settings.height, settings.width)[..., None]
-    return np.stack([images[0] - images[1], np.where(tiles, images[2] - images[4], 0.0),
-                     np.where(tiles, images[3] - images[5], 0.0)]).astype(np.float32)
+    pairs = phase_pairs(settings.height, settings.width)[..., None]
+    return np.stack([images[0] - images[1], np.where(pairs == 0, images[2] - images[4], 0.0),
+                     np.where(pairs == 1, images[3] - images[5], 0.0)]).astype(np.float32)
 
 
 def finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarray,

@@ -5,7 +5,9 @@ n % P == r; each sample counts for itself, the pieces nearer to it than to
 the rule's next sample, half of a piece halfway between, and every piece
 beyond the rule's first (last) sample; a rule with no sample on a ray
 counts each piece for itself.  Rules in order: 2h phases 0, 1; 4h phases 0..3
-(the GPU marches the 4h ones only on the order tiles; here every pixel does).
+(the GPU marches two of the 4h ones on a pixel, a pair alternating from
+pixel to pixel: glvol.error_estimate.phase_pairs; here every pixel marches
+all four).
 """
 
 from __future__ import annotations
@@ -45,46 +47,36 @@ def coarse_bounds(pieces: Pieces) -> tuple[np.ndarray, np.ndarray]:
     return n_first, n_last
 
 
-def coarse_range(pieces: Pieces, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Total length of pieces a..b (within the rules' n_first..n_last) of each row's ray.
+def coarse_cells(pieces: Pieces, period: int, phase: int) -> np.ndarray:
+    """(rows, chunk) the cell in steps dt of each piece in the rule of ``period`` and ``phase``, 0 where
+    the piece is no sample of it: itself, P/2 - 1/2 pieces to either side or, within P pieces of an
+    end, every piece up to that end (the end piece cut to the interval); each piece for itself where
+    the rule has no sample on the ray.
 
-    Twin: glsl/lib/coarse.glsl:coarse_range.
+    Twin: glsl/lib/coarse.glsl:coarse_cells, coarse_members.
     """
+    k = pieces.k
     dt = pieces.source.dt
     n_first, n_last = coarse_bounds(pieces)
-    dt_first, dt_last = cut_length(pieces, n_first), cut_length(pieces, n_last)
-    length = (b - a + 1) * dt - np.where(a == n_first, dt - dt_first, 0.0)
-    length -= np.where((b == n_last) & (b != n_first), dt - dt_last, 0.0)
-    return np.where(a > b, 0.0, length)
-
-
-def coarse_cell(pieces: Pieces, period: int) -> np.ndarray:
-    """Cell (world units) of the rule of ``period`` sampled at each piece.  Twin: glsl/lib/coarse.glsl:coarse_cell."""
-    k = pieces.k
-    n_first, n_last = coarse_bounds(pieces)
-    half = period // 2
-    cell = coarse_range(pieces, k, k)
-    cell += np.where(k - period < n_first, coarse_range(pieces, np.broadcast_to(n_first, k.shape), k - 1),
-                     coarse_range(pieces, k - half + 1, k - 1) + 0.5 * coarse_range(pieces, k - half, k - half))
-    cell += np.where(k + period > n_last, coarse_range(pieces, k + 1, np.broadcast_to(n_last, k.shape)),
-                     coarse_range(pieces, k + 1, k + half - 1) + 0.5 * coarse_range(pieces, k + half, k + half))
-    return cell
+    f_first, f_last = cut_length(pieces, n_first) / dt, cut_length(pieces, n_last) / dt
+    half_reach = 0.5 * period - 0.5
+    before, after = k - n_first, n_last - k
+    left = np.where(before < period, np.maximum(before - 1.0 + f_first, 0.0), half_reach)
+    right = np.where(after < period, np.maximum(after - 1.0 + f_last, 0.0), half_reach)
+    own = pieces.piece / dt
+    cells = np.where((k & (period - 1)) == phase, left + own + right, 0.0)
+    first = n_first + ((phase - n_first) & (period - 1))
+    return np.where(first > n_last, own, cells)
 
 
 def coarse_rules(pieces: Pieces) -> np.ndarray:
     """(6, rows, chunk): each piece's cell in steps dt in each rule of :data:`RULES`, 0 where not a sample
-    (or outside the rules' n_first..n_last).
+    (or outside the rules' n_first..n_last); the GPU marches four of them on a pixel (both step-2h
+    rules and the step-4h pair of :func:`glvol.error_estimate.phase_pairs`).
 
-    Twin: glsl/lib/coarse.glsl:coarse_rules, coarse_member.
+    Twin: glsl/lib/coarse.glsl:coarse_cells.
     """
     k = pieces.k
-    dt = pieces.source.dt
     n_first, n_last = coarse_bounds(pieces)
-    cells = {period: coarse_cell(pieces, period) / dt for period in (2, 4)}
-    out = np.zeros((len(RULES), *k.shape))
     inside = (k >= n_first) & (k <= n_last)
-    for index, (period, phase) in enumerate(RULES):
-        first = n_first + ((phase - n_first) & (period - 1))
-        member = np.where((k & (period - 1)) == phase, cells[period], 0.0)
-        out[index] = np.where(inside, np.where(first > n_last, pieces.piece / dt, member), 0.0)
-    return out
+    return np.stack([np.where(inside, coarse_cells(pieces, period, phase), 0.0) for period, phase in RULES])
