@@ -36,7 +36,8 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("--aov", action="append", default=[], metavar="NAME=FILE.exr",
                         help="extra output, e.g. steps=steps.exr (samples per pixel), "
                              "normal=n.exr (iso normal at the first hit), "
-                             "error=err.exr (estimated abs error per pixel, docs/accuracy.md)")
+                             "error=err.exr (estimated abs error per pixel of the march against its limit "
+                             "as the step shrinks, with the scene's filter; docs/accuracy.md)")
     render.add_argument("--backend", default="egl", choices=("egl", "osmesa", "auto"))
     render.add_argument("--print-shader", nargs="?", const="active", choices=("active", "full"),
                         help="print this scene's fragment shader and exit: only the code the "

@@ -52,7 +52,7 @@ PASSES_AVERAGE_IT = {"dvr": True, "mip": False, "minip": False}
 # and the estimate is made from S4 (see the module).  (One pixel's S2 is 0
 # whenever an even number of its samples fall inside an object; 25 in a row
 # do not, unless the window is empty.)
-DEGENERATE_SPREAD = 2.0 ** -20
+DEGENERATE_SPREAD = 2.0 ** -16
 
 
 def _largest_channel(image: np.ndarray) -> np.ndarray:
