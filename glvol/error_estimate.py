@@ -1,32 +1,39 @@
 """AOV ``error``: a per-pixel estimate of a render's error, from one march (docs/accuracy.md).
 
 The march that makes the image at step h also composites the same samples
-into coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the even-
-and the odd-numbered pieces) and, on one 8 x 8 tile of pixels in four,
-four of step 4h (pieces n % 4 == 0..3), each sample counting for a cell
-centred on it.  Rules of one step on grids apart differ where the image
-depends on where its samples fall, which is what its error is made of (the
-discretisation along the ray and, with jitter, the noise).  The renderer
-returns their differences (``coarse``): 2h phase 0 - 1, 4h phases 0 - 2
-and 1 - 3 (0 off the tiles).
+into four coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the
+even- and the odd-numbered pieces) and two of step 4h (pieces n % 4 == r
+and r + 2, the pair r = 0 or 1 alternating from pixel to pixel:
+:func:`phase_pairs`), each sample counting for a cell centred on it.  Rules
+of one step on grids apart differ where the image depends on where its
+samples fall, which is what its error is made of (the discretisation along
+the ray and, with jitter, the noise).  The renderer returns their
+differences (``coarse``): 2h phase 0 - 1, 4h phases 0 - 2 and 1 - 3 (each
+0 on the pixels that march the other pair).
 
 The estimate of pixel p is
 
-    E(p) = factor(mode) * (RMS over the 5 x 5 pixels around p of S2) / 2^q
+    E(p) = factor(mode) * sqrt(mean over the 5 x 5 pixels around p of Y^2)
+    Y = S2 / 2^q, or S4 / 2 where the window is degenerate
 
-where S2 = |2h phase 0 - phase 1| and S4 = (|4h 0 - 2| + |4h 1 - 3|) / 2
-(each the largest of the premultiplied RGBA channels) and q = log2(sum S4 / sum S2)
-over the tiles, clipped to [0, 2], is the order at which the spread falls
-from 4h to 2h: S2 / 2^q carries the spread of the 2h rules to step h.  For
-one jump in the integrand S2 is the same whatever the phase and S2 / 2 is
-the largest error at step h (q = 1): factor 1 for dvr.  A sampled maximum
-(mip, minip) errs most where the two 2h rules are equally far from the
-peak, which is where they agree: factor 1.65, the ratio of the 95th
-percentile of the error to the RMS of S2 / 2^q for a peak at a uniformly
-random offset from the samples (a tent, q = 1; a parabola with q = 2 gives
-1.56).  The neighbourhood stands in for the phases a single pixel does not
-show.  With ``[render] samples = N`` see :class:`PassSpreads`.  Pure numpy;
-the GPU renderer and the reference both use :class:`PassSpreads`
+where S2 = |2h phase 0 - phase 1| and S4 = |the pixel's 4h pair's
+difference| (each the largest of the premultiplied RGBA channels) and q =
+log2(sum S4 / sum S2) over the pixels that are not degenerate, clipped to
+[0, 2], is the order at which the spread falls from 4h to 2h: S2 / 2^q
+carries the spread of the 2h rules to step h.  For one jump in the
+integrand S2 is the same whatever the phase and S2 / 2 is the largest error
+at step h (q = 1): factor 1 for dvr.  A sampled maximum (mip, minip) errs
+most where the two 2h rules are equally far from the peak, which is where
+they agree: factor 1.65, the ratio of the 95th percentile of the error to
+the RMS of S2 / 2^q for a peak at a uniformly random offset from the
+samples (a tent, q = 1; a parabola with q = 2 gives 1.56).  A window is
+degenerate where S2 is rounding on all of it (DEGENERATE_SPREAD): the rays'
+samples are symmetric and each 2h rule holds the mirror images of the
+other's, so they agree whatever the error; the 4h pair does not, and the h
+rule then equals the 2h rules, whose largest error for a jump is S4 / 2.
+The neighbourhood stands in for the phases a single pixel does not show.
+With ``[render] samples = N`` see :class:`PassSpreads`.  Pure numpy; the
+GPU renderer and the reference both use :class:`PassSpreads`
 (:func:`estimate_error` is the one-pass case); ``glvol bench error``
 measures it.
 """
