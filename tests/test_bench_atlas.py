@@ -56,6 +56,8 @@ def test_atlas_image_equals_the_single_texture(renderer, kind, mode, filter_):
         assert atlas.atlas.identity == (kind == "dense")  # sparse: some bricks empty, packed slots
         variants = (["identity"] if atlas.atlas.identity else []) + ["per sample", "per brick"]
         images = {pages: atlas.render(pages)[0] for pages in variants}
+        if filter_ == "linear":  # runs step through the slot's coordinates (linear only)
+            images["per run"] = atlas.render("per run")[0]
     finally:
         atlas.release()
     for pages, image in images.items():
@@ -66,8 +68,8 @@ def test_atlas_image_equals_the_single_texture(renderer, kind, mode, filter_):
             assert diff == 0.0, pages
         else:
             assert diff <= LINEAR_TOLERANCE, (pages, diff)
-        # how the slot is found does not change what is read
-        assert np.array_equal(image, images[variants[0]]), pages
+        if pages != "per run":  # how the slot is found does not change what is read
+            assert np.array_equal(image, images[variants[0]]), pages
 
 
 def test_atlas_skips_empty_bricks_and_counts_page_reads(renderer):
@@ -80,6 +82,8 @@ def test_atlas_skips_empty_bricks_and_counts_page_reads(renderer):
         _, samples = atlas.render("per sample", "samples")
         _, per_sample = atlas.render("per sample", "pages")
         _, per_brick = atlas.render("per brick", "pages")
+        _, run_samples = atlas.render("per run", "samples")
+        _, per_run = atlas.render("per run", "pages")
         with pytest.raises(UnsupportedError, match="identity layout"):
             atlas.render("identity")
     finally:
@@ -90,6 +94,8 @@ def test_atlas_skips_empty_bricks_and_counts_page_reads(renderer):
     assert per_sample.sum() > samples.sum()
     # a read only where the brick changes: fewer than one per sample
     assert per_brick.sum() < 0.5 * per_sample.sum()
+    # runs take the same samples, with a read per brick a ray's whole pieces cross
+    assert np.array_equal(run_samples, samples) and per_run.sum() <= per_brick.sum()
 
 
 def test_atlas_refuses_what_the_prototype_lacks_in_one_line(renderer):
@@ -113,3 +119,5 @@ def test_bench_atlas_quick_writes_csv(tmp_path, renderer):
             assert int(r["draws"]) == int(r["resident"]) > 1 and int(r["state_bytes"]) > 0
         if r["design"].startswith("(b)"):
             assert int(r["draws"]) == 1
+        if r["filter"] == "linear-exact" and r["design"].startswith("(b)"):
+            assert float(r["max_diff"]) == 0.0

@@ -14,10 +14,14 @@
 // ATLAS_COUNT_PAGES (AOV steps: 1 counts page-table reads instead of samples).
 // IDENTITY: every brick resident in grid order, slot = brick * slot size, no
 // table; PER_SAMPLE: one page-table read per sample; PER_BRICK: a read only
-// when the sample's brick changes along the ray.
+// when the sample's brick changes along the ray; PER_RUN: the whole pieces
+// are marched brick by brick: at each brick one page-table read and the run
+// of pieces whose sample lies in it, then the single pass's loop stepping
+// through the slot's coordinates (glvol's (a) does that per draw).
 #define ATLAS_PAGES_IDENTITY 0
 #define ATLAS_PAGES_PER_SAMPLE 1
 #define ATLAS_PAGES_PER_BRICK 2
+#define ATLAS_PAGES_PER_RUN 3
 
 #include "lib/common.glsl"
 #include "lib/camera.glsl"
@@ -55,6 +59,9 @@ uniform vec3 u_background;
 #if FILTER != FILTER_LINEAR && FILTER != FILTER_LINEAR_EXACT
 #error "brick atlas: filters linear and linear-exact only"
 #endif
+#if ATLAS_PAGES == ATLAS_PAGES_PER_RUN && (!SPLIT_PARTIAL_PIECES || FILTER != FILTER_LINEAR)
+#error "brick atlas: runs step through the slot's coordinates: split pieces and the linear filter only"
+#endif
 
 layout(location = 0) out vec4 out_color;
 #if AOV_STEPS
@@ -77,7 +84,7 @@ bool atlas_sample(vec3 tc, inout Pages pages, out ivec3 brick, out float value) 
     value = atlas_value(u, brick, atlas_identity_slot(brick));
     return true;
 #else
-#if ATLAS_PAGES == ATLAS_PAGES_PER_BRICK
+#if ATLAS_PAGES == ATLAS_PAGES_PER_BRICK || ATLAS_PAGES == ATLAS_PAGES_PER_RUN
     if (brick != pages.brick) {
         pages.page = atlas_page(brick);
         pages.brick = brick;
@@ -150,6 +157,50 @@ bool atlas_whole_piece(Ray ray, inout int n, int n_end, float grid, float s_end,
 }
 #endif
 
+#if ATLAS_PAGES == ATLAS_PAGES_PER_RUN
+// Whole piece n of a run: its sample point in the slot's coordinates, a_first + n * a_step.
+bool atlas_run_piece(Ray ray, int n, float grid, vec3 a_first, vec3 a_step, inout ModeState state,
+                     inout int steps) {
+    float value = texture(u_atlas, a_first + float(n) * a_step).r;
+    steps += 1;
+    return mode_step(state, value, vec3(0.0), ray, grid + float(n) * u_step, u_step, false);
+}
+
+// The whole pieces n..n_whole_end (sample points tc_first + n * tc_step), brick by brick.
+bool atlas_runs(Ray ray, inout int n, int n_whole_end, float grid, float s_end, vec3 tc_first, vec3 tc_step,
+                inout ModeState state, inout int steps, inout Pages pages) {
+    vec3 size = vec3(u_volume_size);
+    bool stop = false;
+    while (n <= n_whole_end && !stop) {
+        ivec3 brick = atlas_brick((tc_first + float(n) * tc_step) * size);
+        if (brick != pages.brick) {
+            pages.page = atlas_page(brick);
+            pages.brick = brick;
+            pages.reads += 1;
+        }
+        // the run n..n_run of pieces whose sample lies in the brick: from where
+        // the ray leaves it, checked at its end by each sample's brick
+        float s_exit = atlas_brick_exit(ray, brick, s_end);
+        int n_run = clamp(int(ceil((s_exit - grid) * u_inv_step - 0.5)), n, n_whole_end);
+        while (n_run > n && atlas_brick((tc_first + float(n_run) * tc_step) * size) != brick) {
+            --n_run;
+        }
+        while (n_run < n_whole_end && atlas_brick((tc_first + float(n_run + 1) * tc_step) * size) == brick) {
+            ++n_run;
+        }
+        if (pages.page.w == 0u) {
+            n = n_run + 1;
+            continue;
+        }
+        vec3 shift = vec3(pages.page.xyz) - atlas_texel_origin(brick);
+        vec3 a_first = (tc_first * size + shift) * u_atlas_inv_size;
+        vec3 a_step = tc_step * size * u_atlas_inv_size;
+        MARCH_LOOP(n <= n_run && !stop, stop = atlas_run_piece(ray, n, grid, a_first, a_step, state, steps); ++n)
+    }
+    return stop;
+}
+#endif
+
 // raycast.frag's march_pieces over every piece of [s_begin, s_end].
 void atlas_march(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps,
                  inout Pages pages) {
@@ -165,8 +216,12 @@ void atlas_march(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
             int n_whole_end = n_last - 1;
             vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);
             vec3 tc_step = ray.dir * (u_step * u_inv_extent);
+#if ATLAS_PAGES == ATLAS_PAGES_PER_RUN
+            stop = atlas_runs(ray, n, n_whole_end, grid, s_end, tc_first, tc_step, state, steps, pages);
+#else
             MARCH_LOOP(n <= n_whole_end && !stop,
                        stop = atlas_whole_piece(ray, n, n_last, grid, s_end, tc_first, tc_step, state, steps, pages))
+#endif
         }
     }
 #else

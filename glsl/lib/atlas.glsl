@@ -17,12 +17,15 @@ uniform usampler3D u_page_table;
 uniform vec3 u_atlas_inv_size;   // 1 / atlas texels per axis
 uniform ivec3 u_atlas_count;     // bricks per axis
 uniform float u_atlas_brick;     // core voxels per brick axis
+uniform float u_atlas_inv_brick; // 1 / u_atlas_brick
 uniform float u_atlas_apron;     // voxels of apron on each side
 uniform vec3 u_atlas_slot;       // texels per slot axis (x, y, z)
 
-// The brick whose core holds u (glsl/lib/bricks.glsl: in_brick's rule).
+// The brick whose core holds u (glsl/lib/bricks.glsl: in_brick's rule, with
+// a reciprocal: at a core's face either brick may be picked; the apron holds
+// the texels both read).
 ivec3 atlas_brick(vec3 u) {
-    return clamp(ivec3(floor(u / u_atlas_brick)), ivec3(0), u_atlas_count - 1);
+    return clamp(ivec3(floor(u * u_atlas_inv_brick)), ivec3(0), u_atlas_count - 1);
 }
 
 uvec4 atlas_page(ivec3 brick) {

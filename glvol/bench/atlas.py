@@ -59,14 +59,14 @@ from ..shaders import Source, assemble
 from ..skipping import BrickRanges
 from ..transfer import TransferFunction
 from ..volume import Volume, _texels
-from .common import format_table, time_interleaved, write_csv
+from .common import format_table, write_csv
 
 ATLAS_FILES = ("raycast.vert", "bench/brick_atlas.frag")
 # Texture units of the atlas and the page table (free while the atlas program draws).
 ATLAS_UNIT = 6
 PAGE_UNIT = 7
 # How the atlas program finds a slot: ATLAS_PAGES in glsl/bench/brick_atlas.frag.
-PAGES = {"identity": 0, "per sample": 1, "per brick": 2}
+PAGES = {"identity": 0, "per sample": 1, "per brick": 2, "per run": 3}
 SLOT_SIZES = (32, 64, 128)
 QUICK_SLOT_SIZES = (8, 16)
 MODES = ("dvr", "mip", "minip")
@@ -183,7 +183,8 @@ class BrickAtlas:
     def uniforms(self) -> dict[str, Any]:
         return {"u_atlas": ATLAS_UNIT, "u_page_table": PAGE_UNIT,
                 "u_atlas_inv_size": tuple(1.0 / n for n in self.size), "u_atlas_count": self.grid.count,
-                "u_atlas_brick": float(self.grid.brick), "u_atlas_apron": float(self.grid.apron),
+                "u_atlas_brick": float(self.grid.brick),
+                "u_atlas_inv_brick": 1.0 / self.grid.brick, "u_atlas_apron": float(self.grid.apron),
                 "u_atlas_slot": tuple(float(s) for s in self.slot)}
 
     def bind(self) -> None:
@@ -280,6 +281,24 @@ def _scene(volume: Volume, tf: TransferFunction, mode: str, image: int) -> Scene
                  render=RenderSettings(mode=mode, width=image, height=image, step=1.0))
 
 
+def _time_interleaved(renders: dict[str, Any], ctx: moderngl.Context, repeats: int) -> dict[str, tuple[float, float]]:
+    """Best (wall ms, CPU ms) of each render over ``repeats`` interleaved rounds after one warm-up
+    round (:func:`glvol.bench.common.time_interleaved`, with this process's CPU time too:
+    llvmpipe's threads included, less sensitive than wall time to other processes' load)."""
+    for render in renders.values():
+        render()
+    ctx.finish()
+    best = {name: (float("inf"), float("inf")) for name in renders}
+    for _ in range(repeats):
+        for name, render in renders.items():
+            wall, cpu = time.perf_counter(), time.process_time()
+            render()
+            ctx.finish()
+            wall, cpu = (time.perf_counter() - wall) * 1e3, (time.process_time() - cpu) * 1e3
+            best[name] = (min(best[name][0], wall), min(best[name][1], cpu))
+    return best
+
+
 def _fragments(query: Any, ctx: moderngl.Context, render: Any) -> int:
     """Fragments that ``render()`` shades: ``query`` (samples passed) over all its draws.
     (moderngl 5 has no release for a query: one per run, freed with the renderer's context.)"""
@@ -301,26 +320,32 @@ def _cases(quick: bool) -> list[tuple[str, Volume, TransferFunction, int, tuple[
 
 
 def _case_rows(renderer: Renderer, name: str, volume: Volume, tf: TransferFunction, mode: str, image: int,
-               slots: tuple[int, ...], repeats: int, query: Any) -> list[dict[str, Any]]:
+               slots: tuple[int, ...], repeats: int, query: Any, exact_slot: int) -> list[dict[str, Any]]:
     ctx = renderer.ctx
     scene = _scene(volume, tf, mode, image)
     single = renderer.render(scene)
     single_kind = renderer.last_features.skipping
     plain = scene.with_render(skipping="none")
-    plain_steps = renderer.render_outputs(plain, aov=("steps",)).steps
-    rays = max(int((plain_steps > 0).sum()), 1)  # pixels whose ray meets the box (and the volume's samples)
+    plain_out = renderer.render_outputs(plain, aov=("steps",))
+    rays = max(int((plain_out.steps > 0).sum()), 1)  # pixels whose ray meets the box (and the volume's samples)
     single_samples = float(renderer.render_outputs(scene, aov=("steps",)).steps.sum())
     single_fragments = _fragments(query, ctx, lambda: renderer.render(scene))
+    volume_mib = volume.data.nbytes / 2**20
     rows: list[dict[str, Any]] = []
 
-    def row(design: str, slot: Any, **values: Any) -> dict[str, Any]:
-        base = {"case": name, "mode": mode, "design": design, "slot": slot, "bricks": "", "resident": "",
-                "draws": 1, "ms_per_frame": 0.0, "vs_single": 0.0, "max_diff": 0.0, "samples_per_ray": "",
+    def row(design: str, slot: Any, best: dict[str, tuple[float, float]], key: str, single_key: str = "single",
+            **values: Any) -> None:
+        wall, cpu = best[key]
+        base = {"case": name, "mode": mode, "filter": "linear", "design": design, "slot": slot, "bricks": "",
+                "resident": "", "draws": 1, "ms_per_frame": wall, "cpu_ms_per_frame": cpu,
+                "vs_single": cpu / best[single_key][1] - 1.0, "max_diff": "", "samples_per_ray": "",
                 "page_reads_per_ray": "", "fragments": "", "state_bytes": "", "extra_ns": "", "unit": "",
                 "gpu_mib": "", "build_ms": "", "load": os.getloadavg()[0]}
         base.update(values)
         rows.append(base)
-        return base
+
+    def extra_ns(best: dict[str, tuple[float, float]], key: str, over: str, units: float) -> float:
+        return (best[key][1] - best[over][1]) * 1e6 / max(units, 1.0)  # CPU ms -> ns per unit
 
     for slot in slots:
         core = slot - 2 * APRON
@@ -337,7 +362,7 @@ def _case_rows(renderer: Renderer, name: str, volume: Volume, tf: TransferFuncti
         atlas = AtlasRenderer(renderer, scene, slot)
         build_b = (time.perf_counter() - start) * 1e3
         try:
-            variants = (["identity"] if atlas.atlas.identity else []) + ["per sample", "per brick"]
+            variants = (["identity"] if atlas.atlas.identity else []) + ["per sample", "per brick", "per run"]
             checks = {}
             for pages in variants:
                 color, samples = atlas.render(pages, "samples")
@@ -351,32 +376,46 @@ def _case_rows(renderer: Renderer, name: str, volume: Volume, tf: TransferFuncti
             renders["(a)"] = lambda s=bricked: renderer.render(s)
             for pages in variants:
                 renders[pages] = lambda p=pages, a=atlas: a.render(p)
-            best = time_interleaved(renders, ctx, repeats=repeats)
+            best = _time_interleaved(renders, ctx, repeats)
+            print(f"  {name} {mode} slot {slot}: " + ", ".join(f"{k} {v[1]:.0f}" for k, v in best.items())
+                  + " CPU ms", flush=True)
         finally:
             atlas.release()
-        ms_single = best["single"]
-        row(f"single (skipping {single_kind})", "", ms_per_frame=ms_single, samples_per_ray=single_samples / rays,
-            fragments=single_fragments, gpu_mib=volume.data.nbytes / 2**20)
+        row(f"single (skipping {single_kind})", "", best, "single", max_diff=0.0,
+            samples_per_ray=single_samples / rays, fragments=single_fragments, gpu_mib=volume_mib)
         if "single, skipping none" in best:
-            row("single (skipping none)", "", ms_per_frame=best["single, skipping none"],
-                vs_single=best["single, skipping none"] / ms_single - 1.0,
-                samples_per_ray=float(plain_steps.sum()) / rays, gpu_mib=volume.data.nbytes / 2**20)
-        state_bytes = fragments_a * len(state_images(features_a)) * 16 * 2
-        row("(a) bricked", slot, bricks=stats["bricks"], resident=stats["resident"], draws=stats["drawn"],
-            ms_per_frame=best["(a)"], vs_single=best["(a)"] / ms_single - 1.0,
-            max_diff=float(np.abs(image_a - single).max()), fragments=fragments_a, state_bytes=state_bytes,
-            extra_ns=(best["(a)"] - ms_single) * 1e6 / max(fragments_a, 1), unit="brick fragment",
+            row("single (skipping none)", "", best, "single, skipping none",
+                max_diff=float(np.abs(plain_out.color - single).max()),
+                samples_per_ray=float(plain_out.steps.sum()) / rays, gpu_mib=volume_mib)
+        row("(a) bricked", slot, best, "(a)", bricks=stats["bricks"], resident=stats["resident"],
+            draws=stats["drawn"], max_diff=float(np.abs(image_a - single).max()), fragments=fragments_a,
+            state_bytes=fragments_a * len(state_images(features_a)) * 16 * 2,
+            extra_ns=extra_ns(best, "(a)", "single", fragments_a), unit="brick fragment over single",
             gpu_mib=stats["resident_bytes"] / 2**20, build_ms=first_a)
         for pages in variants:
             diff, samples, reads, fragments = checks[pages]
-            values = {"extra_ns": "", "unit": ""}
+            values: dict[str, Any] = {}
             if pages != "identity" and "identity" in best:
-                values = {"extra_ns": (best[pages] - best["identity"]) * 1e6 / max(reads, 1.0),
-                          "unit": "page read"}
-            row(f"(b) atlas, {pages}", slot, bricks=atlas.atlas.grid.total, resident=atlas.atlas.resident,
-                ms_per_frame=best[pages], vs_single=best[pages] / ms_single - 1.0, max_diff=diff,
-                samples_per_ray=samples / rays, page_reads_per_ray=reads / rays, fragments=fragments,
-                gpu_mib=atlas.atlas.nbytes / 2**20, build_ms=build_b, **values)
+                values = {"extra_ns": extra_ns(best, pages, "identity", reads), "unit": "page read over identity"}
+            row(f"(b) atlas, {pages}", slot, best, pages, bricks=atlas.atlas.grid.total,
+                resident=atlas.atlas.resident, max_diff=diff, samples_per_ray=samples / rays,
+                page_reads_per_ray=reads / rays, fragments=fragments, gpu_mib=atlas.atlas.nbytes / 2**20,
+                build_ms=build_b, **values)
+
+    # linear-exact (8 texel fetches, float32 weights): the atlas' addressing is then integer
+    exact = scene.with_render(filter="linear-exact")
+    single_exact = renderer.render(exact)
+    atlas = AtlasRenderer(renderer, exact, exact_slot)
+    try:
+        diff = float(np.abs(atlas.render("per sample")[0] - single_exact).max())
+        best = _time_interleaved({"single": lambda: renderer.render(exact),
+                                  "per sample": lambda: atlas.render("per sample")}, ctx, repeats)
+    finally:
+        atlas.release()
+    row(f"single (skipping {renderer.last_features.skipping})", "", best, "single", filter="linear-exact",
+        max_diff=0.0, gpu_mib=volume_mib)
+    row("(b) atlas, per sample", exact_slot, best, "per sample", filter="linear-exact", max_diff=diff,
+        bricks=atlas.atlas.grid.total, resident=atlas.atlas.resident, gpu_mib=atlas.atlas.nbytes / 2**20)
     return rows
 
 
@@ -391,10 +430,11 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict[str, 
             query = renderer.ctx.query(samples=True)
             for name, volume, tf, image, modes in _cases(quick):
                 for mode in modes:
-                    rows += _case_rows(renderer, name, volume, tf, mode, image, slots, repeats, query)
+                    rows += _case_rows(renderer, name, volume, tf, mode, image, slots, repeats, query,
+                                       exact_slot=slots[len(slots) // 2])
     load_after = os.getloadavg()
     print(f"glvol bench atlas: design (a) one draw per brick vs (b) one pass over a brick atlas; "
-          f"best of {repeats} interleaved rounds; {device}")
+          f"best of {repeats} interleaved rounds (vs_single and extra_ns from CPU time); {device}")
     print(format_table(rows))
     print(f"load average (1, 5, 15 min): before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
           f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}")
