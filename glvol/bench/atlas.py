@@ -12,27 +12,37 @@ in an empty brick is not taken (the ray jumps over the brick).
 
 For each volume, mode and slot size, interleaved in one run (best of N):
 
-- ``single``: the single texture, the scene's own skipping (``auto``);
+- ``single``: the single texture, the scene's own skipping (``auto``), and
+  ``skipping none`` where that is another kind;
 - ``(a) bricked``: ``[render] brick_size = slot - 2`` (one draw per brick,
   the ray state in images between draws; all bricks resident);
 - ``(b) atlas, identity``: every brick resident in grid order, its slot
   found by arithmetic (no page table; only where no brick is empty): what
-  (b) costs without its per-sample indirection;
+  (b) costs without its indirection;
 - ``(b) atlas, per sample``: one page-table read per sample;
 - ``(b) atlas, per brick``: a page-table read only when the sample's brick
-  changes along the ray.
+  changes along the ray;
+- ``(b) atlas, per run``: the whole pieces brick by brick, a page-table read
+  and the run of pieces in the brick, then the single pass's loop stepping
+  through the slot's coordinates;
+- and, at the middle slot size, ``linear-exact`` (8 texel fetches, float32
+  weights): the single texture and the atlas per sample.
 
-Columns: ``max_diff``, the largest per-channel difference from the single
-texture (premultiplied RGBA); ``samples_per_ray`` and
+Columns: ``ms_per_frame`` wall time and ``cpu_ms_per_frame`` this process's
+CPU time (llvmpipe's threads included; the minimum over the rounds of
+each); ``vs_single`` the CPU time over the single texture's of the same
+round, minus 1; ``max_diff``, the largest per-channel difference from the
+single texture (premultiplied RGBA); ``samples_per_ray`` and
 ``page_reads_per_ray`` (means over the rays that meet the box, from the
 steps output); ``fragments`` shaded per frame (an occlusion query; (a): the
 brick draws' fragments, each loading its state and, where it marched,
-storing it; the resolve pass's are not counted); ``state_bytes``, (a)'s upper bound
-of the state traffic (fragments x images x 16 bytes, loaded and stored);
-``extra_ns`` per ``unit``: (b) per sample and per brick, the time over
+storing it; the resolve pass's are not counted); ``state_bytes``, (a)'s
+upper bound of the state traffic (fragments x images x 16 bytes, loaded
+and stored); ``extra_ns`` per ``unit`` (CPU time): (b), the time over
 ``identity`` per page-table read; (a), the time over ``single`` per brick
 fragment; ``gpu_mib``: texture bytes resident; ``build_ms``: making the
-atlas (ranges, packing, upload) or (a)'s first frame.
+atlas (ranges, packing, upload) or (a)'s first frame; ``load``: the
+machine's 1-minute load average after the round.
 """
 
 from __future__ import annotations
