@@ -96,29 +96,43 @@ def _reduce_axis(arr: np.ndarray, axis: int, brick: int, fn: np.ufunc, apron: in
     return core
 
 
-def _slab_ranges(texels: np.ndarray, brick: int, apron: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per z-layer of bricks, the min and max over its slices plus ``apron``
-    slices each side: two ``(nbz, ny, nx)`` arrays in the input's dtype.
+# Bytes of a slab that brick_ranges reduces at a time (fits in L2: min and max
+# then read it from cache; docs/first-image.md).
+RANGES_CHUNK_BYTES = 256 << 10
 
-    One layer's slices at a time (a few MiB, cache-resident), each reduced
-    along z, the outermost axis: an elementwise pass over whole slices that
-    numpy vectorizes, instead of a reduce over 8-element rows of the full array.
+
+def _slab_ranges(texels: np.ndarray, brick: int, apron: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per brick, the min and max over its voxels plus ``apron`` voxels each side: two
+    ``(nbz, nby, nbx)`` arrays in the input's dtype.
+
+    One z-layer of bricks at a time: its slices plus the apron are reduced
+    along z into one plane (an elementwise pass over whole slices that numpy
+    vectorizes, a cache-sized chunk of rows at a time), and that plane, still
+    in cache, along y; x last, on the whole ``brick²`` times smaller result.
+    No intermediate as large as the volume: the data is read once.
     """
-    nz = texels.shape[0]
-    nbz = -(-nz // brick)
-    lo = np.empty((nbz,) + texels.shape[1:], dtype=texels.dtype)
+    nz, ny, nx = texels.shape
+    nbz, nby = -(-nz // brick), -(-ny // brick)
+    lo = np.empty((nbz, nby, nx), dtype=texels.dtype)  # reduced along z and y; x at the end
     hi = np.empty_like(lo)
+    plane_lo = np.empty((ny, nx), dtype=texels.dtype)
+    plane_hi = np.empty_like(plane_lo)
+    # rows of the slab reduced at a time: min and max read them from cache
+    rows = max(1, RANGES_CHUNK_BYTES // (texels.itemsize * nx * (brick + 2 * apron)))
     for bz in range(nbz):
         slab = texels[max(0, bz * brick - apron) : min(nz, (bz + 1) * brick + apron)]
-        np.minimum.reduce(slab, axis=0, out=lo[bz])
-        np.maximum.reduce(slab, axis=0, out=hi[bz])
-    return lo, hi
+        for y0 in range(0, ny, rows):
+            np.minimum.reduce(slab[:, y0 : y0 + rows], axis=0, out=plane_lo[y0 : y0 + rows])
+            np.maximum.reduce(slab[:, y0 : y0 + rows], axis=0, out=plane_hi[y0 : y0 + rows])
+        lo[bz] = _reduce_axis(plane_lo, 0, brick, np.minimum, apron)
+        hi[bz] = _reduce_axis(plane_hi, 0, brick, np.maximum, apron)
+    return _reduce_axis(lo, 2, brick, np.minimum, apron), _reduce_axis(hi, 2, brick, np.maximum, apron)
 
 
 def brick_ranges(
     texels: np.ndarray, brick: int = BRICK, scale: float = 1.0, apron: int = 1, offset: float = 0.0
 ) -> BrickRanges:
-    """Min and max of every brick with its apron (vectorized, separable).
+    """Min and max of every brick with its apron (vectorized, separable, one pass over the data).
 
     Parameters
     ----------
@@ -134,9 +148,6 @@ def brick_ranges(
         nearest and trilinear, 2 for the cubic kernels.
     """
     lo, hi = _slab_ranges(np.ascontiguousarray(texels), brick, apron)
-    for axis in (1, 2):  # y, then x, on the 1/brick as large layers
-        lo = _reduce_axis(lo, axis, brick, np.minimum, apron)
-        hi = _reduce_axis(hi, axis, brick, np.maximum, apron)
     nz, ny, nx = texels.shape
     return BrickRanges(
         lo=(lo.astype(np.float64) - offset) / scale, hi=(hi.astype(np.float64) - offset) / scale,

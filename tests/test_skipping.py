@@ -42,11 +42,15 @@ def test_brick_ranges_cover_each_brick_and_its_apron():
         assert ranges.hi[bk, bj, bi] == window.max()
 
 
+@pytest.mark.parametrize("chunk_bytes", [skipping.RANGES_CHUNK_BYTES, 1, 3 * 19 * 2 * 10])
 @pytest.mark.parametrize("apron", [1, 2])
 @pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.uint16, np.int16])
-def test_brick_ranges_match_brute_force_for_every_dtype_and_apron(dtype, apron):
+def test_brick_ranges_match_brute_force_for_every_dtype_and_apron(dtype, apron, chunk_bytes, monkeypatch):
     """The slab-wise reduction against a direct min/max per brick window, in texel units;
-    int16 data read as it is (``offset``) gives the ranges of its shifted uint16 texels."""
+    int16 data read as it is (``offset``) gives the ranges of its shifted uint16 texels.
+    Also with the slabs reduced one row at a time, or a few rows that straddle bricks
+    (``RANGES_CHUNK_BYTES``)."""
+    monkeypatch.setattr(skipping, "RANGES_CHUNK_BYTES", chunk_bytes)
     rng = np.random.default_rng(5)
     info = np.iinfo(dtype) if dtype != np.float32 else None
     data = (rng.random((11, 9, 19)) * 2 - 1).astype(np.float32) if info is None else \
