@@ -19,6 +19,7 @@ import numpy as np
 from . import skipping as skipping_structures
 from .constants import MAX_CLIP_PLANES, MAX_COUNTS, NEAR_OPAQUE_ALPHA
 from .errors import UnsupportedError
+from .first_frame import first_frame_estimate
 from .limits import needs_long_rays
 from .transfer import interpolation_errors
 
@@ -340,29 +341,50 @@ def resolve_skipping(scene: Scene) -> str:
 
 
 OccupiedFraction = Callable[["Scene", "Features"], float]
+SampledOccupancy = Callable[["Scene", "Features"], np.ndarray]
+StructuresWanted = Callable[["Scene", "Features"], bool]
 
 
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
                  occupied_fraction: OccupiedFraction | None = None,
-                 occupied_lower_bound: OccupiedFraction | None = None) -> Features:
+                 occupied_lower_bound: OccupiedFraction | None = None,
+                 sampled_occupancy: SampledOccupancy | None = None,
+                 structures_wanted: StructuresWanted | None = None) -> Features:
     """The features ``render()`` uses for ``scene``: only what it calls for is compiled in.
 
     The one place that decides them (the renderer, ``--print-shader`` and
-    the benchmarks all call it).  ``skipping = "auto"`` is resolved here:
-    first on a lower bound of the occupied fraction from a few voxels per
-    brick (``occupied_lower_bound``, default :func:`brick_occupied_lower_bound`):
-    above ``AUTO_NONE_MIN_OCCUPANCY`` the volume is dense under this
-    classification and "auto" takes "none" without a pass over the volume;
-    else on the exact fraction (:func:`auto_skipping_kind`), which
-    ``occupied_fraction`` computes (the renderer passes its cached ones;
-    default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`).
+    the benchmarks all call it).  ``skipping = "auto"`` is resolved here, in
+    three steps:
+
+    1. a lower bound of the occupied fraction from a few voxels per brick
+       (``sampled_occupancy``, default :func:`brick_sampled_occupancy`; or
+       ``occupied_lower_bound`` where the caller has its own, and then no
+       step 2): above ``AUTO_NONE_MIN_OCCUPANCY`` the volume is dense under
+       this classification and "auto" takes "none" without a pass over it;
+    2. unless ``structures_wanted`` says the structures are wanted anyway
+       (the renderer: they are built, or this volume was rendered before, so
+       this is not its first frame), the first-frame cost model
+       (:mod:`glvol.first_frame`) on that occupancy: "none" where building
+       them would cost more than they save on one frame;
+    3. the exact fraction (:func:`auto_skipping_kind`), which
+       ``occupied_fraction`` computes (the renderer passes its cached ones;
+       default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`).
     """
     if scene.layers:
         return layers_features(scene, depth, aov)
     features = _scene_features(scene, depth, aov)
     if scene.render.skipping == "auto" and features.skipping != "none":
-        if (occupied_lower_bound or brick_occupied_lower_bound)(scene, features) > AUTO_NONE_MIN_OCCUPANCY:
+        if occupied_lower_bound is not None:
+            bound, sampled = occupied_lower_bound(scene, features), None
+        else:
+            sampled = (sampled_occupancy or brick_sampled_occupancy)(scene, features)
+            bound = float(sampled.mean())
+        if bound > AUTO_NONE_MIN_OCCUPANCY:
             return dataclasses.replace(features, skipping="none")
+        if sampled is not None and not (structures_wanted and structures_wanted(scene, features)):
+            itemsize = 4 if features.filter == "cubic" else scene.volume.data.dtype.itemsize  # coefficients
+            if not first_frame_estimate(scene, sampled, auto_skipping_kind(bound), itemsize).pays:
+                return dataclasses.replace(features, skipping="none")
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
         features = dataclasses.replace(features, skipping=auto_skipping_kind(fraction))
     return features
@@ -424,10 +446,15 @@ def sampled_ranges(scene: Scene) -> skipping_structures.BrickRanges:
                                               storage.offset)
 
 
+def brick_sampled_occupancy(scene: Scene, features: Features) -> np.ndarray:
+    """The bricks :func:`sampled_ranges` occupies: a subset of the occupied ones (numpy, uncached)."""
+    alpha = tf_table_rgba(scene, features)[:, 3].copy() if features.mode != "iso" else None
+    return brick_occupancy(scene, features, sampled_ranges(scene), alpha)
+
+
 def brick_occupied_lower_bound(scene: Scene, features: Features) -> float:
     """A lower bound of :func:`brick_occupied_fraction` from :func:`sampled_ranges` (numpy, uncached)."""
-    alpha = tf_table_rgba(scene, features)[:, 3].copy() if features.mode != "iso" else None
-    return float(brick_occupancy(scene, features, sampled_ranges(scene), alpha).mean())
+    return float(brick_sampled_occupancy(scene, features).mean())
 
 
 def _scene_features(scene: Scene, depth: bool, aov: tuple[str, ...]) -> Features:

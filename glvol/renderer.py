@@ -279,9 +279,11 @@ class Renderer:
         """:func:`glvol.features.features_for` with this renderer's cached occupancy."""
         # bricked renders skip per brick (glvol/gpu/bricks.py): "auto" needs no pass over the volume
         bricked = brick_size_for(scene, self.max_3d_texture_size) is not None
-        return features_for(scene, depth=depth, aov=aov,
-                            occupied_fraction=(lambda s, f: 1.0) if bricked else self.occupied_fraction,
-                            occupied_lower_bound=(lambda s, f: 0.0) if bricked else self.occupied_lower_bound)
+        if bricked:
+            return features_for(scene, depth=depth, aov=aov, occupied_fraction=lambda s, f: 1.0,
+                                occupied_lower_bound=lambda s, f: 0.0)
+        return features_for(scene, depth=depth, aov=aov, occupied_fraction=self.occupied_fraction,
+                            sampled_occupancy=self.sampled_occupancy, structures_wanted=self.structures_wanted)
 
     def occupied_fraction(self, scene: Scene, features: Features) -> float:
         """Fraction of the volume's bricks that ``features``' classification occupies."""
@@ -291,9 +293,20 @@ class Renderer:
 
     def occupied_lower_bound(self, scene: Scene, features: Features) -> float:
         """A cheap lower bound of :meth:`occupied_fraction` (features.brick_occupied_lower_bound, cached)."""
+        return float(self.sampled_occupancy(scene, features).mean())
+
+    def sampled_occupancy(self, scene: Scene, features: Features) -> np.ndarray:
+        """The bricks the sampled ranges occupy (features.brick_sampled_occupancy, cached)."""
         with self.current():
             self.transfer.update(scene, features)
-            return self.skipping.occupied_lower_bound(scene, features, self.transfer)
+            return self.skipping.sampled_occupancy(scene, features, self.transfer)
+
+    def structures_wanted(self, scene: Scene, features: Features) -> bool:
+        """Whether "auto" builds skipping's structures whatever the first-frame model says
+        (glvol.first_frame): their brick ranges are built, or this volume is on the GPU
+        already, so that this is a later frame (the viewer, animate, the farm render many)."""
+        return (self.skipping.has_ranges(scene, features) or self.volume.volume is scene.volume
+                or self.volume.coefficients_of is scene.volume)
 
     # ------------------------------------------------------------------ rendering
 

@@ -121,10 +121,12 @@ def test_print_shader_shows_the_features_render_uses(capsys, renderer):
     assert cli.main(["render", str(scene_file), "--print-shader"]) == 0
     out = capsys.readouterr().out
     assert "#define MODE 0" in out and "#version 450" in out
-    scene = glvol.Scene.load(scene_file).with_render(width=16, height=16)
-    renderer.render(scene)
-    assert scene.render.skipping == "auto" and renderer.last_features.skipping != "none"
-    assert out.splitlines()[0] == f"// features: {renderer.last_features.summary()}"
+    # at the scene's own size: "auto" weighs its first frame against the brick ranges
+    # (glvol.first_frame), and a thumbnail of it would take "none"
+    scene = glvol.Scene.load(scene_file)
+    features = renderer.features_for(scene)  # what render() compiles (Renderer.render_outputs)
+    assert scene.render.skipping == "auto" and features.skipping != "none"
+    assert out.splitlines()[0] == f"// features: {features.summary()}"
 
 
 def test_console_script_runs_without_traceback(tmp_path):

@@ -65,7 +65,7 @@ class SkippingStructures(Resource):
         self.versions = 0
         self.sampled_key: tuple | None = None  # "auto"'s lower bound (features.sampled_ranges)
         self.sampled: skipping.BrickRanges | None = None
-        self.lower_bound: tuple[tuple, float] | None = None  # (classification key, bound)
+        self.sampled_occupancy_of: tuple[tuple, np.ndarray] | None = None  # (classification key, occupancy)
         self.built: dict[str, int] = {}
         self.faces: dict[str, dict[str, Any]] = {}  # kind -> vbo, vao, count
         self.stats: dict[str, dict[str, Any]] = {}
@@ -110,17 +110,26 @@ class SkippingStructures(Resource):
         assert self.occupancy is not None
         return self.occupancy
 
-    def occupied_lower_bound(self, scene: Scene, features: Features, tf: TransferTable) -> float:
-        """features.brick_occupied_lower_bound, cached per volume and classification: no pass
-        over the volume (a few voxels per brick), so that "auto" can see dense data cheaply."""
+    def sampled_occupancy(self, scene: Scene, features: Features, tf: TransferTable) -> np.ndarray:
+        """features.brick_sampled_occupancy, cached per volume and classification: no pass
+        over the volume (a few voxels per brick), so that "auto" can see dense data cheaply
+        and estimate what skipping would save on a first frame."""
         if self.sampled_key != (scene.volume,) or self.sampled is None:
             self.sampled = sampled_ranges(scene)
             self.sampled_key = (scene.volume,)
-            self.lower_bound = None
+            self.sampled_occupancy_of = None
         key = self._classification_key(scene, features, tf)
-        if self.lower_bound is None or self.lower_bound[0] != key:
-            self.lower_bound = (key, float(brick_occupancy(scene, features, self.sampled, tf.alpha).mean()))
-        return self.lower_bound[1]
+        if self.sampled_occupancy_of is None or self.sampled_occupancy_of[0] != key:
+            self.sampled_occupancy_of = (key, brick_occupancy(scene, features, self.sampled, tf.alpha))
+        return self.sampled_occupancy_of[1]
+
+    def occupied_lower_bound(self, scene: Scene, features: Features, tf: TransferTable) -> float:
+        """features.brick_occupied_lower_bound, cached (:meth:`sampled_occupancy`)."""
+        return float(self.sampled_occupancy(scene, features, tf).mean())
+
+    def has_ranges(self, scene: Scene, features: Features) -> bool:
+        """Whether the brick ranges that ``features.filter`` needs for this volume are built."""
+        return self.ranges is not None and self.ranges_key == (scene.volume, skipping.RANGE_KIND[features.filter])
 
     @staticmethod
     def _classification_key(scene: Scene, features: Features, tf: TransferTable) -> tuple:
