@@ -125,15 +125,16 @@ def test_a_misspelt_or_missing_uniform_is_an_error(renderer):
 
 
 def _very_sparse() -> Scene:
-    """Scattered blobs in 6 % of the bricks (glvol bench ess): auto takes segment lists."""
+    """Scattered blobs in 6 % of the bricks (glvol bench ess): auto takes segment lists (at 48²:
+    a smaller image would not earn the brick ranges back on its first frame, glvol.first_frame)."""
     from glvol.bench.ess import SPARSE_TF, scene_for, sparse_volume
 
-    return scene_for(sparse_volume(64), SPARSE_TF, "dvr", 16)
+    return scene_for(sparse_volume(64), SPARSE_TF, "dvr", 48)
 
 
 def _compact() -> Scene:
     """The blobs under a TF that hides their low values: over half the bricks occupied, auto takes the proxy."""
-    return blob_scene(size=32, image=16).replace(
+    return blob_scene(size=32, image=48).replace(
         transfer=TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1, 0), (1.0, 1, 1, 1, 0.8))))
 
 
