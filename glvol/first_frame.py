@@ -39,15 +39,16 @@ if TYPE_CHECKING:
 RANGES_NS_PER_VOXEL = {1: 0.35, 2: 0.55, 4: 1.15}
 # occupancy, proxy faces or boxes and their upload, per brick (glvol bench first: occupancy_s, structure_s)
 STRUCTURE_NS_PER_BRICK = 200.0
-# The ray-casting pass per sample of the march without skipping, wall time (glvol bench first:
-# a dense volume's later frames with skipping "none" over march_samples' estimate of them).
-MARCH_NS_PER_SAMPLE = 3.2
+# The ray-casting pass per sample of the march without skipping, wall time: a dense volume's
+# later frames with skipping "none" (glvol bench first, quiet machine) over the samples they
+# take (the steps AOV, scripts/calibrate_first_frame.py; early termination ends some rays).
+MARCH_NS_PER_SAMPLE = 4.0
 # What skipping costs beside its samples, as a fraction of the frame without it (the proxy
 # pass and the per-ray lookups: the proxy renders dense data at 0.95x the speed of "none",
 # docs/skipping.md), and the cost of a segment list's sample against a plain one's (its
-# per-box work; glvol bench ess).
+# per-box work; scripts/calibrate_first_frame.py).
 SKIPPING_OVERHEAD = 0.05
-SAMPLE_COST = {"proxy": 1.0, "segments": 2.5}
+SAMPLE_COST = {"proxy": 1.0, "segments": 2.2}
 # Rays per image axis that march_samples traces.
 RAYS_PER_AXIS = 16
 
