@@ -13,12 +13,12 @@ whether that frame alone earns the pass back:
   sampled ranges': ``features.sampled_ranges``, a subset of the true
   occupied bricks, so the saving is if anything overestimated).
 
-The constants are wall time on the machine ``glvol bench first`` ran on
-(llvmpipe, 2 cores): numpy's ranges take one core, the frame both.  A GPU
-marches far faster per sample, so there the model builds less often for the
-first frame (it never makes a first frame slower, only some faster).  Later
-frames of the same volume build the structures whatever this says
-(``Renderer.features_for``).
+The constants are wall time on llvmpipe, 2 cores (numpy's ranges take one
+core, the frame both; scripts/bench_brick_ranges.py and
+scripts/calibrate_first_frame.py measure them).  A GPU marches far faster
+per sample: there the model overestimates the saving and builds the
+structures for a first frame more often than it should.  Later frames of
+the same volume build them whatever this says (``Renderer.structures_wanted``).
 """
 
 from __future__ import annotations
