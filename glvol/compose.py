@@ -229,6 +229,10 @@ class TerminatingFold:
     pass's sample.  A ray that reaches the termination threshold is *done*:
     later tiles are not combined into it (the single pass never reaches them).
 
+    Translucent iso (``depth_at_half`` False) folds the same way: its state
+    is dvr's (the hits composited front to back) and its depth is the first
+    hit, which the front-most tile with a hit holds, so no ray pauses for it.
+
     ``frame``: (passes, 4 or 5, H, W) the state so far (colour, 1 - T, and
     with ``depth`` the depth, +inf for none); ``position``: (passes, H, W) the
     index, in visibility order, of the next tile a ray takes; ``status``:
@@ -240,10 +244,11 @@ class TerminatingFold:
     status: np.ndarray
     min_transmittance: np.float32 | None
     depth: bool = False
+    depth_at_half: bool = True  # dvr's depth (opacity reaches 0.5); False: iso's first hit
 
     @classmethod
     def start(cls, passes: int, width: int, height: int, min_transmittance: float | None,
-              depth: bool = False) -> TerminatingFold:
+              depth: bool = False, depth_at_half: bool = True) -> TerminatingFold:
         frame = identity_tile("dvr", passes, (0, 0, width, height))
         if depth:
             frame.data = np.concatenate([frame.data, np.full((passes, 1, height, width), np.inf, np.float32)],
@@ -251,7 +256,7 @@ class TerminatingFold:
         return cls(frame=frame, position=np.zeros((passes, height, width), np.int32),
                    status=np.full((passes, height, width), ACTIVE, np.uint8),
                    min_transmittance=None if min_transmittance is None else np.float32(min_transmittance),
-                   depth=depth)
+                   depth=depth, depth_at_half=depth_at_half)
 
     def sweep(self, tiles: Sequence[Tile]) -> None:
         """Fold every active ray's tiles from its position on (``tiles`` front first, with a depth
@@ -274,14 +279,14 @@ class TerminatingFold:
             crossing = np.zeros(take.shape, bool)
             if self.min_transmittance is not None:
                 crossing |= t_new <= self.min_transmittance + margin
-            if self.depth:
+            if self.depth and self.depth_at_half:
                 crossing |= ~np.isfinite(front[:, 4]) & (t_new <= np.float32(0.5) + margin)
             # only a tile that lowers T can hold the crossing (a resumed ray just above a threshold
             # would otherwise pause at every tile behind)
             pause = take & (t_front < 1.0) & crossing & (tile.data[:, 3] > 0.0)
             apply = take & ~pause
             np.copyto(front[:, :4], new, where=apply[:, None])
-            if self.depth:  # T in front was 1 or no crossing here: the tile's own depth is the ray's
+            if self.depth:  # T in front was 1 or no crossing here (iso: no hit in front): the tile's depth
                 np.copyto(front[:, 4], tile.data[:, 4], where=apply & ~np.isfinite(front[:, 4]))
             position[apply] = k + 1
             status[pause] = PAUSED

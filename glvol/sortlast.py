@@ -21,6 +21,10 @@ not combined into a ray that has ended.  docs/farm.md ("Early termination").
 Opaque iso: the nearest region with a hit wins; a crossing whose samples
 straddle a region face belongs to the region of its later sample, whose
 rays take the sample in front as their previous one (docs/farm.md, "Opaque iso").
+Translucent iso folds as dvr does (over, early termination's second round),
+its depth the front-most first hit; adaptive sub-sampling is a function of
+the pair of samples it refines, so it needs nothing more (docs/farm.md,
+"Translucent and adaptive iso").
 """
 
 from __future__ import annotations
@@ -459,19 +463,23 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     ordered = [tiles[i] for i in order]
     second = SecondRound()
     depth = None
-    if features.mode == "dvr" and (features.termination or features.depth_output):
-        if rerender is None:
-            raise GlvolError("sort-last: dvr with early termination or depth needs the regions' re-render")
+    translucent_iso = features.mode == "iso" and not features.iso_opaque  # over, like dvr; depth: first hit
+    if translucent_iso or (features.mode == "dvr" and (features.termination or features.depth_output)):
+        if rerender is None and features.termination:
+            raise GlvolError("sort-last: early termination needs the regions' re-render")
         passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
         fold = compose.TerminatingFold.start(passes, settings.width, settings.height,
                                              1.0 - settings.termination if features.termination else None,
-                                             depth=features.depth_output)
+                                             depth=features.depth_output or translucent_iso,
+                                             depth_at_half=not translucent_iso)
         fold.sweep(ordered)
         continued = np.zeros((settings.height, settings.width), bool)
         while True:
             paused = fold.paused()
             if not paused:
                 break
+            if rerender is None:
+                raise GlvolError("sort-last: dvr's depth output needs the regions' re-render")
             if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
                 raise GlvolError("sort-last: early termination did not settle (internal error)")
             began = time.perf_counter()
@@ -499,7 +507,8 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     classified = features.mode in ("dvr", "iso")  # on the workers; iso scenes may have no TF
     table = None if classified else tf_table_rgba(scene, features)
     tf_map = (0.0, 0.0) if classified else tf_index_map(scene, settings.tf_resolution)
-    color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
+    color = compose.resolve("dvr" if translucent_iso else features.mode, state, width=settings.width,
+                            height=settings.height, table=table,
                             tf_map=tf_map, background=settings.background)
     return color, depth, composited - start - second.seconds, time.perf_counter() - composited, second
 

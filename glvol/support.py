@@ -207,12 +207,6 @@ def check_sort_last_supported(scene: Scene, features: Features) -> None:
     if features.mode not in SORT_LAST_MODES:
         raise UnsupportedError(f"{where}: mode {features.mode!r} is not composited "
                                f"(only {', '.join(SORT_LAST_MODES)})")
-    if features.mode == "iso" and settings.adaptive:
-        raise UnsupportedError(f"{where}: iso with adaptive = true sub-samples brackets that straddle regions; "
-                               "not composited (only opaque iso without adaptive)")
-    if features.mode == "iso" and not features.iso_opaque:
-        raise UnsupportedError(f"{where}: iso with [[iso]] opacity < 1 composites translucent surfaces across "
-                               "regions; not implemented (only every [[iso]] opacity = 1)")
     for flag, name in ((settings.shadows, "shadows"), (settings.occlusion, "occlusion")):
         if flag:
             raise UnsupportedError(f"{where}: {name} read the volume beyond a worker's region; not decomposable")

@@ -209,6 +209,75 @@ def test_iso_crossings_straddling_a_region_face(client, monkeypatch):
     assert lost.sum() > 0.5 * found.sum()
 
 
+ISO_TRANSLUCENT = (glvol.IsoSurface(value=0.35, color=(0.3, 0.6, 1.0), opacity=0.4),
+                   glvol.IsoSurface(value=0.6, color=(1.0, 0.5, 0.2), opacity=0.7))
+
+
+@pytest.mark.parametrize("camera,parts,isos,render,continued", [
+    (OUTSIDE, 2, ISO_TRANSLUCENT, {}, 0),
+    (OUTSIDE, 2, ISO_TRANSLUCENT, dict(termination=0.9), 10),
+    (INSIDE, 5, ISO_TRANSLUCENT, dict(termination=0.9), 20),
+    (ORTHO, 5, ISO_TRANSLUCENT, dict(termination=0.9, jitter=True, samples=2), 10),
+    (OUTSIDE, 2, ISO_TWO, dict(adaptive=True, refine=6), 0),
+    (INSIDE, 5, ISO_TRANSLUCENT, dict(adaptive=True, termination=0.9), 20),
+    (ORTHO, 5, ISO_TRANSLUCENT, dict(adaptive=True, step=1.5, termination=0.9), 10)],
+    ids=["translucent-2", "translucent-2-termination", "translucent-inside-5", "translucent-ortho-5-jitter",
+         "adaptive-opaque-2", "adaptive-translucent-inside-5", "adaptive-translucent-ortho-5-coarse"])
+def test_translucent_and_adaptive_iso_composite_equals_single_process(client, camera, parts, isos, render,
+                                                                      continued):
+    """Translucent iso composites its hits front to back (dvr's over; the depth is the front-most
+    region's first hit), and early termination pauses and re-renders a ray as dvr's does.
+    Adaptive sub-sampling depends only on the pair of samples it refines (and the volume's
+    Lipschitz bound), which belongs to the region of its later sample: exact too.  Colour
+    within SORT_LAST, depths identical."""
+    scene = base_scene(mode="iso", isos=isos, **render).replace(camera=camera, transfer=None)
+    color, depth = single_process(scene, depth=True)
+    result = sortlast.render(scene, client=client, parts=parts, depth=True)
+    found = np.isfinite(depth)
+    assert found.sum() > 50
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    assert result.second.pixels >= continued and (result.second.rounds >= 1) == (continued > 0)
+    if continued:  # the first round's tiles alone (each region's hits from T = 1) are not the image
+        width, height = scene.render.width, scene.render.height
+        tiles = [result.tasks[i]["tile"] for i in result.order]
+        plain = compose.fold("dvr", [compose.Tile(t.rect, t.data[:, :4]) for t in tiles], width, height)
+        plain = compose.resolve("dvr", plain, width=width, height=height, table=None, tf_map=(0.0, 0.0),
+                                background=None)
+        assert float(np.abs(plain - color).max()) > 1e-3
+
+
+def test_adaptive_iso_sub_samples_in_the_test_scenes():
+    """The adaptive rows above do sub-sample: adaptive finds hits that the plain march misses
+    (or moves them), so the two differ."""
+    scene = base_scene(mode="iso", isos=ISO_TRANSLUCENT, step=1.5).replace(camera=ORTHO, transfer=None)
+    plain = single_process(scene)
+    adaptive = single_process(scene.with_render(adaptive=True))
+    assert float(np.abs(plain - adaptive).max()) > 1e-3
+
+
+def test_translucent_iso_crossings_straddling_a_region_face(client):
+    """The ramp of the opaque test with a translucent surface on the split face and termination:
+    every hit's samples lie in the two regions; colour and depths equal the single texture's."""
+    scene = base_scene(mode="iso", isos=ISO_OPAQUE, termination=0.9)
+    _, _, grid, tree = sortlast.prepare(scene, 2)
+    n = scene.volume.size_xyz[tree.axis]
+    face = tree.split * grid.brick
+    ramp = ((np.arange(n, dtype=np.float32) + 0.5) / n).reshape([-1 if a == tree.axis else 1 for a in (2, 1, 0)])
+    data = np.broadcast_to(ramp, scene.volume.data.shape).astype(np.float32)
+    isos = (glvol.IsoSurface(value=float(face / n), color=(1.0, 0.6, 0.3), opacity=0.5),
+            glvol.IsoSurface(value=float((face + 3) / n), color=(0.2, 0.6, 1.0), opacity=0.5))
+    scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), isos=isos, transfer=None)
+    color, depth = single_process(scene, depth=True)
+    assert np.isfinite(depth).sum() > 300
+    for adaptive in (False, True):
+        s = scene.with_render(adaptive=adaptive)
+        color, depth = single_process(s, depth=True)
+        result = sortlast.render(s, client=client, depth=True)
+        np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+        np.testing.assert_array_equal(result.depth, depth)
+
+
 # denser than TF: most rays reach termination = 0.99, many of them inside the region behind the first
 TF_DENSE = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.3), (1.0, 1.0, 0.8, 0.3, 1.0)))
 
@@ -327,15 +396,10 @@ def test_dvr_depth_equals_single_process(client, parts, render):
 
 @pytest.mark.parametrize("render,words", [(dict(shadows=True), "shadows read the volume beyond"),
                                           (dict(occlusion=True), "occlusion read the volume beyond"),
-                                          (dict(mode="iso", adaptive=True), "iso with adaptive = true"),
-                                          (dict(mode="iso", translucent=True), r"opacity < 1"),
                                           (dict(preintegrated=True), "preintegrated = true"),
                                           (dict(accumulation="log"), 'accumulation = "log"')])
 def test_what_does_not_decompose_is_refused(render, words):
-    render = dict(render)
-    opacity = 0.5 if render.pop("translucent", False) else 1.0
-    scene = base_scene(isos=(glvol.IsoSurface(value=0.5, opacity=opacity),) if render.get("mode") == "iso" else (),
-                       **render)
+    scene = base_scene(**render)
     with pytest.raises(UnsupportedError, match=words) as info:
         sortlast.render(scene, workers=2)  # refused before a cluster starts
     assert "\n" not in str(info.value)
