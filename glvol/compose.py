@@ -317,3 +317,100 @@ class TerminatingFold:
         np.copyto(front, state, where=mask[:, None])
         self.position[:, y0:y1, x0:x1][mask] = k + 1
         self.status[:, y0:y1, x0:x1][mask] = np.where(stopped[mask], DONE, ACTIVE)
+
+
+# --------------------------------------------------------------------------- mip, minip, average with depth
+
+
+@dataclass
+class RunningDepthFold:
+    """The front-to-back fold of ``mip`` / ``minip`` / ``average`` tiles with the depth output,
+    which is where a *running* value first has TF opacity >= 0.5 (the running extreme; the
+    running mean), as the single pass finds it (docs/farm.md, "Depth of mip, minip, average").
+
+    A tile is its region's state started with no samples, so its depth (the last channel,
+    +inf for none) is the ray's only while nothing in front has a sample.  A ray
+    that has samples in front but no depth yet *pauses* at a tile that could hold its depth:
+    mip / minip, a tile with a depth of its own (the samples where the ray's running extreme
+    qualifies are among those where the region's own does, since a running extreme that beats
+    the front's is the region's own; the converse fails for a TF whose opacity is not monotone);
+    average, any tile with samples (the running mean mixes the front's).  The region is
+    re-rendered seeded with the state in front (:meth:`seed`, :meth:`resume`), so its loop
+    finds the depth where the single pass does.  Once a ray has its depth, the values combine
+    with max / min / sum.
+
+    ``frame``: (passes, CHANNELS[mode] + 1, H, W); ``position``: (passes, H, W) the index, in
+    visibility order, of the next tile a ray takes; ``status``: ACTIVE or PAUSED (at tile
+    ``position``).
+    """
+
+    mode: str
+    frame: Tile
+    position: np.ndarray
+    status: np.ndarray
+
+    @classmethod
+    def start(cls, mode: str, passes: int, width: int, height: int) -> RunningDepthFold:
+        if mode not in ("mip", "minip", "average"):
+            raise ValueError(f"RunningDepthFold: mode {mode!r} (only mip, minip, average)")
+        frame = identity_tile(mode, passes, (0, 0, width, height))
+        frame.data = np.concatenate([frame.data, np.full((passes, 1, height, width), np.inf, np.float32)], axis=1)
+        return cls(mode=mode, frame=frame, position=np.zeros((passes, height, width), np.int32),
+                   status=np.full((passes, height, width), ACTIVE, np.uint8))
+
+    def _samples(self, data: np.ndarray) -> np.ndarray:
+        """(passes, h, w) whether a state (planar, this mode's channels) holds any sample."""
+        return data[:, 1] > 0.0 if self.mode == "average" else np.isfinite(data[:, 0])
+
+    def sweep(self, tiles: Sequence[Tile]) -> None:
+        """Fold every active ray's tiles (front first, the depth as the last channel) from its
+        position on until it pauses or the tiles end."""
+        c = CHANNELS[self.mode]
+        for k, tile in enumerate(tiles):
+            if tile.empty:
+                continue
+            x0, y0, x1, y1 = tile.rect
+            front = self.frame.data[:, :, y0:y1, x0:x1]
+            status = self.status[:, y0:y1, x0:x1]
+            position = self.position[:, y0:y1, x0:x1]
+            take = (status == ACTIVE) & (position <= k)
+            if not take.any():
+                continue
+            open_front = self._samples(front) & ~np.isfinite(front[:, c])  # samples, no depth yet
+            if self.mode == "average":
+                could = self._samples(tile.data)
+            else:
+                could = np.isfinite(tile.data[:, c])
+            pause = take & open_front & could
+            apply = take & ~pause
+            new = front[:, :c].copy()
+            _combine_into(self.mode, new, tile.data[:, :c])
+            np.copyto(front[:, :c], new, where=apply[:, None])
+            # nothing in front, or the tile cannot hold the ray's depth: the tile's own depth
+            np.copyto(front[:, c], tile.data[:, c], where=apply & ~np.isfinite(front[:, c]) & ~open_front)
+            position[apply] = k + 1
+            status[pause] = PAUSED
+            position[pause] = k
+
+    def paused(self) -> dict[int, np.ndarray]:
+        """{tile index: (passes, H, W) mask of the rays paused there}."""
+        where = self.status == PAUSED
+        return {int(k): where & (self.position == k) for k in np.unique(self.position[where])}
+
+    def seed(self, mask: np.ndarray) -> Seed:
+        """The seed (this mode's state in front and the depth, +inf: none) of the rays of
+        ``mask`` (passes, H, W), cropped to their bounding rect."""
+        any_pass = mask.any(axis=0)
+        rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
+        y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        return Seed(rect=(x0, y0, x1, y1), data=self.frame.data[:, :, y0:y1, x0:x1].copy(),
+                    mask=mask[:, y0:y1, x0:x1].copy())
+
+    def resume(self, k: int, seed: Seed, state: np.ndarray) -> None:
+        """Take the re-rendered state (passes, channels, h, w over ``seed.rect``) of the rays of
+        ``seed``, paused at tile ``k``; they go on at tile k + 1."""
+        x0, y0, x1, y1 = seed.rect
+        mask = seed.mask
+        np.copyto(self.frame.data[:, :, y0:y1, x0:x1], state, where=mask[:, None])
+        self.position[:, y0:y1, x0:x1][mask] = k + 1
+        self.status[:, y0:y1, x0:x1][mask] = ACTIVE

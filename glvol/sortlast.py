@@ -24,7 +24,10 @@ rays take the sample in front as their previous one (docs/farm.md, "Opaque iso")
 Translucent iso folds as dvr does (over, early termination's second round),
 its depth the front-most first hit; adaptive sub-sampling is a function of
 the pair of samples it refines, so it needs nothing more (docs/farm.md,
-"Translucent and adaptive iso").
+"Translucent and adaptive iso").  The depth of mip, minip and average (where
+a running value first qualifies) pauses a ray with samples but no depth in
+front at a region that could hold it, for a seeded re-render, the same way
+(docs/farm.md, "Depth of mip, minip and average").
 """
 
 from __future__ import annotations
@@ -259,7 +262,7 @@ class RegionJob:
     scene_fields: dict[str, Any]
     volume_key: Any = None
     seed: compose.Seed | None = None  # the second round: the rays continued from the state in front
-    depth: bool = False  # dvr: the depth output's crossing too (a fifth channel)
+    depth: bool = False  # the depth output's too (one more channel; iso's tiles carry it always)
 
 
 def _depth_plane(meta: np.ndarray) -> np.ndarray:
@@ -267,47 +270,63 @@ def _depth_plane(meta: np.ndarray) -> np.ndarray:
     return np.where(meta[..., 2] >= 0.0, meta[..., 2], np.float32(np.inf)).astype(np.float32)
 
 
+def _has_depth_plane(mode: str, channels: int) -> bool:
+    """Whether a tile or seed of ``mode`` with ``channels`` carries the depth (iso's always does)."""
+    return mode == "iso" or channels > compose.CHANNELS[mode]
+
+
+def _planes(mode: str, stacked: list[np.ndarray], crop: tuple[slice, ...], depth: bool) -> list[np.ndarray]:
+    """:mod:`glvol.compose`'s channels of the state images ``stacked`` (per image, (passes, H, W, 4))
+    over ``crop``; ``depth``: the depth too, last (iso: always)."""
+    meta = stacked[0][crop]
+    if mode in ("dvr", "iso"):  # colour, opacity (iso: of the hits)
+        s1 = stacked[1][crop]
+        planes = [s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]]
+    elif mode in ("mip", "minip"):
+        planes = [meta[..., 3]]  # the extreme
+    else:  # average: the weighted sum (state0.w) and the length (state1.x)
+        planes = [meta[..., 3], stacked[1][crop][..., 0]]
+    if depth or mode == "iso":
+        planes.append(_depth_plane(meta))
+    return planes
+
+
 def state_tile(mode: str, passes: list[list[np.ndarray]], depth: bool = False) -> compose.Tile:
     """A region's state images (:meth:`glvol.renderer.Renderer.render_region_states`, per pass)
-    reduced to :mod:`glvol.compose`'s channels (dvr with ``depth``: a fifth, the depth, +inf for
-    none), cropped to the pixels its rays reached."""
+    reduced to :mod:`glvol.compose`'s channels (with ``depth``: one more, the depth, +inf for
+    none; iso's carry it always), cropped to the pixels its rays reached."""
     stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]  # (passes, H, W, 4) each
     meta = stacked[0]
     reached = meta[..., 0] >= 1.0  # glsl/lib/bricks.glsl: flag 1 stored, 2 ended
     any_pass = reached.any(axis=0)
     rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
-    depth = depth and mode == "dvr"  # iso's tiles carry the depth always
-    channels = compose.CHANNELS[mode] + (1 if depth else 0)
+    extra = depth and mode != "iso"  # iso's channels include the depth
+    channels = compose.CHANNELS[mode] + (1 if extra else 0)
     if rows.size == 0:
         return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), channels, 0, 0), np.float32))
     y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
     crop = (slice(None), slice(y0, y1), slice(x0, x1))
-    if mode == "dvr":
-        s1 = stacked[1][crop]
-        planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3]]
-        if depth:
-            planes.append(_depth_plane(meta[crop]))
-    elif mode == "iso":  # the hit's colour, opacity and depth (the depth output's, +inf for none)
-        s1 = stacked[1][crop]
-        planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3], _depth_plane(meta[crop])]
-    elif mode in ("mip", "minip"):
-        planes = [meta[crop][..., 3]]  # the extreme
-    else:  # average: the weighted sum (state0.w) and the length (state1.x)
-        planes = [meta[crop][..., 3], stacked[1][crop][..., 0]]
-    data = np.stack(planes, axis=1).astype(np.float32)  # (passes, channels, h, w)
+    data = np.stack(_planes(mode, stacked, crop, extra), axis=1).astype(np.float32)  # (passes, channels, h, w)
     missed = ~reached[crop]
-    for c, value in enumerate(compose.IDENTITY[mode] + ((np.inf,) if depth else ())):
+    for c, value in enumerate(compose.IDENTITY[mode] + ((np.inf,) if extra else ())):
         data[:, c][missed] = value
     return compose.Tile(rect=(x0, y0, x1, y1), data=data)
 
 
 def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> list[list[np.ndarray]]:
     """Per pass, the state images (``glsl/lib/bricks.glsl``'s layout) a seeded region starts
-    from: the rays of ``seed.mask`` hold the state in front (no Kahan carry); every other ray
-    holds transmittance 0, so its draws end at once (``brick_ray_done``)."""
+    from: the rays of ``seed.mask`` hold the state in front (dvr, iso: colour and
+    transmittance, no Kahan carry; mip, minip: the extreme; average: the sum and the length;
+    the depth where the seed has it) and no sample count (iso: so the region still takes the
+    sample in front); every other ray is marked ended, so its draws end at once
+    (``brick_ray_done``)."""
     from .gpu.bricks import state_images
 
+    mode = features.mode
     x0, y0, x1, y1 = seed.rect
+    depth_at = compose.CHANNELS[mode] if mode != "iso" else 4
+    has_depth = _has_depth_plane(mode, seed.data.shape[1])
+    used = len(state_images(features))
     passes = []
     for p in range(seed.data.shape[0]):
         meta = np.zeros((height, width, 4), np.float32)
@@ -315,35 +334,39 @@ def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> l
         meta[..., 2] = -1.0  # no depth
         state1 = np.zeros((height, width, 4), np.float32)
         mask = seed.mask[p]
+        front = seed.data[p]
         meta[y0:y1, x0:x1, 0][mask] = 1.0  # "stored": brick_state_load reads the state below
-        if seed.data.shape[1] > 4:
-            found = seed.data[p, 4]
+        if has_depth:
+            found = front[depth_at]
             meta[y0:y1, x0:x1, 2][mask] = np.where(np.isfinite(found), found, np.float32(-1.0))[mask]
         window = state1[y0:y1, x0:x1]
-        for c in range(3):
-            window[..., c][mask] = seed.data[p, c][mask]
-        window[..., 3][mask] = np.float32(1.0) - seed.data[p, 3][mask]
-        images = [meta, state1]
-        if len(state_images(features)) > 2:
-            images.append(np.zeros((height, width, 4), np.float32))
+        if mode in ("dvr", "iso"):
+            for c in range(3):
+                window[..., c][mask] = front[c][mask]
+            window[..., 3][mask] = np.float32(1.0) - front[3][mask]
+        else:  # mip, minip: the extreme; average: the weighted sum, and the length in state1.x
+            meta[y0:y1, x0:x1, 3][mask] = front[0][mask]
+            if mode == "average":
+                window[..., 0][mask] = front[1][mask]
+        images = [meta, state1][:used]
+        images += [np.zeros((height, width, 4), np.float32) for _ in range(used - len(images))]
         passes.append(images)
     return passes
 
 
-def seeded_tile(passes: list[list[np.ndarray]], seed: compose.Seed, min_transmittance: float | None) -> tuple[
-        compose.Tile, np.ndarray]:
-    """A seeded region's states over ``seed.rect``: the tile of the rays' whole state (colour,
-    1 - transmittance, the depth where the seed has it) and where each ray's loop ended at the
-    early termination threshold (``min_transmittance``, the shader's float32 ``1 - termination``;
-    None: termination off, no ray ends)."""
+def seeded_tile(mode: str, passes: list[list[np.ndarray]], seed: compose.Seed,
+                min_transmittance: float | None) -> tuple[compose.Tile, np.ndarray]:
+    """A seeded region's states over ``seed.rect``: the tile of the rays' whole state (the
+    mode's channels, and the depth where the seed has it) and where each ray's loop ended at
+    the early termination threshold (dvr, iso: ``min_transmittance``, the shader's float32
+    ``1 - termination``; None: termination off, no ray ends)."""
     x0, y0, x1, y1 = seed.rect
-    s1 = np.stack([p[1][y0:y1, x0:x1] for p in passes])  # (passes, h, w, 4)
-    planes = [s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]]
-    if seed.data.shape[1] > 4:
-        planes.append(_depth_plane(np.stack([p[0][y0:y1, x0:x1] for p in passes])))
-    data = np.stack(planes, axis=1)
-    stopped = np.zeros(s1.shape[:3], bool) if min_transmittance is None else \
-        s1[..., 3] <= np.float32(min_transmittance)
+    stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]
+    crop = (slice(None), slice(y0, y1), slice(x0, x1))
+    data = np.stack(_planes(mode, stacked, crop, _has_depth_plane(mode, seed.data.shape[1])), axis=1)
+    shape = data.shape[:1] + data.shape[2:]
+    stopped = np.zeros(shape, bool) if min_transmittance is None else \
+        stacked[1][crop][..., 3] <= np.float32(min_transmittance)
     return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), stopped
 
 
@@ -369,7 +392,7 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
             features = renderer.features_for(scene, depth=job.depth)
             seeds = seed_states(features, job.seed, scene.render.width, scene.render.height)
             features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth)
-            tile, stopped = seeded_tile(passes, job.seed,
+            tile, stopped = seeded_tile(features.mode, passes, job.seed,
                                         1.0 - scene.render.termination if features.termination else None)
     except GlvolError as exc:
         message = " | ".join(str(exc).splitlines())
@@ -451,7 +474,9 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     The driver folds them front to back into one frame (:func:`glvol.compose.fold`);
     :func:`composite_tree` combines the same order pairwise along the k-d tree (what a
     reduction on the workers would do): the same image up to float32 re-association.
-    dvr with early termination or the depth output folds with :class:`glvol.compose.TerminatingFold`:
+    dvr with early termination or the depth output, and translucent iso, fold with
+    :class:`glvol.compose.TerminatingFold`, mip / minip / average with the depth output with
+    :class:`glvol.compose.RunningDepthFold`:
     ``rerender`` continues the rays paused at a region, round after round, until every
     ray has ended where the single pass's does."""
     from .features import tf_index_map, tf_table_rgba
@@ -499,6 +524,33 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
         state = compose.Tile(rect=fold.frame.rect, data=fold.frame.data[:, :4])
         if features.depth_output:  # pass 0's, as Renderer._draw_passes
             depth = fold.frame.data[0, 4].copy()
+    elif features.depth_output and features.mode in ("mip", "minip", "average"):
+        passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
+        depth_fold = compose.RunningDepthFold.start(features.mode, passes, settings.width, settings.height)
+        depth_fold.sweep(ordered)
+        continued = np.zeros((settings.height, settings.width), bool)
+        while paused := depth_fold.paused():
+            if rerender is None:
+                raise GlvolError(f"sort-last: {features.mode}'s depth output needs the regions' re-render")
+            if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
+                raise GlvolError("sort-last: the depth rounds did not settle (internal error)")
+            began = time.perf_counter()
+            seeds = [(k, depth_fold.seed(mask)) for k, mask in paused.items()]
+            infos = rerender([(order[k], seed) for k, seed in seeds])
+            for (k, seed), info in zip(seeds, infos, strict=True):
+                depth_fold.resume(k, seed, info["tile"].data)
+                x0, y0, x1, y1 = seed.rect
+                continued[y0:y1, x0:x1] |= seed.mask.any(axis=0)
+                second.rays += seed.rays
+                second.tasks.append({k: v for k, v in info.items() if k not in ("tile", "stopped")})
+            depth_fold.sweep(ordered)
+            second.rounds += 1
+            second.regions += len(seeds)
+            second.seconds += time.perf_counter() - began
+        second.pixels = int(continued.sum())
+        channels = compose.CHANNELS[features.mode]
+        state = compose.Tile(rect=depth_fold.frame.rect, data=depth_fold.frame.data[:, :channels])
+        depth = depth_fold.frame.data[0, channels].copy()  # pass 0's, as Renderer._draw_passes
     else:
         state = compose.fold(features.mode, ordered, settings.width, settings.height)
         if features.mode == "iso" and features.depth_output:  # pass 0's, as Renderer._draw_passes
@@ -534,7 +586,7 @@ def _worker_addresses(client: Any) -> list[str]:
 
 def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool = False) -> SortLastResult:
     """Render ``scene`` across ``client``'s workers (``parts`` regions, default one per worker;
-    ``depth``: also the depth output, dvr only)."""
+    ``depth``: also the depth output)."""
     from . import farm
     from .scene import Scene
 
@@ -594,7 +646,7 @@ def render(scene: Any, *, workers: int | None = None, scheduler: str | None = No
     existing cluster; ``client``: an existing client whose workers carry
     :class:`glvol.farm.RendererPlugin` (:func:`glvol.farm.client_for`).
     ``parts``: regions (default one per worker).  ``depth``: also the depth
-    output (dvr; ``SortLastResult.depth``).  Refuses what does not
+    output (``SortLastResult.depth``).  Refuses what does not
     decompose (:func:`glvol.support.check_sort_last_supported`) before any
     cluster starts.
     """
@@ -654,7 +706,7 @@ def render_local(renderer: Any, scene: Any, parts: int, depth: bool = False) -> 
             began = time.perf_counter()
             seeds = seed_states(features, seed, bricked.render.width, bricked.render.height)
             _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth)
-            tile, stopped = seeded_tile(passes, seed,
+            tile, stopped = seeded_tile(features.mode, passes, seed,
                                         1.0 - bricked.render.termination if features.termination else None)
             infos.append({"leaf": leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - began,
                           "pid": os.getpid()})

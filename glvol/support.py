@@ -196,11 +196,10 @@ def check_sort_last_supported(scene: Scene, features: Features) -> None:
     """Raise :class:`UnsupportedError` for what does not decompose into regions composited in
     visibility order (``--workers`` on one frame), then what bricked rendering lacks.
 
-    Shadows and occlusion read the volume beyond a region; the depth output
-    of mip/minip/average and the steps output are defined by a running value
-    (the running extreme or mean; a count that early termination ends) that a
-    region cannot know without the rays' state in front of it (dvr's depth,
-    where opacity first reaches 0.5, is found by the seeded second round).
+    Shadows and occlusion read the volume beyond a region; the steps output
+    is a count that early termination ends, which a region cannot know
+    without the rays' state in front of it (the depth outputs, where a running
+    value first crosses a threshold, are found by the seeded second round).
     """
     settings = scene.render
     where = "sort-last rendering (--workers on one frame)"
@@ -210,10 +209,6 @@ def check_sort_last_supported(scene: Scene, features: Features) -> None:
     for flag, name in ((settings.shadows, "shadows"), (settings.occlusion, "occlusion")):
         if flag:
             raise UnsupportedError(f"{where}: {name} read the volume beyond a worker's region; not decomposable")
-    if features.depth_output and features.mode not in ("dvr", "iso"):
-        raise UnsupportedError(f"{where}: depth output of mode {features.mode!r} is where a running value first "
-                               "crosses a threshold, which depends on the regions in front; not composited "
-                               "(only dvr's and iso's)")
     if features.aov_steps or features.aov_normal or features.aov_error:
         raise UnsupportedError(f"{where}: AOVs are not composited")
     if scene.layers:

@@ -332,6 +332,34 @@ def test_terminating_fold_pauses_ends_and_drops():
     np.testing.assert_allclose(fold.frame.data[0, 3, 0, 1], 0.995, atol=1e-7)  # tile 3 dropped
 
 
+def test_running_depth_fold_pauses_where_the_front_has_samples_but_no_depth():
+    """mip, one pixel per case, two tiles (value, own depth): a depth in front stays; a front with
+    samples but no depth pauses at a tile with a depth of its own, and goes on after its
+    re-render; a front without samples takes the tile's depth; a tile without a depth of its
+    own cannot hold the ray's.  average: any tile with samples behind an open front pauses."""
+    inf = np.inf
+    def tile(values, depths):
+        return compose.Tile((0, 0, len(values), 1), np.array([[values], [depths]], np.float32)[None])
+    tiles = [tile([0.8, 0.3, -inf, 0.3], [10.0, inf, inf, inf]), tile([0.9, 0.9, 0.9, 0.4], [20.0] * 3 + [inf])]
+    fold = compose.RunningDepthFold.start("mip", 1, 4, 1)
+    fold.sweep(tiles)
+    assert fold.status[0, 0].tolist() == [compose.ACTIVE, compose.PAUSED, compose.ACTIVE, compose.ACTIVE]
+    np.testing.assert_array_equal(fold.frame.data[0, :, 0], np.array([[0.9, 0.3, 0.9, 0.4], [10.0, inf, 20.0, inf]],
+                                                                      np.float32))
+    paused = fold.paused()
+    assert list(paused) == [1]
+    seed = fold.seed(paused[1])
+    assert seed.rect == (1, 0, 2, 1) and seed.data[0, :, 0, 0].tolist() == [np.float32(0.3), inf]
+    fold.resume(1, seed, np.array([[[[0.9]], [[25.0]]]], np.float32))  # the seeded region's answer
+    fold.sweep(tiles)
+    assert fold.paused() == {} and fold.frame.data[0, 1, 0, 1] == 25.0
+    average = compose.RunningDepthFold.start("average", 1, 2, 1)
+    average.sweep([compose.Tile((0, 0, 2, 1), np.array([[[[0.1, 0.0]], [[1.0, 0.0]], [[inf, inf]]]], np.float32)),
+                   compose.Tile((0, 0, 2, 1), np.array([[[[0.5, 0.5]], [[1.0, 1.0]], [[30.0, 30.0]]]], np.float32))])
+    assert average.status[0, 0].tolist() == [compose.PAUSED, compose.ACTIVE]
+    assert average.frame.data[0, 2, 0, 1] == 30.0  # nothing in front: the tile's depth is the ray's
+
+
 def test_cli_render_with_scheduler(client, tmp_path, capsys):
     scene_file = tmp_path / "s.toml"
     scene_file.write_text('[volume]\nsynthetic = "blobs"\nsize = 24\n'
@@ -344,15 +372,23 @@ def test_cli_render_with_scheduler(client, tmp_path, capsys):
     np.testing.assert_allclose(io.read_image(out), single_process(glvol.Scene.load(scene_file)),
                                rtol=0, atol=SORT_LAST)
     # what does not decompose: one line, exit 2, before any cluster starts
-    for extra, words in ((["--depth", str(tmp_path / "d.exr")], "depth output"),
-                         (["--aov", f"steps={tmp_path / 's.exr'}"], "AOVs")):
+    for extra, words in ((["--aov", f"steps={tmp_path / 's.exr'}"], "AOVs"),):
         code = main(["render", str(scene_file), "-o", str(tmp_path / "x.png"), "--workers", "2", *extra])
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and err[0].startswith("glvol: error: sort-last") and words in err[0], err
     assert not (tmp_path / "x.png").exists()
+    # mip's depth output is composited (the seeded second round): identical depths
+    depth_file = tmp_path / "d.exr"
+    mip_file = tmp_path / "mip.toml"  # a denser TF: more rays reach opacity 0.5
+    mip_file.write_text(scene_file.read_text().replace("[1.0, 1, 0.8, 0.3, 0.6]", "[1.0, 1, 0.8, 0.3, 1.0]"))
+    assert main(["render", str(mip_file), "-o", str(out), "--depth", str(depth_file),
+                 "--scheduler", client.scheduler.address]) == 0
+    color, depth = get_renderer("egl").render(glvol.Scene.load(mip_file), depth=True)
+    np.testing.assert_allclose(io.read_image(out), color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(io.read_image(depth_file).reshape(depth.shape), depth)
+    assert np.isfinite(depth).sum() > 10
     # dvr's depth output is composited
     scene_file.write_text(scene_file.read_text().replace('mode = "mip"', 'mode = "dvr"'))
-    depth_file = tmp_path / "d.exr"
     assert main(["render", str(scene_file), "-o", str(out), "--depth", str(depth_file),
                  "--scheduler", client.scheduler.address]) == 0
     color, depth = get_renderer("egl").render(glvol.Scene.load(scene_file), depth=True)
@@ -392,6 +428,90 @@ def test_dvr_depth_equals_single_process(client, parts, render):
     # the first round's tiles alone: each region's own crossing, not the ray's
     first = np.stack([np.where(np.isfinite(t["tile"].data[0, 4]), 1, 0).sum() for t in result.tasks.values()])
     assert first.sum() > found.sum()  # rays with a crossing in two regions: only the front one counts
+
+
+# TF_PEAK's opacity is not monotone: 0.5 or more only in a narrow band around 0.41 and above 0.93
+TF_PEAK = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.38, 0.2, 0.5, 1.0, 0.0), (0.41, 0.9, 0.5, 0.2, 1.0),
+                                  (0.44, 1.0, 0.8, 0.3, 0.0), (0.86, 1.0, 1.0, 1.0, 0.0), (1.0, 1.0, 1.0, 1.0, 1.0)))
+# minip of the inverted blobs: opacity >= 0.5 below ~0.57; average: above a mean of ~0.08 (~0.25)
+TF_MINIP_DENSE = glvol.TransferFunction(((0.0, 1.0, 0.8, 0.3, 1.0), (0.8, 0.2, 0.5, 1.0, 0.3), (1.0, 0, 0, 0, 0)))
+TF_MEAN = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.1, 0.2, 0.5, 1.0, 0.6), (1.0, 1.0, 0.8, 0.3, 1.0)))
+TF_MEAN_HIGH = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.25, 0.2, 0.5, 1.0, 0.5), (1.0, 1.0, 0.8, 0.3, 1.0)))
+
+
+@pytest.mark.parametrize("mode,camera,parts,tf,render", [
+    ("mip", OUTSIDE, 2, TF_DENSE, {}), ("mip", INSIDE, 5, TF_DENSE, {}),
+    ("mip", ORTHO, 5, TF_DENSE, dict(jitter=True, samples=2)),
+    ("minip", OUTSIDE, 2, TF_MINIP_DENSE, {}), ("minip", ORTHO, 5, TF_MINIP_DENSE, {}),
+    ("average", OUTSIDE, 2, TF_MEAN, {}), ("average", INSIDE, 5, TF_MEAN_HIGH, {}),
+    ("average", ORTHO, 5, TF_MEAN_HIGH, dict(jitter=True, samples=2))],
+    ids=["mip-2", "mip-inside-5", "mip-ortho-5-jitter", "minip-2", "minip-ortho-5", "average-2",
+         "average-inside-5", "average-ortho-5-jitter"])
+def test_running_value_depth_equals_single_process(client, mode, camera, parts, tf, render):
+    """The depth of mip / minip / average (the first sample where the running extreme / mean has
+    opacity >= 0.5) across regions: a ray with samples in front but no depth pauses at a region
+    that could hold it and is re-rendered seeded with the running value in front (the second
+    round).  Depths identical to the single texture's; colour within SORT_LAST."""
+    volume = synthetic.blobs(40)
+    if mode == "minip":
+        volume = 1 - volume
+    scene = base_scene(mode=mode, **render).replace(camera=camera, transfer=tf,
+                                                    volume=glvol.Volume(volume, spacing=(1.0, 1.0, 1.5)))
+    color, depth = single_process(scene, depth=True)
+    result = sortlast.render(scene, client=client, parts=parts, depth=True)
+    found = np.isfinite(depth)
+    assert found.sum() > 50
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    assert result.second.pixels > 0 and result.second.rounds >= 1
+    # the first round's tiles alone: each region's own first qualifying sample, not the ray's
+    c = compose.CHANNELS[mode]
+    nearest = np.full(depth.shape, np.inf, np.float32)
+    for leaf in reversed(result.order):
+        tile = result.tasks[leaf]["tile"]
+        x0, y0, x1, y1 = tile.rect
+        own = tile.data[0, c]
+        nearest[y0:y1, x0:x1][np.isfinite(own)] = own[np.isfinite(own)]
+    if mode == "average":  # the running mean mixes the front's samples: most regions' own depths are wrong
+        assert int((nearest != depth).sum()) > 50
+
+
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_extreme_depth_with_a_non_monotone_tf(client, mode):
+    """A TF whose opacity reaches 0.5 only in a narrow band (TF_PEAK): the front region steps
+    over the band to a plateau above it (no depth: the plateau's opacity is 0), the region
+    behind ramps up through the band from 0 (its own running max qualifies there, the ray's
+    does not: its max is the plateau's).  The regions' own depths would put a surface on the
+    ramp; the seeded second round finds none, as the single pass.  minip: the same, mirrored."""
+    scene = base_scene(mode="mip").replace(transfer=TF_PEAK)
+    _, _, grid, tree = sortlast.prepare(scene, 2)
+    eye_voxel, direction = sortlast.view_of(scene)
+    axis, face = tree.axis, tree.split * grid.brick
+    n = scene.volume.size_xyz[axis]
+    i = np.arange(n, dtype=np.float32)
+    low_front = sortlast.near_first(tree, grid, eye_voxel, direction)
+    into_front = (face - 1 - i) if low_front else (i - face)  # 0: the front voxel at the face
+    into_back = (i - face) if low_front else (face - 1 - i)
+    profile = np.where((into_front >= 3) & (into_front <= 8), 0.6, 0.0)
+    profile = np.where(into_back >= 4, np.clip((into_back - 4) / 20.0, 0.0, 0.5), profile).astype(np.float32)
+    data = np.broadcast_to(profile.reshape([-1 if a == axis else 1 for a in (2, 1, 0)]),
+                           scene.volume.data.shape).astype(np.float32)
+    tf = TF_PEAK
+    if mode == "minip":
+        data = 1.0 - data
+        tf = glvol.TransferFunction(tuple((1.0 - p[0], *p[1:]) for p in reversed(TF_PEAK.points)))
+    scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), transfer=tf).with_render(mode=mode)
+    color, depth = single_process(scene, depth=True)
+    result = sortlast.render(scene, client=client, depth=True)
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    nearest = np.full(depth.shape, np.inf, np.float32)  # the front-most region's own depth
+    for leaf in reversed(result.order):
+        tile = result.tasks[leaf]["tile"]
+        x0, y0, x1, y1 = tile.rect
+        own = tile.data[0, 1]
+        nearest[y0:y1, x0:x1][np.isfinite(own)] = own[np.isfinite(own)]
+    assert int((np.isfinite(nearest) & ~np.isfinite(depth)).sum()) > 100  # a surface on the ramp, wrongly
 
 
 @pytest.mark.parametrize("render,words", [(dict(shadows=True), "shadows read the volume beyond"),
