@@ -71,8 +71,9 @@ class VolumeKey:
     """Where a worker gets a volume from, and what it must find there.
 
     ``kind`` is ``"file"`` (``path`` read with ``options``; ``mtime_ns`` and
-    ``file_size`` as the driver saw them) or ``"synthetic"`` (``path`` is
-    the generator's name, ``size`` its size).
+    ``file_size`` as the driver saw them), ``"url"`` (``path`` a zarr URL
+    each worker opens through fsspec; its shape and dtype checked, no mtime)
+    or ``"synthetic"`` (``path`` is the generator's name, ``size`` its size).
     """
 
     kind: str
@@ -109,6 +110,8 @@ def volume_key(scene: Any) -> VolumeKey | None:
         return None
     common = dict(nonfinite=source.nonfinite, spacing=tuple(float(s) for s in volume.spacing),
                   shape=tuple(int(n) for n in volume.shape), dtype=str(volume.data.dtype))
+    if source.url is not None and volume.name == source.url:  # each worker opens the store itself
+        return VolumeKey(kind="url", path=source.url, options=(), **common)
     if source.synthetic is not None and volume.name == f"synthetic {source.synthetic}":
         return VolumeKey(kind="synthetic", path=source.synthetic, options=(), size=source.size, **common)
     if source.path is not None and volume.name == str(source.path):
@@ -129,6 +132,9 @@ def _load_volume(key: VolumeKey) -> Any:
     if key.kind == "synthetic":
         data = synthetic.make(key.path, key.size)
         name = f"synthetic {key.path}"
+    elif key.kind == "url":
+        data, _ = io.read_volume(key.path)
+        name = key.path
     else:
         stat = os.stat(key.path)
         if (stat.st_mtime_ns, stat.st_size) != (key.mtime_ns, key.file_size):

@@ -148,7 +148,8 @@ def read_volume(
     ``lazy``: memory-map a ``.npy`` or ``.raw`` file read-only instead of
     reading it (a :class:`numpy.memmap`; :class:`glvol.stores.LazyVolume`
     reads only the blocks a render needs); zarr stores are always lazy,
-    other formats cannot be.
+    other formats cannot be.  A URL (``file://``, ``memory://``, ``s3://`` ...;
+    :func:`glvol.stores.is_url`) is a zarr store that zarr opens through fsspec.
 
     Formats by name: ``.npy``, ``.raw`` (+ ``shape``, ``dtype``,
     ``byte_order``), ``.nrrd``/``.nhdr``, ``.nii``/``.nii.gz``,
@@ -165,10 +166,15 @@ def read_volume(
     data : ndarray, shape (nz, ny, nx)
     spacing : (sx, sy, sz) from the file's header, or None if the format has none.
     """
+    from . import stores
+
+    if stores.is_url(path):  # a zarr store through fsspec, read lazily
+        if shape is not None or dtype is not None or oblique != "error" or allow_outside_data or time is not None:
+            raise SceneError(f"{path}: shape, dtype, oblique, allow_outside_data and time are not for zarr URLs")
+        return stores.open_zarr(path)
     path = Path(path)
     if str(path) in ("", ".") or path.name == "":
         raise SceneError(f"[volume] path: empty path {str(path)!r}; expected a volume file or a DICOM folder")
-    from . import stores
 
     if time is not None and (stores.is_zarr_store(path) or file_kind(path) == "a folder"):
         raise SceneError(f"[volume] time: {path.name} is not a time series (a 4-D .npy (t, z, y, x) or "

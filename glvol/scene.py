@@ -369,6 +369,7 @@ class VolumeSource:
     path: Path | None = None
     synthetic: str | None = None
     size: int | None = None
+    url: str | None = None  # [volume] url: a zarr store zarr/fsspec open (glvol/stores.py:open_zarr)
     options: tuple[tuple[str, Any], ...] = ()
     nonfinite: str = "error"
     orientation: str | None = None  # [volume] orientation of a bare array
@@ -1063,9 +1064,20 @@ def _load_volume(v: _Table, base_dir: Path, make: Any = None, bricked: bool = Fa
         raise SceneError(f"[volume] spacing: expected 3 numbers > 0, got {list(spacing_t)}")
     nonfinite = v.string("nonfinite", "error")
     _choice("[volume] nonfinite", nonfinite, NONFINITE_POLICIES)
-    has_path, has_synth, has_paths = v.has("path"), v.has("synthetic"), v.has("paths")
-    if has_path + has_synth + has_paths != 1:
-        raise SceneError("[volume]: give exactly one of path or synthetic (or paths, a time series)")
+    has_path, has_synth, has_paths, has_url = v.has("path"), v.has("synthetic"), v.has("paths"), v.has("url")
+    if has_path + has_synth + has_paths + has_url != 1:
+        raise SceneError("[volume]: give exactly one of path, url or synthetic (or paths, a time series)")
+    if has_url:  # a zarr store that zarr opens through fsspec; nothing but spacing and nonfinite beside it
+        url = v.string("url")
+        from .stores import is_url, make_volume, open_zarr
+
+        if not is_url(url):
+            raise SceneError(f"[volume] url: expected a URL (scheme://...), got {url!r}; a local store is a path")
+        v.done()
+        data, store_spacing = open_zarr(url)
+        vol = (make or make_volume)(data, spacing_t or store_spacing or (1.0, 1.0, 1.0), nonfinite=nonfinite,
+                                    name=url, copy=False)
+        return vol, VolumeSource(url=url, nonfinite=nonfinite)
     if has_synth:
         name = v.string("synthetic")
         _choice("[volume] synthetic", name, synthetic.NAMES)
@@ -1084,7 +1096,10 @@ def _load_volume(v: _Table, base_dir: Path, make: Any = None, bricked: bool = Fa
                              f"got {listed!r}")
         paths = tuple(_resolve(base_dir, _nonempty_path(f"[volume] paths[{i}]", p)) for i, p in enumerate(listed))
     else:
-        file_path = _resolve(base_dir, _nonempty_path("[volume] path", v.string("path")))
+        given = v.string("path")
+        if isinstance(given, str) and "://" in given:
+            raise SceneError(f"[volume] path: {given!r} is a URL; give it as [volume] url")
+        file_path = _resolve(base_dir, _nonempty_path("[volume] path", given))
     options = io.read_options_from_table(v)
     orientation = v.string("orientation")
     time = v.integer("time")
@@ -1416,6 +1431,8 @@ def _volume_items(source: VolumeSource, vol: Volume, path: Path) -> list[tuple[s
     volume: list[tuple[str, Any]] = []
     if source.synthetic is not None:
         volume += [("synthetic", source.synthetic), ("size", source.size)]
+    elif source.url is not None:
+        volume.append(("url", source.url))
     elif source.paths is not None:
         volume.append(("paths", [_relative(p, path) for p in source.paths]))
         volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]

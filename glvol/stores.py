@@ -14,6 +14,7 @@ once, when asked for.
 from __future__ import annotations
 
 import numbers
+import re
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -137,7 +138,17 @@ def make_volume(data: Any, spacing: tuple[float, float, float], *, nonfinite: st
 # ----------------------------------------------------------------- readers
 
 
-def _zarr(path: Path) -> Any:
+# A URL: a scheme (RFC 3986: a letter, then letters, digits, + - .) and "://".
+_URL = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*://")
+
+
+def is_url(text: Any) -> bool:
+    """True for a string like ``file:///data/v.zarr``, ``memory://v.zarr``, ``s3://bucket/v.zarr``
+    (what zarr hands to fsspec); not for a local path."""
+    return isinstance(text, str) and _URL.match(text) is not None
+
+
+def _zarr(path: Path | str) -> Any:
     try:
         import zarr
     except ImportError:
@@ -173,19 +184,26 @@ def _scale(transforms: Any, where: str) -> np.ndarray | None:
 def open_zarr(path: str | Path, level: int = 0) -> tuple[Any, tuple[float, float, float] | None]:
     """The 3-D array of a zarr store (v2 or v3), lazily, and its spacing (x, y, z) or None.
 
+    ``path``: a local path, or a URL that zarr opens through fsspec
+    (:func:`is_url`: ``file://``, ``memory://``, and ``s3://``, ``http(s)://``
+    ... where fsspec's backend for it is installed).
+
     A group with OME-Zarr ``multiscales`` gives dataset ``level`` (0 = full
     resolution) and its ``coordinateTransformations`` scale (times the
     multiscale's own) as spacing; leading axes of length 1 (t, c) are dropped.
     A plain group must hold exactly one array.
     """
-    path = Path(path)
-    zarr = _zarr(path)
-    if not path.exists():
-        raise VolumeError(f"{path}: zarr store not found")
-    try:
-        node = zarr.open(str(path), mode="r")
-    except Exception as exc:
-        raise VolumeError(f"{path}: not a readable zarr store ({' '.join(str(exc).split())})") from None
+    if is_url(path):
+        node = _open_url(str(path))
+    else:
+        path = Path(path)
+        zarr = _zarr(path)
+        if not path.exists():
+            raise VolumeError(f"{path}: zarr store not found")
+        try:
+            node = zarr.open(str(path), mode="r")
+        except Exception as exc:
+            raise VolumeError(f"{path}: not a readable zarr store ({' '.join(str(exc).split())})") from None
     spacing = None
     where = str(path)
     if not hasattr(node, "shape"):  # a group
@@ -227,6 +245,25 @@ def open_zarr(path: str | Path, level: int = 0) -> tuple[Any, tuple[float, float
             raise VolumeError(f"{where}: scale {scale.tolist()} does not fit shape {list(shape)} (positive numbers)")
         spacing = tuple(float(s) for s in scale[-3:][::-1])
     return array, spacing  # type: ignore[return-value]
+
+
+def _open_url(url: str) -> Any:
+    """The zarr node (array or group) at ``url``, read-only; one-line errors naming the URL."""
+    zarr = _zarr(url)
+    try:
+        import fsspec
+    except ImportError:
+        raise GlvolError(f"{url}: reading zarr URLs needs fsspec (pip install 'glvol[zarr]')") from None
+    protocol = url.split("://", 1)[0]
+    try:
+        fsspec.get_filesystem_class(protocol)
+    except (ImportError, ValueError) as exc:
+        raise VolumeError(f"{url}: fsspec cannot open {protocol}:// URLs ({' '.join(str(exc).split())})") from None
+    try:
+        return zarr.open(url, mode="r")
+    except Exception as exc:  # noqa: BLE001 - zarr and each fsspec backend raise their own kinds
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise VolumeError(f"{url}: not a readable zarr store ({reason})") from None
 
 
 class _Squeezed:

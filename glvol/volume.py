@@ -194,7 +194,7 @@ class Volume:
         upload never holds more than the data plus one slab.
         """
         nz, ny, nx = self._data.shape
-        step = max(1, int(max_bytes) // (ny * nx * self._data.itemsize))
+        step = max(1, int(max_bytes) // (ny * nx * np.dtype(self._data.dtype).itemsize))
         for z0 in range(0, nz, step):
             yield z0, _texels(self._data[z0 : z0 + step])
 

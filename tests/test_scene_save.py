@@ -188,6 +188,9 @@ def _scenes(tmp_path: Path) -> dict[str, Path]:
         np.save(tmp_path / f"t{k}.npy", np.full((3, 4, 5), k, np.uint8))
     volumes["series"] = '[volume]\npath = "series.npy"\ntime = 1\norientation = "LPS"\n'
     volumes["series-paths"] = '[volume]\npaths = ["t0.npy", "t1.npy"]\ntime = 0\n'
+    zarr = require_module("zarr")  # a store by URL ([volume] url, fsspec)
+    zarr.create_array(str(tmp_path / "u.zarr"), shape=(3, 4, 5), chunks=(2, 2, 2), dtype="uint8")[:] = 7
+    volumes["zarr-url"] = f'[volume]\nurl = "{(tmp_path / "u.zarr").as_uri()}"\nspacing = [1.0, 2.0, 0.5]\n'
     out = {}
     for name, volume in volumes.items():
         out[name] = tmp_path / f"{name}.toml"
@@ -315,7 +318,7 @@ def test_save_writes_every_key_the_loader_accepts(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["synthetic", "raw", "nrrd", "oriented", "preset-view", "window", "tf2d-widgets",
-                                  "tf2d-table", "series", "series-paths", "layers"])
+                                  "tf2d-table", "series", "series-paths", "layers", "zarr-url"])
 def test_every_key_round_trips(tmp_path, name):
     path = _scenes(tmp_path)[name]
     a = Scene.load(path)
@@ -333,7 +336,7 @@ def test_every_key_round_trips(tmp_path, name):
     assert a.volume.spacing == b.volume.spacing
     np.testing.assert_array_equal(a.volume.data, b.volume.data)
     assert a.source.options == b.source.options and a.source.nonfinite == b.source.nonfinite
-    assert (a.source.synthetic, a.source.size) == (b.source.synthetic, b.source.size)
+    assert (a.source.synthetic, a.source.size, a.source.url) == (b.source.synthetic, b.source.size, b.source.url)
     assert Path(a.source.path or ".").resolve() == Path(b.source.path or ".").resolve()
     assert (a.source.time, a.source.steps) == (b.source.time, b.source.steps)
     assert [p.resolve() for p in a.source.paths or ()] == [p.resolve() for p in b.source.paths or ()]
