@@ -146,3 +146,70 @@ class ChunkCounter:
             ranges.append(range(start // c, -(-stop // c)) if stop > start else range(0))
         self.reads.extend((k, j, i) for k in ranges[0] for j in ranges[1] for i in ranges[2])
         return np.asarray(self.array[key])
+
+
+class HeldChunkServer:
+    """An HTTP server, in this process, of the zarr stores in ``folder``, that holds every chunk
+    request until :meth:`release` (so a Dask worker reading a store by URL is provably inside its
+    task): a context manager.  :meth:`holder_pid` is the process of a held request."""
+
+    def __init__(self, folder: Path) -> None:
+        import functools
+        import http.server
+        import threading
+
+        self.gate = threading.Event()
+        self.waiting: list[int] = []
+        outer = self
+
+        class Handler(http.server.SimpleHTTPRequestHandler):
+            def do_GET(self) -> None:  # noqa: N802 - the base class's name
+                if "/c/" in self.path:  # zarr v3 chunk keys: NAME.zarr/c/k/j/i
+                    outer.waiting.append(self.client_address[1])
+                    outer.gate.wait(120)
+                super().do_GET()
+
+            def log_message(self, *args) -> None:  # quiet
+                pass
+
+        class Server(http.server.ThreadingHTTPServer):
+            daemon_threads = True
+
+            def handle_error(self, request, client_address) -> None:  # a killed client's broken pipe
+                pass
+
+        self.server = Server(("127.0.0.1", 0), functools.partial(Handler, directory=str(folder)))
+        self.port = self.server.server_address[1]
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self.thread.start()
+
+    def url(self, name: str) -> str:
+        return f"http://127.0.0.1:{self.port}/{name}"
+
+    def holder_pid(self, timeout: float = 60.0) -> int | None:
+        """The pid of a process whose chunk request is held (polled until ``timeout`` s)."""
+        import time
+
+        import psutil
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            ports = set(self.waiting)
+            if ports:
+                for conn in psutil.net_connections(kind="tcp"):
+                    if conn.laddr and conn.laddr.port in ports and conn.raddr and conn.raddr.port == self.port:
+                        return conn.pid
+            time.sleep(0.02)
+        return None
+
+    def release(self) -> None:
+        self.gate.set()
+
+    def __enter__(self) -> HeldChunkServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.gate.set()
+        self.server.shutdown()
+        self.server.server_close()
+        self.thread.join()

@@ -8,15 +8,12 @@ another frame's name fails too.
 
 from __future__ import annotations
 
-import functools
-import http.server
 import math
 import os
 import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +24,7 @@ from glvol import egl_devices, farm, io, synthetic
 from glvol.cli import main
 
 from .conftest import get_renderer
-from .helpers import require_module
+from .helpers import HeldChunkServer, require_module
 
 pytestmark = pytest.mark.gl
 
@@ -107,40 +104,6 @@ def test_resume_renders_only_missing_frames(client, tmp_path, capsys):
         np.testing.assert_array_equal(got, io.to_png_pixels(expected[i]))
 
 
-class _GatedStore(http.server.SimpleHTTPRequestHandler):
-    """Serves a folder; a request for a zarr chunk waits until ``gate`` is set, and the client
-    port of each waiting request is kept in ``waiting`` (set per server, below)."""
-
-    gate: threading.Event
-    waiting: list[int]
-
-    def do_GET(self) -> None:  # noqa: N802 - the base class's name
-        if "/c/" in self.path:  # zarr v3 chunk keys: v.zarr/c/k/j/i
-            type(self).waiting.append(self.client_address[1])
-            type(self).gate.wait(120)
-        super().do_GET()
-
-    def log_message(self, *args) -> None:  # quiet
-        pass
-
-
-class _QuietServer(http.server.ThreadingHTTPServer):
-    daemon_threads = True
-
-    def handle_error(self, request, client_address) -> None:  # the killed worker's broken pipe
-        pass
-
-
-def _pid_of_client_port(port: int, server_port: int) -> int | None:
-    """The process holding the local end ``port`` of a TCP connection to ``server_port``."""
-    import psutil
-
-    for conn in psutil.net_connections(kind="tcp"):
-        if conn.laddr and conn.laddr.port == port and conn.raddr and conn.raddr.port == server_port:
-            return conn.pid
-    return None
-
-
 def test_killed_worker_loses_and_duplicates_no_frame(client, tmp_path):
     """A worker killed mid-frame: its frames are re-run elsewhere, none lost or written twice,
     every output equal to the single-process render.
@@ -155,15 +118,10 @@ def test_killed_worker_loses_and_duplicates_no_frame(client, tmp_path):
     zarr = require_module("zarr")
     data = synthetic.blobs(24).astype(np.float32)
     zarr.create_array(str(tmp_path / "store" / "v.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")[:] = data
-    handler = type("Handler", (_GatedStore,), {"gate": threading.Event(), "waiting": []})
-    server = _QuietServer(("127.0.0.1", 0), functools.partial(handler, directory=str(tmp_path / "store")))
-    port = server.server_address[1]
-    threading.Thread(target=server.serve_forever, daemon=True).start()
     out = tmp_path / "out"
     out.mkdir()
-    try:
-        url = f"http://127.0.0.1:{port}/v.zarr"
-        (tmp_path / "u.toml").write_text(f'[volume]\nurl = "{url}"\n'
+    with HeldChunkServer(tmp_path / "store") as server:
+        (tmp_path / "u.toml").write_text(f'[volume]\nurl = "{server.url("v.zarr")}"\n'
                                          '[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n')
         by_url = glvol.Scene.load(tmp_path / "u.toml")
         gated = turntable(by_url.volume, 24, source=by_url.source)[:4]  # the first frames submitted
@@ -180,27 +138,18 @@ def test_killed_worker_loses_and_duplicates_no_frame(client, tmp_path):
 
         thread = threading.Thread(target=run)
         thread.start()
-        deadline = time.monotonic() + 60
-        pid = None
-        while pid is None and time.monotonic() < deadline:
-            for waiting in list(handler.waiting):
-                pid = pid or _pid_of_client_port(waiting, port)
-            time.sleep(0.02)
+        pid = server.holder_pid()
         assert pid in pids.values(), "no worker reached the held chunk request"
         addr = next(a for a, p in pids.items() if p == pid)
         frames = {int(str(k).split("-")[2]) for k in client.processing()[addr]}
         os.kill(pid, signal.SIGKILL)
-        handler.gate.set()
+        server.release()
         thread.join(120)
         assert not thread.is_alive()
         if "error" in batch:
             raise batch["error"]
         result = batch["result"]
         expected = single_process(scenes)  # (the store is read through the server)
-    finally:
-        handler.gate.set()
-        server.shutdown()
-        server.server_close()
     assert frames & set(range(4))  # held inside a frame that reads the store (and any queued behind it)
     assert result.rendered == list(range(len(scenes)))
     assert all(result.tasks[i]["pid"] != pid for i in frames)  # rendered again by another process

@@ -24,7 +24,7 @@ from glvol.errors import UnsupportedError
 from glvol.stores import LazyVolume
 
 from .conftest import get_renderer
-from .helpers import ChunkCounter, require_module
+from .helpers import ChunkCounter, HeldChunkServer, require_module
 
 SORT_LAST = 1e-5
 # dvr depth against the single texture, relative: the bricked path's own difference (its
@@ -653,34 +653,46 @@ def test_bad_input_found_on_a_worker_fails_the_frame_with_one_line(client, tmp_p
     assert "\n" not in message and "Traceback" not in message
 
 
-def test_a_worker_killed_mid_frame_loses_no_region(client):
-    """The killed worker's region is re-run on the other worker; the composite is unchanged."""
+def test_a_worker_killed_mid_frame_loses_no_region(client, tmp_path):
+    """The killed worker's region is re-run on the other worker; the composite is unchanged.
+    The worker is killed while provably inside its region's task: the volume is a zarr store by
+    URL whose chunk requests an HTTP server in this process holds until the kill (a worker
+    chosen from the scheduler's processing list could finish, and hand over, its region first)."""
     import os
     import signal
     import threading
 
-    scene = base_scene(width=160, height=128, brick_size=6)
-    want = single_process(scene)
-    pids = client.run(os.getpid)
-    killed: dict = {}
+    require_module("aiohttp")
+    zarr = require_module("zarr")
+    data = synthetic.blobs(40).astype(np.float32)
+    # large chunks and bricks: few requests to this process's small server
+    zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(20, 20, 20), dtype="float32")[:] = data
+    with HeldChunkServer(tmp_path) as server:
+        (tmp_path / "s.toml").write_text(f'[volume]\nurl = "{server.url("v.zarr")}"\nspacing = [1.0, 1.0, 1.5]\n'
+                                         '[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n')
+        loaded = glvol.Scene.load(tmp_path / "s.toml")
+        scene = base_scene(width=80, height=64, brick_size=14).replace(volume=loaded.volume, source=loaded.source)
+        pids = client.run(os.getpid)
+        frame: dict = {}
 
-    def kill_a_busy_worker() -> None:
-        for _ in range(3000):
-            busy = [addr for addr, keys in client.processing().items()
-                    if addr in pids and any(str(k).startswith("glvol-region-") for k in keys)]
-            if busy:
-                killed["pid"] = pids[busy[0]]
-                os.kill(pids[busy[0]], signal.SIGKILL)
-                return
-            threading.Event().wait(0.005)
+        def run() -> None:
+            try:
+                frame["result"] = sortlast.render(scene, client=client)
+            except BaseException as exc:  # noqa: BLE001 - re-raised below
+                frame["error"] = exc
 
-    killer = threading.Thread(target=kill_a_busy_worker)
-    killer.start()
-    try:
-        result = sortlast.render(scene, client=client)
-    finally:
-        killer.join()
-    assert killed, "no worker was busy with a region"
+        thread = threading.Thread(target=run)
+        thread.start()
+        pid = server.holder_pid()
+        assert pid in pids.values(), "no worker reached the held chunk request"
+        os.kill(pid, signal.SIGKILL)
+        server.release()
+        thread.join(120)
+        assert not thread.is_alive()
+        if "error" in frame:
+            raise frame["error"]
+        result = frame["result"]
+    want = single_process(base_scene(width=80, height=64).replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5))))
     np.testing.assert_allclose(result.color, want, rtol=0, atol=SORT_LAST)
-    assert len(result.tasks) == 2 and killed["pid"] not in {t["pid"] for t in result.tasks.values()}
+    assert len(result.tasks) == 2 and pid not in {t["pid"] for t in result.tasks.values()}
     client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
