@@ -529,13 +529,17 @@ class Renderer:
 
     def render_region_states(self, scene: Scene, region: Any,
                              seeds: list[list[np.ndarray]] | None = None,
-                             depth: bool = False) -> tuple[Features, list[list[np.ndarray]]]:
+                             depth: bool = False,
+                             rect: tuple[int, int, int, int] | None = None
+                             ) -> tuple[Features, list[list[np.ndarray]]]:
         """Sort-last's part of a frame (:mod:`glvol.sortlast`): only ``region``'s bricks of the
         grid of ``[render] brick_size``, each ``[render] samples`` jitter pass's ray state left
         unresolved.  Returns the features and, per pass, the state images
         (:meth:`glvol.gpu.bricks.BrickPass.read_states`).  ``seeds``: per pass, the state images
         the rays start from (``BrickPass.render``'s ``seed``); ``depth``: the depth output's
-        features (the state carries the depth where opacity first reaches 0.5)."""
+        features (the state carries the depth); ``rect`` (x0, y0, x1, y1, row 0 at the top):
+        only these pixels are drawn (a scissor: the second round's continued rays), the others'
+        states stay as uploaded."""
         brick = scene.render.brick_size
         if brick is None:
             raise GlvolError("sort-last: the scene sent to a worker has no [render] brick_size")
@@ -551,6 +555,9 @@ class Renderer:
             camera = camera_uniforms(scene)
             uniforms = self._uniforms(scene, features, camera, tf_map)
             self.transfer.bind()
+            if rect is not None:  # only these pixels' fragments run (GL's rows count from the bottom)
+                x0, y0, x1, y1 = rect
+                fbo.scissor = (x0, settings.height - y1, x1 - x0, y1 - y0)
             passes = []
             for jitter_pass in range(settings.samples):
                 if features.jitter:
@@ -560,6 +567,7 @@ class Renderer:
                                    region=region, resolve=False,
                                    seed=None if seeds is None else seeds[jitter_pass])
                 passes.append(self.bricks.read_states(features))
+            fbo.scissor = None
             error = self.ctx.error
             if error != "GL_NO_ERROR":
                 raise GlvolError(f"sort-last region: OpenGL error after rendering: {error}")

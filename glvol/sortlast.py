@@ -391,7 +391,8 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
         else:
             features = renderer.features_for(scene, depth=job.depth)
             seeds = seed_states(features, job.seed, scene.render.width, scene.render.height)
-            features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth)
+            features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth,
+                                                             rect=job.seed.rect)  # only the continued rays' pixels
             tile, stopped = seeded_tile(features.mode, passes, job.seed,
                                         1.0 - scene.render.termination if features.termination else None)
     except GlvolError as exc:
@@ -705,7 +706,7 @@ def render_local(renderer: Any, scene: Any, parts: int, depth: bool = False) -> 
         for leaf, seed in work:
             began = time.perf_counter()
             seeds = seed_states(features, seed, bricked.render.width, bricked.render.height)
-            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth)
+            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth, rect=seed.rect)
             tile, stopped = seeded_tile(features.mode, passes, seed,
                                         1.0 - bricked.render.termination if features.termination else None)
             infos.append({"leaf": leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - began,

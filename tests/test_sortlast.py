@@ -305,6 +305,37 @@ def test_early_termination_composite_equals_single_process(client, parts, render
     assert float(np.abs(plain - want).max()) > 1e-3
 
 
+def test_second_round_draws_only_the_continued_pixels_rect():
+    """A seeded region drawn with the seed's rect as scissor (what the second round does) gives
+    the same states over the rect as one drawn over the whole frame, and leaves every pixel
+    outside it as uploaded."""
+    renderer = get_renderer("egl")
+    renderer.make_current()
+    scene = base_scene(termination=0.99).replace(transfer=TF_DENSE)
+    bricked, features, grid, tree = sortlast.prepare(scene, 2)
+    local = sortlast.render_local(renderer, scene, 2)
+    assert local.second.pixels > 50
+    width, height = scene.render.width, scene.render.height
+    fold = compose.TerminatingFold.start(1, width, height, 1.0 - 0.99)
+    fold.sweep([local.tasks[i]["tile"] for i in local.order])
+    k, mask = next(iter(fold.paused().items()))
+    seed = fold.seed(mask)
+    x0, y0, x1, y1 = seed.rect
+    assert (x1 - x0) * (y1 - y0) < width * height
+    region = next(leaf.box for leaf in tree.leaves() if leaf.leaf == local.order[k])
+    seeds = sortlast.seed_states(features, seed, width, height)
+    outside = np.ones((height, width), bool)
+    outside[y0:y1, x0:x1] = False
+    seeds[0][0][..., 0][outside] = 0.0  # outside the rect, fresh rays (flag 0) that a draw would march
+    _, whole = renderer.render_region_states(bricked, region, seeds)
+    _, cropped = renderer.render_region_states(bricked, region, seeds, rect=seed.rect)
+    for a, b in zip(whole[0], cropped[0], strict=True):
+        np.testing.assert_array_equal(a[y0:y1, x0:x1], b[y0:y1, x0:x1])
+    for b, uploaded in zip(cropped[0], seeds[0], strict=True):
+        np.testing.assert_array_equal(b[outside], uploaded[outside])
+    assert int((whole[0][0][..., 0][outside] != 0.0).sum()) > 100  # the full draw marched them
+
+
 def test_terminating_fold_pauses_ends_and_drops():
     """One pixel per case, three tiles front to back (transmittance T of each tile alone):
     a ray whose first coloured tile reaches the threshold ends there and takes no later tile;
