@@ -45,7 +45,8 @@ import numpy as np
 
 from . import compose
 from .bricks import APRON, BrickGrid
-from .errors import GlvolError, UnsupportedError
+from .errors import GlvolError, UnsupportedError, VolumeError
+from .stores import LazyVolume
 
 # Core voxels per brick tried when the scene sets no [render] brick_size, largest
 # first (2^k - 2 aprons: no texture padding); the first whose k-d split is balanced.
@@ -263,6 +264,11 @@ class RegionJob:
     volume_key: Any = None
     seed: compose.Seed | None = None  # the second round: the rays continued from the state in front
     depth: bool = False  # the depth output's too (one more channel; iso's tiles carry it always)
+    # a lazily read volume whose render needs whole-volume statistics (iso and shaded dvr: the
+    # value range; adaptive iso: the Lipschitz bounds), gathered from the regions
+    # (:func:`region_statistics`); None: the worker computes them from the volume it holds
+    value_range: tuple[float, float] | None = None
+    lipschitz: tuple[float, float, float] | None = None
 
 
 def _depth_plane(meta: np.ndarray) -> np.ndarray:
@@ -370,6 +376,49 @@ def seeded_tile(mode: str, passes: list[list[np.ndarray]], seed: compose.Seed,
     return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), stopped
 
 
+def region_statistics(data: Any, box: tuple[tuple[int, int], ...], name: str = "volume") -> dict[str, Any]:
+    """Over ``box`` (voxel ranges per axis x, y, z): the voxels' min and max (data units), and per
+    axis (x, y, z) the largest |difference| of neighbouring voxels over the pairs whose first
+    voxel lies in the box (read with one more voxel on each high side).  Over a partition of the
+    volume, their min, max and max are :attr:`LazyVolume.value_range` and
+    :func:`glvol.iso.lipschitz_bounds` before its division (the same voxels and pairs; min and
+    max are exact).  A non-finite voxel is the one-line error ``LazyVolume`` gives."""
+    nz, ny, nx = data.shape
+    (x0, x1), (y0, y1), (z0, z1) = box
+    block = np.asarray(data[z0:min(nz, z1 + 1), y0:min(ny, y1 + 1), x0:min(nx, x1 + 1)])
+    if not np.isfinite(block).all():
+        first = np.argwhere(~np.isfinite(block))[0] + (z0, y0, x0)
+        raise VolumeError(f"{name}: non-finite voxel (NaN or inf) at index [k, j, i] = "
+                          f"{[int(x) for x in first]}; a lazily read volume must be finite")
+    core = block[:z1 - z0, :y1 - y0, :x1 - x0]
+    wide = block.astype(np.float64)
+    differences = np.zeros(3)
+    for axis_xyz, axis_array in ((0, 2), (1, 1), (2, 0)):
+        if wide.shape[axis_array] >= 2:
+            differences[axis_xyz] = float(np.abs(np.diff(wide, axis=axis_array)).max())
+    return {"lo": float(core.min()), "hi": float(core.max()), "differences": differences}
+
+
+def region_statistics_task(job: RegionJob, volume: Any = None) -> dict[str, Any]:
+    """The task before a frame whose lazily read volume needs whole-volume statistics:
+    :func:`region_statistics` of ``job.region`` on this worker (which then holds the volume)."""
+    from . import farm
+
+    plugin = farm._plugin()
+    try:
+        frame = farm.FrameJob(index=job.leaf, output="", label=job.label, scene_fields=job.scene_fields,
+                              volume_key=job.volume_key)
+        scene = farm._frame_scene(plugin, frame, volume)
+        grid = BrickGrid(scene.volume.size_xyz, scene.render.brick_size, APRON)
+        return region_statistics(scene.volume.data, job.region.voxel_box(grid), scene.volume.name)
+    except GlvolError as exc:
+        message = " | ".join(str(exc).splitlines())
+        raise farm._remote_error(exc, message if message.startswith(job.label) else f"{job.label}: {message}") \
+            from None
+    except OSError as exc:
+        raise GlvolError(f"{job.label}: {exc.filename or 'volume'}: {exc.strerror or exc}") from None
+
+
 def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
     """The task: this worker's renderer draws ``job.region``; returns its tile and statistics.
 
@@ -384,6 +433,10 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
                               volume_key=job.volume_key)
         scene = farm._frame_scene(plugin, frame, volume)
         renderer = plugin.renderer()
+        if job.value_range is not None and isinstance(scene.volume, LazyVolume):  # the whole volume's,
+            scene.volume.set_value_range(*job.value_range)  # from the regions' reads
+        if job.lipschitz is not None:  # (glvol/gpu/uniforms.py's cache of them)
+            renderer._lipschitz.volume, renderer._lipschitz.bounds = scene.volume, tuple(job.lipschitz)
         stopped = None
         if job.seed is None:
             features, passes = renderer.render_region_states(scene, job.region, depth=job.depth)
@@ -605,17 +658,19 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool 
     regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
     rounds = iter(range(1 << 30))
 
-    def run(work: list[tuple[int, compose.Seed | None]]) -> list[dict[str, Any]]:
-        """One round of region tasks, each on the worker that rendered its region first (its bricks
-        are resident there)."""
+    value_range = lipschitz = None
+
+    def run(work: list[tuple[int, compose.Seed | None]], task: Callable[..., Any] = None) -> list[Any]:
+        """One round of region tasks (``task``, default :func:`render_region`), each on the worker
+        that rendered its region first (its bricks are resident there)."""
         from distributed.scheduler import KilledWorker
 
         n = next(rounds)
         futures = []
         for leaf, seed in work:
             job = RegionJob(leaf=leaf, region=regions[leaf], label=label, scene_fields=fields, volume_key=key,
-                            seed=seed, depth=depth)
-            futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
+                            seed=seed, depth=depth, value_range=value_range, lipschitz=lipschitz)
+            futures.append(client.submit(task or render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
                                          pure=False, workers=[addresses[leaf % len(addresses)]],
                                          allow_other_workers=True))
         try:
@@ -627,6 +682,14 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool 
         finally:
             client.cancel([f for f in futures if not f.done()])
 
+    shaded = features.mode == "iso" or (features.mode == "dvr" and features.shading)  # the value range
+    if isinstance(bricked.volume, LazyVolume) and (shaded or features.adaptive):  # from the regions' reads
+        stats = run([(leaf, None) for leaf in range(parts)], region_statistics_task)
+        value_range = (min(s["lo"] for s in stats), max(s["hi"] for s in stats))
+        if features.adaptive:  # glvol.iso.lipschitz_bounds's division
+            volume = bricked.volume
+            worst = np.max([s["differences"] for s in stats], axis=0)
+            lipschitz = tuple(float(v) for v in worst / volume.storage.scale / np.asarray(volume.spacing, np.float64))
     infos = run([(leaf, None) for leaf in range(parts)])
     tasks = {info["leaf"]: info for info in infos}
     tiles = [tasks[i]["tile"] for i in range(parts)]

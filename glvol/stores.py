@@ -111,6 +111,11 @@ class LazyVolume(Volume):
                                   f"{[int(x) for x in first]}; a lazily read volume must be finite")
             yield z0, slab
 
+    def set_value_range(self, lo: float, hi: float) -> None:
+        """Take the value range computed elsewhere from every voxel, each checked finite (sort-last:
+        the regions' own reads, :func:`glvol.sortlast.region_statistics`), instead of reading it."""
+        self._range = (float(lo), float(hi))
+
     @property
     def value_range(self) -> tuple[float, float]:
         if self._range is None:

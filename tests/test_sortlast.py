@@ -590,6 +590,71 @@ def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path):
         assert set(chunks) <= allowed and len(chunks) < len(every), (addr, len(chunks))
 
 
+def test_adaptive_iso_on_a_chunked_store_reads_only_each_regions_chunks(client, tmp_path):
+    """Iso needs the whole volume's value range (its gradient threshold) and adaptive iso its
+    Lipschitz bounds: on a lazily read volume the workers gather them from their own regions
+    first (region_statistics: the same voxels and neighbour pairs, so the same numbers), so each
+    still reads only its region's chunks and the apron; the composite equals the single process,
+    depths identical."""
+    zarr = require_module("zarr")
+    data = synthetic.blobs(40).astype(np.float32)
+    z = zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")
+    z[:] = data
+    counted = ChunkCounter(zarr.open_array(str(tmp_path / "v.zarr"), mode="r"), (8, 8, 8))
+    lazy = LazyVolume(counted, name="v.zarr", spacing=(1.0, 1.0, 1.5))
+    from glvol.gpu.bricks import brick_apron
+
+    render = dict(mode="iso", isos=ISO_TRANSLUCENT, adaptive=True, termination=0.9)
+    scene = base_scene(**render).replace(volume=lazy, transfer=None, camera=ORTHO)
+    apron = brick_apron(scene)  # iso's: gradients and samples up to 1.5 steps beyond a brick
+    brick = 16 - 2 * apron  # a brick's texture of 16 texels: no padding read beyond the apron
+    scene = scene.with_render(brick_size=brick)
+    result = sortlast.render(scene, client=client, depth=True)
+    color, depth = single_process(scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5))), depth=True)
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    assert np.isfinite(depth).sum() > 50 and counted.reads == []
+
+    def worker_reads(dask_worker):
+        plugin = dask_worker.plugins[farm.PLUGIN_NAME]
+        return [sorted(set(v.data.reads)) for v in plugin._volumes.values() if isinstance(v.data, ChunkCounter)]
+
+    reads = {addr: r[-1] for addr, r in client.run(worker_reads).items() if r}
+    grid = BrickGrid(lazy.size_xyz, brick)
+    regions = {t["pid"]: t for t in result.tasks.values()}
+    pids = client.run(lambda: __import__("os").getpid())
+    assert len(reads) == 2 == len(regions)
+    for addr, chunks in reads.items():
+        box = next(leaf.box for leaf in result.tree.leaves() if leaf.leaf == regions[pids[addr]]["leaf"])
+        (x0, x1), (y0, y1), (z0, z1) = box.voxel_box(grid)
+        a = apron
+        allowed = {(k, j, i) for k in range(max(0, z0 - a) // 8, -(-min(40, z1 + a) // 8))
+                   for j in range(max(0, y0 - a) // 8, -(-min(40, y1 + a) // 8))
+                   for i in range(max(0, x0 - a) // 8, -(-min(40, x1 + a) // 8))}
+        assert set(chunks) <= allowed and len(chunks) < 125, (addr, len(chunks), apron, brick)
+
+
+def test_region_statistics_give_the_volumes_range_and_lipschitz_bounds():
+    """The regions' min, max and neighbour differences, combined, are the whole volume's value
+    range and glvol.iso.lipschitz_bounds, exactly; a non-finite voxel is one line."""
+    from glvol.errors import VolumeError
+    from glvol.iso import lipschitz_bounds
+
+    data = synthetic.blobs(30).astype(np.float32) ** 3
+    volume = glvol.Volume(data, spacing=(1.0, 2.0, 0.5))
+    grid = BrickGrid(volume.size_xyz, 6)
+    stats = [sortlast.region_statistics(data, leaf.box.voxel_box(grid)) for leaf in sortlast.kd_split(grid, 5).leaves()]
+    worst = np.max([s["differences"] for s in stats], axis=0)
+    got = worst / volume.storage.scale / np.asarray(volume.spacing, np.float64)
+    np.testing.assert_array_equal(got, lipschitz_bounds(volume))
+    assert np.all(got > 0)
+    assert (min(s["lo"] for s in stats), max(s["hi"] for s in stats)) == (float(data.min()), float(data.max()))
+    bad = data.copy()
+    bad[3, 4, 5] = np.nan
+    with pytest.raises(VolumeError, match=r"v: non-finite voxel .* \[3, 4, 5\]"):
+        sortlast.region_statistics(bad, ((0, 30), (0, 30), (0, 30)), "v")
+
+
 def test_tiles_lie_within_the_projected_footprint(client):
     """The benchmark's model of a tile (the region box projected) bounds what workers return."""
     for camera in (OUTSIDE, ORTHO):
