@@ -1066,7 +1066,8 @@ def _load_volume(v: _Table, base_dir: Path, make: Any = None, bricked: bool = Fa
     _choice("[volume] nonfinite", nonfinite, NONFINITE_POLICIES)
     has_path, has_synth, has_paths, has_url = v.has("path"), v.has("synthetic"), v.has("paths"), v.has("url")
     if has_path + has_synth + has_paths + has_url != 1:
-        raise SceneError("[volume]: give exactly one of path, url or synthetic (or paths, a time series)")
+        raise SceneError("[volume]: give exactly one of path or synthetic "
+                         "(or paths, a time series; or url, a zarr store)")
     if has_url:  # a zarr store that zarr opens through fsspec; nothing but spacing and nonfinite beside it
         url = v.string("url")
         from .stores import is_url, make_volume, open_zarr

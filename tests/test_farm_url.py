@@ -103,7 +103,7 @@ def test_url_keys_are_checked(tmp_path):
     url = (tmp_path / "v.zarr").as_uri()
     cases = {'[volume]\nurl = "v.zarr"\n': "expected a URL",
              f'[volume]\npath = "{url}"\n': r"is a URL; give it as \[volume\] url",
-             f'[volume]\nurl = "{url}"\npath = "v.zarr"\n': "exactly one of path, url or synthetic",
+             f'[volume]\nurl = "{url}"\npath = "v.zarr"\n': r"\(or paths, a time series; or url",
              f'[volume]\nurl = "{url}"\nshape = [1, 2, 3]\n': "shape"}
     for text, words in cases.items():
         (tmp_path / "s.toml").write_text(text)
