@@ -357,6 +357,7 @@ class VolumeSource:
     path: Path | None = None
     synthetic: str | None = None
     size: int | None = None
+    url: str | None = None  # [volume] url: a zarr store zarr/fsspec open (glvol/stores.py:open_zarr)
     options: tuple[tuple[str, Any], ...] = ()
     nonfinite: str = "error"
     orientation: str | None = None  # [volume] orientation of a bare array

@@ -118,6 +118,8 @@ def _volume_items(source: VolumeSource, vol: Volume, path: Path) -> list[tuple[s
     volume: list[tuple[str, Any]] = []
     if source.synthetic is not None:
         volume += [("synthetic", source.synthetic), ("size", source.size)]
+    elif source.url is not None:
+        volume.append(("url", source.url))
     elif source.paths is not None:
         volume.append(("paths", [_relative(p, path) for p in source.paths]))
         volume += [(k, list(v) if isinstance(v, tuple) else v) for k, v in source.options]

@@ -21,6 +21,13 @@ not combined into a ray that has ended.  docs/farm.md ("Early termination").
 Opaque iso: the nearest region with a hit wins; a crossing whose samples
 straddle a region face belongs to the region of its later sample, whose
 rays take the sample in front as their previous one (docs/farm.md, "Opaque iso").
+Translucent iso folds as dvr does (over, early termination's second round),
+its depth the front-most first hit; adaptive sub-sampling is a function of
+the pair of samples it refines, so it needs nothing more (docs/farm.md,
+"Translucent and adaptive iso").  The depth of mip, minip and average (where
+a running value first qualifies) pauses a ray with samples but no depth in
+front at a region that could hold it, for a seeded re-render, the same way
+(docs/farm.md, "Depth of mip, minip and average").
 """
 
 from __future__ import annotations
@@ -38,7 +45,8 @@ import numpy as np
 
 from . import compose
 from .bricks import APRON, BrickGrid
-from .errors import GlvolError, UnsupportedError
+from .errors import GlvolError, UnsupportedError, VolumeError
+from .stores import LazyVolume
 
 # Core voxels per brick tried when the scene sets no [render] brick_size, largest
 # first (2^k - 2 aprons: no texture padding); the first whose k-d split is balanced.
@@ -255,7 +263,12 @@ class RegionJob:
     scene_fields: dict[str, Any]
     volume_key: Any = None
     seed: compose.Seed | None = None  # the second round: the rays continued from the state in front
-    depth: bool = False  # dvr: the depth output's crossing too (a fifth channel)
+    depth: bool = False  # the depth output's too (one more channel; iso's tiles carry it always)
+    # a lazily read volume whose render needs whole-volume statistics (iso and shaded dvr: the
+    # value range; adaptive iso: the Lipschitz bounds), gathered from the regions
+    # (:func:`region_statistics`); None: the worker computes them from the volume it holds
+    value_range: tuple[float, float] | None = None
+    lipschitz: tuple[float, float, float] | None = None
 
 
 def _depth_plane(meta: np.ndarray) -> np.ndarray:
@@ -263,47 +276,63 @@ def _depth_plane(meta: np.ndarray) -> np.ndarray:
     return np.where(meta[..., 2] >= 0.0, meta[..., 2], np.float32(np.inf)).astype(np.float32)
 
 
+def _has_depth_plane(mode: str, channels: int) -> bool:
+    """Whether a tile or seed of ``mode`` with ``channels`` carries the depth (iso's always does)."""
+    return mode == "iso" or channels > compose.CHANNELS[mode]
+
+
+def _planes(mode: str, stacked: list[np.ndarray], crop: tuple[slice, ...], depth: bool) -> list[np.ndarray]:
+    """:mod:`glvol.compose`'s channels of the state images ``stacked`` (per image, (passes, H, W, 4))
+    over ``crop``; ``depth``: the depth too, last (iso: always)."""
+    meta = stacked[0][crop]
+    if mode in ("dvr", "iso"):  # colour, opacity (iso: of the hits)
+        s1 = stacked[1][crop]
+        planes = [s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]]
+    elif mode in ("mip", "minip"):
+        planes = [meta[..., 3]]  # the extreme
+    else:  # average: the weighted sum (state0.w) and the length (state1.x)
+        planes = [meta[..., 3], stacked[1][crop][..., 0]]
+    if depth or mode == "iso":
+        planes.append(_depth_plane(meta))
+    return planes
+
+
 def state_tile(mode: str, passes: list[list[np.ndarray]], depth: bool = False) -> compose.Tile:
     """A region's state images (:meth:`glvol.renderer.Renderer.render_region_states`, per pass)
-    reduced to :mod:`glvol.compose`'s channels (dvr with ``depth``: a fifth, the depth, +inf for
-    none), cropped to the pixels its rays reached."""
+    reduced to :mod:`glvol.compose`'s channels (with ``depth``: one more, the depth, +inf for
+    none; iso's carry it always), cropped to the pixels its rays reached."""
     stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]  # (passes, H, W, 4) each
     meta = stacked[0]
     reached = meta[..., 0] >= 1.0  # glsl/lib/bricks.glsl: flag 1 stored, 2 ended
     any_pass = reached.any(axis=0)
     rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
-    depth = depth and mode == "dvr"  # iso's tiles carry the depth always
-    channels = compose.CHANNELS[mode] + (1 if depth else 0)
+    extra = depth and mode != "iso"  # iso's channels include the depth
+    channels = compose.CHANNELS[mode] + (1 if extra else 0)
     if rows.size == 0:
         return compose.Tile(rect=(0, 0, 0, 0), data=np.zeros((len(passes), channels, 0, 0), np.float32))
     y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
     crop = (slice(None), slice(y0, y1), slice(x0, x1))
-    if mode == "dvr":
-        s1 = stacked[1][crop]
-        planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3]]
-        if depth:
-            planes.append(_depth_plane(meta[crop]))
-    elif mode == "iso":  # the hit's colour, opacity and depth (the depth output's, +inf for none)
-        s1 = stacked[1][crop]
-        planes = [s1[..., 0], s1[..., 1], s1[..., 2], 1.0 - s1[..., 3], _depth_plane(meta[crop])]
-    elif mode in ("mip", "minip"):
-        planes = [meta[crop][..., 3]]  # the extreme
-    else:  # average: the weighted sum (state0.w) and the length (state1.x)
-        planes = [meta[crop][..., 3], stacked[1][crop][..., 0]]
-    data = np.stack(planes, axis=1).astype(np.float32)  # (passes, channels, h, w)
+    data = np.stack(_planes(mode, stacked, crop, extra), axis=1).astype(np.float32)  # (passes, channels, h, w)
     missed = ~reached[crop]
-    for c, value in enumerate(compose.IDENTITY[mode] + ((np.inf,) if depth else ())):
+    for c, value in enumerate(compose.IDENTITY[mode] + ((np.inf,) if extra else ())):
         data[:, c][missed] = value
     return compose.Tile(rect=(x0, y0, x1, y1), data=data)
 
 
 def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> list[list[np.ndarray]]:
     """Per pass, the state images (``glsl/lib/bricks.glsl``'s layout) a seeded region starts
-    from: the rays of ``seed.mask`` hold the state in front (no Kahan carry); every other ray
-    holds transmittance 0, so its draws end at once (``brick_ray_done``)."""
+    from: the rays of ``seed.mask`` hold the state in front (dvr, iso: colour and
+    transmittance, no Kahan carry; mip, minip: the extreme; average: the sum and the length;
+    the depth where the seed has it) and no sample count (iso: so the region still takes the
+    sample in front); every other ray is marked ended, so its draws end at once
+    (``brick_ray_done``)."""
     from .gpu.bricks import state_images
 
+    mode = features.mode
     x0, y0, x1, y1 = seed.rect
+    depth_at = compose.CHANNELS[mode] if mode != "iso" else 4
+    has_depth = _has_depth_plane(mode, seed.data.shape[1])
+    used = len(state_images(features))
     passes = []
     for p in range(seed.data.shape[0]):
         meta = np.zeros((height, width, 4), np.float32)
@@ -311,36 +340,83 @@ def seed_states(features: Any, seed: compose.Seed, width: int, height: int) -> l
         meta[..., 2] = -1.0  # no depth
         state1 = np.zeros((height, width, 4), np.float32)
         mask = seed.mask[p]
+        front = seed.data[p]
         meta[y0:y1, x0:x1, 0][mask] = 1.0  # "stored": brick_state_load reads the state below
-        if seed.data.shape[1] > 4:
-            found = seed.data[p, 4]
+        if has_depth:
+            found = front[depth_at]
             meta[y0:y1, x0:x1, 2][mask] = np.where(np.isfinite(found), found, np.float32(-1.0))[mask]
         window = state1[y0:y1, x0:x1]
-        for c in range(3):
-            window[..., c][mask] = seed.data[p, c][mask]
-        window[..., 3][mask] = np.float32(1.0) - seed.data[p, 3][mask]
-        images = [meta, state1]
-        if len(state_images(features)) > 2:
-            images.append(np.zeros((height, width, 4), np.float32))
+        if mode in ("dvr", "iso"):
+            for c in range(3):
+                window[..., c][mask] = front[c][mask]
+            window[..., 3][mask] = np.float32(1.0) - front[3][mask]
+        else:  # mip, minip: the extreme; average: the weighted sum, and the length in state1.x
+            meta[y0:y1, x0:x1, 3][mask] = front[0][mask]
+            if mode == "average":
+                window[..., 0][mask] = front[1][mask]
+        images = [meta, state1][:used]
+        images += [np.zeros((height, width, 4), np.float32) for _ in range(used - len(images))]
         passes.append(images)
     return passes
 
 
-def seeded_tile(passes: list[list[np.ndarray]], seed: compose.Seed, min_transmittance: float | None) -> tuple[
-        compose.Tile, np.ndarray]:
-    """A seeded region's states over ``seed.rect``: the tile of the rays' whole state (colour,
-    1 - transmittance, the depth where the seed has it) and where each ray's loop ended at the
-    early termination threshold (``min_transmittance``, the shader's float32 ``1 - termination``;
-    None: termination off, no ray ends)."""
+def seeded_tile(mode: str, passes: list[list[np.ndarray]], seed: compose.Seed,
+                min_transmittance: float | None) -> tuple[compose.Tile, np.ndarray]:
+    """A seeded region's states over ``seed.rect``: the tile of the rays' whole state (the
+    mode's channels, and the depth where the seed has it) and where each ray's loop ended at
+    the early termination threshold (dvr, iso: ``min_transmittance``, the shader's float32
+    ``1 - termination``; None: termination off, no ray ends)."""
     x0, y0, x1, y1 = seed.rect
-    s1 = np.stack([p[1][y0:y1, x0:x1] for p in passes])  # (passes, h, w, 4)
-    planes = [s1[..., 0], s1[..., 1], s1[..., 2], np.float32(1.0) - s1[..., 3]]
-    if seed.data.shape[1] > 4:
-        planes.append(_depth_plane(np.stack([p[0][y0:y1, x0:x1] for p in passes])))
-    data = np.stack(planes, axis=1)
-    stopped = np.zeros(s1.shape[:3], bool) if min_transmittance is None else \
-        s1[..., 3] <= np.float32(min_transmittance)
+    stacked = [np.stack([p[i] for p in passes]) for i in range(len(passes[0]))]
+    crop = (slice(None), slice(y0, y1), slice(x0, x1))
+    data = np.stack(_planes(mode, stacked, crop, _has_depth_plane(mode, seed.data.shape[1])), axis=1)
+    shape = data.shape[:1] + data.shape[2:]
+    stopped = np.zeros(shape, bool) if min_transmittance is None else \
+        stacked[1][crop][..., 3] <= np.float32(min_transmittance)
     return compose.Tile(rect=seed.rect, data=data.astype(np.float32)), stopped
+
+
+def region_statistics(data: Any, box: tuple[tuple[int, int], ...], name: str = "volume") -> dict[str, Any]:
+    """Over ``box`` (voxel ranges per axis x, y, z): the voxels' min and max (data units), and per
+    axis (x, y, z) the largest |difference| of neighbouring voxels over the pairs whose first
+    voxel lies in the box (read with one more voxel on each high side).  Over a partition of the
+    volume, their min, max and max are :attr:`LazyVolume.value_range` and
+    :func:`glvol.iso.lipschitz_bounds` before its division (the same voxels and pairs; min and
+    max are exact).  A non-finite voxel is the one-line error ``LazyVolume`` gives."""
+    nz, ny, nx = data.shape
+    (x0, x1), (y0, y1), (z0, z1) = box
+    block = np.asarray(data[z0:min(nz, z1 + 1), y0:min(ny, y1 + 1), x0:min(nx, x1 + 1)])
+    if not np.isfinite(block).all():
+        first = np.argwhere(~np.isfinite(block))[0] + (z0, y0, x0)
+        raise VolumeError(f"{name}: non-finite voxel (NaN or inf) at index [k, j, i] = "
+                          f"{[int(x) for x in first]}; a lazily read volume must be finite")
+    core = block[:z1 - z0, :y1 - y0, :x1 - x0]
+    wide = block.astype(np.float64)
+    differences = np.zeros(3)
+    for axis_xyz, axis_array in ((0, 2), (1, 1), (2, 0)):
+        if wide.shape[axis_array] >= 2:
+            differences[axis_xyz] = float(np.abs(np.diff(wide, axis=axis_array)).max())
+    return {"lo": float(core.min()), "hi": float(core.max()), "differences": differences}
+
+
+def region_statistics_task(job: RegionJob, volume: Any = None) -> dict[str, Any]:
+    """The task before a frame whose lazily read volume needs whole-volume statistics:
+    :func:`region_statistics` of ``job.region`` on this worker (which then holds the volume)."""
+    from . import farm
+
+    plugin = farm._plugin()
+    try:
+        frame = farm.FrameJob(index=job.leaf, output="", label=job.label, scene_fields=job.scene_fields,
+                              volume_key=job.volume_key)
+        scene = farm._frame_scene(plugin, frame, volume)
+        grid = BrickGrid(scene.volume.size_xyz, scene.render.brick_size, APRON)
+        return region_statistics(scene.volume.data, job.region.voxel_box(grid), scene.volume.name)
+    except GlvolError as exc:
+        message = " | ".join(str(exc).splitlines())
+        raise farm._remote_error(exc, message if message.startswith(job.label) else f"{job.label}: {message}") \
+            from None
+    except OSError as exc:
+        raise GlvolError(f"{job.label}: {exc.filename or 'volume'}: {exc.strerror or exc}") from None
 
 
 def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
@@ -357,6 +433,10 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
                               volume_key=job.volume_key)
         scene = farm._frame_scene(plugin, frame, volume)
         renderer = plugin.renderer()
+        if job.value_range is not None and isinstance(scene.volume, LazyVolume):  # the whole volume's,
+            scene.volume.set_value_range(*job.value_range)  # from the regions' reads
+        if job.lipschitz is not None:  # (glvol/gpu/uniforms.py's cache of them)
+            renderer._lipschitz.volume, renderer._lipschitz.bounds = scene.volume, tuple(job.lipschitz)
         stopped = None
         if job.seed is None:
             features, passes = renderer.render_region_states(scene, job.region, depth=job.depth)
@@ -364,8 +444,9 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
         else:
             features = renderer.features_for(scene, depth=job.depth)
             seeds = seed_states(features, job.seed, scene.render.width, scene.render.height)
-            features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth)
-            tile, stopped = seeded_tile(passes, job.seed,
+            features, passes = renderer.render_region_states(scene, job.region, seeds, depth=job.depth,
+                                                             rect=job.seed.rect)  # only the continued rays' pixels
+            tile, stopped = seeded_tile(features.mode, passes, job.seed,
                                         1.0 - scene.render.termination if features.termination else None)
     except GlvolError as exc:
         message = " | ".join(str(exc).splitlines())
@@ -447,7 +528,9 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     The driver folds them front to back into one frame (:func:`glvol.compose.fold`);
     :func:`composite_tree` combines the same order pairwise along the k-d tree (what a
     reduction on the workers would do): the same image up to float32 re-association.
-    dvr with early termination or the depth output folds with :class:`glvol.compose.TerminatingFold`:
+    dvr with early termination or the depth output, and translucent iso, fold with
+    :class:`glvol.compose.TerminatingFold`, mip / minip / average with the depth output with
+    :class:`glvol.compose.RunningDepthFold`:
     ``rerender`` continues the rays paused at a region, round after round, until every
     ray has ended where the single pass's does."""
     from .features import tf_index_map, tf_table_rgba
@@ -459,19 +542,23 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     ordered = [tiles[i] for i in order]
     second = SecondRound()
     depth = None
-    if features.mode == "dvr" and (features.termination or features.depth_output):
-        if rerender is None:
-            raise GlvolError("sort-last: dvr with early termination or depth needs the regions' re-render")
+    translucent_iso = features.mode == "iso" and not features.iso_opaque  # over, like dvr; depth: first hit
+    if translucent_iso or (features.mode == "dvr" and (features.termination or features.depth_output)):
+        if rerender is None and features.termination:
+            raise GlvolError("sort-last: early termination needs the regions' re-render")
         passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
         fold = compose.TerminatingFold.start(passes, settings.width, settings.height,
                                              1.0 - settings.termination if features.termination else None,
-                                             depth=features.depth_output)
+                                             depth=features.depth_output or translucent_iso,
+                                             depth_at_half=not translucent_iso)
         fold.sweep(ordered)
         continued = np.zeros((settings.height, settings.width), bool)
         while True:
             paused = fold.paused()
             if not paused:
                 break
+            if rerender is None:
+                raise GlvolError("sort-last: dvr's depth output needs the regions' re-render")
             if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
                 raise GlvolError("sort-last: early termination did not settle (internal error)")
             began = time.perf_counter()
@@ -491,6 +578,33 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
         state = compose.Tile(rect=fold.frame.rect, data=fold.frame.data[:, :4])
         if features.depth_output:  # pass 0's, as Renderer._draw_passes
             depth = fold.frame.data[0, 4].copy()
+    elif features.depth_output and features.mode in ("mip", "minip", "average"):
+        passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
+        depth_fold = compose.RunningDepthFold.start(features.mode, passes, settings.width, settings.height)
+        depth_fold.sweep(ordered)
+        continued = np.zeros((settings.height, settings.width), bool)
+        while paused := depth_fold.paused():
+            if rerender is None:
+                raise GlvolError(f"sort-last: {features.mode}'s depth output needs the regions' re-render")
+            if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
+                raise GlvolError("sort-last: the depth rounds did not settle (internal error)")
+            began = time.perf_counter()
+            seeds = [(k, depth_fold.seed(mask)) for k, mask in paused.items()]
+            infos = rerender([(order[k], seed) for k, seed in seeds])
+            for (k, seed), info in zip(seeds, infos, strict=True):
+                depth_fold.resume(k, seed, info["tile"].data)
+                x0, y0, x1, y1 = seed.rect
+                continued[y0:y1, x0:x1] |= seed.mask.any(axis=0)
+                second.rays += seed.rays
+                second.tasks.append({k: v for k, v in info.items() if k not in ("tile", "stopped")})
+            depth_fold.sweep(ordered)
+            second.rounds += 1
+            second.regions += len(seeds)
+            second.seconds += time.perf_counter() - began
+        second.pixels = int(continued.sum())
+        channels = compose.CHANNELS[features.mode]
+        state = compose.Tile(rect=depth_fold.frame.rect, data=depth_fold.frame.data[:, :channels])
+        depth = depth_fold.frame.data[0, channels].copy()  # pass 0's, as Renderer._draw_passes
     else:
         state = compose.fold(features.mode, ordered, settings.width, settings.height)
         if features.mode == "iso" and features.depth_output:  # pass 0's, as Renderer._draw_passes
@@ -499,7 +613,8 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
     classified = features.mode in ("dvr", "iso")  # on the workers; iso scenes may have no TF
     table = None if classified else tf_table_rgba(scene, features)
     tf_map = (0.0, 0.0) if classified else tf_index_map(scene, settings.tf_resolution)
-    color = compose.resolve(features.mode, state, width=settings.width, height=settings.height, table=table,
+    color = compose.resolve("dvr" if translucent_iso else features.mode, state, width=settings.width,
+                            height=settings.height, table=table,
                             tf_map=tf_map, background=settings.background)
     return color, depth, composited - start - second.seconds, time.perf_counter() - composited, second
 
@@ -525,7 +640,7 @@ def _worker_addresses(client: Any) -> list[str]:
 
 def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool = False) -> SortLastResult:
     """Render ``scene`` across ``client``'s workers (``parts`` regions, default one per worker;
-    ``depth``: also the depth output, dvr only)."""
+    ``depth``: also the depth output)."""
     from . import farm
     from .scene import Scene
 
@@ -543,17 +658,19 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool 
     regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
     rounds = iter(range(1 << 30))
 
-    def run(work: list[tuple[int, compose.Seed | None]]) -> list[dict[str, Any]]:
-        """One round of region tasks, each on the worker that rendered its region first (its bricks
-        are resident there)."""
+    value_range = lipschitz = None
+
+    def run(work: list[tuple[int, compose.Seed | None]], task: Callable[..., Any] = None) -> list[Any]:
+        """One round of region tasks (``task``, default :func:`render_region`), each on the worker
+        that rendered its region first (its bricks are resident there)."""
         from distributed.scheduler import KilledWorker
 
         n = next(rounds)
         futures = []
         for leaf, seed in work:
             job = RegionJob(leaf=leaf, region=regions[leaf], label=label, scene_fields=fields, volume_key=key,
-                            seed=seed, depth=depth)
-            futures.append(client.submit(render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
+                            seed=seed, depth=depth, value_range=value_range, lipschitz=lipschitz)
+            futures.append(client.submit(task or render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
                                          pure=False, workers=[addresses[leaf % len(addresses)]],
                                          allow_other_workers=True))
         try:
@@ -565,6 +682,14 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool 
         finally:
             client.cancel([f for f in futures if not f.done()])
 
+    shaded = features.mode == "iso" or (features.mode == "dvr" and features.shading)  # the value range
+    if isinstance(bricked.volume, LazyVolume) and (shaded or features.adaptive):  # from the regions' reads
+        stats = run([(leaf, None) for leaf in range(parts)], region_statistics_task)
+        value_range = (min(s["lo"] for s in stats), max(s["hi"] for s in stats))
+        if features.adaptive:  # glvol.iso.lipschitz_bounds's division
+            volume = bricked.volume
+            worst = np.max([s["differences"] for s in stats], axis=0)
+            lipschitz = tuple(float(v) for v in worst / volume.storage.scale / np.asarray(volume.spacing, np.float64))
     infos = run([(leaf, None) for leaf in range(parts)])
     tasks = {info["leaf"]: info for info in infos}
     tiles = [tasks[i]["tile"] for i in range(parts)]
@@ -585,7 +710,7 @@ def render(scene: Any, *, workers: int | None = None, scheduler: str | None = No
     existing cluster; ``client``: an existing client whose workers carry
     :class:`glvol.farm.RendererPlugin` (:func:`glvol.farm.client_for`).
     ``parts``: regions (default one per worker).  ``depth``: also the depth
-    output (dvr; ``SortLastResult.depth``).  Refuses what does not
+    output (``SortLastResult.depth``).  Refuses what does not
     decompose (:func:`glvol.support.check_sort_last_supported`) before any
     cluster starts.
     """
@@ -644,8 +769,8 @@ def render_local(renderer: Any, scene: Any, parts: int, depth: bool = False) -> 
         for leaf, seed in work:
             began = time.perf_counter()
             seeds = seed_states(features, seed, bricked.render.width, bricked.render.height)
-            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth)
-            tile, stopped = seeded_tile(passes, seed,
+            _, passes = renderer.render_region_states(bricked, regions[leaf], seeds, depth=depth, rect=seed.rect)
+            tile, stopped = seeded_tile(features.mode, passes, seed,
                                         1.0 - bricked.render.termination if features.termination else None)
             infos.append({"leaf": leaf, "tile": tile, "stopped": stopped, "seconds": time.perf_counter() - began,
                           "pid": os.getpid()})

@@ -24,7 +24,7 @@ from glvol.errors import UnsupportedError
 from glvol.stores import LazyVolume
 
 from .conftest import get_renderer
-from .helpers import ChunkCounter, require_module
+from .helpers import ChunkCounter, HeldChunkServer, require_module
 
 SORT_LAST = 1e-5
 # dvr depth against the single texture, relative: the bricked path's own difference (its
@@ -209,6 +209,75 @@ def test_iso_crossings_straddling_a_region_face(client, monkeypatch):
     assert lost.sum() > 0.5 * found.sum()
 
 
+ISO_TRANSLUCENT = (glvol.IsoSurface(value=0.35, color=(0.3, 0.6, 1.0), opacity=0.4),
+                   glvol.IsoSurface(value=0.6, color=(1.0, 0.5, 0.2), opacity=0.7))
+
+
+@pytest.mark.parametrize("camera,parts,isos,render,continued", [
+    (OUTSIDE, 2, ISO_TRANSLUCENT, {}, 0),
+    (OUTSIDE, 2, ISO_TRANSLUCENT, dict(termination=0.9), 10),
+    (INSIDE, 5, ISO_TRANSLUCENT, dict(termination=0.9), 20),
+    (ORTHO, 5, ISO_TRANSLUCENT, dict(termination=0.9, jitter=True, samples=2), 10),
+    (OUTSIDE, 2, ISO_TWO, dict(adaptive=True, refine=6), 0),
+    (INSIDE, 5, ISO_TRANSLUCENT, dict(adaptive=True, termination=0.9), 20),
+    (ORTHO, 5, ISO_TRANSLUCENT, dict(adaptive=True, step=1.5, termination=0.9), 10)],
+    ids=["translucent-2", "translucent-2-termination", "translucent-inside-5", "translucent-ortho-5-jitter",
+         "adaptive-opaque-2", "adaptive-translucent-inside-5", "adaptive-translucent-ortho-5-coarse"])
+def test_translucent_and_adaptive_iso_composite_equals_single_process(client, camera, parts, isos, render,
+                                                                      continued):
+    """Translucent iso composites its hits front to back (dvr's over; the depth is the front-most
+    region's first hit), and early termination pauses and re-renders a ray as dvr's does.
+    Adaptive sub-sampling depends only on the pair of samples it refines (and the volume's
+    Lipschitz bound), which belongs to the region of its later sample: exact too.  Colour
+    within SORT_LAST, depths identical."""
+    scene = base_scene(mode="iso", isos=isos, **render).replace(camera=camera, transfer=None)
+    color, depth = single_process(scene, depth=True)
+    result = sortlast.render(scene, client=client, parts=parts, depth=True)
+    found = np.isfinite(depth)
+    assert found.sum() > 50
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    assert result.second.pixels >= continued and (result.second.rounds >= 1) == (continued > 0)
+    if continued:  # the first round's tiles alone (each region's hits from T = 1) are not the image
+        width, height = scene.render.width, scene.render.height
+        tiles = [result.tasks[i]["tile"] for i in result.order]
+        plain = compose.fold("dvr", [compose.Tile(t.rect, t.data[:, :4]) for t in tiles], width, height)
+        plain = compose.resolve("dvr", plain, width=width, height=height, table=None, tf_map=(0.0, 0.0),
+                                background=None)
+        assert float(np.abs(plain - color).max()) > 1e-3
+
+
+def test_adaptive_iso_sub_samples_in_the_test_scenes():
+    """The adaptive rows above do sub-sample: adaptive finds hits that the plain march misses
+    (or moves them), so the two differ."""
+    scene = base_scene(mode="iso", isos=ISO_TRANSLUCENT, step=1.5).replace(camera=ORTHO, transfer=None)
+    plain = single_process(scene)
+    adaptive = single_process(scene.with_render(adaptive=True))
+    assert float(np.abs(plain - adaptive).max()) > 1e-3
+
+
+def test_translucent_iso_crossings_straddling_a_region_face(client):
+    """The ramp of the opaque test with a translucent surface on the split face and termination:
+    every hit's samples lie in the two regions; colour and depths equal the single texture's."""
+    scene = base_scene(mode="iso", isos=ISO_OPAQUE, termination=0.9)
+    _, _, grid, tree = sortlast.prepare(scene, 2)
+    n = scene.volume.size_xyz[tree.axis]
+    face = tree.split * grid.brick
+    ramp = ((np.arange(n, dtype=np.float32) + 0.5) / n).reshape([-1 if a == tree.axis else 1 for a in (2, 1, 0)])
+    data = np.broadcast_to(ramp, scene.volume.data.shape).astype(np.float32)
+    isos = (glvol.IsoSurface(value=float(face / n), color=(1.0, 0.6, 0.3), opacity=0.5),
+            glvol.IsoSurface(value=float((face + 3) / n), color=(0.2, 0.6, 1.0), opacity=0.5))
+    scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), isos=isos, transfer=None)
+    color, depth = single_process(scene, depth=True)
+    assert np.isfinite(depth).sum() > 300
+    for adaptive in (False, True):
+        s = scene.with_render(adaptive=adaptive)
+        color, depth = single_process(s, depth=True)
+        result = sortlast.render(s, client=client, depth=True)
+        np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+        np.testing.assert_array_equal(result.depth, depth)
+
+
 # denser than TF: most rays reach termination = 0.99, many of them inside the region behind the first
 TF_DENSE = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.3, 0.2, 0.5, 1.0, 0.3), (1.0, 1.0, 0.8, 0.3, 1.0)))
 
@@ -234,6 +303,37 @@ def test_early_termination_composite_equals_single_process(client, parts, render
                             width=width, height=height, table=None, tf_map=(0.0, 0.0),
                             background=scene.render.background)
     assert float(np.abs(plain - want).max()) > 1e-3
+
+
+def test_second_round_draws_only_the_continued_pixels_rect():
+    """A seeded region drawn with the seed's rect as scissor (what the second round does) gives
+    the same states over the rect as one drawn over the whole frame, and leaves every pixel
+    outside it as uploaded."""
+    renderer = get_renderer("egl")
+    renderer.make_current()
+    scene = base_scene(termination=0.99).replace(transfer=TF_DENSE)
+    bricked, features, grid, tree = sortlast.prepare(scene, 2)
+    local = sortlast.render_local(renderer, scene, 2)
+    assert local.second.pixels > 50
+    width, height = scene.render.width, scene.render.height
+    fold = compose.TerminatingFold.start(1, width, height, 1.0 - 0.99)
+    fold.sweep([local.tasks[i]["tile"] for i in local.order])
+    k, mask = next(iter(fold.paused().items()))
+    seed = fold.seed(mask)
+    x0, y0, x1, y1 = seed.rect
+    assert (x1 - x0) * (y1 - y0) < width * height
+    region = next(leaf.box for leaf in tree.leaves() if leaf.leaf == local.order[k])
+    seeds = sortlast.seed_states(features, seed, width, height)
+    outside = np.ones((height, width), bool)
+    outside[y0:y1, x0:x1] = False
+    seeds[0][0][..., 0][outside] = 0.0  # outside the rect, fresh rays (flag 0) that a draw would march
+    _, whole = renderer.render_region_states(bricked, region, seeds)
+    _, cropped = renderer.render_region_states(bricked, region, seeds, rect=seed.rect)
+    for a, b in zip(whole[0], cropped[0], strict=True):
+        np.testing.assert_array_equal(a[y0:y1, x0:x1], b[y0:y1, x0:x1])
+    for b, uploaded in zip(cropped[0], seeds[0], strict=True):
+        np.testing.assert_array_equal(b[outside], uploaded[outside])
+    assert int((whole[0][0][..., 0][outside] != 0.0).sum()) > 100  # the full draw marched them
 
 
 def test_terminating_fold_pauses_ends_and_drops():
@@ -263,6 +363,34 @@ def test_terminating_fold_pauses_ends_and_drops():
     np.testing.assert_allclose(fold.frame.data[0, 3, 0, 1], 0.995, atol=1e-7)  # tile 3 dropped
 
 
+def test_running_depth_fold_pauses_where_the_front_has_samples_but_no_depth():
+    """mip, one pixel per case, two tiles (value, own depth): a depth in front stays; a front with
+    samples but no depth pauses at a tile with a depth of its own, and goes on after its
+    re-render; a front without samples takes the tile's depth; a tile without a depth of its
+    own cannot hold the ray's.  average: any tile with samples behind an open front pauses."""
+    inf = np.inf
+    def tile(values, depths):
+        return compose.Tile((0, 0, len(values), 1), np.array([[values], [depths]], np.float32)[None])
+    tiles = [tile([0.8, 0.3, -inf, 0.3], [10.0, inf, inf, inf]), tile([0.9, 0.9, 0.9, 0.4], [20.0] * 3 + [inf])]
+    fold = compose.RunningDepthFold.start("mip", 1, 4, 1)
+    fold.sweep(tiles)
+    assert fold.status[0, 0].tolist() == [compose.ACTIVE, compose.PAUSED, compose.ACTIVE, compose.ACTIVE]
+    np.testing.assert_array_equal(fold.frame.data[0, :, 0], np.array([[0.9, 0.3, 0.9, 0.4], [10.0, inf, 20.0, inf]],
+                                                                      np.float32))
+    paused = fold.paused()
+    assert list(paused) == [1]
+    seed = fold.seed(paused[1])
+    assert seed.rect == (1, 0, 2, 1) and seed.data[0, :, 0, 0].tolist() == [np.float32(0.3), inf]
+    fold.resume(1, seed, np.array([[[[0.9]], [[25.0]]]], np.float32))  # the seeded region's answer
+    fold.sweep(tiles)
+    assert fold.paused() == {} and fold.frame.data[0, 1, 0, 1] == 25.0
+    average = compose.RunningDepthFold.start("average", 1, 2, 1)
+    average.sweep([compose.Tile((0, 0, 2, 1), np.array([[[[0.1, 0.0]], [[1.0, 0.0]], [[inf, inf]]]], np.float32)),
+                   compose.Tile((0, 0, 2, 1), np.array([[[[0.5, 0.5]], [[1.0, 1.0]], [[30.0, 30.0]]]], np.float32))])
+    assert average.status[0, 0].tolist() == [compose.PAUSED, compose.ACTIVE]
+    assert average.frame.data[0, 2, 0, 1] == 30.0  # nothing in front: the tile's depth is the ray's
+
+
 def test_cli_render_with_scheduler(client, tmp_path, capsys):
     scene_file = tmp_path / "s.toml"
     scene_file.write_text('[volume]\nsynthetic = "blobs"\nsize = 24\n'
@@ -275,15 +403,23 @@ def test_cli_render_with_scheduler(client, tmp_path, capsys):
     np.testing.assert_allclose(io.read_image(out), single_process(glvol.Scene.load(scene_file)),
                                rtol=0, atol=SORT_LAST)
     # what does not decompose: one line, exit 2, before any cluster starts
-    for extra, words in ((["--depth", str(tmp_path / "d.exr")], "depth output"),
-                         (["--aov", f"steps={tmp_path / 's.exr'}"], "AOVs")):
+    for extra, words in ((["--aov", f"steps={tmp_path / 's.exr'}"], "AOVs"),):
         code = main(["render", str(scene_file), "-o", str(tmp_path / "x.png"), "--workers", "2", *extra])
         err = capsys.readouterr().err.strip().splitlines()
         assert code == 2 and len(err) == 1 and err[0].startswith("glvol: error: sort-last") and words in err[0], err
     assert not (tmp_path / "x.png").exists()
+    # mip's depth output is composited (the seeded second round): identical depths
+    depth_file = tmp_path / "d.exr"
+    mip_file = tmp_path / "mip.toml"  # a denser TF: more rays reach opacity 0.5
+    mip_file.write_text(scene_file.read_text().replace("[1.0, 1, 0.8, 0.3, 0.6]", "[1.0, 1, 0.8, 0.3, 1.0]"))
+    assert main(["render", str(mip_file), "-o", str(out), "--depth", str(depth_file),
+                 "--scheduler", client.scheduler.address]) == 0
+    color, depth = get_renderer("egl").render(glvol.Scene.load(mip_file), depth=True)
+    np.testing.assert_allclose(io.read_image(out), color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(io.read_image(depth_file).reshape(depth.shape), depth)
+    assert np.isfinite(depth).sum() > 10
     # dvr's depth output is composited
     scene_file.write_text(scene_file.read_text().replace('mode = "mip"', 'mode = "dvr"'))
-    depth_file = tmp_path / "d.exr"
     assert main(["render", str(scene_file), "-o", str(out), "--depth", str(depth_file),
                  "--scheduler", client.scheduler.address]) == 0
     color, depth = get_renderer("egl").render(glvol.Scene.load(scene_file), depth=True)
@@ -325,17 +461,96 @@ def test_dvr_depth_equals_single_process(client, parts, render):
     assert first.sum() > found.sum()  # rays with a crossing in two regions: only the front one counts
 
 
+# TF_PEAK's opacity is not monotone: 0.5 or more only in a narrow band around 0.41 and above 0.93
+TF_PEAK = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.38, 0.2, 0.5, 1.0, 0.0), (0.41, 0.9, 0.5, 0.2, 1.0),
+                                  (0.44, 1.0, 0.8, 0.3, 0.0), (0.86, 1.0, 1.0, 1.0, 0.0), (1.0, 1.0, 1.0, 1.0, 1.0)))
+# minip of the inverted blobs: opacity >= 0.5 below ~0.57; average: above a mean of ~0.08 (~0.25)
+TF_MINIP_DENSE = glvol.TransferFunction(((0.0, 1.0, 0.8, 0.3, 1.0), (0.8, 0.2, 0.5, 1.0, 0.3), (1.0, 0, 0, 0, 0)))
+TF_MEAN = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.1, 0.2, 0.5, 1.0, 0.6), (1.0, 1.0, 0.8, 0.3, 1.0)))
+TF_MEAN_HIGH = glvol.TransferFunction(((0.0, 0, 0, 0, 0), (0.25, 0.2, 0.5, 1.0, 0.5), (1.0, 1.0, 0.8, 0.3, 1.0)))
+
+
+@pytest.mark.parametrize("mode,camera,parts,tf,render", [
+    ("mip", OUTSIDE, 2, TF_DENSE, {}), ("mip", INSIDE, 5, TF_DENSE, {}),
+    ("mip", ORTHO, 5, TF_DENSE, dict(jitter=True, samples=2)),
+    ("minip", OUTSIDE, 2, TF_MINIP_DENSE, {}), ("minip", ORTHO, 5, TF_MINIP_DENSE, {}),
+    ("average", OUTSIDE, 2, TF_MEAN, {}), ("average", INSIDE, 5, TF_MEAN_HIGH, {}),
+    ("average", ORTHO, 5, TF_MEAN_HIGH, dict(jitter=True, samples=2))],
+    ids=["mip-2", "mip-inside-5", "mip-ortho-5-jitter", "minip-2", "minip-ortho-5", "average-2",
+         "average-inside-5", "average-ortho-5-jitter"])
+def test_running_value_depth_equals_single_process(client, mode, camera, parts, tf, render):
+    """The depth of mip / minip / average (the first sample where the running extreme / mean has
+    opacity >= 0.5) across regions: a ray with samples in front but no depth pauses at a region
+    that could hold it and is re-rendered seeded with the running value in front (the second
+    round).  Depths identical to the single texture's; colour within SORT_LAST."""
+    volume = synthetic.blobs(40)
+    if mode == "minip":
+        volume = 1 - volume
+    scene = base_scene(mode=mode, **render).replace(camera=camera, transfer=tf,
+                                                    volume=glvol.Volume(volume, spacing=(1.0, 1.0, 1.5)))
+    color, depth = single_process(scene, depth=True)
+    result = sortlast.render(scene, client=client, parts=parts, depth=True)
+    found = np.isfinite(depth)
+    assert found.sum() > 50
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    assert result.second.pixels > 0 and result.second.rounds >= 1
+    # the first round's tiles alone: each region's own first qualifying sample, not the ray's
+    c = compose.CHANNELS[mode]
+    nearest = np.full(depth.shape, np.inf, np.float32)
+    for leaf in reversed(result.order):
+        tile = result.tasks[leaf]["tile"]
+        x0, y0, x1, y1 = tile.rect
+        own = tile.data[0, c]
+        nearest[y0:y1, x0:x1][np.isfinite(own)] = own[np.isfinite(own)]
+    if mode == "average":  # the running mean mixes the front's samples: most regions' own depths are wrong
+        assert int((nearest != depth).sum()) > 50
+
+
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_extreme_depth_with_a_non_monotone_tf(client, mode):
+    """A TF whose opacity reaches 0.5 only in a narrow band (TF_PEAK): the front region steps
+    over the band to a plateau above it (no depth: the plateau's opacity is 0), the region
+    behind ramps up through the band from 0 (its own running max qualifies there, the ray's
+    does not: its max is the plateau's).  The regions' own depths would put a surface on the
+    ramp; the seeded second round finds none, as the single pass.  minip: the same, mirrored."""
+    scene = base_scene(mode="mip").replace(transfer=TF_PEAK)
+    _, _, grid, tree = sortlast.prepare(scene, 2)
+    eye_voxel, direction = sortlast.view_of(scene)
+    axis, face = tree.axis, tree.split * grid.brick
+    n = scene.volume.size_xyz[axis]
+    i = np.arange(n, dtype=np.float32)
+    low_front = sortlast.near_first(tree, grid, eye_voxel, direction)
+    into_front = (face - 1 - i) if low_front else (i - face)  # 0: the front voxel at the face
+    into_back = (i - face) if low_front else (face - 1 - i)
+    profile = np.where((into_front >= 3) & (into_front <= 8), 0.6, 0.0)
+    profile = np.where(into_back >= 4, np.clip((into_back - 4) / 20.0, 0.0, 0.5), profile).astype(np.float32)
+    data = np.broadcast_to(profile.reshape([-1 if a == axis else 1 for a in (2, 1, 0)]),
+                           scene.volume.data.shape).astype(np.float32)
+    tf = TF_PEAK
+    if mode == "minip":
+        data = 1.0 - data
+        tf = glvol.TransferFunction(tuple((1.0 - p[0], *p[1:]) for p in reversed(TF_PEAK.points)))
+    scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), transfer=tf).with_render(mode=mode)
+    color, depth = single_process(scene, depth=True)
+    result = sortlast.render(scene, client=client, depth=True)
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    nearest = np.full(depth.shape, np.inf, np.float32)  # the front-most region's own depth
+    for leaf in reversed(result.order):
+        tile = result.tasks[leaf]["tile"]
+        x0, y0, x1, y1 = tile.rect
+        own = tile.data[0, 1]
+        nearest[y0:y1, x0:x1][np.isfinite(own)] = own[np.isfinite(own)]
+    assert int((np.isfinite(nearest) & ~np.isfinite(depth)).sum()) > 100  # a surface on the ramp, wrongly
+
+
 @pytest.mark.parametrize("render,words", [(dict(shadows=True), "shadows read the volume beyond"),
                                           (dict(occlusion=True), "occlusion read the volume beyond"),
-                                          (dict(mode="iso", adaptive=True), "iso with adaptive = true"),
-                                          (dict(mode="iso", translucent=True), r"opacity < 1"),
                                           (dict(preintegrated=True), "preintegrated = true"),
                                           (dict(accumulation="log"), 'accumulation = "log"')])
 def test_what_does_not_decompose_is_refused(render, words):
-    render = dict(render)
-    opacity = 0.5 if render.pop("translucent", False) else 1.0
-    scene = base_scene(isos=(glvol.IsoSurface(value=0.5, opacity=opacity),) if render.get("mode") == "iso" else (),
-                       **render)
+    scene = base_scene(**render)
     with pytest.raises(UnsupportedError, match=words) as info:
         sortlast.render(scene, workers=2)  # refused before a cluster starts
     assert "\n" not in str(info.value)
@@ -373,6 +588,71 @@ def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path):
                    for j in range(max(0, y0 - 1) // 8, -(-min(40, y1 + 1) // 8))
                    for i in range(max(0, x0 - 1) // 8, -(-min(40, x1 + 1) // 8))}
         assert set(chunks) <= allowed and len(chunks) < len(every), (addr, len(chunks))
+
+
+def test_adaptive_iso_on_a_chunked_store_reads_only_each_regions_chunks(client, tmp_path):
+    """Iso needs the whole volume's value range (its gradient threshold) and adaptive iso its
+    Lipschitz bounds: on a lazily read volume the workers gather them from their own regions
+    first (region_statistics: the same voxels and neighbour pairs, so the same numbers), so each
+    still reads only its region's chunks and the apron; the composite equals the single process,
+    depths identical."""
+    zarr = require_module("zarr")
+    data = synthetic.blobs(40).astype(np.float32)
+    z = zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")
+    z[:] = data
+    counted = ChunkCounter(zarr.open_array(str(tmp_path / "v.zarr"), mode="r"), (8, 8, 8))
+    lazy = LazyVolume(counted, name="v.zarr", spacing=(1.0, 1.0, 1.5))
+    from glvol.gpu.bricks import brick_apron
+
+    render = dict(mode="iso", isos=ISO_TRANSLUCENT, adaptive=True, termination=0.9)
+    scene = base_scene(**render).replace(volume=lazy, transfer=None, camera=ORTHO)
+    apron = brick_apron(scene)  # iso's: gradients and samples up to 1.5 steps beyond a brick
+    brick = 16 - 2 * apron  # a brick's texture of 16 texels: no padding read beyond the apron
+    scene = scene.with_render(brick_size=brick)
+    result = sortlast.render(scene, client=client, depth=True)
+    color, depth = single_process(scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5))), depth=True)
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    assert np.isfinite(depth).sum() > 50 and counted.reads == []
+
+    def worker_reads(dask_worker):
+        plugin = dask_worker.plugins[farm.PLUGIN_NAME]
+        return [sorted(set(v.data.reads)) for v in plugin._volumes.values() if isinstance(v.data, ChunkCounter)]
+
+    reads = {addr: r[-1] for addr, r in client.run(worker_reads).items() if r}
+    grid = BrickGrid(lazy.size_xyz, brick)
+    regions = {t["pid"]: t for t in result.tasks.values()}
+    pids = client.run(lambda: __import__("os").getpid())
+    assert len(reads) == 2 == len(regions)
+    for addr, chunks in reads.items():
+        box = next(leaf.box for leaf in result.tree.leaves() if leaf.leaf == regions[pids[addr]]["leaf"])
+        (x0, x1), (y0, y1), (z0, z1) = box.voxel_box(grid)
+        a = apron
+        allowed = {(k, j, i) for k in range(max(0, z0 - a) // 8, -(-min(40, z1 + a) // 8))
+                   for j in range(max(0, y0 - a) // 8, -(-min(40, y1 + a) // 8))
+                   for i in range(max(0, x0 - a) // 8, -(-min(40, x1 + a) // 8))}
+        assert set(chunks) <= allowed and len(chunks) < 125, (addr, len(chunks), apron, brick)
+
+
+def test_region_statistics_give_the_volumes_range_and_lipschitz_bounds():
+    """The regions' min, max and neighbour differences, combined, are the whole volume's value
+    range and glvol.iso.lipschitz_bounds, exactly; a non-finite voxel is one line."""
+    from glvol.errors import VolumeError
+    from glvol.iso import lipschitz_bounds
+
+    data = synthetic.blobs(30).astype(np.float32) ** 3
+    volume = glvol.Volume(data, spacing=(1.0, 2.0, 0.5))
+    grid = BrickGrid(volume.size_xyz, 6)
+    stats = [sortlast.region_statistics(data, leaf.box.voxel_box(grid)) for leaf in sortlast.kd_split(grid, 5).leaves()]
+    worst = np.max([s["differences"] for s in stats], axis=0)
+    got = worst / volume.storage.scale / np.asarray(volume.spacing, np.float64)
+    np.testing.assert_array_equal(got, lipschitz_bounds(volume))
+    assert np.all(got > 0)
+    assert (min(s["lo"] for s in stats), max(s["hi"] for s in stats)) == (float(data.min()), float(data.max()))
+    bad = data.copy()
+    bad[3, 4, 5] = np.nan
+    with pytest.raises(VolumeError, match=r"v: non-finite voxel .* \[3, 4, 5\]"):
+        sortlast.region_statistics(bad, ((0, 30), (0, 30), (0, 30)), "v")
 
 
 def test_tiles_lie_within_the_projected_footprint(client):
@@ -469,34 +749,46 @@ def test_bad_input_found_on_a_worker_fails_the_frame_with_one_line(client, tmp_p
     assert "\n" not in message and "Traceback" not in message
 
 
-def test_a_worker_killed_mid_frame_loses_no_region(client):
-    """The killed worker's region is re-run on the other worker; the composite is unchanged."""
+def test_a_worker_killed_mid_frame_loses_no_region(client, tmp_path):
+    """The killed worker's region is re-run on the other worker; the composite is unchanged.
+    The worker is killed while provably inside its region's task: the volume is a zarr store by
+    URL whose chunk requests an HTTP server in this process holds until the kill (a worker
+    chosen from the scheduler's processing list could finish, and hand over, its region first)."""
     import os
     import signal
     import threading
 
-    scene = base_scene(width=160, height=128, brick_size=6)
-    want = single_process(scene)
-    pids = client.run(os.getpid)
-    killed: dict = {}
+    require_module("aiohttp")
+    zarr = require_module("zarr")
+    data = synthetic.blobs(40).astype(np.float32)
+    # large chunks and bricks: few requests to this process's small server
+    zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(20, 20, 20), dtype="float32")[:] = data
+    with HeldChunkServer(tmp_path) as server:
+        (tmp_path / "s.toml").write_text(f'[volume]\nurl = "{server.url("v.zarr")}"\nspacing = [1.0, 1.0, 1.5]\n'
+                                         '[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n')
+        loaded = glvol.Scene.load(tmp_path / "s.toml")
+        scene = base_scene(width=80, height=64, brick_size=14).replace(volume=loaded.volume, source=loaded.source)
+        pids = client.run(os.getpid)
+        frame: dict = {}
 
-    def kill_a_busy_worker() -> None:
-        for _ in range(3000):
-            busy = [addr for addr, keys in client.processing().items()
-                    if addr in pids and any(str(k).startswith("glvol-region-") for k in keys)]
-            if busy:
-                killed["pid"] = pids[busy[0]]
-                os.kill(pids[busy[0]], signal.SIGKILL)
-                return
-            threading.Event().wait(0.005)
+        def run() -> None:
+            try:
+                frame["result"] = sortlast.render(scene, client=client)
+            except BaseException as exc:  # noqa: BLE001 - re-raised below
+                frame["error"] = exc
 
-    killer = threading.Thread(target=kill_a_busy_worker)
-    killer.start()
-    try:
-        result = sortlast.render(scene, client=client)
-    finally:
-        killer.join()
-    assert killed, "no worker was busy with a region"
+        thread = threading.Thread(target=run)
+        thread.start()
+        pid = server.holder_pid()
+        assert pid in pids.values(), "no worker reached the held chunk request"
+        os.kill(pid, signal.SIGKILL)
+        server.release()
+        thread.join(120)
+        assert not thread.is_alive()
+        if "error" in frame:
+            raise frame["error"]
+        result = frame["result"]
+    want = single_process(base_scene(width=80, height=64).replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5))))
     np.testing.assert_allclose(result.color, want, rtol=0, atol=SORT_LAST)
-    assert len(result.tasks) == 2 and killed["pid"] not in {t["pid"] for t in result.tasks.values()}
+    assert len(result.tasks) == 2 and pid not in {t["pid"] for t in result.tasks.values()}
     client.wait_for_workers(2, timeout=60)  # the nanny restarts it for the next tests
