@@ -115,12 +115,28 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
 }
 #endif
 
+#if BRICKS == BRICKS_MARCH && SKIPPING != SKIPPING_NONE
+// Skipping inside a brick (march_brick): the walk runs over the brick's part
+// of the ray, but marches only the brick's own run of pieces, cut where the
+// ray's whole interval cuts them.
+float brick_ray_begin;
+float brick_ray_end;
+int brick_run_lo;
+int brick_run_hi;
+#endif
+
 // March the grid pieces that overlap [s_begin, s_end], only those numbered
 // n_lo..n_hi (empty-space skipping picks them); true if the mode asked to
 // stop.  MARCH_LOOP: lib/common.glsl (the driver's loop limit);
 // glvol/limits.py bounds the pieces of a ray.
 bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int n_hi,
                   inout ModeState state, inout int steps) {
+#if BRICKS == BRICKS_MARCH && SKIPPING != SKIPPING_NONE
+    s_begin = brick_ray_begin;
+    s_end = brick_ray_end;
+    n_lo = max(n_lo, brick_run_lo);
+    n_hi = min(n_hi, brick_run_hi);
+#endif
     int n_first = int(floor((s_begin - grid) * u_inv_step));
     int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
     int n = max(n_first, n_lo);
@@ -281,7 +297,20 @@ bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
         region_previous_sample(ray, n_lo - 1, n_first, n_last, s_begin, s_end, grid, state);
     }
 #endif
+#if SKIPPING == SKIPPING_NONE
     bool stop = march_pieces(ray, s_begin, s_end, grid, n_lo, n_hi, state, steps);
+#else
+    // The single texture's skipping walk (hierarchy or segment lists), over
+    // the pieces n_lo..n_hi and those it pads them with (one either side,
+    // SKIP_PAD more for iso): it marches those of them the single pass marches.
+    brick_ray_begin = s_begin;
+    brick_ray_end = s_end;
+    brick_run_lo = n_lo;
+    brick_run_hi = n_hi;
+    float walk_begin = max(s_begin, grid + float(n_lo - 1 - SKIP_PAD) * u_step);
+    float walk_end = min(s_end, grid + float(n_hi + 2 + SKIP_PAD) * u_step);
+    bool stop = march_skipping(ray, walk_begin, walk_end, grid, state, steps);
+#endif
 #if MODE == MODE_ISO && ISO_OPAQUE
     // The single pass refines the first bracket in mode_end; the volume is
     // this brick's texture only here (the bracket lies within the apron).

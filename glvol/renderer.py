@@ -45,7 +45,7 @@ from .error_estimate import PassSpreads
 from .errors import ContextError, GlvolError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
-from .gpu.bricks import BrickPass, brick_size_for
+from .gpu.bricks import BrickPass, brick_size_for, march_features
 from .gpu.budget import check_budget
 from .gpu.layers import LAYERS_FILES, LayerStack
 from .gpu.light import LightVolume
@@ -518,14 +518,29 @@ class Renderer:
             self.meshes.bind()
         self.transfer.bind()
         self.last_skipping = {}
+        skipping = self._in_brick_skipping(scene, features, camera, fbo)
         with gl_pass("bricks: ray-casting passes"):
             out = self._draw_passes(features, uniforms, settings, first_pass, lambda: self.bricks.render(
                 scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
-                alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size))
+                alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size,
+                skipping_uniforms=skipping))
         error = self.ctx.error
         if error != "GL_NO_ERROR":
             raise GlvolError(f"bricks: OpenGL error after rendering: {error}")
         return out
+
+    def _in_brick_skipping(self, scene: Scene, features: Features, camera: Any,
+                           fbo: moderngl.Framebuffer) -> dict[str, Any] | None:
+        """The single texture's hierarchy or segment lists for the skipping inside bricks
+        (:func:`glvol.gpu.bricks.march_features`), up to date and bound: their uniforms, or None."""
+        march = march_features(features)
+        if march.skipping == "none":
+            return None
+        with gl_pass(f"bricks: skipping {march.skipping}"):
+            uniforms = self.skipping.frame(scene, march, self.transfer, camera, fbo)
+            self.skipping.bind(march)
+        self.last_skipping = self.skipping.last
+        return uniforms
 
     def render_region_states(self, scene: Scene, region: Any,
                              seeds: list[list[np.ndarray]] | None = None,
@@ -551,6 +566,7 @@ class Renderer:
             camera = camera_uniforms(scene)
             uniforms = self._uniforms(scene, features, camera, tf_map)
             self.transfer.bind()
+            skipping = self._in_brick_skipping(scene, features, camera, fbo)
             passes = []
             for jitter_pass in range(settings.samples):
                 if features.jitter:
@@ -558,7 +574,7 @@ class Renderer:
                 self.bricks.render(scene, features, brick, uniforms=uniforms, camera=camera, fbo=fbo,
                                    alpha=self.transfer.alpha, max_texture_size=self.max_3d_texture_size,
                                    region=region, resolve=False,
-                                   seed=None if seeds is None else seeds[jitter_pass])
+                                   seed=None if seeds is None else seeds[jitter_pass], skipping_uniforms=skipping)
                 passes.append(self.bricks.read_states(features))
             error = self.ctx.error
             if error != "GL_NO_ERROR":

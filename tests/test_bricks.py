@@ -229,8 +229,6 @@ def test_apron_covers_what_the_features_read():
 @pytest.mark.parametrize("render, match", [
     (dict(shadows=True), "shadows read the volume beyond a brick"),
     (dict(occlusion=True), "occlusion read the volume beyond a brick"),
-    (dict(skipping="segments"), "skipping = 'segments' is not implemented"),
-    (dict(skipping="hierarchy"), "skipping = 'hierarchy' is not implemented"),
 ])
 def test_unsupported_is_refused_in_one_line(renderer, render, match):
     scene = _variant(blob_scene(16, 8, brick_size=8), **render)

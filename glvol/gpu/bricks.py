@@ -78,6 +78,17 @@ def state_images(features: Features) -> tuple[int, ...]:
 
 STATE_IMAGES = 4
 
+# Skipping kinds a brick's draw runs inside the brick (the single texture's
+# structures, glvol/gpu/skipping.py); the others skip whole bricks only.
+IN_BRICK_SKIPPING = ("hierarchy", "segments")
+
+
+def march_features(features: Features) -> Features:
+    """The features of a brick's draw: ``features`` marching one brick, with the skipping
+    of :data:`IN_BRICK_SKIPPING` inside it (no skipping by value floor: glvol.features.value_skipping)."""
+    inside = features.skipping if features.skipping in IN_BRICK_SKIPPING else "none"
+    return dataclasses.replace(features, bricks="march", skipping=inside)
+
 
 class BrickPass(Resource):
     """The brick cache, the state images, and the draws of one bricked render."""
@@ -214,7 +225,8 @@ class BrickPass(Resource):
 
     def render(self, scene: Scene, features: Features, brick: int, *, uniforms: dict[str, Any],
                camera: Any, fbo: moderngl.Framebuffer, alpha: np.ndarray, max_texture_size: int,
-               region: Any = None, resolve: bool = True, seed: list[np.ndarray] | None = None) -> None:
+               region: Any = None, resolve: bool = True, seed: list[np.ndarray] | None = None,
+               skipping_uniforms: dict[str, Any] | None = None) -> None:
         """Draw every occupied brick, then resolve into ``fbo`` (cleared by the caller).
 
         ``uniforms``: the single pass's uniforms for ``features`` (the
@@ -225,6 +237,8 @@ class BrickPass(Resource):
         (:meth:`read_states`) instead of resolving it.  ``seed``: the state images
         (:meth:`read_states`' layout, (H, W, 4) float32, row 0 at the top) the rays start from
         instead of none (sort-last's second round: a region continued from the state in front).
+        ``skipping_uniforms``: with ``features.skipping`` in :data:`IN_BRICK_SKIPPING`, the uniforms
+        of the single texture's structure for :func:`march_features` (bound by the caller).
         """
         volume = scene.volume
         settings = scene.render
@@ -236,7 +250,10 @@ class BrickPass(Resource):
         cache = self._cache(volume, grid, budget, features.filter == "cubic")
         cache.reset_stats()
         occupied = self._occupancy(scene, features, grid, alpha, region)
-        march = dataclasses.replace(features, bricks="march", skipping="none")
+        march = march_features(features)
+        if (march.skipping != "none") != (skipping_uniforms is not None):
+            raise ValueError(f"bricks: skipping {features.skipping!r} inside bricks needs its structure's uniforms "
+                             "exactly when it is hierarchy or segments")
         resolving = dataclasses.replace(features, bricks="resolve", skipping="none")
         march_program = self._programs.graphics(*RAYCAST_FILES, march)
         resolve_program = self._programs.graphics(*RAYCAST_FILES, resolving)
@@ -254,7 +271,7 @@ class BrickPass(Resource):
         diag = float(np.linalg.norm(volume.extent))
         tx, ty, tz = grid.texture
         states = {f"u_brick_state{i}": BRICK_STATE_IMAGE_UNIT + i for i in state_images(features)}
-        base = {**uniforms, **states}
+        base = {**uniforms, **states, **(skipping_uniforms or {})}
         base.update(u_brick_count=grid.count, u_brick_size=float(grid.brick),
                     u_brick_inv_texture=(1.0 / tx, 1.0 / ty, 1.0 / tz))
         if features.mode == "iso":  # a region's rays take the sample in front (raycast.frag)

@@ -1,0 +1,159 @@
+"""Skipping inside bricks: ``hierarchy`` and ``segments`` in a bricked render equal the
+single texture with the same kind, and the reference.
+
+A brick's draw runs the single texture's walk (the pyramid, or the pixel's
+segment list) over its own run of pieces (glsl/raycast.frag: march_brick), so
+the pieces it marches are the single pass's, minus those whose sample point
+lies in a brick that is never drawn (empty): the same image (1e-5 per
+channel, the bound of tests/test_bricks.py; measured <= 1.4e-6 here),
+identical iso and mip depths, and per pixel never more samples than the single
+texture (fewer where a marched piece's midpoint lies in an empty brick).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol.errors import UnsupportedError
+from glvol.transfer import TransferFunction
+
+from .helpers import TOLERANCE, blob_scene
+
+EXACT = 1e-5
+# dvr's depth (where opacity first reaches 0.5): the bricked linear filter's weights move the
+# opacity by ulps, which moves that crossing (tests/test_bricks.py holds the same bound)
+DVR_DEPTH = 1e-4
+
+TF = TransferFunction(((0.0, 0, 0, 0, 0.0), (0.15, 1, 0.5, 0.2, 0.0), (0.5, 1, 0.8, 0.3, 0.5), (1.0, 1, 1, 1, 0.9)))
+# minip: the inverted volume through the mirrored TF (the minimum is where a blob is)
+TF_MINIP = TransferFunction(((0.0, 1, 1, 1, 0.9), (0.5, 1, 0.8, 0.3, 0.5), (0.85, 1, 0.5, 0.2, 0.0),
+                             (1.0, 0, 0, 0, 0.0)))
+ISO = (glvol.IsoSurface(value=0.4, color=(1.0, 0.6, 0.3)),)
+ISO_TWO = (glvol.IsoSurface(value=0.3, color=(0.2, 0.6, 1.0), opacity=0.4),
+           glvol.IsoSurface(value=0.6, color=(1.0, 0.7, 0.2), opacity=0.7))
+BALLS = ((10.3, 12.1, 9.7, 4.0), (35.2, 30.4, 14.9, 5.0), (20.5, 36.2, 34.1, 3.5), (38.0, 9.0, 37.0, 4.5))
+
+
+def sparse_scene(mode: str = "dvr", isos=ISO, **render) -> glvol.Scene:
+    """Four small balls in 48^3 voxels of zeros: most 8-voxel bricks and most bricks of 16 are empty."""
+    z, y, x = np.mgrid[0:48, 0:48, 0:48].astype(np.float32)
+    data = np.zeros((48, 48, 48), np.float32)
+    for cx, cy, cz, r in BALLS:
+        data += np.clip(1.0 - np.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2) / r, 0.0, 1.0)
+    data = np.clip(data, 0.0, 1.0)
+    scene = blob_scene(48, 40, **render)
+    if mode == "minip":
+        scene = scene.replace(volume=glvol.Volume(1.0 - data, name="inverted balls"), transfer=TF_MINIP)
+    else:
+        scene = scene.replace(volume=glvol.Volume(data, name="balls"), transfer=TF)
+    return scene.replace(render=dataclasses.replace(scene.render, mode=mode), isos=isos if mode == "iso" else ())
+
+
+def _outputs(renderer, scene):
+    return renderer.render_outputs(scene, depth=True, aov=("steps",))
+
+
+def _check_equal(scene, single, tiled):
+    assert float(np.abs(single.color).max()) > 0.1  # something to compare
+    np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+    finite = np.isfinite(single.depth)
+    assert (np.isfinite(tiled.depth) == finite).all()
+    if scene.render.mode == "dvr":
+        np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=DVR_DEPTH)
+    elif scene.render.refine_method == "bisection" or scene.render.mode != "iso":
+        np.testing.assert_array_equal(tiled.depth, single.depth)
+    else:  # secant: 2 ulps of t where the two programs contract its arithmetic differently (test_bricks)
+        np.testing.assert_allclose(tiled.depth[finite], single.depth[finite], rtol=0, atol=2e-5)
+    # never a sample the single texture does not take: the same walk, restricted to drawn bricks
+    assert (tiled.steps <= single.steps).all()
+
+
+@pytest.mark.parametrize("kind", ["hierarchy", "segments"])
+@pytest.mark.parametrize("mode", ["dvr", "mip", "minip", "iso"])
+@pytest.mark.parametrize("brick, filter, jitter", [(4, "nearest", False), (6, "linear", True),
+                                                   (16, "linear", False)])
+def test_in_brick_skipping_equals_the_single_texture(renderer, kind, mode, brick, filter, jitter):
+    scene = sparse_scene(mode, skipping=kind, filter=filter, jitter=jitter)
+    single = _outputs(renderer, scene)
+    tiled = _outputs(renderer, scene.with_render(brick_size=brick))
+    stats = renderer.last_bricks
+    assert 0 < stats["drawn"] == stats["occupied"] < stats["bricks"]
+    assert renderer.last_skipping["occupied"] < renderer.last_skipping["bricks"] // 4  # 8-voxel bricks
+    _check_equal(scene, single, tiled)
+    # bricks larger than the 8-voxel ones skip inside: fewer samples than the bricks marched
+    # whole (smaller bricks are skipped whole already, at a finer grain than the walk's)
+    whole = _outputs(renderer, scene.with_render(brick_size=brick, skipping="none"))
+    np.testing.assert_allclose(whole.color, tiled.color, rtol=0, atol=EXACT)
+    assert (tiled.steps <= whole.steps).all()
+    if brick > 8:
+        assert tiled.steps.sum() < 0.5 * whole.steps.sum()
+
+
+@pytest.mark.parametrize("kind", ["hierarchy", "segments"])
+@pytest.mark.parametrize("render, isos", [
+    (dict(filter="cubic"), None),
+    (dict(filter="catmull-rom", shading=True), None),
+    (dict(shading=True, termination=0.8, samples=2, jitter=True), None),
+    (dict(mode="iso", refine_method="secant", jitter=True), ISO_TWO),
+    (dict(mode="iso", step=2.0), ISO),
+    (dict(mode="iso", adaptive=True, filter="catmull-rom"), ISO_TWO),
+])
+def test_in_brick_skipping_with_wider_aprons_and_carried_state(renderer, kind, render, isos):
+    """The cubic kernels (their own brick ranges), shading, early termination, jitter passes,
+    translucent iso surfaces and iso's previous sample carried across skipped sub-blocks."""
+    render = dict(render)
+    mode = render.pop("mode", "dvr")
+    scene = sparse_scene(mode, isos=isos or ISO, skipping=kind, **render)
+    single = _outputs(renderer, scene)
+    tiled = _outputs(renderer, scene.with_render(brick_size=6))
+    _check_equal(scene, single, tiled)
+
+
+def test_in_brick_hierarchy_takes_the_single_texture_samples_where_no_piece_is_in_an_empty_brick(renderer):
+    """Every brick occupied (the blobs fill the volume) and aligned with the 8-voxel bricks:
+    the walk marches exactly the single pass's pieces, so the steps are identical."""
+    for mode in ("dvr", "minip"):
+        scene = blob_scene(32, 40, mode=mode, skipping="hierarchy")
+        single = _outputs(renderer, scene)
+        tiled = _outputs(renderer, scene.with_render(brick_size=8))
+        assert renderer.last_bricks["drawn"] == renderer.last_bricks["bricks"]
+        np.testing.assert_allclose(tiled.color, single.color, rtol=0, atol=EXACT)
+        np.testing.assert_array_equal(tiled.steps, single.steps)
+        if mode == "minip":  # the walk skips by value there: fewer samples than none
+            assert single.steps.sum() < 0.9 * _outputs(renderer, scene.with_render(skipping="none")).steps.sum()
+
+
+@pytest.mark.parametrize("kind", ["hierarchy", "segments"])
+@pytest.mark.parametrize("mode", ["dvr", "mip", "iso"])
+def test_in_brick_skipping_beyond_the_texture_limit_matches_the_reference(kind, mode):
+    scene = sparse_scene(mode, skipping=kind)
+    with glvol.Renderer(max_texture_size=16) as small:
+        image = small.render(scene)
+        assert small.last_bricks["texture_size"] == (16, 16, 16)
+        assert small.last_skipping["occupied"] < small.last_skipping["bricks"] // 4
+    expected = glvol.reference.render(scene, refine=scene.render.refine)
+    assert float(np.abs(expected).max()) > 0.1
+    np.testing.assert_allclose(image, expected, rtol=0, atol=TOLERANCE["same_step"])
+
+
+@pytest.mark.parametrize("kind", ["hierarchy", "segments"])
+def test_a_lazy_volume_refuses_in_brick_skipping_in_one_line(renderer, tmp_path, kind):
+    from glvol.stores import LazyVolume, open_npy
+
+    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(16))
+    scene = blob_scene(16, 8, brick_size=8, skipping=kind).replace(
+        volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy"))
+    with pytest.raises(UnsupportedError, match=f"skipping = '{kind}' needs the 8-voxel brick ranges") as info:
+        renderer.render(scene)
+    assert "\n" not in str(info.value) and "v.npy" in str(info.value)
+    renderer.render(scene.with_render(skipping="proxy"))  # what the message proposes renders
+
+
+def test_auto_stays_whole_bricks_only(renderer):
+    """``auto`` in bricks needs no pass over the volume: it resolves to proxy (empty bricks)."""
+    scene = sparse_scene("dvr", skipping="auto", brick_size=8)
+    assert renderer.features_for(scene).skipping == "proxy"
