@@ -157,3 +157,50 @@ def test_auto_stays_whole_bricks_only(renderer):
     """``auto`` in bricks needs no pass over the volume: it resolves to proxy (empty bricks)."""
     scene = sparse_scene("dvr", skipping="auto", brick_size=8)
     assert renderer.features_for(scene).skipping == "proxy"
+
+
+@pytest.mark.parametrize("kind, mode", [("hierarchy", "dvr"), ("segments", "mip"), ("hierarchy", "iso")])
+def test_sort_last_regions_skip_inside_their_bricks(farm_client, kind, mode):
+    """Sort-last's regions are drawn by the same brick draws: with the in-brick walk the
+    composite still equals the single process's single texture."""
+    from glvol import sortlast
+
+    from .conftest import get_renderer
+
+    farm_client.wait_for_workers(2, timeout=60)
+    scene = sparse_scene(mode, skipping=kind, brick_size=8, termination=1.0)
+    renderer = get_renderer("egl")
+    renderer.make_current()
+    want = renderer.render(scene)
+    result = sortlast.render(scene, client=farm_client)
+    assert float(want[..., 3].max()) > 0.1
+    np.testing.assert_allclose(result.color, want, rtol=0, atol=EXACT)
+
+
+def test_bench_bricks_skipping_quick_writes_csv(tmp_path, renderer):
+    import csv
+
+    from glvol import cli
+
+    assert cli.main(["bench", "bricks-skipping", "--quick", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader(open(tmp_path / "bricks-skipping.csv")))
+    assert len(rows) == 16 and all(float(r["max_diff"]) <= EXACT for r in rows)
+    samples = {(r["mode"], r["layout"], r["skipping"]): int(r["samples"]) for r in rows}
+    for mode in ("dvr", "mip"):
+        for kind in ("hierarchy", "segments"):
+            assert samples[(mode, "bricked", kind)] <= samples[(mode, "single", kind)]
+            assert samples[(mode, "bricked", kind)] < 0.5 * samples[(mode, "bricked", "proxy")]
+
+
+@pytest.mark.parametrize("kind", ["proxy", "segments", "hierarchy"])
+def test_mip_with_a_tf_visible_at_zero_draws_the_bricks_of_zeros(renderer, kind):
+    """The single texture's proxy and segment lists leave out the bricks whose every sample is
+    0 and start the running maximum of a ray that has a sample at 0 (glvol.skipping.value_floor).
+    A brick draw cannot know whether its ray has a sample elsewhere, so bricks of zeros are
+    drawn: a ray through them alone shows tf(0) (alpha 0.05 here), as in the single texture."""
+    grey = TransferFunction(((0.0, 0, 0, 0, 0.05), (1.0, 1, 1, 1, 1.0)))
+    scene = sparse_scene("mip", skipping=kind).replace(transfer=grey)
+    single = renderer.render(scene)
+    assert (np.abs(single[..., 3] - 0.05) < 1e-3).mean() > 0.1  # rays that meet only zeros
+    for brick in (6, 16):
+        np.testing.assert_allclose(renderer.render(scene.with_render(brick_size=brick)), single, rtol=0, atol=EXACT)

@@ -12,7 +12,7 @@ from pathlib import Path
 from ..errors import GlvolError
 
 SUITES = ("render", "iso", "iso-dvr", "effects", "accuracy", "ess", "first", "farm", "memory", "startup", "edits",
-          "bricks", "tf2d", "volumes", "farm-sortlast", "error")
+          "bricks", "bricks-skipping", "tf2d", "volumes", "farm-sortlast", "error")
 
 
 # Suites that run others after themselves: bench farm ends with the sort-last tables.

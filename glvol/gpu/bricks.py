@@ -218,7 +218,9 @@ class BrickPass(Resource):
         if features.mode == "average":  # every sample is part of the mean: no brick is empty
             occupied = np.ones(self.ranges[1].lo.shape, dtype=bool)
         else:
-            occupied = brick_occupancy(scene, features, self.ranges[1], alpha)  # (nbz, nby, nbx)
+            # the brick draws' features: no bricks left out by the value floor (features.value_skipping),
+            # which only a ray that has a sample elsewhere may skip
+            occupied = brick_occupancy(scene, march_features(features), self.ranges[1], alpha)  # (nbz, nby, nbx)
         return occupied if region is None else occupied & region.mask(grid)
 
     # ------------------------------------------------------------------ render
