@@ -99,13 +99,10 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
 bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
                        inout ModeState state, inout int steps) {
     vec3 tc = tc_first + float(n) * tc_step;
-#if BRICKS == BRICKS_MARCH && FILTER == FILTER_LINEAR && !SHADING && MODE != MODE_ISO
-    // bricked linear filtering without shading or iso: tc is in the brick
-    // texture's coordinates (march_pieces)
-    float value = texture(u_volume, tc).r;
-#else
+    // bricks: sample_volume maps tc into the brick's texture, exactly
+    // (lib/volume.glsl); stepping through brick coordinates instead moved
+    // the samples by float32 rounding (docs/bricks.md)
     float value = sample_volume(tc);
-#endif
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
 #if AOV_ERROR
@@ -173,17 +170,6 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
 #endif
             vec3 tc_first = to_texcoord(ray.origin + (grid + at * u_step) * ray.dir);
             vec3 tc_step = ray.dir * (u_step * u_inv_extent);
-#if BRICKS == BRICKS_MARCH && FILTER == FILTER_LINEAR && !SHADING && MODE != MODE_ISO
-            // Whole pieces step through the brick texture's coordinates: its
-            // weights then differ from the single texture's by float32
-            // rounding (~1e-6 of a texel, ~1e-7 in the image), and a mapping
-            // per sample made the loop 2x slower on llvmpipe (docs/bricks.md).
-            // Nearest maps every sample exactly (a rounding could pick the
-            // neighbouring texel); shading reads tc and iso's depths must be
-            // identical, so they map every sample too.
-            tc_first = volume_lookup(tc_first);
-            tc_step *= vec3(u_volume_size) * u_brick_inv_texture;
-#endif
             MARCH_LOOP(n <= n_whole_end && !stop,
                        stop = march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps); ++n)
 #if ISO_DEFERRED

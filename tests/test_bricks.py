@@ -57,6 +57,21 @@ def test_bricked_with_clip_plane_background_and_termination(renderer):
     assert steps_single.max() < renderer.render_outputs(scene.with_render(termination=1.0), aov=("steps",)).steps.max()
 
 
+@pytest.mark.parametrize("mode", ["dvr", "mip"])
+def test_linear_maps_every_sample_exactly_on_sharp_data(renderer, mode):
+    """Sharp blobs (a standard deviation of 0.7 voxel) under a steep TF in 192^3: stepping
+    through brick coordinates instead of mapping each sample moved the samples by float32
+    rounding (~1e-7 of the volume's size, in voxels) and the image by 1.3e-5 to 1.6e-5,
+    over the bound."""
+    from glvol.bench.ess import SPARSE_TF, scene_for
+
+    volume = glvol.Volume(glvol.synthetic.scattered(192, radius=0.7), name="sharp blobs")
+    scene = scene_for(volume, SPARSE_TF, mode, 64).with_render(skipping="none")
+    single = renderer.render(scene)
+    assert float(single[..., 3].max()) > 0.3
+    np.testing.assert_allclose(renderer.render(scene.with_render(brick_size=30)), single, rtol=0, atol=EXACT)
+
+
 def test_jitter_passes_average_alike(renderer):
     scene = blob_scene(24, 24, jitter=True, samples=3)
     single, tiled = _pair(renderer, scene, brick_size=8)
