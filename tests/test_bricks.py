@@ -1,11 +1,10 @@
 """Bricked rendering equals the single texture; the brick cache, the budget and the refusals.
 
 Tolerance: the brick draws run the single pass's code on the same pieces
-with the same sample points (glsl/lib/bricks.glsl); nearest maps every
-sample exactly into the brick's power-of-two texture, linear steps through
-brick coordinates (float32 rounding of the weights, ~1e-6 of a texel).
-1e-5 per channel of premultiplied RGBA is the issue's bound (measured: 0
-for nearest, <= 6e-7 for linear).
+with the same sample points (glsl/lib/bricks.glsl), each mapped exactly
+into the brick's power-of-two texture (linear: up to the compiler's
+contraction of that mapping).  1e-5 per channel of premultiplied RGBA is
+the issue's bound (measured: 0 for nearest, <= 1.3e-6 for linear).
 """
 
 from __future__ import annotations
