@@ -204,3 +204,23 @@ def test_mip_with_a_tf_visible_at_zero_draws_the_bricks_of_zeros(renderer, kind)
     assert (np.abs(single[..., 3] - 0.05) < 1e-3).mean() > 0.1  # rays that meet only zeros
     for brick in (6, 16):
         np.testing.assert_allclose(renderer.render(scene.with_render(brick_size=brick)), single, rtol=0, atol=EXACT)
+
+
+ORTHO = glvol.Camera(eye=(5.0, -30.0, 40.0), target=(0, 0, 0), projection="orthographic", ortho_height=60.0)
+INSIDE = glvol.Camera(eye=(2.0, 1.0, 3.0), target=(0, 0, -10), fov=70.0)
+
+
+@pytest.mark.parametrize("kind", ["hierarchy", "segments"])
+@pytest.mark.parametrize("mode", ["dvr", "iso"])
+@pytest.mark.parametrize("camera", [ORTHO, INSIDE], ids=["orthographic", "inside"])
+def test_in_brick_skipping_with_a_clip_plane_orthographic_and_from_inside(renderer, kind, mode, camera):
+    """Rays that start inside the volume (segment lists: boxes holding the start show only
+    their exits) and intervals cut by a clip plane: the walk in each brick uses the ray's
+    interval, cut where the single pass cuts it."""
+    from glvol.scene import ClipPlane
+
+    scene = sparse_scene(mode, skipping=kind).replace(camera=camera,
+                                                       clips=(ClipPlane(normal=(1.0, 0.3, 0.0), offset=2.0),))
+    single = _outputs(renderer, scene)
+    tiled = _outputs(renderer, scene.with_render(brick_size=16))
+    _check_equal(scene, single, tiled)
