@@ -123,5 +123,6 @@ def test_volume_larger_than_the_3d_texture_limit_is_bricked(renderer):
     scene = blob_scene(image=4).replace(volume=volume)
     assert np.all(renderer.render(scene) == 0.0)  # docs/bricks.md; tests/test_bricks.py compares images
     assert renderer.last_bricks["bricks"] > 1
-    with pytest.raises(glvol.UnsupportedError, match="over the texture limit.*skipping = 'segments' is not"):
-        renderer.render(scene.with_render(skipping="segments"))
+    # segment lists skip inside the bricks too (tests/test_bricks_skipping.py compares images)
+    assert np.all(renderer.render(scene.with_render(skipping="segments")) == 0.0)
+    assert renderer.last_skipping["bricks"] > 1
