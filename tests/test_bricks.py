@@ -1,11 +1,10 @@
 """Bricked rendering equals the single texture; the brick cache, the budget and the refusals.
 
 Tolerance: the brick draws run the single pass's code on the same pieces
-with the same sample points (glsl/lib/bricks.glsl); nearest maps every
-sample exactly into the brick's power-of-two texture, linear steps through
-brick coordinates (float32 rounding of the weights, ~1e-6 of a texel).
-1e-5 per channel of premultiplied RGBA is the issue's bound (measured: 0
-for nearest, <= 6e-7 for linear).
+with the same sample points (glsl/lib/bricks.glsl), each mapped exactly
+into the brick's power-of-two texture (linear: up to the compiler's
+contraction of that mapping).  1e-5 per channel of premultiplied RGBA is
+the issue's bound (measured: 0 for nearest, <= 1.3e-6 for linear).
 """
 
 from __future__ import annotations
@@ -55,6 +54,21 @@ def test_bricked_with_clip_plane_background_and_termination(renderer):
     # early termination across bricks: exactly the same samples are taken
     np.testing.assert_array_equal(steps_tiled, steps_single)
     assert steps_single.max() < renderer.render_outputs(scene.with_render(termination=1.0), aov=("steps",)).steps.max()
+
+
+@pytest.mark.parametrize("mode", ["dvr", "mip"])
+def test_linear_maps_every_sample_exactly_on_sharp_data(renderer, mode):
+    """Sharp blobs (a standard deviation of 0.7 voxel) under a steep TF in 192^3: stepping
+    through brick coordinates instead of mapping each sample moved the samples by float32
+    rounding (~1e-7 of the volume's size, in voxels) and the image by 1.3e-5 to 1.6e-5,
+    over the bound."""
+    from glvol.bench.ess import SPARSE_TF, scene_for
+
+    volume = glvol.Volume(glvol.synthetic.scattered(192, radius=0.7), name="sharp blobs")
+    scene = scene_for(volume, SPARSE_TF, mode, 64).with_render(skipping="none")
+    single = renderer.render(scene)
+    assert float(single[..., 3].max()) > 0.3
+    np.testing.assert_allclose(renderer.render(scene.with_render(brick_size=30)), single, rtol=0, atol=EXACT)
 
 
 def test_jitter_passes_average_alike(renderer):
@@ -229,8 +243,6 @@ def test_apron_covers_what_the_features_read():
 @pytest.mark.parametrize("render, match", [
     (dict(shadows=True), "shadows read the volume beyond a brick"),
     (dict(occlusion=True), "occlusion read the volume beyond a brick"),
-    (dict(skipping="segments"), "skipping = 'segments' is not implemented"),
-    (dict(skipping="hierarchy"), "skipping = 'hierarchy' is not implemented"),
 ])
 def test_unsupported_is_refused_in_one_line(renderer, render, match):
     scene = _variant(blob_scene(16, 8, brick_size=8), **render)
