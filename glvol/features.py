@@ -364,7 +364,10 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         if (occupied_lower_bound or brick_occupied_lower_bound)(scene, features) > AUTO_NONE_MIN_OCCUPANCY:
             return dataclasses.replace(features, skipping="none")
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
-        features = dataclasses.replace(features, skipping=auto_skipping_kind(fraction))
+        kind = auto_skipping_kind(fraction)
+        if value_skipping(dataclasses.replace(features, skipping=kind)):
+            kind = "proxy"  # by value the seeded march skips between the structures itself: lists only cost
+        features = dataclasses.replace(features, skipping=kind)
     return features
 
 

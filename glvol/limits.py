@@ -84,15 +84,26 @@ def _secondary_per_sample(scene: Scene, shadow_rays: bool, occlusion: bool, piec
     return out
 
 
-def _skipping_iterations(scene: Scene, kind: str) -> float:
-    """Loop iterations of the skipping walk of one pixel, march runs included."""
+def _value_march_iterations(scene: Scene) -> float:
+    """lib/skipping.glsl: value_march's two brick walks (a ray crosses at most the bricks
+    per axis summed, plus one), the seed's run and the flat loop's range switches."""
+    from .skipping import BRICK
+
+    walk = sum(math.ceil(n / BRICK) for n in scene.volume.size_xyz) + 2
+    return 2 * walk + RUN_ITERATIONS + 4 + 2
+
+
+def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False) -> float:
+    """Loop iterations of the skipping walk of one pixel, march runs included (``by_value``:
+    mip / minip by value in the proxy and segment lists, features.value_skipping)."""
     if kind == "none":
         return RUN_ITERATIONS
     if kind == "proxy":
-        return 2 * RUN_ITERATIONS
+        return 2 * RUN_ITERATIONS + (_value_march_iterations(scene) if by_value else 0)
     if kind == "segments":
         runs = SEGMENT_MAX // 2 + 1
-        return SEGMENT_MAX + 1 + SEGMENT_MAX * (SEGMENT_MAX - 1) / 2 + 2 * SEGMENT_MAX + runs * (RUN_ITERATIONS + 1)
+        return (SEGMENT_MAX + 1 + SEGMENT_MAX * (SEGMENT_MAX - 1) / 2 + 2 * SEGMENT_MAX + runs * (RUN_ITERATIONS + 1)
+                + (_value_march_iterations(scene) if by_value else 0))
     from .skipping import BRICK  # hierarchy: u_skip_budget steps (renderer.py), a descent each
 
     grid = [2 ** math.ceil(math.log2(max(1, math.ceil(n / BRICK)))) for n in scene.volume.size_xyz]
@@ -111,7 +122,10 @@ def count_gpu(scene: Scene, features: Features) -> SampleCount:
     secondary = _secondary_per_sample(scene, shadow_rays, occlusion, pieces)
     per_ray = pieces * (1.0 + secondary)
     unroll = LOOP_UNROLL if features.long_rays else 1
-    iterations = math.ceil(pieces / unroll) + _skipping_iterations(scene, features.skipping)
+    # features.value_skipping (features imports this module)
+    by_value = (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments")
+                and not features.depth_output and features.bricks == "none")
+    iterations = math.ceil(pieces / unroll) + _skipping_iterations(scene, features.skipping, by_value)
     if shadow_rays:
         iterations += pieces * (math.ceil(pieces / unroll) + 1)
     if occlusion:  # six rays, each one loop of <= 5 pieces: 2 iterations per ray

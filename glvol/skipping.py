@@ -415,6 +415,20 @@ def value_occupancy(ranges: BrickRanges, mode: str, filter: str) -> np.ndarray:
     return brick_value_bounds(ranges, mode) > floor
 
 
+def value_brick_bounds(ranges: BrickRanges, occupancy: np.ndarray, mode: str, exact_ties: bool = False) -> np.ndarray:
+    """Per brick (Z, Y, X) float32, the seeded march's bound (lib/skipping.glsl: value_march):
+    :func:`brick_value_bounds` where ``occupancy`` holds the brick, ``-inf`` where it does not.
+
+    A brick left out by the TF's prefix (suffix) rule holds only values whose
+    table entries have alpha 0, so a ray whose extreme lies there shows 0 with
+    or without it; one left out by :func:`value_occupancy` holds only the
+    floor, where every ray that skips starts its extreme.  ``-inf`` is below
+    every running extreme: such a brick is never the seed and never marched.
+    """
+    bound = brick_value_bounds(ranges, mode, exact_ties)
+    return np.where(occupancy, bound, np.float32(-np.inf)).astype(np.float32)
+
+
 def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:
     """First row of each run of rows with equal ``keys`` and consecutive ``pos``
     (rows sorted by keys, then pos)."""

@@ -79,6 +79,11 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
         seg_b[intervals] = s_end;
         ++intervals;
     }
+#if VALUE_SKIPPING
+    // by value the brick bounds skip the gaps (unoccupied bricks have none):
+    // the seeded march takes the lists' hull
+    return intervals > 0 && value_march(ray, seg_a[0], seg_b[intervals - 1], s_begin, s_end, grid, state, steps);
+#endif
     Run run;
     run_begin(run);
     for (int k = 0; k < intervals; ++k) {

@@ -115,6 +115,178 @@ bool value_floor_begin(inout ModeState state, float s_begin, float s_end, float 
     state.value = VALUE_EXTREME(state.value, u_value_floor);
     return true;
 }
+
+// The seeded march (glvol/skipping.py: value_brick_bounds).  Per brick the
+// signed bound of its samples (mip: the largest value, minip: minus the
+// smallest), -inf where the occupancy leaves the brick out; a brick whose
+// bound is <= the signed running extreme cannot replace it.  The running
+// extreme is only as large as what the ray has met, so the ray first marches
+// the brick of the largest bound along it (real pieces of its grid: the
+// extreme of those and of the rest is the extreme of all), then the bricks
+// whose bound beats the extreme that left.  The image unit is the
+// hierarchy's (never compiled together).
+layout(r32f, binding = HIERARCHY_BOUND_IMAGE_UNIT) readonly uniform image3D u_brick_bound;
+uniform ivec3 u_grid_size;         // bricks per axis of the bound image
+uniform vec3 u_brick_scale;        // texture coordinate -> brick coordinate (n / B)
+uniform float u_skip_epsilon;      // world units: nudge into the next brick
+#if MODE == MODE_MIP
+const float VALUE_SIGN = 1.0;
+#else
+const float VALUE_SIGN = -1.0;
+#endif
+
+// A walk through the bricks a ray crosses, from s to s_end.
+struct BrickWalk {
+    vec3 q0;       // brick coordinates at s = 0
+    vec3 qd;       // per unit s
+    vec3 inv_qd;
+    vec3 upper;    // which face of a brick the ray leaves by
+    float s;
+    float s_end;
+};
+
+void brick_walk_begin(out BrickWalk walk, Ray ray, float a, float b) {
+    walk.q0 = to_texcoord(ray.origin) * u_brick_scale;
+    walk.qd = ray.dir * u_inv_extent * u_brick_scale;
+    walk.inv_qd = vec3(walk.qd.x != 0.0 ? 1.0 / walk.qd.x : BIG, walk.qd.y != 0.0 ? 1.0 / walk.qd.y : BIG,
+                       walk.qd.z != 0.0 ? 1.0 / walk.qd.z : BIG);
+    walk.upper = step(0.0, walk.qd);
+    walk.s = a;
+    walk.s_end = b;
+}
+
+// The next brick: its interval [s_in, s_out] along the ray and its signed
+// bound; false when the walk is past s_end.
+bool brick_walk_next(inout BrickWalk walk, out float s_in, out float s_out, out float bound) {
+    if (walk.s >= walk.s_end) {
+        return false;
+    }
+    vec3 q = walk.q0 + (walk.s + u_skip_epsilon) * walk.qd;
+    ivec3 cell = clamp(ivec3(floor(q)), ivec3(0), u_grid_size - 1);
+    bound = imageLoad(u_brick_bound, cell).r;
+    vec3 t = (vec3(cell) + walk.upper - walk.q0) * walk.inv_qd;
+    s_in = walk.s;
+    walk.s = max(min(min(t.x, t.y), t.z), walk.s + u_skip_epsilon);
+    s_out = min(walk.s, walk.s_end);
+    return true;
+}
+
+// Piece indices lo..hi of the grid that overlap [a, b] (run_add's).
+ivec2 value_pieces(float a, float b, float grid) {
+    return ivec2(int(floor((a - grid) * u_inv_step)), int(ceil((b - grid) * u_inv_step)) - 1);
+}
+
+// Up to VALUE_RANGES ranges of whole pieces, in increasing order, to march
+// in one flat loop (llvmpipe runs every branch of a loop body for all its
+// lanes, so the loop body is one sample and a few selects).  A range that
+// does not fit extends the last one over the gap: more pieces, never fewer.
+const int VALUE_RANGES = 4;
+struct ValueRanges {
+    ivec4 lo;
+    ivec4 hi;
+    int count;
+};
+
+// v[i] and v with v[i] = x, as selects (a dynamic index into a vector
+// became memory accesses per lane on llvmpipe).
+int value_at(ivec4 v, int i) {
+    return i == 0 ? v.x : (i == 1 ? v.y : (i == 2 ? v.z : v.w));
+}
+
+ivec4 value_with(ivec4 v, int i, int x) {
+    return ivec4(i == 0 ? x : v.x, i == 1 ? x : v.y, i == 2 ? x : v.z, i == 3 ? x : v.w);
+}
+
+void value_range_add(inout ValueRanges r, int lo, int hi) {
+    if (lo > hi) {
+        return;
+    }
+    int last = max(r.count - 1, 0);
+    int last_hi = value_at(r.hi, last);
+    if (r.count > 0 && (lo <= last_hi + 1 || r.count == VALUE_RANGES)) {
+        r.hi = value_with(r.hi, last, max(last_hi, hi));
+    } else {
+        r.lo = value_with(r.lo, r.count, lo);
+        r.hi = value_with(r.hi, r.count, hi);
+        ++r.count;
+    }
+}
+
+// March the pieces of [a, b] (the occupied interval of a ray whose whole
+// interval is [s_begin, s_end]) that could replace the running extreme: the
+// seed brick's first, then every piece of a brick whose bound beats the
+// extreme the seed left, each piece once.
+bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
+                 inout int steps) {
+    a = max(a, s_begin);
+    b = min(b, s_end);
+    if (b < a) {
+        return false;
+    }
+    BrickWalk walk;
+    brick_walk_begin(walk, ray, a, b);
+    const float NO_BOUND = uintBitsToFloat(0xFF800000u);  // -inf
+    float best = NO_BOUND;
+    float seed_a = a;
+    float seed_b = a;
+    float s_in;
+    float s_out;
+    float bound;
+    float second = NO_BOUND;  // the largest bound of the other bricks
+    while (brick_walk_next(walk, s_in, s_out, bound)) {
+        second = max(second, min(bound, best));
+        if (bound > best) {
+            best = bound;
+            seed_a = s_in;
+            seed_b = s_out;
+        }
+    }
+    if (best <= VALUE_SIGN * state.value || best == NO_BOUND) {
+        return false;  // no brick along the ray can replace the extreme
+    }
+    ivec2 seed = value_pieces(seed_a, seed_b, grid);
+    march_pieces(ray, s_begin, s_end, grid, seed.x, seed.y, state, steps);
+    float running = VALUE_SIGN * state.value;
+    if (second <= running) {
+        return false;  // no other brick can replace it
+    }
+    // The pieces left to march: whole ones in ranges, the two cut ones apart.
+    int n_first = int(floor((s_begin - grid) * u_inv_step));
+    int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+    ValueRanges ranges;
+    ranges.lo = ivec4(0);
+    ranges.hi = ivec4(-1);
+    ranges.count = 0;
+    bool first_piece = false;
+    bool last_piece = false;
+    brick_walk_begin(walk, ray, a, b);
+    while (brick_walk_next(walk, s_in, s_out, bound)) {
+        if (bound > running) {
+            ivec2 p = value_pieces(s_in, s_out, grid);
+            first_piece = first_piece || (p.x <= n_first && n_first < seed.x);
+            last_piece = last_piece || (p.y >= n_last && n_last > seed.y);
+            p = ivec2(max(p.x, n_first + 1), min(p.y, n_last - 1));
+            value_range_add(ranges, p.x, min(p.y, seed.x - 1));
+            value_range_add(ranges, max(p.x, seed.y + 1), p.y);
+        }
+    }
+    if (first_piece) {
+        march_piece(ray, n_first, s_begin, s_end, grid, true, state, steps);
+    }
+    vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);  // march_pieces' expressions
+    vec3 tc_step = ray.dir * (u_step * u_inv_extent);
+    int k = 0;
+    int n = ranges.lo.x;
+    int n_hi = ranges.hi.x;
+    MARCH_LOOP(k < ranges.count,
+               march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps);
+               ++n;
+               if (n > n_hi) { ++k; n = value_at(ranges.lo, k); n_hi = value_at(ranges.hi, k); })
+    if (last_piece) {
+        march_piece(ray, n_last, s_begin, s_end, grid, true, state, steps);
+    }
+    return false;
+}
 #endif
 
 #if SKIPPING == SKIPPING_PROXY
@@ -136,6 +308,9 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     }
     float a = c.g < c.r ? s_begin : c.r;
     float b = c.b >= NONE ? s_end : -c.b;
+#if VALUE_SKIPPING
+    return value_march(ray, a, b, s_begin, s_end, grid, state, steps);
+#endif
     Run run;
     run_begin(run);
     if (run_add(run, a, b, ray, s_begin, s_end, grid, state, steps)) {

@@ -73,13 +73,15 @@ class SkippingStructures(Resource):
         self.hierarchy_uniforms: dict[str, Any] = {}
         self.bounds_texture: moderngl.Texture3D | None = None  # mip/minip: per-node value bounds
         self.bounds_key: tuple | None = None
+        self.brick_bounds_texture: moderngl.Texture3D | None = None  # mip/minip by value: per-brick bounds
+        self.brick_bounds_key: tuple | None = None
         self.targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
         self.segment_nodes: moderngl.Buffer | None = None
         self.segment_nodes_texture: moderngl.Texture | None = None
         self.last: dict[str, Any] = {}
 
     def gl_objects(self) -> list[Any]:
-        return collect_gl_objects([self.faces, self.hierarchy_texture, self.bounds_texture,
+        return collect_gl_objects([self.faces, self.hierarchy_texture, self.bounds_texture, self.brick_bounds_texture,
                                    [t for _, t in self.targets.values()],
                                    self.segment_nodes, self.segment_nodes_texture])
 
@@ -239,6 +241,11 @@ class SkippingStructures(Resource):
         if value_skipping(features):
             floor = skipping.value_floor(self.ranges, features.mode, features.filter)
             uniforms["u_value_floor"] = floor if floor is not None else skipping.VALUE_SIGN[features.mode] * -np.inf
+            self._update_brick_bounds(features)  # lib/skipping.glsl: value_march
+            n = np.array(volume.size_xyz, dtype=np.float64)
+            uniforms.update({"u_brick_bound": HIERARCHY_BOUND_IMAGE_UNIT, "u_grid_size": self.ranges.counts_xyz,
+                             "u_brick_scale": tuple(n / skipping.BRICK),
+                             "u_skip_epsilon": 1e-3 * min(volume.spacing)})
         if kind == "proxy":
             return {**uniforms, "u_proxy": PROXY_UNIT}
         return {**uniforms, "u_segment_heads": SEGMENT_HEADS_UNIT, "u_segment_nodes": SEGMENT_NODES_UNIT}
@@ -311,9 +318,23 @@ class SkippingStructures(Resource):
                                             moderngl.NEAREST)
             self.bounds_key = key
 
+    def _update_brick_bounds(self, features: Features) -> None:
+        """The seeded march's per-brick bounds (skipping.value_brick_bounds), once per
+        classification, mode and tie rule."""
+        exact_ties = features.filter in skipping.EXACT_TIE_FILTERS
+        key = (self.occupancy_version, features.mode, exact_ties)
+        if key != self.brick_bounds_key or self.brick_bounds_texture is None:
+            bounds = skipping.value_brick_bounds(self.ranges, self.occupancy, features.mode, exact_ties)
+            z, y, x = bounds.shape
+            self.brick_bounds_texture = texture3d(self.ctx, self.brick_bounds_texture, (x, y, z), 1, bounds, "f4",
+                                                  moderngl.NEAREST)
+            self.brick_bounds_key = key
+
     def bind(self, features: Features) -> None:
         kind = features.skipping
         target = self.targets[kind][1] if kind in self.targets else {}
+        if value_skipping(features):
+            self.brick_bounds_texture.bind_to_image(HIERARCHY_BOUND_IMAGE_UNIT, read=True, write=False)
         if kind == "proxy":
             target["tex"].use(PROXY_UNIT)
         elif kind == "hierarchy":

@@ -1,0 +1,176 @@
+"""MIP / MinIP by value, the seeded march (lib/skipping.glsl: value_march; issue 15).
+
+Each ray first marches the brick of the largest bound along it, then only the
+bricks whose bound beats the extreme so far.  Same image as skipping none
+(every filter, jitter, uint8 ties, cameras inside), fewer samples, and
+nothing of it compiled where it is not used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import glvol
+from glvol import reference, skipping
+from glvol.camera import Camera
+from glvol.features import Features, features_for, value_skipping
+from glvol.limits import count_gpu
+from glvol.shaders import active_source, assemble
+from glvol.transfer import TransferFunction
+
+from .helpers import TOLERANCE, compare_images
+from .test_skipping import SPARSE_TF, by_value_scene
+
+FILTERS = ("linear", "nearest", "linear-exact", "cubic", "catmull-rom", "bspline")
+
+
+# ------------------------------------------------------------ without a GPU
+
+
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_brick_bounds_are_the_value_bounds_where_occupied_and_minus_infinity_elsewhere(mode):
+    rng = np.random.default_rng(5)
+    data = rng.random((20, 24, 28)).astype(np.float32)
+    ranges = skipping.brick_ranges(data)
+    occupancy = rng.random(ranges.lo.shape) < 0.5
+    bounds = skipping.value_brick_bounds(ranges, occupancy, mode)
+    assert bounds.dtype == np.float32 and bounds.shape == ranges.lo.shape
+    assert np.all(np.isneginf(bounds[~occupancy]))
+    expected = ranges.hi if mode == "mip" else -ranges.lo
+    assert np.all(bounds[occupancy] >= expected[occupancy])  # an upper bound of every sample ...
+    assert np.all(bounds[occupancy] <= expected[occupancy] + 2 * skipping.VALUE_SLACK)  # ... and a tight one
+
+
+def test_the_seeded_march_is_compiled_only_where_it_is_used():
+    """value_march only in mip / minip programs of the proxy and segment kinds without
+    depth output; the loop budget counts its two brick walks."""
+    def source(features: Features) -> str:
+        return active_source(assemble("raycast.frag", features))
+
+    used = Features(mode="mip", skipping="proxy")
+    assert value_skipping(used) and "value_march" in source(used)
+    for features in (Features(mode="dvr", skipping="proxy"), Features(mode="mip", skipping="none"),
+                     Features(mode="mip", skipping="proxy", depth_output=True),
+                     Features(mode="mip", skipping="hierarchy"), Features(mode="average")):
+        assert "value_march" not in source(features), features
+    scene = by_value_scene("mip")
+    plain = count_gpu(scene, Features(mode="mip", skipping="proxy", depth_output=True))
+    seeded = count_gpu(scene, used)
+    bricks_per_axis_summed = sum(-(-n // skipping.BRICK) for n in scene.volume.size_xyz)
+    assert seeded.loop_iterations - plain.loop_iterations >= 2 * bricks_per_axis_summed
+
+
+def test_auto_takes_the_proxy_for_mip_by_value():
+    """The seeded march skips between the structures itself, so "auto" takes the proxy
+    where it would take segment lists; with depth output (no skipping by value) the lists."""
+    scene = by_value_scene("mip").replace(transfer=SPARSE_TF)
+    assert features_for(scene).skipping == "proxy"
+    assert features_for(scene, depth=True).skipping == "segments"
+
+
+# ------------------------------------------------------------------ on the GPU
+
+
+def assert_same_as_none(renderer, scene, kind, output_dir):
+    """Colour against none (no depth output: skipping by value is compiled without it);
+    returns (samples none, samples kind)."""
+    expected = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
+    actual = renderer.render_outputs(scene.with_render(skipping=kind), aov=("steps",))
+    assert renderer.last_features.skipping == kind and value_skipping(renderer.last_features)
+    compare_images(actual.color, expected.color, TOLERANCE["skipping"], output_dir)
+    assert np.all(actual.steps <= expected.steps)
+    assert expected.color[..., 3].max() > 0.3, "the scene must show something"
+    return float(expected.steps.sum()), float(actual.steps.sum())
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("kind", ["proxy", "segments"])
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+@pytest.mark.parametrize("filter", FILTERS)
+def test_the_seeded_march_gives_the_image_of_none(renderer, output_dir, kind, mode, filter):
+    """Jitter on.  The fraction of none's samples taken, measured on this 64^3 scene (proxy
+    and segments alike): mip 0.16 with linear, nearest and linear-exact (before the seed:
+    proxy 0.21, segments 0.17), 0.24 Catmull-Rom and the smoothing B-spline, 0.69 the
+    prefiltered B-spline (its coefficients ring into the background); minip, which has no
+    floor and skipped nothing before, 0.19 with linear and nearest, 0.80-0.85 with the
+    filters whose constant background of 1 keeps its slack (it never ties)."""
+    scene = by_value_scene(mode, filter=filter)
+    none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
+    measured = {("mip", "cubic"): 0.69, ("mip", "catmull-rom"): 0.24, ("mip", "bspline"): 0.24}
+    if mode == "mip":
+        limit = 1.25 * measured.get((mode, filter), 0.16)
+    else:
+        limit = 1.25 * (0.19 if filter in skipping.EXACT_TIE_FILTERS else 0.72)
+    assert seeded < min(limit, 0.95) * none, (none, seeded)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_the_seeded_march_equals_the_reference(renderer, output_dir, mode):
+    scene = by_value_scene(mode).with_render(jitter=False)
+    expected = reference.render(scene.with_render(skipping="none"))
+    compare_images(renderer.render(scene.with_render(skipping="proxy")), expected, TOLERANCE["same_step"], output_dir)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_the_seeded_march_with_uint8_ties(renderer, output_dir, mode):
+    """uint8 blobs saturated at 255 (minip: at 0): many voxels and bricks tie with a ray's
+    extreme; a brick whose bound only ties is skipped, the image is the same."""
+    scene = by_value_scene(mode)
+    data = scene.volume.data if mode == "mip" else 1.0 - scene.volume.data
+    data = np.clip(np.round(data * 1000.0), 0, 255).astype(np.uint8)
+    if mode == "minip":
+        data = 255 - data
+    assert (data == (255 if mode == "mip" else 0)).sum() > 50
+    tf = scene.transfer
+    scene = scene.replace(volume=glvol.Volume(data, name="saturated"),
+                          transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
+    for kind in ("proxy", "segments"):
+        none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
+        assert seeded < 0.2 * none, (kind, none, seeded)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("variant", ["positive minimum", "sparse tf", "inside", "inside a brick", "orthographic",
+                                     "axis"])
+def test_the_seeded_march_variants(renderer, output_dir, variant):
+    """A volume whose minimum is not 0 (no floor: every brick occupied, only the seed skips);
+    a TF zero up to 0.2 (its empty bricks get no bound); cameras inside the volume, inside
+    an occupied brick, orthographic, and axis-aligned."""
+    scene = by_value_scene("mip")
+    if variant == "positive minimum":
+        scene = scene.replace(volume=glvol.Volume(scene.volume.data + 0.125, name="shifted"))
+    elif variant == "sparse tf":
+        scene = scene.replace(transfer=SPARSE_TF)
+    elif variant == "inside":
+        scene = scene.replace(camera=Camera(eye=(3.0, -2.0, 5.0), target=(20.0, 10.0, -30.0), fov=70.0))
+    elif variant == "inside a brick":
+        data = scene.volume.data
+        k, j, i = np.unravel_index(np.argmax(data), data.shape)
+        eye = tuple(float(c) for c in (np.array([i, j, k]) - np.array(data.shape[::-1]) / 2 + 0.5))
+        scene = scene.replace(camera=Camera(eye=eye, target=(0.0, 0.0, 0.0), fov=80.0))
+    elif variant == "orthographic":
+        scene = scene.replace(camera=Camera(eye=(10, 8, 60), projection="orthographic", ortho_height=70.0))
+    elif variant == "axis":  # rays along brick faces
+        scene = scene.replace(camera=Camera(eye=(0, 0, 90), fov=40.0))
+    # A camera inside an occupied brick: segments only.  The proxy pass loses that brick
+    # for a few pixels of this view, with or without skipping by value and with depth
+    # output too (a defect of the proxy pass that predates the seeded march; not fixed here).
+    kind = "segments" if variant == "inside a brick" else "proxy"
+    none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
+    if variant in ("positive minimum", "sparse tf"):
+        occupied, bricks = renderer.last_skipping["occupied"], renderer.last_skipping["bricks"]
+        assert (occupied == bricks) == (variant == "positive minimum")
+        # measured: 0.19 (before the seed nothing was skipped: 1.0), 0.11
+        assert seeded < (0.25 if variant == "positive minimum" else 0.14) * none, (none, seeded)
+
+
+@pytest.mark.gl
+def test_tf_edits_between_frames_rebuild_the_bounds(renderer, output_dir):
+    """The bounds fold in the occupancy: a TF edit that changes it must re-make them."""
+    scene = by_value_scene("mip")
+    edited = scene.replace(transfer=SPARSE_TF)
+    for current in (scene, edited, scene):
+        assert_same_as_none(renderer, current, "proxy", output_dir)
