@@ -265,9 +265,11 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
             ivec2 p = value_pieces(s_in, s_out, grid);
             first_piece = first_piece || (p.x <= n_first && n_first < seed.x);
             last_piece = last_piece || (p.y >= n_last && n_last > seed.y);
-            p = ivec2(max(p.x, n_first + 1), min(p.y, n_last - 1));
-            value_range_add(ranges, p.x, min(p.y, seed.x - 1));
-            value_range_add(ranges, max(p.x, seed.y + 1), p.y);
+            // Walk steps are disjoint intervals, so a brick's pieces lie before the
+            // seed's or after them (sharing at most one piece with them).
+            bool after = p.x >= seed.x;
+            value_range_add(ranges, after ? max(p.x, seed.y + 1) : max(p.x, n_first + 1),
+                            after ? min(p.y, n_last - 1) : min(p.y, seed.x - 1));
         }
     }
     if (first_piece) {
