@@ -121,10 +121,12 @@ LAYER_UNIT = 10  # first texture unit of the layers' samplers (units LAYER_UNIT 
 
 
 def value_skipping(features: Features) -> bool:
-    """Whether mip / minip skip by value in the proxy and segment lists (glvol/skipping.py:
-    value_floor, value_occupancy; lib/skipping.glsl).  Not with depth output: the depth
-    is that of the first sample reaching the extreme, which skipping by value may skip."""
-    return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments")
+    """Whether mip / minip take the seeded march by value (lib/skipping.glsl: value_march;
+    glvol/skipping.py: value_floor, value_occupancy, value_brick_bounds): along the whole
+    ray in the hierarchy kind, within the proxy's interval or the lists' hull.  Not with
+    depth output: the depth is that of the first sample reaching the extreme, which the
+    seed may pass over (the hierarchy's pyramid walk by value keeps it, lib/hierarchy.glsl)."""
+    return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments", "hierarchy")
             and not features.depth_output and features.bricks == "none")
 
 
@@ -366,7 +368,9 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
         kind = auto_skipping_kind(fraction)
         if value_skipping(dataclasses.replace(features, skipping=kind)):
-            kind = "proxy"  # by value the seeded march skips between the structures itself: lists only cost
+            # by value the seeded march's brick walk skips between the structures itself,
+            # along the whole ray: a proxy or list pass would only cost (docs/skipping.md)
+            kind = "hierarchy"
         features = dataclasses.replace(features, skipping=kind)
     return features
 

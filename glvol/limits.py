@@ -95,7 +95,7 @@ def _value_march_iterations(scene: Scene) -> float:
 
 def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False) -> float:
     """Loop iterations of the skipping walk of one pixel, march runs included (``by_value``:
-    mip / minip by value in the proxy and segment lists, features.value_skipping)."""
+    mip / minip by value, features.value_skipping)."""
     if kind == "none":
         return RUN_ITERATIONS
     if kind == "proxy":
@@ -104,6 +104,8 @@ def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False) -> flo
         runs = SEGMENT_MAX // 2 + 1
         return (SEGMENT_MAX + 1 + SEGMENT_MAX * (SEGMENT_MAX - 1) / 2 + 2 * SEGMENT_MAX + runs * (RUN_ITERATIONS + 1)
                 + (_value_march_iterations(scene) if by_value else 0))
+    if by_value:  # hierarchy: the seeded march instead of the pyramid walk
+        return RUN_ITERATIONS + _value_march_iterations(scene)
     from .skipping import BRICK  # hierarchy: u_skip_budget steps (renderer.py), a descent each
 
     grid = [2 ** math.ceil(math.log2(max(1, math.ceil(n / BRICK)))) for n in scene.volume.size_xyz]
@@ -123,7 +125,7 @@ def count_gpu(scene: Scene, features: Features) -> SampleCount:
     per_ray = pieces * (1.0 + secondary)
     unroll = LOOP_UNROLL if features.long_rays else 1
     # features.value_skipping (features imports this module)
-    by_value = (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments")
+    by_value = (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments", "hierarchy")
                 and not features.depth_output and features.bricks == "none")
     iterations = math.ceil(pieces / unroll) + _skipping_iterations(scene, features.skipping, by_value)
     if shadow_rays:

@@ -43,17 +43,23 @@ def test_brick_bounds_are_the_value_bounds_where_occupied_and_minus_infinity_els
 
 
 def test_the_seeded_march_is_compiled_only_where_it_is_used():
-    """value_march only in mip / minip programs of the proxy and segment kinds without
-    depth output; the loop budget counts its two brick walks."""
+    """value_march only in mip / minip programs of the hierarchy, proxy and segment kinds
+    without depth output (with it the hierarchy keeps its pyramid walk by value); the loop
+    budget counts its two brick walks."""
     def source(features: Features) -> str:
         return active_source(assemble("raycast.frag", features))
 
-    used = Features(mode="mip", skipping="proxy")
-    assert value_skipping(used) and "value_march" in source(used)
-    for features in (Features(mode="dvr", skipping="proxy"), Features(mode="mip", skipping="none"),
-                     Features(mode="mip", skipping="proxy", depth_output=True),
-                     Features(mode="mip", skipping="hierarchy"), Features(mode="average")):
+    for kind in ("hierarchy", "proxy", "segments"):
+        used = Features(mode="minip", skipping=kind)
+        assert value_skipping(used) and "value_march" in source(used), kind
+    pyramid = Features(mode="mip", skipping="hierarchy", depth_output=True)
+    assert "value_march" not in source(pyramid) and "u_node_bound" in source(pyramid)
+    assert "u_node_bound" not in source(Features(mode="mip", skipping="hierarchy"))
+    for features in (Features(mode="dvr", skipping="proxy"), Features(mode="dvr", skipping="hierarchy"),
+                     Features(mode="mip", skipping="none"), Features(mode="mip", skipping="proxy", depth_output=True),
+                     Features(mode="average")):
         assert "value_march" not in source(features), features
+    used = Features(mode="mip", skipping="proxy")
     scene = by_value_scene("mip")
     plain = count_gpu(scene, Features(mode="mip", skipping="proxy", depth_output=True))
     seeded = count_gpu(scene, used)
@@ -61,12 +67,18 @@ def test_the_seeded_march_is_compiled_only_where_it_is_used():
     assert seeded.loop_iterations - plain.loop_iterations >= 2 * bricks_per_axis_summed
 
 
-def test_auto_takes_the_proxy_for_mip_by_value():
-    """The seeded march skips between the structures itself, so "auto" takes the proxy
-    where it would take segment lists; with depth output (no skipping by value) the lists."""
-    scene = by_value_scene("mip").replace(transfer=SPARSE_TF)
-    assert features_for(scene).skipping == "proxy"
-    assert features_for(scene, depth=True).skipping == "segments"
+def test_auto_takes_the_seeded_march_along_the_whole_ray_for_mip_by_value():
+    """The seeded march's brick walk skips between the structures itself, so "auto" takes
+    it in the hierarchy kind (no proxy or list pass) where it would take segment lists or
+    the proxy; with depth output (no skipping by value) what it took before.  MinIP without
+    a floor under a TF visible everywhere occupies every brick, and the dense rule takes
+    none before any brick range is computed (asked for, the seeded march still skips)."""
+    sparse = by_value_scene("mip").replace(transfer=SPARSE_TF)
+    grey = by_value_scene("mip")
+    assert features_for(sparse).skipping == features_for(grey).skipping == "hierarchy"
+    assert features_for(sparse, depth=True).skipping == "segments"
+    assert features_for(grey, depth=True).skipping == "none"  # the TF occupies every brick
+    assert features_for(by_value_scene("minip")).skipping == "none"
 
 
 # ------------------------------------------------------------------ on the GPU
@@ -85,12 +97,12 @@ def assert_same_as_none(renderer, scene, kind, output_dir):
 
 
 @pytest.mark.gl
-@pytest.mark.parametrize("kind", ["proxy", "segments"])
+@pytest.mark.parametrize("kind", ["hierarchy", "proxy", "segments"])
 @pytest.mark.parametrize("mode", ["mip", "minip"])
 @pytest.mark.parametrize("filter", FILTERS)
 def test_the_seeded_march_gives_the_image_of_none(renderer, output_dir, kind, mode, filter):
-    """Jitter on.  The fraction of none's samples taken, measured on this 64^3 scene (proxy
-    and segments alike): mip 0.16 with linear, nearest and linear-exact (before the seed:
+    """Jitter on.  The fraction of none's samples taken, measured on this 64^3 scene (every
+    kind alike): mip 0.16 with linear, nearest and linear-exact (before the seed:
     proxy 0.21, segments 0.17), 0.24 Catmull-Rom and the smoothing B-spline, 0.69 the
     prefiltered B-spline (its coefficients ring into the background); minip, which has no
     floor and skipped nothing before, 0.19 with linear and nearest, 0.80-0.85 with the
@@ -110,7 +122,8 @@ def test_the_seeded_march_gives_the_image_of_none(renderer, output_dir, kind, mo
 def test_the_seeded_march_equals_the_reference(renderer, output_dir, mode):
     scene = by_value_scene(mode).with_render(jitter=False)
     expected = reference.render(scene.with_render(skipping="none"))
-    compare_images(renderer.render(scene.with_render(skipping="proxy")), expected, TOLERANCE["same_step"], output_dir)
+    for kind in ("hierarchy", "proxy"):
+        compare_images(renderer.render(scene.with_render(skipping=kind)), expected, TOLERANCE["same_step"], output_dir)
 
 
 @pytest.mark.gl
@@ -127,7 +140,7 @@ def test_the_seeded_march_with_uint8_ties(renderer, output_dir, mode):
     tf = scene.transfer
     scene = scene.replace(volume=glvol.Volume(data, name="saturated"),
                           transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
-    for kind in ("proxy", "segments"):
+    for kind in ("hierarchy", "proxy", "segments"):
         none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
         assert seeded < 0.2 * none, (kind, none, seeded)
 
@@ -155,11 +168,13 @@ def test_the_seeded_march_variants(renderer, output_dir, variant):
         scene = scene.replace(camera=Camera(eye=(10, 8, 60), projection="orthographic", ortho_height=70.0))
     elif variant == "axis":  # rays along brick faces
         scene = scene.replace(camera=Camera(eye=(0, 0, 90), fov=40.0))
-    # A camera inside an occupied brick: segments only.  The proxy pass loses that brick
-    # for a few pixels of this view, with or without skipping by value and with depth
-    # output too (a defect of the proxy pass that predates the seeded march; not fixed here).
-    kind = "segments" if variant == "inside a brick" else "proxy"
-    none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
+    # The proxy pass loses the occupied brick around this camera for a few pixels, with
+    # or without skipping by value and with depth output too (a defect of the proxy pass
+    # that predates the seeded march, not fixed here); the seeded march along the whole
+    # ray (the hierarchy kind, what "auto" takes) and the lists' hull are right.
+    kinds = ("hierarchy", "segments") if variant == "inside a brick" else ("hierarchy", "proxy", "segments")
+    for kind in kinds:
+        none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
     if variant in ("positive minimum", "sparse tf"):
         occupied, bricks = renderer.last_skipping["occupied"], renderer.last_skipping["bricks"]
         assert (occupied == bricks) == (variant == "positive minimum")
@@ -173,4 +188,5 @@ def test_tf_edits_between_frames_rebuild_the_bounds(renderer, output_dir):
     scene = by_value_scene("mip")
     edited = scene.replace(transfer=SPARSE_TF)
     for current in (scene, edited, scene):
-        assert_same_as_none(renderer, current, "proxy", output_dir)
+        for kind in ("hierarchy", "proxy"):
+            assert_same_as_none(renderer, current, kind, output_dir)

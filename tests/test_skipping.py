@@ -464,9 +464,13 @@ def test_bench_ess_quick_writes_the_csv(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "ess.csv")))
     assert {r["skipping"] for r in rows} == {"none", "proxy", "hierarchy", "segments"}
     assert {r["scene"] for r in rows} == {"sparse", "sparse-grey", "sparse-grey-512", "dense"}
-    for r in rows:  # auto: segment lists on the sparse scene, none on the fully occupied one
+    for r in rows:  # auto: segment lists on the sparse scene, none on the fully occupied one;
+        # mip: the seeded march by value (the hierarchy kind) wherever it skips at all
         fraction = float(r["auto_occupied_fraction"])
-        assert r["auto_kind"] == ("segments" if fraction <= 0.10 else "none" if fraction == 1.0 else "proxy"), r
+        expected = "segments" if fraction <= 0.10 else "none" if fraction == 1.0 else "proxy"
+        if r["mode"] == "mip" and expected != "none":
+            expected = "hierarchy"
+        assert r["auto_kind"] == expected, r
     for r in rows:
         assert float(r["max_diff"]) <= TOLERANCE["skipping"]
         if r["scene"] == "sparse" and r["skipping"] in ("hierarchy", "segments"):

@@ -9,6 +9,16 @@
 // one node, so the loop ends; u_skip_budget only guards against float
 // trouble (it then marches the rest of the ray: still exact).
 
+#if VALUE_SKIPPING
+// mip / minip without depth output: the seeded march along the whole ray
+// (lib/skipping.glsl: value_march); its brick walk is the hierarchy's level 0.
+bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
+    if (!value_floor_begin(state, s_begin, s_end, grid)) {
+        return march(ray, s_begin, s_end, grid, state, steps);
+    }
+    return value_march(ray, s_begin, s_end, s_begin, s_end, grid, state, steps);
+}
+#else
 // All levels side by side along x: r = any, g = all occupied.  Read as an
 // image (HIERARCHY_IMAGE_UNIT): cheaper than texelFetch on
 // llvmpipe (lib/transfer.glsl), ~7 % on bench ess.
@@ -113,5 +123,6 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     }
     return run_end(run, ray, s_begin, s_end, grid, state, steps);
 }
+#endif
 
 #endif

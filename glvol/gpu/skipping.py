@@ -227,7 +227,8 @@ class SkippingStructures(Resource):
         self.update(scene, features, tf)
         kind = features.skipping
         volume = scene.volume
-        if kind == "hierarchy":
+        by_value = value_skipping(features)
+        if kind == "hierarchy" and not by_value:
             n = np.array(volume.size_xyz, dtype=np.float64)
             uniforms = {**self.hierarchy_uniforms, "u_brick_scale": tuple(n / skipping.BRICK),
                         "u_skip_epsilon": 1e-3 * min(volume.spacing), "u_occupancy": HIERARCHY_IMAGE_UNIT}
@@ -235,10 +236,11 @@ class SkippingStructures(Resource):
                 self._update_bounds(features)
                 uniforms["u_node_bound"] = HIERARCHY_BOUND_IMAGE_UNIT
             return uniforms
-        with gl_pass(f"skipping {kind} pass"):
-            self._pass(scene, kind, camera, live_fbo)
+        if kind != "hierarchy":
+            with gl_pass(f"skipping {kind} pass"):
+                self._pass(scene, kind, camera, live_fbo)
         uniforms: dict[str, Any] = {}
-        if value_skipping(features):
+        if by_value:
             floor = skipping.value_floor(self.ranges, features.mode, features.filter)
             uniforms["u_value_floor"] = floor if floor is not None else skipping.VALUE_SIGN[features.mode] * -np.inf
             self._update_brick_bounds(features)  # lib/skipping.glsl: value_march
@@ -246,6 +248,8 @@ class SkippingStructures(Resource):
             uniforms.update({"u_brick_bound": HIERARCHY_BOUND_IMAGE_UNIT, "u_grid_size": self.ranges.counts_xyz,
                              "u_brick_scale": tuple(n / skipping.BRICK),
                              "u_skip_epsilon": 1e-3 * min(volume.spacing)})
+        if kind == "hierarchy":
+            return uniforms
         if kind == "proxy":
             return {**uniforms, "u_proxy": PROXY_UNIT}
         return {**uniforms, "u_segment_heads": SEGMENT_HEADS_UNIT, "u_segment_nodes": SEGMENT_NODES_UNIT}
@@ -337,7 +341,7 @@ class SkippingStructures(Resource):
             self.brick_bounds_texture.bind_to_image(HIERARCHY_BOUND_IMAGE_UNIT, read=True, write=False)
         if kind == "proxy":
             target["tex"].use(PROXY_UNIT)
-        elif kind == "hierarchy":
+        elif kind == "hierarchy" and not value_skipping(features):
             self.hierarchy_texture.bind_to_image(HIERARCHY_IMAGE_UNIT, read=True, write=False)
             if features.mode in skipping.VALUE_SIGN:
                 self.bounds_texture.bind_to_image(HIERARCHY_BOUND_IMAGE_UNIT, read=True, write=False)
