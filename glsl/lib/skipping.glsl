@@ -233,12 +233,19 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     float s_out;
     float bound;
     float second = NO_BOUND;  // the largest bound of the other bricks
+    float start = VALUE_SIGN * state.value;
+    float hull_a = b;  // the bricks that could replace the extreme lie in [hull_a, hull_b]
+    float hull_b = a;
     while (brick_walk_next(walk, s_in, s_out, bound)) {
         second = max(second, min(bound, best));
         if (bound > best) {
             best = bound;
             seed_a = s_in;
             seed_b = s_out;
+        }
+        if (bound > start) {
+            hull_a = min(hull_a, s_in);
+            hull_b = s_out;
         }
     }
     if (best <= VALUE_SIGN * state.value || best == NO_BOUND) {
@@ -259,7 +266,7 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     ranges.count = 0;
     bool first_piece = false;
     bool last_piece = false;
-    brick_walk_begin(walk, ray, a, b);
+    brick_walk_begin(walk, ray, hull_a, hull_b);
     while (brick_walk_next(walk, s_in, s_out, bound)) {
         if (bound > running) {
             ivec2 p = value_pieces(s_in, s_out, grid);
