@@ -81,8 +81,8 @@ def main() -> int:
             samples[mode] = float(out.steps.sum(dtype=np.float64))
             images[mode] = renderer.render(scene)
         labels = [("glvol", "auto"), ("glvol, skipping none", "none")]
-        if sparse:  # auto takes the proxy there (over 10 % of the bricks hold a value above 0)
-            labels.append(("glvol, skipping segments", "segments"))
+        if sparse:  # auto takes the seeded march by value there (the hierarchy kind); the proxy beside it
+            labels.append(("glvol, skipping proxy", "proxy"))
         for label, skipping in labels:
             variants = {m: s.with_render(skipping=skipping) for m, s in scenes.items()}
             times = time_interleaved({m: (lambda s=s: renderer.render(s)) for m, s in variants.items()},
