@@ -8,6 +8,8 @@ nothing of it compiled where it is not used.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -180,6 +182,18 @@ def test_the_seeded_march_variants(renderer, output_dir, variant):
         assert (occupied == bricks) == (variant == "positive minimum")
         # measured: 0.19 (before the seed nothing was skipped: 1.0), 0.11
         assert seeded < (0.25 if variant == "positive minimum" else 0.14) * none, (none, seeded)
+
+
+@pytest.mark.gl
+def test_the_seeded_march_with_long_rays(renderer, output_dir):
+    """LONG_RAYS (glvol/limits.py) writes the flat loop's body out eight times per iteration."""
+    scene = by_value_scene("mip")
+    expected = renderer.render(scene.with_render(skipping="none"))
+    for kind in ("hierarchy", "proxy", "segments"):
+        current = scene.with_render(skipping=kind)
+        features = dataclasses.replace(renderer.features_for(current), long_rays=True)
+        assert value_skipping(features)
+        compare_images(renderer.render_features(current, features).color, expected, TOLERANCE["skipping"], output_dir)
 
 
 @pytest.mark.gl
