@@ -346,7 +346,7 @@ OccupiedFraction = Callable[["Scene", "Features"], float]
 
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
                  occupied_fraction: OccupiedFraction | None = None,
-                 occupied_lower_bound: OccupiedFraction | None = None) -> Features:
+                 occupied_lower_bound: OccupiedFraction | None = None, bricked: bool = False) -> Features:
     """The features ``render()`` uses for ``scene``: only what it calls for is compiled in.
 
     The one place that decides them (the renderer, ``--print-shader`` and
@@ -358,6 +358,9 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
     else on the exact fraction (:func:`auto_skipping_kind`), which
     ``occupied_fraction`` computes (the renderer passes its cached ones;
     default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`).
+    ``bricked``: the renderer will render in bricks (glvol/gpu/bricks.py; also where
+    ``[render] brick_size`` is set), which skip with the proxy only, so mip by value
+    keeps it there.
     """
     if scene.layers:
         return layers_features(scene, depth, aov)
@@ -367,7 +370,8 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
             return dataclasses.replace(features, skipping="none")
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
         kind = auto_skipping_kind(fraction)
-        if value_skipping(dataclasses.replace(features, skipping=kind)):
+        bricked = bricked or scene.render.brick_size is not None
+        if not bricked and value_skipping(dataclasses.replace(features, skipping=kind)):
             # by value the seeded march's brick walk skips between the structures itself,
             # along the whole ray: a proxy or list pass would only cost (docs/skipping.md)
             kind = "hierarchy"

@@ -281,7 +281,8 @@ class Renderer:
         bricked = brick_size_for(scene, self.max_3d_texture_size) is not None
         return features_for(scene, depth=depth, aov=aov,
                             occupied_fraction=(lambda s, f: 1.0) if bricked else self.occupied_fraction,
-                            occupied_lower_bound=(lambda s, f: 0.0) if bricked else self.occupied_lower_bound)
+                            occupied_lower_bound=(lambda s, f: 0.0) if bricked else self.occupied_lower_bound,
+                            bricked=bricked)
 
     def occupied_fraction(self, scene: Scene, features: Features) -> float:
         """Fraction of the volume's bricks that ``features``' classification occupies."""

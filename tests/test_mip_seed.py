@@ -81,6 +81,9 @@ def test_auto_takes_the_seeded_march_along_the_whole_ray_for_mip_by_value():
     assert features_for(sparse, depth=True).skipping == "segments"
     assert features_for(grey, depth=True).skipping == "none"  # the TF occupies every brick
     assert features_for(by_value_scene("minip")).skipping == "none"
+    # bricked rendering skips with the proxy only (glvol/gpu/bricks.py): mip by value keeps it
+    assert features_for(grey.with_render(brick_size=16)).skipping == "proxy"
+    assert features_for(grey, bricked=True, occupied_fraction=lambda s, f: 1.0).skipping == "proxy"
 
 
 # ------------------------------------------------------------------ on the GPU
