@@ -7,10 +7,11 @@ on one context in one run:
   per cent of the bricks occupied; the fragmented case SparseLeap was made
   for, where a proxy that only moves the ray's start skips little);
 - ``sparse-grey``: the same volume in mip under a grey TF visible from 0:
-  the TF occupies every brick, and only skipping by value skips (the
-  hierarchy: a brick whose maximum cannot raise the ray's running maximum;
-  proxy and segments: the bricks of exact zeros, with each ray's maximum
-  starting at 0, glvol.skipping.value_occupancy);
+  the TF occupies every brick, and only skipping by value skips (every
+  kind: the seeded march, lib/skipping.glsl value_march, which marches the
+  brick of the largest bound first and then only the bricks whose bound
+  beats the ray's maximum; along the whole ray in the hierarchy kind, which
+  "auto" takes for mip);
 - ``sparse-grey-512``: the same at 512^2 and one sample per voxel, the
   sparse MIP case of issue 15 (the peers' settings in scripts/peers/);
 - ``dense``: the blobs volume with a TF that is non-zero almost everywhere
