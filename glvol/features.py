@@ -122,10 +122,12 @@ LAYER_UNIT = 10  # first texture unit of the layers' samplers (units LAYER_UNIT 
 
 
 def value_skipping(features: Features) -> bool:
-    """Whether mip / minip skip by value in the proxy and segment lists (glvol/skipping.py:
-    value_floor, value_occupancy; lib/skipping.glsl).  Not with depth output: the depth
-    is that of the first sample reaching the extreme, which skipping by value may skip."""
-    return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments")
+    """Whether mip / minip take the seeded march by value (lib/skipping.glsl: value_march;
+    glvol/skipping.py: value_floor, value_occupancy, value_brick_bounds): along the whole
+    ray in the hierarchy kind, within the proxy's interval or the lists' hull.  Not with
+    depth output: the depth is that of the first sample reaching the extreme, which the
+    seed may pass over (the hierarchy's pyramid walk by value keeps it, lib/hierarchy.glsl)."""
+    return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments", "hierarchy")
             and not features.depth_output and features.bricks == "none")
 
 
@@ -349,7 +351,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
                  occupied_fraction: OccupiedFraction | None = None,
                  occupied_lower_bound: OccupiedFraction | None = None,
                  sampled_occupancy: SampledOccupancy | None = None,
-                 structures_wanted: StructuresWanted | None = None) -> Features:
+                 structures_wanted: StructuresWanted | None = None, bricked: bool = False) -> Features:
     """The features ``render()`` uses for ``scene``: only what it calls for is compiled in.
 
     The one place that decides them (the renderer, ``--print-shader`` and
@@ -368,7 +370,10 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
        them would cost more than they save on one frame;
     3. the exact fraction (:func:`auto_skipping_kind`), which
        ``occupied_fraction`` computes (the renderer passes its cached ones;
-       default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`).
+       default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`);
+       mip and minip by value then take the seeded march ("hierarchy") instead of a
+       proxy or list pass, except where the renderer renders in bricks (``bricked``;
+       also where ``[render] brick_size`` is set), which keep the proxy.
     """
     if scene.layers:
         return layers_features(scene, depth, aov)
@@ -386,7 +391,13 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
             if not first_frame_estimate(scene, sampled, auto_skipping_kind(bound), itemsize).pays:
                 return dataclasses.replace(features, skipping="none")
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
-        features = dataclasses.replace(features, skipping=auto_skipping_kind(fraction))
+        kind = auto_skipping_kind(fraction)
+        bricked = bricked or scene.render.brick_size is not None
+        if not bricked and value_skipping(dataclasses.replace(features, skipping=kind)):
+            # by value the seeded march's brick walk skips between the structures itself,
+            # along the whole ray: a proxy or list pass would only cost (docs/skipping.md)
+            kind = "hierarchy"
+        features = dataclasses.replace(features, skipping=kind)
     return features
 
 

@@ -281,7 +281,7 @@ class Renderer:
         bricked = brick_size_for(scene, self.max_3d_texture_size) is not None
         if bricked:
             return features_for(scene, depth=depth, aov=aov, occupied_fraction=lambda s, f: 1.0,
-                                occupied_lower_bound=lambda s, f: 0.0)
+                                occupied_lower_bound=lambda s, f: 0.0, bricked=True)
         return features_for(scene, depth=depth, aov=aov, occupied_fraction=self.occupied_fraction,
                             sampled_occupancy=self.sampled_occupancy, structures_wanted=self.structures_wanted)
 
