@@ -24,7 +24,7 @@ along image rows: an interleaved RGBA broadcast loops four values at a time.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -213,7 +213,60 @@ class Seed:
 
 
 @dataclass
-class TerminatingFold:
+class PausingFold:
+    """What the sort-last folds that pause rays share (:class:`TerminatingFold`,
+    :class:`RunningDepthFold`): the state so far, each ray's next tile and its status.
+
+    ``frame``: (passes, channels, H, W) the state so far; ``position``: (passes, H, W) the
+    index, in visibility order, of the next tile a ray takes; ``status``: ACTIVE, PAUSED (at
+    tile ``position``) or DONE.
+    """
+
+    frame: Tile
+    position: np.ndarray
+    status: np.ndarray
+
+    def _windows(self, tiles: Sequence[Tile]) -> Iterator[tuple[int, Tile, np.ndarray, np.ndarray, np.ndarray,
+                                                                  np.ndarray]]:
+        """Per non-empty tile k with a ray to take: (k, tile, and over its rect the state in
+        front, the status, the position, and which rays take it: active, at tile k or before)."""
+        for k, tile in enumerate(tiles):
+            if tile.empty:
+                continue
+            x0, y0, x1, y1 = tile.rect
+            front = self.frame.data[:, :, y0:y1, x0:x1]
+            status = self.status[:, y0:y1, x0:x1]
+            position = self.position[:, y0:y1, x0:x1]
+            take = (status == ACTIVE) & (position <= k)
+            if take.any():
+                yield k, tile, front, status, position, take
+
+    def paused(self) -> dict[int, np.ndarray]:
+        """{tile index: (passes, H, W) mask of the rays paused there}."""
+        where = self.status == PAUSED
+        return {int(k): where & (self.position == k) for k in np.unique(self.position[where])}
+
+    def seed(self, mask: np.ndarray) -> Seed:
+        """The seed (the state in front) of the rays of ``mask`` (passes, H, W), cropped to
+        their bounding rect."""
+        any_pass = mask.any(axis=0)
+        rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
+        y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        return Seed(rect=(x0, y0, x1, y1), data=self.frame.data[:, :, y0:y1, x0:x1].copy(),
+                    mask=mask[:, y0:y1, x0:x1].copy())
+
+    def _take_resumed(self, k: int, seed: Seed, state: np.ndarray, status: np.ndarray | int) -> None:
+        """The re-rendered ``state`` (passes, channels, h, w over ``seed.rect``) of the rays of
+        ``seed``, paused at tile ``k``: they go on at tile k + 1 with ``status`` (per ray, or one)."""
+        x0, y0, x1, y1 = seed.rect
+        mask = seed.mask
+        np.copyto(self.frame.data[:, :, y0:y1, x0:x1], state, where=mask[:, None])
+        self.position[:, y0:y1, x0:x1][mask] = k + 1
+        self.status[:, y0:y1, x0:x1][mask] = status
+
+
+@dataclass
+class TerminatingFold(PausingFold):
     """The front-to-back fold of dvr tiles that ends each ray where the single pass's early
     termination does, and finds its depth where the single pass does (docs/farm.md, "Early
     termination and depth").
@@ -234,14 +287,9 @@ class TerminatingFold:
     hit, which the front-most tile with a hit holds, so no ray pauses for it.
 
     ``frame``: (passes, 4 or 5, H, W) the state so far (colour, 1 - T, and
-    with ``depth`` the depth, +inf for none); ``position``: (passes, H, W) the
-    index, in visibility order, of the next tile a ray takes; ``status``:
-    ACTIVE, PAUSED (at tile ``position``) or DONE.
+    with ``depth`` the depth, +inf for none); the rest: :class:`PausingFold`.
     """
 
-    frame: Tile
-    position: np.ndarray
-    status: np.ndarray
     min_transmittance: np.float32 | None
     depth: bool = False
     depth_at_half: bool = True  # dvr's depth (opacity reaches 0.5); False: iso's first hit
@@ -262,16 +310,7 @@ class TerminatingFold:
         """Fold every active ray's tiles from its position on (``tiles`` front first, with a depth
         plane after the four dvr channels where ``depth``) until it pauses or ends."""
         margin = np.float32(TIE_MARGIN)
-        for k, tile in enumerate(tiles):
-            if tile.empty:
-                continue
-            x0, y0, x1, y1 = tile.rect
-            front = self.frame.data[:, :, y0:y1, x0:x1]
-            status = self.status[:, y0:y1, x0:x1]
-            position = self.position[:, y0:y1, x0:x1]
-            take = (status == ACTIVE) & (position <= k)
-            if not take.any():
-                continue
+        for k, tile, front, status, position, take in self._windows(tiles):
             new = front[:, :4].copy()
             _combine_into("dvr", new, tile.data[:, :4])
             t_front = np.float32(1.0) - front[:, 3]
@@ -294,36 +333,18 @@ class TerminatingFold:
             if self.min_transmittance is not None:  # T in front was 1: the tile's own stop
                 status[apply & (t_new <= self.min_transmittance)] = DONE
 
-    def paused(self) -> dict[int, np.ndarray]:
-        """{tile index: (passes, H, W) mask of the rays paused there}."""
-        where = self.status == PAUSED
-        return {int(k): where & (self.position == k) for k in np.unique(self.position[where])}
-
-    def seed(self, mask: np.ndarray) -> Seed:
-        """The seed of the rays of ``mask`` (passes, H, W), cropped to their bounding rect."""
-        any_pass = mask.any(axis=0)
-        rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
-        y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
-        return Seed(rect=(x0, y0, x1, y1), data=self.frame.data[:, :, y0:y1, x0:x1].copy(),
-                    mask=mask[:, y0:y1, x0:x1].copy())
-
     def resume(self, k: int, seed: Seed, state: np.ndarray, stopped: np.ndarray) -> None:
         """Take the re-rendered state of the rays of ``seed`` (paused at tile ``k``): ``state``
         (passes, channels, h, w) over ``seed.rect``, ``stopped`` (passes, h, w) where their loop
         ended at the termination threshold."""
-        x0, y0, x1, y1 = seed.rect
-        mask = seed.mask
-        front = self.frame.data[:, :, y0:y1, x0:x1]
-        np.copyto(front, state, where=mask[:, None])
-        self.position[:, y0:y1, x0:x1][mask] = k + 1
-        self.status[:, y0:y1, x0:x1][mask] = np.where(stopped[mask], DONE, ACTIVE)
+        self._take_resumed(k, seed, state, np.where(stopped[seed.mask], DONE, ACTIVE))
 
 
 # --------------------------------------------------------------------------- mip, minip, average with depth
 
 
 @dataclass
-class RunningDepthFold:
+class RunningDepthFold(PausingFold):
     """The front-to-back fold of ``mip`` / ``minip`` / ``average`` tiles with the depth output,
     which is where a *running* value first has TF opacity >= 0.5 (the running extreme; the
     running mean), as the single pass finds it (docs/farm.md, "Depth of mip, minip, average").
@@ -339,15 +360,11 @@ class RunningDepthFold:
     finds the depth where the single pass does.  Once a ray has its depth, the values combine
     with max / min / sum.
 
-    ``frame``: (passes, CHANNELS[mode] + 1, H, W); ``position``: (passes, H, W) the index, in
-    visibility order, of the next tile a ray takes; ``status``: ACTIVE or PAUSED (at tile
-    ``position``).
+    ``frame``: (passes, CHANNELS[mode] + 1, H, W); ``status``: ACTIVE or PAUSED; the rest:
+    :class:`PausingFold`.
     """
 
     mode: str
-    frame: Tile
-    position: np.ndarray
-    status: np.ndarray
 
     @classmethod
     def start(cls, mode: str, passes: int, width: int, height: int) -> RunningDepthFold:
@@ -366,16 +383,7 @@ class RunningDepthFold:
         """Fold every active ray's tiles (front first, the depth as the last channel) from its
         position on until it pauses or the tiles end."""
         c = CHANNELS[self.mode]
-        for k, tile in enumerate(tiles):
-            if tile.empty:
-                continue
-            x0, y0, x1, y1 = tile.rect
-            front = self.frame.data[:, :, y0:y1, x0:x1]
-            status = self.status[:, y0:y1, x0:x1]
-            position = self.position[:, y0:y1, x0:x1]
-            take = (status == ACTIVE) & (position <= k)
-            if not take.any():
-                continue
+        for k, tile, front, status, position, take in self._windows(tiles):
             open_front = self._samples(front) & ~np.isfinite(front[:, c])  # samples, no depth yet
             if self.mode == "average":
                 could = self._samples(tile.data)
@@ -392,25 +400,7 @@ class RunningDepthFold:
             status[pause] = PAUSED
             position[pause] = k
 
-    def paused(self) -> dict[int, np.ndarray]:
-        """{tile index: (passes, H, W) mask of the rays paused there}."""
-        where = self.status == PAUSED
-        return {int(k): where & (self.position == k) for k in np.unique(self.position[where])}
-
-    def seed(self, mask: np.ndarray) -> Seed:
-        """The seed (this mode's state in front and the depth, +inf: none) of the rays of
-        ``mask`` (passes, H, W), cropped to their bounding rect."""
-        any_pass = mask.any(axis=0)
-        rows, cols = np.flatnonzero(any_pass.any(axis=1)), np.flatnonzero(any_pass.any(axis=0))
-        y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
-        return Seed(rect=(x0, y0, x1, y1), data=self.frame.data[:, :, y0:y1, x0:x1].copy(),
-                    mask=mask[:, y0:y1, x0:x1].copy())
-
     def resume(self, k: int, seed: Seed, state: np.ndarray) -> None:
-        """Take the re-rendered state (passes, channels, h, w over ``seed.rect``) of the rays of
-        ``seed``, paused at tile ``k``; they go on at tile k + 1."""
-        x0, y0, x1, y1 = seed.rect
-        mask = seed.mask
-        np.copyto(self.frame.data[:, :, y0:y1, x0:x1], state, where=mask[:, None])
-        self.position[:, y0:y1, x0:x1][mask] = k + 1
-        self.status[:, y0:y1, x0:x1][mask] = ACTIVE
+        """Take the re-rendered state (passes, channels, h, w over ``seed.rect``: this mode's
+        state and the depth) of the rays of ``seed``, paused at tile ``k``; they go on at tile k + 1."""
+        self._take_resumed(k, seed, state, ACTIVE)

@@ -520,6 +520,35 @@ class SecondRound:
     tasks: list[dict[str, Any]] = field(default_factory=list)
 
 
+def _settle(fold: compose.PausingFold, ordered: list[compose.Tile], order: list[int], rerender: Any,
+            second: SecondRound, needs: str, what: str, resume: Callable[[int, compose.Seed, dict], None]) -> None:
+    """Sweep ``fold`` over the tiles, then re-render the rays paused at a region, seeded with the
+    state in front, round after round until none pauses (``resume`` takes a region's answer);
+    ``second`` counts the rounds.  ``needs``, ``what``: the errors' words."""
+    height, width = fold.position.shape[1:]
+    fold.sweep(ordered)
+    continued = np.zeros((height, width), bool)
+    while paused := fold.paused():
+        if rerender is None:
+            raise GlvolError(f"sort-last: {needs} needs the regions' re-render")
+        if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
+            raise GlvolError(f"sort-last: {what} did not settle (internal error)")
+        began = time.perf_counter()
+        seeds = [(k, fold.seed(mask)) for k, mask in paused.items()]
+        infos = rerender([(order[k], seed) for k, seed in seeds])
+        for (k, seed), info in zip(seeds, infos, strict=True):
+            resume(k, seed, info)
+            x0, y0, x1, y1 = seed.rect
+            continued[y0:y1, x0:x1] |= seed.mask.any(axis=0)
+            second.rays += seed.rays
+            second.tasks.append({key: v for key, v in info.items() if key not in ("tile", "stopped")})
+        fold.sweep(ordered)
+        second.rounds += 1
+        second.regions += len(seeds)
+        second.seconds += time.perf_counter() - began
+    second.pixels = int(continued.sum())
+
+
 def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequence[compose.Tile],
            rerender: Rerender | None = None) -> tuple[np.ndarray, np.ndarray | None, float, float, SecondRound]:
     """Composite the tiles (by leaf number) in visibility order and resolve: (colour, depth or
@@ -551,57 +580,16 @@ def finish(scene: Any, features: Any, grid: BrickGrid, tree: KdNode, tiles: Sequ
                                              1.0 - settings.termination if features.termination else None,
                                              depth=features.depth_output or translucent_iso,
                                              depth_at_half=not translucent_iso)
-        fold.sweep(ordered)
-        continued = np.zeros((settings.height, settings.width), bool)
-        while True:
-            paused = fold.paused()
-            if not paused:
-                break
-            if rerender is None:
-                raise GlvolError("sort-last: dvr's depth output needs the regions' re-render")
-            if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
-                raise GlvolError("sort-last: early termination did not settle (internal error)")
-            began = time.perf_counter()
-            seeds = [(k, fold.seed(mask)) for k, mask in paused.items()]
-            infos = rerender([(order[k], seed) for k, seed in seeds])
-            for (k, seed), info in zip(seeds, infos, strict=True):
-                fold.resume(k, seed, info["tile"].data, info["stopped"])
-                x0, y0, x1, y1 = seed.rect
-                continued[y0:y1, x0:x1] |= seed.mask.any(axis=0)
-                second.rays += seed.rays
-                second.tasks.append({k: v for k, v in info.items() if k not in ("tile", "stopped")})
-            fold.sweep(ordered)
-            second.rounds += 1
-            second.regions += len(seeds)
-            second.seconds += time.perf_counter() - began
-        second.pixels = int(continued.sum())
+        _settle(fold, ordered, order, rerender, second, "dvr's depth output", "early termination",
+                lambda k, seed, info: fold.resume(k, seed, info["tile"].data, info["stopped"]))
         state = compose.Tile(rect=fold.frame.rect, data=fold.frame.data[:, :4])
         if features.depth_output:  # pass 0's, as Renderer._draw_passes
             depth = fold.frame.data[0, 4].copy()
     elif features.depth_output and features.mode in ("mip", "minip", "average"):
         passes = next((t.data.shape[0] for t in ordered if not t.empty), settings.samples)
         depth_fold = compose.RunningDepthFold.start(features.mode, passes, settings.width, settings.height)
-        depth_fold.sweep(ordered)
-        continued = np.zeros((settings.height, settings.width), bool)
-        while paused := depth_fold.paused():
-            if rerender is None:
-                raise GlvolError(f"sort-last: {features.mode}'s depth output needs the regions' re-render")
-            if second.rounds >= len(order) + 1:  # each round moves every paused ray one region on
-                raise GlvolError("sort-last: the depth rounds did not settle (internal error)")
-            began = time.perf_counter()
-            seeds = [(k, depth_fold.seed(mask)) for k, mask in paused.items()]
-            infos = rerender([(order[k], seed) for k, seed in seeds])
-            for (k, seed), info in zip(seeds, infos, strict=True):
-                depth_fold.resume(k, seed, info["tile"].data)
-                x0, y0, x1, y1 = seed.rect
-                continued[y0:y1, x0:x1] |= seed.mask.any(axis=0)
-                second.rays += seed.rays
-                second.tasks.append({k: v for k, v in info.items() if k not in ("tile", "stopped")})
-            depth_fold.sweep(ordered)
-            second.rounds += 1
-            second.regions += len(seeds)
-            second.seconds += time.perf_counter() - began
-        second.pixels = int(continued.sum())
+        _settle(depth_fold, ordered, order, rerender, second, f"{features.mode}'s depth output",
+                "the depth rounds", lambda k, seed, info: depth_fold.resume(k, seed, info["tile"].data))
         channels = compose.CHANNELS[features.mode]
         state = compose.Tile(rect=depth_fold.frame.rect, data=depth_fold.frame.data[:, :channels])
         depth = depth_fold.frame.data[0, channels].copy()  # pass 0's, as Renderer._draw_passes
