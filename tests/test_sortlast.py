@@ -57,6 +57,24 @@ def client(farm_client):
     return farm_client
 
 
+async def _stealing(dask_scheduler, on: bool) -> None:
+    stealing = dask_scheduler.extensions["stealing"]
+    await (stealing.start() if on else stealing.stop())
+
+
+@pytest.fixture
+def pinned_client(client):
+    """The cluster with Dask's work stealing off: each region's tasks stay on the worker they are
+    sent to (glvol sends them with ``allow_other_workers`` so that a lost worker's regions run
+    elsewhere; under load the scheduler may then also move a queued one), so a test can attribute
+    a worker's chunk reads to its region."""
+    client.run_on_scheduler(_stealing, on=False)
+    try:
+        yield client
+    finally:
+        client.run_on_scheduler(_stealing, on=True)
+
+
 # ----------------------------------------------------------------- the split and the order (numpy)
 
 @pytest.mark.parametrize("size,brick,parts", [((40, 40, 40), 6, 2), ((64, 20, 33), 6, 5), ((30, 30, 30), 14, 8)])
@@ -556,6 +574,7 @@ def test_what_does_not_decompose_is_refused(render, words):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.usefixtures("pinned_client")
 def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path):
     """Each worker reads, from a zarr store, only the chunks its region's bricks (and their
     one-voxel apron) overlap; the driver reads none."""
@@ -590,6 +609,7 @@ def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path):
         assert set(chunks) <= allowed and len(chunks) < len(every), (addr, len(chunks))
 
 
+@pytest.mark.usefixtures("pinned_client")
 def test_adaptive_iso_on_a_chunked_store_reads_only_each_regions_chunks(client, tmp_path):
     """Iso needs the whole volume's value range (its gradient threshold) and adaptive iso its
     Lipschitz bounds: on a lazily read volume the workers gather them from their own regions
