@@ -19,7 +19,6 @@ On the dense bench field (glvol.bench.first.bench_data), per size and dtype, bes
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 
 import glvol
 from glvol import skipping
+from glvol.bench.common import write_csv
 from glvol.bench.first import bench_data
 from glvol.context import create_context
 
@@ -142,10 +142,7 @@ def main() -> None:
     compute.release()
     context.release()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(args.out, rows)
     print(f"device: {device}; wrote {args.out}")
 
 

@@ -13,7 +13,6 @@ a CSV: ``price`` = bricked / single - 1.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ import numpy as np
 import glvol
 from glvol import synthetic
 from glvol.bench.bricks import _scene
+from glvol.bench.common import write_csv
 from glvol.volume import Volume
 
 
@@ -55,10 +55,7 @@ def main() -> None:
                              "load": round(os.getloadavg()[0], 2)})
                 print(" | ".join(str(v) for v in rows[-1].values()), flush=True)
     if args.out is not None:
-        with open(args.out, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        write_csv(args.out, rows)
 
 
 if __name__ == "__main__":

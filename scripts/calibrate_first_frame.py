@@ -12,13 +12,13 @@ loaded machine both move, the ratio less); and march_samples' estimate of the sa
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 import time
 from pathlib import Path
 
 import glvol
 from glvol import first_frame, skipping
+from glvol.bench.common import write_csv
 from glvol.bench.first import field_data
 from glvol.bench.render import BENCH_TF
 from glvol.features import brick_occupancy, features_for, tf_table_rgba
@@ -69,10 +69,7 @@ def main() -> None:
                 rows.append(row)
                 print(" | ".join(str(v) for v in row.values()), flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    with open(args.out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(args.out, rows)
     print(f"device: {device}; wrote {args.out}")
 
 

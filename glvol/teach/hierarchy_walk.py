@@ -35,7 +35,7 @@ MODES = ("dvr", "iso")  # mip and minip walks also skip by value (not traced)
 
 
 @dataclass
-class HierarchyWalk:
+class HierarchyWalk(skip_trace.OnePixelTrace):
     scene: Scene
     render: RenderOutput               # skipping = hierarchy, with steps
     steps_none: np.ndarray             # (H, W) steps AOV without skipping
@@ -48,18 +48,6 @@ class HierarchyWalk:
     valid: np.ndarray                  # (n,) the pieces none marches (up to its stop)
     sample_t: np.ndarray               # (n,) their sample positions, t from the eye
     value: np.ndarray                  # (n,) the volume's value there (reference sampler)
-
-    @property
-    def index(self) -> int:
-        return self.pixel[1] * self.scene.render.width + self.pixel[0]
-
-    @property
-    def disagreement(self) -> tuple[int, int, int]:
-        """Over the pixels whose ray meets the box: (pixels, those where the twin's steps differ from
-        the GPU's, the largest difference)."""
-        hit = self.rays.hit.reshape(self.twin.shape)
-        diff = np.abs(self.twin[hit] - self.render.steps[hit])
-        return int(hit.sum()), int(np.sum(diff > 0)), int(diff.max(initial=0))
 
     def visits(self) -> dict[str, np.ndarray]:
         return self.walk.of(self.index)

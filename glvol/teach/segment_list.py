@@ -38,7 +38,7 @@ MODES = ("dvr", "mip", "minip", "iso")
 
 
 @dataclass
-class SegmentList:
+class SegmentList(skip_trace.OnePixelTrace):
     scene: Scene
     render: RenderOutput               # skipping = segments, with steps
     steps_none: np.ndarray             # (H, W)
@@ -57,20 +57,8 @@ class SegmentList:
     brick_planes: list[np.ndarray]     # world coordinate of every brick boundary per axis
 
     @property
-    def index(self) -> int:
-        return self.pixel[1] * self.scene.render.width + self.pixel[0]
-
-    @property
     def offset(self) -> float:
         return float(self.rays.t_offset[self.index])
-
-    @property
-    def disagreement(self) -> tuple[int, int, int]:
-        """Over the pixels whose ray meets the box: (pixels, those where the twin's steps differ from
-        the GPU's, the largest difference)."""
-        hit = self.rays.hit.reshape(self.twin.shape)
-        diff = np.abs(self.twin[hit] - self.render.steps[hit])
-        return int(hit.sum()), int(np.sum(diff > 0)), int(diff.max(initial=0))
 
     def lines(self) -> list[str]:
         px, py = self.pixel

@@ -428,3 +428,21 @@ def twin_steps(rays: Rays, ray: np.ndarray, a: np.ndarray, b: np.ndarray, pad: i
         _, steps = marched_pieces(part, ray[lo:hi] - start, a[lo:hi], b[lo:hi], pad, steps_none[ids])
         out[ids] = steps
     return out
+
+
+class OnePixelTrace:
+    """What the one-pixel skipping figures share (hierarchy_walk, segment_list): they hold
+    ``scene``, ``pixel`` (column, row from the top), ``rays`` (the reference's, one per pixel),
+    ``twin`` (the numpy twin's steps per pixel) and ``render`` (the GPU's, with its steps AOV)."""
+
+    @property
+    def index(self) -> int:
+        return self.pixel[1] * self.scene.render.width + self.pixel[0]
+
+    @property
+    def disagreement(self) -> tuple[int, int, int]:
+        """Over the pixels whose ray meets the box: (pixels, those where the twin's steps differ from
+        the GPU's, the largest difference)."""
+        hit = self.rays.hit.reshape(self.twin.shape)
+        diff = np.abs(self.twin[hit] - self.render.steps[hit])
+        return int(hit.sum()), int(np.sum(diff > 0)), int(diff.max(initial=0))
