@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io
+from . import image_files
 from .errors import GlvolError, SceneError
 from .progress import progress
 from .scene import ClipPlane, Keyframe, Scene
@@ -171,7 +171,7 @@ def check_output(path: Path) -> None:
 
 def _display_rgb(rgba: np.ndarray) -> np.ndarray:
     """8-bit sRGB over black (a video has no alpha): the premultiplied colour, encoded."""
-    return np.round(io.linear_to_srgb(rgba[..., :3].astype(np.float64)) * 255.0).astype(np.uint8)
+    return np.round(image_files.linear_to_srgb(rgba[..., :3].astype(np.float64)) * 255.0).astype(np.uint8)
 
 
 def write_frames(path: str | Path, frames: Iterable[np.ndarray], fps: float = 24.0) -> list[Path]:
@@ -189,7 +189,7 @@ def write_frames(path: str | Path, frames: Iterable[np.ndarray], fps: float = 24
         written = []
         for n, rgba in enumerate(frames):
             target = path.with_name(path.name % n)
-            io.write_image(target, rgba)
+            image_files.write_image(target, rgba)
             written.append(target)
         return written
     import imageio_ffmpeg

@@ -207,7 +207,7 @@ def _animate_on_workers(args: argparse.Namespace, scenes: list) -> int:
     a video (or overlays) through EXR frames in a temporary folder beside the output."""
     import tempfile
 
-    from . import animate, farm, io
+    from . import animate, farm, image_files
 
     if args.workers is not None and args.scheduler is not None:
         raise GlvolError("glvol animate: give --workers or --scheduler, not both")
@@ -225,7 +225,7 @@ def _animate_on_workers(args: argparse.Namespace, scenes: list) -> int:
     with tempfile.TemporaryDirectory(prefix=".glvol-frames-", dir=folder) as tmp:
         outputs = [Path(tmp) / f"{i:06d}.exr" for i in range(len(scenes))]
         farm.render_scenes(scenes, outputs, **cluster)
-        frames = (io.read_image(p) for p in outputs)
+        frames = (image_files.read_image(p) for p in outputs)
         if args.overlay:
             from . import overlay
 
@@ -244,7 +244,7 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from . import io
+    from . import image_files
     from .features import features_for
     from .progress import reading
     from .renderer import Renderer
@@ -276,7 +276,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         return 0
     if args.output is None:
         raise GlvolError("glvol render: -o/--output is required")
-    if args.output.suffix.lower() not in io.IMAGE_EXTENSIONS:
+    if args.output.suffix.lower() not in image_files.IMAGE_EXTENSIONS:
         raise GlvolError(f"{args.output}: output must end in .png or .exr")
     if args.depth is not None and args.depth.suffix.lower() != ".exr":
         raise GlvolError(f"{args.depth}: depth output must be an .exr file")
@@ -284,9 +284,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise GlvolError(f"--aov normal: only mode iso has normals, not {scene.render.mode!r}")
     outputs = [("-o", args.output)] + ([("--depth", args.depth)] if args.depth is not None else [])
     outputs += [(f"--aov {name}", file) for name, file in aovs.items()]
-    io.check_distinct_outputs(outputs)
+    image_files.check_distinct_outputs(outputs)
     for _, file in outputs:
-        io.check_output_path(file)
+        image_files.check_output_path(file)
     if args.workers is not None or args.scheduler is not None:
         color, depth = _render_sort_last(args, scene, depth=args.depth is not None, aov=tuple(aovs))
         steps = normal = None
@@ -312,8 +312,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         color = overlay.draw(color, scene, args.overlay)
     # All or nothing: every output is encoded to a temporary first, and the
     # temporaries are renamed only when all of them were written.
-    with timer("write"), io.StagedOutputs() as staged:
-        staged.add(args.output, *io.image_pixels(args.output, color))
+    with timer("write"), image_files.StagedOutputs() as staged:
+        staged.add(args.output, *image_files.image_pixels(args.output, color))
         if args.depth is not None:
             staged.add(args.depth, depth.astype(np.float32), ["Z"])
         if "steps" in aovs:
@@ -419,7 +419,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``glvol`` command; returns the exit code.
 
     SIGTERM and SIGINT end it with 143 and 130 after removing any temporary
-    output file (outputs are all-or-nothing, see :class:`glvol.io.StagedOutputs`).
+    output file (outputs are all-or-nothing, see :class:`glvol.image_files.StagedOutputs`).
     """
     previous = None
     try:
@@ -459,9 +459,10 @@ def _main(argv: Sequence[str] | None) -> int:
         print("glvol: error: terminated (SIGTERM); temporary outputs removed", file=sys.stderr)
         return 128 + signal.SIGTERM
     finally:
-        io = sys.modules.get(f"{__package__}.io")  # only a command that imported it can have temporaries
-        if io is not None:
-            io.remove_temporaries()
+        # only a command that imported it can have temporaries
+        image_files = sys.modules.get(f"{__package__}.image_files")
+        if image_files is not None:
+            image_files.remove_temporaries()
         logging.getLogger("glvol").removeHandler(notes)
 
 

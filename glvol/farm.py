@@ -12,7 +12,7 @@ compiled programs and uploaded volume.  Frames stay ordinary tasks rather
 than calls on an Actor: the scheduler re-runs the tasks of a worker that
 dies (an Actor's calls die with its worker), and every task is idempotent:
 it renders one frame and writes its own output atomically (temp file +
-rename in the output folder, :mod:`glvol.io`'s writers), so a frame re-run
+rename in the output folder, :mod:`glvol.image_files`'s writers), so a frame re-run
 elsewhere replaces nothing but an identical file.
 
 Volumes travel once per worker, not once per frame: a volume read from a
@@ -126,20 +126,20 @@ def volume_key(scene: Any) -> VolumeKey | None:
 
 
 def _load_volume(key: VolumeKey) -> Any:
-    from . import io, synthetic
+    from . import formats, synthetic
     from .stores import make_volume
 
     if key.kind == "synthetic":
         data = synthetic.make(key.path, key.size)
         name = f"synthetic {key.path}"
     elif key.kind == "url":
-        data, _ = io.read_volume(key.path)
+        data, _ = formats.read_volume(key.path)
         name = key.path
     else:
         stat = os.stat(key.path)
         if (stat.st_mtime_ns, stat.st_size) != (key.mtime_ns, key.file_size):
             raise GlvolError(f"{key.path}: the volume file changed while the batch ran")
-        data, _ = io.read_volume(key.path, **dict(key.options))
+        data, _ = formats.read_volume(key.path, **dict(key.options))
         name = key.path
     volume = make_volume(data, key.spacing, nonfinite=key.nonfinite, name=name, copy=False)  # a zarr store stays lazy
     if (tuple(volume.shape), str(volume.data.dtype)) != (key.shape, key.dtype):
@@ -298,14 +298,14 @@ def render_frame(job: FrameJob, volume: Any = None) -> dict[str, Any]:
     label in front: one line, which the driver reports without the remote
     traceback.
     """
-    from . import io
+    from . import image_files
 
     plugin = _plugin()
     start = time.perf_counter()
     try:
         scene = _frame_scene(plugin, job, volume)
         color = plugin.renderer().render(scene)
-        io.write_image(job.output, color)
+        image_files.write_image(job.output, color)
     except GlvolError as exc:
         message = " | ".join(str(exc).splitlines())
         if job.scene_file is not None and message.startswith(job.scene_file):
@@ -364,16 +364,16 @@ def is_complete(path: Path, width: int | None = None, height: int | None = None)
 def _remove_stale_temps(outputs: Sequence[Path], since: float) -> None:
     """Delete the temporaries a killed worker left in the outputs' folders.
 
-    ``glvol.io`` writes ``.glvol-XXXXXXXX<suffix>`` beside an output and
+    ``glvol.image_files`` writes ``.glvol-XXXXXXXX<suffix>`` beside an output and
     renames it; when the batch is over, one made since the batch began
     (``since``, seconds since the epoch) that is still there belongs to a
     write that never finished.  (Another glvol process writing into the same
     folder at the same time could lose a temporary: give batches their own
     folders.)
     """
-    from . import io
+    from . import image_files
 
-    patterns = {str(o.parent / f"{glob.escape(io.TEMP_PREFIX)}{'?' * 8}{glob.escape(o.suffix.lower())}")
+    patterns = {str(o.parent / f"{glob.escape(image_files.TEMP_PREFIX)}{'?' * 8}{glob.escape(o.suffix.lower())}")
                 for o in outputs}
     for pattern in patterns:
         for stale in glob.glob(pattern):

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from . import io
+from . import image_files
 from .errors import GlvolError
 
 
@@ -32,7 +32,7 @@ def _color(image: Any) -> np.ndarray:
 def png_bytes(image: Any) -> bytes:
     """The PNG file (bytes) of a rendered image: the pixels ``glvol render`` writes
     (8-bit sRGB, straight alpha; see the contract)."""
-    pixels = io.to_png_pixels(_color(image))
+    pixels = image_files.to_png_pixels(_color(image))
     height, width, _ = pixels.shape
     rows = np.concatenate([np.zeros((height, 1), np.uint8), pixels.reshape(height, width * 4)], axis=1)
 
@@ -46,7 +46,7 @@ def png_bytes(image: Any) -> bytes:
 
 def save_image(path: str | Path, image: Any) -> Path:
     """Write ``image`` to ``path`` (``.png`` or ``.exr``), atomically; returns the path."""
-    io.write_image(path, _color(image))
+    image_files.write_image(path, _color(image))
     return Path(path)
 
 

@@ -84,9 +84,9 @@ def _check_ply(path: Path) -> dict[str, int]:
     fmt, counts, minimum, header_bytes = parsed
     where = f"[[mesh]] {path}"
     declared = f"{counts.get('vertex', 0)} vertices and {counts.get('face', 0)} faces"
-    from .io import _available_memory
+    from .formats.checks import available_memory
 
-    if minimum * 8 > _available_memory() // 2:  # float64/int64 copies of the body
+    if minimum * 8 > available_memory() // 2:  # float64/int64 copies of the body
         raise SceneError(f"{where}: PLY header declares {declared}, more than this machine's memory holds")
     size = os.path.getsize(path) - header_bytes
     if fmt == "ascii":

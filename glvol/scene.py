@@ -325,7 +325,7 @@ MAX_SCENE_BYTES = 16 * 2**20  # a scene is a few kB of TOML; TF tables of 10^5 p
 
 def load_scene(path: str | Path) -> Scene:
     """Load a scene file (a regular file of at most :data:`MAX_SCENE_BYTES`).  See :class:`Scene`."""
-    from .io import file_kind
+    from .formats import file_kind
 
     path = Path(path)
     kind = file_kind(path)
@@ -363,7 +363,7 @@ def load_scene(path: str | Path) -> Scene:
 def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = None) -> Scene:
     """Build a :class:`Scene` from a parsed TOML document; relative paths resolve
     against ``base_dir``."""
-    from . import io
+    from . import formats
     unknown = sorted(set(doc) - set(_TOP_LEVEL))
     if unknown:
         raise SceneError(f"unknown table [{unknown[0]}]")
@@ -451,7 +451,7 @@ def scene_from_dict(doc: dict, base_dir: Path = Path("."), path: Path | None = N
     for t in _entries(doc, "mesh"):
         col = t.array("color")
         mesh_path = _resolve(base_dir, _nonempty_path(f"{t.where} path", t.string("path", _REQUIRED)))
-        kind = io.file_kind(mesh_path)
+        kind = formats.file_kind(mesh_path)
         if kind == "not found":
             raise SceneError(f"{t.where} path: file not found: {mesh_path}")
         if kind is not None:

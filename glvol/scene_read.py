@@ -274,7 +274,7 @@ def _load_volume(v: _Table, base_dir: Path, make: Any = None, bricked: bool = Fa
     """``make``: see :func:`_read_file_volume`.  ``bricked``: the scene sets ``[render] brick_size``;
     a ``.npy`` or ``.raw`` file is then memory-mapped unless ``[volume] lazy = false`` (or it needs
     the whole array: an orientation, a nonfinite policy, a time step)."""
-    from . import io  # io imports scene-free helpers only; import here to keep modules light
+    from . import formats  # formats imports scene-free helpers only; import here to keep modules light
 
     spacing = v.array("spacing")
     spacing_t = _vec3("[volume] spacing", spacing) if spacing is not None else None
@@ -319,7 +319,7 @@ def _load_volume(v: _Table, base_dir: Path, make: Any = None, bricked: bool = Fa
         if isinstance(given, str) and "://" in given:
             raise SceneError(f"[volume] path: {given!r} is a URL; give it as [volume] url")
         file_path = _resolve(base_dir, _nonempty_path("[volume] path", given))
-    options = io.read_options_from_table(v)
+    options = formats.read_options_from_table(v)
     orientation = v.string("orientation")
     time = v.integer("time")
     v.done()
@@ -336,7 +336,7 @@ def _read_file_volume(file_path: Path | None, paths: tuple[Path, ...] | None, ti
     before anything is read.  ``announce``: log what was assumed (once per scene, not per step);
     ``make``: builds the Volume from the array (a label volume for ``[[volume]]`` labels;
     default :func:`glvol.stores.make_volume`)."""
-    from . import io
+    from . import formats
 
     steps = None
     if paths is not None:
@@ -346,14 +346,14 @@ def _read_file_volume(file_path: Path | None, paths: tuple[Path, ...] | None, ti
         if not 0 <= time < steps:
             raise SceneError(f"[volume] time = {time}: the series has {steps} steps (0..{steps - 1})")
         file_path = paths[time]
-        if io.file_kind(file_path) == "not found":
+        if formats.file_kind(file_path) == "not found":
             raise SceneError(f"[volume] paths[{time}]: file not found: {file_path}")
     else:
-        steps = io.time_steps(file_path)
+        steps = formats.time_steps(file_path)
         if steps is not None and time is None:
             raise SceneError(f"[volume] time: {file_path.name} is a time series of {steps} steps; "
                              f"set time = 0..{steps - 1}")
-    oriented = io.carries_orientation(file_path)
+    oriented = formats.carries_orientation(file_path)
     if orientation is not None:
         if oriented:
             raise SceneError(f"[volume] orientation: {file_path.name} carries its own orientation; "
@@ -368,11 +368,11 @@ def _read_file_volume(file_path: Path | None, paths: tuple[Path, ...] | None, ti
     auto_lazy = bricked and mappable and native and orientation is None and nonfinite == "error" \
         and not step_of_file
     read = {**options, "time": time} if step_of_file else dict(options)
-    data, file_spacing = io.read_volume(file_path, **{**read, "lazy": read.get("lazy", auto_lazy)})
+    data, file_spacing = formats.read_volume(file_path, **{**read, "lazy": read.get("lazy", auto_lazy)})
     if "lazy" not in options and auto_lazy and np.dtype(data.dtype) not in _STORAGE:
-        data, file_spacing = io.read_volume(file_path, **read)  # a type the GPU converts in memory
+        data, file_spacing = formats.read_volume(file_path, **read)  # a type the GPU converts in memory
     if orientation is not None:
-        data, _ = io.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
+        data, _ = formats.orient(np.transpose(data, (2, 1, 0)), axes, str(file_path))
     assumed = []
     if not oriented and orientation is None:
         assumed.append('orientation = "RAS" (index i -> +x right, j -> +y anterior, k -> +z superior)')

@@ -247,7 +247,7 @@ def check_table(table: np.ndarray, where: str) -> np.ndarray:
 
 def read_table(path: Path) -> np.ndarray:
     """An ``.npy`` node array (header checked before the body is read)."""
-    from .io import npy_header
+    from .formats.npy_raw import npy_header
 
     if path.suffix.lower() != ".npy":
         raise SceneError(f"[transfer2d] table: {path}: expected an .npy file of shape (ng, nv, 4)")

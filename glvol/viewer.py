@@ -71,7 +71,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from . import io, levels, presets
+from . import image_files, levels, presets
 from .camera import Camera
 from .errors import GlvolError
 from .gpu.bricks import brick_size_for
@@ -836,7 +836,7 @@ class Viewer:
         return self._gl
 
     def write_screenshot(self, path: Path) -> None:
-        io.write_png8(path, self.window_pixels())
+        image_files.write_png8(path, self.window_pixels())
         self.status = f"wrote {path}"
 
     def _update_title(self, coarse: bool) -> None:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import glvol
-from glvol import cli, io
+from glvol import cli, image_files, io
 from glvol.errors import GlvolError, SceneError, VolumeError
 from glvol.scene import Scene
 
@@ -555,7 +555,7 @@ def test_output_folder_missing_and_unwritable(tmp_path, capsys, monkeypatch):
             def refuse(*args, dir=None, **kwargs):
                 raise PermissionError(13, "Permission denied", str(dir))
 
-            monkeypatch.setattr(io.tempfile, "mkstemp", refuse)
+            monkeypatch.setattr(image_files.tempfile, "mkstemp", refuse)
         code = cli.main(["render", str(path), "-o", str(locked / "o.png"), "--reference"])
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1 and "Traceback" not in err and "locked" in err, (

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import glvol
-from glvol import egl_devices, farm, io, synthetic
+from glvol import egl_devices, farm, image_files, io, synthetic
 from glvol.cli import main
 
 from .conftest import get_renderer
@@ -287,9 +287,9 @@ def test_stale_temporaries_of_the_batch_are_removed(tmp_path):
     import time
 
     since = time.time()
-    fresh = tmp_path / f"{io.TEMP_PREFIX}abcdefgh.exr"  # what a worker killed mid-write leaves
-    old = tmp_path / f"{io.TEMP_PREFIX}ijklmnop.exr"  # older than the batch: not ours
-    other = tmp_path / f"{io.TEMP_PREFIX}qrstuvwx.png"  # another suffix than the batch writes
+    fresh = tmp_path / f"{image_files.TEMP_PREFIX}abcdefgh.exr"  # what a worker killed mid-write leaves
+    old = tmp_path / f"{image_files.TEMP_PREFIX}ijklmnop.exr"  # older than the batch: not ours
+    other = tmp_path / f"{image_files.TEMP_PREFIX}qrstuvwx.png"  # another suffix than the batch writes
     for path in (fresh, old, other):
         path.write_bytes(b"x")
     os.utime(old, (since - 3600, since - 3600))

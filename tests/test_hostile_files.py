@@ -15,6 +15,7 @@ import pytest
 
 from glvol import cli, io
 from glvol.errors import SceneError, VolumeError
+from glvol.formats import checks
 from glvol.scene import MAX_SCENE_BYTES, Scene
 
 from .helpers import require_module
@@ -171,7 +172,7 @@ def test_nifti_bad_dims_name_the_field(tmp_path, dims, needle):
 
 
 def test_nifti_header_claiming_27_gib_is_refused_before_reading(tmp_path, monkeypatch):
-    monkeypatch.setattr(io, "_available_memory", lambda: 16 * 2**30)
+    monkeypatch.setattr(checks, "available_memory", lambda: 16 * 2**30)
     (tmp_path / "v.nii").write_bytes(_nifti_bytes([3, 1920, 1920, 1920], body=b"\0" * 64))
     tracemalloc.start()
     try:
@@ -232,7 +233,7 @@ def _nrrd(path: Path, fields: str, body: bytes = b"") -> Path:
 
 
 def test_nrrd_header_claiming_too_much_is_refused_before_reading(tmp_path, monkeypatch):
-    monkeypatch.setattr(io, "_available_memory", lambda: 16 * 2**30)
+    monkeypatch.setattr(checks, "available_memory", lambda: 16 * 2**30)
     path = _nrrd(tmp_path / "v.nrrd", "type: float\ndimension: 3\nsizes: 2048 2048 2048\nencoding: gzip\n",
                  gzip.compress(b"\0" * 1000))
     with pytest.raises(VolumeError, match=r"header claims 32\.0 GiB of voxels .* \(8\.0 GiB\)"):
@@ -358,7 +359,7 @@ def test_tiff_zero_resolution_is_refused_not_defaulted(tmp_path):
 def test_tiff_declaring_more_than_memory_is_refused(tmp_path, monkeypatch):
     tifffile = require_module("tifffile")
     tifffile.imwrite(tmp_path / "v.tif", np.zeros((4, 64, 64), np.uint16), photometric="minisblack")
-    monkeypatch.setattr(io, "_available_memory", lambda: 2 * 4 * 64 * 64 * 2 - 2)
+    monkeypatch.setattr(checks, "available_memory", lambda: 2 * 4 * 64 * 64 * 2 - 2)
     with pytest.raises(VolumeError, match=r"v\.tif: header claims .* more than half the memory"):
         io.read_volume(tmp_path / "v.tif")
 

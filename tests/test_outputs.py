@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from glvol import cli, io
+from glvol import cli, image_files
+from glvol.errors import GlvolError
 
 from .helpers import TINY_SCENE
 
@@ -43,14 +44,14 @@ def test_a_failing_depth_write_keeps_the_old_image_and_leaves_nothing(tmp_path, 
     scene = _scene(tmp_path)
     (tmp_path / "out.exr").write_bytes(b"old image")
     before = _listing(tmp_path)
-    real = io._encode
+    real = image_files._encode
 
     def fail_on_depth(pixels, names, tmp, path):
         real(pixels, names, tmp, path)  # the temporary is fully written, then the write "fails"
         if names == ["Z"]:
-            raise io.GlvolError(f"{path}: cannot write image (disk full, simulated)")
+            raise GlvolError(f"{path}: cannot write image (disk full, simulated)")
 
-    monkeypatch.setattr(io, "_encode", fail_on_depth)
+    monkeypatch.setattr(image_files, "_encode", fail_on_depth)
     code, err = _run(capsys, str(scene), "-o", str(tmp_path / "out.exr"), "--depth", str(tmp_path / "d.exr"))
     assert code == 2 and err.count("\n") == 1 and "d.exr" in err and "disk full" in err, err
     assert _listing(tmp_path) == before  # old image untouched, no depth, no temporary
@@ -69,7 +70,7 @@ def test_all_outputs_written_on_success(tmp_path, capsys):
                      "--aov", f"steps={tmp_path / 's.exr'}")
     assert code == 0, err
     assert sorted(_listing(tmp_path)) == ["d.exr", "o.png", "s.exr", "scene.toml"]
-    depth = io.read_image(tmp_path / "d.exr")[..., 0]
+    depth = image_files.read_image(tmp_path / "d.exr")[..., 0]
     assert np.isfinite(depth).any() and np.isinf(depth).any()  # the sphere and the background
 
 
@@ -117,7 +118,7 @@ def test_an_output_name_of_255_bytes_works(tmp_path, capsys):
     depth = tmp_path / ("d" * (name_max - 4) + ".exr")
     code, err = _run(capsys, str(scene), "-o", str(out), "--depth", str(depth))
     assert code == 0, err
-    assert io.read_image(out).shape == (8, 8, 4) and io.read_image(depth).shape == (8, 8, 1)
+    assert image_files.read_image(out).shape == (8, 8, 4) and image_files.read_image(depth).shape == (8, 8, 1)
     code, err = _run(capsys, str(scene), "-o", str(tmp_path / ("n" * (name_max - 3) + ".exr")))
     assert code == 2 and err.count("\n") == 1 and f"longer than this file system allows ({name_max})" in err, err
 
@@ -136,18 +137,19 @@ def test_output_errors_name_the_output_not_the_temporary(tmp_path, capsys, monke
         return Refusing()
 
     monkeypatch.setattr(oiio.ImageOutput, "create", create)
-    monkeypatch.setattr(oiio, "geterror", lambda: f"could not open \"{tmp_path}/{io.TEMP_PREFIX}abcdefgh.exr\"")
-    real_mkstemp = io.tempfile.mkstemp
+    fake_error = f"could not open \"{tmp_path}/{image_files.TEMP_PREFIX}abcdefgh.exr\""
+    monkeypatch.setattr(oiio, "geterror", lambda: fake_error)
+    real_mkstemp = image_files.tempfile.mkstemp
 
     def mkstemp(**kwargs):  # a known temporary name, so the message can be checked for it
         fd, tmp = real_mkstemp(**kwargs)
-        os.rename(tmp, tmp_path / f"{io.TEMP_PREFIX}abcdefgh.exr")
-        return fd, str(tmp_path / f"{io.TEMP_PREFIX}abcdefgh.exr")
+        os.rename(tmp, tmp_path / f"{image_files.TEMP_PREFIX}abcdefgh.exr")
+        return fd, str(tmp_path / f"{image_files.TEMP_PREFIX}abcdefgh.exr")
 
-    monkeypatch.setattr(io.tempfile, "mkstemp", mkstemp)
+    monkeypatch.setattr(image_files.tempfile, "mkstemp", mkstemp)
     code, err = _run(capsys, str(scene), "-o", str(tmp_path / "o.exr"))
     assert code == 2 and err.count("\n") == 1, err
-    assert "abcdefgh" not in err and io.TEMP_PREFIX not in err and str(tmp_path / "o.exr") in err, err
+    assert "abcdefgh" not in err and image_files.TEMP_PREFIX not in err and str(tmp_path / "o.exr") in err, err
     assert sorted(_listing(tmp_path)) == ["scene.toml"]
 
 
@@ -168,13 +170,13 @@ def test_an_output_that_is_not_a_file_is_refused_before_rendering(tmp_path, caps
 
 SLOW_WRITER = textwrap.dedent("""
     import sys, time
-    from glvol import cli, io
-    real = io._encode
+    from glvol import cli, image_files
+    real = image_files._encode
     def slow(pixels, names, tmp, path):
         real(pixels, names, tmp, path)
         print("staged", tmp, flush=True)
         time.sleep(120)
-    io._encode = slow
+    image_files._encode = slow
     sys.exit(cli.main(sys.argv[1:]))
 """)
 
@@ -194,7 +196,7 @@ def test_a_signal_mid_write_leaves_no_temporary_and_no_output(tmp_path, signum, 
         line = proc.stdout.readline()
         assert line.startswith("staged"), (line, proc.stderr.read())
         tmp = Path(line.split()[1])
-        assert tmp.exists() and tmp.name.startswith(io.TEMP_PREFIX) and len(tmp.name) <= 20
+        assert tmp.exists() and tmp.name.startswith(image_files.TEMP_PREFIX) and len(tmp.name) <= 20
         proc.send_signal(signum)
         _, err = proc.communicate(timeout=60)
     finally:

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import farm, io, synthetic
+from .. import farm, image_files, synthetic
 from ..renderer import Renderer
 from ..scene import Camera, RenderSettings, Scene, VolumeSource
 from ..volume import Volume
@@ -101,7 +101,7 @@ def run(out: Path, backend: str = "egl", quick: bool = False) -> list[dict]:
         def in_process() -> float:
             start = time.perf_counter()
             for scene, output in zip(scenes, outputs, strict=True):
-                io.write_image(output, renderer.render(scene))
+                image_files.write_image(output, renderer.render(scene))
             return time.perf_counter() - start
 
         def worker_cpu(client) -> float:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GlvolError
-from ..io import linear_to_srgb
+from ..image_files import linear_to_srgb
 from ..scene import Scene, scene_from_dict
 
 # Built-in scenes, as scene files (glvol teach NAME without SCENE uses the figure's).
