@@ -51,6 +51,18 @@ def single_process(scene: glvol.Scene, depth: bool = False) -> Any:
     return renderer.render(scene, depth=depth)
 
 
+def assert_composite_exact(client, scene: glvol.Scene, parts: int | None = None, hits: int = 0) -> Any:
+    """``sortlast.render(scene)`` with depth against the single process: colour within SORT_LAST,
+    depths identical, more than ``hits`` pixels with a depth.  Returns (result, colour, depth)."""
+    color, depth = single_process(scene, depth=True)
+    found = np.isfinite(depth)
+    assert found.sum() > hits
+    result = sortlast.render(scene, client=client, depth=True, **({} if parts is None else {"parts": parts}))
+    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
+    np.testing.assert_array_equal(result.depth, depth)
+    return result, color, depth
+
+
 @pytest.fixture
 def client(farm_client):
     farm_client.wait_for_workers(2, timeout=60)
@@ -190,12 +202,8 @@ def test_opaque_iso_composite_equals_single_process(client, camera, parts, isos,
     belongs to the region of its later sample, which takes the sample in front as its previous
     one).  Depths identical to the single texture's; colour within SORT_LAST."""
     scene = base_scene(mode="iso", isos=isos, **render).replace(camera=camera, transfer=None)  # iso needs no TF
-    color, depth = single_process(scene, depth=True)
-    result = sortlast.render(scene, client=client, parts=parts, depth=True)
+    result, color, depth = assert_composite_exact(client, scene, parts, hits=50)
     found = np.isfinite(depth)
-    assert found.sum() > 50
-    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
-    np.testing.assert_array_equal(result.depth, depth)
     # rays with hits in two regions: only the front one counts
     hits = sum(int(np.isfinite(t["tile"].data[0, 4]).sum()) for t in result.tasks.values())
     assert hits > found.sum()
@@ -213,12 +221,8 @@ def test_iso_crossings_straddling_a_region_face(client, monkeypatch):
     data = np.broadcast_to(ramp, scene.volume.data.shape).astype(np.float32)
     iso = (glvol.IsoSurface(value=float(face / n), color=(1.0, 0.6, 0.3)),)
     scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), isos=iso)
-    color, depth = single_process(scene, depth=True)
+    _, _, depth = assert_composite_exact(client, scene, hits=300)
     found = np.isfinite(depth)
-    assert found.sum() > 300
-    result = sortlast.render(scene, client=client, depth=True)
-    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
-    np.testing.assert_array_equal(result.depth, depth)
     renderer = get_renderer("egl")
     renderer.make_current()
     monkeypatch.setattr(renderer.bricks, "region_previous", False)
@@ -249,12 +253,7 @@ def test_translucent_and_adaptive_iso_composite_equals_single_process(client, ca
     Lipschitz bound), which belongs to the region of its later sample: exact too.  Colour
     within SORT_LAST, depths identical."""
     scene = base_scene(mode="iso", isos=isos, **render).replace(camera=camera, transfer=None)
-    color, depth = single_process(scene, depth=True)
-    result = sortlast.render(scene, client=client, parts=parts, depth=True)
-    found = np.isfinite(depth)
-    assert found.sum() > 50
-    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
-    np.testing.assert_array_equal(result.depth, depth)
+    result, color, depth = assert_composite_exact(client, scene, parts, hits=50)
     assert result.second.pixels >= continued and (result.second.rounds >= 1) == (continued > 0)
     if continued:  # the first round's tiles alone (each region's hits from T = 1) are not the image
         width, height = scene.render.width, scene.render.height
@@ -286,14 +285,8 @@ def test_translucent_iso_crossings_straddling_a_region_face(client):
     isos = (glvol.IsoSurface(value=float(face / n), color=(1.0, 0.6, 0.3), opacity=0.5),
             glvol.IsoSurface(value=float((face + 3) / n), color=(0.2, 0.6, 1.0), opacity=0.5))
     scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), isos=isos, transfer=None)
-    color, depth = single_process(scene, depth=True)
-    assert np.isfinite(depth).sum() > 300
     for adaptive in (False, True):
-        s = scene.with_render(adaptive=adaptive)
-        color, depth = single_process(s, depth=True)
-        result = sortlast.render(s, client=client, depth=True)
-        np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
-        np.testing.assert_array_equal(result.depth, depth)
+        assert_composite_exact(client, scene.with_render(adaptive=adaptive), hits=300)
 
 
 # denser than TF: most rays reach termination = 0.99, many of them inside the region behind the first
@@ -506,12 +499,7 @@ def test_running_value_depth_equals_single_process(client, mode, camera, parts, 
         volume = 1 - volume
     scene = base_scene(mode=mode, **render).replace(camera=camera, transfer=tf,
                                                     volume=glvol.Volume(volume, spacing=(1.0, 1.0, 1.5)))
-    color, depth = single_process(scene, depth=True)
-    result = sortlast.render(scene, client=client, parts=parts, depth=True)
-    found = np.isfinite(depth)
-    assert found.sum() > 50
-    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
-    np.testing.assert_array_equal(result.depth, depth)
+    result, color, depth = assert_composite_exact(client, scene, parts, hits=50)
     assert result.second.pixels > 0 and result.second.rounds >= 1
     # the first round's tiles alone: each region's own first qualifying sample, not the ray's
     c = compose.CHANNELS[mode]
@@ -550,10 +538,7 @@ def test_extreme_depth_with_a_non_monotone_tf(client, mode):
         data = 1.0 - data
         tf = glvol.TransferFunction(tuple((1.0 - p[0], *p[1:]) for p in reversed(TF_PEAK.points)))
     scene = scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5)), transfer=tf).with_render(mode=mode)
-    color, depth = single_process(scene, depth=True)
-    result = sortlast.render(scene, client=client, depth=True)
-    np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
-    np.testing.assert_array_equal(result.depth, depth)
+    result, _, depth = assert_composite_exact(client, scene)
     nearest = np.full(depth.shape, np.inf, np.float32)  # the front-most region's own depth
     for leaf in reversed(result.order):
         tile = result.tasks[leaf]["tile"]

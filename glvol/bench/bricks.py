@@ -107,9 +107,42 @@ def _dense(renderer: Renderer, quick: bool) -> list[dict[str, Any]]:
     return rows
 
 
-def _sparse_store(renderer: Renderer, quick: bool, folder: Path) -> list[dict[str, Any]]:
+def _counting_array(path: Path) -> tuple[Any, dict[str, int]]:
+    """The zarr array at ``path``, read through a store that counts the chunk bytes it returns
+    (``read["bytes"]``)."""
     import zarr
     from zarr.storage import LocalStore
+
+    read = {"bytes": 0}
+
+    class Counting(LocalStore):
+        async def get(self, key, prototype=None, byte_range=None):  # type: ignore[override]
+            value = await super().get(key, prototype, byte_range)
+            if value is not None and key.startswith("c/"):
+                read["bytes"] += len(value)
+            return value
+
+    return zarr.open_array(store=Counting(path), mode="r"), read
+
+
+def _first_and_warm(renderer: Renderer, scene: Any, read: dict[str, int]
+                    ) -> tuple[float, dict[str, Any], int, float, dict[str, Any]]:
+    """The first frame (ms, brick statistics, chunk bytes read) and a second, warm one (ms, statistics)."""
+    start = time.perf_counter()
+    renderer.render(scene)
+    renderer.finish()
+    first_ms = (time.perf_counter() - start) * 1e3
+    first = dict(renderer.last_bricks)
+    first_bytes = read["bytes"]
+    start = time.perf_counter()
+    renderer.render(scene)
+    renderer.finish()
+    warm_ms = (time.perf_counter() - start) * 1e3
+    return first_ms, first, first_bytes, warm_ms, dict(renderer.last_bricks)
+
+
+def _sparse_store(renderer: Renderer, quick: bool, folder: Path) -> list[dict[str, Any]]:
+    import zarr
 
     from ..stores import LazyVolume
 
@@ -125,31 +158,13 @@ def _sparse_store(renderer: Renderer, quick: bool, folder: Path) -> list[dict[st
         r2 = ((kk - c[0]) ** 2 + (jj - c[1]) ** 2 + (ii - c[2]) ** 2) / (0.3 * chunk) ** 2
         z[k0:k0 + chunk, j0:j0 + chunk, i0:i0 + chunk] = (60000 * np.exp(-r2)).astype(np.uint16)
 
-    read = {"bytes": 0}
-
-    class Counting(LocalStore):
-        async def get(self, key, prototype=None, byte_range=None):  # type: ignore[override]
-            value = await super().get(key, prototype, byte_range)
-            if value is not None and key.startswith("c/"):
-                read["bytes"] += len(value)
-            return value
-
-    array = zarr.open_array(store=Counting(folder / "sparse.zarr"), mode="r")
+    array, read = _counting_array(folder / "sparse.zarr")
     volume = LazyVolume(array, name="sparse.zarr")
     tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (6000.0, 0.2, 0.5, 1.0, 0.0), (40000.0, 1.0, 0.8, 0.4, 0.5),
                            (65535.0, 1, 1, 1, 0.9)))
     scene = _scene(volume, 128 if quick else 512, "dvr").replace(transfer=tf).with_render(
         brick_size=chunk - 2, memory_budget="64MiB")
-    start = time.perf_counter()
-    renderer.render(scene)
-    renderer.finish()
-    first_ms = (time.perf_counter() - start) * 1e3
-    stats = dict(renderer.last_bricks)
-    first_bytes = read["bytes"]
-    start = time.perf_counter()
-    renderer.render(scene)
-    renderer.finish()
-    warm_ms = (time.perf_counter() - start) * 1e3
+    first_ms, stats, first_bytes, warm_ms, _ = _first_and_warm(renderer, scene, read)
     return [{"case": f"sparse store {nz}x{ny}x{nx} uint16", "mode": "dvr", "variant": "bricked lazy",
              "brick_size": chunk - 2, "bricks_drawn": stats["drawn"], "ms_per_frame": warm_ms, "price": "",
              "max_diff": "", "first_ms": first_ms, "resident_mib": stats["resident_bytes"] / 2**20,
@@ -166,7 +181,6 @@ BIG_BRICK = 126
 def _big_store(renderer: Renderer, folder: Path) -> list[dict[str, Any]]:
     """The issue's 2048 x 2048 x 1024 uint16 store, sparse, at 512^2 within 512 MiB."""
     import zarr
-    from zarr.storage import LocalStore
 
     from ..stores import LazyVolume
 
@@ -193,32 +207,13 @@ def _big_store(renderer: Renderer, folder: Path) -> list[dict[str, Any]]:
                         written += 1
     write_s = time.perf_counter() - start
     on_disk = sum(p.stat().st_size for p in (folder / "big.zarr").rglob("*") if p.is_file())
-    read = {"bytes": 0}
-
-    class Counting(LocalStore):
-        async def get(self, key, prototype=None, byte_range=None):  # type: ignore[override]
-            value = await super().get(key, prototype, byte_range)
-            if value is not None and key.startswith("c/"):
-                read["bytes"] += len(value)
-            return value
-
-    array = zarr.open_array(store=Counting(folder / "big.zarr"), mode="r")
+    array, read = _counting_array(folder / "big.zarr")
     volume = LazyVolume(array, name="big.zarr")
     tf = TransferFunction(((0.0, 0, 0, 0, 0.0), (6000.0, 0.2, 0.5, 1.0, 0.0), (40000.0, 1.0, 0.8, 0.4, 0.3),
                            (65535.0, 1, 1, 1, 0.9)))
     scene = _scene(volume, 512, "dvr").replace(transfer=tf).with_render(brick_size=BIG_BRICK,
                                                                         memory_budget="512MiB")
-    start = time.perf_counter()
-    renderer.render(scene)
-    renderer.finish()
-    first_ms = (time.perf_counter() - start) * 1e3
-    stats = dict(renderer.last_bricks)
-    first_bytes = read["bytes"]
-    start = time.perf_counter()
-    renderer.render(scene)
-    renderer.finish()
-    warm_ms = (time.perf_counter() - start) * 1e3
-    warm = dict(renderer.last_bricks)
+    first_ms, stats, first_bytes, warm_ms, warm = _first_and_warm(renderer, scene, read)
     nz, ny, nx = shape
     return [{"case": f"sparse store {nx}x{ny}x{nz} uint16", "mode": "dvr", "variant": "bricked lazy, 512^2",
              "brick_size": BIG_BRICK, "bricks_drawn": stats["drawn"], "ms_per_frame": warm_ms, "price": "",
