@@ -16,7 +16,7 @@ call; resources never release a context.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -204,3 +204,32 @@ def table_texture(ctx: moderngl.Context, current: moderngl.Texture | None, table
     tex = ctx.texture((columns, rows), 4, data, dtype="f4")
     tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
     return tex
+
+
+class TableImage(Resource):
+    """A float32 RGBA lookup table read through image unit ``UNIT`` (``imageLoad``, cheaper
+    than a sampler on llvmpipe), uploaded again only when its key changes."""
+
+    UNIT: int  # the image unit, from glvol.constants
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        super().__init__(ctx)
+        self.builds = 0  # table uploads so far (tests count them)
+        self.clear()
+
+    def clear(self) -> None:
+        self.key: tuple | None = None
+        self.texture: moderngl.Texture | None = None
+
+    def refresh(self, key: tuple, build: Callable[[], np.ndarray]) -> bool:
+        """Upload ``build()`` if ``key`` differs from the last upload's (or none was made); True if it did."""
+        if key == self.key and self.texture is not None:
+            return False
+        self.texture = table_texture(self.ctx, self.texture, build())
+        self.key = key
+        self.builds += 1
+        return True
+
+    def bind(self) -> None:
+        assert self.texture is not None, f"{type(self).__name__}: bound before its first update"
+        self.texture.bind_to_image(self.UNIT, read=True, write=False)

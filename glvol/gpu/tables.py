@@ -16,21 +16,17 @@ from ..constants import PREINT_IMAGE_UNIT, TF_IMAGE_UNIT
 from ..features import Features, tf_index_map, tf_table_rgba
 from ..scene import Scene
 from ..transfer import step_optical_depth_row
-from .base import Resource, table_texture
+from .base import TableImage
 
 
-class TransferTable(Resource):
+class TransferTable(TableImage):
     """The TF table: row 0 r, g, b, alpha (or tau with log accumulation); row 1 the
     full step's optical depth in ``.r`` (lib/transfer.glsl, tf_step_optical_depth)."""
 
-    def __init__(self, ctx: moderngl.Context) -> None:
-        super().__init__(ctx)
-        self.builds = 0  # table uploads so far (tests count them)
-        self.clear()
+    UNIT = TF_IMAGE_UNIT
 
     def clear(self) -> None:
-        self.key: tuple | None = None
-        self.texture: moderngl.Texture | None = None
+        super().clear()
         self.alpha: np.ndarray | None = None  # row 0's alpha: what skipping's occupancy reads
         self.tf_map: tuple[float, float] = (0.0, 0.0)
 
@@ -43,34 +39,31 @@ class TransferTable(Resource):
         resolution = scene.render.tf_resolution
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
         log = features.accumulation == "log"
-        key = (tf.points, tf.reference_step, resolution, ratio, log)
-        if key != self.key or self.texture is None:
+
+        def build() -> np.ndarray:
             table = np.zeros((2, resolution, 4), np.float32)
             table[0] = tf_table_rgba(scene, features)
             table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
             self.alpha = table[0, :, 3].copy()
-            self.texture = table_texture(self.ctx, self.texture, table)
-            self.key = key
-            self.builds += 1
+            return table
+
+        self.refresh((tf.points, tf.reference_step, resolution, ratio, log), build)
         self.tf_map = tf_index_map(scene, resolution)
         return self.tf_map
 
     def bind(self) -> None:
-        if self.texture is not None:
-            self.texture.bind_to_image(TF_IMAGE_UNIT, read=True, write=False)
+        if self.texture is not None:  # none without [transfer] (iso)
+            super().bind()
 
 
-class PreintegrationTable(Resource):
+class PreintegrationTable(TableImage):
     """The 2D pre-integrated table for the scene's TF and step (``[render] preintegrated``)."""
+
+    UNIT = PREINT_IMAGE_UNIT
 
     def __init__(self, ctx: moderngl.Context) -> None:
         super().__init__(ctx)
         self.last_build_ms: float | None = None  # time of the last rebuild
-        self.clear()
-
-    def clear(self) -> None:
-        self.key: tuple | None = None
-        self.texture: moderngl.Texture | None = None
 
     def update(self, scene: Scene, features: Features) -> dict[str, object]:
         """Rebuild if the TF or step changed; returns the table's uniforms."""
@@ -78,15 +71,8 @@ class PreintegrationTable(Resource):
         n = preintegration.resolution_for(scene.render.tf_resolution)
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else 1.0
         log = features.accumulation == "log"
-        key = (tf.points, tf.reference_step, n, ratio, log)
-        if key != self.key or self.texture is None:
-            start = time.perf_counter()
-            table = preintegration.gpu_table(tf, n, ratio, optical_depth=log)
+        start = time.perf_counter()
+        if self.refresh((tf.points, tf.reference_step, n, ratio, log),
+                        lambda: preintegration.gpu_table(tf, n, ratio, optical_depth=log)):
             self.last_build_ms = (time.perf_counter() - start) * 1e3
-            self.texture = table_texture(self.ctx, self.texture, table)
-            self.key = key
         return {"u_preint_map": tf_index_map(scene, n), "u_preint_last": n - 1, "u_preint": PREINT_IMAGE_UNIT}
-
-    def bind(self) -> None:
-        assert self.texture is not None
-        self.texture.bind_to_image(PREINT_IMAGE_UNIT, read=True, write=False)

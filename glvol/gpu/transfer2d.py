@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import moderngl
 import numpy as np
 
 from ..constants import TF2D_IMAGE_UNIT
 from ..features import Features
 from ..scene import Scene
-from .base import Resource, table_texture
+from .base import TableImage
 
 
 def tf2d_map(scene: Scene) -> tuple[float, float, float, float]:
@@ -27,35 +26,24 @@ def tf2d_map(scene: Scene) -> tuple[float, float, float, float]:
     return storage.scale * kv, (storage.offset - v0) * kv, storage.scale * kg, -g0 * kg
 
 
-class Transfer2DTable(Resource):
+class Transfer2DTable(TableImage):
     """The raw node table, uploaded only when the TF changes (the step's correction is a uniform)."""
 
-    def __init__(self, ctx: moderngl.Context) -> None:
-        super().__init__(ctx)
-        self.builds = 0  # table uploads so far (tests count them)
-        self.clear()
-
-    def clear(self) -> None:
-        self.key: tuple | None = None
-        self.texture: moderngl.Texture | None = None
+    UNIT = TF2D_IMAGE_UNIT
 
     def update(self, scene: Scene, features: Features) -> dict[str, Any]:
         """Upload if changed; returns the table's uniforms (and ``u_spacing``, lib/gradient.glsl's)."""
         tf = scene.transfer2d
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
-        key = tf.key
         ng, nv, _ = tf.nodes.shape
-        if key != self.key or self.texture is None:
+
+        def build() -> np.ndarray:
             table = np.empty((ng + 1, nv, 4), np.float32)  # row ng: each value's largest opacity
             table[:ng] = tf.nodes
             table[ng] = tf.nodes[..., 3].max(axis=0)[:, None]
-            self.texture = table_texture(self.ctx, self.texture, table)
-            self.key = key
-            self.builds += 1
+            return table
+
+        self.refresh(tf.key, build)
         return {"u_tf2d": TF2D_IMAGE_UNIT, "u_tf2d_map": tf2d_map(scene), "u_tf2d_last": (nv - 1, ng - 1),
                 "u_tf2d_step_ratio": 1.0 if ratio is None else ratio,
                 "u_spacing": tuple(scene.volume.spacing)}
-
-    def bind(self) -> None:
-        assert self.texture is not None
-        self.texture.bind_to_image(TF2D_IMAGE_UNIT, read=True, write=False)
