@@ -231,6 +231,22 @@ bool iso_bracketed(float v0, float v1) {
     }
     return crossed;
 }
+
+// The sample (s, value) either closes a pair that needs work (`pending`:
+// kept as the pair's second sample, the march stops: true) or becomes the
+// previous sample (false).
+bool iso_hold(inout ModeState state, float s, float value, bool pending) {
+    if (pending) {
+        state.bracketed = true;
+        state.s_next = s;
+        state.v_next = value;
+        return true;
+    }
+    state.s_prev = s;
+    state.v_prev = value;
+    state.has_prev = true;
+    return false;
+}
 #endif
 
 #if ISO_DEFERRED
@@ -246,16 +262,7 @@ bool iso_defer(inout ModeState state, Ray ray, float s, float value) {
     work = work || (state.has_prev && lipschitz > 0.0
                     && iso_distance(state.v_prev) + iso_distance(value) <= lipschitz * (s - state.s_prev));
 #endif
-    if (work) {
-        state.bracketed = true;
-        state.s_next = s;
-        state.v_next = value;
-        return true;
-    }
-    state.s_prev = s;
-    state.v_prev = value;
-    state.has_prev = true;
-    return false;
+    return iso_hold(state, s, value, work);
 }
 
 // After the loop stopped: the pending pair's work, as the in-loop path does
@@ -279,16 +286,7 @@ bool mode_resume(inout ModeState state, Ray ray) {
 // Hand one sample to the bracket test against the previous one.
 bool iso_next(inout ModeState state, Ray ray, float s, float value) {
 #if ISO_OPAQUE
-    if (state.has_prev && iso_bracketed(state.v_prev, value)) {
-        state.bracketed = true;
-        state.s_next = s;
-        state.v_next = value;
-        return true;
-    }
-    state.s_prev = s;
-    state.v_prev = value;
-    state.has_prev = true;
-    return false;
+    return iso_hold(state, s, value, state.has_prev && iso_bracketed(state.v_prev, value));
 #else
     bool stop = false;
     if (state.has_prev) {
