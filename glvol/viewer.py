@@ -60,11 +60,10 @@ quality switches at the same frame every time.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -72,16 +71,15 @@ import moderngl
 import numpy as np
 
 from . import image_files, levels, presets
-from .camera import Camera
 from .errors import GlvolError
 from .gpu.bricks import brick_size_for
+from .navigation import orbit, pan, zoom
 from .renderer import Renderer
 from .scene import MODES, SKIPPING, IsoSurface, Scene
 from .shaders import glsl_dir
 from .support import check_bricks_supported, check_viewer_supported
+from .viewer_events import BUTTONS, MODS, Event, load_events
 
-DEGREES_PER_PIXEL = 0.5     # turntable speed (window coordinates)
-ZOOM_PER_NOTCH = 0.9        # distance factor per wheel notch (towards the target)
 ZOOM_PER_PIXEL = 0.01       # middle drag: notches per pixel (down = closer)
 STEP_FACTOR = 1.25
 ISO_FRACTION = 0.02
@@ -92,7 +90,6 @@ PROGRESSIVE_PASSES = 8      # jitter on and still: refine to this many passes (o
 TEACH_SIZE = 128            # teach mode: the figures' renders, longer image side in pixels
 MIN_FIGURE_DPI = 24         # teach mode: smallest dpi a figure is drawn at (fonts stay valid)
 SCRIPT_FPS = 30.0
-POLE_MARGIN_DEG = 1.0
 STREAM_BRICKS = 8           # bricked volumes: bricks uploaded between two frames
 
 HELP = __doc__.split("Keys (also printed by ``H``)::")[1].split("A setting this")[0]
@@ -117,140 +114,6 @@ def figure_pixels(fig: Any, width: int, height: int) -> np.ndarray:
     y0, x0 = (height - h) // 2, (width - w) // 2
     out[y0:y0 + h, x0:x0 + w] = drawn[sy:sy + h, sx:sx + w]
     return out
-
-
-def rotate(v: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
-    """Rodrigues rotation of ``v`` about the unit ``axis`` (right-handed)."""
-    a = math.radians(degrees)
-    k = axis / np.linalg.norm(axis)
-    return v * math.cos(a) + np.cross(k, v) * math.sin(a) + k * np.dot(k, v) * (1 - math.cos(a))
-
-
-def orbit(camera: Camera, dx: float, dy: float, up: np.ndarray) -> Camera:
-    """Turntable: ``dx`` pixels turn about ``up``, ``dy`` pixels change the elevation.
-
-    Dragging right turns the camera to the left around the target (the
-    object appears to turn right); dragging down raises the eye.
-    """
-    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
-    target = np.asarray(camera.target)
-    offset = np.asarray(camera.eye) - target
-    offset = rotate(offset, up, -dx * DEGREES_PER_PIXEL)
-    # elevation: angle between offset and up, kept inside (margin, 180 - margin)
-    distance = np.linalg.norm(offset)
-    polar = math.degrees(math.acos(np.clip(np.dot(offset, up) / distance, -1.0, 1.0)))
-    new_polar = np.clip(polar - dy * DEGREES_PER_PIXEL, POLE_MARGIN_DEG, 180.0 - POLE_MARGIN_DEG)
-    right = np.cross(offset, up)
-    if np.linalg.norm(right) > 1e-12 * distance:
-        offset = rotate(offset, right, polar - new_polar)
-    return replace(camera, eye=tuple(target + offset), up=tuple(up))
-
-
-def pan(camera: Camera, dx: float, dy: float, window_height: float) -> Camera:
-    """Move eye and target in the image plane so the scene follows the cursor."""
-    f, r, t = camera.basis()
-    if camera.projection == "orthographic":
-        per_pixel = camera.ortho_height / window_height
-    else:
-        distance = np.linalg.norm(np.subtract(camera.target, camera.eye))
-        per_pixel = 2.0 * distance * math.tan(math.radians(camera.fov) / 2) / window_height
-    shift = (-dx * r + dy * t) * per_pixel
-    return replace(camera, eye=tuple(np.add(camera.eye, shift)), target=tuple(np.add(camera.target, shift)))
-
-
-def zoom(camera: Camera, notches: float) -> Camera:
-    """``notches > 0`` moves closer: distance (or ortho height) x ``0.9 ** notches``."""
-    factor = ZOOM_PER_NOTCH**notches
-    if camera.projection == "orthographic":
-        return replace(camera, ortho_height=camera.ortho_height * factor)
-    target = np.asarray(camera.target)
-    return replace(camera, eye=tuple(target + (np.asarray(camera.eye) - target) * factor))
-
-
-@dataclass
-class _Event:
-    frame: int
-    kind: str
-    data: dict[str, Any]
-
-
-_EVENT_KEYS = {
-    "key": {"key", "mods"},
-    "drag": {"from", "to", "button", "mods", "steps"},
-    "scroll": {"dy", "dx"},
-    "resize": {"size"},
-    "close": set(),
-}
-
-
-def load_events(path: str | Path) -> list[_Event]:
-    """Read and validate a scripted event list (see the module docstring)."""
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise GlvolError(f"{path}: events file not found") from None
-    except (OSError, ValueError) as exc:
-        raise GlvolError(f"{path}: invalid events JSON ({exc})") from None
-    if not isinstance(doc, list):
-        raise GlvolError(f"{path}: expected a JSON list of events, got {type(doc).__name__}")
-    events = []
-    for index, item in enumerate(doc):
-        where = f"{path}: event [{index}]"
-        if not isinstance(item, dict):
-            raise GlvolError(f"{where}: expected an object, got {item!r}")
-        kind = item.get("type")
-        if kind not in _EVENT_KEYS:
-            raise GlvolError(f"{where} type: expected one of {', '.join(_EVENT_KEYS)}, got {kind!r}")
-        frame = item.get("frame")
-        if not (isinstance(frame, int) and not isinstance(frame, bool) and frame >= 0):
-            raise GlvolError(f"{where} frame: expected an integer >= 0, got {frame!r}")
-        unknown = set(item) - _EVENT_KEYS[kind] - {"type", "frame"}
-        if unknown:
-            raise GlvolError(f"{where}: unknown key {sorted(unknown)[0]!r} for type {kind!r}")
-        data = {k: v for k, v in item.items() if k not in ("type", "frame")}
-        _check_event(where, kind, data)
-        events.append(_Event(frame, kind, data))
-    return sorted(events, key=lambda e: e.frame)
-
-
-def _check_event(where: str, kind: str, data: dict[str, Any]) -> None:
-    import glfw
-
-    def pair(key: str, positive: bool = False) -> None:
-        v = data.get(key)
-        ok = isinstance(v, list) and len(v) == 2 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v
-        )
-        if not ok or (positive and not all(x >= 1 for x in v)):
-            raise GlvolError(f"{where} {key}: expected [x, y] numbers{' >= 1' if positive else ''}, got {v!r}")
-
-    for mod in data.get("mods", []):
-        if mod not in _MODS:
-            raise GlvolError(f"{where} mods: expected names from {', '.join(_MODS)}, got {mod!r}")
-    if kind == "key":
-        name = data.get("key")
-        if not isinstance(name, str) or not hasattr(glfw, "KEY_" + name.upper()):
-            raise GlvolError(f"{where} key: expected a GLFW key name (e.g. \"M\", \"EQUAL\"), got {name!r}")
-    elif kind == "drag":
-        pair("from")
-        pair("to")
-        if data.get("button", "left") not in _BUTTONS:
-            raise GlvolError(f"{where} button: expected left, right or middle, got {data.get('button')!r}")
-        steps = data.get("steps", 4)
-        if not (isinstance(steps, int) and not isinstance(steps, bool) and steps >= 1):
-            raise GlvolError(f"{where} steps: expected an integer >= 1, got {steps!r}")
-    elif kind == "scroll":
-        for key in ("dx", "dy"):
-            v = data.get(key, 0.0)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
-                raise GlvolError(f"{where} {key}: expected a number, got {v!r}")
-    elif kind == "resize":
-        pair("size", positive=True)
-
-
-_BUTTONS = {"left": 0, "right": 1, "middle": 2}  # GLFW_MOUSE_BUTTON_1..3
-_MODS = {"shift": 0x1, "control": 0x2, "alt": 0x4}  # GLFW_MOD_*
 
 
 _GL_TYPES = tuple(
@@ -538,7 +401,7 @@ class Viewer:
             return
         dx, dy = x - previous[0], y - previous[1]
         camera = self.scene.camera
-        shift = bool(self._mods & _MODS["shift"])
+        shift = bool(self._mods & MODS["shift"])
         if 1 in self._buttons or (0 in self._buttons and shift):
             camera = pan(camera, dx, dy, self.window_size[1])
         elif 0 in self._buttons:
@@ -857,16 +720,16 @@ class Viewer:
 
     # ------------------------------------------------------------------ scripted input
 
-    def apply(self, event: _Event) -> None:
+    def apply(self, event: Event) -> None:
         """Feed one scripted event through the GLFW callback handlers."""
         glfw, w, d = self._glfw, self._window, event.data
-        mods = sum(_MODS[m] for m in d.get("mods", []))
+        mods = sum(MODS[m] for m in d.get("mods", []))
         if event.kind == "key":
             key = getattr(glfw, "KEY_" + d["key"].upper())
             self.on_key(w, key, 0, glfw.PRESS, mods)
             self.on_key(w, key, 0, glfw.RELEASE, mods)
         elif event.kind == "drag":
-            button = _BUTTONS[d.get("button", "left")]
+            button = BUTTONS[d.get("button", "left")]
             (x0, y0), (x1, y1) = d["from"], d["to"]
             steps = d.get("steps", 4)
             self._cursor = (float(x0), float(y0))
@@ -889,7 +752,7 @@ class Viewer:
             self.closing = True
 
     def loop(
-        self, frames: int | None = None, events: list[_Event] | None = None, screenshot: Path | None = None
+        self, frames: int | None = None, events: list[Event] | None = None, screenshot: Path | None = None
     ) -> int:
         """Run until closed, or for ``frames`` frames; returns the frames shown.
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from glvol import io, viewer
+from glvol import io, navigation, viewer_events
 from glvol.camera import Camera
 from glvol.errors import GlvolError
 from glvol.scene import IsoSurface, Scene
@@ -66,7 +66,7 @@ def _rotate_y(v: np.ndarray, degrees: float) -> np.ndarray:
 def test_turntable_quarter_turn_about_up():
     """180 px to the right at 0.5 deg/px: the eye turns -90 deg about +y, (0,0,d) -> (-d,0,0)."""
     cam = Camera(eye=(0.0, 0.0, 50.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
-    out = viewer.orbit(cam, 180.0, 0.0, np.array([0.0, 1.0, 0.0]))
+    out = navigation.orbit(cam, 180.0, 0.0, np.array([0.0, 1.0, 0.0]))
     np.testing.assert_allclose(out.eye, (-50.0, 0.0, 0.0), atol=1e-12)
     assert out.up == (0.0, 1.0, 0.0) and out.target == cam.target
 
@@ -74,27 +74,27 @@ def test_turntable_quarter_turn_about_up():
 def test_turntable_elevation_stops_short_of_the_pole():
     cam = Camera(eye=(0.0, 0.0, 50.0))
     up = np.array([0.0, 1.0, 0.0])
-    out = viewer.orbit(cam, 0.0, 60.0, up)  # drag down 60 px: raise the eye by 30 deg
+    out = navigation.orbit(cam, 0.0, 60.0, up)  # drag down 60 px: raise the eye by 30 deg
     np.testing.assert_allclose(out.eye, (0.0, 25.0, 50.0 * math.cos(math.radians(30))), atol=1e-9)
-    top = viewer.orbit(cam, 0.0, 10_000.0, up)
+    top = navigation.orbit(cam, 0.0, 10_000.0, up)
     polar = math.degrees(math.acos(top.eye[1] / np.linalg.norm(top.eye)))
-    assert polar == pytest.approx(viewer.POLE_MARGIN_DEG, abs=1e-9)
+    assert polar == pytest.approx(navigation.POLE_MARGIN_DEG, abs=1e-9)
     assert np.linalg.norm(top.eye) == pytest.approx(50.0)
 
 
 def test_pan_moves_eye_and_target_by_the_image_plane_distance():
     cam = Camera(eye=(0.0, 0.0, 50.0), fov=90.0)
     # window 100 px high spans 2 * 50 * tan(45 deg) = 100 world units: 1 unit / px
-    out = viewer.pan(cam, 10.0, -5.0, 100)
+    out = navigation.pan(cam, 10.0, -5.0, 100)
     np.testing.assert_allclose(out.eye, (-10.0, -5.0, 50.0), atol=1e-9)
     np.testing.assert_allclose(out.target, (-10.0, -5.0, 0.0), atol=1e-9)
 
 
 def test_zoom_scales_distance_or_ortho_height():
     cam = Camera(eye=(0.0, 0.0, 50.0), target=(0.0, 0.0, 10.0))
-    np.testing.assert_allclose(viewer.zoom(cam, 2).eye, (0.0, 0.0, 10.0 + 40.0 * 0.81))
+    np.testing.assert_allclose(navigation.zoom(cam, 2).eye, (0.0, 0.0, 10.0 + 40.0 * 0.81))
     ortho = Camera(projection="orthographic", ortho_height=20.0)
-    assert viewer.zoom(ortho, -1).ortho_height == pytest.approx(20.0 / 0.9)
+    assert navigation.zoom(ortho, -1).ortho_height == pytest.approx(20.0 / 0.9)
 
 
 @pytest.mark.parametrize(
@@ -113,7 +113,7 @@ def test_bad_event_files_name_the_event_and_key(tmp_path, events, message):
     path = tmp_path / "events.json"
     path.write_text(json.dumps(events))
     with pytest.raises(GlvolError, match=message):
-        viewer.load_events(path)
+        viewer_events.load_events(path)
 
 
 def test_no_display_is_one_line_and_exit_code_2(tmp_path):

@@ -3,7 +3,7 @@
 Nothing is recompiled between frames: the camera is a set of uniforms, so
 each frame costs one draw of the box and one read-back.  The camera turns
 about the scene's up vector with the viewer's own turntable rotation
-(``glvol.viewer.rotate``), so an animation and a viewer session agree.
+(``glvol.navigation.rotate``), so an animation and a viewer session agree.
 Frames are written as PNGs and, if ``imageio-ffmpeg`` is installed, as an
 MP4; the progress bar needs ``tqdm`` (the ``progress`` extra).
 
@@ -23,7 +23,7 @@ from _common import demo_scene, output, parser, run, side_by_side, view
 
 import glvol
 from glvol import io
-from glvol.viewer import rotate
+from glvol.navigation import rotate
 
 
 def progress(iterable, total: int):  # type: ignore[no-untyped-def]
