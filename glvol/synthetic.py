@@ -142,6 +142,32 @@ def ct_head(n: int = 96) -> np.ndarray:
     return np.round(hu).astype(np.int16)
 
 
+def write_sparse_blobs(array, chunk: int, count: int = 6, seed: int = 11, sigma: float = 40.0,
+                       reach: int = 160) -> int:
+    """Write ``count`` uint16 Gaussian blobs (peak 60000, ``sigma`` voxels) into a chunked
+    ``array`` (a zarr array of zeros with cubic chunks of ``chunk``), chunk by chunk: only the
+    chunks within ``reach`` voxels of a centre where a blob is at least one level are written,
+    so the rest stay absent.  For stores too large to hold in memory (``glvol bench bricks``);
+    returns the number of chunk writes."""
+    shape = array.shape
+    rng = np.random.default_rng(seed)
+    written = 0
+    for _ in range(count):
+        c = np.array([rng.integers(200, n - 200) for n in shape], dtype=np.float64)
+        lo = np.maximum(((c - reach) // chunk).astype(int), 0)
+        hi = np.minimum(((c + reach) // chunk).astype(int) + 1, np.array(shape) // chunk)
+        for k, j, i in np.ndindex(*(hi - lo)):
+            o = (np.array([k, j, i]) + lo) * chunk
+            kk, jj, ii = np.ogrid[o[0]:o[0] + chunk, o[1]:o[1] + chunk, o[2]:o[2] + chunk]
+            r2 = ((kk - c[0]) ** 2 + (jj - c[1]) ** 2 + (ii - c[2]) ** 2).astype(np.float32)
+            block = (60000.0 * np.exp(-r2 / np.float32(2 * sigma * sigma))).astype(np.uint16)
+            if block.any():
+                region = (slice(o[0], o[0] + chunk), slice(o[1], o[1] + chunk), slice(o[2], o[2] + chunk))
+                array[region] = np.maximum(array[region], block)
+                written += 1
+    return written
+
+
 def make(name: str, size: int | None = None) -> np.ndarray:
     """Build the synthetic volume ``name`` at ``size^3`` (default per volume)."""
     n = DEFAULT_SIZE[name] if size is None else size

@@ -24,9 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from glvol import Renderer, levels
+from glvol import Renderer, levels, synthetic
 from glvol.bench.bricks import BIG_BRICK, BIG_CHUNK, BIG_SHAPE, _scene
 from glvol.bench.common import format_table, write_csv
 from glvol.scene import VolumeSource
@@ -49,20 +47,7 @@ def write_store(path: Path, pyramid: bool) -> None:
         z = group.create_array("0", shape=shape, chunks=(chunk,) * 3, dtype="uint16", fill_value=0)
     else:
         z = zarr.create_array(str(path), shape=shape, chunks=(chunk,) * 3, dtype="uint16", fill_value=0)
-    rng = np.random.default_rng(11)
-    for _ in range(6):
-        c = np.array([rng.integers(200, n - 200) for n in shape], dtype=np.float64)
-        sigma, reach = 40.0, 160
-        lo = np.maximum(((c - reach) // chunk).astype(int), 0)
-        hi = np.minimum(((c + reach) // chunk).astype(int) + 1, np.array(shape) // chunk)
-        for k, j, i in np.ndindex(*(hi - lo)):
-            o = (np.array([k, j, i]) + lo) * chunk
-            kk, jj, ii = np.ogrid[o[0]:o[0] + chunk, o[1]:o[1] + chunk, o[2]:o[2] + chunk]
-            r2 = ((kk - c[0]) ** 2 + (jj - c[1]) ** 2 + (ii - c[2]) ** 2).astype(np.float32)
-            block = (60000.0 * np.exp(-r2 / np.float32(2 * sigma * sigma))).astype(np.uint16)
-            if block.any():
-                region = (slice(o[0], o[0] + chunk), slice(o[1], o[1] + chunk), slice(o[2], o[2] + chunk))
-                z[region] = np.maximum(z[region], block)
+    synthetic.write_sparse_blobs(z, chunk)
     if pyramid:
         coarse = levels.downsample(z, 3)
         group.create_array("1", shape=coarse.shape, chunks=(chunk,) * 3, dtype="uint16", fill_value=0)[:] = coarse

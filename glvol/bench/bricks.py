@@ -187,24 +187,7 @@ def _big_store(renderer: Renderer, folder: Path) -> list[dict[str, Any]]:
     shape, chunk = BIG_SHAPE, BIG_CHUNK
     start = time.perf_counter()
     z = zarr.create_array(str(folder / "big.zarr"), shape=shape, chunks=(chunk,) * 3, dtype="uint16", fill_value=0)
-    rng = np.random.default_rng(11)
-    written = 0
-    for _ in range(6):  # Gaussian blobs, sigma 40 voxels, cut where they fall below 1 level; chunk by chunk
-        c = np.array([rng.integers(200, n - 200) for n in shape], dtype=np.float64)
-        sigma, reach = 40.0, 160
-        lo = np.maximum(((c - reach) // chunk).astype(int), 0)
-        hi = np.minimum(((c + reach) // chunk).astype(int) + 1, np.array(shape) // chunk)
-        for k in range(lo[0], hi[0]):
-            for j in range(lo[1], hi[1]):
-                for i in range(lo[2], hi[2]):
-                    o = np.array([k, j, i]) * chunk
-                    kk, jj, ii = np.ogrid[o[0]:o[0] + chunk, o[1]:o[1] + chunk, o[2]:o[2] + chunk]
-                    r2 = ((kk - c[0]) ** 2 + (jj - c[1]) ** 2 + (ii - c[2]) ** 2).astype(np.float32)
-                    block = (60000.0 * np.exp(-r2 / np.float32(2 * sigma * sigma))).astype(np.uint16)
-                    if block.any():
-                        region = (slice(o[0], o[0] + chunk), slice(o[1], o[1] + chunk), slice(o[2], o[2] + chunk))
-                        z[region] = np.maximum(z[region], block)
-                        written += 1
+    written = synthetic.write_sparse_blobs(z, chunk)  # Gaussian blobs, sigma 40 voxels
     write_s = time.perf_counter() - start
     on_disk = sum(p.stat().st_size for p in (folder / "big.zarr").rglob("*") if p.is_file())
     array, read = _counting_array(folder / "big.zarr")
