@@ -490,7 +490,7 @@ FACE_ATTRIBUTES = ("in_position", "in_face", "in_corner_side")
 FACE_COLUMNS = 7
 
 
-def _brick_planes(size_xyz: tuple[int, int, int], brick: int, spacing: tuple[float, float, float]) -> list[np.ndarray]:
+def brick_planes(size_xyz: tuple[int, int, int], brick: int, spacing: tuple[float, float, float]) -> list[np.ndarray]:
     """World coordinate of every brick boundary along x, y, z (cut to the box)."""
     planes = []
     for n, s in zip(size_xyz, spacing, strict=True):
@@ -524,7 +524,7 @@ def boundary_faces(occupied: np.ndarray, ranges: BrickRanges, spacing: tuple[flo
     Only the surface of the occupied set: a face shared by two occupied
     bricks is not emitted.  Returns ``(faces*6, FACE_COLUMNS)`` float32.
     """
-    planes = _brick_planes(ranges.size_xyz, ranges.brick, spacing)
+    planes = brick_planes(ranges.size_xyz, ranges.brick, spacing)
     occ = occupied.transpose(2, 1, 0)  # (x, y, z)
     out = [np.zeros((0, FACE_COLUMNS), dtype=np.float32)]
     for axis in range(3):
@@ -549,7 +549,7 @@ def boundary_faces(occupied: np.ndarray, ranges: BrickRanges, spacing: tuple[flo
 
 def box_faces(boxes: np.ndarray, ranges: BrickRanges, spacing: tuple[float, float, float]) -> np.ndarray:
     """The six faces of every brick box, as face vertices ``(boxes*36, FACE_COLUMNS)`` float32."""
-    planes = _brick_planes(ranges.size_xyz, ranges.brick, spacing)
+    planes = brick_planes(ranges.size_xyz, ranges.brick, spacing)
     out = [np.zeros((0, FACE_COLUMNS), dtype=np.float32)]
     if len(boxes) == 0:
         return out[0]

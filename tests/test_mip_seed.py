@@ -173,12 +173,7 @@ def test_the_seeded_march_variants(renderer, output_dir, variant):
         scene = scene.replace(camera=Camera(eye=(10, 8, 60), projection="orthographic", ortho_height=70.0))
     elif variant == "axis":  # rays along brick faces
         scene = scene.replace(camera=Camera(eye=(0, 0, 90), fov=40.0))
-    # The proxy pass loses the occupied brick around this camera for a few pixels, with
-    # or without skipping by value and with depth output too (a defect of the proxy pass
-    # that predates the seeded march, not fixed here); the seeded march along the whole
-    # ray (the hierarchy kind, what "auto" takes) and the lists' hull are right.
-    kinds = ("hierarchy", "segments") if variant == "inside a brick" else ("hierarchy", "proxy", "segments")
-    for kind in kinds:
+    for kind in ("hierarchy", "proxy", "segments"):
         none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
     if variant in ("positive minimum", "sparse tf"):
         occupied, bricks = renderer.last_skipping["occupied"], renderer.last_skipping["bricks"]

@@ -343,6 +343,26 @@ def test_camera_inside_an_occupied_brick(renderer, output_dir):
 
 
 @pytest.mark.gl
+@pytest.mark.parametrize("mode", ["dvr", "mip"])
+def test_camera_inside_an_occupied_brick_with_an_occupied_diagonal_neighbour(renderer, output_dir, mode):
+    """The eye's brick and the brick across one of its edges occupied, the two beside that edge
+    empty: a ray that leaves the eye's brick near the edge enters the other right after.  The
+    proxy's faces are grown against tie rules, so there the next brick's grown entry face was
+    crossed before the eye brick's exit; read as "the ray starts outside", the interval began
+    at that entry and lost the eye's brick (the defect issue 15's seeded march found, 20 of
+    1600 px).  Whether the ray starts inside comes from the eye's brick now (u_start_occupied)."""
+    data = np.zeros((32, 32, 32), np.float32)
+    data[9:15, 9:15, 9:15] = 0.5    # brick (1, 1, 1): the eye's (a voxel in from its faces: the
+    data[9:15, 17:23, 17:23] = 0.3  # apron leaves the neighbours empty); brick (1, 2, 2) across
+                                    # the edge x = y = 16 voxels
+    scene = Scene(volume=glvol.Volume(data), transfer=SPARSE_TF,
+                  camera=Camera(eye=(-3.5, -3.5, -4.0), target=(4.0, 4.0, -4.0), fov=80.0),
+                  render=RenderSettings(mode=mode, width=40, height=40))
+    assert_same_image(renderer, scene, "proxy", output_dir)
+    assert renderer.last_skipping["occupied"] == 2
+
+
+@pytest.mark.gl
 def test_segments_march_little_more_than_the_occupied_bricks(renderer):
     """Segment lists come from rasterized brick boxes grown against tie
     rules; hierarchy walks the bricks themselves.  The growth must stay a

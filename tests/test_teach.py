@@ -290,7 +290,7 @@ def test_proxy_geometry_is_the_renderers_faces_and_their_crossings(renderer, plt
     rays = result.rays
     nbx, nby, nbz = ranges.counts_xyz
     z, y, x = np.nonzero(occupancy)
-    planes = skipping._brick_planes(ranges.size_xyz, ranges.brick, scene.volume.spacing)
+    planes = skipping.brick_planes(ranges.size_xyz, ranges.brick, scene.volume.spacing)
     margin = camera_uniforms(scene).face_margin
     lo = np.stack([planes[0][x], planes[1][y], planes[2][z]], axis=1) - margin
     hi = np.stack([planes[0][x + 1], planes[1][y + 1], planes[2][z + 1]], axis=1) + margin
@@ -400,7 +400,7 @@ def test_segment_list_is_the_gpus_and_its_intervals_give_the_steps_aov(renderer,
     assert result.twin[py, px] == gpu[py, px] == result.marched.sum() > 0
     assert len(result.intervals) >= 2
     # the pixel's list: where its ray enters and leaves each box (grown by the face margin)
-    planes = skipping._brick_planes(ranges.size_xyz, ranges.brick, scene.volume.spacing)
+    planes = skipping.brick_planes(ranges.size_xyz, ranges.brick, scene.volume.spacing)
     margin = camera_uniforms(scene).face_margin
     lo = np.stack([planes[a][boxes[:, a]] for a in range(3)], axis=1) - margin
     hi = np.stack([planes[a][boxes[:, 3 + a]] for a in range(3)], axis=1) + margin

@@ -301,8 +301,12 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
 #if SKIPPING == SKIPPING_PROXY
 // Per pixel (first entry, first exit, -last exit) of the occupied set's
 // boundary faces, BIG where none (proxy.frag).  An exit before any entry
-// means the ray starts inside the occupied set.
+// means the ray starts inside the occupied set.  The faces are grown against
+// tie rules, so near an edge between two occupied bricks a grown entry can
+// come first although the ray starts inside: u_start_occupied (1 where the
+// eye lies in, or within the growth of, an occupied brick) says so instead.
 layout(binding = PROXY_UNIT) uniform sampler2D u_proxy;
+uniform int u_start_occupied;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
 #if VALUE_SKIPPING
@@ -315,7 +319,7 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     if (c.r >= NONE && c.g >= NONE) {
         return false;
     }
-    float a = c.g < c.r ? s_begin : c.r;
+    float a = (c.g < c.r || u_start_occupied != 0) ? s_begin : c.r;
     float b = c.b >= NONE ? s_end : -c.b;
 #if VALUE_SKIPPING
     return value_march(ray, a, b, s_begin, s_end, grid, state, steps);

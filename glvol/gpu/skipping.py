@@ -260,8 +260,24 @@ class SkippingStructures(Resource):
         if kind == "hierarchy":
             return uniforms
         if kind == "proxy":
-            return {**uniforms, "u_proxy": PROXY_UNIT}
+            return {**uniforms, "u_proxy": PROXY_UNIT,
+                    "u_start_occupied": int(self._start_occupied(scene, camera))}
         return {**uniforms, "u_segment_heads": SEGMENT_HEADS_UNIT, "u_segment_nodes": SEGMENT_NODES_UNIT}
+
+    def _start_occupied(self, scene: Scene, camera: CameraUniforms) -> bool:
+        """Whether rays may start inside the occupied set where the proxy's order of crossings
+        cannot tell (lib/skipping.glsl, u_start_occupied): the eye inside the box and in, or
+        within the faces' growth of, an occupied brick; any orthographic camera inside the box
+        (its rays start at different points: taken as inside, which only marches more)."""
+        if not camera.back_faces:
+            return False  # rays start on the box, where its grown entry faces come first
+        if scene.camera.projection == "orthographic":
+            return True
+        planes = skipping.brick_planes(self.ranges.size_xyz, self.ranges.brick, scene.volume.spacing)
+        reach = 2.0 * camera.face_margin + 1e-4 * float(max(scene.volume.extent))
+        near = [np.flatnonzero((p[:-1] - reach <= e) & (e <= p[1:] + reach))
+                for p, e in zip(planes, scene.camera.eye, strict=True)]
+        return bool(self.occupancy[np.ix_(near[2], near[1], near[0])].any())
 
     def _pass(self, scene: Scene, kind: str, camera: CameraUniforms, live_fbo: moderngl.Framebuffer) -> None:
         width, height = scene.render.width, scene.render.height

@@ -114,7 +114,7 @@ def compute(renderer: Renderer, scene: Scene, pixel: tuple[int, int] | None = No
     valid = valid_all & (np.cumsum(valid_all) <= none.reshape(-1)[index])
     s = skip_trace.piece_midpoints(one, 0, n)
     boxes = skip.occupancy_boxes(structures.occupancy)
-    planes = skip._brick_planes(structures.ranges.size_xyz, structures.ranges.brick, scene.volume.spacing)
+    planes = skip.brick_planes(structures.ranges.size_xyz, structures.ranges.brick, scene.volume.spacing)
     met = _boxes_met(boxes, planes, one, camera_uniforms(scene).face_margin)
     return SegmentList(variant, out, none, twin, lengths, rays, pixel, keys, entries, intervals, marched[0], valid,
                        one.t_offset[0] + s, boxes[met], len(boxes), planes)
