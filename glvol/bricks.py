@@ -18,7 +18,7 @@ Brick grid
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -178,7 +178,27 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
                        read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None = None,
                        on_brick: Callable[[tuple[int, int, int], float, float], None] | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx).
+    """Per-brick (lo, hi) in texel units over the core and apron, shape (nbz, nby, nbx):
+    :func:`brick_value_ranges_steps` run to the end."""
+    steps = brick_value_ranges_steps(data, grid, scale, offset, slab_bytes, presence, read_chunk, on_brick)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+RangeSteps = Generator[float, None, tuple[np.ndarray, np.ndarray]]
+
+
+def brick_value_ranges_steps(data: Any, grid: BrickGrid, scale: float, offset: float,
+                             slab_bytes: int = RANGE_SLAB_BYTES, presence: Any = None,
+                             read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None = None,
+                             on_brick: Callable[[tuple[int, int, int], float, float], None] | None = None
+                             ) -> RangeSteps:
+    """The range pass one read at a time: yields the fraction of the volume done (after each
+    slab, or each brick with stored chunks) and returns per-brick (lo, hi) in texel units over
+    the core and apron, shape (nbz, nby, nbx).  The viewer runs it between frames.
 
     One pass over the data in z slabs of one brick layer each, every voxel
     read once (a chunked store whose chunks align with the bricks reads
@@ -197,7 +217,7 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
     those chunks are the last read.
     """
     if presence is not None and presence.present.mean() < 0.5:
-        return _sparse_value_ranges(data, grid, presence, scale, offset, read_chunk, on_brick)
+        return (yield from _sparse_value_ranges(data, grid, presence, scale, offset, read_chunk, on_brick))
     nbx, nby, nbz = grid.count
     nx, ny, nz = grid.size_xyz
     lo = np.empty((nbz, nby, nbx), np.float64)
@@ -220,6 +240,7 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
                 lo[bz, by, bx] = block.min()
                 hi[bz, by, bx] = block.max()
 
+    slabs, slabs_done = nbz * -(-nby // cy) * -(-nbx // cx), 0
     for by0 in range(0, nby, cy):
         for bx0 in range(0, nbx, cx):
             bys, bxs = range(by0, min(nby, by0 + cy)), range(bx0, min(nbx, bx0 + cx))
@@ -234,6 +255,8 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
                              if p is not None]
                     finish(bz - 1, np.concatenate(parts, axis=0) if len(parts) > 1 else current, bys, bxs, ya, xa)
                     before = current[-a:]
+                    slabs_done += 1
+                    yield slabs_done / slabs
                 current = following
     return (lo - offset) / scale, (hi - offset) / scale
 
@@ -241,7 +264,7 @@ def brick_value_ranges(data: Any, grid: BrickGrid, scale: float, offset: float,
 def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float, offset: float,
                          read_chunk: Callable[[tuple[int, ...]], np.ndarray] | None,
                          on_brick: Callable[[tuple[int, int, int], float, float], None] | None = None
-                         ) -> tuple[np.ndarray, np.ndarray]:
+                         ) -> RangeSteps:
     """Brick ranges from the stored chunks only, each read once (LRU within RANGE_SLAB_BYTES):
     a brick's range is that of its parts of stored chunks, and the fill value if it
     touches an absent one."""
@@ -285,6 +308,7 @@ def _sparse_value_ranges(data: Any, grid: BrickGrid, presence: Any, scale: float
         hi[bz, by, bx] = max(values_hi)
         if on_brick is not None:
             on_brick((int(bx), int(by), int(bz)), (lo[bz, by, bx] - offset) / scale, (hi[bz, by, bx] - offset) / scale)
+        yield (((by * nbx) + bx) * nbz + bz + 1) / (nbx * nby * nbz)
     return (lo - offset) / scale, (hi - offset) / scale
 
 

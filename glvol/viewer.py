@@ -91,6 +91,8 @@ TEACH_SIZE = 128            # teach mode: the figures' renders, longer image sid
 MIN_FIGURE_DPI = 24         # teach mode: smallest dpi a figure is drawn at (fonts stay valid)
 SCRIPT_FPS = 30.0
 STREAM_BRICKS = 8           # bricked volumes: bricks uploaded between two frames
+STREAM_SECONDS = 0.05       # ... after the range pass, which runs this long between two frames
+SCRIPT_RANGE_STEPS = 4      # ... or, in scripted runs (a virtual clock), this many reads
 
 HELP = __doc__.split("Keys (also printed by ``H``)::")[1].split("A setting this")[0]
 
@@ -238,6 +240,8 @@ class Viewer:
             raise
 
         self.scripted = scripted
+        # how long the range pass of a bricked volume runs between two frames (stream_bricks)
+        self.range_budget: dict[str, Any] = {"steps": SCRIPT_RANGE_STEPS} if scripted else {"seconds": STREAM_SECONDS}
         self.initial = scene
         self.scene = scene            # what the user asked for
         self.good = scene             # the last scene that rendered
@@ -252,7 +256,7 @@ class Viewer:
         self._shown: np.ndarray | None = None
         self.figure: str | None = None  # teach mode: the glvol.teach figure shown instead of the view
         self.shown_level: levels.Level | None = None  # the level drawn in the last frame (None: full)
-        self.stream: dict[str, int] | None = None  # the bricks of the current scene (BrickPass.prefetch)
+        self.stream: dict[str, Any] | None = None  # the bricks of the current scene (BrickPass.prefetch)
         self.stream_error = ""        # why bricks cannot stream (the coarse level stays, the title says why)
         self._levels: tuple[Any, list[levels.Level]] | None = None
         self.last_motion = -math.inf
@@ -483,7 +487,12 @@ class Viewer:
             return ""
         nz, ny, nx = level.shape
         stream = self.stream
-        done = "streaming" if stream is None else f"{stream['resident']}/{stream['occupied']} resident"
+        if stream is None:
+            done = "streaming"
+        elif stream["ranges"] < 1.0:
+            done = f"streaming, reading brick ranges {int(100 * stream['ranges'])} %"
+        else:
+            done = f"{stream['resident']}/{stream['occupied']} resident"
         if self.stream_error:
             done = "not streamed"
         return f"coarse level {level.index} ({nx}x{ny}x{nz}), bricks {done}"
@@ -514,14 +523,16 @@ class Viewer:
             self._levels = (volume, levels.levels(volume, source))
         return levels.preview_level(self._levels[1], renderer.max_3d_texture_size)
 
-    def stream_bricks(self, scene: Scene, limit: int = STREAM_BRICKS) -> dict[str, int]:
-        """Upload up to ``limit`` more of ``scene``'s occupied bricks (:meth:`BrickPass.prefetch`)."""
+    def stream_bricks(self, scene: Scene, limit: int = STREAM_BRICKS) -> dict[str, Any]:
+        """Upload up to ``limit`` more of ``scene``'s occupied bricks (:meth:`BrickPass.prefetch`),
+        after the range pass, which runs STREAM_SECONDS per call (SCRIPT_RANGE_STEPS reads in
+        scripted runs) so that the window stays responsive while it reads the volume."""
         renderer = self.renderer
         with renderer.current():
             features = renderer.features_for(scene)
             renderer.transfer.update(scene, features)
             stats = renderer.bricks.prefetch(scene, features, self._bricked(scene), alpha=renderer.transfer.alpha,
-                                             limit=limit)
+                                             limit=limit, **self.range_budget)
         return {**stats, "volume": id(scene.volume)}
 
     def stream_step(self) -> None:
@@ -784,9 +795,11 @@ class Viewer:
         return self.frame_index
 
 
-def _streamed(stream: dict[str, int]) -> bool:
-    """Every occupied brick resident, or the budget full (the rest stream within a frame)."""
-    return stream["resident"] >= stream["occupied"] or stream["held"] >= stream["capacity"]
+def _streamed(stream: dict[str, Any]) -> bool:
+    """The range pass done, and every occupied brick resident or the budget full (the rest
+    stream within a frame)."""
+    return stream["ranges"] >= 1.0 and (stream["resident"] >= stream["occupied"] or
+                                        stream["held"] >= stream["capacity"])
 
 
 def level_scene(scene: Scene, level: levels.Level) -> Scene:

@@ -30,7 +30,7 @@ from glvol.bench.common import format_table, write_csv
 from glvol.scene import VolumeSource
 from glvol.stores import LazyVolume, open_zarr
 from glvol.transfer import TransferFunction
-from glvol.viewer import Viewer
+from glvol.viewer import STREAM_SECONDS, Viewer
 
 TF = TransferFunction(((0.0, 0, 0, 0, 0.0), (6000.0, 0.2, 0.5, 1.0, 0.0), (40000.0, 1.0, 0.8, 0.4, 0.3),
                        (65535.0, 1, 1, 1, 0.9)))
@@ -87,9 +87,13 @@ def measure(store: Path, size: int, case: str) -> list[dict]:
     rows = []
     start = time.perf_counter()
     viewer = Viewer(scene, scripted=True)
+    # what a window does: the range pass runs STREAM_SECONDS between frames (scripted runs: a fixed
+    # count of reads), and a frame renders only when something changed (scripted runs: every frame)
+    viewer.range_budget = {"seconds": STREAM_SECONDS}
+    viewer.scripted = False
     try:
         full_frames = 0
-        for frame in range(64):
+        for frame in range(2000):
             t0 = time.perf_counter()
             viewer.render_frame()
             t1 = time.perf_counter()

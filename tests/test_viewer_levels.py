@@ -139,3 +139,37 @@ def test_the_coarse_texture_is_released_once_the_full_level_shows(display, tmp_p
                             timeout=120)
     assert result.returncode == 0, result.stderr
     assert "coarse held True after False level None leaked 0" in result.stdout, result.stdout
+
+
+@pytest.mark.gl
+def test_the_range_pass_runs_between_frames_and_says_how_far(display, tmp_path, renderer, output_dir):  # noqa: F811
+    """A sparse store's range pass reads every stored chunk before any brick can be chosen; the
+    viewer runs it a few reads per frame (SCRIPT_RANGE_STEPS in scripted runs, STREAM_SECONDS
+    interactively) so the window keeps drawing the coarse level, and the title counts the pass.
+    Once it ends the bricks stream as before and the full level is drawn, exactly."""
+    zarr = require_module("zarr")
+    data = glvol.synthetic.blobs(32).astype(np.float32)
+    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
+                          fill_value=0.0)
+    stored = 0
+    for k, j, i in np.ndindex(4, 4, 4):  # a checkerboard of stored chunks: sparse (< half stored)
+        if (k + j + i) % 2 == 0 and (k, j, i) != (0, 0, 0):
+            box = np.s_[8 * k:8 * k + 8, 8 * j:8 * j + 8, 8 * i:8 * i + 8]
+            z[box] = data[box]
+            stored += 1
+    text = SCENE.format(budget="").replace('path = "v.npy"', 'path = "s.zarr"')
+    titles = []
+    for frames in (2, 4):  # the first frame's title comes before any stream step
+        shot, stdout = _view(display, tmp_path, [], frames=frames, scene_text=text)
+        titles.append(_title(stdout))
+    scene = Scene.load(tmp_path / "scene.toml")
+    level = levels.preview_level(levels.levels(scene.volume), renderer.max_3d_texture_size)
+    _compare(shot, _expected_pixels(renderer, level_scene(scene, level)), output_dir)
+    assert all("reading brick ranges " in t for t in titles), titles
+    done = [int(t.split("reading brick ranges ")[1].split(" %")[0]) for t in titles]
+    assert 0 < done[0] < done[1] < 100, titles
+    assert all(f"coarse level {level.index}" in t for t in titles), titles
+    shot, stdout = _view(display, tmp_path, [], frames=40, scene_text=text)
+    assert "coarse level" not in _title(stdout), stdout
+    _compare(shot, _expected_pixels(renderer, scene), output_dir)
+    assert stored == 31

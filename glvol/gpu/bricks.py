@@ -12,6 +12,7 @@ image equals it (tests/test_bricks.py).
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any
 
 import moderngl
@@ -114,6 +115,8 @@ class BrickPass(Resource):
         self.slot_bytes = 0
         self.ranges: tuple[Any, BrickRanges] | None = None
         self.ranges_volume: Volume | None = None
+        # an unfinished range pass: (key, volume, its steps, fraction done)
+        self.ranging: tuple[Any, Volume, bricks.RangeSteps, float] | None = None
         self.reader: tuple[Volume, Any] | None = None
 
     def gl_objects(self) -> list[Any]:
@@ -189,24 +192,34 @@ class BrickPass(Resource):
         return reader
 
     def _occupancy(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray,
-                   region: Any = None) -> np.ndarray:
+                   region: Any = None, seconds: float | None = None, steps: int | None = None
+                   ) -> np.ndarray | None:
+        """The occupied bricks (nbz, nby, nbx), after the range pass over the volume.  With
+        ``seconds`` or ``steps`` the pass runs for about that long or that many reads (at least
+        one) and None is returned while it is unfinished: the viewer resumes it between frames
+        (``ranging``: its progress)."""
         volume = scene.volume
         key = (id(volume), grid, features.filter, None if region is None else region.key)
         if self.ranges is None or self.ranges[0] != key or self.ranges_volume is not volume:
-            if features.filter == "cubic":  # convex weights on the coefficients (glvol.skipping)
-                coefficients = cubic.texture_coefficients(volume)
-                lo, hi = (bricks.brick_value_ranges(coefficients, grid, 1.0, 0.0) if region is None
-                          else region.value_ranges(coefficients, grid, 1.0, 0.0))
-            elif region is not None:  # sort-last: only the region's bricks are read
-                lo, hi = region.value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
-            else:
-                reader = self._reader(volume)
-                sparse = isinstance(reader, StoredChunks)  # one read of each stored chunk for ranges and uploads
-                lo, hi = bricks.brick_value_ranges(reader, grid, volume.storage.scale, volume.storage.offset,
-                                                   presence=reader.presence if sparse else None,
-                                                   read_chunk=reader.read_chunk if sparse else None,
-                                                   on_brick=self._upload_while_reading(scene, features, grid, alpha)
-                                                   if sparse else None)
+            if self.ranging is None or self.ranging[0] != key or self.ranging[1] is not volume:
+                self._stop_ranging()
+                self.ranging = (key, volume, self._range_steps(scene, features, grid, alpha, region), 0.0)
+            pass_steps = self.ranging[2]
+            start, done_steps = time.perf_counter(), 0
+            try:
+                while True:
+                    self.ranging = (*self.ranging[:3], next(pass_steps))
+                    done_steps += 1
+                    out_of_budget = (seconds is not None and time.perf_counter() - start >= seconds) or \
+                        (steps is not None and done_steps >= steps)
+                    if out_of_budget and self.ranging[3] < 1.0:  # at 1.0 only the return is left
+                        return None
+            except StopIteration as done:
+                lo, hi = done.value
+            except BaseException:  # the pass ended with an error: the next call starts it again
+                self.ranging = None
+                raise
+            self.ranging = None
             if features.filter == "catmull-rom":  # the kernel's overshoot (glvol.skipping)
                 spread = CATMULL_ROM_OVERSHOOT * (hi - lo)
                 lo, hi = lo - spread, hi + spread
@@ -224,6 +237,29 @@ class BrickPass(Resource):
             # which only a ray that has a sample elsewhere may skip
             occupied = brick_occupancy(scene, march_features(features), self.ranges[1], alpha)  # (nbz, nby, nbx)
         return occupied if region is None else occupied & region.mask(grid)
+
+    def _range_steps(self, scene: Scene, features: Features, grid: bricks.BrickGrid, alpha: np.ndarray,
+                     region: Any) -> bricks.RangeSteps:
+        """The range pass of ``_occupancy`` as steps (:func:`glvol.bricks.brick_value_ranges_steps`)."""
+        volume = scene.volume
+        if features.filter == "cubic":  # convex weights on the coefficients (glvol.skipping)
+            coefficients = cubic.texture_coefficients(volume)
+            if region is not None:
+                return region.value_ranges(coefficients, grid, 1.0, 0.0)
+            return (yield from bricks.brick_value_ranges_steps(coefficients, grid, 1.0, 0.0))
+        if region is not None:  # sort-last: only the region's bricks are read
+            return region.value_ranges(volume.data, grid, volume.storage.scale, volume.storage.offset)
+        reader = self._reader(volume)
+        sparse = isinstance(reader, StoredChunks)  # one read of each stored chunk for ranges and uploads
+        return (yield from bricks.brick_value_ranges_steps(
+            reader, grid, volume.storage.scale, volume.storage.offset,
+            presence=reader.presence if sparse else None, read_chunk=reader.read_chunk if sparse else None,
+            on_brick=self._upload_while_reading(scene, features, grid, alpha) if sparse else None))
+
+    def _stop_ranging(self) -> None:
+        if self.ranging is not None:
+            self.ranging[2].close()
+            self.ranging = None
 
     def _upload_while_reading(self, scene: Scene, features: Features, grid: bricks.BrickGrid,
                               alpha: np.ndarray) -> Any:
@@ -368,15 +404,20 @@ class BrickPass(Resource):
         }
 
     def prefetch(self, scene: Scene, features: Features, brick: int, *, alpha: np.ndarray,
-                 limit: int) -> dict[str, int]:
+                 limit: int, seconds: float | None = None, steps: int | None = None) -> dict[str, Any]:
         """Upload up to ``limit`` of the occupied bricks not yet resident, column by column (z
         innermost: the order of a sparse store's range pass), without evicting any; the
         interactive viewer streams bricks between frames with it (glvol/viewer.py).  Returns ``occupied``, ``resident``
-        (occupied bricks resident), ``held`` (bricks resident) and ``capacity`` (slots the
-        budget holds)."""
+        (occupied bricks resident), ``held`` (bricks resident), ``capacity`` (slots the
+        budget holds) and ``ranges``, the fraction of the range pass done: with ``seconds`` or
+        ``steps`` the pass runs that long per call (``_occupancy``) and no brick is uploaded
+        here until it ends."""
         grid = bricks.BrickGrid(scene.volume.size_xyz, brick, brick_apron(scene))
         cache = self._cache(scene.volume, grid, memory_budget(scene), features.filter == "cubic")
-        occupied = self._occupancy(scene, features, grid, alpha)
+        occupied = self._occupancy(scene, features, grid, alpha, seconds=seconds, steps=steps)
+        if occupied is None:  # the range pass goes on at the next call
+            return {"occupied": 0, "resident": 0, "held": len(cache), "capacity": cache.capacity,
+                    "ranges": self.ranging[3] if self.ranging is not None else 0.0}
         for by, bx, bz in np.argwhere(occupied.transpose(1, 2, 0)):
             index = (int(bx), int(by), int(bz))
             if limit <= 0 or len(cache) >= cache.capacity:
@@ -385,7 +426,8 @@ class BrickPass(Resource):
                 cache.get(index)
                 limit -= 1
         resident = sum(1 for bx, by, bz in cache.slots if occupied[bz, by, bx])
-        return {"occupied": int(occupied.sum()), "resident": resident, "held": len(cache), "capacity": cache.capacity}
+        return {"occupied": int(occupied.sum()), "resident": resident, "held": len(cache), "capacity": cache.capacity,
+                "ranges": 1.0}
 
     def read_states(self, features: Features) -> list[np.ndarray]:
         """The state images of the last render, those ``state_images(features)`` names in its
