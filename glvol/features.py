@@ -19,7 +19,7 @@ import numpy as np
 from . import skipping as skipping_structures
 from .constants import MAX_CLIP_PLANES, MAX_COUNTS, NEAR_OPAQUE_ALPHA
 from .errors import UnsupportedError
-from .first_frame import first_frame_estimate
+from .first_frame import first_frame_estimate, value_march_estimate
 from .limits import needs_long_rays
 from .transfer import interpolation_errors
 
@@ -345,13 +345,15 @@ def resolve_skipping(scene: Scene) -> str:
 OccupiedFraction = Callable[["Scene", "Features"], float]
 SampledOccupancy = Callable[["Scene", "Features"], np.ndarray]
 StructuresWanted = Callable[["Scene", "Features"], bool]
+SampledRanges = Callable[["Scene"], skipping_structures.BrickRanges]
 
 
 def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = (),
                  occupied_fraction: OccupiedFraction | None = None,
                  occupied_lower_bound: OccupiedFraction | None = None,
                  sampled_occupancy: SampledOccupancy | None = None,
-                 structures_wanted: StructuresWanted | None = None, bricked: bool = False) -> Features:
+                 structures_wanted: StructuresWanted | None = None, bricked: bool = False,
+                 sampled_value_ranges: SampledRanges | None = None) -> Features:
     """The features ``render()`` uses for ``scene``: only what it calls for is compiled in.
 
     The one place that decides them (the renderer, ``--print-shader`` and
@@ -379,20 +381,34 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         return layers_features(scene, depth, aov)
     features = _scene_features(scene, depth, aov)
     if scene.render.skipping == "auto" and features.skipping != "none":
+        bricked = bricked or scene.render.brick_size is not None
         if occupied_lower_bound is not None:
             bound, sampled = occupied_lower_bound(scene, features), None
         else:
             sampled = (sampled_occupancy or brick_sampled_occupancy)(scene, features)
             bound = float(sampled.mean())
-        if bound > AUTO_NONE_MIN_OCCUPANCY:
+        later = bool(structures_wanted and structures_wanted(scene, features))
+        itemsize = 4 if features.filter == "cubic" else scene.volume.data.dtype.itemsize  # coefficients
+
+        def without_occupancy() -> Features:
+            """Where occupancy says skipping does not pay: "none", but mip and minip by value
+            ask the seeded march's own cost model (occupancy does not say what it skips)."""
+            seeded = dataclasses.replace(features, skipping="hierarchy")
+            if sampled is not None and not bricked and value_skipping(seeded):
+                ranges = (sampled_value_ranges or sampled_ranges)(scene)
+                floor = skipping_structures.value_floor(ranges, features.mode, features.filter)
+                estimate = value_march_estimate(scene, ranges, sampled, features.mode, floor, itemsize)
+                if estimate.saving_s > (0.0 if later else estimate.cost_s):
+                    return seeded
             return dataclasses.replace(features, skipping="none")
-        if sampled is not None and not (structures_wanted and structures_wanted(scene, features)):
-            itemsize = 4 if features.filter == "cubic" else scene.volume.data.dtype.itemsize  # coefficients
+
+        if bound > AUTO_NONE_MIN_OCCUPANCY:
+            return without_occupancy()
+        if sampled is not None and not later:
             if not first_frame_estimate(scene, sampled, auto_skipping_kind(bound), itemsize).pays:
-                return dataclasses.replace(features, skipping="none")
+                return without_occupancy()
         fraction = (occupied_fraction or brick_occupied_fraction)(scene, features)
         kind = auto_skipping_kind(fraction)
-        bricked = bricked or scene.render.brick_size is not None
         if not bricked and value_skipping(dataclasses.replace(features, skipping=kind)):
             # by value the seeded march's brick walk skips between the structures itself,
             # along the whole ray: a proxy or list pass would only cost (docs/skipping.md)

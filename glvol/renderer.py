@@ -283,7 +283,8 @@ class Renderer:
             return features_for(scene, depth=depth, aov=aov, occupied_fraction=lambda s, f: 1.0,
                                 occupied_lower_bound=lambda s, f: 0.0, bricked=True)
         return features_for(scene, depth=depth, aov=aov, occupied_fraction=self.occupied_fraction,
-                            sampled_occupancy=self.sampled_occupancy, structures_wanted=self.structures_wanted)
+                            sampled_occupancy=self.sampled_occupancy, structures_wanted=self.structures_wanted,
+                            sampled_value_ranges=self.skipping.sampled_ranges)
 
     def occupied_fraction(self, scene: Scene, features: Features) -> float:
         """Fraction of the volume's bricks that ``features``' classification occupies."""

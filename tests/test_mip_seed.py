@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import glvol
-from glvol import reference, skipping
+from glvol import first_frame, reference, skipping
 from glvol.camera import Camera
-from glvol.features import Features, features_for, value_skipping
+from glvol.features import Features, brick_sampled_occupancy, features_for, sampled_ranges, value_skipping
 from glvol.limits import count_gpu
 from glvol.shaders import active_source, assemble
 from glvol.transfer import TransferFunction
@@ -73,17 +73,57 @@ def test_auto_takes_the_seeded_march_along_the_whole_ray_for_mip_by_value():
     """The seeded march's brick walk skips between the structures itself, so "auto" takes
     it in the hierarchy kind (no proxy or list pass) where it would take segment lists or
     the proxy; with depth output (no skipping by value) what it took before.  MinIP without
-    a floor under a TF visible everywhere occupies every brick, and the dense rule takes
-    none before any brick range is computed (asked for, the seeded march still skips)."""
+    a floor under a TF visible everywhere occupies every brick: the dense rule would take
+    none, but by value the seeded march's own cost model decides (glvol.first_frame:
+    value_march_estimate, from the sampled ranges, no pass over the volume): on these sparse
+    structures it skips (0.19 of the samples) and is taken on later frames."""
     sparse = by_value_scene("mip").replace(transfer=SPARSE_TF)
     grey = by_value_scene("mip")
     assert features_for(sparse).skipping == features_for(grey).skipping == "hierarchy"
     assert features_for(sparse, depth=True).skipping == "segments"
     assert features_for(grey, depth=True).skipping == "none"  # the TF occupies every brick
-    assert features_for(by_value_scene("minip")).skipping == "none"
+    assert features_for(by_value_scene("minip"), structures_wanted=lambda s, f: True).skipping == "hierarchy"
+    assert features_for(by_value_scene("minip"), depth=True).skipping == "none"  # the dense rule
     # bricked rendering skips with the proxy only (glvol/gpu/bricks.py): mip by value keeps it
     assert features_for(grey.with_render(brick_size=16)).skipping == "proxy"
     assert features_for(grey, bricked=True, occupied_fraction=lambda s, f: 1.0).skipping == "proxy"
+
+
+def dense_mip_scene(kind: str, n: int = 128, image: int = 128) -> glvol.Scene:
+    """mip under a TF visible from 0 (every brick occupied) on smooth dense data ("blobs",
+    where the brick of the largest bound holds much of the ray's maximum) or on uniform
+    noise (every brick's bound is near the global maximum: nothing to skip)."""
+    if kind == "blobs":
+        data = glvol.synthetic.blobs(n)
+    else:
+        data = np.random.default_rng(3).random((n, n, n), dtype=np.float32)
+    scene = by_value_scene("mip").with_render(width=image, height=image)
+    return scene.replace(volume=glvol.Volume(data, name=kind), camera=Camera(eye=(0.9 * n, 0.7 * n, 1.6 * n), fov=30.0),
+                         transfer=TransferFunction(((0.0, 0, 0, 0, 0.2), (1.0, 1, 1, 1, 1.0))))
+
+
+def test_auto_asks_the_seeded_march_cost_model_where_occupancy_says_none():
+    """Every brick occupied: the dense rule takes none, but by value the seeded march's own
+    estimate decides (glvol.first_frame.value_march_estimate, from the sampled ranges, no
+    pass over the volume): on the smooth blobs the seeded march on later frames, and on the
+    first frame where the image is large enough to earn the brick ranges back; none on
+    noise (it would march every sample and walk the bricks too), also on later frames."""
+    later = {"structures_wanted": lambda s, f: True}
+    blobs, noise = dense_mip_scene("blobs"), dense_mip_scene("noise", n=48, image=40)
+    assert features_for(blobs).skipping == "none"
+    assert features_for(blobs, **later).skipping == "hierarchy"
+    assert features_for(blobs.with_render(width=512, height=512)).skipping == "hierarchy"
+    assert features_for(blobs, depth=True, **later).skipping == "none"  # no skipping by value: the dense rule
+    assert features_for(noise).skipping == features_for(noise, **later).skipping == "none"
+
+    def estimate(scene: glvol.Scene) -> first_frame.FirstFrameEstimate:
+        ranges = sampled_ranges(scene)
+        occupied = brick_sampled_occupancy(scene, features_for(scene.with_render(skipping="hierarchy")))
+        assert occupied.all()
+        return first_frame.value_march_estimate(scene, ranges, occupied, "mip", None, 4)
+
+    assert estimate(noise).samples_skipping > 0.95 * estimate(noise).samples
+    assert estimate(blobs).samples_skipping < 0.35 * estimate(blobs).samples
 
 
 # ------------------------------------------------------------------ on the GPU
@@ -99,6 +139,26 @@ def assert_same_as_none(renderer, scene, kind, output_dir):
     assert np.all(actual.steps <= expected.steps)
     assert expected.color[..., 3].max() > 0.3, "the scene must show something"
     return float(expected.steps.sum()), float(actual.steps.sum())
+
+
+@pytest.mark.gl
+def test_the_seeded_march_cost_model_decides_as_the_gpu_samples_say(renderer, output_dir):
+    """The cost model's two dense scenes on the GPU, same image as none: on the smooth blobs
+    the seeded march takes 0.47 of none's samples, on noise all of them (then its
+    walks only cost); "auto" takes none for the blobs' first frame, the seeded march for
+    the second, none for noise."""
+    blobs = dense_mip_scene("blobs")
+    renderer.render(blobs)
+    assert renderer.last_features.skipping == "none"
+    none, seeded = assert_same_as_none(renderer, blobs, "hierarchy", output_dir)
+    assert seeded < 0.5 * none, (none, seeded)
+    renderer.render(blobs)
+    assert renderer.last_features.skipping == "hierarchy"
+    noise = dense_mip_scene("noise", n=48, image=40)
+    none, seeded = assert_same_as_none(renderer, noise, "hierarchy", output_dir)
+    assert seeded > 0.95 * none, (none, seeded)
+    renderer.render(noise)
+    assert renderer.last_features.skipping == "none"
 
 
 @pytest.mark.gl

@@ -116,14 +116,19 @@ class SkippingStructures(Resource):
         """features.brick_sampled_occupancy, cached per volume and classification: no pass
         over the volume (a few voxels per brick), so that "auto" can see dense data cheaply
         and estimate what skipping would save on a first frame."""
+        sampled = self.sampled_ranges(scene)
+        key = self._classification_key(scene, features, tf)
+        if self.sampled_occupancy_of is None or self.sampled_occupancy_of[0] != key:
+            self.sampled_occupancy_of = (key, brick_occupancy(scene, features, sampled, tf.alpha))
+        return self.sampled_occupancy_of[1]
+
+    def sampled_ranges(self, scene: Scene) -> skipping.BrickRanges:
+        """features.sampled_ranges, cached per volume (also the seeded march's cost model's input)."""
         if self.sampled_key != (scene.volume,) or self.sampled is None:
             self.sampled = sampled_ranges(scene)
             self.sampled_key = (scene.volume,)
             self.sampled_occupancy_of = None
-        key = self._classification_key(scene, features, tf)
-        if self.sampled_occupancy_of is None or self.sampled_occupancy_of[0] != key:
-            self.sampled_occupancy_of = (key, brick_occupancy(scene, features, self.sampled, tf.alpha))
-        return self.sampled_occupancy_of[1]
+        return self.sampled
 
     def occupied_lower_bound(self, scene: Scene, features: Features, tf: TransferTable) -> float:
         """features.brick_occupied_lower_bound, cached (:meth:`sampled_occupancy`)."""
