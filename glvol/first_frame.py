@@ -19,6 +19,10 @@ scripts/calibrate_first_frame.py measure them).  A GPU marches far faster
 per sample: there the model overestimates the saving and builds the
 structures for a first frame more often than it should.  Later frames of
 the same volume build them whatever this says (``Renderer.structures_wanted``).
+
+Mip and MinIP by value (the seeded march) have their own estimate,
+:func:`value_march_estimate`: occupancy does not say what they skip, so
+where the rules above take "none" it decides, on first and later frames.
 """
 
 from __future__ import annotations
