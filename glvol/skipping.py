@@ -206,19 +206,49 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
     - catmull-rom: the voxels within two voxels, widened by the kernel's
       overshoot (``CATMULL_ROM_OVERSHOOT``).
     - bspline: convex weights on the voxels within two voxels (apron 2).
+
+    A lazily read volume (:class:`glvol.stores.LazyVolume`) is reduced slab by slab, a sparse
+    zarr store from its stored chunks only (:func:`lazy_brick_ranges`); cubic, which prefilters
+    the whole volume, is refused for it.
     """
+    from .stores import LazyVolume
+
     storage = volume.storage
-    if filter == "cubic":
+    if isinstance(volume, LazyVolume):
+        if filter == "cubic":
+            from .errors import UnsupportedError
+
+            raise UnsupportedError(f"{volume.name}: filter \"cubic\" prefilters the whole volume in memory; "
+                                   "not available for a lazily read volume (use catmull-rom or linear)")
+        ranges = lazy_brick_ranges(volume, brick, apron=2 if filter in ("catmull-rom", "bspline") else 1)
+    elif filter == "cubic":
         from . import cubic
 
         return brick_ranges(cubic.texture_coefficients(volume), brick, 1.0, apron=2)
+    else:
+        apron = 2 if filter in ("catmull-rom", "bspline") else 1
+        ranges = brick_ranges(volume.data, brick, storage.scale, apron=apron, offset=storage.offset)
     if filter == "catmull-rom":
-        ranges = brick_ranges(volume.data, brick, storage.scale, apron=2, offset=storage.offset)
         spread = CATMULL_ROM_OVERSHOOT * (ranges.hi - ranges.lo)
         return BrickRanges(lo=ranges.lo - spread, hi=ranges.hi + spread, brick=brick, size_xyz=ranges.size_xyz)
-    if filter == "bspline":
-        return brick_ranges(volume.data, brick, storage.scale, apron=2, offset=storage.offset)
-    return brick_ranges(volume.data, brick, storage.scale, offset=storage.offset)
+    return ranges
+
+
+def lazy_brick_ranges(volume, brick: int = BRICK, apron: int = 1) -> BrickRanges:
+    """:func:`brick_ranges` of a lazily read volume: one pass over its slabs within bounded
+    memory (:func:`glvol.bricks.brick_value_ranges`), a sparse zarr store's stored chunks only
+    (each read once; absent ones are the fill value, unread)."""
+    from .bricks import BrickGrid, brick_value_ranges
+    from .stores import StoredChunks, chunk_presence, counted_reads
+
+    presence = chunk_presence(volume.data)
+    sparse = presence is not None and presence.present.mean() < 0.5
+    reader = StoredChunks(volume.data, presence) if sparse else counted_reads(volume.data)
+    storage = volume.storage
+    lo, hi = brick_value_ranges(reader, BrickGrid(volume.size_xyz, brick, apron), storage.scale, storage.offset,
+                                presence=presence if sparse else None,
+                                read_chunk=reader.read_chunk if sparse else None)
+    return BrickRanges(lo=lo, hi=hi, brick=brick, size_xyz=tuple(volume.size_xyz))
 
 
 def table_entries(values: np.ndarray, tf_map: tuple[float, float], resolution: int) -> np.ndarray:

@@ -14,7 +14,6 @@ from __future__ import annotations
 from .errors import GlvolError, UnsupportedError
 from .features import Features
 from .scene import Scene
-from .stores import LazyVolume
 
 # What the reference integrator does not implement (the GPU does).
 REFERENCE_LACKS = ("meshes",)
@@ -158,16 +157,12 @@ BRICKED_MODES = ("dvr", "mip", "minip", "average", "iso")
 # whatever the kind (the occupied bricks' boxes are the proxy); hierarchy and
 # segments also skip the single texture's empty 8-voxel bricks inside a brick.
 BRICKED_SKIPPING = ("none", "proxy", "hierarchy", "segments")
-# Kinds that need the 8-voxel brick ranges of the whole volume (in memory).
-BRICKED_FINE_SKIPPING = ("hierarchy", "segments")
 
 
 def check_bricks_supported(scene: Scene, features: Features) -> None:
     """Raise :class:`UnsupportedError` for what bricked rendering does not implement.
 
-    Shadows and occlusion read the volume beyond a brick; the hierarchy and
-    segment lists inside bricks are built from the whole volume's 8-voxel
-    brick ranges, so not for a lazily read volume.
+    Shadows and occlusion read the volume beyond a brick.
     """
     settings = scene.render
     where = "bricked rendering ([render] brick_size, or an axis over the texture limit)"
@@ -179,9 +174,6 @@ def check_bricks_supported(scene: Scene, features: Features) -> None:
     if features.skipping not in BRICKED_SKIPPING:
         raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented "
                                f"(only {', '.join(BRICKED_SKIPPING)}: empty bricks are never drawn)")
-    if features.skipping in BRICKED_FINE_SKIPPING and isinstance(scene.volume, LazyVolume):
-        raise UnsupportedError(f"{where}: skipping = {features.skipping!r} needs the 8-voxel brick ranges of the "
-                               f"whole volume, which {scene.volume.name} (read lazily) does not hold; use 'proxy'")
     if features.uber:
         raise UnsupportedError(f"{where}: the uber program is not implemented")
     for flag, name in ((features.aov_error, 'aov "error"'), (features.transfer_2d, "[transfer2d]")):

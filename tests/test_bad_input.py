@@ -524,16 +524,14 @@ def test_exception_during_write_leaves_no_temporary(tmp_path, monkeypatch):
 
 def test_failed_render_writes_no_output(tmp_path, capsys):
     """The scene loads, the render fails (volume too large for the GL
-    implementation's 3-D textures, so bricked, memory-mapped, with segment-list
-    skipping, which bricks do not implement for a lazily read volume): exit 2,
-    one line, no image, no depth."""
+    implementation's 3-D textures, so bricked, memory-mapped, with the error
+    AOV, which bricks do not implement): exit 2, one line, no image, no depth,
+    no AOV."""
     path = tmp_path / "scene.toml"
     np.save(tmp_path / "v.npy", np.zeros((1, 1, 20000), np.uint8))
-    path.write_text(npy_scene(tmp_path, extra="lazy = true").replace("[render]\n",
-                                                                    '[render]\nskipping = "segments"\n'))
-    code = cli.main(
-        ["render", str(path), "-o", str(tmp_path / "o.exr"), "--depth", str(tmp_path / "d.exr")]
-    )
+    path.write_text(npy_scene(tmp_path, extra="lazy = true"))
+    code = cli.main(["render", str(path), "-o", str(tmp_path / "o.exr"), "--depth", str(tmp_path / "d.exr"),
+                     "--aov", f"error={tmp_path / 'e.exr'}"])
     err = capsys.readouterr().err
     if "no OpenGL" in err or "EGL" in err and "context" in err:
         missing(err)

@@ -141,16 +141,62 @@ def test_in_brick_skipping_beyond_the_texture_limit_matches_the_reference(kind, 
 
 
 @pytest.mark.parametrize("kind", ["hierarchy", "segments"])
-def test_a_lazy_volume_refuses_in_brick_skipping_in_one_line(renderer, tmp_path, kind):
+@pytest.mark.parametrize("mode, filter", [("dvr", "linear"), ("mip", "nearest"), ("iso", "linear"),
+                                          ("dvr", "catmull-rom")])
+def test_lazy_volumes_skip_inside_bricks_as_the_single_texture(renderer, tmp_path, kind, mode, filter):
+    """A memory-mapped volume gets the single texture's 8-voxel ranges from a pass over its
+    slabs (glvol.bricks.brick_value_ranges, bounded memory) instead of being refused: the
+    bricked, lazily read render equals the in-memory single texture with the same kind."""
     from glvol.stores import LazyVolume, open_npy
 
-    np.save(tmp_path / "v.npy", glvol.synthetic.blobs(16))
-    scene = blob_scene(16, 8, brick_size=8, skipping=kind).replace(
-        volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy"))
-    with pytest.raises(UnsupportedError, match=f"skipping = '{kind}' needs the 8-voxel brick ranges") as info:
-        renderer.render(scene)
-    assert "\n" not in str(info.value) and "v.npy" in str(info.value)
-    renderer.render(scene.with_render(skipping="proxy"))  # what the message proposes renders
+    scene = sparse_scene(mode, skipping=kind, filter=filter)
+    np.save(tmp_path / "v.npy", scene.volume.data)
+    lazy = scene.replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy")).with_render(brick_size=16)
+    single = _outputs(renderer, scene)
+    _check_equal(scene, single, _outputs(renderer, lazy))
+    assert renderer.last_skipping["occupied"] < 0.5 * renderer.last_skipping["bricks"]
+
+
+@pytest.mark.parametrize("kind", ["hierarchy", "segments"])
+def test_a_sparse_store_skips_inside_bricks_reading_only_its_stored_chunks(renderer, tmp_path, kind):
+    """A sparse zarr store: the 8-voxel ranges come from its stored chunks only (absent chunks
+    are the fill value, unread); the image equals the in-memory single texture's."""
+    from glvol import stores
+
+    from .helpers import require_module
+
+    zarr = require_module("zarr")
+    scene = sparse_scene("dvr", skipping=kind)
+    data = scene.volume.data
+    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(16, 16, 16), dtype="float32",
+                          fill_value=0.0)
+    for k, j, i in np.ndindex(3, 3, 3):
+        box = np.s_[16 * k:16 * k + 16, 16 * j:16 * j + 16, 16 * i:16 * i + 16]
+        if data[box].any():
+            z[box] = data[box]
+    presence = stores.chunk_presence(z)
+    assert presence is not None and presence.present.mean() < 0.5  # the sparse path
+    lazy = scene.replace(volume=stores.LazyVolume(z, name="s.zarr")).with_render(brick_size=16)
+    _check_equal(scene, _outputs(renderer, scene), _outputs(renderer, lazy))
+
+
+def test_lazy_reconstruction_ranges_equal_the_in_memory_ones(tmp_path):
+    """skipping.reconstruction_ranges of a lazily read volume (slab by slab) against the whole
+    array's, for every filter a lazy volume allows; cubic prefilters the whole volume: refused."""
+    from glvol import skipping
+    from glvol.stores import LazyVolume, open_npy
+
+    data = (np.random.default_rng(2).random((21, 18, 27)) ** 3).astype(np.float32)
+    np.save(tmp_path / "v.npy", data)
+    lazy = LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy")
+    for filter in ("nearest", "linear", "linear-exact", "catmull-rom", "bspline"):
+        expected = skipping.reconstruction_ranges(glvol.Volume(data), filter)
+        actual = skipping.reconstruction_ranges(lazy, filter)
+        np.testing.assert_array_equal(actual.lo, expected.lo)
+        np.testing.assert_array_equal(actual.hi, expected.hi)
+        assert actual.size_xyz == expected.size_xyz and actual.brick == expected.brick
+    with pytest.raises(UnsupportedError, match="cubic"):
+        skipping.reconstruction_ranges(lazy, "cubic")
 
 
 def test_auto_stays_whole_bricks_only(renderer):
