@@ -22,7 +22,11 @@ uniform float u_min_transmittance;  // 1 - termination
 #if BACKGROUND
 uniform vec3 u_background;   // linear RGB, composited last
 #endif
-#if AOV_ERROR
+// AOV_ERROR: dvr refines its march (lib/error_refine.glsl), mip and minip
+// march coarser rules beside it (lib/coarse.glsl).
+#if AOV_ERROR && MODE == MODE_DVR
+#include "lib/error_refine.glsl"
+#elif AOV_ERROR && MODE != MODE_DVR
 #include "lib/coarse.glsl"
 #endif
 
@@ -55,8 +59,9 @@ layout(location = LOC_STEPS) out float out_steps;
 layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.glsl
 #endif
 #if AOV_ERROR
-// differences of the coarser rules (lib/coarse.glsl): step 2h phase 0 - 1,
-// step 4h phases 0 - 2 and 1 - 3 (0 where the pixel marches the other pair)
+// mip, minip: differences of the coarser rules (lib/coarse.glsl): step
+// 2h phase 0 - 1, step 4h phases 0 - 2 and 1 - 3 (0 where the pixel marches
+// the other pair).  dvr: image - refined, (margin, 0, 0, 0), 0.
 layout(location = LOC_COARSE) out vec4 out_coarse_2h;
 layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h_even;
 layout(location = LOC_COARSE + 2) out vec4 out_coarse_4h_odd;
@@ -86,7 +91,9 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     float value = sample_volume(tc);
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, sa, dt, partial);
-#if AOV_ERROR
+#if AOV_ERROR && MODE == MODE_DVR
+    mode_refine(state, value, ray, sa, dt);
+#elif AOV_ERROR && MODE != MODE_DVR
     mode_coarse_step(state, value, n, dt);
 #endif
     return stop;
@@ -105,7 +112,9 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
     float value = sample_volume(tc);
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
-#if AOV_ERROR
+#if AOV_ERROR && MODE == MODE_DVR
+    mode_refine(state, value, ray, grid + float(n) * u_step, u_step);
+#elif AOV_ERROR && MODE != MODE_DVR
     if (MODE_COARSE_ENDS_APART) {
         mode_coarse_interior(state, value, n);  // march_pieces keeps the ends out of this loop
     } else {
@@ -143,7 +152,7 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     int n = max(n_first, n_lo);
     int n_end = min(n_last, n_hi);
     bool stop = false;
-#if AOV_ERROR
+#if AOV_ERROR && MODE != MODE_DVR
     coarse_begin(n_first, n_last, s_begin, s_end, grid);
 #endif
 #if SPLIT_PARTIAL_PIECES
@@ -155,7 +164,7 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     // cells may not be the interior ones (lib/coarse.glsl: coarse_interior,
     // 4 from the rules' ends, which coarse_begin may move one piece in).
     while (n <= n_end && !stop) {
-#if AOV_ERROR
+#if AOV_ERROR && MODE != MODE_DVR
         const int end_pieces = MODE_COARSE_ENDS_APART ? 5 : 1;
         if (n - n_first < end_pieces || n_last - n < end_pieces) {
             stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps);
@@ -368,7 +377,16 @@ void main() {
     color.a = 1.0;
 #endif
     out_color = color;
-#if AOV_ERROR
+#if AOV_ERROR && MODE == MODE_DVR
+    mode_refine_end(state, ray);
+    vec4 refined = mode_refined(state);
+#if BACKGROUND
+    refined = vec4(refined.rgb + (1.0 - refined.a) * u_background, 1.0);
+#endif
+    out_coarse_2h = color - refined;
+    out_coarse_4h_even = vec4(mode_refine_margin(state), 0.0, 0.0, 0.0);
+    out_coarse_4h_odd = vec4(0.0);
+#elif AOV_ERROR && MODE != MODE_DVR
     vec4 rules[6];  // step 2h phases 0, 1; step 4h phases 0..3 (0 where not marched)
     for (int rule = 0; rule < 6; ++rule) {
         rules[rule] = mode_end_coarse(state, rule);

@@ -1,6 +1,19 @@
 """AOV ``error``: a per-pixel estimate of a render's error, from one march (docs/accuracy.md).
 
-The march that makes the image at step h also composites the same samples
+dvr (:class:`RefinedPasses`): the march computes a better answer beside the
+image where the image depends on where its samples fall
+(``glsl/lib/error_refine.glsl``: the gaps between samples whose
+premultiplied RGBA differ by more than REFINE_THRESHOLD, from
+REFINE_SUBSAMPLES sub-samples each) and returns image - refined and a
+margin for what the sub-samples leave; the estimate is
+
+    E = |image - refined| * R / (R - 1) + margin
+
+in the largest channel (R = REFINE_SUBSAMPLES: Richardson's step for
+order 1, the order of a jump; the margin is the mean error of a jump at a
+uniformly random place in a sub-sample's part).
+
+mip and minip (:class:`PassSpreads`): the march that makes the image at step h also composites the same samples
 into four coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the
 even- and the odd-numbered pieces) and two of step 4h (pieces n % 4 == r
 and r + 2, the pair r = 0 or 1 alternating from pixel to pixel:
@@ -43,6 +56,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from .constants import REFINE_SUBSAMPLES
 
 NEIGHBOURHOOD = 5            # pixels on a side of the RMS window
 ORDER_LIMITS = (0.0, 2.0)    # q is clipped to these
@@ -169,10 +184,53 @@ class PassSpreads:
 
 
 def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:
-    """(H, W) float32 estimated abs error of a one-pass image, from its ``coarse`` (3, H, W, 4).
+    """(H, W) float32 estimated abs error of a one-pass image, from its AOV outputs (3, H, W, 4).
 
     Units: premultiplied linear RGBA, the largest channel.
     """
-    spread = PassSpreads()
+    spread = pass_errors(mode)
     spread.add(coarse)
     return spread.estimate(mode)
+
+
+class RefinedPasses:
+    """dvr: image - refined and the margin of ``[render] samples`` passes, added one pass at a time.
+
+    Each pass's ``parts`` (3, H, W, 4) is the GPU's three outputs: image -
+    refined (premultiplied RGBA, background included), (margin, 0, 0, 0)
+    and 0.  The estimate of the passes' mean is that of the mean difference
+    (the refined march is nearly free of the jitter the image's error is
+    made of, so the mean of the differences is the mean image's error) plus
+    the mean margin over sqrt(N): the sub-samples' own error is noise under
+    jitter too.
+    """
+
+    def __init__(self) -> None:
+        self.passes = 0
+        self.difference: np.ndarray | None = None  # summed over passes
+        self.margin: np.ndarray | None = None
+
+    def add(self, parts: np.ndarray) -> None:
+        parts = np.asarray(parts, np.float64)
+        if self.difference is None:
+            self.difference, self.margin = parts[0].copy(), parts[1][..., 0].copy()
+        else:
+            self.difference += parts[0]
+            self.margin += parts[1][..., 0]
+        self.passes += 1
+
+    def order(self) -> None:
+        """No observed order (the refinement assumes order 1: a jump)."""
+        return None
+
+    def estimate(self, mode: str) -> np.ndarray:
+        """(H, W) float32 estimated abs error of the passes' mean image (premultiplied RGBA, largest channel)."""
+        assert self.difference is not None and self.margin is not None, "no pass added"
+        difference = _largest_channel(self.difference / self.passes)
+        richardson = REFINE_SUBSAMPLES / (REFINE_SUBSAMPLES - 1.0)
+        return (difference * richardson + self.margin / self.passes / math.sqrt(self.passes)).astype(np.float32)
+
+
+def pass_errors(mode: str) -> PassSpreads | RefinedPasses:
+    """The accumulator of ``mode``'s AOV error outputs: refinement for dvr, coarser rules for mip and minip."""
+    return RefinedPasses() if mode == "dvr" else PassSpreads()

@@ -41,7 +41,7 @@ from .constants import (
     VOLUME_UNIT,
 )
 from .context import HeadlessContext, create_context
-from .error_estimate import PassSpreads
+from .error_estimate import pass_errors
 from .errors import ContextError, GlvolError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
@@ -470,11 +470,11 @@ class Renderer:
         """``[render] samples`` passes of ``draw`` (the ray caster, or its bricks), each with its
         own jitter (``u_jitter_pass``): the colour (and AOV error's coarse differences) is their mean
         (summed in float64), steps their total; depth and normal are pass 0's; the error estimate
-        is made from every pass's spreads (glvol.error_estimate.PassSpreads).
+        is made from every pass's outputs (glvol.error_estimate.pass_errors).
         Twin: glvol/reference/raycast.py:render_outputs."""
         total: np.ndarray | None = None
         coarse: np.ndarray | None = None
-        spreads = PassSpreads()
+        spreads = pass_errors(features.mode)
         for jitter_pass in range(settings.samples):
             if features.jitter:
                 uniforms["u_jitter_pass"] = first_pass + jitter_pass

@@ -1,5 +1,6 @@
-"""AOV ``error`` (glvol/error_estimate.py, glsl/lib/coarse.glsl): the coarser rules, GPU = reference,
-what is refused, and the estimate against exact answers on the synthetic scenes of ``bench accuracy``."""
+"""AOV ``error`` (glvol/error_estimate.py; dvr: glsl/lib/error_refine.glsl, the refined march; mip and
+minip: glsl/lib/coarse.glsl, the coarser rules): GPU = reference, what is refused, and the estimate
+against exact answers on the synthetic scenes of ``bench accuracy``."""
 
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ import glvol
 from glvol import cli
 from glvol.bench import accuracy
 from glvol.bench import error as error_bench
+from glvol.constants import REFINE_SUBSAMPLES
 from glvol.error_estimate import (
-    DEGENERATE_SPREAD,
     MODE_FACTOR,
     NEIGHBOURHOOD,
     PassSpreads,
+    RefinedPasses,
     box_max,
     box_mean,
     estimate_error,
@@ -85,10 +87,25 @@ def test_box_mean_is_the_mean_of_the_window():
     np.testing.assert_allclose(box_mean(image, 5), brute, rtol=1e-12)
 
 
-def test_passes_divide_the_dvr_estimate_by_sqrt_n_and_leave_mip_s():
+def test_the_dvr_estimate_of_passes_is_their_mean_difference_and_margin_over_sqrt_n():
+    rng = np.random.default_rng(4)
+    passes = [(rng.random((3, 24, 24, 4)) - 0.5) * 1e-2 for _ in range(4)]
+    refined = RefinedPasses()
+    for parts in passes:
+        refined.add(parts)
+    mean = np.mean(passes, axis=0)
+    expected = (np.abs(mean[0]).max(axis=-1) * REFINE_SUBSAMPLES / (REFINE_SUBSAMPLES - 1)
+                + mean[1][..., 0] / 2.0)
+    np.testing.assert_allclose(refined.estimate("dvr"), expected, rtol=1e-5)
+    np.testing.assert_allclose(estimate_error(passes[0].astype(np.float32), "dvr"),
+                               np.abs(passes[0][0]).max(axis=-1) * REFINE_SUBSAMPLES / (REFINE_SUBSAMPLES - 1)
+                               + passes[0][1][..., 0], rtol=1e-5)
+
+
+def test_passes_leave_the_mip_estimate_of_the_spreads_as_it_is():
     rng = np.random.default_rng(2)
     passes = [(rng.random((3, 24, 24, 4)) - 0.5).astype(np.float32) * 1e-2 for _ in range(4)]
-    for mode, divisor in (("dvr", 2.0), ("mip", 1.0)):
+    for mode, divisor in (("mip", 1.0),):
         spreads = PassSpreads()
         for coarse in passes:
             spreads.add(coarse)
@@ -98,7 +115,7 @@ def test_passes_divide_the_dvr_estimate_by_sqrt_n_and_leave_mip_s():
         np.testing.assert_allclose(spreads.estimate(mode), single / divisor, rtol=1e-5)
     one = PassSpreads()
     one.add(passes[0])
-    np.testing.assert_array_equal(one.estimate("dvr"), estimate_error(passes[0], "dvr"))
+    np.testing.assert_array_equal(one.estimate("mip"), estimate_error(passes[0], "mip"))
 
 
 def test_box_max_is_the_max_of_the_window():
@@ -134,14 +151,17 @@ def test_phase_pairs_alternate_in_a_checkerboard_counted_from_the_bottom_row():
     assert phase_pairs(64, 48).mean() == 0.5
 
 
-def test_without_the_aov_the_program_has_no_coarse_rules():
-    scene = blob_scene(size=16, image=16)
-    plain = features_for(scene)
-    assert not plain.aov_error and features_for(scene, aov=("error",)).aov_error
+def test_without_the_aov_the_program_has_no_refinement_and_no_coarse_rules():
     def code(features):
         return "\n".join(line.split("//")[0] for line in active_source(assemble("raycast.frag", features)).splitlines())
 
-    assert "coarse" not in code(plain) and "coarse" in code(features_for(scene, aov=("error",)))
+    for mode, word, other in (("dvr", "fine_refine", "coarse_begin"), ("mip", "coarse_begin", "fine_refine")):
+        scene = blob_scene(size=16, image=16, mode=mode)
+        plain = features_for(scene)
+        assert not plain.aov_error and features_for(scene, aov=("error",)).aov_error
+        with_aov = code(features_for(scene, aov=("error",)))
+        assert word not in code(plain) and word in with_aov and other not in with_aov, mode
+        assert "refine" not in code(plain) and "coarse_begin" not in code(plain)
 
 
 @pytest.mark.parametrize("changes, message", [
@@ -186,21 +206,22 @@ SCENES = {
 
 @pytest.mark.gl
 @pytest.mark.parametrize("name", list(SCENES))
-def test_the_gpu_coarse_rules_and_estimate_equal_the_reference(renderer, name):
+def test_the_gpu_error_outputs_and_estimate_equal_the_reference(renderer, name):
     scene = SCENES[name]
     features = features_for(scene, aov=("error",))
     assert features.near_opaque >= ("near-opaque" in name) and features.lerp_optical_depth == ("optical-depth" in name)
     gpu = renderer.render_outputs(scene, aov=("error",))
     ref = glvol.reference.render_outputs(scene, aov=("error",))
-    # each rule's image is a composite like the colour, within TOLERANCE["same_step"] of the
-    # reference's (float32 sums, the TF table): a difference of two within twice that
+    # dvr: image - refined and the margin; mip: the coarser rules.  Each image is a composite like
+    # the colour, within TOLERANCE["same_step"] of the reference's (float32 sums, the TF table): a
+    # difference of two within twice that (measured: 1.1e-5 at most)
     np.testing.assert_allclose(gpu.coarse, ref.coarse, atol=2 * TOLERANCE["same_step"])
-    # the estimate: 1.65 (mip) x the RMS of S2 / 2^q; the RMS of a window moves by at most the
-    # largest move of its pixels, q by a few % (a log of sums that move by 2e-4 each)
+    # the estimate: dvr 8/7 x the difference + the margin; mip 1.65 x the RMS of S2 / 2^q, whose
+    # window moves by at most the largest move of its pixels, q by a few %
     np.testing.assert_allclose(gpu.error, ref.error, rtol=0.05, atol=1.65 * 2 * TOLERANCE["same_step"])
     assert np.any(ref.error > 10 * TOLERANCE["same_step"])
-    # the image is the one without the AOV: only the rounding of the four end pieces' sample
-    # points (march_piece instead of the inner loop's multiply-add) differs
+    # the image is the one without the AOV (mip: only the rounding of the end pieces' sample points
+    # may differ; measured: equal)
     np.testing.assert_allclose(gpu.color, renderer.render_outputs(scene).color, atol=1e-5)
 
 
@@ -237,12 +258,15 @@ def test_cli_writes_the_estimate_and_refuses_it_for_iso(tmp_path, capsys):
 # jittered passes) on its scenes at its sizes; docs/accuracy.md has the table.  The issue's
 # criteria, coverage >= 0.95 and mean ratio <= 3 (error_bench.error_metrics: over the pixels whose
 # true error exceeds FLOOR), hold where STRICT names them; elsewhere the measured shortfall is
-# bounded by the bands below (dvr: coverage 0.915, ratio 3.61 at worst in the bench; mip 0.843,
+# bounded by the bands below (dvr: coverage 0.89, ratio 2.9 at worst in the bench; mip 0.843,
 # 3.40), so that a change making the estimate worse fails here.
-STRICT = {("sphere", "step 0.5"), ("sphere", "step 1"), ("sphere", "step 2"), ("sphere", "step 0.5 jitter"),
-          ("sphere", "step 1 jitter"), ("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"),
-          ("blobs-peak", "step 2 jitter"), ("ml-mip", "step 1 jitter 4 passes")}
-BANDS = {"dvr": (0.90, 3.7), "mip": (0.83, 3.5)}
+STRICT = {*(("sphere", label) for label, _ in error_bench.settings(quick=False)),
+          ("ml", "step 0.5"), ("ml", "step 1"), ("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"),
+          ("ml", "step 1 jitter 4 passes"),
+          *(("blobs-peak", label) for label, _ in error_bench.settings(quick=False)
+            if label not in ("step 2", "step 2 jitter")),
+          ("ml-mip", "step 1 jitter 4 passes")}
+BANDS = {"dvr": (0.88, 3.0), "mip": (0.83, 3.5)}
 
 
 def _studies():
@@ -277,35 +301,34 @@ def test_the_estimate_bounds_the_error_of_the_synthetic_scenes(renderer):
 
 @pytest.mark.gl
 def test_slab_and_gaussian_have_errors_below_the_floor_and_so_has_the_estimate(renderer):
-    # jittered, the estimate stays below the floor with the error; on the fixed grid both scenes are
-    # symmetric about their centre, so the 2h rules agree to rounding and the estimate is the 4h
-    # rules' spread / 2 (the order a jump has): conservative on the smooth Gaussian (1.6e-4 at
-    # step 2, where the error, the TF table's and float32's, is 2e-5), and below twice the floor
+    # the error is below the floor on both; the estimate is not everywhere: the slab's ends and
+    # the Gaussian's core are refined (their samples change by more than REFINE_THRESHOLD) and
+    # the margin, made for a jump, overestimates there (measured: up to 1.0e-3 on the Gaussian at
+    # step 2, a known shortcoming, docs/accuracy.md); bounded here so that it does not grow
     for study in (accuracy.slab_study(16), accuracy.gaussian_study(64, 64)):
         for changes in ({"step": 2.0}, {"step": 2.0, "jitter": True}):
             out = renderer.render_outputs(study.scene.with_render(**changes), aov=("error",))
             true = error_bench.true_error(out.color, study.truth)
             assert true.max() < error_bench.FLOOR, (study.name, changes)
-            if changes.get("jitter"):
-                assert out.error.max() < error_bench.FLOOR, (study.name, changes)
-            else:
-                assert np.abs(out.coarse[0]).max() <= DEGENERATE_SPREAD, (study.name, changes)
-                assert out.error.max() < 2 * error_bench.FLOOR, (study.name, changes)
+            assert out.error.max() < 15 * error_bench.FLOOR, (study.name, changes)
+            assert np.mean(out.error > error_bench.FLOOR) < 0.5, (study.name, changes)
 
 
 @pytest.mark.gl
-def test_on_a_fixed_grid_the_centred_sphere_is_estimated_from_the_4h_rules(renderer):
-    # every ray is symmetric about the sphere's centre and crosses a whole number of steps, so the
-    # even and the odd 2h rule count the same samples inside it and agree to rounding, while the
-    # image errs by up to a step's opacity; the 4h rules of one pair hold no mirror images of each
-    # other and see it (before, the estimate was 0 here)
+def test_the_refined_march_is_nearer_the_closed_form_of_the_sphere(renderer):
+    # the centred sphere on a fixed grid (its rays symmetric about the centre: the blind spot of
+    # the coarser rules) and jittered: image - refined is the error, and the refined image is 8
+    # sub-samples closer to the closed form at the surface crossings (order 1: 1/8 of the error,
+    # 1/4 allowed for the pixels where the image happens to be nearly exact)
     sphere = accuracy.sphere_study(64, 64)
-    out = renderer.render_outputs(sphere.scene.with_render(step=1.0), aov=("error",))
-    true = error_bench.true_error(out.color, sphere.truth)
-    assert true.max() > 0.01 and np.abs(out.coarse[0]).max() <= DEGENERATE_SPREAD
-    assert np.abs(out.coarse[1:]).max() > 0.1
-    m = error_bench.error_metrics(out.error, true)
-    assert m["coverage"] >= error_bench.COVERAGE and m["mean_ratio"] <= error_bench.MAX_RATIO, m
+    for changes in ({"step": 1.0}, {"step": 2.0, "jitter": True}):
+        out = renderer.render_outputs(sphere.scene.with_render(**changes), aov=("error",))
+        true = error_bench.true_error(out.color, sphere.truth)
+        difference = out.coarse[0]  # image - refined
+        refined_error = error_bench.true_error(out.color - difference, sphere.truth)
+        assert true.max() > 0.01 and refined_error.mean() < 0.25 * true.mean(), changes
+        m = error_bench.error_metrics(out.error, true)
+        assert m["coverage"] >= error_bench.COVERAGE and m["mean_ratio"] <= error_bench.MAX_RATIO, (changes, m)
 
 
 @pytest.mark.gl

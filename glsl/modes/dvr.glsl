@@ -22,9 +22,9 @@
 // gradient and the shadow at the piece's midpoint (the table's colour is the
 // integral over the piece; shading it as a whole is the usual approximation).
 //
-// AOV_ERROR: four more front-to-back sums, the coarser rules of
-// lib/coarse.glsl, from the same samples (colour and optical depth of a
-// full step kept by mode_step): each sample of a rule counts for its cell.
+// AOV_ERROR: a second front-to-back sum, the refined march of
+// lib/error_refine.glsl (mode_refine), from the colour and optical depth of
+// a full step that mode_step keeps.
 
 #if PREINTEGRATED
 #include "lib/preintegration.glsl"
@@ -64,11 +64,18 @@ struct ModeState {
     bool has_front;
 #endif
 #if AOV_ERROR
-    // the four rules of lib/coarse.glsl, one per component: premultiplied
-    // r, g, b and transmittance
-    vec4 coarse_r, coarse_g, coarse_b, coarse_t;
     vec3 sample_rgb;      // the last sample's colour (shaded)
     float sample_alpha;   // and its opacity over a full step dt
+    // the refined march (mode_refine): it runs half a piece behind the image
+    vec3 fine_color;      // premultiplied
+    float fine_transmittance;
+    float fine_margin;    // what its sub-samples leave (largest channel)
+    bool has_prev;        // the previous sample of the ray:
+    vec4 prev_premultiplied;  // its premultiplied rgba over a full step,
+    vec3 prev_rgb;        // colour,
+    float prev_tau;       // optical depth over a full step,
+    float prev_mid;       // position (ray parameter)
+    float prev_half;      // and half its piece's length
 #endif
 };
 
@@ -89,10 +96,17 @@ void mode_begin(out ModeState state) {
     state.has_front = false;
 #endif
 #if AOV_ERROR
-    state.coarse_r = state.coarse_g = state.coarse_b = vec4(0.0);
-    state.coarse_t = vec4(1.0);
     state.sample_rgb = vec3(0.0);
     state.sample_alpha = 0.0;
+    state.fine_color = vec3(0.0);
+    state.fine_transmittance = 1.0;
+    state.fine_margin = 0.0;
+    state.has_prev = false;
+    state.prev_premultiplied = vec4(0.0);
+    state.prev_rgb = vec3(0.0);
+    state.prev_tau = 0.0;
+    state.prev_mid = 0.0;
+    state.prev_half = 0.0;
 #endif
 }
 
@@ -310,13 +324,8 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
 }
 
 #if AOV_ERROR
-// The cells of the pieces near a ray's ends take a log and four exps
-// (coarse_tau, coarse_opacity): march_pieces keeps those pieces out of its
-// inner loop, whose body then has only the interior's squares.
-const bool MODE_COARSE_ENDS_APART = true;
-
-// Optical depth of a full step dt of the last sample (opacity alpha), for cells of other lengths.
-float coarse_tau(float value, float alpha) {
+// Optical depth of a full step dt of a sample of opacity alpha (over dt).
+float refine_tau(float value, float alpha) {
 #if ACCUMULATION == ACCUMULATION_LOG
     return tf_lookup(value).a;
 #elif LERP_OPTICAL_DEPTH
@@ -332,45 +341,106 @@ float coarse_tau(float value, float alpha) {
 #endif
 }
 
-// 1 - exp(-x) per component, without cancellation for small x.
-vec4 coarse_opacity(vec4 x) {
-    vec4 series = x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0)));
-    return mix(1.0 - exp(-x), series, lessThan(x, vec4(1.0e-2)));
+// Optical depth of a full step of the TF at value (a sub-sample's).
+float refine_sample_tau(float value) {
+#if ACCUMULATION == ACCUMULATION_LOG || LERP_OPTICAL_DEPTH
+    return refine_tau(value, 0.0);
+#else
+    return refine_tau(value, tf_lookup(value).a);
+#endif
 }
 
-// The last sample (rgb, opacity alpha in each rule) composited into the four rules.
-void coarse_add(inout ModeState state, vec4 alpha) {
-    vec4 w = state.coarse_t * alpha;
-    state.coarse_r += w * state.sample_rgb.r;
-    state.coarse_g += w * state.sample_rgb.g;
-    state.coarse_b += w * state.sample_rgb.b;
-    state.coarse_t -= w;
+// Colour rgb over `length` steps of optical depth tau per step, into the refined march.
+void fine_add(inout ModeState state, vec3 rgb, float tau, float steps) {
+    float x = tau * steps;
+    float alpha = x < 1.0e-2 ? x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0))) : 1.0 - exp(-x);
+    float w = state.fine_transmittance * alpha;
+    state.fine_color += w * rgb;
+    state.fine_transmittance -= w;
 }
 
-// The last sample (mode_step's) of interior piece n (lib/coarse.glsl:
-// coarse_interior) in its rules: cells of 2 and 4 full steps, opacities
-// 1 - (1 - a)^2 and 1 - (1 - a)^4.
-void mode_coarse_interior(inout ModeState state, float value, int n) {
-    float two = state.sample_alpha * (2.0 - state.sample_alpha);
-    coarse_add(state, vec4(two, two, vec2(two * (2.0 - two))) * vec4(coarse_members(n)));
+// [s_from, s_to] from REFINE_SUBSAMPLES sub-samples into the refined march,
+// each classified by the TF (with shading, shadows or occlusion its colour
+// is that of the nearer of the two samples, rgb_from or rgb_to: those
+// effects vary slowly beside the TF's jumps and are not re-evaluated), and
+// the margin: a jump at a uniformly random place between two sub-samples
+// errs by 1/4 of a part's steps times its size on average (at most 1/2);
+// the largest change between consecutive sub-samples (premultiplied, over a
+// full step) is taken for it (on a smooth ramp it is 1/REFINE_SUBSAMPLES of
+// the gap's change, on a jump the jump).
+void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 rgb_from, vec3 rgb_to) {
+    float steps = (s_to - s_from) * u_inv_step * (1.0 / float(REFINE_SUBSAMPLES));
+    float t_from = state.fine_transmittance;
+    float jump = 0.0;
+    vec4 last = vec4(0.0);
+    for (int i = 0; i < REFINE_SUBSAMPLES; ++i) {
+        float value = refine_sample(ray, refine_position(s_from, s_to, i));
+#if SHADING || SHADOWS || OCCLUSION
+        vec3 rgb = 2 * i < REFINE_SUBSAMPLES ? rgb_from : rgb_to;
+#else
+        vec3 rgb = tf_lookup(value).rgb;
+#endif
+        float tau = refine_sample_tau(value);
+        float full = 1.0 - exp(-tau);
+        vec4 premultiplied = vec4(rgb * full, full);
+        if (i > 0) {
+            jump = max(jump, largest_channel(premultiplied - last));
+        }
+        last = premultiplied;
+        fine_add(state, rgb, tau, steps);
+    }
+    state.fine_margin += t_from * jump * steps * 0.25;
 }
 
-// The last sample (mode_step's, piece n of length dt) in the rules it belongs to.
-void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
-    if (coarse_interior(n)) {
-        mode_coarse_interior(state, value, n);
+// The last sample (mode_step's, of the piece [sa, sa + dt]) in the refined
+// march: the gap from the previous sample to it (from sa for the ray's
+// first) is refined where the two differ by more than REFINE_THRESHOLD in a
+// channel (the first, where it does from nothing); elsewhere the gap is the
+// previous piece's second half and this piece's first, as in the image.
+void mode_refine(inout ModeState state, float value, Ray ray, float sa, float dt) {
+    float tau = refine_tau(value, state.sample_alpha);
+    vec4 premultiplied = vec4(state.sample_rgb * state.sample_alpha, state.sample_alpha);
+    float half_piece = 0.5 * dt;
+    float mid = sa + half_piece;
+    float jump = largest_channel(premultiplied - (state.has_prev ? state.prev_premultiplied : vec4(0.0)));
+    if (jump > REFINE_THRESHOLD) {
+        fine_refine(state, ray, state.has_prev ? state.prev_mid : sa, mid,
+                    state.has_prev ? state.prev_rgb : state.sample_rgb, state.sample_rgb);
+    } else {
+        if (state.has_prev) {
+            fine_add(state, state.prev_rgb, state.prev_tau, state.prev_half * u_inv_step);
+        }
+        fine_add(state, state.sample_rgb, tau, half_piece * u_inv_step);
+    }
+    state.has_prev = true;
+    state.prev_premultiplied = premultiplied;
+    state.prev_rgb = state.sample_rgb;
+    state.prev_tau = tau;
+    state.prev_mid = mid;
+    state.prev_half = half_piece;
+}
+
+// After the march: the last piece's second half (refined where its sample
+// differs from nothing by more than REFINE_THRESHOLD).
+void mode_refine_end(inout ModeState state, Ray ray) {
+    if (!state.has_prev) {
         return;
     }
-    coarse_add(state, coarse_opacity(coarse_tau(value, state.sample_alpha) * coarse_cells(n, dt)));
+    float jump = largest_channel(state.prev_premultiplied);
+    if (jump > REFINE_THRESHOLD) {
+        fine_refine(state, ray, state.prev_mid, state.prev_mid + state.prev_half, state.prev_rgb, state.prev_rgb);
+    } else {
+        fine_add(state, state.prev_rgb, state.prev_tau, state.prev_half * u_inv_step);
+    }
+    state.has_prev = false;
 }
 
-// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3 (premultiplied
-// rgb, opacity); a step-4h rule this pixel does not march is 0.
-vec4 mode_end_coarse(ModeState state, int rule) {
-    int slot = coarse_slot(rule);
-    if (slot < 0) {
-        return vec4(0.0);
-    }
-    return vec4(state.coarse_r[slot], state.coarse_g[slot], state.coarse_b[slot], 1.0 - state.coarse_t[slot]);
+// The refined march's premultiplied rgb and opacity.
+vec4 mode_refined(ModeState state) {
+    return vec4(state.fine_color, 1.0 - state.fine_transmittance);
+}
+
+float mode_refine_margin(ModeState state) {
+    return state.fine_margin;
 }
 #endif

@@ -19,7 +19,7 @@ import numpy as np
 from .. import cubic, limits
 from ..bricks import DEFAULT_MEMORY_BUDGET
 from ..camera import intersect_box
-from ..error_estimate import PassSpreads, phase_pairs
+from ..error_estimate import pass_errors, phase_pairs
 from ..errors import UnsupportedError
 from ..features import features_for
 from ..scene import Scene, parse_bytes
@@ -167,18 +167,22 @@ def render_outputs(
     # [render] samples: the mean of N passes with different jitter; depth and
     # normal are pass 0's, steps the total over the passes (as on the GPU)
     total_rgba = total_samples = total_coarse = None
-    spreads = PassSpreads()
+    spreads = pass_errors(settings.mode)
     for jitter_pass in range(settings.samples):
         rays = camera_rays(scene, dt, jitter_pass)
         if settings.mode == "iso":
             state = mode.mode_begin(scene, rays, sample, refine=refine)
+        elif features.aov_error and settings.mode == "dvr":
+            state = mode.mode_begin(scene, rays, sample, refine=True)
         elif features.aov_error:
             state = mode.mode_begin(scene, rays, sample, coarse=True)
         else:
             state = mode.mode_begin(scene, rays, sample)
         samples = march(rays, mode, state, sample, chunk)
         rgba, pass_depth = mode.mode_end(state)
-        coarse = coarse_differences(scene, mode.mode_end_coarse(state)) if features.aov_error else None
+        if features.aov_error and settings.mode == "dvr":
+            mode.mode_refine_end(state, rays)
+        coarse = error_outputs(scene, state, mode, rgba) if features.aov_error else None
         if coarse is not None:
             spreads.add(coarse)
         if jitter_pass == 0:
@@ -196,6 +200,24 @@ def render_outputs(
         out.error = spreads.estimate(settings.mode)
         out.error_order = spreads.order()
     return out
+
+
+def error_outputs(scene: Scene, state, mode, rgba: np.ndarray) -> np.ndarray:
+    """(3, H, W, 4) float32 AOV error outputs of a pass, as the GPU writes them (``rgba``: the image before
+    the background).  dvr: image - refined (the background on both), (margin, 0, 0, 0), 0; mip and minip:
+    :func:`coarse_differences`.  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
+    settings = scene.render
+    if settings.mode != "dvr":
+        return coarse_differences(scene, mode.mode_end_coarse(state))
+    image, refined = rgba.copy(), state.fine.refined()
+    if settings.background is not None:
+        for x in (image, refined):
+            x[:, :3] += (1.0 - x[:, 3:4]) * np.asarray(settings.background)
+            x[:, 3] = 1.0
+    shape = (settings.height, settings.width, 4)
+    margin = np.zeros(shape)
+    margin[..., 0] = state.fine.margin.reshape(shape[:2])
+    return np.stack([(image - refined).reshape(shape), margin, np.zeros(shape)]).astype(np.float32)
 
 
 def coarse_differences(scene: Scene, rules: np.ndarray) -> np.ndarray:

@@ -23,7 +23,13 @@ from ... import iso as params
 from ... import preintegration
 from ...scene import Scene
 from ...transfer import corrected_alpha
-from ..lib.coarse import RULES, coarse_rules
+from ..lib.error_refine import (
+    REFINE_SUBSAMPLES,
+    REFINE_THRESHOLD,
+    FineMarch,
+    largest_channel,
+    refine_positions,
+)
 from ..lib.gradient import volume_gradient
 from ..lib.light_path import Medium
 from ..lib.occlusion import ambient_occlusion
@@ -46,10 +52,10 @@ class ModeState:
     light_volume: np.ndarray | None
     occlusion_radius: float    # world units
     preint_table: np.ndarray | None
-    coarse: np.ndarray | None = None  # AOV error: (6, n, 4) rgb, transmittance of lib.coarse's rules
+    fine: FineMarch | None = None  # AOV error: the refined march (lib.error_refine)
 
 
-def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, coarse: bool = False) -> ModeState:
+def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, refine: bool = False) -> ModeState:
     """Twin: glsl/modes/dvr.glsl:mode_begin (and the tables the renderer uploads)."""
     settings = scene.render
     spacing = np.asarray(scene.volume.spacing, dtype=np.float64)
@@ -71,7 +77,7 @@ def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, coarse: bool = Fals
         scene=scene, sample=sample, color=np.zeros((n, 3)), transmittance=np.ones(n),
         depth=np.full(n, np.inf), medium=medium, light=light, light_volume=light_volume,
         occlusion_radius=settings.occlusion_radius * float(spacing.min()), preint_table=table,
-        coarse=np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (len(RULES), n, 1)) if coarse else None,
+        fine=FineMarch.begin(n) if refine else None,
     )
 
 
@@ -178,8 +184,9 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
         w = np.where(processed, t_before * alpha, 0.0)
         state.color[rays] += np.sum(w[..., None] * emitted, axis=1)
     t_after = t_before - t_before * alpha
-    if state.coarse is not None:  # (not pre-integrated: refused) emitted is the shaded, shadowed colour
-        coarse_step(state, pieces, a, emitted, processed)
+    if state.fine is not None:  # (not pre-integrated: refused) emitted is the shaded, shadowed colour
+        for j in range(pieces.k.shape[1]):
+            refine_step(state, pieces, j, a[:, j], emitted[:, j], processed[:, j])
 
     def within(i: np.ndarray, j: np.ndarray) -> np.ndarray:
         # T falls as exp(-tau x / dti) in the piece: solve T(x) = 0.5.  tau
@@ -200,28 +207,95 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
     return done, processed
 
 
-def coarse_step(state: ModeState, pieces: Pieces, a: np.ndarray, rgb: np.ndarray, processed: np.ndarray) -> None:
-    """The samples in the coarser rules (``a``: TF opacity per reference length, ``rgb`` shaded).
-
-    Twin: glsl/modes/dvr.glsl:mode_coarse_step.
-    """
+def _full_step_tau(state: ModeState, a: np.ndarray, dt: float) -> np.ndarray:
+    """Optical depth over a full step dt of TF opacity ``a`` (per reference length)."""
     with np.errstate(divide="ignore"):
-        tau = -np.log1p(-a) * (pieces.source.dt / state.scene.reference_length)  # a full step dt
-    rays = pieces.rays
-    for rule, cells in enumerate(coarse_rules(pieces)):
-        acc = state.coarse[rule]
-        al = np.where(processed & (cells > 0), -np.expm1(-tau * cells), 0.0)
-        t_before = acc[rays, 3, None] * np.cumprod(
-            np.concatenate([np.ones((len(rays), 1)), 1.0 - al[:, :-1]], axis=1), axis=1)
-        acc[rays, :3] += np.sum((t_before * al)[..., None] * rgb, axis=1)
-        acc[rays, 3] = t_before[:, -1] * (1.0 - al[:, -1])
+        return -np.log1p(-a) * (dt / state.scene.reference_length)
 
 
-def mode_end_coarse(state: ModeState) -> np.ndarray:
-    """(6, n, 4) the coarser rules' premultiplied colour and opacity.  Twin: glsl/modes/dvr.glsl:mode_end_coarse."""
-    out = state.coarse.copy()
-    out[..., 3] = 1.0 - out[..., 3]
-    return out
+def fine_refine(state: ModeState, rows: np.ndarray, s_from: np.ndarray, s_to: np.ndarray, rgb_from: np.ndarray,
+                rgb_to: np.ndarray, rays: Rays) -> None:
+    """[s_from, s_to] of rays ``rows`` from REFINE_SUBSAMPLES sub-samples into the refined march, and the
+    margin (1/4 of a part's steps times the largest change between consecutive sub-samples).
+
+    Twin: glsl/modes/dvr.glsl:fine_refine.
+    """
+    settings = state.scene.render
+    fine, dt = state.fine, rays.dt
+    steps = (s_to - s_from) / dt / REFINE_SUBSAMPLES
+    t_from = fine.transmittance[rows].copy()
+    s = refine_positions(s_from, s_to)
+    points = rays.origin[rows, None, :] + s[..., None] * rays.direction[rows, None, :]
+    rgba = state.scene.transfer.evaluate(state.sample(points))
+    tau = _full_step_tau(state, rgba[..., 3], dt)
+    effects = settings.shading or settings.shadows or settings.occlusion
+    colours = []
+    for i in range(REFINE_SUBSAMPLES):
+        if effects:
+            rgb = rgb_from if 2 * i < REFINE_SUBSAMPLES else rgb_to
+        else:
+            rgb = rgba[:, i, :3]
+        colours.append(rgb)
+        fine.add(rows, rgb, tau[:, i], steps)
+    full = -np.expm1(-tau)
+    premultiplied = np.concatenate([np.stack(colours, axis=1) * full[..., None], full[..., None]], axis=-1)
+    jump = largest_channel(np.diff(premultiplied, axis=1)).max(axis=1)
+    fine.margin[rows] += t_from * jump * steps * 0.25
+
+
+def refine_step(state: ModeState, pieces: Pieces, j: int, a: np.ndarray, rgb: np.ndarray,
+                processed: np.ndarray) -> None:
+    """Column ``j`` of ``pieces`` (TF opacity ``a``, shaded colour ``rgb``) in the refined march of its rays.
+
+    Twin: glsl/modes/dvr.glsl:mode_refine.
+    """
+    fine, source = state.fine, pieces.source
+    rows = pieces.rays[processed]
+    if len(rows) == 0:
+        return
+    a, rgb = a[processed], rgb[processed]
+    sa, piece = pieces.sa[processed, j], pieces.piece[processed, j]
+    tau = _full_step_tau(state, a, source.dt)
+    alpha = -np.expm1(-tau)
+    premultiplied = np.concatenate([rgb * alpha[:, None], alpha[:, None]], axis=1)
+    half = 0.5 * piece
+    mid = sa + half
+    has_prev = fine.has_prev[rows]
+    jump = largest_channel(premultiplied - np.where(has_prev[:, None], fine.prev_premultiplied[rows], 0.0))
+    refine = jump > REFINE_THRESHOLD
+    if np.any(refine):
+        r = rows[refine]
+        prev = has_prev[refine]
+        fine_refine(state, r, np.where(prev, fine.prev_mid[r], sa[refine]), mid[refine],
+                    np.where(prev[:, None], fine.prev_rgb[r], rgb[refine]), rgb[refine], source)
+    keep = ~refine
+    both = keep & has_prev
+    if np.any(both):
+        r = rows[both]
+        fine.add(r, fine.prev_rgb[r], fine.prev_tau[r], fine.prev_half[r] / source.dt)
+    if np.any(keep):
+        fine.add(rows[keep], rgb[keep], tau[keep], half[keep] / source.dt)
+    fine.has_prev[rows] = True
+    fine.prev_premultiplied[rows] = premultiplied
+    fine.prev_rgb[rows] = rgb
+    fine.prev_tau[rows] = tau
+    fine.prev_mid[rows] = mid
+    fine.prev_half[rows] = half
+
+
+def mode_refine_end(state: ModeState, rays: Rays) -> None:
+    """The last piece's second half into the refined march.  Twin: glsl/modes/dvr.glsl:mode_refine_end."""
+    fine = state.fine
+    rows = np.nonzero(fine.has_prev)[0]
+    jump = largest_channel(fine.prev_premultiplied[rows])
+    refine = jump > REFINE_THRESHOLD
+    r = rows[refine]
+    if len(r):
+        fine_refine(state, r, fine.prev_mid[r], fine.prev_mid[r] + fine.prev_half[r], fine.prev_rgb[r],
+                    fine.prev_rgb[r], rays)
+    r = rows[~refine]
+    fine.add(r, fine.prev_rgb[r], fine.prev_tau[r], fine.prev_half[r] / rays.dt)
+    fine.has_prev[:] = False
 
 
 def mode_end(state: ModeState) -> tuple[np.ndarray, np.ndarray]:

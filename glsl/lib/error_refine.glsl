@@ -1,0 +1,27 @@
+#ifndef GLVOL_LIB_ERROR_REFINE
+#define GLVOL_LIB_ERROR_REFINE
+// AOV "error": beside the image, the march computes a better answer where
+// the image depends on where its samples fall, from REFINE_SUBSAMPLES
+// sub-samples of those stretches of the ray, and reports image - refined
+// (docs/accuracy.md, "Per-pixel error estimate").  The modes hold the
+// refined march (modes/dvr.glsl, modes/mip.glsl: mode_refine,
+// mode_refine_end); this file has what they share.
+// Twin: glvol/reference/lib/error_refine.py.
+
+// The largest of the four channels of |x|.
+float largest_channel(vec4 x) {
+    vec4 a = abs(x);
+    return max(max(a.r, a.g), max(a.b, a.a));
+}
+
+// Ray parameter of sub-sample i of [s_from, s_to]: the midpoint of its i-th of REFINE_SUBSAMPLES parts.
+float refine_position(float s_from, float s_to, int i) {
+    return s_from + (float(i) + 0.5) * ((s_to - s_from) * (1.0 / float(REFINE_SUBSAMPLES)));
+}
+
+// The volume's value at ray parameter s.
+float refine_sample(Ray ray, float s) {
+    return sample_volume(to_texcoord(ray.origin + s * ray.dir));
+}
+
+#endif

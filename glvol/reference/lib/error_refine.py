@@ -1,0 +1,64 @@
+"""Twin of ``glsl/lib/error_refine.glsl``: what the refined march of AOV ``error`` shares.
+
+Beside the image the march computes a better answer where the image depends
+on where its samples fall, from REFINE_SUBSAMPLES sub-samples of those
+stretches of the ray, and reports image - refined (docs/accuracy.md).  The
+mode holds the refined march (:mod:`..modes.dvr`: ``refine_step``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...constants import REFINE_SUBSAMPLES, REFINE_THRESHOLD
+
+__all__ = ["REFINE_SUBSAMPLES", "REFINE_THRESHOLD", "FineMarch", "largest_channel", "refine_positions"]
+
+
+def largest_channel(x: np.ndarray) -> np.ndarray:
+    """The largest of the four channels of ``|x|`` (last axis).  Twin: glsl/lib/error_refine.glsl:largest_channel."""
+    return np.abs(x).max(axis=-1)
+
+
+def refine_positions(s_from: np.ndarray, s_to: np.ndarray) -> np.ndarray:
+    """(n, REFINE_SUBSAMPLES) ray parameters of the sub-samples of [s_from, s_to] (the midpoints of its parts).
+
+    Twin: glsl/lib/error_refine.glsl:refine_position.
+    """
+    frac = (np.arange(REFINE_SUBSAMPLES) + 0.5) / REFINE_SUBSAMPLES
+    return s_from[:, None] + (s_to - s_from)[:, None] * frac[None, :]
+
+
+@dataclass
+class FineMarch:
+    """The refined march of every ray (dvr), half a piece behind the image (Twin: glsl/modes/dvr.glsl's ModeState)."""
+
+    color: np.ndarray          # (n, 3) premultiplied
+    transmittance: np.ndarray  # (n,)
+    margin: np.ndarray         # (n,) what its sub-samples leave (largest channel)
+    has_prev: np.ndarray       # (n,) bool: the previous sample of the ray ...
+    prev_premultiplied: np.ndarray  # (n, 4) its premultiplied rgba over a full step
+    prev_rgb: np.ndarray       # (n, 3)
+    prev_tau: np.ndarray       # (n,) optical depth over a full step
+    prev_mid: np.ndarray       # (n,) position
+    prev_half: np.ndarray      # (n,) half its piece's length
+
+    @classmethod
+    def begin(cls, n: int) -> FineMarch:
+        return cls(np.zeros((n, 3)), np.ones(n), np.zeros(n), np.zeros(n, bool), np.zeros((n, 4)),
+                   np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n))
+
+    def add(self, rays: np.ndarray, rgb: np.ndarray, tau: np.ndarray, steps: np.ndarray) -> None:
+        """Colour ``rgb`` over ``steps`` steps of optical depth ``tau`` per step, on rays ``rays``.
+
+        Twin: glsl/modes/dvr.glsl:fine_add.
+        """
+        w = self.transmittance[rays] * -np.expm1(-tau * steps)
+        self.color[rays] += w[:, None] * rgb
+        self.transmittance[rays] -= w
+
+    def refined(self) -> np.ndarray:
+        """(n, 4) premultiplied rgb and opacity.  Twin: glsl/modes/dvr.glsl:mode_refined."""
+        return np.concatenate([self.color, (1.0 - self.transmittance)[:, None]], axis=1)
