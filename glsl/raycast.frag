@@ -92,7 +92,7 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, sa, dt, partial);
 #if AOV_ERROR && MODE == MODE_DVR
-    mode_refine(state, value, ray, sa, dt);
+    mode_refine(state, value, ray, sa, dt, partial);
 #elif AOV_ERROR && MODE != MODE_DVR
     mode_coarse_step(state, value, n, dt);
 #endif
@@ -113,7 +113,7 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
     steps += 1;
     bool stop = mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
 #if AOV_ERROR && MODE == MODE_DVR
-    mode_refine(state, value, ray, grid + float(n) * u_step, u_step);
+    mode_refine(state, value, ray, grid + float(n) * u_step, u_step, false);
 #elif AOV_ERROR && MODE != MODE_DVR
     if (MODE_COARSE_ENDS_APART) {
         mode_coarse_interior(state, value, n);  // march_pieces keeps the ends out of this loop

@@ -73,7 +73,7 @@ struct ModeState {
     bool has_prev;        // the previous sample of the ray:
     vec4 prev_premultiplied;  // its premultiplied rgba over a full step,
     vec3 prev_rgb;        // colour,
-    float prev_tau;       // optical depth over a full step,
+    float prev_half_alpha;  // opacity over half its piece,
     float prev_mid;       // position (ray parameter)
     float prev_half;      // and half its piece's length
 #endif
@@ -104,7 +104,7 @@ void mode_begin(out ModeState state) {
     state.has_prev = false;
     state.prev_premultiplied = vec4(0.0);
     state.prev_rgb = vec3(0.0);
-    state.prev_tau = 0.0;
+    state.prev_half_alpha = 0.0;
     state.prev_mid = 0.0;
     state.prev_half = 0.0;
 #endif
@@ -350,13 +350,16 @@ float refine_sample_tau(float value) {
 #endif
 }
 
-// Colour rgb over `length` steps of optical depth tau per step, into the refined march.
-void fine_add(inout ModeState state, vec3 rgb, float tau, float steps) {
-    float x = tau * steps;
-    float alpha = x < 1.0e-2 ? x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0))) : 1.0 - exp(-x);
+// Colour rgb at opacity alpha, into the refined march.
+void fine_add(inout ModeState state, vec3 rgb, float alpha) {
     float w = state.fine_transmittance * alpha;
     state.fine_color += w * rgb;
     state.fine_transmittance -= w;
+}
+
+// 1 - exp(-x) without cancellation for small x.
+float refine_opacity(float x) {
+    return x < 1.0e-2 ? x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0))) : 1.0 - exp(-x);
 }
 
 // [s_from, s_to] from REFINE_SUBSAMPLES sub-samples into the refined march,
@@ -367,13 +370,18 @@ void fine_add(inout ModeState state, vec3 rgb, float tau, float steps) {
 // errs by 1/4 of a part's steps times its size on average (at most 1/2);
 // the largest change between consecutive sub-samples (premultiplied, over a
 // full step) is taken for it (on a smooth ramp it is 1/REFINE_SUBSAMPLES of
-// the gap's change, on a jump the jump).
-void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 rgb_from, vec3 rgb_to) {
+// the gap's change, on a jump the jump).  `count`: REFINE_SUBSAMPLES, or 0
+// for nothing; the callers pass 0 rather than skip the call because a CPU
+// rasterizer unrolls a loop of constant length under an `if` and runs it for
+// every pixel of its SIMD group (llvmpipe: 9x a plain frame with nothing
+// refined), while a loop of data-dependent length ends when no pixel runs it.
+void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 rgb_from, vec3 rgb_to,
+                 int count) {
     float steps = (s_to - s_from) * u_inv_step * (1.0 / float(REFINE_SUBSAMPLES));
     float t_from = state.fine_transmittance;
     float jump = 0.0;
     vec4 last = vec4(0.0);
-    for (int i = 0; i < REFINE_SUBSAMPLES; ++i) {
+    for (int i = 0; i < count; ++i) {
         float value = refine_sample(ray, refine_position(s_from, s_to, i));
 #if SHADING || SHADOWS || OCCLUSION
         vec3 rgb = 2 * i < REFINE_SUBSAMPLES ? rgb_from : rgb_to;
@@ -387,7 +395,7 @@ void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 
             jump = max(jump, largest_channel(premultiplied - last));
         }
         last = premultiplied;
-        fine_add(state, rgb, tau, steps);
+        fine_add(state, rgb, refine_opacity(tau * steps));
     }
     state.fine_margin += t_from * jump * steps * 0.25;
 }
@@ -397,25 +405,35 @@ void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 
 // first) is refined where the two differ by more than REFINE_THRESHOLD in a
 // channel (the first, where it does from nothing); elsewhere the gap is the
 // previous piece's second half and this piece's first, as in the image.
-void mode_refine(inout ModeState state, float value, Ray ray, float sa, float dt) {
-    float tau = refine_tau(value, state.sample_alpha);
-    vec4 premultiplied = vec4(state.sample_rgb * state.sample_alpha, state.sample_alpha);
+void mode_refine(inout ModeState state, float value, Ray ray, float sa, float dt, bool partial) {
+    float a = state.sample_alpha;
+    vec4 premultiplied = vec4(state.sample_rgb * a, a);
+    // the opacity of half the piece: (1 - h)^2 = 1 - a for a whole one (without cancellation)
+    float half_alpha = a / (1.0 + sqrt(max(1.0 - a, 0.0)));
+#if NEAR_OPAQUE
+    if (a > NEAR_OPAQUE_ALPHA) {
+        partial = true;  // 1 - a has lost its precision: from the optical depth
+    }
+#endif
+    if (partial) {
+        half_alpha = refine_opacity(refine_tau(value, a) * 0.5 * dt * u_inv_step);
+    }
     float half_piece = 0.5 * dt;
     float mid = sa + half_piece;
     float jump = largest_channel(premultiplied - (state.has_prev ? state.prev_premultiplied : vec4(0.0)));
-    if (jump > REFINE_THRESHOLD) {
-        fine_refine(state, ray, state.has_prev ? state.prev_mid : sa, mid,
-                    state.has_prev ? state.prev_rgb : state.sample_rgb, state.sample_rgb);
-    } else {
+    bool refine = jump > REFINE_THRESHOLD;
+    fine_refine(state, ray, state.has_prev ? state.prev_mid : sa, mid,
+                state.has_prev ? state.prev_rgb : state.sample_rgb, state.sample_rgb, refine ? REFINE_SUBSAMPLES : 0);
+    if (!refine) {
         if (state.has_prev) {
-            fine_add(state, state.prev_rgb, state.prev_tau, state.prev_half * u_inv_step);
+            fine_add(state, state.prev_rgb, state.prev_half_alpha);
         }
-        fine_add(state, state.sample_rgb, tau, half_piece * u_inv_step);
+        fine_add(state, state.sample_rgb, half_alpha);
     }
     state.has_prev = true;
     state.prev_premultiplied = premultiplied;
     state.prev_rgb = state.sample_rgb;
-    state.prev_tau = tau;
+    state.prev_half_alpha = half_alpha;
     state.prev_mid = mid;
     state.prev_half = half_piece;
 }
@@ -428,9 +446,10 @@ void mode_refine_end(inout ModeState state, Ray ray) {
     }
     float jump = largest_channel(state.prev_premultiplied);
     if (jump > REFINE_THRESHOLD) {
-        fine_refine(state, ray, state.prev_mid, state.prev_mid + state.prev_half, state.prev_rgb, state.prev_rgb);
+        fine_refine(state, ray, state.prev_mid, state.prev_mid + state.prev_half, state.prev_rgb, state.prev_rgb,
+                    REFINE_SUBSAMPLES);
     } else {
-        fine_add(state, state.prev_rgb, state.prev_tau, state.prev_half * u_inv_step);
+        fine_add(state, state.prev_rgb, state.prev_half_alpha);
     }
     state.has_prev = false;
 }
