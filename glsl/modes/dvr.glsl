@@ -66,16 +66,18 @@ struct ModeState {
 #if AOV_ERROR
     vec3 sample_rgb;      // the last sample's colour (shaded)
     float sample_alpha;   // and its opacity over a full step dt
-    // the refined march (mode_refine): it runs half a piece behind the image
+    // the refined march (mode_refine): it runs one piece behind the image
     vec3 fine_color;      // premultiplied
     float fine_transmittance;
     float fine_margin;    // what its sub-samples leave (largest channel)
-    bool has_prev;        // the previous sample of the ray:
-    vec4 prev_premultiplied;  // its premultiplied rgba over a full step,
+    vec4 fine_last;       // its last sample or sub-sample: premultiplied rgba over a full step
+    bool has_prev;        // the previous piece of the ray:
+    bool prev_jump;       // its sample differs from the one before by more than REFINE_THRESHOLD;
+    vec4 prev_premultiplied;  // its sample's premultiplied rgba over a full step,
     vec3 prev_rgb;        // colour,
-    float prev_half_alpha;  // opacity over half its piece,
-    float prev_mid;       // position (ray parameter)
-    float prev_half;      // and half its piece's length
+    float prev_alpha;     // the piece's opacity,
+    float prev_sa;        // and the piece [sa, sa + dt]
+    float prev_dt;
 #endif
 };
 
@@ -101,12 +103,14 @@ void mode_begin(out ModeState state) {
     state.fine_color = vec3(0.0);
     state.fine_transmittance = 1.0;
     state.fine_margin = 0.0;
+    state.fine_last = vec4(0.0);
     state.has_prev = false;
+    state.prev_jump = false;
     state.prev_premultiplied = vec4(0.0);
     state.prev_rgb = vec3(0.0);
-    state.prev_half_alpha = 0.0;
-    state.prev_mid = 0.0;
-    state.prev_half = 0.0;
+    state.prev_alpha = 0.0;
+    state.prev_sa = 0.0;
+    state.prev_dt = 0.0;
 #endif
 }
 
@@ -362,96 +366,90 @@ float refine_opacity(float x) {
     return x < 1.0e-2 ? x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0))) : 1.0 - exp(-x);
 }
 
-// [s_from, s_to] from REFINE_SUBSAMPLES sub-samples into the refined march,
-// each classified by the TF (with shading, shadows or occlusion its colour
-// is that of the nearer of the two samples, rgb_from or rgb_to: those
-// effects vary slowly beside the TF's jumps and are not re-evaluated), and
-// the margin: a jump at a uniformly random place between two sub-samples
-// errs by 1/4 of a part's steps times its size on average (at most 1/2);
-// the largest change between consecutive sub-samples (premultiplied, over a
-// full step) is taken for it (on a smooth ramp it is 1/REFINE_SUBSAMPLES of
-// the gap's change, on a jump the jump).  `count`: REFINE_SUBSAMPLES, or 0
-// for nothing; the callers pass 0 rather than skip the call because a CPU
-// rasterizer unrolls a loop of constant length under an `if` and runs it for
-// every pixel of its SIMD group (llvmpipe: 9x a plain frame with nothing
-// refined), while a loop of data-dependent length ends when no pixel runs it.
-void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 rgb_from, vec3 rgb_to,
-                 int count) {
+// The piece [s_from, s_to] from REFINE_SUBSAMPLES sub-samples into the
+// refined march (`count`: REFINE_SUBSAMPLES, or 0 for none: a loop of
+// data-dependent length ends when no pixel of a CPU rasterizer's SIMD group
+// runs it, where an `if` around a loop of constant length runs it for all:
+// 9x a plain frame on llvmpipe with nothing refined), each classified by the
+// TF (with shading, shadows or occlusion its colour is the piece's sample's,
+// rgb: those effects vary slowly beside the TF's jumps and are not
+// re-evaluated).  The margin gains what the sub-samples leave: a jump at a
+// uniformly random place between two errs by 1/4 of a part's steps times
+// its size on average (at most 1/2).  The changes between consecutive
+// sub-samples (premultiplied, over a full step; the first against the
+// refined march's last sample, so that a jump at the piece's end counts)
+// tell a jump from a smooth change: a jump stands out from the others, a
+// smooth change makes them alike (and the midpoint sub-samples' error is
+// of second order there), so the largest change less the smallest is taken
+// for the jump.
+void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 rgb, int count) {
     float steps = (s_to - s_from) * u_inv_step * (1.0 / float(REFINE_SUBSAMPLES));
     float t_from = state.fine_transmittance;
-    float jump = 0.0;
-    vec4 last = vec4(0.0);
+    float largest = 0.0;
+    float smallest = 1.0e30;
+    vec4 last = state.fine_last;
     for (int i = 0; i < count; ++i) {
         float value = refine_sample(ray, refine_position(s_from, s_to, i));
 #if SHADING || SHADOWS || OCCLUSION
-        vec3 rgb = 2 * i < REFINE_SUBSAMPLES ? rgb_from : rgb_to;
+        vec3 color = rgb;
 #else
-        vec3 rgb = tf_lookup(value).rgb;
+        vec3 color = tf_lookup(value).rgb;
 #endif
         float tau = refine_sample_tau(value);
-        float full = 1.0 - exp(-tau);
-        vec4 premultiplied = vec4(rgb * full, full);
-        if (i > 0) {
-            jump = max(jump, largest_channel(premultiplied - last));
-        }
+        float full = refine_opacity(tau);
+        vec4 premultiplied = vec4(color * full, full);
+        float change = largest_channel(premultiplied - last);
+        largest = max(largest, change);
+        smallest = min(smallest, change);
         last = premultiplied;
-        fine_add(state, rgb, refine_opacity(tau * steps));
+        fine_add(state, color, refine_opacity(tau * steps));
     }
-    state.fine_margin += t_from * jump * steps * 0.25;
+    state.fine_margin += t_from * max(largest - smallest, 0.0) * steps * 0.25;
+    state.fine_last = last;
 }
 
-// The last sample (mode_step's, of the piece [sa, sa + dt]) in the refined
-// march: the gap from the previous sample to it (from sa for the ray's
-// first) is refined where the two differ by more than REFINE_THRESHOLD in a
-// channel (the first, where it does from nothing); elsewhere the gap is the
-// previous piece's second half and this piece's first, as in the image.
+// The previous piece into the refined march: re-sampled where its sample
+// differs from a neighbour's by more than REFINE_THRESHOLD in a channel
+// (`jump`: from this one), elsewhere as the image has it.
+void refine_previous(inout ModeState state, Ray ray, bool jump) {
+    bool refine = jump || state.prev_jump;
+    fine_refine(state, ray, state.prev_sa, state.prev_sa + state.prev_dt, state.prev_rgb,
+                refine ? REFINE_SUBSAMPLES : 0);
+    if (!refine) {
+        fine_add(state, state.prev_rgb, state.prev_alpha);
+        state.fine_last = state.prev_premultiplied;
+    }
+}
+
+// The last sample (mode_step's, of the piece [sa, sa + dt], after the image
+// took it): the previous piece goes into the refined march, and this one
+// waits for its next neighbour.
 void mode_refine(inout ModeState state, float value, Ray ray, float sa, float dt, bool partial) {
     float a = state.sample_alpha;
     vec4 premultiplied = vec4(state.sample_rgb * a, a);
-    // the opacity of half the piece: (1 - h)^2 = 1 - a for a whole one (without cancellation)
-    float half_alpha = a / (1.0 + sqrt(max(1.0 - a, 0.0)));
-#if NEAR_OPAQUE
-    if (a > NEAR_OPAQUE_ALPHA) {
-        partial = true;  // 1 - a has lost its precision: from the optical depth
-    }
-#endif
+    float alpha = a;
     if (partial) {
-        half_alpha = refine_opacity(refine_tau(value, a) * 0.5 * dt * u_inv_step);
+        alpha = refine_opacity(refine_tau(value, a) * dt * u_inv_step);
     }
-    float half_piece = 0.5 * dt;
-    float mid = sa + half_piece;
-    float jump = largest_channel(premultiplied - (state.has_prev ? state.prev_premultiplied : vec4(0.0)));
-    bool refine = jump > REFINE_THRESHOLD;
-    fine_refine(state, ray, state.has_prev ? state.prev_mid : sa, mid,
-                state.has_prev ? state.prev_rgb : state.sample_rgb, state.sample_rgb, refine ? REFINE_SUBSAMPLES : 0);
-    if (!refine) {
-        if (state.has_prev) {
-            fine_add(state, state.prev_rgb, state.prev_half_alpha);
-        }
-        fine_add(state, state.sample_rgb, half_alpha);
+    bool jump = state.has_prev && largest_channel(premultiplied - state.prev_premultiplied) > REFINE_THRESHOLD;
+    if (state.has_prev) {
+        refine_previous(state, ray, jump);
     }
     state.has_prev = true;
+    state.prev_jump = jump;
     state.prev_premultiplied = premultiplied;
     state.prev_rgb = state.sample_rgb;
-    state.prev_half_alpha = half_alpha;
-    state.prev_mid = mid;
-    state.prev_half = half_piece;
+    state.prev_alpha = alpha;
+    state.prev_sa = sa;
+    state.prev_dt = dt;
 }
 
-// After the march: the last piece's second half (refined where its sample
-// differs from nothing by more than REFINE_THRESHOLD).
+// After the march: the last piece into the refined march.
 void mode_refine_end(inout ModeState state, Ray ray) {
-    if (!state.has_prev) {
-        return;
+    if (state.has_prev) {
+        refine_previous(state, ray, false);
+        state.has_prev = false;
     }
-    float jump = largest_channel(state.prev_premultiplied);
-    if (jump > REFINE_THRESHOLD) {
-        fine_refine(state, ray, state.prev_mid, state.prev_mid + state.prev_half, state.prev_rgb, state.prev_rgb,
-                    REFINE_SUBSAMPLES);
-    } else {
-        fine_add(state, state.prev_rgb, state.prev_half_alpha);
-    }
-    state.has_prev = false;
 }
 
 // The refined march's premultiplied rgb and opacity.

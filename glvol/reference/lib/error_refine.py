@@ -33,29 +33,28 @@ def refine_positions(s_from: np.ndarray, s_to: np.ndarray) -> np.ndarray:
 
 @dataclass
 class FineMarch:
-    """The refined march of every ray (dvr), half a piece behind the image (Twin: glsl/modes/dvr.glsl's ModeState)."""
+    """The refined march of every ray (dvr), one piece behind the image (Twin: glsl/modes/dvr.glsl's ModeState)."""
 
     color: np.ndarray          # (n, 3) premultiplied
     transmittance: np.ndarray  # (n,)
     margin: np.ndarray         # (n,) what its sub-samples leave (largest channel)
-    has_prev: np.ndarray       # (n,) bool: the previous sample of the ray ...
-    prev_premultiplied: np.ndarray  # (n, 4) its premultiplied rgba over a full step
+    last: np.ndarray           # (n, 4) its last sample or sub-sample: premultiplied rgba over a full step
+    has_prev: np.ndarray       # (n,) bool: the previous piece of the ray ...
+    prev_jump: np.ndarray      # (n,) bool: its sample differs from the one before by > REFINE_THRESHOLD
+    prev_premultiplied: np.ndarray  # (n, 4) its sample's premultiplied rgba over a full step
     prev_rgb: np.ndarray       # (n, 3)
-    prev_tau: np.ndarray       # (n,) optical depth over a full step
-    prev_mid: np.ndarray       # (n,) position
-    prev_half: np.ndarray      # (n,) half its piece's length
+    prev_alpha: np.ndarray     # (n,) the piece's opacity
+    prev_sa: np.ndarray        # (n,) the piece [sa, sa + dt]
+    prev_dt: np.ndarray        # (n,)
 
     @classmethod
     def begin(cls, n: int) -> FineMarch:
-        return cls(np.zeros((n, 3)), np.ones(n), np.zeros(n), np.zeros(n, bool), np.zeros((n, 4)),
-                   np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n))
+        return cls(np.zeros((n, 3)), np.ones(n), np.zeros(n), np.zeros((n, 4)), np.zeros(n, bool), np.zeros(n, bool),
+                   np.zeros((n, 4)), np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n))
 
-    def add(self, rays: np.ndarray, rgb: np.ndarray, tau: np.ndarray, steps: np.ndarray) -> None:
-        """Colour ``rgb`` over ``steps`` steps of optical depth ``tau`` per step, on rays ``rays``.
-
-        Twin: glsl/modes/dvr.glsl:fine_add.
-        """
-        w = self.transmittance[rays] * -np.expm1(-tau * steps)
+    def add(self, rays: np.ndarray, rgb: np.ndarray, alpha: np.ndarray) -> None:
+        """Colour ``rgb`` at opacity ``alpha`` on rays ``rays``.  Twin: glsl/modes/dvr.glsl:fine_add."""
+        w = self.transmittance[rays] * alpha
         self.color[rays] += w[:, None] * rgb
         self.transmittance[rays] -= w
 

@@ -213,10 +213,11 @@ def _full_step_tau(state: ModeState, a: np.ndarray, dt: float) -> np.ndarray:
         return -np.log1p(-a) * (dt / state.scene.reference_length)
 
 
-def fine_refine(state: ModeState, rows: np.ndarray, s_from: np.ndarray, s_to: np.ndarray, rgb_from: np.ndarray,
-                rgb_to: np.ndarray, rays: Rays) -> None:
-    """[s_from, s_to] of rays ``rows`` from REFINE_SUBSAMPLES sub-samples into the refined march, and the
-    margin (1/4 of a part's steps times the largest change between consecutive sub-samples).
+def fine_refine(state: ModeState, rows: np.ndarray, s_from: np.ndarray, s_to: np.ndarray, rgb: np.ndarray,
+                rays: Rays) -> None:
+    """The pieces [s_from, s_to] of rays ``rows`` from REFINE_SUBSAMPLES sub-samples into the refined march,
+    and the margin (1/4 of a part's steps times the largest change between consecutive sub-samples, the
+    first against the refined march's last, less the smallest).
 
     Twin: glsl/modes/dvr.glsl:fine_refine.
     """
@@ -228,26 +229,39 @@ def fine_refine(state: ModeState, rows: np.ndarray, s_from: np.ndarray, s_to: np
     points = rays.origin[rows, None, :] + s[..., None] * rays.direction[rows, None, :]
     rgba = state.scene.transfer.evaluate(state.sample(points))
     tau = _full_step_tau(state, rgba[..., 3], dt)
-    effects = settings.shading or settings.shadows or settings.occlusion
-    colours = []
+    if settings.shading or settings.shadows or settings.occlusion:
+        colour = np.broadcast_to(rgb[:, None, :], rgba[..., :3].shape)
+    else:
+        colour = rgba[..., :3]
     for i in range(REFINE_SUBSAMPLES):
-        if effects:
-            rgb = rgb_from if 2 * i < REFINE_SUBSAMPLES else rgb_to
-        else:
-            rgb = rgba[:, i, :3]
-        colours.append(rgb)
-        fine.add(rows, rgb, tau[:, i], steps)
+        fine.add(rows, colour[:, i], -np.expm1(-tau[:, i] * steps))
     full = -np.expm1(-tau)
-    premultiplied = np.concatenate([np.stack(colours, axis=1) * full[..., None], full[..., None]], axis=-1)
-    jump = largest_channel(np.diff(premultiplied, axis=1)).max(axis=1)
+    premultiplied = np.concatenate([colour * full[..., None], full[..., None]], axis=-1)
+    changes = largest_channel(np.diff(np.concatenate([fine.last[rows, None], premultiplied], axis=1), axis=1))
+    jump = changes.max(axis=1) - changes.min(axis=1)
     fine.margin[rows] += t_from * jump * steps * 0.25
+    fine.last[rows] = premultiplied[:, -1]
+
+
+def refine_previous(state: ModeState, rows: np.ndarray, jump: np.ndarray, rays: Rays) -> None:
+    """The previous piece of rays ``rows`` into the refined march (re-sampled where it or ``jump`` says).
+
+    Twin: glsl/modes/dvr.glsl:refine_previous.
+    """
+    fine = state.fine
+    refine = jump | fine.prev_jump[rows]
+    r = rows[refine]
+    if len(r):
+        fine_refine(state, r, fine.prev_sa[r], fine.prev_sa[r] + fine.prev_dt[r], fine.prev_rgb[r], rays)
+    r = rows[~refine]
+    fine.add(r, fine.prev_rgb[r], fine.prev_alpha[r])
+    fine.last[r] = fine.prev_premultiplied[r]
 
 
 def refine_step(state: ModeState, pieces: Pieces, j: int, a: np.ndarray, rgb: np.ndarray,
                 processed: np.ndarray) -> None:
-    """Column ``j`` of ``pieces`` (TF opacity ``a``, shaded colour ``rgb``) in the refined march of its rays.
-
-    Twin: glsl/modes/dvr.glsl:mode_refine.
+    """Column ``j`` of ``pieces`` (TF opacity ``a``, shaded colour ``rgb``): the previous piece of its rays
+    into the refined march, this one kept.  Twin: glsl/modes/dvr.glsl:mode_refine.
     """
     fine, source = state.fine, pieces.source
     rows = pieces.rays[processed]
@@ -256,45 +270,25 @@ def refine_step(state: ModeState, pieces: Pieces, j: int, a: np.ndarray, rgb: np
     a, rgb = a[processed], rgb[processed]
     sa, piece = pieces.sa[processed, j], pieces.piece[processed, j]
     tau = _full_step_tau(state, a, source.dt)
-    alpha = -np.expm1(-tau)
-    premultiplied = np.concatenate([rgb * alpha[:, None], alpha[:, None]], axis=1)
-    half = 0.5 * piece
-    mid = sa + half
+    full = -np.expm1(-tau)
+    premultiplied = np.concatenate([rgb * full[:, None], full[:, None]], axis=1)
     has_prev = fine.has_prev[rows]
-    jump = largest_channel(premultiplied - np.where(has_prev[:, None], fine.prev_premultiplied[rows], 0.0))
-    refine = jump > REFINE_THRESHOLD
-    if np.any(refine):
-        r = rows[refine]
-        prev = has_prev[refine]
-        fine_refine(state, r, np.where(prev, fine.prev_mid[r], sa[refine]), mid[refine],
-                    np.where(prev[:, None], fine.prev_rgb[r], rgb[refine]), rgb[refine], source)
-    keep = ~refine
-    both = keep & has_prev
-    if np.any(both):
-        r = rows[both]
-        fine.add(r, fine.prev_rgb[r], fine.prev_tau[r], fine.prev_half[r] / source.dt)
-    if np.any(keep):
-        fine.add(rows[keep], rgb[keep], tau[keep], half[keep] / source.dt)
+    jump = has_prev & (largest_channel(premultiplied - fine.prev_premultiplied[rows]) > REFINE_THRESHOLD)
+    refine_previous(state, rows[has_prev], jump[has_prev], source)
     fine.has_prev[rows] = True
+    fine.prev_jump[rows] = jump
     fine.prev_premultiplied[rows] = premultiplied
     fine.prev_rgb[rows] = rgb
-    fine.prev_tau[rows] = tau
-    fine.prev_mid[rows] = mid
-    fine.prev_half[rows] = half
+    fine.prev_alpha[rows] = -np.expm1(-tau * piece / source.dt)
+    fine.prev_sa[rows] = sa
+    fine.prev_dt[rows] = piece
 
 
 def mode_refine_end(state: ModeState, rays: Rays) -> None:
-    """The last piece's second half into the refined march.  Twin: glsl/modes/dvr.glsl:mode_refine_end."""
+    """The last piece into the refined march.  Twin: glsl/modes/dvr.glsl:mode_refine_end."""
     fine = state.fine
     rows = np.nonzero(fine.has_prev)[0]
-    jump = largest_channel(fine.prev_premultiplied[rows])
-    refine = jump > REFINE_THRESHOLD
-    r = rows[refine]
-    if len(r):
-        fine_refine(state, r, fine.prev_mid[r], fine.prev_mid[r] + fine.prev_half[r], fine.prev_rgb[r],
-                    fine.prev_rgb[r], rays)
-    r = rows[~refine]
-    fine.add(r, fine.prev_rgb[r], fine.prev_tau[r], fine.prev_half[r] / rays.dt)
+    refine_previous(state, rows, np.zeros(len(rows), bool), rays)
     fine.has_prev[:] = False
 
 
