@@ -40,12 +40,12 @@ TAU_OPAQUE = 64.0  # optical depth the tables hold for opacity 1 (exp(-64) ~ 1.6
 NEAR_OPAQUE_ALPHA = 0.984375
 
 # --- AOV "error": the refined march beside the image (glsl/lib/error_refine.glsl, docs/accuracy.md)
-REFINE_SUBSAMPLES = 8  # sub-samples of a refined stretch (dvr: a gap between samples; mip: each side of a sample)
-# dvr refines the gap between two samples whose premultiplied RGBA over a full
-# step differ by more than this in a channel: an unrefined gap errs by at most
-# half of it, 1e-4, the floor below which bench error scores no pixel.
+REFINE_SUBSAMPLES = 8  # sub-samples of a refined piece (dvr)
+# dvr refines the two pieces of samples whose premultiplied RGBA over a full
+# step differ by more than this in a channel: a jump of it anywhere between
+# them errs by at most half of it, 1e-4, the floor below which bench error
+# scores no pixel.
 REFINE_THRESHOLD = 2.0e-4
-REFINE_CANDIDATES = 3  # mip, minip: the best samples whose neighbourhoods are refined
 
 # --- texture units (samplers) of the ray-casting program
 VOLUME_UNIT = 0  # the volume (or its cubic coefficients)

@@ -2,16 +2,17 @@
 
 dvr (:class:`RefinedPasses`): the march computes a better answer beside the
 image where the image depends on where its samples fall
-(``glsl/lib/error_refine.glsl``: the gaps between samples whose
-premultiplied RGBA differ by more than REFINE_THRESHOLD, from
-REFINE_SUBSAMPLES sub-samples each) and returns image - refined and a
+(``glsl/lib/error_refine.glsl``, ``glsl/modes/dvr.glsl``: the two pieces
+of each pair of consecutive samples whose premultiplied RGBA differ by
+more than REFINE_THRESHOLD, from REFINE_SUBSAMPLES sub-samples each; the
+other pieces as the image has them) and returns image - refined and a
 margin for what the sub-samples leave; the estimate is
 
     E = |image - refined| * R / (R - 1) + margin
 
 in the largest channel (R = REFINE_SUBSAMPLES: Richardson's step for
 order 1, the order of a jump; the margin is the mean error of a jump at a
-uniformly random place in a sub-sample's part).
+uniformly random place between two sub-samples).
 
 mip and minip (:class:`PassSpreads`): the march that makes the image at step h also composites the same samples
 into four coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the

@@ -73,9 +73,10 @@ class RenderOutput:
     steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
     normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
     error : (H, W) float32 estimated abs error of ``color`` (AOV ``error``, :mod:`glvol.error_estimate`)
-    coarse : (3, H, W, 4) float32 the differences of the coarser rules ``error`` is estimated from
-        (AOV ``error``; :mod:`glvol.error_estimate`), the mean over the passes
-    error_order : the observed order q the estimate used (AOV ``error``)
+    coarse : (3, H, W, 4) float32 the outputs ``error`` is estimated from (AOV ``error``;
+        :mod:`glvol.error_estimate`), the mean over the passes: dvr image - refined, (margin, 0, 0, 0)
+        and 0; mip and minip the differences of the coarser rules
+    error_order : mip, minip: the observed order q the estimate used (AOV ``error``); dvr None
     """
 
     color: np.ndarray

@@ -145,7 +145,7 @@ def check_error_supported(scene: Scene, features: Features) -> None:
         raise UnsupportedError(f"{where}: preintegrated = true is not implemented")
     if features.skipping != "none":
         raise UnsupportedError(f"{where}: skipping = {features.skipping!r} is not implemented "
-                               "(the coarser rules need every piece); use 'none' or 'auto'")
+                               "(the estimate needs every piece: the neighbours of each sample); use 'none' or 'auto'")
     if scene.meshes:
         raise UnsupportedError(f"{where}: [[mesh]] is not implemented")
     if features.transfer_2d:

@@ -301,17 +301,19 @@ def test_the_estimate_bounds_the_error_of_the_synthetic_scenes(renderer):
 
 @pytest.mark.gl
 def test_slab_and_gaussian_have_errors_below_the_floor_and_so_has_the_estimate(renderer):
-    # the error is below the floor on both; the estimate is not everywhere: the slab's ends and
-    # the Gaussian's core are refined (their samples change by more than REFINE_THRESHOLD) and
-    # the margin, made for a jump, overestimates there (measured: up to 1.0e-3 on the Gaussian at
-    # step 2, a known shortcoming, docs/accuracy.md); bounded here so that it does not grow
+    # the error is below the floor on both.  The slab's samples are all alike: nothing is refined
+    # and the estimate is rounding.  The Gaussian's core changes by more than REFINE_THRESHOLD
+    # from one sample to the next and is refined; there the margin (made for a jump; the largest
+    # change between sub-samples less the smallest, which float32 and the TF table's entries keep
+    # from 0 on a smooth ramp) overestimates: measured 2.4e-4 at most, on 15-17 % of the pixels
     for study in (accuracy.slab_study(16), accuracy.gaussian_study(64, 64)):
         for changes in ({"step": 2.0}, {"step": 2.0, "jitter": True}):
             out = renderer.render_outputs(study.scene.with_render(**changes), aov=("error",))
             true = error_bench.true_error(out.color, study.truth)
             assert true.max() < error_bench.FLOOR, (study.name, changes)
-            assert out.error.max() < 15 * error_bench.FLOOR, (study.name, changes)
-            assert np.mean(out.error > error_bench.FLOOR) < 0.5, (study.name, changes)
+            limit = 1e-6 if study.name == "slab" else 3 * error_bench.FLOOR
+            assert out.error.max() < limit, (study.name, changes, out.error.max())
+            assert np.mean(out.error > error_bench.FLOOR) < 0.25, (study.name, changes)
 
 
 @pytest.mark.gl

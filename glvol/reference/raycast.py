@@ -48,8 +48,8 @@ class ReferenceOutput:
     steps: np.ndarray
     normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
     error: np.ndarray | None = None   # AOV error: (H, W) estimated abs error of color
-    coarse: np.ndarray | None = None  # AOV error: (3, H, W, 4) the coarser rules' differences
-    error_order: float | None = None  # AOV error: the observed order q the estimate used
+    coarse: np.ndarray | None = None  # AOV error: (3, H, W, 4) its outputs (RenderOutput.coarse)
+    error_order: float | None = None  # AOV error, mip and minip: the observed order q the estimate used
 
 
 def render(
