@@ -115,11 +115,7 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
 #if AOV_ERROR && MODE == MODE_DVR
     mode_refine(state, value, ray, grid + float(n) * u_step, u_step, false);
 #elif AOV_ERROR && MODE != MODE_DVR
-    if (MODE_COARSE_ENDS_APART) {
-        mode_coarse_interior(state, value, n);  // march_pieces keeps the ends out of this loop
-    } else {
-        mode_coarse_step(state, value, n, u_step);
-    }
+    mode_coarse_step(state, value, n, u_step);
 #endif
     return stop;
 }
@@ -160,19 +156,10 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     // opacity correction).  They take the outer loop; whole pieces run in
     // the inner loop, compiled with partial = false, so its body has none of
     // that work (a CPU rasterizer runs both sides of a divergent branch).
-    // AOV_ERROR with MODE_COARSE_ENDS_APART (dvr): so do the pieces whose coarser
-    // cells may not be the interior ones (lib/coarse.glsl: coarse_interior,
-    // 4 from the rules' ends, which coarse_begin may move one piece in).
     while (n <= n_end && !stop) {
-#if AOV_ERROR && MODE != MODE_DVR
-        const int end_pieces = MODE_COARSE_ENDS_APART ? 5 : 1;
-        if (n - n_first < end_pieces || n_last - n < end_pieces) {
-            stop = march_piece(ray, n, s_begin, s_end, grid, n == n_first || n == n_last, state, steps);
-#else
         const int end_pieces = 1;
         if (n == n_first || n == n_last) {
             stop = march_piece(ray, n, s_begin, s_end, grid, true, state, steps);
-#endif
             ++n;
         } else {
             int n_whole_end = min(n_end, n_last - end_pieces);

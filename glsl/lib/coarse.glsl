@@ -56,14 +56,7 @@ void coarse_begin(int n_first, int n_last, float s_begin, float s_end, float gri
     coarse_none = greaterThan(first, ivec4(n_last));
 }
 
-// Whether piece n is 4 or more pieces from either end of the ray: then it
-// is whole, a sample of the rules of phases n % 2 and n % 4 only, with
-// cells of exactly 2 and 4 steps, and every rule has samples.
-bool coarse_interior(int n) {
-    return n - coarse_n_first >= 4 && coarse_n_last - n >= 4;
-}
-
-// The rules piece n samples (interior or not).
+// The rules piece n samples.
 bvec4 coarse_members(int n) {
     return equal(ivec4(n) & (coarse_periods - 1), coarse_phases);
 }

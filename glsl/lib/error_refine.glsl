@@ -1,11 +1,11 @@
 #ifndef GLVOL_LIB_ERROR_REFINE
 #define GLVOL_LIB_ERROR_REFINE
-// AOV "error": beside the image, the march computes a better answer where
-// the image depends on where its samples fall, from REFINE_SUBSAMPLES
-// sub-samples of those stretches of the ray, and reports image - refined
-// (docs/accuracy.md, "Per-pixel error estimate").  The modes hold the
-// refined march (modes/dvr.glsl, modes/mip.glsl: mode_refine,
-// mode_refine_end); this file has what they share.
+// AOV "error", dvr: beside the image, the march computes a better answer
+// where the image depends on where its samples fall, from REFINE_SUBSAMPLES
+// sub-samples of the pieces next to a jump, and reports image - refined
+// (docs/accuracy.md, "Per-pixel error estimate").  The mode holds the
+// refined march (modes/dvr.glsl: mode_refine, mode_refine_end); this file
+// has what does not depend on the mode.
 // Twin: glvol/reference/lib/error_refine.py.
 
 // The largest of the four channels of |x|.

@@ -67,10 +67,9 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
 }
 
 #if AOV_ERROR
-// A piece's rules cost a few vector compares anywhere on the ray, so the
+// (A piece's rules cost a few vector compares anywhere on the ray: the
 // pieces near the ends run in march_pieces' inner loop like every whole
-// piece (see modes/dvr.glsl).
-const bool MODE_COARSE_ENDS_APART = false;
+// piece.)
 
 vec4 extreme_color(float value) {
     if (value == MIP_NONE) {
@@ -86,11 +85,6 @@ void coarse_extremes(inout ModeState state, float value, bvec4 in_rule) {
 #else
     state.coarse = mix(state.coarse, min(state.coarse, vec4(value)), in_rule);
 #endif
-}
-
-// The sample of interior piece n (lib/coarse.glsl: coarse_interior) in its rules.
-void mode_coarse_interior(inout ModeState state, float value, int n) {
-    coarse_extremes(state, value, coarse_members(n));
 }
 
 // The sample (piece n) in the rules it belongs to (the cell length does not matter).

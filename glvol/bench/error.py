@@ -21,14 +21,15 @@ that, chosen knowing the truth, makes the estimate bound exactly COVERAGE
 of those pixels, and ``ratio_at_coverage`` its mean ratio then (above
 MAX_RATIO no rule that only rescales the estimate meets both criteria on
 that row); ``coverage_all`` over every pixel, a pixel at or below the floor
-counting as bounded; ``q`` the observed order; ``meets`` whether coverage
+counting as bounded; ``q`` the observed order (mip, minip; empty for dvr,
+whose estimate refines instead); ``meets`` whether coverage
 >= 0.95 and 1/3 <= mean_ratio <= 3 (``below floor`` where no pixel's error
 exceeds the floor).  ``OUT/error_cost.csv``: ms/frame without and with the
 AOV, interleaved, best of the repeats, as this process's CPU time (the
 rasterizer's threads included; on llvmpipe the frame's work, which a shared
 machine's load disturbs far less) and as wall time, with the load average
-(with the AOV: the coarser sums, three more outputs read back and the
-estimate in numpy) on frames of COST_IMAGE^2 pixels (blobs, dvr and mip; at
+(with the AOV: dvr's refined march, mip's coarser sums, three more
+outputs read back and the estimate in numpy) on frames of COST_IMAGE^2 pixels (blobs, dvr and mip; at
 the 64^2 images above, timings are noise).  Writes ``OUT/error.csv``,
 ``OUT/error_cost.csv`` and, with matplotlib, ``OUT/error.png`` (image, true
 error, estimate of three scenes).
