@@ -41,7 +41,7 @@ from .constants import (
     VOLUME_UNIT,
 )
 from .context import HeadlessContext, create_context
-from .error_estimate import PassSpreads
+from .error_estimate import pass_errors
 from .errors import ContextError, GlvolError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
@@ -73,9 +73,10 @@ class RenderOutput:
     steps : (H, W) float32 samples taken per pixel (AOV ``steps``)
     normal : (H, W, 3) float32 iso normal at the first hit, 0 where none (AOV ``normal``)
     error : (H, W) float32 estimated abs error of ``color`` (AOV ``error``, :mod:`glvol.error_estimate`)
-    coarse : (3, H, W, 4) float32 the differences of the coarser rules ``error`` is estimated from
-        (AOV ``error``; :mod:`glvol.error_estimate`), the mean over the passes
-    error_order : the observed order q the estimate used (AOV ``error``)
+    coarse : (3, H, W, 4) float32 the outputs ``error`` is estimated from (AOV ``error``;
+        :mod:`glvol.error_estimate`), the mean over the passes: dvr image - refined, (margin, 0, 0, 0)
+        and 0; mip and minip the differences of the coarser rules
+    error_order : mip, minip: the observed order q the estimate used (AOV ``error``); dvr None
     """
 
     color: np.ndarray
@@ -471,11 +472,11 @@ class Renderer:
         """``[render] samples`` passes of ``draw`` (the ray caster, or its bricks), each with its
         own jitter (``u_jitter_pass``): the colour (and AOV error's coarse differences) is their mean
         (summed in float64), steps their total; depth and normal are pass 0's; the error estimate
-        is made from every pass's spreads (glvol.error_estimate.PassSpreads).
+        is made from every pass's outputs (glvol.error_estimate.pass_errors).
         Twin: glvol/reference/raycast.py:render_outputs."""
         total: np.ndarray | None = None
         coarse: np.ndarray | None = None
-        spreads = PassSpreads()
+        spreads = pass_errors(features.mode)
         for jitter_pass in range(settings.samples):
             if features.jitter:
                 uniforms["u_jitter_pass"] = first_pass + jitter_pass

@@ -22,9 +22,9 @@
 // gradient and the shadow at the piece's midpoint (the table's colour is the
 // integral over the piece; shading it as a whole is the usual approximation).
 //
-// AOV_ERROR: four more front-to-back sums, the coarser rules of
-// lib/coarse.glsl, from the same samples (colour and optical depth of a
-// full step kept by mode_step): each sample of a rule counts for its cell.
+// AOV_ERROR: a second front-to-back sum, the refined march of
+// lib/error_refine.glsl (mode_refine), from the colour and optical depth of
+// a full step that mode_step keeps.
 
 #if PREINTEGRATED
 #include "lib/preintegration.glsl"
@@ -64,11 +64,20 @@ struct ModeState {
     bool has_front;
 #endif
 #if AOV_ERROR
-    // the four rules of lib/coarse.glsl, one per component: premultiplied
-    // r, g, b and transmittance
-    vec4 coarse_r, coarse_g, coarse_b, coarse_t;
     vec3 sample_rgb;      // the last sample's colour (shaded)
     float sample_alpha;   // and its opacity over a full step dt
+    // the refined march (mode_refine): it runs one piece behind the image
+    vec3 fine_color;      // premultiplied
+    float fine_transmittance;
+    float fine_margin;    // what its sub-samples leave (largest channel)
+    vec4 fine_last;       // its last sample or sub-sample: premultiplied rgba over a full step
+    bool has_prev;        // the previous piece of the ray:
+    bool prev_jump;       // its sample differs from the one before by more than REFINE_THRESHOLD;
+    vec4 prev_premultiplied;  // its sample's premultiplied rgba over a full step,
+    vec3 prev_rgb;        // colour,
+    float prev_alpha;     // the piece's opacity,
+    float prev_sa;        // and the piece [sa, sa + dt]
+    float prev_dt;
 #endif
 };
 
@@ -89,10 +98,19 @@ void mode_begin(out ModeState state) {
     state.has_front = false;
 #endif
 #if AOV_ERROR
-    state.coarse_r = state.coarse_g = state.coarse_b = vec4(0.0);
-    state.coarse_t = vec4(1.0);
     state.sample_rgb = vec3(0.0);
     state.sample_alpha = 0.0;
+    state.fine_color = vec3(0.0);
+    state.fine_transmittance = 1.0;
+    state.fine_margin = 0.0;
+    state.fine_last = vec4(0.0);
+    state.has_prev = false;
+    state.prev_jump = false;
+    state.prev_premultiplied = vec4(0.0);
+    state.prev_rgb = vec3(0.0);
+    state.prev_alpha = 0.0;
+    state.prev_sa = 0.0;
+    state.prev_dt = 0.0;
 #endif
 }
 
@@ -310,13 +328,8 @@ vec4 mode_end(ModeState state, Ray ray, out float depth, out bool has_depth) {
 }
 
 #if AOV_ERROR
-// The cells of the pieces near a ray's ends take a log and four exps
-// (coarse_tau, coarse_opacity): march_pieces keeps those pieces out of its
-// inner loop, whose body then has only the interior's squares.
-const bool MODE_COARSE_ENDS_APART = true;
-
-// Optical depth of a full step dt of the last sample (opacity alpha), for cells of other lengths.
-float coarse_tau(float value, float alpha) {
+// Optical depth of a full step dt of a sample of opacity alpha (over dt).
+float refine_tau(float value, float alpha) {
 #if ACCUMULATION == ACCUMULATION_LOG
     return tf_lookup(value).a;
 #elif LERP_OPTICAL_DEPTH
@@ -332,45 +345,119 @@ float coarse_tau(float value, float alpha) {
 #endif
 }
 
-// 1 - exp(-x) per component, without cancellation for small x.
-vec4 coarse_opacity(vec4 x) {
-    vec4 series = x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0)));
-    return mix(1.0 - exp(-x), series, lessThan(x, vec4(1.0e-2)));
+// Optical depth of a full step of the TF at value (a sub-sample's).
+float refine_sample_tau(float value) {
+#if ACCUMULATION == ACCUMULATION_LOG || LERP_OPTICAL_DEPTH
+    return refine_tau(value, 0.0);
+#else
+    return refine_tau(value, tf_lookup(value).a);
+#endif
 }
 
-// The last sample (rgb, opacity alpha in each rule) composited into the four rules.
-void coarse_add(inout ModeState state, vec4 alpha) {
-    vec4 w = state.coarse_t * alpha;
-    state.coarse_r += w * state.sample_rgb.r;
-    state.coarse_g += w * state.sample_rgb.g;
-    state.coarse_b += w * state.sample_rgb.b;
-    state.coarse_t -= w;
+// Colour rgb at opacity alpha, into the refined march.
+void fine_add(inout ModeState state, vec3 rgb, float alpha) {
+    float w = state.fine_transmittance * alpha;
+    state.fine_color += w * rgb;
+    state.fine_transmittance -= w;
 }
 
-// The last sample (mode_step's) of interior piece n (lib/coarse.glsl:
-// coarse_interior) in its rules: cells of 2 and 4 full steps, opacities
-// 1 - (1 - a)^2 and 1 - (1 - a)^4.
-void mode_coarse_interior(inout ModeState state, float value, int n) {
-    float two = state.sample_alpha * (2.0 - state.sample_alpha);
-    coarse_add(state, vec4(two, two, vec2(two * (2.0 - two))) * vec4(coarse_members(n)));
+// 1 - exp(-x) without cancellation for small x.
+float refine_opacity(float x) {
+    return x < 1.0e-2 ? x * (1.0 - 0.5 * x * (1.0 - x * (1.0 / 3.0))) : 1.0 - exp(-x);
 }
 
-// The last sample (mode_step's, piece n of length dt) in the rules it belongs to.
-void mode_coarse_step(inout ModeState state, float value, int n, float dt) {
-    if (coarse_interior(n)) {
-        mode_coarse_interior(state, value, n);
-        return;
+// The piece [s_from, s_to] from REFINE_SUBSAMPLES sub-samples into the
+// refined march (`count`: REFINE_SUBSAMPLES, or 0 for none: a loop of
+// data-dependent length ends when no pixel of a CPU rasterizer's SIMD group
+// runs it, where an `if` around a loop of constant length runs it for all:
+// 9x a plain frame on llvmpipe with nothing refined), each classified by the
+// TF (with shading, shadows or occlusion its colour is the piece's sample's,
+// rgb: those effects vary slowly beside the TF's jumps and are not
+// re-evaluated).  The margin gains what the sub-samples leave: a jump at a
+// uniformly random place between two errs by 1/4 of a part's steps times
+// its size on average (at most 1/2).  The changes between consecutive
+// sub-samples (premultiplied, over a full step; the first against the
+// refined march's last sample, so that a jump at the piece's end counts)
+// tell a jump from a smooth change: a jump stands out from the others, a
+// smooth change makes them alike (and the midpoint sub-samples' error is
+// of second order there), so the largest change less the smallest is taken
+// for the jump.
+void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 rgb, int count) {
+    float steps = (s_to - s_from) * u_inv_step * (1.0 / float(REFINE_SUBSAMPLES));
+    float t_from = state.fine_transmittance;
+    float largest = 0.0;
+    float smallest = 1.0e30;
+    vec4 last = state.fine_last;
+    for (int i = 0; i < count; ++i) {
+        float value = refine_sample(ray, refine_position(s_from, s_to, i));
+#if SHADING || SHADOWS || OCCLUSION
+        vec3 color = rgb;
+#else
+        vec3 color = tf_lookup(value).rgb;
+#endif
+        float tau = refine_sample_tau(value);
+        float full = refine_opacity(tau);
+        vec4 premultiplied = vec4(color * full, full);
+        float change = largest_channel(premultiplied - last);
+        largest = max(largest, change);
+        smallest = min(smallest, change);
+        last = premultiplied;
+        fine_add(state, color, refine_opacity(tau * steps));
     }
-    coarse_add(state, coarse_opacity(coarse_tau(value, state.sample_alpha) * coarse_cells(n, dt)));
+    state.fine_margin += t_from * max(largest - smallest, 0.0) * steps * 0.25;
+    state.fine_last = last;
 }
 
-// Rule 0, 1: step 2h phases 0, 1; 2..5: step 4h phases 0..3 (premultiplied
-// rgb, opacity); a step-4h rule this pixel does not march is 0.
-vec4 mode_end_coarse(ModeState state, int rule) {
-    int slot = coarse_slot(rule);
-    if (slot < 0) {
-        return vec4(0.0);
+// The previous piece into the refined march: re-sampled where its sample
+// differs from a neighbour's by more than REFINE_THRESHOLD in a channel
+// (`jump`: from this one), elsewhere as the image has it.
+void refine_previous(inout ModeState state, Ray ray, bool jump) {
+    bool refine = jump || state.prev_jump;
+    fine_refine(state, ray, state.prev_sa, state.prev_sa + state.prev_dt, state.prev_rgb,
+                refine ? REFINE_SUBSAMPLES : 0);
+    if (!refine) {
+        fine_add(state, state.prev_rgb, state.prev_alpha);
+        state.fine_last = state.prev_premultiplied;
     }
-    return vec4(state.coarse_r[slot], state.coarse_g[slot], state.coarse_b[slot], 1.0 - state.coarse_t[slot]);
+}
+
+// The last sample (mode_step's, of the piece [sa, sa + dt], after the image
+// took it): the previous piece goes into the refined march, and this one
+// waits for its next neighbour.
+void mode_refine(inout ModeState state, float value, Ray ray, float sa, float dt, bool partial) {
+    float a = state.sample_alpha;
+    vec4 premultiplied = vec4(state.sample_rgb * a, a);
+    float alpha = a;
+    if (partial) {
+        alpha = refine_opacity(refine_tau(value, a) * dt * u_inv_step);
+    }
+    bool jump = state.has_prev && largest_channel(premultiplied - state.prev_premultiplied) > REFINE_THRESHOLD;
+    if (state.has_prev) {
+        refine_previous(state, ray, jump);
+    }
+    state.has_prev = true;
+    state.prev_jump = jump;
+    state.prev_premultiplied = premultiplied;
+    state.prev_rgb = state.sample_rgb;
+    state.prev_alpha = alpha;
+    state.prev_sa = sa;
+    state.prev_dt = dt;
+}
+
+// After the march: the last piece into the refined march.
+void mode_refine_end(inout ModeState state, Ray ray) {
+    if (state.has_prev) {
+        refine_previous(state, ray, false);
+        state.has_prev = false;
+    }
+}
+
+// The refined march's premultiplied rgb and opacity.
+vec4 mode_refined(ModeState state) {
+    return vec4(state.fine_color, 1.0 - state.fine_transmittance);
+}
+
+float mode_refine_margin(ModeState state) {
+    return state.fine_margin;
 }
 #endif
