@@ -314,6 +314,7 @@ bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
 #endif
 
 void main() {
+    volume_begin();
     Ray ray = camera_ray(gl_FragCoord.xy);
     ModeState state;
     int steps = 0;

@@ -1,6 +1,6 @@
 """The price of bricking, quickly: one dense volume, single texture against bricked, in one process.
 
-    python scripts/brick_price.py [--size 512] [--bricks 62,126,254] [--out price.csv]
+    python scripts/brick_price.py [--size 512] [--bricks 62,126,254] [--modes dvr,mip] [--out price.csv]
 
 ``glvol bench bricks``'s dense case (``synthetic.blobs(size)`` float32 at
 256², its camera and TF) with ``skipping = "none"`` on both sides, so the
@@ -30,6 +30,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--bricks", default="62,126,254")
+    parser.add_argument("--modes", default="dvr,mip")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
@@ -37,7 +38,7 @@ def main() -> None:
     rows = []
     with glvol.Renderer() as renderer:
         for brick in (int(b) for b in args.bricks.split(",")):
-            for mode in ("dvr", "mip"):
+            for mode in args.modes.split(","):
                 single = _scene(volume, 256, mode).with_render(skipping="none")
                 bricked = single.with_render(brick_size=brick, memory_budget="2GiB")
                 diff = float(np.abs(renderer.render(single) - renderer.render(bricked)).max())

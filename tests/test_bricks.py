@@ -71,6 +71,26 @@ def test_linear_maps_every_sample_exactly_on_sharp_data(renderer, mode):
     np.testing.assert_allclose(renderer.render(scene.with_render(brick_size=30)), single, rtol=0, atol=EXACT)
 
 
+def test_brick_lookup_scale_and_bias_equal_the_exact_mapping():
+    """glsl/lib/volume.glsl computes (tc * n - origin) / P as tc * (n / P) - origin / P, with
+    both factors read once per fragment: the same float32 value for P a power of two,
+    whether the compiler fuses the multiply-add or not (fused: rounded once, emulated in
+    float64, where tc * n - origin is exact for n <= 2^13)."""
+    rng = np.random.default_rng(16)
+    f32 = np.float32
+    for _ in range(200):
+        n = int(rng.integers(1, 8193))
+        texture = int(rng.integers(1, 14))
+        p = f32(2.0**-texture)  # 1 / P
+        origin = f32(rng.integers(0, n + 1))
+        tc = rng.random(4096, dtype=np.float32) * f32(1.25) - f32(0.125)
+        scale, bias = f32(n) * p, origin * p
+        unfused = ((tc * f32(n)) - origin) * p
+        fused = (tc.astype(np.float64) * n - float(origin)).astype(f32) * p
+        np.testing.assert_array_equal(tc * scale - bias, unfused)
+        np.testing.assert_array_equal((tc.astype(np.float64) * float(scale) - float(bias)).astype(f32), fused)
+
+
 def test_jitter_passes_average_alike(renderer):
     scene = blob_scene(24, 24, jitter=True, samples=3)
     single, tiled = _pair(renderer, scene, brick_size=8)

@@ -15,21 +15,43 @@ vec3 to_texcoord(vec3 p) {
 #if BRICKS == BRICKS_MARCH
 // Bricked rendering (lib/bricks.glsl): u_volume is one brick's texture, its
 // first texel at voxel u_brick_texel_origin (core origin - apron), padded to
-// a power of two per axis.  tc * size is the voxel coordinate the single
-// texture's sampler computes; subtracting an integer and dividing by a
+// a power of two P per axis.  The brick texture coordinate is
+// (tc * size - origin) / P: tc * size is the voxel coordinate the single
+// texture's sampler computes, subtracting an integer and dividing by a
 // power of two are exact, so the filter picks the single texture's texels
 // with the same weights (within the apron: glvol/bricks.py:apron_for).
+// volume_lookup computes it as tc * (size / P) - origin / P, the same float32
+// value (size / P and origin / P are exact, and scaling by a power of two
+// commutes with rounding, fused or not).
 uniform vec3 u_brick_texel_origin;
 uniform vec3 u_brick_inv_texture;
 
+// Set once per fragment by volume_begin(), before any loop: llvmpipe reads a
+// uniform in a fragment shader by a bounds-checked per-lane gather, and a
+// loop that calls the texture sampler re-reads it every iteration
+// (docs/bricks.md, "The price of bricking").
+vec3 brick_lookup_scale;   // size / P
+vec3 brick_lookup_bias;    // origin / P
+ivec3 brick_texel_origin;
+
+// main() calls it first.
+void volume_begin() {
+    brick_lookup_scale = vec3(u_volume_size) * u_brick_inv_texture;
+    brick_lookup_bias = u_brick_texel_origin * u_brick_inv_texture;
+    brick_texel_origin = ivec3(u_brick_texel_origin);
+}
+
 vec3 volume_lookup(vec3 tc) {
-    return (tc * vec3(u_volume_size) - u_brick_texel_origin) * u_brick_inv_texture;
+    return tc * brick_lookup_scale - brick_lookup_bias;
 }
 
 ivec3 volume_texel(ivec3 i) {
-    return i - ivec3(u_brick_texel_origin);
+    return i - brick_texel_origin;
 }
 #else
+void volume_begin() {
+}
+
 vec3 volume_lookup(vec3 tc) {
     return tc;
 }
