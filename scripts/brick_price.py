@@ -6,8 +6,9 @@
 256², its camera and TF) with ``skipping = "none"`` on both sides, so the
 frames differ only by bricking; each pair timed alternately, best of 3
 process CPU times (llvmpipe renders on this process's threads, and CPU time
-moves less than wall time on a shared machine).  Prints a table and writes
-a CSV: ``price`` = bricked / single - 1.
+moves less than wall time on a shared machine) and, beside them, best of 3
+wall times.  Prints a table and writes a CSV: ``price`` = bricked / single
+- 1 in CPU time, ``wall_price`` the same in wall time.
 """
 
 from __future__ import annotations
@@ -43,16 +44,21 @@ def main() -> None:
                 bricked = single.with_render(brick_size=brick, memory_budget="2GiB")
                 diff = float(np.abs(renderer.render(single) - renderer.render(bricked)).max())
                 best = {"single": np.inf, "bricked": np.inf}
+                wall = {"single": np.inf, "bricked": np.inf}
                 for _ in range(args.repeats):
                     for name, scene in (("single", single), ("bricked", bricked)):
-                        start = time.process_time()
+                        start, start_wall = time.process_time(), time.perf_counter()
                         renderer.render(scene)
                         renderer.finish()
                         best[name] = min(best[name], time.process_time() - start)
+                        wall[name] = min(wall[name], time.perf_counter() - start_wall)
                 rows.append({"size": args.size, "mode": mode, "brick_size": brick,
                              "single_cpu_ms": round(best["single"] * 1e3, 1),
                              "bricked_cpu_ms": round(best["bricked"] * 1e3, 1),
-                             "price": round(best["bricked"] / best["single"] - 1.0, 3), "max_diff": diff,
+                             "price": round(best["bricked"] / best["single"] - 1.0, 3),
+                             "single_wall_ms": round(wall["single"] * 1e3, 1),
+                             "bricked_wall_ms": round(wall["bricked"] * 1e3, 1),
+                             "wall_price": round(wall["bricked"] / wall["single"] - 1.0, 3), "max_diff": diff,
                              "load": round(os.getloadavg()[0], 2)})
                 print(" | ".join(str(v) for v in rows[-1].values()), flush=True)
     if args.out is not None:
