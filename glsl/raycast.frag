@@ -18,6 +18,7 @@ uniform float u_step;        // dt, world units
 uniform float u_inv_step;
 #if TERMINATION
 uniform float u_min_transmittance;  // 1 - termination
+float min_transmittance;            // its copy, set first in main() (lib/transfer.glsl says why)
 #endif
 #if BACKGROUND
 uniform vec3 u_background;   // linear RGB, composited last
@@ -311,6 +312,10 @@ bool march_brick(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
 
 void main() {
     volume_begin();
+    transfer_begin();
+#if TERMINATION
+    min_transmittance = u_min_transmittance;
+#endif
     Ray ray = camera_ray(gl_FragCoord.xy);
     ModeState state;
     int steps = 0;

@@ -20,6 +20,7 @@ uniform float u_inv_step;
 layout(r32f, binding = LIGHT_OUT_IMAGE_UNIT) uniform writeonly image3D u_shadow_out;
 
 void main() {
+    transfer_begin();
     ivec3 voxel = ivec3(gl_GlobalInvocationID);
     if (any(greaterThanEqual(voxel, u_volume_size))) {
         return;

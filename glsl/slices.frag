@@ -16,6 +16,7 @@ in vec3 v_world;
 out vec4 f_color;
 
 void main() {
+    transfer_begin();
     vec4 c = tf_lookup(sample_volume(to_texcoord(v_world)));
     float cos_theta = u_orthographic == 1 ? 1.0 : dot(normalize(v_world - u_eye), u_forward);
     float alpha = c.a >= 1.0 ? 1.0 : 1.0 - pow(1.0 - c.a, 1.0 / max(cos_theta, 1e-3));

@@ -38,6 +38,7 @@ uniform float u_step;
 uniform float u_inv_step;
 #if TERMINATION
 uniform float u_min_transmittance;
+float min_transmittance;  // its copy, set first in main() (lib/transfer.glsl says why)
 #endif
 #if BACKGROUND
 uniform vec3 u_background;
@@ -232,6 +233,10 @@ void atlas_march(Ray ray, float s_begin, float s_end, float grid, inout ModeStat
 }
 
 void main() {
+    transfer_begin();
+#if TERMINATION
+    min_transmittance = u_min_transmittance;
+#endif
     Ray ray = camera_ray(gl_FragCoord.xy);
     ModeState state;
     mode_begin(state);

@@ -135,7 +135,10 @@ const float VALUE_SIGN = 1.0;
 const float VALUE_SIGN = -1.0;
 #endif
 
-// A walk through the bricks a ray crosses, from s to s_end.
+// A walk through the bricks a ray crosses, from s to s_end.  The uniforms
+// its steps need are copied in once: llvmpipe reads a uniform by a per-lane
+// gather, and inside a loop it re-reads it every iteration (lib/volume.glsl:
+// volume_begin).
 struct BrickWalk {
     vec3 q0;       // brick coordinates at s = 0
     vec3 qd;       // per unit s
@@ -143,6 +146,8 @@ struct BrickWalk {
     vec3 upper;    // which face of a brick the ray leaves by
     float s;
     float s_end;
+    float epsilon;    // u_skip_epsilon
+    ivec3 last_cell;  // u_grid_size - 1
 };
 
 void brick_walk_begin(out BrickWalk walk, Ray ray, float a, float b) {
@@ -153,6 +158,8 @@ void brick_walk_begin(out BrickWalk walk, Ray ray, float a, float b) {
     walk.upper = step(0.0, walk.qd);
     walk.s = a;
     walk.s_end = b;
+    walk.epsilon = u_skip_epsilon;
+    walk.last_cell = u_grid_size - 1;
 }
 
 // The next brick: its interval [s_in, s_out] along the ray and its signed
@@ -161,19 +168,20 @@ bool brick_walk_next(inout BrickWalk walk, out float s_in, out float s_out, out 
     if (walk.s >= walk.s_end) {
         return false;
     }
-    vec3 q = walk.q0 + (walk.s + u_skip_epsilon) * walk.qd;
-    ivec3 cell = clamp(ivec3(floor(q)), ivec3(0), u_grid_size - 1);
+    vec3 q = walk.q0 + (walk.s + walk.epsilon) * walk.qd;
+    ivec3 cell = clamp(ivec3(floor(q)), ivec3(0), walk.last_cell);
     bound = imageLoad(u_brick_bound, cell).r;
     vec3 t = (vec3(cell) + walk.upper - walk.q0) * walk.inv_qd;
     s_in = walk.s;
-    walk.s = max(min(min(t.x, t.y), t.z), walk.s + u_skip_epsilon);
+    walk.s = max(min(min(t.x, t.y), t.z), walk.s + walk.epsilon);
     s_out = min(walk.s, walk.s_end);
     return true;
 }
 
-// Piece indices lo..hi of the grid that overlap [a, b] (run_add's).
-ivec2 value_pieces(float a, float b, float grid) {
-    return ivec2(int(floor((a - grid) * u_inv_step)), int(ceil((b - grid) * u_inv_step)) - 1);
+// Piece indices lo..hi of the grid that overlap [a, b] (run_add's);
+// inv_step: u_inv_step, read once by the caller.
+ivec2 value_pieces(float a, float b, float grid, float inv_step) {
+    return ivec2(int(floor((a - grid) * inv_step)), int(ceil((b - grid) * inv_step)) - 1);
 }
 
 // Up to VALUE_RANGES ranges of whole pieces, in increasing order, to march
@@ -251,15 +259,16 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     if (best <= VALUE_SIGN * state.value || best == NO_BOUND) {
         return false;  // no brick along the ray can replace the extreme
     }
-    ivec2 seed = value_pieces(seed_a, seed_b, grid);
+    float inv_step = u_inv_step;
+    ivec2 seed = value_pieces(seed_a, seed_b, grid, inv_step);
     march_pieces(ray, s_begin, s_end, grid, seed.x, seed.y, state, steps);
     float running = VALUE_SIGN * state.value;
     if (second <= running) {
         return false;  // no other brick can replace it
     }
     // The pieces left to march: whole ones in ranges, the two cut ones apart.
-    int n_first = int(floor((s_begin - grid) * u_inv_step));
-    int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
+    int n_first = int(floor((s_begin - grid) * inv_step));
+    int n_last = int(ceil((s_end - grid) * inv_step)) - 1;
     ValueRanges ranges;
     ranges.lo = ivec4(0);
     ranges.hi = ivec4(-1);
@@ -269,7 +278,7 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     brick_walk_begin(walk, ray, hull_a, hull_b);
     while (brick_walk_next(walk, s_in, s_out, bound)) {
         if (bound > running) {
-            ivec2 p = value_pieces(s_in, s_out, grid);
+            ivec2 p = value_pieces(s_in, s_out, grid, inv_step);
             first_piece = first_piece || (p.x <= n_first && n_first < seed.x);
             last_piece = last_piece || (p.y >= n_last && n_last > seed.y);
             // Walk steps are disjoint intervals, so a brick's pieces lie before the

@@ -17,15 +17,29 @@ layout(rgba32f, binding = TF_IMAGE_UNIT) readonly uniform image2D u_tf;
 uniform vec2 u_tf_map;     // index = texel * u_tf_map.x + u_tf_map.y
 uniform int u_tf_last;     // N - 1
 
+// Copies of the two uniforms, set by transfer_begin() before any loop: every
+// main() of a program with this file calls it first.  llvmpipe reads a uniform
+// by a per-lane gather, and in a loop around the texture sampler re-reads it
+// every iteration (lib/volume.glsl: volume_begin; docs/bricks.md).
+vec2 tf_map;
+float tf_last;
+int tf_last_entry;  // N - 2: the last entry a lerp starts from
+
+void transfer_begin() {
+    tf_map = u_tf_map;
+    tf_last = float(u_tf_last);
+    tf_last_entry = u_tf_last - 1;
+}
+
 vec4 tf_lookup(float texel_value) {
-    float x = clamp(texel_value * u_tf_map.x + u_tf_map.y, 0.0, float(u_tf_last));
-    int i = min(int(x), u_tf_last - 1);
+    float x = clamp(texel_value * tf_map.x + tf_map.y, 0.0, tf_last);
+    int i = min(int(x), tf_last_entry);
     return mix(imageLoad(u_tf, ivec2(i, 0)), imageLoad(u_tf, ivec2(i + 1, 0)), x - float(i));
 }
 
 float tf_step_optical_depth(float texel_value) {
-    float x = clamp(texel_value * u_tf_map.x + u_tf_map.y, 0.0, float(u_tf_last));
-    int i = min(int(x), u_tf_last - 1);
+    float x = clamp(texel_value * tf_map.x + tf_map.y, 0.0, tf_last);
+    int i = min(int(x), tf_last_entry);
     return mix(imageLoad(u_tf, ivec2(i, 1)).r, imageLoad(u_tf, ivec2(i + 1, 1)).r, x - float(i));
 }
 

@@ -315,7 +315,7 @@ bool mode_step(inout ModeState state, float value, vec3 tc, Ray ray, float sa, f
 #endif
     state.transmittance = next;
 #if TERMINATION
-    return next <= u_min_transmittance;
+    return next <= min_transmittance;
 #else
     return false;
 #endif

@@ -138,7 +138,7 @@ bool iso_hit(inout ModeState state, Ray ray, float s, int k) {
         return true;
     }
 #if TERMINATION
-    return state.transmittance <= u_min_transmittance;
+    return state.transmittance <= min_transmittance;
 #else
     return false;
 #endif
