@@ -11,8 +11,9 @@
 # ...) into .device/ (git-ignored).  `run` installs the wheels into a
 # temporary folder, unpacks the loaders if the machine lacks libEGL, and
 # writes to $OUT: device.txt (GL_RENDERER), render.csv (glvol bench
-# render), tf_read.csv (scripts/tf_read_cost.py) and tests.txt (the
-# GPU-against-reference and closed-form tests).  A few minutes on an H100.
+# render), tf_read.csv (scripts/tf_read_cost.py), mip_bare.csv, brick_price.csv
+# (scripts/brick_price.py: does the price of bricking hold on a GPU?) and
+# tests.txt (the GPU-against-reference and closed-form tests).  A few minutes on an H100.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -57,6 +58,8 @@ PY
     "$PYTHON" -m glvol.cli bench render --out "$out" | tail -12
     "$PYTHON" scripts/tf_read_cost.py --size 256 --image 1024 --out "$out" | tail -10
     "$PYTHON" scripts/peers/bare_loop.py --size 256 --image 512 --out "$out/mip_bare.csv" | tail -8
+    # the price of bricking: on a GPU read its wall-clock columns (CPU time is the driver's, not the GPU's)
+    "$PYTHON" scripts/brick_price.py --bricks 126,254 --out "$out/brick_price.csv" | tail -6
     "$PYTHON" -m pytest -q -p no:cacheprovider tests/test_gpu_matches_reference.py tests/test_closed_form.py \
         > "$out/tests.txt" 2>&1 || true
     tail -3 "$out/tests.txt"
