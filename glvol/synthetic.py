@@ -143,17 +143,17 @@ def ct_head(n: int = 96) -> np.ndarray:
 
 
 def write_sparse_blobs(array, chunk: int, count: int = 6, seed: int = 11, sigma: float = 40.0,
-                       reach: int = 160) -> int:
-    """Write ``count`` uint16 Gaussian blobs (peak 60000, ``sigma`` voxels) into a chunked
-    ``array`` (a zarr array of zeros with cubic chunks of ``chunk``), chunk by chunk: only the
-    chunks within ``reach`` voxels of a centre where a blob is at least one level are written,
-    so the rest stay absent.  For stores too large to hold in memory (``glvol bench bricks``);
-    returns the number of chunk writes."""
+                       reach: int = 160, margin: int = 200) -> int:
+    """Write ``count`` uint16 Gaussian blobs (peak 60000, ``sigma`` voxels, centres at least
+    ``margin`` voxels inside) into a chunked ``array`` (a zarr array of zeros with cubic chunks
+    of ``chunk``), chunk by chunk: only the chunks within ``reach`` voxels of a centre where a
+    blob is at least one level are written, so the rest stay absent.  For stores too large to
+    hold in memory (``glvol bench bricks``); returns the number of chunk writes."""
     shape = array.shape
     rng = np.random.default_rng(seed)
     written = 0
     for _ in range(count):
-        c = np.array([rng.integers(200, n - 200) for n in shape], dtype=np.float64)
+        c = np.array([rng.integers(margin, n - margin) for n in shape], dtype=np.float64)
         lo = np.maximum(((c - reach) // chunk).astype(int), 0)
         hi = np.minimum(((c + reach) // chunk).astype(int) + 1, np.array(shape) // chunk)
         for k, j, i in np.ndindex(*(hi - lo)):

@@ -651,11 +651,11 @@ def test_the_benchmark_store_writer_writes_the_blobs_chunk_by_chunk_and_nothing_
     the chunks within ``reach`` of a centre; every other chunk absent from the store."""
     import zarr
 
-    shape, chunk, reach, sigma = (448, 512, 448), 64, 96, 24.0
+    shape, chunk, reach, sigma, margin = (112, 128, 112), 16, 24, 6.0, 40
     z = zarr.create_array(str(tmp_path / "s.zarr"), shape=shape, chunks=(chunk,) * 3, dtype="uint16", fill_value=0)
-    written = glvol.synthetic.write_sparse_blobs(z, chunk, count=3, seed=5, sigma=sigma, reach=reach)
+    written = glvol.synthetic.write_sparse_blobs(z, chunk, count=3, seed=5, sigma=sigma, reach=reach, margin=margin)
     rng = np.random.default_rng(5)
-    centres = [np.array([rng.integers(200, n - 200) for n in shape], dtype=np.float64) for _ in range(3)]
+    centres = [np.array([rng.integers(margin, n - margin) for n in shape], dtype=np.float64) for _ in range(3)]
     expected = np.zeros(shape, np.uint16)
     for c in centres:
         lo = np.maximum(((c - reach) // chunk).astype(int), 0) * chunk
@@ -665,7 +665,7 @@ def test_the_benchmark_store_writer_writes_the_blobs_chunk_by_chunk_and_nothing_
         box = (slice(lo[0], hi[0]), slice(lo[1], hi[1]), slice(lo[2], hi[2]))
         expected[box] = np.maximum(expected[box], (60000.0 * np.exp(-r2 / np.float32(2 * sigma**2))).astype(np.uint16))
     np.testing.assert_array_equal(z[:], expected)
-    chunks_with_data = int((expected.reshape(7, chunk, 8, chunk, 7, chunk).max(axis=(1, 3, 5)) > 0).sum())
+    chunks_with_data = int((expected.reshape(7, chunk, 8, chunk, 7, chunk).max(axis=(1, 3, 5)) > 0).sum())  # 16^3
     stored = sum(1 for p in (tmp_path / "s.zarr" / "c").rglob("*") if p.is_file())
     assert stored == chunks_with_data and chunks_with_data < 7 * 8 * 7 // 2
     assert written >= stored  # overlapping blobs write a chunk once each

@@ -30,21 +30,12 @@ def read_options_from_table(table: Any) -> dict[str, Any]:
         if len(shape) != 3 or not all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in shape):
             raise SceneError(f"[volume] shape: expected 3 integers > 0 as [nz, ny, nx], got {shape!r}")
         options["shape"] = tuple(shape)
-    if table.has("dtype"):
-        dtype = table.string("dtype")
-        if dtype not in RAW_DTYPES:
-            raise SceneError(f"[volume] dtype: expected one of {', '.join(RAW_DTYPES)}, got {dtype!r}")
-        options["dtype"] = dtype
-    if table.has("byte_order"):
-        order = table.string("byte_order")
-        if order not in BYTE_ORDERS:
-            raise SceneError(f"[volume] byte_order: expected 'little' or 'big', got {order!r}")
-        options["byte_order"] = order
-    if table.has("oblique"):
-        policy = table.string("oblique")
-        if policy not in OBLIQUE_POLICIES:
-            raise SceneError(f"[volume] oblique: expected 'error' or 'nearest', got {policy!r}")
-        options["oblique"] = policy
+    for key, choices in (("dtype", RAW_DTYPES), ("byte_order", BYTE_ORDERS), ("oblique", OBLIQUE_POLICIES)):
+        if table.has(key):
+            value = table.string(key)
+            if value not in choices:
+                raise SceneError(f"[volume] {key}: expected one of {', '.join(choices)}, got {value!r}")
+            options[key] = value
     if table.has("allow_outside_data"):
         options["allow_outside_data"] = table.boolean("allow_outside_data")
     if table.has("lazy"):
