@@ -22,7 +22,7 @@ from glvol.shaders import active_source, assemble
 from glvol.transfer import TransferFunction
 
 from .helpers import TOLERANCE, compare_images
-from .test_skipping import SPARSE_TF, by_value_scene
+from .test_skipping import SPARSE_TF, by_value_scene, saturated_scene
 
 FILTERS = ("linear", "nearest", "linear-exact", "cubic", "catmull-rom", "bspline")
 
@@ -196,15 +196,7 @@ def test_the_seeded_march_equals_the_reference(renderer, output_dir, mode):
 def test_the_seeded_march_with_uint8_ties(renderer, output_dir, mode):
     """uint8 blobs saturated at 255 (minip: at 0): many voxels and bricks tie with a ray's
     extreme; a brick whose bound only ties is skipped, the image is the same."""
-    scene = by_value_scene(mode)
-    data = scene.volume.data if mode == "mip" else 1.0 - scene.volume.data
-    data = np.clip(np.round(data * 1000.0), 0, 255).astype(np.uint8)
-    if mode == "minip":
-        data = 255 - data
-    assert (data == (255 if mode == "mip" else 0)).sum() > 50
-    tf = scene.transfer
-    scene = scene.replace(volume=glvol.Volume(data, name="saturated"),
-                          transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
+    scene = saturated_scene(mode)
     for kind in ("hierarchy", "proxy", "segments"):
         none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
         assert seeded < 0.2 * none, (kind, none, seeded)

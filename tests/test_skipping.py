@@ -656,20 +656,26 @@ def test_hierarchy_skips_by_value_with_the_same_image_and_depth(renderer, output
         compare_images(actual, expected, TOLERANCE["same_step"], output_dir)
 
 
-@pytest.mark.gl
-@pytest.mark.parametrize("mode", ["mip", "minip"])
-def test_skipping_by_value_keeps_the_first_of_tied_maxima(renderer, output_dir, mode):
-    """uint8 blobs saturated at 255 (minip: at 0): many voxels tie with a ray's maximum
-    and the depth output is the first of them; bricks whose bound only ties are skipped."""
+def saturated_scene(mode: str) -> Scene:
+    """by_value_scene's blobs as uint8 saturated at 255 (minip: at 0), its TF in uint8 units:
+    many voxels and bricks tie with a ray's extreme."""
     scene = by_value_scene(mode)
     data = scene.volume.data if mode == "mip" else 1.0 - scene.volume.data
     data = np.clip(np.round(data * 1000.0), 0, 255).astype(np.uint8)
     if mode == "minip":
         data = 255 - data
     assert (data == (255 if mode == "mip" else 0)).sum() > 50
-    scene = scene.replace(volume=glvol.Volume(data, name="saturated"))
     tf = scene.transfer
-    scene = scene.replace(transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
+    return scene.replace(volume=glvol.Volume(data, name="saturated"),
+                         transfer=TransferFunction(tuple((p[0] * 255.0,) + tuple(p[1:]) for p in tf.points)))
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+def test_skipping_by_value_keeps_the_first_of_tied_maxima(renderer, output_dir, mode):
+    """uint8 blobs saturated at 255 (minip: at 0): many voxels tie with a ray's maximum
+    and the depth output is the first of them; bricks whose bound only ties are skipped."""
+    scene = saturated_scene(mode)
     none, skipped = assert_same_image(renderer, scene, "hierarchy", output_dir)
     assert skipped < 0.5 * none, (none, skipped)
 
