@@ -1,6 +1,7 @@
 """The hot loops of llvmpipe's compiled fragment shader: instructions and uniform gathers per iteration.
 
     python scripts/jit_loops.py [--mode mip] [--size 256] [--brick 254] [--seconds 3] [--out loops.csv]
+                                [--scene blobs|sparse-grey-512] [--skipping none]
 
 Renders ``scripts/brick_price.py``'s scene (``--brick 0``: the single
 texture) in a child process for ``--seconds`` under ``perf record``, then
@@ -35,7 +36,13 @@ def _child(args: argparse.Namespace) -> None:
     from glvol.bench.bricks import _scene
     from glvol.volume import Volume
 
-    scene = _scene(Volume(synthetic.blobs(args.size), name="blobs"), 256, args.mode).with_render(skipping="none")
+    if args.scene == "sparse-grey-512":  # glvol bench ess's case of the seeded march (issue 15)
+        from glvol.bench.ess import GREY_TF, scene_for, sparse_volume
+
+        scene = scene_for(sparse_volume(args.size), GREY_TF, args.mode, 512, 1.0).with_render(skipping=args.skipping)
+    else:
+        scene = _scene(Volume(synthetic.blobs(args.size), name="blobs"), 256, args.mode).with_render(
+            skipping=args.skipping)
     if args.brick:
         scene = scene.with_render(brick_size=args.brick, memory_budget="2GiB")
     with glvol.Renderer() as renderer:
@@ -72,7 +79,7 @@ def _disassemble(pid: int, regions: list[tuple[int, int]]) -> list[tuple[int, st
     return code
 
 
-def _loops(code: list[tuple[int, str]], samples: dict[int, int]) -> list[dict[str, object]]:
+def _loops(code: list[tuple[int, str]], samples: dict[int, int], all_loops: bool = False) -> list[dict[str, object]]:
     at = {address: i for i, (address, _) in enumerate(code)}
     total = max(sum(samples.values()), 1)
     rows = []
@@ -82,7 +89,7 @@ def _loops(code: list[tuple[int, str]], samples: dict[int, int]) -> list[dict[st
             continue
         body = code[at[int(m.group(1), 16)]:i + 1]
         calls = sum("call" in t for _, t in body)
-        if not calls:
+        if not calls and not all_loops:
             continue
         hits = sum(samples.get(a, 0) for a, _ in body)
         rows.append({"loop": f"{body[0][0]:#x}", "end": f"{address:#x}", "instructions": len(body), "calls": calls,
@@ -103,6 +110,11 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--brick", type=int, default=254, help="brick size; 0: the single texture")
     parser.add_argument("--seconds", type=float, default=3.0)
+    parser.add_argument("--scene", choices=("blobs", "sparse-grey-512"), default="blobs",
+                        help="blobs: brick_price.py's dense scene; sparse-grey-512: bench ess's sparse mip case")
+    parser.add_argument("--skipping", default="none")
+    parser.add_argument("--all-loops", action="store_true",
+                        help="also loops without a call (a brick walk's: imageLoad is inline)")
     parser.add_argument("--top", type=int, default=4)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -111,7 +123,8 @@ def main() -> None:
         _child(args)
         return
     command = [sys.executable, __file__, "--child", "--mode", args.mode, "--size", str(args.size),
-               "--brick", str(args.brick), "--seconds", str(args.seconds)]
+               "--brick", str(args.brick), "--seconds", str(args.seconds), "--scene", args.scene,
+               "--skipping", args.skipping]
     with tempfile.TemporaryDirectory() as tmp, \
             subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True) as child:
         assert child.stdout is not None and child.stdin is not None
@@ -126,9 +139,10 @@ def main() -> None:
         samples: dict[int, int] = {}
         for ip in ips:
             samples[int(ip, 16)] = samples.get(int(ip, 16), 0) + 1
-        rows = _loops(_disassemble(child.pid, _jit_regions(child.pid)), samples)[:args.top]
+        rows = _loops(_disassemble(child.pid, _jit_regions(child.pid)), samples, args.all_loops)[:args.top]
         child.stdin.close()
-    label = f"{args.mode} size {args.size} " + (f"brick {args.brick}" if args.brick else "single texture")
+    label = f"{args.scene} {args.mode} size {args.size} skipping {args.skipping} " + (
+        f"brick {args.brick}" if args.brick else "single texture")
     print(f"{label}: loop | instructions | calls | uniform_gathers | sample_share")
     for row in rows:
         print(" | ".join(str(v) for v in row.values()))
