@@ -53,11 +53,15 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
     vec3 inv_qd = vec3(qd.x != 0.0 ? 1.0 / qd.x : BIG, qd.y != 0.0 ? 1.0 / qd.y : BIG,
                        qd.z != 0.0 ? 1.0 / qd.z : BIG);
     vec3 upper = step(0.0, qd);                          // which face of a node the ray leaves by
+    // the uniforms the walk's loops read, once (lib/volume.glsl: volume_begin says why)
+    float epsilon = u_skip_epsilon;
+    ivec3 grid_size = u_grid_size;
+    int top_level = u_levels - 1;
     Run run;
     run_begin(run);
     float s = s_begin;
     int budget = u_skip_budget;
-    int start = u_levels - 1;
+    int start = top_level;
     float run_bound = -BIG;  // the largest signed bound of the nodes added since the last flush
     while (s < s_end) {
         if (--budget < 0) {
@@ -66,14 +70,14 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
             }
             break;
         }
-        vec3 q = q0 + (s + u_skip_epsilon) * qd;
+        vec3 q = q0 + (s + epsilon) * qd;
         int level = start;
         bool occupied;
         ivec3 cell;
         float bound = BIG;
         while (true) {
             float w = exp2(float(level));
-            ivec3 dims = max(u_grid_size >> level, ivec3(1));
+            ivec3 dims = max(grid_size >> level, ivec3(1));
             cell = clamp(ivec3(floor(q / w)), ivec3(0), dims - 1);
             ivec3 texel = cell + ivec3(u_level_offset[level], 0, 0);
             vec2 node = imageLoad(u_occupancy, texel).rg;
@@ -109,10 +113,10 @@ bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeS
 #endif
             --level;
         }
-        start = min(level + 1, u_levels - 1);
+        start = min(level + 1, top_level);
         float w = exp2(float(level));
         vec3 t = ((vec3(cell) + upper) * w - q0) * inv_qd;
-        float s_exit = max(min(min(t.x, t.y), t.z), s + u_skip_epsilon);
+        float s_exit = max(min(min(t.x, t.y), t.z), s + epsilon);
         if (occupied) {
             run_bound = max(run_bound, bound);
             if (run_add(run, s, s_exit, ray, s_begin, s_end, grid, state, steps)) {
