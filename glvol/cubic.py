@@ -23,6 +23,7 @@ import weakref
 
 import numpy as np
 
+from .errors import UnsupportedError
 from .volume import Volume
 
 _CACHE: weakref.WeakKeyDictionary[Volume, np.ndarray] = weakref.WeakKeyDictionary()
@@ -64,8 +65,14 @@ def texture_coefficients(volume: Volume) -> np.ndarray:
 
     Texel units (``data = texel * scale + offset``) keep the shader's TF
     mapping the same for every storage type; the prefilter is linear, so
-    prefiltering texels or data is the same up to float32 rounding.
+    prefiltering texels or data is the same up to float32 rounding.  The prefilter needs the
+    whole volume in memory: a lazily read one (:class:`glvol.stores.LazyVolume`) is refused.
     """
+    from .stores import LazyVolume
+
+    if isinstance(volume, LazyVolume):
+        raise UnsupportedError(f"{volume.name}: filter \"cubic\" prefilters the whole volume in memory; "
+                               "not available for a lazily read volume (use catmull-rom or linear)")
     coeffs = _CACHE.get(volume)
     if coeffs is None:
         storage = volume.storage

@@ -208,18 +208,13 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
     - bspline: convex weights on the voxels within two voxels (apron 2).
 
     A lazily read volume (:class:`glvol.stores.LazyVolume`) is reduced slab by slab, a sparse
-    zarr store from its stored chunks only (:func:`lazy_brick_ranges`); cubic, which prefilters
-    the whole volume, is refused for it.
+    zarr store from its stored chunks only (:func:`lazy_brick_ranges`); cubic prefilters the
+    whole volume and refuses it (:func:`glvol.cubic.texture_coefficients`).
     """
     from .stores import LazyVolume
 
     storage = volume.storage
-    if isinstance(volume, LazyVolume):
-        if filter == "cubic":
-            from .errors import UnsupportedError
-
-            raise UnsupportedError(f"{volume.name}: filter \"cubic\" prefilters the whole volume in memory; "
-                                   "not available for a lazily read volume (use catmull-rom or linear)")
+    if isinstance(volume, LazyVolume) and filter != "cubic":  # cubic: refused (cubic.texture_coefficients)
         ranges = lazy_brick_ranges(volume, brick, apron=2 if filter in ("catmull-rom", "bspline") else 1)
     elif filter == "cubic":
         from . import cubic

@@ -180,6 +180,20 @@ def test_a_sparse_store_skips_inside_bricks_reading_only_its_stored_chunks(rende
     _check_equal(scene, _outputs(renderer, scene), _outputs(renderer, lazy))
 
 
+@pytest.mark.parametrize("kind", ["none", "hierarchy"])
+def test_a_lazy_volume_refuses_cubic_in_one_line(renderer, tmp_path, kind):
+    """The cubic prefilter needs the whole volume in memory (cubic.texture_coefficients refuses a
+    lazy one, for the bricks' textures and the skipping ranges alike)."""
+    from glvol.stores import LazyVolume, open_npy
+
+    scene = sparse_scene("dvr", skipping=kind, filter="cubic")
+    np.save(tmp_path / "v.npy", scene.volume.data)
+    lazy = scene.replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy")).with_render(brick_size=16)
+    with pytest.raises(UnsupportedError, match="v.npy: filter \"cubic\" prefilters the whole volume") as info:
+        renderer.render(lazy)
+    assert "\n" not in str(info.value)
+
+
 def test_lazy_reconstruction_ranges_equal_the_in_memory_ones(tmp_path):
     """skipping.reconstruction_ranges of a lazily read volume (slab by slab) against the whole
     array's, for every filter a lazy volume allows; cubic prefilters the whole volume: refused."""

@@ -91,6 +91,18 @@ def march_features(features: Features) -> Features:
     return dataclasses.replace(features, bricks="march", skipping=inside)
 
 
+@dataclasses.dataclass
+class RangePass:
+    """An unfinished range pass (``BrickPass._occupancy`` with a budget): for which volume and
+    brick grid (``key``), its steps (:func:`glvol.bricks.brick_value_ranges_steps`) and the
+    fraction of the volume ``done``."""
+
+    key: Any
+    volume: Volume
+    steps: bricks.RangeSteps
+    done: float = 0.0
+
+
 class BrickPass(Resource):
     """The brick cache, the state images, and the draws of one bricked render."""
 
@@ -116,7 +128,7 @@ class BrickPass(Resource):
         self.ranges: tuple[Any, BrickRanges] | None = None
         self.ranges_volume: Volume | None = None
         # an unfinished range pass: (key, volume, its steps, fraction done)
-        self.ranging: tuple[Any, Volume, bricks.RangeSteps, float] | None = None
+        self.ranging: RangePass | None = None
         self.reader: tuple[Volume, Any] | None = None
 
     def gl_objects(self) -> list[Any]:
@@ -154,10 +166,7 @@ class BrickPass(Resource):
         if self.cache is not None:
             self.cache.release()
         dtype = "f4" if coefficients else storage.moderngl_dtype
-        if coefficients:
-            if isinstance(volume, LazyVolume):
-                raise UnsupportedError(f"{volume.name}: filter \"cubic\" prefilters the whole volume in memory; "
-                                       "not available for a lazily read volume (use catmull-rom or linear)")
+        if coefficients:  # refused for a lazily read volume (cubic.texture_coefficients)
             source, convert = cubic.texture_coefficients(volume), (lambda block: block)
         else:
             source, convert = self._reader(volume), _texels
@@ -201,18 +210,18 @@ class BrickPass(Resource):
         volume = scene.volume
         key = (id(volume), grid, features.filter, None if region is None else region.key)
         if self.ranges is None or self.ranges[0] != key or self.ranges_volume is not volume:
-            if self.ranging is None or self.ranging[0] != key or self.ranging[1] is not volume:
+            if self.ranging is None or self.ranging.key != key or self.ranging.volume is not volume:
                 self._stop_ranging()
-                self.ranging = (key, volume, self._range_steps(scene, features, grid, alpha, region), 0.0)
-            pass_steps = self.ranging[2]
+                self.ranging = RangePass(key, volume, self._range_steps(scene, features, grid, alpha, region))
+            ranging = self.ranging
             start, done_steps = time.perf_counter(), 0
             try:
                 while True:
-                    self.ranging = (*self.ranging[:3], next(pass_steps))
+                    ranging.done = next(ranging.steps)
                     done_steps += 1
                     out_of_budget = (seconds is not None and time.perf_counter() - start >= seconds) or \
                         (steps is not None and done_steps >= steps)
-                    if out_of_budget and self.ranging[3] < 1.0:  # at 1.0 only the return is left
+                    if out_of_budget and ranging.done < 1.0:  # at 1.0 only the return is left
                         return None
             except StopIteration as done:
                 lo, hi = done.value
@@ -258,7 +267,7 @@ class BrickPass(Resource):
 
     def _stop_ranging(self) -> None:
         if self.ranging is not None:
-            self.ranging[2].close()
+            self.ranging.steps.close()
             self.ranging = None
 
     def _upload_while_reading(self, scene: Scene, features: Features, grid: bricks.BrickGrid,
@@ -417,7 +426,7 @@ class BrickPass(Resource):
         occupied = self._occupancy(scene, features, grid, alpha, seconds=seconds, steps=steps)
         if occupied is None:  # the range pass goes on at the next call
             return {"occupied": 0, "resident": 0, "held": len(cache), "capacity": cache.capacity,
-                    "ranges": self.ranging[3] if self.ranging is not None else 0.0}
+                    "ranges": self.ranging.done if self.ranging is not None else 0.0}
         for by, bx, bz in np.argwhere(occupied.transpose(1, 2, 0)):
             index = (int(bx), int(by), int(bz))
             if limit <= 0 or len(cache) >= cache.capacity:
