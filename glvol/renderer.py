@@ -31,6 +31,7 @@ import moderngl
 import numpy as np
 
 from . import limits
+from .bricks import BrickGrid
 from .constants import (
     EFFECT_OCCLUSION,
     EFFECT_SHADOWS,
@@ -45,7 +46,7 @@ from .error_estimate import pass_errors
 from .errors import ContextError, GlvolError
 from .features import Features, features_for
 from .gpu.base import CompiledProgram, gl_pass
-from .gpu.bricks import BrickPass, brick_size_for, march_features
+from .gpu.bricks import BrickPass, brick_apron, brick_size_for, march_features
 from .gpu.budget import check_budget
 from .gpu.layers import LAYERS_FILES, LayerStack
 from .gpu.light import LightVolume
@@ -61,6 +62,7 @@ from .gpu.volume import VolumeTextures
 from .scene import Scene
 from .shaders import Source
 from .stopwatch import timed
+from .stores import LazyVolume
 from .support import check_bricks_supported, check_supported
 
 
@@ -545,14 +547,18 @@ class Renderer:
         return out
 
     def _in_brick_skipping(self, scene: Scene, features: Features, camera: Any,
-                           fbo: moderngl.Framebuffer) -> dict[str, Any] | None:
+                           fbo: moderngl.Framebuffer, region: Any = None) -> dict[str, Any] | None:
         """The single texture's hierarchy or segment lists for the skipping inside bricks
-        (:func:`glvol.gpu.bricks.march_features`), up to date and bound: their uniforms, or None."""
+        (:func:`glvol.gpu.bricks.march_features`), up to date and bound: their uniforms, or None.
+        ``region`` (sort-last): of a lazily read volume, only the voxels its bricks read are read."""
         march = march_features(features)
         if march.skipping == "none":
             return None
+        read_box = None
+        if region is not None and isinstance(scene.volume, LazyVolume):
+            read_box = region.read_box(BrickGrid(scene.volume.size_xyz, scene.render.brick_size, brick_apron(scene)))
         with gl_pass(f"bricks: skipping {march.skipping}"):
-            uniforms = self.skipping.frame(scene, march, self.transfer, camera, fbo)
+            uniforms = self.skipping.frame(scene, march, self.transfer, camera, fbo, read_box)
             self.skipping.bind(march)
         self.last_skipping = self.skipping.last
         return uniforms
@@ -585,7 +591,7 @@ class Renderer:
             camera = camera_uniforms(scene)
             uniforms = self._uniforms(scene, features, camera, tf_map)
             self.transfer.bind()
-            skipping = self._in_brick_skipping(scene, features, camera, fbo)
+            skipping = self._in_brick_skipping(scene, features, camera, fbo, region)
             if rect is not None:  # only these pixels' fragments run (GL's rows count from the bottom)
                 x0, y0, x1, y1 = rect
                 fbo.scissor = (x0, settings.height - y1, x1 - x0, y1 - y0)

@@ -46,6 +46,7 @@ Structures
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,13 +64,16 @@ class BrickRanges:
 
     ``lo``, ``hi``: arrays of shape ``(nbz, nby, nbx)`` in *texel* units
     (what the shader reads); ``brick``: voxels per brick along each axis;
-    ``size_xyz``: the volume's voxel counts.
+    ``size_xyz``: the volume's voxel counts.  ``unread``: None, or a bool array of the same
+    shape: bricks whose voxels were not read (outside a sort-last region's box,
+    :func:`lazy_brick_ranges`); their ``lo``, ``hi`` mean nothing and they count as occupied.
     """
 
     lo: np.ndarray
     hi: np.ndarray
     brick: int
     size_xyz: tuple[int, int, int]
+    unread: np.ndarray | None = None
 
     @property
     def counts_xyz(self) -> tuple[int, int, int]:
@@ -195,7 +199,8 @@ RANGE_KIND = {"nearest": "trilinear", "linear": "trilinear", "linear-exact": "tr
 CATMULL_ROM_OVERSHOOT = (1.25**3 - 1.0) / 2.0
 
 
-def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRanges:
+def reconstruction_ranges(volume, filter: str, brick: int = BRICK,
+                          box: tuple[tuple[int, int], ...] | None = None) -> BrickRanges:
     """Brick ranges that bound every value the shader's ``filter`` can return in a brick.
 
     - nearest, linear, linear-exact: convex weights on the voxels within
@@ -209,13 +214,15 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
 
     A lazily read volume (:class:`glvol.stores.LazyVolume`) is reduced slab by slab, a sparse
     zarr store from its stored chunks only (:func:`lazy_brick_ranges`); cubic prefilters the
-    whole volume and refuses it (:func:`glvol.cubic.texture_coefficients`).
+    whole volume and refuses it (:func:`glvol.cubic.texture_coefficients`).  ``box``: a lazily
+    read volume's voxels to read, no others (:func:`lazy_brick_ranges`); an in-memory volume's
+    ranges are the whole volume's.
     """
     from .stores import LazyVolume
 
     storage = volume.storage
     if isinstance(volume, LazyVolume) and filter != "cubic":  # cubic: refused (cubic.texture_coefficients)
-        ranges = lazy_brick_ranges(volume, brick, apron=2 if filter in ("catmull-rom", "bspline") else 1)
+        ranges = lazy_brick_ranges(volume, brick, apron=2 if filter in ("catmull-rom", "bspline") else 1, box=box)
     elif filter == "cubic":
         from . import cubic
 
@@ -225,25 +232,48 @@ def reconstruction_ranges(volume, filter: str, brick: int = BRICK) -> BrickRange
         ranges = brick_ranges(volume.data, brick, storage.scale, apron=apron, offset=storage.offset)
     if filter == "catmull-rom":
         spread = CATMULL_ROM_OVERSHOOT * (ranges.hi - ranges.lo)
-        return BrickRanges(lo=ranges.lo - spread, hi=ranges.hi + spread, brick=brick, size_xyz=ranges.size_xyz)
+        return dataclasses.replace(ranges, lo=ranges.lo - spread, hi=ranges.hi + spread)
     return ranges
 
 
-def lazy_brick_ranges(volume, brick: int = BRICK, apron: int = 1) -> BrickRanges:
+def lazy_brick_ranges(volume, brick: int = BRICK, apron: int = 1,
+                      box: tuple[tuple[int, int], ...] | None = None) -> BrickRanges:
     """:func:`brick_ranges` of a lazily read volume: one pass over its slabs within bounded
     memory (:func:`glvol.bricks.brick_value_ranges`), a sparse zarr store's stored chunks only
-    (each read once; absent ones are the fill value, unread)."""
+    (each read once; absent ones are the fill value, unread).
+
+    ``box`` ((x0, x1), (y0, y1), (z0, z1) voxels, [lo, hi)): read only the voxels in it (a
+    sort-last region's bricks with their apron; :class:`glvol.stores.BoxReads`), a sparse
+    store's stored chunks that meet it.  A brick whose voxels meet the box gets a range that
+    holds those voxels (every sample the region's rays take in it reads only them), the
+    others are ``unread``.
+    """
     from .bricks import BrickGrid, brick_value_ranges
-    from .stores import StoredChunks, chunk_presence, counted_reads
+    from .stores import BoxReads, ChunkPresence, StoredChunks, chunk_presence, counted_reads
 
     presence = chunk_presence(volume.data)
     sparse = presence is not None and presence.present.mean() < 0.5
-    reader = StoredChunks(volume.data, presence) if sparse else counted_reads(volume.data)
+    grid = BrickGrid(volume.size_xyz, brick, apron)
+    unread = None
+    if box is not None:
+        reach = [((np.arange(count) * brick - apron < hi) & (lo < (np.arange(count) + 1) * brick + apron))
+                 for count, (lo, hi) in zip(grid.count, box, strict=True)]  # x, y, z
+        unread = ~(reach[2][:, None, None] & reach[1][None, :, None] & reach[0][None, None, :])
+        if sparse:  # the stored chunks that meet the box, the others taken as absent
+            size = presence.chunks
+            meets = [((np.arange(n) * c < hi) & (lo < (np.arange(n) + 1) * c))
+                     for n, c, (lo, hi) in zip(presence.present.shape, size, box[::-1], strict=True)]
+            present = presence.present & meets[0][:, None, None] & meets[1][None, :, None] & meets[2][None, None, :]
+            presence = ChunkPresence(size, present, presence.fill)
+    if sparse:
+        reader = StoredChunks(volume.data, presence)
+    else:
+        reader = counted_reads(volume.data if box is None else BoxReads(volume.data, box))
     storage = volume.storage
-    lo, hi = brick_value_ranges(reader, BrickGrid(volume.size_xyz, brick, apron), storage.scale, storage.offset,
+    lo, hi = brick_value_ranges(reader, grid, storage.scale, storage.offset,
                                 presence=presence if sparse else None,
                                 read_chunk=reader.read_chunk if sparse else None)
-    return BrickRanges(lo=lo, hi=hi, brick=brick, size_xyz=tuple(volume.size_xyz))
+    return BrickRanges(lo=lo, hi=hi, brick=brick, size_xyz=tuple(volume.size_xyz), unread=unread)
 
 
 def table_entries(values: np.ndarray, tf_map: tuple[float, float], resolution: int) -> np.ndarray:
@@ -275,7 +305,8 @@ def tf_occupancy(
         first = np.zeros_like(first)
     elif rule == "suffix":
         last = np.full_like(last, n - 1)
-    return counts[last + 1] - counts[first] > 0
+    occupied = counts[last + 1] - counts[first] > 0
+    return occupied if ranges.unread is None else occupied | ranges.unread
 
 
 def iso_occupancy(ranges: BrickRanges, values: tuple[float, ...], scale: float, offset: float) -> np.ndarray:
@@ -285,7 +316,7 @@ def iso_occupancy(ranges: BrickRanges, values: tuple[float, ...], scale: float, 
     occupied = np.zeros(lo.shape, dtype=bool)
     for v in values:
         occupied |= (lo <= v) & (v <= hi)
-    return occupied
+    return occupied if ranges.unread is None else occupied | ranges.unread
 
 
 # ----------------------------------------------------------------- hierarchy
@@ -377,7 +408,8 @@ def brick_value_bounds(ranges: BrickRanges, mode: str, exact_ties: bool = False)
     if exact_ties:
         slack = np.where(hi > lo, slack, 0.0)
     bound = (hi + slack).astype(np.float32)
-    return np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+    bound = np.where(bound < hi, np.nextafter(bound, np.float32(np.inf)), bound)  # rounding up, never down
+    return bound if ranges.unread is None else np.where(ranges.unread, np.float32(np.inf), bound)
 
 
 def value_pyramid(ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
@@ -433,9 +465,10 @@ def value_floor(ranges: BrickRanges, mode: str, filter: str) -> float | None:
     a positive minimum may be undershot by a rounding.  MinIP would need a
     ceiling no sample exceeds, which rounding cannot promise: None.
     """
-    if mode != "mip" or filter not in NON_NEGATIVE_FILTERS or ranges.lo.size == 0:
+    lo = ranges.lo if ranges.unread is None else ranges.lo[~ranges.unread]  # the voxels a region reads
+    if mode != "mip" or filter not in NON_NEGATIVE_FILTERS or lo.size == 0:
         return None
-    return 0.0 if float(ranges.lo.min()) == 0.0 else None
+    return 0.0 if float(lo.min()) == 0.0 else None
 
 
 def value_occupancy(ranges: BrickRanges, mode: str, filter: str) -> np.ndarray:

@@ -82,6 +82,11 @@ class Region:
         return tuple((lo * grid.brick, min(hi * grid.brick, n))
                      for lo, hi, n in zip(self.lo, self.hi, grid.size_xyz, strict=True))
 
+    def read_box(self, grid: BrickGrid) -> tuple[tuple[int, int], ...]:
+        """Voxel ranges [lo, hi) per axis (x, y, z) the region's bricks read: cores and apron."""
+        return tuple((max(0, lo - grid.apron), min(hi + grid.apron, n))
+                     for (lo, hi), n in zip(self.voxel_box(grid), grid.size_xyz, strict=True))
+
     def voxels(self, grid: BrickGrid) -> int:
         return int(np.prod([hi - lo for lo, hi in self.voxel_box(grid)]))
 

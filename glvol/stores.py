@@ -411,6 +411,30 @@ class CountedReads:
         return block
 
 
+class BoxReads:
+    """A lazily sliced array that reads only inside ``box`` ((x0, x1), (y0, y1), (z0, z1)
+    voxels, [lo, hi)): a block reaching outside it gets, there, the nearest voxel inside (its
+    edge values), so that a min or max over a block's part that meets the box is that part's.
+    A block that misses the box reads nothing and is zeros.  ``reader[...]`` (plain slices,
+    step 1) returns an ndarray."""
+
+    def __init__(self, array: Any, box: tuple[tuple[int, int], ...]) -> None:
+        self.array = array
+        self.shape = tuple(int(n) for n in array.shape)
+        self.dtype = np.dtype(array.dtype)
+        self.box = tuple(tuple(int(v) for v in axis) for axis in box[::-1])  # (z, y, x)
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        key = key if isinstance(key, tuple) else (key,)
+        wanted = [k.indices(n)[:2] for k, n in zip(key + (slice(None),) * (3 - len(key)), self.shape, strict=True)]
+        inside = [(max(a, b0), min(b, b1)) for (a, b), (b0, b1) in zip(wanted, self.box, strict=True)]
+        if any(b <= a for a, b in inside):
+            return np.zeros(tuple(max(0, b - a) for a, b in wanted), dtype=self.dtype)
+        block = np.asarray(self.array[tuple(slice(a, b) for a, b in inside)])
+        pad = [(i0 - a, b - i1) for (a, b), (i0, i1) in zip(wanted, inside, strict=True)]
+        return np.pad(block, pad, mode="edge") if any(any(p) for p in pad) else block
+
+
 def counted_reads(data: Any) -> Any:
     """``data`` with its reads counted (:class:`CountedReads`) when it is lazy; else ``data``."""
     return CountedReads(data) if is_lazy(data) and not isinstance(data, CountedReads) else data

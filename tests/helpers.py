@@ -124,17 +124,23 @@ def compare_images(actual: np.ndarray, expected: np.ndarray, tolerance: float, o
 
 class ChunkCounter:
     """An array that forwards slices to ``array`` (e.g. a zarr array) and records, in
-    ``reads``, the index (k, j, i) of every chunk of ``chunks`` voxels each slice touches.
+    ``reads``, the index (k, j, i) of every chunk of ``chunks`` voxels each slice touches, and
+    in ``task_reads`` the same per Dask task key (on a worker; None elsewhere).
 
-    Picklable (it travels to Dask workers inside a LazyVolume); each copy counts its own reads.
+    Picklable (it travels to Dask workers inside a LazyVolume); each copy counts its own reads
+    and carries the ``token`` of the one made by the test.
     """
 
     def __init__(self, array, chunks: tuple[int, int, int]) -> None:
+        import uuid
+
         self.array = array
         self.chunks = tuple(chunks)
         self.shape = tuple(array.shape)
         self.dtype = array.dtype
         self.reads: list[tuple[int, int, int]] = []
+        self.task_reads: dict[str | None, set[tuple[int, int, int]]] = {}
+        self.token = uuid.uuid4().hex
 
     def __getitem__(self, key):
         key = key if isinstance(key, tuple) else (key,)
@@ -144,8 +150,20 @@ class ChunkCounter:
             start, stop, _ = s.indices(n)
             c = self.chunks[axis]
             ranges.append(range(start // c, -(-stop // c)) if stop > start else range(0))
-        self.reads.extend((k, j, i) for k in ranges[0] for j in ranges[1] for i in ranges[2])
+        touched = [(k, j, i) for k in ranges[0] for j in ranges[1] for i in ranges[2]]
+        self.reads.extend(touched)
+        self.task_reads.setdefault(_dask_task(), set()).update(touched)
         return np.asarray(self.array[key])
+
+
+def _dask_task() -> str | None:
+    """The key of the Dask task this thread runs, or None."""
+    try:
+        from distributed.worker import thread_state
+    except ImportError:
+        return None
+    key = getattr(thread_state, "key", None)
+    return None if key is None else str(key)
 
 
 class HeldChunkServer:

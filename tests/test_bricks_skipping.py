@@ -21,7 +21,7 @@ import glvol
 from glvol.errors import UnsupportedError
 from glvol.transfer import TransferFunction
 
-from .helpers import TOLERANCE, blob_scene
+from .helpers import TOLERANCE, blob_scene, require_module
 
 EXACT = 1e-5
 # dvr's depth (where opacity first reaches 0.5): the bricked linear filter's weights move the
@@ -163,8 +163,6 @@ def test_a_sparse_store_skips_inside_bricks_reading_only_its_stored_chunks(rende
     are the fill value, unread); the image equals the in-memory single texture's."""
     from glvol import stores
 
-    from .helpers import require_module
-
     zarr = require_module("zarr")
     scene = sparse_scene("dvr", skipping=kind)
     data = scene.volume.data
@@ -211,6 +209,98 @@ def test_lazy_reconstruction_ranges_equal_the_in_memory_ones(tmp_path):
         assert actual.size_xyz == expected.size_xyz and actual.brick == expected.brick
     with pytest.raises(UnsupportedError, match="cubic"):
         skipping.reconstruction_ranges(lazy, "cubic")
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+def test_lazy_ranges_within_a_box_read_only_the_box(tmp_path, monkeypatch, sparse):
+    """skipping.reconstruction_ranges of a lazily read volume with a ``box`` (a sort-last region's
+    bricks and apron) read no voxel outside it (a sparse store: no stored chunk that misses it);
+    a brick whose footprint meets the box has a range that holds its voxels in the box and lies
+    within its whole-volume range (a fill value may widen it); the others are ``unread``, and
+    occupied for every classification rule."""
+    from glvol import skipping, stores
+
+    zarr = require_module("zarr")
+    rng = np.random.default_rng(5)
+    data = (rng.random((30, 26, 35)) ** 3).astype(np.float32)
+    if sparse:  # most chunks absent (fill 0)
+        data[:, 13:, :] = 0.0
+        data[:, :, 14:21] = 0.0
+    z = zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(7, 7, 7), dtype="float32",
+                          fill_value=0.0)
+    for k, j, i in np.ndindex(5, 4, 5):
+        block = np.s_[7 * k:7 * k + 7, 7 * j:7 * j + 7, 7 * i:7 * i + 7]
+        if data[block].any():
+            z[block] = data[block]
+    presence = stores.chunk_presence(z)
+    assert presence is not None and (presence.present.mean() < 0.5) == sparse
+    read = []
+    if sparse:
+        original = stores.StoredChunks.read_chunk
+        monkeypatch.setattr(stores.StoredChunks, "read_chunk",
+                            lambda self, coords: read.append(coords) or original(self, coords))
+    else:
+        original = stores.BoxReads.__getitem__
+
+        def recorded(self, key):
+            block = original(self, key)
+            read.append(None)
+            return block
+        monkeypatch.setattr(stores.BoxReads, "__getitem__", recorded)
+    lazy = stores.LazyVolume(z, name="v.zarr")
+    box = ((9, 27), (3, 17), (12, 30))  # x, y, z
+    (x0, x1), (y0, y1), (z0, z1) = box
+    for filter, apron in (("linear", 1), ("bspline", 2)):
+        read.clear()
+        whole = skipping.reconstruction_ranges(glvol.Volume(data), filter)
+        ranges = skipping.reconstruction_ranges(lazy, filter, box=box)
+        assert read  # through the box's reader
+        if sparse:
+            for c in read:
+                lo = np.asarray(c) * 7
+                assert presence.present[c] and np.all(lo < (z1, y1, x1)) and np.all((z0, y0, x0) < lo + 7), c
+        inside = np.full(data.shape, np.nan, np.float32)
+        inside[z0:z1, y0:y1, x0:x1] = data[z0:z1, y0:y1, x0:x1]
+        assert ranges.unread is not None and ranges.unread.any() and not ranges.unread.all()
+        for bz, by, bx in np.ndindex(ranges.lo.shape):
+            block = inside[max(0, 8 * bz - apron):8 * bz + 8 + apron, max(0, 8 * by - apron):8 * by + 8 + apron,
+                           max(0, 8 * bx - apron):8 * bx + 8 + apron]
+            meets = bool(np.isfinite(block).any())
+            assert ranges.unread[bz, by, bx] == (not meets), (filter, bz, by, bx)
+            if meets:
+                assert ranges.lo[bz, by, bx] <= np.nanmin(block) and np.nanmax(block) <= ranges.hi[bz, by, bx]
+                assert whole.lo[bz, by, bx] <= ranges.lo[bz, by, bx] or ranges.lo[bz, by, bx] == 0.0
+                assert ranges.hi[bz, by, bx] <= whole.hi[bz, by, bx]
+        alpha = np.zeros(256)  # a TF that occupies nothing: only the unread bricks are occupied
+        for rule in skipping.RULES:
+            np.testing.assert_array_equal(skipping.tf_occupancy(ranges, alpha, (255.0, 0.0), rule), ranges.unread)
+        np.testing.assert_array_equal(skipping.iso_occupancy(ranges, (5.0,), 1.0, 0.0), ranges.unread)
+        assert np.all(skipping.brick_value_bounds(ranges, "mip")[ranges.unread] == np.inf)
+
+
+def test_box_reads_fill_outside_with_the_nearest_voxel_inside():
+    """stores.BoxReads: a block's part in the box is read, the rest is its nearest voxel in the box
+    (so a block's min and max are those of its part inside); a block that misses it is zeros, unread."""
+    from glvol.stores import BoxReads
+
+    data = np.arange(6 * 5 * 4, dtype=np.float32).reshape(6, 5, 4)
+    reads = []
+
+    class Recorded:
+        shape, dtype = data.shape, data.dtype
+
+        def __getitem__(self, key):
+            reads.append(key)
+            return data[key]
+
+    view = BoxReads(Recorded(), ((1, 3), (2, 5), (0, 4)))  # x, y, z
+    block = view[0:6, 0:5, 0:4]
+    assert reads == [(slice(0, 4), slice(2, 5), slice(1, 3))]
+    np.testing.assert_array_equal(block, data[np.clip(np.arange(6), 0, 3)][:, np.clip(np.arange(5), 2, 4)]
+                                  [:, :, np.clip(np.arange(4), 1, 2)])
+    reads.clear()
+    np.testing.assert_array_equal(view[4:6, 0:2, 0:1], np.zeros((2, 2, 1)))
+    assert reads == []
 
 
 def test_auto_stays_whole_bricks_only(renderer):

@@ -69,24 +69,6 @@ def client(farm_client):
     return farm_client
 
 
-async def _stealing(dask_scheduler, on: bool) -> None:
-    stealing = dask_scheduler.extensions["stealing"]
-    await (stealing.start() if on else stealing.stop())
-
-
-@pytest.fixture
-def pinned_client(client):
-    """The cluster with Dask's work stealing off: each region's tasks stay on the worker they are
-    sent to (glvol sends them with ``allow_other_workers`` so that a lost worker's regions run
-    elsewhere; under load the scheduler may then also move a queued one), so a test can attribute
-    a worker's chunk reads to its region."""
-    client.run_on_scheduler(_stealing, on=False)
-    try:
-        yield client
-    finally:
-        client.run_on_scheduler(_stealing, on=True)
-
-
 # ----------------------------------------------------------------- the split and the order (numpy)
 
 @pytest.mark.parametrize("size,brick,parts", [((40, 40, 40), 6, 2), ((64, 20, 33), 6, 5), ((30, 30, 30), 14, 8)])
@@ -559,48 +541,74 @@ def test_what_does_not_decompose_is_refused(render, words):
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.usefixtures("pinned_client")
-def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path):
-    """Each worker reads, from a zarr store, only the chunks its region's bricks (and their
-    one-voxel apron) overlap; the driver reads none."""
+def region_reads(client, counted: ChunkCounter) -> dict[int, set[tuple[int, int, int]]]:
+    """Per region (its leaf), the chunks of ``counted``'s store that the tasks of that region read
+    on the workers, every round together (the task keys name the region: sortlast.render_on), so
+    that wherever Dask ran a task its reads count for its region; no other task read any."""
+    token = counted.token
+
+    def worker_reads(dask_worker):
+        found: dict[str | None, set] = {}
+        for volume in dask_worker.plugins[farm.PLUGIN_NAME]._volumes.values():
+            if isinstance(volume.data, ChunkCounter) and volume.data.token == token:
+                for key, chunks in volume.data.task_reads.items():
+                    found.setdefault(key, set()).update(chunks)
+        return found
+
+    by_region: dict[int, set[tuple[int, int, int]]] = {}
+    for found in client.run(worker_reads).values():
+        for key, chunks in found.items():
+            assert key is not None and key.startswith("glvol-region-"), key
+            by_region.setdefault(int(key.split("-")[2]), set()).update(chunks)
+    return by_region
+
+
+def assert_regions_read_only_their_chunks(client, counted: ChunkCounter, result: Any, brick: int,
+                                          apron: int) -> None:
+    """Each region's tasks read only the chunks its bricks' cores and ``apron`` voxels meet (and
+    none reads them all); the driver read none."""
+    assert counted.reads == []
+    reads = region_reads(client, counted)
+    leaves = result.tree.leaves()
+    assert sorted(reads) == [leaf.leaf for leaf in leaves]
+    size = counted.shape[::-1]  # x, y, z
+    grid = BrickGrid(size, brick)
+    c = counted.chunks[0]
+    every = math.prod(-(-n // c) for n in size)
+    for leaf in leaves:
+        (x0, x1), (y0, y1), (z0, z1) = leaf.box.voxel_box(grid)
+        allowed = {(k, j, i) for k in range(max(0, z0 - apron) // c, -(-min(size[2], z1 + apron) // c))
+                   for j in range(max(0, y0 - apron) // c, -(-min(size[1], y1 + apron) // c))
+                   for i in range(max(0, x0 - apron) // c, -(-min(size[0], x1 + apron) // c))}
+        assert reads[leaf.leaf] <= allowed and len(reads[leaf.leaf]) < every, \
+            (leaf.leaf, sorted(reads[leaf.leaf] - allowed), len(reads[leaf.leaf]))
+
+
+@pytest.mark.parametrize("skipping", ["auto", "hierarchy", "segments"])
+def test_workers_read_only_their_bricks_from_a_chunked_store(client, tmp_path, skipping):
+    """Each region's tasks read, from a zarr store, only the chunks its bricks (and their
+    one-voxel apron) overlap, also for the skipping inside bricks, whose 8-voxel ranges a region
+    gathers from its own voxels (a defect: they were the whole volume's, read by every worker);
+    the driver reads none (a sparse store: test_bricks_skipping)."""
     zarr = require_module("zarr")
     data = synthetic.blobs(40).astype(np.float32)
     z = zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")
     z[:] = data
     counted = ChunkCounter(zarr.open_array(str(tmp_path / "v.zarr"), mode="r"), (8, 8, 8))
     lazy = LazyVolume(counted, name="v.zarr")
-    scene = base_scene(brick_size=6).replace(volume=lazy)
+    scene = base_scene(brick_size=6, skipping=skipping).replace(volume=lazy)
     result = sortlast.render(scene, client=client)
     np.testing.assert_allclose(result.color, single_process(base_scene().replace(volume=glvol.Volume(data))),
                                rtol=0, atol=SORT_LAST)
-    assert counted.reads == []
-
-    def worker_reads(dask_worker):
-        plugin = dask_worker.plugins[farm.PLUGIN_NAME]
-        return [sorted(set(v.data.reads)) for v in plugin._volumes.values() if isinstance(v.data, ChunkCounter)]
-
-    reads = {addr: r[-1] for addr, r in client.run(worker_reads).items() if r}
-    grid = BrickGrid(lazy.size_xyz, 6)
-    regions = {t["pid"]: t for t in result.tasks.values()}
-    assert len(reads) == 2 == len(regions)
-    pids = client.run(lambda: __import__("os").getpid())
-    every = {(k, j, i) for k in range(5) for j in range(5) for i in range(5)}
-    for addr, chunks in reads.items():
-        box = [leaf.box for leaf in result.tree.leaves() if leaf.leaf == regions[pids[addr]]["leaf"]][0]
-        (x0, x1), (y0, y1), (z0, z1) = box.voxel_box(grid)
-        allowed = {(k, j, i) for k in range(max(0, z0 - 1) // 8, -(-min(40, z1 + 1) // 8))
-                   for j in range(max(0, y0 - 1) // 8, -(-min(40, y1 + 1) // 8))
-                   for i in range(max(0, x0 - 1) // 8, -(-min(40, x1 + 1) // 8))}
-        assert set(chunks) <= allowed and len(chunks) < len(every), (addr, len(chunks))
+    assert_regions_read_only_their_chunks(client, counted, result, 6, apron=1)
 
 
-@pytest.mark.usefixtures("pinned_client")
 def test_adaptive_iso_on_a_chunked_store_reads_only_each_regions_chunks(client, tmp_path):
     """Iso needs the whole volume's value range (its gradient threshold) and adaptive iso its
     Lipschitz bounds: on a lazily read volume the workers gather them from their own regions
     first (region_statistics: the same voxels and neighbour pairs, so the same numbers), so each
-    still reads only its region's chunks and the apron; the composite equals the single process,
-    depths identical."""
+    region's tasks still read only its chunks and the apron; the composite equals the single
+    process, depths identical."""
     zarr = require_module("zarr")
     data = synthetic.blobs(40).astype(np.float32)
     z = zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32")
@@ -618,25 +626,8 @@ def test_adaptive_iso_on_a_chunked_store_reads_only_each_regions_chunks(client, 
     color, depth = single_process(scene.replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5))), depth=True)
     np.testing.assert_allclose(result.color, color, rtol=0, atol=SORT_LAST)
     np.testing.assert_array_equal(result.depth, depth)
-    assert np.isfinite(depth).sum() > 50 and counted.reads == []
-
-    def worker_reads(dask_worker):
-        plugin = dask_worker.plugins[farm.PLUGIN_NAME]
-        return [sorted(set(v.data.reads)) for v in plugin._volumes.values() if isinstance(v.data, ChunkCounter)]
-
-    reads = {addr: r[-1] for addr, r in client.run(worker_reads).items() if r}
-    grid = BrickGrid(lazy.size_xyz, brick)
-    regions = {t["pid"]: t for t in result.tasks.values()}
-    pids = client.run(lambda: __import__("os").getpid())
-    assert len(reads) == 2 == len(regions)
-    for addr, chunks in reads.items():
-        box = next(leaf.box for leaf in result.tree.leaves() if leaf.leaf == regions[pids[addr]]["leaf"])
-        (x0, x1), (y0, y1), (z0, z1) = box.voxel_box(grid)
-        a = apron
-        allowed = {(k, j, i) for k in range(max(0, z0 - a) // 8, -(-min(40, z1 + a) // 8))
-                   for j in range(max(0, y0 - a) // 8, -(-min(40, y1 + a) // 8))
-                   for i in range(max(0, x0 - a) // 8, -(-min(40, x1 + a) // 8))}
-        assert set(chunks) <= allowed and len(chunks) < 125, (addr, len(chunks), apron, brick)
+    assert np.isfinite(depth).sum() > 50
+    assert_regions_read_only_their_chunks(client, counted, result, brick, apron)
 
 
 def test_region_statistics_give_the_volumes_range_and_lipschitz_bounds():

@@ -91,12 +91,15 @@ class SkippingStructures(Resource):
 
     # ------------------------------------------------------------ occupancy and structures
 
-    def update_occupancy(self, scene: Scene, features: Features, tf: TransferTable) -> np.ndarray:
-        """Brick ranges (once per volume and kernel) and occupancy (once per classification)."""
+    def update_occupancy(self, scene: Scene, features: Features, tf: TransferTable,
+                         read_box: tuple[tuple[int, int], ...] | None = None) -> np.ndarray:
+        """Brick ranges (once per volume, kernel and ``read_box``) and occupancy (once per
+        classification).  ``read_box``: a lazily read volume's voxels a sort-last region reads
+        (skipping.reconstruction_ranges' ``box``)."""
         volume = scene.volume
-        ranges_key = (volume, skipping.RANGE_KIND[features.filter])
+        ranges_key = (volume, skipping.RANGE_KIND[features.filter], read_box)
         if ranges_key != self.ranges_key or self.ranges is None:
-            self.ranges = skipping.reconstruction_ranges(volume, features.filter)
+            self.ranges = skipping.reconstruction_ranges(volume, features.filter, box=read_box)
             self.ranges_key = ranges_key
             self.occupancy_key = None
             self.occupancies = {}
@@ -136,7 +139,8 @@ class SkippingStructures(Resource):
 
     def has_ranges(self, scene: Scene, features: Features) -> bool:
         """Whether the brick ranges that ``features.filter`` needs for this volume are built."""
-        return self.ranges is not None and self.ranges_key == (scene.volume, skipping.RANGE_KIND[features.filter])
+        return self.ranges is not None and \
+            self.ranges_key == (scene.volume, skipping.RANGE_KIND[features.filter], None)
 
     @staticmethod
     def _classification_key(scene: Scene, features: Features, tf: TransferTable) -> tuple:
@@ -145,9 +149,10 @@ class SkippingStructures(Resource):
         by_value = (features.mode, features.filter) if value_skipping(features) else None
         return (skipping.RULE_FOR_MODE.get(features.mode), tf.key, tf.tf_map, by_value)
 
-    def update(self, scene: Scene, features: Features, tf: TransferTable) -> dict[str, Any]:
+    def update(self, scene: Scene, features: Features, tf: TransferTable,
+               read_box: tuple[tuple[int, int], ...] | None = None) -> dict[str, Any]:
         """Occupancy and the structure of ``features.skipping`` up to date; returns statistics."""
-        occupancy = self.update_occupancy(scene, features, tf)
+        occupancy = self.update_occupancy(scene, features, tf, read_box)
         kind = features.skipping
         if self.built.get(kind) != self.occupancy_version:
             with gl_pass(f"skipping {kind}: upload"):
@@ -235,10 +240,11 @@ class SkippingStructures(Resource):
         return target
 
     def frame(self, scene: Scene, features: Features, tf: TransferTable, camera: CameraUniforms,
-              live_fbo: moderngl.Framebuffer) -> dict[str, Any]:
+              live_fbo: moderngl.Framebuffer, read_box: tuple[tuple[int, int], ...] | None = None
+              ) -> dict[str, Any]:
         """Per frame: structures up to date, then the proxy or segment-list pass; returns the
-        ray caster's skipping uniforms."""
-        self.update(scene, features, tf)
+        ray caster's skipping uniforms.  ``read_box``: :meth:`update_occupancy`'s."""
+        self.update(scene, features, tf, read_box)
         kind = features.skipping
         volume = scene.volume
         by_value = value_skipping(features)
