@@ -92,7 +92,8 @@ class VolumeKey:
 class FrameJob:
     """One frame: a scene file, or a scene's fields without its volume.
 
-    ``label`` names the frame in errors (its scene file, else ``frame N``).
+    ``label`` names the frame in errors (its scene file, else ``frame N``);
+    ``scattered``: the Dask key of the volume scattered for it (a volume built in code).
     """
 
     index: int
@@ -101,6 +102,7 @@ class FrameJob:
     scene_file: str | None = None
     scene_fields: dict[str, Any] | None = None
     volume_key: VolumeKey | None = None
+    scattered: str | None = None
 
 
 def volume_key(scene: Any) -> VolumeKey | None:
@@ -286,8 +288,8 @@ def _frame_scene(plugin: RendererPlugin, job: FrameJob, volume: Any) -> Any:
         return scene
     if job.volume_key is not None:
         volume = plugin.volume(job.volume_key, lambda: _load_volume(job.volume_key))
-    else:
-        volume = plugin.volume(("scattered", id(volume)), lambda: volume)
+    else:  # by its key: Dask's memory manager may drop a worker's copy, which then fetches a new one
+        volume = plugin.volume(("scattered", job.scattered or id(volume)), lambda: volume)
     return Scene(volume=volume, **job.scene_fields)  # type: ignore[arg-type]
 
 
@@ -523,6 +525,8 @@ def render_scenes(
             if id(volume) not in scattered:  # on every worker: a copy outlives a killed worker
                 scattered[id(volume)] = active.scatter(volume, hash=False, broadcast=True)
             volumes[i] = scattered[id(volume)]
+        jobs = [dataclasses.replace(job, scattered=str(volumes[job.index].key)) if job.index in volumes else job
+                for job in jobs]
         return _run(jobs, skipped, client=active, volumes=volumes, progress=progress, on_done=on_done)
 
 

@@ -267,6 +267,7 @@ class RegionJob:
     label: str
     scene_fields: dict[str, Any]
     volume_key: Any = None
+    scattered: str | None = None  # the Dask key of the scattered volume (farm.FrameJob's)
     seed: compose.Seed | None = None  # the second round: the rays continued from the state in front
     depth: bool = False  # the depth output's too (one more channel; iso's tiles carry it always)
     # a lazily read volume whose render needs whole-volume statistics (iso and shaded dvr: the
@@ -412,7 +413,7 @@ def region_statistics_task(job: RegionJob, volume: Any = None) -> dict[str, Any]
     plugin = farm._plugin()
     try:
         frame = farm.FrameJob(index=job.leaf, output="", label=job.label, scene_fields=job.scene_fields,
-                              volume_key=job.volume_key)
+                              volume_key=job.volume_key, scattered=job.scattered)
         scene = farm._frame_scene(plugin, frame, volume)
         grid = BrickGrid(scene.volume.size_xyz, scene.render.brick_size, APRON)
         return region_statistics(scene.volume.data, job.region.voxel_box(grid), scene.volume.name)
@@ -435,7 +436,7 @@ def render_region(job: RegionJob, volume: Any = None) -> dict[str, Any]:
     start = time.perf_counter()
     try:
         frame = farm.FrameJob(index=job.leaf, output="", label=job.label, scene_fields=job.scene_fields,
-                              volume_key=job.volume_key)
+                              volume_key=job.volume_key, scattered=job.scattered)
         scene = farm._frame_scene(plugin, frame, volume)
         renderer = plugin.renderer()
         if job.value_range is not None and isinstance(scene.volume, LazyVolume):  # the whole volume's,
@@ -645,8 +646,10 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool 
     fields = {f.name: getattr(bricked, f.name) for f in dataclasses.fields(Scene) if f.name != "volume"}
     label = str(scene.path) if scene.path is not None else "sort-last frame"
     extra: tuple[Any, ...] = ()
+    scattered = None
     if key is None:  # a volume built in code: every worker gets a copy, once per client
         extra = (_scattered(client, bricked.volume),)
+        scattered = str(extra[0].key)
     token = f"{os.getpid()}-{time.monotonic_ns()}"
     regions = {leaf.leaf: leaf.box for leaf in tree.leaves()}
     rounds = iter(range(1 << 30))
@@ -662,7 +665,7 @@ def render_on(client: Any, scene: Any, *, parts: int | None = None, depth: bool 
         futures = []
         for leaf, seed in work:
             job = RegionJob(leaf=leaf, region=regions[leaf], label=label, scene_fields=fields, volume_key=key,
-                            seed=seed, depth=depth, value_range=value_range, lipschitz=lipschitz)
+                            scattered=scattered, seed=seed, depth=depth, value_range=value_range, lipschitz=lipschitz)
             futures.append(client.submit(task or render_region, job, *extra, key=f"glvol-region-{leaf}-{n}-{token}",
                                          pure=False, workers=[addresses[leaf % len(addresses)]],
                                          allow_other_workers=True))

@@ -142,6 +142,9 @@ class ChunkCounter:
         self.task_reads: dict[str | None, set[tuple[int, int, int]]] = {}
         self.token = uuid.uuid4().hex
 
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "reads": [], "task_reads": {}}  # a copy (a worker's) starts its own count
+
     def __getitem__(self, key):
         key = key if isinstance(key, tuple) else (key,)
         ranges = []

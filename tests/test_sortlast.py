@@ -745,6 +745,29 @@ def test_bad_input_found_on_a_worker_fails_the_frame_with_one_line(client, tmp_p
     assert "\n" not in message and "Traceback" not in message
 
 
+def test_a_volume_fetched_again_by_a_worker_is_not_loaded_again(client):
+    """A volume built in code is scattered to every worker, but Dask's active memory manager
+    drops the copies no task waits for (ReduceReplicas), and a worker without one fetches the
+    volume from a peer for its next task: a new object of the same volume.  The worker's cache
+    knows a scattered volume by its Dask key, so nothing is loaded again (a defect: it was known
+    by the object's identity, and the worker read and uploaded its bricks again)."""
+    import time
+
+    scene = base_scene(brick_size=6)
+    first = sortlast.render(scene, client=client)
+    (_, future), = sortlast._SCATTERED[scene.volume].values()
+    client.amm.run_once()
+    deadline = time.monotonic() + 30
+    while len(client.who_has(future)[future.key]) > 1:  # the drop is asynchronous
+        assert time.monotonic() < deadline, "the memory manager dropped no copy of the volume"
+        time.sleep(0.05)
+    second = sortlast.render(scene, client=client)
+    np.testing.assert_array_equal(second.color, first.color)
+    assert len({t["pid"] for t in second.tasks.values()}) == 2  # the worker without a copy drew a region
+    before = {t["pid"]: t["uploads"] for t in first.tasks.values()}
+    assert {t["pid"]: t["uploads"] for t in second.tasks.values()} == before
+
+
 def test_a_worker_killed_mid_frame_loses_no_region(client, tmp_path):
     """The killed worker's region is re-run on the other worker; the composite is unchanged.
     The worker is killed while provably inside its region's task: the volume is a zarr store by
