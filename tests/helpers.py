@@ -92,6 +92,20 @@ TOLERANCE = {
 }
 
 
+def sparse_zarr(path: Path, data: np.ndarray, chunk: int, *, fill_all: bool = False, **create: object):
+    """A float32 zarr array at ``path`` of ``data`` (z, y, x) in cubic chunks of ``chunk`` voxels,
+    fill value 0, that stores only the chunks holding a non-zero voxel (every chunk with
+    ``fill_all``); ``create``: more arguments of ``zarr.create_array`` (``zarr_format``)."""
+    zarr = require_module("zarr")
+    z = zarr.create_array(str(path), shape=data.shape, chunks=(chunk,) * 3, dtype="float32", fill_value=0.0,
+                          **create)
+    for corner in np.ndindex(*(-(-n // chunk) for n in data.shape)):
+        block = tuple(slice(c * chunk, (c + 1) * chunk) for c in corner)
+        if fill_all or data[block].any():
+            z[block] = data[block]
+    return z
+
+
 def smooth_tf(opacity: float = 0.3) -> TransferFunction:
     return TransferFunction(
         ((0.0, 0.0, 0.0, 0.0, 0.0), (0.3, 0.2, 0.4, 1.0, 0.05 * opacity / 0.3),

@@ -18,7 +18,7 @@ from glvol.errors import SceneError, UnsupportedError
 from glvol.scene import ClipPlane, RenderSettings, parse_bytes
 from glvol.transfer import TransferFunction
 
-from .helpers import blob_scene, require_module
+from .helpers import blob_scene, require_module, sparse_zarr
 
 EXACT = 1e-5
 
@@ -351,16 +351,10 @@ def auto_ok(value, expected):
 def test_brick_value_ranges_from_the_stored_chunks_of_a_sparse_store(tmp_path):
     from glvol.stores import chunk_presence
 
-    zarr = require_module("zarr")
     data = np.zeros((20, 24, 28), np.float32)
     data[3:9, 10:13, 14:25] = np.random.default_rng(4).random((6, 3, 11), dtype=np.float32) + 0.5
     data[15, 2, 3] = -1.0
-    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(4, 4, 4), dtype="float32",
-                          fill_value=0.0)
-    for k, j, i in np.ndindex(5, 6, 7):
-        block = data[4 * k:4 * k + 4, 4 * j:4 * j + 4, 4 * i:4 * i + 4]
-        if block.any():
-            z[4 * k:4 * k + 4, 4 * j:4 * j + 4, 4 * i:4 * i + 4] = block
+    z = sparse_zarr(tmp_path / "s.zarr", data, 4)
     presence = chunk_presence(z)
     assert presence is not None and 0 < presence.present.sum() < 0.2 * presence.present.size
     for b in (3, 5, 8):
@@ -438,17 +432,9 @@ class _CountingStore:
 
 def _block_store(tmp_path, zarr_format=3):
     """A 32^3 float32 store in 8^3 chunks, written chunk by chunk; only the block's chunks exist."""
-    zarr = require_module("zarr")
     data = np.zeros((32, 32, 32), np.float32)
     data[9:15, 17:23, 1:7] = np.linspace(0.5, 1.0, 6, dtype=np.float32)[None, None, :]  # within chunk (1, 2, 0)
-    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
-                          fill_value=0.0, zarr_format=zarr_format)
-    for k in range(0, 32, 8):
-        for j in range(0, 32, 8):
-            for i in range(0, 32, 8):
-                chunk = data[k:k + 8, j:j + 8, i:i + 8]
-                if chunk.any():
-                    z[k:k + 8, j:j + 8, i:i + 8] = chunk
+    sparse_zarr(tmp_path / "s.zarr", data, 8, zarr_format=zarr_format)
     return data
 
 

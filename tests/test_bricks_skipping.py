@@ -21,7 +21,7 @@ import glvol
 from glvol.errors import UnsupportedError
 from glvol.transfer import TransferFunction
 
-from .helpers import TOLERANCE, blob_scene, require_module
+from .helpers import TOLERANCE, blob_scene, sparse_zarr
 
 EXACT = 1e-5
 # dvr's depth (where opacity first reaches 0.5): the bricked linear filter's weights move the
@@ -163,15 +163,8 @@ def test_a_sparse_store_skips_inside_bricks_reading_only_its_stored_chunks(rende
     are the fill value, unread); the image equals the in-memory single texture's."""
     from glvol import stores
 
-    zarr = require_module("zarr")
     scene = sparse_scene("dvr", skipping=kind)
-    data = scene.volume.data
-    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(16, 16, 16), dtype="float32",
-                          fill_value=0.0)
-    for k, j, i in np.ndindex(3, 3, 3):
-        box = np.s_[16 * k:16 * k + 16, 16 * j:16 * j + 16, 16 * i:16 * i + 16]
-        if data[box].any():
-            z[box] = data[box]
+    z = sparse_zarr(tmp_path / "s.zarr", scene.volume.data, 16)
     presence = stores.chunk_presence(z)
     assert presence is not None and presence.present.mean() < 0.5  # the sparse path
     lazy = scene.replace(volume=stores.LazyVolume(z, name="s.zarr")).with_render(brick_size=16)
@@ -220,18 +213,12 @@ def test_lazy_ranges_within_a_box_read_only_the_box(tmp_path, monkeypatch, spars
     occupied for every classification rule."""
     from glvol import skipping, stores
 
-    zarr = require_module("zarr")
     rng = np.random.default_rng(5)
     data = (rng.random((30, 26, 35)) ** 3).astype(np.float32)
     if sparse:  # most chunks absent (fill 0)
         data[:, 13:, :] = 0.0
         data[:, :, 14:21] = 0.0
-    z = zarr.create_array(str(tmp_path / "v.zarr"), shape=data.shape, chunks=(7, 7, 7), dtype="float32",
-                          fill_value=0.0)
-    for k, j, i in np.ndindex(5, 4, 5):
-        block = np.s_[7 * k:7 * k + 7, 7 * j:7 * j + 7, 7 * i:7 * i + 7]
-        if data[block].any():
-            z[block] = data[block]
+    z = sparse_zarr(tmp_path / "v.zarr", data, 7)
     presence = stores.chunk_presence(z)
     assert presence is not None and (presence.present.mean() < 0.5) == sparse
     read = []

@@ -13,9 +13,9 @@ import pytest
 
 import glvol
 from glvol.progress import reading
-from glvol.stores import LazyVolume, open_npy
+from glvol.stores import LazyVolume, chunk_presence, open_npy
 
-from .helpers import blob_scene, require_module
+from .helpers import blob_scene, require_module, sparse_zarr
 from .test_bricks import _CountingStore
 
 
@@ -26,12 +26,7 @@ def _store(tmp_path, fill_all: bool):
     if not fill_all:
         data[:, :, 16:] = 0.0
         data[:16] = 0.0
-    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
-                          fill_value=0.0)
-    for k, j, i in np.ndindex(4, 4, 4):
-        chunk = data[8 * k:8 * k + 8, 8 * j:8 * j + 8, 8 * i:8 * i + 8]
-        if fill_all or chunk.any():
-            z[8 * k:8 * k + 8, 8 * j:8 * j + 8, 8 * i:8 * i + 8] = chunk
+    sparse_zarr(tmp_path / "s.zarr", data, 8, fill_all=fill_all)
     store = _CountingStore(tmp_path / "s.zarr")
     return LazyVolume(zarr.open_array(store=store, mode="r"), name="s.zarr"), type(store)
 
@@ -91,14 +86,8 @@ def test_a_sparse_store_decodes_each_chunk_once_for_ranges_and_uploads(tmp_path,
 
     data = np.zeros((48, 48, 48), np.float32)
     data[16:40, 16:40, 16:40] = glvol.synthetic.blobs(24)  # 3^3 = 27 of the 216 chunks stored
-    z = zarr.create_array(str(tmp_path / "s.zarr"), shape=data.shape, chunks=(8, 8, 8), dtype="float32",
-                          fill_value=0.0)
-    stored = 0
-    for k, j, i in np.ndindex(6, 6, 6):
-        chunk = data[8 * k:8 * k + 8, 8 * j:8 * j + 8, 8 * i:8 * i + 8]
-        if chunk.any():
-            z[8 * k:8 * k + 8, 8 * j:8 * j + 8, 8 * i:8 * i + 8] = chunk
-            stored += 1
+    z = sparse_zarr(tmp_path / "s.zarr", data, 8)
+    stored = int(chunk_presence(z).present.sum())
     assert stored == 27  # sparse: the reader of stored chunks is used
     monkeypatch.setattr(glvol.stores, "STORED_CHUNKS_BYTES", 20 * 8 ** 3 * 4)
     scene = blob_scene(48, 32, brick_size=6)
