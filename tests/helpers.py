@@ -240,6 +240,37 @@ class HeldChunkServer:
     def release(self) -> None:
         self.gate.set()
 
+    def kill_holder_during(self, client, work, on_holder=None) -> tuple[object, int]:
+        """Run ``work()`` in a thread until a worker of ``client`` is held here, SIGKILL that
+        worker (``on_holder(address)`` first), release the requests, and return (what ``work``
+        returned, the killed pid); what ``work`` raised is raised here."""
+        import os
+        import signal
+        import threading
+
+        pids = client.run(os.getpid)
+        done: dict = {}
+
+        def run() -> None:
+            try:
+                done["result"] = work()
+            except BaseException as exc:  # noqa: BLE001 - re-raised below
+                done["error"] = exc
+
+        thread = threading.Thread(target=run)
+        thread.start()
+        pid = self.holder_pid()
+        assert pid in pids.values(), "no worker reached the held chunk request"
+        if on_holder is not None:
+            on_holder(next(a for a, p in pids.items() if p == pid))
+        os.kill(pid, signal.SIGKILL)
+        self.release()
+        thread.join(120)
+        assert not thread.is_alive()
+        if "error" in done:
+            raise done["error"]
+        return done["result"], pid
+
     def __enter__(self) -> HeldChunkServer:
         return self
 

@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -127,28 +125,13 @@ def test_killed_worker_loses_and_duplicates_no_frame(client, tmp_path):
         gated = turntable(by_url.volume, 24, source=by_url.source)[:4]  # the first frames submitted
         scenes = gated + turntable(glvol.Volume(data), 24)[4:]
         outputs = [out / f"k{i:02d}.exr" for i in range(len(scenes))]
-        pids = client.run(os.getpid)
-        batch: dict = {}
+        frames: set[int] = set()
 
-        def run() -> None:
-            try:
-                batch["result"] = farm.render_scenes(scenes, outputs, client=client)
-            except BaseException as exc:  # noqa: BLE001 - re-raised below
-                batch["error"] = exc
+        def held_frames(addr: str) -> None:
+            frames.update(int(str(k).split("-")[2]) for k in client.processing()[addr])
 
-        thread = threading.Thread(target=run)
-        thread.start()
-        pid = server.holder_pid()
-        assert pid in pids.values(), "no worker reached the held chunk request"
-        addr = next(a for a, p in pids.items() if p == pid)
-        frames = {int(str(k).split("-")[2]) for k in client.processing()[addr]}
-        os.kill(pid, signal.SIGKILL)
-        server.release()
-        thread.join(120)
-        assert not thread.is_alive()
-        if "error" in batch:
-            raise batch["error"]
-        result = batch["result"]
+        result, pid = server.kill_holder_during(client, lambda: farm.render_scenes(scenes, outputs, client=client),
+                                                held_frames)
         expected = single_process(scenes)  # (the store is read through the server)
     assert frames & set(range(4))  # held inside a frame that reads the store (and any queued behind it)
     assert result.rendered == list(range(len(scenes)))

@@ -773,9 +773,6 @@ def test_a_worker_killed_mid_frame_loses_no_region(client, tmp_path):
     The worker is killed while provably inside its region's task: the volume is a zarr store by
     URL whose chunk requests an HTTP server in this process holds until the kill (a worker
     chosen from the scheduler's processing list could finish, and hand over, its region first)."""
-    import os
-    import signal
-    import threading
 
     require_module("aiohttp")
     zarr = require_module("zarr")
@@ -787,26 +784,7 @@ def test_a_worker_killed_mid_frame_loses_no_region(client, tmp_path):
                                          '[transfer]\npoints = [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n')
         loaded = glvol.Scene.load(tmp_path / "s.toml")
         scene = base_scene(width=80, height=64, brick_size=14).replace(volume=loaded.volume, source=loaded.source)
-        pids = client.run(os.getpid)
-        frame: dict = {}
-
-        def run() -> None:
-            try:
-                frame["result"] = sortlast.render(scene, client=client)
-            except BaseException as exc:  # noqa: BLE001 - re-raised below
-                frame["error"] = exc
-
-        thread = threading.Thread(target=run)
-        thread.start()
-        pid = server.holder_pid()
-        assert pid in pids.values(), "no worker reached the held chunk request"
-        os.kill(pid, signal.SIGKILL)
-        server.release()
-        thread.join(120)
-        assert not thread.is_alive()
-        if "error" in frame:
-            raise frame["error"]
-        result = frame["result"]
+        result, pid = server.kill_holder_during(client, lambda: sortlast.render(scene, client=client))
     want = single_process(base_scene(width=80, height=64).replace(volume=glvol.Volume(data, spacing=(1.0, 1.0, 1.5))))
     np.testing.assert_allclose(result.color, want, rtol=0, atol=SORT_LAST)
     assert len(result.tasks) == 2 and pid not in {t["pid"] for t in result.tasks.values()}
