@@ -268,7 +268,7 @@ def lazy_brick_ranges(volume, brick: int = BRICK, apron: int = 1,
     if sparse:
         reader = StoredChunks(volume.data, presence)
     else:
-        reader = counted_reads(volume.data if box is None else BoxReads(volume.data, box))
+        reader = counted_reads(volume.data) if box is None else BoxReads(counted_reads(volume.data), box)
     storage = volume.storage
     lo, hi = brick_value_ranges(reader, grid, storage.scale, storage.offset,
                                 presence=presence if sparse else None,
