@@ -155,6 +155,26 @@ def step_optical_depth_row(tf: TransferFunction, resolution: int, step_ratio: fl
     return np.minimum(tau, OPTICAL_DEPTH_CAP).astype(np.float32)
 
 
+def variation_sums(tf: TransferFunction, resolution: int, step_ratio: float | None) -> np.ndarray:
+    """Prefix sums of the TF's total variation, per channel, at the entries of :meth:`TransferFunction.table`:
+    (resolution, 4) float32, entry ``m`` the sum over entries ``k < m`` of ``|P(k + 1) - P(k)|``, where
+    ``P`` is the premultiplied RGBA of a full step (``rgb * f, f``, ``f = 1 - (1 - a)**step_ratio``).
+
+    Row 2 of the GPU's TF texture with AOV ``error`` in dvr: ``S[j] - S[i]`` bounds how much the
+    (linearly interpolated) TF changes between entries ``i < j``, so the refined march re-samples a
+    piece whose neighbouring samples' values straddle a feature of the TF that neither shows
+    (glsl/lib/error_refine.glsl: tf_variation; twin glvol/reference/lib/error_refine.py).
+    """
+    v0, v1 = tf.value_range
+    values = v0 + (v1 - v0) * np.arange(resolution, dtype=np.float64) / (resolution - 1)
+    rgba = tf.evaluate(values)
+    full = rgba[:, 3] if step_ratio is None else corrected_alpha(rgba[:, 3], step_ratio)
+    premultiplied = np.concatenate([rgba[:, :3] * full[:, None], full[:, None]], axis=1)
+    sums = np.zeros((resolution, 4))
+    sums[1:] = np.cumsum(np.abs(np.diff(premultiplied, axis=0)), axis=0)
+    return sums.astype(np.float32)
+
+
 @functools.lru_cache(maxsize=64)
 def interpolation_errors(tf: TransferFunction, resolution: int, step_ratio: float) -> tuple[float, float]:
     """Largest error of a full step's opacity read from the GPU's table, by row.

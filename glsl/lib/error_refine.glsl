@@ -24,4 +24,13 @@ float refine_sample(Ray ray, float s) {
     return sample_volume(to_texcoord(ray.origin + s * ray.dir));
 }
 
+// How much the TF (premultiplied rgba over a full step, largest channel) can change between
+// values lo <= hi: its total variation over the table entries their lookups read (row 2 of
+// the TF table holds its prefix sums, glvol/transfer.py: variation_sums).
+float tf_variation(float lo, float hi) {
+    int first = int(clamp(lo * tf_map.x + tf_map.y, 0.0, tf_last));
+    int last = min(int(clamp(hi * tf_map.x + tf_map.y, 0.0, tf_last)) + 1, tf_last_entry + 1);
+    return largest_channel(imageLoad(u_tf, ivec2(last, 2)) - imageLoad(u_tf, ivec2(first, 2)));
+}
+
 #endif

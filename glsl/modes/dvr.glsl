@@ -72,8 +72,9 @@ struct ModeState {
     float fine_margin;    // what its sub-samples leave (largest channel)
     vec4 fine_last;       // its last sample or sub-sample: premultiplied rgba over a full step
     bool has_prev;        // the previous piece of the ray:
-    bool prev_jump;       // its sample differs from the one before by more than REFINE_THRESHOLD;
-    vec4 prev_premultiplied;  // its sample's premultiplied rgba over a full step,
+    bool prev_jump;       // it is re-sampled (refine_trigger with the one before),
+    float prev_value;     // its sample's value,
+    vec4 prev_premultiplied;  // premultiplied rgba over a full step,
     vec3 prev_rgb;        // colour,
     float prev_alpha;     // the piece's opacity,
     float prev_sa;        // and the piece [sa, sa + dt]
@@ -106,6 +107,7 @@ void mode_begin(out ModeState state) {
     state.fine_last = vec4(0.0);
     state.has_prev = false;
     state.prev_jump = false;
+    state.prev_value = 0.0;
     state.prev_premultiplied = vec4(0.0);
     state.prev_rgb = vec3(0.0);
     state.prev_alpha = 0.0;
@@ -408,9 +410,9 @@ void fine_refine(inout ModeState state, Ray ray, float s_from, float s_to, vec3 
     state.fine_last = last;
 }
 
-// The previous piece into the refined march: re-sampled where its sample
-// differs from a neighbour's by more than REFINE_THRESHOLD in a channel
-// (`jump`: from this one), elsewhere as the image has it.
+// The previous piece into the refined march: re-sampled where it and a
+// neighbour trigger it (`jump`: with this one; refine_trigger), elsewhere as
+// the image has it.
 void refine_previous(inout ModeState state, Ray ray, bool jump) {
     bool refine = jump || state.prev_jump;
     fine_refine(state, ray, state.prev_sa, state.prev_sa + state.prev_dt, state.prev_rgb,
@@ -419,6 +421,19 @@ void refine_previous(inout ModeState state, Ray ray, bool jump) {
         fine_add(state, state.prev_rgb, state.prev_alpha);
         state.fine_last = state.prev_premultiplied;
     }
+}
+
+// Whether the two pieces beside a pair of consecutive samples are re-sampled:
+// where the samples' premultiplied rgba (over a full step) differ by more
+// than REFINE_THRESHOLD in a channel, or where the TF can change by more
+// than that between the values of the two samples and of the point between
+// them (`between`: the later piece's start) — a feature of the TF, or of
+// the data, narrower than the step that neither sample shows.
+bool refine_trigger(ModeState state, vec4 premultiplied, float value, float between) {
+    float lo = min(min(state.prev_value, value), between);
+    float hi = max(max(state.prev_value, value), between);
+    return largest_channel(premultiplied - state.prev_premultiplied) > REFINE_THRESHOLD ||
+           tf_variation(lo, hi) > REFINE_THRESHOLD;
 }
 
 // The last sample (mode_step's, of the piece [sa, sa + dt], after the image
@@ -431,12 +446,14 @@ void mode_refine(inout ModeState state, float value, Ray ray, float sa, float dt
     if (partial) {
         alpha = refine_opacity(refine_tau(value, a) * dt * u_inv_step);
     }
-    bool jump = state.has_prev && largest_channel(premultiplied - state.prev_premultiplied) > REFINE_THRESHOLD;
+    bool jump = false;
     if (state.has_prev) {
+        jump = refine_trigger(state, premultiplied, value, refine_sample(ray, sa));
         refine_previous(state, ray, jump);
     }
     state.has_prev = true;
     state.prev_jump = jump;
+    state.prev_value = value;
     state.prev_premultiplied = premultiplied;
     state.prev_rgb = state.sample_rgb;
     state.prev_alpha = alpha;

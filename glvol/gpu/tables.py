@@ -15,13 +15,14 @@ from .. import preintegration
 from ..constants import PREINT_IMAGE_UNIT, TF_IMAGE_UNIT
 from ..features import Features, tf_index_map, tf_table_rgba
 from ..scene import Scene
-from ..transfer import step_optical_depth_row
+from ..transfer import step_optical_depth_row, variation_sums
 from .base import TableImage
 
 
 class TransferTable(TableImage):
     """The TF table: row 0 r, g, b, alpha (or tau with log accumulation); row 1 the
-    full step's optical depth in ``.r`` (lib/transfer.glsl, tf_step_optical_depth)."""
+    full step's optical depth in ``.r`` (lib/transfer.glsl, tf_step_optical_depth); row 2,
+    with AOV ``error`` in dvr, the prefix sums of its variation (transfer.variation_sums), else 0."""
 
     UNIT = TF_IMAGE_UNIT
 
@@ -39,15 +40,18 @@ class TransferTable(TableImage):
         resolution = scene.render.tf_resolution
         ratio = scene.world_step / scene.reference_length if features.opacity_correction else None
         log = features.accumulation == "log"
+        variation = features.aov_error and features.mode == "dvr"  # lib/error_refine.glsl: tf_variation
 
         def build() -> np.ndarray:
-            table = np.zeros((2, resolution, 4), np.float32)
+            table = np.zeros((3, resolution, 4), np.float32)
             table[0] = tf_table_rgba(scene, features)
             table[1, :, 0] = step_optical_depth_row(tf, resolution, ratio)
+            if variation:
+                table[2] = variation_sums(tf, resolution, ratio)
             self.alpha = table[0, :, 3].copy()
             return table
 
-        self.refresh((tf.points, tf.reference_step, resolution, ratio, log), build)
+        self.refresh((tf.points, tf.reference_step, resolution, ratio, log, variation), build)
         self.tf_map = tf_index_map(scene, resolution)
         return self.tf_map
 

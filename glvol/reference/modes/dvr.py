@@ -22,13 +22,14 @@ import numpy as np
 from ... import iso as params
 from ... import preintegration
 from ...scene import Scene
-from ...transfer import corrected_alpha
+from ...transfer import corrected_alpha, variation_sums
 from ..lib.error_refine import (
     REFINE_SUBSAMPLES,
     REFINE_THRESHOLD,
     FineMarch,
     largest_channel,
     refine_positions,
+    tf_variation,
 )
 from ..lib.gradient import volume_gradient
 from ..lib.light_path import Medium
@@ -53,6 +54,7 @@ class ModeState:
     occlusion_radius: float    # world units
     preint_table: np.ndarray | None
     fine: FineMarch | None = None  # AOV error: the refined march (lib.error_refine)
+    variation: np.ndarray | None = None  # and the TF's variation sums (the TF table's row 2)
 
 
 def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, refine: bool = False) -> ModeState:
@@ -78,6 +80,8 @@ def mode_begin(scene: Scene, rays: Rays, sample: Sampler, *, refine: bool = Fals
         depth=np.full(n, np.inf), medium=medium, light=light, light_volume=light_volume,
         occlusion_radius=settings.occlusion_radius * float(spacing.min()), preint_table=table,
         fine=FineMarch.begin(n) if refine else None,
+        variation=variation_sums(scene.transfer, settings.tf_resolution, rays.dt / scene.reference_length)
+        if refine else None,
     )
 
 
@@ -186,7 +190,7 @@ def mode_step(state: ModeState, pieces: Pieces, values: np.ndarray) -> tuple[np.
     t_after = t_before - t_before * alpha
     if state.fine is not None:  # (not pre-integrated: refused) emitted is the shaded, shadowed colour
         for j in range(pieces.k.shape[1]):
-            refine_step(state, pieces, j, a[:, j], emitted[:, j], processed[:, j])
+            refine_step(state, pieces, j, values[:, j], a[:, j], emitted[:, j], processed[:, j])
 
     def within(i: np.ndarray, j: np.ndarray) -> np.ndarray:
         # T falls as exp(-tau x / dti) in the piece: solve T(x) = 0.5.  tau
@@ -258,25 +262,41 @@ def refine_previous(state: ModeState, rows: np.ndarray, jump: np.ndarray, rays: 
     fine.last[r] = fine.prev_premultiplied[r]
 
 
-def refine_step(state: ModeState, pieces: Pieces, j: int, a: np.ndarray, rgb: np.ndarray,
+def refine_trigger(state: ModeState, rows: np.ndarray, premultiplied: np.ndarray, value: np.ndarray,
+                   between: np.ndarray) -> np.ndarray:
+    """Whether the pieces beside each ray's previous sample and this one are re-sampled (rays ``rows``;
+    ``between``: the value at this piece's start).  Twin: glsl/modes/dvr.glsl:refine_trigger."""
+    fine = state.fine
+    lo = np.minimum(np.minimum(fine.prev_value[rows], value), between)
+    hi = np.maximum(np.maximum(fine.prev_value[rows], value), between)
+    return (largest_channel(premultiplied - fine.prev_premultiplied[rows]) > REFINE_THRESHOLD) | \
+        (tf_variation(state.variation, state.scene.transfer.value_range, lo, hi) > REFINE_THRESHOLD)
+
+
+def refine_step(state: ModeState, pieces: Pieces, j: int, values: np.ndarray, a: np.ndarray, rgb: np.ndarray,
                 processed: np.ndarray) -> None:
-    """Column ``j`` of ``pieces`` (TF opacity ``a``, shaded colour ``rgb``): the previous piece of its rays
-    into the refined march, this one kept.  Twin: glsl/modes/dvr.glsl:mode_refine.
+    """Column ``j`` of ``pieces`` (sample values ``values``, TF opacity ``a``, shaded colour ``rgb``): the
+    previous piece of its rays into the refined march, this one kept.  Twin: glsl/modes/dvr.glsl:mode_refine.
     """
     fine, source = state.fine, pieces.source
     rows = pieces.rays[processed]
     if len(rows) == 0:
         return
-    a, rgb = a[processed], rgb[processed]
+    values, a, rgb = values[processed], a[processed], rgb[processed]
     sa, piece = pieces.sa[processed, j], pieces.piece[processed, j]
     tau = _full_step_tau(state, a, source.dt)
     full = -np.expm1(-tau)
     premultiplied = np.concatenate([rgb * full[:, None], full[:, None]], axis=1)
     has_prev = fine.has_prev[rows]
-    jump = has_prev & (largest_channel(premultiplied - fine.prev_premultiplied[rows]) > REFINE_THRESHOLD)
+    jump = np.zeros(len(rows), bool)
+    if has_prev.any():
+        r = rows[has_prev]
+        between = state.sample(source.origin[r] + sa[has_prev, None] * source.direction[r])
+        jump[has_prev] = refine_trigger(state, r, premultiplied[has_prev], values[has_prev], between)
     refine_previous(state, rows[has_prev], jump[has_prev], source)
     fine.has_prev[rows] = True
     fine.prev_jump[rows] = jump
+    fine.prev_value[rows] = values
     fine.prev_premultiplied[rows] = premultiplied
     fine.prev_rgb[rows] = rgb
     fine.prev_alpha[rows] = -np.expm1(-tau * piece / source.dt)
