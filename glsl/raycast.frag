@@ -23,10 +23,13 @@ float min_transmittance;            // its copy, set first in main() (lib/transf
 #if BACKGROUND
 uniform vec3 u_background;   // linear RGB, composited last
 #endif
-// AOV_ERROR: dvr refines its march (lib/error_refine.glsl), mip and minip
-// march coarser rules beside it (lib/coarse.glsl).
+// AOV_ERROR: dvr refines its march (lib/error_refine.glsl); mip and minip
+// find the exact extreme after it (ERROR_EXTREME: lib/error_extreme.glsl)
+// or, with the cubic filters, march coarser rules beside it (lib/coarse.glsl).
 #if AOV_ERROR && MODE == MODE_DVR
 #include "lib/error_refine.glsl"
+#elif AOV_ERROR && ERROR_EXTREME
+#include "lib/error_extreme.glsl"
 #elif AOV_ERROR && MODE != MODE_DVR
 #include "lib/coarse.glsl"
 #endif
@@ -62,7 +65,8 @@ layout(location = LOC_NORMAL) out vec4 out_normal;  // mode_normal(): modes/iso.
 #if AOV_ERROR
 // mip, minip: differences of the coarser rules (lib/coarse.glsl): step
 // 2h phase 0 - 1, step 4h phases 0 - 2 and 1 - 3 (0 where the pixel marches
-// the other pair).  dvr: image - refined, (margin, 0, 0, 0), 0.
+// the other pair); with ERROR_EXTREME image - limit, 0, 0.  dvr: image -
+// refined, (margin, 0, 0, 0), 0.
 layout(location = LOC_COARSE) out vec4 out_coarse_2h;
 layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h_even;
 layout(location = LOC_COARSE + 2) out vec4 out_coarse_4h_odd;
@@ -94,7 +98,7 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     bool stop = mode_step(state, value, tc, ray, sa, dt, partial);
 #if AOV_ERROR && MODE == MODE_DVR
     mode_refine(state, value, ray, sa, dt, partial);
-#elif AOV_ERROR && MODE != MODE_DVR
+#elif AOV_ERROR && MODE != MODE_DVR && !ERROR_EXTREME
     mode_coarse_step(state, value, n, dt);
 #endif
     return stop;
@@ -115,7 +119,7 @@ bool march_whole_piece(Ray ray, int n, float grid, vec3 tc_first, vec3 tc_step,
     bool stop = mode_step(state, value, tc, ray, grid + float(n) * u_step, u_step, false);
 #if AOV_ERROR && MODE == MODE_DVR
     mode_refine(state, value, ray, grid + float(n) * u_step, u_step, false);
-#elif AOV_ERROR && MODE != MODE_DVR
+#elif AOV_ERROR && MODE != MODE_DVR && !ERROR_EXTREME
     mode_coarse_step(state, value, n, u_step);
 #endif
     return stop;
@@ -149,7 +153,7 @@ bool march_pieces(Ray ray, float s_begin, float s_end, float grid, int n_lo, int
     int n = max(n_first, n_lo);
     int n_end = min(n_last, n_hi);
     bool stop = false;
-#if AOV_ERROR && MODE != MODE_DVR
+#if AOV_ERROR && MODE != MODE_DVR && !ERROR_EXTREME
     coarse_begin(n_first, n_last, s_begin, s_end, grid);
 #endif
 #if SPLIT_PARTIAL_PIECES
@@ -351,6 +355,9 @@ void main() {
 #else
             march_skipping(ray, s_near, s_far, grid, state, steps);
 #endif
+#if AOV_ERROR && ERROR_EXTREME
+            state.limit = ray_extreme(ray, s_near, s_far, state.value);
+#endif
         }
     }
 #endif
@@ -378,6 +385,14 @@ void main() {
 #endif
     out_coarse_2h = color - refined;
     out_coarse_4h_even = vec4(mode_refine_margin(state), 0.0, 0.0, 0.0);
+    out_coarse_4h_odd = vec4(0.0);
+#elif AOV_ERROR && ERROR_EXTREME
+    vec4 limit = extreme_color(state.limit);
+#if BACKGROUND
+    limit = vec4(limit.rgb + (1.0 - limit.a) * u_background, 1.0);
+#endif
+    out_coarse_2h = color - limit;
+    out_coarse_4h_even = vec4(0.0);
     out_coarse_4h_odd = vec4(0.0);
 #elif AOV_ERROR && MODE != MODE_DVR
     vec4 rules[6];  // step 2h phases 0, 1; step 4h phases 0..3 (0 where not marched)

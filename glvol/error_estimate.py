@@ -14,8 +14,20 @@ in the largest channel (R = REFINE_SUBSAMPLES: Richardson's step for
 order 1, the order of a jump; the margin is the mean error of a jump at a
 uniformly random place between two sub-samples).
 
-mip and minip (:class:`PassSpreads`): the march that makes the image at step h also composites the same samples
-into four coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the
+mip and minip with the filters on the voxels' own values
+(:data:`EXACT_EXTREME_FILTERS`: nearest, linear, linear-exact;
+:class:`ExactPasses`): the limit of the
+sampled extreme is the extreme of the reconstruction over the ray's
+interval, which the GPU finds exactly by walking the cells the ray crosses
+(``glsl/lib/error_extreme.glsl``: along the ray a cell's trilinear
+interpolant is a cubic); the renderer returns image - limit (the TF of
+each, the background on both) and the estimate is its largest channel
+(plus EXACT_MARGIN for float32 rounding), with ``[render] samples = N``
+that of the passes' mean.
+
+mip and minip with the cubic filters (:class:`PassSpreads`): the march
+that makes the image at step h also composites the same samples into four
+coarser images (``glsl/lib/coarse.glsl``): two of step 2h (the
 even- and the odd-numbered pieces) and two of step 4h (pieces n % 4 == r
 and r + 2, the pair r = 0 or 1 alternating from pixel to pixel:
 :func:`phase_pairs`), each sample counting for a cell centred on it.  Rules
@@ -47,7 +59,7 @@ other's, so they agree whatever the error; the 4h pair does not, and the h
 rule then equals the 2h rules, whose largest error for a jump is S4 / 2.
 The neighbourhood stands in for the phases a single pixel does not show.
 With ``[render] samples = N`` see :class:`PassSpreads`.  Pure numpy; the
-GPU renderer and the reference both use :class:`PassSpreads`
+GPU renderer and the reference both use :func:`pass_errors`
 (:func:`estimate_error` is the one-pass case); ``glvol bench error``
 measures it.
 """
@@ -63,6 +75,13 @@ from .constants import REFINE_SUBSAMPLES
 NEIGHBOURHOOD = 5            # pixels on a side of the RMS window
 ORDER_LIMITS = (0.0, 2.0)    # q is clipped to these
 MODE_FACTOR = {"dvr": 1.0, "mip": 1.65, "minip": 1.65}
+# mip, minip: the filters whose limit ExactPasses computes (a piecewise trilinear or constant field).
+EXACT_EXTREME_FILTERS = ("nearest", "linear", "linear-exact")
+# Added to ExactPasses' estimate where image and limit differ: float32 rounding of the sample points,
+# of the interpolation and of the colours (32 ulps of 1).  Where the truth is as extreme as the limit
+# (a truth sampled finer than the image) the estimate equals the true error up to that rounding,
+# and would fall short of it on about half those pixels by up to 1e-6 (measured, docs/accuracy.md).
+EXACT_MARGIN = 2.0 ** -18
 # Whether the mean of jittered passes divides the error the spread measures by
 # sqrt(N) (PassSpreads): in dvr it is noise about the limit; a sampled maximum
 # (minimum) is never above (below) the true one, so its error is a bias.
@@ -184,12 +203,12 @@ class PassSpreads:
         return (scale * np.sqrt(np.maximum(box_mean(mean_squares, NEIGHBOURHOOD), 0.0))).astype(np.float32)
 
 
-def estimate_error(coarse: np.ndarray, mode: str) -> np.ndarray:
+def estimate_error(coarse: np.ndarray, mode: str, filter: str) -> np.ndarray:
     """(H, W) float32 estimated abs error of a one-pass image, from its AOV outputs (3, H, W, 4).
 
     Units: premultiplied linear RGBA, the largest channel.
     """
-    spread = pass_errors(mode)
+    spread = pass_errors(mode, filter)
     spread.add(coarse)
     return spread.estimate(mode)
 
@@ -232,6 +251,46 @@ class RefinedPasses:
         return (difference * richardson + self.margin / self.passes / math.sqrt(self.passes)).astype(np.float32)
 
 
-def pass_errors(mode: str) -> PassSpreads | RefinedPasses:
-    """The accumulator of ``mode``'s AOV error outputs: refinement for dvr, coarser rules for mip and minip."""
-    return RefinedPasses() if mode == "dvr" else PassSpreads()
+class ExactPasses:
+    """mip, minip with :data:`EXACT_EXTREME_FILTERS`: image - limit of ``[render] samples`` passes.
+
+    Each pass's ``parts`` (3, H, W, 4) is the GPU's three outputs: the pass's
+    image - the limit (premultiplied RGBA, background included; the limit,
+    the TF of the exact extreme over the ray's interval, is the same in
+    every pass: jitter moves the samples, not the interval), 0 and 0.  The
+    passes' mean image - the limit is their mean difference, whose largest
+    channel is the estimate, plus EXACT_MARGIN where it is not 0: exact up
+    to float32 and the TF table (which maps image and limit alike).
+    """
+
+    def __init__(self) -> None:
+        self.passes = 0
+        self.difference: np.ndarray | None = None  # summed over passes
+
+    def add(self, parts: np.ndarray) -> None:
+        parts = np.asarray(parts, np.float64)
+        self.difference = parts[0].copy() if self.difference is None else self.difference + parts[0]
+        self.passes += 1
+
+    def order(self) -> None:
+        """No observed order (the limit is computed, not extrapolated)."""
+        return None
+
+    def estimate(self, mode: str) -> np.ndarray:
+        """(H, W) float32 abs error of the passes' mean image (premultiplied RGBA, largest channel)."""
+        assert self.difference is not None, "no pass added"
+        difference = _largest_channel(self.difference / self.passes)
+        return np.where(difference > 0.0, difference + EXACT_MARGIN, 0.0).astype(np.float32)
+
+
+def exact_extreme(mode: str, filter: str) -> bool:
+    """Whether AOV ``error`` of ``mode`` with ``filter`` computes the limit exactly (:class:`ExactPasses`)."""
+    return mode in ("mip", "minip") and filter in EXACT_EXTREME_FILTERS
+
+
+def pass_errors(mode: str, filter: str) -> PassSpreads | RefinedPasses | ExactPasses:
+    """The accumulator of AOV error outputs: refinement for dvr; for mip and minip the exact limit
+    (:func:`exact_extreme`), else the coarser rules."""
+    if mode == "dvr":
+        return RefinedPasses()
+    return ExactPasses() if exact_extreme(mode, filter) else PassSpreads()

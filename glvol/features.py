@@ -18,6 +18,7 @@ import numpy as np
 
 from . import skipping as skipping_structures
 from .constants import MAX_CLIP_PLANES, MAX_COUNTS, NEAR_OPAQUE_ALPHA
+from .error_estimate import exact_extreme
 from .errors import UnsupportedError
 from .first_frame import first_frame_estimate, value_march_estimate
 from .limits import needs_long_rays
@@ -107,7 +108,7 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # loop.  Measured by glvol bench render, scripts/peers/bare_loop.py and
 # docs/performance.md).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "LOC_COARSE", "SPLIT_PARTIAL_PIECES",
-                            "VALUE_SKIPPING")
+                            "VALUE_SKIPPING", "ERROR_EXTREME")
 
 # Several volumes in one ray cast (glsl/volumes.frag, glvol/layers.py, docs/volumes.md).
 # Defined only in the programs of scenes with [[volume]] entries (volume_count > 0), so
@@ -129,6 +130,12 @@ def value_skipping(features: Features) -> bool:
     seed may pass over (the hierarchy's pyramid walk by value keeps it, lib/hierarchy.glsl)."""
     return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments", "hierarchy")
             and not features.depth_output and features.bricks == "none")
+
+
+def error_extreme(features: Features) -> bool:
+    """Whether AOV ``error`` finds the exact extreme of mip / minip (glsl/lib/error_extreme.glsl;
+    glvol.error_estimate.exact_extreme says for which filters) instead of marching the coarser rules."""
+    return features.aov_error and exact_extreme(features.mode, features.filter)
 
 
 def enum_constant(feature: str, value: str) -> str:
@@ -185,7 +192,7 @@ class Features:
     label_layers: int = 0
     mask_layers: int = 0
     smooth_labels: int = 0
-    # AOV "error": the coarser rules marched beside the image (glsl/lib/coarse.glsl)
+    # AOV "error": dvr's refined march, mip's exact extreme or coarser rules (glvol/error_estimate.py)
     aov_error: bool = False
 
     def __post_init__(self) -> None:
@@ -249,6 +256,7 @@ class Features:
             out += [(name, int(getattr(self, name.lower()))) for name in VOLUMES_COUNTS]
             out.append(("LAYER_UNIT", LAYER_UNIT))
         out.append(("VALUE_SKIPPING", int(value_skipping(self))))
+        out.append(("ERROR_EXTREME", int(error_extreme(self))))
         return out
 
     def summary(self) -> str:

@@ -76,7 +76,7 @@ class RenderOutput:
     coarse : (3, H, W, 4) float32 the outputs ``error`` is estimated from (AOV ``error``;
         :mod:`glvol.error_estimate`), the mean over the passes: dvr image - refined, (margin, 0, 0, 0)
         and 0; mip and minip the differences of the coarser rules
-    error_order : mip, minip: the observed order q the estimate used (AOV ``error``); dvr None
+    error_order : mip, minip with the cubic filters: the observed order q the estimate used (AOV ``error``); else None
     """
 
     color: np.ndarray
@@ -476,7 +476,7 @@ class Renderer:
         Twin: glvol/reference/raycast.py:render_outputs."""
         total: np.ndarray | None = None
         coarse: np.ndarray | None = None
-        spreads = pass_errors(features.mode)
+        spreads = pass_errors(features.mode, features.filter)
         for jitter_pass in range(settings.samples):
             if features.jitter:
                 uniforms["u_jitter_pass"] = first_pass + jitter_pass

@@ -1,6 +1,7 @@
 """AOV ``error`` (glvol/error_estimate.py; dvr: glsl/lib/error_refine.glsl, the refined march; mip and
-minip: glsl/lib/coarse.glsl, the coarser rules): GPU = reference, what is refused, and the estimate
-against exact answers on the synthetic scenes of ``bench accuracy``."""
+minip: glsl/lib/error_extreme.glsl, the exact extreme, with the cubic filters glsl/lib/coarse.glsl, the
+coarser rules): GPU = reference, what is refused, and the estimate against exact answers on the
+synthetic scenes of ``bench accuracy``."""
 
 from __future__ import annotations
 
@@ -13,10 +14,13 @@ import glvol
 from glvol import cli
 from glvol.bench import accuracy
 from glvol.bench import error as error_bench
+from glvol.camera import Camera
 from glvol.constants import REFINE_SUBSAMPLES
 from glvol.error_estimate import (
+    EXACT_MARGIN,
     MODE_FACTOR,
     NEIGHBOURHOOD,
+    ExactPasses,
     PassSpreads,
     RefinedPasses,
     box_max,
@@ -28,10 +32,13 @@ from glvol.errors import UnsupportedError
 from glvol.features import features_for
 from glvol.reference.lib.coarse import RULES, coarse_rules
 from glvol.reference.lib.common import PIECE_EPSILON
+from glvol.reference.lib.error_extreme import ray_extreme, segment_extreme
+from glvol.reference.lib.volume import sample_volume
 from glvol.reference.march import grid_pieces
 from glvol.reference.raycast import camera_rays
-from glvol.scene import ClipPlane
+from glvol.scene import ClipPlane, CropBox, RenderSettings, Scene
 from glvol.shaders import active_source, assemble
+from glvol.volume import Volume
 
 from .helpers import TOLERANCE, blob_scene, smooth_tf
 
@@ -79,6 +86,113 @@ def test_a_dropped_end_piece_takes_no_cell():
         np.testing.assert_allclose(total, length, rtol=1e-12)
 
 
+# The exact extreme of mip / minip (glvol/reference/lib/error_extreme.py, twin of the GLSL) against
+# brute force on small volumes of random voxels (a kink at every voxel plane), spacing anisotropic.
+WALK_DATA = np.random.default_rng(7).random((5, 6, 7))  # (z, y, x)
+WALK_SPACING = (1.0, 1.5, 0.8)
+
+
+def _walk_scene(**changes) -> Scene:
+    camera = changes.pop("camera", Camera(eye=(9.0, 7.0, 14.0), target=(0.3, -0.2, 0.1), fov=40.0))
+    size = {"width": changes.pop("width", 12), "height": changes.pop("height", 12)}
+    scene = Scene(volume=Volume(WALK_DATA, spacing=WALK_SPACING, name="random"), camera=camera,
+                  transfer=error_bench.MIP_TF, render=RenderSettings(mode="mip", step=0.5, **size))
+    return scene.replace(**changes)
+
+
+WALK_SCENES = {
+    "perspective": _walk_scene(),
+    "camera inside": _walk_scene(camera=Camera(eye=(0.4, 0.3, 0.2), target=(3.0, -2.0, -4.0), fov=90.0)),
+    # pixel centres on the voxel centres' columns: every ray runs along cell edges (x, y integer)
+    "orthographic along z, on the voxel planes": _walk_scene(camera=Camera(
+        eye=(0.0, 0.0, 20.0), projection="orthographic", ortho_height=6 * 1.5), width=7, height=6),
+    "clip planes and crop": _walk_scene(clips=(ClipPlane((1.0, 0.3, -0.2), 0.7),),
+                                        crop=CropBox((-2.0, -3.0, -1.5), (2.2, 2.5, 1.9))),
+}
+
+
+def _walk_rays(scene: Scene):
+    rays = camera_rays(scene, scene.world_step)
+    ids = np.nonzero(rays.hit & (rays.s_far > rays.s_near))[0]
+    return rays, ids
+
+
+def _brute_extreme(scene: Scene, rays, ids, filter: str, sign: float, samples: int = 20001):
+    """The extreme of the field at ``samples`` evenly spaced points of each interval, and the spacing (world)."""
+    u = np.linspace(0.0, 1.0, samples)
+    s = rays.s_near[ids, None] + (rays.s_far - rays.s_near)[ids, None] * u
+    p = rays.origin[ids, None] + s[..., None] * rays.direction[ids, None]
+    values = sample_volume(WALK_DATA, np.asarray(WALK_SPACING), p, filter)
+    return sign * (sign * values).max(axis=1), (rays.s_far - rays.s_near)[ids] / (samples - 1)
+
+
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+@pytest.mark.parametrize("name", list(WALK_SCENES))
+def test_the_exact_extreme_of_a_trilinear_ray_bounds_and_meets_brute_force(name, mode):
+    # the walk's extreme is at least the brute force's (it is the sup of the field; a float64
+    # rounding of 1e-12 allowed) and within the field's change over half a brute-force step of
+    # it: along the ray |d value / ds| <= (voxel range) * sum_k |direction_k / spacing_k|
+    scene = WALK_SCENES[name].with_render(mode=mode)
+    sign = 1.0 if mode == "mip" else -1.0
+    rays, ids = _walk_rays(scene)
+    assert len(ids) > 20
+    exact = ray_extreme(WALK_DATA, np.asarray(WALK_SPACING), "linear", rays.origin[ids], rays.direction[ids],
+                        rays.s_near[ids], rays.s_far[ids], np.full(len(ids), -sign * np.inf), sign)
+    brute, ds = _brute_extreme(scene, rays, ids, "linear", sign)
+    lipschitz = np.ptp(WALK_DATA) * np.abs(rays.direction[ids] / np.asarray(WALK_SPACING)).sum(axis=1)
+    assert np.all(sign * (exact - brute) >= -1e-12)
+    assert np.all(sign * (exact - brute) <= 0.5 * lipschitz * ds + 1e-12)
+
+
+def test_the_exact_extreme_of_a_cell_is_at_a_root_of_the_cubic():
+    # a 2^3 cell with c100 = c010 = c001 = 1, the rest 0: along the diagonal f = (u, u, u) the
+    # interpolant is 3 u (1 - u)^2, largest (4/9) at u = 1/3, and 0 at both ends
+    data = np.zeros((2, 2, 2))
+    data[0, 0, 1] = data[0, 1, 0] = data[1, 0, 0] = 1.0
+    best = segment_extreme(data, "linear", np.zeros((1, 3)), np.ones((1, 3)), np.array([-np.inf]), 1.0)
+    assert best[0] == pytest.approx(4.0 / 9.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+@pytest.mark.parametrize("name", ["perspective", "camera inside", "clip planes and crop"])
+def test_the_exact_extreme_of_a_nearest_ray_is_that_of_the_voxels_whose_cells_it_crosses(name, mode):
+    # brute force: every voxel whose cell (index box [i - 1/2, i + 1/2]) the interval crosses over
+    # a positive length, by the slab test
+    scene = WALK_SCENES[name].with_render(mode=mode, filter="nearest")
+    sign = 1.0 if mode == "mip" else -1.0
+    rays, ids = _walk_rays(scene)
+    exact = ray_extreme(WALK_DATA, np.asarray(WALK_SPACING), "nearest", rays.origin[ids], rays.direction[ids],
+                        rays.s_near[ids], rays.s_far[ids], np.full(len(ids), -sign * np.inf), sign)
+    spacing = np.asarray(WALK_SPACING)
+    extent = np.array(WALK_DATA.shape[::-1]) * spacing
+    x0 = (rays.origin[ids] + 0.5 * extent) / spacing - 0.5
+    dx = rays.direction[ids] / spacing
+    expected = np.full(len(ids), -sign * np.inf)
+    for k, j, i in np.ndindex(*WALK_DATA.shape):
+        lo, hi = np.array([i, j, k]) - 0.5, np.array([i, j, k]) + 0.5
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = (lo - x0) / dx, (hi - x0) / dx
+        near = np.where(dx != 0, np.minimum(a, b), np.where((x0 >= lo) & (x0 <= hi), -np.inf, np.inf)).max(axis=1)
+        far = np.where(dx != 0, np.maximum(a, b), np.where((x0 >= lo) & (x0 <= hi), np.inf, -np.inf)).min(axis=1)
+        crossed = np.minimum(far, rays.s_far[ids]) > np.maximum(near, rays.s_near[ids]) + 1e-9
+        expected = np.where(crossed, sign * np.maximum(sign * expected, sign * WALK_DATA[k, j, i]), expected)
+    np.testing.assert_array_equal(exact, expected)
+
+
+def test_the_exact_estimate_of_passes_is_their_mean_difference_plus_the_margin():
+    rng = np.random.default_rng(5)
+    passes = [(rng.random((3, 8, 8, 4)) - 0.5) * 1e-2 for _ in range(3)]
+    for parts in passes:
+        parts[1:] = 0.0
+        parts[0, :2] = 0.0  # image = limit: no margin there
+    exact = ExactPasses()
+    for parts in passes:
+        exact.add(parts)
+    mean = np.abs(np.mean([p[0] for p in passes], axis=0)).max(axis=-1)
+    np.testing.assert_allclose(exact.estimate("mip"), np.where(mean > 0, mean + EXACT_MARGIN, 0.0), rtol=1e-6)
+    assert exact.order() is None and np.all(exact.estimate("mip")[:2] == 0.0)
+
+
 def test_box_mean_is_the_mean_of_the_window():
     rng = np.random.default_rng(1)
     image = rng.random((9, 13))
@@ -97,7 +211,7 @@ def test_the_dvr_estimate_of_passes_is_their_mean_difference_and_margin_over_sqr
     expected = (np.abs(mean[0]).max(axis=-1) * REFINE_SUBSAMPLES / (REFINE_SUBSAMPLES - 1)
                 + mean[1][..., 0] / 2.0)
     np.testing.assert_allclose(refined.estimate("dvr"), expected, rtol=1e-5)
-    np.testing.assert_allclose(estimate_error(passes[0].astype(np.float32), "dvr"),
+    np.testing.assert_allclose(estimate_error(passes[0].astype(np.float32), "dvr", "linear"),
                                np.abs(passes[0][0]).max(axis=-1) * REFINE_SUBSAMPLES / (REFINE_SUBSAMPLES - 1)
                                + passes[0][1][..., 0], rtol=1e-5)
 
@@ -115,7 +229,7 @@ def test_passes_leave_the_mip_estimate_of_the_spreads_as_it_is():
         np.testing.assert_allclose(spreads.estimate(mode), single / divisor, rtol=1e-5)
     one = PassSpreads()
     one.add(passes[0])
-    np.testing.assert_array_equal(one.estimate("mip"), estimate_error(passes[0], "mip"))
+    np.testing.assert_array_equal(one.estimate("mip"), estimate_error(passes[0], "mip", "catmull-rom"))
 
 
 def test_box_max_is_the_max_of_the_window():
@@ -151,17 +265,19 @@ def test_phase_pairs_alternate_in_a_checkerboard_counted_from_the_bottom_row():
     assert phase_pairs(64, 48).mean() == 0.5
 
 
-def test_without_the_aov_the_program_has_no_refinement_and_no_coarse_rules():
+def test_without_the_aov_the_program_has_no_refinement_no_coarse_rules_and_no_walk():
     def code(features):
         return "\n".join(line.split("//")[0] for line in active_source(assemble("raycast.frag", features)).splitlines())
 
-    for mode, word, other in (("dvr", "fine_refine", "coarse_begin"), ("mip", "coarse_begin", "fine_refine")):
-        scene = blob_scene(size=16, image=16, mode=mode)
+    words = ("fine_refine", "coarse_begin", "ray_extreme")
+    for mode, filter, word in (("dvr", "linear", "fine_refine"), ("mip", "catmull-rom", "coarse_begin"),
+                               ("mip", "linear", "ray_extreme"), ("minip", "nearest", "ray_extreme")):
+        scene = blob_scene(size=16, image=16, mode=mode, filter=filter)
         plain = features_for(scene)
         assert not plain.aov_error and features_for(scene, aov=("error",)).aov_error
         with_aov = code(features_for(scene, aov=("error",)))
-        assert word not in code(plain) and word in with_aov and other not in with_aov, mode
-        assert "refine" not in code(plain) and "coarse_begin" not in code(plain)
+        assert word in with_aov and all(other not in with_aov for other in words if other != word), (mode, filter)
+        assert "refine" not in code(plain) and all(other not in code(plain) for other in words)
 
 
 @pytest.mark.parametrize("changes, message", [
@@ -189,6 +305,13 @@ def test_auto_skipping_marches_every_piece_with_the_aov():
 # ------------------------------------------------------------------ GPU
 
 
+def _minip_scene(**render) -> Scene:
+    """Blobs inverted (1 - blobs) under a falling ramp: minip sees the blobs' peaks as minima."""
+    scene = blob_scene(size=24, image=32, mode="minip", **render)
+    return scene.replace(volume=Volume(1.0 - glvol.synthetic.blobs(24), name="inverse blobs"),
+                         transfer=glvol.TransferFunction(((0.0, 1, 0.8, 0.6, 1), (1.0, 1, 0.8, 0.6, 0))))
+
+
 SCENES = {
     "dvr jitter background clip": blob_scene(size=24, image=32, jitter=True, step=0.7).replace(
         clips=(ClipPlane((1.0, 0.2, 0.0), 2.5),)).with_render(background=(0.1, 0.2, 0.3)),
@@ -199,8 +322,18 @@ SCENES = {
         transfer=dataclasses.replace(smooth_tf(0.3), reference_step=1.5e-3)),
     "dvr shadows occlusion": blob_scene(size=16, image=24, step=1.5, shadows=True, occlusion=True),
     "dvr 3 jittered passes": blob_scene(size=24, image=32, step=1.0, jitter=True, samples=3),
+    # the exact extreme (filters nearest, linear, linear-exact)
     "mip": blob_scene(size=24, image=32, mode="mip", step=0.9),
-    "minip jitter": blob_scene(size=24, image=32, mode="minip", step=1.7, jitter=True),
+    "minip jitter": _minip_scene(step=1.7, jitter=True),
+    "mip nearest clip crop background": blob_scene(size=24, image=32, mode="mip", step=1.3, filter="nearest").replace(
+        clips=(ClipPlane((1.0, 0.2, 0.0), 2.5),), crop=CropBox((-9.0, -8.0, -10.0), (10.0, 7.0, 6.0))).with_render(
+        background=(0.1, 0.2, 0.3)),
+    "minip linear-exact 3 jittered passes": _minip_scene(step=2.0, jitter=True, samples=3, filter="linear-exact"),
+    "mip camera inside orthographic": blob_scene(size=24, image=32, mode="mip", step=1.1).replace(
+        camera=Camera(eye=(2.0, 1.0, 3.0), target=(0.0, 0.0, -9.0), projection="orthographic", ortho_height=20.0)),
+    # the coarser rules (the cubic filters)
+    "mip catmull-rom": blob_scene(size=24, image=32, mode="mip", step=0.9, filter="catmull-rom"),
+    "minip bspline jitter": _minip_scene(step=1.7, jitter=True, filter="bspline"),
 }
 
 
@@ -212,12 +345,13 @@ def test_the_gpu_error_outputs_and_estimate_equal_the_reference(renderer, name):
     assert features.near_opaque >= ("near-opaque" in name) and features.lerp_optical_depth == ("optical-depth" in name)
     gpu = renderer.render_outputs(scene, aov=("error",))
     ref = glvol.reference.render_outputs(scene, aov=("error",))
-    # dvr: image - refined and the margin; mip: the coarser rules.  Each image is a composite like
-    # the colour, within TOLERANCE["same_step"] of the reference's (float32 sums, the TF table): a
-    # difference of two within twice that (measured: 1.1e-5 at most)
+    # dvr: image - refined and the margin; mip: image - limit, or the coarser rules.  Each image is a
+    # composite like the colour, within TOLERANCE["same_step"] of the reference's (float32 sums, the
+    # TF table): a difference of two within twice that (measured: 1.1e-5 at most)
     np.testing.assert_allclose(gpu.coarse, ref.coarse, atol=2 * TOLERANCE["same_step"])
-    # the estimate: dvr 8/7 x the difference + the margin; mip 1.65 x the RMS of S2 / 2^q, whose
-    # window moves by at most the largest move of its pixels, q by a few %
+    # the estimate: dvr 8/7 x the difference + the margin; mip |image - limit| + EXACT_MARGIN, or
+    # 1.65 x the RMS of S2 / 2^q, whose window moves by at most the largest move of its pixels, q by
+    # a few %
     np.testing.assert_allclose(gpu.error, ref.error, rtol=0.05, atol=1.65 * 2 * TOLERANCE["same_step"])
     assert np.any(ref.error > 10 * TOLERANCE["same_step"])
     # the image is the one without the AOV (mip: only the rounding of the end pieces' sample points
@@ -257,16 +391,17 @@ def test_cli_writes_the_estimate_and_refuses_it_for_iso(tmp_path, capsys):
 # The settings of ``glvol bench error`` (steps 0.5, 1, 2 voxels, with and without jitter, 4
 # jittered passes) on its scenes at its sizes; docs/accuracy.md has the table.  The issue's
 # criteria, coverage >= 0.95 and mean ratio <= 3 (error_bench.error_metrics: over the pixels whose
-# true error exceeds FLOOR), hold where STRICT names them; elsewhere the measured shortfall is
-# bounded by the bands below (dvr: coverage 0.89, ratio 2.9 at worst in the bench; mip 0.843,
-# 3.40), so that a change making the estimate worse fails here.
+# true error exceeds FLOOR), hold where STRICT names them (every ml-mip row: the exact extreme,
+# against the reference at step MIP_FINE, measured coverage >= 0.996, ratio <= 1.02); elsewhere
+# the measured shortfall is bounded by the band below (dvr: coverage 0.89, ratio 2.9 at worst in
+# the bench), so that a change making the estimate worse fails here.
 STRICT = {*(("sphere", label) for label, _ in error_bench.settings(quick=False)),
           ("ml", "step 0.5"), ("ml", "step 1"), ("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"),
           ("ml", "step 1 jitter 4 passes"),
           *(("blobs-peak", label) for label, _ in error_bench.settings(quick=False)
             if label not in ("step 2", "step 2 jitter")),
-          ("ml-mip", "step 1 jitter 4 passes")}
-BANDS = {"dvr": (0.88, 3.0), "mip": (0.83, 3.5)}
+          *(("ml-mip", label) for label, _ in error_bench.settings(quick=False))}
+BANDS = {"dvr": (0.88, 3.0)}
 
 
 def _studies():
@@ -277,9 +412,10 @@ def _studies():
     mip = accuracy.ml_study(image, 0.125, "mip")
     blobs = accuracy.blobs_study(64, image, 1 / 16)
     # Marschner-Lobb against the reference on the voxels with the same filter (what the estimate
-    # is of: the step's error, not the reconstruction's; docs/accuracy.md)
+    # is of: the step's error, not the reconstruction's; docs/accuracy.md); mip at a finer step
+    # (its sampled maximum converges at first order at the trilinear signal's kinks)
     return {"ml": (ml.scene, reference.render(ml.scene, step=0.125).astype(np.float64), "dvr"),
-            "ml-mip": (mip.scene, reference.render(mip.scene, step=0.125).astype(np.float64), "mip"),
+            "ml-mip": (mip.scene, reference.render(mip.scene, step=error_bench.MIP_FINE).astype(np.float64), "mip"),
             "blobs-peak": (blobs.scene, blobs.truth, "dvr")}
 
 

@@ -11,7 +11,9 @@ const float MIP_NONE = uintBitsToFloat(MODE == MODE_MIP ? 0xFF800000u : 0x7F8000
 
 struct ModeState {
     float value;
-#if AOV_ERROR
+#if AOV_ERROR && ERROR_EXTREME
+    float limit;          // the exact extreme over the ray's interval (lib/error_extreme.glsl)
+#elif AOV_ERROR
     vec4 coarse;          // the extremes of the four rules of lib/coarse.glsl
 #endif
 #if DEPTH_OUTPUT
@@ -22,7 +24,9 @@ struct ModeState {
 
 void mode_begin(out ModeState state) {
     state.value = MIP_NONE;
-#if AOV_ERROR
+#if AOV_ERROR && ERROR_EXTREME
+    state.limit = MIP_NONE;
+#elif AOV_ERROR
     state.coarse = vec4(MIP_NONE);
 #endif
 #if DEPTH_OUTPUT
@@ -79,6 +83,7 @@ vec4 extreme_color(float value) {
     return vec4(c.rgb * c.a, c.a);
 }
 
+#if !ERROR_EXTREME
 void coarse_extremes(inout ModeState state, float value, bvec4 in_rule) {
 #if MODE == MODE_MIP
     state.coarse = mix(state.coarse, max(state.coarse, vec4(value)), in_rule);
@@ -98,4 +103,5 @@ vec4 mode_end_coarse(ModeState state, int rule) {
     int slot = coarse_slot(rule);
     return slot < 0 ? vec4(0.0) : extreme_color(state.coarse[slot]);
 }
+#endif
 #endif

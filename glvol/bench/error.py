@@ -6,7 +6,10 @@ reference on the analytic signal and against the reference on the voxels
 with the same filter at a fine step; blobs with a narrow-peak TF against the
 reference at a fine step) and three others (OTHER: blobs of another seed
 under another TF, dvr and mip, against the reference at step 1/16; a sphere
-of 48^3), at steps 0.5, 1 and 2 voxels, with and without jitter, and 4
+of 48^3).  The mip scenes also against the reference at step MIP_FINE
+(their sampled maximum converges at first order where the trilinear signal
+peaks at a kink, so at 1/8 or 1/16 of a voxel the truth itself errs by more
+than an image at step 0.5 can; docs/accuracy.md), at steps 0.5, 1 and 2 voxels, with and without jitter, and 4
 jittered passes: the GPU image with AOV ``error`` against the truth.  Per
 pixel, the true error is the largest abs difference of the premultiplied
 RGBA channels, as the estimate is (``glvol.error_estimate``).
@@ -22,13 +25,14 @@ of those pixels, and ``ratio_at_coverage`` its mean ratio then (above
 MAX_RATIO no rule that only rescales the estimate meets both criteria on
 that row); ``coverage_all`` over every pixel, a pixel at or below the floor
 counting as bounded; ``q`` the observed order (mip, minip; empty for dvr,
-whose estimate refines instead); ``meets`` whether coverage
+whose estimate refines instead, and mip with the filters whose limit it
+computes exactly); ``meets`` whether coverage
 >= 0.95 and 1/3 <= mean_ratio <= 3 (``below floor`` where no pixel's error
 exceeds the floor).  ``OUT/error_cost.csv``: ms/frame without and with the
 AOV, interleaved, best of the repeats, as this process's CPU time (the
 rasterizer's threads included; on llvmpipe the frame's work, which a shared
 machine's load disturbs far less) and as wall time, with the load average
-(with the AOV: dvr's refined march, mip's coarser sums, three more
+(with the AOV: dvr's refined march, mip's walk to the exact extreme, three more
 outputs read back and the estimate in numpy) on frames of COST_IMAGE^2 pixels (blobs, dvr and mip; at
 the 64^2 images above, timings are noise).  Writes ``OUT/error.csv``,
 ``OUT/error_cost.csv`` and, with matplotlib, ``OUT/error.png`` (image, true
@@ -60,6 +64,7 @@ COVERAGE = 0.95
 MAX_RATIO = 3.0
 COST_IMAGE = 256
 OTHER = ("blobs3", "blobs3-mip", "sphere48")
+MIP_FINE = 1 / 128  # voxels: the mip scenes' finer truth
 
 
 def error_metrics(estimate: np.ndarray, true: np.ndarray, floor: float = FLOOR) -> dict[str, float | str]:
@@ -123,7 +128,11 @@ def other_studies(fine: float) -> list[tuple[accuracy.Study, list[tuple[str, np.
     for name, variant in (("blobs3", scene), ("blobs3-mip", mip)):
         truth = reference.render(variant, step=fine).astype(np.float64)
         kind = f"reference, step {fine:g}"
-        out.append((accuracy.Study(name, variant, truth, kind, ()), [(kind, truth)]))
+        truths = [(kind, truth)]
+        if name == "blobs3-mip":
+            finer = reference.render(variant, step=MIP_FINE).astype(np.float64)
+            truths.append((f"reference, step {MIP_FINE:g}", finer))
+        out.append((accuracy.Study(name, variant, truth, kind, ()), truths))
     sphere = accuracy.sphere_study(48, 64)
     sphere.name = "sphere48"
     out.append((sphere, [(sphere.truth_kind, sphere.truth)]))
@@ -148,6 +157,9 @@ def studies(quick: bool) -> list[tuple[accuracy.Study, list[tuple[str, np.ndarra
         if study.name.startswith("ml"):  # what the estimate is of: the same filter on the voxels
             truths.append((f"reference on the voxels, step {fine:g}",
                            reference.render(study.scene, step=fine).astype(np.float64)))
+        if study.name == "ml-mip":
+            truths.append((f"reference on the voxels, step {MIP_FINE:g}",
+                           reference.render(study.scene, step=MIP_FINE).astype(np.float64)))
         out.append((study, truths))
     return out if quick else out + other_studies(1 / 16)
 

@@ -19,7 +19,7 @@ import numpy as np
 from .. import cubic, limits
 from ..bricks import DEFAULT_MEMORY_BUDGET
 from ..camera import intersect_box
-from ..error_estimate import pass_errors, phase_pairs
+from ..error_estimate import exact_extreme, pass_errors, phase_pairs
 from ..errors import UnsupportedError
 from ..features import features_for
 from ..scene import Scene, parse_bytes
@@ -27,6 +27,7 @@ from ..stores import LazyVolume
 from ..support import check_reference_supported
 from . import volumes
 from .lib.clipping import clip_ray
+from .lib.error_extreme import ray_extreme
 from .lib.hash import pixel_jitter
 from .lib.volume import BlockReader, sample_volume
 from .march import Rays, Sampler, march
@@ -49,7 +50,7 @@ class ReferenceOutput:
     normal: np.ndarray | None = None  # mode iso: n at the first hit, 0 where none
     error: np.ndarray | None = None   # AOV error: (H, W) estimated abs error of color
     coarse: np.ndarray | None = None  # AOV error: (3, H, W, 4) its outputs (RenderOutput.coarse)
-    error_order: float | None = None  # AOV error, mip and minip: the observed order q the estimate used
+    error_order: float | None = None  # AOV error, mip and minip with the cubic filters: the observed order q
 
 
 def render(
@@ -167,14 +168,18 @@ def render_outputs(
     # [render] samples: the mean of N passes with different jitter; depth and
     # normal are pass 0's, steps the total over the passes (as on the GPU)
     total_rgba = total_samples = total_coarse = None
-    spreads = pass_errors(settings.mode)
+    spreads = pass_errors(settings.mode, settings.filter)
+    extreme = features.aov_error and exact_extreme(settings.mode, settings.filter)
+    if extreme and (field is not None or isinstance(volume, LazyVolume)):
+        raise UnsupportedError('reference: [render] aov "error" of mode mip / minip walks the voxels along each '
+                               "ray; not available with an analytic field or a lazily read volume")
     for jitter_pass in range(settings.samples):
         rays = camera_rays(scene, dt, jitter_pass)
         if settings.mode == "iso":
             state = mode.mode_begin(scene, rays, sample, refine=refine)
         elif features.aov_error and settings.mode == "dvr":
             state = mode.mode_begin(scene, rays, sample, refine=True)
-        elif features.aov_error:
+        elif features.aov_error and not extreme:
             state = mode.mode_begin(scene, rays, sample, coarse=True)
         else:
             state = mode.mode_begin(scene, rays, sample)
@@ -182,7 +187,8 @@ def render_outputs(
         rgba, pass_depth = mode.mode_end(state)
         if features.aov_error and settings.mode == "dvr":
             mode.mode_refine_end(state, rays)
-        coarse = error_outputs(scene, state, mode, rgba) if features.aov_error else None
+        limit = exact_limit(scene, rays, state) if extreme else None
+        coarse = error_outputs(scene, state, mode, rgba, limit) if features.aov_error else None
         if coarse is not None:
             spreads.add(coarse)
         if jitter_pass == 0:
@@ -202,11 +208,34 @@ def render_outputs(
     return out
 
 
-def error_outputs(scene: Scene, state, mode, rgba: np.ndarray) -> np.ndarray:
+def exact_limit(scene: Scene, rays, state) -> np.ndarray:
+    """mip, minip (glvol.error_estimate.exact_extreme): each ray's exact extreme over its interval, the
+    sampled one where the ray misses.  Twin: glsl/raycast.frag:main (ERROR_EXTREME)."""
+    limit = state.value.copy()
+    ids = np.nonzero(rays.hit)[0]
+    if len(ids):
+        volume = scene.volume
+        limit[ids] = ray_extreme(np.asarray(volume.data), np.asarray(volume.spacing, np.float64),
+                                 scene.render.filter, rays.origin[ids], rays.direction[ids], rays.s_near[ids],
+                                 rays.s_far[ids], state.value[ids], state.sign)
+    return limit
+
+
+def error_outputs(scene: Scene, state, mode, rgba: np.ndarray, limit: np.ndarray | None = None) -> np.ndarray:
     """(3, H, W, 4) float32 AOV error outputs of a pass, as the GPU writes them (``rgba``: the image before
-    the background).  dvr: image - refined (the background on both), (margin, 0, 0, 0), 0; mip and minip:
-    :func:`coarse_differences`.  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
+    the background).  dvr: image - refined (the background on both), (margin, 0, 0, 0), 0; mip and minip
+    with ``limit`` (:func:`exact_limit`): image - the TF of the limit (the background on both), 0, 0;
+    else :func:`coarse_differences`.  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
     settings = scene.render
+    if settings.mode != "dvr" and limit is not None:
+        image, exact = rgba.copy(), mode.extreme_color(state, limit)
+        for x in (image, exact):
+            if settings.background is not None:
+                x[:, :3] += (1.0 - x[:, 3:4]) * np.asarray(settings.background)
+                x[:, 3] = 1.0
+        shape = (settings.height, settings.width, 4)
+        zeros = np.zeros(shape)
+        return np.stack([(image - exact).reshape(shape), zeros, zeros]).astype(np.float32)
     if settings.mode != "dvr":
         return coarse_differences(scene, mode.mode_end_coarse(state))
     image, refined = rgba.copy(), state.fine.refined()

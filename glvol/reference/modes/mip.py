@@ -75,6 +75,16 @@ def mode_end(state: ModeState) -> tuple[np.ndarray, np.ndarray]:
     return rgba, state.depth
 
 
+def extreme_color(state: ModeState, values: np.ndarray) -> np.ndarray:
+    """(n, 4) the TF of ``values`` (extremes, one per ray), premultiplied; 0 where infinite (no sample).
+    Twin: glsl/modes/mip.glsl:extreme_color."""
+    out = np.zeros((len(values), 4))
+    some = np.isfinite(values)
+    c = state.transfer.evaluate(values[some])
+    out[some] = np.concatenate([c[:, :3] * c[:, 3:4], c[:, 3:4]], axis=1)
+    return out
+
+
 def mode_end_coarse(state: ModeState) -> np.ndarray:
     """(6, n, 4) the TF of each coarser rule's extreme.  Twin: glsl/modes/mip.glsl:mode_end_coarse."""
     out = np.zeros((*state.coarse.shape, 4))
