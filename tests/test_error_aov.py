@@ -360,6 +360,26 @@ def test_the_gpu_error_outputs_and_estimate_equal_the_reference(renderer, name):
 
 
 @pytest.mark.gl
+def test_the_walk_reaches_the_far_end_of_a_ray_of_2000_cells(renderer):
+    # a 2000 x 4 x 4 volume seen along x: each ray crosses 2000 voxel planes (the walk's budget is
+    # nx + ny + nz + 1 iterations); the only non-zero voxels are at x = 1990, between the samples
+    # of step 7 (midpoints 3 + 7k), so the image is the TF of 0 (up to the table's lookup, 1/8192)
+    # and the limit, the TF of 1, is all the walk's
+    data = np.zeros((4, 4, 2000), np.float32)
+    data[:, :, 1990] = 1.0
+    scene = Scene(volume=Volume(data, name="rod"), transfer=error_bench.MIP_TF,
+                  camera=Camera(eye=(-3000.0, 0.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0),
+                                projection="orthographic", ortho_height=3.0),
+                  render=RenderSettings(mode="mip", width=4, height=4, step=7.0))
+    gpu = renderer.render_outputs(scene, aov=("error",))
+    ref = glvol.reference.render_outputs(scene, aov=("error",))
+    assert np.all(gpu.color < 1e-3)
+    limit = gpu.color - gpu.coarse[0]
+    np.testing.assert_allclose(limit[..., 3], 1.0, atol=1e-6)
+    np.testing.assert_allclose(gpu.error, ref.error, atol=2 * TOLERANCE["same_step"])
+
+
+@pytest.mark.gl
 def test_bricked_rendering_refuses_the_aov(tmp_path):
     scene = blob_scene(size=24, image=16)
     with glvol.Renderer(max_texture_size=16) as bricked, pytest.raises(UnsupportedError, match='aov "error"'):

@@ -14,7 +14,9 @@
 // ray is one cell's trilinear interpolant of coordinates affine in the ray
 // parameter, a cubic, whose extreme is at an end or where its derivative (a
 // quadratic) vanishes; nearest: one voxel.  Extremes are taken as maxima of
-// EXTREME_SIGN * value.  Twin: glvol/reference/lib/error_extreme.py.
+// EXTREME_SIGN * value.  Linear crosses one plane per iteration and keeps
+// the face two cells share (moved_corners); the twin reads each cell's 8
+// voxels, the same values.  Twin: glvol/reference/lib/error_extreme.py.
 
 const float EXTREME_SIGN = MODE == MODE_MIP ? 1.0 : -1.0;
 #if FILTER == FILTER_NEAREST
@@ -49,26 +51,67 @@ float cell_value(Cell cell, vec3 f) {
     return cell.c000 + dot(cell.linear, f) + dot(cell.bilinear, f.xxy * f.yzz) + cell.trilinear * f.x * f.y * f.z;
 }
 
-// The segment [xa, xb] (index coordinates) lies in one cell; the largest
-// signed value on it, or best if that is larger.
-float segment_extreme(vec3 xa, vec3 xb, float best) {
-    vec3 hi = vec3(u_volume_size - 1);
-    vec3 xm = clamp(0.5 * (xa + xb), vec3(0.0), hi);
-    ivec3 i0 = clamp(ivec3(floor(xm)), ivec3(0), max(u_volume_size - 2, ivec3(0)));
-    ivec3 i1 = min(i0 + 1, u_volume_size - 1);
-    float c000 = signed_texel(ivec3(i0.x, i0.y, i0.z));
-    float c100 = signed_texel(ivec3(i1.x, i0.y, i0.z));
-    float c010 = signed_texel(ivec3(i0.x, i1.y, i0.z));
-    float c110 = signed_texel(ivec3(i1.x, i1.y, i0.z));
-    float c001 = signed_texel(ivec3(i0.x, i0.y, i1.z));
-    float c101 = signed_texel(ivec3(i1.x, i0.y, i1.z));
-    float c011 = signed_texel(ivec3(i0.x, i1.y, i1.z));
-    float c111 = signed_texel(ivec3(i1.x, i1.y, i1.z));
+// The signed corners of a cell i0: z0 = (c000, c100, c010, c110), z1 =
+// (c001, c101, c011, c111), c_b the voxel at min(i0 + b, size - 1).
+struct Corners {
+    vec4 z0;
+    vec4 z1;
+};
+
+float corner_at(ivec3 i) {
+    return signed_texel(min(i, u_volume_size - 1));
+}
+
+Corners cell_corners(ivec3 i0) {
+    Corners c;
+    c.z0 = vec4(corner_at(i0), corner_at(i0 + ivec3(1, 0, 0)), corner_at(i0 + ivec3(0, 1, 0)),
+                corner_at(i0 + ivec3(1, 1, 0)));
+    c.z1 = vec4(corner_at(i0 + ivec3(0, 0, 1)), corner_at(i0 + ivec3(1, 0, 1)), corner_at(i0 + ivec3(0, 1, 1)),
+                corner_at(i0 + ivec3(1, 1, 1)));
+    return c;
+}
+
+// The corners of cell i0, one cell along `axis` from the cell of c (`side`:
+// towards +) or the same cell (!moved): the face they share is kept, the other
+// 4 voxels are read (the reads are what the walk costs; written without
+// branches, which a CPU rasterizer would run for every pixel of a group).
+Corners moved_corners(Corners c, ivec3 i0, int axis, bool side, bool moved) {
+    ivec3 e_a = ivec3(equal(ivec3(axis), ivec3(0, 1, 2)));
+    ivec3 e_u = axis == 0 ? ivec3(0, 1, 0) : ivec3(1, 0, 0);
+    ivec3 e_v = axis == 2 ? ivec3(0, 1, 0) : ivec3(0, 0, 1);
+    ivec3 base = i0 + (side ? e_a : ivec3(0));
+    vec4 f = vec4(corner_at(base), corner_at(base + e_u), corner_at(base + e_v), corner_at(base + e_u + e_v));
+    vec4 z0 = c.z0;
+    vec4 z1 = c.z1;
+    Corners x;
+    x.z0 = side ? vec4(z0.y, f.x, z0.w, f.y) : vec4(f.x, z0.x, f.y, z0.z);
+    x.z1 = side ? vec4(z1.y, f.z, z1.w, f.w) : vec4(f.z, z1.x, f.w, z1.z);
+    Corners y;
+    y.z0 = side ? vec4(z0.z, z0.w, f.x, f.y) : vec4(f.x, f.y, z0.x, z0.y);
+    y.z1 = side ? vec4(z1.z, z1.w, f.z, f.w) : vec4(f.z, f.w, z1.x, z1.y);
+    Corners out_c;
+    out_c.z0 = !moved ? z0 : (axis == 0 ? x.z0 : (axis == 1 ? y.z0 : (side ? z1 : f)));
+    out_c.z1 = !moved ? z1 : (axis == 0 ? x.z1 : (axis == 1 ? y.z1 : (side ? f : z0)));
+    return out_c;
+}
+
+// The segment [xa, xb] (index coordinates) lies in cell i0 (corners c); the
+// largest signed value on it, or best if that is larger.
+float segment_extreme(vec3 xa, vec3 xb, float best, ivec3 i0, Corners c) {
     // the interpolant is a convex combination of the corners
-    float corners = max(max(max(c000, c100), max(c010, c110)), max(max(c001, c101), max(c011, c111)));
-    if (corners <= best) {
+    vec4 larger = max(c.z0, c.z1);
+    if (max(max(larger.x, larger.y), max(larger.z, larger.w)) <= best) {
         return best;
     }
+    vec3 hi = vec3(u_volume_size - 1);
+    float c000 = c.z0.x;
+    float c100 = c.z0.y;
+    float c010 = c.z0.z;
+    float c110 = c.z0.w;
+    float c001 = c.z1.x;
+    float c101 = c.z1.y;
+    float c011 = c.z1.z;
+    float c111 = c.z1.w;
     Cell cell;
     cell.c000 = c000;
     cell.linear = vec3(c100 - c000, c010 - c000, c001 - c000);
@@ -110,9 +153,9 @@ float segment_extreme(vec3 xa, vec3 xb, float best) {
 // The exact extreme (texel units) of the reconstruction over [s_begin,
 // s_end] of the ray, at least as extreme as `sampled` (the march's, a point
 // of the same field, which bounds the walk's cells: a cell whose corners do
-// not exceed it is not evaluated).  It takes at most one iteration per
-// plane crossed and one more: nx + ny + nz + 1 (6145 for 2048^3, within the
-// driver's loop limit: lib/common.glsl).
+// not exceed it is not evaluated).  It takes one iteration per plane
+// crossed and one more: at most nx + ny + nz + 1 (6145 for 2048^3, within
+// the driver's loop limit: lib/common.glsl).
 float ray_extreme(Ray ray, float s_begin, float s_end, float sampled) {
     vec3 size = vec3(u_volume_size);
     vec3 x_begin = to_texcoord(ray.origin + s_begin * ray.dir) * size - 0.5;
@@ -130,13 +173,40 @@ float ray_extreme(Ray ray, float s_begin, float s_end, float sampled) {
     float span = s_end - s_begin;
     float best = EXTREME_SIGN * sampled;
     float t = 0.0;
+#if FILTER != FILTER_NEAREST
+    // the cell of the first segment (its midpoint), then one cell per plane crossed inside
+    ivec3 cell_last = max(u_volume_size - 2, ivec3(0));
+    float t_first = min(min(min(t_next.x, t_next.y), t_next.z), span);
+    vec3 x_first = clamp(x_begin + (0.5 * t_first) * dx, vec3(0.0), plane_last);
+    ivec3 cell = clamp(ivec3(floor(x_first)), ivec3(0), cell_last);
+    Corners corners = cell_corners(cell);
+#endif
     int budget = u_volume_size.x + u_volume_size.y + u_volume_size.z + 1;
     for (int k = 0; k < budget && t < span; ++k) {
-        float t_b = min(min(min(t_next.x, t_next.y), t_next.z), span);
-        if (t_b > t) {  // several planes crossed at one point leave no segment between them
+        float t_min = min(min(t_next.x, t_next.y), t_next.z);
+        float t_b = min(t_min, span);
+        if (t_b > t) {  // planes crossed at one point leave no segment between them
+#if FILTER == FILTER_NEAREST
             best = segment_extreme(x_begin + t * dx, x_begin + t_b * dx, best);
+#else
+            best = segment_extreme(x_begin + t * dx, x_begin + t_b * dx, best, cell, corners);
+#endif
         }
-        bvec3 crossed = lessThanEqual(t_next, vec3(t_b));
+        // cross one plane: the first axis whose crossing comes first
+        int axis = t_next.x == t_min ? 0 : (t_next.y == t_min ? 1 : 2);
+        bvec3 crossed = equal(ivec3(axis), ivec3(0, 1, 2));
+#if FILTER != FILTER_NEAREST
+        // beyond plane j (cells' faces at integers): cell j going +, j - 1 going -; the outer
+        // planes leave the clamped cell as it is
+        bool forward = dot(toward, vec3(crossed)) > 0.0;
+        int plane = int(dot(next, vec3(crossed)));
+        ivec3 after = clamp(cell + ivec3(crossed) * (plane - (forward ? 0 : 1) - cell), ivec3(0), cell_last);
+        bool moved = after != cell;
+        if (t_b < span) {
+            corners = moved_corners(corners, after, axis, forward, moved);
+            cell = after;
+        }
+#endif
         next = mix(next, next + toward, crossed);
         vec3 t_after = mix((next - y) * inv_dx, vec3(WALK_NONE),
                            bvec3(uvec3(lessThan(next, vec3(0.0))) | uvec3(greaterThan(next, plane_last))));
