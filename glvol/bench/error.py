@@ -36,7 +36,7 @@ machine's load disturbs far less) and as wall time, with the load average
 outputs read back and the estimate in numpy) on frames of COST_IMAGE^2 pixels (blobs, dvr and mip; at
 the 64^2 images above, timings are noise).  Writes ``OUT/error.csv``,
 ``OUT/error_cost.csv`` and, with matplotlib, ``OUT/error.png`` (image, true
-error, estimate of three scenes).
+error, estimate of four scenes).
 """
 
 from __future__ import annotations
@@ -251,7 +251,8 @@ def time_wall_and_cpu(renders: dict[str, Callable[[], object]], renderer: Render
 
 
 def plot(examples: dict[str, tuple], path: Path) -> bool:
-    """Image, true error and estimate (one colour scale per scene) of ml and blobs-peak; False without matplotlib."""
+    """Image, true error and estimate (one colour scale per scene) of ml, ml-mip, blobs-peak and the sphere;
+    False without matplotlib."""
     try:
         import matplotlib
 
@@ -259,14 +260,16 @@ def plot(examples: dict[str, tuple], path: Path) -> bool:
         import matplotlib.pyplot as plt
     except ImportError:
         return False
-    chosen = [name for name in ("ml", "blobs-peak", "sphere, fixed grid, step 2") if name in examples]
+    chosen = [name for name in ("ml", "ml-mip", "blobs-peak", "sphere, fixed grid, step 2") if name in examples]
     if not chosen:
         return False
     fig, axes = plt.subplots(len(chosen), 3, figsize=(9.5, 3.2 * len(chosen)), squeeze=False)
     for row, name in zip(axes, chosen, strict=True):
         color, true, estimate = examples[name]
-        row[0].imshow(np.clip(color[..., :3] + (1.0 - color[..., 3:]), 0.0, 1.0) ** (1 / 2.2))
-        row[0].set_title(f"{name if 'step' in name else name + ', step 1'} (on white)", fontsize=9)
+        white = "mip" not in name  # the mip scenes' TF is white
+        row[0].imshow(np.clip(color[..., :3] + white * (1.0 - color[..., 3:]), 0.0, 1.0) ** (1 / 2.2))
+        row[0].set_title(f"{name if 'step' in name else name + ', step 1'} (on {'white' if white else 'black'})",
+                         fontsize=9)
         top = float(max(true.max(), estimate.max(), 1e-12))
         for ax, image, title in ((row[1], true, "true error"), (row[2], estimate, "AOV error (estimate)")):
             im = ax.imshow(image, cmap="magma", vmin=0.0, vmax=top)
