@@ -42,9 +42,10 @@ NEAR_OPAQUE_ALPHA = 0.984375
 # --- AOV "error": the refined march beside the image (glsl/lib/error_refine.glsl, docs/accuracy.md)
 REFINE_SUBSAMPLES = 8  # sub-samples of a refined piece (dvr)
 # dvr refines the two pieces of samples whose premultiplied RGBA over a full
-# step differ by more than this in a channel: a jump of it anywhere between
-# them errs by at most half of it, 1e-4, the floor below which bench error
-# scores no pixel.
+# step differ by more than this in a channel, or between whose values (and
+# the value between them) the TF can change by more: a jump of it anywhere
+# between them errs by at most half of it, 1e-4, the floor below which bench
+# error scores no pixel.
 REFINE_THRESHOLD = 2.0e-4
 
 # --- texture units (samplers) of the ray-casting program

@@ -4,8 +4,9 @@ dvr (:class:`RefinedPasses`): the march computes a better answer beside the
 image where the image depends on where its samples fall
 (``glsl/lib/error_refine.glsl``, ``glsl/modes/dvr.glsl``: the two pieces
 of each pair of consecutive samples whose premultiplied RGBA differ by
-more than REFINE_THRESHOLD, from REFINE_SUBSAMPLES sub-samples each; the
-other pieces as the image has them) and returns image - refined and a
+more than REFINE_THRESHOLD, or between whose values and the value between
+them the TF can change by more than that, from REFINE_SUBSAMPLES
+sub-samples each; the other pieces as the image has them) and returns image - refined and a
 margin for what the sub-samples leave; the estimate is
 
     E = |image - refined| * R / (R - 1) + margin

@@ -410,18 +410,10 @@ def test_cli_writes_the_estimate_and_refuses_it_for_iso(tmp_path, capsys):
 
 # The settings of ``glvol bench error`` (steps 0.5, 1, 2 voxels, with and without jitter, 4
 # jittered passes) on its scenes at its sizes; docs/accuracy.md has the table.  The issue's
-# criteria, coverage >= 0.95 and mean ratio <= 3 (error_bench.error_metrics: over the pixels whose
-# true error exceeds FLOOR), hold where STRICT names them (every ml-mip row: the exact extreme,
-# against the reference at step MIP_FINE, measured coverage >= 0.996, ratio <= 1.02); elsewhere
-# the measured shortfall is bounded by the band below (dvr: coverage 0.89, ratio 2.9 at worst in
-# the bench), so that a change making the estimate worse fails here.
-STRICT = {*(("sphere", label) for label, _ in error_bench.settings(quick=False)),
-          ("ml", "step 0.5"), ("ml", "step 1"), ("ml", "step 0.5 jitter"), ("ml", "step 1 jitter"),
-          ("ml", "step 1 jitter 4 passes"),
-          *(("blobs-peak", label) for label, _ in error_bench.settings(quick=False)
-            if label not in ("step 2", "step 2 jitter")),
-          *(("ml-mip", label) for label, _ in error_bench.settings(quick=False))}
-BANDS = {"dvr": (0.88, 3.0)}
+# criteria, coverage >= 0.95 and mean ratio within [1/3, 3] (error_bench.error_metrics: over the
+# pixels whose true error exceeds FLOOR), on every row: measured coverage >= 0.951 and ratio
+# <= 2.4 for dvr (the refined march), >= 0.996 and <= 1.02 for ml-mip (the exact extreme,
+# against the reference at step MIP_FINE).
 
 
 def _studies():
@@ -446,11 +438,10 @@ def test_the_estimate_bounds_the_error_of_the_synthetic_scenes(renderer):
     failures = []
     for label, changes in error_bench.settings(quick=False):
         cases = {**studies, "sphere": (sphere.scene, sphere.truth, "dvr")}
-        for name, (scene, truth, kind) in cases.items():
+        for name, (scene, truth, _) in cases.items():
             out = renderer.render_outputs(scene.with_render(**changes), aov=("error",))
             m = error_bench.error_metrics(out.error, error_bench.true_error(out.color, truth))
-            least, most = (error_bench.COVERAGE, error_bench.MAX_RATIO) if (name, label) in STRICT else BANDS[kind]
-            if not (m["coverage"] >= least and 1.0 / error_bench.MAX_RATIO <= m["mean_ratio"] <= most):
+            if m["meets"] != "yes":
                 failures.append(f"{name} {label}: coverage {m['coverage']:.3f}, mean ratio {m['mean_ratio']:.2f}")
     assert not failures, failures
 
@@ -461,7 +452,7 @@ def test_slab_and_gaussian_have_errors_below_the_floor_and_so_has_the_estimate(r
     # and the estimate is rounding.  The Gaussian's core changes by more than REFINE_THRESHOLD
     # from one sample to the next and is refined; there the margin (made for a jump; the largest
     # change between sub-samples less the smallest, which float32 and the TF table's entries keep
-    # from 0 on a smooth ramp) overestimates: measured 2.4e-4 at most, on 15-17 % of the pixels
+    # from 0 on a smooth ramp) overestimates: measured 2.4e-4 at most, on 14-17 % of the pixels
     for study in (accuracy.slab_study(16), accuracy.gaussian_study(64, 64)):
         for changes in ({"step": 2.0}, {"step": 2.0, "jitter": True}):
             out = renderer.render_outputs(study.scene.with_render(**changes), aov=("error",))

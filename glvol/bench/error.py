@@ -2,14 +2,16 @@
 
 On the synthetic scenes of ``glvol bench accuracy`` (slab, sphere and
 Gaussian against closed forms; Marschner-Lobb dvr and mip against the
-reference on the analytic signal and against the reference on the voxels
-with the same filter at a fine step; blobs with a narrow-peak TF against the
-reference at a fine step) and three others (OTHER: blobs of another seed
-under another TF, dvr and mip, against the reference at step 1/16; a sphere
-of 48^3).  The mip scenes also against the reference at step MIP_FINE
-(their sampled maximum converges at first order where the trilinear signal
-peaks at a kink, so at 1/8 or 1/16 of a voxel the truth itself errs by more
-than an image at step 0.5 can; docs/accuracy.md), at steps 0.5, 1 and 2 voxels, with and without jitter, and 4
+reference on the analytic signal, and they and the spheres also against
+the reference on the voxels with the same filter at a fine step, the limit
+the estimate is of; blobs with a narrow-peak TF against the reference at a
+fine step) and three others (OTHER: blobs of another seed under another TF,
+dvr and mip, against the reference at step 1/16; a sphere of 48^3).  The
+mip scenes also against the reference at step MIP_FINE (their sampled
+maximum converges at first order where the trilinear signal peaks at a
+kink, so at 1/8 or 1/16 of a voxel the truth itself errs by more than an
+image at step 0.5 can; docs/accuracy.md), at steps 0.5, 1 and 2 voxels,
+with and without jitter, and 4
 jittered passes: the GPU image with AOV ``error`` against the truth.  Per
 pixel, the true error is the largest abs difference of the premultiplied
 RGBA channels, as the estimate is (``glvol.error_estimate``).
@@ -135,8 +137,14 @@ def other_studies(fine: float) -> list[tuple[accuracy.Study, list[tuple[str, np.
         out.append((accuracy.Study(name, variant, truth, kind, ()), truths))
     sphere = accuracy.sphere_study(48, 64)
     sphere.name = "sphere48"
-    out.append((sphere, [(sphere.truth_kind, sphere.truth)]))
+    out.append((sphere, [(sphere.truth_kind, sphere.truth), _on_the_voxels(sphere.scene, fine)]))
     return out
+
+
+def _on_the_voxels(scene: Scene, fine: float) -> tuple[str, np.ndarray]:
+    """The limit the estimate is of (the step's error, not the reconstruction's): the reference on the
+    voxels with the same filter at step ``fine``, for a scene whose closed form is of the continuous field."""
+    return f"reference on the voxels, step {fine:g}", reference.render(scene, step=fine).astype(np.float64)
 
 
 def studies(quick: bool) -> list[tuple[accuracy.Study, list[tuple[str, np.ndarray]]]]:
@@ -154,9 +162,10 @@ def studies(quick: bool) -> list[tuple[accuracy.Study, list[tuple[str, np.ndarra
     out = []
     for study in chosen:
         truths = [(study.truth_kind, study.truth)]
-        if study.name.startswith("ml"):  # what the estimate is of: the same filter on the voxels
-            truths.append((f"reference on the voxels, step {fine:g}",
-                           reference.render(study.scene, step=fine).astype(np.float64)))
+        if study.name.startswith("ml"):  # what the estimate is of (_on_the_voxels)
+            truths.append(_on_the_voxels(study.scene, fine))
+        if study.name == "sphere":  # a jump: first order, so a finer truth than ml's (as sphere48's)
+            truths.append(_on_the_voxels(study.scene, fine / 2))
         if study.name == "ml-mip":
             truths.append((f"reference on the voxels, step {MIP_FINE:g}",
                            reference.render(study.scene, step=MIP_FINE).astype(np.float64)))
