@@ -3,7 +3,7 @@
     .venv/bin/python scripts/sortlast_figure.py [--parts 8] [--size 256] [--out docs/images]
 
 Splits the blobs volume (96 x 96 x 144 voxels) into ``--parts`` regions with
-glvol.sortlast.kd_split, renders each region in this process
+glvol.regions.kd_split, renders each region in this process
 (glvol.sortlast.render_local, what each worker computes), composites them
 and checks the result against the single-pass render (<= 1e-5), then draws
 (a) the regions in 3-D coloured by their place in the visibility order, with
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import glvol
-from glvol import io, sortlast, synthetic
+from glvol import io, regions, sortlast, synthetic
 from glvol.bricks import BrickGrid
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,7 +45,7 @@ def draw_tree(ax, node, grid, eye_voxel, direction, rank, colours, x=0.5, y=1.0,
         ax.text(x, y, f"R{node.leaf}\n#{rank[node.leaf]}", ha="center", va="center", fontsize=8,
                 bbox=dict(boxstyle="round", fc=colours[rank[node.leaf]], alpha=0.9))
         return
-    near_low = sortlast.near_first(node, grid, eye_voxel, direction)
+    near_low = regions.near_first(node, grid, eye_voxel, direction)
     first, second = (node.low, node.high) if near_low else (node.high, node.low)
     ax.text(x, y, f"over\n{axis_name[node.axis]} = {node.split * grid.brick}", ha="center", va="center",
             fontsize=7, bbox=dict(boxstyle="round", fc="white"))
@@ -77,7 +77,7 @@ def main() -> int:
     print(f"{args.parts} regions, bricks of {result.brick_size}: max |composite - single pass| = {diff:.2e}")
     assert diff <= 1e-5, diff
     grid = BrickGrid(volume.size_xyz, result.brick_size)
-    eye_voxel, direction = sortlast.view_of(scene.with_render(brick_size=result.brick_size))
+    eye_voxel, direction = regions.view_of(scene.with_render(brick_size=result.brick_size))
     rank = {leaf: i for i, leaf in enumerate(result.order)}
     colours = plt.cm.turbo(np.linspace(0.05, 0.95, args.parts))
 

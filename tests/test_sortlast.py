@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import glvol
-from glvol import compose, farm, io, sortlast, synthetic
+from glvol import compose, farm, io, regions, sortlast, synthetic
 from glvol.bricks import BrickGrid
 from glvol.cli import main
 from glvol.errors import UnsupportedError
@@ -74,7 +74,7 @@ def client(farm_client):
 @pytest.mark.parametrize("size,brick,parts", [((40, 40, 40), 6, 2), ((64, 20, 33), 6, 5), ((30, 30, 30), 14, 8)])
 def test_kd_split_partitions_the_grid_and_balances_voxels(size, brick, parts):
     grid = BrickGrid(size, brick)
-    leaves = sortlast.kd_split(grid, parts).leaves()
+    leaves = regions.kd_split(grid, parts).leaves()
     assert [leaf.leaf for leaf in leaves] == list(range(parts))
     owners = sum(leaf.box.mask(grid).astype(int) for leaf in leaves)
     np.testing.assert_array_equal(owners, 1)  # every brick in exactly one region
@@ -86,7 +86,7 @@ def test_kd_split_partitions_the_grid_and_balances_voxels(size, brick, parts):
 
 def test_too_many_regions_for_the_grid_is_one_line():
     with pytest.raises(UnsupportedError, match="8 regions but the brick grid has only 1 bricks"):
-        sortlast.kd_split(BrickGrid((10, 10, 10), 14), 8)
+        regions.kd_split(BrickGrid((10, 10, 10), 14), 8)
 
 
 @pytest.mark.parametrize("camera", [OUTSIDE, INSIDE, ORTHO], ids=["outside", "inside", "ortho"])
@@ -94,9 +94,9 @@ def test_visibility_order_holds_along_random_rays(camera):
     """Along every ray the regions of its sample points come in the order the composite uses."""
     scene = base_scene().replace(camera=camera)
     grid = BrickGrid(scene.volume.size_xyz, 6)
-    tree = sortlast.kd_split(grid, 7)
-    eye_voxel, direction = sortlast.view_of(scene)
-    rank = {leaf: i for i, leaf in enumerate(sortlast.visibility_order(tree, grid, eye_voxel, direction))}
+    tree = regions.kd_split(grid, 7)
+    eye_voxel, direction = regions.view_of(scene)
+    rank = {leaf: i for i, leaf in enumerate(regions.visibility_order(tree, grid, eye_voxel, direction))}
     owner = np.zeros(grid.count[::-1], int)
     for leaf in tree.leaves():
         owner[leaf.box.mask(grid)] = leaf.leaf
@@ -504,11 +504,11 @@ def test_extreme_depth_with_a_non_monotone_tf(client, mode):
     ramp; the seeded second round finds none, as the single pass.  minip: the same, mirrored."""
     scene = base_scene(mode="mip").replace(transfer=TF_PEAK)
     _, _, grid, tree = sortlast.prepare(scene, 2)
-    eye_voxel, direction = sortlast.view_of(scene)
+    eye_voxel, direction = regions.view_of(scene)
     axis, face = tree.axis, tree.split * grid.brick
     n = scene.volume.size_xyz[axis]
     i = np.arange(n, dtype=np.float32)
-    low_front = sortlast.near_first(tree, grid, eye_voxel, direction)
+    low_front = regions.near_first(tree, grid, eye_voxel, direction)
     into_front = (face - 1 - i) if low_front else (i - face)  # 0: the front voxel at the face
     into_back = (i - face) if low_front else (face - 1 - i)
     profile = np.where((into_front >= 3) & (into_front <= 8), 0.6, 0.0)
@@ -639,7 +639,7 @@ def test_region_statistics_give_the_volumes_range_and_lipschitz_bounds():
     data = synthetic.blobs(30).astype(np.float32) ** 3
     volume = glvol.Volume(data, spacing=(1.0, 2.0, 0.5))
     grid = BrickGrid(volume.size_xyz, 6)
-    stats = [sortlast.region_statistics(data, leaf.box.voxel_box(grid)) for leaf in sortlast.kd_split(grid, 5).leaves()]
+    stats = [sortlast.region_statistics(data, leaf.box.voxel_box(grid)) for leaf in regions.kd_split(grid, 5).leaves()]
     worst = np.max([s["differences"] for s in stats], axis=0)
     got = worst / volume.storage.scale / np.asarray(volume.spacing, np.float64)
     np.testing.assert_array_equal(got, lipschitz_bounds(volume))
@@ -690,8 +690,8 @@ def test_fold_and_tree_give_the_same_composite():
     """The driver's front-to-back fold and the pairwise tree along the k-d split: one order."""
     scene = base_scene()
     grid = BrickGrid(scene.volume.size_xyz, 6)
-    tree = sortlast.kd_split(grid, 6)
-    eye_voxel, direction = sortlast.view_of(scene)
+    tree = regions.kd_split(grid, 6)
+    eye_voxel, direction = regions.view_of(scene)
     rng = np.random.default_rng(1)
     tiles = []
     for leaf in tree.leaves():
@@ -699,9 +699,9 @@ def test_fold_and_tree_give_the_same_composite():
         data = rng.uniform(0, 1, (1, 4, y1 - y0, x1 - x0)).astype(np.float32)
         data[:, :3] *= data[:, 3:4]
         tiles.append(compose.Tile((x0, y0, x1, y1), data))
-    order = sortlast.visibility_order(tree, grid, eye_voxel, direction)
+    order = regions.visibility_order(tree, grid, eye_voxel, direction)
     folded = compose.fold("dvr", [tiles[i] for i in order], 48, 40)
-    paired = sortlast.composite_tree("dvr", tree, tiles, grid, eye_voxel, direction)
+    paired = regions.composite_tree("dvr", tree, tiles, grid, eye_voxel, direction)
     resolve = dict(width=48, height=40, table=None, tf_map=(0, 0), background=None)
     np.testing.assert_allclose(compose.resolve("dvr", paired, **resolve), compose.resolve("dvr", folded, **resolve),
                                rtol=0, atol=1e-6)

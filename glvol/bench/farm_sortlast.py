@@ -4,13 +4,13 @@ Three tables (docs/farm.md, "Sort-last"):
 
 ``farm_composite.csv`` — the driver's cost per frame: a 256³ volume's brick
 grid split by the k-d tree into 2, 4, 8, 16 regions (the brick size
-:func:`glvol.sortlast.choose_brick_size` picks), viewed by the turntable's
+:func:`glvol.regions.choose_brick_size` picks), viewed by the turntable's
 first camera at 512² and 2048²; each tile covers its region's projected
 box (:func:`glvol.sortlast.footprint`, an upper bound of what a worker
 returns) and holds random valid states.  ``composite_ms``: the tiles
 folded front to back into one frame (:func:`glvol.compose.fold`, what the
 driver does); ``tree_ms``: the same order combined pairwise along the k-d
-tree (:func:`glvol.sortlast.composite_tree`); ``resolve_ms``: the TF applied
+tree (:func:`glvol.regions.composite_tree`); ``resolve_ms``: the TF applied
 once and the background; best of ``repeats``.  ``tile_bytes``: what the
 workers send the driver per frame (float32 channels: dvr 4, mip 1, average
 2), against ``frame_state_bytes`` (one full-frame state).
@@ -45,7 +45,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .. import compose, farm, sortlast, synthetic
+from .. import compose, farm, regions, sortlast, synthetic
 from ..bricks import BrickGrid
 from ..renderer import Renderer
 from ..scene import Camera, RenderSettings, Scene, TransferFunction
@@ -81,14 +81,14 @@ def composite_rows(sizes: tuple[int, ...], counts: tuple[int, ...], modes: tuple
             big = SimpleNamespace(volume=SimpleNamespace(size_xyz=(n, n, n), spacing=(1.0, 1.0, 1.0)),
                                   camera=Camera(eye=eye, target=(0, 0, 0), up=(0, 1, 0), fov=30.0),
                                   render=RenderSettings(width=size, height=size, step=0.5, mode="dvr"))
-            brick = sortlast.choose_brick_size(big, count)
+            brick = regions.choose_brick_size(big, count)
             grid = BrickGrid(big.volume.size_xyz, brick)
-            tree = sortlast.kd_split(grid, count)
-            eye_voxel, direction = sortlast.view_of(big)
+            tree = regions.kd_split(grid, count)
+            eye_voxel, direction = regions.view_of(big)
             for mode in modes:
                 tiles = [_random_tile(mode, sortlast.footprint(big, grid, leaf.box), rng) for leaf in tree.leaves()]
                 table = np.asarray(BENCH_TF.table(256), np.float32)
-                order = sortlast.visibility_order(tree, grid, eye_voxel, direction)
+                order = regions.visibility_order(tree, grid, eye_voxel, direction)
                 best_c = best_t = best_r = float("inf")
                 for _ in range(repeats):
                     start = time.perf_counter()
@@ -97,7 +97,7 @@ def composite_rows(sizes: tuple[int, ...], counts: tuple[int, ...], modes: tuple
                     compose.resolve(mode, state, width=size, height=size, table=table, tf_map=(255.0, 0.0),
                                     background=None)
                     resolved = time.perf_counter()
-                    sortlast.composite_tree(mode, tree, tiles, grid, eye_voxel, direction)
+                    regions.composite_tree(mode, tree, tiles, grid, eye_voxel, direction)
                     best_c, best_r = min(best_c, middle - start), min(best_r, resolved - middle)
                     best_t = min(best_t, time.perf_counter() - resolved)
                 tile_bytes = sum(t.data.nbytes for t in tiles)
@@ -114,7 +114,7 @@ def composite_rows(sizes: tuple[int, ...], counts: tuple[int, ...], modes: tuple
 
 def frame_rows(clients: dict[int, object], renderer: Renderer, scene: Scene, rounds: int) -> list[dict]:
     """One real frame sort-last on each client against the in-process renders (the second table)."""
-    brick = sortlast.choose_brick_size(scene, max(clients))
+    brick = regions.choose_brick_size(scene, max(clients))
     bricked_scene = scene.with_render(brick_size=brick)  # one brick size for every bricked variant
     want = renderer.render(scene)
     single, bricked = "in-process single texture", f"in-process bricked ({brick})"
@@ -160,7 +160,7 @@ def termination_rows(clients: dict[int, object], renderer: Renderer, scene: Scen
                      tf: str = "bench") -> list[dict]:
     """The third table: sort-last with early termination on and off (its second round's cost);
     ``tf`` names the scene's TF in the rows."""
-    brick = sortlast.choose_brick_size(scene, 4)
+    brick = regions.choose_brick_size(scene, 4)
     variants = [(workers, parts, termination) for termination in (0.99, 1.0)
                 for workers, parts in ((1, 1), (2, 2), (2, 4)) if workers in clients]
     scenes = {t: scene.with_render(brick_size=brick, termination=t) for t in (0.99, 1.0)}

@@ -305,7 +305,7 @@ class BrickPass(Resource):
 
         ``uniforms``: the single pass's uniforms for ``features`` (the
         renderer's); ``camera``: its :class:`~glvol.gpu.uniforms.CameraUniforms`.
-        ``region`` (sort-last, :class:`glvol.sortlast.Region`): draw only its
+        ``region`` (sort-last, :class:`glvol.regions.Region`): draw only its
         bricks (``region.mask(grid)``; ``region.value_ranges`` reads only
         them); ``resolve=False`` leaves the rays' state in the state images
         (:meth:`read_states`) instead of resolving it.  ``seed``: the state images
