@@ -19,9 +19,9 @@ import numpy as np
 from .. import cubic, limits
 from ..bricks import DEFAULT_MEMORY_BUDGET
 from ..camera import intersect_box
-from ..error_estimate import exact_extreme, pass_errors, phase_pairs
+from ..error_estimate import pass_errors, phase_pairs
 from ..errors import UnsupportedError
-from ..features import features_for
+from ..features import error_extreme, features_for
 from ..scene import Scene, parse_bytes
 from ..stores import LazyVolume
 from ..support import check_reference_supported
@@ -169,7 +169,7 @@ def render_outputs(
     # normal are pass 0's, steps the total over the passes (as on the GPU)
     total_rgba = total_samples = total_coarse = None
     spreads = pass_errors(settings.mode, settings.filter)
-    extreme = features.aov_error and exact_extreme(settings.mode, settings.filter)
+    extreme = error_extreme(features)
     if extreme and (field is not None or isinstance(volume, LazyVolume)):
         raise UnsupportedError('reference: [render] aov "error" of mode mip / minip walks the voxels along each '
                                "ray; not available with an analytic field or a lazily read volume")
@@ -221,6 +221,18 @@ def exact_limit(scene: Scene, rays, state) -> np.ndarray:
     return limit
 
 
+def on_background(scene: Scene, rgba: np.ndarray) -> np.ndarray:
+    """(n, 4) premultiplied ``rgba`` with the scene's background composited under it (a copy; ``rgba``
+    itself without a background).  Twin: glsl/raycast.frag:main (BACKGROUND)."""
+    background = scene.render.background
+    if background is None:
+        return rgba
+    out = rgba.copy()
+    out[:, :3] += (1.0 - out[:, 3:4]) * np.asarray(background)
+    out[:, 3] = 1.0
+    return out
+
+
 def error_outputs(scene: Scene, state, mode, rgba: np.ndarray, limit: np.ndarray | None = None) -> np.ndarray:
     """(3, H, W, 4) float32 AOV error outputs of a pass, as the GPU writes them (``rgba``: the image before
     the background).  dvr: image - refined (the background on both), (margin, 0, 0, 0), 0; mip and minip
@@ -228,21 +240,13 @@ def error_outputs(scene: Scene, state, mode, rgba: np.ndarray, limit: np.ndarray
     else :func:`coarse_differences`.  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
     settings = scene.render
     if settings.mode != "dvr" and limit is not None:
-        image, exact = rgba.copy(), mode.extreme_color(state, limit)
-        for x in (image, exact):
-            if settings.background is not None:
-                x[:, :3] += (1.0 - x[:, 3:4]) * np.asarray(settings.background)
-                x[:, 3] = 1.0
+        image, exact = on_background(scene, rgba), on_background(scene, mode.extreme_color(state, limit))
         shape = (settings.height, settings.width, 4)
         zeros = np.zeros(shape)
         return np.stack([(image - exact).reshape(shape), zeros, zeros]).astype(np.float32)
     if settings.mode != "dvr":
         return coarse_differences(scene, mode.mode_end_coarse(state))
-    image, refined = rgba.copy(), state.fine.refined()
-    if settings.background is not None:
-        for x in (image, refined):
-            x[:, :3] += (1.0 - x[:, 3:4]) * np.asarray(settings.background)
-            x[:, 3] = 1.0
+    image, refined = on_background(scene, rgba), on_background(scene, state.fine.refined())
     shape = (settings.height, settings.width, 4)
     margin = np.zeros(shape)
     margin[..., 0] = state.fine.margin.reshape(shape[:2])
@@ -254,13 +258,7 @@ def coarse_differences(scene: Scene, rules: np.ndarray) -> np.ndarray:
     :func:`finish` puts it on the colour), then 2h phase 0 - 1 and 4h phases 0 - 2 and
     1 - 3, each on the pixels that march that pair (0 on the others).  Twin: glsl/raycast.frag:main (AOV_ERROR)."""
     settings = scene.render
-    images = []
-    for rgba in rules:
-        rgba = rgba.copy()
-        if settings.background is not None:
-            rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
-            rgba[:, 3] = 1.0
-        images.append(rgba.reshape(settings.height, settings.width, 4))
+    images = [on_background(scene, rgba).reshape(settings.height, settings.width, 4) for rgba in rules]
     pairs = phase_pairs(settings.height, settings.width)[..., None]
     return np.stack([images[0] - images[1], np.where(pairs == 0, images[2] - images[4], 0.0),
                      np.where(pairs == 1, images[3] - images[5], 0.0)]).astype(np.float32)
@@ -274,9 +272,7 @@ def finish(scene: Scene, rgba: np.ndarray, depth: np.ndarray, samples: np.ndarra
     """
     settings = scene.render
     width, height = settings.width, settings.height
-    if settings.background is not None:
-        rgba[:, :3] += (1.0 - rgba[:, 3:4]) * np.asarray(settings.background)
-        rgba[:, 3] = 1.0
+    rgba = on_background(scene, rgba)
     return ReferenceOutput(
         color=rgba.reshape(height, width, 4).astype(np.float32),
         depth=depth.reshape(height, width).astype(np.float32),
