@@ -73,6 +73,13 @@ SEGMENT_COUNTER_BUFFER = 2
 SEGMENT_ROW = Uint(4096)  # list nodes per texture row
 SEGMENT_END = Uint(0xFFFFFFFF)  # end of a list (and an empty head)
 
+# --- the seeded march's per-tile brick lists (lib/skipping.glsl VALUE_LISTS, skipping.value_tile_lists)
+VALUE_TILES_BUFFER = 3  # their storage buffer (ray-casting program)
+VALUE_TILE = 8  # a tile's side, pixels (a multiple of llvmpipe's 4x4 blocks)
+VALUE_LIST_LIMIT = 4096  # entries of a tile's list; a longer one becomes one entry: every piece
+VALUE_LIST_ALL = Uint(0xFFFFFFFF)  # that entry's cell: every piece of the ray
+VALUE_CELL_BITS = 10  # bits per axis of an entry's cell, x | y << 10 | z << 20 (1024 bricks per axis)
+
 # --- skipping pyramid and effects
 MAX_PYRAMID_LEVELS = 16  # u_level_offset[] entries
 EFFECT_SHADOWS = 1  # bits of u_effects (uber program)
@@ -84,7 +91,7 @@ OCCLUSION_PIECES = 4  # ambient occlusion: pieces per ray within the radius
 GLSL_CONSTANTS: dict[str, int | float] = {
     name: value for name, value in dict(globals()).items()
     if name.isupper() and isinstance(value, (int, float)) and not isinstance(value, bool)
-    and name not in ("MAX_ISOS", "MAX_LIGHTS", "MAX_CLIP_PLANES", "WORLD_LIMIT")
+    and name not in ("MAX_ISOS", "MAX_LIGHTS", "MAX_CLIP_PLANES", "WORLD_LIMIT", "VALUE_LIST_LIMIT")
 }
 
 

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import skipping as skipping_structures
-from .constants import MAX_CLIP_PLANES, MAX_COUNTS, NEAR_OPAQUE_ALPHA
+from .constants import MAX_CLIP_PLANES, MAX_COUNTS, NEAR_OPAQUE_ALPHA, VALUE_CELL_BITS
 from .error_estimate import exact_extreme
 from .errors import UnsupportedError
 from .first_frame import first_frame_estimate, value_march_estimate
@@ -61,6 +61,10 @@ AUTO_SEGMENTS_MAX_OCCUPANCY = 0.10
 # building them (a pass over every voxel) would make the first image slower
 # than no skipping (issue 21; docs/first-image.md).
 AUTO_NONE_MIN_OCCUPANCY = 0.90
+# The seeded march takes per-tile lists up to this occupied fraction of the bricks, brick
+# walks above (docs/skipping.md, "The seeded march by lists": faster at 0.14-0.44, slower
+# on dense data, where every tile lists every brick its rays pass).
+VALUE_LISTS_MAX_OCCUPANCY = 0.5
 
 
 def auto_skipping_kind(occupied_fraction: float) -> str:
@@ -108,7 +112,7 @@ COUNTS: tuple[str, ...] = ("ISO_COUNT", "NUM_LIGHTS", "CLIP_PLANES")
 # loop.  Measured by glvol bench render, scripts/peers/bare_loop.py and
 # docs/performance.md).
 DERIVED: tuple[str, ...] = ("LOC_DEPTH", "LOC_STEPS", "LOC_NORMAL", "LOC_COARSE", "SPLIT_PARTIAL_PIECES",
-                            "VALUE_SKIPPING", "ERROR_EXTREME")
+                            "VALUE_SKIPPING", "VALUE_LISTS", "ERROR_EXTREME")
 
 # Several volumes in one ray cast (glsl/volumes.frag, glvol/layers.py, docs/volumes.md).
 # Defined only in the programs of scenes with [[volume]] entries (volume_count > 0), so
@@ -130,6 +134,14 @@ def value_skipping(features: Features) -> bool:
     seed may pass over (the hierarchy's pyramid walk by value keeps it, lib/hierarchy.glsl)."""
     return (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments", "hierarchy")
             and not features.depth_output and features.bricks == "none")
+
+
+def takes_value_lists(scene: Scene, occupied: float) -> bool:
+    """Whether "auto"'s seeded march takes per-tile lists (Features.value_lists) where
+    ``occupied`` of the bricks are: up to VALUE_LISTS_MAX_OCCUPANCY, on a brick grid the
+    lists' cells can number (skipping.value_tile_lists: 2^VALUE_CELL_BITS bricks per axis)."""
+    grid = max(-(-n // skipping_structures.BRICK) for n in scene.volume.size_xyz)
+    return occupied <= VALUE_LISTS_MAX_OCCUPANCY and grid <= 1 << VALUE_CELL_BITS
 
 
 def error_extreme(features: Features) -> bool:
@@ -194,6 +206,9 @@ class Features:
     smooth_labels: int = 0
     # AOV "error": dvr's refined march, mip's exact extreme or coarser rules (glvol/error_estimate.py)
     aov_error: bool = False
+    # the seeded march (value_skipping) by per-tile brick lists instead of brick walks
+    # (lib/skipping.glsl, VALUE_LISTS; "auto" takes them up to VALUE_LISTS_MAX_OCCUPANCY)
+    value_lists: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in ENUMS.items():
@@ -256,6 +271,7 @@ class Features:
             out += [(name, int(getattr(self, name.lower()))) for name in VOLUMES_COUNTS]
             out.append(("LAYER_UNIT", LAYER_UNIT))
         out.append(("VALUE_SKIPPING", int(value_skipping(self))))
+        out.append(("VALUE_LISTS", int(value_skipping(self) and self.value_lists)))
         out.append(("ERROR_EXTREME", int(error_extreme(self))))
         return out
 
@@ -383,7 +399,9 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
        default: computed in numpy, the same arithmetic, :func:`brick_occupied_fraction`);
        mip and minip by value then take the seeded march ("hierarchy") instead of a
        proxy or list pass, except where the renderer renders in bricks (``bricked``;
-       also where ``[render] brick_size`` is set), which keep the proxy.
+       also where ``[render] brick_size`` is set), which keep the proxy; by per-tile
+       lists (``value_lists``, :func:`takes_value_lists`) up to
+       ``VALUE_LISTS_MAX_OCCUPANCY`` of the bricks occupied, by brick walks above.
     """
     if scene.layers:
         return layers_features(scene, depth, aov)
@@ -401,7 +419,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
         def without_occupancy() -> Features:
             """Where occupancy says skipping does not pay: "none", but mip and minip by value
             ask the seeded march's own cost model (occupancy does not say what it skips)."""
-            seeded = dataclasses.replace(features, skipping="hierarchy")
+            seeded = dataclasses.replace(features, skipping="hierarchy", value_lists=takes_value_lists(scene, bound))
             if sampled is not None and not bricked and value_skipping(seeded):
                 ranges = (sampled_value_ranges or sampled_ranges)(scene)
                 floor = skipping_structures.value_floor(ranges, features.mode, features.filter)
@@ -421,6 +439,7 @@ def features_for(scene: Scene, *, depth: bool = False, aov: tuple[str, ...] = ()
             # by value the seeded march's brick walk skips between the structures itself,
             # along the whole ray: a proxy or list pass would only cost (docs/skipping.md)
             kind = "hierarchy"
+            features = dataclasses.replace(features, value_lists=takes_value_lists(scene, fraction))
         features = dataclasses.replace(features, skipping=kind)
     return features
 

@@ -93,9 +93,22 @@ def _value_march_iterations(scene: Scene) -> float:
     return 2 * walk + RUN_ITERATIONS + 4 + 2
 
 
-def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False) -> float:
+def _value_lists_iterations() -> float:
+    """lib/skipping.glsl: value_march by per-tile lists (VALUE_LISTS): each entry of the
+    longest list once, a round per VALUE_RANGES entries, the flat loops' range switches, the
+    two cut pieces."""
+    from .constants import VALUE_LIST_LIMIT
+
+    rounds = VALUE_LIST_LIMIT // 4 + 1
+    return VALUE_LIST_LIMIT + rounds * (1 + 4) + 2
+
+
+def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False, lists: bool = False) -> float:
     """Loop iterations of the skipping walk of one pixel, march runs included (``by_value``:
-    mip / minip by value, features.value_skipping)."""
+    mip / minip by value, features.value_skipping; ``lists``: by per-tile lists)."""
+    if by_value and lists:  # the proxy's or the lists' own runs (hierarchy: the short rays' march), then the lists
+        own = RUN_ITERATIONS if kind == "hierarchy" else _skipping_iterations(scene, kind)
+        return own + _value_lists_iterations()
     if kind == "none":
         return RUN_ITERATIONS
     if kind == "proxy":
@@ -127,7 +140,8 @@ def count_gpu(scene: Scene, features: Features) -> SampleCount:
     # features.value_skipping (features imports this module)
     by_value = (features.mode in ("mip", "minip") and features.skipping in ("proxy", "segments", "hierarchy")
                 and not features.depth_output and features.bricks == "none")
-    iterations = math.ceil(pieces / unroll) + _skipping_iterations(scene, features.skipping, by_value)
+    iterations = math.ceil(pieces / unroll) + _skipping_iterations(scene, features.skipping, by_value,
+                                                                   features.value_lists)
     if shadow_rays:
         iterations += pieces * (math.ceil(pieces / unroll) + 1)
     if occlusion:  # six rays, each one loop of <= 5 pieces: 2 iterations per ray

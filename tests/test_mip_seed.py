@@ -1,21 +1,23 @@
 """MIP / MinIP by value, the seeded march (lib/skipping.glsl: value_march; issue 15).
 
-Each ray first marches the brick of the largest bound along it, then only the
-bricks whose bound beats the extreme so far.  Same image as skipping none
-(every filter, jitter, uint8 ties, cameras inside), fewer samples, and
-nothing of it compiled where it is not used.
+Each ray marches only the bricks whose bound beats the extreme so far: by brick
+walks (first the brick of the largest bound along it) or by per-tile lists in
+decreasing order of bound (VALUE_LISTS).  Same image as skipping none (every
+filter, jitter, uint8 ties, cameras inside), fewer samples, and nothing of it
+compiled where it is not used.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
 
 import glvol
 from glvol import first_frame, reference, skipping
-from glvol.camera import Camera
+from glvol.camera import Camera, intersect_box
 from glvol.features import Features, brick_sampled_occupancy, features_for, sampled_ranges, value_skipping
 from glvol.limits import count_gpu
 from glvol.shaders import active_source, assemble
@@ -42,6 +44,99 @@ def test_brick_bounds_are_the_value_bounds_where_occupied_and_minus_infinity_els
     expected = ranges.hi if mode == "mip" else -ranges.lo
     assert np.all(bounds[occupancy] >= expected[occupancy])  # an upper bound of every sample ...
     assert np.all(bounds[occupancy] <= expected[occupancy] + 2 * skipping.VALUE_SLACK)  # ... and a tight one
+
+
+LIST_CAMERAS = {
+    "outside": Camera(eye=(60.0, 35.0, 80.0), target=(0.0, 0.0, 0.0), fov=35.0),
+    "inside": Camera(eye=(3.0, -2.0, 5.0), target=(20.0, 10.0, -30.0), fov=70.0),
+    "orthographic": Camera(eye=(10.0, 8.0, 60.0), projection="orthographic", ortho_height=70.0),
+    "axis": Camera(eye=(0.0, 0.0, 90.0), fov=40.0),
+}
+
+
+def brick_hits(bounds, camera, size_xyz, width, height):
+    """Per pixel (H, W), the bricks with a bound whose box its ray crosses inside the volume's
+    box after its start (numpy slab tests of every pixel against every brick)."""
+    gz, gy, gx = bounds.shape
+    extent = np.asarray(size_xyz, np.float64)  # spacing 1
+    origin, direction, t_offset = camera.rays(width, height)
+    hit_box, s0, s1 = intersect_box(origin, direction, extent / 2)
+    s0 = np.maximum(s0, -t_offset)
+    hits = np.zeros((height, width, gz, gy, gx), bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k, j, i in zip(*np.nonzero(bounds > -np.inf), strict=True):
+            lo = np.array([i, j, k]) * skipping.BRICK - extent / 2
+            near, far = s0.copy(), s1.copy()
+            for axis in range(3):
+                a = (lo[axis] - origin[..., axis]) / direction[..., axis]
+                b = (lo[axis] + skipping.BRICK - origin[..., axis]) / direction[..., axis]
+                near = np.maximum(near, np.fmin(a, b))
+                far = np.minimum(far, np.fmax(a, b))
+            hits[..., k, j, i] = hit_box & (far > near + 1e-6)
+    return hits
+
+
+@pytest.mark.parametrize("camera", LIST_CAMERAS)
+def test_the_tile_lists_hold_every_brick_a_ray_crosses_in_decreasing_bound(camera):
+    """value_tile_lists against a slab test of every pixel's ray against every brick box: a
+    list holds each brick a ray of its tile crosses, in decreasing order of bound, with its
+    bound's bits (an image and a grid that tiles and bricks do not divide)."""
+    from glvol.constants import VALUE_TILE
+    from glvol.gpu.uniforms import camera_uniforms
+
+    rng = np.random.default_rng(3)
+    size = (44, 35, 51)
+    bounds = rng.random((7, 5, 6)).astype(np.float32)
+    bounds[rng.random(bounds.shape) < 0.6] = -np.inf
+    bounds[0, 0, :2] = 0.5  # a tie
+    scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros(size[::-1], np.float32)),
+                                          camera=LIST_CAMERAS[camera]).with_render(width=37, height=29)
+    ray = camera_uniforms(scene).ray
+    lists = skipping.value_tile_lists(bounds, ray, size, scene.volume.extent, 37, 29)
+    tiles_x, tiles_y = -(-37 // VALUE_TILE), -(-29 // VALUE_TILE)
+    heads = -(-(tiles_x * tiles_y + 1) // 4) * 4
+    offsets = lists[:tiles_x * tiles_y + 1].astype(np.int64)
+    entries = lists[heads:].reshape(-1, 4)
+    assert offsets[0] == 0 and np.all(np.diff(offsets) >= 0) and offsets[-1] == len(entries)
+    hits = brick_hits(bounds, scene.camera, size, 37, 29)
+    assert hits.any(axis=(2, 3, 4)).mean() > 0.2, "the rays must cross bricks"
+    for ty, tx in itertools.product(range(tiles_y), range(tiles_x)):
+        tile = entries[offsets[ty * tiles_x + tx]:offsets[ty * tiles_x + tx + 1]]
+        cells = {(int(c) >> 20 & 1023, int(c) >> 10 & 1023, int(c) & 1023) for c in tile[:, 0]}
+        listed = tile[:, 1].view(np.float32)
+        assert np.all(np.diff(listed) <= 0), (ty, tx)
+        assert all(listed[n] == bounds[cell] for n, cell in enumerate(
+            (int(c) >> 20 & 1023, int(c) >> 10 & 1023, int(c) & 1023) for c in tile[:, 0]))
+        # gl_FragCoord rows count from the bottom, the image's from the top
+        rows = slice(max(29 - (ty + 1) * VALUE_TILE, 0), 29 - ty * VALUE_TILE)
+        crossed = hits[rows, tx * VALUE_TILE:(tx + 1) * VALUE_TILE].any(axis=(0, 1))
+        assert {tuple(c) for c in np.argwhere(crossed)} <= cells, (ty, tx)
+
+
+def test_a_tile_list_longer_than_the_limit_becomes_every_piece_under_its_largest_bound():
+    """Longer than ``limit``: one entry, VALUE_LIST_ALL under the list's first (largest)
+    bound; shorter lists are whole."""
+    from glvol.constants import VALUE_LIST_ALL
+    from glvol.gpu.uniforms import camera_uniforms
+
+    rng = np.random.default_rng(4)
+    bounds = rng.random((4, 4, 4)).astype(np.float32)
+    size = (32, 32, 32)
+    scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros(size, np.float32)),
+                                          camera=LIST_CAMERAS["outside"]).with_render(width=16, height=16)
+    ray = camera_uniforms(scene).ray
+    whole = skipping.value_tile_lists(bounds, ray, size, scene.volume.extent, 16, 16)
+    cut = skipping.value_tile_lists(bounds, ray, size, scene.volume.extent, 16, 16, limit=5)
+    tiles = 4  # 2 x 2 of 8^2 pixels; their offsets padded to 8 words
+    whole_entries, cut_entries = whole[8:].reshape(-1, 4), cut[8:].reshape(-1, 4)
+    assert np.diff(whole[:tiles + 1].astype(np.int64)).max() > 5, "some list must be longer than the limit"
+    for t in range(tiles):
+        full = whole_entries[int(whole[t]):int(whole[t + 1])]
+        short = cut_entries[int(cut[t]):int(cut[t + 1])]
+        if len(full) <= 5:
+            assert np.array_equal(full, short)
+        else:
+            assert len(short) == 1 and short[0, 0] == VALUE_LIST_ALL and short[0, 1] == full[0, 1]
 
 
 def test_the_seeded_march_is_compiled_only_where_it_is_used():
@@ -84,6 +179,10 @@ def test_auto_takes_the_seeded_march_along_the_whole_ray_for_mip_by_value():
     assert features_for(grey, depth=True).skipping == "none"  # the TF occupies every brick
     assert features_for(by_value_scene("minip"), structures_wanted=lambda s, f: True).skipping == "hierarchy"
     assert features_for(by_value_scene("minip"), depth=True).skipping == "none"  # the dense rule
+    # by per-tile lists up to VALUE_LISTS_MAX_OCCUPANCY of the bricks occupied, by walks above
+    assert features_for(grey).value_lists and features_for(sparse).value_lists
+    assert not features_for(grey, occupied_fraction=lambda s, f: 0.6).value_lists
+    assert features_for(grey, occupied_fraction=lambda s, f: 0.4).value_lists
     # bricked rendering skips with the proxy only (glvol/gpu/bricks.py): mip by value keeps it
     assert features_for(grey.with_render(brick_size=16)).skipping == "proxy"
     assert features_for(grey, bricked=True, occupied_fraction=lambda s, f: 1.0).skipping == "proxy"
@@ -112,6 +211,7 @@ def test_auto_asks_the_seeded_march_cost_model_where_occupancy_says_none():
     blobs, noise = dense_mip_scene("blobs"), dense_mip_scene("noise", n=48, image=40)
     assert features_for(blobs).skipping == "none"
     assert features_for(blobs, **later).skipping == "hierarchy"
+    assert not features_for(blobs, **later).value_lists  # dense: every tile would list every brick it sees
     assert features_for(blobs.with_render(width=512, height=512)).skipping == "hierarchy"
     assert features_for(blobs, depth=True, **later).skipping == "none"  # no skipping by value: the dense rule
     assert features_for(noise).skipping == features_for(noise, **later).skipping == "none"
@@ -129,11 +229,16 @@ def test_auto_asks_the_seeded_march_cost_model_where_occupancy_says_none():
 # ------------------------------------------------------------------ on the GPU
 
 
-def assert_same_as_none(renderer, scene, kind, output_dir):
-    """Colour against none (no depth output: skipping by value is compiled without it);
-    returns (samples none, samples kind)."""
+MARCHES = ("walks", "lists")
+
+
+def assert_same_as_none(renderer, scene, kind, output_dir, march="walks"):
+    """Colour against none (no depth output: skipping by value is compiled without it) by
+    brick walks or per-tile lists; returns (samples none, samples kind)."""
     expected = renderer.render_outputs(scene.with_render(skipping="none"), aov=("steps",))
-    actual = renderer.render_outputs(scene.with_render(skipping=kind), aov=("steps",))
+    current = scene.with_render(skipping=kind)
+    features = dataclasses.replace(renderer.features_for(current), aov_steps=True, value_lists=march == "lists")
+    actual = renderer.render_features(current, features)
     assert renderer.last_features.skipping == kind and value_skipping(renderer.last_features)
     compare_images(actual.color, expected.color, TOLERANCE["skipping"], output_dir)
     assert np.all(actual.steps <= expected.steps)
@@ -162,18 +267,20 @@ def test_the_seeded_march_cost_model_decides_as_the_gpu_samples_say(renderer, ou
 
 
 @pytest.mark.gl
+@pytest.mark.parametrize("march", MARCHES)
 @pytest.mark.parametrize("kind", ["hierarchy", "proxy", "segments"])
 @pytest.mark.parametrize("mode", ["mip", "minip"])
 @pytest.mark.parametrize("filter", FILTERS)
-def test_the_seeded_march_gives_the_image_of_none(renderer, output_dir, kind, mode, filter):
-    """Jitter on.  The fraction of none's samples taken, measured on this 64^3 scene (every
-    kind alike): mip 0.16 with linear, nearest and linear-exact (before the seed:
-    proxy 0.21, segments 0.17), 0.24 Catmull-Rom and the smoothing B-spline, 0.69 the
+def test_the_seeded_march_gives_the_image_of_none(renderer, output_dir, kind, mode, filter, march):
+    """Jitter on.  The fraction of none's samples taken by the walks, measured on this 64^3
+    scene (every kind alike): mip 0.16 with linear, nearest and linear-exact (before the
+    seed: proxy 0.21, segments 0.17), 0.24 Catmull-Rom and the smoothing B-spline, 0.69 the
     prefiltered B-spline (its coefficients ring into the background); minip, which has no
     floor and skipped nothing before, 0.19 with linear and nearest, 0.80-0.85 with the
-    filters whose constant background of 1 keeps its slack (it never ties)."""
+    filters whose constant background of 1 keeps its slack (it never ties).  The lists take
+    at most as many (measured 0.13 mip, 0.14 minip with linear)."""
     scene = by_value_scene(mode, filter=filter)
-    none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
+    none, seeded = assert_same_as_none(renderer, scene, kind, output_dir, march)
     measured = {("mip", "cubic"): 0.69, ("mip", "catmull-rom"): 0.24, ("mip", "bspline"): 0.24}
     if mode == "mip":
         limit = 1.25 * measured.get((mode, filter), 0.16)
@@ -193,19 +300,21 @@ def test_the_seeded_march_equals_the_reference(renderer, output_dir, mode):
 
 @pytest.mark.gl
 @pytest.mark.parametrize("mode", ["mip", "minip"])
-def test_the_seeded_march_with_uint8_ties(renderer, output_dir, mode):
+@pytest.mark.parametrize("march", MARCHES)
+def test_the_seeded_march_with_uint8_ties(renderer, output_dir, mode, march):
     """uint8 blobs saturated at 255 (minip: at 0): many voxels and bricks tie with a ray's
     extreme; a brick whose bound only ties is skipped, the image is the same."""
     scene = saturated_scene(mode)
     for kind in ("hierarchy", "proxy", "segments"):
-        none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
+        none, seeded = assert_same_as_none(renderer, scene, kind, output_dir, march)
         assert seeded < 0.2 * none, (kind, none, seeded)
 
 
 @pytest.mark.gl
 @pytest.mark.parametrize("variant", ["positive minimum", "sparse tf", "inside", "inside a brick", "orthographic",
                                      "axis"])
-def test_the_seeded_march_variants(renderer, output_dir, variant):
+@pytest.mark.parametrize("march", MARCHES)
+def test_the_seeded_march_variants(renderer, output_dir, variant, march):
     """A volume whose minimum is not 0 (no floor: every brick occupied, only the seed skips);
     a TF zero up to 0.2 (its empty bricks get no bound); cameras inside the volume, inside
     an occupied brick, orthographic, and axis-aligned."""
@@ -226,7 +335,7 @@ def test_the_seeded_march_variants(renderer, output_dir, variant):
     elif variant == "axis":  # rays along brick faces
         scene = scene.replace(camera=Camera(eye=(0, 0, 90), fov=40.0))
     for kind in ("hierarchy", "proxy", "segments"):
-        none, seeded = assert_same_as_none(renderer, scene, kind, output_dir)
+        none, seeded = assert_same_as_none(renderer, scene, kind, output_dir, march)
     if variant in ("positive minimum", "sparse tf"):
         occupied, bricks = renderer.last_skipping["occupied"], renderer.last_skipping["bricks"]
         assert (occupied == bricks) == (variant == "positive minimum")
@@ -239,11 +348,25 @@ def test_the_seeded_march_with_long_rays(renderer, output_dir):
     """LONG_RAYS (glvol/limits.py) writes the flat loop's body out eight times per iteration."""
     scene = by_value_scene("mip")
     expected = renderer.render(scene.with_render(skipping="none"))
-    for kind in ("hierarchy", "proxy", "segments"):
+    for kind, lists in itertools.product(("hierarchy", "proxy", "segments"), (False, True)):
         current = scene.with_render(skipping=kind)
-        features = dataclasses.replace(renderer.features_for(current), long_rays=True)
+        features = dataclasses.replace(renderer.features_for(current), long_rays=True, value_lists=lists)
         assert value_skipping(features)
         compare_images(renderer.render_features(current, features).color, expected, TOLERANCE["skipping"], output_dir)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("kind", ["hierarchy", "proxy"])
+def test_the_lists_cut_at_their_limit_march_the_rest_of_the_ray(renderer, output_dir, monkeypatch, kind):
+    """Lists longer than 3 entries (VALUE_LIST_LIMIT, 4096 here) become one entry for every
+    piece: same image as none, and no more samples than it."""
+    import glvol.gpu.skipping
+
+    scene = by_value_scene("mip")
+    _, whole = assert_same_as_none(renderer, scene, kind, output_dir, "lists")
+    monkeypatch.setattr(glvol.gpu.skipping, "VALUE_LIST_LIMIT", 3)
+    none, cut = assert_same_as_none(renderer, scene, kind, output_dir, "lists")
+    assert whole < cut <= none, (whole, cut, none)
 
 
 @pytest.mark.gl
@@ -252,5 +375,5 @@ def test_tf_edits_between_frames_rebuild_the_bounds(renderer, output_dir):
     scene = by_value_scene("mip")
     edited = scene.replace(transfer=SPARSE_TF)
     for current in (scene, edited, scene):
-        for kind in ("hierarchy", "proxy"):
-            assert_same_as_none(renderer, current, kind, output_dir)
+        for kind, march in itertools.product(("hierarchy", "proxy"), MARCHES):
+            assert_same_as_none(renderer, current, kind, output_dir, march)

@@ -220,6 +220,128 @@ void value_range_add(inout ValueRanges r, int lo, int hi) {
     }
 }
 
+#if VALUE_LISTS
+// The seeded march by per-tile lists (glvol/skipping.py: value_tile_lists):
+// for each tile of VALUE_TILE² pixels, the bricks with a bound whose box its
+// rays may cross, in decreasing order of bound; an entry is (the brick's cell
+// x | y << b | z << 2b, b = VALUE_CELL_BITS, its bound's bits, 0, 0); a tile whose list would be
+// longer than VALUE_LIST_LIMIT has one entry, VALUE_LIST_ALL: every piece.
+layout(std430, binding = VALUE_TILES_BUFFER) readonly buffer ValueTiles { uvec4 u_value_tiles[]; };
+uniform int u_tiles_x;     // tiles per image row
+uniform int u_tiles_head;  // uvec4s of the tiles' offsets (tiles + 1, four to a uvec4) before the entries
+
+// The brick whose cell holds a sample point tc (scale: u_brick_scale, last: u_grid_size - 1).
+ivec3 value_cell(vec3 tc, vec3 scale, ivec3 last) {
+    return clamp(ivec3(floor(tc * scale)), ivec3(0), last);
+}
+
+// March the pieces of [a, b] (a ray whose whole interval is [s_begin, s_end])
+// that could replace the running extreme.  In rounds: collect up to
+// VALUE_RANGES of the next bricks of the pixel's list that the ray crosses
+// (each its pieces whose sample lies in it, nudged by u_skip_epsilon either
+// side, then only those whose sample point its cell holds), march them in one flat loop while
+// their bound beats the extreme, and stop at the first bound that does not:
+// the bounds decrease along the list.  The two cut pieces go by the bound of
+// the brick their sample lies in.
+bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
+                 inout int steps) {
+    a = max(a, s_begin);
+    b = min(b, s_end);
+    if (b < a) {
+        return false;
+    }
+    vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;
+    vec3 qd = ray.dir * u_inv_extent * u_brick_scale;
+    vec3 inv_qd = vec3(qd.x != 0.0 ? 1.0 / qd.x : BIG, qd.y != 0.0 ? 1.0 / qd.y : BIG,
+                       qd.z != 0.0 ? 1.0 / qd.z : BIG);
+    float epsilon = u_skip_epsilon;
+    float inv_step = u_inv_step;
+    int n_first = int(floor((s_begin - grid) * inv_step));
+    int n_last = int(ceil((s_end - grid) * inv_step)) - 1;
+    vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);  // march_pieces' expressions
+    vec3 tc_step = ray.dir * (u_step * u_inv_extent);
+    ivec2 tile = ivec2(gl_FragCoord.xy) / VALUE_TILE;
+    int t = tile.y * u_tiles_x + tile.x;
+    int head = u_tiles_head;
+    int i = int(u_value_tiles[t >> 2][t & 3]);
+    int end = int(u_value_tiles[(t + 1) >> 2][(t + 1) & 3]);
+    vec3 scale = u_brick_scale;
+    ivec3 last = u_grid_size - 1;
+    float running = VALUE_SIGN * state.value;
+    while (i < end) {
+        ivec4 r_lo = ivec4(0);
+        ivec4 r_hi = ivec4(-1);
+        vec4 r_bound = vec4(0.0);
+        int count = 0;
+        while (i < end && count < VALUE_RANGES) {
+            uvec4 entry = u_value_tiles[head + i];
+            float bound = uintBitsToFloat(entry.y);
+            ++i;
+            if (bound <= running) {
+                i = end;  // and every later bound
+                break;
+            }
+            float s_in = a;
+            float s_out = b;
+            const uint bits = uint(VALUE_CELL_BITS);
+            ivec3 cell = ivec3(uvec3(entry.x, entry.x >> bits, entry.x >> 2u * bits) & ((1u << bits) - 1u));
+            bool all = entry.x == VALUE_LIST_ALL;
+            if (!all) {
+                vec3 t0 = (vec3(cell) - q0) * inv_qd;
+                vec3 t1 = (vec3(cell) + 1.0 - q0) * inv_qd;
+                vec3 near = min(t0, t1);
+                vec3 far = max(t0, t1);
+                s_in = max(max(near.x, near.y), max(near.z, a)) - epsilon;
+                s_out = min(min(far.x, far.y), min(far.z, b)) + epsilon;
+            }
+            int n_lo = max(int(ceil((s_in - grid) * inv_step - 0.5)), n_first + 1);
+            int n_hi = min(int(floor((s_out - grid) * inv_step - 0.5)), n_last - 1);
+            // a piece is the brick's whose cell holds its sample point (the nudge took in
+            // the pieces within it of a face): each piece goes to one brick
+            while (!all && n_lo <= n_hi && value_cell(tc_first + float(n_lo) * tc_step, scale, last) != cell) {
+                ++n_lo;
+            }
+            while (!all && n_hi >= n_lo && value_cell(tc_first + float(n_hi) * tc_step, scale, last) != cell) {
+                --n_hi;
+            }
+            if (n_lo <= n_hi) {
+                r_lo = value_with(r_lo, count, n_lo);
+                r_hi = value_with(r_hi, count, n_hi);
+                r_bound = vec4(count == 0 ? bound : r_bound.x, count == 1 ? bound : r_bound.y,
+                               count == 2 ? bound : r_bound.z, count == 3 ? bound : r_bound.w);
+                ++count;
+            }
+        }
+        int k = 0;
+        int n = r_lo.x;
+        int n_hi = r_hi.x;
+        MARCH_LOOP(k < count,
+                   march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps);
+                   ++n;
+                   if (n > n_hi) {
+                       ++k;
+                       n = value_at(r_lo, k);
+                       n_hi = value_at(r_hi, k);
+                       float next = k == 1 ? r_bound.y : (k == 2 ? r_bound.z : r_bound.w);
+                       k = next > VALUE_SIGN * state.value ? k : VALUE_RANGES;
+                   })
+        running = VALUE_SIGN * state.value;
+    }
+    for (int k = 0; k < 2; ++k) {
+        int p = k == 0 ? n_first : n_last;
+        float sa = max(grid + float(p) * u_step, s_begin);
+        float sb = min(grid + float(p + 1) * u_step, s_end);
+        vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);  // march_piece's sample point
+        if (sb > sa && imageLoad(u_brick_bound, value_cell(tc, scale, last)).r > VALUE_SIGN * state.value) {
+            march_piece(ray, p, s_begin, s_end, grid, true, state, steps);
+        }
+        if (n_last == n_first) {
+            break;
+        }
+    }
+    return false;
+}
+#else
 // March the pieces of [a, b] (the occupied interval of a ray whose whole
 // interval is [s_begin, s_end]) that could replace the running extreme: the
 // seed brick's first, then every piece of a brick whose bound beats the
@@ -305,6 +427,7 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     }
     return false;
 }
+#endif  // VALUE_LISTS
 #endif
 
 #if SKIPPING == SKIPPING_PROXY

@@ -33,6 +33,9 @@ from ..constants import (
     SEGMENT_NODES_BUFFER,
     SEGMENT_NODES_UNIT,
     SEGMENT_ROW,
+    VALUE_LIST_LIMIT,
+    VALUE_TILE,
+    VALUE_TILES_BUFFER,
 )
 from ..errors import GlvolError
 from ..features import Features, brick_occupancy, sampled_ranges, value_skipping
@@ -75,6 +78,10 @@ class SkippingStructures(Resource):
         self.bounds_key: tuple | None = None
         self.brick_bounds_texture: moderngl.Texture3D | None = None  # mip/minip by value: per-brick bounds
         self.brick_bounds_key: tuple | None = None
+        self.brick_bounds: np.ndarray | None = None  # and their order (skipping.value_brick_order)
+        self.brick_order: np.ndarray | None = None
+        self.value_lists: moderngl.Buffer | None = None  # the seeded march's per-tile lists
+        self.value_lists_key: tuple | None = None
         self.targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
         self.segment_nodes: moderngl.Buffer | None = None
         self.segment_nodes_texture: moderngl.Texture | None = None
@@ -82,7 +89,7 @@ class SkippingStructures(Resource):
 
     def gl_objects(self) -> list[Any]:
         return collect_gl_objects([self.faces, self.hierarchy_texture, self.bounds_texture, self.brick_bounds_texture,
-                                   [t for _, t in self.targets.values()],
+                                   self.value_lists, [t for _, t in self.targets.values()],
                                    self.segment_nodes, self.segment_nodes_texture])
 
     def release(self) -> None:
@@ -264,6 +271,8 @@ class SkippingStructures(Resource):
             floor = skipping.value_floor(self.ranges, features.mode, features.filter)
             uniforms["u_value_floor"] = floor if floor is not None else skipping.VALUE_SIGN[features.mode] * -np.inf
             self._update_brick_bounds(features)  # lib/skipping.glsl: value_march
+            if features.value_lists:
+                uniforms.update(self._update_value_lists(scene, camera))
             n = np.array(volume.size_xyz, dtype=np.float64)
             uniforms.update({"u_brick_bound": HIERARCHY_BOUND_IMAGE_UNIT, "u_grid_size": self.ranges.counts_xyz,
                              "u_brick_scale": tuple(n / skipping.BRICK),
@@ -365,16 +374,46 @@ class SkippingStructures(Resource):
         key = (self.occupancy_version, features.mode, exact_ties)
         if key != self.brick_bounds_key or self.brick_bounds_texture is None:
             bounds = skipping.value_brick_bounds(self.ranges, self.occupancy, features.mode, exact_ties)
+            self.brick_bounds, self.brick_order = bounds, None
             z, y, x = bounds.shape
             self.brick_bounds_texture = texture3d(self.ctx, self.brick_bounds_texture, (x, y, z), 1, bounds, "f4",
                                                   moderngl.NEAREST)
             self.brick_bounds_key = key
+
+    def _update_value_lists(self, scene: Scene, camera: CameraUniforms) -> dict[str, Any]:
+        """The seeded march's per-tile brick lists (skipping.value_tile_lists) for this camera
+        and image size, rebuilt when they or the bounds change; returns their uniforms."""
+        width, height = scene.render.width, scene.render.height
+        key = (self.brick_bounds_key, tuple(sorted(camera.ray.items())), width, height, VALUE_LIST_LIMIT)
+        if key != self.value_lists_key or self.value_lists is None:
+            if self.brick_order is None:
+                self.brick_order = skipping.value_brick_order(self.brick_bounds)
+            volume = scene.volume
+            lists = skipping.value_tile_lists(self.brick_bounds, camera.ray, volume.size_xyz, volume.extent,
+                                              width, height, self.brick_order, limit=VALUE_LIST_LIMIT)
+            if self.value_lists is None or self.value_lists.size < lists.nbytes:
+                if self.value_lists is not None:
+                    self.value_lists.release()
+                self.value_lists = self.ctx.buffer(reserve=max(lists.nbytes, 1 << 16))
+            self.value_lists.write(lists)
+            self.value_lists_key = key
+            self.stats["value_lists"] = {"entries": (lists.size - self._list_heads(width, height)) // 4}
+        tiles_x = -(-width // VALUE_TILE)
+        return {"u_tiles_x": tiles_x, "u_tiles_head": self._list_heads(width, height) // 4}
+
+    @staticmethod
+    def _list_heads(width: int, height: int) -> int:
+        """Words of the lists' offsets (skipping.value_tile_lists)."""
+        tiles = -(-width // VALUE_TILE) * -(-height // VALUE_TILE)
+        return -(-(tiles + 1) // 4) * 4
 
     def bind(self, features: Features) -> None:
         kind = features.skipping
         target = self.targets[kind][1] if kind in self.targets else {}
         if value_skipping(features):
             self.brick_bounds_texture.bind_to_image(HIERARCHY_BOUND_IMAGE_UNIT, read=True, write=False)
+            if features.value_lists:
+                self.value_lists.bind_to_storage_buffer(VALUE_TILES_BUFFER)
         if kind == "proxy":
             target["tex"].use(PROXY_UNIT)
         elif kind == "hierarchy" and not value_skipping(features):
