@@ -139,8 +139,17 @@ def value_skipping(features: Features) -> bool:
 def takes_value_lists(scene: Scene, occupied: float) -> bool:
     """Whether "auto"'s seeded march takes per-tile lists (Features.value_lists) where
     ``occupied`` of the bricks are: up to VALUE_LISTS_MAX_OCCUPANCY, on a brick grid the
-    lists' cells can number (skipping.value_tile_lists: 2^VALUE_CELL_BITS bricks per axis)."""
+    lists' cells can number (skipping.value_tile_lists: 2^VALUE_CELL_BITS bricks per axis),
+    and with the whole box in front of a perspective eye: a brick that reaches behind the
+    eye's plane goes to every tile's list (a camera inside: 3.3x none's time, the walks 0.40)."""
     grid = max(-(-n // skipping_structures.BRICK) for n in scene.volume.size_xyz)
+    camera = scene.camera
+    if camera.projection != "orthographic":
+        f, _, _ = camera.basis()
+        half = np.asarray(scene.volume.extent, np.float64) / 2
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        if float(((corners - np.asarray(camera.eye, np.float64)) @ f).min()) <= 1e-6 * float(np.linalg.norm(2 * half)):
+            return False
     return occupied <= VALUE_LISTS_MAX_OCCUPANCY and grid <= 1 << VALUE_CELL_BITS
 
 

@@ -519,8 +519,10 @@ def value_tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, in
 
     ``ray``: the camera's ray uniforms (glvol.gpu.uniforms: lib/camera.glsl's).  A brick
     goes to the tiles its box's projection, grown by a pixel, meets; a box reaching behind
-    the eye's plane, to every tile.  A tile whose list would be longer than ``limit`` gets
-    one entry, :data:`VALUE_LIST_ALL` (every piece of the ray) under its largest bound.
+    the eye's plane, to every tile (so "auto" takes the lists only with the volume in front
+    of the eye: features.takes_value_lists); a box wholly behind where the rays start, to
+    none.  A tile whose list would be longer than ``limit`` gets one entry,
+    :data:`VALUE_LIST_ALL` (every piece of the ray) under its largest bound.
 
     Returns uint32: the tiles' offsets into the entries (tiles + 1, padded to a multiple of
     4), then per entry four words: the cell ``x | y << 10 | z << 20`` (VALUE_CELL_BITS), the
@@ -547,12 +549,13 @@ def value_tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, in
                 + ((planes[0] - origin[0]) * v[0])[None, None, :])
 
     aspect = float(ray["u_aspect"])
+    depth = along(f)  # from the eye; orthographic: from the centre plane, the rays start z0 before it
+    ahead = depth + (float(ray["u_cam_z0"]) if orthographic else 0.0)  # >= 0 where a ray can reach
     if orthographic:
         half = float(ray["u_ortho_half_height"])
         u, v = along(r) / (half * aspect), along(t) / half
         behind = np.zeros(u.shape, bool)
     else:
-        depth = along(f)
         tan = float(ray["u_tan_half_fov"])
         behind = depth <= 1e-6 * float(np.linalg.norm(extent))
         depth = np.where(behind, 1.0, depth)
@@ -578,7 +581,8 @@ def value_tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, in
 
     (x0, x1), (y0, y1) = tile_range(px, tiles_x), tile_range(py, tiles_y)
     x0, x1, y0, y1 = (a.astype(np.int32) for a in (x0, x1, y0, y1))
-    seen = (x1 >= x0) & (y1 >= y0)
+    behind_start = over_corners(ahead < 0.0, np.logical_and)  # wholly behind where the rays start
+    seen = (x1 >= x0) & (y1 >= y0) & ~behind_start
     order, x0, x1, y0, y1 = order[seen], x0[seen], x1[seen], y0[seen], y1[seen]
     wide = x1 - x0 + 1
     counts = wide * (y1 - y0 + 1)

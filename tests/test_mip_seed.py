@@ -183,6 +183,11 @@ def test_auto_takes_the_seeded_march_along_the_whole_ray_for_mip_by_value():
     assert features_for(grey).value_lists and features_for(sparse).value_lists
     assert not features_for(grey, occupied_fraction=lambda s, f: 0.6).value_lists
     assert features_for(grey, occupied_fraction=lambda s, f: 0.4).value_lists
+    inside = grey.replace(camera=Camera(eye=(3.0, -2.0, 5.0), target=(20.0, 10.0, -30.0), fov=70.0))
+    later = {"structures_wanted": lambda s, f: True}
+    assert features_for(inside, **later).skipping == "hierarchy" and not features_for(inside, **later).value_lists
+    orthographic = grey.replace(camera=Camera(eye=(3.0, -2.0, 5.0), projection="orthographic", ortho_height=70.0))
+    assert features_for(orthographic, **later).value_lists
     # bricked rendering skips with the proxy only (glvol/gpu/bricks.py): mip by value keeps it
     assert features_for(grey.with_render(brick_size=16)).skipping == "proxy"
     assert features_for(grey, bricked=True, occupied_fraction=lambda s, f: 1.0).skipping == "proxy"
