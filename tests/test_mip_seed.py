@@ -50,6 +50,8 @@ LIST_CAMERAS = {
     "outside": Camera(eye=(60.0, 35.0, 80.0), target=(0.0, 0.0, 0.0), fov=35.0),
     "inside": Camera(eye=(3.0, -2.0, 5.0), target=(20.0, 10.0, -30.0), fov=70.0),
     "orthographic": Camera(eye=(10.0, 8.0, 60.0), projection="orthographic", ortho_height=70.0),
+    "orthographic inside": Camera(eye=(3.0, -2.0, 5.0), target=(20.0, 10.0, -30.0), projection="orthographic",
+                                  ortho_height=40.0),
     "axis": Camera(eye=(0.0, 0.0, 90.0), fov=40.0),
 }
 
@@ -317,12 +319,12 @@ def test_the_seeded_march_with_uint8_ties(renderer, output_dir, mode, march):
 
 @pytest.mark.gl
 @pytest.mark.parametrize("variant", ["positive minimum", "sparse tf", "inside", "inside a brick", "orthographic",
-                                     "axis"])
+                                     "orthographic inside", "axis"])
 @pytest.mark.parametrize("march", MARCHES)
 def test_the_seeded_march_variants(renderer, output_dir, variant, march):
     """A volume whose minimum is not 0 (no floor: every brick occupied, only the seed skips);
     a TF zero up to 0.2 (its empty bricks get no bound); cameras inside the volume, inside
-    an occupied brick, orthographic, and axis-aligned."""
+    an occupied brick, orthographic (outside and inside), and axis-aligned."""
     scene = by_value_scene("mip")
     if variant == "positive minimum":
         scene = scene.replace(volume=glvol.Volume(scene.volume.data + 0.125, name="shifted"))
@@ -337,6 +339,9 @@ def test_the_seeded_march_variants(renderer, output_dir, variant, march):
         scene = scene.replace(camera=Camera(eye=eye, target=(0.0, 0.0, 0.0), fov=80.0))
     elif variant == "orthographic":
         scene = scene.replace(camera=Camera(eye=(10, 8, 60), projection="orthographic", ortho_height=70.0))
+    elif variant == "orthographic inside":  # rays start on a plane through the volume
+        scene = scene.replace(camera=Camera(eye=(3.0, -2.0, 5.0), target=(20.0, 10.0, -30.0),
+                                            projection="orthographic", ortho_height=40.0))
     elif variant == "axis":  # rays along brick faces
         scene = scene.replace(camera=Camera(eye=(0, 0, 90), fov=40.0))
     for kind in ("hierarchy", "proxy", "segments"):

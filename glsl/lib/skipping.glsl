@@ -223,9 +223,10 @@ void value_range_add(inout ValueRanges r, int lo, int hi) {
 #if VALUE_LISTS
 // The seeded march by per-tile lists (glvol/skipping.py: value_tile_lists):
 // for each tile of VALUE_TILE² pixels, the bricks with a bound whose box its
-// rays may cross, in decreasing order of bound; an entry is (the brick's cell
-// x | y << b | z << 2b, b = VALUE_CELL_BITS, its bound's bits, 0, 0); a tile whose list would be
-// longer than VALUE_LIST_LIMIT has one entry, VALUE_LIST_ALL: every piece.
+// rays may cross, in decreasing order of bound; an entry is (the brick's
+// cell x | y << b | z << 2b, b = VALUE_CELL_BITS, its bound's bits, 0, 0);
+// a tile whose list would be longer than VALUE_LIST_LIMIT has one entry,
+// VALUE_LIST_ALL: every piece.
 layout(std430, binding = VALUE_TILES_BUFFER) readonly buffer ValueTiles { uvec4 u_value_tiles[]; };
 uniform int u_tiles_x;     // tiles per image row
 uniform int u_tiles_head;  // uvec4s of the tiles' offsets (tiles + 1, four to a uvec4) before the entries
@@ -238,9 +239,9 @@ ivec3 value_cell(vec3 tc, vec3 scale, ivec3 last) {
 // March the pieces of [a, b] (a ray whose whole interval is [s_begin, s_end])
 // that could replace the running extreme.  In rounds: collect up to
 // VALUE_RANGES of the next bricks of the pixel's list that the ray crosses
-// (each its pieces whose sample lies in it, nudged by u_skip_epsilon either
-// side, then only those whose sample point its cell holds), march them in one flat loop while
-// their bound beats the extreme, and stop at the first bound that does not:
+// (its pieces by the slab test, nudged by u_skip_epsilon either side, then
+// only those whose sample point its cell holds), march them in one flat loop
+// while their bound beats the extreme, and stop at the first bound that does not:
 // the bounds decrease along the list.  The two cut pieces go by the bound of
 // the brick their sample lies in.
 bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
@@ -285,23 +286,23 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
             float s_out = b;
             const uint bits = uint(VALUE_CELL_BITS);
             ivec3 cell = ivec3(uvec3(entry.x, entry.x >> bits, entry.x >> 2u * bits) & ((1u << bits) - 1u));
-            bool all = entry.x == VALUE_LIST_ALL;
-            if (!all) {
+            bool whole_ray = entry.x == VALUE_LIST_ALL;
+            if (!whole_ray) {
                 vec3 t0 = (vec3(cell) - q0) * inv_qd;
                 vec3 t1 = (vec3(cell) + 1.0 - q0) * inv_qd;
-                vec3 near = min(t0, t1);
-                vec3 far = max(t0, t1);
-                s_in = max(max(near.x, near.y), max(near.z, a)) - epsilon;
-                s_out = min(min(far.x, far.y), min(far.z, b)) + epsilon;
+                vec3 enter = min(t0, t1);
+                vec3 leave = max(t0, t1);
+                s_in = max(max(enter.x, enter.y), max(enter.z, a)) - epsilon;
+                s_out = min(min(leave.x, leave.y), min(leave.z, b)) + epsilon;
             }
             int n_lo = max(int(ceil((s_in - grid) * inv_step - 0.5)), n_first + 1);
             int n_hi = min(int(floor((s_out - grid) * inv_step - 0.5)), n_last - 1);
             // a piece is the brick's whose cell holds its sample point (the nudge took in
             // the pieces within it of a face): each piece goes to one brick
-            while (!all && n_lo <= n_hi && value_cell(tc_first + float(n_lo) * tc_step, scale, last) != cell) {
+            while (!whole_ray && n_lo <= n_hi && value_cell(tc_first + float(n_lo) * tc_step, scale, last) != cell) {
                 ++n_lo;
             }
-            while (!all && n_hi >= n_lo && value_cell(tc_first + float(n_hi) * tc_step, scale, last) != cell) {
+            while (!whole_ray && n_hi >= n_lo && value_cell(tc_first + float(n_hi) * tc_step, scale, last) != cell) {
                 --n_hi;
             }
             if (n_lo <= n_hi) {
