@@ -12,7 +12,8 @@
 # temporary folder, unpacks the loaders if the machine lacks libEGL, and
 # writes to $OUT: device.txt (GL_RENDERER), render.csv (glvol bench
 # render), tf_read.csv (scripts/tf_read_cost.py), mip_bare.csv, brick_price.csv
-# (scripts/brick_price.py: does the price of bricking hold on a GPU?) and
+# (scripts/brick_price.py: does the price of bricking hold on a GPU?),
+# value_lists.csv (scripts/value_lists.py: walks or lists for the seeded march?) and
 # tests.txt (the GPU-against-reference and closed-form tests).  A few minutes on an H100.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -60,6 +61,8 @@ PY
     "$PYTHON" scripts/peers/bare_loop.py --size 256 --image 512 --out "$out/mip_bare.csv" | tail -8
     # the price of bricking: on a GPU read its wall-clock columns (CPU time is the driver's, not the GPU's)
     "$PYTHON" scripts/brick_price.py --bricks 126,254 --out "$out/brick_price.csv" | tail -6
+    # the seeded march's walks against its lists (which auto takes up to half the bricks occupied): wall columns
+    "$PYTHON" scripts/value_lists.py --frames 3 --out "$out/value_lists.csv" | tail -10
     "$PYTHON" -m pytest -q -p no:cacheprovider tests/test_gpu_matches_reference.py tests/test_closed_form.py \
         > "$out/tests.txt" 2>&1 || true
     tail -3 "$out/tests.txt"

@@ -7,8 +7,9 @@ with two and four times the blobs: a quarter and ~45 % of the bricks occupied) a
 dense blobs (every brick occupied), at 256² (step 0.5) and 512² (step 1, the peers' settings).
 Per scene: the occupied fraction, the CPU time of ``none``, the walks and the lists (medians of
 ``--frames`` frames, the three interleaved in one process; the lists of a repeated camera are
-kept, so their build is timed apart: ``build_ms``, what each new camera adds), the samples of
-each over none's (the ``steps`` AOV), and whether the images equal none's.
+kept, so their build is timed apart: ``build_ms``, what each new camera adds), the wall times
+beside them (what counts on a GPU), the samples of each over none's (the ``steps`` AOV), and
+whether the images equal none's.
 """
 
 from __future__ import annotations
@@ -43,11 +44,13 @@ def scenes() -> list[tuple[str, Scene]]:
     return out
 
 
-def cpu_ms(renderer: Renderer, scene: Scene, features) -> float:
-    start = time.process_time()
+def frame_ms(renderer: Renderer, scene: Scene, features) -> tuple[float, float]:
+    """(CPU, wall) milliseconds of one frame: on llvmpipe the CPU time is the renderer's, on a
+    GPU only the wall time is."""
+    cpu, wall = time.process_time(), time.perf_counter()
     renderer.render_features(scene, features)
     renderer.finish()
-    return (time.process_time() - start) * 1e3
+    return (time.process_time() - cpu) * 1e3, (time.perf_counter() - wall) * 1e3
 
 
 def main() -> None:
@@ -65,10 +68,10 @@ def main() -> None:
                      "lists": dataclasses.replace(seeded, value_lists=True)}
             outputs = {k: renderer.render_features(scene, dataclasses.replace(f, aov_steps=True))
                        for k, f in kinds.items()}
-            times: dict[str, list[float]] = {k: [] for k in kinds}
+            times: dict[str, list[tuple[float, float]]] = {k: [] for k in kinds}
             for _ in range(args.frames):
                 for kind, features in kinds.items():
-                    times[kind].append(cpu_ms(renderer, scene, features))
+                    times[kind].append(frame_ms(renderer, scene, features))
             structures = renderer.skipping
             bounds, order = structures.brick_bounds, structures.brick_order
             ray = camera_uniforms(scene).ray
@@ -78,13 +81,16 @@ def main() -> None:
                 skipping.value_tile_lists(bounds, ray, scene.volume.size_xyz, scene.volume.extent,
                                           scene.render.width, scene.render.height, order)
                 builds.append((time.process_time() - start) * 1e3)
-            ms = {k: statistics.median(v) for k, v in times.items()}
+            ms = {k: statistics.median(c for c, _ in v) for k, v in times.items()}
+            wall = {k: statistics.median(w for _, w in v) for k, v in times.items()}
             steps = {k: float(o.steps.sum()) for k, o in outputs.items()}
             build = statistics.median(builds)
             rows.append({
                 "scene": name, "occupied": float((bounds > -np.inf).mean()),
                 "none_cpu_ms": ms["none"], "walks": ms["walks"] / ms["none"], "lists": ms["lists"] / ms["none"],
                 "build_ms": build, "lists_new_camera": (ms["lists"] + build) / ms["none"],
+                "none_wall_ms": wall["none"], "walks_wall": wall["walks"] / wall["none"],
+                "lists_wall": wall["lists"] / wall["none"],
                 "walks_samples": steps["walks"] / steps["none"], "lists_samples": steps["lists"] / steps["none"],
                 "auto_lists": renderer.features_for(scene).value_lists,
                 "same_image": all(np.array_equal(outputs[k].color, outputs["none"].color) for k in ("walks", "lists")),
@@ -95,7 +101,7 @@ def main() -> None:
                   flush=True)
     write_csv(args.out, rows)
     print(format_table([{k: v for k, v in r.items() if k != "device"} for r in rows]))
-    print(f"device: {device}; CPU time over none's, one process; wrote {args.out}")
+    print(f"device: {device}; CPU (and wall) time over none's, one process; wrote {args.out}")
 
 
 if __name__ == "__main__":
