@@ -39,7 +39,8 @@ window shows a coarse level in one texture (:func:`glvol.levels.preview_level`:
 the store's OME-Zarr pyramid or one built by 2x downsampling) and its title
 says ``coarse level k``; between frames up to STREAM_BRICKS bricks are
 uploaded (within ``[render] memory_budget``), and once they are all resident
-(or the budget is full) the full level is drawn.  docs/viewer.md.
+(or the budget is full) the full level is drawn.  The streaming is
+:class:`glvol.viewer_streaming.BrickStream`; docs/viewer.md.
 
 Scripted runs (tests, demos): ``run(scene, frames=N, screenshot=PNG,
 events=JSON)`` opens a real window, renders N frames, saves the window's
@@ -72,13 +73,16 @@ import numpy as np
 
 from . import image_files, levels, presets
 from .errors import GlvolError
-from .gpu.bricks import brick_size_for
 from .navigation import orbit, pan, zoom
 from .renderer import Renderer
 from .scene import MODES, SKIPPING, IsoSurface, Scene
 from .shaders import glsl_dir
-from .support import check_bricks_supported, check_viewer_supported
+from .support import check_viewer_supported
 from .viewer_events import BUTTONS, MODS, Event, load_events
+from .viewer_streaming import SCRIPT_RANGE_STEPS, STREAM_BRICKS, STREAM_SECONDS, BrickStream, level_scene
+
+__all__ = ["PROGRESSIVE_PASSES", "SCRIPT_RANGE_STEPS", "STREAM_BRICKS", "STREAM_SECONDS", "Viewer",
+           "figure_pixels", "level_scene", "run"]
 
 ZOOM_PER_PIXEL = 0.01       # middle drag: notches per pixel (down = closer)
 STEP_FACTOR = 1.25
@@ -90,9 +94,6 @@ PROGRESSIVE_PASSES = 8      # jitter on and still: refine to this many passes (o
 TEACH_SIZE = 128            # teach mode: the figures' renders, longer image side in pixels
 MIN_FIGURE_DPI = 24         # teach mode: smallest dpi a figure is drawn at (fonts stay valid)
 SCRIPT_FPS = 30.0
-STREAM_BRICKS = 8           # bricked volumes: bricks uploaded between two frames
-STREAM_SECONDS = 0.05       # ... after the range pass, which runs this long between two frames
-SCRIPT_RANGE_STEPS = 4      # ... or, in scripted runs (a virtual clock), this many reads
 
 HELP = __doc__.split("Keys (also printed by ``H``)::")[1].split("A setting this")[0]
 
@@ -240,8 +241,7 @@ class Viewer:
             raise
 
         self.scripted = scripted
-        # how long the range pass of a bricked volume runs between two frames (stream_bricks)
-        self.range_budget: dict[str, Any] = {"steps": SCRIPT_RANGE_STEPS} if scripted else {"seconds": STREAM_SECONDS}
+        self.brick_stream = BrickStream(self.renderer, scripted=scripted)  # a bricked volume's bricks, coarse level
         self.initial = scene
         self.scene = scene            # what the user asked for
         self.good = scene             # the last scene that rendered
@@ -255,10 +255,6 @@ class Viewer:
         self._mean: np.ndarray | None = None
         self._shown: np.ndarray | None = None
         self.figure: str | None = None  # teach mode: the glvol.teach figure shown instead of the view
-        self.shown_level: levels.Level | None = None  # the level drawn in the last frame (None: full)
-        self.stream: dict[str, Any] | None = None  # the bricks of the current scene (BrickPass.prefetch)
-        self.stream_error = ""        # why bricks cannot stream (the coarse level stays, the title says why)
-        self._levels: tuple[Any, list[levels.Level]] | None = None
         self.last_motion = -math.inf
         self.dirty = True
         self.closing = False
@@ -469,90 +465,42 @@ class Viewer:
     # ------------------------------------------------------------------ drawing
 
     def _render_scene(self, scene: Scene) -> np.ndarray:
-        level = self.stand_in(scene)
-        previous, self.shown_level = self.shown_level, level
-        if level is None:
-            textures = self.renderer.volume
-            if previous is not None and textures.volume is previous.volume:  # the bricks replace it on the GPU
-                with self.renderer.current():
-                    textures.release()
-            return self.renderer.render(scene)  # type: ignore[return-value]
-        return self.renderer.render(level_scene(scene, level))  # type: ignore[return-value]
+        return self.renderer.render(self.brick_stream.frame_scene(scene))  # type: ignore[return-value]
+
+    # ------------------------------------------------------------------ streaming bricks (BrickStream)
 
     @property
-    def notice(self) -> str:
-        """What the title says while a coarse level stands in for the full one ("" otherwise)."""
-        level = self.shown_level
-        if level is None:
-            return ""
-        nz, ny, nx = level.shape
-        stream = self.stream
-        if stream is None:
-            done = "streaming"
-        elif stream["ranges"] < 1.0:
-            done = f"streaming, reading brick ranges {int(100 * stream['ranges'])} %"
-        else:
-            done = f"{stream['resident']}/{stream['occupied']} resident"
-        if self.stream_error:
-            done = "not streamed"
-        return f"coarse level {level.index} ({nx}x{ny}x{nz}), bricks {done}"
+    def shown_level(self) -> levels.Level | None:
+        """The level drawn in the last frame (None: the full level)."""
+        return self.brick_stream.shown_level
 
-    # ------------------------------------------------------------------ streaming bricks
+    @property
+    def stream(self) -> dict[str, Any] | None:
+        """The last :meth:`BrickPass.prefetch` counts of the current scene's bricks."""
+        return self.brick_stream.stream
 
-    def _bricked(self, scene: Scene) -> int | None:
-        return brick_size_for(scene, self.renderer.max_3d_texture_size)
+    @property
+    def range_budget(self) -> dict[str, Any]:
+        """How long the range pass of a bricked volume runs between two frames."""
+        return self.brick_stream.range_budget
 
-    def stand_in(self, scene: Scene) -> levels.Level | None:
-        """The coarse level to draw instead of ``scene``'s bricked volume while its occupied
-        bricks are not all resident; None when the full level can be drawn."""
-        brick = self._bricked(scene)
-        if brick is None:
-            return None
-        renderer = self.renderer
-        with renderer.current():  # what the full render would refuse, refused now
-            features = renderer.features_for(scene)
-            renderer.check_supported(scene, features)
-            check_bricks_supported(scene, features)
-        if self.stream is not None and not self.stream_error and self.stream.get("volume") == id(scene.volume):
-            self.stream = {**self.stream, **self.stream_bricks(scene, 0)}  # this scene's occupancy
-        if self.stream is not None and not self.stream_error and _streamed(self.stream):
-            return None
-        volume = scene.volume
-        if self._levels is None or self._levels[0] is not volume:
-            source = scene.source.path if scene.source is not None else None
-            self._levels = (volume, levels.levels(volume, source))
-        return levels.preview_level(self._levels[1], renderer.max_3d_texture_size)
-
-    def stream_bricks(self, scene: Scene, limit: int = STREAM_BRICKS) -> dict[str, Any]:
-        """Upload up to ``limit`` more of ``scene``'s occupied bricks (:meth:`BrickPass.prefetch`),
-        after the range pass, which runs STREAM_SECONDS per call (SCRIPT_RANGE_STEPS reads in
-        scripted runs) so that the window stays responsive while it reads the volume."""
-        renderer = self.renderer
-        with renderer.current():
-            features = renderer.features_for(scene)
-            renderer.transfer.update(scene, features)
-            stats = renderer.bricks.prefetch(scene, features, self._bricked(scene), alpha=renderer.transfer.alpha,
-                                             limit=limit, **self.range_budget)
-        return {**stats, "volume": id(scene.volume)}
-
-    def stream_step(self) -> None:
-        """Between frames: stream more bricks while a coarse level is shown; once all are
-        resident, the next frame draws the full level."""
-        if not self.streaming or self._bricked(self.good) is None:
-            return
-        try:
-            self.stream = self.stream_bricks(self.good)
-        except GlvolError as exc:  # e.g. a budget that holds no brick: keep the coarse level, say why
-            self.stream_error = " ".join(str(exc).split())
-            self.message = self.stream_error
-            return
-        if _streamed(self.stream):
-            self.dirty = True
+    @range_budget.setter
+    def range_budget(self, budget: dict[str, Any]) -> None:
+        self.brick_stream.range_budget = budget
 
     @property
     def streaming(self) -> bool:
         """A coarse level is shown and bricks are still to stream in."""
-        return self.shown_level is not None and not self.stream_error
+        return self.brick_stream.streaming
+
+    def stream_step(self) -> None:
+        """Between frames: stream more bricks while a coarse level is shown; once all are
+        resident, the next frame draws the full level."""
+        try:
+            if self.brick_stream.step(self.good):
+                self.dirty = True
+        except GlvolError:  # e.g. a budget that holds no brick: keep the coarse level, say why
+            self.message = self.brick_stream.error
 
     def render_frame(self) -> None:
         """Render (if anything changed) and display one frame; swap buffers."""
@@ -725,7 +673,7 @@ class Viewer:
             parts.append(f"pass {self.passes}/{max(r.samples, PROGRESSIVE_PASSES)}")
         if self.figure is not None:
             parts = [f"glvol teach {self.figure} (F next, V view)"]
-        title = " | ".join(parts + [m for m in (self.notice, self.message, self.status) if m])
+        title = " | ".join(parts + [m for m in (self.brick_stream.notice, self.message, self.status) if m])
         self.title = title
         self._glfw.set_window_title(self._window, title)
 
@@ -793,19 +741,6 @@ class Viewer:
             self.stream_step()
             self.frame_index += 1
         return self.frame_index
-
-
-def _streamed(stream: dict[str, Any]) -> bool:
-    """The range pass done, and every occupied brick resident or the budget full (the rest
-    stream within a frame)."""
-    return stream["ranges"] >= 1.0 and (stream["resident"] >= stream["occupied"] or
-                                        stream["held"] >= stream["capacity"])
-
-
-def level_scene(scene: Scene, level: levels.Level) -> Scene:
-    """``scene`` with ``level``'s volume in one texture (no bricks): what the viewer draws
-    while the full level's bricks stream in."""
-    return scene.replace(volume=level.volume).with_render(brick_size=None, memory_budget=None)
 
 
 def run(
