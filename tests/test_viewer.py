@@ -12,8 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import select
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -26,7 +24,9 @@ from glvol.camera import Camera
 from glvol.errors import GlvolError
 from glvol.scene import IsoSurface, Scene
 
-from .helpers import missing, require_module
+from . import xvfb
+from .helpers import require_module
+from .xvfb import WINDOW_TOLERANCE, compare, expected_pixels
 
 SCENE = """\
 [volume]
@@ -47,11 +47,6 @@ target = [0.0, 0.0, 0.0]
 up = [0.0, 1.0, 0.0]
 fov = 35.0
 """
-
-# The window is 8-bit sRGB, the expected image is float: rounding (0.5/255)
-# plus GL's float -> unorm conversion and the GPU pow() in the sRGB curve
-# (a few ulp, which can cross a rounding boundary): 2 levels of 255.
-WINDOW_TOLERANCE = 2
 
 
 # --------------------------------------------------------------------------- no GPU
@@ -130,64 +125,14 @@ def test_no_display_is_one_line_and_exit_code_2(tmp_path):
 
 @pytest.fixture(scope="module")
 def display():
-    """A private Xvfb server (display number chosen by Xvfb itself via -displayfd)."""
-    exe = shutil.which("Xvfb")
-    if exe is None:
-        missing("Xvfb is not installed (apt-get install xvfb)")
-    read_fd, write_fd = os.pipe()
-    proc = subprocess.Popen(
-        [exe, "-displayfd", str(write_fd), "-screen", "0", "320x240x24", "-nolisten", "tcp"],
-        pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )
-    os.close(write_fd)
-    number = b""
-    try:
-        while not number.endswith(b"\n"):
-            ready, _, _ = select.select([read_fd], [], [], 10.0)
-            if not ready:
-                pytest.fail("Xvfb did not report a display number within 10 s")
-            chunk = os.read(read_fd, 16)
-            if not chunk:
-                pytest.fail(f"Xvfb exited (code {proc.poll()}) before reporting a display")
-            number += chunk
-        yield f":{number.decode().strip()}"
-    finally:
-        os.close(read_fd)
-        proc.terminate()
-        proc.wait(timeout=10)
+    """A private Xvfb server for this module's windows."""
+    with xvfb.server() as name:
+        yield name
 
 
 def _view(display: str, folder: Path, events: list[dict], frames: int,
           scene_text: str = SCENE) -> tuple[np.ndarray, str]:
-    scene_path = folder / "scene.toml"
-    scene_path.write_text(scene_text)
-    (folder / "events.json").write_text(json.dumps(events))
-    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
-    env["DISPLAY"] = display
-    result = subprocess.run(
-        [sys.executable, "-m", "glvol.cli", "view", "scene.toml", "--frames", str(frames),
-         "--screenshot", "out.png", "--events", "events.json"],
-        cwd=folder, env=env, capture_output=True, text=True, timeout=120,
-    )
-    assert result.returncode == 0, result.stderr
-    assert "leaked GL objects: 0" in result.stdout, result.stdout
-    shot = io.read_image(folder / "out.png")
-    return np.round(shot[..., :3] * 255.0).astype(np.int32), result.stdout
-
-
-def _expected_pixels(renderer, scene: Scene) -> np.ndarray:
-    rgb = renderer.render(scene)[..., :3]  # premultiplied: over black is rgb itself
-    return np.round(io.linear_to_srgb(rgb) * 255.0).astype(np.int32)
-
-
-def _compare(actual: np.ndarray, expected: np.ndarray, output_dir: Path) -> int:
-    assert actual.shape == expected.shape, (actual.shape, expected.shape)
-    error = int(np.abs(actual - expected).max())
-    if error > WINDOW_TOLERANCE:
-        io.write_png8(output_dir / "window.png", actual.astype(np.uint8))
-        io.write_png8(output_dir / "offscreen.png", expected.astype(np.uint8))
-    assert error <= WINDOW_TOLERANCE, f"window vs offscreen: max {error} levels of 255"
-    return error
+    return xvfb.view(display, folder, events, frames, scene_text)
 
 
 @pytest.mark.gl
@@ -204,7 +149,7 @@ def test_scripted_orbit_zoom_and_step_match_the_offscreen_render(display, tmp_pa
     eye = _rotate_y(np.array([0.0, 12.0, 60.0]), -40 * 0.5) * 0.9**2
     base = Scene.load(tmp_path / "scene.toml")
     expected_scene = base.replace(camera=Camera(eye=tuple(eye), fov=35.0)).with_render(step=0.5 / 1.25)
-    _compare(shot, _expected_pixels(renderer, expected_scene), output_dir)
+    compare(shot, expected_pixels(renderer, expected_scene), output_dir)
 
     saved = Scene.load(tmp_path / "glvol-view-001.toml")
     np.testing.assert_allclose(saved.camera.eye, eye, rtol=1e-12)
@@ -231,7 +176,7 @@ def test_resize_pan_and_reset(display, tmp_path, renderer, output_dir):
     f, r, t = base.camera.basis()
     shift = -10 * per_pixel * r
     camera = Camera(eye=tuple(np.add(base.camera.eye, shift)), target=tuple(shift), fov=35.0)
-    _compare(shot, _expected_pixels(renderer, base.replace(camera=camera)), output_dir)
+    compare(shot, expected_pixels(renderer, base.replace(camera=camera)), output_dir)
 
 
 @pytest.mark.gl
@@ -261,7 +206,7 @@ def test_modes_presets_and_unsupported_settings_keep_running(display, tmp_path, 
         lo, hi = base.volume.value_range
         expected = base.replace(isos=(IsoSurface(0.5 * (lo + hi)),)).with_render(mode="iso")
         assert f"iso {0.5 * (lo + hi):.4g}" in title
-    _compare(shot, _expected_pixels(renderer, expected), output_dir)
+    compare(shot, expected_pixels(renderer, expected), output_dir)
 
 
 @pytest.mark.gl
@@ -285,7 +230,7 @@ def test_progressive_quality_while_moving(display, tmp_path, renderer, output_di
 
     stretched = stretch(stretch(coarse, 0), 1)
     expected = np.round(io.linear_to_srgb(stretched) * 255.0).astype(np.int32)
-    _compare(shot, expected, output_dir)
+    compare(shot, expected, output_dir)
 
 
 @pytest.mark.gl
@@ -309,12 +254,8 @@ def test_viewer_and_headless_renderer_share_a_process(display, tmp_path):
         "r.release()\n"
         "print('leaked', leaked, 'same', bool(np.array_equal(before, after)))\n"
     )
-    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
-    env["DISPLAY"] = display
-    result = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert "leaked 0 same True" in result.stdout, result.stdout
+    stdout = xvfb.run_on(display, tmp_path, ["-c", script])
+    assert "leaked 0 same True" in stdout, stdout
 
 
 @pytest.mark.gl
@@ -324,23 +265,12 @@ def test_a_still_jittered_view_refines_to_the_many_pass_render(display, tmp_path
     from glvol.viewer import PROGRESSIVE_PASSES
 
     scene_text = SCENE.replace("step = 0.5\n", "step = 2.0\njitter = true\n")
-    folder = tmp_path
-    (folder / "scene.toml").write_text(scene_text)
-    (folder / "events.json").write_text("[]")
-    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"}
-    env["DISPLAY"] = display
-    result = subprocess.run(
-        [sys.executable, "-m", "glvol.cli", "view", "scene.toml", "--frames", str(PROGRESSIVE_PASSES + 3),
-         "--screenshot", "out.png", "--events", "events.json"],
-        cwd=folder, env=env, capture_output=True, text=True, timeout=120,
-    )
-    assert result.returncode == 0, result.stderr
-    assert f"pass {PROGRESSIVE_PASSES}/{PROGRESSIVE_PASSES}" in result.stdout, result.stdout
-    shot = np.round(io.read_image(folder / "out.png")[..., :3] * 255.0).astype(np.int32)
-    base = Scene.load(folder / "scene.toml")
-    many = _expected_pixels(renderer, base.with_render(samples=PROGRESSIVE_PASSES))
-    one = _expected_pixels(renderer, base)
-    _compare(shot, many, output_dir)
+    shot, stdout = _view(display, tmp_path, [], frames=PROGRESSIVE_PASSES + 3, scene_text=scene_text)
+    assert f"pass {PROGRESSIVE_PASSES}/{PROGRESSIVE_PASSES}" in stdout, stdout
+    base = Scene.load(tmp_path / "scene.toml")
+    many = expected_pixels(renderer, base.with_render(samples=PROGRESSIVE_PASSES))
+    one = expected_pixels(renderer, base)
+    compare(shot, many, output_dir)
     assert np.abs(many - one).max() > 2 * WINDOW_TOLERANCE  # the refinement is visible, not a no-op
 
 
@@ -366,7 +296,7 @@ def test_teach_mode_shows_the_lecture_figure_of_the_viewed_scene(display, tmp_pa
     # V: back to the live view
     events = [{"frame": 1, "type": "key", "key": "F"}, {"frame": 2, "type": "key", "key": "V"}]
     shot, _ = _view(display, tmp_path, events, frames=4)  # 48 x 40: the figure's centre, then the view
-    _compare(shot, _expected_pixels(renderer, base), output_dir)
+    compare(shot, expected_pixels(renderer, base), output_dir)
 
 
 TF2D_SCENE = SCENE.replace(SCENE[SCENE.index("[transfer]"):SCENE.index("[render]")], """[transfer2d]
@@ -396,4 +326,4 @@ def test_a_2d_tf_scene_takes_mode_and_preset_keys(display, tmp_path, renderer, o
     base = Scene.load(tmp_path / "scene.toml")
     assert base.transfer2d is not None
     expected = base.replace(transfer=presets.preset(presets.NAMES[0], base.volume), transfer2d=None)
-    _compare(shot, _expected_pixels(renderer, expected), output_dir)
+    compare(shot, expected_pixels(renderer, expected), output_dir)
