@@ -416,7 +416,8 @@ class BrickPass(Resource):
                  limit: int, seconds: float | None = None, steps: int | None = None) -> dict[str, Any]:
         """Upload up to ``limit`` of the occupied bricks not yet resident, column by column (z
         innermost: the order of a sparse store's range pass), without evicting any; the
-        interactive viewer streams bricks between frames with it (glvol/viewer.py).  Returns ``occupied``, ``resident``
+        interactive viewer streams bricks between frames with it (glvol/viewer_streaming.py).
+        Returns ``occupied``, ``resident``
         (occupied bricks resident), ``held`` (bricks resident), ``capacity`` (slots the
         budget holds) and ``ranges``, the fraction of the range pass done: with ``seconds`` or
         ``steps`` the pass runs that long per call (``_occupancy``) and no brick is uploaded
