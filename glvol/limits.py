@@ -93,16 +93,14 @@ def _value_march_iterations(scene: Scene) -> float:
     return 2 * walk + RUN_ITERATIONS + 4 + 2
 
 
-def _value_lists_iterations(scene: Scene) -> float:
+def _value_lists_iterations() -> float:
     """lib/skipping.glsl: value_march by per-tile lists (VALUE_LISTS): each entry of the
-    longest list once, with its two trims (the pieces within the nudge, u_skip_epsilon, of
-    the brick's faces, and one to exit each), a round per VALUE_RANGES entries, the flat
-    loops' range switches, the two cut pieces."""
+    longest list once, a round per VALUE_RANGES entries, the flat loops' range switches, the
+    two cut pieces."""
     from .constants import VALUE_LIST_LIMIT
 
-    nudged = math.ceil(2e-3 * min(scene.volume.spacing) / scene.world_step)  # gpu/skipping.py: u_skip_epsilon
     rounds = VALUE_LIST_LIMIT // 4 + 1
-    return VALUE_LIST_LIMIT * (1 + 2 * (nudged + 2)) + rounds * (1 + 4) + 2
+    return VALUE_LIST_LIMIT + rounds * (1 + 4) + 2
 
 
 def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False, lists: bool = False) -> float:
@@ -110,7 +108,7 @@ def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False, lists:
     mip / minip by value, features.value_skipping; ``lists``: by per-tile lists)."""
     if by_value and lists:  # the proxy's or the lists' own runs (hierarchy: the short rays' march), then the lists
         own = RUN_ITERATIONS if kind == "hierarchy" else _skipping_iterations(scene, kind)
-        return own + _value_lists_iterations(scene)
+        return own + _value_lists_iterations()
     if kind == "none":
         return RUN_ITERATIONS
     if kind == "proxy":

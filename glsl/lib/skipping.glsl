@@ -239,9 +239,9 @@ ivec3 value_cell(vec3 tc, vec3 scale, ivec3 last) {
 // March the pieces of [a, b] (a ray whose whole interval is [s_begin, s_end])
 // that could replace the running extreme.  In rounds: collect up to
 // VALUE_RANGES of the next bricks of the pixel's list that the ray crosses
-// (its pieces by the slab test, nudged by u_skip_epsilon either side, then
-// only those whose sample point its cell holds), march them in one flat loop
-// while their bound beats the extreme, and stop at the first bound that does not:
+// (the pieces whose midpoint lies in its slab interval: each piece in one
+// brick's), march them in one flat loop while their bound beats the
+// extreme, and stop at the first bound that does not:
 // the bounds decrease along the list.  The two cut pieces go by the bound of
 // the brick their sample lies in.
 bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
@@ -255,7 +255,6 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     vec3 qd = ray.dir * u_inv_extent * u_brick_scale;
     vec3 inv_qd = vec3(qd.x != 0.0 ? 1.0 / qd.x : BIG, qd.y != 0.0 ? 1.0 / qd.y : BIG,
                        qd.z != 0.0 ? 1.0 / qd.z : BIG);
-    float epsilon = u_skip_epsilon;
     float inv_step = u_inv_step;
     int n_first = int(floor((s_begin - grid) * inv_step));
     int n_last = int(ceil((s_end - grid) * inv_step)) - 1;
@@ -292,19 +291,13 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
                 vec3 t1 = (vec3(cell) + 1.0 - q0) * inv_qd;
                 vec3 enter = min(t0, t1);
                 vec3 leave = max(t0, t1);
-                s_in = max(max(enter.x, enter.y), max(enter.z, a)) - epsilon;
-                s_out = min(min(leave.x, leave.y), min(leave.z, b)) + epsilon;
+                s_in = max(max(enter.x, enter.y), max(enter.z, a));
+                s_out = min(min(leave.x, leave.y), min(leave.z, b));
             }
+            // the pieces whose midpoint lies in [s_in, s_out): two bricks that share a face
+            // compute its crossing by the same expression, so each piece goes to one brick
             int n_lo = max(int(ceil((s_in - grid) * inv_step - 0.5)), n_first + 1);
-            int n_hi = min(int(floor((s_out - grid) * inv_step - 0.5)), n_last - 1);
-            // a piece is the brick's whose cell holds its sample point (the nudge took in
-            // the pieces within it of a face): each piece goes to one brick
-            while (!whole_ray && n_lo <= n_hi && value_cell(tc_first + float(n_lo) * tc_step, scale, last) != cell) {
-                ++n_lo;
-            }
-            while (!whole_ray && n_hi >= n_lo && value_cell(tc_first + float(n_hi) * tc_step, scale, last) != cell) {
-                --n_hi;
-            }
+            int n_hi = min(int(ceil((s_out - grid) * inv_step - 0.5)) - 1, n_last - 1);
             if (n_lo <= n_hi) {
                 r_lo = value_with(r_lo, count, n_lo);
                 r_hi = value_with(r_hi, count, n_hi);
