@@ -73,7 +73,7 @@ SEGMENT_COUNTER_BUFFER = 2
 SEGMENT_ROW = Uint(4096)  # list nodes per texture row
 SEGMENT_END = Uint(0xFFFFFFFF)  # end of a list (and an empty head)
 
-# --- the seeded march's per-tile brick lists (lib/skipping.glsl VALUE_LISTS, skipping.value_tile_lists)
+# --- the seeded march's per-tile brick lists (lib/skipping.glsl VALUE_LISTS, tile_lists.tile_lists)
 VALUE_TILES_BUFFER = 3  # their storage buffer (ray-casting program)
 VALUE_TILE = 8  # a tile's side, pixels (a multiple of llvmpipe's 4x4 blocks)
 VALUE_LIST_LIMIT = 4096  # entries of a tile's list; a longer one becomes one entry: every piece

@@ -139,7 +139,7 @@ def value_skipping(features: Features) -> bool:
 def takes_value_lists(scene: Scene, occupied: float) -> bool:
     """Whether "auto"'s seeded march takes per-tile lists (Features.value_lists) where
     ``occupied`` of the bricks are: up to VALUE_LISTS_MAX_OCCUPANCY, on a brick grid the
-    lists' cells can number (skipping.value_tile_lists: 2^VALUE_CELL_BITS bricks per axis),
+    lists' cells can number (tile_lists.tile_lists: 2^VALUE_CELL_BITS bricks per axis),
     and with the whole box in front of a perspective eye: a brick that reaches behind the
     eye's plane goes to every tile's list (a camera inside: 3.3x none's time, the walks 0.40)."""
     grid = max(-(-n // skipping_structures.BRICK) for n in scene.volume.size_xyz)

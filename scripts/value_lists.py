@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import glvol
-from glvol import skipping, synthetic
+from glvol import synthetic, tile_lists
 from glvol.bench import ess
 from glvol.bench.common import format_table, write_csv
 from glvol.gpu.uniforms import camera_uniforms
@@ -78,7 +78,7 @@ def main() -> None:
             builds = []
             for _ in range(args.frames):
                 start = time.process_time()
-                skipping.value_tile_lists(bounds, ray, scene.volume.size_xyz, scene.volume.extent,
+                tile_lists.tile_lists(bounds, ray, scene.volume.size_xyz, scene.volume.extent,
                                           scene.render.width, scene.render.height, order)
                 builds.append((time.process_time() - start) * 1e3)
             ms = {k: statistics.median(c for c, _ in v) for k, v in times.items()}

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import glvol
-from glvol import first_frame, reference, skipping
+from glvol import first_frame, reference, skipping, tile_lists
 from glvol.camera import Camera, intersect_box
 from glvol.features import Features, brick_sampled_occupancy, features_for, sampled_ranges, value_skipping
 from glvol.limits import count_gpu
@@ -80,7 +80,7 @@ def brick_hits(bounds, camera, size_xyz, width, height):
 
 @pytest.mark.parametrize("camera", LIST_CAMERAS)
 def test_the_tile_lists_hold_every_brick_a_ray_crosses_in_decreasing_bound(camera):
-    """value_tile_lists against a slab test of every pixel's ray against every brick box: a
+    """tile_lists.tile_lists against a slab test of every pixel's ray against every brick box: a
     list holds each brick a ray of its tile crosses, in decreasing order of bound, with its
     bound's bits (an image and a grid that tiles and bricks do not divide)."""
     from glvol.constants import VALUE_TILE
@@ -94,7 +94,7 @@ def test_the_tile_lists_hold_every_brick_a_ray_crosses_in_decreasing_bound(camer
     scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros(size[::-1], np.float32)),
                                           camera=LIST_CAMERAS[camera]).with_render(width=37, height=29)
     ray = camera_uniforms(scene).ray
-    lists = skipping.value_tile_lists(bounds, ray, size, scene.volume.extent, 37, 29)
+    lists = tile_lists.tile_lists(bounds, ray, size, scene.volume.extent, 37, 29)
     tiles_x, tiles_y = -(-37 // VALUE_TILE), -(-29 // VALUE_TILE)
     heads = -(-(tiles_x * tiles_y + 1) // 4) * 4
     offsets = lists[:tiles_x * tiles_y + 1].astype(np.int64)
@@ -127,8 +127,8 @@ def test_a_tile_list_longer_than_the_limit_becomes_every_piece_under_its_largest
     scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros(size, np.float32)),
                                           camera=LIST_CAMERAS["outside"]).with_render(width=16, height=16)
     ray = camera_uniforms(scene).ray
-    whole = skipping.value_tile_lists(bounds, ray, size, scene.volume.extent, 16, 16)
-    cut = skipping.value_tile_lists(bounds, ray, size, scene.volume.extent, 16, 16, limit=5)
+    whole = tile_lists.tile_lists(bounds, ray, size, scene.volume.extent, 16, 16)
+    cut = tile_lists.tile_lists(bounds, ray, size, scene.volume.extent, 16, 16, limit=5)
     tiles = 4  # 2 x 2 of 8^2 pixels; their offsets padded to 8 words
     whole_entries, cut_entries = whole[8:].reshape(-1, 4), cut[8:].reshape(-1, 4)
     assert np.diff(whole[:tiles + 1].astype(np.int64)).max() > 5, "some list must be longer than the limit"

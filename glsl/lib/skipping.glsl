@@ -221,7 +221,7 @@ void value_range_add(inout ValueRanges r, int lo, int hi) {
 }
 
 #if VALUE_LISTS
-// The seeded march by per-tile lists (glvol/skipping.py: value_tile_lists):
+// The seeded march by per-tile lists (glvol/tile_lists.py):
 // for each tile of VALUE_TILE² pixels, the bricks with a bound whose box its
 // rays may cross, in decreasing order of bound; an entry is (the brick's
 // cell x | y << b | z << 2b, b = VALUE_CELL_BITS, its bound's bits, 0, 0);

@@ -19,7 +19,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from .. import skipping
+from .. import skipping, tile_lists
 from ..constants import (
     BIG,
     HIERARCHY_BOUND_IMAGE_UNIT,
@@ -78,7 +78,7 @@ class SkippingStructures(Resource):
         self.bounds_key: tuple | None = None
         self.brick_bounds_texture: moderngl.Texture3D | None = None  # mip/minip by value: per-brick bounds
         self.brick_bounds_key: tuple | None = None
-        self.brick_bounds: np.ndarray | None = None  # and their order (skipping.value_brick_order)
+        self.brick_bounds: np.ndarray | None = None  # and their order (tile_lists.bricks_by_bound)
         self.brick_order: np.ndarray | None = None
         self.value_lists: moderngl.Buffer | None = None  # the seeded march's per-tile lists
         self.value_lists_key: tuple | None = None
@@ -381,15 +381,15 @@ class SkippingStructures(Resource):
             self.brick_bounds_key = key
 
     def _update_value_lists(self, scene: Scene, camera: CameraUniforms) -> dict[str, Any]:
-        """The seeded march's per-tile brick lists (skipping.value_tile_lists) for this camera
+        """The seeded march's per-tile brick lists (tile_lists.tile_lists) for this camera
         and image size, rebuilt when they or the bounds change; returns their uniforms."""
         width, height = scene.render.width, scene.render.height
         key = (self.brick_bounds_key, tuple(sorted(camera.ray.items())), width, height, VALUE_LIST_LIMIT)
         if key != self.value_lists_key or self.value_lists is None:
             if self.brick_order is None:
-                self.brick_order = skipping.value_brick_order(self.brick_bounds)
+                self.brick_order = tile_lists.bricks_by_bound(self.brick_bounds)
             volume = scene.volume
-            lists = skipping.value_tile_lists(self.brick_bounds, camera.ray, volume.size_xyz, volume.extent,
+            lists = tile_lists.tile_lists(self.brick_bounds, camera.ray, volume.size_xyz, volume.extent,
                                               width, height, self.brick_order, limit=VALUE_LIST_LIMIT)
             if self.value_lists is None or self.value_lists.size < lists.nbytes:
                 if self.value_lists is not None:
@@ -403,7 +403,7 @@ class SkippingStructures(Resource):
 
     @staticmethod
     def _list_heads(width: int, height: int) -> int:
-        """Words of the lists' offsets (skipping.value_tile_lists)."""
+        """Words of the lists' offsets (tile_lists.tile_lists)."""
         tiles = -(-width // VALUE_TILE) * -(-height // VALUE_TILE)
         return -(-(tiles + 1) // 4) * 4
 
