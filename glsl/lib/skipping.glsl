@@ -236,21 +236,16 @@ ivec3 value_cell(vec3 tc, vec3 scale, ivec3 last) {
     return clamp(ivec3(floor(tc * scale)), ivec3(0), last);
 }
 
-// March the pieces of [a, b] (a ray whose whole interval is [s_begin, s_end])
-// that could replace the running extreme.  In rounds: collect up to
+// The pieces of [a, b] (a ray whose whole interval is [s_begin, s_end])
+// that could replace the running extreme, by lists.  In rounds: collect up to
 // VALUE_RANGES of the next bricks of the pixel's list that the ray crosses
 // (the pieces whose midpoint lies in its slab interval: each piece in one
 // brick's), march them in one flat loop while their bound beats the
 // extreme, and stop at the first bound that does not:
 // the bounds decrease along the list.  The two cut pieces go by the bound of
-// the brick their sample lies in.
-bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
-                 inout int steps) {
-    a = max(a, s_begin);
-    b = min(b, s_end);
-    if (b < a) {
-        return false;
-    }
+// the brick their sample lies in.  [a, b] lies within [s_begin, s_end].
+bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
+                       inout int steps) {
     vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;
     vec3 qd = ray.dir * u_inv_extent * u_brick_scale;
     vec3 inv_qd = vec3(qd.x != 0.0 ? 1.0 / qd.x : BIG, qd.y != 0.0 ? 1.0 / qd.y : BIG,
@@ -336,17 +331,12 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     return false;
 }
 #else
-// March the pieces of [a, b] (the occupied interval of a ray whose whole
-// interval is [s_begin, s_end]) that could replace the running extreme: the
-// seed brick's first, then every piece of a brick whose bound beats the
-// extreme the seed left, each piece once.
-bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
-                 inout int steps) {
-    a = max(a, s_begin);
-    b = min(b, s_end);
-    if (b < a) {
-        return false;
-    }
+// The pieces of [a, b] (the occupied interval of a ray whose whole
+// interval is [s_begin, s_end]) that could replace the running extreme, by
+// walks: the seed brick's first, then every piece of a brick whose bound beats the
+// extreme the seed left, each piece once.  [a, b] lies within [s_begin, s_end].
+bool value_march_walks(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
+                       inout int steps) {
     BrickWalk walk;
     brick_walk_begin(walk, ray, a, b);
     const float NO_BOUND = uintBitsToFloat(0xFF800000u);  // -inf
@@ -422,6 +412,22 @@ bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float gr
     return false;
 }
 #endif  // VALUE_LISTS
+
+// March the pieces of [a, b] within [s_begin, s_end] that could replace the
+// running extreme: by the pixel's tile list (VALUE_LISTS) or by brick walks.
+bool value_march(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
+                 inout int steps) {
+    a = max(a, s_begin);
+    b = min(b, s_end);
+    if (b < a) {
+        return false;
+    }
+#if VALUE_LISTS
+    return value_march_lists(ray, a, b, s_begin, s_end, grid, state, steps);
+#else
+    return value_march_walks(ray, a, b, s_begin, s_end, grid, state, steps);
+#endif
+}
 #endif
 
 #if SKIPPING == SKIPPING_PROXY
