@@ -101,6 +101,30 @@ def test_two_renderers_in_one_process(renderer):
     assert renderer.gl_error() == "GL_NO_ERROR"
 
 
+def test_each_image_is_its_own_array_though_reads_share_one_staging_buffer(renderer):
+    """The target reads every output through one staging buffer (gpu/targets.py): an image
+    returned earlier must not change when later frames, of other scenes, outputs and sizes,
+    are read through it, and a new size drops the buffer for one of its own."""
+    import numpy as np
+
+    from .helpers import blob_scene
+
+    first = blob_scene(16, 24)
+    image = renderer.render(first)
+    kept = image.copy()
+    staging = renderer.target.staging
+    assert staging is not None and len(staging) == 24 * 24 * 16
+    other = renderer.render_outputs(blob_scene(16, 24).with_render(mode="mip"), aov=("steps",))
+    assert renderer.target.staging is staging and not np.array_equal(other.color, kept)
+    np.testing.assert_array_equal(image, kept)
+    assert other.steps.max() > 0 and np.all(other.color[..., 3] <= 1.0)
+    smaller = renderer.render(first.with_render(width=12, height=10))
+    assert renderer.target.staging is not staging and len(renderer.target.staging) == 12 * 10 * 16
+    np.testing.assert_array_equal(image, kept)
+    np.testing.assert_array_equal(renderer.render(first), kept)
+    assert smaller.shape == (10, 12, 4)
+
+
 def _rss() -> int:
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith("VmRSS:"):

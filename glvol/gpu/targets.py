@@ -24,10 +24,19 @@ def wanted_outputs(features: Features) -> tuple[str, ...]:
         *((name, features.aov_error) for name in COARSE_OUTPUTS)) if on)
 
 
-def read_texture(texture: moderngl.Texture, components: int, out: np.ndarray | None = None) -> np.ndarray:
-    """Read a float texture (into ``out``, if given); the one place where GL's bottom-up rows are flipped."""
+def read_texture(texture: moderngl.Texture, components: int, out: np.ndarray | None = None,
+                 staging: bytearray | None = None) -> np.ndarray:
+    """Read a float texture (into ``out``, if given); the one place where GL's bottom-up rows are flipped.
+
+    ``staging``: a buffer of at least the texture's bytes to read it through, kept across
+    frames (a fresh one per read costs a megabyte image its page faults: ~1 ms at 512²)."""
     width, height = texture.size
-    pixels = np.frombuffer(texture.read(), dtype=np.float32).reshape(height, width, components)
+    if staging is None:
+        raw = np.frombuffer(texture.read(), dtype=np.float32)
+    else:
+        texture.read_into(staging)
+        raw = np.frombuffer(staging, dtype=np.float32, count=width * height * components)
+    pixels = raw.reshape(height, width, components)
     if out is None:
         return np.ascontiguousarray(pixels[::-1])
     out[...] = pixels[::-1]
@@ -57,6 +66,7 @@ class RenderTarget(Resource):
         self.fbos: dict[tuple[str, ...], moderngl.Framebuffer] = {}
         self.fbo: moderngl.Framebuffer | None = None
         self.outputs: tuple[str, ...] = ()
+        self.staging: bytearray | None = None  # what read() reads through (grown to the largest output)
 
     def update(self, width: int, height: int, features: Features) -> moderngl.Framebuffer:
         """The framebuffer for ``features``' outputs at ``width`` x ``height`` (bound on return)."""
@@ -69,6 +79,7 @@ class RenderTarget(Resource):
             self.objects = {"color": ctx.texture(size, 4, dtype="f4")}
             self.fbos = {}
             self.size = size
+            self.staging = None
         objects = self.objects
         for name in wanted:
             if name not in objects:
@@ -106,7 +117,14 @@ class RenderTarget(Resource):
     def read(self, name: str) -> np.ndarray:
         """One output as an (H, W, components) float32 array, row 0 at the top."""
         texture = self.objects[name]
-        return read_texture(texture, texture.components)
+        return read_texture(texture, texture.components, staging=self._staging(texture))
+
+    def _staging(self, texture: moderngl.Texture) -> bytearray:
+        """The staging buffer, grown to hold ``texture``."""
+        size = 4 * texture.width * texture.height * texture.components
+        if self.staging is None or len(self.staging) < size:
+            self.staging = bytearray(size)
+        return self.staging
 
     def read_stack(self, names: tuple[str, ...]) -> np.ndarray:
         """Outputs of 4 components as one (len(names), H, W, 4) float32 array, row 0 at the top."""
@@ -114,7 +132,7 @@ class RenderTarget(Resource):
         width, height = self.size
         out = np.empty((len(names), height, width, 4), np.float32)
         for index, name in enumerate(names):
-            read_texture(self.objects[name], 4, out[index])
+            read_texture(self.objects[name], 4, out[index], self._staging(self.objects[name]))
         return out
 
     def gl_objects(self) -> list[Any]:
