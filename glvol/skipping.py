@@ -498,6 +498,42 @@ def value_brick_bounds(ranges: BrickRanges, occupancy: np.ndarray, mode: str, ex
     return np.where(occupancy, bound, np.float32(-np.inf)).astype(np.float32)
 
 
+def half_bounds(half_ranges: BrickRanges, mode: str, exact_ties: bool = False) -> np.ndarray:
+    """Per brick (of ``BRICK`` voxels) and axis x, y, z, the signed bound of its lower and its
+    upper half along that axis: (3, Z, Y, X, 2) float32, once per volume, kernel and mode (the
+    seeded march by lists cuts a brick's pieces at its mid-planes by them: tile_lists.tile_lists).
+
+    ``half_ranges``: :func:`reconstruction_ranges` at ``BRICK // 2`` voxels (the same kernel's
+    apron, so a half's bound holds every sample in it, and one a rounding puts across its
+    mid-plane); a half is four of them, its bound their largest.  A half wholly past the
+    volume takes its neighbour's (a sample on the last face may round into it).
+    """
+    if half_ranges.brick * 2 != BRICK:
+        raise ValueError(f"half_bounds: ranges of {half_ranges.brick}-voxel bricks, not {BRICK // 2}")
+    quarter = brick_value_bounds(half_ranges, mode, exact_ties)
+    gz, gy, gx = (-(-n // BRICK) for n in half_ranges.size_xyz[::-1])
+    pad = [(0, 2 * g - n) for g, n in zip((gz, gy, gx), quarter.shape, strict=True)]
+    quarter = np.pad(quarter, pad, mode="edge").reshape(gz, 2, gy, 2, gx, 2)  # Z, z half, Y, y half, X, x half
+    out = np.empty((3, gz, gy, gx, 2), np.float32)
+    for axis, half_axis in enumerate((5, 3, 1)):  # x y z
+        others = tuple(a for a in (1, 3, 5) if a != half_axis)
+        out[axis] = np.moveaxis(quarter.max(axis=others, keepdims=True), half_axis, -1).reshape(gz, gy, gx, 2)
+    return out
+
+
+def value_half_bounds(bounds: np.ndarray, halves: np.ndarray | None) -> np.ndarray:
+    """:func:`half_bounds` ``halves`` for the bricks of ``bounds`` (:func:`value_brick_bounds`):
+    where a brick's bound is -inf (not occupied) or +inf (not read), both its halves are too;
+    ``halves`` None (no half ranges: a lazily read volume): both halves take the brick's own
+    bound, so nothing is cut.  (3, Z, Y, X, 2) float32."""
+    whole = np.broadcast_to(bounds[None, ..., None], (3, *bounds.shape, 2))
+    if halves is None:
+        return whole.astype(np.float32)
+    if halves.shape != whole.shape:
+        raise ValueError(f"value_half_bounds: halves of shape {halves.shape} for bricks of shape {bounds.shape}")
+    return np.where(np.isinf(whole), whole, halves).astype(np.float32)
+
+
 def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:
     """First row of each run of rows with equal ``keys`` and consecutive ``pos``
     (rows sorted by keys, then pos)."""

@@ -3,8 +3,10 @@
 
 Per frame, for each tile of VALUE_TILE² pixels, the bricks with a bound (mip: the largest
 value a sample in them can take, minip: minus the smallest; glvol.skipping.value_brick_bounds)
-that a ray through one of its pixel centres may cross, in decreasing order of bound.  View
-dependent, unlike the structures of glvol.skipping; built on the CPU in numpy.
+that a ray through one of its pixel centres may cross, in decreasing order of bound, each with
+the bounds of its two halves along the camera's two split axes (glvol.skipping.value_half_bounds,
+:func:`split_axes`), by which the shader leaves out the pieces of a half that cannot beat the
+ray's extreme.  View dependent, unlike the structures of glvol.skipping; built on the CPU in numpy.
 """
 
 from __future__ import annotations
@@ -23,10 +25,37 @@ def bricks_by_bound(bounds: np.ndarray) -> np.ndarray:
     return order[bounds.ravel()[order] > -np.inf]
 
 
+def split_axes(ray: dict, size_xyz: tuple[int, int, int], extent_xyz: tuple[float, float, float]) -> tuple[int, int]:
+    """The two axes (0 x, 1 y, 2 z) whose mid-planes cut the lists' bricks for this camera:
+    those the view direction crosses the most bricks along per unit length (``|f_a| n_a / E_a``),
+    the largest first (the mid-plane across the axis a ray advances fastest along halves its
+    part of a brick)."""
+    f = np.abs(np.asarray(ray["u_cam_f"], np.float64)) * np.asarray(size_xyz, np.float64) / np.asarray(extent_xyz,
+                                                                                                   np.float64)
+    first, second = np.argsort(-f, kind="stable")[:2]
+    return int(first), int(second)
+
+
+def half_words(halves: np.ndarray) -> np.ndarray:
+    """(3, Z, Y, X, 2) float32 half bounds (glvol.skipping.value_half_bounds) -> (3, Z*Y*X)
+    uint32, each pair as two float16 rounded up, lower half | upper half << 16 (what
+    lib/skipping.glsl reads with unpackHalf2x16): a bound beyond float16's range becomes +inf,
+    one below -65504 becomes -65504, -inf stays -inf."""
+    with np.errstate(over="ignore"):  # beyond float16: +inf, which is above it
+        h = halves.astype(np.float16)
+    low = h.astype(np.float32) < halves
+    h[low] = np.nextafter(h[low], np.float16(np.inf))
+    bits = h.view(np.uint16).astype(np.uint32)
+    return (bits[..., 0] | (bits[..., 1] << 16)).reshape(3, -1)
+
+
+NO_CUT = np.uint32(0x7C007C00)  # two float16 +inf: neither half is ever cut
+
+
 def tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, int],
                      extent_xyz: tuple[float, float, float], width: int, height: int,
                      order: np.ndarray | None = None, tile: int = VALUE_TILE,
-                     limit: int = VALUE_LIST_LIMIT) -> np.ndarray:
+                     limit: int = VALUE_LIST_LIMIT, halves: np.ndarray | None = None) -> np.ndarray:
     """The seeded march's lists (lib/skipping.glsl, VALUE_LISTS): per tile of ``tile``² pixels
     (row-major from the bottom-left, as gl_FragCoord), the bricks of ``bounds`` (Z, Y, X;
     :func:`glvol.skipping.value_brick_bounds`) above -inf that a ray through one of its pixel centres may
@@ -39,9 +68,12 @@ def tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, int],
     none.  A tile whose list would be longer than ``limit`` gets one entry,
     :data:`VALUE_LIST_ALL` (every piece of the ray) under its largest bound.
 
+    ``halves``: the bricks' half words for the two :func:`split_axes` of this camera, (2,
+    Z*Y*X) uint32 (:func:`half_words`); None: :data:`NO_CUT`.
+
     Returns uint32: the tiles' offsets into the entries (tiles + 1, padded to a multiple of
     4), then per entry four words: the cell ``x | y << 10 | z << 20`` (VALUE_CELL_BITS), the
-    bound's float32 bits, 0, 0.
+    bound's float32 bits, and the brick's half bounds along the first and the second split axis.
     """
     gz, gy, gx = bounds.shape
     if max(gx, gy, gz) > 1 << VALUE_CELL_BITS:
@@ -127,4 +159,9 @@ def tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, int],
         cells[whole] = VALUE_LIST_ALL
     out[heads::4] = cells
     out[heads + 1::4] = bounds.ravel()[entries].astype(np.float32).view(np.uint32)
+    if halves is None:
+        out[heads + 2::4] = out[heads + 3::4] = NO_CUT
+    else:
+        out[heads + 2::4] = halves[0][entries]
+        out[heads + 3::4] = halves[1][entries]
     return out

@@ -9,7 +9,9 @@ Per scene: the occupied fraction, the CPU time of ``none``, the walks and the li
 ``--frames`` frames, the three interleaved in one process; the lists of a repeated camera are
 kept, so their build is timed apart: ``build_ms``, what each new camera adds), the wall times
 beside them (what counts on a GPU), the samples of each over none's (the ``steps`` AOV), and
-whether the images equal none's.
+whether the images equal none's.  ``--no-cut``: the lists without their bricks' half bounds
+(every half keeps its brick's bound, as for a lazily read volume), to show what the cuts at the
+bricks' mid-planes give.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import glvol
-from glvol import synthetic, tile_lists
+from glvol import skipping, synthetic, tile_lists
 from glvol.bench import ess
 from glvol.bench.common import format_table, write_csv
 from glvol.gpu.uniforms import camera_uniforms
@@ -57,7 +59,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=5)
     parser.add_argument("--out", type=Path, default=Path("docs/value_lists_llvmpipe.csv"))
+    parser.add_argument("--no-cut", action="store_true", help="halves that cut nothing")
     args = parser.parse_args()
+    if args.no_cut:
+        whole_bricks = skipping.value_half_bounds
+        skipping.value_half_bounds = lambda bounds, halves: whole_bricks(bounds, None)
     rows = []
     with Renderer() as renderer:
         device = renderer.ctx.info["GL_RENDERER"]
@@ -75,11 +81,13 @@ def main() -> None:
             structures = renderer.skipping
             bounds, order = structures.brick_bounds, structures.brick_order
             ray = camera_uniforms(scene).ray
+            axes = tile_lists.split_axes(ray, scene.volume.size_xyz, scene.volume.extent)
             builds = []
             for _ in range(args.frames):
                 start = time.process_time()
                 tile_lists.tile_lists(bounds, ray, scene.volume.size_xyz, scene.volume.extent,
-                                          scene.render.width, scene.render.height, order)
+                                      scene.render.width, scene.render.height, order,
+                                      halves=structures.brick_halves[list(axes)])
                 builds.append((time.process_time() - start) * 1e3)
             ms = {k: statistics.median(c for c, _ in v) for k, v in times.items()}
             wall = {k: statistics.median(w for _, w in v) for k, v in times.items()}
@@ -92,7 +100,7 @@ def main() -> None:
                 "none_wall_ms": wall["none"], "walks_wall": wall["walks"] / wall["none"],
                 "lists_wall": wall["lists"] / wall["none"],
                 "walks_samples": steps["walks"] / steps["none"], "lists_samples": steps["lists"] / steps["none"],
-                "auto_lists": renderer.features_for(scene).value_lists,
+                "auto_lists": renderer.features_for(scene).value_lists, "cuts": not args.no_cut,
                 "same_image": all(np.array_equal(outputs[k].color, outputs["none"].color) for k in ("walks", "lists")),
                 "device": device,
             })

@@ -20,6 +20,7 @@ from glvol import first_frame, reference, skipping, tile_lists
 from glvol.camera import Camera, intersect_box
 from glvol.features import Features, brick_sampled_occupancy, features_for, sampled_ranges, value_skipping
 from glvol.limits import count_gpu
+from glvol.reference import sample_volume
 from glvol.shaders import active_source, assemble
 from glvol.transfer import TransferFunction
 
@@ -139,6 +140,101 @@ def test_a_tile_list_longer_than_the_limit_becomes_every_piece_under_its_largest
             assert np.array_equal(full, short)
         else:
             assert len(short) == 1 and short[0, 0] == VALUE_LIST_ALL and short[0, 1] == full[0, 1]
+
+
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+@pytest.mark.parametrize("filter", ["linear", "nearest", "catmull-rom"])
+def test_a_half_bound_holds_every_sample_of_its_half(mode, filter):
+    """skipping.half_bounds: no sample in a brick's half along an axis exceeds the half's
+    bound, nor one up to half a voxel across the mid-plane or the brick's face (the shader
+    cuts a ray's pieces there in float32); on a grid that neither 8 nor 4 divides, whose last
+    upper halves lie partly or wholly past the volume.  The halves are tighter than the brick."""
+    rng = np.random.default_rng(11)
+    data = rng.random((21, 26, 35)) ** 6  # contrasty: a few high values (minip: low)
+    data = (data if mode == "mip" else 1.0 - data).astype(np.float32)
+    volume = glvol.Volume(data)
+    ranges = skipping.reconstruction_ranges(volume, filter)
+    bounds = skipping.value_brick_bounds(ranges, np.ones(ranges.lo.shape, bool), mode)
+    halves = skipping.half_bounds(skipping.reconstruction_ranges(volume, filter, brick=skipping.BRICK // 2), mode)
+    assert halves.shape == (3, *bounds.shape, 2) and halves.dtype == np.float32
+    size = np.array(volume.size_xyz, np.float64)
+    centres = (np.stack(np.meshgrid(*(np.arange(n) for n in volume.size_xyz), indexing="ij"), -1).reshape(-1, 3)
+               + 0.5) / size  # every voxel centre (there a sample is the voxel's value) ...
+    tc = rng.random((40000, 3))
+    planes = np.round(tc * size / 4) * 4 / size  # ... and points within 0.49 voxel of a half's face
+    tc = np.concatenate([centres, np.clip(planes + rng.uniform(-0.49, 0.49, tc.shape) / size, 0, 1)])
+    signed = skipping.VALUE_SIGN[mode] * sample_volume(data, np.ones(3), (tc - 0.5) * volume.extent, filter)
+    voxel = tc * size
+    counts = np.array(ranges.counts_xyz)
+    for axis in range(3):
+        for shift in (-0.49, 0.0, 0.49):  # the half a rounding may take the point to
+            moved = voxel.copy()
+            moved[:, axis] = np.clip(moved[:, axis] + shift, 0.0, size[axis] - 1e-9)
+            brick = np.minimum(np.floor(moved / skipping.BRICK).astype(np.int64), counts - 1)
+            side = (np.floor(moved[:, axis] / (skipping.BRICK // 2)).astype(np.int64) % 2)
+            bound = halves[axis, brick[:, 2], brick[:, 1], brick[:, 0], side]
+            assert np.all(signed <= bound), (axis, shift, float((signed - bound).max()))
+    assert np.all(halves <= bounds[None, ..., None])
+    assert np.mean(halves < bounds[None, ..., None]) > 0.2, "the halves must be tighter than their bricks"
+    occupancy = rng.random(bounds.shape) < 0.5
+    masked = skipping.value_half_bounds(skipping.value_brick_bounds(ranges, occupancy, mode), halves)
+    assert np.all(np.isneginf(masked[:, ~occupancy])) and np.array_equal(masked[:, occupancy], halves[:, occupancy])
+    whole = skipping.value_half_bounds(bounds, None)  # no half ranges: nothing is cut
+    assert np.array_equal(whole, np.broadcast_to(bounds[None, ..., None], whole.shape))
+
+
+def test_half_words_round_up_in_float16_and_keep_the_infinities():
+    """tile_lists.half_words: each pair as two float16 no smaller than the float32 bounds (the
+    shader compares them with the running extreme), lower half in the low 16 bits."""
+    values = np.array([0.1, 1.0, 1.0 + 2.0**-12, -0.3, 65504.0, 65520.0, 1e9, -65504.0, -7e4, np.inf, -np.inf,
+                       0.0, 2.0**-30], np.float32)
+    halves = np.zeros((3, 1, 1, len(values), 2), np.float32)
+    halves[..., 0] = values
+    halves[..., 1] = values[::-1]
+    words = tile_lists.half_words(halves)
+    assert words.shape == (3, len(values)) and words.dtype == np.uint32
+    low = (words[0] & 0xFFFF).astype(np.uint16).view(np.float16).astype(np.float32)
+    high = (words[0] >> 16).astype(np.uint16).view(np.float16).astype(np.float32)
+    for got, want in ((low, values), (high, values[::-1])):
+        assert np.all(got >= want)
+        finite = np.abs(want) < 65504  # within float16's range: at most one float16 step up
+        assert np.all(got[finite] <= np.nextafter(want[finite].astype(np.float16), np.float16(np.inf)))
+    assert low[1] == 1.0 and low[4] == 65504.0 and low[7] == -65504.0  # float16 values stay as they are
+    assert np.isposinf(low[5]) and np.isposinf(low[6]) and low[8] == -65504.0
+    assert np.isposinf(low[9]) and np.isneginf(low[10]) and low[12] > 0.0
+
+
+def test_the_split_axes_are_those_the_view_crosses_most_bricks_along():
+    """tile_lists.split_axes: by the view direction's components in voxels per unit length."""
+    from glvol.gpu.uniforms import camera_uniforms
+
+    scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros((40, 40, 40), np.float32)),
+                                          camera=Camera(eye=(20.0, 50.0, 200.0), target=(0.0, 0.0, 0.0)))
+    ray = camera_uniforms(scene).ray
+    assert tile_lists.split_axes(ray, (40, 40, 40), (40.0, 40.0, 40.0)) == (2, 1)
+    # z spacing 4: along z the view crosses a quarter of the voxels per unit length
+    assert tile_lists.split_axes(ray, (40, 40, 10), (40.0, 40.0, 40.0)) == (1, 2)
+
+
+def test_the_tile_lists_carry_the_half_bounds_of_their_bricks_along_the_split_axes():
+    """Entry words 2 and 3: the brick's half words along the first and the second split axis;
+    without halves, the pair of +inf that cuts nothing."""
+    from glvol.gpu.uniforms import camera_uniforms
+
+    rng = np.random.default_rng(6)
+    bounds = rng.random((5, 4, 6)).astype(np.float32)
+    words = rng.integers(0, 2**32, (2, bounds.size), dtype=np.uint32)
+    scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros((40, 32, 48), np.float32)),
+                                          camera=LIST_CAMERAS["outside"]).with_render(width=24, height=24)
+    ray = camera_uniforms(scene).ray
+    for halves in (words, None):
+        lists = tile_lists.tile_lists(bounds, ray, (48, 32, 40), scene.volume.extent, 24, 24, halves=halves)
+        entries = lists[-(-(9 + 1) // 4) * 4:].reshape(-1, 4)
+        assert len(entries) > 20
+        cells = entries[:, 0].astype(np.int64)
+        flat = np.ravel_multi_index((cells >> 20 & 1023, cells >> 10 & 1023, cells & 1023), bounds.shape)
+        expected = np.full((2, len(flat)), tile_lists.NO_CUT) if halves is None else halves[:, flat]
+        assert np.array_equal(entries[:, 2], expected[0]) and np.array_equal(entries[:, 3], expected[1])
 
 
 def test_the_seeded_march_is_compiled_only_where_it_is_used():
@@ -285,7 +381,7 @@ def test_the_seeded_march_gives_the_image_of_none(renderer, output_dir, kind, mo
     prefiltered B-spline (its coefficients ring into the background); minip, which has no
     floor and skipped nothing before, 0.19 with linear and nearest, 0.80-0.85 with the
     filters whose constant background of 1 keeps its slack (it never ties).  The lists take
-    at most as many (measured 0.13 mip, 0.14 minip with linear)."""
+    at most as many (measured 0.11 mip, 0.15 minip with linear)."""
     scene = by_value_scene(mode, filter=filter)
     none, seeded = assert_same_as_none(renderer, scene, kind, output_dir, march)
     measured = {("mip", "cubic"): 0.69, ("mip", "catmull-rom"): 0.24, ("mip", "bspline"): 0.24}
@@ -377,6 +473,40 @@ def test_the_lists_cut_at_their_limit_march_the_rest_of_the_ray(renderer, output
     monkeypatch.setattr(glvol.gpu.skipping, "VALUE_LIST_LIMIT", 3)
     none, cut = assert_same_as_none(renderer, scene, kind, output_dir, "lists")
     assert whole < cut <= none, (whole, cut, none)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["mip", "minip"])
+@pytest.mark.parametrize("kind", ["hierarchy", "proxy"])
+def test_the_lists_leave_out_the_halves_of_a_brick_that_cannot_beat_the_extreme(renderer, output_dir,
+                                                                                monkeypatch, mode, kind):
+    """The half bounds along the two split axes cut a listed brick's pieces at its mid-planes:
+    the image of none, and fewer samples than with halves that cut nothing (measured on this
+    scene: mip 0.71, minip 0.81 of them, hierarchy and proxy alike)."""
+    scene = by_value_scene(mode)
+    _, cut = assert_same_as_none(renderer, scene, kind, output_dir, "lists")
+    whole_bricks = skipping.value_half_bounds
+    monkeypatch.setattr(skipping, "value_half_bounds", lambda bounds, halves: whole_bricks(bounds, None))
+    renderer.skipping.brick_halves_key = None
+    none, whole = assert_same_as_none(renderer, scene, kind, output_dir, "lists")
+    assert cut < 0.95 * whole <= none, (cut, whole, none)
+    renderer.skipping.brick_halves_key = None  # for the tests after this one
+
+
+@pytest.mark.gl
+def test_a_lazily_read_volume_takes_the_lists_without_cuts(renderer, output_dir, tmp_path):
+    """A volume read lazily gets no half ranges (one more pass over its store): its lists cut
+    nothing, and the image is none's."""
+    from glvol.stores import LazyVolume, open_npy
+
+    scene = by_value_scene("mip")
+    np.save(tmp_path / "v.npy", scene.volume.data)
+    lazy = scene.replace(volume=LazyVolume(open_npy(tmp_path / "v.npy"), name="v.npy"))
+    none, seeded = assert_same_as_none(renderer, lazy, "hierarchy", output_dir, "lists")
+    assert seeded < 0.5 * none
+    bounds = renderer.skipping.brick_bounds
+    assert np.array_equal(renderer.skipping.brick_halves,  # each half: the brick's own bound
+                          tile_lists.half_words(np.broadcast_to(bounds[None, ..., None], (3, *bounds.shape, 2))))
 
 
 @pytest.mark.gl

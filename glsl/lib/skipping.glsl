@@ -224,51 +224,137 @@ void value_range_add(inout ValueRanges r, int lo, int hi) {
 // The seeded march by per-tile lists (glvol/tile_lists.py):
 // for each tile of VALUE_TILE² pixels, the bricks with a bound whose box its
 // rays may cross, in decreasing order of bound; an entry is (the brick's
-// cell x | y << b | z << 2b, b = VALUE_CELL_BITS, its bound's bits, 0, 0);
-// a tile whose list would be longer than VALUE_LIST_LIMIT has one entry,
-// VALUE_LIST_ALL: every piece.
+// cell x | y << b | z << 2b, b = VALUE_CELL_BITS, its bound's bits, and the
+// bounds of its lower and upper half along the two split axes as float16
+// pairs, lower | upper << 16); a tile whose list would be longer than
+// VALUE_LIST_LIMIT has one entry, VALUE_LIST_ALL: every piece.
 layout(std430, binding = VALUE_TILES_BUFFER) readonly buffer ValueTiles { uvec4 u_value_tiles[]; };
-uniform int u_tiles_x;     // tiles per image row
-uniform int u_tiles_head;  // uvec4s of the tiles' offsets (tiles + 1, four to a uvec4) before the entries
+uniform int u_tiles_x;       // tiles per image row
+uniform int u_tiles_head;    // uvec4s of the tiles' offsets (tiles + 1, four to a uvec4) before the entries
+uniform ivec2 u_split_axes;  // the axes (0 x, 1 y, 2 z) of the entries' half bounds (tile_lists.split_axes)
 
-// The brick whose cell holds a sample point tc (scale: u_brick_scale, last: u_grid_size - 1).
-ivec3 value_cell(vec3 tc, vec3 scale, ivec3 last) {
-    return clamp(ivec3(floor(tc * scale)), ivec3(0), last);
+// What split_cut needs of one split axis, for one ray.
+struct SplitAxis {
+    uint shift;    // of the entry's cell coordinate along the axis
+    float q0;      // the ray's brick coordinate along the axis at s = 0
+    float inv_qd;  // 1 / its rate; 0 where the ray runs parallel to the planes (never cut)
+    bool up;       // the ray meets a brick's lower half first
+};
+
+SplitAxis split_axis(int axis, vec3 q0, vec3 qd) {
+    SplitAxis split;
+    split.shift = uint(axis * VALUE_CELL_BITS);
+    split.q0 = axis == 0 ? q0.x : (axis == 1 ? q0.y : q0.z);
+    float rate = axis == 0 ? qd.x : (axis == 1 ? qd.y : qd.z);
+    split.inv_qd = rate != 0.0 ? 1.0 / rate : 0.0;
+    split.up = rate > 0.0;
+    return split;
+}
+
+// Up to VALUE_RANGES ranges of whole pieces lo..hi of one round, set in
+// order and read in order by the flat loop.
+#if LONG_RAYS
+struct ListRanges {  // a ray may take more pieces than 16 bits count: the ends as they are
+    ivec4 lo;
+    ivec4 hi;
+};
+
+ListRanges list_ranges_empty() {
+    return ListRanges(ivec4(0), ivec4(0));
+}
+
+void list_range_set(inout ListRanges r, int k, int lo, int hi, int n_first) {
+    r.lo = value_with(r.lo, k, lo);
+    r.hi = value_with(r.hi, k, hi);
+}
+
+ivec2 list_range(ListRanges r, int k, int n_first) {
+    return ivec2(value_at(r.lo, k), value_at(r.hi, k));
+}
+#else
+// A ray takes fewer than 2^16 pieces (glvol/limits.py: else LONG_RAYS), so
+// a range's ends are 16-bit offsets from its first piece, one word: four
+// registers fewer in the flat loop (docs/skipping.md: what that saves).
+struct ListRanges {
+    ivec4 ends;  // (lo - n_first) | (hi - n_first) << 16
+};
+
+ListRanges list_ranges_empty() {
+    return ListRanges(ivec4(0));  // range 0: pieces n_first..n_first, never read while count is 0
+}
+
+void list_range_set(inout ListRanges r, int k, int lo, int hi, int n_first) {
+    r.ends = value_with(r.ends, k, (lo - n_first) | ((hi - n_first) << 16));
+}
+
+ivec2 list_range(ListRanges r, int k, int n_first) {
+    int word = value_at(r.ends, k);
+    return ivec2(n_first + (word & 0xFFFF), n_first + int(uint(word) >> 16u));
+}
+#endif
+
+// Cut [s_in, s_out) (a brick's part of the ray, cell word `cell`) at the
+// brick's mid-plane across `split`: the half the ray meets first, or last,
+// goes if its bound (float16 pair `halves`) is <= the running extreme.
+void split_cut(SplitAxis split, uint cell, uint halves, float running, inout float s_in, inout float s_out) {
+    const uint mask = (1u << uint(VALUE_CELL_BITS)) - 1u;
+    float crossing = (float((cell >> split.shift) & mask) + 0.5 - split.q0) * split.inv_qd;
+    float at = min(max(crossing, s_in), s_out);
+    vec2 bound = unpackHalf2x16(halves);
+    bool cut = split.inv_qd != 0.0;
+    float first = split.up ? bound.x : bound.y;
+    float last = split.up ? bound.y : bound.x;
+    float cut_in = cut && first <= running ? at : s_in;
+    s_out = cut && last <= running ? at : s_out;
+    s_in = cut_in;
 }
 
 // The pieces of [a, b] (a ray whose whole interval is [s_begin, s_end])
 // that could replace the running extreme, by lists.  In rounds: collect up to
 // VALUE_RANGES of the next bricks of the pixel's list that the ray crosses
 // (the pieces whose midpoint lies in its slab interval: each piece in one
-// brick's), march them in one flat loop while their bound beats the
-// extreme, and stop at the first bound that does not:
-// the bounds decrease along the list.  The two cut pieces go by the bound of
-// the brick their sample lies in.  [a, b] lies within [s_begin, s_end].
+// brick's), less the halves whose bound does not beat the extreme,
+// march them in one flat loop, and stop at the first bound that does not
+// beat it: the bounds decrease along the list.  Each of the two cut pieces
+// goes by the bound of the listed brick whose interval holds its sample
+// point (none before the first bound that does not beat the extreme: then
+// no brick that could).  [a, b] lies within [s_begin, s_end].
 bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
                        inout int steps) {
     vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;
     vec3 qd = ray.dir * u_inv_extent * u_brick_scale;
     vec3 inv_qd = vec3(qd.x != 0.0 ? 1.0 / qd.x : BIG, qd.y != 0.0 ? 1.0 / qd.y : BIG,
                        qd.z != 0.0 ? 1.0 / qd.z : BIG);
+    SplitAxis split_1 = split_axis(u_split_axes.x, q0, qd);
+    SplitAxis split_2 = split_axis(u_split_axes.y, q0, qd);
     float inv_step = u_inv_step;
     int n_first = int(floor((s_begin - grid) * inv_step));
     int n_last = int(ceil((s_end - grid) * inv_step)) - 1;
     vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);  // march_pieces' expressions
     vec3 tc_step = ray.dir * (u_step * u_inv_extent);
+    // march_piece's sample points of the two cut pieces, and the bound of the
+    // brick whose interval holds each (-inf until the list meets it)
+    float mid_first = 0.5 * (max(grid + float(n_first) * u_step, s_begin)
+                             + min(grid + float(n_first) * u_step + u_step, s_end));
+    float mid_last = 0.5 * (max(grid + float(n_last) * u_step, s_begin)
+                            + min(grid + float(n_last) * u_step + u_step, s_end));
+    const float NO_BOUND = uintBitsToFloat(0xFF800000u);  // -inf: below every running extreme
+    float bound_first = NO_BOUND;
+    float bound_last = NO_BOUND;
     ivec2 tile = ivec2(gl_FragCoord.xy) / VALUE_TILE;
     int t = tile.y * u_tiles_x + tile.x;
     int head = u_tiles_head;
     int i = int(u_value_tiles[t >> 2][t & 3]);
     int end = int(u_value_tiles[(t + 1) >> 2][(t + 1) & 3]);
-    vec3 scale = u_brick_scale;
-    ivec3 last = u_grid_size - 1;
     float running = VALUE_SIGN * state.value;
+    // A ray without a floor (running -inf) marches the largest bound alone
+    // first, whose extreme then skips most of the rest; from a floor, rounds
+    // of VALUE_RANGES from the start are faster (docs/skipping.md).
+    int round_ranges = running == NO_BOUND ? 1 : VALUE_RANGES;
     while (i < end) {
-        ivec4 r_lo = ivec4(0);
-        ivec4 r_hi = ivec4(-1);
-        vec4 r_bound = vec4(0.0);
+        ListRanges ranges = list_ranges_empty();
         int count = 0;
-        while (i < end && count < VALUE_RANGES) {
+        while (i < end && count < round_ranges) {
             uvec4 entry = u_value_tiles[head + i];
             float bound = uintBitsToFloat(entry.y);
             ++i;
@@ -278,55 +364,53 @@ bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, fl
             }
             float s_in = a;
             float s_out = b;
-            const uint bits = uint(VALUE_CELL_BITS);
-            ivec3 cell = ivec3(uvec3(entry.x, entry.x >> bits, entry.x >> 2u * bits) & ((1u << bits) - 1u));
-            bool whole_ray = entry.x == VALUE_LIST_ALL;
-            if (!whole_ray) {
-                vec3 t0 = (vec3(cell) - q0) * inv_qd;
-                vec3 t1 = (vec3(cell) + 1.0 - q0) * inv_qd;
+            if (entry.x != VALUE_LIST_ALL) {
+                const uint bits = uint(VALUE_CELL_BITS);
+                vec3 cell = vec3(uvec3(entry.x, entry.x >> bits, entry.x >> 2u * bits) & ((1u << bits) - 1u));
+                vec3 t0 = (cell - q0) * inv_qd;
+                vec3 t1 = (cell + 1.0 - q0) * inv_qd;
                 vec3 enter = min(t0, t1);
                 vec3 leave = max(t0, t1);
                 s_in = max(max(enter.x, enter.y), max(enter.z, a));
                 s_out = min(min(leave.x, leave.y), min(leave.z, b));
+                split_cut(split_1, entry.x, entry.z, running, s_in, s_out);
+                split_cut(split_2, entry.x, entry.w, running, s_in, s_out);
             }
+            bound_first = s_in <= mid_first && mid_first < s_out ? bound : bound_first;
+            bound_last = s_in <= mid_last && mid_last < s_out ? bound : bound_last;
             // the pieces whose midpoint lies in [s_in, s_out): two bricks that share a face
             // compute its crossing by the same expression, so each piece goes to one brick
             int n_lo = max(int(ceil((s_in - grid) * inv_step - 0.5)), n_first + 1);
             int n_hi = min(int(ceil((s_out - grid) * inv_step - 0.5)) - 1, n_last - 1);
             if (n_lo <= n_hi) {
-                r_lo = value_with(r_lo, count, n_lo);
-                r_hi = value_with(r_hi, count, n_hi);
-                r_bound = vec4(count == 0 ? bound : r_bound.x, count == 1 ? bound : r_bound.y,
-                               count == 2 ? bound : r_bound.z, count == 3 ? bound : r_bound.w);
+                list_range_set(ranges, count, n_lo, n_hi, n_first);
                 ++count;
             }
         }
         int k = 0;
-        int n = r_lo.x;
-        int n_hi = r_hi.x;
+        ivec2 range = list_range(ranges, 0, n_first);
+        int n = range.x;
+        int n_hi = range.y;
         MARCH_LOOP(k < count,
                    march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps);
                    ++n;
                    if (n > n_hi) {
                        ++k;
-                       n = value_at(r_lo, k);
-                       n_hi = value_at(r_hi, k);
-                       float next = k == 1 ? r_bound.y : (k == 2 ? r_bound.z : r_bound.w);
-                       k = next > VALUE_SIGN * state.value ? k : VALUE_RANGES;
+                       range = list_range(ranges, k, n_first);
+                       n = range.x;
+                       n_hi = range.y;
                    })
         running = VALUE_SIGN * state.value;
+        round_ranges = VALUE_RANGES;
     }
-    for (int k = 0; k < 2; ++k) {
-        int p = k == 0 ? n_first : n_last;
-        float sa = max(grid + float(p) * u_step, s_begin);
-        float sb = min(grid + float(p + 1) * u_step, s_end);
-        vec3 tc = to_texcoord(ray.origin + (0.5 * (sa + sb)) * ray.dir);  // march_piece's sample point
-        if (sb > sa && imageLoad(u_brick_bound, value_cell(tc, scale, last)).r > VALUE_SIGN * state.value) {
-            march_piece(ray, p, s_begin, s_end, grid, true, state, steps);
-        }
-        if (n_last == n_first) {
-            break;
-        }
+    // loops of at most one pass, not ifs: llvmpipe runs an if's body for
+    // every lane, but leaves a loop once no lane goes on (most blocks of
+    // pixels need neither cut piece)
+    for (bool go = bound_first > VALUE_SIGN * state.value; go; go = false) {
+        march_piece(ray, n_first, s_begin, s_end, grid, true, state, steps);
+    }
+    for (bool go = bound_last > VALUE_SIGN * state.value && n_last != n_first; go; go = false) {
+        march_piece(ray, n_last, s_begin, s_end, grid, true, state, steps);
     }
     return false;
 }

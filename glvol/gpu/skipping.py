@@ -80,6 +80,11 @@ class SkippingStructures(Resource):
         self.brick_bounds_key: tuple | None = None
         self.brick_bounds: np.ndarray | None = None  # and their order (tile_lists.bricks_by_bound)
         self.brick_order: np.ndarray | None = None
+        self.half_bounds_key: tuple | None = None  # the lists' half bricks (skipping.half_bounds)
+        self.half_bounds: np.ndarray | None = None
+        self.brick_halves_key: tuple | None = None
+        self.brick_halves: np.ndarray | None = None  # (3, bricks) uint32: tile_lists.half_words
+        self.brick_halves_version = 0  # counts their builds: the lists' key
         self.value_lists: moderngl.Buffer | None = None  # the seeded march's per-tile lists
         self.value_lists_key: tuple | None = None
         self.targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
@@ -272,7 +277,7 @@ class SkippingStructures(Resource):
             uniforms["u_value_floor"] = floor if floor is not None else skipping.VALUE_SIGN[features.mode] * -np.inf
             self._update_brick_bounds(features)  # lib/skipping.glsl: value_march
             if features.value_lists:
-                uniforms.update(self._update_value_lists(scene, camera))
+                uniforms.update(self._update_value_lists(scene, features, camera))
             n = np.array(volume.size_xyz, dtype=np.float64)
             uniforms.update({"u_brick_bound": HIERARCHY_BOUND_IMAGE_UNIT, "u_grid_size": self.ranges.counts_xyz,
                              "u_brick_scale": tuple(n / skipping.BRICK),
@@ -380,17 +385,47 @@ class SkippingStructures(Resource):
                                                   moderngl.NEAREST)
             self.brick_bounds_key = key
 
-    def _update_value_lists(self, scene: Scene, camera: CameraUniforms) -> dict[str, Any]:
+    def _update_brick_halves(self, scene: Scene, features: Features) -> None:
+        """The lists' half bounds of every brick (skipping.value_half_bounds, packed by
+        tile_lists.half_words), once per brick bounds.  The halves themselves (skipping.half_bounds:
+        6 floats a brick) are one more pass over an in-memory volume, once per volume, kernel and
+        mode, so a TF edit reads no voxel; a lazily read volume or a sort-last region's box gets
+        none (the pass would read the store again), so nothing is cut there."""
+        key = (self.brick_bounds_key, self.ranges_key)
+        if key == self.brick_halves_key and self.brick_halves is not None:
+            return
+        from ..stores import LazyVolume
+
+        halves = None
+        assert self.ranges_key is not None
+        if not isinstance(scene.volume, LazyVolume) and self.ranges_key[2] is None:
+            exact_ties = features.filter in skipping.EXACT_TIE_FILTERS
+            halves_key = (self.ranges_key, features.mode, exact_ties)
+            if self.half_bounds_key != halves_key:
+                self.half_bounds = None  # before the pass: one set at a time
+                half_ranges = skipping.reconstruction_ranges(scene.volume, features.filter, brick=skipping.BRICK // 2)
+                self.half_bounds = skipping.half_bounds(half_ranges, features.mode, exact_ties)
+                self.half_bounds_key = halves_key
+            halves = self.half_bounds
+        self.brick_halves = tile_lists.half_words(skipping.value_half_bounds(self.brick_bounds, halves))
+        self.brick_halves_key = key
+        self.brick_halves_version += 1
+
+    def _update_value_lists(self, scene: Scene, features: Features, camera: CameraUniforms) -> dict[str, Any]:
         """The seeded march's per-tile brick lists (tile_lists.tile_lists) for this camera
         and image size, rebuilt when they or the bounds change; returns their uniforms."""
         width, height = scene.render.width, scene.render.height
-        key = (self.brick_bounds_key, tuple(sorted(camera.ray.items())), width, height, VALUE_LIST_LIMIT)
+        volume = scene.volume
+        self._update_brick_halves(scene, features)
+        axes = tile_lists.split_axes(camera.ray, volume.size_xyz, volume.extent)
+        key = (self.brick_halves_version, tuple(sorted(camera.ray.items())), width, height, VALUE_LIST_LIMIT)
         if key != self.value_lists_key or self.value_lists is None:
             if self.brick_order is None:
                 self.brick_order = tile_lists.bricks_by_bound(self.brick_bounds)
-            volume = scene.volume
+            assert self.brick_halves is not None
             lists = tile_lists.tile_lists(self.brick_bounds, camera.ray, volume.size_xyz, volume.extent,
-                                              width, height, self.brick_order, limit=VALUE_LIST_LIMIT)
+                                          width, height, self.brick_order, limit=VALUE_LIST_LIMIT,
+                                          halves=self.brick_halves[list(axes)])
             if self.value_lists is None or self.value_lists.size < lists.nbytes:
                 if self.value_lists is not None:
                     self.value_lists.release()
@@ -399,7 +434,7 @@ class SkippingStructures(Resource):
             self.value_lists_key = key
             self.stats["value_lists"] = {"entries": (lists.size - self._list_heads(width, height)) // 4}
         tiles_x = -(-width // VALUE_TILE)
-        return {"u_tiles_x": tiles_x, "u_tiles_head": self._list_heads(width, height) // 4}
+        return {"u_tiles_x": tiles_x, "u_tiles_head": self._list_heads(width, height) // 4, "u_split_axes": axes}
 
     @staticmethod
     def _list_heads(width: int, height: int) -> int:
