@@ -82,6 +82,7 @@ class SkippingStructures(Resource):
         self.brick_order: np.ndarray | None = None
         self.half_bounds_key: tuple | None = None  # the lists' half bricks (skipping.half_bounds)
         self.half_bounds: np.ndarray | None = None
+        self.half_bounds_asked: tuple | None = None  # the key a first frame asked for (then without)
         self.brick_halves_key: tuple | None = None
         self.brick_halves: np.ndarray | None = None  # (3, bricks) uint32: tile_lists.half_words
         self.brick_halves_version = 0  # counts their builds: the lists' key
@@ -385,28 +386,38 @@ class SkippingStructures(Resource):
                                                   moderngl.NEAREST)
             self.brick_bounds_key = key
 
-    def _update_brick_halves(self, scene: Scene, features: Features) -> None:
-        """The lists' half bounds of every brick (skipping.value_half_bounds, packed by
-        tile_lists.half_words), once per brick bounds.  The halves themselves (skipping.half_bounds:
-        6 floats a brick) are one more pass over an in-memory volume, once per volume, kernel and
-        mode, so a TF edit reads no voxel; a lazily read volume or a sort-last region's box gets
-        none (the pass would read the store again), so nothing is cut there."""
-        key = (self.brick_bounds_key, self.ranges_key)
-        if key == self.brick_halves_key and self.brick_halves is not None:
-            return
+    def _half_bounds(self, scene: Scene, features: Features) -> np.ndarray | None:
+        """skipping.half_bounds for this volume, kernel and mode (6 floats a brick, kept, so a TF
+        edit reads no voxel), or None: on the first frame that asks for them, as the brick ranges
+        themselves come from a volume's second frame on where a first frame would not earn them
+        (glvol.first_frame), since they are one more pass over the volume; and for a lazily read
+        volume or a sort-last region's box, where that pass would read the store again."""
         from ..stores import LazyVolume
 
-        halves = None
         assert self.ranges_key is not None
-        if not isinstance(scene.volume, LazyVolume) and self.ranges_key[2] is None:
-            exact_ties = features.filter in skipping.EXACT_TIE_FILTERS
-            halves_key = (self.ranges_key, features.mode, exact_ties)
-            if self.half_bounds_key != halves_key:
-                self.half_bounds = None  # before the pass: one set at a time
-                half_ranges = skipping.reconstruction_ranges(scene.volume, features.filter, brick=skipping.BRICK // 2)
-                self.half_bounds = skipping.half_bounds(half_ranges, features.mode, exact_ties)
-                self.half_bounds_key = halves_key
-            halves = self.half_bounds
+        if isinstance(scene.volume, LazyVolume) or self.ranges_key[2] is not None:
+            return None
+        exact_ties = features.filter in skipping.EXACT_TIE_FILTERS
+        key = (self.ranges_key, features.mode, exact_ties)
+        if key == self.half_bounds_key:
+            return self.half_bounds
+        if key != self.half_bounds_asked:
+            self.half_bounds_asked = key
+            return None
+        self.half_bounds = None  # before the pass: one set at a time
+        half_ranges = skipping.reconstruction_ranges(scene.volume, features.filter, brick=skipping.BRICK // 2)
+        self.half_bounds = skipping.half_bounds(half_ranges, features.mode, exact_ties)
+        self.half_bounds_key = key
+        return self.half_bounds
+
+    def _update_brick_halves(self, scene: Scene, features: Features) -> None:
+        """The lists' half bounds of every brick (skipping.value_half_bounds, packed by
+        tile_lists.half_words), once per brick bounds and :meth:`_half_bounds`; without those,
+        each half is its brick (nothing is cut)."""
+        halves = self._half_bounds(scene, features)
+        key = (self.brick_bounds_key, self.ranges_key, halves is not None)
+        if key == self.brick_halves_key and self.brick_halves is not None:
+            return
         self.brick_halves = tile_lists.half_words(skipping.value_half_bounds(self.brick_bounds, halves))
         self.brick_halves_key = key
         self.brick_halves_version += 1
