@@ -88,6 +88,7 @@ class SkippingStructures(Resource):
         self.brick_halves_version = 0  # counts their builds: the lists' key
         self.value_lists: moderngl.Buffer | None = None  # the seeded march's per-tile lists
         self.value_lists_key: tuple | None = None
+        self.value_lists_axes = (0, 1)  # their split axes (tile_lists.split_axes), chosen with them
         self.targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
         self.segment_nodes: moderngl.Buffer | None = None
         self.segment_nodes_texture: moderngl.Texture | None = None
@@ -428,9 +429,10 @@ class SkippingStructures(Resource):
         width, height = scene.render.width, scene.render.height
         volume = scene.volume
         self._update_brick_halves(scene, features)
-        axes = tile_lists.split_axes(camera.ray, volume.size_xyz, volume.extent)
         key = (self.brick_halves_version, tuple(sorted(camera.ray.items())), width, height, VALUE_LIST_LIMIT)
         if key != self.value_lists_key or self.value_lists is None:
+            self.value_lists_axes = tile_lists.split_axes(camera.ray, volume.size_xyz, volume.extent)
+            axes = self.value_lists_axes
             if self.brick_order is None:
                 self.brick_order = tile_lists.bricks_by_bound(self.brick_bounds)
             assert self.brick_halves is not None
@@ -445,7 +447,8 @@ class SkippingStructures(Resource):
             self.value_lists_key = key
             self.stats["value_lists"] = {"entries": (lists.size - self._list_heads(width, height)) // 4}
         tiles_x = -(-width // VALUE_TILE)
-        return {"u_tiles_x": tiles_x, "u_tiles_head": self._list_heads(width, height) // 4, "u_split_axes": axes}
+        return {"u_tiles_x": tiles_x, "u_tiles_head": self._list_heads(width, height) // 4,
+                "u_split_axes": self.value_lists_axes}
 
     @staticmethod
     def _list_heads(width: int, height: int) -> int:
