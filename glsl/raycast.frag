@@ -72,6 +72,14 @@ layout(location = LOC_COARSE + 1) out vec4 out_coarse_4h_even;
 layout(location = LOC_COARSE + 2) out vec4 out_coarse_4h_odd;
 #endif
 
+// Grid piece n cut to [s_begin, s_end]: its ends sa, sb; false where it is
+// too thin to sample (PIECE_EPSILON steps).
+bool partial_piece(int n, float s_begin, float s_end, float grid, out float sa, out float sb) {
+    sa = max(grid + float(n) * u_step, s_begin);
+    sb = min(grid + float(n) * u_step + u_step, s_end);
+    return sb - sa > PIECE_EPSILON * u_step;
+}
+
 // Grid piece n, cut to [s_begin, s_end] if it is partial: sample it at its
 // midpoint and hand it to the mode; true if the mode asked to stop (early
 // termination, opaque hit).
@@ -81,12 +89,10 @@ bool march_piece(Ray ray, int n, float s_begin, float s_end, float grid, bool pa
     float sb = sa + u_step;
     float dt = u_step;
     if (partial) {
-        sa = max(sa, s_begin);
-        sb = min(sb, s_end);
-        dt = sb - sa;
-        if (dt <= PIECE_EPSILON * u_step) {
+        if (!partial_piece(n, s_begin, s_end, grid, sa, sb)) {
             return false;
         }
+        dt = sb - sa;
     }
 #if PREINTEGRATED
     vec3 tc = to_texcoord(ray.origin + sb * ray.dir);  // back end; dvr keeps the front

@@ -63,6 +63,7 @@ TF_IMAGE_UNIT = 1  # the TF table (imageLoad is cheaper than texelFetch on llvmp
 PREINT_IMAGE_UNIT = 2  # the pre-integration table
 TF2D_IMAGE_UNIT = 2  # the 2-D TF table ([transfer2d]; never with pre-integration: glvol/support.py)
 HIERARCHY_IMAGE_UNIT = 3  # the skipping pyramid
+VALUE_LISTS_IMAGE_UNIT = 3  # the seeded march's tile lists (value skipping never reads the pyramid's occupancy)
 HIERARCHY_BOUND_IMAGE_UNIT = 4  # its per-node value bounds (mip, minip: skipping.value_pyramid)
 BRICK_STATE_IMAGE_UNIT = 5  # bricked rendering: a ray's mode state between bricks (4 units from here)
 
@@ -74,11 +75,13 @@ SEGMENT_ROW = Uint(4096)  # list nodes per texture row
 SEGMENT_END = Uint(0xFFFFFFFF)  # end of a list (and an empty head)
 
 # --- the seeded march's per-tile brick lists (lib/skipping.glsl VALUE_LISTS, tile_lists.tile_lists)
-VALUE_TILES_BUFFER = 3  # their storage buffer (ray-casting program)
+VALUE_LIST_WIDTH = 4096  # texels per row of their rgba32ui image (VALUE_LISTS_IMAGE_UNIT)
 VALUE_TILE = 8  # a tile's side, pixels (a multiple of llvmpipe's 4x4 blocks)
 VALUE_LIST_LIMIT = 4096  # entries of a tile's list; a longer one becomes one entry: every piece
 VALUE_LIST_ALL = Uint(0xFFFFFFFF)  # that entry's cell: every piece of the ray
 VALUE_CELL_BITS = 10  # bits per axis of an entry's cell, x | y << 10 | z << 20 (1024 bricks per axis)
+HALF_OFFSET_BITS = 10  # an entry's half bound: how far below its brick's, in units of HALF_OFFSET_SHIFT ...
+HALF_OFFSET_SHIFT = 16  # ... 2^16 steps of the bound's float32 bits (tile_lists.half_offsets)
 
 # --- skipping pyramid and effects
 MAX_PYRAMID_LEVELS = 16  # u_level_offset[] entries

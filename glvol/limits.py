@@ -95,12 +95,12 @@ def _value_march_iterations(scene: Scene) -> float:
 
 def _value_lists_iterations() -> float:
     """lib/skipping.glsl: value_march by per-tile lists (VALUE_LISTS): each entry of the
-    longest list once, a round per VALUE_RANGES entries, the flat loops' range switches, the
-    two cut pieces."""
+    longest list once, a round per VALUE_RANGES entries and one for the two end pieces, the
+    flat loops' range switches."""
     from .constants import VALUE_LIST_LIMIT
 
-    rounds = VALUE_LIST_LIMIT // 4 + 1
-    return VALUE_LIST_LIMIT + rounds * (1 + 4) + 2
+    rounds = VALUE_LIST_LIMIT // 4 + 2
+    return VALUE_LIST_LIMIT + rounds * (1 + 4)
 
 
 def _skipping_iterations(scene: Scene, kind: str, by_value: bool = False, lists: bool = False) -> float:

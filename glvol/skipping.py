@@ -525,13 +525,13 @@ def value_half_bounds(bounds: np.ndarray, halves: np.ndarray | None) -> np.ndarr
     """:func:`half_bounds` ``halves`` for the bricks of ``bounds`` (:func:`value_brick_bounds`):
     where a brick's bound is -inf (not occupied) or +inf (not read), both its halves are too;
     ``halves`` None (no half ranges: a lazily read volume): both halves take the brick's own
-    bound, so nothing is cut.  (3, Z, Y, X, 2) float32."""
+    bound, so nothing is cut; no half above its brick's bound.  (3, Z, Y, X, 2) float32."""
     whole = np.broadcast_to(bounds[None, ..., None], (3, *bounds.shape, 2))
     if halves is None:
         return whole.astype(np.float32)
     if halves.shape != whole.shape:
         raise ValueError(f"value_half_bounds: halves of shape {halves.shape} for bricks of shape {bounds.shape}")
-    return np.where(np.isinf(whole), whole, halves).astype(np.float32)
+    return np.minimum(np.where(np.isinf(whole), whole, halves), whole).astype(np.float32)
 
 
 def _run_starts(keys: np.ndarray, pos: np.ndarray) -> np.ndarray:

@@ -4,16 +4,23 @@
 Per frame, for each tile of VALUE_TILE² pixels, the bricks with a bound (mip: the largest
 value a sample in them can take, minip: minus the smallest; glvol.skipping.value_brick_bounds)
 that a ray through one of its pixel centres may cross, in decreasing order of bound, each with
-the bounds of its two halves along the camera's two split axes (glvol.skipping.value_half_bounds,
-:func:`split_axes`), by which the shader leaves out the pieces of a half that cannot beat the
-ray's extreme.  View dependent, unlike the structures of glvol.skipping; built on the CPU in numpy.
+the bounds of its two halves along x, y and z (:func:`half_offsets`), by which the shader leaves out
+the pieces of a half that cannot beat the ray's extreme.  View dependent, unlike the structures
+of glvol.skipping; built on the CPU in numpy, read by the shader as one rgba32ui image.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .constants import VALUE_CELL_BITS, VALUE_LIST_ALL, VALUE_LIST_LIMIT, VALUE_TILE
+from .constants import (
+    HALF_OFFSET_BITS,
+    HALF_OFFSET_SHIFT,
+    VALUE_CELL_BITS,
+    VALUE_LIST_ALL,
+    VALUE_LIST_LIMIT,
+    VALUE_TILE,
+)
 from .errors import GlvolError
 from .skipping import BRICK
 
@@ -25,41 +32,46 @@ def bricks_by_bound(bounds: np.ndarray) -> np.ndarray:
     return order[bounds.ravel()[order] > -np.inf]
 
 
-def split_axes(ray: dict, size_xyz: tuple[int, int, int], extent_xyz: tuple[float, float, float]) -> tuple[int, int]:
-    """The two axes (0 x, 1 y, 2 z) whose mid-planes cut the lists' bricks for this camera:
-    those the view direction crosses the most bricks along per unit length (``|f_a| n_a / E_a``),
-    the largest first (the mid-plane across the axis a ray advances fastest along halves its
-    part of a brick)."""
-    f = np.abs(np.asarray(ray["u_cam_f"], np.float64)) * np.asarray(size_xyz, np.float64) / np.asarray(extent_xyz,
-                                                                                                   np.float64)
-    first, second = np.argsort(-f, kind="stable")[:2]
-    return int(first), int(second)
+def ordered_bits(values: np.ndarray) -> np.ndarray:
+    """float32 ``values`` -> int64: their bits as int32, monotonic in the value (a negative
+    float's magnitude bits flipped; -0 just below +0), as lib/skipping.glsl's ordered_bits."""
+    bits = np.ascontiguousarray(values, np.float32).view(np.int32).astype(np.int64)
+    return np.where(bits >= 0, bits, bits ^ 0x7FFFFFFF)
 
 
-def half_words(halves: np.ndarray) -> np.ndarray:
-    """(3, Z, Y, X, 2) float32 half bounds (glvol.skipping.value_half_bounds) -> (3, Z*Y*X)
-    uint32, each pair as two float16 rounded up, lower half | upper half << 16 (what
-    lib/skipping.glsl reads with unpackHalf2x16): a bound beyond float16's range becomes +inf,
-    one below -65504 becomes -65504, -inf stays -inf."""
-    with np.errstate(over="ignore"):  # beyond float16: +inf, which is above it
-        h = halves.astype(np.float16)
-    low = h.astype(np.float32) < halves
-    h[low] = np.nextafter(h[low], np.float16(np.inf))
-    bits = h.view(np.uint16).astype(np.uint32)
-    return (bits[..., 0] | (bits[..., 1] << 16)).reshape(3, -1)
-
-
-NO_CUT = np.uint32(0x7C007C00)  # two float16 +inf: neither half is ever cut
+def half_offsets(halves: np.ndarray, bounds: np.ndarray, floor: float = -np.inf) -> np.ndarray:
+    """(3, Z, Y, X, 2) float32 half bounds (glvol.skipping.value_half_bounds, none above its
+    brick's) of the bricks of ``bounds`` (Z, Y, X), signed as they are, with the running
+    extreme's signed ``floor`` (lib/skipping.glsl: value_floor_begin; -inf: none) -> (2, Z*Y*X)
+    uint32: per half how far its bound lies below the brick's.  ``q`` = the difference of their
+    :func:`ordered_bits` in units of 2^HALF_OFFSET_SHIFT, rounded down, at most
+    2^HALF_OFFSET_BITS - 2, so ``ordered_bits(bound) - q *
+    2^HALF_OFFSET_SHIFT`` is an upper bound of the half's; 2^HALF_OFFSET_BITS - 1 where the
+    half is at most the floor, which a ray's extreme never is below where it marches anything.
+    lib/skipping.glsl leaves out a half whose bound so read is <= the running extreme.  The
+    resolution: 2^-7 of the bound's magnitude (2^-23 * 2^16); a half more than eight binades
+    below and above the floor reads as eight binades below.  Words: x lower | x upper << 10 |
+    y lower << 20, then y upper | z lower << 10 | z upper << 20."""
+    kb = ordered_bits(bounds)[None, ..., None]
+    q = (kb - ordered_bits(halves)) >> HALF_OFFSET_SHIFT
+    floored = (1 << HALF_OFFSET_BITS) - 1
+    q = np.clip(q, 0, floored - 1)
+    q[halves <= floor] = floored
+    q[np.isnan(halves) | np.isnan(bounds)[None, ..., None]] = 0
+    q = q.reshape(3, -1, 2).astype(np.uint32)
+    b = HALF_OFFSET_BITS
+    return np.stack([q[0, :, 0] | (q[0, :, 1] << b) | (q[1, :, 0] << 2 * b),
+                     q[1, :, 1] | (q[2, :, 0] << b) | (q[2, :, 1] << 2 * b)])
 
 
 def tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, int],
-                     extent_xyz: tuple[float, float, float], width: int, height: int,
-                     order: np.ndarray | None = None, tile: int = VALUE_TILE,
-                     limit: int = VALUE_LIST_LIMIT, halves: np.ndarray | None = None) -> np.ndarray:
+               extent_xyz: tuple[float, float, float], width: int, height: int,
+               order: np.ndarray | None = None, tile: int = VALUE_TILE,
+               limit: int = VALUE_LIST_LIMIT, halves: np.ndarray | None = None) -> np.ndarray:
     """The seeded march's lists (lib/skipping.glsl, VALUE_LISTS): per tile of ``tile``² pixels
     (row-major from the bottom-left, as gl_FragCoord), the bricks of ``bounds`` (Z, Y, X;
-    :func:`glvol.skipping.value_brick_bounds`) above -inf that a ray through one of its pixel centres may
-    cross, in decreasing order of bound.
+    :func:`glvol.skipping.value_brick_bounds`) above -inf that a ray
+    through one of its pixel centres may cross, in decreasing order of bound.
 
     ``ray``: the camera's ray uniforms (glvol.gpu.uniforms: lib/camera.glsl's).  A brick
     goes to the tiles its box's projection, grown by a pixel, meets; a box reaching behind
@@ -68,12 +80,13 @@ def tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, int],
     none.  A tile whose list would be longer than ``limit`` gets one entry,
     :data:`VALUE_LIST_ALL` (every piece of the ray) under its largest bound.
 
-    ``halves``: the bricks' half words for the two :func:`split_axes` of this camera, (2,
-    Z*Y*X) uint32 (:func:`half_words`); None: :data:`NO_CUT`.
+    ``halves``: the bricks' :func:`half_offsets`, (2, Z*Y*X) uint32; None: zeros, each half
+    its brick's bound (nothing is cut).
 
-    Returns uint32: the tiles' offsets into the entries (tiles + 1, padded to a multiple of
-    4), then per entry four words: the cell ``x | y << 10 | z << 20`` (VALUE_CELL_BITS), the
-    bound's float32 bits, and the brick's half bounds along the first and the second split axis.
+    Returns (tiles + entries, 4) uint32, the texels of lib/skipping.glsl's list image: per
+    tile its first and end texel of entries (then two zeros), then per entry the cell
+    ``x | y << 10 | z << 20`` (VALUE_CELL_BITS), the bound's float32 bits and the brick's two
+    words of half offsets.
     """
     gz, gy, gx = bounds.shape
     if max(gx, gy, gz) > 1 << VALUE_CELL_BITS:
@@ -149,19 +162,17 @@ def tile_lists(bounds: np.ndarray, ray: dict, size_xyz: tuple[int, int, int],
         keep = ~long | (position == 0)
         tiles, entries, whole = tiles[keep], entries[keep], long[keep]
         lengths = np.where(lengths > limit, 1, lengths)
-    count = len(entries)
-    heads = -(-(tiles_x * tiles_y + 1) // 4) * 4
-    out = np.zeros(heads + 4 * count, np.uint32)
-    out[1:tiles_x * tiles_y + 1] = np.cumsum(lengths)
+    tiles_n = tiles_x * tiles_y
+    out = np.zeros((tiles_n + len(entries), 4), np.uint32)
+    ends = tiles_n + np.cumsum(lengths)
+    out[:tiles_n, 0] = ends - lengths
+    out[:tiles_n, 1] = ends
     z, y, x = np.unravel_index(entries, bounds.shape)
     cells = (x | (y << VALUE_CELL_BITS) | (z << 2 * VALUE_CELL_BITS)).astype(np.uint32)
     if whole is not None:
         cells[whole] = VALUE_LIST_ALL
-    out[heads::4] = cells
-    out[heads + 1::4] = bounds.ravel()[entries].astype(np.float32).view(np.uint32)
-    if halves is None:
-        out[heads + 2::4] = out[heads + 3::4] = NO_CUT
-    else:
-        out[heads + 2::4] = halves[0][entries]
-        out[heads + 3::4] = halves[1][entries]
+    out[tiles_n:, 0] = cells
+    out[tiles_n:, 1] = bounds.ravel()[entries].astype(np.float32).view(np.uint32)
+    if halves is not None:
+        out[tiles_n:, 2:] = halves[:, entries].T
     return out

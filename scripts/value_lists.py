@@ -79,15 +79,14 @@ def main() -> None:
                 for kind, features in kinds.items():
                     times[kind].append(frame_ms(renderer, scene, features))
             structures = renderer.skipping
-            bounds, order = structures.brick_bounds, structures.brick_order
+            bounds, order = structures.brick_bounds, structures.list_order
             ray = camera_uniforms(scene).ray
-            axes = tile_lists.split_axes(ray, scene.volume.size_xyz, scene.volume.extent)
             builds = []
             for _ in range(args.frames):
                 start = time.process_time()
                 tile_lists.tile_lists(bounds, ray, scene.volume.size_xyz, scene.volume.extent,
                                       scene.render.width, scene.render.height, order,
-                                      halves=structures.brick_halves[list(axes)])
+                                      halves=structures.brick_halves)
                 builds.append((time.process_time() - start) * 1e3)
             ms = {k: statistics.median(c for c, _ in v) for k, v in times.items()}
             wall = {k: statistics.median(w for _, w in v) for k, v in times.items()}

@@ -95,21 +95,21 @@ def test_the_tile_lists_hold_every_brick_a_ray_crosses_in_decreasing_bound(camer
     scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros(size[::-1], np.float32)),
                                           camera=LIST_CAMERAS[camera]).with_render(width=37, height=29)
     ray = camera_uniforms(scene).ray
-    lists = tile_lists.tile_lists(bounds, ray, size, scene.volume.extent, 37, 29)
+    texels = tile_lists.tile_lists(bounds, ray, size, scene.volume.extent, 37, 29)
     tiles_x, tiles_y = -(-37 // VALUE_TILE), -(-29 // VALUE_TILE)
-    heads = -(-(tiles_x * tiles_y + 1) // 4) * 4
-    offsets = lists[:tiles_x * tiles_y + 1].astype(np.int64)
-    entries = lists[heads:].reshape(-1, 4)
-    assert offsets[0] == 0 and np.all(np.diff(offsets) >= 0) and offsets[-1] == len(entries)
+    tiles = tiles_x * tiles_y
+    spans = texels[:tiles, :2].astype(np.int64)
+    assert spans[0, 0] == tiles and np.array_equal(spans[1:, 0], spans[:-1, 1]) and spans[-1, 1] == len(texels)
+    assert not texels[:tiles, 2:].any()
     hits = brick_hits(bounds, scene.camera, size, 37, 29)
     assert hits.any(axis=(2, 3, 4)).mean() > 0.2, "the rays must cross bricks"
     for ty, tx in itertools.product(range(tiles_y), range(tiles_x)):
-        tile = entries[offsets[ty * tiles_x + tx]:offsets[ty * tiles_x + tx + 1]]
-        cells = {(int(c) >> 20 & 1023, int(c) >> 10 & 1023, int(c) & 1023) for c in tile[:, 0]}
+        tile = texels[slice(*spans[ty * tiles_x + tx])]
         listed = tile[:, 1].view(np.float32)
         assert np.all(np.diff(listed) <= 0), (ty, tx)
-        assert all(listed[n] == bounds[cell] for n, cell in enumerate(
-            (int(c) >> 20 & 1023, int(c) >> 10 & 1023, int(c) & 1023) for c in tile[:, 0]))
+        cells = [(int(c) >> 20 & 1023, int(c) >> 10 & 1023, int(c) & 1023) for c in tile[:, 0]]
+        assert all(listed[n] == bounds[cell] for n, cell in enumerate(cells))
+        cells = set(cells)
         # gl_FragCoord rows count from the bottom, the image's from the top
         rows = slice(max(29 - (ty + 1) * VALUE_TILE, 0), 29 - ty * VALUE_TILE)
         crossed = hits[rows, tx * VALUE_TILE:(tx + 1) * VALUE_TILE].any(axis=(0, 1))
@@ -130,16 +130,15 @@ def test_a_tile_list_longer_than_the_limit_becomes_every_piece_under_its_largest
     ray = camera_uniforms(scene).ray
     whole = tile_lists.tile_lists(bounds, ray, size, scene.volume.extent, 16, 16)
     cut = tile_lists.tile_lists(bounds, ray, size, scene.volume.extent, 16, 16, limit=5)
-    tiles = 4  # 2 x 2 of 8^2 pixels; their offsets padded to 8 words
-    whole_entries, cut_entries = whole[8:].reshape(-1, 4), cut[8:].reshape(-1, 4)
-    assert np.diff(whole[:tiles + 1].astype(np.int64)).max() > 5, "some list must be longer than the limit"
+    tiles = 4  # 2 x 2 of 8^2 pixels
+    assert np.diff(whole[:tiles, :2].astype(np.int64)).max() > 5, "some list must be longer than the limit"
     for t in range(tiles):
-        full = whole_entries[int(whole[t]):int(whole[t + 1])]
-        short = cut_entries[int(cut[t]):int(cut[t + 1])]
+        full = whole[slice(*whole[t, :2].astype(np.int64))]
+        short = cut[slice(*cut[t, :2].astype(np.int64))]
         if len(full) <= 5:
             assert np.array_equal(full, short)
         else:
-            assert len(short) == 1 and short[0, 0] == VALUE_LIST_ALL and short[0, 1] == full[0, 1]
+            assert len(short) == 1 and short[0, 0] == VALUE_LIST_ALL and np.array_equal(short[0, 1:], full[0, 1:])
 
 
 @pytest.mark.parametrize("mode", ["mip", "minip"])
@@ -155,8 +154,9 @@ def test_a_half_bound_holds_every_sample_of_its_half(mode, filter):
     volume = glvol.Volume(data)
     ranges = skipping.reconstruction_ranges(volume, filter)
     bounds = skipping.value_brick_bounds(ranges, np.ones(ranges.lo.shape, bool), mode)
-    halves = skipping.half_bounds(skipping.reconstruction_ranges(volume, filter, brick=skipping.BRICK // 2), mode)
-    assert halves.shape == (3, *bounds.shape, 2) and halves.dtype == np.float32
+    raw = skipping.half_bounds(skipping.reconstruction_ranges(volume, filter, brick=skipping.BRICK // 2), mode)
+    assert raw.shape == (3, *bounds.shape, 2) and raw.dtype == np.float32
+    halves = skipping.value_half_bounds(bounds, raw)  # what the lists take
     size = np.array(volume.size_xyz, np.float64)
     centres = (np.stack(np.meshgrid(*(np.arange(n) for n in volume.size_xyz), indexing="ij"), -1).reshape(-1, 3)
                + 0.5) / size  # every voxel centre (there a sample is the voxel's value) ...
@@ -177,48 +177,58 @@ def test_a_half_bound_holds_every_sample_of_its_half(mode, filter):
     assert np.all(halves <= bounds[None, ..., None])
     assert np.mean(halves < bounds[None, ..., None]) > 0.2, "the halves must be tighter than their bricks"
     occupancy = rng.random(bounds.shape) < 0.5
-    masked = skipping.value_half_bounds(skipping.value_brick_bounds(ranges, occupancy, mode), halves)
+    masked = skipping.value_half_bounds(skipping.value_brick_bounds(ranges, occupancy, mode), raw)
     assert np.all(np.isneginf(masked[:, ~occupancy])) and np.array_equal(masked[:, occupancy], halves[:, occupancy])
     whole = skipping.value_half_bounds(bounds, None)  # no half ranges: nothing is cut
     assert np.array_equal(whole, np.broadcast_to(bounds[None, ..., None], whole.shape))
 
 
-def test_half_words_round_up_in_float16_and_keep_the_infinities():
-    """tile_lists.half_words: each pair as two float16 no smaller than the float32 bounds (the
-    shader compares them with the running extreme), lower half in the low 16 bits."""
-    values = np.array([0.1, 1.0, 1.0 + 2.0**-12, -0.3, 65504.0, 65520.0, 1e9, -65504.0, -7e4, np.inf, -np.inf,
-                       0.0, 2.0**-30], np.float32)
-    halves = np.zeros((3, 1, 1, len(values), 2), np.float32)
-    halves[..., 0] = values
-    halves[..., 1] = values[::-1]
-    words = tile_lists.half_words(halves)
-    assert words.shape == (3, len(values)) and words.dtype == np.uint32
-    low = (words[0] & 0xFFFF).astype(np.uint16).view(np.float16).astype(np.float32)
-    high = (words[0] >> 16).astype(np.uint16).view(np.float16).astype(np.float32)
-    for got, want in ((low, values), (high, values[::-1])):
-        assert np.all(got >= want)
-        finite = np.abs(want) < 65504  # within float16's range: at most one float16 step up
-        assert np.all(got[finite] <= np.nextafter(want[finite].astype(np.float16), np.float16(np.inf)))
-    assert low[1] == 1.0 and low[4] == 65504.0 and low[7] == -65504.0  # float16 values stay as they are
-    assert np.isposinf(low[5]) and np.isposinf(low[6]) and low[8] == -65504.0
-    assert np.isposinf(low[9]) and np.isneginf(low[10]) and low[12] > 0.0
+def test_a_half_offset_reads_as_no_less_than_the_half_and_leaves_it_out_only_below_the_extreme():
+    """tile_lists.half_offsets, read as lib/skipping.glsl reads them: the brick's bound's
+    ordered bits less the offset's steps bound the half's from above; a half goes only where
+    that is <= the extreme's (so half <= extreme), for a spread of float32 values, their
+    neighbours, both signs and the infinities; within the offsets' resolution (2^-9 of the
+    bound) a half below the extreme goes; one at most the floor reads as the largest offset."""
+    from glvol.constants import HALF_OFFSET_BITS, HALF_OFFSET_SHIFT
+
+    base = np.array([0.0, 1e-38, 1e-30, 2.0**-30, 1e-3, 0.1, 0.3, 0.9, 0.99, 1.0, 1.0 + 2.0**-12, 3.0, 65504.0,
+                     1e9, 3e38], np.float32)
+    values = np.concatenate([base, -base])
+    values = np.unique(np.concatenate([values, np.nextafter(values, np.float32(np.inf)),
+                                       np.nextafter(values, np.float32(-np.inf)), np.float32([np.inf, -np.inf])]))
+    pairs = np.array([(h, b) for h in values for b in values if h <= b], np.float32)  # (half, bound)
+    halves = np.zeros((3, 1, 1, len(pairs), 2), np.float32)
+    halves[..., 0] = pairs[:, 0]
+    halves[..., 1] = pairs[:, 0]
+    bounds = pairs[:, 1].reshape(1, 1, -1)
+    mask = (1 << HALF_OFFSET_BITS) - 1
+    for floor in (-np.inf, 0.0):
+        words = tile_lists.half_offsets(halves, bounds, floor)
+        assert words.shape == (2, len(pairs)) and words.dtype == np.uint32
+        q = np.stack([words[0] & mask, words[0] >> HALF_OFFSET_BITS & mask, words[0] >> 2 * HALF_OFFSET_BITS,
+                      words[1] & mask, words[1] >> HALF_OFFSET_BITS & mask, words[1] >> 2 * HALF_OFFSET_BITS])
+        assert np.all(q == q[0]) and q.max() <= mask
+        q = q[0].astype(np.int64)
+        floored = q == mask
+        assert np.array_equal(floored, pairs[:, 0] <= floor)
+        kb, kh = tile_lists.ordered_bits(pairs[:, 1]), tile_lists.ordered_bits(pairs[:, 0])
+        read = kb - (q << HALF_OFFSET_SHIFT)
+        assert np.all(read[~floored] >= kh[~floored])
+        for extreme in values[(values < np.inf) & (values >= floor)]:
+            # the shader: the half goes where its offset reaches the steps between bound and extreme
+            beaten = np.minimum(((kb - tile_lists.ordered_bits(np.float32(extreme))) - 1 >> HALF_OFFSET_SHIFT) + 1,
+                                mask)
+            live = pairs[:, 1] > extreme  # a bound <= the extreme stops the list before its halves
+            gone = live & (q >= beaten)
+            assert not np.any(gone & (pairs[:, 0] > extreme)), extreme
+            near = live & (pairs[:, 0] < extreme) & (kb - kh < mask << HALF_OFFSET_SHIFT)
+            near &= (kh + (2 << HALF_OFFSET_SHIFT) <= tile_lists.ordered_bits(np.float32(extreme)))
+            assert np.all(gone[near]), extreme
 
 
-def test_the_split_axes_are_those_the_view_crosses_most_bricks_along():
-    """tile_lists.split_axes: by the view direction's components in voxels per unit length."""
-    from glvol.gpu.uniforms import camera_uniforms
-
-    scene = by_value_scene("mip").replace(volume=glvol.Volume(np.zeros((40, 40, 40), np.float32)),
-                                          camera=Camera(eye=(20.0, 50.0, 200.0), target=(0.0, 0.0, 0.0)))
-    ray = camera_uniforms(scene).ray
-    assert tile_lists.split_axes(ray, (40, 40, 40), (40.0, 40.0, 40.0)) == (2, 1)
-    # z spacing 4: along z the view crosses a quarter of the voxels per unit length
-    assert tile_lists.split_axes(ray, (40, 40, 10), (40.0, 40.0, 40.0)) == (1, 2)
-
-
-def test_the_tile_lists_carry_the_half_bounds_of_their_bricks_along_the_split_axes():
-    """Entry words 2 and 3: the brick's half words along the first and the second split axis;
-    without halves, the pair of +inf that cuts nothing."""
+def test_the_tile_lists_carry_the_half_offsets_of_their_bricks():
+    """Entry words 1 to 3: the brick's bound's bits and its two words of half offsets; without
+    halves, zeros (each half its brick's bound: nothing is cut)."""
     from glvol.gpu.uniforms import camera_uniforms
 
     rng = np.random.default_rng(6)
@@ -228,13 +238,14 @@ def test_the_tile_lists_carry_the_half_bounds_of_their_bricks_along_the_split_ax
                                           camera=LIST_CAMERAS["outside"]).with_render(width=24, height=24)
     ray = camera_uniforms(scene).ray
     for halves in (words, None):
-        lists = tile_lists.tile_lists(bounds, ray, (48, 32, 40), scene.volume.extent, 24, 24, halves=halves)
-        entries = lists[-(-(9 + 1) // 4) * 4:].reshape(-1, 4)
+        texels = tile_lists.tile_lists(bounds, ray, (48, 32, 40), scene.volume.extent, 24, 24, halves=halves)
+        entries = texels[9:]
         assert len(entries) > 20
         cells = entries[:, 0].astype(np.int64)
         flat = np.ravel_multi_index((cells >> 20 & 1023, cells >> 10 & 1023, cells & 1023), bounds.shape)
-        expected = np.full((2, len(flat)), tile_lists.NO_CUT) if halves is None else halves[:, flat]
-        assert np.array_equal(entries[:, 2], expected[0]) and np.array_equal(entries[:, 3], expected[1])
+        assert np.array_equal(entries[:, 1].view(np.float32), bounds.ravel()[flat])
+        expected = np.zeros((2, len(flat)), np.uint32) if halves is None else halves[:, flat]
+        assert np.array_equal(entries[:, 2:], expected.T)
 
 
 def test_the_seeded_march_is_compiled_only_where_it_is_used():
@@ -478,10 +489,10 @@ def test_the_lists_cut_at_their_limit_march_the_rest_of_the_ray(renderer, output
 @pytest.mark.gl
 @pytest.mark.parametrize("mode", ["mip", "minip"])
 def test_the_lists_leave_out_the_halves_of_a_brick_that_cannot_beat_the_extreme(output_dir, mode):
-    """The half bounds along the two split axes cut a listed brick's pieces at its mid-planes,
+    """The half bounds along x, y and z cut a listed brick's pieces at its mid-planes,
     from the second frame of a volume on (the first, like a first frame's brick ranges, does
     without their pass over the volume): the image of none on both, and on the second fewer
-    samples than the first (measured on this scene: mip 0.71, minip 0.81 of them, hierarchy
+    samples than the first (measured on this scene: mip 0.63, minip 0.94 of them, hierarchy
     and proxy alike).  Another scene (its own volume and mode) starts over."""
     scene = by_value_scene(mode)
     with glvol.Renderer() as fresh:
@@ -499,6 +510,26 @@ def test_the_lists_leave_out_the_halves_of_a_brick_that_cannot_beat_the_extreme(
 
 
 @pytest.mark.gl
+@pytest.mark.parametrize("thickness", [1, 2])
+def test_rays_of_one_or_two_pieces_start_at_the_floor_only_where_none_samples(renderer, output_dir, thickness):
+    """A slab one or two voxels thick seen along its normal (and tilted): every ray takes one
+    to three pieces, the end pieces partial by the jitter, some too thin to sample.  The
+    seeded march starts such a ray at the floor where "none" takes a sample, else leaves it
+    empty, and marches no more of it (lib/skipping.glsl: value_floor_begin; it once marched
+    every short ray whole): the image of none, by walks and lists, hierarchy and proxy."""
+    blobs = glvol.synthetic.scattered(48, count=8, radius=2.5)
+    top = int(np.argmax(blobs.max(axis=(1, 2))))  # through a blob's centre
+    data = blobs[top:top + thickness].copy()
+    data[data < 0.05] = 0.0  # zeros around the blobs: the floor
+    scene = by_value_scene("mip").replace(volume=glvol.Volume(np.ascontiguousarray(data), name="slab"))
+    for camera in (Camera(eye=(0.0, 0.0, 80.0), projection="orthographic", ortho_height=60.0),
+                   Camera(eye=(12.0, -9.0, 70.0), fov=45.0)):
+        current = scene.replace(camera=camera).with_render(width=40, height=40)
+        for kind, march in itertools.product(("hierarchy", "proxy"), MARCHES):
+            assert_same_as_none(renderer, current, kind, output_dir, march)
+
+
+@pytest.mark.gl
 def test_a_lazily_read_volume_takes_the_lists_without_cuts(renderer, output_dir, tmp_path):
     """A volume read lazily gets no half bounds (one more pass over its store): its lists cut
     nothing, on any frame, and the image is none's."""
@@ -511,8 +542,8 @@ def test_a_lazily_read_volume_takes_the_lists_without_cuts(renderer, output_dir,
         none, seeded = assert_same_as_none(renderer, lazy, "hierarchy", output_dir, "lists")
         assert seeded < 0.5 * none
         bounds = renderer.skipping.brick_bounds
-        assert np.array_equal(renderer.skipping.brick_halves,  # each half: the brick's own bound
-                              tile_lists.half_words(np.broadcast_to(bounds[None, ..., None], (3, *bounds.shape, 2))))
+        listed = bounds.ravel() > 0.0  # above the floor: each half is the brick's own bound, no offset
+        assert listed.any() and not renderer.skipping.brick_halves[:, listed].any()
 
 
 @pytest.mark.gl

@@ -13,9 +13,7 @@
 // mip / minip without depth output: the seeded march along the whole ray
 // (lib/skipping.glsl: value_march); its brick walk is the hierarchy's level 0.
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
-    if (!value_floor_begin(state, s_begin, s_end, grid)) {
-        return march(ray, s_begin, s_end, grid, state, steps);
-    }
+    value_floor_begin(state, s_begin, s_end, grid);
     return value_march(ray, s_begin, s_end, s_begin, s_end, grid, state, steps);
 }
 #else

@@ -19,9 +19,7 @@ const int SEGMENT_MAX = 64;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
 #if VALUE_SKIPPING
-    if (!value_floor_begin(state, s_begin, s_end, grid)) {
-        return march(ray, s_begin, s_end, grid, state, steps);
-    }
+    value_floor_begin(state, s_begin, s_end, grid);
 #endif
     float keys[SEGMENT_MAX];
     bool entry[SEGMENT_MAX];

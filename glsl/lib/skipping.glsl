@@ -102,18 +102,18 @@ uniform float u_value_floor;
 #define VALUE_EXTREME(a, b) min((a), (b))
 #endif
 
-// False if the ray takes fewer than three pieces (then it is marched whole,
-// where whether it has a sample at all is decided piece by piece); else its
-// running extreme starts at the floor: piece n_first + 1 is whole, so "none"
-// samples it and its extreme is at least the floor.
-bool value_floor_begin(inout ModeState state, float s_begin, float s_end, float grid) {
+// The running extreme starts at the floor where "none" takes a sample: a
+// ray of three pieces or more samples its whole piece n_first + 1; a shorter
+// one, where one of its end pieces is thick enough (march_piece).  No march
+// of its own for the short rays: llvmpipe would run its code for every block.
+void value_floor_begin(inout ModeState state, float s_begin, float s_end, float grid) {
     int n_first = int(floor((s_begin - grid) * u_inv_step));
     int n_last = int(ceil((s_end - grid) * u_inv_step)) - 1;
-    if (n_last - n_first < 2) {
-        return false;
-    }
-    state.value = VALUE_EXTREME(state.value, u_value_floor);
-    return true;
+    float sa;
+    float sb;
+    bool sampled = n_last - n_first >= 2 || partial_piece(n_first, s_begin, s_end, grid, sa, sb)
+                   || partial_piece(n_last, s_begin, s_end, grid, sa, sb);
+    state.value = sampled ? VALUE_EXTREME(state.value, u_value_floor) : state.value;
 }
 
 // The seeded march (glvol/skipping.py: value_brick_bounds).  Per brick the
@@ -221,38 +221,29 @@ void value_range_add(inout ValueRanges r, int lo, int hi) {
 }
 
 #if VALUE_LISTS
-// The seeded march by per-tile lists (glvol/tile_lists.py):
-// for each tile of VALUE_TILE² pixels, the bricks with a bound whose box its
-// rays may cross, in decreasing order of bound; an entry is (the brick's
-// cell x | y << b | z << 2b, b = VALUE_CELL_BITS, its bound's bits, and the
-// bounds of its lower and upper half along the two split axes as float16
-// pairs, lower | upper << 16); a tile whose list would be longer than
-// VALUE_LIST_LIMIT has one entry, VALUE_LIST_ALL: every piece.
-layout(std430, binding = VALUE_TILES_BUFFER) readonly buffer ValueTiles { uvec4 u_value_tiles[]; };
-uniform int u_tiles_x;       // tiles per image row
-uniform int u_tiles_head;    // uvec4s of the tiles' offsets (tiles + 1, four to a uvec4) before the entries
-uniform ivec2 u_split_axes;  // the axes (0 x, 1 y, 2 z) of the entries' half bounds (tile_lists.split_axes)
+// The seeded march by per-tile lists (glvol/tile_lists.py), read from one
+// rgba32ui image of VALUE_LIST_WIDTH texels a row, texel k at (k % width,
+// k / width): texel t (t = the tile, VALUE_TILE² pixels, row-major from the
+// bottom-left) holds the tile's first and end texel of entries; an entry is
+// the bricks's cell (x | y << b | z << 2b, b = VALUE_CELL_BITS) and the keys
+// (tile_lists.half_keys) of its lower and upper half along x, y and z,
+// lower | upper << 16.  A tile's entries are the bricks whose box its rays
+// may cross, in decreasing order of bound (the larger key of either pair);
+// a tile whose list would be longer than VALUE_LIST_LIMIT has one entry,
+// VALUE_LIST_ALL: every piece.  An image, not a storage buffer: llvmpipe
+// gathers an image's texels for all lanes at once, a buffer's lane by lane
+// (docs/skipping.md: what that saves).
+layout(rgba32ui, binding = VALUE_LISTS_IMAGE_UNIT) readonly uniform uimage2D u_value_lists;
+uniform int u_tiles_x;  // tiles per image row
 
-// What split_cut needs of one split axis, for one ray.
-struct SplitAxis {
-    uint shift;    // of the entry's cell coordinate along the axis
-    float q0;      // the ray's brick coordinate along the axis at s = 0
-    float inv_qd;  // 1 / its rate; 0 where the ray runs parallel to the planes (never cut)
-    bool up;       // the ray meets a brick's lower half first
-};
-
-SplitAxis split_axis(int axis, vec3 q0, vec3 qd) {
-    SplitAxis split;
-    split.shift = uint(axis * VALUE_CELL_BITS);
-    split.q0 = axis == 0 ? q0.x : (axis == 1 ? q0.y : q0.z);
-    float rate = axis == 0 ? qd.x : (axis == 1 ? qd.y : qd.z);
-    split.inv_qd = rate != 0.0 ? 1.0 / rate : 0.0;
-    split.up = rate > 0.0;
-    return split;
+uvec4 value_list_texel(int k) {
+    return imageLoad(u_value_lists, ivec2(k % VALUE_LIST_WIDTH, k / VALUE_LIST_WIDTH));
 }
 
-// Up to VALUE_RANGES ranges of whole pieces lo..hi of one round, set in
-// order and read in order by the flat loop.
+// Up to VALUE_RANGES ranges of whole pieces lo..hi of one round, a queue
+// the flat loop reads from its front: pushed at the front, each taken from
+// there (the last pushed first: their order does not change what a round
+// marches); no dynamic index, which costs selects on every switch.
 #if LONG_RAYS
 struct ListRanges {  // a ray may take more pieces than 16 bits count: the ends as they are
     ivec4 lo;
@@ -263,49 +254,61 @@ ListRanges list_ranges_empty() {
     return ListRanges(ivec4(0), ivec4(0));
 }
 
-void list_range_set(inout ListRanges r, int k, int lo, int hi, int n_first) {
-    r.lo = value_with(r.lo, k, lo);
-    r.hi = value_with(r.hi, k, hi);
+void list_ranges_push(inout ListRanges r, int lo, int hi, int n_first) {
+    r.lo = ivec4(lo, r.lo.xyz);
+    r.hi = ivec4(hi, r.hi.xyz);
 }
 
-ivec2 list_range(ListRanges r, int k, int n_first) {
-    return ivec2(value_at(r.lo, k), value_at(r.hi, k));
+ivec2 list_ranges_front(ListRanges r, int n_first) {
+    return ivec2(r.lo.x, r.hi.x);
+}
+
+void list_ranges_pop(inout ListRanges r) {
+    r.lo = r.lo.yzww;
+    r.hi = r.hi.yzww;
 }
 #else
 // A ray takes fewer than 2^16 pieces (glvol/limits.py: else LONG_RAYS), so
-// a range's ends are 16-bit offsets from its first piece, one word: four
-// registers fewer in the flat loop (docs/skipping.md: what that saves).
+// a range's ends are offsets from its first piece, one word: four registers
+// fewer in the flat loop (docs/skipping.md: what that saves).
 struct ListRanges {
     ivec4 ends;  // (lo - n_first) | (hi - n_first) << 16
 };
 
 ListRanges list_ranges_empty() {
-    return ListRanges(ivec4(0));  // range 0: pieces n_first..n_first, never read while count is 0
+    return ListRanges(ivec4(0));  // pieces n_first..n_first, never read while count is 0
 }
 
-void list_range_set(inout ListRanges r, int k, int lo, int hi, int n_first) {
-    r.ends = value_with(r.ends, k, (lo - n_first) | ((hi - n_first) << 16));
+void list_ranges_push(inout ListRanges r, int lo, int hi, int n_first) {
+    r.ends = ivec4((lo - n_first) | ((hi - n_first) << 16), r.ends.xyz);
 }
 
-ivec2 list_range(ListRanges r, int k, int n_first) {
-    int word = value_at(r.ends, k);
-    return ivec2(n_first + (word & 0xFFFF), n_first + int(uint(word) >> 16u));
+ivec2 list_ranges_front(ListRanges r, int n_first) {
+    return ivec2(n_first + (r.ends.x & 0xFFFF), n_first + int(uint(r.ends.x) >> 16u));
+}
+
+void list_ranges_pop(inout ListRanges r) {
+    r.ends = r.ends.yzww;
 }
 #endif
 
-// Cut [s_in, s_out) (a brick's part of the ray, cell word `cell`) at the
-// brick's mid-plane across `split`: the half the ray meets first, or last,
-// goes if its bound (float16 pair `halves`) is <= the running extreme.
-void split_cut(SplitAxis split, uint cell, uint halves, float running, inout float s_in, inout float s_out) {
-    const uint mask = (1u << uint(VALUE_CELL_BITS)) - 1u;
-    float crossing = (float((cell >> split.shift) & mask) + 0.5 - split.q0) * split.inv_qd;
+// x's bits as an int, monotonic in its value (tile_lists.ordered_bits).
+int ordered_bits(float x) {
+    int i = floatBitsToInt(x);
+    return i >= 0 ? i : i ^ 0x7FFFFFFF;
+}
+
+// Cut [s_in, s_out) (a brick's part of the ray) where it crosses the brick's
+// mid-plane across one axis, at `crossing`: the half the ray meets first, or
+// last, goes if its offset below the brick's bound (tile_lists.half_offsets)
+// is at least `beaten`, the offset at which a half can no longer beat the
+// extreme.  `up`: the ray meets the lower half first, or runs parallel to the
+// plane; its crossing then lies beyond the part on the side of the half the
+// ray lies in.
+void split_cut(float crossing, bool up, int lower, int upper, int beaten, inout float s_in, inout float s_out) {
     float at = min(max(crossing, s_in), s_out);
-    vec2 bound = unpackHalf2x16(halves);
-    bool cut = split.inv_qd != 0.0;
-    float first = split.up ? bound.x : bound.y;
-    float last = split.up ? bound.y : bound.x;
-    float cut_in = cut && first <= running ? at : s_in;
-    s_out = cut && last <= running ? at : s_out;
+    float cut_in = (up ? lower : upper) >= beaten ? at : s_in;
+    s_out = (up ? upper : lower) >= beaten ? at : s_out;
     s_in = cut_in;
 }
 
@@ -313,49 +316,72 @@ void split_cut(SplitAxis split, uint cell, uint halves, float running, inout flo
 // that could replace the running extreme, by lists.  In rounds: collect up to
 // VALUE_RANGES of the next bricks of the pixel's list that the ray crosses
 // (the pieces whose midpoint lies in its slab interval: each piece in one
-// brick's), less the halves whose bound does not beat the extreme,
-// march them in one flat loop, and stop at the first bound that does not
-// beat it: the bounds decrease along the list.  Each of the two cut pieces
-// goes by the bound of the listed brick whose interval holds its sample
-// point (none before the first bound that does not beat the extreme: then
-// no brick that could).  [a, b] lies within [s_begin, s_end].
+// brick's), less the halves that cannot beat the extreme, march them in one
+// flat loop, and stop at the first bound that does not beat it: the bounds
+// decrease along the list.  The two end pieces (partial) go by the bound of
+// the listed brick whose interval holds their sample point (none before the
+// stop: then no brick that could), in a round of their own once the list is
+// done.  llvmpipe runs every statement for every block of lanes that reaches
+// it, masked or not, but leaves a loop once no lane goes on: so the end
+// pieces are no code of their own but a last round that only the blocks
+// needing them run.  [a, b] lies within [s_begin, s_end].
 bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, float grid, inout ModeState state,
                        inout int steps) {
-    vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;
+    vec3 q0 = to_texcoord(ray.origin) * u_brick_scale;  // brick coordinates at s = 0
     vec3 qd = ray.dir * u_inv_extent * u_brick_scale;
     vec3 inv_qd = vec3(qd.x != 0.0 ? 1.0 / qd.x : BIG, qd.y != 0.0 ? 1.0 / qd.y : BIG,
                        qd.z != 0.0 ? 1.0 / qd.z : BIG);
-    SplitAxis split_1 = split_axis(u_split_axes.x, q0, qd);
-    SplitAxis split_2 = split_axis(u_split_axes.y, q0, qd);
+    vec3 to_mid = 0.5 * inv_qd;  // from a brick's lower face to its mid-plane
+    bvec3 up = greaterThan(inv_qd, vec3(0.0));
     float inv_step = u_inv_step;
     int n_first = int(floor((s_begin - grid) * inv_step));
     int n_last = int(ceil((s_end - grid) * inv_step)) - 1;
     vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);  // march_pieces' expressions
     vec3 tc_step = ray.dir * (u_step * u_inv_extent);
-    // march_piece's sample points of the two cut pieces, and the bound of the
-    // brick whose interval holds each (-inf until the list meets it)
-    float mid_first = 0.5 * (max(grid + float(n_first) * u_step, s_begin)
-                             + min(grid + float(n_first) * u_step + u_step, s_end));
-    float mid_last = 0.5 * (max(grid + float(n_last) * u_step, s_begin)
-                            + min(grid + float(n_last) * u_step + u_step, s_end));
+    // the end pieces as march_piece takes them: their ends, whether they are
+    // sampled, their sample points; and the key of the brick whose interval
+    // holds each (-inf until the list meets it)
+    float sa_first, sb_first, sa_last, sb_last;
+    bool sampled_first = partial_piece(n_first, s_begin, s_end, grid, sa_first, sb_first);
+    bool sampled_last = partial_piece(n_last, s_begin, s_end, grid, sa_last, sb_last) && n_last != n_first;
+    float mid_first = 0.5 * (sa_first + sb_first);
+    float mid_last = 0.5 * (sa_last + sb_last);
+    vec3 tc_end_first = to_texcoord(ray.origin + mid_first * ray.dir);
+    vec3 tc_end_last = to_texcoord(ray.origin + mid_last * ray.dir);
     const float NO_BOUND = uintBitsToFloat(0xFF800000u);  // -inf: below every running extreme
     float bound_first = NO_BOUND;
     float bound_last = NO_BOUND;
     ivec2 tile = ivec2(gl_FragCoord.xy) / VALUE_TILE;
-    int t = tile.y * u_tiles_x + tile.x;
-    int head = u_tiles_head;
-    int i = int(u_value_tiles[t >> 2][t & 3]);
-    int end = int(u_value_tiles[(t + 1) >> 2][(t + 1) & 3]);
+    uvec4 span = value_list_texel(tile.y * u_tiles_x + tile.x);
+    int i = int(span.x);
+    int end = int(span.y);
     float running = VALUE_SIGN * state.value;
+    int running_bits = ordered_bits(running);
     // A ray without a floor (running -inf) marches the largest bound alone
     // first, whose extreme then skips most of the rest; from a floor, rounds
     // of VALUE_RANGES from the start are faster (docs/skipping.md).
     int round_ranges = running == NO_BOUND ? 1 : VALUE_RANGES;
-    while (i < end) {
+    bool ends = false;  // this round marches the end pieces (the list is done)
+    bool ends_done = false;
+    bool end_first = false;
+    bool end_last = false;
+    while (i < end || ends) {
         ListRanges ranges = list_ranges_empty();
         int count = 0;
+        if (ends) {
+            if (end_first) {
+                list_ranges_push(ranges, n_first, n_first, n_first);
+                ++count;
+            }
+            if (end_last) {
+                list_ranges_push(ranges, n_last, n_last, n_first);
+                ++count;
+            }
+            ends = false;
+            ends_done = true;
+        }
         while (i < end && count < round_ranges) {
-            uvec4 entry = u_value_tiles[head + i];
+            uvec4 entry = value_list_texel(i);
             float bound = uintBitsToFloat(entry.y);
             ++i;
             if (bound <= running) {
@@ -366,15 +392,28 @@ bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, fl
             float s_out = b;
             if (entry.x != VALUE_LIST_ALL) {
                 const uint bits = uint(VALUE_CELL_BITS);
-                vec3 cell = vec3(uvec3(entry.x, entry.x >> bits, entry.x >> 2u * bits) & ((1u << bits) - 1u));
+                vec3 cell = vec3(ivec3(uvec3(entry.x, entry.x >> bits, entry.x >> 2u * bits) & ((1u << bits) - 1u)));
                 vec3 t0 = (cell - q0) * inv_qd;
                 vec3 t1 = (cell + 1.0 - q0) * inv_qd;
                 vec3 enter = min(t0, t1);
                 vec3 leave = max(t0, t1);
-                s_in = max(max(enter.x, enter.y), max(enter.z, a));
-                s_out = min(min(leave.x, leave.y), min(leave.z, b));
-                split_cut(split_1, entry.x, entry.z, running, s_in, s_out);
-                split_cut(split_2, entry.x, entry.w, running, s_in, s_out);
+                // within [a, b]: a missed brick's ends may lie anywhere (a ray parallel to
+                // an axis: +-3e38), beyond what the pieces' int conversion holds; in [a, b]
+                // they stay in the wrong order, and the cuts keep them so
+                s_in = min(max(max(enter.x, enter.y), max(enter.z, a)), b);
+                s_out = max(min(min(leave.x, leave.y), min(leave.z, b)), a);
+                // a half goes where its offset reaches the bits between the bound and
+                // the extreme, in steps of 2^HALF_OFFSET_SHIFT rounded up (as uint: the
+                // difference may exceed 2^31; bound > running, so it is >= 1), or where
+                // it is at most the floor (the largest offset)
+                int beaten = int(((uint(ordered_bits(bound) - running_bits) - 1u) >> uint(HALF_OFFSET_SHIFT)) + 1u);
+                beaten = min(beaten, (1 << HALF_OFFSET_BITS) - 1);
+                const uint mask = (1u << uint(HALF_OFFSET_BITS)) - 1u;
+                const uint b1 = uint(HALF_OFFSET_BITS);
+                const uint b2 = 2u * uint(HALF_OFFSET_BITS);
+                split_cut(t0.x + to_mid.x, up.x, int(entry.z & mask), int((entry.z >> b1) & mask), beaten, s_in, s_out);
+                split_cut(t0.y + to_mid.y, up.y, int(entry.z >> b2), int(entry.w & mask), beaten, s_in, s_out);
+                split_cut(t0.z + to_mid.z, up.z, int((entry.w >> b1) & mask), int(entry.w >> b2), beaten, s_in, s_out);
             }
             bound_first = s_in <= mid_first && mid_first < s_out ? bound : bound_first;
             bound_last = s_in <= mid_last && mid_last < s_out ? bound : bound_last;
@@ -383,34 +422,38 @@ bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, fl
             int n_lo = max(int(ceil((s_in - grid) * inv_step - 0.5)), n_first + 1);
             int n_hi = min(int(ceil((s_out - grid) * inv_step - 0.5)) - 1, n_last - 1);
             if (n_lo <= n_hi) {
-                list_range_set(ranges, count, n_lo, n_hi, n_first);
+                list_ranges_push(ranges, n_lo, n_hi, n_first);
                 ++count;
             }
         }
         int k = 0;
-        ivec2 range = list_range(ranges, 0, n_first);
+        ivec2 range = list_ranges_front(ranges, n_first);
         int n = range.x;
         int n_hi = range.y;
+        // a whole piece as march_whole_piece samples it, an end piece as march_piece
         MARCH_LOOP(k < count,
-                   march_whole_piece(ray, n, grid, tc_first, tc_step, state, steps);
+                   bool at_first = n == n_first;
+                   bool at_last = n == n_last;
+                   vec3 tc = at_first ? tc_end_first : (at_last ? tc_end_last : tc_first + float(n) * tc_step);
+                   float sa = at_first ? sa_first : (at_last ? sa_last : grid + float(n) * u_step);
+                   float dt = at_first ? sb_first - sa_first : (at_last ? sb_last - sa_last : u_step);
+                   float value = sample_volume(tc);
+                   steps += 1;
+                   mode_step(state, value, tc, ray, sa, dt, at_first || at_last);
                    ++n;
                    if (n > n_hi) {
                        ++k;
-                       range = list_range(ranges, k, n_first);
+                       list_ranges_pop(ranges);
+                       range = list_ranges_front(ranges, n_first);
                        n = range.x;
                        n_hi = range.y;
                    })
         running = VALUE_SIGN * state.value;
+        running_bits = ordered_bits(running);
         round_ranges = VALUE_RANGES;
-    }
-    // loops of at most one pass, not ifs: llvmpipe runs an if's body for
-    // every lane, but leaves a loop once no lane goes on (most blocks of
-    // pixels need neither cut piece)
-    for (bool go = bound_first > VALUE_SIGN * state.value; go; go = false) {
-        march_piece(ray, n_first, s_begin, s_end, grid, true, state, steps);
-    }
-    for (bool go = bound_last > VALUE_SIGN * state.value && n_last != n_first; go; go = false) {
-        march_piece(ray, n_last, s_begin, s_end, grid, true, state, steps);
+        end_first = sampled_first && bound_first > running;
+        end_last = sampled_last && bound_last > running;
+        ends = i >= end && !ends_done && (end_first || end_last);
     }
     return false;
 }
@@ -526,9 +569,7 @@ uniform int u_start_occupied;
 
 bool march_skipping(Ray ray, float s_begin, float s_end, float grid, inout ModeState state, inout int steps) {
 #if VALUE_SKIPPING
-    if (!value_floor_begin(state, s_begin, s_end, grid)) {
-        return march(ray, s_begin, s_end, grid, state, steps);
-    }
+    value_floor_begin(state, s_begin, s_end, grid);
 #endif
     vec4 c = texelFetch(u_proxy, ivec2(gl_FragCoord.xy), 0);
     const float NONE = 0.5 * BIG;

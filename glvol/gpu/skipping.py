@@ -34,8 +34,9 @@ from ..constants import (
     SEGMENT_NODES_UNIT,
     SEGMENT_ROW,
     VALUE_LIST_LIMIT,
+    VALUE_LIST_WIDTH,
+    VALUE_LISTS_IMAGE_UNIT,
     VALUE_TILE,
-    VALUE_TILES_BUFFER,
 )
 from ..errors import GlvolError
 from ..features import Features, brick_occupancy, sampled_ranges, value_skipping
@@ -56,6 +57,7 @@ class SkippingStructures(Resource):
         super().__init__(ctx)
         self._programs = programs  # shared, not owned
         self.segment_capacity = 0  # list nodes the buffer holds (grows to fit; tests force it small)
+        self.max_texture_size = int(ctx.info["GL_MAX_TEXTURE_SIZE"])  # rows of the lists' image
         self.clear()
 
     def clear(self) -> None:
@@ -79,16 +81,15 @@ class SkippingStructures(Resource):
         self.brick_bounds_texture: moderngl.Texture3D | None = None  # mip/minip by value: per-brick bounds
         self.brick_bounds_key: tuple | None = None
         self.brick_bounds: np.ndarray | None = None  # and their order (tile_lists.bricks_by_bound)
-        self.brick_order: np.ndarray | None = None
         self.half_bounds_key: tuple | None = None  # the lists' half bricks (skipping.half_bounds)
         self.half_bounds: np.ndarray | None = None
         self.half_bounds_asked: tuple | None = None  # the key a first frame asked for (then without)
         self.brick_halves_key: tuple | None = None
-        self.brick_halves: np.ndarray | None = None  # (3, bricks) uint32: tile_lists.half_words
+        self.brick_halves: np.ndarray | None = None  # (2, bricks) uint32: tile_lists.half_offsets
+        self.list_order: np.ndarray | None = None  # the bricks above -inf in decreasing order of bound
         self.brick_halves_version = 0  # counts their builds: the lists' key
-        self.value_lists: moderngl.Buffer | None = None  # the seeded march's per-tile lists
+        self.value_lists: moderngl.Texture | None = None  # the seeded march's per-tile lists (rgba32ui)
         self.value_lists_key: tuple | None = None
-        self.value_lists_axes = (0, 1)  # their split axes (tile_lists.split_axes), chosen with them
         self.targets: dict[str, tuple[tuple[int, int], dict[str, Any]]] = {}
         self.segment_nodes: moderngl.Buffer | None = None
         self.segment_nodes_texture: moderngl.Texture | None = None
@@ -381,7 +382,7 @@ class SkippingStructures(Resource):
         key = (self.occupancy_version, features.mode, exact_ties)
         if key != self.brick_bounds_key or self.brick_bounds_texture is None:
             bounds = skipping.value_brick_bounds(self.ranges, self.occupancy, features.mode, exact_ties)
-            self.brick_bounds, self.brick_order = bounds, None
+            self.brick_bounds = bounds
             z, y, x = bounds.shape
             self.brick_bounds_texture = texture3d(self.ctx, self.brick_bounds_texture, (x, y, z), 1, bounds, "f4",
                                                   moderngl.NEAREST)
@@ -412,14 +413,19 @@ class SkippingStructures(Resource):
         return self.half_bounds
 
     def _update_brick_halves(self, scene: Scene, features: Features) -> None:
-        """The lists' half bounds of every brick (skipping.value_half_bounds, packed by
-        tile_lists.half_words), once per brick bounds and :meth:`_half_bounds`; without those,
-        each half is its brick (nothing is cut)."""
+        """The lists' half bounds of every brick (skipping.value_half_bounds, as
+        tile_lists.half_offsets) and the bricks in decreasing order of bound, once per brick
+        bounds and :meth:`_half_bounds`; without those, each half is its brick (nothing is cut)."""
         halves = self._half_bounds(scene, features)
-        key = (self.brick_bounds_key, self.ranges_key, halves is not None)
+        assert self.ranges is not None and self.brick_bounds is not None
+        floor = skipping.value_floor(self.ranges, features.mode, features.filter)
+        floor = -np.inf if floor is None else skipping.VALUE_SIGN[features.mode] * floor
+        key = (self.brick_bounds_key, self.ranges_key, halves is not None, floor)
         if key == self.brick_halves_key and self.brick_halves is not None:
             return
-        self.brick_halves = tile_lists.half_words(skipping.value_half_bounds(self.brick_bounds, halves))
+        self.list_order = tile_lists.bricks_by_bound(self.brick_bounds)
+        self.brick_halves = tile_lists.half_offsets(skipping.value_half_bounds(self.brick_bounds, halves),
+                                                    self.brick_bounds, floor)
         self.brick_halves_key = key
         self.brick_halves_version += 1
 
@@ -430,31 +436,26 @@ class SkippingStructures(Resource):
         volume = scene.volume
         self._update_brick_halves(scene, features)
         key = (self.brick_halves_version, tuple(sorted(camera.ray.items())), width, height, VALUE_LIST_LIMIT)
+        tiles_x = -(-width // VALUE_TILE)
         if key != self.value_lists_key or self.value_lists is None:
-            self.value_lists_axes = tile_lists.split_axes(camera.ray, volume.size_xyz, volume.extent)
-            axes = self.value_lists_axes
-            if self.brick_order is None:
-                self.brick_order = tile_lists.bricks_by_bound(self.brick_bounds)
-            assert self.brick_halves is not None
-            lists = tile_lists.tile_lists(self.brick_bounds, camera.ray, volume.size_xyz, volume.extent,
-                                          width, height, self.brick_order, limit=VALUE_LIST_LIMIT,
-                                          halves=self.brick_halves[list(axes)])
-            if self.value_lists is None or self.value_lists.size < lists.nbytes:
+            assert self.brick_halves is not None and self.brick_bounds is not None
+            texels = tile_lists.tile_lists(self.brick_bounds, camera.ray, volume.size_xyz, volume.extent,
+                                           width, height, self.list_order, limit=VALUE_LIST_LIMIT,
+                                           halves=self.brick_halves)
+            rows = -(-len(texels) // VALUE_LIST_WIDTH)
+            if rows > self.max_texture_size:
+                raise GlvolError(f"skipping: the seeded march's lists take {len(texels):,} texels, more than "
+                                 f"{VALUE_LIST_WIDTH} x GL_MAX_TEXTURE_SIZE = {self.max_texture_size}")
+            if self.value_lists is None or self.value_lists.height < rows:
                 if self.value_lists is not None:
                     self.value_lists.release()
-                self.value_lists = self.ctx.buffer(reserve=max(lists.nbytes, 1 << 16))
-            self.value_lists.write(lists)
+                self.value_lists = self.ctx.texture((VALUE_LIST_WIDTH, max(rows, 16)), 4, dtype="u4")
+            padded = np.zeros((rows * VALUE_LIST_WIDTH, 4), np.uint32)
+            padded[:len(texels)] = texels
+            self.value_lists.write(padded, viewport=(0, 0, VALUE_LIST_WIDTH, rows))
             self.value_lists_key = key
-            self.stats["value_lists"] = {"entries": (lists.size - self._list_heads(width, height)) // 4}
-        tiles_x = -(-width // VALUE_TILE)
-        return {"u_tiles_x": tiles_x, "u_tiles_head": self._list_heads(width, height) // 4,
-                "u_split_axes": self.value_lists_axes}
-
-    @staticmethod
-    def _list_heads(width: int, height: int) -> int:
-        """Words of the lists' offsets (tile_lists.tile_lists)."""
-        tiles = -(-width // VALUE_TILE) * -(-height // VALUE_TILE)
-        return -(-(tiles + 1) // 4) * 4
+            self.stats["value_lists"] = {"entries": len(texels) - tiles_x * -(-height // VALUE_TILE)}
+        return {"u_tiles_x": tiles_x, "u_value_lists": VALUE_LISTS_IMAGE_UNIT}
 
     def bind(self, features: Features) -> None:
         kind = features.skipping
@@ -462,7 +463,7 @@ class SkippingStructures(Resource):
         if value_skipping(features):
             self.brick_bounds_texture.bind_to_image(HIERARCHY_BOUND_IMAGE_UNIT, read=True, write=False)
             if features.value_lists:
-                self.value_lists.bind_to_storage_buffer(VALUE_TILES_BUFFER)
+                self.value_lists.bind_to_image(VALUE_LISTS_IMAGE_UNIT, read=True, write=False)
         if kind == "proxy":
             target["tex"].use(PROXY_UNIT)
         elif kind == "hierarchy" and not value_skipping(features):
