@@ -72,12 +72,13 @@ def main() -> None:
             kinds = {"none": dataclasses.replace(seeded, skipping="none", value_lists=False),
                      "walks": dataclasses.replace(seeded, value_lists=False),
                      "lists": dataclasses.replace(seeded, value_lists=True)}
-            outputs = {k: renderer.render_features(scene, dataclasses.replace(f, aov_steps=True))
-                       for k, f in kinds.items()}
             times: dict[str, list[tuple[float, float]]] = {k: [] for k in kinds}
             for _ in range(args.frames):
                 for kind, features in kinds.items():
                     times[kind].append(frame_ms(renderer, scene, features))
+            # the samples of the frames timed (the lists' half bounds come from a volume's second frame on)
+            outputs = {k: renderer.render_features(scene, dataclasses.replace(f, aov_steps=True))
+                       for k, f in kinds.items()}
             structures = renderer.skipping
             bounds, order = structures.brick_bounds, structures.list_order
             ray = camera_uniforms(scene).ray

@@ -530,6 +530,21 @@ def test_rays_of_one_or_two_pieces_start_at_the_floor_only_where_none_samples(re
 
 
 @pytest.mark.gl
+def test_lists_larger_than_their_image_can_hold_are_an_error_before_any_allocation(monkeypatch):
+    """The lists' image holds VALUE_LIST_WIDTH x GL_MAX_TEXTURE_SIZE texels: more is a one-line
+    error naming both, raised before the image is made (here with the limit forced to one row,
+    at 256^2: 1024 tiles and their entries)."""
+    from glvol.errors import GlvolError
+
+    scene = by_value_scene("mip").with_render(skipping="hierarchy", width=256, height=256)
+    with glvol.Renderer() as fresh:
+        fresh.skipping.max_texture_size = 1
+        with pytest.raises(GlvolError, match=r"lists take [\d,]+ texels, more than 4096 x GL_MAX_TEXTURE_SIZE = 1"):
+            fresh.render_features(scene, dataclasses.replace(fresh.features_for(scene), value_lists=True))
+        assert fresh.skipping.value_lists is None
+
+
+@pytest.mark.gl
 def test_a_lazily_read_volume_takes_the_lists_without_cuts(renderer, output_dir, tmp_path):
     """A volume read lazily gets no half bounds (one more pass over its store): its lists cut
     nothing, on any frame, and the image is none's."""

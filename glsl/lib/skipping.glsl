@@ -225,11 +225,11 @@ void value_range_add(inout ValueRanges r, int lo, int hi) {
 // rgba32ui image of VALUE_LIST_WIDTH texels a row, texel k at (k % width,
 // k / width): texel t (t = the tile, VALUE_TILE² pixels, row-major from the
 // bottom-left) holds the tile's first and end texel of entries; an entry is
-// the bricks's cell (x | y << b | z << 2b, b = VALUE_CELL_BITS) and the keys
-// (tile_lists.half_keys) of its lower and upper half along x, y and z,
-// lower | upper << 16.  A tile's entries are the bricks whose box its rays
-// may cross, in decreasing order of bound (the larger key of either pair);
-// a tile whose list would be longer than VALUE_LIST_LIMIT has one entry,
+// the brick's cell (x | y << b | z << 2b, b = VALUE_CELL_BITS), its bound's
+// bits and the offsets below it of its halves' bounds along x, y and z
+// (tile_lists.half_offsets).  A tile's entries are the bricks whose box its
+// rays may cross, in decreasing order of bound; a tile whose list would be
+// longer than VALUE_LIST_LIMIT has one entry,
 // VALUE_LIST_ALL: every piece.  An image, not a storage buffer: llvmpipe
 // gathers an image's texels for all lanes at once, a buffer's lane by lane
 // (docs/skipping.md: what that saves).
@@ -339,7 +339,7 @@ bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, fl
     vec3 tc_first = to_texcoord(ray.origin + (grid + 0.5 * u_step) * ray.dir);  // march_pieces' expressions
     vec3 tc_step = ray.dir * (u_step * u_inv_extent);
     // the end pieces as march_piece takes them: their ends, whether they are
-    // sampled, their sample points; and the key of the brick whose interval
+    // sampled, their sample points; and the bound of the brick whose interval
     // holds each (-inf until the list meets it)
     float sa_first, sb_first, sa_last, sb_last;
     bool sampled_first = partial_piece(n_first, s_begin, s_end, grid, sa_first, sb_first);
@@ -403,10 +403,11 @@ bool value_march_lists(Ray ray, float a, float b, float s_begin, float s_end, fl
                 s_in = min(max(max(enter.x, enter.y), max(enter.z, a)), b);
                 s_out = max(min(min(leave.x, leave.y), min(leave.z, b)), a);
                 // a half goes where its offset reaches the bits between the bound and
-                // the extreme, in steps of 2^HALF_OFFSET_SHIFT rounded up (as uint: the
+                // the extreme, in steps of 2^HALF_OFFSET_SHIFT rounded up (in uint: the
                 // difference may exceed 2^31; bound > running, so it is >= 1), or where
                 // it is at most the floor (the largest offset)
-                int beaten = int(((uint(ordered_bits(bound) - running_bits) - 1u) >> uint(HALF_OFFSET_SHIFT)) + 1u);
+                uint above = uint(ordered_bits(bound)) - uint(running_bits);
+                int beaten = int(((above - 1u) >> uint(HALF_OFFSET_SHIFT)) + 1u);
                 beaten = min(beaten, (1 << HALF_OFFSET_BITS) - 1);
                 const uint mask = (1u << uint(HALF_OFFSET_BITS)) - 1u;
                 const uint b1 = uint(HALF_OFFSET_BITS);

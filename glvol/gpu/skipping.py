@@ -80,7 +80,7 @@ class SkippingStructures(Resource):
         self.bounds_key: tuple | None = None
         self.brick_bounds_texture: moderngl.Texture3D | None = None  # mip/minip by value: per-brick bounds
         self.brick_bounds_key: tuple | None = None
-        self.brick_bounds: np.ndarray | None = None  # and their order (tile_lists.bricks_by_bound)
+        self.brick_bounds: np.ndarray | None = None
         self.half_bounds_key: tuple | None = None  # the lists' half bricks (skipping.half_bounds)
         self.half_bounds: np.ndarray | None = None
         self.half_bounds_asked: tuple | None = None  # the key a first frame asked for (then without)
