@@ -75,7 +75,7 @@ SEGMENT_ROW = Uint(4096)  # list nodes per texture row
 SEGMENT_END = Uint(0xFFFFFFFF)  # end of a list (and an empty head)
 
 # --- the seeded march's per-tile brick lists (lib/skipping.glsl VALUE_LISTS, tile_lists.tile_lists)
-VALUE_LIST_WIDTH = 4096  # texels per row of their rgba32ui image (VALUE_LISTS_IMAGE_UNIT)
+VALUE_LIST_WIDTH = 4096  # texels per row of their rgba32ui image (VALUE_LISTS_IMAGE_UNIT; a power of two)
 VALUE_TILE = 8  # a tile's side, pixels (a multiple of llvmpipe's 4x4 blocks)
 VALUE_LIST_LIMIT = 4096  # entries of a tile's list; a longer one becomes one entry: every piece
 VALUE_LIST_ALL = Uint(0xFFFFFFFF)  # that entry's cell: every piece of the ray

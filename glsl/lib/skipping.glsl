@@ -237,7 +237,8 @@ layout(rgba32ui, binding = VALUE_LISTS_IMAGE_UNIT) readonly uniform uimage2D u_v
 uniform int u_tiles_x;  // tiles per image row
 
 uvec4 value_list_texel(int k) {
-    return imageLoad(u_value_lists, ivec2(k % VALUE_LIST_WIDTH, k / VALUE_LIST_WIDTH));
+    const uint width = uint(VALUE_LIST_WIDTH);  // a power of two: a mask and a shift
+    return imageLoad(u_value_lists, ivec2(uint(k) % width, uint(k) / width));
 }
 
 // Up to VALUE_RANGES ranges of whole pieces lo..hi of one round, a queue

@@ -280,7 +280,8 @@ class SkippingStructures(Resource):
             uniforms["u_value_floor"] = floor if floor is not None else skipping.VALUE_SIGN[features.mode] * -np.inf
             self._update_brick_bounds(features)  # lib/skipping.glsl: value_march
             if features.value_lists:
-                uniforms.update(self._update_value_lists(scene, features, camera))
+                signed = -np.inf if floor is None else skipping.VALUE_SIGN[features.mode] * floor
+                uniforms.update(self._update_value_lists(scene, features, camera, signed))
             n = np.array(volume.size_xyz, dtype=np.float64)
             uniforms.update({"u_brick_bound": HIERARCHY_BOUND_IMAGE_UNIT, "u_grid_size": self.ranges.counts_xyz,
                              "u_brick_scale": tuple(n / skipping.BRICK),
@@ -412,14 +413,13 @@ class SkippingStructures(Resource):
         self.half_bounds_key = key
         return self.half_bounds
 
-    def _update_brick_halves(self, scene: Scene, features: Features) -> None:
+    def _update_brick_halves(self, scene: Scene, features: Features, floor: float) -> None:
         """The lists' half bounds of every brick (skipping.value_half_bounds, as
         tile_lists.half_offsets) and the bricks in decreasing order of bound, once per brick
-        bounds and :meth:`_half_bounds`; without those, each half is its brick (nothing is cut)."""
+        bounds and :meth:`_half_bounds`; without those, each half is its brick (nothing is cut).
+        ``floor``: the running extreme's signed floor (tile_lists.half_offsets)."""
         halves = self._half_bounds(scene, features)
-        assert self.ranges is not None and self.brick_bounds is not None
-        floor = skipping.value_floor(self.ranges, features.mode, features.filter)
-        floor = -np.inf if floor is None else skipping.VALUE_SIGN[features.mode] * floor
+        assert self.brick_bounds is not None
         key = (self.brick_bounds_key, self.ranges_key, halves is not None, floor)
         if key == self.brick_halves_key and self.brick_halves is not None:
             return
@@ -429,12 +429,14 @@ class SkippingStructures(Resource):
         self.brick_halves_key = key
         self.brick_halves_version += 1
 
-    def _update_value_lists(self, scene: Scene, features: Features, camera: CameraUniforms) -> dict[str, Any]:
+    def _update_value_lists(self, scene: Scene, features: Features, camera: CameraUniforms,
+                            floor: float) -> dict[str, Any]:
         """The seeded march's per-tile brick lists (tile_lists.tile_lists) for this camera
-        and image size, rebuilt when they or the bounds change; returns their uniforms."""
+        and image size, rebuilt when they or the bounds change; returns their uniforms.
+        ``floor``: the running extreme's signed floor (-inf: none)."""
         width, height = scene.render.width, scene.render.height
         volume = scene.volume
-        self._update_brick_halves(scene, features)
+        self._update_brick_halves(scene, features, floor)
         key = (self.brick_halves_version, tuple(sorted(camera.ray.items())), width, height, VALUE_LIST_LIMIT)
         tiles_x = -(-width // VALUE_TILE)
         if key != self.value_lists_key or self.value_lists is None:
